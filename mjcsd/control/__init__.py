@@ -1,0 +1,1 @@
+"""Controllers: plant-agnostic numerical code; nothing here imports MuJoCo."""

@@ -1,0 +1,1 @@
+"""Plants: one module per simulated system (MJCF from assets/, parameters, faults, sensing)."""
