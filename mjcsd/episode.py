@@ -1,0 +1,269 @@
+"""One closed-loop run: plant + controller + task + resilience monitor -> an `EpisodeRecord`.
+
+This is the only simulation loop in mjcsd; the cart-pole and the quadrotor both run through it.
+A plant owns its physics, faults and sensing (including the measurement noise, drawn from the
+generator handed to `reset`); a controller turns an observation and a reference into a command;
+a task says what is asked (the reference) and when the system has failed.  The loop never raises
+for a failed system: it stops and records the outcome.  Numerical divergence (NaN, a MuJoCo
+warning, a controller whose solver blew up) is its own outcome, `"diverged"`, never counted as a
+physical failure.
+
+The resilience indicator (the paper's Section II: trailing moving-average detrending, then
+rolling lag-1 autocorrelation) is computed on the plant's monitored signal after the run, with
+`mjcsd.indicators`; it is causal, so the value at each step is what a monitor running inside the
+loop would have reported at that step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time as _time
+from typing import Any, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from mjcsd import indicators
+
+DIVERGED = "diverged"
+
+
+class NumericalDivergence(ArithmeticError):
+    """Raised by a plant or controller when its numerics fail (not a physical failure)."""
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A simulated system stepped at the controller's rate."""
+
+    control_dt: float  # [s] one call of `step`
+
+    def reset(self, rng: np.random.Generator, **options: Any) -> None: ...
+
+    def observe(self) -> Any: ...
+
+    def step(self, command: Any) -> None: ...
+
+    def log_row(self) -> Mapping[str, Any]: ...
+
+    def monitored(self) -> np.ndarray: ...
+
+    def numerics_ok(self) -> bool: ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    def reset(self) -> None: ...
+
+    def act(self, observation: Any, reference: Any, t: float) -> Any: ...
+
+
+@runtime_checkable
+class Task(Protocol):
+    """What is asked of the closed loop, and when it has failed."""
+
+    nominal_outcome: str  # the outcome of a run that did not fail, e.g. "stable" or "tracked"
+
+    def reference(self, t: float) -> Any: ...
+
+    def failure(self, plant: Plant, t: float) -> str | None: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class IndicatorSettings:
+    """How the resilience indicator is computed on the plant's monitored signal.
+
+    `detrend_window` is the paper's D and `window` its W, both in samples of the control loop.
+    `channels` names the monitored signal's columns (e.g. ``("u_act",)`` or
+    ``("omega1", "omega2", "omega3", "omega4")``).
+    """
+
+    detrend_window: int
+    window: int
+    channels: tuple[str, ...]
+    estimator: str = "pearson"
+
+    def __post_init__(self) -> None:
+        if self.detrend_window < 1:
+            raise ValueError(f"detrend_window must be >= 1, got {self.detrend_window}")
+        if self.window < 3:
+            raise ValueError(f"window must be >= 3, got {self.window}")
+        if not self.channels:
+            raise ValueError("at least one monitored channel is needed")
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "detrend_window": self.detrend_window,
+            "ac1_window": self.window,
+            "ac1_estimator": self.estimator,
+            "monitored": ",".join(self.channels),
+        }
+
+
+@dataclasses.dataclass
+class EpisodeRecord:
+    """Everything one run produced.
+
+    `time[k]` is the time at the end of control step k; `log[name][k]` is the plant's log row
+    after that step; `monitored[k]` the monitored signal then and `ac1[k]` the indicator's value
+    stamped at that sample (NaN during warm-up).  `failure_time_s` is the time of the failure
+    (escape, loss of control, divergence) or None for a run that did not fail.
+    """
+
+    outcome: str
+    nominal_outcome: str
+    failure_time_s: float | None
+    failure_reason: str | None
+    time: np.ndarray
+    log: dict[str, np.ndarray]
+    monitored: np.ndarray
+    ac1: np.ndarray
+    indicator: IndicatorSettings
+    seed: int
+    duration_s: float
+    wall_time_s: float
+    metadata: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome != self.nominal_outcome
+
+    @property
+    def diverged(self) -> bool:
+        return self.outcome == DIVERGED
+
+    def median_ac1(self) -> dict[str, float]:
+        """Median AC1 over the valid (finite) part of the run, per monitored channel."""
+        medians = np.atleast_1d(indicators.median_ac1(self.ac1))
+        return {name: float(value) for name, value in zip(self.indicator.channels, medians)}
+
+    def summary(self) -> dict[str, Any]:
+        """A flat, JSON-serialisable description of the run (no time series)."""
+        out: dict[str, Any] = {
+            "outcome": self.outcome,
+            "failure_time_s": self.failure_time_s,
+            "failure_reason": self.failure_reason,
+            "seed": self.seed,
+            "duration_s": self.duration_s,
+            "simulated_s": float(self.time[-1]) if len(self.time) else 0.0,
+            "wall_time_s": self.wall_time_s,
+        }
+        out.update(self.indicator.describe())
+        for name, value in self.median_ac1().items():
+            out[f"median_ac1_{name}"] = value
+        out.update(self.metadata)
+        return out
+
+    def frame(self):
+        """The time series as a pandas DataFrame: vectors become columns ``name_0 .. name_k``."""
+        import pandas as pd
+
+        columns: dict[str, np.ndarray] = {"time": self.time}
+        for name, values in self.log.items():
+            _add_columns(columns, name, values)
+        for j, name in enumerate(self.indicator.channels):
+            columns[f"monitored_{name}"] = self.monitored[:, j]
+            columns[f"ac1_{name}"] = self.ac1[:, j]
+        return pd.DataFrame(columns)
+
+
+def _add_columns(columns: dict[str, np.ndarray], name: str, values: np.ndarray) -> None:
+    if values.ndim == 1:
+        columns[name] = values
+    else:
+        flat = values.reshape(values.shape[0], -1)
+        for j in range(flat.shape[1]):
+            columns[f"{name}_{j}"] = flat[:, j]
+
+
+def run_episode(
+    plant: Plant,
+    controller: Controller,
+    task: Task,
+    *,
+    duration_s: float,
+    seed: int,
+    indicator: IndicatorSettings,
+    hold_steps: int = 1,
+    reset_options: Mapping[str, Any] | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> EpisodeRecord:
+    """Run one closed-loop episode and return its record.
+
+    The controller is asked for a new command every `hold_steps` control steps and its command
+    is held in between (the cart-pole's NMPC updates every second 100 Hz step).  `seed` fixes
+    the run exactly: the plant draws all its noise from the generator made from it.
+    """
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s must be positive, got {duration_s!r}")
+    if hold_steps < 1:
+        raise ValueError(f"hold_steps must be >= 1, got {hold_steps}")
+    if int(seed) < 0:
+        raise ValueError(f"seed must be non-negative, got {seed}")
+    n_steps = int(round(duration_s / plant.control_dt))
+    if n_steps < 1:
+        raise ValueError(f"duration_s={duration_s} is shorter than one control step")
+
+    started = _time.perf_counter()
+    rng = np.random.default_rng(int(seed))
+    plant.reset(rng, **dict(reset_options or {}))
+    controller.reset()
+
+    rows: list[Mapping[str, Any]] = []
+    monitored: list[np.ndarray] = []
+    outcome, failure_time, reason = task.nominal_outcome, None, None
+    command = None
+    for k in range(n_steps):
+        t = k * plant.control_dt
+        t_next = (k + 1) * plant.control_dt
+        try:
+            if k % hold_steps == 0:
+                command = controller.act(plant.observe(), task.reference(t), t)
+                if not np.all(np.isfinite(command)):
+                    raise NumericalDivergence(f"controller returned a non-finite command at t={t:.3f} s")
+            plant.step(command)
+        except (NumericalDivergence, FloatingPointError) as error:
+            outcome, failure_time, reason = DIVERGED, t_next, str(error) or type(error).__name__
+            break
+        if not plant.numerics_ok():
+            outcome, failure_time, reason = DIVERGED, t_next, "plant numerics failed (NaN or simulator warning)"
+            break
+        rows.append(plant.log_row())
+        monitored.append(np.atleast_1d(np.asarray(plant.monitored(), dtype=float)))
+        failure = task.failure(plant, t_next)
+        if failure is not None:
+            outcome, failure_time, reason = failure, t_next, failure
+            break
+
+    n = len(rows)
+    time = plant.control_dt * np.arange(1, n + 1)
+    log = {name: np.asarray([row[name] for row in rows]) for name in (rows[0] if rows else {})}
+    signal = np.vstack(monitored) if monitored else np.empty((0, len(indicator.channels)))
+    if signal.shape[1] != len(indicator.channels):
+        raise ValueError(
+            f"plant monitors {signal.shape[1]} channels but the indicator names {len(indicator.channels)}")
+    ac1 = _indicator(signal, indicator)
+    return EpisodeRecord(
+        outcome=outcome,
+        nominal_outcome=task.nominal_outcome,
+        failure_time_s=failure_time,
+        failure_reason=reason,
+        time=time,
+        log=log,
+        monitored=signal,
+        ac1=ac1,
+        indicator=indicator,
+        seed=int(seed),
+        duration_s=float(duration_s),
+        wall_time_s=_time.perf_counter() - started,
+        metadata=dict(metadata or {}),
+    )
+
+
+def _indicator(signal: np.ndarray, settings: IndicatorSettings) -> np.ndarray:
+    """AC1 of the monitored signal; all-NaN where the run is too short for one window."""
+    needed = settings.detrend_window - 1 + settings.window
+    if signal.shape[0] < needed:
+        return np.full(signal.shape, np.nan)
+    return indicators.resilience_indicator(
+        signal, settings.detrend_window, settings.window, estimator=settings.estimator)
