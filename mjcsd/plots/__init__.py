@@ -1,0 +1,1 @@
+"""Plots: the paper's figures, one module per study (matplotlib, Agg backend)."""

@@ -1,0 +1,238 @@
+"""Tests of mjcsd.indicators against analytic results and independent per-window formulas."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mjcsd import indicators as ind
+
+
+def ar1(rng, n, rho, sigma=1.0, channels=None):
+    shape = (n,) if channels is None else (n, channels)
+    noise = sigma * rng.standard_normal(shape)
+    x = np.empty(shape)
+    x[0] = noise[0] / np.sqrt(1 - rho**2)
+    for t in range(1, n):
+        x[t] = rho * x[t - 1] + noise[t]
+    return x
+
+
+def naive_ac1(x, window, estimator="pearson", ends=None):
+    """Per-window reference: numpy.corrcoef of the lagged pairs, or R's acf formula."""
+    ends = range(window - 1, x.size) if ends is None else ends
+    out = {}
+    for t in ends:
+        w = x[t - window + 1 : t + 1]
+        if estimator == "pearson":
+            out[t] = np.corrcoef(w[:-1], w[1:])[0, 1]
+        else:
+            d = w - w.mean()
+            out[t] = np.dot(d[:-1], d[1:]) / np.dot(d, d)
+    return out
+
+
+def naive_detrend(x, d):
+    out = np.full(x.size, np.nan)
+    for t in range(d - 1, x.size):
+        out[t] = x[t] - x[t - d + 1 : t + 1].mean()
+    return out
+
+
+# --- detrending ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("detrend_window", [1, 2, 3, 6, 17, 40])
+def test_detrend_matches_trailing_mean(detrend_window):
+    rng = np.random.default_rng(1)
+    x = 5.0 + rng.standard_normal(700)
+    out = ind.moving_average_detrend(x, detrend_window)
+    expected = naive_detrend(x, detrend_window)
+    assert np.isnan(out[: detrend_window - 1]).all()
+    np.testing.assert_allclose(out[detrend_window - 1 :], expected[detrend_window - 1 :], atol=1e-12)
+
+
+def test_detrend_is_causal():
+    rng = np.random.default_rng(2)
+    x = rng.standard_normal(300)
+    y = x.copy()
+    y[200:] += 100.0  # the future changes; the past outputs must not
+    a = ind.moving_average_detrend(x, 5)
+    b = ind.moving_average_detrend(y, 5)
+    np.testing.assert_array_equal(a[:200], b[:200])
+
+
+# --- AC1 conventions -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("estimator", ind.ESTIMATORS)
+@pytest.mark.parametrize("window", [3, 4, 24, 48, 300])
+def test_rolling_ac1_matches_naive(estimator, window):
+    rng = np.random.default_rng(3)
+    x = ar1(rng, 1500, 0.6)
+    out = ind.rolling_ac1(x, window, estimator)
+    assert np.isnan(out[: window - 1]).all()
+    reference = naive_ac1(x, window, estimator)
+    ends = np.array(list(reference))
+    np.testing.assert_allclose(out[ends], [reference[t] for t in ends], rtol=0, atol=1e-12)
+
+
+def test_pearson_is_pandas_autocorr():
+    rng = np.random.default_rng(4)
+    x = ar1(rng, 400, 0.3)
+    out = ind.rolling_ac1(x, 32, "pearson")
+    for t in (31, 100, 399):
+        assert out[t] == pytest.approx(pd.Series(x[t - 31 : t + 1]).autocorr(1), abs=1e-12)
+
+
+def test_acf_is_r_acf_formula():
+    # R: acf(x, lag.max=1)$acf[2] = sum((x[-n]-m)(x[-1]-m)) / sum((x-m)^2), one mean m.
+    x = np.array([1.0, 3.0, 2.0, 5.0, 4.0, 6.0])
+    m = x.mean()
+    expected = np.sum((x[:-1] - m) * (x[1:] - m)) / np.sum((x - m) ** 2)
+    assert ind.rolling_ac1(x, 6, "acf")[-1] == pytest.approx(expected, abs=1e-15)
+    assert ind.rolling_ac1(x, 6, "pearson")[-1] == pytest.approx(
+        np.corrcoef(x[:-1], x[1:])[0, 1], abs=1e-15
+    )
+
+
+def test_ar1_recovers_rho():
+    rng = np.random.default_rng(5)
+    rho, window = 0.7, 200
+    x = ar1(rng, 40_000, rho)
+    for estimator in ind.ESTIMATORS:
+        median = ind.median_ac1(ind.rolling_ac1(x, window, estimator))
+        # sampling error of a 200-sample AC1 is ~ sqrt((1-rho^2)/W) = 0.05; its bias ~ -(1+3rho)/W
+        assert abs(median - rho) < 0.03, (estimator, median)
+
+
+def test_white_noise_after_detrending():
+    # After MA(D) detrending white noise has lag-1 autocorrelation exactly -1/(D(D-1)).
+    rng = np.random.default_rng(6)
+    for detrend_window in (3, 4, 6):
+        x = rng.standard_normal(200_000)
+        out = ind.resilience_indicator(x, detrend_window, 400)
+        expected = -1.0 / (detrend_window * (detrend_window - 1))
+        assert abs(ind.median_ac1(out) - expected) < 0.01
+
+
+# --- numerics ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("estimator", ind.ESTIMATORS)
+def test_large_offset_small_noise(estimator):
+    # Rotor speeds: ~1100 rad/s +- 0.01 over 10^6 samples; compare sampled windows.
+    rng = np.random.default_rng(7)
+    n, window = 1_000_000, 24
+    x = 1100.0 + 0.01 * rng.standard_normal(n)
+    out = ind.rolling_ac1(x, window, estimator)
+    ends = np.concatenate([np.arange(window - 1, window + 200), rng.integers(window, n, 800), [n - 1]])
+    reference = naive_ac1(x, window, estimator, ends)
+    assert max(abs(out[t] - reference[t]) for t in ends) < 1e-9
+
+
+def test_large_offset_resilience_indicator():
+    rng = np.random.default_rng(8)
+    n, d, w = 1_000_000, 3, 24
+    x = 1100.0 + 0.01 * ar1(rng, n, 0.5)
+    out = ind.resilience_indicator(x, d, w)
+    ends = rng.integers(d + w, n, 600)
+    worst = 0.0
+    for t in ends:
+        segment = x[t - d - w + 2 : t + 1]
+        detrended = naive_detrend(segment, d)[d - 1 :]
+        worst = max(worst, abs(out[t] - np.corrcoef(detrended[:-1], detrended[1:])[0, 1]))
+    assert worst < 1e-9
+
+
+def test_steep_trend_tiny_noise_is_recomputed_exactly():
+    rng = np.random.default_rng(9)
+    x = np.linspace(0.0, 5000.0, 20_000) + 1e-4 * rng.standard_normal(20_000)
+    for estimator in ind.ESTIMATORS:
+        out = ind.rolling_ac1(x, 24, estimator)
+        ends = rng.integers(23, x.size, 300)
+        reference = naive_ac1(x, 24, estimator, ends)
+        assert max(abs(out[t] - reference[t]) for t in ends) < 1e-9
+
+
+def test_constant_window_is_nan():
+    x = np.r_[np.ones(30), np.arange(30.0)]
+    out = ind.rolling_ac1(x, 10)
+    assert np.isnan(out[9:30]).all()
+    assert np.isfinite(out[40:]).all()
+
+
+# --- variance --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("ddof", [0, 1])
+def test_rolling_variance_matches_numpy(ddof):
+    rng = np.random.default_rng(10)
+    x = 1100 + 0.01 * rng.standard_normal(3000)
+    out = ind.rolling_variance(x, 48, ddof=ddof)
+    windows = np.lib.stride_tricks.sliding_window_view(x, 48)
+    expected = windows.var(axis=1, ddof=ddof)
+    assert np.isnan(out[:47]).all()
+    np.testing.assert_allclose(out[47:], expected, rtol=1e-9)
+    np.testing.assert_allclose(ind.rolling_std(x, 48, ddof=ddof)[47:], np.sqrt(expected), rtol=1e-9)
+
+
+# --- shapes, warm-up, summary ----------------------------------------------------------------
+
+
+def test_multichannel_is_per_channel():
+    rng = np.random.default_rng(11)
+    x = ar1(rng, 2000, 0.4, channels=4) + np.array([1000.0, 1100.0, 1200.0, 0.0])
+    out = ind.resilience_indicator(x, 3, 24, "acf")
+    assert out.shape == x.shape
+    for channel in range(4):
+        np.testing.assert_array_equal(out[:, channel], ind.resilience_indicator(x[:, channel], 3, 24, "acf"))
+    medians = ind.median_ac1(out)
+    assert medians.shape == (4,)
+
+
+def test_leading_nan_propagates():
+    rng = np.random.default_rng(12)
+    x = rng.standard_normal(500)
+    padded = np.r_[np.full(7, np.nan), x]
+    out = ind.rolling_ac1(padded, 24)
+    assert np.isnan(out[: 7 + 23]).all()
+    np.testing.assert_allclose(out[7:], ind.rolling_ac1(x, 24), atol=1e-13)
+    chained = ind.rolling_ac1(ind.moving_average_detrend(x, 3), 24)
+    np.testing.assert_allclose(chained, ind.resilience_indicator(x, 3, 24), atol=1e-13, equal_nan=True)
+    assert np.isnan(chained[: 2 + 23]).all() and np.isfinite(chained[25:]).all()
+
+
+def test_median_ac1_ignores_warm_up():
+    assert ind.median_ac1(np.array([np.nan, np.nan, 0.1, 0.5, 0.3])) == pytest.approx(0.3)
+
+
+# --- bad input -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda x: ind.moving_average_detrend(x, 0), "detrend window D must be >= 1"),
+        (lambda x: ind.rolling_ac1(x, 2), "AC1 window W must be >= 3"),
+        (lambda x: ind.rolling_ac1(x, 101), "longer than the signal"),
+        (lambda x: ind.resilience_indicator(x, 50, 60), "longer than the signal"),
+        (lambda x: ind.rolling_ac1(x, 24, "spearman"), "estimator must be one of"),
+        (lambda x: ind.rolling_ac1(x, 24.0), "must be an integer"),
+        (lambda x: ind.rolling_variance(x, 1), "variance window W must be >= 2"),
+        (lambda x: ind.rolling_ac1(np.r_[x[:50], np.nan, x[51:]], 24), "non-finite value (nan) at sample 50"),
+        (lambda x: ind.rolling_ac1(np.r_[x[:50], np.inf, x[51:]], 24), "non-finite value (inf)"),
+        (lambda x: ind.rolling_ac1(np.full(100, np.nan), 24), "no finite samples"),
+        (lambda x: ind.rolling_ac1(np.array(["a"] * 100), 24), "must be numeric"),
+        (lambda x: ind.rolling_ac1(x.reshape(10, 5, 2), 3), "must be 1-D or (samples, channels)"),
+        (lambda x: ind.rolling_ac1(np.array([]), 3), "is empty"),
+        (lambda x: ind.median_ac1(np.full(5, np.nan)), "no finite values"),
+    ],
+)
+def test_bad_input_raises_one_line_value_error(call, message):
+    x = np.random.default_rng(13).standard_normal(100)
+    with pytest.raises(ValueError) as error:
+        call(x)
+    assert message in str(error.value)
+    assert "\n" not in str(error.value)
