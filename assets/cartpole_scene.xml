@@ -1,0 +1,23 @@
+<!-- Scene for the cart-pole: includes the robot and adds floor, lights and a fixed side camera. -->
+<mujoco model="cartpole scene">
+  <include file="cartpole.xml"/>
+
+  <visual>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <global azimuth="90" elevation="-10"/>
+  </visual>
+
+  <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4"
+             rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5"
+              reflectance="0.2"/>
+  </asset>
+
+  <worldbody>
+    <light pos="0 -1 4" dir="0 0.2 -1" directional="true"/>
+    <geom name="floor" class="visual" size="0 0 0.05" type="plane" material="groundplane"/>
+    <camera name="fixed" pos="0 -4.5 1.4" xyaxes="1 0 0 0 0.1 1"/>
+  </worldbody>
+</mujoco>
