@@ -1,0 +1,188 @@
+"""Builds, caches and loads the compiled cart-pole NMPC solver.
+
+CasADi generates C for one RK4 step of the paper's cart-pole equations (eq. cartpole with the
+destabilising amplifier d, Section III-A) together with its Jacobians by automatic
+differentiation; the hand-written Gauss-Newton driver in `_nmpc_solver_source` is appended and
+the whole file is compiled once with the system C compiler into a shared library.  The library
+lives in a cache folder outside git (``$MJCSD_CACHE`` or ``~/.cache/mjcsd``), named by a hash of
+everything that goes into it (generated code, driver, compiler and flags), so it is rebuilt
+automatically when missing or stale; builds go to a temporary file that is moved into place
+with `os.replace`, so concurrent processes never see a half-written library.  Without a C
+compiler it raises `RuntimeError` (no slow fallback: sweeps would silently take 20x longer).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import pathlib
+import platform
+import shutil
+import subprocess
+import tempfile
+import threading
+
+import casadi
+import numpy as np
+
+from mjcsd.control._nmpc_solver_source import DRIVER_SOURCE
+
+STATE_SIZE = 4  # z = [x, xdot, theta, thetadot]
+PARAMETER_NAMES = (
+    "cart_mass", "pole_mass", "pole_length", "pole_inertia", "pole_damping", "cart_friction",
+    "gravity", "destabilizing_amplifier",
+)
+INFO_FIELDS = (
+    "iterations", "converged", "cost", "start_linear", "cost_shifted_start", "cost_linear_start",
+    "gradient_norm", "last_step_norm", "status",
+)
+STATUS_MESSAGES = {
+    0: "converged",
+    1: "maximum number of iterations reached",
+    2: "line search failed",
+    3: "Gauss-Newton matrix not positive definite",
+    4: "non-finite cost",
+    5: "out of memory",
+}
+COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
+STEP_FUNCTION_NAME = "mjcsd_cartpole_rk4"
+
+_load_lock = threading.Lock()
+_loaded: dict[str, ctypes.CDLL] = {}
+
+
+def cartpole_dynamics(state, force, parameters):
+    """Right-hand side dz/dt of the paper's cart-pole (Section III-A, eq. cartpole with d).
+
+    (M+m) xdd + m l cos(th) thdd = u - b xd + m l sin(th) thd^2
+    m l cos(th) xdd + (I + m l^2) thdd = -c thd + m l g sin(th) d
+    The 2x2 mass matrix is inverted in closed form (its determinant is positive: I > 0).
+    `state` = [x, xdot, theta, thetadot] (theta = 0 upright), `force` = u [N],
+    `parameters` in the order of `PARAMETER_NAMES`.  Works on CasADi symbols.
+    """
+    _, xdot, theta, thetadot = (state[i] for i in range(STATE_SIZE))
+    cart_mass, pole_mass, length, inertia, pole_damping, cart_friction, gravity, amplifier = (
+        parameters[i] for i in range(len(PARAMETER_NAMES)))
+    sin_t, cos_t = casadi.sin(theta), casadi.cos(theta)
+    coupling = pole_mass * length * cos_t
+    translational = cart_mass + pole_mass
+    rotational = inertia + pole_mass * length ** 2
+    rhs_cart = force - cart_friction * xdot + pole_mass * length * sin_t * thetadot ** 2
+    rhs_pole = -pole_damping * thetadot + pole_mass * length * gravity * sin_t * amplifier
+    determinant = translational * rotational - coupling ** 2
+    xddot = (rotational * rhs_cart - coupling * rhs_pole) / determinant
+    thetaddot = (translational * rhs_pole - coupling * rhs_cart) / determinant
+    return casadi.vertcat(xdot, xddot, thetadot, thetaddot)
+
+
+def rk4_step_function() -> casadi.Function:
+    """One classical RK4 step of `cartpole_dynamics` with the force held, and its Jacobians.
+
+    (z, u, parameters, h) -> (z_next, d z_next / d z (4x4), d z_next / d u (4x1)), dense.
+    """
+    state = casadi.SX.sym("z", STATE_SIZE)
+    force = casadi.SX.sym("u")
+    parameters = casadi.SX.sym("parameters", len(PARAMETER_NAMES))
+    step = casadi.SX.sym("h")
+    k1 = cartpole_dynamics(state, force, parameters)
+    k2 = cartpole_dynamics(state + step / 2 * k1, force, parameters)
+    k3 = cartpole_dynamics(state + step / 2 * k2, force, parameters)
+    k4 = cartpole_dynamics(state + step * k3, force, parameters)
+    next_state = state + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return casadi.Function(
+        STEP_FUNCTION_NAME, [state, force, parameters, step],
+        [next_state, casadi.densify(casadi.jacobian(next_state, state)),
+         casadi.densify(casadi.jacobian(next_state, force))],
+        ["z", "u", "parameters", "h"], ["z_next", "a", "b"])
+
+
+def solver_source() -> str:
+    """The complete C translation unit: CasADi's generated RK4 step, then the driver."""
+    step = rk4_step_function()
+    generator = casadi.CodeGenerator(
+        "mjcsd_nmpc_generated", {"with_header": False, "casadi_real": "double"})
+    generator.add(step)
+    sizes = "".join(
+        f"#define MJCSD_STEP_SZ_{name.upper()} {int(getattr(step, 'sz_' + name)())}\n"
+        for name in ("arg", "res", "iw", "w"))
+    return generator.dump() + "\n" + sizes + DRIVER_SOURCE
+
+
+def cache_directory() -> pathlib.Path:
+    """Where compiled solvers live: ``$MJCSD_CACHE/nmpc`` or ``~/.cache/mjcsd/nmpc``."""
+    root = os.environ.get("MJCSD_CACHE")
+    base = pathlib.Path(root) if root else pathlib.Path.home() / ".cache" / "mjcsd"
+    return base / "nmpc"
+
+
+def _compiler() -> str:
+    compiler = os.environ.get("CC", "gcc")
+    if shutil.which(compiler) is None:
+        raise RuntimeError(
+            f"the cart-pole NMPC needs a C compiler to build its solver; {compiler!r} was not found "
+            "(install gcc or set CC)")
+    return compiler
+
+
+def library_path(source: str | None = None) -> pathlib.Path:
+    """Cache path of the library built from `source`; its name is the build's hash."""
+    source = solver_source() if source is None else source
+    key = "\n".join([source, _compiler(), " ".join(COMPILE_FLAGS), platform.machine(),
+                     casadi.__version__])
+    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+    return cache_directory() / f"cartpole_nmpc_{digest}.so"
+
+
+def compile_library(source: str, target: pathlib.Path) -> None:
+    """Compiles `source` into `target` atomically (temporary file, then `os.replace`)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    handle, c_path = tempfile.mkstemp(suffix=".c", prefix=target.stem + ".", dir=target.parent)
+    with os.fdopen(handle, "w") as file:
+        file.write(source)
+    so_path = c_path[:-2] + ".so.tmp"
+    try:
+        result = subprocess.run(
+            [_compiler(), *COMPILE_FLAGS, "-o", so_path, c_path, "-lm"],
+            capture_output=True, text=True, check=False)
+        if result.returncode != 0:
+            raise RuntimeError(f"compiling the NMPC solver failed: {result.stderr.strip()}")
+        os.replace(so_path, target)
+        os.replace(c_path, target.with_suffix(".c"))  # kept beside the library for inspection
+    finally:
+        for leftover in (c_path, so_path):
+            if os.path.exists(leftover):
+                os.remove(leftover)
+
+
+def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
+    pointer = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+    solve = library.mjcsd_nmpc_solve
+    solve.restype = ctypes.c_int
+    solve.argtypes = [
+        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int,
+        pointer, pointer, pointer, ctypes.c_double, ctypes.c_double,
+        pointer, ctypes.c_double, pointer,
+        pointer, ctypes.c_int, ctypes.c_int, ctypes.c_double,
+        pointer, pointer, pointer,
+    ]
+    return library
+
+
+def load_solver(rebuild: bool = False) -> ctypes.CDLL:
+    """The compiled solver library, built first if missing, stale or unloadable."""
+    source = solver_source()
+    path = library_path(source)
+    with _load_lock:
+        if not rebuild and str(path) in _loaded:
+            return _loaded[str(path)]
+        if rebuild or not path.exists():
+            compile_library(source, path)
+        try:
+            library = ctypes.CDLL(str(path))
+            library.mjcsd_nmpc_solve  # noqa: B018 - a truncated file loads but lacks the symbol
+        except (OSError, AttributeError):
+            compile_library(source, path)
+            library = ctypes.CDLL(str(path))
+        _loaded[str(path)] = _bind(library)
+        return _loaded[str(path)]

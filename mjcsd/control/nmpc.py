@@ -1,0 +1,262 @@
+"""The paper's nonlinear model predictive controller for the cart-pole (Section III-A-1).
+
+`CartPoleNMPC` stabilises the upright by minimising, every 20 ms, the paper's cost over a
+prediction horizon of N_p = 40 samples with N_c = 10 free moves (the last one held to the end of
+the horizon), on an internal model that is the paper's equations of motion integrated with RK4
+(matching the plant's M and d, blind to the actuator lag and the noise).  The problem is solved
+to convergence by a compiled Gauss-Newton method (`_nmpc_build`, `_nmpc_solver_source`); a
+reference IPOPT formulation lives in `_nmpc_reference` for verification.  The choices the paper
+leaves open (initial guess, the state order of the Q and P diagonals, whether u_0 is penalised)
+are options of `NMPCConfig`, and `describe()` returns all of them for recording with results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from mjcsd.control import _nmpc_build
+from mjcsd.systems.cartpole_parameters import (
+    CONTROL_HOLD_STEPS,
+    SIMULATION_RATE_HZ,
+    CartPoleParameters,
+)
+
+WEIGHT_ORDERS = ("paper", "swapped")
+INITIAL_GUESSES = ("shifted", "robust")
+# Position in z = [x, xdot, theta, thetadot] of the state that each diagonal entry weighs.
+_WEIGHT_ORDER_INDEX = {"paper": (0, 1, 2, 3), "swapped": (0, 2, 1, 3)}
+
+
+@dataclasses.dataclass(frozen=True)
+class NMPCConfig:
+    """Options of the cart-pole NMPC; defaults are the paper's values (Section III-A-1).
+
+    Cost (the paper's J, with the effort terms starting at the first move u_0):
+        J = sum_{k=1}^{N_p-1} (z_k - r_k)^T Q (z_k - r_k) + (z_Np - r_Np)^T P (z_Np - r_Np)
+            + sum_{k=0}^{N_p-1} (R u_k^2 + S (u_k - u_{k-1})^2),
+    where u_{-1} is the previously applied command and u_k = u_{N_c-1} for k >= N_c (so the held
+    moves carry effort but no rate).  The paper's sum starts at k = 1, which read literally leaves
+    u_0 unpenalised and makes the loop chatter; ``first_move_penalised=False`` gives that reading.
+
+    prediction_horizon: N_p [samples] (0.8 s at 50 Hz).
+    control_horizon: N_c [samples] (0.2 s at 50 Hz), free moves; the last is held.
+    control_dt: controller sample [s]; each action is held for two 100 Hz simulation steps.
+    integration_substeps: RK4 steps per controller sample in the internal model.  The paper
+        integrates the model "the same way" as the 100 Hz simulation, so the default is two
+        10 ms RK4 steps per 20 ms sample.
+    state_weights: diagonal of Q, in the order named by ``weight_order``.
+    terminal_weights: diagonal of P, in the same order.
+    effort_weight: R [1/N^2].  rate_weight: S [1/N^2].
+    weight_order: which state each diagonal entry weighs: "paper" = [x, xdot, theta, thetadot]
+        (the paper's z), "swapped" = [x, theta, xdot, thetadot].
+    initial_guess: "shifted" = the previous solution shifted one sample (the literal reading);
+        "robust" = the cheaper, under the nonlinear cost, of the shifted guess and the
+        linear-MPC solution about the upright.
+    max_iterations: Gauss-Newton iterations per solve; 1 gives a one-iteration (real-time
+        iteration) scheme, which is not the paper's "solved to convergence".
+    step_tolerance: converged when the largest Gauss-Newton step component is at most
+        step_tolerance * (1 + largest |move| [N]); 1e-8 is near round-off for these moves.
+    """
+
+    prediction_horizon: int = 40  # N_p, Section III-A-1
+    control_horizon: int = 10  # N_c, Section III-A-1
+    control_dt: float = CONTROL_HOLD_STEPS / SIMULATION_RATE_HZ  # [s], 50 Hz controller
+    integration_substeps: int = CONTROL_HOLD_STEPS  # RK4 at the 100 Hz simulation rate
+    state_weights: tuple[float, float, float, float] = (1.0, 20.0, 0.3, 2.0)  # Q, Section III-A-1
+    terminal_weights: tuple[float, float, float, float] = (50.0, 1000.0, 1.0, 100.0)  # P
+    effort_weight: float = 0.01  # R, Section III-A-1
+    rate_weight: float = 0.002  # S, Section III-A-1
+    weight_order: str = "paper"
+    initial_guess: str = "shifted"
+    first_move_penalised: bool = True
+    max_iterations: int = 100
+    step_tolerance: float = 1e-8  # relative
+
+    def __post_init__(self) -> None:
+        for name in ("prediction_horizon", "control_horizon", "integration_substeps",
+                     "max_iterations"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if self.control_horizon > self.prediction_horizon:
+            raise ValueError(
+                f"control_horizon ({self.control_horizon}) must not exceed prediction_horizon "
+                f"({self.prediction_horizon})")
+        if not (math.isfinite(self.control_dt) and self.control_dt > 0):
+            raise ValueError(f"control_dt must be a positive finite number, got {self.control_dt!r}")
+        for name in ("state_weights", "terminal_weights"):
+            value = tuple(getattr(self, name))
+            if len(value) != 4 or not all(math.isfinite(w) and w >= 0 for w in value):
+                raise ValueError(f"{name} must be four non-negative finite numbers, got {value!r}")
+            object.__setattr__(self, name, tuple(float(w) for w in value))
+        for name in ("effort_weight", "rate_weight", "step_tolerance"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
+        if self.weight_order not in WEIGHT_ORDERS:
+            raise ValueError(f"weight_order must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}")
+        if self.initial_guess not in INITIAL_GUESSES:
+            raise ValueError(
+                f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}")
+
+    def weights_in_state_order(self) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonals of Q and P indexed like z = [x, xdot, theta, thetadot]."""
+        index = _WEIGHT_ORDER_INDEX[self.weight_order]
+        q = np.zeros(4)
+        p = np.zeros(4)
+        q[list(index)] = self.state_weights
+        p[list(index)] = self.terminal_weights
+        return q, p
+
+
+@dataclasses.dataclass(frozen=True)
+class NMPCSolve:
+    """What one solve found.
+
+    moves: the N_c optimal moves [N].  predicted_inputs: u_0 .. u_{N_p-1} with the last move
+    held [N].  predicted_states: z_0 .. z_{N_p} on the internal model, shape (N_p + 1, 4).
+    start: "shifted" or "linear", the initial guess the iteration started from.
+    cost_shifted_start / cost_linear_start: the nonlinear cost of each candidate start (the
+    latter NaN unless initial_guess = "robust").
+    """
+
+    moves: np.ndarray
+    predicted_inputs: np.ndarray
+    predicted_states: np.ndarray
+    iterations: int
+    converged: bool
+    status: str
+    cost: float
+    start: str
+    cost_shifted_start: float
+    cost_linear_start: float
+    gradient_norm: float
+    solve_time_s: float
+
+
+class CartPoleNMPC:
+    """The paper's NMPC for the cart-pole, with a warm start and the previous command as state.
+
+    `act(observation)` takes the measured z = [x, xdot, theta, thetadot] and returns the command
+    u_cmd [N] to hold for the next `config.control_dt`; it remembers the command as u_{-1} for
+    the next Delta-u and the solution for the next (shifted) initial guess.
+    """
+
+    def __init__(self, parameters: CartPoleParameters = CartPoleParameters(),
+                 config: NMPCConfig = NMPCConfig()) -> None:
+        if not isinstance(parameters, CartPoleParameters):
+            raise ValueError(f"parameters must be CartPoleParameters, got {type(parameters).__name__}")
+        if not isinstance(config, NMPCConfig):
+            raise ValueError(f"config must be NMPCConfig, got {type(config).__name__}")
+        self.parameters = parameters
+        self.config = config
+        self._library = _nmpc_build.load_solver()
+        self._parameter_vector = np.array(
+            [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES], dtype=float)
+        self._q, self._p = config.weights_in_state_order()
+        self._zero_reference = np.zeros((config.prediction_horizon, 4))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the warm start and the previous command (u_{-1} = 0)."""
+        self.previous_command = 0.0
+        self._previous_moves: np.ndarray | None = None
+        self.last_solve: NMPCSolve | None = None
+
+    def shifted_guess(self) -> np.ndarray:
+        """The previous solution shifted one sample, its last move repeated (zeros at first)."""
+        if self._previous_moves is None:
+            return np.zeros(self.config.control_horizon)
+        return np.append(self._previous_moves[1:], self._previous_moves[-1])
+
+    def solve(self, state: np.ndarray, previous_command: float = 0.0,
+              reference: np.ndarray | None = None,
+              initial_moves: np.ndarray | None = None) -> NMPCSolve:
+        """Solves the NMPC problem at `state` without touching the controller's memory.
+
+        reference: None (the upright at the origin), a 4-vector held over the horizon, or an
+        (N_p, 4) array whose row k is the reference for z_{k+1}.  initial_moves: the N_c moves to
+        start from (zeros when None); with initial_guess = "robust" the linear-MPC solution is
+        used instead when it is cheaper.
+        """
+        start_time = time.perf_counter()
+        config = self.config
+        state = np.ascontiguousarray(state, dtype=float)
+        if state.shape != (4,) or not np.all(np.isfinite(state)):
+            raise ValueError(f"state must be 4 finite numbers [x, xdot, theta, thetadot], got {state!r}")
+        if not math.isfinite(previous_command):
+            raise ValueError(f"previous_command must be finite, got {previous_command!r}")
+        reference_array = self._reference_array(reference)
+        if initial_moves is None:
+            initial_moves = np.zeros(config.control_horizon)
+        initial_moves = np.ascontiguousarray(initial_moves, dtype=float)
+        if initial_moves.shape != (config.control_horizon,) or not np.all(np.isfinite(initial_moves)):
+            raise ValueError(
+                f"initial_moves must be {config.control_horizon} finite numbers, got shape "
+                f"{initial_moves.shape}")
+        moves = np.empty(config.control_horizon)
+        states = np.empty((config.prediction_horizon + 1, 4))
+        info = np.empty(len(_nmpc_build.INFO_FIELDS))
+        self._library.mjcsd_nmpc_solve(
+            config.prediction_horizon, config.control_horizon, config.integration_substeps,
+            config.control_dt, int(config.first_move_penalised),
+            self._parameter_vector, self._q, self._p, config.effort_weight, config.rate_weight,
+            state, float(previous_command), reference_array,
+            initial_moves, int(config.initial_guess == "robust"), config.max_iterations,
+            config.step_tolerance, moves, states, info)
+        held = np.minimum(np.arange(config.prediction_horizon), config.control_horizon - 1)
+        fields = dict(zip(_nmpc_build.INFO_FIELDS, info))
+        return NMPCSolve(
+            moves=moves,
+            predicted_inputs=moves[held],
+            predicted_states=states,
+            iterations=int(fields["iterations"]),
+            converged=bool(fields["converged"]),
+            status=_nmpc_build.STATUS_MESSAGES[int(fields["status"])],
+            cost=float(fields["cost"]),
+            start="linear" if fields["start_linear"] else "shifted",
+            cost_shifted_start=float(fields["cost_shifted_start"]),
+            cost_linear_start=float(fields["cost_linear_start"]),
+            gradient_norm=float(fields["gradient_norm"]),
+            solve_time_s=time.perf_counter() - start_time,
+        )
+
+    def act(self, observation: np.ndarray, reference: np.ndarray | None = None,
+            t: float = 0.0) -> float:
+        """The command u_cmd [N] for the measured state z = [x, xdot, theta, thetadot].
+
+        `t` [s] is accepted for the controller protocol; the reference is passed explicitly.
+        """
+        del t
+        result = self.solve(observation, self.previous_command, reference, self.shifted_guess())
+        self.last_solve = result
+        self._previous_moves = result.moves
+        self.previous_command = float(result.moves[0])
+        return self.previous_command
+
+    def describe(self) -> dict:
+        """Every option that decides results, as plain values, for recording beside them."""
+        description = {"controller": "cartpole_nmpc", "solver": "gauss_newton_compiled"}
+        for field in dataclasses.fields(self.config):
+            value = getattr(self.config, field.name)
+            description[field.name] = list(value) if isinstance(value, tuple) else value
+        for name in _nmpc_build.PARAMETER_NAMES:
+            description[f"model_{name}"] = getattr(self.parameters, name)
+        return description
+
+    def _reference_array(self, reference: np.ndarray | None) -> np.ndarray:
+        horizon = self.config.prediction_horizon
+        if reference is None:
+            return self._zero_reference
+        reference = np.asarray(reference, dtype=float)
+        if reference.shape == (4,):
+            reference = np.broadcast_to(reference, (horizon, 4))
+        if reference.shape != (horizon, 4) or not np.all(np.isfinite(reference)):
+            raise ValueError(
+                f"reference must be 4 finite numbers or a ({horizon}, 4) array, got shape "
+                f"{reference.shape}")
+        return np.ascontiguousarray(reference)
