@@ -1,0 +1,489 @@
+"""The cart-pole studies of the paper's Section III-A: the conditions of Table I, one run, the table.
+
+This is the glue between the MuJoCo cart-pole (`mjcsd.systems.cartpole`), the NMPC
+(`mjcsd.control.nmpc`) and the shared loop (`mjcsd.episode.run_episode`); the scripts in
+`experiments/` only parse flags and call `run_study`.  Two experiments make Table I:
+Section III-A-3 raises the destabilising amplifier d at M = 2 kg from z0 = [0.1, 0, 0, 0];
+Section III-A-4 lightens the cart at d = 1 from the upright (z0 = 0), once without the actuator
+lag, and adds the noise-free M = 0.1 kg stabilisation baseline of the paper's figure 3.
+A run ends "stable", "escaped" (|theta| >= 90 deg, Table I footnote) or "diverged" (numerics).
+
+Choices the paper leaves open, stated once here:
+
+- Episodes last `DEFAULT_DURATION_S` = 10 s (DESIGN.md); the NMPC acts every second 100 Hz step.
+- MAE in theta of a run is the mean of |theta| (true, not measured) over the run's samples, up to
+  the end or up to the escape: our episodes stop at |theta| = 90 deg, so an escaped run's MAE is
+  at most pi/2 and is not comparable with the paper's escaped rows (0.5-2.8 rad), which evidently
+  kept averaging while the pole lay fallen.  The table's MAE is the mean over the runs that did
+  not diverge.
+- Median AC1 of a run is the median over the finite part of its AC1 trace (after the warm-up of
+  D - 1 + W - 1 samples); the table's median AC1 is the median of those per-run medians over the
+  runs that neither escaped nor diverged (DESIGN.md), NaN when every run escaped.
+- The noise-free baseline (the paper's "states initialized outside the upright equilibrium")
+  starts from each of `NOISE_FREE_INITIAL_STATES`, our choice; one run each (no noise, no seed).
+- The variants the paper leaves open (`Variant`): the NMPC's initial guess and Q/P state order
+  (`mjcsd.control.nmpc.NMPCConfig`), a measurement delay in 100 Hz samples (the plant's sensing)
+  and the AC1 estimator (recomputed from the same runs, so it needs no new simulations).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from mjcsd import indicators
+from mjcsd.episode import DIVERGED, EpisodeRecord, run_episode
+from mjcsd.systems.cartpole import (
+    CARTPOLE_INDICATOR,
+    ESCAPED,
+    STABLE,
+    CartPolePlant,
+    CartPoleTask,
+)
+from mjcsd.systems.cartpole_parameters import CONTROL_HOLD_STEPS, CartPoleParameters, CartPoleSensing
+
+DESTABILIZE = "III-A-3"  # Section III-A-3, "Closed-loop instability"
+MASS = "III-A-4"  # Section III-A-4, "Closed-loop resilience to perturbations"
+
+# Section III-A-3: d grid, cart mass and initial state.
+DESTABILIZE_AMPLIFIERS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+DESTABILIZE_CART_MASS = 2.0  # [kg]
+DESTABILIZE_INITIAL_STATE = (0.1, 0.0, 0.0, 0.0)  # z0 = [x, xdot, theta, thetadot]
+# Section III-A-4 / Table I: cart masses (with the actuator; 0.1 kg also without), d, z0.
+MASS_VALUES = (0.1, 0.2, 1.0, 2.0, 3.0)  # [kg]
+MASS_VALUES_WITHOUT_ACTUATOR = (0.1,)  # [kg]
+MASS_AMPLIFIER = 1.0
+MASS_INITIAL_STATE = (0.0, 0.0, 0.0, 0.0)
+NOISE_FREE_CART_MASS = 0.1  # [kg], the right-most column of the paper's figure 3
+# Our choice: the paper says only "states initialized outside the upright equilibrium".
+NOISE_FREE_INITIAL_STATES = {
+    "x0": (0.1, 0.0, 0.0, 0.0),
+    "theta0": (0.0, 0.0, 0.1, 0.0),
+    "thetadot0": (0.0, 0.0, 0.0, 0.5),
+}
+SEEDS_PER_CONDITION = 100  # Sections III-A-3 and III-A-4
+DEFAULT_DURATION_S = 10.0  # DESIGN.md: the paper gives no length
+TRACED_SEEDS = 3  # runs per condition whose time series are kept for the figures
+
+TABLE_COLUMNS = ("condition", "M", "d", "actuator_tau", "n_runs", "escaped_pct",
+                 "mean_escape_time_s", "mae_theta_rad", "median_ac1")
+EXTRA_COLUMNS = ("experiment", "noise", "diverged_pct", "ac1_estimator")
+
+
+@dataclasses.dataclass(frozen=True)
+class PaperRow:
+    """One row of the paper's Table I; None where the paper prints "-"."""
+
+    experiment: str
+    cart_mass: float  # M [kg]
+    destabilizing_amplifier: float  # d
+    actuator_tau_ms: float | None  # tau [ms]; None: no actuator
+    escaped_pct: float
+    mean_escape_time_s: float | None
+    mae_theta_rad: float
+    median_ac1: float | None
+
+
+# The paper's Table I, for comparison only (nothing here is tuned to it).
+PAPER_TABLE_I = (
+    PaperRow(DESTABILIZE, 2.0, 0.5, 33.3, 0, None, 2.90e-3, 0.73),
+    PaperRow(DESTABILIZE, 2.0, 1.0, 33.3, 0, None, 2.36e-3, 0.74),
+    PaperRow(DESTABILIZE, 2.0, 2.0, 33.3, 0, None, 2.81e-3, 0.79),
+    PaperRow(DESTABILIZE, 2.0, 2.5, 33.3, 0, None, 1.03e-2, 0.83),
+    PaperRow(DESTABILIZE, 2.0, 3.0, 33.3, 98, 4.42, 0.544, None),
+    PaperRow(MASS, 0.1, 1.0, None, 100, 0.77, 2.723, None),
+    PaperRow(MASS, 0.1, 1.0, 33.3, 100, 0.59, 2.821, None),
+    PaperRow(MASS, 0.2, 1.0, 33.3, 1, 3.10, 1.84e-2, 0.79),
+    PaperRow(MASS, 1.0, 1.0, 33.3, 0, None, 2.86e-3, 0.75),
+    PaperRow(MASS, 2.0, 1.0, 33.3, 0, None, 2.75e-3, 0.71),
+    PaperRow(MASS, 3.0, 1.0, 33.3, 0, None, 2.75e-3, 0.70),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One row of Table I: the plant's M, d and actuator, the initial state and the noise."""
+
+    name: str
+    experiment: str
+    cart_mass: float  # M [kg]
+    destabilizing_amplifier: float  # d
+    actuator: bool  # the first-order actuator lag (tau = 33.3 ms) is in the loop
+    initial_state: tuple[float, float, float, float]
+    noise: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("cart_mass", "destabilizing_amplifier"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        object.__setattr__(self, "initial_state", tuple(float(v) for v in self.initial_state))
+
+    def parameters(self) -> CartPoleParameters:
+        base = CartPoleParameters()
+        return base.replace(cart_mass=self.cart_mass, destabilizing_amplifier=self.destabilizing_amplifier,
+                            actuator_tau=base.actuator_tau if self.actuator else None)
+
+    @property
+    def actuator_tau_ms(self) -> float:
+        """tau [ms] of the actuator in the loop, NaN without one."""
+        tau = self.parameters().actuator_tau
+        return math.nan if tau is None else round(1000 * tau, 6)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "initial_state": list(self.initial_state)}
+
+    def paper_row(self) -> PaperRow | None:
+        """The paper's Table I row for this condition, None if the paper reports none."""
+        if not self.noise:
+            return None
+        for row in PAPER_TABLE_I:
+            if (row.experiment == self.experiment and math.isclose(row.cart_mass, self.cart_mass)
+                    and math.isclose(row.destabilizing_amplifier, self.destabilizing_amplifier)
+                    and (row.actuator_tau_ms is not None) == self.actuator):
+                return row
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """Choices the paper leaves open; the defaults are our reading of the paper.
+
+    initial_guess, weight_order: `NMPCConfig`'s ("shifted" | "robust", "paper" | "swapped").
+    measurement_delay: the controller sees the measurement taken this many 100 Hz samples ago.
+    estimator: the AC1 convention, "pearson" | "acf" (`mjcsd.indicators`).
+    """
+
+    initial_guess: str = "shifted"
+    measurement_delay: int = 0
+    weight_order: str = "paper"
+    estimator: str = "pearson"
+
+    def __post_init__(self) -> None:
+        from mjcsd.control.nmpc import INITIAL_GUESSES, WEIGHT_ORDERS
+
+        if self.initial_guess not in INITIAL_GUESSES:
+            raise ValueError(f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}")
+        if self.weight_order not in WEIGHT_ORDERS:
+            raise ValueError(f"weight_order must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}")
+        if self.estimator not in indicators.ESTIMATORS:
+            raise ValueError(f"estimator must be one of {indicators.ESTIMATORS}, got {self.estimator!r}")
+        if isinstance(self.measurement_delay, bool) or int(self.measurement_delay) != self.measurement_delay \
+                or self.measurement_delay < 0:
+            raise ValueError(f"measurement_delay must be a non-negative integer, got {self.measurement_delay!r}")
+
+    def simulation(self) -> dict[str, Any]:
+        """The choices that change the simulation (the estimator only changes the statistics)."""
+        return {"initial_guess": self.initial_guess, "measurement_delay": int(self.measurement_delay),
+                "weight_order": self.weight_order}
+
+    @property
+    def label(self) -> str:
+        """"paper" for the defaults, else the changed choices, e.g. "measurement_delay=1"."""
+        changed = [f"{f.name}={getattr(self, f.name)}" for f in dataclasses.fields(self)
+                   if getattr(self, f.name) != f.default]
+        return ",".join(changed) or "paper"
+
+
+def _number(value: float) -> str:
+    return f"{value:g}"
+
+
+def destabilize_conditions(amplifiers: Iterable[float] = DESTABILIZE_AMPLIFIERS) -> list[Condition]:
+    """Section III-A-3: one condition per d, at M = 2 kg, with the actuator, from z0 = [0.1, 0, 0, 0]."""
+    return [Condition(f"d={_number(d)}", DESTABILIZE, DESTABILIZE_CART_MASS, float(d), True,
+                      DESTABILIZE_INITIAL_STATE) for d in amplifiers]
+
+
+def mass_conditions(masses: Iterable[float] = MASS_VALUES,
+                    masses_without_actuator: Iterable[float] = MASS_VALUES_WITHOUT_ACTUATOR,
+                    *, noise_free_baseline: bool = True) -> list[Condition]:
+    """Section III-A-4: cart masses without, then with the actuator, at d = 1 from the upright;
+    then the noise-free M = 0.1 kg baseline from each of `NOISE_FREE_INITIAL_STATES`."""
+    conditions = [Condition(f"M={_number(m)}-no-actuator", MASS, float(m), MASS_AMPLIFIER, False,
+                            MASS_INITIAL_STATE) for m in masses_without_actuator]
+    conditions += [Condition(f"M={_number(m)}", MASS, float(m), MASS_AMPLIFIER, True, MASS_INITIAL_STATE)
+                   for m in masses]
+    if noise_free_baseline:
+        conditions += [Condition(f"M={_number(NOISE_FREE_CART_MASS)}-noise-free-{label}", MASS,
+                                 NOISE_FREE_CART_MASS, MASS_AMPLIFIER, True, z0, noise=False)
+                       for label, z0 in NOISE_FREE_INITIAL_STATES.items()]
+    return conditions
+
+
+def table_i_conditions() -> list[Condition]:
+    """Every condition of Table I (both experiments) plus the noise-free baseline."""
+    return destabilize_conditions() + mass_conditions()
+
+
+# ---------------------------------------------------------------------------------------------
+# One run
+
+
+class _SolveLog:
+    """Wraps the NMPC to keep every solve's time, iterations and convergence for the record."""
+
+    def __init__(self, controller) -> None:
+        self.controller = controller
+        self.solve_times_s: list[float] = []
+        self.iterations: list[int] = []
+        self.not_converged = 0
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.solve_times_s.clear()
+        self.iterations.clear()
+        self.not_converged = 0
+
+    def act(self, observation, reference, t):
+        command = self.controller.act(observation, reference, t)
+        solve = self.controller.last_solve
+        self.solve_times_s.append(solve.solve_time_s)
+        self.iterations.append(solve.iterations)
+        self.not_converged += not solve.converged
+        return command
+
+
+def run_cartpole_episode(condition: Condition, seed: int, *, duration_s: float = DEFAULT_DURATION_S,
+                         variant: Variant = Variant()) -> tuple[EpisodeRecord, _SolveLog]:
+    """One closed-loop episode of `condition` under the NMPC; returns the record and its solve log."""
+    from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
+
+    parameters = condition.parameters()
+    plant = CartPolePlant(parameters, CartPoleSensing() if condition.noise else None,
+                          measurement_delay=variant.measurement_delay, initial_state=condition.initial_state)
+    controller = _SolveLog(CartPoleNMPC(parameters, NMPCConfig(initial_guess=variant.initial_guess,
+                                                               weight_order=variant.weight_order)))
+    metadata = {"condition": condition.name, **variant.simulation()}
+    record = run_episode(plant, controller, CartPoleTask(), duration_s=duration_s, seed=seed,
+                         indicator=CARTPOLE_INDICATOR, hold_steps=CONTROL_HOLD_STEPS, metadata=metadata)
+    return record, controller
+
+
+def run_metrics(record: EpisodeRecord, solves: _SolveLog | None = None, *, trace: bool = False) -> dict[str, Any]:
+    """The per-run numbers Table I is made of (JSON-ready), optionally with the time series."""
+    theta = record.log["z_true"][:, 2] if record.log else np.empty(0)
+    u_act = record.log["u_act"] if record.log else np.empty(0)
+    out: dict[str, Any] = {
+        "outcome": record.outcome,
+        "escape_time_s": record.failure_time_s if record.outcome == ESCAPED else None,
+        "failure_reason": record.failure_reason,
+        "simulated_s": float(record.time[-1]) if len(record.time) else 0.0,
+        "mae_theta_rad": float(np.mean(np.abs(theta))) if len(theta) else None,
+        "wall_time_s": record.wall_time_s,
+    }
+    ac1 = {"pearson": record.ac1[:, 0]}
+    ac1["acf"] = _ac1(u_act, "acf")
+    for estimator, values in ac1.items():
+        finite = values[np.isfinite(values)]
+        out[f"median_ac1_{estimator}"] = float(np.median(finite)) if len(finite) else None
+    if solves is not None:
+        out["n_solves"] = len(solves.solve_times_s)
+        out["solves_not_converged"] = int(solves.not_converged)
+        out["mean_iterations"] = float(np.mean(solves.iterations)) if solves.iterations else None
+        out["solve_times_us"] = [int(round(1e6 * s)) for s in solves.solve_times_s]
+    if trace:
+        z = record.log["z_true"] if record.log else np.empty((0, 4))
+        out["trace"] = {
+            "time": _json_list(record.time),
+            "x": _json_list(z[:, 0]),
+            "theta": _json_list(z[:, 2]),
+            "u_cmd": _json_list(record.log.get("u_cmd", np.empty(0))),
+            "u_act": _json_list(u_act),
+            "ac1_pearson": _json_list(ac1["pearson"]),
+            "ac1_acf": _json_list(ac1["acf"]),
+        }
+    return out
+
+
+def _ac1(signal: np.ndarray, estimator: str) -> np.ndarray:
+    settings = CARTPOLE_INDICATOR
+    if len(signal) < settings.detrend_window - 1 + settings.window:
+        return np.full(len(signal), np.nan)
+    return indicators.resilience_indicator(signal, settings.detrend_window, settings.window, estimator=estimator)
+
+
+def _json_list(values: np.ndarray) -> list[float | None]:
+    return [round(float(v), 7) if math.isfinite(v) else None for v in np.asarray(values, dtype=float)]
+
+
+def run_spec(spec) -> dict[str, Any]:
+    """Run one `mjcsd.sweep.RunSpec` (module level, so process pools can pickle it).
+
+    ``spec.condition`` is the condition's name; ``spec.params`` holds the rest of the
+    `Condition`'s fields, the `Variant.simulation` choices, ``duration_s`` and ``trace`` (keep
+    the time series), flat, so that they become columns of the sweep's table.
+    """
+    params = dict(spec.params)
+    condition = Condition(name=spec.condition, **{f: params[f] for f in _CONDITION_FIELDS})
+    variant = Variant(**{f: params[f] for f in _VARIANT_FIELDS})
+    record, solves = run_cartpole_episode(condition, int(spec.seed), duration_s=float(params["duration_s"]),
+                                          variant=variant)
+    return run_metrics(record, solves, trace=bool(params.get("trace", False)))
+
+
+_CONDITION_FIELDS = ("experiment", "cart_mass", "destabilizing_amplifier", "actuator", "initial_state", "noise")
+_VARIANT_FIELDS = ("initial_guess", "measurement_delay", "weight_order")
+
+
+# ---------------------------------------------------------------------------------------------
+# The table
+
+
+def summarize(results, conditions: Sequence[Condition], estimator: str = "pearson"):
+    """Table I from per-run results (a DataFrame with a ``condition`` column and `run_metrics`' keys).
+
+    One row per condition in the order given; columns `TABLE_COLUMNS` then `EXTRA_COLUMNS`.
+    ``actuator_tau`` is in ms (as the paper's table), NaN without an actuator.
+    """
+    import pandas as pd
+
+    if estimator not in indicators.ESTIMATORS:
+        raise ValueError(f"estimator must be one of {indicators.ESTIMATORS}, got {estimator!r}")
+    rows = []
+    for condition in conditions:
+        runs = results[results["condition"] == condition.name]
+        outcome = runs["outcome"] if len(runs) else pd.Series([], dtype=object)
+        escaped = runs[outcome == ESCAPED]
+        not_diverged = runs[outcome != DIVERGED]
+        stable = runs[outcome == STABLE]
+        n = len(runs)
+        ac1 = pd.to_numeric(stable[f"median_ac1_{estimator}"], errors="coerce").dropna() if n else []
+        rows.append({
+            "condition": condition.name,
+            "M": condition.cart_mass,
+            "d": condition.destabilizing_amplifier,
+            "actuator_tau": condition.actuator_tau_ms,
+            "n_runs": n,
+            "escaped_pct": 100.0 * len(escaped) / n if n else math.nan,
+            "mean_escape_time_s": float(escaped["escape_time_s"].astype(float).mean()) if len(escaped) else math.nan,
+            "mae_theta_rad": float(not_diverged["mae_theta_rad"].astype(float).mean()) if len(not_diverged) else math.nan,
+            "median_ac1": float(np.median(ac1)) if len(ac1) else math.nan,
+            "experiment": condition.experiment,
+            "noise": condition.noise,
+            "diverged_pct": 100.0 * float((outcome == DIVERGED).sum()) / n if n else math.nan,
+            "ac1_estimator": estimator,
+        })
+    return pd.DataFrame(rows, columns=list(TABLE_COLUMNS + EXTRA_COLUMNS))
+
+
+def _fmt(value, style: str) -> str:
+    """'pct': whole percent; 'f2': two decimals; 'e': scientific below 0.1, else three decimals."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if style == "pct":
+        return f"{value:.0f}"
+    if style == "e":
+        return f"{value:.2e}" if abs(value) < 0.1 else f"{value:.3f}"
+    return f"{value:.2f}"
+
+
+def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Table I",
+                   notes: Sequence[str] = ()) -> str:
+    """The table as Markdown, each of our numbers beside the paper's ("not reported" where it has none)."""
+    by_name = {c.name: c for c in conditions}
+    header = ("| condition | M (kg) | d | tau (ms) | runs | escaped % (ours / paper) | mean escape time s "
+              "(ours / paper) | MAE theta rad (ours / paper) | median AC1 (ours / paper) |")
+    lines = [f"## {title}", "", header, "|" + "---|" * 9]
+    for _, row in table.iterrows():
+        paper = by_name[row["condition"]].paper_row() if row["condition"] in by_name else None
+
+        def pair(ours, theirs, style):
+            if paper is None:
+                return f"{_fmt(ours, style=style)} / not reported"
+            return f"{_fmt(ours, style=style)} / {_fmt(theirs, style=style)}"
+
+        tau = row["actuator_tau"]
+        lines.append(
+            f"| {row['condition']} | {row['M']:g} | {row['d']:g} | {'none' if not math.isfinite(tau) else f'{tau:g}'}"
+            f" | {row['n_runs']} | {pair(row['escaped_pct'], paper and paper.escaped_pct, 'pct')}"
+            f" | {pair(row['mean_escape_time_s'], paper and paper.mean_escape_time_s, 'f2')}"
+            f" | {pair(row['mae_theta_rad'], paper and paper.mae_theta_rad, 'e')}"
+            f" | {pair(row['median_ac1'], paper and paper.median_ac1, 'f2')} |")
+    lines.append("")
+    estimator = table["ac1_estimator"].iloc[0] if len(table) else "pearson"
+    lines += [
+        f"AC1 of u_act with D = {CARTPOLE_INDICATOR.detrend_window}, W = {CARTPOLE_INDICATOR.window} "
+        f"({estimator} estimator); median over the runs that did not escape.  MAE in theta is the mean "
+        "|theta| up to the end of the run or the escape (our runs stop at |theta| = 90 deg, so escaped "
+        "rows are not comparable with the paper's, which averaged over the fallen pole too).",
+    ]
+    diverged = table[table["diverged_pct"] > 0]
+    if len(diverged):
+        lines.append("Diverged runs (numerics, counted apart): " + ", ".join(
+            f"{r['condition']} {r['diverged_pct']:.0f} %" for _, r in diverged.iterrows()) + ".")
+    lines += [f"{note}" for note in notes]
+    return "\n".join(lines) + "\n"
+
+
+def study_specs(conditions: Sequence[Condition], seeds: Sequence[int], *, duration_s: float,
+                variant: Variant, traced_seeds: int = TRACED_SEEDS) -> list:
+    """The sweep's run specs: every noisy condition x seed; a noise-free condition runs once."""
+    from mjcsd.sweep import RunSpec
+
+    specs = []
+    for condition in conditions:
+        for index, seed in enumerate(seeds if condition.noise else list(seeds)[:1]):
+            fields = condition.as_dict()
+            params = {name: fields[name] for name in _CONDITION_FIELDS}
+            params.update(variant.simulation(), duration_s=float(duration_s), trace=index < traced_seeds)
+            specs.append(RunSpec(condition.name, params, int(seed)))
+    return specs
+
+
+def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Path,
+              duration_s: float = DEFAULT_DURATION_S, variant: Variant = Variant(),
+              sweep_options: Mapping[str, Any] | None = None, title: str = "Table I",
+              figures: bool = True, store_name: str = "runs"):
+    """Run the conditions (resumable store under ``out/<store_name>``), write the table and figures.
+
+    Writes ``out/table.csv``, ``out/table.md``, ``out/runs.csv`` (one row per run, no time
+    series) and, with `figures`, ``out/state_evolution.png`` and ``out/ac1.png``.
+    Returns (table, results).
+    """
+    from mjcsd import sweep
+    from mjcsd.io import write_csv_atomic, write_figure_atomic, write_text_atomic
+
+    out = Path(out)
+    specs = study_specs(conditions, seeds, duration_s=duration_s, variant=variant)
+    results = sweep.run_sweep(run_spec, specs, out / store_name, **dict(sweep_options or {}))
+    table = summarize(results, conditions, variant.estimator)
+    write_csv_atomic(out / "table.csv", table)
+    write_text_atomic(out / "table.md", markdown_table(table, conditions, title=title,
+                                                      notes=[f"Variant: {variant.label}; {len(seeds)} seeds; "
+                                                             f"{duration_s:g} s episodes."]))
+    flat = results.drop(columns=[c for c in results.columns if c.startswith("trace.") or c == "solve_times_us"])
+    write_csv_atomic(out / "runs.csv", flat)
+    if figures:
+        from mjcsd.plots import cartpole as plots
+
+        traces = traces_by_condition(results, conditions)
+        medians = {c.name: results.loc[(results["condition"] == c.name) & (results["outcome"] == STABLE),
+                                       f"median_ac1_{variant.estimator}"].astype(float).to_numpy()
+                   for c in conditions}
+        write_figure_atomic(out / "state_evolution.png",
+                            plots.state_evolution_figure(traces, title=f"{title}: state and input"), dpi=110)
+        write_figure_atomic(out / "ac1.png",
+                            plots.ac1_figure(traces, medians, estimator=variant.estimator,
+                                             title=f"{title}: AC1 of u_act"), dpi=110)
+    return table, results
+
+
+def traces_by_condition(results, conditions: Sequence[Condition]) -> dict[str, list[dict[str, np.ndarray]]]:
+    """The kept time series per condition name, in seed order (arrays; NaN where JSON held null)."""
+    columns = [c for c in results.columns if c.startswith("trace.")]
+    traces: dict[str, list[dict[str, np.ndarray]]] = {}
+    for condition in conditions:
+        rows = results[results["condition"] == condition.name].sort_values("seed")
+        kept = []
+        for _, row in rows.iterrows():
+            if not columns or not isinstance(row[columns[0]], list):
+                continue
+            kept.append({c[len("trace."):]: np.array([np.nan if v is None else v for v in row[c]], dtype=float)
+                         for c in columns})
+        traces[condition.name] = kept
+    return traces
