@@ -163,7 +163,7 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
         ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int,
         pointer, pointer, pointer, ctypes.c_double, ctypes.c_double,
         pointer, ctypes.c_double, pointer,
-        pointer, ctypes.c_int, ctypes.c_int, ctypes.c_double,
+        pointer, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double,
         pointer, pointer, pointer,
     ]
     return library

@@ -80,8 +80,12 @@ def _ipopt_solver(parameters: CartPoleParameters, config: NMPCConfig, tolerance:
 
 
 def ipopt_solve(parameters: CartPoleParameters, config: NMPCConfig, state, previous_command=0.0,
-                reference=None, initial_moves=None, tolerance: float = 1e-12) -> np.ndarray:
-    """The N_c optimal moves found by IPOPT (exact Hessian) for the same NMPC problem."""
+                reference=None, initial_moves=None, tolerance: float = 1e-10) -> np.ndarray:
+    """The N_c optimal moves found by IPOPT (exact Hessian) for the same NMPC problem.
+
+    `tolerance` is IPOPT's; below about 1e-10 IPOPT can stop on "search direction becomes too
+    small" at the optimum of these badly scaled problems.
+    """
     horizon, free = config.prediction_horizon, config.control_horizon
     reference = np.zeros((horizon, 4)) if reference is None else np.broadcast_to(
         np.asarray(reference, dtype=float), (horizon, 4))

@@ -215,12 +215,13 @@ static double max_abs(int n, const double *v)
 
 /* Solves the NMPC problem from u_init (robust != 0: from the cheaper of u_init and the
    linear-MPC solution).  Stops when the largest Gauss-Newton step component is
-   <= step_tol * (1 + the largest |move|), a relative test because the moves span 1e-3 .. 1e2 N.
+   <= step_tol * (1 + the largest |move|), a relative test because the moves span 1e-3 .. 1e2 N,
+   or when the decrease the Gauss-Newton model predicts is <= decrease_tol * (1 + cost).
    Returns the status code (also in info). */
 int mjcsd_nmpc_solve(int np, int nc, int substeps, double dt, int first_move_penalised,
                      const double *params, const double *q, const double *p, double r, double s,
                      const double *z0, double u_prev, const double *ref,
-                     const double *u_init, int robust, int max_iterations, double step_tol,
+                     const double *u_init, int robust, int max_iterations, double step_tol, double decrease_tol,
                      double *u_out, double *states_out, double *info)
 {
     Problem pb;
@@ -269,8 +270,10 @@ int mjcsd_nmpc_solve(int np, int nc, int substeps, double dt, int first_move_pen
         slope = 0.0;
         for (i = 0; i < nc; ++i) slope += 2.0 * grad[i] * dir[i];
         iterations = it;
-        if (step_norm <= step_tol * (1.0 + max_abs(nc, u_out))) {
-            /* The Armijo test is meaningless at round-off level: take the full step. */
+        if (step_norm <= step_tol * (1.0 + max_abs(nc, u_out)) || -slope <= decrease_tol * (1.0 + cost)) {
+            /* Converged (or at the round-off floor of the sensitivities, which for the unstable
+               pendulum lies well above machine precision): the Armijo test is meaningless here,
+               so take the full step. */
             for (i = 0; i < nc; ++i) u_out[i] += dir[i];
             cost = evaluate(&pb, u_out, 0, 0, 0, 0);
             info[INFO_LAST_STEP_NORM] = step_norm;

@@ -60,6 +60,9 @@ class NMPCConfig:
         iteration) scheme, which is not the paper's "solved to convergence".
     step_tolerance: converged when the largest Gauss-Newton step component is at most
         step_tolerance * (1 + largest |move| [N]); 1e-8 is near round-off for these moves.
+    decrease_tolerance: also converged when the cost decrease the Gauss-Newton model predicts
+        is at most decrease_tolerance * (1 + cost): far from the upright the sensitivities of the
+        unstable pendulum carry round-off well above machine precision, and the step stalls there.
     """
 
     prediction_horizon: int = 40  # N_p, Section III-A-1
@@ -75,6 +78,7 @@ class NMPCConfig:
     first_move_penalised: bool = True
     max_iterations: int = 100
     step_tolerance: float = 1e-8  # relative
+    decrease_tolerance: float = 1e-15  # relative, a few machine epsilons
 
     def __post_init__(self) -> None:
         for name in ("prediction_horizon", "control_horizon", "integration_substeps",
@@ -93,7 +97,7 @@ class NMPCConfig:
             if len(value) != 4 or not all(math.isfinite(w) and w >= 0 for w in value):
                 raise ValueError(f"{name} must be four non-negative finite numbers, got {value!r}")
             object.__setattr__(self, name, tuple(float(w) for w in value))
-        for name in ("effort_weight", "rate_weight", "step_tolerance"):
+        for name in ("effort_weight", "rate_weight", "step_tolerance", "decrease_tolerance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
@@ -207,7 +211,7 @@ class CartPoleNMPC:
             self._parameter_vector, self._q, self._p, config.effort_weight, config.rate_weight,
             state, float(previous_command), reference_array,
             initial_moves, int(config.initial_guess == "robust"), config.max_iterations,
-            config.step_tolerance, moves, states, info)
+            config.step_tolerance, config.decrease_tolerance, moves, states, info)
         held = np.minimum(np.arange(config.prediction_horizon), config.control_horizon - 1)
         fields = dict(zip(_nmpc_build.INFO_FIELDS, info))
         return NMPCSolve(

@@ -1,0 +1,353 @@
+"""Tests of the cart-pole NMPC (`mjcsd.control.nmpc`) against independent references.
+
+References: IPOPT on the same problem (`_nmpc_reference`, its own formulation), and a numpy
+implementation of the paper's equations written here (mass matrix solved numerically, RK4 at
+the 100 Hz simulation rate, optional first-order actuator) that serves as the cost evaluator and
+as a MuJoCo-free plant for closed-loop checks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+
+import numpy as np
+import pytest
+
+from mjcsd.control import _nmpc_build
+from mjcsd.control._nmpc_reference import ipopt_solve
+from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
+from mjcsd.systems.cartpole_parameters import CartPoleParameters, CartPoleSensing
+
+NOMINAL = CartPoleParameters()
+
+
+def paper_derivative(z, force, p: CartPoleParameters):
+    """dz/dt from the paper's eq. cartpole (with d), mass matrix solved by numpy."""
+    _, xdot, theta, thetadot = z
+    coupling = p.pole_mass * p.pole_length * np.cos(theta)
+    mass = np.array([[p.cart_mass + p.pole_mass, coupling],
+                     [coupling, p.pole_inertia + p.pole_mass * p.pole_length ** 2]])
+    forces = np.array([
+        force - p.cart_friction * xdot + p.pole_mass * p.pole_length * np.sin(theta) * thetadot ** 2,
+        -p.pole_damping * thetadot
+        + p.pole_mass * p.pole_length * p.gravity * np.sin(theta) * p.destabilizing_amplifier])
+    xddot, thetaddot = np.linalg.solve(mass, forces)
+    return np.array([xdot, xddot, thetadot, thetaddot])
+
+
+def rk4(z, force, p, h):
+    k1 = paper_derivative(z, force, p)
+    k2 = paper_derivative(z + h / 2 * k1, force, p)
+    k3 = paper_derivative(z + h / 2 * k2, force, p)
+    k4 = paper_derivative(z + h * k3, force, p)
+    return z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def predict(z0, inputs, p, config: NMPCConfig):
+    """States z_0 .. z_Np under `inputs` (one per controller sample), RK4 substeps."""
+    h = config.control_dt / config.integration_substeps
+    states = [np.asarray(z0, dtype=float)]
+    for u in inputs:
+        z = states[-1]
+        for _ in range(config.integration_substeps):
+            z = rk4(z, u, p, h)
+        states.append(z)
+    return np.array(states)
+
+
+def paper_cost(z0, moves, previous_command, p, config: NMPCConfig, reference=np.zeros(4)):
+    """J as NMPCConfig documents it, evaluated term by term."""
+    q, terminal = config.weights_in_state_order()
+    horizon, free = config.prediction_horizon, config.control_horizon
+    inputs = [moves[min(k, free - 1)] for k in range(horizon)]
+    states = predict(z0, inputs, p, config)
+    cost = sum((states[k] - reference) @ np.diag(q) @ (states[k] - reference)
+               for k in range(1, horizon))
+    cost += (states[horizon] - reference) @ np.diag(terminal) @ (states[horizon] - reference)
+    previous = previous_command
+    for k, u in enumerate(inputs):
+        if config.first_move_penalised or k > 0:
+            cost += config.effort_weight * u ** 2 + config.rate_weight * (u - previous) ** 2
+        previous = u
+    return cost
+
+
+def closed_loop(controller, z0, p, seconds, actuator_tau=None, rng=None, sensing=CartPoleSensing()):
+    """A MuJoCo-free plant: paper's equations + optional first-order actuator, RK4 at 100 Hz."""
+    h, hold = 0.01, 2
+    z = np.asarray(z0, dtype=float)
+    u_act = 0.0
+    controller.reset()
+    states, commands = [z], []
+    for _ in range(int(round(seconds / (h * hold)))):
+        measured = z if rng is None else z + rng.normal(0.0, sensing.as_vector())
+        command = controller.act(measured)
+        commands.append(command)
+        for _ in range(hold):
+            if actuator_tau is None:
+                z = rk4(z, command, p, h)
+            else:  # RK4 on the augmented state [z, u_act]
+                def f(s):
+                    return np.append(paper_derivative(s[:4], s[4], p), (command - s[4]) / actuator_tau)
+                s = np.append(z, u_act)
+                k1 = f(s); k2 = f(s + h / 2 * k1); k3 = f(s + h / 2 * k2); k4 = f(s + h * k3)
+                s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                z, u_act = s[:4], s[4]
+        states.append(z)
+    return np.array(states), np.array(commands)
+
+
+STATES = [
+    [0.1, 0.0, 0.0, 0.0],  # the paper's z_0 of the d sweep
+    [0.0, 0.5, 0.3, -1.0],
+    [0.5, -1.0, 0.8, 2.0],  # far from upright (46 deg, swinging)
+    [0.0, 0.0, 1.2, 0.0],  # 69 deg
+    [-0.3, 0.2, -0.5, 1.0],
+]
+
+
+# (label, plant parameters, NMPC options, indices into STATES): conditions of the paper's
+# sweeps; far states are left out where the two methods, from the same start, settle in
+# different local optima (checked separately below).
+IPOPT_CASES = [
+    ("nominal", NOMINAL, NMPCConfig(), [0, 1, 2, 3, 4]),
+    ("nominal-swapped", NOMINAL, NMPCConfig(weight_order="swapped"), [0, 1, 3, 4]),
+    ("nominal-literal-sum", NOMINAL, NMPCConfig(first_move_penalised=False), [0, 1, 2, 3, 4]),
+    ("d3", NOMINAL.replace(destabilizing_amplifier=3.0), NMPCConfig(), [0, 1, 2, 3, 4]),
+    ("d3-swapped", NOMINAL.replace(destabilizing_amplifier=3.0),
+     NMPCConfig(weight_order="swapped"), [0, 1, 3]),
+    ("M0.1-swapped", NOMINAL.replace(cart_mass=0.1), NMPCConfig(weight_order="swapped"),
+     [0, 1, 2, 3]),
+    ("M0.2", NOMINAL.replace(cart_mass=0.2), NMPCConfig(), [0, 1, 3, 4]),
+]
+
+
+@pytest.mark.parametrize("parameters, config, indices", [case[1:] for case in IPOPT_CASES],
+                         ids=[case[0] for case in IPOPT_CASES])
+def test_moves_match_ipopt(parameters, config, indices):
+    controller = CartPoleNMPC(parameters, config)
+    for z0 in (STATES[i] for i in indices):
+        result = controller.solve(np.array(z0), previous_command=0.3)
+        reference = ipopt_solve(parameters, config, z0, previous_command=0.3)
+        np.testing.assert_allclose(result.moves, reference, atol=1e-4, rtol=0, err_msg=str(z0))
+
+
+def test_moves_match_ipopt_with_time_varying_reference_and_light_cart():
+    parameters = NOMINAL.replace(cart_mass=0.1)
+    controller = CartPoleNMPC(parameters)
+    reference = np.zeros((40, 4))
+    reference[:, 0] = np.linspace(0.0, 0.5, 40)
+    result = controller.solve(np.array([0.0, 0.2, 0.1, 0.0]), -1.0, reference)
+    np.testing.assert_allclose(
+        result.moves, ipopt_solve(parameters, NMPCConfig(), [0.0, 0.2, 0.1, 0.0], -1.0, reference),
+        atol=1e-4, rtol=0)
+
+
+def test_far_solution_is_an_ipopt_local_optimum():
+    # Far from upright at d = 2.5 the problem has several local optima and, from the same start,
+    # the two methods settle in different ones; IPOPT started at ours must stay there.
+    parameters = NOMINAL.replace(destabilizing_amplifier=2.5)
+    result = CartPoleNMPC(parameters).solve(np.array(STATES[2]), 0.3)
+    assert result.converged, result.status
+    polished = ipopt_solve(parameters, NMPCConfig(), STATES[2], 0.3, initial_moves=result.moves)
+    np.testing.assert_allclose(result.moves, polished, atol=1e-4, rtol=0)
+
+
+def test_cost_and_prediction_match_an_independent_evaluation():
+    config = NMPCConfig()
+    z0 = np.array([0.2, -0.3, 0.15, 0.4])
+    result = CartPoleNMPC(NOMINAL, config).solve(z0, previous_command=1.5)
+    assert result.cost == pytest.approx(paper_cost(z0, result.moves, 1.5, NOMINAL, config), rel=1e-10)
+    np.testing.assert_allclose(
+        result.predicted_states, predict(z0, result.predicted_inputs, NOMINAL, config), atol=1e-10)
+
+
+def test_last_move_is_held_to_the_end_of_the_horizon():
+    result = CartPoleNMPC().solve(np.array([0.1, 0.0, 0.05, 0.0]))
+    assert result.predicted_inputs.shape == (40,)
+    np.testing.assert_array_equal(result.predicted_inputs[:10], result.moves)
+    np.testing.assert_array_equal(result.predicted_inputs[9:], result.moves[-1])
+
+
+def test_first_move_effort_is_penalised():
+    z0 = np.array([0.1, 0.0, 0.05, 0.0])
+    with_first = CartPoleNMPC(config=NMPCConfig())
+    literal = CartPoleNMPC(config=NMPCConfig(first_move_penalised=False))
+    # The cost counts R u_0^2 and S (u_0 - u_{-1})^2 ...
+    moves = np.linspace(1.0, -1.0, 10)
+    config = NMPCConfig()
+    with_terms = paper_cost(z0, moves, 2.0, NOMINAL, config)
+    without = paper_cost(z0, moves, 2.0, NOMINAL, dataclasses.replace(config, first_move_penalised=False))
+    assert with_terms - without == pytest.approx(0.01 * 1.0 ** 2 + 0.002 * (1.0 - 2.0) ** 2)
+    # ... so the solution depends on the previous command only when u_0 is penalised.
+    a, b = (with_first.solve(z0, u).moves for u in (0.0, 5.0))
+    assert abs(a[0] - b[0]) > 1e-3
+    a, b = (literal.solve(z0, u).moves for u in (0.0, 5.0))
+    np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_delta_u_is_measured_against_the_previously_applied_command():
+    controller = CartPoleNMPC()
+    first = controller.act(np.array([0.1, 0.0, 0.0, 0.0]))
+    assert controller.previous_command == first
+    guess = controller.shifted_guess()
+    second = controller.act(np.array([0.09, -0.02, 0.001, 0.01]))
+    expected = CartPoleNMPC().solve(np.array([0.09, -0.02, 0.001, 0.01]), first, None, guess)
+    assert second == expected.moves[0]
+    other = CartPoleNMPC().solve(np.array([0.09, -0.02, 0.001, 0.01]), 0.0, None, guess)
+    assert abs(other.moves[0] - second) > 1e-4
+
+
+def test_weight_orders_weigh_the_named_states():
+    q, p = NMPCConfig().weights_in_state_order()
+    np.testing.assert_array_equal(q, [1.0, 20.0, 0.3, 2.0])
+    np.testing.assert_array_equal(p, [50.0, 1000.0, 1.0, 100.0])
+    q, p = NMPCConfig(weight_order="swapped").weights_in_state_order()
+    np.testing.assert_array_equal(q, [1.0, 0.3, 20.0, 2.0])  # theta weighed 20, xdot 0.3
+    np.testing.assert_array_equal(p, [50.0, 1.0, 1000.0, 100.0])
+    z0 = np.array([0.1, 0.0, 0.05, 0.0])
+    paper = CartPoleNMPC(config=NMPCConfig()).solve(z0).moves
+    swapped = CartPoleNMPC(config=NMPCConfig(weight_order="swapped")).solve(z0).moves
+    assert np.max(np.abs(paper - swapped)) > 0.1
+
+
+def test_robust_start_is_the_cheaper_of_shifted_and_linear_mpc():
+    config = NMPCConfig(initial_guess="robust")
+    z0 = np.array([0.1, -0.2, 0.3, 0.5])
+    shifted_guess = np.full(10, -20.0)  # a deliberately poor warm start
+    result = CartPoleNMPC(NOMINAL, config).solve(z0, 0.0, None, shifted_guess)
+    assert result.start == "linear"
+    assert result.cost_shifted_start == pytest.approx(paper_cost(z0, shifted_guess, 0.0, NOMINAL, config))
+    # Independent linear MPC: finite-difference linearisation of the sample map at the upright,
+    # then the exact minimiser of the quadratic cost by least squares.
+    step = 1e-6
+    zero = np.zeros(4)
+    predict_one = lambda z, u: predict(z, [u], NOMINAL, config)[1]  # noqa: E731
+    a = np.column_stack([(predict_one(zero + step * e, 0.0) - predict_one(zero - step * e, 0.0))
+                         / (2 * step) for e in np.eye(4)])
+    b = (predict_one(zero, step) - predict_one(zero, -step)) / (2 * step)
+    q, terminal = config.weights_in_state_order()
+    rows, offsets = [], []
+    selector = np.zeros((40, 10))
+    selector[np.arange(40), np.minimum(np.arange(40), 9)] = 1.0
+    z_free, z_forced = z0.copy(), np.zeros((4, 10))
+    for k in range(40):
+        z_free = a @ z_free
+        z_forced = a @ z_forced + np.outer(b, selector[k])
+        w = np.sqrt(q if k + 1 < 40 else terminal)
+        rows.append(w[:, None] * z_forced)
+        offsets.append(w * z_free)
+    rows.append(np.sqrt(0.01) * selector)
+    offsets.append(np.zeros(40))
+    difference = np.eye(10) - np.eye(10, k=-1)
+    rows.append(np.sqrt(0.002) * difference)
+    offsets.append(np.zeros(10))
+    linear_moves = np.linalg.lstsq(np.vstack(rows), -np.concatenate(offsets), rcond=None)[0]
+    assert result.cost_linear_start == pytest.approx(
+        paper_cost(z0, linear_moves, 0.0, NOMINAL, config), rel=1e-6)
+    assert result.cost_linear_start < result.cost_shifted_start
+    # The shifted start is kept when it is the cheaper one.
+    converged = result.moves
+    again = CartPoleNMPC(NOMINAL, config).solve(z0, 0.0, None, converged)
+    assert again.start == "shifted" and again.iterations <= 2
+
+
+def test_reset_forgets_warm_start_and_previous_command():
+    controller = CartPoleNMPC()
+    observations = [np.array([0.1, 0.0, 0.0, 0.0]), np.array([0.08, -0.1, 0.01, 0.05])]
+    first = [controller.act(z) for z in observations]
+    controller.reset()
+    assert controller.previous_command == 0.0 and controller.last_solve is None
+    np.testing.assert_array_equal(controller.shifted_guess(), np.zeros(10))
+    assert [controller.act(z) for z in observations] == first
+
+
+def test_closed_loop_is_deterministic():
+    rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
+    _, commands_a = closed_loop(CartPoleNMPC(), [0.1, 0, 0, 0], NOMINAL, 1.0, 0.0333, rng_a)
+    _, commands_b = closed_loop(CartPoleNMPC(), [0.1, 0, 0, 0], NOMINAL, 1.0, 0.0333, rng_b)
+    np.testing.assert_array_equal(commands_a, commands_b)
+
+
+@pytest.mark.parametrize("actuator_tau", [None, NOMINAL.actuator_tau], ids=["ideal", "lagged"])
+def test_closed_loop_stabilises_the_upright(actuator_tau):
+    controller = CartPoleNMPC()
+    states, _ = closed_loop(controller, [0.1, 0, 0, 0], NOMINAL, 8.0, actuator_tau)
+    assert controller.last_solve.converged
+    assert np.max(np.abs(states[:, 2])) < 0.01  # the pole stays within 0.6 deg
+    # With the paper's weight order x is weighed 1 and xdot 20, so the cart creeps home
+    # (time constant about 17 s) but steadily: x falls every second and never overshoots.
+    x_each_second = states[::50, 0]
+    assert np.all(np.diff(x_each_second) < 0) and np.all(x_each_second > 0)
+    np.testing.assert_allclose(states[-1, 1:], 0.0, atol=5e-3)
+
+
+def test_closed_loop_with_swapped_weights_returns_home():
+    states, _ = closed_loop(CartPoleNMPC(config=NMPCConfig(weight_order="swapped")),
+                            [0.1, 0, 0, 0], NOMINAL, 8.0, NOMINAL.actuator_tau)
+    # Weighing theta 20 and xdot 0.3 brings the cart back in a few lightly damped swings.
+    assert np.max(np.abs(states[-100:])) < 5e-3
+
+
+def test_unpenalised_first_move_chatters():
+    noise = [np.random.default_rng(3) for _ in range(2)]
+    rates = []
+    for config, rng in zip((NMPCConfig(), NMPCConfig(first_move_penalised=False)), noise):
+        _, commands = closed_loop(CartPoleNMPC(config=config), [0.1, 0, 0, 0], NOMINAL, 4.0,
+                                  NOMINAL.actuator_tau, rng)
+        rates.append(np.mean(np.abs(np.diff(commands))))
+    assert rates[1] > 2 * rates[0]
+
+
+def test_describe_records_every_option():
+    config = NMPCConfig(weight_order="swapped", initial_guess="robust")
+    description = CartPoleNMPC(NOMINAL.replace(destabilizing_amplifier=2.0), config).describe()
+    for field in dataclasses.fields(NMPCConfig):
+        assert field.name in description
+    assert description["weight_order"] == "swapped" and description["initial_guess"] == "robust"
+    assert description["model_destabilizing_amplifier"] == 2.0
+    assert description["state_weights"] == [1.0, 20.0, 0.3, 2.0]
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"weight_order": "xyz"}, "weight_order"),
+    ({"initial_guess": "zero"}, "initial_guess"),
+    ({"control_horizon": 50}, "control_horizon"),
+    ({"prediction_horizon": 0}, "prediction_horizon"),
+    ({"state_weights": (1.0, 2.0)}, "state_weights"),
+    ({"control_dt": -0.02}, "control_dt"),
+])
+def test_bad_configuration_is_rejected(changes, message):
+    with pytest.raises(ValueError, match=message):
+        NMPCConfig(**changes)
+
+
+def test_bad_observation_and_reference_are_rejected():
+    controller = CartPoleNMPC()
+    with pytest.raises(ValueError, match="state"):
+        controller.act(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="reference"):
+        controller.act(np.zeros(4), reference=np.zeros(3))
+
+
+def test_cache_builds_when_missing_rebuilds_when_stale_or_corrupt(tmp_path, monkeypatch):
+    monkeypatch.setenv("MJCSD_CACHE", str(tmp_path))
+    path = _nmpc_build.library_path()
+    assert pathlib.Path(tmp_path) in path.parents and not path.exists()
+    _nmpc_build.load_solver()
+    assert path.exists()
+    # Stale: any change to what goes into the build names a different library, built on demand.
+    monkeypatch.setattr(_nmpc_build, "DRIVER_SOURCE", _nmpc_build.DRIVER_SOURCE + "\n/* changed */\n")
+    stale_path = _nmpc_build.library_path()
+    assert stale_path != path and not stale_path.exists()
+    _nmpc_build.load_solver()
+    assert stale_path.exists()
+    # Corrupt (e.g. a crash mid-copy by another tool): detected at load, rebuilt.
+    monkeypatch.setattr(_nmpc_build, "DRIVER_SOURCE", _nmpc_build.DRIVER_SOURCE + "/* again */\n")
+    corrupt_path = _nmpc_build.library_path()
+    corrupt_path.write_bytes(b"not a shared library")
+    library = _nmpc_build.load_solver()
+    assert corrupt_path.stat().st_size > 1000 and hasattr(library, "mjcsd_nmpc_solve")
+    assert not [name for name in os.listdir(tmp_path / "nmpc") if ".tmp" in name]
