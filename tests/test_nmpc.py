@@ -286,9 +286,11 @@ def test_closed_loop_stabilises_the_upright(actuator_tau):
 
 def test_closed_loop_with_swapped_weights_returns_home():
     states, _ = closed_loop(CartPoleNMPC(config=NMPCConfig(weight_order="swapped")),
-                            [0.1, 0, 0, 0], NOMINAL, 8.0, NOMINAL.actuator_tau)
-    # Weighing theta 20 and xdot 0.3 brings the cart back in a few lightly damped swings.
-    assert np.max(np.abs(states[-100:])) < 5e-3
+                            [0.1, 0, 0, 0], NOMINAL, 12.0, NOMINAL.actuator_tau)
+    # Weighing theta 20 and xdot 0.3 brings the cart back in decaying swings (period ~5.5 s).
+    envelope = [np.max(np.abs(states[i:i + 150, 0])) for i in (75, 225, 375)]
+    assert envelope[0] > envelope[1] > envelope[2]
+    assert np.max(np.abs(states[-100:])) < 2e-3
 
 
 def test_unpenalised_first_move_chatters():
