@@ -134,8 +134,11 @@ class EpisodeRecord:
 
     def median_ac1(self) -> dict[str, float]:
         """Median AC1 over the valid (finite) part of the run, per monitored channel."""
-        medians = np.atleast_1d(indicators.median_ac1(self.ac1))
-        return {name: float(value) for name, value in zip(self.indicator.channels, medians)}
+        # A run that failed before one window filled has no indicator: NaN, not an error.
+        return {
+            name: float(indicators.median_ac1(column)) if np.isfinite(column).any() else math.nan
+            for name, column in zip(self.indicator.channels, self.ac1.T)
+        }
 
     def summary(self) -> dict[str, Any]:
         """A flat, JSON-serialisable description of the run (no time series)."""
