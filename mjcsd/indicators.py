@@ -386,3 +386,785 @@ def median_ac1(ac1) -> float | np.ndarray:
             raise ValueError(f"ac1 channel {channel} has no finite values")
         medians[channel] = np.median(finite)
     return float(medians[0]) if one_d else medians
+
+
+# ---------------------------------------------------------------------------------------------
+# Streaming monitor
+
+
+class _ChannelMonitor:
+    """Detrend + AC1 state of one channel: two ring buffers and running sums.
+
+    The running sums are formed on values minus a reference and are recomputed exactly from the
+    ring buffers (with a fresh reference) every ``period`` samples, so round-off never
+    accumulates over long runs and a large offset costs no accuracy; the work per sample is
+    O(1) (amortised: O(D + W) every ``period >= max(D, W)`` samples).
+    """
+
+    __slots__ = (
+        "detrend_window", "window", "pearson", "period", "since_refresh",
+        "raw", "raw_index", "raw_count", "raw_reference", "raw_sum",
+        "values", "value_index", "value_count", "reference", "total", "squares", "products",
+    )
+
+    def __init__(self, detrend_window: int | None, window: int, estimator: str):
+        self.detrend_window = detrend_window
+        self.window = window
+        self.pearson = estimator == "pearson"
+        self.period = max(detrend_window or 1, window, 32)
+        self.reset()
+
+    def reset(self) -> None:
+        self.since_refresh = 0
+        self.raw = [0.0] * (self.detrend_window or 1)
+        self.raw_index = 0
+        self.raw_count = 0
+        self.raw_reference = 0.0
+        self.raw_sum = 0.0
+        self.values = [0.0] * self.window
+        self.value_index = 0
+        self.value_count = 0
+        self.reference = 0.0
+        self.total = 0.0
+        self.squares = 0.0
+        self.products = 0.0
+
+    def refresh(self) -> None:
+        """Recompute every running sum exactly from the buffers, re-referenced to recent data."""
+        self.since_refresh = 0
+        if self.detrend_window and self.raw_count == self.detrend_window:
+            latest = self.raw[self.raw_index - 1]
+            self.raw_sum = math.fsum(v - latest for v in self.raw)
+            self.raw_reference = latest
+        if self.value_count == self.window:
+            window = self.window
+            values = [v + self.reference for v in self.values]
+            reference = math.fsum(values) / window
+            values = [v - reference for v in values]
+            self.values = values
+            self.reference = reference
+            self.total = math.fsum(values)
+            self.squares = math.fsum(v * v for v in values)
+            oldest = self.value_index  # ring order: oldest at value_index
+            ordered = values[oldest:] + values[:oldest]
+            self.products = math.fsum(a * b for a, b in zip(ordered[:-1], ordered[1:]))
+
+    def push(self, sample: float) -> float:
+        if not math.isfinite(sample):
+            raise ValueError(f"monitor sample is not finite ({sample})")
+        detrend_window = self.detrend_window
+        if detrend_window is None:
+            value = sample
+        elif detrend_window == 1:
+            value = 0.0
+        else:
+            raw = self.raw
+            index = self.raw_index
+            if self.raw_count < detrend_window:
+                if self.raw_count == 0:
+                    self.raw_reference = sample
+                self.raw_sum += sample - self.raw_reference
+                self.raw_count += 1
+            else:
+                self.raw_sum += sample - raw[index]
+            raw[index] = sample
+            self.raw_index = index + 1 if index + 1 < detrend_window else 0
+            if self.raw_count < detrend_window:
+                return math.nan
+            value = (sample - self.raw_reference) - self.raw_sum / detrend_window
+
+        window = self.window
+        values = self.values
+        index = self.value_index
+        if self.value_count == 0:
+            self.reference = value
+        y = value - self.reference
+        if self.value_count < window:
+            if self.value_count:
+                self.products += values[index - 1] * y
+            self.total += y
+            self.squares += y * y
+            values[index] = y
+            self.value_count += 1
+            self.value_index = index = index + 1 if index + 1 < window else 0
+            if self.value_count < window:
+                return math.nan
+        else:
+            oldest = values[index]
+            following = index + 1 if index + 1 < window else 0
+            self.products += values[index - 1] * y - oldest * values[following]
+            self.total += y - oldest
+            self.squares += y * y - oldest * oldest
+            values[index] = y
+            self.value_index = index = following
+        self.since_refresh += 1
+        if self.since_refresh >= self.period:
+            self.refresh()
+            y = self.values[index - 1]
+        first = self.values[index]
+        total = self.total
+        pairs = window - 1
+        if self.pearson:
+            lagged = total - y
+            current = total - first
+            spread = (self.squares - y * y - lagged * lagged / pairs) * (
+                self.squares - first * first - current * current / pairs
+            )
+            if not spread > 0.0:
+                return math.nan
+            return (self.products - lagged * current / pairs) / math.sqrt(spread)
+        mean = total / window
+        spread = self.squares - total * mean
+        if not spread > 0.0:
+            return math.nan
+        return (self.products - mean * (2.0 * total - y - first) + pairs * mean * mean) / spread
+
+
+class AC1Monitor:
+    """Streaming resilience indicator for a control loop: push a sample, get the current AC1.
+
+    Equivalent to ``resilience_indicator(x, detrend_window, window, estimator)`` evaluated at
+    the newest sample (to round-off, ~1e-12), with O(1) work per sample.  ``detrend_window``
+    is the paper's ``D`` (``None``: no detrending, i.e. plain ``rolling_ac1``), ``window`` its
+    ``W``; ``estimator`` ``"pearson"`` (default) or ``"acf"`` as in ``rolling_ac1``.
+    ``push(sample)`` takes a number (one channel) or one row of ``channels`` values and returns
+    a float for a one-channel monitor, else an array of shape ``(channels,)``; NaN during the
+    ``D + W - 2`` warm-up samples and for windows with no variation.  A non-finite sample
+    raises ``ValueError`` (the state is left as it was before that channel's sample).
+    ``reset()`` starts over.
+    """
+
+    def __init__(
+        self,
+        detrend_window: int | None,
+        window: int,
+        channels: int = 1,
+        estimator: str = "pearson",
+    ):
+        if detrend_window is not None:
+            detrend_window = _check_int(detrend_window, "detrend window D", 1)
+        self.detrend_window = detrend_window
+        self.window = _check_int(window, "AC1 window W", 3)
+        self.channels = _check_int(channels, "channels", 1)
+        self.estimator = _check_estimator(estimator)
+        self._monitors = [
+            _ChannelMonitor(detrend_window, self.window, estimator) for _ in range(self.channels)
+        ]
+        if self.channels == 1:
+            self._single = self._monitors[0].push
+
+    def reset(self) -> None:
+        for monitor in self._monitors:
+            monitor.reset()
+
+    def push(self, sample):
+        if self.channels == 1:
+            if type(sample) is not float:
+                sample = _one_value(sample)
+            return self._single(sample)
+        values = np.asarray(sample, dtype=np.float64)
+        if values.shape != (self.channels,):
+            raise ValueError(
+                f"monitor expects {self.channels} channel values per sample, got shape {values.shape}"
+            )
+        if not np.isfinite(values).all():
+            raise ValueError(f"monitor sample is not finite ({values.tolist()})")
+        return np.array([m.push(v) for m, v in zip(self._monitors, values.tolist())])
+
+
+def _one_value(sample) -> float:
+    values = np.asarray(sample, dtype=np.float64).ravel()
+    if values.size != 1:
+        raise ValueError(f"monitor expects 1 channel value per sample, got {values.size}")
+    return float(values[0])
+
+
+# ---------------------------------------------------------------------------------------------
+# The paper's parameter rules (Section II)
+
+
+class IndicatorWindows(NamedTuple):
+    """Detrending window ``D`` and AC1 window ``W``, both in samples."""
+
+    detrend_window: int
+    window: int
+
+
+def _check_positive(value, name: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(number) and number > 0):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return number
+
+
+def indicator_windows(
+    sampling_rate_hz: float, cutoff_hz: float, *, window_factor: int = 8
+) -> IndicatorWindows:
+    """The paper's rules (Section II, eq. 2 and item 3): ``D <= Fs / (4 Fm)``, ``W >= 8 D``.
+
+    Returns the largest ``D`` allowed by the sampling rate ``Fs`` [Hz] and the cut-off ``Fm``
+    [Hz] (a ratio within 1e-9 of an integer counts as that integer, so ``100 / (4 * 6.25)``
+    gives 4), and ``W = window_factor * D`` (``window_factor >= 8``; 8 is the paper's choice,
+    larger ``W`` favours persistent over short excursions).  Raises ``ValueError`` when ``Fm``
+    is above ``Fs / 4`` (no ``D >= 1`` satisfies the rule).
+    """
+    sampling_rate_hz = _check_positive(sampling_rate_hz, "sampling rate Fs")
+    cutoff_hz = _check_positive(cutoff_hz, "cut-off Fm")
+    window_factor = _check_int(window_factor, "window factor (W / D)", 8)
+    ratio = sampling_rate_hz / (4.0 * cutoff_hz)
+    detrend_window = math.floor(ratio * (1.0 + 1e-9))
+    if detrend_window < 1:
+        raise ValueError(
+            f"cut-off Fm = {cutoff_hz} Hz is above Fs / 4 = {sampling_rate_hz / 4} Hz: "
+            "no detrend window D >= 1 satisfies D <= Fs / (4 Fm)"
+        )
+    return IndicatorWindows(detrend_window, window_factor * detrend_window)
+
+
+def detrend_cutoff_hz(sampling_rate_hz: float, detrend_window: int) -> float:
+    """The cut-off ``Fm = Fs / (4 D)`` [Hz] that a detrend window of ``D`` samples stands for."""
+    sampling_rate_hz = _check_positive(sampling_rate_hz, "sampling rate Fs")
+    detrend_window = _check_int(detrend_window, "detrend window D", 1)
+    return sampling_rate_hz / (4.0 * detrend_window)
+
+
+def chi2_survival(statistic: float, dof: int) -> float:
+    """``P(X >= statistic)`` for a chi-squared variable with integer ``dof`` (closed forms)."""
+    dof = _check_int(dof, "degrees of freedom", 1)
+    if statistic <= 0:
+        return 1.0
+    half = 0.5 * statistic
+    if dof % 2 == 0:
+        term = math.exp(-half)
+        total = term
+        for i in range(1, dof // 2):
+            term *= half / i
+            total += term
+        return min(1.0, total)
+    total = math.erfc(math.sqrt(half))
+    term = math.exp(-half) * math.sqrt(half) / (0.5 * math.sqrt(math.pi))  # i = 1: 1/Gamma(3/2)
+    for i in range(1, (dof + 1) // 2):
+        total += term
+        term *= half / (i + 0.5)
+    return min(1.0, total)
+
+
+def fit_ar1(x) -> tuple[float, np.ndarray]:
+    """Least-squares AR(1) fit of the demeaned 1-D series: ``z[t] = phi z[t-1] + e[t]``.
+
+    Returns ``phi`` and the residuals ``e`` (length ``n - 1``).
+    """
+    series = _finite_series(x, "x", minimum=3)
+    centred = series - series.mean()
+    denominator = float(np.dot(centred[:-1], centred[:-1]))
+    if denominator == 0.0:
+        raise ValueError("x is constant: no AR(1) fit")
+    phi = float(np.dot(centred[:-1], centred[1:])) / denominator
+    return phi, centred[1:] - phi * centred[:-1]
+
+
+def ljung_box(residuals, lags: int = 10, fitted_parameters: int = 0) -> tuple[float, float]:
+    """Ljung-Box statistic ``Q = n (n + 2) sum_k r_k^2 / (n - k)``, ``k = 1..lags``, and its
+    p-value against chi-squared with ``lags - fitted_parameters`` degrees of freedom."""
+    series = _finite_series(residuals, "residuals", minimum=2)
+    lags = _check_int(lags, "Ljung-Box lags", 1)
+    n = series.size
+    if lags >= n:
+        raise ValueError(f"Ljung-Box lags {lags} must be shorter than the series ({n} samples)")
+    if lags - fitted_parameters < 1:
+        raise ValueError(f"Ljung-Box lags {lags} must exceed the fitted parameters ({fitted_parameters})")
+    centred = series - series.mean()
+    variance = float(np.dot(centred, centred))
+    if variance == 0.0:
+        raise ValueError("residuals are constant: no Ljung-Box test")
+    autocorrelations = np.array(
+        [np.dot(centred[k:], centred[:-k]) / variance for k in range(1, lags + 1)]
+    )
+    statistic = float(n * (n + 2) * np.sum(autocorrelations**2 / (n - np.arange(1, lags + 1))))
+    return statistic, chi2_survival(statistic, lags - fitted_parameters)
+
+
+class AR1Detrend(NamedTuple):
+    """Outcome of ``ar1_detrend_window``."""
+
+    detrend_window: int
+    ar1_coefficient: float  # phi of the AR(1) fitted to the detrended signal
+    ljung_box_statistic: float  # Q of the residuals
+    p_value: float  # Ljung-Box p-value of the residuals (above the significance level)
+
+
+def ar1_detrend_window(
+    x,
+    *,
+    max_detrend_window: int | None = None,
+    lags: int = 10,
+    significance: float = 0.05,
+) -> AR1Detrend:
+    """The paper's fallback when no clear ``Fm`` exists (Section II, item 2): the smallest ``D``
+    for which the detrended signal is a valid lag-1 autoregressive process.
+
+    For ``D = 2, 3, ...`` the 1-D signal ``x`` is detrended (``moving_average_detrend``), an
+    AR(1) is fitted by least squares (``fit_ar1``), and its residuals are tested for whiteness
+    with Ljung-Box over ``lags`` lags (one fitted parameter); the first ``D`` whose p-value
+    exceeds ``significance`` is returned.  ``max_detrend_window`` defaults to
+    ``min(len(x) // 10, 500)``.  Raises ``ValueError`` when no ``D`` up to it passes.
+    (``D = 1`` is skipped: it detrends every signal to zeros.)
+    """
+    series = _finite_series(x, "x", minimum=20)
+    significance = _check_positive(significance, "significance")
+    if significance >= 1:
+        raise ValueError(f"significance must be below 1, got {significance}")
+    if max_detrend_window is None:
+        max_detrend_window = max(2, min(series.size // 10, 500))
+    max_detrend_window = _check_int(max_detrend_window, "max detrend window", 2)
+    if series.size - max_detrend_window + 1 < 5 * lags:
+        raise ValueError(
+            f"max detrend window {max_detrend_window} leaves fewer than 5 * lags = {5 * lags} "
+            f"detrended samples of {series.size}"
+        )
+    for detrend_window in range(2, max_detrend_window + 1):
+        detrended = _detrend_finite(series, detrend_window)[detrend_window - 1 :]
+        phi, residuals = fit_ar1(detrended)
+        statistic, p_value = ljung_box(residuals, lags, fitted_parameters=1)
+        if p_value > significance:
+            return AR1Detrend(detrend_window, phi, statistic, p_value)
+    raise ValueError(
+        f"no detrend window D in 2..{max_detrend_window} makes x a valid AR(1) process "
+        f"(Ljung-Box at {lags} lags, significance {significance})"
+    )
+
+
+def _finite_series(x, name: str, minimum: int) -> np.ndarray:
+    channels, one_d = _as_channels(x, name)
+    if not one_d:
+        raise ValueError(f"{name} must be 1-D (one channel), got shape {channels.shape}")
+    series = channels[:, 0]
+    if not np.isfinite(series).all():
+        bad = int(np.argmin(np.isfinite(series)))
+        raise ValueError(f"{name} has a non-finite value ({series[bad]}) at sample {bad}")
+    if series.size < minimum:
+        raise ValueError(f"{name} needs at least {minimum} samples, got {series.size}")
+    return series
+
+
+# ---------------------------------------------------------------------------------------------
+# Trend of an indicator: Kendall's tau with a surrogate-data p-value
+
+
+class KendallTrend(NamedTuple):
+    """Outcome of ``kendall_trend``."""
+
+    tau: float  # Kendall's tau-b of the indicator against time
+    p_value: float  # surrogate p-value, (1 + #{surrogates at least as extreme}) / (1 + N)
+    n_surrogates: int
+    method: str  # "phase" or "ar1"
+    alternative: str  # "two-sided", "increasing" or "decreasing"
+
+
+def _kendall_tau_rows(values: np.ndarray) -> np.ndarray:
+    """Kendall's tau-b of each row of ``values`` against its index, O(n log^2 n) per row.
+
+    Discordant pairs are the inversions of the row, counted by a bottom-up merge sort: at each
+    level, for every element of a sorted right run, the elements of the sorted left run above it.
+    """
+    rows, n = values.shape
+    order = np.argsort(values, axis=1, kind="stable")
+    ordered = np.take_along_axis(values, order, axis=1)
+    dense = np.zeros((rows, n), dtype=np.int64)
+    np.cumsum(ordered[:, 1:] != ordered[:, :-1], axis=1, out=dense[:, 1:])
+    ranks = np.empty_like(dense)
+    np.put_along_axis(ranks, order, dense, axis=1)
+    counts = np.bincount((dense + n * np.arange(rows)[:, None]).ravel(), minlength=rows * n)
+    counts = counts.reshape(rows, n)
+    tied_pairs = (counts * (counts - 1) // 2).sum(axis=1)
+
+    size = 1 << max(1, (n - 1).bit_length())
+    merged = np.empty((rows, size), dtype=np.int64)
+    merged[:, :n] = ranks
+    merged[:, n:] = n + np.arange(size - n)  # above every rank and increasing: no inversions
+    discordant = np.zeros(rows, dtype=np.int64)
+    run = 1
+    while run < size:
+        groups = size // (2 * run)
+        grouped = merged.reshape(rows, groups, 2, run)
+        offsets = (np.arange(rows * groups, dtype=np.int64) * (2 * size)).reshape(rows, groups, 1)
+        left = (grouped[:, :, 0, :] + offsets).ravel()
+        right = (grouped[:, :, 1, :] + offsets).ravel()
+        at_most = np.searchsorted(left, right, side="right").reshape(rows, groups, run)
+        at_most -= (np.arange(rows * groups) * run).reshape(rows, groups, 1)
+        discordant += (run - at_most).sum(axis=(1, 2))
+        merged = np.sort(merged.reshape(rows, groups, 2 * run), axis=2).reshape(rows, size)
+        run *= 2
+    pairs = n * (n - 1) // 2
+    concordant_minus_discordant = pairs - tied_pairs - 2 * discordant
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return concordant_minus_discordant / np.sqrt(pairs * (pairs - tied_pairs).astype(float))
+
+
+def kendall_tau(indicator) -> float:
+    """Kendall's tau-b of a 1-D indicator series against time, over its finite part (leading
+    NaN warm-up is skipped; NaN after it raise ``ValueError``)."""
+    series = _indicator_part(indicator)
+    return float(_kendall_tau_rows(series[None, :])[0])
+
+
+def _indicator_part(indicator) -> np.ndarray:
+    channels, one_d = _as_channels(indicator, "indicator")
+    if not one_d:
+        raise ValueError(f"indicator must be 1-D (one channel), got shape {channels.shape}")
+    column = channels[:, 0]
+    start = _finite_start(column, 0, "indicator")
+    series = column[start:]
+    if series.size < 3:
+        raise ValueError(f"indicator needs at least 3 finite values, got {series.size}")
+    if np.ptp(series) == 0:
+        raise ValueError("indicator is constant: Kendall's tau is undefined")
+    return series
+
+
+def _phase_surrogates(series: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    n = series.size
+    spectrum = np.fft.rfft(series - series.mean())
+    phases = rng.uniform(0.0, 2.0 * np.pi, size=(count, spectrum.size))
+    phases[:, 0] = 0.0
+    if n % 2 == 0:  # the Nyquist bin of a real series is real: keep it, with a random sign
+        phases[:, -1] = np.pi * rng.integers(0, 2, size=count)
+    return np.fft.irfft(np.abs(spectrum) * np.exp(1j * phases), n=n, axis=1) + series.mean()
+
+
+def _ar1_surrogates(series: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    phi, residuals = fit_ar1(series)
+    if not abs(phi) < 1.0:
+        raise ValueError(f"indicator's AR(1) fit is not stationary (phi = {phi:.4f}); use method='phase'")
+    noise = rng.standard_normal((count, series.size)) * residuals.std()
+    out = np.empty((count, series.size))
+    out[:, 0] = noise[:, 0] / math.sqrt(1.0 - phi * phi)
+    for t in range(1, series.size):
+        out[:, t] = phi * out[:, t - 1] + noise[:, t]
+    return out + series.mean()
+
+
+def kendall_trend(
+    indicator,
+    *,
+    rng: np.random.Generator,
+    n_surrogates: int = 999,
+    method: str = "phase",
+    alternative: str = "two-sided",
+) -> KendallTrend:
+    """Kendall's tau of an indicator against time, with a p-value valid for overlapping windows.
+
+    Neighbouring values of a rolling indicator share most of their window, so the indicator is
+    strongly autocorrelated and the naive Kendall p-value (which assumes independent values) is
+    far too small.  The null distribution of tau is instead taken from ``n_surrogates``
+    trendless surrogates *of the indicator series itself* (its finite part), which keep its
+    autocorrelation: ``method="phase"`` (default) randomises its Fourier phases (keeping its
+    power spectrum, hence its autocorrelation, exactly); ``method="ar1"`` draws AR(1) series
+    with its lag-1 coefficient, mean and residual spread (an approximation of the windows'
+    triangular autocorrelation that tests showed to be conservative).  Surrogates of the
+    underlying signal would test a different null (a stationary signal) and need the indicator
+    recomputed on each; testing the indicator series keeps the function usable on any
+    indicator, whatever made it.  The same tau statistic is applied to
+    data and surrogates.  ``alternative``: ``"two-sided"`` (``|tau|``), ``"increasing"`` (the
+    critical-slowing-down direction) or ``"decreasing"``; ``p = (1 + #{surrogates at least as
+    extreme}) / (1 + n_surrogates)``.  ``rng`` is a ``numpy.random.Generator``.
+    """
+    series = _indicator_part(indicator)
+    n_surrogates = _check_int(n_surrogates, "n_surrogates", 1)
+    if method not in ("phase", "ar1"):
+        raise ValueError(f"method must be 'phase' or 'ar1', got {method!r}")
+    if alternative not in ("two-sided", "increasing", "decreasing"):
+        raise ValueError(
+            f"alternative must be 'two-sided', 'increasing' or 'decreasing', got {alternative!r}"
+        )
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    tau = float(_kendall_tau_rows(series[None, :])[0])
+    make = _phase_surrogates if method == "phase" else _ar1_surrogates
+    chunk = max(1, 2**22 // series.size)
+    extreme = 0
+    for first in range(0, n_surrogates, chunk):
+        count = min(chunk, n_surrogates - first)
+        taus = _kendall_tau_rows(make(series, count, rng))
+        if alternative == "two-sided":
+            extreme += int(np.sum(np.abs(taus) >= abs(tau) - 1e-12))
+        elif alternative == "increasing":
+            extreme += int(np.sum(taus >= tau - 1e-12))
+        else:
+            extreme += int(np.sum(taus <= tau + 1e-12))
+    return KendallTrend(tau, (1 + extreme) / (1 + n_surrogates), n_surrogates, method, alternative)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line: indicators of a logged signal
+
+_TIME_COLUMNS = ("time", "t", "timestamp")
+_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+# Sampling steps may jitter by this fraction before a log counts as non-uniform.
+_UNIFORM_TOLERANCE = 0.01
+
+
+def _build_parser():
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m mjcsd.indicators",
+        description=(
+            "Resilience indicators of a logged signal (the paper's Section II): trailing "
+            "moving-average detrending over D samples, then rolling lag-1 autocorrelation "
+            "(AC1) and variance over W samples, per column, causal, NaN during warm-up. "
+            "Writes the input rows' time plus ac1_<column> and var_<column> per column, and "
+            "OUT.json beside OUT.csv with the settings (estimator, D, W, Fs); prints the "
+            "median AC1 per column."
+        ),
+    )
+    parser.add_argument("signals", metavar="SIGNALS.csv", help="CSV log with a header row")
+    parser.add_argument(
+        "--columns",
+        help="comma-separated signal columns (default: every numeric column but the time)",
+    )
+    parser.add_argument(
+        "--fs",
+        type=float,
+        help="sampling rate Fs [Hz]; may be omitted when a time column gives it",
+    )
+    parser.add_argument(
+        "--time-column",
+        help=f"name of the time column (default: the first of {', '.join(_TIME_COLUMNS)})",
+    )
+    parser.add_argument(
+        "--time-unit",
+        choices=tuple(_TIME_UNITS),
+        default="s",
+        help="unit of the time column (default: s)",
+    )
+    parser.add_argument(
+        "--detrend-window",
+        type=int,
+        help="D, samples of the trailing moving average (default: from --cutoff)",
+    )
+    parser.add_argument(
+        "--cutoff",
+        type=float,
+        help="Fm [Hz]: choose D = floor(Fs / (4 Fm)) and W = 8 D (the paper's rules)",
+    )
+    parser.add_argument("--window", type=int, help="W, samples of the AC1 window (default: 8 D)")
+    parser.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default="pearson",
+        help="AC1 convention: pearson (W-1 lagged pairs, each with its own mean, as pandas "
+        "autocorr and ewstools; default) or acf (one window mean, as R's acf)",
+    )
+    parser.add_argument(
+        "--resample",
+        type=float,
+        metavar="HZ",
+        help="first resample to a constant HZ by linear interpolation onto a uniform grid "
+        "starting at the first sample (the paper turns 1000 Hz logs into 500 Hz)",
+    )
+    parser.add_argument("--output", required=True, metavar="OUT.csv", help="output CSV")
+    parser.add_argument("--plot", metavar="FILE.png", help="also draw the signals and their AC1")
+    return parser
+
+
+def _atomic_write_text(path: str, text: str) -> None:
+    import os
+    import tempfile
+
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(
+        dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+    )
+    try:
+        with os.fdopen(handle, "w", newline="") as stream:
+            stream.write(text)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+        raise
+
+
+def _load_log(args, parser):
+    """Read the CSV, pick and check the time and signal columns; returns (time, table, fs)."""
+    import pandas as pd
+
+    try:
+        table = pd.read_csv(args.signals)
+    except FileNotFoundError:
+        parser.error(f"{args.signals}: no such file")
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
+        parser.error(f"{args.signals}: not a readable CSV ({str(error).splitlines()[0]})")
+    table.columns = [str(name).strip() for name in table.columns]
+
+    time_column = args.time_column
+    if time_column is not None and time_column not in table.columns:
+        parser.error(f"time column {time_column!r} is not in {args.signals}")
+    if time_column is None:
+        lowered = {name.lower(): name for name in table.columns}
+        time_column = next((lowered[c] for c in _TIME_COLUMNS if c in lowered), None)
+
+    if args.columns:
+        columns = [name.strip() for name in args.columns.split(",") if name.strip()]
+        missing = [name for name in columns if name not in table.columns]
+        if missing:
+            parser.error(
+                f"column(s) {', '.join(missing)} not in {args.signals} "
+                f"(it has: {', '.join(table.columns)})"
+            )
+    else:
+        columns = [
+            name
+            for name in table.columns
+            if name != time_column and pd.api.types.is_numeric_dtype(table[name])
+        ]
+        if not columns:
+            parser.error(f"{args.signals} has no numeric signal column")
+    if len(table) == 0:
+        parser.error(f"{args.signals} has no data rows")
+
+    signals = {}
+    for name in columns:
+        values = pd.to_numeric(table[name], errors="coerce").to_numpy(dtype=float)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row = int(np.argmax(bad))
+            raw = table[name].iloc[row]
+            problem = "is missing (NaN)" if pd.isna(raw) else f"is not a finite number ({raw!r})"
+            parser.error(f"column {name!r} row {row + 1}: value {problem}")
+        signals[name] = values
+
+    time = None
+    if time_column is not None:
+        time = pd.to_numeric(table[time_column], errors="coerce").to_numpy(dtype=float)
+        bad = ~np.isfinite(time)
+        if bad.any():
+            row = int(np.argmax(bad))
+            parser.error(
+                f"time column {time_column!r} row {row + 1}: "
+                f"{table[time_column].iloc[row]!r} is not a finite number"
+            )
+        steps = np.diff(time)
+        if steps.size and not (steps > 0).all():
+            row = int(np.argmax(~(steps > 0))) + 2
+            parser.error(f"time column {time_column!r} is not strictly increasing at row {row}")
+        time = time * _TIME_UNITS[args.time_unit]
+    return time_column, time, columns, signals
+
+
+def _sampling(args, parser, time_column, time, n):
+    """Sampling rate of the log and the time of each row (seconds)."""
+    if args.fs is not None and not (math.isfinite(args.fs) and args.fs > 0):
+        parser.error(f"--fs must be positive, got {args.fs}")
+    if time is None:
+        if args.fs is None:
+            parser.error("no time column found: pass --fs (or --time-column)")
+        return args.fs, np.arange(n) / args.fs
+    if n < 2:
+        parser.error("the log needs at least 2 rows")
+    steps = np.diff(time)
+    step = float(np.median(steps))
+    fs = float(f"{1.0 / step:.9g}")  # drop the round-off of decimal time stamps
+    if args.fs is not None and abs(args.fs - fs) > _UNIFORM_TOLERANCE * args.fs:
+        parser.error(
+            f"--fs {args.fs} Hz disagrees with time column {time_column!r} ({fs:.6g} Hz); "
+            "check --time-unit"
+        )
+    spread = float(np.max(np.abs(steps - step))) / step
+    if args.resample is None and spread > _UNIFORM_TOLERANCE:
+        parser.error(
+            f"time column {time_column!r} is not uniformly sampled (steps vary by "
+            f"{100 * spread:.3g} % of {step:.6g} s): pass --resample HZ"
+        )
+    return (args.fs if args.fs is not None else fs), time
+
+
+def main(argv=None) -> int:
+    """Command-line entry point (``mjcsd-indicators``, ``python -m mjcsd.indicators``)."""
+    import json
+    import os
+
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    time_column, time, columns, signals = _load_log(args, parser)
+    fs, time = _sampling(args, parser, time_column, time, len(next(iter(signals.values()))))
+
+    resampled_from = None
+    if args.resample is not None:
+        if not (math.isfinite(args.resample) and args.resample > 0):
+            parser.error(f"--resample must be positive, got {args.resample}")
+        grid = time[0] + np.arange(int(math.floor((time[-1] - time[0]) * args.resample * (1 + 1e-12))) + 1) / args.resample
+        signals = {name: np.interp(grid, time, values) for name, values in signals.items()}
+        resampled_from, time, fs = fs, grid, args.resample
+
+    detrend_window, window = args.detrend_window, args.window
+    try:
+        if detrend_window is None:
+            if args.cutoff is None:
+                parser.error("pass --detrend-window D (or --cutoff Fm to apply the paper's rule)")
+            detrend_window, rule_window = indicator_windows(fs, args.cutoff)
+            window = rule_window if window is None else window
+        elif window is None:
+            window = 8 * detrend_window
+        matrix = np.column_stack([signals[name] for name in columns])
+        ac1 = resilience_indicator(matrix, detrend_window, window, args.estimator)
+        variance = rolling_variance(moving_average_detrend(matrix, detrend_window), window)
+        medians = np.atleast_1d(median_ac1(ac1))
+    except ValueError as error:
+        parser.error(str(error))
+
+    import pandas as pd
+
+    out = {"time": time}
+    for index, name in enumerate(columns):
+        out[f"ac1_{name}"] = ac1[:, index]
+        out[f"var_{name}"] = variance[:, index]
+    settings = {
+        "source": os.path.abspath(args.signals),
+        "columns": columns,
+        "ac1_estimator": args.estimator,
+        "detrend_window": detrend_window,
+        "ac1_window": window,
+        "variance_ddof": 1,
+        "variance_of": "detrended signal",
+        "sampling_rate_hz": fs,
+        "detrend_cutoff_hz": detrend_cutoff_hz(fs, detrend_window),
+        "resampled_from_hz": resampled_from,
+        "resampling": None if resampled_from is None else "linear interpolation onto a uniform grid",
+        "time_column": time_column,
+        "median_ac1": dict(zip(columns, map(float, medians))),
+    }
+    _atomic_write_text(args.output, pd.DataFrame(out).to_csv(index=False))
+    _atomic_write_text(os.path.splitext(args.output)[0] + ".json", json.dumps(settings, indent=2) + "\n")
+    if args.plot:
+        from mjcsd.plots.indicators import plot_signals_and_ac1
+
+        plot_signals_and_ac1(
+            time,
+            {name: signals[name] for name in columns},
+            {name: ac1[:, i] for i, name in enumerate(columns)},
+            path=args.plot,
+            title=f"AC1 ({args.estimator}), D = {detrend_window}, W = {window}, Fs = {fs:g} Hz",
+        )
+
+    print(
+        f"median AC1 ({args.estimator} estimator, D = {detrend_window}, W = {window}, "
+        f"Fs = {fs:g} Hz) over the valid part:"
+    )
+    width = max(len(name) for name in columns)
+    for name, value in zip(columns, medians):
+        print(f"  {name:<{width}}  {value:+.4f}")
+    print(f"wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -236,3 +236,197 @@ def test_bad_input_raises_one_line_value_error(call, message):
         call(x)
     assert message in str(error.value)
     assert "\n" not in str(error.value)
+
+
+# --- streaming monitor -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("estimator", ind.ESTIMATORS)
+@pytest.mark.parametrize("detrend_window", [None, 1, 3, 6, 40])
+def test_monitor_equals_batch(estimator, detrend_window):
+    rng = np.random.default_rng(20)
+    x = 1100.0 + 0.01 * ar1(rng, 3000, 0.5)
+    monitor = ind.AC1Monitor(detrend_window, 24, estimator=estimator)
+    streamed = np.array([monitor.push(v) for v in x])
+    if detrend_window is None:
+        batch = ind.rolling_ac1(x, 24, estimator)
+    else:
+        batch = ind.resilience_indicator(x, detrend_window, 24, estimator)
+    assert isinstance(streamed[0], float)
+    np.testing.assert_array_equal(np.isnan(streamed), np.isnan(batch))
+    if detrend_window != 1:  # D = 1 detrends to zeros: AC1 is NaN throughout
+        np.testing.assert_allclose(streamed, batch, rtol=0, atol=1e-11, equal_nan=True)
+
+
+def test_monitor_multichannel_and_reset():
+    rng = np.random.default_rng(21)
+    x = ar1(rng, 800, 0.6, channels=4) + np.array([900.0, 1000.0, 1100.0, 1200.0])
+    monitor = ind.AC1Monitor(3, 24, channels=4, estimator="acf")
+    first = np.array([monitor.push(row) for row in x])
+    assert first.shape == x.shape
+    np.testing.assert_allclose(first, ind.resilience_indicator(x, 3, 24, "acf"), atol=1e-11, equal_nan=True)
+    monitor.reset()
+    again = np.array([monitor.push(row) for row in x])
+    np.testing.assert_allclose(again, first, atol=1e-13, equal_nan=True)
+
+
+def test_monitor_stays_accurate_over_a_million_pushes():
+    # A drifting, oscillating rotor speed with tiny noise: running sums without refresh would
+    # drift; compare the last stretch with the naive per-window formula.
+    rng = np.random.default_rng(22)
+    n, d, w = 1_000_000, 3, 24
+    t = np.arange(n) / 500.0
+    x = 1100.0 + 50.0 * np.sin(0.3 * t) + 0.001 * t + 0.01 * rng.standard_normal(n)
+    monitor = ind.AC1Monitor(d, w)
+    push = monitor.push
+    values = x.tolist()
+    streamed = [push(v) for v in values]
+    worst = 0.0
+    for end in list(range(n - 300, n)) + list(rng.integers(d + w, n, 300)):
+        segment = x[end - d - w + 2 : end + 1]
+        detrended = naive_detrend(segment, d)[d - 1 :]
+        worst = max(worst, abs(streamed[end] - np.corrcoef(detrended[:-1], detrended[1:])[0, 1]))
+    assert worst < 1e-9
+
+
+def test_monitor_rejects_bad_samples():
+    monitor = ind.AC1Monitor(3, 24, channels=2)
+    with pytest.raises(ValueError, match="expects 2 channel values"):
+        monitor.push([1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="not finite"):
+        monitor.push([1.0, np.nan])
+    single = ind.AC1Monitor(3, 24)
+    with pytest.raises(ValueError, match="not finite"):
+        single.push(np.inf)
+    with pytest.raises(ValueError, match="AC1 window W must be >= 3"):
+        ind.AC1Monitor(3, 2)
+    with pytest.raises(ValueError, match="detrend window D must be >= 1"):
+        ind.AC1Monitor(0, 24)
+
+
+# --- the paper's parameter rules ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "sampling_rate, cutoff, expected",
+    [
+        (100.0, 6.25, (4, 32)),  # cart-pole, Section III-A-2
+        (250.0, 20.0, (3, 24)),  # quadrotor simulation, Section III-B-3
+        (500.0, 20.0, (6, 48)),  # flights, Section IV-A
+    ],
+)
+def test_indicator_windows_reproduce_the_papers_choices(sampling_rate, cutoff, expected):
+    assert tuple(ind.indicator_windows(sampling_rate, cutoff)) == expected
+
+
+def test_indicator_windows_rounding_and_errors():
+    # 0.3 / (4 * 0.025) is 2.9999999999999996 in floating point: still D = 3.
+    assert 0.3 / (4 * 0.025) < 3
+    assert ind.indicator_windows(0.3, 0.025).detrend_window == 3
+    assert ind.indicator_windows(500, 20, window_factor=16) == (6, 96)
+    assert ind.detrend_cutoff_hz(100, 4) == pytest.approx(6.25)
+    with pytest.raises(ValueError, match="above Fs / 4"):
+        ind.indicator_windows(100, 30)
+    with pytest.raises(ValueError, match="must be >= 8"):
+        ind.indicator_windows(100, 6.25, window_factor=4)
+    with pytest.raises(ValueError, match="positive"):
+        ind.indicator_windows(-1, 6.25)
+
+
+def test_chi2_survival_against_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    for dof in (1, 2, 3, 8, 9, 29):
+        for value in (0.01, 0.5, 3.0, 12.0, 40.0):
+            assert ind.chi2_survival(value, dof) == pytest.approx(stats.chi2.sf(value, dof), rel=1e-9, abs=1e-300)
+
+
+def test_ljung_box_against_formula_and_scipy_chi2():
+    stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(23)
+    e = rng.standard_normal(500)
+    n, h = e.size, 7
+    c = e - e.mean()
+    r = [np.sum(c[k:] * c[:-k]) / np.sum(c * c) for k in range(1, h + 1)]
+    q = n * (n + 2) * sum(rk**2 / (n - k) for k, rk in enumerate(r, start=1))
+    statistic, p_value = ind.ljung_box(e, h, fitted_parameters=1)
+    assert statistic == pytest.approx(q, rel=1e-12)
+    assert p_value == pytest.approx(stats.chi2.sf(q, h - 1), rel=1e-9)
+
+
+def test_ar1_detrend_window_is_the_smallest_passing():
+    # AR(1) noise plus a slow drift and a slow oscillation: small D leave the drift's trace.
+    rng = np.random.default_rng(24)
+    n = 6000
+    t = np.arange(n)
+    x = ar1(rng, n, 0.3) + 0.002 * t + 5.0 * np.sin(2 * np.pi * t / 400)
+    result = ind.ar1_detrend_window(x, lags=10)
+    d = result.detrend_window
+    for smaller in range(2, d):
+        detrended = ind.moving_average_detrend(x, smaller)[smaller - 1 :]
+        assert ind.ljung_box(ind.fit_ar1(detrended)[1], 10, 1)[1] <= 0.05
+    detrended = ind.moving_average_detrend(x, d)[d - 1 :]
+    phi, residuals = ind.fit_ar1(detrended)
+    assert phi == pytest.approx(result.ar1_coefficient)
+    assert result.p_value > 0.05
+    with pytest.raises(ValueError, match="no detrend window"):
+        ind.ar1_detrend_window(np.sin(np.arange(400) / 3.0) + 1e-3 * rng.standard_normal(400), max_detrend_window=3)
+
+
+# --- Kendall trend ---------------------------------------------------------------------------
+
+
+def test_kendall_tau_against_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(25)
+    for n in (3, 10, 257, 1000):
+        y = rng.standard_normal(n)
+        tied = np.round(2 * y)
+        for series in (y, tied):
+            expected = stats.kendalltau(np.arange(n), series).statistic
+            assert ind.kendall_tau(series) == pytest.approx(expected, abs=1e-12)
+    assert ind.kendall_tau(np.r_[np.nan, np.nan, 1.0, 2.0, 3.0]) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("method", ["phase", "ar1"])
+def test_surrogate_p_value_is_not_falsely_significant(method):
+    # Trendless AR(1) signals: the naive Kendall test on the overlapping-window AC1 rejects
+    # far too often; the surrogate test rejects at about its nominal 5 %.
+    stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(26)
+    replicates, naive_rejections, p_values = 60, 0, []
+    for _ in range(replicates):
+        indicator = ind.rolling_ac1(ar1(rng, 1200, 0.5), 100)
+        finite = indicator[np.isfinite(indicator)]
+        naive_rejections += stats.kendalltau(np.arange(finite.size), finite).pvalue < 0.05
+        p_values.append(ind.kendall_trend(indicator, rng=rng, n_surrogates=99, method=method).p_value)
+    p_values = np.array(p_values)
+    assert naive_rejections / replicates > 0.4
+    assert np.mean(p_values < 0.05) <= 0.15
+    if method == "phase":  # keeps the indicator's autocorrelation exactly: roughly uniform p
+        assert 0.3 < np.mean(p_values) < 0.7
+    # (an AR(1) only approximates the windows' triangular autocorrelation; measured here it is
+    # conservative: no false rejections, mean p about 0.67)
+
+
+def test_surrogate_test_detects_a_real_trend():
+    rng = np.random.default_rng(27)
+    n = 3000
+    rho = np.linspace(0.1, 0.9, n)
+    x = np.zeros(n)
+    for t in range(1, n):
+        x[t] = rho[t] * x[t - 1] + rng.standard_normal()
+    indicator = ind.resilience_indicator(x, 3, 100)
+    result = ind.kendall_trend(indicator, rng=rng, n_surrogates=199, alternative="increasing")
+    assert result.tau > 0.3
+    assert result.p_value < 0.05
+    again = ind.kendall_trend(indicator, rng=np.random.default_rng(5), n_surrogates=199)
+    assert again == ind.kendall_trend(indicator, rng=np.random.default_rng(5), n_surrogates=199)
+
+
+def test_kendall_trend_bad_input():
+    with pytest.raises(ValueError, match="Generator"):
+        ind.kendall_trend(np.arange(10.0), rng=1)
+    with pytest.raises(ValueError, match="constant"):
+        ind.kendall_trend(np.ones(10), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="method must be"):
+        ind.kendall_trend(np.arange(10.0), rng=np.random.default_rng(0), method="shuffle")
