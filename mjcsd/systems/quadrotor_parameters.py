@@ -70,9 +70,66 @@ class QuadrotorParameters:
 class QuadrotorSensing:
     """White measurement noise on the state fed to the controller (Section III-B-2)."""
 
-    sigma_attitude: float = 0.01  # [rad]
-    sigma_velocity: float = 0.01  # [m / s]
-    sigma_rate: float = 0.009  # [rad / s]
+    sigma_attitude: float = 0.01  # [rad], on each ZYX Euler angle
+    sigma_velocity: float = 0.01  # [m / s], on each NED velocity component
+    sigma_rate: float = 0.009  # [rad / s], on each FRD body rate
+    # The paper states no position noise; 0 keeps its setting (motion capture is precise).
+    sigma_position: float = 0.0  # [m], on each NED position component
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{field.name} must be a non-negative finite number, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EscTelemetry:
+    """Rotor-speed measurement as reported by an ESC over bidirectional DShot (not in the paper).
+
+    The real craft's rotor speeds come from the ESCs through bidirectional DShot (Section IV-A).
+    The ESC times one electrical revolution and sends its period in microseconds as a 9-bit
+    mantissa and a 3-bit exponent (period = mantissa << exponent), so the reported speed is
+    quantised to 1/256..1/512 of its value (at hover, 1104 rad/s with 7 pole pairs: an 813 us
+    period sent in 2 us steps, about 2.7 rad/s).  Timing jitter of the zero-crossing detection is
+    modelled as white Gaussian noise on the period, `period_jitter_us` (0.5 us: half the
+    protocol's 1 us resolution; a stated choice, not a measured value).
+    `pole_pairs` = 7 is the 12N14P stator/magnet layout of common 3-inch motors (1404..2004).
+    """
+
+    pole_pairs: int = 7
+    period_jitter_us: float = 0.5  # [us] standard deviation
+    quantise: bool = True
+
+    def __post_init__(self) -> None:
+        if int(self.pole_pairs) != self.pole_pairs or self.pole_pairs < 1:
+            raise ValueError(f"pole_pairs must be a positive integer, got {self.pole_pairs!r}")
+        if not (math.isfinite(self.period_jitter_us) and self.period_jitter_us >= 0):
+            raise ValueError(f"period_jitter_us must be >= 0, got {self.period_jitter_us!r}")
+
+    def measure(self, rotor_speeds: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """ESC-reported rotor speeds [rad/s] for true speeds `rotor_speeds` [rad/s].
+
+        A rotor at or below zero speed reports 0 (an ESC reports no period when stopped); the
+        longest period the encoding holds, 511 << 7 us, is the slowest speed it reports.
+        """
+        omega = np.asarray(rotor_speeds, dtype=float)
+        jitter = (self.period_jitter_us * rng.standard_normal(omega.shape)).tolist()
+        scale = 2.0 * math.pi * 1e6 / self.pole_pairs  # omega [rad/s] * period [us]
+        reported = []
+        # Four numbers: plain Python floats are several times faster than numpy here.
+        for speed, dt in zip(omega.tolist(), jitter):
+            if not math.isfinite(speed) or speed <= 0.0:
+                reported.append(speed if not math.isfinite(speed) else 0.0)
+                continue
+            period = max(scale / speed + dt, 1.0)  # [us] per electrical turn
+            if self.quantise:
+                # Betaflight's encoding: the smallest exponent whose mantissa fits in 9 bits.
+                exponent = min(7, max(0, math.ceil(math.log2(period / 511.0))))
+                step = float(1 << exponent)
+                period = min(511, max(1, round(period / step))) * step
+            reported.append(scale / period)
+        return np.array(reported).reshape(omega.shape)
 
 
 CONTROL_RATE_HZ = 250.0  # Section III-B-2: the simulation and controller run at 250 Hz
@@ -83,11 +140,20 @@ class RotorLimits:
     """Rotor-speed limits [rad/s]; not in the paper (see DESIGN.md), so chosen and justified here.
 
     The maximum decides the loss-of-control study: with no limit INDI never lost control in
-    exploration.  The values and their justification are owned by `mjcsd.systems.quadrotor`.
+    exploration.  It is set by thrust, not by motor speed: the paper's kappa is the real craft's
+    effective coefficient, and what a 3-inch motor and prop can deliver is best known as static
+    thrust.  Manufacturers' thrust tables for 3-inch props on 1404..1507 motors at 4S list about
+    350..500 g per motor at full throttle; with four motors on this 433 g craft that is a
+    thrust-to-weight ratio of 3.2..4.6.  `omega_max` = 2200 rad/s (21 krpm) gives
+    T/W = (omega_max / omega_hover)^2 = (2200 / 1104)^2 = 3.97, i.e. 430 g per motor, the
+    middle of that range.  (A motor-speed argument, KV x battery voltage x ~0.7 loaded, would
+    allow 25..35 krpm, which with the paper's kappa would mean T/W 5..10: not a 3-inch craft.)
+    `omega_min` = 300 rad/s (2.9 krpm) is Betaflight's dynamic idle range for small quads
+    (2.5..4 krpm), which keeps the ESC synchronised; it is 7 % of the hover thrust per rotor.
     """
 
-    omega_min: float = 200.0  # [rad/s] idle speed that keeps the ESC spinning
-    omega_max: float = 2300.0  # [rad/s] loaded top speed of a 3-inch motor and prop
+    omega_min: float = 300.0  # [rad/s] idle speed that keeps the ESC spinning
+    omega_max: float = 2200.0  # [rad/s] full-throttle speed of a 3-inch motor and prop
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.omega_min) and math.isfinite(self.omega_max)):
@@ -95,6 +161,19 @@ class RotorLimits:
         if not (0.0 <= self.omega_min < self.omega_max):
             raise ValueError(
                 f"need 0 <= omega_min < omega_max, got {self.omega_min!r} and {self.omega_max!r}")
+
+    def thrust_to_weight(self, parameters: QuadrotorParameters = QuadrotorParameters()) -> float:
+        """Thrust-to-weight ratio of four healthy rotors at `omega_max`: (omega_max / omega_hover)^2."""
+        return (self.omega_max / parameters.hover_rotor_speed()) ** 2
+
+    @classmethod
+    def from_thrust_to_weight(cls, thrust_to_weight: float, omega_min: float = 300.0,
+                              parameters: QuadrotorParameters = QuadrotorParameters()) -> "RotorLimits":
+        """Limits whose `omega_max` gives the thrust-to-weight ratio `thrust_to_weight`."""
+        if not (math.isfinite(thrust_to_weight) and thrust_to_weight > 0):
+            raise ValueError(f"thrust_to_weight must be positive, got {thrust_to_weight!r}")
+        return cls(omega_min=omega_min,
+                   omega_max=parameters.hover_rotor_speed() * math.sqrt(thrust_to_weight))
 
 
 @dataclasses.dataclass(frozen=True)

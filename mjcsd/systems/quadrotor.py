@@ -1,0 +1,470 @@
+"""The 3-inch quadrotor as a MuJoCo plant: rotor dynamics, loss of effectiveness, blade imbalance, sensing.
+
+`QuadrotorPlant` flies `assets/scene.xml` (which includes `assets/quadrotor.xml`) at the
+controller's rate (250 Hz, paper Section III-B-2) and reproduces the paper's rotor-local model
+(eqs. appE_rtrlcl_model_F and appE_rtrlcl_model_M with first-order rotor speeds) in MuJoCo; a
+test checks it against an independent RK4 integration of those equations.  On top of the paper
+it offers rotor-speed limits, a per-rotor loss of thrust effectiveness that starts at a chosen
+time, the rotating imbalance force of a damaged blade (off by default), the paper's measurement
+noise and ESC-style rotor-speed telemetry.  Everything the controller sees is in the paper's
+frames: inertial north-east-down (NED) and body forward-right-down (FRD).
+
+How omega-dot = (omega_cmd - omega) / tau and thrust kappa omega^2 are realised in MuJoCo: over
+a control period the command c is constant, so omega(t) = c + d exp(-t / tau) with
+d = omega(0) - c, and omega^2 = c^2 + 2 c d exp(-t / tau) + d^2 exp(-2 t / tau).  Each rotor has
+three site actuators, one per term (see the comment in `assets/quadrotor.xml`): a plain one with
+ctrl = c^2 and two first-order `filter` actuators (time constants tau and tau / 2, ctrl 0) whose
+activations are set to 2 c d and d^2 at the start of the period and then decay exactly as the
+exponentials, integrated by MuJoCo's RK4 together with the body.  So the force inside a period
+is the continuous omega(t)^2, not a held sample, and a whole period is one
+`mj_step(nstep=k)` call with no Python work per substep.  The rotor speed itself is kept in
+closed form (exact for a held command).  Loss of effectiveness lambda scales the thrust gear
+kappa -> lambda kappa of all three actuators of the rotor (thrust and, through the site's
+lever, roll and pitch moments); the yaw gear nu is unchanged (eq. loe, DESIGN.md).
+
+Frames: MuJoCo world x north, y west, z up, with its origin at the NED origin; body x forward,
+y left, z up.  Both conversions to NED / FRD are the rotation S = diag(1, -1, -1) (a half turn
+about x), so a NED/FRD vector is S times the MuJoCo one and R_ned_frd = S R_world_body S.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjcsd.systems.quadrotor_parameters import (
+    CONTROL_RATE_HZ,
+    ROTOR_YAW_SIGN,
+    EscTelemetry,
+    QuadrotorMeasurement,
+    QuadrotorParameters,
+    QuadrotorSensing,
+    RotorLimits,
+)
+
+SCENE_PATH = Path(__file__).resolve().parents[2] / "assets" / "scene.xml"
+
+# MJCF names used by code (ids are looked up once, in the constructor).
+BODY = "quadrotor"
+ROOT_JOINT = "root"
+IMU_SITE = "imu"
+ROTOR_SITES = ("rotor1", "rotor2", "rotor3", "rotor4")
+ROTOR_PROPS = tuple(f"{site}_prop" for site in ROTOR_SITES)
+THRUST_ACTUATORS = tuple(f"{site}_thrust" for site in ROTOR_SITES)
+THRUST_CROSS_ACTUATORS = tuple(f"{site}_thrust_cross" for site in ROTOR_SITES)
+THRUST_SQUARE_ACTUATORS = tuple(f"{site}_thrust_square" for site in ROTOR_SITES)
+IMBALANCE_ACTUATORS = tuple((f"{site}_imbalance_x", f"{site}_imbalance_y") for site in ROTOR_SITES)
+HOVER_KEY = "hover"
+CHASE_CAMERA = "chase"
+WIDE_CAMERA = "wide"
+
+# Physics rates [Hz].  Without vibration, one RK4 step per 4 ms control period is the paper's
+# own scheme (Section III-B-2: 250 Hz, RK4) and, because omega(t)^2 is continuous inside the
+# step (see above), it matches a finely integrated rotor-local model to ~0.2 mm over 3 s of
+# random commands (500 Hz: ~0.01 mm; see tests and benchmarks).  A blade imbalance turns at
+# ~176 Hz at hover, above the 125 Hz Nyquist rate of 250 Hz, so it needs ~23 substeps per
+# revolution: 4 kHz.
+PHYSICS_RATE_HZ = 250.0
+PHYSICS_RATE_WITH_VIBRATION_HZ = 4000.0
+
+_FLIP = np.array([1.0, -1.0, -1.0])  # S = diag(1, -1, -1): MuJoCo (z-up) <-> NED / FRD
+
+
+@dataclasses.dataclass(frozen=True)
+class BladeImbalance:
+    """Rotating imbalance of a damaged propeller: in-plane force m_u r_u omega^2 at the rotor.
+
+    The force turns with the rotor angle phi_i (phi_i-dot = omega_i, in the rotor's spin
+    direction, which is opposite to its yaw reaction torque).  Default: a 3-inch tri-blade
+    polycarbonate prop with 3 mm cut off one blade tip: tip chord ~8 mm x thickness ~0.6 mm x
+    3 mm x 1.2 g/cm^3 = 17 mg, rounded to 20 mg, missing at ~35 mm from the hub, so
+    m_u r_u = 7e-7 kg m; at hover (1104 rad/s) that is 0.85 N, 20 % of the weight, at 176 Hz.
+    `rotor` is 1..4; the paper's flights damage rotor 3 (aft left).
+    """
+
+    rotor: int = 3
+    imbalance_mass_kg: float = 20e-6  # m_u [kg]
+    imbalance_radius_m: float = 0.035  # r_u [m]
+
+    def __post_init__(self) -> None:
+        if self.rotor not in (1, 2, 3, 4):
+            raise ValueError(f"rotor must be 1..4, got {self.rotor!r}")
+        for name in ("imbalance_mass_kg", "imbalance_radius_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
+
+    @property
+    def imbalance(self) -> float:
+        """m_u r_u [kg m]."""
+        return self.imbalance_mass_kg * self.imbalance_radius_m
+
+    def force_amplitude(self, rotor_speed: float) -> float:
+        """|F| = m_u r_u omega^2 [N] at rotor speed `rotor_speed` [rad/s]."""
+        return self.imbalance * rotor_speed ** 2
+
+
+def loss_of_effectiveness_vector(loss: float, rotor: int) -> tuple[float, float, float, float]:
+    """lambda per rotor for a fractional thrust loss `loss` (0.2 = 20 % lost) on `rotor` (1..4)."""
+    if not (math.isfinite(loss) and 0.0 <= loss < 1.0):
+        raise ValueError(f"loss must be in [0, 1), got {loss!r}")
+    if rotor not in (1, 2, 3, 4):
+        raise ValueError(f"rotor must be 1..4, got {rotor!r}")
+    lambdas = [1.0, 1.0, 1.0, 1.0]
+    lambdas[rotor - 1] = 1.0 - loss
+    return tuple(lambdas)
+
+
+def euler_from_rotation(rotation: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (roll, pitch, yaw) [rad] of a body -> inertial rotation matrix."""
+    roll = math.atan2(rotation[2, 1], rotation[2, 2])
+    pitch = -math.asin(min(1.0, max(-1.0, rotation[2, 0])))
+    yaw = math.atan2(rotation[1, 0], rotation[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def rotation_from_euler(euler: np.ndarray) -> np.ndarray:
+    """Body -> inertial rotation matrix of ZYX Euler angles (roll, pitch, yaw) [rad]."""
+    roll, pitch, yaw = euler
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([  # the ZYX product Rz(yaw) Ry(pitch) Rx(roll)
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
+               physics_rate_hz: float = PHYSICS_RATE_HZ) -> mujoco.MjModel:
+    """Compile `assets/scene.xml` with mass, inertia, rotor coefficients, tau and gravity from `parameters`."""
+    spec = mujoco.MjSpec.from_file(str(SCENE_PATH))
+    spec.option.timestep = 1.0 / physics_rate_hz
+    spec.option.gravity = [0.0, 0.0, -parameters.gravity]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    body = spec.body(BODY)
+    body.mass = parameters.mass
+    body.inertia = list(parameters.inertia)
+    body.ipos = [0.0, 0.0, 0.0]
+    body.iquat = [1.0, 0.0, 0.0, 0.0]
+    for i in range(4):
+        gear = _rotor_gear(parameters, i, 1.0)
+        for names in (THRUST_ACTUATORS, THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS):
+            spec.actuator(names[i]).gear = gear
+        spec.actuator(THRUST_CROSS_ACTUATORS[i]).dynprm[0] = parameters.motor_tau
+        spec.actuator(THRUST_SQUARE_ACTUATORS[i]).dynprm[0] = parameters.motor_tau / 2.0
+        site = spec.site(ROTOR_SITES[i])
+        site.pos = [site.pos[0] / abs(site.pos[0]) * parameters.arm,
+                    site.pos[1] / abs(site.pos[1]) * parameters.arm, site.pos[2]]
+    key = spec.key(HOVER_KEY)
+    ctrl = np.zeros(len(spec.actuators))
+    ctrl[:4] = parameters.hover_rotor_speed() ** 2
+    key.ctrl = ctrl
+    return spec.compile()
+
+
+def _rotor_gear(parameters: QuadrotorParameters, rotor_index: int, loss_of_effectiveness: float) -> list[float]:
+    # Thrust lambda kappa along site z-up; yaw reaction s_i nu about z-down is -s_i nu about z-up.
+    return [0.0, 0.0, loss_of_effectiveness * parameters.thrust_coefficient,
+            0.0, 0.0, -ROTOR_YAW_SIGN[rotor_index] * parameters.yaw_coefficient]
+
+
+class QuadrotorPlant:
+    """The quadrotor stepped at the control rate; measurements in NED / FRD.
+
+    Parameters
+    ----------
+    parameters : the paper's physical parameters.
+    sensing : white measurement noise (the paper's sigma_att, sigma_vel, sigma_rate).
+    rotor_limits : commands are clipped to [omega_min, omega_max] (not in the paper).
+    loss_of_effectiveness : lambda_i in (0, 1] per rotor (eq. loe), active from `fault_start_s`.
+    fault_start_s : time [s] the fault starts; it takes effect at the first control period that
+        starts at or after it (0: from the start).
+    vibration : a `BladeImbalance`, or None (default: no imbalance, as in the paper).
+    physics_rate_hz : MuJoCo RK4 rate, an integer multiple of the control rate; default
+        `PHYSICS_RATE_HZ` (250 Hz, one RK4 step per period) without vibration, `PHYSICS_RATE_WITH_VIBRATION_HZ` (4 kHz) with.
+    rotor_speed_noise : an `EscTelemetry` (default: DShot period quantisation and 0.5 us jitter)
+        or None for exact rotor-speed measurements.
+    """
+
+    control_dt: float = 1.0 / CONTROL_RATE_HZ
+
+    def __init__(self, parameters: QuadrotorParameters = QuadrotorParameters(), *,
+                 sensing: QuadrotorSensing = QuadrotorSensing(),
+                 rotor_limits: RotorLimits | None = RotorLimits(),
+                 loss_of_effectiveness=(1.0, 1.0, 1.0, 1.0),
+                 fault_start_s: float = 0.0,
+                 vibration: BladeImbalance | None = None,
+                 physics_rate_hz: float | None = None,
+                 rotor_speed_noise: EscTelemetry | None = EscTelemetry()) -> None:
+        lambdas = np.asarray(loss_of_effectiveness, dtype=float)
+        if lambdas.shape != (4,) or not np.all((lambdas > 0) & (lambdas <= 1)):
+            raise ValueError(f"loss_of_effectiveness must be four numbers in (0, 1], got {loss_of_effectiveness!r}")
+        if not (math.isfinite(fault_start_s) and fault_start_s >= 0):
+            raise ValueError(f"fault_start_s must be >= 0, got {fault_start_s!r}")
+        if physics_rate_hz is None:
+            physics_rate_hz = PHYSICS_RATE_HZ if vibration is None else PHYSICS_RATE_WITH_VIBRATION_HZ
+        substeps = physics_rate_hz / CONTROL_RATE_HZ
+        if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
+            raise ValueError(
+                f"physics_rate_hz must be a multiple of the {CONTROL_RATE_HZ:g} Hz control rate, got {physics_rate_hz!r}")
+        self.parameters = parameters
+        self.sensing = sensing
+        self.rotor_limits = rotor_limits
+        self.loss_of_effectiveness = lambdas
+        self.fault_start_s = float(fault_start_s)
+        self.vibration = vibration
+        self.rotor_speed_noise = rotor_speed_noise
+        self.physics_rate_hz = float(physics_rate_hz)
+        self.substeps = int(round(substeps))
+
+        self.model = load_model(parameters, self.physics_rate_hz)
+        # The paper's sensing is noise on the state, not an IMU: skip the IMU sensors (a quarter
+        # of the step's cost).  Clear the flag to read body_gyro / body_linacc / body_quat.
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+        self.data = mujoco.MjData(self.model)
+        actuator = lambda name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)  # noqa: E731
+        self._thrust_ids = np.array([actuator(n) for n in THRUST_ACTUATORS])
+        self._thrust_ctrl = _as_slice(self._thrust_ids)
+        self._cross_ids = np.array([actuator(n) for n in THRUST_CROSS_ACTUATORS])
+        self._square_ids = np.array([actuator(n) for n in THRUST_SQUARE_ACTUATORS])
+        self._cross_act = _as_slice(self.model.actuator_actadr[self._cross_ids])
+        self._square_act = _as_slice(self.model.actuator_actadr[self._square_ids])
+        self._rotor_gear_ids = np.concatenate([self._thrust_ids, self._cross_ids, self._square_ids])
+        self._hover_key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY)
+        self._spin = _spin_sign()
+        if vibration is not None:
+            self._imbalance_ids = np.array([actuator(n) for n in IMBALANCE_ACTUATORS[vibration.rotor - 1]])
+        self._decay = math.exp(-self.control_dt / parameters.motor_tau)
+        self._rng = np.random.default_rng(0)
+        self.reset(self._rng)
+
+    # ----------------------------------------------------------------- episode interface
+
+    def reset(self, rng: np.random.Generator, *, position=(0.0, 0.0, 0.0), yaw: float = 0.0) -> None:
+        """Start level at `position` (NED) [m] with heading `yaw` [rad], at rest, rotors at hover speed."""
+        self._rng = rng
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self._hover_key)
+        self.data.qpos[0:3] = _FLIP * np.asarray(position, dtype=float)
+        # A heading yaw about z-down is a turn of -yaw about the world's z-up.
+        self.data.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2))
+        self.data.qvel[:] = 0.0
+        self.time = 0.0
+        hover = self.parameters.hover_rotor_speed()
+        self._rotor_speeds = np.full(4, hover)
+        self._rotor_angles = np.zeros(4)
+        self._command = np.full(4, hover)
+        self._fault_active = None
+        self._apply_fault(self.fault_start_s <= 0.0)
+        self.data.ctrl[self._thrust_ids] = hover ** 2
+        mujoco.mj_forward(self.model, self.data)
+        self._measure()
+
+    def observe(self) -> QuadrotorMeasurement:
+        """The noisy measurement of the current state (NED / FRD).
+
+        The noise is drawn once per control step (at the end of `step` and in `reset`), so
+        repeated calls return the same measurement; each step makes fresh arrays.
+        """
+        return self._measurement
+
+    def step(self, rotor_speed_command: np.ndarray) -> None:
+        """Advance one control period with the commanded rotor speeds [rad/s] held (clipped to the limits)."""
+        command = np.array(rotor_speed_command, dtype=float).reshape(4)
+        if self.rotor_limits is not None:
+            # np.clip costs several microseconds on four numbers; this is the same, and keeps NaN.
+            np.minimum(np.maximum(command, self.rotor_limits.omega_min, out=command),
+                       self.rotor_limits.omega_max, out=command)
+        self._command = command
+        if not self._fault_active and self.time >= self.fault_start_s - 1e-9:
+            self._apply_fault(True)
+        offset = self._rotor_speeds - command  # d = omega(0) - c
+        data = self.data
+        data.ctrl[self._thrust_ctrl] = command * command
+        data.act[self._cross_act] = 2.0 * command * offset
+        data.act[self._square_act] = offset * offset
+        tau = self.parameters.motor_tau
+        if self.vibration is None:
+            mujoco.mj_step(self.model, data, nstep=self.substeps)
+        else:
+            self._step_with_imbalance(command, offset)
+        self._rotor_speeds = command + offset * self._decay
+        # phi-dot = spin * omega integrates in closed form over the period.
+        self._rotor_angles = (self._rotor_angles + self._spin * (
+            command * self.control_dt + offset * tau * (1.0 - self._decay))) % (2.0 * np.pi)
+        self.time += self.control_dt
+        self._measure()
+
+    def log_row(self) -> dict:
+        """True state, measurement and command after the last step (vectors as arrays)."""
+        position, velocity, euler, rates = self._true_state
+        return {
+            "position_ned": np.array(position),
+            "velocity_ned": np.array(velocity),
+            "euler": np.array(euler),
+            "body_rates": np.array(rates),
+            "rotor_speeds": self.rotor_speeds,
+            "rotor_speeds_measured": self._measurement.rotor_speeds.copy(),
+            "rotor_commands": self._command.copy(),
+            "rotor_angles": self._rotor_angles.copy(),
+            "qpos": self.data.qpos.copy(),
+        }
+
+    def monitored(self) -> np.ndarray:
+        """The four measured rotor speeds [rad/s] (the paper's AC1 signal, Section III-B-3)."""
+        return self._measurement.rotor_speeds.copy()
+
+    def numerics_ok(self) -> bool:
+        """False once the state is NaN/inf or MuJoCo has raised any warning (e.g. bad QACC)."""
+        data = self.data
+        finite = (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()
+                  and np.isfinite(data.act).all() and np.isfinite(self._rotor_speeds).all())
+        return bool(finite and not data.warning.number.any())
+
+    # ----------------------------------------------------------------- true state (NED / FRD)
+
+    @property
+    def position_ned(self) -> np.ndarray:
+        """Position [m], NED."""
+        return _FLIP * self.data.qpos[0:3]
+
+    @property
+    def velocity_ned(self) -> np.ndarray:
+        """Velocity [m/s], NED (MuJoCo's free-joint linear velocity is in the world frame)."""
+        return _FLIP * self.data.qvel[0:3]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Rotation matrix body FRD -> NED (the paper's R is its transpose)."""
+        world_body = np.empty(9)
+        mujoco.mju_quat2Mat(world_body, self.data.qpos[3:7])
+        return _FLIP[:, None] * world_body.reshape(3, 3) * _FLIP[None, :]
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """Attitude quaternion (w, x, y, z), body FRD -> NED."""
+        w, x, y, z = self.data.qpos[3:7]
+        return np.array([w, x, -y, -z])
+
+    @property
+    def euler(self) -> np.ndarray:
+        """Roll, pitch, yaw (ZYX) [rad] of the FRD body in NED."""
+        return euler_from_rotation(self.rotation)
+
+    @property
+    def body_rates(self) -> np.ndarray:
+        """Omega = (p, q, r) [rad/s], FRD (MuJoCo's free-joint angular velocity is in the body frame)."""
+        return _FLIP * self.data.qvel[3:6]
+
+    @property
+    def rotor_speeds(self) -> np.ndarray:
+        """True rotor speeds omega_i [rad/s]."""
+        return self._rotor_speeds.copy()
+
+    @property
+    def rotor_angles(self) -> np.ndarray:
+        """Rotor angles phi_i [rad] in [0, 2 pi), about body z-up, in each rotor's spin direction."""
+        return self._rotor_angles.copy()
+
+    @property
+    def rotor_commands(self) -> np.ndarray:
+        """The last (clipped) rotor-speed command [rad/s]."""
+        return self._command.copy()
+
+    @property
+    def active_loss_of_effectiveness(self) -> np.ndarray:
+        """lambda_i in force now (ones before `fault_start_s`)."""
+        return self.loss_of_effectiveness.copy() if self._fault_active else np.ones(4)
+
+    # ----------------------------------------------------------------- internals
+
+    def _apply_fault(self, active: bool) -> None:
+        if active == self._fault_active:
+            return
+        lambdas = self.loss_of_effectiveness if active else np.ones(4)
+        for i in range(4):
+            gear = _rotor_gear(self.parameters, i, lambdas[i])
+            for ids in (self._thrust_ids, self._cross_ids, self._square_ids):
+                self.model.actuator_gear[ids[i]] = gear
+        self._fault_active = active
+
+    def _step_with_imbalance(self, command: np.ndarray, offset: np.ndarray) -> None:
+        """Substep loop with the imbalance force set per substep (its mean over the substep)."""
+        rotor = self.vibration.rotor - 1
+        tau = self.parameters.motor_tau
+        h = self.control_dt / self.substeps
+        c, d, spin = command[rotor], offset[rotor], self._spin[rotor]
+        t_mid = (np.arange(self.substeps) + 0.5) * h
+        omega_mid = c + d * np.exp(-t_mid / tau)
+        phi_mid = self._rotor_angles[rotor] + spin * (c * t_mid + d * tau * (1.0 - np.exp(-t_mid / tau)))
+        # Mean of (cos phi, sin phi) over a substep in which phi advances by omega h: sinc factor.
+        half_turn = 0.5 * omega_mid * h
+        amplitude = self.vibration.imbalance * omega_mid ** 2 * np.sinc(half_turn / np.pi)
+        forces = np.stack([amplitude * np.cos(phi_mid), amplitude * np.sin(phi_mid)], axis=1)
+        ids = self._imbalance_ids
+        for force in forces:
+            self.data.ctrl[ids] = force
+            mujoco.mj_step(self.model, self.data)
+
+    def _measure(self) -> None:
+        """Draw this step's measurement and cache the true state for `log_row`.
+
+        Written on Python floats: the ~30 tiny numpy operations it replaces cost more than the
+        physics step itself.
+        """
+        rng, sensing = self._rng, self.sensing
+        qpos = self.data.qpos.tolist()
+        qvel = self.data.qvel.tolist()
+        north, west, up = qpos[0:3]
+        vn, vw, vu = qvel[0:3]
+        position = [north, -west, -up]
+        velocity = [vn, -vw, -vu]
+        rates = [qvel[3], -qvel[4], -qvel[5]]
+        w, x, y, z = qpos[3], qpos[4], -qpos[5], -qpos[6]  # FRD -> NED quaternion
+        norm = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w * norm, x * norm, y * norm, z * norm
+        roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        self._true_state = (position, velocity, [roll, pitch, yaw], rates)
+
+        noise = rng.standard_normal(12).tolist()
+        sp, sv, sa, sr = (sensing.sigma_position, sensing.sigma_velocity,
+                          sensing.sigma_attitude, sensing.sigma_rate)
+        euler = [roll + sa * noise[6], pitch + sa * noise[7],
+                 (yaw + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi]
+        if self.rotor_speed_noise is None:
+            rotor_speeds = self._rotor_speeds.copy()
+        else:
+            rotor_speeds = self.rotor_speed_noise.measure(self._rotor_speeds, rng)
+        self._measurement = QuadrotorMeasurement(
+            time=self.time,
+            position=np.array([position[i] + sp * noise[i] for i in range(3)]),
+            velocity=np.array([velocity[i] + sv * noise[3 + i] for i in range(3)]),
+            rotation=rotation_from_euler(euler),
+            euler=np.array(euler),
+            body_rates=np.array([rates[i] + sr * noise[9 + i] for i in range(3)]),
+            rotor_speeds=rotor_speeds)
+
+
+def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    """A slice for consecutive indices (cheaper to assign through), else the indices."""
+    indices = np.asarray(indices)
+    if len(indices) and np.all(np.diff(indices) == 1):
+        return slice(int(indices[0]), int(indices[-1]) + 1)
+    return indices
+
+
+def _spin_sign() -> np.ndarray:
+    """Spin direction of each rotor about body z-up (FLU).
+
+    The air's drag torque on a rotor opposes its spin, so the reaction on the body (row 3 of M_c,
+    sign s_i about z-down) points against the spin: the rotor turns at -s_i about z-down, which is
+    +s_i about z-up.
+    """
+    return np.asarray(ROTOR_YAW_SIGN, dtype=float)
