@@ -1,0 +1,811 @@
+"""Many runs: a grid of conditions x seeds through one run function, on a process pool or a Dask cluster.
+
+A *run* is a `RunSpec` (a readable condition name, that condition's parameters, a seed) handed
+to a picklable run function, which returns a JSON-serialisable summary (a dict, a `RunResult`
+with an optional time series, or an `EpisodeRecord`).  `run_sweep` stores every run in its
+own file the moment it finishes, so an interrupted or crashed sweep loses only the runs in
+flight, and a rerun on the same store skips what is already there (resume).  Results never
+depend on the backend or the number of jobs: a run sees only its spec.
+
+Store layout (one folder per sweep; every file written atomically, see `mjcsd.io`)::
+
+    store/sweep.json               the sweep's name and one entry per session (versions, counts, times)
+    store/runs/<key>.json          one run: its spec, status ("done" or "error"), summary or error
+    store/timeseries/<key>.parquet its time series, when asked for (keep_timeseries=True)
+
+Within one store a condition name stands for one set of parameters: asking for a spec whose
+condition and seed are stored with other parameters is an error, so results of two different
+experiments are never mixed silently.  Put every setting that changes a run (duration, noise,
+controller options) into the condition's parameters.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import dataclasses
+import datetime as _datetime
+import functools
+import hashlib
+import importlib.metadata
+import io as _bytes_io
+import json
+import multiprocessing
+import operator
+import os
+import pickle
+import platform
+import re
+import signal
+import socket
+import sys
+import time
+import traceback
+from collections import deque
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+from mjcsd.cli import default_jobs
+from mjcsd.io import json_default, to_json_text, write_bytes_atomic, write_json_atomic
+
+__all__ = [
+    "BACKENDS",
+    "RunResult",
+    "RunSpec",
+    "StoreBusy",
+    "SweepInterrupted",
+    "grid",
+    "load_results",
+    "load_timeseries",
+    "run_sweep",
+]
+
+BACKENDS = ("process", "dask", "serial")
+SWEEP_FILE = "sweep.json"
+RUNS_DIR = "runs"
+TIMESERIES_DIR = "timeseries"
+LOCK_FILE = ".lock"
+RECORD_FORMAT = 1  # version of the per-run JSON layout
+
+# Thread pools of the numerical libraries a worker may load.  Each worker is one job; with
+# these unset, 2 jobs on 2 cores would each start a 2-thread BLAS pool and oversubscribe.
+WORKER_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                           "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+_RESERVED_COLUMNS = ("key", "condition", "seed", "outcome", "error")
+_KEY_SLUG = re.compile(r"[^A-Za-z0-9._=+-]+")
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during `run_sweep`; every finished run is in the store.  `str()` says how many."""
+
+    def __init__(self, message: str, *, stored: int, requested: int, store: Path):
+        super().__init__(message)
+        self.stored, self.requested, self.store = stored, requested, store
+
+
+class StoreBusy(RuntimeError):
+    """Another sweep holds the store's lock (two writers would race on the same runs)."""
+
+
+def _canonical_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False,
+                      default=json_default)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RunSpec:
+    """One run: a condition (a readable name and its parameters) and a seed.
+
+    `params` must be JSON-serialisable with finite numbers; it is stored normalised as its JSON
+    image (tuples become lists, numpy scalars Python numbers), so a spec read back from a store
+    equals the one that was asked for.  Note that JSON keeps 1 and 1.0 apart: they give
+    different keys.  Two specs are equal when condition, params and seed are.
+    """
+
+    condition: str
+    params: Mapping[str, Any]
+    seed: int
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.condition, str) or not self.condition.strip():
+            raise ValueError(f"condition must be a non-empty string, got {self.condition!r}")
+        if "\n" in self.condition:
+            raise ValueError(f"condition must be one line, got {self.condition!r}")
+        if isinstance(self.seed, bool):
+            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        try:
+            seed = operator.index(self.seed)
+        except TypeError:
+            raise ValueError(f"seed must be an integer, got {self.seed!r}") from None
+        if seed < 0:
+            raise ValueError(f"seed must be non-negative, got {seed}")
+        if not isinstance(self.params, Mapping):
+            raise ValueError(f"params must be a mapping, got {type(self.params).__name__}")
+        for name in self.params:
+            if not isinstance(name, str):
+                raise ValueError(f"parameter names must be strings, got {name!r}")
+            if name in _RESERVED_COLUMNS:
+                raise ValueError(f"parameter name {name!r} is reserved for the result table")
+        try:
+            params = json.loads(_canonical_json(dict(self.params)))
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"params of condition {self.condition!r} are not JSON-serialisable "
+                             f"with finite numbers: {error}") from None
+        object.__setattr__(self, "seed", int(seed))
+        object.__setattr__(self, "params", params)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"condition": self.condition, "params": dict(self.params), "seed": self.seed}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> "RunSpec":
+        return cls(condition=data["condition"], params=data["params"], seed=data["seed"])
+
+    @functools.cached_property
+    def canonical(self) -> str:
+        """The spec as canonical JSON (sorted keys, no spaces): what the key hashes."""
+        return _canonical_json(self.to_json())
+
+    @functools.cached_property
+    def key(self) -> str:
+        """A stable, file-name-safe key: ``<condition slug>-s<seed>-<12 hex digits of SHA-256>``.
+
+        The digest covers condition, params and seed (their canonical JSON), so it is the same
+        in every process and on every machine, and differs whenever any of them differs.
+        """
+        slug = _KEY_SLUG.sub("_", self.condition).strip("._-")[:48] or "run"
+        digest = hashlib.sha256(self.canonical.encode("ascii")).hexdigest()[:12]
+        return f"{slug}-s{self.seed}-{digest}"
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, RunSpec):
+            return NotImplemented
+        return self.canonical == other.canonical
+
+    def __hash__(self) -> int:
+        return hash(self.canonical)
+
+
+def grid(conditions: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mapping[str, Any]]],
+         seeds: int | Iterable[int]) -> list[RunSpec]:
+    """Every condition with every seed, condition-major: ``[c0 s0, c0 s1, .., c1 s0, ..]``.
+
+    `conditions` maps a readable name to its parameters (or is a sequence of such pairs, for
+    an order of your own); `seeds` is a count N (seeds 0 .. N-1) or the seeds themselves.
+    """
+    pairs = list(conditions.items()) if isinstance(conditions, Mapping) else list(conditions)
+    if not pairs:
+        raise ValueError("grid needs at least one condition")
+    names = [name for name, _ in pairs]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ValueError(f"condition names must be unique, repeated: {', '.join(map(str, repeated))}")
+    if isinstance(seeds, bool):
+        raise ValueError(f"seeds must be a count or a sequence of seeds, got {seeds!r}")
+    if isinstance(seeds, int):
+        if seeds < 1:
+            raise ValueError(f"the number of seeds must be positive, got {seeds}")
+        seed_list = list(range(seeds))
+    else:
+        seed_list = list(seeds)
+        if not seed_list:
+            raise ValueError("grid needs at least one seed")
+        if len(set(seed_list)) != len(seed_list):
+            raise ValueError("seeds must be unique")
+    return [RunSpec(name, params, seed) for name, params in pairs for seed in seed_list]
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What a run function may return: a flat JSON-serialisable summary and, optionally, a time series.
+
+    `timeseries` (a pandas DataFrame) is stored as Parquet only when the sweep asks for it
+    (``keep_timeseries=True``); otherwise it is dropped in the worker, never shipped back.
+    """
+
+    summary: Mapping[str, Any]
+    timeseries: Any = None
+
+
+# --- what runs in a worker ----------------------------------------------------------------------
+
+def _unpack(result: Any, keep_timeseries: bool) -> tuple[Mapping[str, Any], Any]:
+    if isinstance(result, RunResult):
+        return result.summary, (result.timeseries if keep_timeseries else None)
+    if isinstance(result, Mapping):
+        return result, None
+    if callable(getattr(result, "summary", None)):  # an EpisodeRecord
+        timeseries = result.frame() if keep_timeseries and callable(getattr(result, "frame", None)) else None
+        return result.summary(), timeseries
+    raise TypeError(f"the run function returned {type(result).__name__}; "
+                    "expected a dict, a RunResult or an EpisodeRecord")
+
+
+def _execute(run_fn: Callable[[RunSpec], Any], spec: RunSpec, keep_timeseries: bool) -> dict[str, Any]:
+    """Run one spec; never raises for an error of the run (it is returned, with its traceback)."""
+    started = time.perf_counter()
+    payload: dict[str, Any] = {"status": "done", "summary": None, "error": None, "timeseries": None,
+                               "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    try:
+        summary, timeseries = _unpack(run_fn(spec), keep_timeseries)
+        if not isinstance(summary, Mapping) or not all(isinstance(name, str) for name in summary):
+            raise TypeError("the run's summary must be a mapping with string keys")
+        # Normalised here, so a summary that cannot be stored is this run's error, found in the worker.
+        payload["summary"] = json.loads(to_json_text(dict(summary), indent=None))
+        if timeseries is not None:
+            buffer = _bytes_io.BytesIO()
+            timeseries.to_parquet(buffer)
+            payload["timeseries"] = buffer.getvalue()
+    except Exception as error:  # noqa: BLE001 - one bad run must not end the sweep
+        payload.update(status="error", summary=None, timeseries=None, error={
+            "type": type(error).__name__,
+            "message": _one_line(error),
+            "traceback": traceback.format_exc(),
+        })
+    payload["wall_time_s"] = time.perf_counter() - started
+    return payload
+
+
+def _one_line(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__
+
+
+def _worker_alive() -> int:
+    return os.getpid()
+
+
+def _initialize_process_worker() -> None:
+    # Ctrl-C reaches the whole process group; only the parent decides what it means.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _one_thread_per_worker() -> Iterator[None]:
+    """Set the BLAS/OpenMP thread variables to 1 (unless already set) while workers are started.
+
+    Workers are new interpreters (spawn), which read these when numpy loads; the parent's own
+    libraries are already loaded and are not affected.
+    """
+    added = [name for name in WORKER_THREAD_VARIABLES if name not in os.environ]
+    for name in added:
+        os.environ[name] = "1"
+    try:
+        yield
+    finally:
+        for name in added:
+            os.environ.pop(name, None)
+
+
+# --- the store -----------------------------------------------------------------------------------
+
+def _read_records(store: Path) -> dict[str, dict[str, Any]]:
+    records: dict[str, dict[str, Any]] = {}
+    runs = store / RUNS_DIR
+    if not runs.is_dir():
+        return records
+    for path in sorted(runs.glob("*.json")):
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+            spec = RunSpec.from_json(record["spec"])
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise ValueError(f"unreadable run record {path}: {error}") from None
+        if spec.key != path.stem or record.get("key") != path.stem:
+            raise ValueError(f"run record {path} holds the spec of key {spec.key}, not {path.stem}: "
+                             "the store was edited or mixes key schemes; use another store")
+        record["spec"] = spec
+        records[path.stem] = record
+    return records
+
+
+def _record(spec: RunSpec, payload: Mapping[str, Any], timeseries_file: str | None) -> dict[str, Any]:
+    return {
+        "format": RECORD_FORMAT,
+        "key": spec.key,
+        "spec": spec.to_json(),
+        "status": payload["status"],
+        "summary": payload["summary"],
+        "error": payload["error"],
+        "timeseries": timeseries_file,
+        "wall_time_s": payload.get("wall_time_s"),
+        "worker": payload.get("worker"),
+        "finished_at": _now(),
+    }
+
+
+def _now() -> str:
+    return _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for package in ("mjcsd", "mujoco", "numpy", "pandas", "dm-control", "casadi"):
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return versions
+
+
+@contextlib.contextmanager
+def _store_lock(store: Path) -> Iterator[None]:
+    try:
+        import fcntl
+    except ImportError:  # no advisory locks on this platform; one writer is then the user's job
+        yield
+        return
+    with open(store / LOCK_FILE, "a+") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise StoreBusy(f"store {store} is in use by another sweep") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+# --- the sweep -----------------------------------------------------------------------------------
+
+def run_sweep(
+    run_fn: Callable[[RunSpec], Any],
+    specs: Sequence[RunSpec],
+    store: str | os.PathLike[str],
+    *,
+    jobs: int | None = None,
+    backend: str = "process",
+    dask_address: str | None = None,
+    dask_client: Any = None,
+    progress: bool = True,
+    keep_timeseries: bool = False,
+    retry_errors: bool = True,
+    name: str | None = None,
+    start_method: str = "spawn",
+):
+    """Run every spec not yet in `store` and return one row per requested spec, in `specs` order.
+
+    run_fn: called as ``run_fn(spec)``; returns a summary dict, a `RunResult` or an
+        `EpisodeRecord`.  The process and Dask backends pickle it: use a module-level function
+        (or a `functools.partial` of one).
+    store: the sweep's folder (created).  Finished runs are skipped; runs stored as errors are
+        run again unless ``retry_errors=False``; with ``keep_timeseries=True`` a stored run
+        without its time series is run again.
+    jobs: parallel runs (default: every core available, `mjcsd.cli.default_jobs`).
+    backend: "process" (a local `ProcessPoolExecutor`), "dask" (the cluster at `dask_address`,
+        the given `dask_client`, or a local cluster of `jobs` single-threaded worker processes),
+        or "serial" (in this process, for debugging).
+    start_method: how the process backend starts workers.  "spawn" (default): fresh
+        interpreters; fork is unsafe once this process has threads (a tqdm monitor, a Dask
+        client, BLAS pools, an EGL context of the renderer).  Workers get
+        ``OMP_NUM_THREADS=1`` etc. (`WORKER_THREAD_VARIABLES`) unless those are set already.
+
+    A run that raises is stored with status "error" (its exception and traceback in its JSON)
+    and appears as a row with ``outcome == "error"`` and the message in column ``error``; the
+    sweep goes on.  A worker process that dies (a segfault, the out-of-memory killer) breaks
+    the pool: the runs then in flight are rerun one at a time in a fresh worker, and the one
+    that kills it again is stored as an error.  Ctrl-C stops submitting, keeps what has
+    finished, waits for the runs in flight (a second Ctrl-C abandons them) and raises
+    `SweepInterrupted`.
+
+    The returned DataFrame has columns key, condition, seed, one per parameter (nested
+    parameters flattened with dots), outcome (from the summary, or "error"), error (the one-line
+    message, only where some run failed) and one per summary field; a summary field that
+    repeats a spec column with another value is kept as ``result_<name>``.  ``frame.attrs``
+    ``["sweep"]`` holds the counts: requested, skipped, ran, errors, store.
+    """
+    specs = list(specs)
+    for spec in specs:
+        if not isinstance(spec, RunSpec):
+            raise ValueError(f"specs must be RunSpec objects, got {type(spec).__name__}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if (dask_address is not None or dask_client is not None) and backend != "dask":
+        raise ValueError(f"a Dask address or client needs backend='dask', not {backend!r}")
+    if dask_address is not None and dask_client is not None:
+        raise ValueError("give a Dask address or a Dask client, not both")
+    jobs = default_jobs() if jobs is None else jobs
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    if start_method not in multiprocessing.get_all_start_methods():
+        raise ValueError(f"start_method must be one of {', '.join(multiprocessing.get_all_start_methods())}, "
+                         f"got {start_method!r}")
+    seen: set[str] = set()
+    for spec in specs:
+        if spec.key in seen:
+            raise ValueError(f"condition {spec.condition!r} seed {spec.seed} is requested twice")
+        seen.add(spec.key)
+    if backend != "serial":
+        try:
+            pickle.dumps(run_fn)
+        except Exception as error:  # noqa: BLE001 - any pickling failure means the same thing
+            raise ValueError(f"the run function must be picklable for backend {backend!r} "
+                             f"(a module-level function): {error}") from None
+
+    store = Path(store)
+    store.mkdir(parents=True, exist_ok=True)
+    name = name or store.resolve().name
+    say = _Messages(progress)
+    with _store_lock(store):
+        records = _read_records(store)
+        _check_consistent(specs, records, store)
+        todo = [spec for spec in specs if not _finished(records.get(spec.key), store, keep_timeseries, retry_errors)]
+        skipped = len(specs) - len(todo)
+        session = {"started_at": _now(), "finished_at": None, "status": "running", "host": socket.gethostname(),
+                   "backend": backend, "jobs": jobs, "requested": len(specs), "skipped": skipped, "ran": 0,
+                   "errors": 0, "keep_timeseries": keep_timeseries, "versions": _versions()}
+        description = _start_session(store, name, session)
+        say(f"sweep {name}: {len(specs)} runs, {skipped} already in {store} (skipped), {len(todo)} to run"
+            + (f" on {backend} with {jobs} jobs" if todo else ""))
+
+        (store / RUNS_DIR).mkdir(exist_ok=True)
+        if keep_timeseries:
+            (store / TIMESERIES_DIR).mkdir(exist_ok=True)
+        bar = _progress_bar(len(todo), name, progress)
+
+        def finish(spec: RunSpec, payload: Mapping[str, Any]) -> None:
+            timeseries_file = None
+            if payload.get("timeseries") is not None:
+                timeseries_file = f"{TIMESERIES_DIR}/{spec.key}.parquet"
+                write_bytes_atomic(store / timeseries_file, payload["timeseries"])  # before its record
+            record = _record(spec, payload, timeseries_file)
+            write_json_atomic(store / RUNS_DIR / f"{spec.key}.json", record)
+            record["spec"] = spec
+            records[spec.key] = record
+            session["ran"] += 1
+            if payload["status"] == "error":
+                session["errors"] += 1
+                bar.set_postfix(errors=session["errors"], refresh=False)
+            bar.update(1)
+
+        try:
+            if todo:
+                if backend == "serial":
+                    _run_serial(run_fn, todo, keep_timeseries, finish)
+                elif backend == "process":
+                    _run_processes(run_fn, todo, keep_timeseries, finish, jobs, start_method, say)
+                else:
+                    _run_dask(run_fn, todo, keep_timeseries, finish, jobs, dask_address, dask_client, say)
+        except KeyboardInterrupt:
+            bar.close()
+            stored = sum(1 for spec in specs if spec.key in records)
+            _end_session(store, description, session, "interrupted")
+            message = (f"{stored} of {len(specs)} runs are stored in {store}; "
+                       "run the same sweep again to resume")
+            raise SweepInterrupted(message, stored=stored, requested=len(specs), store=store) from None
+        except BaseException:
+            bar.close()
+            _end_session(store, description, session, "failed")
+            raise
+        bar.close()
+        _end_session(store, description, session, "completed")
+
+    frame = _frame([records[spec.key] for spec in specs])
+    errors = [records[spec.key] for spec in specs if records[spec.key]["status"] == "error"]
+    if todo or errors:
+        say(f"sweep {name}: ran {session['ran']}, {session['errors']} new errors; "
+            f"{len(errors)} of {len(specs)} runs are errors")
+        for record in errors[:10]:
+            spec = record["spec"]
+            say(f"  error in {spec.condition} seed {spec.seed}: {record['error']['message']}")
+        if len(errors) > 10:
+            say(f"  ... and {len(errors) - 10} more (column 'error' of the result)")
+    frame.attrs["sweep"] = {"store": str(store), "requested": len(specs), "skipped": skipped,
+                            "ran": session["ran"], "errors": len(errors)}
+    return frame
+
+
+def _check_consistent(specs: Sequence[RunSpec], records: Mapping[str, Mapping[str, Any]], store: Path) -> None:
+    by_condition_seed = {(record["spec"].condition, record["spec"].seed): record["spec"] for record in records.values()}
+    for spec in specs:
+        stored = records.get(spec.key)
+        if stored is not None and stored["spec"] != spec:
+            raise ValueError(f"store {store} holds key {spec.key} with spec {stored['spec'].canonical}, "
+                             f"not the requested {spec.canonical}")
+        other = by_condition_seed.get((spec.condition, spec.seed))
+        if other is not None and other != spec:
+            raise ValueError(
+                f"store {store} already holds condition {spec.condition!r} seed {spec.seed} with parameters "
+                f"{_canonical_json(other.params)}, not {_canonical_json(spec.params)}: "
+                "a different experiment; use another store or another condition name")
+
+
+def _finished(record: Mapping[str, Any] | None, store: Path, keep_timeseries: bool, retry_errors: bool) -> bool:
+    if record is None:
+        return False
+    if record["status"] == "error":
+        return not retry_errors
+    if keep_timeseries and not (record.get("timeseries") and (store / record["timeseries"]).is_file()):
+        return False
+    return True
+
+
+def _start_session(store: Path, name: str, session: dict[str, Any]) -> dict[str, Any]:
+    path = store / SWEEP_FILE
+    description: dict[str, Any] = {"name": name, "sessions": []}
+    if path.is_file():
+        try:
+            description = json.loads(path.read_text(encoding="utf-8"))
+        except ValueError as error:
+            raise ValueError(f"unreadable sweep description {path}: {error}") from None
+    description.setdefault("sessions", []).append(session)
+    write_json_atomic(path, description)
+    return description
+
+
+def _end_session(store: Path, description: dict[str, Any], session: dict[str, Any], status: str) -> None:
+    session["status"], session["finished_at"] = status, _now()
+    write_json_atomic(store / SWEEP_FILE, description)
+
+
+class _Messages:
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+
+    def __call__(self, text: str) -> None:
+        if self.enabled:
+            from tqdm import tqdm
+
+            tqdm.write(text, file=sys.stderr)
+
+
+def _progress_bar(total: int, name: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=name, unit="run", disable=not enabled or total == 0, file=sys.stderr,
+                dynamic_ncols=True)
+
+
+# --- backends ------------------------------------------------------------------------------------
+
+Finish = Callable[[RunSpec, Mapping[str, Any]], None]
+
+
+def _run_serial(run_fn: Callable[[RunSpec], Any], todo: Sequence[RunSpec], keep_timeseries: bool,
+                finish: Finish) -> None:
+    for spec in todo:
+        finish(spec, _execute(run_fn, spec, keep_timeseries))
+
+
+def _failure_payload(message: str, error_type: str) -> dict[str, Any]:
+    return {"status": "error", "summary": None, "timeseries": None, "worker": None, "wall_time_s": None,
+            "error": {"type": error_type, "message": message, "traceback": None}}
+
+
+class _Pool:
+    """A `ProcessPoolExecutor` of spawned, Ctrl-C-immune workers that can be killed outright."""
+
+    def __init__(self, workers: int, start_method: str):
+        self.executor = concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context(start_method),
+            initializer=_initialize_process_worker)
+
+    def check_workers_start(self) -> None:
+        """Raise if a worker dies before it runs anything (then every run would, for the same reason)."""
+        try:
+            self.executor.submit(_worker_alive).result()
+        except concurrent.futures.process.BrokenProcessPool:
+            self.kill()
+            raise RuntimeError(
+                "the sweep's worker processes die at start-up (their error is printed above); a script "
+                "that starts a sweep must guard its entry point with `if __name__ == \"__main__\":`") from None
+
+    def submit(self, run_fn, spec: RunSpec, keep_timeseries: bool) -> concurrent.futures.Future:
+        return self.executor.submit(_execute, run_fn, spec, keep_timeseries)
+
+    def close(self) -> None:
+        self.executor.shutdown(wait=True, cancel_futures=True)
+
+    def kill(self) -> None:
+        # ProcessPoolExecutor has no public way to stop a running task; its workers are ours.
+        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        for process in processes:
+            with contextlib.suppress(Exception):
+                process.terminate()
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            with contextlib.suppress(Exception):
+                process.join(timeout=5)
+
+
+def _run_processes(run_fn, todo: Sequence[RunSpec], keep_timeseries: bool, finish: Finish, jobs: int,
+                   start_method: str, say: Callable[[str], None]) -> None:
+    pending = deque(todo)
+    window = 2 * jobs  # enough queued work to keep every worker busy; the rest is not yet submitted
+    with _one_thread_per_worker():
+        pool = _Pool(jobs, start_method)
+        in_flight: dict[concurrent.futures.Future, RunSpec] = {}
+        try:
+            pool.check_workers_start()
+            while pending or in_flight:
+                broken = False
+                while pending and len(in_flight) < window:
+                    try:
+                        future = pool.submit(run_fn, pending[0], keep_timeseries)
+                    except concurrent.futures.process.BrokenProcessPool:
+                        broken = True
+                        break
+                    in_flight[future] = pending.popleft()
+                if not broken:
+                    done, _ = concurrent.futures.wait(in_flight, return_when=concurrent.futures.FIRST_COMPLETED)
+                    for future in done:
+                        try:
+                            payload = future.result()
+                        except concurrent.futures.process.BrokenProcessPool:
+                            broken = True  # the run stays in flight: a suspect
+                            continue
+                        except Exception as error:  # noqa: BLE001 - e.g. a result that would not unpickle
+                            payload = _failure_payload(_one_line(error), type(error).__name__)
+                        finish(in_flight.pop(future), payload)
+                if broken:
+                    pool.kill()
+                    suspects = []
+                    for future, spec in in_flight.items():
+                        if future.done() and not future.cancelled() and future.exception() is None:
+                            finish(spec, future.result())  # finished before the pool broke
+                        else:
+                            suspects.append(spec)
+                    in_flight.clear()
+                    say(f"a worker process died; rerunning the {len(suspects)} runs in flight one at a time")
+                    _isolate(run_fn, suspects, keep_timeseries, finish, start_method)
+                    pool = _Pool(jobs, start_method)
+        except KeyboardInterrupt:
+            _drain(pool, in_flight, finish, say)
+            raise
+        except BaseException:
+            pool.kill()
+            raise
+        pool.close()
+
+
+def _drain(pool: _Pool, in_flight: dict[concurrent.futures.Future, RunSpec], finish: Finish,
+           say: Callable[[str], None]) -> None:
+    """After a Ctrl-C: drop what has not started, store what finishes; a second Ctrl-C kills the rest."""
+    for future in list(in_flight):
+        if future.cancel():
+            del in_flight[future]
+    if not in_flight:
+        pool.kill()
+        return
+    say(f"stopping: waiting for the {len(in_flight)} runs in flight (Ctrl-C again to abandon them)")
+    try:
+        for future in concurrent.futures.as_completed(list(in_flight)):
+            spec = in_flight.pop(future)
+            with contextlib.suppress(Exception):
+                finish(spec, future.result())
+    except KeyboardInterrupt:
+        pass
+    pool.kill()
+
+
+def _isolate(run_fn, suspects: Sequence[RunSpec], keep_timeseries: bool, finish: Finish, start_method: str) -> None:
+    """Run each suspect of a pool crash alone, so that only the run that kills its worker is an error."""
+    pool = _Pool(1, start_method)
+    try:
+        for spec in suspects:
+            future = pool.submit(run_fn, spec, keep_timeseries)
+            try:
+                payload = future.result()
+            except concurrent.futures.process.BrokenProcessPool:
+                payload = _failure_payload("the worker process running this run died (a crash in native code, "
+                                           "or killed, e.g. by the out-of-memory killer)", "WorkerDied")
+                pool.kill()
+                pool = _Pool(1, start_method)
+            except Exception as error:  # noqa: BLE001
+                payload = _failure_payload(_one_line(error), type(error).__name__)
+            finish(spec, payload)
+    except KeyboardInterrupt:
+        pool.kill()
+        raise
+    pool.close()
+
+
+def _run_dask(run_fn, todo: Sequence[RunSpec], keep_timeseries: bool, finish: Finish, jobs: int,
+              address: str | None, client: Any, say: Callable[[str], None]) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ValueError("backend 'dask' needs dask[distributed]: pip install 'mjcsd[dask]'") from None
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(_one_thread_per_worker())
+        if client is None:
+            if address is not None:
+                client = stack.enter_context(Client(address))
+            else:
+                cluster = stack.enter_context(LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                                           dashboard_address=None))
+                client = stack.enter_context(Client(cluster))
+        threads = sum(client.nthreads().values()) or jobs
+        window = max(2 * threads, 2 * jobs)
+        pending = deque(todo)
+        in_flight: dict[Any, RunSpec] = {}
+
+        def submit() -> Any:
+            spec = pending.popleft()
+            future = client.submit(_execute, run_fn, spec, keep_timeseries, pure=False)
+            in_flight[future] = spec
+            return future
+
+        completed = as_completed([submit() for _ in range(min(window, len(pending)))])
+        try:
+            for future in completed:
+                spec = in_flight.pop(future)
+                try:
+                    payload = future.result()
+                except Exception as error:  # noqa: BLE001 - a lost worker, a cancelled task
+                    payload = _failure_payload(_one_line(error), type(error).__name__)
+                finish(spec, payload)
+                if pending:
+                    completed.add(submit())
+        except KeyboardInterrupt:
+            client.cancel(list(in_flight))
+            raise
+
+
+# --- reading a store -----------------------------------------------------------------------------
+
+def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
+    if isinstance(value, Mapping) and value:
+        for name, inner in value.items():
+            _flatten(f"{prefix}.{name}" if prefix else str(name), inner, into)
+    else:
+        into[prefix] = value
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(a == b)
+    except Exception:  # noqa: BLE001 - e.g. arrays; treat as different
+        return False
+
+
+def _frame(records: Sequence[Mapping[str, Any]]):
+    import pandas as pd
+
+    rows = []
+    any_error = any(record["status"] == "error" for record in records)
+    for record in records:
+        spec: RunSpec = record["spec"]
+        row: dict[str, Any] = {"key": spec.key, "condition": spec.condition, "seed": spec.seed}
+        _flatten("", dict(spec.params), row)
+        if record["status"] == "error":
+            row["outcome"] = "error"
+        summary: dict[str, Any] = {}
+        _flatten("", record.get("summary") or {}, summary)
+        for name, value in summary.items():
+            if name in row and not _same(row[name], value):
+                row[f"result_{name}"] = value
+            elif name not in row:
+                row[name] = value
+        if any_error:
+            row["error"] = record["error"]["message"] if record["status"] == "error" else None
+        rows.append(row)
+    columns = ["key", "condition", "seed"]
+    for row in rows:
+        columns += [name for name in row if name not in columns]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def load_results(store: str | os.PathLike[str], *, include_errors: bool = True):
+    """Every run stored in `store` as a DataFrame (the columns of `run_sweep`'s), sorted by condition, seed.
+
+    Raises `ValueError` for a folder that is not a sweep store.
+    """
+    store = Path(store)
+    if not (store / RUNS_DIR).is_dir() and not (store / SWEEP_FILE).is_file():
+        raise ValueError(f"{store} is not a sweep store (no {RUNS_DIR}/ and no {SWEEP_FILE})")
+    records = sorted(_read_records(store).values(),
+                     key=lambda record: (record["spec"].condition, record["spec"].seed, record["key"]))
+    if not include_errors:
+        records = [record for record in records if record["status"] != "error"]
+    return _frame(records).reset_index(drop=True)
+
+
+def load_timeseries(store: str | os.PathLike[str], key: str):
+    """The stored time series (a DataFrame) of the run with `key`; `ValueError` if there is none."""
+    path = Path(store) / TIMESERIES_DIR / f"{key}.parquet"
+    if not path.is_file():
+        raise ValueError(f"no time series stored for run {key} in {store}")
+    import pandas as pd
+
+    return pd.read_parquet(path)

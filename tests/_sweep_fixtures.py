@@ -1,0 +1,58 @@
+"""Small module-level run functions for the sweep tests (worker processes import them by name)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from mjcsd.sweep import RunResult, RunSpec
+
+
+def noisy_mean(spec: RunSpec) -> dict:
+    """A deterministic stand-in for an episode: the mean of seeded noise scaled by the condition."""
+    rng = np.random.default_rng(spec.seed)
+    samples = spec.params["scale"] * rng.standard_normal(int(spec.params.get("samples", 200)))
+    return {"outcome": "stable", "mean": float(samples.mean()), "peak": float(np.abs(samples).max()),
+            "median_ac1": float("nan") if spec.params["scale"] > 2 else float(np.median(samples))}
+
+
+def with_timeseries(spec: RunSpec) -> RunResult:
+    rng = np.random.default_rng(spec.seed)
+    import pandas as pd
+
+    frame = pd.DataFrame({"time": np.arange(50) * 0.01, "u_act": spec.params["scale"] * rng.standard_normal(50)})
+    return RunResult(summary={"outcome": "stable", "last": float(frame["u_act"].iloc[-1])}, timeseries=frame)
+
+
+def fails_on_odd_seeds(spec: RunSpec) -> dict:
+    if spec.seed % 2:
+        raise ZeroDivisionError(f"seed {spec.seed} is odd")
+    return noisy_mean(spec)
+
+
+def interrupted_at_seed_3(spec: RunSpec) -> dict:
+    """Stands for a person pressing Ctrl-C while the fourth run (seed 3) is in progress."""
+    if spec.seed == 3:
+        raise KeyboardInterrupt
+    return noisy_mean(spec)
+
+
+def unstorable_summary(spec: RunSpec) -> dict:
+    return {"outcome": "stable", "solver": object()}
+
+
+def worker_environment(spec: RunSpec) -> dict:
+    return {"outcome": "stable", "omp_threads": os.environ.get("OMP_NUM_THREADS"),
+            "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "pid": os.getpid()}
+
+
+def dies_on_seed_2(spec: RunSpec) -> dict:
+    """Stands for a crash in native code: the worker process ends without a word."""
+    if spec.seed == 2:
+        os._exit(13)
+    return noisy_mean(spec)
+
+
+def trivial(spec: RunSpec) -> dict:
+    return {"outcome": "stable", "value": spec.seed}

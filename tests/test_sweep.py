@@ -1,0 +1,378 @@
+"""The sweep runner: keys, grids, the store (atomic, resumable, never mixed), errors, and backend equivalence."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mjcsd import sweep
+from mjcsd.sweep import RunResult, RunSpec, grid, load_results, load_timeseries, run_sweep
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _sweep_fixtures as fixtures  # noqa: E402 - worker processes import it by this name too
+
+CONDITIONS = {"d=0.5": {"scale": 0.5}, "d=2.5": {"scale": 2.5}, "lemniscate/lambda=0.8": {"scale": 1.0}}
+
+
+@pytest.fixture(autouse=True)
+def _importable_fixtures(monkeypatch):
+    # Spawned workers must find `_sweep_fixtures` by name, as the parent does.
+    tests = str(Path(__file__).parent)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")])))
+
+
+def _sorted(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame.sort_values(["condition", "seed"]).reset_index(drop=True)
+
+
+def _stored_files(store: Path) -> list[str]:
+    return sorted(str(path.relative_to(store)) for path in store.rglob("*") if path.is_file())
+
+
+# --- RunSpec and grid ----------------------------------------------------------------------------
+
+def test_key_is_file_name_safe_readable_and_sensitive_to_every_field():
+    spec = RunSpec("lemniscate/lambda=0.8", {"loe": 0.2, "trajectory": "lemniscate"}, 7)
+    assert re.fullmatch(r"[A-Za-z0-9._=+-]+", spec.key)
+    assert spec.key.startswith("lemniscate_lambda=0.8-s7-")
+    others = [RunSpec("lemniscate/lambda=0.8", {"loe": 0.3, "trajectory": "lemniscate"}, 7),
+              RunSpec("lemniscate/lambda=0.8", {"loe": 0.2, "trajectory": "lemniscate"}, 8),
+              RunSpec("lemniscate-lambda=0.8", {"loe": 0.2, "trajectory": "lemniscate"}, 7),
+              RunSpec("lemniscate/lambda=0.8", {"loe": 0.2, "trajectory": "lemniscate", "extra": 1}, 7)]
+    assert len({spec.key, *(other.key for other in others)}) == 5
+
+
+def test_key_ignores_representation_but_not_value():
+    a = RunSpec("c", {"b": (1.0, 2.0), "a": np.float64(0.5)}, np.int64(3))
+    b = RunSpec("c", {"a": 0.5, "b": [1.0, 2.0]}, 3)
+    assert a == b and a.key == b.key and hash(a) == hash(b)
+    assert a.params == {"a": 0.5, "b": [1.0, 2.0]} and type(a.seed) is int
+
+
+def test_key_is_the_same_in_another_process():
+    spec = RunSpec("d=2.5", {"gravity_scale": 2.5, "duration_s": 10.0, "nested": {"x": [1, 2]}}, 42)
+    code = ("from mjcsd.sweep import RunSpec; "
+            "print(RunSpec('d=2.5', {'nested': {'x': [1, 2]}, 'duration_s': 10.0, 'gravity_scale': 2.5}, 42).key)")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env={**os.environ, "PYTHONHASHSEED": "123"})
+    assert other.stdout.strip() == spec.key
+
+
+@pytest.mark.parametrize("condition, params, seed, fragment", [
+    ("", {}, 0, "non-empty"),
+    ("a\nb", {}, 0, "one line"),
+    ("c", {}, -1, "non-negative"),
+    ("c", {}, True, "integer"),
+    ("c", {}, 1.5, "integer"),
+    ("c", {"x": float("nan")}, 0, "finite"),
+    ("c", {"x": object()}, 0, "JSON"),
+    ("c", {"seed": 1}, 0, "reserved"),
+    ("c", [("x", 1)], 0, "mapping"),
+])
+def test_bad_specs_are_refused(condition, params, seed, fragment):
+    with pytest.raises(ValueError, match=re.escape(fragment)):
+        RunSpec(condition, params, seed)
+
+
+def test_grid_is_condition_major_and_validates():
+    specs = grid(CONDITIONS, 2)
+    assert [(spec.condition, spec.seed) for spec in specs] == [
+        ("d=0.5", 0), ("d=0.5", 1), ("d=2.5", 0), ("d=2.5", 1), ("lemniscate/lambda=0.8", 0),
+        ("lemniscate/lambda=0.8", 1)]
+    assert [spec.seed for spec in grid([("b", {}), ("a", {})], [10, 3])] == [10, 3, 10, 3]
+    with pytest.raises(ValueError, match="unique"):
+        grid([("a", {}), ("a", {"x": 1})], 1)
+    with pytest.raises(ValueError, match="positive"):
+        grid(CONDITIONS, 0)
+    with pytest.raises(ValueError, match="unique"):
+        grid(CONDITIONS, [1, 1])
+    with pytest.raises(ValueError, match="at least one condition"):
+        grid({}, 1)
+
+
+# --- the store -----------------------------------------------------------------------------------
+
+def test_serial_sweep_stores_one_file_per_run_and_returns_the_table(tmp_path):
+    specs = grid(CONDITIONS, 3)
+    frame = run_sweep(fixtures.noisy_mean, specs, tmp_path / "store", backend="serial", progress=False)
+    assert list(frame.columns[:4]) == ["key", "condition", "seed", "scale"]
+    assert {"outcome", "mean", "peak", "median_ac1"} <= set(frame.columns) and "error" not in frame.columns
+    assert list(frame["key"]) == [spec.key for spec in specs]  # in the order asked for
+    expected = fixtures.noisy_mean(specs[4])
+    assert frame.loc[4, "mean"] == expected["mean"] and frame.loc[4, "peak"] == expected["peak"]
+    assert frame.loc[frame.condition == "d=2.5", "median_ac1"].isna().all()  # NaN survives the JSON store
+
+    store = tmp_path / "store"
+    assert _stored_files(store) == sorted([".lock", "sweep.json"] + [f"runs/{spec.key}.json" for spec in specs])
+    record = json.loads((store / "runs" / f"{specs[0].key}.json").read_text())
+    assert record["spec"] == {"condition": "d=0.5", "params": {"scale": 0.5}, "seed": 0}
+    assert record["status"] == "done" and record["summary"]["mean"] == frame.loc[0, "mean"]
+    description = json.loads((store / "sweep.json").read_text())
+    assert description["name"] == "store"
+    (session,) = description["sessions"]
+    assert session["status"] == "completed" and session["requested"] == 9 and session["ran"] == 9
+    assert {"mjcsd", "mujoco", "numpy", "python"} <= set(session["versions"])
+    pd.testing.assert_frame_equal(load_results(store), _sorted(frame))
+    assert frame.attrs["sweep"] == {"store": str(store), "requested": 9, "skipped": 0, "ran": 9, "errors": 0}
+
+
+def test_rerun_skips_finished_runs_and_says_so(tmp_path, capsys):
+    store = tmp_path / "store"
+    calls: list[RunSpec] = []
+
+    def counting(spec):
+        calls.append(spec)
+        return fixtures.noisy_mean(spec)
+
+    specs = grid(CONDITIONS, 4)
+    first = run_sweep(counting, specs[:5], store, backend="serial", progress=False)
+    assert len(calls) == 5 and len(first) == 5
+    capsys.readouterr()
+    calls.clear()
+    full = run_sweep(counting, specs, store, backend="serial", progress=True)
+    assert [spec.key for spec in calls] == [spec.key for spec in specs[5:]]
+    assert "12 runs, 5 already in" in capsys.readouterr().err
+    assert full.attrs["sweep"]["skipped"] == 5 and full.attrs["sweep"]["ran"] == 7
+    fresh = run_sweep(fixtures.noisy_mean, specs, tmp_path / "fresh", backend="serial", progress=False)
+    pd.testing.assert_frame_equal(full, fresh, check_like=False)
+    calls.clear()
+    run_sweep(counting, specs, store, backend="serial", progress=False)
+    assert calls == []
+    assert [session["skipped"] for session in json.loads((store / "sweep.json").read_text())["sessions"]] == [0, 5, 12]
+
+
+def test_an_interrupted_sweep_keeps_finished_runs_and_resumes(tmp_path):
+    store = tmp_path / "store"
+    specs = grid({"only": {"scale": 1.0}}, 6)
+    with pytest.raises(sweep.SweepInterrupted, match="3 of 6 runs are stored") as interrupt:
+        run_sweep(fixtures.interrupted_at_seed_3, specs, store, backend="serial", progress=False)
+    assert isinstance(interrupt.value, KeyboardInterrupt) and interrupt.value.stored == 3
+    assert _stored_files(store / "runs") == sorted(f"{spec.key}.json" for spec in specs[:3])
+    assert json.loads((store / "sweep.json").read_text())["sessions"][-1]["status"] == "interrupted"
+
+    resumed = run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
+    assert resumed.attrs["sweep"]["skipped"] == 3 and resumed.attrs["sweep"]["ran"] == 3
+    fresh = run_sweep(fixtures.noisy_mean, specs, tmp_path / "fresh", backend="serial", progress=False)
+    pd.testing.assert_frame_equal(resumed, fresh)
+
+
+def test_an_interrupt_during_a_write_leaves_no_partial_file(tmp_path, monkeypatch):
+    store = tmp_path / "store"
+    specs = grid({"only": {"scale": 1.0}}, 5)
+    real_replace = os.replace
+    renames = {"count": 0}
+
+    def replace_then_interrupt(source, target):
+        if str(target).endswith(".json") and "runs" in str(target):
+            renames["count"] += 1
+            if renames["count"] == 3:
+                raise KeyboardInterrupt  # Ctrl-C exactly while the third record is being written
+        return real_replace(source, target)
+
+    monkeypatch.setattr(os, "replace", replace_then_interrupt)
+    with pytest.raises(sweep.SweepInterrupted):
+        run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
+    monkeypatch.setattr(os, "replace", real_replace)
+    files = _stored_files(store)
+    assert not [name for name in files if name.endswith(".tmp")]
+    assert [name for name in files if name.startswith("runs/")] == sorted(f"runs/{s.key}.json" for s in specs[:2])
+    for name in files:
+        if name.endswith(".json"):
+            json.loads((store / name).read_text())  # every file there is complete
+    assert run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False).attrs["sweep"]["ran"] == 3
+
+
+def test_a_record_whose_spec_differs_from_its_key_is_an_error(tmp_path):
+    store = tmp_path / "store"
+    specs = grid({"d=1.0": {"scale": 1.0}}, 2)
+    run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
+    path = store / "runs" / f"{specs[0].key}.json"
+    record = json.loads(path.read_text())
+    record["spec"]["params"]["scale"] = 1.5  # a hand-edited (or foreign) record under the same key
+    path.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=f"holds the spec of key .* not {specs[0].key}"):
+        run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
+    with pytest.raises(ValueError, match="holds the spec"):
+        load_results(store)
+
+
+def test_the_same_condition_with_other_parameters_is_never_mixed_in(tmp_path):
+    store = tmp_path / "store"
+    run_sweep(fixtures.noisy_mean, grid({"d=2.5": {"scale": 2.5, "samples": 200}}, 2), store,
+              backend="serial", progress=False)
+    with pytest.raises(ValueError, match="already holds condition 'd=2.5' seed 0 with parameters"):
+        run_sweep(fixtures.noisy_mean, grid({"d=2.5": {"scale": 2.5, "samples": 400}}, 2), store,
+                  backend="serial", progress=False)
+    # another condition name, or more seeds of the same condition, are fine
+    frame = run_sweep(fixtures.noisy_mean, grid({"d=2.5": {"scale": 2.5, "samples": 200}}, 3), store,
+                      backend="serial", progress=False)
+    assert frame.attrs["sweep"]["skipped"] == 2
+
+
+def test_bad_arguments_are_refused(tmp_path):
+    specs = grid({"a": {"scale": 1.0}}, 2)
+    with pytest.raises(ValueError, match="requested twice"):
+        run_sweep(fixtures.noisy_mean, specs + specs[:1], tmp_path, backend="serial")
+    with pytest.raises(ValueError, match="backend"):
+        run_sweep(fixtures.noisy_mean, specs, tmp_path, backend="threads")
+    with pytest.raises(ValueError, match="jobs"):
+        run_sweep(fixtures.noisy_mean, specs, tmp_path, jobs=0)
+    with pytest.raises(ValueError, match="backend='dask'"):
+        run_sweep(fixtures.noisy_mean, specs, tmp_path, dask_address="tcp://127.0.0.1:1")
+    with pytest.raises(ValueError, match="picklable"):
+        run_sweep(lambda spec: {}, specs, tmp_path, backend="process", jobs=1)
+    with pytest.raises(ValueError, match="RunSpec"):
+        run_sweep(fixtures.noisy_mean, [("a", {}, 0)], tmp_path, backend="serial")
+    with pytest.raises(ValueError, match="not a sweep store"):
+        load_results(tmp_path / "nothing")
+
+
+def test_a_second_writer_is_refused(tmp_path):
+    store = tmp_path / "store"
+    store.mkdir()
+    with sweep._store_lock(store):
+        with pytest.raises(sweep.StoreBusy):
+            run_sweep(fixtures.noisy_mean, grid({"a": {"scale": 1.0}}, 1), store, backend="serial", progress=False)
+
+
+# --- errors --------------------------------------------------------------------------------------
+
+def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, capsys):
+    store = tmp_path / "store"
+    specs = grid({"a": {"scale": 1.0}}, 4)
+    frame = run_sweep(fixtures.fails_on_odd_seeds, specs, store, backend="serial", progress=True)
+    assert list(frame["outcome"]) == ["stable", "error", "stable", "error"]
+    assert frame.loc[1, "error"] == "ZeroDivisionError: seed 1 is odd" and pd.isna(frame.loc[0, "error"])
+    assert frame.attrs["sweep"]["errors"] == 2
+    assert "error in a seed 3: ZeroDivisionError: seed 3 is odd" in capsys.readouterr().err
+    record = json.loads((store / "runs" / f"{specs[1].key}.json").read_text())
+    assert record["status"] == "error" and record["summary"] is None
+    assert "fails_on_odd_seeds" in record["error"]["traceback"] and "ZeroDivisionError" in record["error"]["traceback"]
+
+    kept = run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False, retry_errors=False)
+    assert kept.attrs["sweep"]["ran"] == 0 and kept.attrs["sweep"]["errors"] == 2
+    retried = run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
+    assert retried.attrs["sweep"]["ran"] == 2 and (retried["outcome"] == "stable").all()
+    assert "error" not in retried.columns
+
+
+def test_a_summary_that_cannot_be_stored_is_that_runs_error(tmp_path):
+    frame = run_sweep(fixtures.unstorable_summary, grid({"a": {}}, 1), tmp_path, backend="serial", progress=False)
+    assert frame.loc[0, "outcome"] == "error" and "not JSON serialisable" in frame.loc[0, "error"]
+
+
+def test_process_backend_records_errors_and_a_dying_worker(tmp_path):
+    specs = grid({"a": {"scale": 1.0}}, 5)
+    frame = run_sweep(fixtures.dies_on_seed_2, specs, tmp_path / "store", backend="process", jobs=2, progress=False)
+    assert list(frame["outcome"]) == ["stable", "stable", "error", "stable", "stable"]
+    assert "worker process running this run died" in frame.loc[2, "error"]
+    assert frame.loc[3, "mean"] == fixtures.noisy_mean(specs[3])["mean"]
+
+
+# --- backends ------------------------------------------------------------------------------------
+
+def test_results_do_not_depend_on_backend_or_jobs(tmp_path):
+    specs = grid(CONDITIONS, 4)
+    serial = run_sweep(fixtures.noisy_mean, specs, tmp_path / "serial", backend="serial", progress=False)
+    processes = run_sweep(fixtures.noisy_mean, specs, tmp_path / "process", backend="process", jobs=2,
+                          progress=False)
+    pd.testing.assert_frame_equal(_sorted(serial), _sorted(processes))
+    pd.testing.assert_frame_equal(serial, processes)  # and in the order asked for
+    pd.testing.assert_frame_equal(load_results(tmp_path / "serial"), load_results(tmp_path / "process"))
+
+
+def test_process_workers_run_single_threaded_blas_and_the_parent_is_left_alone(tmp_path, monkeypatch):
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # a setting of the user's own is kept
+    frame = run_sweep(fixtures.worker_environment, grid({"a": {}}, 4), tmp_path, backend="process", jobs=2,
+                      progress=False)
+    assert set(frame["omp_threads"]) == {"1"} and set(frame["openblas_threads"]) == {"3"}
+    assert os.getpid() not in set(frame["pid"])
+    assert "OMP_NUM_THREADS" not in os.environ and os.environ["OPENBLAS_NUM_THREADS"] == "3"
+
+
+def test_dask_backend_on_a_local_in_process_cluster(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    specs = grid(CONDITIONS, 2)
+    serial = run_sweep(fixtures.fails_on_odd_seeds, specs, tmp_path / "serial", backend="serial", progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        dask = run_sweep(fixtures.fails_on_odd_seeds, specs, tmp_path / "dask", backend="dask", dask_client=client,
+                         progress=False)
+    pd.testing.assert_frame_equal(serial, dask)
+    assert json.loads((tmp_path / "dask" / "sweep.json").read_text())["sessions"][0]["backend"] == "dask"
+
+
+@pytest.mark.slow
+def test_dask_backend_with_its_own_local_cluster_of_processes(tmp_path):
+    pytest.importorskip("dask.distributed")
+    specs = grid(CONDITIONS, 2)
+    serial = run_sweep(fixtures.noisy_mean, specs, tmp_path / "serial", backend="serial", progress=False)
+    dask = run_sweep(fixtures.noisy_mean, specs, tmp_path / "dask", backend="dask", jobs=2, progress=False)
+    pd.testing.assert_frame_equal(serial, dask)
+
+
+# --- time series and run-function results --------------------------------------------------------
+
+def test_time_series_are_kept_when_asked_and_resume_fills_them_in(tmp_path):
+    store = tmp_path / "store"
+    specs = grid({"a": {"scale": 1.0}, "b": {"scale": 2.0}}, 2)
+    run_sweep(fixtures.with_timeseries, specs, store, backend="serial", progress=False)
+    assert not (store / "timeseries").exists()  # not asked for: dropped in the worker
+    frame = run_sweep(fixtures.with_timeseries, specs, store, backend="process", jobs=2, progress=False,
+                      keep_timeseries=True)
+    assert frame.attrs["sweep"]["ran"] == 4  # stored runs lacking their time series are run again
+    for spec, last in zip(specs, frame["last"]):
+        series = load_timeseries(store, spec.key)
+        pd.testing.assert_frame_equal(series, fixtures.with_timeseries(spec).timeseries)
+        assert series["u_act"].iloc[-1] == last
+    again = run_sweep(fixtures.with_timeseries, specs, store, backend="serial", progress=False, keep_timeseries=True)
+    assert again.attrs["sweep"]["ran"] == 0
+    with pytest.raises(ValueError, match="no time series"):
+        load_timeseries(store, "missing-key")
+
+
+def _episode_record(spec: RunSpec):
+    from mjcsd.episode import EpisodeRecord, IndicatorSettings
+
+    rng = np.random.default_rng(spec.seed)
+    n = 60
+    signal = rng.standard_normal((n, 1))
+    return EpisodeRecord(
+        outcome="stable", nominal_outcome="stable", failure_time_s=None, failure_reason=None,
+        time=0.01 * np.arange(1, n + 1), log={"u_act": signal[:, 0], "qpos": rng.standard_normal((n, 2))},
+        monitored=signal, ac1=np.full((n, 1), 0.5), indicator=IndicatorSettings(3, 24, ("u_act",)),
+        seed=spec.seed, duration_s=0.6, wall_time_s=0.0, metadata={"gravity_scale": spec.params["d"]})
+
+
+def test_an_episode_record_is_stored_by_its_summary_and_frame(tmp_path):
+    specs = grid({"d=1.0": {"d": 1.0}}, 2)
+    frame = run_sweep(_episode_record, specs, tmp_path, backend="serial", progress=False, keep_timeseries=True)
+    assert list(frame["median_ac1_u_act"]) == [0.5, 0.5] and list(frame["gravity_scale"]) == [1.0, 1.0]
+    assert "result_seed" not in frame.columns  # the summary's seed repeats the spec's, one column
+    series = load_timeseries(tmp_path, specs[1].key)
+    assert list(series.columns) == ["time", "u_act", "qpos_0", "qpos_1", "monitored_u_act", "ac1_u_act"]
+
+
+def test_run_result_and_summary_columns_that_clash_with_the_spec(tmp_path):
+    frame = run_sweep(_clashing, grid({"a": {"scale": 1.0, "nested": {"depth": 2}}}, 1), tmp_path,
+                      backend="serial", progress=False)
+    assert frame.loc[0, "nested.depth"] == 2 and frame.loc[0, "scale"] == 1.0
+    assert frame.loc[0, "result_scale"] == 9.0 and frame.loc[0, "inner.x"] == 1
+
+
+def _clashing(spec: RunSpec) -> RunResult:
+    return RunResult({"outcome": "stable", "scale": 9.0, "inner": {"x": 1}})
+
+
+def test_an_empty_sweep_returns_an_empty_table(tmp_path):
+    frame = run_sweep(fixtures.noisy_mean, [], tmp_path, backend="serial", progress=False)
+    assert frame.empty and list(frame.columns) == ["key", "condition", "seed"]
