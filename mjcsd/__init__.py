@@ -6,4 +6,6 @@ is drifting towards instability before it fails.  See van Beers, Kim, Solanki an
 "Indicators of resilience for autonomous control systems".
 """
 
+from mjcsd import _gl  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
+
 __version__ = "0.1.0"

@@ -1,0 +1,653 @@
+"""Offscreen videos of episodes: replayed MuJoCo frames with a live resilience-indicator panel.
+
+Simulation runs at full speed without rendering; a video is made afterwards by *replay*: for each
+video frame at simulated time t = k * speed / fps, the model's `qpos` is set to the record's
+latest step at or before t (`EpisodeRecord.log["qpos"]`), `mj_forward` places bodies and
+tracking cameras, and MuJoCo's renderer draws the scene offscreen through the backend chosen by
+`mjcsd._gl` (EGL, else OSMesa, never a window).  Beneath the scene a panel drawn with Pillow
+shows the AC1 trace of each monitored channel up to t (the warm-up left blank), the time, the
+fault and, once it happens, the outcome, so a viewer sees the indicator rise as resilience drains
+away.  Scene decorations (a reference path, the path flown so far, geom colours such as a damaged
+rotor's) are user geoms and colour overrides on a copy of the model.  Frames stream to an H.264
+MP4 through mediapy (ffmpeg from imageio-ffmpeg where the system has none), written under a temp
+name and renamed at the end.  Speed settings (no shadows, reflections or multisampling) follow
+from `fast_visual`; see `benchmarks/bench_render.py`.
+
+The quadrotor's propellers are translucent discs in its MJCF, which is what a spinning propeller
+looks like on camera; nothing spins them, so there is no stroboscopic aliasing at 30 frames/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import math
+import os
+import pickle
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from mjcsd import _gl
+from mjcsd._gl import RenderUnavailable, render_available
+
+__all__ = [
+    "DEFAULT_FPS",
+    "DEFAULT_SIZE",
+    "IndicatorPanel",
+    "RenderUnavailable",
+    "SceneDecorations",
+    "add_video_arguments",
+    "effectiveness_rgba",
+    "ensure_ffmpeg",
+    "frame_times",
+    "panel_frame",
+    "render_available",
+    "render_episode",
+    "render_frames",
+    "renders_dir",
+    "video_path",
+    "video_request",
+    "video_seeds",
+    "video_size",
+]
+
+DEFAULT_FPS = 30.0  # video frames per second of video; real time when speed = 1
+DEFAULT_SIZE = (640, 480)  # [px] width, height of the whole video frame (scene + panel)
+PANEL_FRACTION = 0.3  # share of the frame height given to the indicator panel
+AC1_RANGE = (-0.5, 1.0)  # fixed y range of the panel's AC1 axis
+# x264 "veryfast" in one thread: about twice the frames/s of the default preset for a few per
+# cent more bytes, and it leaves the other cores to the simulations.
+_ENCODER_ARGUMENTS = ["-preset", "veryfast", "-threads", "1"]
+
+# Channel colours (RGB), the matplotlib "tab10" sequence so videos match the figures.
+_COLOURS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+            (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+_BACKGROUND = (18, 20, 26)
+_AXIS = (90, 94, 104)
+_TEXT = (225, 228, 235)
+_DIM = (140, 144, 152)
+_FAILURE = (235, 64, 52)
+_SUCCESS = (80, 200, 120)
+
+
+# --------------------------------------------------------------------------------------------
+# Frame timing and replay
+
+
+def frame_times(record, fps: float = DEFAULT_FPS, *, speed: float = 1.0) -> np.ndarray:
+    """Simulated times [s] of the video frames: k * speed / fps for k = 0, 1, ... up to the record's end.
+
+    At ``speed = 1`` the video plays in real time: `fps` frames per simulated second.
+    """
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be positive, got {fps!r}")
+    if not (math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be positive, got {speed!r}")
+    end = float(record.time[-1]) if len(record.time) else 0.0
+    count = int(math.floor(end * fps / speed + 1e-9)) + 1
+    return np.arange(count) * (speed / fps)
+
+
+def step_at(record, t: float | np.ndarray) -> np.ndarray:
+    """Index of the record's latest step at or before time `t` (the first step before it starts).
+
+    Causal, like the indicator: the frame at t shows nothing the monitor had not seen by t.
+    """
+    index = np.searchsorted(record.time, np.asarray(t) + 1e-9, side="right") - 1
+    return np.clip(index, 0, len(record.time) - 1)
+
+
+# --------------------------------------------------------------------------------------------
+# The indicator panel (pure: record + time -> image; no GL)
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow without FreeType: the fixed bitmap font
+        return ImageFont.load_default()
+
+
+class IndicatorPanel:
+    """The live panel under the scene: AC1 so far, time, fault and outcome.
+
+    Built once per video (axes, labels and pixel coordinates of every AC1 sample are
+    precomputed); `draw(t)` then costs a few line draws.  The time axis spans the episode's
+    asked duration, so a run that failed early shows its trace stopping where it failed.
+    """
+
+    def __init__(self, record, width: int, height: int, *, fault: str | None = None,
+                 title: str | None = None, ac1_range: tuple[float, float] = AC1_RANGE) -> None:
+        from PIL import Image, ImageDraw
+
+        if width < 64 or height < 40:
+            raise ValueError(f"panel size {width}x{height} is too small (at least 64x40 px)")
+        low, high = ac1_range
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise ValueError(f"ac1_range must be an increasing pair of numbers, got {ac1_range!r}")
+        self.record = record
+        self.width, self.height = int(width), int(height)
+        self.fault, self.title = fault, title
+        ac1 = np.asarray(record.ac1, dtype=float)
+        self._ac1 = ac1.reshape(len(ac1), -1)
+        self._channels = list(record.indicator.channels)
+        self._font = _font(max(9, self.height // 11))
+        self._small = _font(max(8, self.height // 13))
+        line = self._font.getbbox("Ag")[3] + 2
+        left, right = 34, 8
+        self._heading = self.height >= 80  # a short panel keeps the trace and drops the heading line
+        top = (2 * line + 4) if self._heading else line + 2
+        bottom = self.height - (self._small.getbbox("0")[3] + 3)
+        if bottom - top < 12:
+            raise ValueError(f"panel height {height} px leaves no room for the trace")
+        self._box = (left, top, self.width - right, bottom)
+        self._line = line
+        self._t_end = max(float(record.duration_s), float(record.time[-1]) if len(record.time) else 0.0, 1e-9)
+
+        # Pixel coordinates of every sample, and the finite runs (NaN = warm-up / undefined).
+        x0, y0, x1, y1 = self._box
+        self._x = x0 + (np.asarray(record.time, dtype=float) / self._t_end) * (x1 - x0)
+        clipped = np.clip(self._ac1, low, high)
+        self._y = y1 - (clipped - low) / (high - low) * (y1 - y0)
+        self._finite = np.isfinite(self._ac1)
+        self._range = (low, high)
+
+        image = Image.new("RGB", (self.width, self.height), _BACKGROUND)
+        draw = ImageDraw.Draw(image)
+        for value in (low, 0.0, 0.5, high):
+            if low <= value <= high:
+                y = y1 - (value - low) / (high - low) * (y1 - y0)
+                draw.line([(x0, y), (x1, y)], fill=_AXIS if value in (0.0, high) else (45, 48, 56), width=1)
+                draw.text((2, y - self._small.getbbox("0")[3] / 2 - 1), f"{value:g}", font=self._small, fill=_DIM)
+        draw.rectangle([x0, y0, x1, y1], outline=_AXIS)
+        warm = np.flatnonzero(self._finite.any(axis=1)) if self._ac1.size else np.array([], int)
+        self._x_warm = float(self._x[warm[0]]) if warm.size else float(x1)
+        if self._x_warm > x0 + 40:
+            draw.text((x0 + 4, y1 - self._small.getbbox("w")[3] - 3), "warm-up", font=self._small, fill=_DIM)
+        seconds = _nice_ticks(self._t_end)
+        for tick in seconds:
+            x = x0 + tick / self._t_end * (x1 - x0)
+            draw.line([(x, y1), (x, y1 + 3)], fill=_AXIS)
+            label = f"{tick:g} s" if tick == seconds[-1] else f"{tick:g}"
+            w = draw.textlength(label, font=self._small)
+            draw.text((min(max(x - w / 2, x0), self.width - w - 1), y1 + 3), label, font=self._small, fill=_DIM)
+        settings = record.indicator
+        heading = f"AC1 of {', '.join(self._channels)}  (D={settings.detrend_window}, W={settings.window}, {settings.estimator})"
+        if self._heading:
+            draw.text((x0, line + 2), heading, font=self._small, fill=_DIM)
+        self._background = image
+
+    def draw(self, t: float) -> np.ndarray:
+        """The panel at simulated time `t` [s] as an (height, width, 3) uint8 array."""
+        from PIL import ImageDraw
+
+        record = self.record
+        image = self._background.copy()
+        draw = ImageDraw.Draw(image)
+        x0, y0, x1, y1 = self._box
+        n = int(step_at(record, t)) + 1 if len(record.time) and t >= record.time[0] - 1e-9 else 0
+        values = []
+        for j in range(self._ac1.shape[1]):
+            colour = _COLOURS[j % len(_COLOURS)]
+            for start, stop in _finite_runs(self._finite[:n, j]):
+                points = list(zip(self._x[start:stop].tolist(), self._y[start:stop, j].tolist()))
+                if len(points) == 1:
+                    points = points * 2
+                draw.line(points, fill=colour, width=2)
+            value = self._ac1[n - 1, j] if n else math.nan
+            values.append(value)
+        failure = record.failure_time_s
+        if failure is not None and t >= failure - 1e-9:
+            xf = x0 + failure / self._t_end * (x1 - x0)
+            draw.line([(xf, y0), (xf, y1)], fill=_FAILURE, width=2)
+        xt = x0 + min(t, self._t_end) / self._t_end * (x1 - x0)
+        draw.line([(xt, y0), (xt, y1)], fill=(200, 200, 200), width=1)
+
+        # First line: time, fault, legend with current values; the outcome when it has happened.
+        x = 4.0
+        x = self._text(draw, x, 1, f"t = {t:5.2f} s", _TEXT)
+        if self.title:
+            x = self._text(draw, x + 12, 1, self.title, _DIM)
+        if self.fault:
+            x = self._text(draw, x + 12, 1, self.fault, (245, 190, 90))
+        for j, (name, value) in enumerate(zip(self._channels, values)):
+            shown = "--" if not math.isfinite(value) else f"{value:+.2f}"
+            x = self._text(draw, x + 12, 1, f"{name} {shown}", _COLOURS[j % len(_COLOURS)])
+        banner = _outcome_banner(record, t)
+        if banner is not None:
+            text, colour = banner
+            w = draw.textlength(text, font=self._font)
+            bx = self.width - w - 10
+            draw.rectangle([bx - 4, y0 + 2, self.width - 6, y0 + self._line + 4], fill=colour)
+            draw.text((bx, y0 + 3), text, font=self._font, fill=(255, 255, 255))
+        return np.asarray(image, dtype=np.uint8)
+
+    def _text(self, draw, x: float, y: float, text: str, colour) -> float:
+        draw.text((x, y), text, font=self._font, fill=colour)
+        return x + draw.textlength(text, font=self._font)
+
+
+def _finite_runs(mask: np.ndarray) -> Iterator[tuple[int, int]]:
+    if mask.size == 0:
+        return
+    padded = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(padded))
+    yield from zip(edges[::2].tolist(), edges[1::2].tolist())
+
+
+def _nice_ticks(end: float) -> list[float]:
+    step = 10 ** math.floor(math.log10(end / 2)) if end > 0 else 1.0
+    for factor in (1, 2, 5, 10):
+        if end / (step * factor) <= 8:
+            step *= factor
+            break
+    return [k * step for k in range(int(math.floor(end / step + 1e-9)) + 1)]
+
+
+def _outcome_banner(record, t: float) -> tuple[str, tuple[int, int, int]] | None:
+    """The outcome text once it is known at time t: at the failure, or at the end of a good run."""
+    if record.failure_time_s is not None:
+        if t >= record.failure_time_s - 1e-9:
+            return f"{record.outcome.replace('_', ' ').upper()} at {record.failure_time_s:.2f} s", _FAILURE
+        return None
+    end = float(record.time[-1]) if len(record.time) else 0.0
+    if t >= end - 1e-9:
+        return record.outcome.replace("_", " ").upper(), _SUCCESS
+    return None
+
+
+def panel_frame(record, t: float, size: tuple[int, int], *, fault: str | None = None,
+                title: str | None = None) -> np.ndarray:
+    """The indicator panel of `record` at simulated time `t`, as an (height, width, 3) uint8 image.
+
+    A pure function of its arguments (no GL); `render_episode` uses the same `IndicatorPanel`.
+    """
+    width, height = size
+    return IndicatorPanel(record, width, height, fault=fault, title=title).draw(t)
+
+
+# --------------------------------------------------------------------------------------------
+# Scene
+
+
+def effectiveness_rgba(effectiveness: float, healthy=(0.85, 0.85, 0.9, 0.55)) -> np.ndarray:
+    """Colour of a rotor's propeller disc for thrust effectiveness lambda in [0, 1].
+
+    Healthy (lambda = 1) keeps the model's colour; a loss of effectiveness 1 - lambda blends
+    linearly to opaque red at a total loss, so the damaged rotor is plain to see.
+    """
+    if not (math.isfinite(effectiveness) and 0.0 <= effectiveness <= 1.0):
+        raise ValueError(f"effectiveness must be in [0, 1], got {effectiveness!r}")
+    loss = 1.0 - effectiveness
+    red = np.array([0.95, 0.1, 0.05, 0.95])
+    return (1.0 - loss) * np.asarray(healthy, dtype=float) + loss * red if loss > 0 else np.asarray(healthy, float)
+
+
+@dataclasses.dataclass
+class SceneDecorations:
+    """What is drawn into the scene besides the model.
+
+    `reference_path`: (n, 3) points in MuJoCo world coordinates [m], drawn whole as a line.
+    `trail`: (steps, 3) positions [m] aligned with the record's steps, drawn up to the frame's time.
+    `geom_rgba`: colour overrides by geom name (RGBA in [0, 1]), e.g. a damaged rotor's disc.
+    `marker_body`: a body ringed by a translucent sphere of `marker_radius` [m], so that a small
+    robot stays visible in a wide shot (a 3-inch quadrotor is a few pixels at 10 m).
+    """
+
+    reference_path: np.ndarray | None = None
+    trail: np.ndarray | None = None
+    geom_rgba: Mapping[str, Sequence[float]] = dataclasses.field(default_factory=dict)
+    reference_rgba: tuple[float, float, float, float] = (1.0, 0.85, 0.2, 0.9)
+    trail_rgba: tuple[float, float, float, float] = (0.2, 0.85, 1.0, 0.9)
+    marker_body: str | None = None
+    marker_radius: float = 0.3  # [m]
+    marker_rgba: tuple[float, float, float, float] = (1.0, 0.35, 0.2, 0.3)
+    line_width: float = 2.0  # [px]
+    max_segments: int = 200  # each polyline is thinned to at most this many segments (each one costs)
+
+
+def fast_visual(model, width: int, height: int):
+    """A copy of `model` set up for fast offscreen frames of `width` x `height`.
+
+    No multisampling, no shadow map, the offscreen buffer just large enough: on Mesa's software
+    rasteriser these are what cost (see `benchmarks/bench_render.py`).
+    """
+    model = copy.copy(model)
+    model.vis.global_.offwidth = max(int(width), 1)
+    model.vis.global_.offheight = max(int(height), 1)
+    model.vis.quality.offsamples = 0
+    model.vis.quality.shadowsize = 0
+    return model
+
+
+def _apply_geom_colours(model, geom_rgba: Mapping[str, Sequence[float]]) -> None:
+    import mujoco
+
+    for name, rgba in geom_rgba.items():
+        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if geom < 0:
+            raise ValueError(f"no geom named {name!r} in the model")
+        rgba = np.asarray(rgba, dtype=float)
+        if rgba.shape != (4,):
+            raise ValueError(f"colour of {name!r} must be RGBA (4 numbers), got {rgba.tolist()}")
+        model.geom_rgba[geom] = rgba
+        model.geom_matid[geom] = -1  # a material's colour would win over geom_rgba
+
+
+def _thin(points: np.ndarray, count: int) -> np.ndarray:
+    if len(points) <= count + 1:
+        return points
+    keep = np.unique(np.linspace(0, len(points) - 1, count + 1).round().astype(int))
+    return points[keep]
+
+
+def _add_polyline(scene, points: np.ndarray, rgba, width: float) -> None:
+    import mujoco
+
+    points = np.asarray(points, dtype=float)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    for a, b in zip(points[:-1], points[1:]):
+        if scene.ngeom >= scene.maxgeom:
+            return
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                            np.asarray(rgba, dtype=np.float32))
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
+        scene.ngeom += 1
+
+
+def _camera(model, camera):
+    import mujoco
+
+    if isinstance(camera, mujoco.MjvCamera):
+        return camera
+    if isinstance(camera, str):
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+            names = [model.camera(i).name for i in range(model.ncam)]
+            raise ValueError(f"no camera named {camera!r} in the model (it has {', '.join(names) or 'none'})")
+    elif isinstance(camera, (int, np.integer)) and not -1 <= camera < model.ncam:
+        raise ValueError(f"camera index {camera} out of range [-1, {model.ncam})")
+    return camera
+
+
+def render_frames(record, model, *, camera, times: Sequence[float], size: tuple[int, int],
+                  decorations: SceneDecorations | None = None) -> Iterator[np.ndarray]:
+    """Yield the scene (no panel) at each simulated time in `times` as (height, width, 3) uint8 frames.
+
+    Needs GL (raises `RenderUnavailable` otherwise) and renders in this process.
+    """
+    status = _gl.require_rendering()
+    if not status.in_process:
+        raise RenderUnavailable(f"frames cannot be rendered in this process ({status.reason}); "
+                                "use render_episode, which renders in a child process")
+    import mujoco
+
+    width, height = _check_size(size)
+    if "qpos" not in record.log:
+        raise ValueError("the record has no 'qpos' log: the plant's log_row must include MuJoCo's qpos")
+    qpos = np.asarray(record.log["qpos"], dtype=float)
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq:
+        raise ValueError(f"record qpos has shape {qpos.shape}, the model has nq={model.nq}")
+    decorations = decorations or SceneDecorations()
+    model = fast_visual(model, width, height)
+    _apply_geom_colours(model, decorations.geom_rgba)
+    camera = _camera(model, camera)
+    data = mujoco.MjData(model)
+    reference = None
+    if decorations.reference_path is not None:
+        reference = _thin(np.asarray(decorations.reference_path, dtype=float).reshape(-1, 3), decorations.max_segments)
+    trail = None if decorations.trail is None else np.asarray(decorations.trail, dtype=float).reshape(-1, 3)
+    marker = -1
+    if decorations.marker_body is not None:
+        marker = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, decorations.marker_body)
+        if marker < 0:
+            raise ValueError(f"no body named {decorations.marker_body!r} in the model")
+    with mujoco.Renderer(model, height=height, width=width) as renderer:
+        flags = renderer.scene.flags
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+            flags[flag] = 0
+        for t in times:
+            k = int(step_at(record, t))
+            data.qpos[:] = qpos[k]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera)
+            if reference is not None:
+                _add_polyline(renderer.scene, reference, decorations.reference_rgba, decorations.line_width)
+            if trail is not None:
+                _add_polyline(renderer.scene, _thin(trail[: k + 1], decorations.max_segments),
+                              decorations.trail_rgba, decorations.line_width)
+            if marker >= 0 and renderer.scene.ngeom < renderer.scene.maxgeom:
+                mujoco.mjv_initGeom(renderer.scene.geoms[renderer.scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                                    np.full(3, decorations.marker_radius), data.xpos[marker], np.eye(3).ravel(),
+                                    np.asarray(decorations.marker_rgba, dtype=np.float32))
+                renderer.scene.ngeom += 1
+            yield renderer.render()
+
+
+# --------------------------------------------------------------------------------------------
+# Videos
+
+
+def _check_size(size) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise ValueError(f"size must be (width, height) in pixels, got {size!r}") from None
+    if width < 16 or height < 16:
+        raise ValueError(f"size must be at least 16x16 px, got {width}x{height}")
+    return width, height
+
+
+def ensure_ffmpeg() -> None:
+    """Point mediapy at imageio-ffmpeg's binary where the system has no ffmpeg."""
+    import mediapy
+
+    if shutil.which("ffmpeg") is None:
+        import imageio_ffmpeg
+
+        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+
+
+def render_episode(record, model, path, *, camera, fps: float = DEFAULT_FPS,
+                   size: tuple[int, int] = DEFAULT_SIZE, speed: float = 1.0, overlay: bool = True,
+                   fault: str | None = None, title: str | None = None,
+                   decorations: SceneDecorations | None = None, hold_s: float = 1.0,
+                   progress: bool = True) -> Path:
+    """Replay `record` on `model` and write an H.264 MP4 to `path`; returns the path.
+
+    `size` is the whole frame (width, height) in pixels, both even (H.264's 4:2:0 needs it);
+    with `overlay` the bottom `PANEL_FRACTION` of it is the indicator panel. `fps` frames per
+    second of video, each `speed / fps` simulated seconds apart (real time at speed 1); the last
+    frame is held `hold_s` seconds so the outcome can be read.  The file appears under its name
+    only when complete.  Raises `RenderUnavailable` (one line) when no GL backend works.
+    """
+    width, height = _check_size(size)
+    if width % 2 or height % 2:
+        raise ValueError(f"H.264 needs an even width and height, got {width}x{height}")
+    if not (math.isfinite(hold_s) and hold_s >= 0):
+        raise ValueError(f"hold_s must be >= 0, got {hold_s!r}")
+    if len(record.time) == 0:
+        raise ValueError("the record has no steps to render")
+    frame_times(record, fps, speed=speed)  # validates fps and speed before any work
+    _layout(width, height, overlay)
+    path = Path(path)
+    status = _gl.require_rendering()
+    ensure_ffmpeg()
+    arguments = dict(record=record, model=model, path=path, camera=camera, fps=fps, size=(width, height),
+                     speed=speed, overlay=overlay, fault=fault, title=title, decorations=decorations,
+                     hold_s=hold_s, progress=progress)
+    if not status.in_process:
+        _render_in_child(status.backend, arguments)
+    else:
+        _render_episode_here(**arguments)
+    return path
+
+
+def _layout(width: int, height: int, overlay: bool) -> tuple[int, int]:
+    """(scene height, panel height) in pixels: the panel takes `PANEL_FRACTION`, at least 40 px, even."""
+    if not overlay:
+        return height, 0
+    panel = max(40, 2 * int(round(height * PANEL_FRACTION / 2)))
+    if width < 64 or height - panel < 16:
+        raise ValueError(f"a {width}x{height} frame is too small for the indicator panel "
+                         f"(at least 64x{panel + 16}); use overlay=False")
+    return height - panel, panel
+
+
+def _render_episode_here(*, record, model, path: Path, camera, fps, size, speed, overlay, fault, title,
+                         decorations, hold_s, progress) -> None:
+    import mediapy
+
+    width, height = size
+    scene_height, panel_height = _layout(width, height, overlay)
+    panel = IndicatorPanel(record, width, panel_height, fault=fault, title=title) if overlay else None
+    times = frame_times(record, fps, speed=speed)
+    held = int(round(hold_s * fps))
+    ensure_ffmpeg()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".partial.mp4", dir=path.parent)
+    os.close(handle)
+    frames = render_frames(record, model, camera=camera, times=times, size=(width, scene_height),
+                           decorations=decorations)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(times) + held, desc=f"render {path.name}", unit="frame", leave=False)
+    try:
+        with mediapy.VideoWriter(temporary, shape=(height, width), fps=fps, codec="h264",
+                                 ffmpeg_args=_ENCODER_ARGUMENTS) as writer:
+            frame = None
+            for t, scene in zip(times, frames):
+                frame = scene if panel is None else np.concatenate([scene, panel.draw(float(t))], axis=0)
+                writer.add_image(frame)
+                if bar is not None:
+                    bar.update()
+            for _ in range(held):
+                writer.add_image(frame)
+                if bar is not None:
+                    bar.update()
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
+    finally:
+        frames.close()
+        if bar is not None:
+            bar.close()
+
+
+def _render_in_child(backend: str, arguments: dict[str, Any]) -> None:
+    """Render in a fresh Python process whose MUJOCO_GL is `backend` (this one's cannot render)."""
+    with tempfile.TemporaryDirectory(prefix="mjcsd-render-") as folder:
+        job = Path(folder) / "job.pickle"
+        job.write_bytes(pickle.dumps(arguments))
+        environment = dict(os.environ, MUJOCO_GL=backend)
+        environment.pop("PYOPENGL_PLATFORM", None)
+        done = subprocess.run([sys.executable, "-c", "import sys, mjcsd.render as r; r._child_main(sys.argv[1])",
+                               str(job)], env=environment, stderr=subprocess.PIPE, text=True)
+        if done.returncode != 0:
+            lines = [line for line in done.stderr.strip().splitlines() if line.strip()]
+            raise RuntimeError(f"rendering with {backend} in a child process failed: "
+                                    f"{lines[-1] if lines else f'exit code {done.returncode}'}")
+
+
+def _child_main(job: str) -> None:
+    arguments = pickle.loads(Path(job).read_bytes())
+    _gl.require_rendering()
+    _render_episode_here(**arguments)
+
+
+# --------------------------------------------------------------------------------------------
+# Command-line helpers for the experiment scripts
+
+
+def renders_dir() -> Path:
+    """The repository's ``renders/`` folder (beside the package), else ``./renders``."""
+    import mjcsd
+
+    beside = Path(mjcsd.__file__).resolve().parents[1] / "renders"
+    return beside if beside.is_dir() else Path.cwd() / "renders"
+
+
+def _safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.+-]+", "-", str(text)).strip("-.") or "x"
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def video_path(experiment: str, parameters: Mapping[str, Any], seed: int, override=None) -> Path:
+    """Where a video goes: `override` if given, else ``renders/<experiment>_<k1v1_k2v2>_seed<k>.mp4``.
+
+    Keys and values are made file-name safe; floats are written short (0.2, not 0.20000000001).
+    """
+    if override is not None:
+        return Path(override)
+    if not experiment:
+        raise ValueError("experiment name must not be empty")
+    parts = [_safe(experiment)]
+    parts += [f"{_safe(key)}{_safe(_format_value(value))}" for key, value in parameters.items()]
+    parts.append(f"seed{int(seed)}")
+    return renders_dir() / ("_".join(parts) + ".mp4")
+
+
+def video_size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` for a video: both even (H.264 4:2:0) and at least 64x64 px."""
+    from mjcsd.cli import size_wh
+
+    width, height = size_wh(text)
+    if width < 64 or height < 64:
+        raise argparse.ArgumentTypeError(f"video size must be at least 64x64, got {text!r}")
+    if width % 2 or height % 2:
+        raise argparse.ArgumentTypeError(f"video width and height must be even (H.264), got {text!r}")
+    return width, height
+
+
+def add_video_arguments(parser: argparse.ArgumentParser, *, default_on: bool,
+                        cameras: Sequence[str] = (), default_camera: str | None = None) -> None:
+    """Add the video flags: ``--video PATH --fps --size WxH --camera`` and ``--no-video`` or ``--video-seeds``.
+
+    Single-run scripts (`default_on`) render unless ``--no-video``; sweeps render nothing unless
+    ``--video-seeds K`` (the first K seeds of each condition).  `cameras` limits ``--camera``.
+    """
+    from mjcsd.cli import non_negative_int, positive_float
+
+    group = parser.add_argument_group("video")
+    if default_on:
+        group.add_argument("--no-video", action="store_true", help="do not render a video")
+        group.add_argument("--video", metavar="PATH", default=None,
+                           help="video file (default: renders/<experiment>_<parameters>_seed<k>.mp4)")
+    else:
+        group.add_argument("--video-seeds", metavar="K", type=non_negative_int, default=0,
+                           help="render videos of the first K seeds of each condition (default 0: none)")
+    group.add_argument("--fps", type=positive_float, default=DEFAULT_FPS,
+                       help=f"video frames per second; real time at any fps (default {DEFAULT_FPS:g})")
+    group.add_argument("--size", type=video_size, default=DEFAULT_SIZE, metavar="WxH",
+                       help=f"video frame size in pixels, panel included (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
+    group.add_argument("--camera", choices=list(cameras) or None, default=default_camera,
+                       help="camera to render from" + (f" (default {default_camera})" if default_camera else ""))
+
+
+def video_request(args: argparse.Namespace) -> bool:
+    """Whether a single-run script should render (after `add_video_arguments(default_on=True)`)."""
+    return not getattr(args, "no_video", False)
+
+
+def video_seeds(args: argparse.Namespace, seeds: Sequence[int]) -> list[int]:
+    """The seeds of a condition to render (after `add_video_arguments(default_on=False)`)."""
+    return list(seeds)[: getattr(args, "video_seeds", 0)]
