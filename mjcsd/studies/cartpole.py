@@ -438,8 +438,8 @@ def study_specs(conditions: Sequence[Condition], seeds: Sequence[int], *, durati
 def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Path,
               duration_s: float = DEFAULT_DURATION_S, variant: Variant = Variant(),
               sweep_options: Mapping[str, Any] | None = None, title: str = "Table I",
-              figures: bool = True, store_name: str = "runs"):
-    """Run the conditions (resumable store under ``out/<store_name>``), write the table and figures.
+              figures: bool = True, store: Path | None = None):
+    """Run the conditions (resumable store, by default ``out/runs``), write the table and figures.
 
     Writes ``out/table.csv``, ``out/table.md``, ``out/runs.csv`` (one row per run, no time
     series) and, with `figures`, ``out/state_evolution.png`` and ``out/ac1.png``.
@@ -450,7 +450,8 @@ def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Pat
 
     out = Path(out)
     specs = study_specs(conditions, seeds, duration_s=duration_s, variant=variant)
-    results = sweep.run_sweep(run_spec, specs, out / store_name, **dict(sweep_options or {}))
+    results = sweep.run_sweep(run_spec, specs, out / "runs" if store is None else Path(store),
+                              **dict(sweep_options or {}))
     table = summarize(results, conditions, variant.estimator)
     write_csv_atomic(out / "table.csv", table)
     write_text_atomic(out / "table.md", markdown_table(table, conditions, title=title,
@@ -487,3 +488,202 @@ def traces_by_condition(results, conditions: Sequence[Condition]) -> dict[str, l
                          for c in columns})
         traces[condition.name] = kept
     return traces
+
+
+# ---------------------------------------------------------------------------------------------
+# Command-line pieces shared by the experiment scripts
+
+
+def add_variant_arguments(parser) -> None:
+    """``--initial-guess``, ``--measurement-delay``, ``--weight-order``, ``--estimator`` (see `Variant`)."""
+    from mjcsd import cli
+    from mjcsd.control.nmpc import INITIAL_GUESSES, WEIGHT_ORDERS
+
+    group = parser.add_argument_group("variants (choices the paper leaves open)")
+    group.add_argument("--initial-guess", choices=INITIAL_GUESSES, default=Variant.initial_guess,
+                       help="NMPC start: the shifted previous solution, or the cheaper of that and the "
+                            "linear-MPC solution (default: %(default)s)")
+    group.add_argument("--measurement-delay", type=cli.non_negative_int, default=Variant.measurement_delay,
+                       metavar="SAMPLES", help="the controller sees the measurement this many 100 Hz samples "
+                                               "old (default: %(default)s)")
+    group.add_argument("--weight-order", choices=WEIGHT_ORDERS, default=Variant.weight_order,
+                       help="state order of the Q and P diagonals: the paper's z = [x, xdot, theta, thetadot] "
+                            "or [x, theta, xdot, thetadot] (default: %(default)s)")
+    group.add_argument("--estimator", choices=indicators.ESTIMATORS, default=Variant.estimator,
+                       help="AC1 estimator (default: %(default)s)")
+
+
+def variant_from_arguments(args) -> Variant:
+    return Variant(initial_guess=args.initial_guess, measurement_delay=args.measurement_delay,
+                   weight_order=args.weight_order, estimator=args.estimator)
+
+
+def add_condition_selection(parser) -> None:
+    parser.add_argument("--conditions", default=None, metavar="NAMES",
+                        help="comma-separated condition names to run (default: all); see --list-conditions")
+    parser.add_argument("--list-conditions", action="store_true", help="print the condition names and exit")
+
+
+def select_conditions(parser, conditions: Sequence[Condition], args) -> list[Condition]:
+    """The conditions named by ``--conditions`` (all by default); unknown names: ``parser.error``."""
+    if args.list_conditions:
+        print("\n".join(c.name for c in conditions))
+        raise SystemExit(0)
+    if args.conditions is None:
+        return list(conditions)
+    by_name = {c.name: c for c in conditions}
+    names = [name.strip() for name in args.conditions.split(",")]
+    unknown = [name for name in names if name not in by_name]
+    if unknown or not names or "" in names:
+        parser.error(f"--conditions: unknown condition name(s) {', '.join(map(repr, unknown)) or repr('')} "
+                     f"(choose from {', '.join(by_name)})")
+    return [by_name[name] for name in dict.fromkeys(names)]
+
+
+def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str):
+    """What every experiment script does after parsing: run, write, print the Markdown table."""
+    from mjcsd import cli
+
+    conditions = select_conditions(parser, conditions, args)
+    variant = variant_from_arguments(args)
+    table, _ = run_study(conditions, cli.seeds_from_arguments(args), out=args.out, duration_s=args.duration,
+                         variant=variant, sweep_options=cli.sweep_options(args), title=title)
+    print(markdown_table(table, conditions, title=title), end="")
+    print(f"wrote {args.out / 'table.csv'}, table.md, runs.csv, state_evolution.png, ac1.png")
+    return table
+
+
+# ---------------------------------------------------------------------------------------------
+# Which of the paper's conclusions hold under which choice
+
+
+VARIANTS = {
+    "paper": Variant(),
+    "initial_guess=robust": Variant(initial_guess="robust"),
+    "measurement_delay=1": Variant(measurement_delay=1),
+    "weight_order=swapped": Variant(weight_order="swapped"),
+    "estimator=acf": Variant(estimator="acf"),
+}
+
+
+def _row(table, experiment: str, cart_mass: float, d: float, actuator: bool = True, noise: bool = True):
+    tau = table["actuator_tau"].astype(float)
+    match = table[(table["experiment"] == experiment) & np.isclose(table["M"].astype(float), cart_mass)
+                  & np.isclose(table["d"].astype(float), d) & (tau.notna() == actuator)
+                  & (table["noise"].astype(bool) == noise)]
+    return None if match.empty else match.iloc[0]
+
+
+def _rises(values: Sequence[tuple[str, float]]) -> tuple[bool | None, str]:
+    finite = [(label, v) for label, v in values if v is not None and math.isfinite(v)]
+    evidence = ", ".join(f"{label}: {v:.3f}" for label, v in finite) or "no stable rows"
+    if len(finite) < 3:
+        return None, evidence + " (fewer than 3 rows without escapes)"
+    return all(b > a for (_, a), (_, b) in zip(finite, finite[1:])), evidence
+
+
+def _escape_check(rows, predicate, what: str) -> tuple[bool | None, str]:
+    rows = [(label, row) for label, row in rows if row is not None]
+    if not rows:
+        return None, f"no {what} rows run"
+    evidence = ", ".join(f"{label}: {row['escaped_pct']:.0f} %" for label, row in rows)
+    return all(predicate(row["escaped_pct"]) for _, row in rows), evidence
+
+
+def conclusions(table) -> list[dict[str, Any]]:
+    """The paper's Section III-A conclusions, each checked on `table` (a `summarize` table of Table I).
+
+    Each entry: ``id``, ``statement`` (with the paper's figures and our exact criterion),
+    ``holds`` (True, False, or None where the rows needed were not run) and ``evidence``.
+    """
+    d_rows = [(f"d={d:g}", _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, d)) for d in DESTABILIZE_AMPLIFIERS]
+    out = []
+
+    def add(ident, statement, result):
+        out.append({"id": ident, "statement": statement, "holds": result[0], "evidence": result[1]})
+
+    add("no_escape_below_d3", "III-A-3: no run escapes for d <= 2.5 (paper: 0 %)",
+        _escape_check([r for r in d_rows if r[0] != "d=3"], lambda p: p == 0, "d <= 2.5"))
+    add("d3_escapes", "III-A-3: at d = 3 most runs escape, >= 50 % (paper: 98 %, after 4.42 s on average)",
+        _escape_check([r for r in d_rows if r[0] == "d=3"], lambda p: p >= 50, "d = 3"))
+    stable_d = [(label, None if row is None or row["escaped_pct"] > 50 else row["median_ac1"])
+                for label, row in d_rows if row is not None]
+    add("ac1_rises_with_d", "III-A-3: median AC1 rises at every step of d over the rows where most runs "
+        "stayed up (paper: 0.73, 0.74, 0.79, 0.83 for d = 0.5, 1, 2, 2.5)", _rises(stable_d))
+    low, high = _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, 0.5), _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, 2.0)
+    if low is None or high is None or not (math.isfinite(low["mae_theta_rad"]) and math.isfinite(high["mae_theta_rad"])):
+        add("mae_flat", "III-A-3: MAE in theta hides the approach: it changes by < 50 % from d = 0.5 to 2 "
+            "(paper: 2.90e-3 -> 2.81e-3)", (None, "d = 0.5 or d = 2 not run"))
+    else:
+        ratio = high["mae_theta_rad"] / low["mae_theta_rad"]
+        add("mae_flat", "III-A-3: MAE in theta hides the approach: it changes by < 50 % from d = 0.5 to 2 "
+            "(paper: 2.90e-3 -> 2.81e-3)", (bool(0.5 < ratio < 1.5),
+                                              f"{low['mae_theta_rad']:.2e} -> {high['mae_theta_rad']:.2e} (x{ratio:.2f})"))
+    add("light_cart_escapes", "III-A-4: at M = 0.1 kg >= 90 % of the runs escape, with and without the "
+        "actuator (paper: 100 %, after 0.59 s and 0.77 s)",
+        _escape_check([("no actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER, actuator=False)),
+                       ("actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER))], lambda p: p >= 90, "M = 0.1"))
+    add("heavy_cart_holds", "III-A-4: no run escapes for M >= 1 kg (paper: 0 %)",
+        _escape_check([(f"M={m:g}", _row(table, MASS, m, MASS_AMPLIFIER)) for m in (1.0, 2.0, 3.0)],
+                      lambda p: p == 0, "M >= 1"))
+    mass_rows = [(f"M={m:g}", _row(table, MASS, m, MASS_AMPLIFIER)) for m in (3.0, 2.0, 1.0, 0.2)]
+    add("ac1_rises_as_cart_lightens", "III-A-4: median AC1 rises at every step as M falls 3 -> 2 -> 1 -> 0.2 kg "
+        "over the rows where most runs stayed up (paper: 0.70, 0.71, 0.75, 0.79)",
+        _rises([(label, None if row is None or row["escaped_pct"] > 50 else row["median_ac1"])
+                for label, row in mass_rows if row is not None]))
+    add("noise_free_light_cart_holds", "III-A-4: without noise, M = 0.1 kg is stabilised from every initial "
+        "state tried (paper's figure 3, right)",
+        _escape_check([(r["condition"], r) for _, r in table[~table["noise"].astype(bool)].iterrows()],
+                      lambda p: p == 0, "noise-free"))
+    return out
+
+
+def conclusions_markdown(results_by_variant: Mapping[str, list[dict[str, Any]]]) -> str:
+    """One table: the paper's conclusions (rows) under each variant (columns)."""
+    labels = list(results_by_variant)
+    lines = ["## Which of the paper's Section III-A conclusions hold under which choice", "",
+             "| conclusion | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    first = results_by_variant[labels[0]]
+    for index, entry in enumerate(first):
+        cells = []
+        for label in labels:
+            item = results_by_variant[label][index]
+            verdict = {True: "**yes**", False: "no", None: "n/a"}[item["holds"]]
+            cells.append(f"{verdict} ({item['evidence']})")
+        lines.append(f"| {entry['statement']} | " + " | ".join(cells) + " |")
+    lines += ["", "Variants: `paper` = shifted initial guess, no measurement delay, Q/P in the paper's state "
+              "order, Pearson AC1; each other column changes one choice.  `estimator=acf` recomputes AC1 "
+              "from the `paper` runs (no new simulations)."]
+    return "\n".join(lines) + "\n"
+
+
+def run_variants(variant_labels: Sequence[str], seeds: Sequence[int], *, out: Path,
+                 duration_s: float = DEFAULT_DURATION_S, sweep_options: Mapping[str, Any] | None = None):
+    """Table I under each variant (``out/<label>/``), then ``out/variants.md``/``.csv`` and ``out/tables.csv``.
+
+    Estimator-only variants reuse the runs of the variant with the same simulation choices
+    (its store), so they cost no simulation.  Returns (tables, conclusions by label).
+    """
+    import pandas as pd
+
+    from mjcsd.io import write_csv_atomic, write_text_atomic
+
+    out = Path(out)
+    conditions = table_i_conditions()
+    tables, verdicts = [], {}
+    store_of: dict[str, Path] = {}
+    for label in variant_labels:
+        variant = VARIANTS[label]
+        simulation_key = repr(sorted(variant.simulation().items()))
+        store = store_of.setdefault(simulation_key, out / label / "runs")
+        table, _ = run_study(conditions, seeds, out=out / label, duration_s=duration_s, variant=variant,
+                             sweep_options=sweep_options, title=f"Table I, variant {label}",
+                             store=store)
+        tables.append(table.assign(variant=label))
+        verdicts[label] = conclusions(table)
+    combined = pd.concat(tables, ignore_index=True)
+    write_csv_atomic(out / "tables.csv", combined)
+    long = pd.DataFrame([{"variant": label, **entry} for label, entries in verdicts.items() for entry in entries])
+    write_csv_atomic(out / "variants.csv", long)
+    write_text_atomic(out / "variants.md", conclusions_markdown(verdicts))
+    return combined, verdicts

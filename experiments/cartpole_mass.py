@@ -1,0 +1,41 @@
+"""Table I, Section III-A-4: the cart-pole with a lighter and lighter cart.
+
+M in {0.1 kg without the actuator lag, 0.1, 0.2, 1, 2, 3 kg with it} at d = 1 from the upright
+(z0 = 0), 100 noisy seeds each, plus the noise-free M = 0.1 kg stabilisation baseline from a few
+initial states off the upright (one run each).  Writes OUT/table.csv, OUT/table.md (beside the
+paper's values), OUT/runs.csv, OUT/state_evolution.png and OUT/ac1.png (the paper's figures 3 and
+4); the runs are kept in OUT/runs/, so an interrupted study resumes where it stopped.
+
+    python experiments/cartpole_mass.py --seeds 100 --jobs 2 --out results/cartpole_mass
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from mjcsd import cli
+from mjcsd.studies import cartpole as study
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--masses", type=cli.comma_list(cli.positive_float), default=list(study.MASS_VALUES),
+                        metavar="KG,..", help="cart masses M with the actuator lag, each > 0 "
+                                              "(default: 0.1,0.2,1,2,3)")
+    parser.add_argument("--masses-without-actuator", type=cli.comma_list(cli.positive_float),
+                        default=list(study.MASS_VALUES_WITHOUT_ACTUATOR), metavar="KG,..",
+                        help="cart masses M without the actuator lag (default: 0.1)")
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="leave out the noise-free M = 0.1 kg stabilisation baseline")
+    study.add_condition_selection(parser)
+    study.add_variant_arguments(parser)
+    cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
+                             duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_mass")
+    args = cli.parse_arguments(parser, argv)
+    conditions = study.mass_conditions(args.masses, args.masses_without_actuator,
+                                       noise_free_baseline=not args.no_baseline)
+    study.run_experiment(parser, conditions, args, title="Table I, Section III-A-4 (cart mass M)")
+
+
+if __name__ == "__main__":
+    cli.exit_on_interrupt(main)()
