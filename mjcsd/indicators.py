@@ -37,7 +37,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 ESTIMATORS = ("pearson", "acf")
 
 # Round-off target for a window's AC1 or relative variance; windows whose estimated error
-# exceeds it are recomputed exactly (see _flag_inaccurate).
+# exceeds it are recomputed exactly (see _roundoff_factor).
 _ROUNDOFF_TOLERANCE = 1e-11
 _EPS = float(np.finfo(np.float64).eps)
 # Detrending by explicit differences (x_t - x_{t-i}) is exact-ish under any offset; beyond this
@@ -117,23 +117,22 @@ def _finite_parts(x, window: int, name: str, what: str):
 # Blocked rolling sums
 
 
-class _Blocks(NamedTuple):
-    """Rolling-sum machinery over a finite 1-D signal (see ``_blocked_sums``)."""
+class _Rows(NamedTuple):
+    """Overlapping rows of a finite 1-D signal for blocked rolling sums (see ``_rows``)."""
 
-    centred: np.ndarray  # (blocks, block + span - 1): each row minus its own mean
-    prefix: np.ndarray  # (blocks, block + span): cumulative sums of ``centred``, leading 0
-    prefix_squares: np.ndarray  # same for ``centred ** 2``
+    segments: np.ndarray  # (rows, block + span - 1) strided view of the (padded) signal
     block: int  # windows per row
     outputs: int  # number of complete windows, n - span + 1
 
 
-def _blocked_sums(x: np.ndarray, span: int) -> _Blocks:
+def _rows(x: np.ndarray, span: int) -> _Rows:
     """Cut ``x`` into overlapping rows so that every window of ``span`` samples lies in one row.
 
-    Row ``k`` holds samples ``k*block .. k*block + block + span - 2`` minus the row's mean; the
-    window ending at sample ``k*block + o + span - 1`` is row ``k``'s columns ``o .. o+span-1``.
-    Centring per row removes any offset, and the cumulative sums run over one row only, so the
-    differences of prefix sums lose only ``~ eps * row_length`` relative to the window's sums.
+    Row ``k`` holds samples ``k*block .. k*block + block + span - 2``; the window ending at
+    sample ``k*block + o + span - 1`` is row ``k``'s columns ``o .. o+span-1``.  Each row is
+    later centred on its own mean, which removes any offset, and cumulative sums run over one
+    row only, so differences of prefix sums lose only ``~ eps * row_length`` relative to the
+    window's own sums.
     """
     n = x.size
     outputs = n - span + 1
@@ -142,13 +141,23 @@ def _blocked_sums(x: np.ndarray, span: int) -> _Blocks:
     needed = rows * block + span - 1
     if needed > n:
         x = np.concatenate([x, np.full(needed - n, x[-1])])
-    segments = sliding_window_view(x, block + span - 1)[::block]
-    centred = segments - segments.mean(axis=1, keepdims=True)
-    prefix = np.zeros((rows, block + span))
-    np.cumsum(centred, axis=1, out=prefix[:, 1:])
-    prefix_squares = np.zeros((rows, block + span))
-    np.cumsum(centred * centred, axis=1, out=prefix_squares[:, 1:])
-    return _Blocks(centred, prefix, prefix_squares, block, outputs)
+    return _Rows(sliding_window_view(x, block + span - 1)[::block], block, outputs)
+
+
+def _row_chunks(rows: _Rows):
+    """Row ranges of ~32k samples, so that the temporaries of one chunk stay in cache."""
+    count = rows.segments.shape[0]
+    step = max(1, 32768 // rows.segments.shape[1])
+    for first in range(0, count, step):
+        yield first, min(count, first + step)
+
+
+def _prefix_sums(values: np.ndarray) -> np.ndarray:
+    """Cumulative sums along each row with a leading zero column."""
+    prefix = np.empty((values.shape[0], values.shape[1] + 1))
+    prefix[:, 0] = 0.0
+    np.cumsum(values, axis=1, out=prefix[:, 1:])
+    return prefix
 
 
 def _window_sum(prefix: np.ndarray, start: int, length: int, block: int) -> np.ndarray:
@@ -156,16 +165,30 @@ def _window_sum(prefix: np.ndarray, start: int, length: int, block: int) -> np.n
     return prefix[:, start + length : start + length + block] - prefix[:, start : start + block]
 
 
-def _flag_inaccurate(raw_square_sum, centred_square_sum, row_length: int, span: int):
-    """Windows whose one-pass moments may carry more round-off than ``_ROUNDOFF_TOLERANCE``.
+def _roundoff_factor(row_length: int, span: int) -> float:
+    """Relative round-off of a centred window sum per unit of cancellation.
 
     The centred sum ``S_yy - S_y^2 / n`` cancels by the factor ``S_yy / centred``; the prefix
-    differences carry at most ``~ eps * row_length^2 / span`` relative error before that.
+    differences carry at most ``~ eps * row_length^2 / span`` relative error before that.  A
+    window is recomputed exactly when cancellation times this factor exceeds
+    ``_ROUNDOFF_TOLERANCE``.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cancellation = raw_square_sum / centred_square_sum
-        estimate = cancellation * (_EPS * row_length * row_length / span)
-    return ~(estimate < _ROUNDOFF_TOLERANCE)  # also flags NaN, inf and negative variances
+    return _EPS * row_length * row_length / span
+
+
+def _accurate(raw_square_sum, centred_square_sum, factor: float):
+    """True where ``raw / centred * factor < tolerance`` (False for NaN, 0 or negative)."""
+    return raw_square_sum * factor < _ROUNDOFF_TOLERANCE * centred_square_sum
+
+
+def _finish(x, window, values, accurate, outputs, exact):
+    """Place the row results into a NaN-led output and recompute the inaccurate windows."""
+    out = np.full(x.size, np.nan)
+    out[window - 1 :] = values.ravel()[:outputs]
+    redo = np.flatnonzero(~accurate.ravel()[:outputs]) + window - 1
+    if redo.size:
+        out[redo] = exact(redo)
+    return out
 
 
 def _ac1_exact_windows(x: np.ndarray, window: int, estimator: str, ends: np.ndarray):
@@ -200,64 +223,84 @@ def _ac1_exact_windows(x: np.ndarray, window: int, estimator: str, ends: np.ndar
 def _ac1_finite(x: np.ndarray, window: int, estimator: str) -> np.ndarray:
     """Rolling AC1 of a finite 1-D signal with ``len(x) >= window``; first window-1 are NaN."""
     pairs = window - 1
-    blocks = _blocked_sums(x, window)
-    centred, prefix, squares, block = (
-        blocks.centred,
-        blocks.prefix,
-        blocks.prefix_squares,
-        blocks.block,
+    rows = _rows(x, window)
+    block = rows.block
+    values = np.empty((rows.segments.shape[0], block))
+    accurate = np.empty((rows.segments.shape[0], block), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for first, last in _row_chunks(rows):
+            segments = rows.segments[first:last]
+            centred = segments - segments.mean(axis=1, keepdims=True)
+            prefix = _prefix_sums(centred)
+            squares = _prefix_sums(centred * centred)
+            products = _prefix_sums(centred[:, :-1] * centred[:, 1:])
+            sum_products = _window_sum(products, 0, pairs, block)
+            if estimator == "pearson":
+                sum_lagged = _window_sum(prefix, 0, pairs, block)
+                sum_current = _window_sum(prefix, 1, pairs, block)
+                squares_lagged = _window_sum(squares, 0, pairs, block)
+                squares_current = _window_sum(squares, 1, pairs, block)
+                centred_lagged = squares_lagged - sum_lagged * sum_lagged * (1.0 / pairs)
+                centred_current = squares_current - sum_current * sum_current * (1.0 / pairs)
+                spread = centred_lagged * centred_current
+                covariance = sum_products - sum_lagged * sum_current * (1.0 / pairs)
+                np.divide(covariance, np.sqrt(spread), out=values[first:last])
+                # The product of the two cancellation factors bounds each of them (both >= 1).
+                factor = _roundoff_factor(centred.shape[1], pairs)
+                np.less(
+                    squares_lagged * squares_current * (factor / _ROUNDOFF_TOLERANCE),
+                    spread,
+                    out=accurate[first:last],
+                )
+                accurate[first:last] &= centred_lagged > 0
+            else:
+                sum_window = _window_sum(prefix, 0, window, block)
+                squares_window = _window_sum(squares, 0, window, block)
+                mean = sum_window * (1.0 / window)
+                centred_window = squares_window - sum_window * mean
+                sum_pairs = (
+                    _window_sum(prefix, 0, pairs, block) + _window_sum(prefix, 1, pairs, block)
+                )
+                numerator = sum_products - mean * (sum_pairs - pairs * mean)
+                np.divide(numerator, centred_window, out=values[first:last])
+                accurate[first:last] = _accurate(
+                    squares_window, centred_window, _roundoff_factor(centred.shape[1], window)
+                )
+    return _finish(
+        x, window, values, accurate, rows.outputs,
+        lambda ends: _ac1_exact_windows(x, window, estimator, ends),
     )
-    products = np.zeros((centred.shape[0], centred.shape[1]))
-    np.cumsum(centred[:, :-1] * centred[:, 1:], axis=1, out=products[:, 1:])
-    sum_products = _window_sum(products, 0, pairs, block)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if estimator == "pearson":
-            sum_lagged = _window_sum(prefix, 0, pairs, block)
-            sum_current = _window_sum(prefix, 1, pairs, block)
-            squares_lagged = _window_sum(squares, 0, pairs, block)
-            squares_current = _window_sum(squares, 1, pairs, block)
-            centred_lagged = squares_lagged - sum_lagged * sum_lagged / pairs
-            centred_current = squares_current - sum_current * sum_current / pairs
-            covariance = sum_products - sum_lagged * sum_current / pairs
-            value = covariance / np.sqrt(centred_lagged * centred_current)
-            inaccurate = _flag_inaccurate(
-                squares_lagged, centred_lagged, centred.shape[1], pairs
-            ) | _flag_inaccurate(squares_current, centred_current, centred.shape[1], pairs)
-        else:
-            sum_window = _window_sum(prefix, 0, window, block)
-            squares_window = _window_sum(squares, 0, window, block)
-            mean = sum_window / window
-            centred_window = squares_window - sum_window * mean
-            sum_pairs = _window_sum(prefix, 0, pairs, block) + _window_sum(prefix, 1, pairs, block)
-            numerator = sum_products - mean * sum_pairs + pairs * mean * mean
-            value = numerator / centred_window
-            inaccurate = _flag_inaccurate(
-                squares_window, centred_window, centred.shape[1], window
-            )
-    out = np.full(x.size, np.nan)
-    out[window - 1 :] = value.ravel()[: blocks.outputs]
-    redo = np.flatnonzero(inaccurate.ravel()[: blocks.outputs]) + window - 1
-    if redo.size:
-        out[redo] = _ac1_exact_windows(x, window, estimator, redo)
-    return out
 
 
 def _variance_finite(x: np.ndarray, window: int, ddof: int) -> np.ndarray:
-    blocks = _blocked_sums(x, window)
-    sums = _window_sum(blocks.prefix, 0, window, blocks.block)
-    squares = _window_sum(blocks.prefix_squares, 0, window, blocks.block)
-    centred = squares - sums * sums / window
-    inaccurate = _flag_inaccurate(squares, centred, blocks.centred.shape[1], window)
-    out = np.full(x.size, np.nan)
-    out[window - 1 :] = (centred / (window - ddof)).ravel()[: blocks.outputs]
-    redo = np.flatnonzero(inaccurate.ravel()[: blocks.outputs]) + window - 1
-    if redo.size:
+    rows = _rows(x, window)
+    block = rows.block
+    values = np.empty((rows.segments.shape[0], block))
+    accurate = np.empty((rows.segments.shape[0], block), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for first, last in _row_chunks(rows):
+            segments = rows.segments[first:last]
+            centred = segments - segments.mean(axis=1, keepdims=True)
+            sums = _window_sum(_prefix_sums(centred), 0, window, block)
+            squares = _window_sum(_prefix_sums(centred * centred), 0, window, block)
+            centred_squares = squares - sums * sums * (1.0 / window)
+            np.divide(centred_squares, window - ddof, out=values[first:last])
+            accurate[first:last] = _accurate(
+                squares, centred_squares, _roundoff_factor(centred.shape[1], window)
+            )
+            # A constant window is exactly zero however it cancels: keep 0, no recompute.
+            accurate[first:last] |= np.ptp(segments, axis=1, keepdims=True) == 0
+
+    def exact(ends):
         windows = sliding_window_view(x, window)
+        result = np.empty(ends.size)
         chunk = max(1, 2**20 // window)
-        for first in range(0, redo.size, chunk):
-            selected = redo[first : first + chunk]
-            out[selected] = windows[selected - window + 1].var(axis=1, ddof=ddof)
-    return out
+        for first in range(0, ends.size, chunk):
+            selected = ends[first : first + chunk]
+            result[first : first + chunk] = windows[selected - window + 1].var(axis=1, ddof=ddof)
+        return result
+
+    return _finish(x, window, values, accurate, rows.outputs, exact)
 
 
 def _detrend_finite(x: np.ndarray, detrend_window: int) -> np.ndarray:
@@ -269,15 +312,23 @@ def _detrend_finite(x: np.ndarray, detrend_window: int) -> np.ndarray:
         # x_t - mean(x_{t-D+1..t}) = sum_i (x_t - x_{t-i}) / D: differences of nearby samples
         # are (nearly) exact under any offset.
         current = x[detrend_window - 1 :]
-        total = np.zeros(current.size)
-        for lag in range(1, detrend_window):
-            total += current - x[detrend_window - 1 - lag : x.size - lag]
-        out[detrend_window - 1 :] = total / detrend_window
+        total = current - x[detrend_window - 2 : x.size - 1]
+        for lag in range(2, detrend_window):
+            total += current
+            total -= x[detrend_window - 1 - lag : x.size - lag]
+        np.multiply(total, 1.0 / detrend_window, out=out[detrend_window - 1 :])
         return out
-    blocks = _blocked_sums(x, detrend_window)
-    sums = _window_sum(blocks.prefix, 0, detrend_window, blocks.block)
-    last = blocks.centred[:, detrend_window - 1 : detrend_window - 1 + blocks.block]
-    out[detrend_window - 1 :] = (last - sums / detrend_window).ravel()[: blocks.outputs]
+    rows = _rows(x, detrend_window)
+    block = rows.block
+    values = np.empty((rows.segments.shape[0], block))
+    for first, last in _row_chunks(rows):
+        segments = rows.segments[first:last]
+        centred = segments - segments.mean(axis=1, keepdims=True)
+        sums = _window_sum(_prefix_sums(centred), 0, detrend_window, block)
+        values[first:last] = centred[:, detrend_window - 1 : detrend_window - 1 + block] - sums * (
+            1.0 / detrend_window
+        )
+    out[detrend_window - 1 :] = values.ravel()[: rows.outputs]
     return out
 
 
