@@ -182,9 +182,11 @@ class IndicatorPanel:
             w = draw.textlength(label, font=self._small)
             draw.text((min(max(x - w / 2, x0), self.width - w - 1), y1 + 3), label, font=self._small, fill=_DIM)
         settings = record.indicator
-        heading = f"AC1 of {', '.join(self._channels)}  (D={settings.detrend_window}, W={settings.window}, {settings.estimator})"
+        heading = f"AC1 (D={settings.detrend_window}, W={settings.window}, {settings.estimator}):"
+        self._legend_x = 4.0
         if self._heading:
-            draw.text((x0, line + 2), heading, font=self._small, fill=_DIM)
+            draw.text((4, line + 2), heading, font=self._font, fill=_DIM)
+            self._legend_x = 4 + draw.textlength(heading, font=self._font)
         self._background = image
 
     def draw(self, t: float) -> np.ndarray:
@@ -213,16 +215,18 @@ class IndicatorPanel:
         xt = x0 + min(t, self._t_end) / self._t_end * (x1 - x0)
         draw.line([(xt, y0), (xt, y1)], fill=(200, 200, 200), width=1)
 
-        # First line: time, fault, legend with current values; the outcome when it has happened.
-        x = 4.0
-        x = self._text(draw, x, 1, f"t = {t:5.2f} s", _TEXT)
+        # First line: time, title, fault; second: each channel's current AC1 in its colour (on the
+        # first line too when the panel is short); the outcome banner once it has happened.
+        x = self._text(draw, 4.0, 1, f"t = {t:5.2f} s", _TEXT)
         if self.title:
             x = self._text(draw, x + 12, 1, self.title, _DIM)
         if self.fault:
             x = self._text(draw, x + 12, 1, self.fault, (245, 190, 90))
+        y = self._line + 2 if self._heading else 1
+        x = self._legend_x if self._heading else x + 4
         for j, (name, value) in enumerate(zip(self._channels, values)):
             shown = "--" if not math.isfinite(value) else f"{value:+.2f}"
-            x = self._text(draw, x + 12, 1, f"{name} {shown}", _COLOURS[j % len(_COLOURS)])
+            x = self._text(draw, x + 8, y, f"{name} {shown}", _COLOURS[j % len(_COLOURS)])
         banner = _outcome_banner(record, t)
         if banner is not None:
             text, colour = banner
@@ -233,8 +237,11 @@ class IndicatorPanel:
         return np.asarray(image, dtype=np.uint8)
 
     def _text(self, draw, x: float, y: float, text: str, colour) -> float:
-        draw.text((x, y), text, font=self._font, fill=colour)
-        return x + draw.textlength(text, font=self._font)
+        """Draw `text` at (x, y) unless it would run off the panel; return where the next text starts."""
+        end = x + draw.textlength(text, font=self._font)
+        if end <= self.width:
+            draw.text((x, y), text, font=self._font, fill=colour)
+        return end
 
 
 def _finite_runs(mask: np.ndarray) -> Iterator[tuple[int, int]]:
