@@ -39,7 +39,6 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from mjcsd import cli, render
 from mjcsd.control.indi import ALLOCATIONS, CascadedINDI, INDIConfig
@@ -119,7 +118,8 @@ class QuadrotorTask:
         return self._check(position, euler, self.reference(t).position)[0]
 
     def _check(self, position, euler, reference_position) -> tuple[str | None, float]:
-        error = float(position_error(position, reference_position))
+        difference = np.asarray(position, dtype=float) - reference_position
+        error = math.sqrt(float(difference @ difference))  # position_error, without its overhead
         if not error <= self.position_error_limit_m:  # a NaN position counts as lost too
             return "position_error", error
         if abs(float(euler[0])) > self.attitude_limit_rad or abs(float(euler[1])) > self.attitude_limit_rad:
@@ -594,6 +594,8 @@ def hover_ac1_trend(runs: pd.DataFrame) -> dict[str, Any]:
     finite = np.isfinite(ac1)
     if finite.sum() < 3 or len(np.unique(loe[finite])) < 2:
         return {"rho": math.nan, "p_value": math.nan, "n": int(finite.sum())}
+    from scipy import stats  # here, not at the top: it alone doubles the scripts' start-up time
+
     result = stats.spearmanr(loe[finite], ac1[finite])
     return {"rho": float(result.statistic), "p_value": float(result.pvalue), "n": int(finite.sum())}
 
@@ -742,6 +744,10 @@ def _base_config(args: argparse.Namespace) -> FlightConfig:
     return config_from_arguments(args, "hover", 0.0)
 
 
+class StoreConflict(ValueError):
+    """The sweep's folder already holds runs of other settings under the same condition names."""
+
+
 def _sweep(specs: Sequence[RunSpec], store: Path, args: argparse.Namespace, timeseries_seeds: int) -> pd.DataFrame:
     """Run `specs` in `store`, keeping the time series of the first `timeseries_seeds` seeds of each
     condition only (the store reruns a run whose asked-for series is missing, so two calls)."""
@@ -751,7 +757,10 @@ def _sweep(specs: Sequence[RunSpec], store: Path, args: argparse.Namespace, time
     frames = []
     for keep, part in ((True, [s for s in specs if s.seed in kept]), (False, [s for s in specs if s.seed not in kept])):
         if part:
-            frames.append(run_sweep(run_flight_spec, part, store, keep_timeseries=keep, **options))
+            try:
+                frames.append(run_sweep(run_flight_spec, part, store, keep_timeseries=keep, **options))
+            except ValueError as error:  # the store holds another experiment under these names
+                raise StoreConflict(str(error)) from None
     order = {spec.key: k for k, spec in enumerate(specs)}
     runs = pd.concat(frames, ignore_index=True)
     return runs.sort_values("key", key=lambda keys: keys.map(order)).reset_index(drop=True)
@@ -795,7 +804,8 @@ def run_loe_sweep(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFra
             out / "fig_loc_vs_omega_max.png", quadrotor_plots.loss_of_control_vs_rotor_limit_figure(
                 study_table, title=f"Loss of control against the top rotor speed ({len(study_seeds)} seeds per point, "
                                    f"{base.duration_s:g} s flights)"), dpi=120)
-    for spec in loe_specs(args.trajectories, args.lambdas, render.video_seeds(args, seeds), base=base):
+    video_seeds = render.video_seeds(args, seeds)
+    for spec in loe_specs(args.trajectories, args.lambdas, video_seeds, base=base) if video_seeds else ():
         config = _config_from_params(spec.params["flight"])
         flight = build_flight(config)
         record = fly_built(flight, spec.seed)
@@ -819,8 +829,8 @@ def sweep_main(argv: Sequence[str] | None = None):
         parser.error(str(error))
     try:
         paths, table = run_loe_sweep(args)
-    except ValueError as error:  # e.g. the store holds another experiment under these names
-        print(f"{parser.prog}: error: {error}", file=sys.stderr)
+    except StoreConflict as error:
+        print(f"{parser.prog}: error: {error}; use another --out", file=sys.stderr)
         raise SystemExit(2) from None
     columns = ["trajectory", "lambda", "loe_pct", "n_runs", "n_diverged", "loc_pct", "median_ac1"]
     print(markdown_table(table, columns))
