@@ -1,0 +1,469 @@
+"""Cascaded INDI flight controller for the quadrotor (the paper's Section III-B-1 controller).
+
+The architecture of Smeur, de Croon and Chu (2018), "Cascaded incremental nonlinear dynamic
+inversion for MAV disturbance rejection", which the paper adopts: position, velocity and attitude
+are controlled by a cascade of proportional(-derivative) loops, and the inner angular-rate and
+thrust loop by incremental nonlinear dynamic inversion (INDI) on the *measured* rotor speeds and
+a filtered angular acceleration.  The rotor commands go through an allocation that respects the
+rotor-speed limits and gives up yaw before roll, pitch and thrust.  It runs at 250 Hz
+(`CONTROL_RATE_HZ`).  Its model knowledge is the *nominal* airframe (kappa, nu, b, I_v, m) and it
+knows nothing of a fault: a weakened rotor is compensated only through the incremental feedback.
+Numpy only (never MuJoCo).  Frames: inertial NED, body FRD; rotor order as in
+`mjcsd.systems.quadrotor_parameters`.
+
+The loops, outermost first (symbols: p position, v velocity, R body->NED rotation, b3 = R e_z the
+body z axis in NED, Omega body rates, omega rotor speeds, u = omega^2):
+
+1. Position and velocity (PD as a P-P cascade): v_c = v_ref + K_p (p_ref - p);
+   a_c = a_ref + K_v (v_c - v).  Desired specific force f_c = a_c - g e_z, tilted at most
+   `max_tilt_deg` from vertical (horizontal acceleration is given up before vertical).
+2. Attitude: the desired body z axis is -f_c / |f_c|, the heading the reference yaw.  The error
+   is split tilt-first (Brescianini, Hehn, D'Andrea 2013, "Nonlinear quadrocopter attitude
+   control"): a spinning craft (yaw given up) keeps full tilt control.  Rate references
+   Omega_c = 2 K_att sin(error / 2) about the error axes, plus a feed-forward from the reference
+   jerk (the rate the desired thrust axis turns at).
+3. Rate loop (INDI): alpha_c = K_rate (Omega_c - Omega);
+   torque_c = M_c(nominal) u_f + I_v (alpha_c - alpha_f), with alpha_f the filtered derivative of
+   the measured body rates and u_f the same filter on the measured omega^2 (synchronised, as
+   Smeur et al. do, so the filter delay cancels in the increment).
+4. Thrust loop (INDI on specific force): there is no accelerometer in `QuadrotorMeasurement`,
+   so the measured specific force is the filtered finite difference of the measured NED velocity
+   minus gravity, projected on -b3; c_c = kappa sum(u_f) / m + (c_desired - c_measured), with
+   c_desired = -f_c . b3.  This rejects a thrust loss without knowing it.
+   `specific_force_source="rotor-model"` replaces the measured specific force by the nominal
+   thrust model, which is plain NDI in thrust (no rejection of a loss of effectiveness).
+5. Allocation of (thrust, roll, pitch, yaw torque) to u in [omega_min^2, omega_max^2]:
+   "yaw-last" (default) meets roll and pitch torque first (scaled down together only if even
+   they do not fit), then thrust as far as the remaining room allows, then as much yaw torque as
+   is left; "least-squares" is an unprioritised bounded least-squares fit of all four channels,
+   each scaled by its full authority, for comparison.
+
+The paper's rotor-local model has no rotor-inertia (spin-up) reaction torque, so the G2 term of
+rotor-speed INDI is zero for this plant and left out.
+
+Defaults and why: rate gain 25 /s against the 17 ms motor lag (closed-loop damping ~0.75 for a
+first-order actuator in the INDI loop); attitude 8 /s, velocity 3 /s, position 1 /s (each loop
+~3x slower than the one inside it).  Angular-acceleration and rotor-speed feedback filter:
+second-order Butterworth at 20 Hz (below the 125 Hz Nyquist; the paper's indicator band also
+places the controller's useful range below ~20-25 Hz).  Specific-force filter: second-order
+Butterworth at 5 Hz, because differentiating the velocity (noise 0.01 m/s at 250 Hz) amplifies
+noise steeply with bandwidth: ~0.07 m/s^2 rms at 5 Hz against ~0.5 m/s^2 at 20 Hz.  Max tilt
+60 deg: inside the 90 deg the paper's loss-of-control criterion calls the design's assumption,
+and above the ~49 deg the fastest (mean-speed) lemniscate needs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from mjcsd.systems.quadrotor_parameters import (CONTROL_RATE_HZ, QuadrotorMeasurement,
+                                                QuadrotorParameters, RotorLimits)
+
+ALLOCATIONS = ("yaw-last", "least-squares")
+SPECIFIC_FORCE_SOURCES = ("velocity", "rotor-model")
+
+
+class NonFiniteMeasurement(ValueError, FloatingPointError):
+    """A measurement held NaN or inf.
+
+    A ValueError for library callers; also a FloatingPointError, which `mjcsd.episode` records
+    as the outcome "diverged" (the plant's numerics failed) rather than crashing the run.
+    """
+
+
+@dataclasses.dataclass(frozen=True)
+class INDIConfig:
+    """Gains, filters and allocation of `CascadedINDI` (reasons in the module docstring)."""
+
+    position_gain: float = 1.0  # K_p [1/s]: position error -> velocity correction
+    velocity_gain: float = 3.0  # K_v [1/s]: velocity error -> acceleration
+    attitude_gain: float = 8.0  # K_att [1/s]: tilt error -> roll/pitch rate reference
+    yaw_gain: float = 3.0  # [1/s]: heading error -> yaw rate reference
+    rate_gain: float = 25.0  # K_rate [1/s]: roll/pitch rate error -> angular acceleration
+    yaw_rate_gain: float = 10.0  # [1/s]: yaw rate error -> yaw angular acceleration
+    angular_acceleration_cutoff_hz: float = 20.0  # rate-loop filter (body-rate derivative, omega^2)
+    specific_force_cutoff_hz: float = 5.0  # thrust-loop filter (velocity derivative, omega^2)
+    specific_force_source: str = "velocity"  # or "rotor-model" (NDI thrust)
+    allocation: str = "yaw-last"  # or "least-squares"
+    max_tilt_deg: float = 60.0  # [deg] largest commanded tilt of the thrust axis from vertical
+    min_vertical_specific_force: float = 1.0  # [m/s^2] thrust never commanded below this upward
+    rate_feedforward: bool = True  # feed the reference jerk forward as a tilt-rate reference
+
+    def __post_init__(self) -> None:
+        positive = ("position_gain", "velocity_gain", "attitude_gain", "yaw_gain", "rate_gain",
+                    "yaw_rate_gain", "angular_acceleration_cutoff_hz", "specific_force_cutoff_hz",
+                    "min_vertical_specific_force")
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if not (0.0 < self.max_tilt_deg < 90.0):
+            raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg!r}")
+        if self.allocation not in ALLOCATIONS:
+            raise ValueError(f"allocation must be one of {ALLOCATIONS}, got {self.allocation!r}")
+        if self.specific_force_source not in SPECIFIC_FORCE_SOURCES:
+            raise ValueError(f"specific_force_source must be one of {SPECIFIC_FORCE_SOURCES}, "
+                             f"got {self.specific_force_source!r}")
+
+
+def butterworth_lowpass(cutoff_hz: float, sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Second-order Butterworth low-pass (b, a), bilinear transform with pre-warping.
+
+    The same design as `scipy.signal.butter(2, cutoff_hz, fs=sample_rate_hz)`; written out so the
+    controller needs no scipy.
+    """
+    if not (0.0 < cutoff_hz < 0.5 * sample_rate_hz):
+        raise ValueError(f"filter cutoff {cutoff_hz!r} Hz must lie in (0, Nyquist = "
+                         f"{0.5 * sample_rate_hz} Hz)")
+    k = math.tan(math.pi * cutoff_hz / sample_rate_hz)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    return (np.array([b0, 2.0 * b0, b0]),
+            np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm]))
+
+
+class _Biquad:
+    """Second-order IIR filter on a vector signal (transposed direct form II), unit DC gain."""
+
+    def __init__(self, b: np.ndarray, a: np.ndarray, size: int) -> None:
+        self.b0, self.b1, self.b2 = (float(v) for v in b)
+        self.a1, self.a2 = float(a[1]), float(a[2])
+        self.s1 = np.zeros(size)
+        self.s2 = np.zeros(size)
+
+    def settle(self, x: np.ndarray) -> None:
+        """Put the filter in steady state at a constant input x (output x)."""
+        self.s2[:] = (self.b2 - self.a2) * x
+        self.s1[:] = (self.b1 - self.a1) * x + self.s2
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        y = self.b0 * x + self.s1
+        self.s1 = self.b1 * x - self.a1 * y + self.s2
+        self.s2 = self.b2 * x - self.a2 * y
+        return y
+
+
+def _quaternion_of_rotation(m: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method), w >= 0."""
+    m00, m01, m02 = m[0]
+    m10, m11, m12 = m[1]
+    m20, m21, m22 = m[2]
+    trace = m00 + m11 + m22
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    return w, x, y, z
+
+
+def tilt_prioritised_error(rotation: np.ndarray, desired_rotation: np.ndarray
+                           ) -> tuple[float, float, float]:
+    """Attitude error split tilt-first (Brescianini et al. 2013), in the current body frame.
+
+    Returns (e_x, e_y, e_z): e_x, e_y = 2 sin(tilt/2) times the unit tilt axis, which turns the
+    body z axis onto the desired one, and e_z = 2 sin(yaw error / 2) of the remaining rotation
+    about the (then aligned) body z axis.  For small errors these are the error angles [rad].
+    """
+    w, x, y, z = _quaternion_of_rotation((rotation.T @ desired_rotation).tolist())
+    norm = math.sqrt(w * w + z * z)
+    if norm < 1e-9:  # tilt error of 180 deg: any axis in the body plane will do
+        return 2.0, 0.0, 0.0
+    tilt_x = 2.0 * (w * x - y * z) / norm
+    tilt_y = 2.0 * (w * y + x * z) / norm
+    yaw = 2.0 * z / norm  # w >= 0 already, so this is the shorter way round
+    return tilt_x, tilt_y, yaw
+
+
+class CascadedINDI:
+    """Cascaded PD + INDI quadrotor flight controller (module docstring); one call per 250 Hz step.
+
+    `parameters` is the *nominal* airframe the controller believes in; `rotor_limits` bound the
+    commands.  `act` returns rotor-speed commands omega_cmd [rad/s], shape (4,), always within
+    [omega_min, omega_max].
+    """
+
+    def __init__(self, parameters: QuadrotorParameters, rotor_limits: RotorLimits,
+                 config: INDIConfig = INDIConfig(), control_dt: float = 1.0 / CONTROL_RATE_HZ):
+        if not isinstance(parameters, QuadrotorParameters):
+            raise ValueError("parameters must be a QuadrotorParameters")
+        if not isinstance(rotor_limits, RotorLimits):
+            raise ValueError("rotor_limits must be a RotorLimits")
+        if not isinstance(config, INDIConfig):
+            raise ValueError("config must be an INDIConfig")
+        if not (math.isfinite(control_dt) and control_dt > 0):
+            raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+        self.parameters = parameters
+        self.rotor_limits = rotor_limits
+        self.config = config
+        self.control_dt = float(control_dt)
+        sample_rate = 1.0 / self.control_dt
+
+        self._mass = parameters.mass
+        self._gravity = parameters.gravity
+        self._inertia = np.asarray(parameters.inertia, dtype=float)
+        self._kappa = parameters.thrust_coefficient
+        # Nominal effectiveness of u = omega^2: rows thrust [N], roll, pitch, yaw torque [N m].
+        self._torque_matrix = parameters.torque_effectiveness()
+        self._effectiveness = np.vstack([np.full(4, self._kappa), self._torque_matrix])
+        self._inverse = np.linalg.inv(self._effectiveness)
+        # The nominal G (equal kappa, equal nu) has a uniform thrust column in its inverse and a
+        # yaw column of equal magnitude with the yaw signs: the yaw-last allocation relies on it.
+        self._collective_per_newton = float(self._inverse[0, 0])
+        self._yaw_per_newton_metre = float(abs(self._inverse[0, 3]))
+        self._yaw_signs = [1.0 if v > 0 else -1.0 for v in self._inverse[:, 3]]
+        if not (np.allclose(self._inverse[:, 0], self._collective_per_newton)
+                and np.allclose(self._inverse[:, 3], self._yaw_per_newton_metre
+                                * np.array(self._yaw_signs))):
+            raise ValueError("the nominal effectiveness must be the symmetric quad-X layout")
+        self._yaw_plus = [i for i, sign in enumerate(self._yaw_signs) if sign > 0]
+        self._yaw_minus = [i for i, sign in enumerate(self._yaw_signs) if sign < 0]
+        self._roll_pitch_lists = [tuple(row) for row in self._inverse[:, 1:3].tolist()]
+        self._u_min = rotor_limits.omega_min**2
+        self._u_max = rotor_limits.omega_max**2
+        # Least-squares allocation: each channel scaled by its full authority, so a unit
+        # residual means "the whole range of that channel".
+        authority = np.abs(self._effectiveness).sum(axis=1) * (self._u_max - self._u_min)
+        self._ls_weights = 1.0 / authority
+        self._ls_matrix = self._effectiveness * self._ls_weights[:, None]
+
+        self._rate_filter_coefficients = butterworth_lowpass(
+            config.angular_acceleration_cutoff_hz, sample_rate)
+        self._force_filter_coefficients = butterworth_lowpass(
+            config.specific_force_cutoff_hz, sample_rate)
+        self._tan_max_tilt = math.tan(math.radians(config.max_tilt_deg))
+        self._rate_gains = np.array([config.rate_gain, config.rate_gain, config.yaw_rate_gain])
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all history (filters, previous samples); the next call starts afresh."""
+        self._rate_filter = _Biquad(*self._rate_filter_coefficients, size=7)
+        self._force_filter = _Biquad(*self._force_filter_coefficients, size=7)
+        self._previous_rates = None
+        self._previous_velocity = None
+        self._previous_u = None
+        self.last = {}
+
+    # --- input checks -------------------------------------------------------------------------
+    @staticmethod
+    def _checked(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+        array = np.asarray(value, dtype=float)
+        if array.shape != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
+        return array
+
+    def act(self, measurement: QuadrotorMeasurement, reference, t: float) -> np.ndarray:
+        """Rotor-speed commands [rad/s], shape (4,), for one control step.
+
+        `reference` is a `mjcsd.trajectories.TrajectorySample` (NED position, velocity,
+        acceleration, jerk; yaw, yaw rate).  The controller is time-invariant: `t` [s] is part of
+        the controller protocol and not used.  Raises ValueError for wrongly shaped input and
+        `NonFiniteMeasurement` (a ValueError) if the measurement holds NaN or inf.
+        """
+        position = self._checked("measurement.position", measurement.position, (3,))
+        velocity = self._checked("measurement.velocity", measurement.velocity, (3,))
+        rotation = self._checked("measurement.rotation", measurement.rotation, (3, 3))
+        rates = self._checked("measurement.body_rates", measurement.body_rates, (3,))
+        omega = self._checked("measurement.rotor_speeds", measurement.rotor_speeds, (4,))
+        reference_position = self._checked("reference.position", reference.position, (3,))
+        reference_velocity = self._checked("reference.velocity", reference.velocity, (3,))
+        reference_acceleration = self._checked("reference.acceleration", reference.acceleration, (3,))
+        reference_jerk = self._checked("reference.jerk", reference.jerk, (3,))
+        everything = np.concatenate((position, velocity, rotation.ravel(), rates, omega,
+                                     reference_position, reference_velocity,
+                                     reference_acceleration, reference_jerk))
+        if not (np.isfinite(everything).all() and math.isfinite(reference.yaw)
+                and math.isfinite(reference.yaw_rate)):
+            if not np.isfinite(everything[:22]).all():
+                raise NonFiniteMeasurement(f"measurement at t={measurement.time!r} holds NaN or inf")
+            raise ValueError("reference holds NaN or inf")
+        config = self.config
+        dt = self.control_dt
+        gravity = self._gravity
+
+        # --- filtered feedback: one filter per loop on the measured derivative and on omega^2
+        u_measured = omega * omega
+        if self._previous_u is None:  # first call: start as if the craft had been steady
+            self._previous_rates, self._previous_velocity, self._previous_u = rates, velocity, u_measured
+            steady = np.concatenate([np.zeros(3), u_measured])
+            self._rate_filter.settle(steady)
+            self._force_filter.settle(steady)
+        # A difference over one step is the mean derivative over it; pair it with the mean of
+        # omega^2 over the same step so the two filtered signals stay in step.
+        u_mean = 0.5 * (u_measured + self._previous_u)
+        rate_filtered = self._rate_filter(
+            np.concatenate([(rates - self._previous_rates) / dt, u_mean]))
+        angular_acceleration, u_rate_loop = rate_filtered[:3], rate_filtered[3:]
+        force_filtered = self._force_filter(
+            np.concatenate([(velocity - self._previous_velocity) / dt, u_mean]))
+        acceleration, u_thrust_loop = force_filtered[:3], force_filtered[3:]
+        self._previous_rates, self._previous_velocity, self._previous_u = rates, velocity, u_measured
+
+        # --- position and velocity loops -> desired specific force (NED)
+        velocity_command = reference_velocity + config.position_gain * (reference_position - position)
+        acceleration_command = reference_acceleration + config.velocity_gain * (velocity_command - velocity)
+        fx, fy = float(acceleration_command[0]), float(acceleration_command[1])
+        fz = min(float(acceleration_command[2]) - gravity, -config.min_vertical_specific_force)
+        horizontal = math.hypot(fx, fy)
+        horizontal_limit = -fz * self._tan_max_tilt
+        if horizontal > horizontal_limit:
+            fx, fy = fx * horizontal_limit / horizontal, fy * horizontal_limit / horizontal
+        force_norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+
+        # --- desired attitude: thrust axis plus reference heading (scalar maths: 3-vectors are
+        # cheaper as floats than as numpy arrays at this size)
+        zx, zy, zz = -fx / force_norm, -fy / force_norm, -fz / force_norm  # desired body z (NED)
+        hc, hs = math.cos(reference.yaw), math.sin(reference.yaw)
+        yx, yy, yz = -zz * hs, zz * hc, zx * hs - zy * hc  # desired body y = z x heading
+        y_norm = math.sqrt(yx * yx + yy * yy + yz * yz)
+        yx, yy, yz = yx / y_norm, yy / y_norm, yz / y_norm
+        xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx  # x = y x z
+        desired_rotation = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
+        error_x, error_y, error_yaw = tilt_prioritised_error(rotation, desired_rotation)
+        rate_x = config.attitude_gain * error_x
+        rate_y = config.attitude_gain * error_y
+        rate_z = config.yaw_gain * error_yaw + float(reference.yaw_rate)
+        if config.rate_feedforward:
+            # d/dt(thrust axis) from the reference jerk: b3-dot = -(j - (j.b3) b3) / |f|, and
+            # b3-dot = q b1 - p b2 in terms of body rates.
+            jx, jy, jz = (float(v) for v in reference_jerk)
+            along = jx * zx + jy * zy + jz * zz
+            ax = -(jx - along * zx) / force_norm
+            ay = -(jy - along * zy) / force_norm
+            az = -(jz - along * zz) / force_norm
+            rate_x -= ax * yx + ay * yy + az * yz
+            rate_y += ax * xx + ay * xy + az * xz
+        rate_command = np.array([rate_x, rate_y, rate_z])
+
+        # --- rate loop (INDI): torque increment from the filtered angular acceleration
+        desired_angular_acceleration = self._rate_gains * (rate_command - rates)
+        torque = (self._torque_matrix @ u_rate_loop
+                  + self._inertia * (desired_angular_acceleration - angular_acceleration))
+
+        # --- thrust loop (INDI on specific force along -b3)
+        body_z = rotation[:, 2]
+        specific_force_desired = -(fx * body_z[0] + fy * body_z[1] + fz * body_z[2])
+        thrust_model = self._kappa * float(u_thrust_loop.sum()) / self._mass
+        if config.specific_force_source == "velocity":
+            measured = acceleration - np.array([0.0, 0.0, gravity])
+            specific_force_measured = -float(measured @ body_z)
+        else:
+            specific_force_measured = thrust_model
+        thrust = self._mass * (thrust_model + specific_force_desired - specific_force_measured)
+
+        if config.allocation == "yaw-last":
+            u = self.allocate_yaw_last(thrust, torque)
+        else:
+            u = self.allocate_least_squares(thrust, torque)
+        command = np.sqrt(u)
+        self.last = {"thrust": thrust, "torque": torque, "rate_command": rate_command,
+                     "angular_acceleration": angular_acceleration,
+                     "specific_force": specific_force_measured, "thrust_axis": (zx, zy, zz)}
+        return command
+
+    # --- allocation ---------------------------------------------------------------------------
+    def allocate_yaw_last(self, thrust: float, torque) -> np.ndarray:
+        """u = omega^2 [rad^2/s^2] (4,) for thrust [N] and torque (roll, pitch, yaw) [N m].
+
+        Priorities: roll and pitch torque first (scaled down together, keeping their ratio, only
+        if they alone do not fit), then thrust, then yaw torque.  Thrust may use the yaw
+        direction to get there: with a rotor pinned at its limit, more thrust comes from the
+        rotors of the other yaw sense, so yaw is given up before thrust.  Exact G^-1 [T, tau]
+        whenever that fits in the limits.
+
+        With the nominal (symmetric) G, u_i = rp_i + X + s_i Y, with rp the roll/pitch part, X
+        the collective (uniform in u) and Y the yaw part along the yaw signs s_i.  Bounds on u
+        give, pairwise, closed forms: roll/pitch fits iff the spread of rp within each yaw group
+        is at most the range R = u_max - u_min and the sums rp_i + rp_j over rotor pairs of
+        opposite yaw sense spread by at most 2 R; X fits iff
+        u_min - min(rp_i + rp_j) / 2 <= X <= u_max - max(rp_i + rp_j) / 2; Y is then an interval.
+        """
+        u_min, u_max = self._u_min, self._u_max
+        span = u_max - u_min
+        roll, pitch, yaw = float(torque[0]), float(torque[1]), float(torque[2])
+        rp = [r * roll + p * pitch for r, p in self._roll_pitch_lists]
+        plus, minus = self._yaw_plus, self._yaw_minus
+        sums = [rp[i] + rp[j] for i in plus for j in minus]
+        needed = max(abs(rp[plus[0]] - rp[plus[1]]) / span, abs(rp[minus[0]] - rp[minus[1]]) / span,
+                     (max(sums) - min(sums)) / (2.0 * span))
+        if needed > 1.0:
+            rp = [v / needed for v in rp]
+            sums = [v / needed for v in sums]
+        collective = min(max(self._collective_per_newton * thrust, u_min - 0.5 * min(sums)),
+                         u_max - 0.5 * max(sums))
+        yaw_low = max(max(u_min - rp[i] - collective for i in plus),
+                      max(rp[j] + collective - u_max for j in minus))
+        yaw_high = min(min(u_max - rp[i] - collective for i in plus),
+                       min(rp[j] + collective - u_min for j in minus))
+        yaw_part = min(max(self._yaw_per_newton_metre * yaw, yaw_low), yaw_high)
+        u = [rp[i] + collective + sign * yaw_part for i, sign in enumerate(self._yaw_signs)]
+        return np.array([min(max(value, u_min), u_max) for value in u])  # clip: round-off only
+
+    def allocate_least_squares(self, thrust: float, torque: np.ndarray) -> np.ndarray:
+        """u = omega^2 minimising the authority-weighted residual of all four channels, bounded.
+
+        No priorities: when the demand does not fit, every channel gives a little.  Solved by a
+        bounded-variable least-squares active-set iteration (Stark and Parker, 1995) on the four
+        rotors; exact G^-1 [T, tau] when it fits.
+        """
+        demand = np.array([thrust, torque[0], torque[1], torque[2]])
+        u = self._inverse @ demand
+        u_min, u_max = self._u_min, self._u_max
+        if u.min() >= u_min and u.max() <= u_max:
+            return u
+        a = self._ls_matrix
+        b = demand * self._ls_weights
+        x = np.clip(u, u_min, u_max)  # feasible start, every variable free to move
+        at_bound = np.zeros(4, dtype=bool)
+        for _ in range(20):
+            free = ~at_bound
+            if free.any():
+                # Unconstrained optimum over the free variables, bound ones held.
+                rhs = b - a[:, at_bound] @ x[at_bound]
+                a_free = a[:, free]
+                target = np.linalg.solve(a_free.T @ a_free, a_free.T @ rhs)
+                inside = (target >= u_min) & (target <= u_max)
+                if not inside.all():
+                    # Step from x towards the target until the first variable hits a bound.
+                    current = x[free]
+                    step = target - current
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        limit = np.where(step > 0, (u_max - current) / step,
+                                         np.where(step < 0, (u_min - current) / step, np.inf))
+                    fraction = float(min(1.0, limit.min()))
+                    new = current + fraction * step
+                    hit = np.argmin(limit)
+                    new[hit] = u_max if step[hit] > 0 else u_min
+                    x[free] = new
+                    at_bound[np.flatnonzero(free)[hit]] = True
+                    continue
+                x[free] = target
+            # KKT: a variable stays at its bound while the cost gradient presses it outwards;
+            # release the one the gradient pulls inside most strongly.
+            gradient = a.T @ (a @ x - b)
+            pressing = np.where(x <= u_min, gradient, -gradient)  # < 0: pulled inside
+            candidates = at_bound & (pressing < -1e-12 * (1.0 + np.abs(gradient).max()))
+            if not candidates.any():
+                break
+            release = np.argmin(np.where(candidates, pressing, np.inf))
+            at_bound[release] = False
+        return np.clip(x, u_min, u_max)
+
+    def describe(self) -> dict:
+        """The controller's settings (for run metadata)."""
+        return {"controller": "cascaded-indi", "control_dt": self.control_dt,
+                "rotor_limits": dataclasses.asdict(self.rotor_limits),
+                "nominal_parameters": dataclasses.asdict(self.parameters),
+                **dataclasses.asdict(self.config)}
