@@ -22,8 +22,9 @@
     rotorN_thrust_square  filter with tau / 2, act set to d^2   at the start of each period
   (the filter actuators keep ctrl = 0, so their act decays exactly as the two exponentials).
   MuJoCo's RK4 then integrates omega^2 continuously inside the period, with no Python work per
-  substep.  rotorN_imbalance_x / _y apply the in-plane blade-imbalance force [N] (zero unless a
-  damaged blade is simulated).
+  substep.  rotorN_imbalance_x / _y apply the in-plane blade-imbalance force [N] at the propeller
+  hub, rotorN_hub, 12 mm above the centre of mass (zero unless a damaged blade is simulated).
+  Thrust acts along z, so its torque does not depend on the height of rotorN.
 -->
 <mujoco model="quadrotor">
   <compiler angle="radian" autolimits="true"/>
@@ -65,7 +66,7 @@
     <body name="quadrotor" childclass="quadrotor">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="0.433" diaginertia="8.65e-4 1.07e-3 1.71e-3"/>
-      <camera name="chase" mode="trackcom" pos="-0.9 0 0.35" xyaxes="0 -1 0 0.36 0 1"/>
+      <camera name="chase" mode="trackcom" pos="-0.6 0 0.22" xyaxes="0 -1 0 0.34 0 0.94"/>
       <site name="imu" pos="0 0 0" size="0.006"/>
 
       <geom name="body_plate" class="visual" type="box" size="0.035 0.025 0.004"/>
@@ -86,9 +87,13 @@
       <geom name="rotor3_motor" class="visual" type="cylinder" size="0.009 0.006" pos="-0.077 0.077 0.004"/>
       <geom name="rotor4_motor" class="visual" type="cylinder" size="0.009 0.006" pos="0.077 0.077 0.004"/>
       <geom name="rotor1_prop" class="prop" pos="-0.077 -0.077 0.012"/>
+      <site name="rotor1_hub" pos="-0.077 -0.077 0.012"/>
       <geom name="rotor2_prop" class="prop" pos="0.077 -0.077 0.012"/>
+      <site name="rotor2_hub" pos="0.077 -0.077 0.012"/>
       <geom name="rotor3_prop" class="prop" pos="-0.077 0.077 0.012"/>
+      <site name="rotor3_hub" pos="-0.077 0.077 0.012"/>
       <geom name="rotor4_prop" class="prop" pos="0.077 0.077 0.012"/>
+      <site name="rotor4_hub" pos="0.077 0.077 0.012"/>
     </body>
   </worldbody>
 
@@ -106,14 +111,14 @@
     <general name="rotor2_thrust_square" class="rotor_thrust_lag" dynprm="0.0085" site="rotor2" gear="0 0 8.72e-7 0 0 4.29e-9"/>
     <general name="rotor3_thrust_square" class="rotor_thrust_lag" dynprm="0.0085" site="rotor3" gear="0 0 8.72e-7 0 0 4.29e-9"/>
     <general name="rotor4_thrust_square" class="rotor_thrust_lag" dynprm="0.0085" site="rotor4" gear="0 0 8.72e-7 0 0 -4.29e-9"/>
-    <general name="rotor1_imbalance_x" class="rotor_imbalance" site="rotor1" gear="1 0 0 0 0 0"/>
-    <general name="rotor1_imbalance_y" class="rotor_imbalance" site="rotor1" gear="0 1 0 0 0 0"/>
-    <general name="rotor2_imbalance_x" class="rotor_imbalance" site="rotor2" gear="1 0 0 0 0 0"/>
-    <general name="rotor2_imbalance_y" class="rotor_imbalance" site="rotor2" gear="0 1 0 0 0 0"/>
-    <general name="rotor3_imbalance_x" class="rotor_imbalance" site="rotor3" gear="1 0 0 0 0 0"/>
-    <general name="rotor3_imbalance_y" class="rotor_imbalance" site="rotor3" gear="0 1 0 0 0 0"/>
-    <general name="rotor4_imbalance_x" class="rotor_imbalance" site="rotor4" gear="1 0 0 0 0 0"/>
-    <general name="rotor4_imbalance_y" class="rotor_imbalance" site="rotor4" gear="0 1 0 0 0 0"/>
+    <general name="rotor1_imbalance_x" class="rotor_imbalance" site="rotor1_hub" gear="1 0 0 0 0 0"/>
+    <general name="rotor1_imbalance_y" class="rotor_imbalance" site="rotor1_hub" gear="0 1 0 0 0 0"/>
+    <general name="rotor2_imbalance_x" class="rotor_imbalance" site="rotor2_hub" gear="1 0 0 0 0 0"/>
+    <general name="rotor2_imbalance_y" class="rotor_imbalance" site="rotor2_hub" gear="0 1 0 0 0 0"/>
+    <general name="rotor3_imbalance_x" class="rotor_imbalance" site="rotor3_hub" gear="1 0 0 0 0 0"/>
+    <general name="rotor3_imbalance_y" class="rotor_imbalance" site="rotor3_hub" gear="0 1 0 0 0 0"/>
+    <general name="rotor4_imbalance_x" class="rotor_imbalance" site="rotor4_hub" gear="1 0 0 0 0 0"/>
+    <general name="rotor4_imbalance_y" class="rotor_imbalance" site="rotor4_hub" gear="0 1 0 0 0 0"/>
   </actuator>
 
   <sensor>

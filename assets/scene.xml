@@ -30,6 +30,7 @@
     <light name="sun" pos="0 0 8" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" pos="0 0 -2" material="groundplane"
           contype="0" conaffinity="0"/>
-    <camera name="wide" pos="-9 6 3" xyaxes="-0.55 -0.835 0 0.2 -0.13 0.97"/>
+    <!-- Looks at the NED origin from 9 m south-east and 2.5 m up: frames the 5 m lemniscate and 3 m spiral. -->
+    <camera name="wide" pos="-7 -5.5 2.5" xyaxes="0.618 -0.786 0 0.189 0.148 0.971" fovy="55"/>
   </worldbody>
 </mujoco>

@@ -327,6 +327,16 @@ def test_esc_telemetry_is_quantised_like_bidirectional_dshot():
 
 # ------------------------------------------------------------------ blade-imbalance vibration
 
+def test_imbalance_starts_with_the_fault():
+    plant = quiet_plant(vibration=BladeImbalance(rotor=3), fault_start_s=0.02)
+    ids = [plant.model.actuator(n).id for n in quad.IMBALANCE_ACTUATORS[2]]
+    for _ in range(5):
+        plant.step(np.full(4, HOVER))
+        np.testing.assert_array_equal(plant.data.ctrl[ids], 0.0)
+    plant.step(np.full(4, HOVER))
+    assert np.hypot(*plant.data.ctrl[ids]) > 0.8
+
+
 def test_vibration_is_off_by_default():
     plant = QuadrotorPlant()
     assert plant.vibration is None and plant.physics_rate_hz == quad.PHYSICS_RATE_HZ

@@ -25,6 +25,15 @@ lever, roll and pitch moments); the yaw gear nu is unchanged (eq. loe, DESIGN.md
 Frames: MuJoCo world x north, y west, z up, with its origin at the NED origin; body x forward,
 y left, z up.  Both conversions to NED / FRD are the rotation S = diag(1, -1, -1) (a half turn
 about x), so a NED/FRD vector is S times the MuJoCo one and R_ned_frd = S R_world_body S.
+
+Sensing (drawn once per control step from the generator handed to `reset`): white Gaussian
+noise as in the paper (Section III-B-2) on each ZYX Euler angle (sigma 0.01 rad; the reported
+rotation matrix is rebuilt from the noisy angles, so the two agree), on each NED velocity
+component (0.01 m/s) and on each FRD body rate (0.009 rad/s); no position noise (the paper gives
+none; `QuadrotorSensing.sigma_position` adds it).  Rotor speeds are reported as a bidirectional
+DShot ESC does (`EscTelemetry`): the electrical period in microseconds with 0.5 us Gaussian
+jitter, quantised to the protocol's 9-bit mantissa / 3-bit exponent (about 2.7 rad/s steps at
+hover).  The true state is never noisy; `log_row` records both.
 """
 
 from __future__ import annotations
@@ -54,6 +63,7 @@ ROOT_JOINT = "root"
 IMU_SITE = "imu"
 ROTOR_SITES = ("rotor1", "rotor2", "rotor3", "rotor4")
 ROTOR_PROPS = tuple(f"{site}_prop" for site in ROTOR_SITES)
+ROTOR_HUBS = tuple(f"{site}_hub" for site in ROTOR_SITES)  # propeller plane, where the imbalance acts
 THRUST_ACTUATORS = tuple(f"{site}_thrust" for site in ROTOR_SITES)
 THRUST_CROSS_ACTUATORS = tuple(f"{site}_thrust_cross" for site in ROTOR_SITES)
 THRUST_SQUARE_ACTUATORS = tuple(f"{site}_thrust_square" for site in ROTOR_SITES)
@@ -79,7 +89,9 @@ class BladeImbalance:
     """Rotating imbalance of a damaged propeller: in-plane force m_u r_u omega^2 at the rotor.
 
     The force turns with the rotor angle phi_i (phi_i-dot = omega_i, in the rotor's spin
-    direction, which is opposite to its yaw reaction torque).  Default: a 3-inch tri-blade
+    direction, which is opposite to its yaw reaction torque) and acts at the propeller hub
+    (site rotorN_hub, 12 mm above the centre of mass), so besides shaking the craft sideways
+    it rocks it in roll and pitch and twists it in yaw at the rotor frequency.  Default: a 3-inch tri-blade
     polycarbonate prop with 3 mm cut off one blade tip: tip chord ~8 mm x thickness ~0.6 mm x
     3 mm x 1.2 g/cm^3 = 17 mg, rounded to 20 mg, missing at ~35 mm from the hub, so
     m_u r_u = 7e-7 kg m; at hover (1104 rad/s) that is 0.85 N, 20 % of the weight, at 176 Hz.
@@ -183,8 +195,9 @@ class QuadrotorPlant:
     sensing : white measurement noise (the paper's sigma_att, sigma_vel, sigma_rate).
     rotor_limits : commands are clipped to [omega_min, omega_max] (not in the paper).
     loss_of_effectiveness : lambda_i in (0, 1] per rotor (eq. loe), active from `fault_start_s`.
-    fault_start_s : time [s] the fault starts; it takes effect at the first control period that
-        starts at or after it (0: from the start).
+    fault_start_s : time [s] the blade damage happens (loss of effectiveness and imbalance
+        together); it takes effect at the first control period that starts at or after it
+        (0: from the start).
     vibration : a `BladeImbalance`, or None (default: no imbalance, as in the paper).
     physics_rate_hz : MuJoCo RK4 rate, an integer multiple of the control rate; default
         `PHYSICS_RATE_HZ` (250 Hz, one RK4 step per period) without vibration, `PHYSICS_RATE_WITH_VIBRATION_HZ` (4 kHz) with.
@@ -235,7 +248,6 @@ class QuadrotorPlant:
         self._square_ids = np.array([actuator(n) for n in THRUST_SQUARE_ACTUATORS])
         self._cross_act = _as_slice(self.model.actuator_actadr[self._cross_ids])
         self._square_act = _as_slice(self.model.actuator_actadr[self._square_ids])
-        self._rotor_gear_ids = np.concatenate([self._thrust_ids, self._cross_ids, self._square_ids])
         self._hover_key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY)
         self._spin = _spin_sign()
         if vibration is not None:
@@ -261,7 +273,6 @@ class QuadrotorPlant:
         self._command = np.full(4, hover)
         self._fault_active = None
         self._apply_fault(self.fault_start_s <= 0.0)
-        self.data.ctrl[self._thrust_ids] = hover ** 2
         mujoco.mj_forward(self.model, self.data)
         self._measure()
 
@@ -289,7 +300,7 @@ class QuadrotorPlant:
         data.act[self._cross_act] = 2.0 * command * offset
         data.act[self._square_act] = offset * offset
         tau = self.parameters.motor_tau
-        if self.vibration is None:
+        if self.vibration is None or not self._fault_active:
             mujoco.mj_step(self.model, data, nstep=self.substeps)
         else:
             self._step_with_imbalance(command, offset)
@@ -322,9 +333,9 @@ class QuadrotorPlant:
     def numerics_ok(self) -> bool:
         """False once the state is NaN/inf or MuJoCo has raised any warning (e.g. bad QACC)."""
         data = self.data
-        finite = (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()
-                  and np.isfinite(data.act).all() and np.isfinite(self._rotor_speeds).all())
-        return bool(finite and not data.warning.number.any())
+        # One sum per array: any NaN or inf makes the total non-finite (cheaper than isfinite).
+        total = float(data.qpos.sum()) + float(data.qvel.sum()) + float(data.act.sum()) + float(self._rotor_speeds.sum())
+        return math.isfinite(total) and not data.warning.number.any()
 
     # ----------------------------------------------------------------- true state (NED / FRD)
 

@@ -1,0 +1,98 @@
+"""Speed and accuracy of the MuJoCo quadrotor plant, per physics rate, with and without vibration.
+
+Speed: control steps per second of CPU time (`time.process_time`, so that other jobs on a shared
+machine do not count; wall-clock figures are printed beside it) and the real-time factor of the
+work the episode loop does per step (`step`, `observe`, `log_row`, `monitored`, `numerics_ok`), with no controller, under rotor
+commands near hover; the median of several repeats is printed.  Accuracy: the largest position,
+attitude and body-rate errors against the paper's rotor-local model (tests/rotor_local_model.py,
+RK4 at 4 kHz) over 3 s of white-noise rotor commands (+-200 rad/s about hover).
+
+    .venv/bin/python benchmarks/bench_quadrotor_plant.py [--steps 5000] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import rotor_local_model as reference  # noqa: E402
+from mjcsd.systems.quadrotor import BladeImbalance, QuadrotorPlant  # noqa: E402
+from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, QuadrotorSensing  # noqa: E402
+
+PARAMETERS = QuadrotorParameters()
+HOVER = PARAMETERS.hover_rotor_speed()
+
+
+def steps_per_second(plant: QuadrotorPlant, steps: int, rng: np.random.Generator) -> tuple[float, float]:
+    """(per CPU second, per wall-clock second)."""
+    commands = HOVER + rng.normal(0.0, 20.0, (steps, 4))
+    plant.reset(np.random.default_rng(0))
+    cpu, wall = time.process_time(), time.perf_counter()
+    for command in commands:
+        plant.step(command)
+        plant.observe()
+        plant.log_row()
+        plant.monitored()
+        plant.numerics_ok()
+    return steps / (time.process_time() - cpu), steps / (time.perf_counter() - wall)
+
+
+def accuracy(physics_rate_hz: float) -> tuple[float, float, float]:
+    rng = np.random.default_rng(11)
+    steps = 750
+    commands = HOVER + rng.uniform(-200.0, 200.0, (steps, 4))
+    quiet = QuadrotorSensing(sigma_attitude=0.0, sigma_velocity=0.0, sigma_rate=0.0)
+    plant = QuadrotorPlant(sensing=quiet, rotor_limits=None, rotor_speed_noise=None, physics_rate_hz=physics_rate_hz)
+    plant.reset(np.random.default_rng(0))
+    states = reference.simulate(PARAMETERS, reference.hover_state(PARAMETERS), commands,
+                                plant.control_dt, steps, substeps=16)[1:]
+    position, attitude, rates = 0.0, 0.0, 0.0
+    for k, command in enumerate(commands):
+        plant.step(command)
+        position = max(position, np.abs(plant.position_ned - states[k, reference.POSITION]).max())
+        dot = min(1.0, abs(float(np.dot(plant.quaternion, states[k, reference.QUATERNION]))))
+        attitude = max(attitude, 2.0 * np.arccos(dot))
+        rates = max(rates, np.abs(plant.body_rates - states[k, reference.BODY_RATES]).max())
+    return position, attitude, rates
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=5000, help="control steps per timing (5000 = 20 s)")
+    parser.add_argument("--repeats", type=int, default=5, help="timings per configuration (median printed)")
+    args = parser.parse_args()
+    if args.steps < 1 or args.repeats < 1:
+        parser.error("--steps and --repeats must be positive")
+
+    configurations = [
+        ("no vibration, 250 Hz physics (default)", dict()),
+        ("no vibration, 500 Hz physics", dict(physics_rate_hz=500.0)),
+        ("no vibration, 1 kHz physics", dict(physics_rate_hz=1000.0)),
+        ("blade imbalance, 4 kHz physics (default)", dict(vibration=BladeImbalance())),
+        ("blade imbalance, 2 kHz physics", dict(vibration=BladeImbalance(), physics_rate_hz=2000.0)),
+    ]
+    rng = np.random.default_rng(0)
+    print(f"{'configuration':44s} {'steps/cpu-s':>11s} {'x real time':>11s} {'wall: steps/s':>13s} {'x real time':>11s}")
+    for name, options in configurations:
+        plant = QuadrotorPlant(**options)
+        timings = [steps_per_second(plant, args.steps, rng) for _ in range(args.repeats)]
+        cpu = statistics.median(t[0] for t in timings)
+        wall = statistics.median(t[1] for t in timings)
+        print(f"{name:44s} {cpu:11.0f} {cpu * plant.control_dt:11.1f} {wall:13.0f} {wall * plant.control_dt:11.1f}")
+
+    print("\naccuracy vs the rotor-local model, 3 s of white-noise commands (max abs error)")
+    print(f"{'physics rate':>12s} {'position [m]':>13s} {'attitude [rad]':>15s} {'rates [rad/s]':>14s}")
+    for rate in (250.0, 500.0, 1000.0):
+        position, attitude, body_rates = accuracy(rate)
+        print(f"{rate:10.0f} Hz {position:13.2e} {attitude:15.2e} {body_rates:14.2e}")
+
+
+if __name__ == "__main__":
+    main()
