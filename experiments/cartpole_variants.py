@@ -26,8 +26,11 @@ def main(argv=None):
     cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
                              duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_variants")
     args = cli.parse_arguments(parser, argv)
-    _, verdicts = study.run_variants(args.variants, cli.seeds_from_arguments(args), out=args.out,
-                                     duration_s=args.duration, sweep_options=cli.sweep_options(args))
+    try:
+        _, verdicts = study.run_variants(args.variants, cli.seeds_from_arguments(args), out=args.out,
+                                         duration_s=args.duration, sweep_options=cli.sweep_options(args))
+    except study.StudyError as error:
+        raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
     print(study.conclusions_markdown(verdicts), end="")
     print(f"wrote {args.out / 'variants.md'}, variants.csv, tables.csv and one folder per variant")
 

@@ -186,3 +186,19 @@ def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys, script, argv, m
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert message in err[-1] and "Traceback" not in "\n".join(err)
+
+
+def _broken_run(spec):
+    raise RuntimeError("solver library missing")
+
+
+def test_runs_that_raise_stop_the_study_with_one_message(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(study, "run_spec", _broken_run)
+    conditions = [c for c in study.destabilize_conditions() if c.name == "d=1"]
+    with pytest.raises(study.StudyError, match="2 of 2 runs raised.*solver library missing"):
+        study.run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3,
+                        sweep_options={"backend": "serial", "progress": False})
+    with pytest.raises(SystemExit) as exit_info:
+        _script("cartpole_destabilize").main(["--seeds", "1", "--duration", "0.3", "--backend", "serial",
+                                              "--quiet", "--conditions", "d=1", "--out", str(tmp_path / "b")])
+    assert "solver library missing" in str(exit_info.value.code) and exit_info.value.code != 0

@@ -74,6 +74,10 @@ TABLE_COLUMNS = ("condition", "M", "d", "actuator_tau", "n_runs", "escaped_pct",
 EXTRA_COLUMNS = ("experiment", "noise", "diverged_pct", "ac1_estimator")
 
 
+class StudyError(RuntimeError):
+    """Some runs of a study raised (a bug or a broken install, not a physical outcome)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class PaperRow:
     """One row of the paper's Table I; None where the paper prints "-"."""
@@ -452,6 +456,10 @@ def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Pat
     specs = study_specs(conditions, seeds, duration_s=duration_s, variant=variant)
     results = sweep.run_sweep(run_spec, specs, out / "runs" if store is None else Path(store),
                               **dict(sweep_options or {}))
+    if "error" in results.columns and results["error"].notna().any():
+        failed = results[results["error"].notna()]
+        raise StudyError(f"{len(failed)} of {len(results)} runs raised (kept as errors in the store and run "
+                         f"again next time); the first, {failed['key'].iloc[0]}: {failed['error'].iloc[0]}")
     table = summarize(results, conditions, variant.estimator)
     write_csv_atomic(out / "table.csv", table)
     write_text_atomic(out / "table.md", markdown_table(table, conditions, title=title,
@@ -546,8 +554,11 @@ def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str)
 
     conditions = select_conditions(parser, conditions, args)
     variant = variant_from_arguments(args)
-    table, _ = run_study(conditions, cli.seeds_from_arguments(args), out=args.out, duration_s=args.duration,
-                         variant=variant, sweep_options=cli.sweep_options(args), title=title)
+    try:
+        table, _ = run_study(conditions, cli.seeds_from_arguments(args), out=args.out, duration_s=args.duration,
+                             variant=variant, sweep_options=cli.sweep_options(args), title=title)
+    except StudyError as error:
+        raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
     print(markdown_table(table, conditions, title=title), end="")
     print(f"wrote {args.out / 'table.csv'}, table.md, runs.csv, state_evolution.png, ac1.png")
     return table
