@@ -54,6 +54,7 @@ __all__ = [
     "RunSpec",
     "StoreBusy",
     "SweepInterrupted",
+    "conditions_product",
     "grid",
     "load_results",
     "load_timeseries",
@@ -100,7 +101,8 @@ class RunSpec:
     `params` must be JSON-serialisable with finite numbers; it is stored normalised as its JSON
     image (tuples become lists, numpy scalars Python numbers), so a spec read back from a store
     equals the one that was asked for.  Note that JSON keeps 1 and 1.0 apart: they give
-    different keys.  Two specs are equal when condition, params and seed are.
+    different keys.  Two specs are equal when condition, params and seed are.  Treat `params`
+    as read-only: the key is computed once.
     """
 
     condition: str
@@ -194,6 +196,46 @@ def grid(conditions: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mappi
         if len(set(seed_list)) != len(seed_list):
             raise ValueError("seeds must be unique")
     return [RunSpec(name, params, seed) for name, params in pairs for seed in seed_list]
+
+
+def conditions_product(axes: Mapping[str, Sequence[Any]], *, fixed: Mapping[str, Any] | None = None,
+                       separator: str = "/") -> dict[str, dict[str, Any]]:
+    """Every combination of the values of `axes`, named ``name=value`` joined by `separator`.
+
+    ``conditions_product({"trajectory": ["hover", "lemniscate"], "loss_of_effectiveness": [0.0, 0.8]},
+    fixed={"duration_s": 20.0})`` -> ``{"trajectory=hover/loss_of_effectiveness=0.0": {...}, ..}``:
+    the first axis varies slowest; each condition's parameters are its axis values plus `fixed`
+    (which must not repeat an axis).  Floats are named by their shortest exact form (``repr``),
+    so two different values never share a name.
+    """
+    if not axes:
+        raise ValueError("conditions_product needs at least one axis")
+    fixed = dict(fixed or {})
+    clash = sorted(set(fixed) & set(axes))
+    if clash:
+        raise ValueError(f"fixed parameters repeat the axes {', '.join(clash)}")
+    combinations: list[tuple[list[str], dict[str, Any]]] = [([], {})]
+    for axis, values in axes.items():
+        values = list(values)
+        if not values:
+            raise ValueError(f"axis {axis!r} has no values")
+        combinations = [(names + [f"{axis}={_value_name(value)}"], {**params, axis: value})
+                        for names, params in combinations for value in values]
+    conditions: dict[str, dict[str, Any]] = {}
+    for names, params in combinations:
+        name = separator.join(names)
+        if name in conditions:
+            raise ValueError(f"axis values repeat: condition {name!r} appears twice")
+        conditions[name] = {**params, **fixed}
+    return conditions
+
+
+def _value_name(value: Any) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    if hasattr(value, "item") and callable(value.item):  # a numpy scalar
+        return _value_name(value.item())
+    return str(value)
 
 
 @dataclasses.dataclass

@@ -56,3 +56,30 @@ def dies_on_seed_2(spec: RunSpec) -> dict:
 
 def trivial(spec: RunSpec) -> dict:
     return {"outcome": "stable", "value": spec.seed}
+
+
+def sleeps_then_noisy_mean(spec: RunSpec) -> dict:
+    """A run that takes a while, long enough to be interrupted in flight."""
+    import time
+
+    time.sleep(spec.params["sleep_s"])
+    return noisy_mean(spec)
+
+
+def main_interruptible(store: str, runs: int, sleep_s: float) -> None:
+    """What an experiment script does: a process-pool sweep behind `exit_on_interrupt`."""
+    from mjcsd import cli
+    from mjcsd.sweep import grid, run_sweep
+
+    @cli.exit_on_interrupt
+    def main() -> None:
+        run_sweep(sleeps_then_noisy_mean, grid({"slow": {"scale": 1.0, "sleep_s": sleep_s}}, runs), store,
+                  backend="process", jobs=2, progress=False)
+
+    main()
+
+
+if __name__ == "__main__":
+    import sys
+
+    main_interruptible(sys.argv[1], int(sys.argv[2]), float(sys.argv[3]))

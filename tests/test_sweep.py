@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -96,6 +98,24 @@ def test_grid_is_condition_major_and_validates():
         grid(CONDITIONS, [1, 1])
     with pytest.raises(ValueError, match="at least one condition"):
         grid({}, 1)
+
+
+def test_conditions_product_names_every_combination():
+    conditions = sweep.conditions_product({"trajectory": ["hover", "lemniscate"], "loss_of_effectiveness": [0.0, 0.8]},
+                                          fixed={"duration_s": 20.0})
+    assert list(conditions) == ["trajectory=hover/loss_of_effectiveness=0.0", "trajectory=hover/loss_of_effectiveness=0.8",
+                                "trajectory=lemniscate/loss_of_effectiveness=0.0",
+                                "trajectory=lemniscate/loss_of_effectiveness=0.8"]
+    assert conditions["trajectory=lemniscate/loss_of_effectiveness=0.8"] == {
+        "trajectory": "lemniscate", "loss_of_effectiveness": 0.8, "duration_s": 20.0}
+    assert list(sweep.conditions_product({"d": [0.1 + 0.2, 0.3]})) == ["d=0.30000000000000004", "d=0.3"]
+    assert len(grid(conditions, 3)) == 12
+    with pytest.raises(ValueError, match="repeat the axes"):
+        sweep.conditions_product({"d": [1.0]}, fixed={"d": 2.0})
+    with pytest.raises(ValueError, match="appears twice"):
+        sweep.conditions_product({"d": [1.0, 1.0]})
+    with pytest.raises(ValueError, match="no values"):
+        sweep.conditions_product({"d": []})
 
 
 # --- the store -----------------------------------------------------------------------------------
@@ -277,6 +297,46 @@ def test_process_backend_records_errors_and_a_dying_worker(tmp_path):
     assert frame.loc[3, "mean"] == fixtures.noisy_mean(specs[3])["mean"]
 
 
+def test_ctrl_c_on_a_process_sweep_exits_130_keeps_finished_runs_and_resumes(tmp_path):
+    store = tmp_path / "store"
+    runs, sleep_s = 10, 0.4
+    script = Path(fixtures.__file__)
+    child = subprocess.Popen([sys.executable, str(script), str(store), str(runs), str(sleep_s)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while len(list((store / "runs").glob("*.json"))) < 2 and time.monotonic() < deadline and child.poll() is None:
+        time.sleep(0.05)
+    os.killpg(child.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 130, stderr
+    last = stderr.strip().splitlines()[-1]
+    assert re.fullmatch(rf"interrupted: (\d+) of {runs} runs are stored in .*; run the same sweep again to resume",
+                        last), stderr
+    assert "Traceback" not in stderr
+    stored = int(re.search(r"interrupted: (\d+)", last).group(1))
+    assert 2 <= stored < runs and len(list((store / "runs").glob("*.json"))) == stored
+    assert not list(store.rglob("*.tmp"))
+    assert _live_processes_in_group(child.pid) == []  # no worker outlived the sweep
+    specs = grid({"slow": {"scale": 1.0, "sleep_s": sleep_s}}, runs)
+    resumed = run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
+    assert resumed.attrs["sweep"]["skipped"] == stored
+
+
+def _live_processes_in_group(group: int) -> list[int]:
+    """Processes of process group `group` that are not zombies (exited, waiting to be reaped by init)."""
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("needs /proc")
+    live = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == group and fields[0] != "Z":
+            live.append(int(stat.parent.name))
+    return live
+
+
 # --- backends ------------------------------------------------------------------------------------
 
 def test_results_do_not_depend_on_backend_or_jobs(tmp_path):
@@ -309,6 +369,11 @@ def test_dask_backend_on_a_local_in_process_cluster(tmp_path):
                          progress=False)
     pd.testing.assert_frame_equal(serial, dask)
     assert json.loads((tmp_path / "dask" / "sweep.json").read_text())["sessions"][0]["backend"] == "dask"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                                  dashboard_address=None) as cluster:
+        by_address = run_sweep(fixtures.fails_on_odd_seeds, specs, tmp_path / "address", backend="dask",
+                               dask_address=cluster.scheduler_address, progress=False)
+    pd.testing.assert_frame_equal(serial, by_address)
 
 
 @pytest.mark.slow
