@@ -293,6 +293,11 @@ def flight_summary(record: EpisodeRecord) -> dict[str, Any]:
     summary["max_position_error_m"] = float(np.max(error)) if len(error) else math.nan
     rates = record.log.get("body_rates")
     summary["max_yaw_rate_rad_s"] = float(np.max(np.abs(rates[:, 2]))) if rates is not None and len(rates) else math.nan
+    euler = record.log.get("euler")
+    if euler is not None and len(euler):
+        # Tilt of the body z axis from the vertical: cos(tilt) = cos(roll) cos(pitch).
+        cos_tilt = np.clip(np.cos(euler[:, 0]) * np.cos(euler[:, 1]), -1.0, 1.0)
+        summary["max_tilt_deg"] = float(np.degrees(np.arccos(np.min(cos_tilt))))
     commands = record.log.get("rotor_commands")
     if commands is not None and len(commands):
         # The plant clips commands to the limit, so "at the limit" is an exact comparison.
@@ -710,7 +715,11 @@ def _effectiveness_value(text: str) -> float:
     return value
 
 
-OMEGA_MAX_STUDY_DEFAULT = (1600.0, 1900.0, 2200.0, 2600.0, 3000.0)  # [rad/s], T/W 2.1 .. 7.4
+# [rad/s]: T/W 1.85 .. 5.5 around the default 2200 (3.97); the yaw-balanced capacity with one
+# rotor at lambda, T/W (1 + 3 lambda) / 4, meets the trajectories' peak demand (~1.14) between
+# them for lambda = 0.5 .. 0.1 (DESIGN.md).
+OMEGA_MAX_STUDY_DEFAULT = (1500.0, 1700.0, 1850.0, 2000.0, 2200.0, 2600.0)
+OMEGA_MAX_STUDY_LAMBDAS = (0.5, 0.2, 0.1)
 
 
 def sweep_parser() -> argparse.ArgumentParser:
@@ -731,8 +740,12 @@ def sweep_parser() -> argparse.ArgumentParser:
                         help="also sweep the top rotor speed over these values (default values when given "
                              f"without: {','.join(f'{v:g}' for v in OMEGA_MAX_STUDY_DEFAULT)}) with "
                              "--omega-max-seeds seeds, and plot the loss-of-control rate against it")
-    parser.add_argument("--omega-max-seeds", type=cli.positive_int, default=20, metavar="N",
-                        help="seeds per condition of the --omega-max-study (default: 20)")
+    parser.add_argument("--omega-max-seeds", type=cli.positive_int, default=10, metavar="N",
+                        help="seeds per condition of the --omega-max-study (default: 10)")
+    parser.add_argument("--omega-max-lambdas", type=cli.comma_list(_effectiveness_value),
+                        default=list(OMEGA_MAX_STUDY_LAMBDAS), metavar="L",
+                        help="lambdas of the --omega-max-study (default: "
+                             f"{','.join(f'{v:g}' for v in OMEGA_MAX_STUDY_LAMBDAS)}, where the limit matters)")
     cli.add_common_arguments(parser, sweep=True, seeds_default=SEEDS_PER_CONDITION,
                              duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_loe_sweep")
     render.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
@@ -796,7 +809,7 @@ def run_loe_sweep(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFra
     if args.omega_max_study:
         study_store = out / "omega_max_study"
         study_seeds = seeds[: args.omega_max_seeds]
-        specs = loe_specs(args.trajectories, args.lambdas, study_seeds, base=base,
+        specs = loe_specs(args.trajectories, args.omega_max_lambdas, study_seeds, base=base,
                           omega_max_values=args.omega_max_study)
         study_table = loe_table(_sweep(specs, study_store, args, 0), keys=("trajectory", "lambda", "omega_max"))
         paths["omega max table"] = cli.write_csv_atomic(out / "omega_max_table.csv", study_table)
