@@ -11,7 +11,7 @@ Store layout (one folder per sweep; every file written atomically, see `mjcsd.io
 
     store/sweep.json               the sweep's name and one entry per session (versions, counts, times)
     store/runs/<key>.json          one run: its spec, status ("done" or "error"), summary or error
-    store/timeseries/<key>.parquet its time series, when asked for (keep_timeseries=True)
+    store/timeseries/<key>.parquet its time series, when asked for (keep_timeseries)
 
 Within one store a condition name stands for one set of parameters: asking for a spec whose
 condition and seed are stored with other parameters is an error, so results of two different
@@ -53,6 +53,7 @@ __all__ = [
     "RunResult",
     "RunSpec",
     "StoreBusy",
+    "StoreConflict",
     "SweepInterrupted",
     "conditions_product",
     "grid",
@@ -83,6 +84,10 @@ class SweepInterrupted(KeyboardInterrupt):
     def __init__(self, message: str, *, stored: int, requested: int, store: Path):
         super().__init__(message)
         self.stored, self.requested, self.store = stored, requested, store
+
+
+class StoreConflict(ValueError):
+    """The store holds runs that contradict the requested specs (same condition and seed, other parameters)."""
 
 
 class StoreBusy(RuntimeError):
@@ -243,7 +248,7 @@ class RunResult:
     """What a run function may return: a flat JSON-serialisable summary and, optionally, a time series.
 
     `timeseries` (a pandas DataFrame) is stored as Parquet only when the sweep asks for it
-    (``keep_timeseries=True``); otherwise it is dropped in the worker, never shipped back.
+    (``keep_timeseries``); otherwise it is dropped in the worker, never shipped back.
     """
 
     summary: Mapping[str, Any]
@@ -334,7 +339,7 @@ def _read_records(store: Path) -> dict[str, dict[str, Any]]:
         except (OSError, ValueError, KeyError, TypeError) as error:
             raise ValueError(f"unreadable run record {path}: {error}") from None
         if spec.key != path.stem or record.get("key") != path.stem:
-            raise ValueError(f"run record {path} holds the spec of key {spec.key}, not {path.stem}: "
+            raise StoreConflict(f"run record {path} holds the spec of key {spec.key}, not {path.stem}: "
                              "the store was edited or mixes key schemes; use another store")
         record["spec"] = spec
         records[path.stem] = record
@@ -400,7 +405,7 @@ def run_sweep(
     dask_address: str | None = None,
     dask_client: Any = None,
     progress: bool = True,
-    keep_timeseries: bool = False,
+    keep_timeseries: bool | Callable[[RunSpec], bool] = False,
     retry_errors: bool = True,
     name: str | None = None,
     start_method: str = "spawn",
@@ -411,8 +416,10 @@ def run_sweep(
         `EpisodeRecord`.  The process and Dask backends pickle it: use a module-level function
         (or a `functools.partial` of one).
     store: the sweep's folder (created).  Finished runs are skipped; runs stored as errors are
-        run again unless ``retry_errors=False``; with ``keep_timeseries=True`` a stored run
-        without its time series is run again.
+        run again unless ``retry_errors=False``; a stored run whose time series is asked for
+        but missing is run again.
+    keep_timeseries: store each run's time series (True), none (False), or those of the specs
+        for which this predicate (called here, in the parent) is true, e.g. the first few seeds.
     jobs: parallel runs (default: every core available, `mjcsd.cli.default_jobs`).
     backend: "process" (a local `ProcessPoolExecutor`), "dask" (the cluster at `dask_address`,
         the given `dask_client`, or a local cluster of `jobs` single-threaded worker processes),
@@ -464,6 +471,11 @@ def run_sweep(
             raise ValueError(f"the run function must be picklable for backend {backend!r} "
                              f"(a module-level function): {error}") from None
 
+    if callable(keep_timeseries):
+        keep: Keep = lambda spec: bool(keep_timeseries(spec))  # noqa: E731
+    else:
+        keep = lambda spec: bool(keep_timeseries)  # noqa: E731
+
     store = Path(store)
     store.mkdir(parents=True, exist_ok=True)
     name = name or store.resolve().name
@@ -471,17 +483,17 @@ def run_sweep(
     with _store_lock(store):
         records = _read_records(store)
         _check_consistent(specs, records, store)
-        todo = [spec for spec in specs if not _finished(records.get(spec.key), store, keep_timeseries, retry_errors)]
+        todo = [spec for spec in specs if not _finished(records.get(spec.key), store, keep(spec), retry_errors)]
         skipped = len(specs) - len(todo)
         session = {"started_at": _now(), "finished_at": None, "status": "running", "host": socket.gethostname(),
                    "backend": backend, "jobs": jobs, "requested": len(specs), "skipped": skipped, "ran": 0,
-                   "errors": 0, "keep_timeseries": keep_timeseries, "versions": _versions()}
+                   "errors": 0, "kept_timeseries": sum(map(keep, todo)), "versions": _versions()}
         description = _start_session(store, name, session)
         say(f"sweep {name}: {len(specs)} runs, {skipped} already in {store} (skipped), {len(todo)} to run"
             + (f" on {backend} with {jobs} jobs" if todo else ""))
 
         (store / RUNS_DIR).mkdir(exist_ok=True)
-        if keep_timeseries:
+        if any(map(keep, todo)):
             (store / TIMESERIES_DIR).mkdir(exist_ok=True)
         bar = _progress_bar(len(todo), name, progress)
 
@@ -503,11 +515,11 @@ def run_sweep(
         try:
             if todo:
                 if backend == "serial":
-                    _run_serial(run_fn, todo, keep_timeseries, finish)
+                    _run_serial(run_fn, todo, keep, finish)
                 elif backend == "process":
-                    _run_processes(run_fn, todo, keep_timeseries, finish, jobs, start_method, say)
+                    _run_processes(run_fn, todo, keep, finish, jobs, start_method, say)
                 else:
-                    _run_dask(run_fn, todo, keep_timeseries, finish, jobs, dask_address, dask_client, say)
+                    _run_dask(run_fn, todo, keep, finish, jobs, dask_address, dask_client, say)
         except KeyboardInterrupt:
             bar.close()
             stored = sum(1 for spec in specs if spec.key in records)
@@ -542,11 +554,11 @@ def _check_consistent(specs: Sequence[RunSpec], records: Mapping[str, Mapping[st
     for spec in specs:
         stored = records.get(spec.key)
         if stored is not None and stored["spec"] != spec:
-            raise ValueError(f"store {store} holds key {spec.key} with spec {stored['spec'].canonical}, "
+            raise StoreConflict(f"store {store} holds key {spec.key} with spec {stored['spec'].canonical}, "
                              f"not the requested {spec.canonical}")
         other = by_condition_seed.get((spec.condition, spec.seed))
         if other is not None and other != spec:
-            raise ValueError(
+            raise StoreConflict(
                 f"store {store} already holds condition {spec.condition!r} seed {spec.seed} with parameters "
                 f"{_canonical_json(other.params)}, not {_canonical_json(spec.params)}: "
                 "a different experiment; use another store or another condition name")
@@ -601,12 +613,12 @@ def _progress_bar(total: int, name: str, enabled: bool):
 # --- backends ------------------------------------------------------------------------------------
 
 Finish = Callable[[RunSpec, Mapping[str, Any]], None]
+Keep = Callable[[RunSpec], bool]
 
 
-def _run_serial(run_fn: Callable[[RunSpec], Any], todo: Sequence[RunSpec], keep_timeseries: bool,
-                finish: Finish) -> None:
+def _run_serial(run_fn: Callable[[RunSpec], Any], todo: Sequence[RunSpec], keep: Keep, finish: Finish) -> None:
     for spec in todo:
-        finish(spec, _execute(run_fn, spec, keep_timeseries))
+        finish(spec, _execute(run_fn, spec, keep(spec)))
 
 
 def _failure_payload(message: str, error_type: str) -> dict[str, Any]:
@@ -650,7 +662,7 @@ class _Pool:
                 process.join(timeout=5)
 
 
-def _run_processes(run_fn, todo: Sequence[RunSpec], keep_timeseries: bool, finish: Finish, jobs: int,
+def _run_processes(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs: int,
                    start_method: str, say: Callable[[str], None]) -> None:
     pending = deque(todo)
     window = 2 * jobs  # enough queued work to keep every worker busy; the rest is not yet submitted
@@ -663,7 +675,7 @@ def _run_processes(run_fn, todo: Sequence[RunSpec], keep_timeseries: bool, finis
                 broken = False
                 while pending and len(in_flight) < window:
                     try:
-                        future = pool.submit(run_fn, pending[0], keep_timeseries)
+                        future = pool.submit(run_fn, pending[0], keep(pending[0]))
                     except concurrent.futures.process.BrokenProcessPool:
                         broken = True
                         break
@@ -689,7 +701,7 @@ def _run_processes(run_fn, todo: Sequence[RunSpec], keep_timeseries: bool, finis
                             suspects.append(spec)
                     in_flight.clear()
                     say(f"a worker process died; rerunning the {len(suspects)} runs in flight one at a time")
-                    _isolate(run_fn, suspects, keep_timeseries, finish, start_method)
+                    _isolate(run_fn, suspects, keep, finish, start_method)
                     pool = _Pool(jobs, start_method)
         except KeyboardInterrupt:
             _drain(pool, in_flight, finish, say)
@@ -720,12 +732,12 @@ def _drain(pool: _Pool, in_flight: dict[concurrent.futures.Future, RunSpec], fin
     pool.kill()
 
 
-def _isolate(run_fn, suspects: Sequence[RunSpec], keep_timeseries: bool, finish: Finish, start_method: str) -> None:
+def _isolate(run_fn, suspects: Sequence[RunSpec], keep: Keep, finish: Finish, start_method: str) -> None:
     """Run each suspect of a pool crash alone, so that only the run that kills its worker is an error."""
     pool = _Pool(1, start_method)
     try:
         for spec in suspects:
-            future = pool.submit(run_fn, spec, keep_timeseries)
+            future = pool.submit(run_fn, spec, keep(spec))
             try:
                 payload = future.result()
             except concurrent.futures.process.BrokenProcessPool:
@@ -742,7 +754,7 @@ def _isolate(run_fn, suspects: Sequence[RunSpec], keep_timeseries: bool, finish:
     pool.close()
 
 
-def _run_dask(run_fn, todo: Sequence[RunSpec], keep_timeseries: bool, finish: Finish, jobs: int,
+def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs: int,
               address: str | None, client: Any, say: Callable[[str], None]) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
@@ -764,7 +776,7 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep_timeseries: bool, finish: Fi
 
         def submit() -> Any:
             spec = pending.popleft()
-            future = client.submit(_execute, run_fn, spec, keep_timeseries, pure=False)
+            future = client.submit(_execute, run_fn, spec, keep(spec), pure=False)
             in_flight[future] = spec
             return future
 

@@ -218,7 +218,7 @@ def test_a_record_whose_spec_differs_from_its_key_is_an_error(tmp_path):
     record = json.loads(path.read_text())
     record["spec"]["params"]["scale"] = 1.5  # a hand-edited (or foreign) record under the same key
     path.write_text(json.dumps(record))
-    with pytest.raises(ValueError, match=f"holds the spec of key .* not {specs[0].key}"):
+    with pytest.raises(sweep.StoreConflict, match=f"holds the spec of key .* not {specs[0].key}"):
         run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
     with pytest.raises(ValueError, match="holds the spec"):
         load_results(store)
@@ -228,7 +228,7 @@ def test_the_same_condition_with_other_parameters_is_never_mixed_in(tmp_path):
     store = tmp_path / "store"
     run_sweep(fixtures.noisy_mean, grid({"d=2.5": {"scale": 2.5, "samples": 200}}, 2), store,
               backend="serial", progress=False)
-    with pytest.raises(ValueError, match="already holds condition 'd=2.5' seed 0 with parameters"):
+    with pytest.raises(sweep.StoreConflict, match="already holds condition 'd=2.5' seed 0 with parameters"):
         run_sweep(fixtures.noisy_mean, grid({"d=2.5": {"scale": 2.5, "samples": 400}}, 2), store,
                   backend="serial", progress=False)
     # another condition name, or more seeds of the same condition, are fine
@@ -403,6 +403,18 @@ def test_time_series_are_kept_when_asked_and_resume_fills_them_in(tmp_path):
     assert again.attrs["sweep"]["ran"] == 0
     with pytest.raises(ValueError, match="no time series"):
         load_timeseries(store, "missing-key")
+
+
+def test_time_series_of_some_runs_only(tmp_path):
+    specs = grid({"a": {"scale": 1.0}}, 4)
+    frame = run_sweep(fixtures.with_timeseries, specs, tmp_path, backend="serial", progress=False,
+                      keep_timeseries=lambda spec: spec.seed < 2)
+    assert sorted(path.stem for path in (tmp_path / "timeseries").glob("*.parquet")) == sorted(
+        spec.key for spec in specs[:2])
+    again = run_sweep(fixtures.with_timeseries, specs, tmp_path, backend="serial", progress=False,
+                      keep_timeseries=lambda spec: spec.seed < 3)
+    assert again.attrs["sweep"]["ran"] == 1  # only seed 2 lacked the series now asked for
+    pd.testing.assert_frame_equal(frame, again)
 
 
 def _episode_record(spec: RunSpec):
