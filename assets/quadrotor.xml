@@ -29,7 +29,8 @@
 <mujoco model="quadrotor">
   <compiler angle="radian" autolimits="true"/>
 
-  <option timestep="0.002" integrator="RK4" gravity="0 0 -9.81" density="0" viscosity="0"/>
+  <!-- One RK4 step per 4 ms control period (the paper: 250 Hz, RK4); the plant sets the rate. -->
+  <option timestep="0.004" integrator="RK4" gravity="0 0 -9.81" density="0" viscosity="0"/>
 
   <default>
     <default class="quadrotor">
