@@ -121,6 +121,10 @@ IPOPT_CASES = [
     ("M0.1-swapped", NOMINAL.replace(cart_mass=0.1), NMPCConfig(weight_order="swapped"),
      [0, 1, 2, 3]),
     ("M0.2", NOMINAL.replace(cart_mass=0.2), NMPCConfig(), [0, 1, 3, 4]),
+    ("nominal-multiple-shooting", NOMINAL, NMPCConfig(transcription="multiple_shooting"),
+     [0, 1, 2, 3, 4]),
+    ("d2.5-multiple-shooting", NOMINAL.replace(destabilizing_amplifier=2.5),
+     NMPCConfig(transcription="multiple_shooting"), [0, 1, 4]),
 ]
 
 
@@ -153,6 +157,22 @@ def test_far_solution_is_an_ipopt_local_optimum():
     assert result.converged, result.status
     polished = ipopt_solve(parameters, NMPCConfig(), STATES[2], 0.3, initial_moves=result.moves)
     np.testing.assert_allclose(result.moves, polished, atol=1e-4, rtol=0)
+
+
+def test_multiple_shooting_warm_start_reaches_the_single_shooting_optimum():
+    # From shifted nodes that are off the dynamics, the SQP must close the defects and land on
+    # a stationary point of the same problem, which IPOPT started there confirms.
+    config = NMPCConfig(transcription="multiple_shooting")
+    controller = CartPoleNMPC(NOMINAL, config)
+    first = controller.solve(np.array([0.1, 0.0, 0.02, 0.0]), 0.0)
+    nodes = np.vstack([first.nodes[1:], first.nodes[-1:]]) + 0.01  # shifted and disturbed
+    z0 = np.array([0.11, -0.05, 0.0, 0.1])
+    result = controller.solve(z0, first.moves[0], None, np.append(first.moves[1:], first.moves[-1]),
+                              nodes)
+    assert result.converged and result.defect_max < 1e-8
+    np.testing.assert_allclose(result.nodes, result.predicted_states, atol=1e-8)
+    np.testing.assert_allclose(result.moves, ipopt_solve(NOMINAL, config, z0, first.moves[0]),
+                               atol=1e-4, rtol=0)
 
 
 def test_cost_and_prediction_match_an_independent_evaluation():
@@ -353,3 +373,19 @@ def test_cache_builds_when_missing_rebuilds_when_stale_or_corrupt(tmp_path, monk
     library = _nmpc_build.load_solver()
     assert corrupt_path.stat().st_size > 1000 and hasattr(library, "mjcsd_nmpc_solve")
     assert not [name for name in os.listdir(tmp_path / "nmpc") if ".tmp" in name]
+
+
+def test_escape_mechanism_of_the_shifted_single_shooting_start():
+    # At d = 2.5 with noise, single shooting from the shifted start converges (as IPOPT does from
+    # there) to a distant optimum, a predicted swing-over, and the pole escapes; the robust
+    # start and multiple shooting from the same shifted start keep it upright.
+    parameters = NOMINAL.replace(destabilizing_amplifier=2.5)
+    peaks = {}
+    for config in (NMPCConfig(), NMPCConfig(initial_guess="robust"),
+                   NMPCConfig(transcription="multiple_shooting")):
+        states, _ = closed_loop(CartPoleNMPC(parameters, config), [0.1, 0, 0, 0], parameters, 1.5,
+                                parameters.actuator_tau, np.random.default_rng(0))
+        peaks[(config.initial_guess, config.transcription)] = np.max(np.abs(states[:, 2]))
+    assert peaks[("shifted", "single_shooting")] > np.pi / 2
+    assert peaks[("robust", "single_shooting")] < 0.05
+    assert peaks[("shifted", "multiple_shooting")] < 0.05

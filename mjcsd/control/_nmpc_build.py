@@ -35,7 +35,7 @@ PARAMETER_NAMES = (
 )
 INFO_FIELDS = (
     "iterations", "converged", "cost", "start_linear", "cost_shifted_start", "cost_linear_start",
-    "gradient_norm", "last_step_norm", "status",
+    "gradient_norm", "last_step_norm", "status", "defect_max",
 )
 STATUS_MESSAGES = {
     0: "converged",
@@ -163,8 +163,9 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
         ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int,
         pointer, pointer, pointer, ctypes.c_double, ctypes.c_double,
         pointer, ctypes.c_double, pointer,
-        pointer, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-        pointer, pointer, pointer,
+        pointer, ctypes.c_int, ctypes.c_int, pointer, ctypes.c_int,
+        ctypes.c_int, ctypes.c_double, ctypes.c_double,
+        pointer, pointer, pointer, pointer,
     ]
     return library
 

@@ -9,6 +9,7 @@ so this is for tests and benchmarks only.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import casadi
@@ -89,7 +90,11 @@ def ipopt_solve(parameters: CartPoleParameters, config: NMPCConfig, state, previ
     horizon, free = config.prediction_horizon, config.control_horizon
     reference = np.zeros((horizon, 4)) if reference is None else np.broadcast_to(
         np.asarray(reference, dtype=float), (horizon, 4))
-    solver = _ipopt_solver(parameters, config, tolerance)
+    # Options that only steer the compiled solver do not change the problem: share one NLP.
+    problem = dataclasses.replace(
+        config, initial_guess="shifted", transcription="single_shooting", max_iterations=1,
+        step_tolerance=0.0, decrease_tolerance=0.0)
+    solver = _ipopt_solver(parameters, problem, tolerance)
     start = np.zeros(free) if initial_moves is None else np.asarray(initial_moves, dtype=float)
     values = np.concatenate([np.asarray(state, dtype=float), [previous_command],
                              reference.ravel()])

@@ -29,7 +29,8 @@ DRIVER_SOURCE = r"""
 #define INFO_GRADIENT_NORM 6
 #define INFO_LAST_STEP_NORM 7
 #define INFO_STATUS 8
-#define INFO_SIZE 9
+#define INFO_DEFECT_MAX 9
+#define INFO_SIZE 10
 
 /* Status codes. */
 #define STATUS_CONVERGED 0
@@ -51,6 +52,10 @@ typedef struct {
     double step_work[MJCSD_STEP_SZ_W > 0 ? MJCSD_STEP_SZ_W : 1];
     double lin_a[NX * NX], lin_b[NX], lin_c[NX];  /* discrete model linearised at the upright */
     double *sens, *sens_next;                      /* NX x nc sensitivities dz_k / dU */
+    double *a_all, *b_all, *d_all;                 /* multiple shooting: A_k, B_k, defects */
+    double free_response[NX];                      /* multiple shooting: defects propagated */
+    double defect_l1, defect_max;
+    double *node_work;                             /* multiple shooting: 2 x (np+1) x NX */
 } Problem;
 
 /* One controller sample: `substeps` RK4 steps of the generated model, with Jacobians composed
@@ -97,20 +102,27 @@ static int model_step(Problem *pb, const double *z, double u, double *z_next, do
 /* Cost J(U) of the paper's NMPC and, when hess != 0, the Gauss-Newton system
    hess = sum J_r^T W J_r and grad = sum J_r^T W r (so that dJ/dU = 2 grad).
    linear != 0 replaces the model by its linearisation about the upright (the linear MPC).
+   nodes != 0 (multiple shooting): the states are the given nodes s_0 .. s_np instead of a
+   simulation; the cost is then J on the nodes, pb->defect_l1 / defect_max receive the defects
+   d_k = F(s_k, u_k) - s_{k+1}, and the Gauss-Newton system is the condensed one of the
+   linearised step (predicted state s_{k+1} + free response of the defects + sensitivity * dU),
+   with A_k, B_k, d_k kept in pb->a_all, b_all, d_all for the state step.
    states, when given, receives the predicted z_0 .. z_np (row-major, (np+1) x NX). */
-static double evaluate(Problem *pb, const double *u_seq, int linear, double *hess, double *grad,
-                       double *states)
+static double evaluate(Problem *pb, const double *u_seq, int linear, const double *nodes,
+                       double *hess, double *grad, double *states)
 {
     const int np = pb->np, nc = pb->nc;
-    double z[NX], zn[NX], a[NX * NX], b[NX], e[NX];
+    double z[NX], zn[NX], a[NX * NX], b[NX], e[NX], e_lin[NX], free_next[NX];
     double cost = 0.0;
     int k, i, l, c1, c2;
     memcpy(z, pb->z0, sizeof z);
     if (states) memcpy(states, z, sizeof z);
+    pb->defect_l1 = 0.0; pb->defect_max = 0.0;
     if (hess) {
         memset(hess, 0, (size_t)nc * nc * sizeof(double));
         memset(grad, 0, (size_t)nc * sizeof(double));
         memset(pb->sens, 0, (size_t)NX * nc * sizeof(double));
+        memset(pb->free_response, 0, NX * sizeof(double));
     }
     for (k = 0; k < np; ++k) {
         const int move = k < nc ? k : nc - 1;  /* the last move is held to the end of N_p */
@@ -134,6 +146,7 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, double *hes
                 }
             }
         }
+        if (nodes) memcpy(z, nodes + (size_t)k * NX, sizeof z);
         if (linear) {
             for (i = 0; i < NX; ++i) {
                 double acc = pb->lin_c[i] + pb->lin_b[i] * u;
@@ -144,11 +157,32 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, double *hes
         } else if (model_step(pb, z, u, zn, hess ? a : 0, hess ? b : 0)) {
             return NAN;
         }
+        if (nodes) {
+            const double *node_next = nodes + (size_t)(k + 1) * NX;
+            for (i = 0; i < NX; ++i) {
+                const double defect = zn[i] - node_next[i];
+                pb->defect_l1 += fabs(defect);
+                if (fabs(defect) > pb->defect_max) pb->defect_max = fabs(defect);
+                if (hess) pb->d_all[(size_t)k * NX + i] = defect;
+            }
+            if (hess) {
+                memcpy(pb->a_all + (size_t)k * NX * NX, a, sizeof a);
+                memcpy(pb->b_all + (size_t)k * NX, b, sizeof b);
+                for (i = 0; i < NX; ++i) {
+                    double acc = pb->d_all[(size_t)k * NX + i];
+                    for (l = 0; l < NX; ++l) acc += a[i * NX + l] * pb->free_response[l];
+                    free_next[i] = acc;
+                }
+                memcpy(pb->free_response, free_next, sizeof free_next);
+            }
+            memcpy(zn, node_next, sizeof zn);
+        }
         memcpy(z, zn, sizeof z);
         if (states) memcpy(states + (size_t)(k + 1) * NX, z, sizeof z);
         for (i = 0; i < NX; ++i) {
             e[i] = z[i] - pb->ref[(size_t)k * NX + i];
             cost += w[i] * e[i] * e[i];
+            e_lin[i] = e[i] + ((nodes && hess) ? pb->free_response[i] : 0.0);
         }
         if (hess) {
             double *s_old = pb->sens, *s_new = pb->sens_next;
@@ -162,7 +196,7 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, double *hes
             pb->sens = s_new; pb->sens_next = s_old;
             for (c1 = 0; c1 < nc; ++c1) {
                 double g_acc = 0.0;
-                for (i = 0; i < NX; ++i) g_acc += w[i] * s_new[i * nc + c1] * e[i];
+                for (i = 0; i < NX; ++i) g_acc += w[i] * s_new[i * nc + c1] * e_lin[i];
                 grad[c1] += g_acc;
                 for (c2 = 0; c2 <= c1; ++c2) {
                     double h_acc = 0.0;
@@ -213,21 +247,149 @@ static double max_abs(int n, const double *v)
     return m;
 }
 
+/* Directional derivative of the effort and rate terms of J along dir. */
+static double effort_slope(const Problem *pb, const double *u_seq, const double *dir)
+{
+    double slope = 0.0;
+    int k;
+    for (k = 0; k < pb->np; ++k) {
+        const int move = k < pb->nc ? k : pb->nc - 1;
+        if (!(pb->first_move_penalised || k > 0)) continue;
+        slope += 2.0 * pb->r * u_seq[move] * dir[move];
+        if (k < pb->nc) {
+            const double du = u_seq[k] - (k == 0 ? pb->u_prev : u_seq[k - 1]);
+            const double ddu = dir[k] - (k == 0 ? 0.0 : dir[k - 1]);
+            slope += 2.0 * pb->s * du * ddu;
+        }
+    }
+    return slope;
+}
+
+/* Single shooting: Gauss-Newton on U with the states eliminated by simulation, Armijo
+   backtracking on J.  Returns the status; u_out holds the start on entry. */
+static int solve_single_shooting(Problem *pb, double *u_out, int max_iterations, double step_tol,
+                                 double decrease_tol, double *work, double *info, int *iterations)
+{
+    const int nc = pb->nc;
+    double *hess = work, *grad = hess + (size_t)nc * nc, *dir = grad + nc, *trial = dir + nc;
+    double cost = evaluate(pb, u_out, 0, 0, 0, 0, 0);
+    int it, i;
+    if (!isfinite(cost)) return STATUS_NONFINITE;
+    for (it = 1; it <= max_iterations; ++it) {
+        double step_norm, slope, alpha = 1.0, trial_cost;
+        evaluate(pb, u_out, 0, 0, hess, grad, 0);
+        info[INFO_GRADIENT_NORM] = 2.0 * max_abs(nc, grad);
+        if (cholesky_step(nc, hess, grad, dir)) return STATUS_NOT_POSITIVE_DEFINITE;
+        step_norm = max_abs(nc, dir);
+        slope = 0.0;
+        for (i = 0; i < nc; ++i) slope += 2.0 * grad[i] * dir[i];
+        *iterations = it;
+        if (step_norm <= step_tol * (1.0 + max_abs(nc, u_out)) || -slope <= decrease_tol * (1.0 + cost)) {
+            /* Converged (or at the round-off floor of the sensitivities, which for the unstable
+               pendulum lies well above machine precision): the Armijo test is meaningless here,
+               so take the full step. */
+            for (i = 0; i < nc; ++i) u_out[i] += dir[i];
+            info[INFO_LAST_STEP_NORM] = step_norm;
+            return STATUS_CONVERGED;
+        }
+        for (;;) {  /* backtracking (Armijo) line search on the true cost */
+            for (i = 0; i < nc; ++i) trial[i] = u_out[i] + alpha * dir[i];
+            trial_cost = evaluate(pb, trial, 0, 0, 0, 0, 0);
+            if (isfinite(trial_cost) && trial_cost <= cost + 1e-4 * alpha * slope) break;
+            alpha *= 0.5;
+            if (alpha < 1e-12) return STATUS_LINE_SEARCH_FAILED;
+        }
+        memcpy(u_out, trial, (size_t)nc * sizeof(double));
+        cost = trial_cost;
+        info[INFO_LAST_STEP_NORM] = alpha * step_norm;
+    }
+    return STATUS_MAX_ITERATIONS;
+}
+
+/* Multiple shooting: Gauss-Newton SQP on (U, s_1 .. s_np) with the continuity conditions
+   s_{k+1} = F(s_k, u_k) as equality constraints, each QP condensed onto dU (N_c unknowns),
+   and a backtracking line search on the exact L1 merit J + mu * sum |defects|.  Iterates may
+   be off the dynamics, which keeps them away from the distant optima that a simulation of
+   the unstable pendulum drags single shooting into. */
+static int solve_multiple_shooting(Problem *pb, double *u_out, double *nodes, int max_iterations,
+                                   double step_tol, double decrease_tol, double *work, double *info,
+                                   int *iterations)
+{
+    const int np = pb->np, nc = pb->nc;
+    const size_t node_size = (size_t)(np + 1) * NX;
+    double *hess = work, *grad = hess + (size_t)nc * nc, *dir = grad + nc, *trial = dir + nc;
+    double *node_step = pb->node_work, *trial_nodes = node_step + node_size;
+    double mu = 0.0;
+    int it, i, k, l;
+    for (it = 1; it <= max_iterations; ++it) {
+        double step_norm, state_slope = 0.0, slope, merit, alpha = 1.0, trial_merit, defect_l1;
+        double cost = evaluate(pb, u_out, 0, nodes, hess, grad, 0);
+        if (!isfinite(cost)) return STATUS_NONFINITE;
+        defect_l1 = pb->defect_l1;
+        info[INFO_DEFECT_MAX] = pb->defect_max;
+        info[INFO_GRADIENT_NORM] = 2.0 * max_abs(nc, grad);
+        if (cholesky_step(nc, hess, grad, dir)) return STATUS_NOT_POSITIVE_DEFINITE;
+        memset(node_step, 0, NX * sizeof(double));
+        for (k = 0; k < np; ++k) {  /* ds_{k+1} = A_k ds_k + B_k du_k + d_k */
+            const int move = k < nc ? k : nc - 1;
+            const double *a = pb->a_all + (size_t)k * NX * NX, *b = pb->b_all + (size_t)k * NX;
+            const double *w = (k + 1 < np) ? pb->q : pb->p;
+            for (i = 0; i < NX; ++i) {
+                double acc = pb->d_all[(size_t)k * NX + i] + b[i] * dir[move];
+                for (l = 0; l < NX; ++l) acc += a[i * NX + l] * node_step[(size_t)k * NX + l];
+                node_step[(size_t)(k + 1) * NX + i] = acc;
+                state_slope += 2.0 * w[i] * (nodes[(size_t)(k + 1) * NX + i] - pb->ref[(size_t)k * NX + i]) * acc;
+            }
+        }
+        slope = state_slope + effort_slope(pb, u_out, dir);
+        if (defect_l1 > 0.0 && 2.0 * fabs(slope) / defect_l1 > mu) mu = 2.0 * fabs(slope) / defect_l1;
+        merit = cost + mu * defect_l1;
+        slope -= mu * defect_l1;  /* the full step removes the linearised defects */
+        step_norm = max_abs(nc, dir);
+        *iterations = it;
+        if (pb->defect_max <= step_tol * (1.0 + max_abs((int)node_size, nodes))
+            && (step_norm <= step_tol * (1.0 + max_abs(nc, u_out)) || -slope <= decrease_tol * (1.0 + merit))) {
+            for (i = 0; i < nc; ++i) u_out[i] += dir[i];
+            for (i = 0; i < (int)node_size; ++i) nodes[i] += node_step[i];
+            info[INFO_LAST_STEP_NORM] = step_norm;
+            return STATUS_CONVERGED;
+        }
+        for (;;) {
+            for (i = 0; i < nc; ++i) trial[i] = u_out[i] + alpha * dir[i];
+            for (i = 0; i < (int)node_size; ++i) trial_nodes[i] = nodes[i] + alpha * node_step[i];
+            trial_merit = evaluate(pb, trial, 0, trial_nodes, 0, 0, 0) + mu * pb->defect_l1;
+            if (isfinite(trial_merit) && trial_merit <= merit + 1e-4 * alpha * slope) break;
+            alpha *= 0.5;
+            if (alpha < 1e-12) return STATUS_LINE_SEARCH_FAILED;
+        }
+        memcpy(u_out, trial, (size_t)nc * sizeof(double));
+        memcpy(nodes, trial_nodes, node_size * sizeof(double));
+        info[INFO_LAST_STEP_NORM] = alpha * step_norm;
+    }
+    return STATUS_MAX_ITERATIONS;
+}
+
 /* Solves the NMPC problem from u_init (robust != 0: from the cheaper of u_init and the
-   linear-MPC solution).  Stops when the largest Gauss-Newton step component is
+   linear-MPC solution).  Multiple shooting starts its nodes from nodes_init (when have_nodes
+   and the shifted start is used; node 0 is replaced by z0) or else from a simulation of the
+   start.  Converged when the largest Gauss-Newton step component is
    <= step_tol * (1 + the largest |move|), a relative test because the moves span 1e-3 .. 1e2 N,
-   or when the decrease the Gauss-Newton model predicts is <= decrease_tol * (1 + cost).
+   or when the decrease the Gauss-Newton model predicts is <= decrease_tol * (1 + cost); with
+   multiple shooting the defects must also be <= step_tol * (1 + the largest |state|).
    Returns the status code (also in info). */
 int mjcsd_nmpc_solve(int np, int nc, int substeps, double dt, int first_move_penalised,
                      const double *params, const double *q, const double *p, double r, double s,
                      const double *z0, double u_prev, const double *ref,
-                     const double *u_init, int robust, int max_iterations, double step_tol, double decrease_tol,
-                     double *u_out, double *states_out, double *info)
+                     const double *u_init, int robust, int multiple_shooting,
+                     const double *nodes_init, int have_nodes,
+                     int max_iterations, double step_tol, double decrease_tol,
+                     double *u_out, double *states_out, double *nodes_out, double *info)
 {
     Problem pb;
-    double *block, *hess, *grad, *dir, *trial, *u_lin;
+    double *block, *work, *u_lin;
     double cost, zero_state[NX] = {0.0, 0.0, 0.0, 0.0};
-    int it, status = STATUS_MAX_ITERATIONS, iterations = 0, i;
+    const size_t node_size = (size_t)(np + 1) * NX;
+    int status, iterations = 0, i;
 
     memset(&pb, 0, sizeof pb);
     pb.np = np; pb.nc = nc; pb.substeps = substeps; pb.dt = dt;
@@ -237,64 +399,49 @@ int mjcsd_nmpc_solve(int np, int nc, int substeps, double dt, int first_move_pen
     for (i = 0; i < INFO_SIZE; ++i) info[i] = 0.0;
     info[INFO_COST_LINEAR_START] = NAN;
 
-    block = (double *)malloc(sizeof(double) * ((size_t)nc * nc + 4 * (size_t)nc + 2 * (size_t)NX * nc));
+    block = (double *)malloc(sizeof(double) * ((size_t)nc * nc + 5 * (size_t)nc + 2 * (size_t)NX * nc
+                                               + (size_t)np * (NX * NX + 2 * NX) + 2 * node_size));
     if (!block) { info[INFO_STATUS] = STATUS_OUT_OF_MEMORY; return STATUS_OUT_OF_MEMORY; }
-    hess = block; grad = hess + (size_t)nc * nc; dir = grad + nc; trial = dir + nc; u_lin = trial + nc;
+    work = block; u_lin = work + (size_t)nc * nc + 3 * (size_t)nc;
     pb.sens = u_lin + nc; pb.sens_next = pb.sens + (size_t)NX * nc;
+    pb.a_all = pb.sens_next + (size_t)NX * nc; pb.b_all = pb.a_all + (size_t)np * NX * NX;
+    pb.d_all = pb.b_all + (size_t)np * NX; pb.node_work = pb.d_all + (size_t)np * NX;
 
     memcpy(u_out, u_init, (size_t)nc * sizeof(double));
-    cost = evaluate(&pb, u_out, 0, 0, 0, 0);
+    cost = evaluate(&pb, u_out, 0, 0, 0, 0, 0);
     info[INFO_COST_SHIFTED_START] = cost;
     if (robust) {
         /* Linear MPC about the upright: the cost is quadratic in U, so one Gauss-Newton step
            from U = 0 is its exact minimiser. */
+        double *hess = work, *grad = hess + (size_t)nc * nc, *zeros = grad + nc;
         if (model_step(&pb, zero_state, 0.0, pb.lin_c, pb.lin_a, pb.lin_b)) { status = STATUS_NONFINITE; goto done; }
-        memset(trial, 0, (size_t)nc * sizeof(double));
-        evaluate(&pb, trial, 1, hess, grad, 0);
+        memset(zeros, 0, (size_t)nc * sizeof(double));
+        evaluate(&pb, zeros, 1, 0, hess, grad, 0);
         if (cholesky_step(nc, hess, grad, u_lin)) { status = STATUS_NOT_POSITIVE_DEFINITE; goto done; }
-        info[INFO_COST_LINEAR_START] = evaluate(&pb, u_lin, 0, 0, 0, 0);
+        info[INFO_COST_LINEAR_START] = evaluate(&pb, u_lin, 0, 0, 0, 0, 0);
         if (info[INFO_COST_LINEAR_START] < cost || !isfinite(cost)) {
             memcpy(u_out, u_lin, (size_t)nc * sizeof(double));
-            cost = info[INFO_COST_LINEAR_START];
             info[INFO_START_LINEAR] = 1.0;
         }
     }
-    if (!isfinite(cost)) { status = STATUS_NONFINITE; goto done; }
-
-    for (it = 1; it <= max_iterations; ++it) {
-        double step_norm, slope, alpha = 1.0, trial_cost;
-        evaluate(&pb, u_out, 0, hess, grad, 0);
-        info[INFO_GRADIENT_NORM] = 2.0 * max_abs(nc, grad);
-        if (cholesky_step(nc, hess, grad, dir)) { status = STATUS_NOT_POSITIVE_DEFINITE; break; }
-        step_norm = max_abs(nc, dir);
-        slope = 0.0;
-        for (i = 0; i < nc; ++i) slope += 2.0 * grad[i] * dir[i];
-        iterations = it;
-        if (step_norm <= step_tol * (1.0 + max_abs(nc, u_out)) || -slope <= decrease_tol * (1.0 + cost)) {
-            /* Converged (or at the round-off floor of the sensitivities, which for the unstable
-               pendulum lies well above machine precision): the Armijo test is meaningless here,
-               so take the full step. */
-            for (i = 0; i < nc; ++i) u_out[i] += dir[i];
-            cost = evaluate(&pb, u_out, 0, 0, 0, 0);
-            info[INFO_LAST_STEP_NORM] = step_norm;
-            status = STATUS_CONVERGED;
-            break;
+    if (multiple_shooting) {
+        if (have_nodes && info[INFO_START_LINEAR] == 0.0) {
+            memcpy(nodes_out, nodes_init, node_size * sizeof(double));
+            memcpy(nodes_out, z0, NX * sizeof(double));
+        } else {
+            evaluate(&pb, u_out, 0, 0, 0, 0, nodes_out);
         }
-        for (;;) {  /* backtracking (Armijo) line search on the true cost */
-            for (i = 0; i < nc; ++i) trial[i] = u_out[i] + alpha * dir[i];
-            trial_cost = evaluate(&pb, trial, 0, 0, 0, 0);
-            if (isfinite(trial_cost) && trial_cost <= cost + 1e-4 * alpha * slope) break;
-            alpha *= 0.5;
-            if (alpha < 1e-12) break;
-        }
-        if (alpha < 1e-12) { status = STATUS_LINE_SEARCH_FAILED; break; }
-        memcpy(u_out, trial, (size_t)nc * sizeof(double));
-        cost = trial_cost;
-        info[INFO_LAST_STEP_NORM] = alpha * step_norm;
+        status = solve_multiple_shooting(&pb, u_out, nodes_out, max_iterations, step_tol,
+                                         decrease_tol, work, info, &iterations);
+    } else {
+        status = solve_single_shooting(&pb, u_out, max_iterations, step_tol, decrease_tol, work,
+                                       info, &iterations);
     }
 
 done:
-    info[INFO_COST] = evaluate(&pb, u_out, 0, 0, 0, states_out);
+    info[INFO_COST] = evaluate(&pb, u_out, 0, 0, 0, 0, states_out);
+    if (!multiple_shooting || status == STATUS_NONFINITE || status == STATUS_NOT_POSITIVE_DEFINITE)
+        memcpy(nodes_out, states_out, node_size * sizeof(double));
     info[INFO_ITERATIONS] = iterations;
     info[INFO_CONVERGED] = status == STATUS_CONVERGED ? 1.0 : 0.0;
     info[INFO_STATUS] = status;

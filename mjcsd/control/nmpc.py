@@ -27,6 +27,7 @@ from mjcsd.systems.cartpole_parameters import (
 
 WEIGHT_ORDERS = ("paper", "swapped")
 INITIAL_GUESSES = ("shifted", "robust")
+TRANSCRIPTIONS = ("single_shooting", "multiple_shooting")
 # Position in z = [x, xdot, theta, thetadot] of the state that each diagonal entry weighs.
 _WEIGHT_ORDER_INDEX = {"paper": (0, 1, 2, 3), "swapped": (0, 2, 1, 3)}
 
@@ -56,6 +57,12 @@ class NMPCConfig:
     initial_guess: "shifted" = the previous solution shifted one sample (the literal reading);
         "robust" = the cheaper, under the nonlinear cost, of the shifted guess and the
         linear-MPC solution about the upright.
+    transcription: how the states enter the problem (the paper does not say).
+        "single_shooting": the N_c moves are the only unknowns, the states a simulation of them.
+        "multiple_shooting": the states at each sample are unknowns too, tied by continuity
+        constraints (Gauss-Newton SQP, condensed, L1-merit line search), warm-started from the
+        previous solution's states shifted.  Both have the same local optima; they differ in
+        which one an iteration from a given start reaches.
     max_iterations: Gauss-Newton iterations per solve; 1 gives a one-iteration (real-time
         iteration) scheme, which is not the paper's "solved to convergence".
     step_tolerance: converged when the largest Gauss-Newton step component is at most
@@ -75,6 +82,7 @@ class NMPCConfig:
     rate_weight: float = 0.002  # S, Section III-A-1
     weight_order: str = "paper"
     initial_guess: str = "shifted"
+    transcription: str = "single_shooting"
     first_move_penalised: bool = True
     max_iterations: int = 100
     step_tolerance: float = 1e-8  # relative
@@ -103,6 +111,9 @@ class NMPCConfig:
                 raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
         if self.weight_order not in WEIGHT_ORDERS:
             raise ValueError(f"weight_order must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}")
+        if self.transcription not in TRANSCRIPTIONS:
+            raise ValueError(
+                f"transcription must be one of {TRANSCRIPTIONS}, got {self.transcription!r}")
         if self.initial_guess not in INITIAL_GUESSES:
             raise ValueError(
                 f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}")
@@ -125,12 +136,15 @@ class NMPCSolve:
     held [N].  predicted_states: z_0 .. z_{N_p} on the internal model, shape (N_p + 1, 4).
     start: "shifted" or "linear", the initial guess the iteration started from.
     cost_shifted_start / cost_linear_start: the nonlinear cost of each candidate start (the
-    latter NaN unless initial_guess = "robust").
+    latter NaN unless initial_guess = "robust").  nodes: the shooting nodes s_0 .. s_{N_p}
+    (multiple shooting; equal to predicted_states for single shooting), and defect_max the
+    largest continuity defect at the last linearisation.
     """
 
     moves: np.ndarray
     predicted_inputs: np.ndarray
     predicted_states: np.ndarray
+    nodes: np.ndarray
     iterations: int
     converged: bool
     status: str
@@ -139,6 +153,7 @@ class NMPCSolve:
     cost_shifted_start: float
     cost_linear_start: float
     gradient_norm: float
+    defect_max: float
     solve_time_s: float
 
 
@@ -163,12 +178,14 @@ class CartPoleNMPC:
             [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES], dtype=float)
         self._q, self._p = config.weights_in_state_order()
         self._zero_reference = np.zeros((config.prediction_horizon, 4))
+        self._no_nodes = np.zeros((config.prediction_horizon + 1, 4))
         self.reset()
 
     def reset(self) -> None:
         """Forgets the warm start and the previous command (u_{-1} = 0)."""
         self.previous_command = 0.0
         self._previous_moves: np.ndarray | None = None
+        self._previous_nodes: np.ndarray | None = None
         self.last_solve: NMPCSolve | None = None
 
     def shifted_guess(self) -> np.ndarray:
@@ -177,15 +194,23 @@ class CartPoleNMPC:
             return np.zeros(self.config.control_horizon)
         return np.append(self._previous_moves[1:], self._previous_moves[-1])
 
+    def shifted_nodes(self) -> np.ndarray | None:
+        """The previous solution's shooting nodes shifted one sample (None at first)."""
+        if self._previous_nodes is None:
+            return None
+        return np.vstack([self._previous_nodes[1:], self._previous_nodes[-1:]])
+
     def solve(self, state: np.ndarray, previous_command: float = 0.0,
               reference: np.ndarray | None = None,
-              initial_moves: np.ndarray | None = None) -> NMPCSolve:
+              initial_moves: np.ndarray | None = None,
+              initial_nodes: np.ndarray | None = None) -> NMPCSolve:
         """Solves the NMPC problem at `state` without touching the controller's memory.
 
         reference: None (the upright at the origin), a 4-vector held over the horizon, or an
         (N_p, 4) array whose row k is the reference for z_{k+1}.  initial_moves: the N_c moves to
         start from (zeros when None); with initial_guess = "robust" the linear-MPC solution is
-        used instead when it is cheaper.
+        used instead when it is cheaper.  initial_nodes: multiple shooting's (N_p + 1, 4) start
+        for the states (row 0 is replaced by `state`); None: a simulation of the start moves.
         """
         start_time = time.perf_counter()
         config = self.config
@@ -202,22 +227,35 @@ class CartPoleNMPC:
             raise ValueError(
                 f"initial_moves must be {config.control_horizon} finite numbers, got shape "
                 f"{initial_moves.shape}")
+        have_nodes = initial_nodes is not None
+        if have_nodes:
+            initial_nodes = np.ascontiguousarray(initial_nodes, dtype=float)
+            if initial_nodes.shape != (config.prediction_horizon + 1, 4):
+                raise ValueError(
+                    f"initial_nodes must have shape ({config.prediction_horizon + 1}, 4), got "
+                    f"{initial_nodes.shape}")
+        else:
+            initial_nodes = self._no_nodes
         moves = np.empty(config.control_horizon)
         states = np.empty((config.prediction_horizon + 1, 4))
+        nodes = np.empty((config.prediction_horizon + 1, 4))
         info = np.empty(len(_nmpc_build.INFO_FIELDS))
         self._library.mjcsd_nmpc_solve(
             config.prediction_horizon, config.control_horizon, config.integration_substeps,
             config.control_dt, int(config.first_move_penalised),
             self._parameter_vector, self._q, self._p, config.effort_weight, config.rate_weight,
             state, float(previous_command), reference_array,
-            initial_moves, int(config.initial_guess == "robust"), config.max_iterations,
-            config.step_tolerance, config.decrease_tolerance, moves, states, info)
+            initial_moves, int(config.initial_guess == "robust"),
+            int(config.transcription == "multiple_shooting"), initial_nodes, int(have_nodes),
+            config.max_iterations, config.step_tolerance, config.decrease_tolerance,
+            moves, states, nodes, info)
         held = np.minimum(np.arange(config.prediction_horizon), config.control_horizon - 1)
         fields = dict(zip(_nmpc_build.INFO_FIELDS, info))
         return NMPCSolve(
             moves=moves,
             predicted_inputs=moves[held],
             predicted_states=states,
+            nodes=nodes,
             iterations=int(fields["iterations"]),
             converged=bool(fields["converged"]),
             status=_nmpc_build.STATUS_MESSAGES[int(fields["status"])],
@@ -226,6 +264,7 @@ class CartPoleNMPC:
             cost_shifted_start=float(fields["cost_shifted_start"]),
             cost_linear_start=float(fields["cost_linear_start"]),
             gradient_norm=float(fields["gradient_norm"]),
+            defect_max=float(fields["defect_max"]),
             solve_time_s=time.perf_counter() - start_time,
         )
 
@@ -236,9 +275,11 @@ class CartPoleNMPC:
         `t` [s] is accepted for the controller protocol; the reference is passed explicitly.
         """
         del t
-        result = self.solve(observation, self.previous_command, reference, self.shifted_guess())
+        result = self.solve(observation, self.previous_command, reference, self.shifted_guess(),
+                            self.shifted_nodes())
         self.last_solve = result
         self._previous_moves = result.moves
+        self._previous_nodes = result.nodes
         self.previous_command = float(result.moves[0])
         return self.previous_command
 
