@@ -126,18 +126,19 @@ def butterworth_lowpass(cutoff_hz: float, sample_rate_hz: float) -> tuple[np.nda
 
 
 class _Biquad:
-    """Second-order IIR filter on a vector signal (transposed direct form II), unit DC gain."""
+    """Second-order IIR filters on a vector signal (transposed direct form II), unit DC gain;
+    each channel has its own coefficients (rows of `b`, `a`: one (3,) pair per channel)."""
 
-    def __init__(self, b: np.ndarray, a: np.ndarray, size: int) -> None:
-        self.b0, self.b1, self.b2 = (float(v) for v in b)
-        self.a1, self.a2 = float(a[1]), float(a[2])
-        self.s1 = np.zeros(size)
-        self.s2 = np.zeros(size)
+    def __init__(self, b: np.ndarray, a: np.ndarray) -> None:
+        self.b0, self.b1, self.b2 = (np.ascontiguousarray(column) for column in np.asarray(b).T)
+        self.a1, self.a2 = (np.ascontiguousarray(column) for column in np.asarray(a)[:, 1:].T)
+        self.s1 = np.zeros_like(self.b0)
+        self.s2 = np.zeros_like(self.b0)
 
     def settle(self, x: np.ndarray) -> None:
         """Put the filter in steady state at a constant input x (output x)."""
-        self.s2[:] = (self.b2 - self.a2) * x
-        self.s1[:] = (self.b1 - self.a1) * x + self.s2
+        self.s2 = (self.b2 - self.a2) * x
+        self.s1 = (self.b1 - self.a1) * x + self.s2
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         y = self.b0 * x + self.s1
@@ -213,7 +214,7 @@ class CascadedINDI:
 
         self._mass = parameters.mass
         self._gravity = parameters.gravity
-        self._inertia = np.asarray(parameters.inertia, dtype=float)
+        self._inertia_list = [float(v) for v in parameters.inertia]
         self._kappa = parameters.thrust_coefficient
         # Nominal effectiveness of u = omega^2: rows thrust [N], roll, pitch, yaw torque [N m].
         self._torque_matrix = parameters.torque_effectiveness()
@@ -239,21 +240,28 @@ class CascadedINDI:
         self._ls_weights = 1.0 / authority
         self._ls_matrix = self._effectiveness * self._ls_weights[:, None]
 
-        self._rate_filter_coefficients = butterworth_lowpass(
-            config.angular_acceleration_cutoff_hz, sample_rate)
-        self._force_filter_coefficients = butterworth_lowpass(
-            config.specific_force_cutoff_hz, sample_rate)
+        # One bank of filters, 14 channels: the rate loop's (body-rate derivative, omega^2) at the
+        # angular-acceleration cutoff, then the thrust loop's (velocity derivative, omega^2) at
+        # the specific-force cutoff.  Its input is built from the stacked measurement
+        # (rates, velocity, omega^2) and the previous one by `_filter_weights` and `_channels`.
+        rate_b, rate_a = butterworth_lowpass(config.angular_acceleration_cutoff_hz, sample_rate)
+        force_b, force_a = butterworth_lowpass(config.specific_force_cutoff_hz, sample_rate)
+        self._filter_b = np.vstack([np.tile(rate_b, (7, 1)), np.tile(force_b, (7, 1))])
+        self._filter_a = np.vstack([np.tile(rate_a, (7, 1)), np.tile(force_a, (7, 1))])
+        # Differences over one step are mean derivatives over it; pair them with the mean of
+        # omega^2 over the same step so the filtered derivative and omega^2 stay in step.
+        self._weights_now = np.array([1.0 / self.control_dt] * 6 + [0.5] * 4)
+        self._weights_before = np.array([-1.0 / self.control_dt] * 6 + [0.5] * 4)
+        self._channels = np.array([0, 1, 2, 6, 7, 8, 9, 3, 4, 5, 6, 7, 8, 9])
         self._tan_max_tilt = math.tan(math.radians(config.max_tilt_deg))
-        self._rate_gains = np.array([config.rate_gain, config.rate_gain, config.yaw_rate_gain])
+        self._torque_rows = self._torque_matrix.tolist()
+        self._inverse_rows = self._inverse.tolist()
         self.reset()
 
     def reset(self) -> None:
         """Forget all history (filters, previous samples); the next call starts afresh."""
-        self._rate_filter = _Biquad(*self._rate_filter_coefficients, size=7)
-        self._force_filter = _Biquad(*self._force_filter_coefficients, size=7)
-        self._previous_rates = None
-        self._previous_velocity = None
-        self._previous_u = None
+        self._filter = _Biquad(self._filter_b, self._filter_a)
+        self._previous = None  # last (rates, velocity, omega^2), stacked
         self.last = {}
 
     # --- input checks -------------------------------------------------------------------------
@@ -293,37 +301,39 @@ class CascadedINDI:
         dt = self.control_dt
         gravity = self._gravity
 
-        # --- filtered feedback: one filter per loop on the measured derivative and on omega^2
-        u_measured = omega * omega
-        if self._previous_u is None:  # first call: start as if the craft had been steady
-            self._previous_rates, self._previous_velocity, self._previous_u = rates, velocity, u_measured
-            steady = np.concatenate([np.zeros(3), u_measured])
-            self._rate_filter.settle(steady)
-            self._force_filter.settle(steady)
-        # A difference over one step is the mean derivative over it; pair it with the mean of
-        # omega^2 over the same step so the two filtered signals stay in step.
-        u_mean = 0.5 * (u_measured + self._previous_u)
-        rate_filtered = self._rate_filter(
-            np.concatenate([(rates - self._previous_rates) / dt, u_mean]))
-        angular_acceleration, u_rate_loop = rate_filtered[:3], rate_filtered[3:]
-        force_filtered = self._force_filter(
-            np.concatenate([(velocity - self._previous_velocity) / dt, u_mean]))
-        acceleration, u_thrust_loop = force_filtered[:3], force_filtered[3:]
-        self._previous_rates, self._previous_velocity, self._previous_u = rates, velocity, u_measured
+        # --- filtered feedback, synchronised: the same filter on each derivative and on omega^2
+        stacked = np.concatenate((rates, velocity, omega * omega))
+        if self._previous is None:  # first call: start as if the craft had been steady
+            self._previous = stacked
+            steady = stacked * (self._weights_now + self._weights_before)  # zero derivatives
+            self._filter.settle(steady[self._channels])
+        filtered = self._filter((stacked * self._weights_now
+                                 + self._previous * self._weights_before)[self._channels]).tolist()
+        self._previous = stacked
+        alpha_x, alpha_y, alpha_z = filtered[0:3]  # angular acceleration [rad/s^2]
+        u_rate_loop = filtered[3:7]
+        acceleration_x, acceleration_y, acceleration_z = filtered[7:10]  # NED [m/s^2]
+        u_thrust_loop = filtered[10:14]
 
-        # --- position and velocity loops -> desired specific force (NED)
-        velocity_command = reference_velocity + config.position_gain * (reference_position - position)
-        acceleration_command = reference_acceleration + config.velocity_gain * (velocity_command - velocity)
-        fx, fy = float(acceleration_command[0]), float(acceleration_command[1])
-        fz = min(float(acceleration_command[2]) - gravity, -config.min_vertical_specific_force)
+        # --- position and velocity loops -> desired specific force (NED); 3-vectors as floats,
+        # which is cheaper than numpy at this size
+        px, py, pz = position.tolist()
+        vx, vy, vz = velocity.tolist()
+        rpx, rpy, rpz = reference_position.tolist()
+        rvx, rvy, rvz = reference_velocity.tolist()
+        rax, ray, raz = reference_acceleration.tolist()
+        kp, kv = config.position_gain, config.velocity_gain
+        fx = rax + kv * (rvx + kp * (rpx - px) - vx)
+        fy = ray + kv * (rvy + kp * (rpy - py) - vy)
+        fz = min(raz + kv * (rvz + kp * (rpz - pz) - vz) - gravity,
+                 -config.min_vertical_specific_force)
         horizontal = math.hypot(fx, fy)
         horizontal_limit = -fz * self._tan_max_tilt
         if horizontal > horizontal_limit:
             fx, fy = fx * horizontal_limit / horizontal, fy * horizontal_limit / horizontal
         force_norm = math.sqrt(fx * fx + fy * fy + fz * fz)
 
-        # --- desired attitude: thrust axis plus reference heading (scalar maths: 3-vectors are
-        # cheaper as floats than as numpy arrays at this size)
+        # --- desired attitude: thrust axis plus reference heading
         zx, zy, zz = -fx / force_norm, -fy / force_norm, -fz / force_norm  # desired body z (NED)
         hc, hs = math.cos(reference.yaw), math.sin(reference.yaw)
         yx, yy, yz = -zz * hs, zz * hc, zx * hs - zy * hc  # desired body y = z x heading
@@ -338,27 +348,34 @@ class CascadedINDI:
         if config.rate_feedforward:
             # d/dt(thrust axis) from the reference jerk: b3-dot = -(j - (j.b3) b3) / |f|, and
             # b3-dot = q b1 - p b2 in terms of body rates.
-            jx, jy, jz = (float(v) for v in reference_jerk)
+            jx, jy, jz = reference_jerk.tolist()
             along = jx * zx + jy * zy + jz * zz
             ax = -(jx - along * zx) / force_norm
             ay = -(jy - along * zy) / force_norm
             az = -(jz - along * zz) / force_norm
             rate_x -= ax * yx + ay * yy + az * yz
             rate_y += ax * xx + ay * xy + az * xz
-        rate_command = np.array([rate_x, rate_y, rate_z])
 
-        # --- rate loop (INDI): torque increment from the filtered angular acceleration
-        desired_angular_acceleration = self._rate_gains * (rate_command - rates)
-        torque = (self._torque_matrix @ u_rate_loop
-                  + self._inertia * (desired_angular_acceleration - angular_acceleration))
+        # --- rate loop (INDI): torque = M_c u_f + I_v (alpha_c - alpha_f)
+        p, q, r = rates.tolist()
+        ix, iy, iz = self._inertia_list
+        roll_row, pitch_row, yaw_row = self._torque_rows
+        torque = (
+            sum(g * u for g, u in zip(roll_row, u_rate_loop))
+            + ix * (config.rate_gain * (rate_x - p) - alpha_x),
+            sum(g * u for g, u in zip(pitch_row, u_rate_loop))
+            + iy * (config.rate_gain * (rate_y - q) - alpha_y),
+            sum(g * u for g, u in zip(yaw_row, u_rate_loop))
+            + iz * (config.yaw_rate_gain * (rate_z - r) - alpha_z),
+        )
 
         # --- thrust loop (INDI on specific force along -b3)
-        body_z = rotation[:, 2]
-        specific_force_desired = -(fx * body_z[0] + fy * body_z[1] + fz * body_z[2])
-        thrust_model = self._kappa * float(u_thrust_loop.sum()) / self._mass
+        bx, by, bz = rotation[:, 2].tolist()  # body z axis in NED
+        specific_force_desired = -(fx * bx + fy * by + fz * bz)
+        thrust_model = self._kappa * sum(u_thrust_loop) / self._mass
         if config.specific_force_source == "velocity":
-            measured = acceleration - np.array([0.0, 0.0, gravity])
-            specific_force_measured = -float(measured @ body_z)
+            specific_force_measured = -(acceleration_x * bx + acceleration_y * by
+                                        + (acceleration_z - gravity) * bz)
         else:
             specific_force_measured = thrust_model
         thrust = self._mass * (thrust_model + specific_force_desired - specific_force_measured)
@@ -368,8 +385,8 @@ class CascadedINDI:
         else:
             u = self.allocate_least_squares(thrust, torque)
         command = np.sqrt(u)
-        self.last = {"thrust": thrust, "torque": torque, "rate_command": rate_command,
-                     "angular_acceleration": angular_acceleration,
+        self.last = {"thrust": thrust, "torque": torque, "rate_command": (rate_x, rate_y, rate_z),
+                     "angular_acceleration": (alpha_x, alpha_y, alpha_z),
                      "specific_force": specific_force_measured, "thrust_axis": (zx, zy, zz)}
         return command
 
@@ -391,8 +408,11 @@ class CascadedINDI:
         u_min - min(rp_i + rp_j) / 2 <= X <= u_max - max(rp_i + rp_j) / 2; Y is then an interval.
         """
         u_min, u_max = self._u_min, self._u_max
-        span = u_max - u_min
         roll, pitch, yaw = float(torque[0]), float(torque[1]), float(torque[2])
+        exact = [a * thrust + b * roll + c * pitch + d * yaw for a, b, c, d in self._inverse_rows]
+        if min(exact) >= u_min and max(exact) <= u_max:
+            return np.array(exact)
+        span = u_max - u_min
         rp = [r * roll + p * pitch for r, p in self._roll_pitch_lists]
         plus, minus = self._yaw_plus, self._yaw_minus
         sums = [rp[i] + rp[j] for i in plus for j in minus]
