@@ -146,6 +146,44 @@ def test_open_loop_flight_matches_rotor_local_model(case):
     assert np.abs(flown[:, 10:14] - states[:, reference.ROTOR_SPEEDS]).max() < 1e-5
 
 
+def test_fault_onset_mid_flight_matches_the_rotor_local_model():
+    """Healthy for 0.5 s, then rotor 3 at lambda = 0.4: the reference is run in two pieces."""
+    rng = np.random.default_rng(8)
+    steps, onset = 375, 125
+    commands = HOVER + rng.uniform(-100.0, 100.0, (steps, 4))
+    lambdas = (1.0, 1.0, 0.4, 1.0)
+    plant = quiet_plant(loss_of_effectiveness=lambdas, fault_start_s=onset / 250.0)
+    flown = fly(plant, commands)
+    before = reference.simulate(PARAMETERS, reference.hover_state(PARAMETERS), commands[:onset],
+                                plant.control_dt, onset, substeps=8)
+    after = reference.simulate(PARAMETERS, before[-1], commands[onset:], plant.control_dt,
+                               steps - onset, loss_of_effectiveness=lambdas, substeps=8)
+    states = np.vstack([before[1:], after[1:]])
+    assert np.abs(flown[:, 0:3] - states[:, reference.POSITION]).max() < 1e-3
+    assert attitude_error(flown[:, 3:7], states[:, reference.QUATERNION]).max() < 1e-4
+    # The same flight with the fault from the start differs by far more than that.
+    early = fly(quiet_plant(loss_of_effectiveness=lambdas), commands)
+    assert np.abs(early[:, 0:3] - states[:, reference.POSITION]).max() > 0.1
+
+
+def test_log_row_holds_the_true_state_and_the_rotor_angles_turn_with_the_spin():
+    plant = QuadrotorPlant()
+    plant.reset(np.random.default_rng(0), position=(1.0, 2.0, -3.0), yaw=0.2)
+    plant.step(np.full(4, HOVER))
+    row = plant.log_row()
+    assert set(row) >= {"position_ned", "velocity_ned", "euler", "body_rates", "rotor_speeds",
+                        "rotor_speeds_measured", "rotor_commands", "rotor_angles", "qpos"}
+    np.testing.assert_allclose(row["position_ned"], plant.position_ned)
+    np.testing.assert_allclose(row["euler"], plant.euler)
+    np.testing.assert_array_equal(row["rotor_speeds_measured"], plant.monitored())
+    assert row["qpos"].shape == (plant.model.nq,)
+    # One period at hover turns each rotor by omega dt, counter-clockwise (seen from above) for
+    # rotors 1 and 4, clockwise for 2 and 3.
+    turn = HOVER * plant.control_dt
+    expected = np.mod(np.array([1, -1, -1, 1]) * turn, 2 * np.pi)
+    np.testing.assert_allclose(row["rotor_angles"], expected, rtol=1e-12)
+
+
 def test_open_loop_error_shrinks_at_fourth_order_with_the_physics_rate():
     """Halving the MuJoCo step cuts the error ~16x: omega^2 is continuous inside a step."""
     rng = np.random.default_rng(5)
