@@ -91,6 +91,11 @@ def spiral_trajectories_figure(panels: Sequence[Mapping], *, title: str = "") ->
             path = np.asarray(path)
             if len(path):
                 axis.plot(path[:, 1], path[:, 0], -path[:, 2], lw=0.7, alpha=0.8)
+        points = [np.asarray(p) for p in [reference, *panel["paths"]] if len(p)]
+        if points:
+            stacked = np.vstack(points)
+            spans = np.ptp(stacked, axis=0)[[1, 0, 2]]  # east, north, altitude, as plotted
+            axis.set_box_aspect(np.maximum(spans, 0.25 * spans.max() + 1e-9))
         axis.set_xlabel("east [m]", fontsize=7)
         axis.set_ylabel("north [m]", fontsize=7)
         axis.set_zlabel("altitude [m]", fontsize=7)
