@@ -284,7 +284,7 @@ def _execute(run_fn: Callable[[RunSpec], Any], spec: RunSpec, keep_timeseries: b
             buffer = _bytes_io.BytesIO()
             timeseries.to_parquet(buffer)
             payload["timeseries"] = buffer.getvalue()
-    except Exception as error:  # noqa: BLE001 - one bad run must not end the sweep
+    except (Exception, SystemExit) as error:  # noqa: BLE001 - one bad run must not end the sweep
         payload.update(status="error", summary=None, timeseries=None, error={
             "type": type(error).__name__,
             "message": _one_line(error),
@@ -434,8 +434,8 @@ def run_sweep(
     sweep goes on.  A worker process that dies (a segfault, the out-of-memory killer) breaks
     the pool: the runs then in flight are rerun one at a time in a fresh worker, and the one
     that kills it again is stored as an error.  Ctrl-C stops submitting, keeps what has
-    finished, waits for the runs in flight (a second Ctrl-C abandons them) and raises
-    `SweepInterrupted`.
+    finished, waits for the runs in flight (process backend; a second Ctrl-C abandons them;
+    Dask cancels them at once) and raises `SweepInterrupted`.
 
     The returned DataFrame has columns key, condition, seed, one per parameter (nested
     parameters flattened with dots), outcome (from the summary, or "error"), error (the one-line
@@ -555,7 +555,7 @@ def _check_consistent(specs: Sequence[RunSpec], records: Mapping[str, Mapping[st
         stored = records.get(spec.key)
         if stored is not None and stored["spec"] != spec:
             raise StoreConflict(f"store {store} holds key {spec.key} with spec {stored['spec'].canonical}, "
-                             f"not the requested {spec.canonical}")
+                                f"not the requested {spec.canonical}")
         other = by_condition_seed.get((spec.condition, spec.seed))
         if other is not None and other != spec:
             raise StoreConflict(

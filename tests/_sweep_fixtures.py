@@ -54,8 +54,9 @@ def dies_on_seed_2(spec: RunSpec) -> dict:
     return noisy_mean(spec)
 
 
-def trivial(spec: RunSpec) -> dict:
-    return {"outcome": "stable", "value": spec.seed}
+def calls_sys_exit(spec: RunSpec) -> dict:
+    """A library deep inside a run that gives up with sys.exit: an error of that run, not of the sweep."""
+    raise SystemExit("solver gave up")
 
 
 def sleeps_then_noisy_mean(spec: RunSpec) -> dict:

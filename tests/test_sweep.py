@@ -289,6 +289,12 @@ def test_a_summary_that_cannot_be_stored_is_that_runs_error(tmp_path):
     assert frame.loc[0, "outcome"] == "error" and "not JSON serialisable" in frame.loc[0, "error"]
 
 
+@pytest.mark.parametrize("backend", ["serial", "process"])
+def test_sys_exit_in_a_run_is_that_runs_error(tmp_path, backend):
+    frame = run_sweep(fixtures.calls_sys_exit, grid({"a": {}}, 2), tmp_path, backend=backend, jobs=1, progress=False)
+    assert list(frame["outcome"]) == ["error", "error"] and set(frame["error"]) == {"SystemExit: solver gave up"}
+
+
 def test_process_backend_records_errors_and_a_dying_worker(tmp_path):
     specs = grid({"a": {"scale": 1.0}}, 5)
     frame = run_sweep(fixtures.dies_on_seed_2, specs, tmp_path / "store", backend="process", jobs=2, progress=False)
@@ -316,6 +322,9 @@ def test_ctrl_c_on_a_process_sweep_exits_130_keeps_finished_runs_and_resumes(tmp
     stored = int(re.search(r"interrupted: (\d+)", last).group(1))
     assert 2 <= stored < runs and len(list((store / "runs").glob("*.json"))) == stored
     assert not list(store.rglob("*.tmp"))
+    deadline = time.monotonic() + 10  # workers and the resource tracker exit once their pipes close
+    while _live_processes_in_group(child.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert _live_processes_in_group(child.pid) == []  # no worker outlived the sweep
     specs = grid({"slow": {"scale": 1.0, "sleep_s": sleep_s}}, runs)
     resumed = run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
