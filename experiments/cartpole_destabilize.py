@@ -3,7 +3,8 @@
 d in {0.5, 1, 1.5, 2, 2.5, 3} at M = 2 kg with the actuator lag, from z0 = [0.1, 0, 0, 0], 100
 noisy seeds each.  Writes OUT/table.csv, OUT/table.md (beside the paper's values), OUT/runs.csv,
 OUT/state_evolution.png and OUT/ac1.png (the paper's figures 1 and 2); the runs are kept in
-OUT/runs/, so an interrupted study resumes where it stopped.
+OUT/runs/, so an interrupted study resumes where it stopped.  ``--video-seeds K`` renders the
+first K seeds of each condition to renders/ (replayed, with the live AC1 panel).
 
     python experiments/cartpole_destabilize.py --seeds 100 --jobs 2 --out results/cartpole_destabilize
 """
@@ -21,14 +22,14 @@ def main(argv=None):
     parser.add_argument("--amplifiers", type=cli.comma_list(cli.positive_float),
                         default=list(study.DESTABILIZE_AMPLIFIERS), metavar="D,..",
                         help="destabilising amplifiers d, each > 0 (default: 0.5,1,1.5,2,2.5,3)")
-    study.add_condition_selection(parser)
-    study.add_variant_arguments(parser)
+    study.add_experiment_arguments(parser)
     cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
                              duration_default=study.DEFAULT_DURATION_S,
                              out_default="results/cartpole_destabilize")
     args = cli.parse_arguments(parser, argv)
     conditions = study.destabilize_conditions(args.amplifiers)
-    study.run_experiment(parser, conditions, args, title="Table I, Section III-A-3 (destabilising amplifier d)")
+    study.run_experiment(parser, conditions, args, title="Table I, Section III-A-3 (destabilising amplifier d)",
+                         experiment="cartpole_destabilize")
 
 
 if __name__ == "__main__":

@@ -3,8 +3,10 @@
 M in {0.1 kg without the actuator lag, 0.1, 0.2, 1, 2, 3 kg with it} at d = 1 from the upright
 (z0 = 0), 100 noisy seeds each, plus the noise-free M = 0.1 kg stabilisation baseline from a few
 initial states off the upright (one run each).  Writes OUT/table.csv, OUT/table.md (beside the
-paper's values), OUT/runs.csv, OUT/state_evolution.png and OUT/ac1.png (the paper's figures 3 and
-4); the runs are kept in OUT/runs/, so an interrupted study resumes where it stopped.
+paper's values), OUT/runs.csv, OUT/state_evolution.png and OUT/ac1.png (the paper's figures 3
+and 4); the runs are kept in OUT/runs/, so an interrupted study resumes where it stopped.
+``--video-seeds K`` renders the first K seeds of each condition to renders/ (replayed, with the
+live AC1 panel).
 
     python experiments/cartpole_mass.py --seeds 100 --jobs 2 --out results/cartpole_mass
 """
@@ -27,14 +29,14 @@ def main(argv=None):
                         help="cart masses M without the actuator lag (default: 0.1)")
     parser.add_argument("--no-baseline", action="store_true",
                         help="leave out the noise-free M = 0.1 kg stabilisation baseline")
-    study.add_condition_selection(parser)
-    study.add_variant_arguments(parser)
+    study.add_experiment_arguments(parser)
     cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
                              duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_mass")
     args = cli.parse_arguments(parser, argv)
     conditions = study.mass_conditions(args.masses, args.masses_without_actuator,
                                        noise_free_baseline=not args.no_baseline)
-    study.run_experiment(parser, conditions, args, title="Table I, Section III-A-4 (cart mass M)")
+    study.run_experiment(parser, conditions, args, title="Table I, Section III-A-4 (cart mass M)",
+                         experiment="cartpole_mass")
 
 
 if __name__ == "__main__":

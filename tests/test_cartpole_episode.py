@@ -114,7 +114,8 @@ def test_destabilised_pole_escapes_sooner_with_larger_d():
     assert times[1] < times[0] / math.sqrt(3) * 1.3
 
 
-def test_non_finite_command_and_simulator_blowup_are_divergence_not_crash():
+def test_non_finite_command_and_simulator_blowup_are_divergence_not_crash(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warnings to ./MUJOCO_LOG.TXT
     record = _run(Constant(float("nan")))
     assert record.outcome == "diverged" and record.diverged
     assert record.failure_time_s == pytest.approx(0.01)

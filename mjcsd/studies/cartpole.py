@@ -31,18 +31,20 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from mjcsd import indicators
 from mjcsd.episode import DIVERGED, EpisodeRecord, run_episode
 from mjcsd.systems.cartpole import (
+    CAMERAS,
     CARTPOLE_INDICATOR,
     ESCAPED,
     STABLE,
     CartPolePlant,
     CartPoleTask,
+    build_model,
 )
 from mjcsd.systems.cartpole_parameters import CONTROL_HOLD_STEPS, CartPoleParameters, CartPoleSensing
 
@@ -548,20 +550,54 @@ def select_conditions(parser, conditions: Sequence[Condition], args) -> list[Con
     return [by_name[name] for name in dict.fromkeys(names)]
 
 
-def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str):
-    """What every experiment script does after parsing: run, write, print the Markdown table."""
-    from mjcsd import cli
+def add_experiment_arguments(parser) -> None:
+    """Condition selection, the variants and the video flags (``--video-seeds K``, ``--camera``, ..)."""
+    from mjcsd import render
+
+    add_condition_selection(parser)
+    add_variant_arguments(parser)
+    render.add_video_arguments(parser, default_on=False, cameras=CAMERAS, default_camera=CAMERAS[0])
+
+
+def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str, experiment: str):
+    """What every experiment script does after parsing: run, write, print the table, render videos."""
+    from mjcsd import cli, render
 
     conditions = select_conditions(parser, conditions, args)
     variant = variant_from_arguments(args)
+    seeds = cli.seeds_from_arguments(args)
     try:
-        table, _ = run_study(conditions, cli.seeds_from_arguments(args), out=args.out, duration_s=args.duration,
+        table, _ = run_study(conditions, seeds, out=args.out, duration_s=args.duration,
                              variant=variant, sweep_options=cli.sweep_options(args), title=title)
     except StudyError as error:
         raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
     print(markdown_table(table, conditions, title=title), end="")
     print(f"wrote {args.out / 'table.csv'}, table.md, runs.csv, state_evolution.png, ac1.png")
+    video_seeds = render.video_seeds(args, seeds)
+    for condition in conditions if video_seeds else ():
+        for seed in video_seeds if condition.noise else video_seeds[:1]:
+            try:
+                path = render_video(condition, seed, duration_s=args.duration, variant=variant,
+                                    experiment=experiment, camera=args.camera, fps=args.fps, size=args.size,
+                                    progress=not args.quiet)
+            except render.RenderUnavailable as error:
+                print(f"no videos: {error}")
+                return table
+            print(f"wrote {path}")
     return table
+
+
+def render_video(condition: Condition, seed: int, *, duration_s: float, variant: Variant, experiment: str,
+                 camera: str = CAMERAS[0], **options) -> Path:
+    """Re-run one episode (a seed fixes it) and write its MP4 under ``renders/`` with the AC1 panel."""
+    from mjcsd import render
+
+    record, _ = run_cartpole_episode(condition, seed, duration_s=duration_s, variant=variant)
+    parameters = {} if variant.label == "paper" else {"variant": variant.label}
+    target = render.video_path(f"{experiment}_{condition.name}", parameters, seed)
+    model = build_model(condition.parameters())
+    return render.render_episode(record, model, target, camera=camera, fault=condition.name,
+                                 title=f"cart-pole {condition.name}, seed {seed}", **options)
 
 
 # ---------------------------------------------------------------------------------------------

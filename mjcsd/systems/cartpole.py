@@ -27,7 +27,6 @@ import numpy as np
 
 from mjcsd.episode import IndicatorSettings
 from mjcsd.systems.cartpole_parameters import (
-    CONTROL_HOLD_STEPS,
     SIMULATION_RATE_HZ,
     CartPoleParameters,
     CartPoleSensing,
@@ -105,8 +104,7 @@ class CartPolePlant:
     delay.  Commands are forces on the cart in N (u_cmd); there are no input bounds.
     """
 
-    control_dt = 1.0 / SIMULATION_RATE_HZ  # [s]
-    hold_steps = CONTROL_HOLD_STEPS  # the NMPC's command is held for two plant steps
+    control_dt = 1.0 / SIMULATION_RATE_HZ  # [s]; the NMPC's command is held for two steps
 
     def __init__(
         self,
