@@ -343,3 +343,11 @@ def test_rejects_bad_construction():
 def test_describe_is_json():
     description = controller().describe()
     assert json.loads(json.dumps(description))["allocation"] == "yaw-last"
+
+
+def test_controller_and_trajectories_never_import_mujoco():
+    import subprocess
+    import sys
+    code = ("import sys, mjcsd.control.indi, mjcsd.trajectories; "
+            "sys.exit(1 if 'mujoco' in sys.modules or 'scipy' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

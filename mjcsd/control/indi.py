@@ -55,6 +55,7 @@ and above the ~49 deg the fastest (mean-speed) lemniscate needs.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -237,8 +238,15 @@ class CascadedINDI:
         # Least-squares allocation: each channel scaled by its full authority, so a unit
         # residual means "the whole range of that channel".
         authority = np.abs(self._effectiveness).sum(axis=1) * (self._u_max - self._u_min)
-        self._ls_weights = 1.0 / authority
-        self._ls_matrix = self._effectiveness * self._ls_weights[:, None]
+        self._ls_weights_list = (1.0 / authority).tolist()
+        weighted = self._effectiveness / authority[:, None]
+        normal = weighted.T @ weighted
+        self._ls_columns = self._effectiveness.T.tolist()
+        self._ls_normal = normal.tolist()
+        self._ls_free_inverses = {
+            free: np.linalg.inv(normal[np.ix_(free, free)]).tolist()
+            for free in itertools.chain.from_iterable(
+                itertools.combinations(range(4), k) for k in range(1, 5))}
 
         # One bank of filters, 14 channels: the rate loop's (body-rate derivative, omega^2) at the
         # angular-acceleration cutoff, then the thrust loop's (velocity derivative, omega^2) at
@@ -438,48 +446,55 @@ class CascadedINDI:
         bounded-variable least-squares active-set iteration (Stark and Parker, 1995) on the four
         rotors; exact G^-1 [T, tau] when it fits.
         """
-        demand = np.array([thrust, torque[0], torque[1], torque[2]])
-        u = self._inverse @ demand
+        demand = (float(thrust), float(torque[0]), float(torque[1]), float(torque[2]))
         u_min, u_max = self._u_min, self._u_max
-        if u.min() >= u_min and u.max() <= u_max:
-            return u
-        a = self._ls_matrix
-        b = demand * self._ls_weights
-        x = np.clip(u, u_min, u_max)  # feasible start, every variable free to move
-        at_bound = np.zeros(4, dtype=bool)
+        x = [sum(g * d for g, d in zip(row, demand)) for row in self._inverse_rows]
+        if min(x) >= u_min and max(x) <= u_max:
+            return np.array(x)
+        # Normal equations of the weighted problem: N = A^T A, c = A^T b; the inverse of N
+        # restricted to every subset of free rotors is precomputed (`_ls_free_inverses`).
+        normal = self._ls_normal
+        c = [sum(g_ki * w_k * w_k * d_k for g_ki, w_k, d_k in zip(column, self._ls_weights_list, demand))
+             for column in self._ls_columns]
+        x = [min(max(v, u_min), u_max) for v in x]  # feasible start, every variable free
+        bound = [False] * 4
         for _ in range(20):
-            free = ~at_bound
-            if free.any():
-                # Unconstrained optimum over the free variables, bound ones held.
-                rhs = b - a[:, at_bound] @ x[at_bound]
-                a_free = a[:, free]
-                target = np.linalg.solve(a_free.T @ a_free, a_free.T @ rhs)
-                inside = (target >= u_min) & (target <= u_max)
-                if not inside.all():
-                    # Step from x towards the target until the first variable hits a bound.
-                    current = x[free]
-                    step = target - current
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        limit = np.where(step > 0, (u_max - current) / step,
-                                         np.where(step < 0, (u_min - current) / step, np.inf))
-                    fraction = float(min(1.0, limit.min()))
-                    new = current + fraction * step
-                    hit = np.argmin(limit)
-                    new[hit] = u_max if step[hit] > 0 else u_min
-                    x[free] = new
-                    at_bound[np.flatnonzero(free)[hit]] = True
+            free = [i for i in range(4) if not bound[i]]
+            if free:
+                # Unconstrained optimum over the free variables, the bound ones held.
+                rhs = [c[i] - sum(normal[i][j] * x[j] for j in range(4) if bound[j]) for i in free]
+                inverse = self._ls_free_inverses[tuple(free)]
+                target = [sum(m * r for m, r in zip(row, rhs)) for row in inverse]
+                if min(target) < u_min or max(target) > u_max:
+                    # Step from x towards the target until the first variable meets a bound.
+                    fraction, hit, hit_value = 1.0, None, None
+                    for i, goal in zip(free, target):
+                        if goal > u_max or goal < u_min:
+                            edge = u_max if goal > u_max else u_min
+                            limit = (edge - x[i]) / (goal - x[i])
+                            if hit is None or limit < fraction:
+                                fraction, hit, hit_value = limit, i, edge
+                    for i, goal in zip(free, target):
+                        x[i] += fraction * (goal - x[i])
+                    x[hit] = hit_value
+                    bound[hit] = True
                     continue
-                x[free] = target
+                for i, goal in zip(free, target):
+                    x[i] = goal
             # KKT: a variable stays at its bound while the cost gradient presses it outwards;
             # release the one the gradient pulls inside most strongly.
-            gradient = a.T @ (a @ x - b)
-            pressing = np.where(x <= u_min, gradient, -gradient)  # < 0: pulled inside
-            candidates = at_bound & (pressing < -1e-12 * (1.0 + np.abs(gradient).max()))
-            if not candidates.any():
+            gradient = [sum(n * v for n, v in zip(row, x)) - ci for row, ci in zip(normal, c)]
+            tolerance = 1e-12 * (1.0 + max(abs(g) for g in gradient))
+            release, strongest = None, -tolerance
+            for i in range(4):
+                if bound[i]:
+                    pressing = gradient[i] if x[i] <= u_min else -gradient[i]  # < 0: pulled inside
+                    if pressing < strongest:
+                        release, strongest = i, pressing
+            if release is None:
                 break
-            release = np.argmin(np.where(candidates, pressing, np.inf))
-            at_bound[release] = False
-        return np.clip(x, u_min, u_max)
+            bound[release] = False
+        return np.array([min(max(v, u_min), u_max) for v in x])
 
     def describe(self) -> dict:
         """The controller's settings (for run metadata)."""
