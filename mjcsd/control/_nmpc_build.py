@@ -44,6 +44,7 @@ STATUS_MESSAGES = {
     3: "Gauss-Newton matrix not positive definite",
     4: "non-finite cost",
     5: "out of memory",
+    6: "stalled at round-off (converged as far as double precision allows)",
 }
 COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
 STEP_FUNCTION_NAME = "mjcsd_cartpole_rk4"

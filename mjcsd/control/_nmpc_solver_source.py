@@ -16,6 +16,7 @@ DRIVER_SOURCE = r"""
 #include <stdlib.h>
 #include <string.h>
 #include <math.h>
+#include <float.h>
 
 #define NX 4
 
@@ -39,6 +40,10 @@ DRIVER_SOURCE = r"""
 #define STATUS_NOT_POSITIVE_DEFINITE 3
 #define STATUS_NONFINITE 4
 #define STATUS_OUT_OF_MEMORY 5
+#define STATUS_STALLED 6
+
+/* A line-search step that lowers the cost by less than this many round-off units has stalled. */
+#define STALL_ULPS 8.0
 
 typedef struct {
     int np, nc, substeps, first_move_penalised;
@@ -300,8 +305,11 @@ static int solve_single_shooting(Problem *pb, double *u_out, int max_iterations,
             if (alpha < 1e-12) return STATUS_LINE_SEARCH_FAILED;
         }
         memcpy(u_out, trial, (size_t)nc * sizeof(double));
-        cost = trial_cost;
         info[INFO_LAST_STEP_NORM] = alpha * step_norm;
+        /* Far from the upright the Gauss-Newton matrix of the unstable pendulum can be so badly
+           conditioned that the cost stops falling at round-off before the step test is met. */
+        if (cost - trial_cost <= STALL_ULPS * DBL_EPSILON * (1.0 + fabs(cost))) return STATUS_STALLED;
+        cost = trial_cost;
     }
     return STATUS_MAX_ITERATIONS;
 }
@@ -365,6 +373,9 @@ static int solve_multiple_shooting(Problem *pb, double *u_out, double *nodes, in
         memcpy(u_out, trial, (size_t)nc * sizeof(double));
         memcpy(nodes, trial_nodes, node_size * sizeof(double));
         info[INFO_LAST_STEP_NORM] = alpha * step_norm;
+        if (pb->defect_max <= step_tol * (1.0 + max_abs((int)node_size, nodes))
+            && merit - trial_merit <= STALL_ULPS * DBL_EPSILON * (1.0 + fabs(merit)))
+            return STATUS_STALLED;
     }
     return STATUS_MAX_ITERATIONS;
 }
@@ -443,7 +454,7 @@ done:
     if (!multiple_shooting || status == STATUS_NONFINITE || status == STATUS_NOT_POSITIVE_DEFINITE)
         memcpy(nodes_out, states_out, node_size * sizeof(double));
     info[INFO_ITERATIONS] = iterations;
-    info[INFO_CONVERGED] = status == STATUS_CONVERGED ? 1.0 : 0.0;
+    info[INFO_CONVERGED] = (status == STATUS_CONVERGED || status == STATUS_STALLED) ? 1.0 : 0.0;
     info[INFO_STATUS] = status;
     free(block);
     return status;

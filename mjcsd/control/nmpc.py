@@ -67,6 +67,9 @@ class NMPCConfig:
         iteration) scheme, which is not the paper's "solved to convergence".
     step_tolerance: converged when the largest Gauss-Newton step component is at most
         step_tolerance * (1 + largest |move| [N]); 1e-8 is near round-off for these moves.
+    A solve that stops because a line-search step lowered the cost by only round-off counts
+    as converged too (status says "stalled"): it happens far from upright, where the
+    Gauss-Newton matrix of the unstable pendulum is very badly conditioned.
     decrease_tolerance: also converged when the cost decrease the Gauss-Newton model predicts
         is at most decrease_tolerance * (1 + cost): far from the upright the sensitivities of the
         unstable pendulum carry round-off well above machine precision, and the step stalls there.
