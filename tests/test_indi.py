@@ -251,6 +251,23 @@ def test_rejects_a_loss_of_effectiveness_it_does_not_know_about():
     assert np.abs(rates[:, 2]).max() < 0.2
 
 
+def test_turns_to_the_reference_heading():
+    times, errors, angles, _, _ = fly(Hover(yaw=1.0), 3.0)
+    assert abs(angles[-1, 2] - 1.0) < 0.02  # measured: within 0.016 rad after 1 s
+    assert errors.max() < 0.02  # turning does not disturb the position
+
+
+def test_thrust_indi_rejects_what_the_rotor_model_alone_cannot():
+    # The specific force measured from velocity differences sees the lost thrust; the nominal
+    # thrust model (plain NDI in thrust) does not, and the PD loops leave a steady sag.
+    weak = [1.0, 1.0, 0.5, 1.0]
+    _, errors, _, _, _ = fly(Hover(), 4.0, loss_of_effectiveness=weak)
+    _, model_errors, _, _, _ = fly(Hover(), 4.0, loss_of_effectiveness=weak,
+                                   config=INDIConfig(specific_force_source="rotor-model"))
+    assert errors[-1] < 0.02  # measured ~3 mm
+    assert model_errors[-1] > 0.3  # measured ~0.65 m
+
+
 def test_yaw_last_hovers_spinning_when_yaw_balance_is_out_of_reach():
     # DESIGN.md: with one rotor at lambda = 0.1 the yaw-balanced thrust capacity is
     # T/W (1 + 3 lambda) / 4; with rotor limits giving T/W = 2.5 that is 0.81 < 1, but roll and
@@ -279,7 +296,9 @@ def test_deterministic_and_reset_restores_the_start():
     state = plant.hover_state(PARAMETERS, (0.3, 0.0, -2.0))
     rng = np.random.default_rng(1)
     measurements = [measure(state, k * DT, rng) for k in range(20)]
-    run = lambda: np.array([indi.act(m, Hover().sample(m.time), m.time) for m in measurements])  # noqa: E731
+    def run():
+        return np.array([indi.act(m, Hover().sample(m.time), m.time) for m in measurements])
+
     once = run()
     indi.reset()
     np.testing.assert_array_equal(run(), once)
