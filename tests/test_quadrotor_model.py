@@ -275,6 +275,26 @@ def test_thrust_to_weight_of_the_default_limits():
     assert RotorLimits.from_thrust_to_weight(2.5).thrust_to_weight() == pytest.approx(2.5)
 
 
+@pytest.mark.parametrize("effectiveness", [1.0, 0.8, 0.5, 0.2, 0.1])
+@pytest.mark.parametrize("weak_rotor", [0, 2])
+def test_thrust_capacity_equals_a_linear_programme(effectiveness, weak_rotor):
+    """Max thrust over u = omega^2 in [u_min, u_max] with zero torque (M_c u = 0), by scipy."""
+    scipy_optimize = pytest.importorskip("scipy.optimize")
+    limits = RotorLimits()
+    lambdas = np.ones(4)
+    lambdas[weak_rotor] = effectiveness
+    kappa = PARAMETERS.thrust_coefficient * lambdas
+    weight = PARAMETERS.mass * PARAMETERS.gravity
+    for yaw_balanced in (True, False):
+        torque_rows = PARAMETERS.torque_effectiveness(lambdas)[: 3 if yaw_balanced else 2]
+        result = scipy_optimize.linprog(-kappa, A_eq=torque_rows / PARAMETERS.thrust_coefficient,
+                                        b_eq=np.zeros(len(torque_rows)),
+                                        bounds=[(limits.omega_min ** 2, limits.omega_max ** 2)] * 4)
+        assert result.success
+        assert -result.fun / weight == pytest.approx(
+            limits.thrust_capacity(effectiveness, yaw_balanced=yaw_balanced), rel=1e-6)
+
+
 # ------------------------------------------------------------------ numerics
 
 def test_numerics_ok_turns_false_on_nan_and_on_mujoco_warnings():

@@ -166,6 +166,21 @@ class RotorLimits:
         """Thrust-to-weight ratio of four healthy rotors at `omega_max`: (omega_max / omega_hover)^2."""
         return (self.omega_max / parameters.hover_rotor_speed()) ** 2
 
+    def thrust_capacity(self, effectiveness: float,
+                        parameters: QuadrotorParameters = QuadrotorParameters(),
+                        yaw_balanced: bool = True) -> float:
+        """Most thrust, over the weight, with one rotor at lambda = `effectiveness` and no net torque.
+
+        In closed form: with rotor 3 weak, roll and pitch balance give u1 = u4 and u2 = lambda u3
+        (u = omega^2); yaw balance (equal nu) adds u1 = (1 + lambda) u3 / 2, so the thrust is
+        kappa u3 (1 + 3 lambda), at most T/W (1 + 3 lambda) / 4 of the weight (DESIGN.md); without
+        yaw balance u1 = u3 = u_max and it is T/W (1 + lambda) / 2.  The same for any weak rotor.
+        """
+        if not (math.isfinite(effectiveness) and 0.0 < effectiveness <= 1.0):
+            raise ValueError(f"effectiveness must be in (0, 1], got {effectiveness!r}")
+        share = (1.0 + 3.0 * effectiveness) / 4.0 if yaw_balanced else (1.0 + effectiveness) / 2.0
+        return self.thrust_to_weight(parameters) * share
+
     @classmethod
     def from_thrust_to_weight(cls, thrust_to_weight: float, omega_min: float = 300.0,
                               parameters: QuadrotorParameters = QuadrotorParameters()) -> "RotorLimits":
