@@ -116,3 +116,13 @@ def test_bad_input_through_the_script_is_one_line_without_traceback(tmp_path):
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert result.stderr.strip().splitlines()[-1].startswith("quad_hover.py: error: argument --loe")
+
+
+def test_omega_max_study_writes_its_table_and_figure(tmp_path, capsys):
+    study.sweep_main(["--seeds", "1", "--duration", "0.3", "--trajectories", "hover", "--lambdas", "1.0",
+                      "--omega-max-study", "1500,2600", "--omega-max-lambdas", "0.5", "--backend", "serial",
+                      "--quiet", "--out", str(tmp_path)])
+    table = pd.read_csv(tmp_path / "omega_max_table.csv")
+    assert sorted(table["omega_max"]) == [1500.0, 2600.0] and set(table["lambda"]) == {0.5}
+    assert (tmp_path / "fig_loc_vs_omega_max.png").stat().st_size > 1000
+    assert "omega max figure" in capsys.readouterr().out

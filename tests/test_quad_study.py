@@ -244,3 +244,13 @@ def test_sweep_specs_cover_the_grid_and_run_function_rebuilds_the_flight():
     assert result.summary["trajectory"] == "spiral" and result.summary["lambda"] == 0.2
     assert result.summary["seed"] == 1 and result.summary["duration_s"] == 0.2
     assert {"position_ned_0", "reference_position_ned_2", "ac1_rotor3"} <= set(result.timeseries.columns)
+
+
+@pytest.mark.slow
+def test_a_saturated_weak_rotor_spins_the_craft_up_until_it_loses_control():
+    # DESIGN.md's mechanism: the weak rotor pinned at a low limit, yaw given up, tilt lost.
+    config = study.FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.8, omega_max=1700.0)
+    summary = study.flight_summary(study.fly(config, seed=0))
+    assert summary["outcome"] == study.LOSS_OF_CONTROL and summary["loc_criterion"] == "attitude"
+    assert 3.0 < summary["loc_time_s"] < 20.0
+    assert summary["max_yaw_rate_rad_s"] > 10.0 and summary["damaged_rotor_saturated_fraction"] > 0.5
