@@ -15,8 +15,9 @@ Choices the paper leaves open (DESIGN.md asks that they be stated):
   because it is the reading that follows from the text alone: the craft never flies faster than
   the stated speed, as on the spiral, where the stated speed is the speed flown.  The mean
   reading runs the figure-eight about 1.45x faster in phase, so its accelerations are about 2.1x
-  larger (peak thrust/weight about 1.5 instead of 1.14, DESIGN.md); the choice changes which
-  faults lose control, so the experiments expose it as a flag.
+  larger (peak thrust/weight 1.52 instead of 1.14, DESIGN.md); the choice changes which
+  faults lose control, so the experiments expose it as a flag.  The constant-speed reading is
+  the most demanding by far (thrust/weight 2.64): 5 m/s through the tight ends of the lobes.
 - Spiral speed: 4 m/s is the *horizontal* speed on the 3 m circle (it sets the centripetal
   acceleration v^2/R and so the thrust demand); the climb rate is separate,
   `DEFAULT_CLIMB_RATE_M_S` = 0.5 m/s: a clearly ascending helix (2.4 m per turn) whose steady

@@ -34,8 +34,9 @@ body z axis in NED, Omega body rates, omega rotor speeds, u = omega^2):
    thrust model, which is plain NDI in thrust (no rejection of a loss of effectiveness).
 5. Allocation of (thrust, roll, pitch, yaw torque) to u in [omega_min^2, omega_max^2]:
    "yaw-last" (default) meets roll and pitch torque first (scaled down together only if even
-   they do not fit), then thrust as far as the remaining room allows, then as much yaw torque as
-   is left; "least-squares" is an unprioritised bounded least-squares fit of all four channels,
+   they do not fit), then thrust as far as the remaining room allows (using the yaw direction
+   if it must: with a rotor pinned, extra thrust comes from the rotors of the other yaw sense),
+   then as much yaw torque as is left; "least-squares" is an unprioritised bounded least-squares fit of all four channels,
    each scaled by its full authority, for comparison.
 
 The paper's rotor-local model has no rotor-inertia (spin-up) reaction torque, so the G2 term of
@@ -47,7 +48,9 @@ first-order actuator in the INDI loop); attitude 8 /s, velocity 3 /s, position 1
 second-order Butterworth at 20 Hz (below the 125 Hz Nyquist; the paper's indicator band also
 places the controller's useful range below ~20-25 Hz).  Specific-force filter: second-order
 Butterworth at 5 Hz, because differentiating the velocity (noise 0.01 m/s at 250 Hz) amplifies
-noise steeply with bandwidth: ~0.07 m/s^2 rms at 5 Hz against ~0.5 m/s^2 at 20 Hz.  Max tilt
+noise steeply with bandwidth: measured at hover, 0.06 m/s^2 rms specific force (4.5 rad/s rms on
+each rotor command) at 5 Hz, against 0.4 m/s^2 (24 rad/s) at 20 Hz.  This noise reaches the
+rotor speeds the resilience indicator watches, so the cutoff is a parameter worth varying.  Max tilt
 60 deg: inside the 90 deg the paper's loss-of-control criterion calls the design's assumption,
 and above the ~49 deg the fastest (mean-speed) lemniscate needs.
 """
@@ -284,9 +287,12 @@ class CascadedINDI:
         """Rotor-speed commands [rad/s], shape (4,), for one control step.
 
         `reference` is a `mjcsd.trajectories.TrajectorySample` (NED position, velocity,
-        acceleration, jerk; yaw, yaw rate).  The controller is time-invariant: `t` [s] is part of
-        the controller protocol and not used.  Raises ValueError for wrongly shaped input and
-        `NonFiniteMeasurement` (a ValueError) if the measurement holds NaN or inf.
+        acceleration, jerk; yaw, yaw rate).  The attitude is read from `measurement.rotation`
+        (`euler` is not used).  On the first call after `reset` the filters start settled at
+        that measurement, as if the craft had been steady there.  The controller is
+        time-invariant: `t` [s] is part of the controller protocol and not used.  Raises
+        ValueError for wrongly shaped input and `NonFiniteMeasurement` (a ValueError) if the
+        measurement holds NaN or inf.
         """
         position = self._checked("measurement.position", measurement.position, (3,))
         velocity = self._checked("measurement.velocity", measurement.velocity, (3,))
