@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 import os
 import pathlib
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -389,3 +391,17 @@ def test_escape_mechanism_of_the_shifted_single_shooting_start():
     assert peaks[("shifted", "single_shooting")] > np.pi / 2
     assert peaks[("robust", "single_shooting")] < 0.05
     assert peaks[("shifted", "multiple_shooting")] < 0.05
+
+
+def test_concurrent_processes_build_one_valid_library(tmp_path):
+    script = ("import numpy as np; from mjcsd.control.nmpc import CartPoleNMPC; "
+              "print(CartPoleNMPC().act(np.array([0.1, 0.0, 0.0, 0.0])))")
+    environment = {**os.environ, "MJCSD_CACHE": str(tmp_path)}
+    processes = [subprocess.Popen([sys.executable, "-c", script], env=environment,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for _ in range(2)]
+    outputs = [process.communicate(timeout=120) for process in processes]
+    assert all(process.returncode == 0 for process in processes), outputs
+    commands = [float(out.strip()) for out, _ in outputs]
+    assert commands[0] == commands[1] == CartPoleNMPC().act(np.array([0.1, 0.0, 0.0, 0.0]))
+    assert [p.suffix for p in (tmp_path / "nmpc").iterdir()].count(".so") == 1

@@ -6,14 +6,16 @@ the horizon), on an internal model that is the paper's equations of motion integ
 (matching the plant's M and d, blind to the actuator lag and the noise).  The problem is solved
 to convergence by a compiled Gauss-Newton method (`_nmpc_build`, `_nmpc_solver_source`); a
 reference IPOPT formulation lives in `_nmpc_reference` for verification.  The choices the paper
-leaves open (initial guess, the state order of the Q and P diagonals, whether u_0 is penalised)
-are options of `NMPCConfig`, and `describe()` returns all of them for recording with results.
+leaves open (initial guess, single or multiple shooting, the state order of the Q and P
+diagonals, whether u_0 is penalised) are options of `NMPCConfig`, and `describe()` returns all
+of them for recording with results.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import pathlib
 import time
 
 import numpy as np
@@ -67,12 +69,12 @@ class NMPCConfig:
         iteration) scheme, which is not the paper's "solved to convergence".
     step_tolerance: converged when the largest Gauss-Newton step component is at most
         step_tolerance * (1 + largest |move| [N]); 1e-8 is near round-off for these moves.
-    A solve that stops because a line-search step lowered the cost by only round-off counts
-    as converged too (status says "stalled"): it happens far from upright, where the
-    Gauss-Newton matrix of the unstable pendulum is very badly conditioned.
     decrease_tolerance: also converged when the cost decrease the Gauss-Newton model predicts
-        is at most decrease_tolerance * (1 + cost): far from the upright the sensitivities of the
-        unstable pendulum carry round-off well above machine precision, and the step stalls there.
+        is at most decrease_tolerance * (1 + cost).
+    A solve whose line-search step lowers the cost by only round-off also counts as converged
+    (status "stalled at round-off"): the Gauss-Newton matrix of the unstable pendulum is so
+    badly conditioned that the cost can stop falling before the step test is met.  Multiple
+    shooting also requires its continuity defects below step_tolerance * (1 + largest |state|).
     """
 
     prediction_horizon: int = 40  # N_p, Section III-A-1
@@ -288,7 +290,8 @@ class CartPoleNMPC:
 
     def describe(self) -> dict:
         """Every option that decides results, as plain values, for recording beside them."""
-        description = {"controller": "cartpole_nmpc", "solver": "gauss_newton_compiled"}
+        description = {"controller": "cartpole_nmpc", "solver": "gauss_newton_compiled",
+                       "solver_build": pathlib.Path(self._library._name).stem}
         for field in dataclasses.fields(self.config):
             value = getattr(self.config, field.name)
             description[field.name] = list(value) if isinstance(value, tuple) else value
