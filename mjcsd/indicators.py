@@ -40,9 +40,10 @@ ESTIMATORS = ("pearson", "acf")
 # exceeds it are recomputed exactly (see _roundoff_factor).
 _ROUNDOFF_TOLERANCE = 1e-11
 _EPS = float(np.finfo(np.float64).eps)
-# Detrending by explicit differences (x_t - x_{t-i}) is exact-ish under any offset; beyond this
-# window length the blocked running sums are cheaper.
-_DIRECT_DETREND_MAX = 16
+# Detrending by explicit differences (x_t - x_{t-i}) is exact-ish under any offset and trend;
+# beyond this window length the blocked running sums (absolute error ~ eps * row length *
+# |x - row mean|) are used instead.
+_DIRECT_DETREND_MAX = 64
 
 
 # ---------------------------------------------------------------------------------------------
@@ -125,7 +126,7 @@ class _Rows(NamedTuple):
     outputs: int  # number of complete windows, n - span + 1
 
 
-def _rows(x: np.ndarray, span: int) -> _Rows:
+def _rows(x: np.ndarray, span: int, block: int | None = None) -> _Rows:
     """Cut ``x`` into overlapping rows so that every window of ``span`` samples lies in one row.
 
     Row ``k`` holds samples ``k*block .. k*block + block + span - 2``; the window ending at
@@ -136,7 +137,7 @@ def _rows(x: np.ndarray, span: int) -> _Rows:
     """
     n = x.size
     outputs = n - span + 1
-    block = min(max(4 * span, 256), outputs)
+    block = min(max(4 * span, 256) if block is None else block, outputs)
     rows = -(-outputs // block)
     needed = rows * block + span - 1
     if needed > n:
@@ -165,40 +166,56 @@ def _window_sum(prefix: np.ndarray, start: int, length: int, block: int) -> np.n
     return prefix[:, start + length : start + length + block] - prefix[:, start : start + block]
 
 
-def _roundoff_factor(row_length: int, span: int) -> float:
-    """Relative round-off of a centred window sum per unit of cancellation.
+def _roundoff_factor(row_length: int) -> float:
+    """Round-off of a window's centred sums, relative to their prefix-sum magnitude.
 
-    The centred sum ``S_yy - S_y^2 / n`` cancels by the factor ``S_yy / centred``; the prefix
-    differences carry at most ``~ eps * row_length^2 / span`` relative error before that.  A
-    window is recomputed exactly when cancellation times this factor exceeds
-    ``_ROUNDOFF_TOLERANCE``.
+    A window's sums are differences of cumulative sums along its row, each carrying an error of
+    ``~ eps * row_length * P`` where ``P`` is the cumulative sum of squares reached at the
+    window's end; relative to the window's centred sum of squares ``C`` that is
+    ``eps * row_length * P / C``.  (Measured errors stay below this on noise, drifts and
+    trends; the strict worst case is larger by ``sqrt(row_length / span)``.)  Windows where it
+    exceeds ``_ROUNDOFF_TOLERANCE`` are recomputed exactly: nearly constant windows, or a steep
+    trend under tiny noise; for a trend the ratio grows with the cube of the row length, so
+    ``_robust`` first retries such windows with rows of about two windows.
     """
-    return _EPS * row_length * row_length / span
+    return _EPS * row_length / _ROUNDOFF_TOLERANCE
 
 
-def _accurate(raw_square_sum, centred_square_sum, factor: float):
-    """True where ``raw / centred * factor < tolerance`` (False for NaN, 0 or negative)."""
-    return raw_square_sum * factor < _ROUNDOFF_TOLERANCE * centred_square_sum
+def _accurate(prefix_at_end, centred_square_sum, factor: float):
+    """True where ``prefix_at_end / centred * factor < 1`` (False for NaN, 0 or negative)."""
+    return prefix_at_end * factor < centred_square_sum
 
 
-def _finish(x, window, values, accurate, outputs, exact):
-    """Place the row results into a NaN-led output and recompute the inaccurate windows."""
+def _robust(x, window, blocked, exact):
+    """Run ``blocked(block)`` -> (values, accurate) over all windows; retry the inaccurate ones
+    with short rows (one window per row offset), then recompute what is left exactly."""
+    values, accurate = blocked(None)
+    if not accurate.all():
+        if np.count_nonzero(~accurate) > 0.01 * accurate.size and accurate.size > window:
+            retry_values, retry_accurate = blocked(window)
+            better = retry_accurate & ~accurate
+            values[better] = retry_values[better]
+            accurate |= retry_accurate
+        redo = np.flatnonzero(~accurate)
+        if redo.size:
+            values[redo] = exact(redo + window - 1)
     out = np.full(x.size, np.nan)
-    out[window - 1 :] = values.ravel()[:outputs]
-    redo = np.flatnonzero(~accurate.ravel()[:outputs]) + window - 1
-    if redo.size:
-        out[redo] = exact(redo)
+    out[window - 1 :] = values
     return out
 
 
 def _ac1_exact_windows(x: np.ndarray, window: int, estimator: str, ends: np.ndarray):
-    """AC1 of the windows ending at ``ends``, each centred with two-pass means."""
+    """AC1 of the windows ending at ``ends``, each shifted by its first sample, then centred
+    with two-pass means (the slow, exact path for windows the blocked sums cannot resolve)."""
     result = np.empty(ends.size)
     windows = sliding_window_view(x, window)
     chunk = max(1, 2**20 // window)
     for first in range(0, ends.size, chunk):
         selected = ends[first : first + chunk]
         samples = windows[selected - window + 1]
+        # Shift by the first sample (exact for nearby values) before centring: the acf is
+        # first-order sensitive to the error of a mean taken at a large offset.
+        samples = samples - samples[:, :1]
         with np.errstate(divide="ignore", invalid="ignore"):
             if estimator == "pearson":
                 lagged = samples[:, :-1] - samples[:, :-1].mean(axis=1, keepdims=True)
@@ -222,8 +239,18 @@ def _ac1_exact_windows(x: np.ndarray, window: int, estimator: str, ends: np.ndar
 
 def _ac1_finite(x: np.ndarray, window: int, estimator: str) -> np.ndarray:
     """Rolling AC1 of a finite 1-D signal with ``len(x) >= window``; first window-1 are NaN."""
+    return _robust(
+        x,
+        window,
+        lambda block: _ac1_blocked(x, window, estimator, block),
+        lambda ends: _ac1_exact_windows(x, window, estimator, ends),
+    )
+
+
+def _ac1_blocked(x: np.ndarray, window: int, estimator: str, block: int | None):
+    """AC1 of every window from blocked sums, and whether each is within the tolerance."""
     pairs = window - 1
-    rows = _rows(x, window)
+    rows = _rows(x, window, block)
     block = rows.block
     values = np.empty((rows.segments.shape[0], block))
     accurate = np.empty((rows.segments.shape[0], block), dtype=bool)
@@ -245,14 +272,10 @@ def _ac1_finite(x: np.ndarray, window: int, estimator: str) -> np.ndarray:
                 spread = centred_lagged * centred_current
                 covariance = sum_products - sum_lagged * sum_current * (1.0 / pairs)
                 np.divide(covariance, np.sqrt(spread), out=values[first:last])
-                # The product of the two cancellation factors bounds each of them (both >= 1).
-                factor = _roundoff_factor(centred.shape[1], pairs)
-                np.less(
-                    squares_lagged * squares_current * (factor / _ROUNDOFF_TOLERANCE),
-                    spread,
-                    out=accurate[first:last],
-                )
-                accurate[first:last] &= centred_lagged > 0
+                factor = _roundoff_factor(centred.shape[1])
+                check = accurate[first:last]
+                np.less(squares[:, pairs : pairs + block] * factor, centred_lagged, out=check)
+                check &= squares[:, pairs + 1 : pairs + 1 + block] * factor < centred_current
             else:
                 sum_window = _window_sum(prefix, 0, window, block)
                 squares_window = _window_sum(squares, 0, window, block)
@@ -264,16 +287,31 @@ def _ac1_finite(x: np.ndarray, window: int, estimator: str) -> np.ndarray:
                 numerator = sum_products - mean * (sum_pairs - pairs * mean)
                 np.divide(numerator, centred_window, out=values[first:last])
                 accurate[first:last] = _accurate(
-                    squares_window, centred_window, _roundoff_factor(centred.shape[1], window)
+                    squares[:, window : window + block],
+                    centred_window,
+                    _roundoff_factor(centred.shape[1]),
                 )
-    return _finish(
-        x, window, values, accurate, rows.outputs,
-        lambda ends: _ac1_exact_windows(x, window, estimator, ends),
-    )
+    return values.ravel()[: rows.outputs], accurate.ravel()[: rows.outputs]
 
 
 def _variance_finite(x: np.ndarray, window: int, ddof: int) -> np.ndarray:
-    rows = _rows(x, window)
+    """Rolling variance of a finite 1-D signal with ``len(x) >= window``."""
+
+    def exact(ends):
+        windows = sliding_window_view(x, window)
+        result = np.empty(ends.size)
+        chunk = max(1, 2**20 // window)
+        for first in range(0, ends.size, chunk):
+            selected = ends[first : first + chunk]
+            samples = windows[selected - window + 1]
+            result[first : first + chunk] = (samples - samples[:, :1]).var(axis=1, ddof=ddof)
+        return result
+
+    return _robust(x, window, lambda block: _variance_blocked(x, window, ddof, block), exact)
+
+
+def _variance_blocked(x: np.ndarray, window: int, ddof: int, block: int | None):
+    rows = _rows(x, window, block)
     block = rows.block
     values = np.empty((rows.segments.shape[0], block))
     accurate = np.empty((rows.segments.shape[0], block), dtype=bool)
@@ -282,25 +320,17 @@ def _variance_finite(x: np.ndarray, window: int, ddof: int) -> np.ndarray:
             segments = rows.segments[first:last]
             centred = segments - segments.mean(axis=1, keepdims=True)
             sums = _window_sum(_prefix_sums(centred), 0, window, block)
-            squares = _window_sum(_prefix_sums(centred * centred), 0, window, block)
+            prefix_squares = _prefix_sums(centred * centred)
+            squares = _window_sum(prefix_squares, 0, window, block)
             centred_squares = squares - sums * sums * (1.0 / window)
             np.divide(centred_squares, window - ddof, out=values[first:last])
             accurate[first:last] = _accurate(
-                squares, centred_squares, _roundoff_factor(centred.shape[1], window)
+                prefix_squares[:, window : window + block],
+                centred_squares,
+                _roundoff_factor(centred.shape[1]),
             )
-            # A constant window is exactly zero however it cancels: keep 0, no recompute.
-            accurate[first:last] |= np.ptp(segments, axis=1, keepdims=True) == 0
 
-    def exact(ends):
-        windows = sliding_window_view(x, window)
-        result = np.empty(ends.size)
-        chunk = max(1, 2**20 // window)
-        for first in range(0, ends.size, chunk):
-            selected = ends[first : first + chunk]
-            result[first : first + chunk] = windows[selected - window + 1].var(axis=1, ddof=ddof)
-        return result
-
-    return _finish(x, window, values, accurate, rows.outputs, exact)
+    return values.ravel()[: rows.outputs], accurate.ravel()[: rows.outputs]
 
 
 def _detrend_finite(x: np.ndarray, detrend_window: int) -> np.ndarray:

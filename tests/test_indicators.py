@@ -28,7 +28,10 @@ def naive_ac1(x, window, estimator="pearson", ends=None):
         if estimator == "pearson":
             out[t] = np.corrcoef(w[:-1], w[1:])[0, 1]
         else:
-            d = w - w.mean()
+            # Shift by the first sample before taking the mean: at an offset of 1100 the mean's
+            # own round-off would enter the acf numerator at first order (~1e-9 relative).
+            d = w - w[0]
+            d = d - d.mean()
             out[t] = np.dot(d[:-1], d[1:]) / np.dot(d, d)
     return out
 
@@ -154,6 +157,37 @@ def test_steep_trend_tiny_noise_is_recomputed_exactly():
         ends = rng.integers(23, x.size, 300)
         reference = naive_ac1(x, 24, estimator, ends)
         assert max(abs(out[t] - reference[t]) for t in ends) < 1e-9
+
+
+def longdouble_ac1(x, window, estimator):
+    """Every window's AC1 in extended precision (an independent, slow reference)."""
+    w = np.lib.stride_tricks.sliding_window_view(x.astype(np.longdouble), window)
+    if estimator == "pearson":
+        a = w[:, :-1] - w[:, :-1].mean(axis=1, keepdims=True)
+        b = w[:, 1:] - w[:, 1:].mean(axis=1, keepdims=True)
+        value = (a * b).sum(axis=1) / np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
+    else:
+        d = w - w.mean(axis=1, keepdims=True)
+        value = (d[:, :-1] * d[:, 1:]).sum(axis=1) / (d * d).sum(axis=1)
+    return value.astype(float)
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason="needs 80-bit long double")
+@pytest.mark.parametrize("estimator", ind.ESTIMATORS)
+@pytest.mark.parametrize("window", [3, 4, 24, 100])
+@pytest.mark.parametrize("signal", ["offset", "trend"])
+def test_hard_windows_against_extended_precision(estimator, window, signal):
+    # Short windows of a large offset (nearly constant windows) and steep trends under tiny
+    # noise are where one-pass sums cancel; the result must still be accurate everywhere.
+    rng = np.random.default_rng(14)
+    n = 30_000
+    t = np.arange(n)
+    x = 1100.0 + 1e-4 * rng.standard_normal(n)
+    if signal == "trend":
+        x += 0.1 * t + 5.0 * np.sin(t / 300.0)
+    out = ind.rolling_ac1(x, window, estimator)
+    reference = longdouble_ac1(x, window, estimator)
+    assert np.max(np.abs(out[window - 1 :] - reference)) < 1e-9
 
 
 def test_constant_window_is_nan():
