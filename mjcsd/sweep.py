@@ -426,8 +426,10 @@ def run_sweep(
         or "serial" (in this process, for debugging).
     start_method: how the process backend starts workers.  "spawn" (default): fresh
         interpreters; fork is unsafe once this process has threads (a tqdm monitor, a Dask
-        client, BLAS pools, an EGL context of the renderer).  Workers get
-        ``OMP_NUM_THREADS=1`` etc. (`WORKER_THREAD_VARIABLES`) unless those are set already.
+        client, BLAS pools) or a GL context: with a live MuJoCo EGL renderer in the parent, a
+        fork pool whose runs render hung here (no run finished in 90 s; spawn did all four in
+        6 s).  Workers get ``OMP_NUM_THREADS=1`` etc. (`WORKER_THREAD_VARIABLES`) unless those
+        are set already (with "forkserver", only if a sweep started the fork server).
 
     A run that raises is stored with status "error" (its exception and traceback in its JSON)
     and appears as a row with ``outcome == "error"`` and the message in column ``error``; the
