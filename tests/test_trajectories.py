@@ -61,7 +61,7 @@ def test_mean_reading_path_length_over_period_is_the_stated_speed():
     period = trajectory.describe()["period_s"]
     # Path length by summing position steps over one period after the ramp (independent of
     # the quadrature that set the phase rate).
-    times = np.linspace(5.0, 5.0 + period, 200_001)
+    times = np.linspace(5.0, 5.0 + period, 20_001)  # chords: relative error ~1e-8
     points = np.array([trajectory.sample(t).position for t in times])
     length = np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))
     assert length / period == pytest.approx(5.0, rel=1e-6)
