@@ -109,12 +109,20 @@ def _check_common(trajectory) -> None:
         raise ValueError(f"yaw must be finite, got {trajectory.yaw!r}")
 
 
-def _compose(start, offset, d1, d2, d3, phase_rate, phase_acc, phase_jerk, yaw) -> TrajectorySample:
-    """Chain rule from a curve r(phi) (offset and its phi-derivatives d1..d3) to time derivatives."""
-    velocity = d1 * phase_rate
-    acceleration = d2 * phase_rate**2 + d1 * phase_acc
-    jerk = d3 * phase_rate**3 + 3.0 * d2 * phase_rate * phase_acc + d1 * phase_jerk
-    return TrajectorySample(np.asarray(start) + offset, velocity, acceleration, jerk, yaw, 0.0)
+def _compose(start, curve, phase_rate, phase_acc, phase_jerk, yaw) -> TrajectorySample:
+    """Chain rule from a curve r(phi) to time derivatives.
+
+    `curve` holds four 3-vectors: the offset r(phi) - start and the phi-derivatives d1, d2, d3
+    of r.  With phase derivatives phi1, phi2, phi3: v = d1 phi1, a = d2 phi1^2 + d1 phi2,
+    j = d3 phi1^3 + 3 d2 phi1 phi2 + d1 phi3 (one 4 x 4 product: cheaper than 3-vector maths).
+    """
+    chain = np.array([[1.0, 0.0, 0.0, 0.0],
+                      [0.0, phase_rate, 0.0, 0.0],
+                      [0.0, phase_acc, phase_rate * phase_rate, 0.0],
+                      [0.0, phase_jerk, 3.0 * phase_rate * phase_acc, phase_rate**3]])
+    out = chain @ np.array(curve)
+    out[0] += start
+    return TrajectorySample(out[0], out[1], out[2], out[3], yaw, 0.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,11 +212,8 @@ class LemniscateOfGerono:
         a = self.amplitude_m
         s1, c1 = math.sin(phase), math.cos(phase)
         s2, c2 = math.sin(2.0 * phase), math.cos(2.0 * phase)
-        offset = np.array([a * s1, 0.5 * a * s2, 0.0])
-        d1 = np.array([a * c1, a * c2, 0.0])
-        d2 = np.array([-a * s1, -2.0 * a * s2, 0.0])
-        d3 = np.array([-a * c1, -4.0 * a * c2, 0.0])
-        return offset, d1, d2, d3
+        return ((a * s1, 0.5 * a * s2, 0.0), (a * c1, a * c2, 0.0),
+                (-a * s1, -2.0 * a * s2, 0.0), (-a * c1, -4.0 * a * c2, 0.0))
 
     def _arc_length(self, phase: float) -> float:
         """Path length [m] from phase 0 to `phase` (any real phase)."""
@@ -231,13 +236,14 @@ class LemniscateOfGerono:
     def sample(self, t: float) -> TrajectorySample:
         if self.speed_reading != "constant":
             phase, rate, acc, jerk = smooth_phase(t, self.phase_rate, self.ramp_time_s)
-            return _compose(self.start, *self._curve(phase), rate, acc, jerk, self.yaw)
+            return _compose(self.start, self._curve(phase), rate, acc, jerk, self.yaw)
         # Constant path speed: the arc length s(t) follows the smooth ramp, and phi(s) inverts
         # the arc length; phi's s-derivatives from g = |r'(phi)|: phi_s = 1/g,
         # phi_ss = -g'/g^3, phi_sss = (3 g'^2 / g - g'') / g^4.
         length, ds, dds, ddds = smooth_phase(t, self.speed_m_s, self.ramp_time_s)
         phase = self._phase_at_arc_length(length)
-        offset, d1, d2, d3 = self._curve(phase)
+        curve = self._curve(phase)
+        d1, d2, d3 = (np.array(v) for v in curve[1:])
         g = math.sqrt(d1 @ d1)
         g1 = (d1 @ d2) / g
         g2 = (d2 @ d2 + d1 @ d3) / g - (d1 @ d2) ** 2 / g**3
@@ -247,7 +253,7 @@ class LemniscateOfGerono:
         rate = phi_s * ds
         acc = phi_ss * ds * ds + phi_s * dds
         jerk = phi_sss * ds**3 + 3.0 * phi_ss * ds * dds + phi_s * ddds
-        return _compose(self.start, offset, d1, d2, d3, rate, acc, jerk, self.yaw)
+        return _compose(self.start, curve, rate, acc, jerk, self.yaw)
 
     def describe(self) -> dict:
         if self.speed_reading == "constant":
@@ -300,11 +306,9 @@ class AscendingSpiral:
         r = self.radius_m
         climb = -self.climb_rate_m_s / self.phase_rate  # NED z per radian of phase
         s, c = math.sin(phase), math.cos(phase)
-        offset = np.array([r * s, r * (1.0 - c), climb * phase])
-        d1 = np.array([r * c, r * s, climb])
-        d2 = np.array([-r * s, r * c, 0.0])
-        d3 = np.array([-r * c, -r * s, 0.0])
-        return _compose(self.start, offset, d1, d2, d3, rate, acc, jerk, self.yaw)
+        curve = ((r * s, r * (1.0 - c), climb * phase), (r * c, r * s, climb),
+                 (-r * s, r * c, 0.0), (-r * c, -r * s, 0.0))
+        return _compose(self.start, curve, rate, acc, jerk, self.yaw)
 
     def describe(self) -> dict:
         return {"name": self.name, "radius_m": self.radius_m, "speed_m_s": self.speed_m_s,
