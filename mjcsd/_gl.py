@@ -87,6 +87,11 @@ def _choose() -> tuple[str | None, str | None, str]:
 
 
 ASKED, _STARTUP_PROBLEM, SELECTED = _choose()
+# Mesa's software rasteriser (llvmpipe) spreads each frame over every core by default; on a
+# shared machine, and when a sweep renders in several workers, one thread per renderer is the
+# better use of the cores and costs no more CPU per frame (benchmarks/bench_render.py).  A
+# GPU driver ignores this; set LP_NUM_THREADS to override.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
 def _one_line(error: BaseException) -> str:

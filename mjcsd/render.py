@@ -320,7 +320,7 @@ class SceneDecorations:
     marker_radius: float = 0.3  # [m]
     marker_rgba: tuple[float, float, float, float] = (1.0, 0.35, 0.2, 0.3)
     line_width: float = 2.0  # [px]
-    max_segments: int = 200  # each polyline is thinned to at most this many segments (each one costs)
+    max_segments: int = 120  # each polyline is thinned to about this many segments (each costs ~15 us)
 
 
 def fast_visual(model, width: int, height: int):
@@ -414,6 +414,8 @@ def render_frames(record, model, *, camera, times: Sequence[float], size: tuple[
     if decorations.reference_path is not None:
         reference = _thin(np.asarray(decorations.reference_path, dtype=float).reshape(-1, 3), decorations.max_segments)
     trail = None if decorations.trail is None else np.asarray(decorations.trail, dtype=float).reshape(-1, 3)
+    # A fixed stride keeps the trail's vertices where they were as it grows (no shimmer).
+    trail_stride = 1 if trail is None else max(1, math.ceil(len(trail) / max(decorations.max_segments, 1)))
     marker = -1
     if decorations.marker_body is not None:
         marker = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, decorations.marker_body)
@@ -431,7 +433,8 @@ def render_frames(record, model, *, camera, times: Sequence[float], size: tuple[
             if reference is not None:
                 _add_polyline(renderer.scene, reference, decorations.reference_rgba, decorations.line_width)
             if trail is not None:
-                _add_polyline(renderer.scene, _thin(trail[: k + 1], decorations.max_segments),
+                shown = trail[: min(k, len(trail) - 1) + 1]
+                _add_polyline(renderer.scene, np.concatenate([shown[::trail_stride], shown[-1:]]),
                               decorations.trail_rgba, decorations.line_width)
             if marker >= 0 and renderer.scene.ngeom < renderer.scene.maxgeom:
                 mujoco.mjv_initGeom(renderer.scene.geoms[renderer.scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,

@@ -1,0 +1,143 @@
+"""Frames per second of offscreen rendering of the quadrotor scene, with and without the speed settings.
+
+Prints, for 640x480 (or ``--size``) frames of `assets/scene.xml` from the chase and wide cameras:
+MuJoCo's renderer with the model's own visual settings (4x multisampling, 4096 shadow map,
+shadows and reflections on) against `mjcsd.render`'s fast settings; the same with the scene
+decorations (reference path, trail); and the whole video pipeline (`render_episode`: scene,
+indicator panel, H.264 encoding).  Each figure is the median of ``--repeats`` timed runs, as
+wall-clock frames/s and as frames per CPU second of this process (the encoder's own process is
+not counted in the latter), since the machine may be shared: on one free core, frames per CPU
+second is the wall-clock rate.  Mesa's llvmpipe renders in one thread (``LP_NUM_THREADS=0``,
+set by `mjcsd._gl` unless already set).  The flight is replayed, not
+simulated: a lemniscate of Gerono path with a level attitude.
+
+    python benchmarks/bench_render.py [--frames 90] [--repeats 3] [--size 640x480]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import mjcsd  # noqa: F401  (chooses the GL backend before mujoco is imported)
+from mjcsd import render
+from mjcsd.episode import EpisodeRecord, IndicatorSettings
+
+SCENE = Path(__file__).resolve().parents[1] / "assets" / "scene.xml"
+CONTROL_DT = 1 / 250  # [s] the quadrotor's control period (paper Section III-B-2)
+
+
+def lemniscate_record(duration_s: float) -> EpisodeRecord:
+    """A replayable record: the craft flies a 5 m lemniscate of Gerono at 2 m altitude, level."""
+    t = CONTROL_DT * np.arange(1, int(round(duration_s / CONTROL_DT)) + 1)
+    phase = 2 * np.pi * t / 8.0
+    qpos = np.zeros((len(t), 7))
+    qpos[:, 0] = 5 * np.cos(phase)
+    qpos[:, 1] = 5 * np.sin(phase) * np.cos(phase)
+    qpos[:, 2] = 2.0
+    qpos[:, 3] = 1.0
+    rng = np.random.default_rng(0)
+    ac1 = np.clip(0.6 + 0.1 * rng.standard_normal((len(t), 4)), -1, 1)
+    ac1[:26] = np.nan
+    return EpisodeRecord(
+        outcome="tracked", nominal_outcome="tracked", failure_time_s=None, failure_reason=None, time=t,
+        log={"qpos": qpos}, monitored=np.zeros((len(t), 4)), ac1=ac1,
+        indicator=IndicatorSettings(3, 24, ("rotor1", "rotor2", "rotor3", "rotor4")), seed=0,
+        duration_s=duration_s, wall_time_s=0.0)
+
+
+def timed(function, repeats: int) -> tuple[float, float]:
+    """Median (wall seconds, CPU seconds) of `function()` over `repeats` runs after one warm-up."""
+    function()
+    walls, cpus = [], []
+    for _ in range(repeats):
+        wall, cpu = time.perf_counter(), time.process_time()
+        function()
+        walls.append(time.perf_counter() - wall)
+        cpus.append(time.process_time() - cpu)
+    return statistics.median(walls), statistics.median(cpus)
+
+
+def main() -> None:
+    from mjcsd.cli import positive_int
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=positive_int, default=90, help="frames per timed run (default 90)")
+    parser.add_argument("--repeats", type=positive_int, default=3, help="timed runs per figure (default 3)")
+    parser.add_argument("--size", type=render.video_size, default=render.DEFAULT_SIZE, metavar="WxH")
+    args = parser.parse_args()
+    available, reason = render.render_available()
+    if not available:
+        parser.exit(1, f"cannot benchmark rendering: {reason}\n")
+
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(SCENE))
+    width, height = args.size
+    record = lemniscate_record(duration_s=args.frames / render.DEFAULT_FPS)
+    times = render.frame_times(record, render.DEFAULT_FPS)[: args.frames]
+    world_path = record.log["qpos"][:, :3]
+    decorations = render.SceneDecorations(reference_path=world_path, trail=world_path,
+                                          geom_rgba={"rotor3_prop": render.effectiveness_rgba(0.2)})
+    print(f"{reason}; {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; "
+          f"{args.frames} frames per run, median of {args.repeats}")
+
+    slow_times = times[: max(10, len(times) // 4)]  # the model's own settings are slow: fewer frames
+
+    def model_defaults(camera: str, size: tuple[int, int]):
+        def run():
+            big = model.__copy__()
+            big.vis.global_.offwidth, big.vis.global_.offheight = max(size[0], 1280), max(size[1], 720)
+            data = mujoco.MjData(big)
+            with mujoco.Renderer(big, height=size[1], width=size[0]) as renderer:
+                for k in render.step_at(record, slow_times):
+                    data.qpos[:] = record.log["qpos"][k]
+                    mujoco.mj_forward(big, data)
+                    renderer.update_scene(data, camera)
+                    renderer.render()
+        return run
+
+    def fast(camera: str, size: tuple[int, int], decorated: bool):
+        def run():
+            for _ in render.render_frames(record, model, camera=camera, times=times, size=size,
+                                          decorations=decorations if decorated else None):
+                pass
+        return run
+
+    def video(camera: str, overlay: bool):
+        def run():
+            with tempfile.TemporaryDirectory() as folder:
+                render.render_episode(record, model, Path(folder) / "bench.mp4", camera=camera, size=args.size,
+                                      overlay=overlay, decorations=decorations, hold_s=0.0, progress=False,
+                                      fault="LOE 80 % on rotor 3")
+        return run
+
+    scene_height = height - (render._layout(width, height, True)[1])
+    cases = []
+    for camera in ("chase", "wide"):
+        cases += [
+            (f"{camera:5s} scene {width}x{height}, model's visual settings", model_defaults(camera, (width, height))),
+            (f"{camera:5s} scene {width}x{height}, fast settings", fast(camera, (width, height), False)),
+            (f"{camera:5s} scene {width}x{height}, fast + decorations", fast(camera, (width, height), True)),
+            (f"{camera:5s} scene {width}x{scene_height} (above the panel), fast + decorations",
+             fast(camera, (width, scene_height), True)),
+            (f"{camera:5s} video {width}x{height}, no panel (scene, encoding)", video(camera, False)),
+            (f"{camera:5s} video {width}x{height} with panel (scene {width}x{scene_height}, panel, encoding)",
+             video(camera, True)),
+        ]
+    panel = render.IndicatorPanel(record, width, height - scene_height, fault="LOE 80 % on rotor 3")
+    cases.append((f"panel alone {width}x{height - scene_height}", lambda: [panel.draw(float(t)) for t in times]))
+    for label, run in cases:
+        frames = len(slow_times) if "model's visual settings" in label else len(times)
+        wall, cpu = timed(run, args.repeats)
+        print(f"  {label:80s} {frames / wall:6.1f} frames/s wall, {frames / max(cpu, 1e-9):6.1f} per CPU s")
+
+
+if __name__ == "__main__":
+    main()
