@@ -225,9 +225,9 @@ def test_step_response_of_position():
     # A 1 m step north: starts from rest 1 m south of the hover point.
     times, errors, _, _, _ = fly(Hover(), 6.0, noise=False, start_offset=(-1.0, 0.0, 0.0))
     settled = times[np.flatnonzero(errors > 0.05)[-1]]
-    assert 1.5 < settled < 5.0  # 5 % settling time [s]
-    overshoot = fly.positions_north.max() - 0.0
-    assert overshoot < 0.1  # less than 10 % of the step
+    assert 1.5 < settled < 4.0  # 5 % settling time [s] (measured 2.1 s; rise 10-90 % 1.4 s)
+    overshoot = fly.positions_north.max()  # the target is north = 0
+    assert overshoot < 0.05  # under 5 % of the step (measured: none)
     assert errors[-1] < 0.01
 
 
