@@ -360,3 +360,35 @@ def test_rendering_in_a_child_process(tmp_path, monkeypatch):
                           hold_s=0, overlay=False, progress=False)
     frames, meta = decode(target)
     assert len(frames) == 6 and meta["size"] == (64, 48)
+
+
+SCENES = {"assets/scene.xml": ("chase", "wide"), "assets/cartpole_scene.xml": ("fixed", "track")}
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("scene", sorted(SCENES))
+def test_the_project_scenes_render_from_each_camera(scene):
+    needs_gl()
+    import mujoco
+
+    if not (REPOSITORY / scene).exists():
+        pytest.skip(f"{scene} is not in this checkout")
+    model = mujoco.MjModel.from_xml_path(str(REPOSITORY / scene))
+    keyframe = mujoco.MjData(model)
+    if model.nkey:
+        mujoco.mj_resetDataKeyframe(model, keyframe, 0)
+    record = make_record(n_steps=10)
+    record.log["qpos"] = np.tile(keyframe.qpos, (10, 1))
+    for camera in SCENES[scene]:
+        frame = next(render.render_frames(record, model, camera=camera, times=[0.0], size=(80, 60)))
+        assert frame.std() > 3, f"{scene} from {camera} is blank"
+
+
+def test_a_healthy_rotor_keeps_the_propeller_colour_of_the_quadrotor_model():
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(REPOSITORY / "assets" / "scene.xml"))
+    prop = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "rotor3_prop")
+    material = model.geom_matid[prop]
+    colour = model.mat_rgba[material] if material >= 0 else model.geom_rgba[prop]
+    np.testing.assert_allclose(render.effectiveness_rgba(1.0), colour, atol=1e-6)
