@@ -268,6 +268,21 @@ def test_thrust_indi_rejects_what_the_rotor_model_alone_cannot():
     assert model_errors[-1] > 0.3  # measured ~0.65 m
 
 
+@pytest.mark.parametrize("margin, spins", [(1.1, False), (0.9, True)])
+def test_spin_threshold_is_the_yaw_balanced_thrust_capacity(margin, spins):
+    # DESIGN.md: with one rotor at lambda the yaw-balanced thrust capacity is
+    # T/W (1 + 3 lambda) / 4.  Rotor limits set it 10 % above or below the weight: above, the
+    # craft hovers without turning; below, yaw is given up and it spins up.
+    thrust_to_weight = margin * 4.0 / (1.0 + 3.0 * 0.1)
+    limits = RotorLimits(omega_min=200.0,
+                         omega_max=PARAMETERS.hover_rotor_speed() * math.sqrt(thrust_to_weight))
+    times, errors, _, rates, _ = fly(Hover(), 4.0, loss_of_effectiveness=[1.0, 1.0, 0.1, 1.0],
+                                     limits=limits)
+    yaw_rate = np.abs(rates[times > 2.0, 2]).max()  # measured 0.02 and 8.4 rad/s
+    assert (yaw_rate > 3.0) if spins else (yaw_rate < 0.2)
+    assert errors.max() < 0.6
+
+
 def test_yaw_last_hovers_spinning_when_yaw_balance_is_out_of_reach():
     # DESIGN.md: with one rotor at lambda = 0.1 the yaw-balanced thrust capacity is
     # T/W (1 + 3 lambda) / 4; with rotor limits giving T/W = 2.5 that is 0.81 < 1, but roll and
