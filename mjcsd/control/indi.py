@@ -254,7 +254,8 @@ class CascadedINDI:
         # One bank of filters, 14 channels: the rate loop's (body-rate derivative, omega^2) at the
         # angular-acceleration cutoff, then the thrust loop's (velocity derivative, omega^2) at
         # the specific-force cutoff.  Its input is built from the stacked measurement
-        # (rates, velocity, omega^2) and the previous one by `_filter_weights` and `_channels`.
+        # (rates, velocity, omega^2) and the previous one with `_weights_now`, `_weights_before`
+        # and `_channels`.
         rate_b, rate_a = butterworth_lowpass(config.angular_acceleration_cutoff_hz, sample_rate)
         force_b, force_a = butterworth_lowpass(config.specific_force_cutoff_hz, sample_rate)
         self._filter_b = np.vstack([np.tile(rate_b, (7, 1)), np.tile(force_b, (7, 1))])
@@ -273,7 +274,7 @@ class CascadedINDI:
         """Forget all history (filters, previous samples); the next call starts afresh."""
         self._filter = _Biquad(self._filter_b, self._filter_a)
         self._previous = None  # last (rates, velocity, omega^2), stacked
-        self.last = {}
+        self.last = {}  # diagnostics of the latest call: thrust, torque, rate command, ...
 
     # --- input checks -------------------------------------------------------------------------
     @staticmethod
