@@ -254,3 +254,13 @@ def test_a_saturated_weak_rotor_spins_the_craft_up_until_it_loses_control():
     assert summary["outcome"] == study.LOSS_OF_CONTROL and summary["loc_criterion"] == "attitude"
     assert 3.0 < summary["loc_time_s"] < 20.0
     assert summary["max_yaw_rate_rad_s"] > 10.0 and summary["damaged_rotor_saturated_fraction"] > 0.5
+
+
+def test_exact_rotor_speeds_are_the_true_ones_and_esc_telemetry_is_not():
+    exact = study.fly(study.FlightConfig(duration_s=0.2, esc_telemetry=False), seed=0)
+    np.testing.assert_array_equal(exact.monitored, exact.log["rotor_speeds"])
+    telemetry = study.fly(study.FlightConfig(duration_s=0.2), seed=0)
+    difference = telemetry.monitored - telemetry.log["rotor_speeds"]
+    assert 0.0 < np.abs(difference).max() < 20.0  # DShot quantisation and jitter, a few rad/s
+    assert study.loe_specs(["hover"], [0.5], [0], base=study.FlightConfig(esc_telemetry=False))[0].condition == \
+        "hover_lambda0.5_exact"

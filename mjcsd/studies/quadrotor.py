@@ -144,7 +144,9 @@ class FlightConfig:
     `omega_max` [rad/s] overrides the plant's top rotor speed (None: `RotorLimits`' default);
     `allocation` the INDI control allocation (None: `INDIConfig`'s default).  `speed_reading`
     (lemniscate: "peak" or "mean" speed, see `mjcsd.trajectories`) and `climb_rate_m_s`
-    (spiral; None: the trajectory's default) shape the reference.
+    (spiral; None: the trajectory's default) shape the reference.  `esc_telemetry` False
+    measures the rotor speeds exactly instead of through the plant's DShot ESC model
+    (quantised periods with timing jitter), to see what that measurement does to AC1.
     """
 
     trajectory: str = "hover"
@@ -156,6 +158,7 @@ class FlightConfig:
     allocation: str | None = None
     speed_reading: str = "peak"
     climb_rate_m_s: float | None = None
+    esc_telemetry: bool = True
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORY_NAMES:
@@ -215,6 +218,7 @@ class FlightConfig:
             "speed_reading": self.speed_reading if self.trajectory == "lemniscate" else None,
             "climb_rate_m_s": (self.make_trajectory().describe().get("climb_rate_m_s")
                                if self.trajectory == "spiral" else None),
+            "esc_telemetry": self.esc_telemetry,
         }
 
 
@@ -236,12 +240,14 @@ def build_flight(config: FlightConfig, parameters: QuadrotorParameters | None = 
     """
     parameters = parameters or QuadrotorParameters()
     limits = config.rotor_limits()
+    telemetry = {} if config.esc_telemetry else {"rotor_speed_noise": None}
     plant = QuadrotorPlant(
         parameters,
         sensing=QuadrotorSensing(),
         rotor_limits=limits,
         loss_of_effectiveness=config.effectiveness_per_rotor(),
         fault_start_s=config.fault_start_s,
+        **telemetry,
     )
     controller = CascadedINDI(parameters, limits, config.indi_config(), plant.control_dt)
     return Flight(config, plant, controller, QuadrotorTask(config.make_trajectory()))
@@ -403,6 +409,9 @@ def add_flight_arguments(parser: argparse.ArgumentParser, *, trajectories: Seque
     group.add_argument("--omega-max", type=cli.positive_float, default=None, metavar="RAD_S",
                        help=f"top rotor speed in rad/s (default: {RotorLimits().omega_max:g}, "
                             f"RotorLimits' thrust-to-weight {RotorLimits().thrust_to_weight():.2f})")
+    group.add_argument("--exact-rotor-speeds", action="store_true",
+                       help="measure the rotor speeds exactly, as the paper's simulation does (it adds noise to "
+                            "attitude, velocity and rates only); default: the plant's DShot ESC telemetry model")
     group.add_argument("--allocation", choices=ALLOCATIONS, default=None,
                        help=f"INDI control allocation (default: {INDIConfig().allocation})")
     if "lemniscate" in trajectories:
@@ -425,6 +434,7 @@ def config_from_arguments(args: argparse.Namespace, trajectory: str, loss_of_eff
         allocation=args.allocation,
         speed_reading=getattr(args, "speed_reading", "peak"),
         climb_rate_m_s=getattr(args, "climb_rate", None),
+        esc_telemetry=not args.exact_rotor_speeds,
     )
 
 
@@ -480,6 +490,8 @@ def _flight_params(config: FlightConfig) -> dict[str, Any]:
     params = dataclasses.asdict(config)
     params["effectiveness"] = round(config.effectiveness, 12)
     del params["loss_of_effectiveness"]
+    if config.esc_telemetry:  # the default is left out, so stores made before the option still resume
+        del params["esc_telemetry"]
     return params
 
 
@@ -492,6 +504,8 @@ def _condition_name(config: FlightConfig) -> str:
     name = f"{config.trajectory}_lambda{config.effectiveness:.3g}"
     if config.omega_max is not None:
         name += f"_omegamax{config.omega_max:g}"
+    if not config.esc_telemetry:
+        name += "_exact"
     return name
 
 
