@@ -188,26 +188,40 @@ class IndicatorPanel:
             draw.text((4, line + 2), heading, font=self._font, fill=_DIM)
             self._legend_x = 4 + draw.textlength(heading, font=self._font)
         self._background = image
+        # Traces are drawn in fixed blocks of samples: whole blocks accumulate on a cached canvas,
+        # so a frame late in a long run costs no more than an early one, and the image depends
+        # only on t (a block always joins the next at a shared sample), never on the draw order.
+        self._canvas, self._blocks = image.copy(), 0
+
+    _BLOCK = 64  # samples per cached block of trace
+
+    def _draw_traces(self, draw, start: int, stop: int) -> None:
+        """Draw samples [start, stop) of every channel's trace (the NaN gaps left blank)."""
+        for j in range(self._ac1.shape[1]):
+            colour = _COLOURS[j % len(_COLOURS)]
+            for run_start, run_stop in _finite_runs(self._finite[start:stop, j]):
+                a, b = start + run_start, start + run_stop
+                points = list(zip(self._x[a:b].tolist(), self._y[a:b, j].tolist()))
+                draw.line(points * 2 if len(points) == 1 else points, fill=colour, width=2)
 
     def draw(self, t: float) -> np.ndarray:
         """The panel at simulated time `t` [s] as an (height, width, 3) uint8 array."""
         from PIL import ImageDraw
 
         record = self.record
-        image = self._background.copy()
-        draw = ImageDraw.Draw(image)
         x0, y0, x1, y1 = self._box
         n = int(step_at(record, t)) + 1 if len(record.time) and t >= record.time[0] - 1e-9 else 0
-        values = []
-        for j in range(self._ac1.shape[1]):
-            colour = _COLOURS[j % len(_COLOURS)]
-            for start, stop in _finite_runs(self._finite[:n, j]):
-                points = list(zip(self._x[start:stop].tolist(), self._y[start:stop, j].tolist()))
-                if len(points) == 1:
-                    points = points * 2
-                draw.line(points, fill=colour, width=2)
-            value = self._ac1[n - 1, j] if n else math.nan
-            values.append(value)
+        whole = max(n - 1, 0) // self._BLOCK  # blocks [b*B, (b+1)*B] complete by sample n - 1
+        if whole < self._blocks:
+            self._canvas, self._blocks = self._background.copy(), 0
+        canvas = ImageDraw.Draw(self._canvas)
+        for block in range(self._blocks, whole):
+            self._draw_traces(canvas, block * self._BLOCK, (block + 1) * self._BLOCK + 1)
+        self._blocks = whole
+        image = self._canvas.copy()
+        draw = ImageDraw.Draw(image)
+        self._draw_traces(draw, whole * self._BLOCK, n)
+        values = [self._ac1[n - 1, j] if n else math.nan for j in range(self._ac1.shape[1])]
         failure = record.failure_time_s
         if failure is not None and t >= failure - 1e-9:
             xf = x0 + failure / self._t_end * (x1 - x0)
@@ -566,17 +580,22 @@ def _render_in_child(backend: str, arguments: dict[str, Any]) -> None:
         environment = dict(os.environ, MUJOCO_GL=backend)
         environment.pop("PYOPENGL_PLATFORM", None)
         done = subprocess.run([sys.executable, "-c", "import sys, mjcsd.render as r; r._child_main(sys.argv[1])",
-                               str(job)], env=environment, stderr=subprocess.PIPE, text=True)
+                               str(job)], env=environment)
         if done.returncode != 0:
-            lines = [line for line in done.stderr.strip().splitlines() if line.strip()]
-            raise RuntimeError(f"rendering with {backend} in a child process failed: "
-                                    f"{lines[-1] if lines else f'exit code {done.returncode}'}")
+            error = job.with_suffix(".error")
+            why = error.read_text() if error.exists() else f"exit code {done.returncode}"
+            raise RuntimeError(f"rendering with {backend} in a child process failed: {why}")
 
 
 def _child_main(job: str) -> None:
-    arguments = pickle.loads(Path(job).read_bytes())
-    _gl.require_rendering()
-    _render_episode_here(**arguments)
+    """Entry point of the child process of `_render_in_child`: its one-line error goes to a file."""
+    try:
+        arguments = pickle.loads(Path(job).read_bytes())
+        _gl.require_rendering()
+        _render_episode_here(**arguments)
+    except Exception as error:
+        Path(job).with_suffix(".error").write_text(_gl._one_line(error))
+        sys.exit(1)
 
 
 # --------------------------------------------------------------------------------------------

@@ -128,6 +128,21 @@ def test_panel_is_a_pure_function_of_record_and_time():
     assert not np.array_equal(first, render.panel_frame(record, 0.9, (320, 96), fault="rotor 3 LOE 20 %"))
 
 
+def test_panel_does_not_depend_on_the_order_frames_are_drawn():
+    # The panel caches whole blocks of trace; a frame must still depend on t alone.
+    rng = np.random.default_rng(3)
+    ac1 = np.clip(0.5 + 0.3 * rng.standard_normal((700, 2)), -1, 1)
+    ac1[:30] = np.nan
+    ac1[300:340, 1] = np.nan  # a gap inside the run
+    record = make_record(n_steps=700, dt=0.004, channels=("a", "b"), ac1=ac1)
+    times = render.frame_times(record, 30)
+    panel = render.IndicatorPanel(record, 320, 96)
+    in_order = [panel.draw(float(t)) for t in times]
+    for k in (0, 3, 40, len(times) - 1, 10):  # fresh panels, and the same panel going back in time
+        np.testing.assert_array_equal(render.IndicatorPanel(record, 320, 96).draw(float(times[k])), in_order[k])
+        np.testing.assert_array_equal(panel.draw(float(times[k])), in_order[k])
+
+
 def test_panel_trace_grows_with_time_and_is_blank_in_the_warm_up():
     record = make_record(channels=("u",))  # AC1 NaN for the first 20 steps (0.2 s)
     colour = render._COLOURS[0]
@@ -360,6 +375,12 @@ def test_rendering_in_a_child_process(tmp_path, monkeypatch):
                           hold_s=0, overlay=False, progress=False)
     frames, meta = decode(target)
     assert len(frames) == 6 and meta["size"] == (64, 48)
+    broken = make_record(n_steps=50)
+    broken.log["qpos"] = broken.log["qpos"][:, :3]
+    with pytest.raises(RuntimeError, match="child process failed: ValueError: record qpos has shape"):
+        render.render_episode(broken, box_model(), tmp_path / "broken.mp4", camera="side", size=(64, 48),
+                              overlay=False, progress=False)
+    assert not (tmp_path / "broken.mp4").exists()
 
 
 SCENES = {"assets/scene.xml": ("chase", "wide"), "assets/cartpole_scene.xml": ("fixed", "track")}
