@@ -20,10 +20,12 @@ output names the one used):
 - ``"acf"``: one mean over all ``W`` samples, the lag-1 sum of products over the ``W - 1``
   pairs divided by the sum of squares over all ``W`` samples, as R's ``acf``.
 
-Numerics: rolling sums are formed per block of a few hundred samples on the signal minus that
-block's mean, so a large offset (rotor speeds near 1100 rad/s with 0.01 rad/s of noise) costs no
-accuracy; any window whose estimated round-off exceeds ``1e-11`` (e.g. a steep trend under tiny
-noise) is recomputed exactly from its centred samples.
+Numerics: rolling sums are formed per row of a few hundred samples on the signal minus that
+row's mean, so a large offset (rotor speeds near 1100 rad/s with 0.01 rad/s of noise) costs no
+accuracy; any window whose estimated round-off exceeds ``1e-11`` (nearly constant windows, a
+steep trend under tiny noise) is retried with short rows and, if still needed, recomputed from
+its own samples, shifted and centred.  Measured against extended precision the results stay
+within about 1e-12, and within 1e-15 on noise-like (e.g. detrended) signals.
 """
 
 from __future__ import annotations
@@ -88,6 +90,9 @@ def _finite_start(column: np.ndarray, channel: int, name: str) -> int:
     if not finite.any():
         raise ValueError(f"{name} channel {channel} has no finite samples")
     start = int(np.argmax(finite))
+    if start and not np.isnan(column[:start]).all():
+        bad = int(np.argmax(~np.isnan(column[:start])))
+        raise ValueError(f"{name} channel {channel} has a non-finite value ({column[bad]}) at sample {bad}")
     if not finite[start:].all():
         bad = start + int(np.argmin(finite[start:]))
         raise ValueError(
@@ -98,7 +103,8 @@ def _finite_start(column: np.ndarray, channel: int, name: str) -> int:
 
 
 def _finite_parts(x, window: int, name: str, what: str):
-    """Yield ``(channel, start, finite_column)`` and check the window fits each channel."""
+    """``(shape, one_d, [(channel, start, finite_column), ...])``, checking that ``window``
+    fits the finite part of every channel."""
     channels, one_d = _as_channels(x, name)
     parts = []
     for channel in range(channels.shape[1]):
@@ -170,11 +176,11 @@ def _roundoff_factor(row_length: int) -> float:
     """Round-off of a window's centred sums, relative to their prefix-sum magnitude.
 
     A window's sums are differences of cumulative sums along its row, each carrying an error of
-    ``~ eps * row_length * P`` where ``P`` is the cumulative sum of squares reached at the
+    up to ``~ eps * row_length * P`` where ``P`` is the cumulative sum of squares reached at the
     window's end; relative to the window's centred sum of squares ``C`` that is
-    ``eps * row_length * P / C``.  (Measured errors stay below this on noise, drifts and
-    trends; the strict worst case is larger by ``sqrt(row_length / span)``.)  Windows where it
-    exceeds ``_ROUNDOFF_TOLERANCE`` are recomputed exactly: nearly constant windows, or a steep
+    ``eps * row_length * P / C``.  It is an estimate, not a strict bound (the first-moment
+    prefix adds terms of the same order); the tests measure the resulting error against
+    extended precision on the hardest signals found (below 2e-12).  Windows where it exceeds ``_ROUNDOFF_TOLERANCE`` are recomputed exactly: nearly constant windows, or a steep
     trend under tiny noise; for a trend the ratio grows with the cube of the row length, so
     ``_robust`` first retries such windows with rows of about two windows.
     """
@@ -479,13 +485,15 @@ class _ChannelMonitor:
     The running sums are formed on values minus a reference and are recomputed exactly from the
     ring buffers (with a fresh reference) every ``period`` samples, so round-off never
     accumulates over long runs and a large offset costs no accuracy; the work per sample is
-    O(1) (amortised: O(D + W) every ``period >= max(D, W)`` samples).
+    O(1) (amortised: O(D + W) every ``period >= max(D, W)`` samples).  Windows whose sums
+    cancel too much (nearly constant windows) are computed from the buffer, O(W).
     """
 
     __slots__ = (
         "detrend_window", "window", "pearson", "period", "since_refresh",
         "raw", "raw_index", "raw_count", "raw_reference", "raw_sum",
         "values", "value_index", "value_count", "reference", "total", "squares", "products",
+        "roundoff_factor",
     )
 
     def __init__(self, detrend_window: int | None, window: int, estimator: str):
@@ -493,6 +501,9 @@ class _ChannelMonitor:
         self.window = window
         self.pearson = estimator == "pearson"
         self.period = max(detrend_window or 1, window, 32)
+        # Running sums carry up to ~ eps * (period + window) of their magnitude; a window whose
+        # cancellation would push that past the batch tolerance is recomputed exactly.
+        self.roundoff_factor = _EPS * (self.period + window) / _ROUNDOFF_TOLERANCE
         self.reset()
 
     def reset(self) -> None:
@@ -584,21 +595,54 @@ class _ChannelMonitor:
             y = self.values[index - 1]
         first = self.values[index]
         total = self.total
+        squares = self.squares
         pairs = window - 1
+        factor = self.roundoff_factor
         if self.pearson:
             lagged = total - y
             current = total - first
-            spread = (self.squares - y * y - lagged * lagged / pairs) * (
-                self.squares - first * first - current * current / pairs
+            squares_lagged = squares - y * y
+            squares_current = squares - first * first
+            centred_lagged = squares_lagged - lagged * lagged / pairs
+            centred_current = squares_current - current * current / pairs
+            # Compare with the whole window's sum: the pairs' sums are differences of it.
+            bound = squares * factor
+            if not (bound < centred_lagged and bound < centred_current):
+                return self.exact()
+            return (self.products - lagged * current / pairs) / math.sqrt(
+                centred_lagged * centred_current
             )
-            if not spread > 0.0:
-                return math.nan
-            return (self.products - lagged * current / pairs) / math.sqrt(spread)
         mean = total / window
-        spread = self.squares - total * mean
-        if not spread > 0.0:
-            return math.nan
+        spread = squares - total * mean
+        if not squares * factor < spread:
+            return self.exact()
         return (self.products - mean * (2.0 * total - y - first) + pairs * mean * mean) / spread
+
+    def exact(self) -> float:
+        """AC1 of the current window from its samples, shifted and centred (two passes): for
+        the rare windows whose running sums cancel too much (nearly constant windows)."""
+        index = self.value_index
+        ordered = self.values[index:] + self.values[:index]
+        start = ordered[0]
+        shifted = [v - start for v in ordered]
+        if self.pearson:
+            lagged, current = shifted[:-1], shifted[1:]
+            if min(lagged) == max(lagged) or min(current) == max(current):
+                return math.nan
+            mean_lagged = math.fsum(lagged) / len(lagged)
+            mean_current = math.fsum(current) / len(current)
+            lagged = [v - mean_lagged for v in lagged]
+            current = [v - mean_current for v in current]
+            return math.fsum(a * b for a, b in zip(lagged, current)) / math.sqrt(
+                math.fsum(a * a for a in lagged) * math.fsum(b * b for b in current)
+            )
+        if min(shifted) == max(shifted):
+            return math.nan
+        mean = math.fsum(shifted) / len(shifted)
+        deviation = [v - mean for v in shifted]
+        return math.fsum(a * b for a, b in zip(deviation[:-1], deviation[1:])) / math.fsum(
+            d * d for d in deviation
+        )
 
 
 class AC1Monitor:
@@ -631,8 +675,8 @@ class AC1Monitor:
         self._monitors = [
             _ChannelMonitor(detrend_window, self.window, estimator) for _ in range(self.channels)
         ]
-        if self.channels == 1:
-            self._single = self._monitors[0].push
+        self._pushes = [monitor.push for monitor in self._monitors]
+        self._single = self._pushes[0]
 
     def reset(self) -> None:
         for monitor in self._monitors:
@@ -643,17 +687,28 @@ class AC1Monitor:
             if type(sample) is not float:
                 sample = _one_value(sample)
             return self._single(sample)
-        values = np.asarray(sample, dtype=np.float64)
-        if values.shape != (self.channels,):
-            raise ValueError(
-                f"monitor expects {self.channels} channel values per sample, got shape {values.shape}"
-            )
-        if not np.isfinite(values).all():
-            raise ValueError(f"monitor sample is not finite ({values.tolist()})")
-        return np.array([m.push(v) for m, v in zip(self._monitors, values.tolist())])
+        expected = f"monitor expects {self.channels} channel values per sample"
+        if isinstance(sample, np.ndarray):
+            if sample.shape != (self.channels,):
+                raise ValueError(f"{expected}, got shape {sample.shape}")
+            if sample.dtype != np.float64:
+                sample = _as_channels(sample, "monitor sample")[0][:, 0]
+            values = sample.tolist()
+        else:
+            try:
+                values = [float(v) for v in sample]
+            except (TypeError, ValueError):
+                raise ValueError(f"{expected}, got {sample!r}") from None
+            if len(values) != self.channels:
+                raise ValueError(f"{expected}, got {len(values)}")
+        if not all(map(math.isfinite, values)):
+            raise ValueError(f"monitor sample is not finite ({values})")
+        return np.array([push(v) for push, v in zip(self._pushes, values)])
 
 
 def _one_value(sample) -> float:
+    if isinstance(sample, (int, float, np.integer, np.floating)) and not isinstance(sample, bool):
+        return float(sample)
     values = np.asarray(sample, dtype=np.float64).ravel()
     if values.size != 1:
         raise ValueError(f"monitor expects 1 channel value per sample, got {values.size}")
@@ -849,7 +904,8 @@ def _kendall_tau_rows(values: np.ndarray) -> np.ndarray:
     """Kendall's tau-b of each row of ``values`` against its index, O(n log^2 n) per row.
 
     Discordant pairs are the inversions of the row, counted by a bottom-up merge sort: at each
-    level, for every element of a sorted right run, the elements of the sorted left run above it.
+    level, for every element of a sorted right run, the elements of the sorted left run above
+    it.  Ties (in the indicator; time has none) enter tau-b's denominator.
     """
     rows, n = values.shape
     order = np.argsort(values, axis=1, kind="stable")
@@ -870,14 +926,14 @@ def _kendall_tau_rows(values: np.ndarray) -> np.ndarray:
     run = 1
     while run < size:
         groups = size // (2 * run)
-        grouped = merged.reshape(rows, groups, 2, run)
-        offsets = (np.arange(rows * groups, dtype=np.int64) * (2 * size)).reshape(rows, groups, 1)
-        left = (grouped[:, :, 0, :] + offsets).ravel()
-        right = (grouped[:, :, 1, :] + offsets).ravel()
-        at_most = np.searchsorted(left, right, side="right").reshape(rows, groups, run)
-        at_most -= (np.arange(rows * groups) * run).reshape(rows, groups, 1)
-        discordant += (run - at_most).sum(axis=(1, 2))
-        merged = np.sort(merged.reshape(rows, groups, 2 * run), axis=2).reshape(rows, size)
+        grouped = merged.reshape(rows, groups, 2 * run)
+        # Merge each (left run, right run) by a stable sort, ties keeping left first: a right
+        # element at merged position p, the j-th of its run, has p - j left elements <= it,
+        # so run - (p - j) above it; summed over the run, run^2 + run(run-1)/2 - sum(p).
+        order = np.argsort(grouped, axis=2, kind="stable")
+        right_positions = ((order >= run) * np.arange(2 * run)).sum(axis=(1, 2))
+        discordant += groups * (run * run + run * (run - 1) // 2) - right_positions
+        merged = np.take_along_axis(grouped, order, axis=2).reshape(rows, size)
         run *= 2
     pairs = n * (n - 1) // 2
     concordant_minus_discordant = pairs - tied_pairs - 2 * discordant
@@ -1196,9 +1252,12 @@ def main(argv=None) -> int:
         matrix = np.column_stack([signals[name] for name in columns])
         ac1 = resilience_indicator(matrix, detrend_window, window, args.estimator)
         variance = rolling_variance(moving_average_detrend(matrix, detrend_window), window)
-        medians = np.atleast_1d(median_ac1(ac1))
     except ValueError as error:
         parser.error(str(error))
+    for index, name in enumerate(columns):
+        if not np.isfinite(ac1[:, index]).any():
+            parser.error(f"column {name!r} has no valid AC1: every window is constant after detrending")
+    medians = np.atleast_1d(median_ac1(ac1))
 
     import pandas as pd
 
@@ -1221,8 +1280,11 @@ def main(argv=None) -> int:
         "time_column": time_column,
         "median_ac1": dict(zip(columns, map(float, medians))),
     }
-    _atomic_write_text(args.output, pd.DataFrame(out).to_csv(index=False))
-    _atomic_write_text(os.path.splitext(args.output)[0] + ".json", json.dumps(settings, indent=2) + "\n")
+    settings_path = os.path.splitext(args.output)[0] + ".json"
+    if os.path.abspath(settings_path) == os.path.abspath(args.output):
+        settings_path = args.output + ".json"
+    _atomic_write_text(args.output, pd.DataFrame(out).to_csv(index=False, na_rep="NaN"))
+    _atomic_write_text(settings_path, json.dumps(settings, indent=2) + "\n")
     if args.plot:
         from mjcsd.plots.indicators import plot_signals_and_ac1
 

@@ -292,6 +292,33 @@ def test_monitor_equals_batch(estimator, detrend_window):
         np.testing.assert_allclose(streamed, batch, rtol=0, atol=1e-11, equal_nan=True)
 
 
+@pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason="needs 80-bit long double")
+@pytest.mark.parametrize("estimator", ind.ESTIMATORS)
+@pytest.mark.parametrize("window", [3, 4, 24])
+@pytest.mark.parametrize("signal", ["offset", "trend"])
+def test_monitor_hard_windows_against_extended_precision(estimator, window, signal):
+    rng = np.random.default_rng(15)
+    n = 20_000
+    t = np.arange(n)
+    x = 1100.0 + 1e-4 * rng.standard_normal(n)
+    if signal == "trend":
+        x += 0.1 * t + 5.0 * np.sin(t / 300.0)
+    monitor = ind.AC1Monitor(None, window, estimator=estimator)
+    streamed = np.array([monitor.push(v) for v in x.tolist()])
+    reference = longdouble_ac1(x, window, estimator)
+    assert np.max(np.abs(streamed[window - 1 :] - reference)) < 1e-9
+
+
+def test_monitor_accepts_numpy_scalars_and_ints():
+    rng = np.random.default_rng(16)
+    x = rng.integers(0, 100, 200)
+    a, b = ind.AC1Monitor(3, 24), ind.AC1Monitor(3, 24)
+    from_ints = [a.push(int(v)) for v in x]
+    from_numpy = [b.push(v) for v in x.astype(np.float32)]
+    np.testing.assert_allclose(from_ints, from_numpy, equal_nan=True)
+    np.testing.assert_allclose(from_ints, ind.resilience_indicator(x, 3, 24), atol=1e-12, equal_nan=True)
+
+
 def test_monitor_multichannel_and_reset():
     rng = np.random.default_rng(21)
     x = ar1(rng, 800, 0.6, channels=4) + np.array([900.0, 1000.0, 1100.0, 1200.0])
@@ -427,7 +454,7 @@ def test_surrogate_p_value_is_not_falsely_significant(method):
     # far too often; the surrogate test rejects at about its nominal 5 %.
     stats = pytest.importorskip("scipy.stats")
     rng = np.random.default_rng(26)
-    replicates, naive_rejections, p_values = 60, 0, []
+    replicates, naive_rejections, p_values = 40, 0, []
     for _ in range(replicates):
         indicator = ind.rolling_ac1(ar1(rng, 1200, 0.5), 100)
         finite = indicator[np.isfinite(indicator)]

@@ -127,6 +127,8 @@ def _write(tmp_path, name, table):
         ("good", ["--cutoff", "30"], "above Fs / 4"),
         ("good", [], "pass --detrend-window D"),
         ("good", ["--detrend-window", "3", "--resample", "-5"], "--resample must be positive"),
+        ("constant", ["--detrend-window", "3"], "column 'omega1' has no valid AC1"),
+        ("good", ["--detrend-window", "3", "--estimator", "spearman"], "invalid choice: 'spearman'"),
     ],
 )
 def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, case, extra, message):
@@ -134,6 +136,8 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, case, extra, mess
     n = 200
     table = pd.DataFrame({"time": np.arange(n) / 100.0, "omega1": 1100 + rng.standard_normal(n)})
     table["mode"] = "x"
+    if case == "constant":
+        table["omega1"] = 1100.0
     if case == "nan":
         table.loc[50, "omega1"] = np.nan
     elif case == "text_time":
