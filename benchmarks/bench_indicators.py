@@ -44,24 +44,36 @@ def main() -> None:
     one = 1100.0 + 0.01 * rng.standard_normal(n)
     four = 1100.0 + 0.01 * rng.standard_normal((n, 4))
 
-    print(f"python {platform.python_version()}, numpy {np.__version__}, pandas {pd.__version__}, "
-          f"{os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f} (shared machine)")
-    print(f"{n} samples, W = {window}, D = {detrend_window}, median of {repeats} runs, one core "
-          "(numpy and pandas run single-threaded here)\n")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, pandas {pd.__version__}, "
+        f"{os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f} (shared machine)"
+    )
+    print(
+        f"{n} samples, W = {window}, D = {detrend_window}, median of {repeats} runs, one core "
+        "(numpy and pandas run single-threaded here)\n"
+    )
 
     def rate(seconds, channels=1):
         cpu, wall = seconds
-        return (f"{n * channels / cpu / 1e6:6.1f} M samples/s per CPU second "
-                f"({1e3 * cpu:6.1f} ms CPU, {1e3 * wall:6.1f} ms wall)")
+        return (
+            f"{n * channels / cpu / 1e6:6.1f} M samples/s per CPU second "
+            f"({1e3 * cpu:6.1f} ms CPU, {1e3 * wall:6.1f} ms wall)"
+        )
 
     for estimator in indicators.ESTIMATORS:
-        seconds = median_seconds(lambda: indicators.rolling_ac1(one, window, estimator), repeats)
+        seconds = median_seconds(
+            lambda estimator=estimator: indicators.rolling_ac1(one, window, estimator), repeats
+        )
         print(f"rolling_ac1 {estimator:<7}          x1 channel : {rate(seconds)}")
     seconds = median_seconds(lambda: indicators.rolling_ac1(four, window), repeats)
     print(f"rolling_ac1 pearson          x4 channels: {rate(seconds, 4)}")
-    seconds = median_seconds(lambda: indicators.resilience_indicator(one, detrend_window, window), repeats)
+    seconds = median_seconds(
+        lambda: indicators.resilience_indicator(one, detrend_window, window), repeats
+    )
     print(f"resilience_indicator pearson x1 channel : {rate(seconds)}")
-    seconds = median_seconds(lambda: indicators.resilience_indicator(four, detrend_window, window), repeats)
+    seconds = median_seconds(
+        lambda: indicators.resilience_indicator(four, detrend_window, window), repeats
+    )
     print(f"resilience_indicator pearson x4 channels: {rate(seconds, 4)}")
 
     series = pd.Series(one)
@@ -73,8 +85,12 @@ def main() -> None:
     ours = indicators.rolling_ac1(one, window)
     theirs = series.rolling(window - 1).corr(series.shift(1)).to_numpy()
     exact = indicators._ac1_exact_windows(one, window, "pearson", np.arange(window - 1, 20_000))
-    print(f"  max |ours - exact| (first 2e4 windows) {np.max(np.abs(ours[window - 1 : 20_000] - exact)):.1e}; "
-          f"max |pandas - exact| {np.nanmax(np.abs(theirs[window - 1 : 20_000] - exact)):.1e}")
+    ours_error = np.max(np.abs(ours[window - 1 : 20_000] - exact))
+    pandas_error = np.nanmax(np.abs(theirs[window - 1 : 20_000] - exact))
+    print(
+        f"  max |ours - exact| (first 2e4 windows) {ours_error:.1e}; "
+        f"max |pandas - exact| {pandas_error:.1e}"
+    )
 
     print()
     values = one[: args.pushes].tolist()
@@ -88,9 +104,11 @@ def main() -> None:
                 push(sample)
             cpu.append((time.process_time() - start_cpu) / len(data))
             wall.append((time.perf_counter() - start_wall) / len(data))
-        print(f"AC1Monitor.push, {channels} channel{'s' if channels > 1 else ' '}: "
-              f"{1e6 * statistics.median(cpu):5.2f} us CPU per update "
-              f"({1e6 * statistics.median(wall):5.2f} us wall)")
+        print(
+            f"AC1Monitor.push, {channels} channel{'s' if channels > 1 else ' '}: "
+            f"{1e6 * statistics.median(cpu):5.2f} us CPU per update "
+            f"({1e6 * statistics.median(wall):5.2f} us wall)"
+        )
 
 
 if __name__ == "__main__":

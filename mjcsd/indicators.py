@@ -92,7 +92,9 @@ def _finite_start(column: np.ndarray, channel: int, name: str) -> int:
     start = int(np.argmax(finite))
     if start and not np.isnan(column[:start]).all():
         bad = int(np.argmax(~np.isnan(column[:start])))
-        raise ValueError(f"{name} channel {channel} has a non-finite value ({column[bad]}) at sample {bad}")
+        raise ValueError(
+            f"{name} channel {channel} has a non-finite value ({column[bad]}) at sample {bad}"
+        )
     if not finite[start:].all():
         bad = start + int(np.argmin(finite[start:]))
         raise ValueError(
@@ -113,9 +115,7 @@ def _finite_parts(x, window: int, name: str, what: str):
         length = column.size - start
         if window > length:
             where = "the signal" if start == 0 else f"the finite part of channel {channel}"
-            raise ValueError(
-                f"{what} {window} is longer than {where} ({length} samples)"
-            )
+            raise ValueError(f"{what} {window} is longer than {where} ({length} samples)")
         parts.append((channel, start, np.ascontiguousarray(column[start:])))
     return channels.shape, one_d, parts
 
@@ -180,8 +180,9 @@ def _roundoff_factor(row_length: int) -> float:
     window's end; relative to the window's centred sum of squares ``C`` that is
     ``eps * row_length * P / C``.  It is an estimate, not a strict bound (the first-moment
     prefix adds terms of the same order); the tests measure the resulting error against
-    extended precision on the hardest signals found (below 2e-12).  Windows where it exceeds ``_ROUNDOFF_TOLERANCE`` are recomputed exactly: nearly constant windows, or a steep
-    trend under tiny noise; for a trend the ratio grows with the cube of the row length, so
+    extended precision on the hardest signals found (below 2e-12).  Windows where it exceeds
+    ``_ROUNDOFF_TOLERANCE`` are recomputed exactly: nearly constant windows, or a steep trend
+    under tiny noise; for a trend the ratio grows with the cube of the row length, so
     ``_robust`` first retries such windows with rows of about two windows.
     """
     return _EPS * row_length / _ROUNDOFF_TOLERANCE
@@ -287,8 +288,8 @@ def _ac1_blocked(x: np.ndarray, window: int, estimator: str, block: int | None):
                 squares_window = _window_sum(squares, 0, window, block)
                 mean = sum_window * (1.0 / window)
                 centred_window = squares_window - sum_window * mean
-                sum_pairs = (
-                    _window_sum(prefix, 0, pairs, block) + _window_sum(prefix, 1, pairs, block)
+                sum_pairs = _window_sum(prefix, 0, pairs, block) + _window_sum(
+                    prefix, 1, pairs, block
                 )
                 numerator = sum_products - mean * (sum_pairs - pairs * mean)
                 np.divide(numerator, centred_window, out=values[first:last])
@@ -490,9 +491,23 @@ class _ChannelMonitor:
     """
 
     __slots__ = (
-        "detrend_window", "window", "pearson", "period", "since_refresh",
-        "raw", "raw_index", "raw_count", "raw_reference", "raw_sum",
-        "values", "value_index", "value_count", "reference", "total", "squares", "products",
+        "detrend_window",
+        "window",
+        "pearson",
+        "period",
+        "since_refresh",
+        "raw",
+        "raw_index",
+        "raw_count",
+        "raw_reference",
+        "raw_sum",
+        "values",
+        "value_index",
+        "value_count",
+        "reference",
+        "total",
+        "squares",
+        "products",
         "roundoff_factor",
     )
 
@@ -811,7 +826,9 @@ def ljung_box(residuals, lags: int = 10, fitted_parameters: int = 0) -> tuple[fl
     if lags >= n:
         raise ValueError(f"Ljung-Box lags {lags} must be shorter than the series ({n} samples)")
     if lags - fitted_parameters < 1:
-        raise ValueError(f"Ljung-Box lags {lags} must exceed the fitted parameters ({fitted_parameters})")
+        raise ValueError(
+            f"Ljung-Box lags {lags} must exceed the fitted parameters ({fitted_parameters})"
+        )
     centred = series - series.mean()
     variance = float(np.dot(centred, centred))
     if variance == 0.0:
@@ -975,7 +992,9 @@ def _phase_surrogates(series: np.ndarray, count: int, rng: np.random.Generator) 
 def _ar1_surrogates(series: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     phi, residuals = fit_ar1(series)
     if not abs(phi) < 1.0:
-        raise ValueError(f"indicator's AR(1) fit is not stationary (phi = {phi:.4f}); use method='phase'")
+        raise ValueError(
+            f"indicator's AR(1) fit is not stationary (phi = {phi:.4f}); use method='phase'"
+        )
     noise = rng.standard_normal((count, series.size)) * residuals.std()
     out = np.empty((count, series.size))
     out[:, 0] = noise[:, 0] / math.sqrt(1.0 - phi * phi)
@@ -1236,7 +1255,11 @@ def main(argv=None) -> int:
     if args.resample is not None:
         if not (math.isfinite(args.resample) and args.resample > 0):
             parser.error(f"--resample must be positive, got {args.resample}")
-        grid = time[0] + np.arange(int(math.floor((time[-1] - time[0]) * args.resample * (1 + 1e-12))) + 1) / args.resample
+        grid = (
+            time[0]
+            + np.arange(int(math.floor((time[-1] - time[0]) * args.resample * (1 + 1e-12))) + 1)
+            / args.resample
+        )
         signals = {name: np.interp(grid, time, values) for name, values in signals.items()}
         resampled_from, time, fs = fs, grid, args.resample
 
@@ -1256,7 +1279,9 @@ def main(argv=None) -> int:
         parser.error(str(error))
     for index, name in enumerate(columns):
         if not np.isfinite(ac1[:, index]).any():
-            parser.error(f"column {name!r} has no valid AC1: every window is constant after detrending")
+            parser.error(
+                f"column {name!r} has no valid AC1: every window is constant after detrending"
+            )
     medians = np.atleast_1d(median_ac1(ac1))
 
     import pandas as pd
@@ -1276,7 +1301,9 @@ def main(argv=None) -> int:
         "sampling_rate_hz": fs,
         "detrend_cutoff_hz": detrend_cutoff_hz(fs, detrend_window),
         "resampled_from_hz": resampled_from,
-        "resampling": None if resampled_from is None else "linear interpolation onto a uniform grid",
+        "resampling": None
+        if resampled_from is None
+        else "linear interpolation onto a uniform grid",
         "time_column": time_column,
         "median_ac1": dict(zip(columns, map(float, medians))),
     }

@@ -53,7 +53,9 @@ def test_detrend_matches_trailing_mean(detrend_window):
     out = ind.moving_average_detrend(x, detrend_window)
     expected = naive_detrend(x, detrend_window)
     assert np.isnan(out[: detrend_window - 1]).all()
-    np.testing.assert_allclose(out[detrend_window - 1 :], expected[detrend_window - 1 :], atol=1e-12)
+    np.testing.assert_allclose(
+        out[detrend_window - 1 :], expected[detrend_window - 1 :], atol=1e-12
+    )
 
 
 def test_detrend_is_causal():
@@ -130,7 +132,9 @@ def test_large_offset_small_noise(estimator):
     n, window = 1_000_000, 24
     x = 1100.0 + 0.01 * rng.standard_normal(n)
     out = ind.rolling_ac1(x, window, estimator)
-    ends = np.concatenate([np.arange(window - 1, window + 200), rng.integers(window, n, 800), [n - 1]])
+    ends = np.concatenate(
+        [np.arange(window - 1, window + 200), rng.integers(window, n, 800), [n - 1]]
+    )
     reference = naive_ac1(x, window, estimator, ends)
     assert max(abs(out[t] - reference[t]) for t in ends) < 1e-9
 
@@ -221,7 +225,9 @@ def test_multichannel_is_per_channel():
     out = ind.resilience_indicator(x, 3, 24, "acf")
     assert out.shape == x.shape
     for channel in range(4):
-        np.testing.assert_array_equal(out[:, channel], ind.resilience_indicator(x[:, channel], 3, 24, "acf"))
+        np.testing.assert_array_equal(
+            out[:, channel], ind.resilience_indicator(x[:, channel], 3, 24, "acf")
+        )
     medians = ind.median_ac1(out)
     assert medians.shape == (4,)
 
@@ -234,7 +240,9 @@ def test_leading_nan_propagates():
     assert np.isnan(out[: 7 + 23]).all()
     np.testing.assert_allclose(out[7:], ind.rolling_ac1(x, 24), atol=1e-13)
     chained = ind.rolling_ac1(ind.moving_average_detrend(x, 3), 24)
-    np.testing.assert_allclose(chained, ind.resilience_indicator(x, 3, 24), atol=1e-13, equal_nan=True)
+    np.testing.assert_allclose(
+        chained, ind.resilience_indicator(x, 3, 24), atol=1e-13, equal_nan=True
+    )
     assert np.isnan(chained[: 2 + 23]).all() and np.isfinite(chained[25:]).all()
 
 
@@ -255,7 +263,10 @@ def test_median_ac1_ignores_warm_up():
         (lambda x: ind.rolling_ac1(x, 24, "spearman"), "estimator must be one of"),
         (lambda x: ind.rolling_ac1(x, 24.0), "must be an integer"),
         (lambda x: ind.rolling_variance(x, 1), "variance window W must be >= 2"),
-        (lambda x: ind.rolling_ac1(np.r_[x[:50], np.nan, x[51:]], 24), "non-finite value (nan) at sample 50"),
+        (
+            lambda x: ind.rolling_ac1(np.r_[x[:50], np.nan, x[51:]], 24),
+            "non-finite value (nan) at sample 50",
+        ),
         (lambda x: ind.rolling_ac1(np.r_[x[:50], np.inf, x[51:]], 24), "non-finite value (inf)"),
         (lambda x: ind.rolling_ac1(np.full(100, np.nan), 24), "no finite samples"),
         (lambda x: ind.rolling_ac1(np.array(["a"] * 100), 24), "must be numeric"),
@@ -316,7 +327,9 @@ def test_monitor_accepts_numpy_scalars_and_ints():
     from_ints = [a.push(int(v)) for v in x]
     from_numpy = [b.push(v) for v in x.astype(np.float32)]
     np.testing.assert_allclose(from_ints, from_numpy, equal_nan=True)
-    np.testing.assert_allclose(from_ints, ind.resilience_indicator(x, 3, 24), atol=1e-12, equal_nan=True)
+    np.testing.assert_allclose(
+        from_ints, ind.resilience_indicator(x, 3, 24), atol=1e-12, equal_nan=True
+    )
 
 
 def test_monitor_multichannel_and_reset():
@@ -325,7 +338,9 @@ def test_monitor_multichannel_and_reset():
     monitor = ind.AC1Monitor(3, 24, channels=4, estimator="acf")
     first = np.array([monitor.push(row) for row in x])
     assert first.shape == x.shape
-    np.testing.assert_allclose(first, ind.resilience_indicator(x, 3, 24, "acf"), atol=1e-11, equal_nan=True)
+    np.testing.assert_allclose(
+        first, ind.resilience_indicator(x, 3, 24, "acf"), atol=1e-11, equal_nan=True
+    )
     monitor.reset()
     again = np.array([monitor.push(row) for row in x])
     np.testing.assert_allclose(again, first, atol=1e-13, equal_nan=True)
@@ -398,7 +413,9 @@ def test_chi2_survival_against_scipy():
     stats = pytest.importorskip("scipy.stats")
     for dof in (1, 2, 3, 8, 9, 29):
         for value in (0.01, 0.5, 3.0, 12.0, 40.0):
-            assert ind.chi2_survival(value, dof) == pytest.approx(stats.chi2.sf(value, dof), rel=1e-9, abs=1e-300)
+            assert ind.chi2_survival(value, dof) == pytest.approx(
+                stats.chi2.sf(value, dof), rel=1e-9, abs=1e-300
+            )
 
 
 def test_ljung_box_against_formula_and_scipy_chi2():
@@ -430,7 +447,9 @@ def test_ar1_detrend_window_is_the_smallest_passing():
     assert phi == pytest.approx(result.ar1_coefficient)
     assert result.p_value > 0.05
     with pytest.raises(ValueError, match="no detrend window"):
-        ind.ar1_detrend_window(np.sin(np.arange(400) / 3.0) + 1e-3 * rng.standard_normal(400), max_detrend_window=3)
+        ind.ar1_detrend_window(
+            np.sin(np.arange(400) / 3.0) + 1e-3 * rng.standard_normal(400), max_detrend_window=3
+        )
 
 
 # --- Kendall trend ---------------------------------------------------------------------------
@@ -459,7 +478,9 @@ def test_surrogate_p_value_is_not_falsely_significant(method):
         indicator = ind.rolling_ac1(ar1(rng, 1200, 0.5), 100)
         finite = indicator[np.isfinite(indicator)]
         naive_rejections += stats.kendalltau(np.arange(finite.size), finite).pvalue < 0.05
-        p_values.append(ind.kendall_trend(indicator, rng=rng, n_surrogates=99, method=method).p_value)
+        p_values.append(
+            ind.kendall_trend(indicator, rng=rng, n_surrogates=99, method=method).p_value
+        )
     p_values = np.array(p_values)
     assert naive_rejections / replicates > 0.4
     assert np.mean(p_values < 0.05) <= 0.15

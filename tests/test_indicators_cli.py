@@ -19,7 +19,9 @@ def rotor_log(tmp_path):
     rng = np.random.default_rng(0)
     n = 4000
     time = np.arange(n) / 1000.0
-    speeds = 1100.0 + 0.3 * np.sin(2 * np.pi * 0.5 * time)[:, None] + 0.01 * rng.standard_normal((n, 4))
+    speeds = (
+        1100.0 + 0.3 * np.sin(2 * np.pi * 0.5 * time)[:, None] + 0.01 * rng.standard_normal((n, 4))
+    )
     table = pd.DataFrame({"time": time, **{f"omega{i + 1}": speeds[:, i] for i in range(4)}})
     table["mode"] = "hover"
     path = tmp_path / "log.csv"
@@ -35,8 +37,21 @@ def test_cli_end_to_end_with_resampling(rotor_log, tmp_path, capsys):
     path, table = rotor_log
     out = tmp_path / "res" / "OUT.csv"
     plot = tmp_path / "fig.png"
-    code = run_cli(path, "--columns", "omega1,omega3", "--detrend-window", 6, "--window", 48,
-                   "--resample", 500, "--output", out, "--plot", plot)
+    code = run_cli(
+        path,
+        "--columns",
+        "omega1,omega3",
+        "--detrend-window",
+        6,
+        "--window",
+        48,
+        "--resample",
+        500,
+        "--output",
+        out,
+        "--plot",
+        plot,
+    )
     assert code == 0
     result = pd.read_csv(out)
     assert list(result.columns) == ["time", "ac1_omega1", "var_omega1", "ac1_omega3", "var_omega3"]
@@ -63,13 +78,18 @@ def test_cli_end_to_end_with_resampling(rotor_log, tmp_path, capsys):
 def test_cli_fs_from_time_and_rules(rotor_log, tmp_path, capsys):
     path, table = rotor_log
     out = tmp_path / "OUT.csv"
-    assert run_cli(path, "--columns", "omega2", "--cutoff", 20, "--estimator", "acf", "--output", out) == 0
+    assert (
+        run_cli(path, "--columns", "omega2", "--cutoff", 20, "--estimator", "acf", "--output", out)
+        == 0
+    )
     result = pd.read_csv(out)
     np.testing.assert_allclose(result["time"], table["time"])
     d, w = ind.indicator_windows(1000, 20)
     np.testing.assert_allclose(
-        result["ac1_omega2"], ind.resilience_indicator(table["omega2"].to_numpy(), d, w, "acf"),
-        atol=1e-12, equal_nan=True,
+        result["ac1_omega2"],
+        ind.resilience_indicator(table["omega2"].to_numpy(), d, w, "acf"),
+        atol=1e-12,
+        equal_nan=True,
     )
     assert "acf" in capsys.readouterr().out
 
@@ -89,20 +109,52 @@ def test_cli_as_module_subprocess(rotor_log, tmp_path):
     path, _ = rotor_log
     out = tmp_path / "OUT.csv"
     done = subprocess.run(
-        [sys.executable, "-m", "mjcsd.indicators", str(path), "--columns", "omega1",
-         "--detrend-window", "12", "--output", str(out)],
-        capture_output=True, text=True, check=False,
+        [
+            sys.executable,
+            "-m",
+            "mjcsd.indicators",
+            str(path),
+            "--columns",
+            "omega1",
+            "--detrend-window",
+            "12",
+            "--output",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert done.returncode == 0, done.stderr
     assert "median AC1" in done.stdout
     bad = subprocess.run(
-        [sys.executable, "-m", "mjcsd.indicators", str(path), "--columns", "nope",
-         "--detrend-window", "6", "--output", str(out)],
-        capture_output=True, text=True, check=False,
+        [
+            sys.executable,
+            "-m",
+            "mjcsd.indicators",
+            str(path),
+            "--columns",
+            "nope",
+            "--detrend-window",
+            "6",
+            "--output",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert bad.returncode == 2
     assert "Traceback" not in bad.stderr
-    assert bad.stderr.strip().splitlines()[-1].endswith("column(s) nope not in " + str(path) + " (it has: time, omega1, omega2, omega3, omega4, mode)")
+    assert (
+        bad.stderr.strip()
+        .splitlines()[-1]
+        .endswith(
+            "column(s) nope not in "
+            + str(path)
+            + " (it has: time, omega1, omega2, omega3, omega4, mode)"
+        )
+    )
 
 
 def _write(tmp_path, name, table):
@@ -128,7 +180,11 @@ def _write(tmp_path, name, table):
         ("good", [], "pass --detrend-window D"),
         ("good", ["--detrend-window", "3", "--resample", "-5"], "--resample must be positive"),
         ("constant", ["--detrend-window", "3"], "column 'omega1' has no valid AC1"),
-        ("good", ["--detrend-window", "3", "--estimator", "spearman"], "invalid choice: 'spearman'"),
+        (
+            "good",
+            ["--detrend-window", "3", "--estimator", "spearman"],
+            "invalid choice: 'spearman'",
+        ),
     ],
 )
 def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, case, extra, message):

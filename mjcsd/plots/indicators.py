@@ -1,8 +1,8 @@
 """Figure of a logged signal and its resilience indicator, for ``mjcsd.indicators --plot``.
 
 Two stacked panels sharing the time axis: the signals (top) and their rolling AC1 (bottom, with
-each channel's median over the valid part as a dashed line and in the legend).  Matplotlib with the Agg backend,
-so it draws on a headless machine; the PNG is written atomically.
+each channel's median over the valid part as a dashed line and in the legend).  Matplotlib with
+the Agg backend, so it draws on a headless machine; the PNG is written atomically.
 """
 
 from __future__ import annotations
@@ -51,7 +51,9 @@ def plot_signals_and_ac1(time, signals, ac1, *, path, title="", dpi=120):
 
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+    handle, temporary = tempfile.mkstemp(
+        dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
+    )
     try:
         with os.fdopen(handle, "wb") as stream:
             figure.savefig(stream, format=os.path.splitext(path)[1].lstrip(".") or "png", dpi=dpi)
