@@ -491,9 +491,10 @@ def render_episode(record, model, path, *, camera, fps: float = DEFAULT_FPS,
 
     `size` is the whole frame (width, height) in pixels, both even (H.264's 4:2:0 needs it);
     with `overlay` the bottom `PANEL_FRACTION` of it is the indicator panel. `fps` frames per
-    second of video, each `speed / fps` simulated seconds apart (real time at speed 1); the last
-    frame is held `hold_s` seconds so the outcome can be read.  The file appears under its name
-    only when complete.  Raises `RenderUnavailable` (one line) when no GL backend works.
+    second of video, each `speed / fps` simulated seconds apart (real time at speed 1); then the
+    record's last step (the failure, if any) is held `hold_s` seconds so the outcome can be read.
+    The file appears under its name only when complete.  Raises `RenderUnavailable` (one line)
+    when no GL backend works.
     """
     width, height = _check_size(size)
     if width % 2 or height % 2:
@@ -539,10 +540,13 @@ def _render_episode_here(*, record, model, path: Path, camera, fps, size, speed,
     held = int(round(hold_s * fps))
     ensure_ffmpeg()
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".partial.mp4", dir=path.parent)
-    os.close(handle)
-    frames = render_frames(record, model, camera=camera, times=times, size=(width, scene_height),
-                           decorations=decorations)
+    # ffmpeg creates the temp file itself, so the video gets the usual permissions (umask).
+    temporary = str(path.with_name(f".{path.stem}.{os.getpid()}-{os.urandom(4).hex()}.partial.mp4"))
+    # The held frames show the record's very end (the failing step, with the outcome banner),
+    # which usually falls between two frame times.
+    end = float(record.time[-1])
+    frames = render_frames(record, model, camera=camera, times=list(times) + ([end] if held else []),
+                           size=(width, scene_height), decorations=decorations)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -551,16 +555,12 @@ def _render_episode_here(*, record, model, path: Path, camera, fps, size, speed,
     try:
         with mediapy.VideoWriter(temporary, shape=(height, width), fps=fps, codec="h264",
                                  ffmpeg_args=_ENCODER_ARGUMENTS) as writer:
-            frame = None
-            for t, scene in zip(times, frames):
+            for k, (t, scene) in enumerate(zip(list(times) + [end], frames)):
                 frame = scene if panel is None else np.concatenate([scene, panel.draw(float(t))], axis=0)
-                writer.add_image(frame)
-                if bar is not None:
-                    bar.update()
-            for _ in range(held):
-                writer.add_image(frame)
-                if bar is not None:
-                    bar.update()
+                for _ in range(1 if k < len(times) else held):
+                    writer.add_image(frame)
+                    if bar is not None:
+                        bar.update()
         os.replace(temporary, path)
     except BaseException:
         if os.path.exists(temporary):

@@ -349,6 +349,23 @@ def test_video_has_the_asked_frame_count_and_size(tmp_path):
 
 
 @pytest.mark.render
+def test_held_end_shows_the_outcome_of_a_failure_between_frames(tmp_path):
+    needs_gl()
+    record = make_record(n_steps=53, dt=0.01, failure_time_s=0.53, duration_s=1.0)  # frames at 0.5, 0.6 s
+    target = tmp_path / "failed.mp4"
+    render.render_episode(record, box_model(), target, camera="side", fps=10, size=(256, 192), hold_s=0.3,
+                          progress=False)
+    frames, _ = decode(target)
+    assert len(frames) == 6 + 3
+    panel_top = 192 - render._layout(256, 192, True)[1]
+    banner = [colour_pixels(f[panel_top:], render._FAILURE, 40) for f in frames]
+    assert banner[5] < 20 < min(banner[6:])  # at 0.5 s not yet failed; the held end says so
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+@pytest.mark.render
 def test_video_is_written_whole_or_not_at_all(tmp_path):
     needs_gl()
     target = tmp_path / "clip.mp4"
