@@ -36,6 +36,29 @@ from typing import NamedTuple
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+__all__ = [
+    "AC1Monitor",
+    "AR1Detrend",
+    "ESTIMATORS",
+    "IndicatorWindows",
+    "KendallTrend",
+    "ar1_detrend_window",
+    "chi2_survival",
+    "detrend_cutoff_hz",
+    "fit_ar1",
+    "indicator_windows",
+    "kendall_tau",
+    "kendall_trend",
+    "ljung_box",
+    "main",
+    "median_ac1",
+    "moving_average_detrend",
+    "resilience_indicator",
+    "rolling_ac1",
+    "rolling_std",
+    "rolling_variance",
+]
+
 ESTIMATORS = ("pearson", "acf")
 
 # Round-off target for a window's AC1 or relative variance; windows whose estimated error
@@ -1072,9 +1095,9 @@ def _build_parser():
             "Resilience indicators of a logged signal (the paper's Section II): trailing "
             "moving-average detrending over D samples, then rolling lag-1 autocorrelation "
             "(AC1) and variance over W samples, per column, causal, NaN during warm-up. "
-            "Writes the input rows' time plus ac1_<column> and var_<column> per column, and "
-            "OUT.json beside OUT.csv with the settings (estimator, D, W, Fs); prints the "
-            "median AC1 per column."
+            "Writes the input rows' time plus ac1_<column> and var_<column> (variance of the "
+            "detrended signal, ddof 1) per column, and OUT.json beside OUT.csv with the "
+            "settings (estimator, D, W, Fs); prints the median AC1 per column."
         ),
     )
     parser.add_argument("signals", metavar="SIGNALS.csv", help="CSV log with a header row")
@@ -1286,7 +1309,11 @@ def main(argv=None) -> int:
 
     import pandas as pd
 
-    out = {"time": time}
+    # The input rows' time, in the input's own column name and unit (seconds without one).
+    if time_column is None:
+        out = {"time": time}
+    else:
+        out = {time_column: time / _TIME_UNITS[args.time_unit]}
     for index, name in enumerate(columns):
         out[f"ac1_{name}"] = ac1[:, index]
         out[f"var_{name}"] = variance[:, index]
@@ -1304,7 +1331,8 @@ def main(argv=None) -> int:
         "resampling": None
         if resampled_from is None
         else "linear interpolation onto a uniform grid",
-        "time_column": time_column,
+        "time_column": time_column if time_column is not None else "time",
+        "time_unit": args.time_unit if time_column is not None else "s",
         "median_ac1": dict(zip(columns, map(float, medians))),
     }
     settings_path = os.path.splitext(args.output)[0] + ".json"

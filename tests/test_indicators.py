@@ -269,6 +269,11 @@ def test_median_ac1_ignores_warm_up():
         ),
         (lambda x: ind.rolling_ac1(np.r_[x[:50], np.inf, x[51:]], 24), "non-finite value (inf)"),
         (lambda x: ind.rolling_ac1(np.full(100, np.nan), 24), "no finite samples"),
+        (lambda x: ind.rolling_ac1(np.r_[np.inf, x], 24), "non-finite value (inf) at sample 0"),
+        (
+            lambda x: ind.rolling_ac1(np.c_[x, np.r_[np.full(90, np.nan), x[:10]]], 24),
+            "longer than the finite part of channel 1 (10 samples)",
+        ),
         (lambda x: ind.rolling_ac1(np.array(["a"] * 100), 24), "must be numeric"),
         (lambda x: ind.rolling_ac1(x.reshape(10, 5, 2), 3), "must be 1-D or (samples, channels)"),
         (lambda x: ind.rolling_ac1(np.array([]), 3), "is empty"),
@@ -512,3 +517,15 @@ def test_kendall_trend_bad_input():
         ind.kendall_trend(np.ones(10), rng=np.random.default_rng(0))
     with pytest.raises(ValueError, match="method must be"):
         ind.kendall_trend(np.arange(10.0), rng=np.random.default_rng(0), method="shuffle")
+
+
+def test_module_imports_nothing_but_numpy():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, mjcsd.indicators; "
+        "print(sorted(m for m in ('pandas', 'matplotlib', 'mujoco', 'scipy') if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"

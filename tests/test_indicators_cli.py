@@ -94,6 +94,26 @@ def test_cli_fs_from_time_and_rules(rotor_log, tmp_path, capsys):
     assert "acf" in capsys.readouterr().out
 
 
+def test_cli_keeps_time_column_name_and_unit(tmp_path):
+    rng = np.random.default_rng(3)
+    n = 3000  # 1 kHz in microseconds, resampled to 500 Hz
+    table = pd.DataFrame(
+        {"timestamp": 5_000_000 + 1000 * np.arange(n), "u": rng.standard_normal(n)}
+    )
+    path = tmp_path / "us.csv"
+    table.to_csv(path, index=False)
+    out = tmp_path / "o.csv"
+    code = run_cli(
+        path, "--time-unit", "us", "--resample", 500, "--detrend-window", 4, "--output", out
+    )
+    assert code == 0
+    result = pd.read_csv(out)
+    assert list(result.columns) == ["timestamp", "ac1_u", "var_u"]
+    np.testing.assert_allclose(result["timestamp"], 5_000_000 + 2000 * np.arange(1500))
+    settings = json.loads((tmp_path / "o.json").read_text())
+    assert settings["time_unit"] == "us" and settings["ac1_window"] == 32
+
+
 def test_cli_without_time_column_needs_fs(tmp_path):
     path = tmp_path / "plain.csv"
     pd.DataFrame({"u_act": np.random.default_rng(1).standard_normal(300)}).to_csv(path, index=False)
