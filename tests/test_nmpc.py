@@ -123,6 +123,8 @@ IPOPT_CASES = [
     ("M0.1-swapped", NOMINAL.replace(cart_mass=0.1), NMPCConfig(weight_order="swapped"),
      [0, 1, 2, 3]),
     ("M0.2", NOMINAL.replace(cart_mass=0.2), NMPCConfig(), [0, 1, 3, 4]),
+    ("M0.2-gauss-newton", NOMINAL.replace(cart_mass=0.2), NMPCConfig(hessian="gauss_newton"),
+     [0, 1, 3, 4]),
     ("nominal-multiple-shooting", NOMINAL, NMPCConfig(transcription="multiple_shooting"),
      [0, 1, 2, 3, 4]),
     ("d2.5-multiple-shooting", NOMINAL.replace(destabilizing_amplifier=2.5),
@@ -159,6 +161,22 @@ def test_far_solution_is_an_ipopt_local_optimum():
     assert result.converged, result.status
     polished = ipopt_solve(parameters, NMPCConfig(), STATES[2], 0.3, initial_moves=result.moves)
     np.testing.assert_allclose(result.moves, polished, atol=1e-4, rtol=0)
+
+
+def test_secant_estimate_speeds_up_large_residual_solves():
+    # Far from upright the residuals are large and Gauss-Newton converges linearly; the
+    # structured secant estimate of the second-order term restores fast convergence to the
+    # same stationary point.
+    parameters = NOMINAL.replace(cart_mass=0.2)
+    for z0 in (STATES[2], STATES[3]):
+        iterations = {}
+        for hessian in ("gauss_newton", "structured_secant"):
+            result = CartPoleNMPC(parameters, NMPCConfig(hessian=hessian)).solve(np.array(z0), 0.3)
+            assert result.converged, result.status
+            polished = ipopt_solve(parameters, NMPCConfig(), z0, 0.3, initial_moves=result.moves)
+            np.testing.assert_allclose(result.moves, polished, atol=1e-4, rtol=0)
+            iterations[hessian] = result.iterations
+        assert 2 * iterations["structured_secant"] < iterations["gauss_newton"]
 
 
 def test_multiple_shooting_warm_start_reaches_the_single_shooting_optimum():
@@ -342,6 +360,8 @@ def test_describe_records_every_option():
     ({"prediction_horizon": 0}, "prediction_horizon"),
     ({"state_weights": (1.0, 2.0)}, "state_weights"),
     ({"control_dt": -0.02}, "control_dt"),
+    ({"transcription": "collocation"}, "transcription"),
+    ({"hessian": "exact"}, "hessian"),
 ])
 def test_bad_configuration_is_rejected(changes, message):
     with pytest.raises(ValueError, match=message):

@@ -164,7 +164,7 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
         ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int,
         pointer, pointer, pointer, ctypes.c_double, ctypes.c_double,
         pointer, ctypes.c_double, pointer,
-        pointer, ctypes.c_int, ctypes.c_int, pointer, ctypes.c_int,
+        pointer, ctypes.c_int, ctypes.c_int, ctypes.c_int, pointer, ctypes.c_int,
         ctypes.c_int, ctypes.c_double, ctypes.c_double,
         pointer, pointer, pointer, pointer,
     ]

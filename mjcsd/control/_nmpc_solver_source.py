@@ -61,6 +61,7 @@ typedef struct {
     double free_response[NX];                      /* multiple shooting: defects propagated */
     double defect_l1, defect_max;
     double *node_work;                             /* multiple shooting: 2 x (np+1) x NX */
+    double *secant_work;                           /* single shooting: 2 nc^2 + 5 nc */
 } Problem;
 
 /* One controller sample: `substeps` RK4 steps of the generated model, with Jacobians composed
@@ -270,24 +271,77 @@ static double effort_slope(const Problem *pb, const double *u_seq, const double 
     return slope;
 }
 
-/* Single shooting: Gauss-Newton on U with the states eliminated by simulation, Armijo
-   backtracking on J.  Returns the status; u_out holds the start on entry. */
-static int solve_single_shooting(Problem *pb, double *u_out, int max_iterations, double step_tol,
-                                 double decrease_tol, double *work, double *info, int *iterations)
+/* Structured secant update (Dennis, Gay and Welsch, NL2SOL) of `second`, the estimate of the
+   second-order term sum r_i grad^2 r_i that Gauss-Newton drops: after the step `step`, with
+   y = change of the gradient and y_second = y - (J^T J) step, it sizes `second` down and
+   makes it satisfy second * step = y_second.  Skipped where y^T step <= 0. */
+static void secant_update(int n, double *second, const double *step, const double *y,
+                          const double *y_second, double *work)
+{
+    double ys = 0.0, s_second_s = 0.0, s_y_second = 0.0, v_s = 0.0, size = 1.0;
+    int i, j;
+    for (i = 0; i < n; ++i) {
+        double acc = 0.0;
+        for (j = 0; j < n; ++j) acc += second[i * n + j] * step[j];
+        work[i] = acc;  /* second * step */
+        ys += y[i] * step[i];
+        s_second_s += step[i] * acc;
+        s_y_second += step[i] * y_second[i];
+    }
+    if (!(ys > 0.0)) return;
+    if (s_second_s != 0.0 && fabs(s_y_second / s_second_s) < 1.0) size = fabs(s_y_second / s_second_s);
+    for (i = 0; i < n * n; ++i) second[i] *= size;
+    for (i = 0; i < n; ++i) { work[i] = y_second[i] - size * work[i]; v_s += work[i] * step[i]; }
+    for (i = 0; i < n; ++i)
+        for (j = 0; j < n; ++j)
+            second[i * n + j] += (work[i] * y[j] + y[i] * work[j]) / ys - v_s * y[i] * y[j] / (ys * ys);
+}
+
+/* Single shooting: Newton-type iteration on U with the states eliminated by simulation, Armijo
+   backtracking on J.  The matrix is J^T J (Gauss-Newton); from iteration `secant_from` on
+   (0: never) it is J^T J plus the structured secant estimate of the second-order term, which
+   restores fast convergence where the residuals are large (predicted swing-overs far from the
+   upright), with Gauss-Newton as the fallback whenever the sum is not positive definite.
+   Near the upright Gauss-Newton converges in a few iterations and the estimate would only add
+   noise, hence the late switch.  Returns the status; u_out holds the start on entry. */
+static int solve_single_shooting(Problem *pb, double *u_out, int secant_from, int max_iterations,
+                                 double step_tol, double decrease_tol, double *work, double *info,
+                                 int *iterations)
 {
     const int nc = pb->nc;
-    double *hess = work, *grad = hess + (size_t)nc * nc, *dir = grad + nc, *trial = dir + nc;
+    const size_t nn = (size_t)nc * nc;
+    double *hess = work, *grad = hess + nn, *dir = grad + nc, *trial = dir + nc;
+    double *second = pb->secant_work, *matrix = second + nn, *grad_old = matrix + nn;
+    double *step = grad_old + nc, *y = step + nc, *y_second = y + nc, *scratch = y_second + nc;
     double cost = evaluate(pb, u_out, 0, 0, 0, 0, 0);
-    int it, i;
+    int it, i, j, have_step = 0;
     if (!isfinite(cost)) return STATUS_NONFINITE;
+    memset(second, 0, nn * sizeof(double));
     for (it = 1; it <= max_iterations; ++it) {
-        double step_norm, slope, alpha = 1.0, trial_cost;
+        double step_norm, slope = 0.0, alpha = 1.0, trial_cost;
+        int use_second = 0;
         evaluate(pb, u_out, 0, 0, hess, grad, 0);
         info[INFO_GRADIENT_NORM] = 2.0 * max_abs(nc, grad);
-        if (cholesky_step(nc, hess, grad, dir)) return STATUS_NOT_POSITIVE_DEFINITE;
+        if (secant_from > 0 && have_step) {
+            for (i = 0; i < nc; ++i) {
+                double acc = 0.0;
+                for (j = 0; j < nc; ++j) acc += hess[i * nc + j] * step[j];
+                y[i] = grad[i] - grad_old[i];
+                y_second[i] = y[i] - acc;
+            }
+            secant_update(nc, second, step, y, y_second, scratch);
+            for (i = 0; i < (int)nn; ++i) matrix[i] = hess[i] + second[i];
+            if (it >= secant_from && !cholesky_step(nc, matrix, grad, dir)) {
+                for (i = 0; i < nc; ++i) slope += 2.0 * grad[i] * dir[i];
+                use_second = slope < 0.0;
+            }
+        }
+        if (!use_second) {
+            if (cholesky_step(nc, hess, grad, dir)) return STATUS_NOT_POSITIVE_DEFINITE;
+            slope = 0.0;
+            for (i = 0; i < nc; ++i) slope += 2.0 * grad[i] * dir[i];
+        }
         step_norm = max_abs(nc, dir);
-        slope = 0.0;
-        for (i = 0; i < nc; ++i) slope += 2.0 * grad[i] * dir[i];
         *iterations = it;
         if (step_norm <= step_tol * (1.0 + max_abs(nc, u_out)) || -slope <= decrease_tol * (1.0 + cost)) {
             /* Converged (or at the round-off floor of the sensitivities, which for the unstable
@@ -304,6 +358,9 @@ static int solve_single_shooting(Problem *pb, double *u_out, int max_iterations,
             alpha *= 0.5;
             if (alpha < 1e-12) return STATUS_LINE_SEARCH_FAILED;
         }
+        for (i = 0; i < nc; ++i) step[i] = trial[i] - u_out[i];
+        memcpy(grad_old, grad, (size_t)nc * sizeof(double));
+        have_step = 1;
         memcpy(u_out, trial, (size_t)nc * sizeof(double));
         info[INFO_LAST_STEP_NORM] = alpha * step_norm;
         /* Far from the upright the Gauss-Newton matrix of the unstable pendulum can be so badly
@@ -391,7 +448,7 @@ static int solve_multiple_shooting(Problem *pb, double *u_out, double *nodes, in
 int mjcsd_nmpc_solve(int np, int nc, int substeps, double dt, int first_move_penalised,
                      const double *params, const double *q, const double *p, double r, double s,
                      const double *z0, double u_prev, const double *ref,
-                     const double *u_init, int robust, int multiple_shooting,
+                     const double *u_init, int robust, int multiple_shooting, int secant_from,
                      const double *nodes_init, int have_nodes,
                      int max_iterations, double step_tol, double decrease_tol,
                      double *u_out, double *states_out, double *nodes_out, double *info)
@@ -411,12 +468,14 @@ int mjcsd_nmpc_solve(int np, int nc, int substeps, double dt, int first_move_pen
     info[INFO_COST_LINEAR_START] = NAN;
 
     block = (double *)malloc(sizeof(double) * ((size_t)nc * nc + 5 * (size_t)nc + 2 * (size_t)NX * nc
-                                               + (size_t)np * (NX * NX + 2 * NX) + 2 * node_size));
+                                               + (size_t)np * (NX * NX + 2 * NX) + 2 * node_size
+                                               + 2 * (size_t)nc * nc + 5 * (size_t)nc));
     if (!block) { info[INFO_STATUS] = STATUS_OUT_OF_MEMORY; return STATUS_OUT_OF_MEMORY; }
     work = block; u_lin = work + (size_t)nc * nc + 3 * (size_t)nc;
     pb.sens = u_lin + nc; pb.sens_next = pb.sens + (size_t)NX * nc;
     pb.a_all = pb.sens_next + (size_t)NX * nc; pb.b_all = pb.a_all + (size_t)np * NX * NX;
     pb.d_all = pb.b_all + (size_t)np * NX; pb.node_work = pb.d_all + (size_t)np * NX;
+    pb.secant_work = pb.node_work + 2 * node_size;
 
     memcpy(u_out, u_init, (size_t)nc * sizeof(double));
     cost = evaluate(&pb, u_out, 0, 0, 0, 0, 0);
@@ -445,8 +504,8 @@ int mjcsd_nmpc_solve(int np, int nc, int substeps, double dt, int first_move_pen
         status = solve_multiple_shooting(&pb, u_out, nodes_out, max_iterations, step_tol,
                                          decrease_tol, work, info, &iterations);
     } else {
-        status = solve_single_shooting(&pb, u_out, max_iterations, step_tol, decrease_tol, work,
-                                       info, &iterations);
+        status = solve_single_shooting(&pb, u_out, secant_from, max_iterations, step_tol, decrease_tol,
+                                       work, info, &iterations);
     }
 
 done:

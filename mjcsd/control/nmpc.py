@@ -30,6 +30,7 @@ from mjcsd.systems.cartpole_parameters import (
 WEIGHT_ORDERS = ("paper", "swapped")
 INITIAL_GUESSES = ("shifted", "robust")
 TRANSCRIPTIONS = ("single_shooting", "multiple_shooting")
+HESSIANS = ("structured_secant", "gauss_newton")
 # Position in z = [x, xdot, theta, thetadot] of the state that each diagonal entry weighs.
 _WEIGHT_ORDER_INDEX = {"paper": (0, 1, 2, 3), "swapped": (0, 2, 1, 3)}
 
@@ -65,6 +66,14 @@ class NMPCConfig:
         constraints (Gauss-Newton SQP, condensed, L1-merit line search), warm-started from the
         previous solution's states shifted.  Both have the same local optima; they differ in
         which one an iteration from a given start reaches.
+    hessian: the single-shooting iteration's matrix.  "gauss_newton": J^T J, whose convergence
+        is linear and slow (100-250 iterations) where the residuals are large, as at the distant
+        optima the shifted start can reach; "structured_secant": Gauss-Newton for the first
+        iterations (near the upright it converges in 2-5), then from iteration
+        ``secant_from_iteration`` on J^T J plus a secant estimate of the dropped second-order
+        term (NL2SOL's update, accumulated from the first step), falling back to Gauss-Newton
+        where that is not positive definite.  Both stop at the same stationary points.
+        Multiple shooting always uses Gauss-Newton.
     max_iterations: Gauss-Newton iterations per solve; 1 gives a one-iteration (real-time
         iteration) scheme, which is not the paper's "solved to convergence".
     step_tolerance: converged when the largest Gauss-Newton step component is at most
@@ -88,14 +97,16 @@ class NMPCConfig:
     weight_order: str = "paper"
     initial_guess: str = "shifted"
     transcription: str = "single_shooting"
+    hessian: str = "structured_secant"
+    secant_from_iteration: int = 6
     first_move_penalised: bool = True
-    max_iterations: int = 100
+    max_iterations: int = 300
     step_tolerance: float = 1e-8  # relative
     decrease_tolerance: float = 1e-15  # relative, a few machine epsilons
 
     def __post_init__(self) -> None:
         for name in ("prediction_horizon", "control_horizon", "integration_substeps",
-                     "max_iterations"):
+                     "max_iterations", "secant_from_iteration"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -119,6 +130,8 @@ class NMPCConfig:
         if self.transcription not in TRANSCRIPTIONS:
             raise ValueError(
                 f"transcription must be one of {TRANSCRIPTIONS}, got {self.transcription!r}")
+        if self.hessian not in HESSIANS:
+            raise ValueError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
         if self.initial_guess not in INITIAL_GUESSES:
             raise ValueError(
                 f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}")
@@ -251,7 +264,9 @@ class CartPoleNMPC:
             self._parameter_vector, self._q, self._p, config.effort_weight, config.rate_weight,
             state, float(previous_command), reference_array,
             initial_moves, int(config.initial_guess == "robust"),
-            int(config.transcription == "multiple_shooting"), initial_nodes, int(have_nodes),
+            int(config.transcription == "multiple_shooting"),
+            config.secant_from_iteration if config.hessian == "structured_secant" else 0,
+            initial_nodes, int(have_nodes),
             config.max_iterations, config.step_tolerance, config.decrease_tolerance,
             moves, states, nodes, info)
         held = np.minimum(np.arange(config.prediction_horizon), config.control_horizon - 1)
