@@ -3,7 +3,7 @@
 Each episode runs the NMPC (50 Hz) on a MuJoCo-free plant written here: the paper's equations
 with the first-order actuator (tau = 33.3 ms), RK4 at 100 Hz, white measurement noise of the
 paper's scales (Section III-A-1), on the Table I conditions (nominal, d = 2.5, 3, M = 0.2, 0.1).
-For each solver variant (initial guess x transcription) it prints the median, p95 and maximum
+For each solver variant (initial guess, transcription, Hessian) it prints the median, p95 and maximum
 solve time (the whole `solve` call from Python), iterations, unconverged solves and escapes; then a few IPOPT solves of the
 same problem for comparison, and the time to build the solver from an empty cache.
 
@@ -109,10 +109,11 @@ def main(argv=None) -> None:
     print(f"build from an empty cache: code generation {codegen_s * 1e3:.0f} ms, "
           f"gcc {' '.join(_nmpc_build.COMPILE_FLAGS)} + load {compile_s * 1e3:.0f} ms")
 
-    variants = [NMPCConfig(), NMPCConfig(initial_guess="robust"),
+    variants = [NMPCConfig(), NMPCConfig(hessian="gauss_newton"), NMPCConfig(initial_guess="robust"),
                 NMPCConfig(transcription="multiple_shooting")]
     for config in variants:
-        label = f"{config.initial_guess}/{config.transcription}"
+        label = (f"{config.initial_guess}/{config.transcription}"
+                 + (f"/{config.hessian}" if config.transcription == "single_shooting" else ""))
         times, iterations, converged, escapes = [], [], [], []
         runs = [(c, seed) for c in CONDITIONS for seed in range(args.seeds)]
         for (name, parameters, z0), seed in tqdm(runs, desc=label, leave=False):
