@@ -131,15 +131,16 @@ def _finite_parts(x, window: int, name: str, what: str):
     """``(shape, one_d, [(channel, start, finite_column), ...])``, checking that ``window``
     fits the finite part of every channel."""
     channels, one_d = _as_channels(x, name)
+    by_channel = np.ascontiguousarray(channels.T)  # one pass, then contiguous columns
     parts = []
     for channel in range(channels.shape[1]):
-        column = channels[:, channel]
+        column = by_channel[channel]
         start = _finite_start(column, channel, name)
         length = column.size - start
         if window > length:
             where = "the signal" if start == 0 else f"the finite part of channel {channel}"
             raise ValueError(f"{what} {window} is longer than {where} ({length} samples)")
-        parts.append((channel, start, np.ascontiguousarray(column[start:])))
+        parts.append((channel, start, column[start:]))
     return channels.shape, one_d, parts
 
 
@@ -216,7 +217,7 @@ def _accurate(prefix_at_end, centred_square_sum, factor: float):
     return prefix_at_end * factor < centred_square_sum
 
 
-def _robust(x, window, blocked, exact):
+def _robust(x, window, blocked, exact, out):
     """Run ``blocked(block)`` -> (values, accurate) over all windows; retry the inaccurate ones
     with short rows (one window per row offset), then recompute what is left exactly."""
     values, accurate = blocked(None)
@@ -229,7 +230,7 @@ def _robust(x, window, blocked, exact):
         redo = np.flatnonzero(~accurate)
         if redo.size:
             values[redo] = exact(redo + window - 1)
-    out = np.full(x.size, np.nan)
+    out[: window - 1] = np.nan
     out[window - 1 :] = values
     return out
 
@@ -267,13 +268,15 @@ def _ac1_exact_windows(x: np.ndarray, window: int, estimator: str, ends: np.ndar
     return result
 
 
-def _ac1_finite(x: np.ndarray, window: int, estimator: str) -> np.ndarray:
-    """Rolling AC1 of a finite 1-D signal with ``len(x) >= window``; first window-1 are NaN."""
+def _ac1_finite(x: np.ndarray, window: int, estimator: str, out: np.ndarray) -> np.ndarray:
+    """Rolling AC1 of a finite 1-D signal with ``len(x) >= window`` into ``out`` (same length);
+    the first window-1 are NaN."""
     return _robust(
         x,
         window,
         lambda block: _ac1_blocked(x, window, estimator, block),
         lambda ends: _ac1_exact_windows(x, window, estimator, ends),
+        out,
     )
 
 
@@ -324,8 +327,8 @@ def _ac1_blocked(x: np.ndarray, window: int, estimator: str, block: int | None):
     return values.ravel()[: rows.outputs], accurate.ravel()[: rows.outputs]
 
 
-def _variance_finite(x: np.ndarray, window: int, ddof: int) -> np.ndarray:
-    """Rolling variance of a finite 1-D signal with ``len(x) >= window``."""
+def _variance_finite(x: np.ndarray, window: int, ddof: int, out: np.ndarray) -> np.ndarray:
+    """Rolling variance of a finite 1-D signal with ``len(x) >= window`` into ``out``."""
 
     def exact(ends):
         windows = sliding_window_view(x, window)
@@ -337,7 +340,7 @@ def _variance_finite(x: np.ndarray, window: int, ddof: int) -> np.ndarray:
             result[first : first + chunk] = (samples - samples[:, :1]).var(axis=1, ddof=ddof)
         return result
 
-    return _robust(x, window, lambda block: _variance_blocked(x, window, ddof, block), exact)
+    return _robust(x, window, lambda block: _variance_blocked(x, window, ddof, block), exact, out)
 
 
 def _variance_blocked(x: np.ndarray, window: int, ddof: int, block: int | None):
@@ -363,8 +366,9 @@ def _variance_blocked(x: np.ndarray, window: int, ddof: int, block: int | None):
     return values.ravel()[: rows.outputs], accurate.ravel()[: rows.outputs]
 
 
-def _detrend_finite(x: np.ndarray, detrend_window: int) -> np.ndarray:
-    out = np.full(x.size, np.nan)
+def _detrend_finite(x: np.ndarray, detrend_window: int, out: np.ndarray) -> np.ndarray:
+    """Trailing moving-average detrend of a finite 1-D signal into ``out`` (same length)."""
+    out[: detrend_window - 1] = np.nan
     if detrend_window == 1:
         out[:] = 0.0
         return out
@@ -393,11 +397,16 @@ def _detrend_finite(x: np.ndarray, detrend_window: int) -> np.ndarray:
 
 
 def _per_channel(x, window, name, what, compute):
+    """Apply ``compute(finite_column, out_slice)`` per channel; the result has ``x``'s shape.
+
+    Channels are computed into contiguous rows of a ``(channels, samples)`` buffer, returned
+    transposed (a Fortran-ordered ``(samples, channels)`` array): no strided writes."""
     shape, one_d, parts = _finite_parts(x, window, name, what)
-    out = np.full(shape, np.nan)
+    out = np.empty(shape[::-1])
     for channel, start, column in parts:
-        out[start:, channel] = compute(column)
-    return out[:, 0] if one_d else out
+        out[channel, :start] = np.nan
+        compute(column, out[channel, start:])
+    return out[0] if one_d else out.T
 
 
 # ---------------------------------------------------------------------------------------------
@@ -418,7 +427,7 @@ def moving_average_detrend(x, detrend_window: int) -> np.ndarray:
         detrend_window,
         "x",
         "detrend window D =",
-        lambda column: _detrend_finite(column, detrend_window),
+        lambda column, out: _detrend_finite(column, detrend_window, out),
     )
 
 
@@ -437,7 +446,11 @@ def rolling_ac1(x, window: int, estimator: str = "pearson") -> np.ndarray:
     window = _check_int(window, "AC1 window W", 3)
     estimator = _check_estimator(estimator)
     return _per_channel(
-        x, window, "x", "AC1 window W =", lambda column: _ac1_finite(column, window, estimator)
+        x,
+        window,
+        "x",
+        "AC1 window W =",
+        lambda column, out: _ac1_finite(column, window, estimator, out),
     )
 
 
@@ -452,7 +465,11 @@ def rolling_variance(x, window: int, ddof: int = 1) -> np.ndarray:
     ddof = _check_int(ddof, "ddof", 0)
     window = _check_int(window, "variance window W", max(2, ddof + 1))
     return _per_channel(
-        x, window, "x", "variance window W =", lambda column: _variance_finite(column, window, ddof)
+        x,
+        window,
+        "x",
+        "variance window W =",
+        lambda column, out: _variance_finite(column, window, ddof, out),
     )
 
 
@@ -477,12 +494,13 @@ def resilience_indicator(
     shape, one_d, parts = _finite_parts(
         x, warm_up, "x", f"detrend window D + AC1 window W - 1 = {detrend_window} + {window} - 1 ="
     )
-    out = np.full(shape, np.nan)
+    out = np.empty(shape[::-1])
     for channel, start, column in parts:
-        detrended = _detrend_finite(column, detrend_window)
         offset = start + detrend_window - 1
-        out[offset:, channel] = _ac1_finite(detrended[detrend_window - 1 :], window, estimator)
-    return out[:, 0] if one_d else out
+        out[channel, :offset] = np.nan
+        detrended = _detrend_finite(column, detrend_window, np.empty(column.size))
+        _ac1_finite(detrended[detrend_window - 1 :], window, estimator, out[channel, offset:])
+    return out[0] if one_d else out.T
 
 
 def median_ac1(ac1) -> float | np.ndarray:
@@ -902,7 +920,8 @@ def ar1_detrend_window(
             f"detrended samples of {series.size}"
         )
     for detrend_window in range(2, max_detrend_window + 1):
-        detrended = _detrend_finite(series, detrend_window)[detrend_window - 1 :]
+        detrended = _detrend_finite(series, detrend_window, np.empty(series.size))
+        detrended = detrended[detrend_window - 1 :]
         phi, residuals = fit_ar1(detrended)
         statistic, p_value = ljung_box(residuals, lags, fitted_parameters=1)
         if p_value > significance:
