@@ -35,7 +35,7 @@ import dataclasses
 import math
 import sys
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -601,17 +601,18 @@ def loe_table(runs: pd.DataFrame, keys: Sequence[str] = ("trajectory", "lambda")
     return table[lead + [c for c in table.columns if c not in lead]]
 
 
-def hover_ac1_trend(runs: pd.DataFrame) -> dict[str, Any]:
-    """Does the damaged rotor's hover AC1 rise with LOE?  Spearman's rank correlation between
-    LOE and each tracked hover run's median AC1 (runs are independent, so its p-value holds)."""
+def hover_ac1_trend(runs: pd.DataFrame, rotor: int | None = None) -> dict[str, Any]:
+    """Does hover AC1 rise with LOE?  Spearman's rank correlation between LOE and each tracked
+    hover run's median AC1 of `rotor` (default: the damaged one); runs are independent, so its
+    p-value holds."""
     hover = runs[(runs["trajectory"] == "hover") & (runs["outcome"] == TRACKED)]
     if hover.empty:
         return {"rho": math.nan, "p_value": math.nan, "n": 0}
-    rotor = int(hover["rotor"].iloc[0])
+    rotor = int(hover["rotor"].iloc[0]) if rotor is None else rotor
     ac1 = hover[f"median_ac1_rotor{rotor}"].to_numpy(float)
     loe = 1.0 - hover["lambda"].to_numpy(float)
     finite = np.isfinite(ac1)
-    if finite.sum() < 3 or len(np.unique(loe[finite])) < 2:
+    if finite.sum() < 3 or len(np.unique(loe[finite])) < 2 or len(np.unique(ac1[finite])) < 2:
         return {"rho": math.nan, "p_value": math.nan, "n": int(finite.sum())}
     from scipy import stats  # here, not at the top: it alone doubles the scripts' start-up time
 
@@ -664,6 +665,15 @@ def paper_comparison(table: pd.DataFrame, runs: pd.DataFrame) -> str:
                  f"(p = {_fmt(trend['p_value'], 2)}, n = {trend['n']})", verdict(rising)))
     lines += ["| paper's statement | paper | this simulator | agrees |", "|---|---|---|---|"]
     lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    if not hover.empty:
+        per_rotor = []
+        for j in (1, 2, 3, 4):
+            rotor_trend = hover_ac1_trend(runs, rotor=j)
+            medians = ", ".join(f"{_fmt(r[f'median_ac1_rotor{j}'])}" for _, r in hover.iterrows())
+            per_rotor.append(f"rotor {j}: {medians} (rho {_fmt(rotor_trend['rho'])}, "
+                             f"p = {_fmt(rotor_trend['p_value'], 2)})")
+        lines += ["", "Hover median AC1 per rotor, LOE " + ", ".join(f"{v:g}" for v in hover["loe_pct"])
+                  + " %: " + "; ".join(per_rotor) + "."]
     first = table.iloc[0] if len(table) else None
     if first is not None:
         lines += ["", f"Conditions: damaged rotor {first['rotor']}, top rotor speed {first['omega_max']:g} rad/s, "
