@@ -5,8 +5,8 @@ MuJoCo's renderer with the model's own visual settings (4x multisampling, 4096 s
 shadows and reflections on) against `mjcsd.render`'s fast settings; the same with the scene
 decorations (reference path, trail); and the whole video pipeline (`render_episode`: scene,
 indicator panel, H.264 encoding).  Each figure is the median of ``--repeats`` timed runs, as
-wall-clock frames/s and as frames per CPU second of this process (the encoder's own process is
-not counted in the latter), since the machine may be shared: on one free core, frames per CPU
+wall-clock frames/s and as frames per CPU second of this process (the encoder, ffmpeg in its own
+process, is reported apart), since the machine may be shared: on one free core, frames per CPU
 second is the wall-clock rate.  Mesa's llvmpipe renders in one thread (``LP_NUM_THREADS=0``,
 set by `mjcsd._gl` unless already set).  The flight is replayed, not
 simulated: a lemniscate of Gerono path with a level attitude.
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import tempfile
 import time
@@ -52,16 +53,22 @@ def lemniscate_record(duration_s: float) -> EpisodeRecord:
         duration_s=duration_s, wall_time_s=0.0)
 
 
-def timed(function, repeats: int) -> tuple[float, float]:
-    """Median (wall seconds, CPU seconds) of `function()` over `repeats` runs after one warm-up."""
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # finished children: the encoder
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed(function, repeats: int) -> tuple[float, float, float]:
+    """Median (wall, this process's CPU, encoder CPU) seconds of `function()` over `repeats` runs after one warm-up."""
     function()
-    walls, cpus = [], []
+    walls, cpus, encoder = [], [], []
     for _ in range(repeats):
-        wall, cpu = time.perf_counter(), time.process_time()
+        wall, cpu, children = time.perf_counter(), time.process_time(), _children_cpu()
         function()
         walls.append(time.perf_counter() - wall)
         cpus.append(time.process_time() - cpu)
-    return statistics.median(walls), statistics.median(cpus)
+        encoder.append(_children_cpu() - children)
+    return statistics.median(walls), statistics.median(cpus), statistics.median(encoder)
 
 
 def main() -> None:
@@ -135,8 +142,11 @@ def main() -> None:
     cases.append((f"panel alone {width}x{height - scene_height}", lambda: [panel.draw(float(t)) for t in times]))
     for label, run in cases:
         frames = len(slow_times) if "model's visual settings" in label else len(times)
-        wall, cpu = timed(run, args.repeats)
-        print(f"  {label:80s} {frames / wall:6.1f} frames/s wall, {frames / max(cpu, 1e-9):6.1f} per CPU s")
+        wall, cpu, encoder = timed(run, args.repeats)
+        line = f"  {label:80s} {frames / wall:6.1f} frames/s wall, {frames / max(cpu, 1e-9):6.1f} per CPU s"
+        if encoder > 0:
+            line += f" (the encoder process: {frames / encoder:6.1f} per CPU s)"
+        print(line)
 
 
 if __name__ == "__main__":

@@ -164,7 +164,7 @@ def backend_status() -> BackendStatus:
     here = _probe_here()
     if here is None:
         return BackendStatus(True, current, True, f"{_label(current)} in this process")
-    problems = [f"{_label(current) if current not in _DISABLED else 'here'}: {here}"]
+    problems = [here if current in _DISABLED else f"{_label(current)}: {here}"]
     if ASKED is None:  # an explicit MUJOCO_GL is never replaced by another backend
         for backend in BACKENDS:
             if backend == current:

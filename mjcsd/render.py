@@ -680,3 +680,36 @@ def video_request(args: argparse.Namespace) -> bool:
 def video_seeds(args: argparse.Namespace, seeds: Sequence[int]) -> list[int]:
     """The seeds of a condition to render (after `add_video_arguments(default_on=False)`)."""
     return list(seeds)[: getattr(args, "video_seeds", 0)]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m mjcsd.render``: say how this machine renders; ``--clip PATH`` also writes a test video."""
+    parser = argparse.ArgumentParser(prog="python -m mjcsd.render", description=main.__doc__.split(":", 1)[1].strip())
+    parser.add_argument("--clip", metavar="PATH", help="write a 2-second test video of the quadrotor scene here")
+    args = parser.parse_args(argv)
+    available, reason = render_available()
+    print(("renders: " if available else "cannot render: ") + reason)
+    if not available:
+        return 1
+    if args.clip:
+        import mujoco
+
+        from mjcsd.episode import EpisodeRecord, IndicatorSettings
+
+        scene = Path(__file__).resolve().parents[1] / "assets" / "scene.xml"
+        model = mujoco.MjModel.from_xml_path(str(scene))
+        t = np.arange(1, 501) / 250.0
+        qpos = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (len(t), 1))
+        qpos[:, 0], qpos[:, 1] = np.cos(np.pi * t) - 1.0, np.sin(np.pi * t)  # a 1 m circle in 2 s
+        ac1 = np.full((len(t), 1), np.nan)
+        ac1[26:, 0] = np.linspace(0.2, 0.9, len(t) - 26)
+        record = EpisodeRecord("tracked", "tracked", None, None, t, {"qpos": qpos}, np.zeros((len(t), 1)), ac1,
+                               IndicatorSettings(3, 24, ("test",)), 0, 2.0, 0.0)
+        path = render_episode(record, model, args.clip, camera="chase", fault="test clip (not a flight)",
+                              decorations=SceneDecorations(trail=qpos[:, :3]), hold_s=0.0)
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
