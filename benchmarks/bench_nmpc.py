@@ -3,9 +3,10 @@
 Each episode runs the NMPC (50 Hz) on a MuJoCo-free plant written here: the paper's equations
 with the first-order actuator (tau = 33.3 ms), RK4 at 100 Hz, white measurement noise of the
 paper's scales (Section III-A-1), on the Table I conditions (nominal, d = 2.5, 3, M = 0.2, 0.1).
-For each solver variant (initial guess, transcription, Hessian) it prints the median, p95 and maximum
-solve time (the whole `solve` call from Python), iterations, unconverged solves and escapes; then a few IPOPT solves of the
-same problem for comparison, and the time to build the solver from an empty cache.
+For each solver variant (initial guess, transcription, Hessian) it prints the median, p95 and
+maximum solve time (the whole `solve` call from Python), iterations, unconverged solves and
+escapes; then a few IPOPT solves of the same problem for comparison, and the time to build the
+solver from an empty cache.
 
     .venv/bin/python benchmarks/bench_nmpc.py [--seconds 10] [--seeds 2]
 """
@@ -45,12 +46,21 @@ def plant_derivative(s, command, p: CartPoleParameters):
     """d/dt [x, xdot, theta, thetadot, u_act]: the paper's eqs. (cartpole with d, actuator)."""
     _, xdot, theta, thetadot, force = s
     coupling = p.pole_mass * p.pole_length * np.cos(theta)
-    mass = np.array([[p.cart_mass + p.pole_mass, coupling],
-                     [coupling, p.pole_inertia + p.pole_mass * p.pole_length ** 2]])
-    forces = np.array([
-        force - p.cart_friction * xdot + p.pole_mass * p.pole_length * np.sin(theta) * thetadot ** 2,
-        -p.pole_damping * thetadot
-        + p.pole_mass * p.pole_length * p.gravity * np.sin(theta) * p.destabilizing_amplifier])
+    mass = np.array(
+        [
+            [p.cart_mass + p.pole_mass, coupling],
+            [coupling, p.pole_inertia + p.pole_mass * p.pole_length**2],
+        ]
+    )
+    forces = np.array(
+        [
+            force
+            - p.cart_friction * xdot
+            + p.pole_mass * p.pole_length * np.sin(theta) * thetadot**2,
+            -p.pole_damping * thetadot
+            + p.pole_mass * p.pole_length * p.gravity * np.sin(theta) * p.destabilizing_amplifier,
+        ]
+    )
     xddot, thetaddot = np.linalg.solve(mass, forces)
     return np.array([xdot, xddot, thetadot, thetaddot, (command - force) / p.actuator_tau])
 
@@ -62,7 +72,7 @@ def episode(controller, parameters, z0, seconds, rng):
     sigma = np.array(CartPoleSensing().as_vector())
     controller.reset()
     times, iterations, converged = [], [], []
-    for sample in range(int(round(seconds * SIMULATION_RATE_HZ / CONTROL_HOLD_STEPS))):
+    for sample in range(round(seconds * SIMULATION_RATE_HZ / CONTROL_HOLD_STEPS)):
         command = controller.act(s[:4] + rng.normal(0.0, sigma))
         solve = controller.last_solve
         times.append(solve.solve_time_s)
@@ -102,34 +112,46 @@ def time_compile() -> tuple[float, float]:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=positive_float, default=10.0, help="episode length [s]")
-    parser.add_argument("--seeds", type=positive_int, default=2, help="noisy episodes per condition")
+    parser.add_argument(
+        "--seeds", type=positive_int, default=2, help="noisy episodes per condition"
+    )
     args = parser.parse_args(argv)
 
     codegen_s, compile_s = time_compile()
-    print(f"build from an empty cache: code generation {codegen_s * 1e3:.0f} ms, "
-          f"gcc {' '.join(_nmpc_build.COMPILE_FLAGS)} + load {compile_s * 1e3:.0f} ms")
+    print(
+        f"build from an empty cache: code generation {codegen_s * 1e3:.0f} ms, "
+        f"gcc {' '.join(_nmpc_build.COMPILE_FLAGS)} + load {compile_s * 1e3:.0f} ms"
+    )
 
-    variants = [NMPCConfig(), NMPCConfig(hessian="gauss_newton"), NMPCConfig(initial_guess="robust"),
-                NMPCConfig(transcription="multiple_shooting")]
+    variants = [
+        NMPCConfig(),
+        NMPCConfig(hessian="gauss_newton"),
+        NMPCConfig(initial_guess="robust"),
+        NMPCConfig(transcription="multiple_shooting"),
+    ]
     for config in variants:
-        label = (f"{config.initial_guess}/{config.transcription}"
-                 + (f"/{config.hessian}" if config.transcription == "single_shooting" else ""))
+        label = f"{config.initial_guess}/{config.transcription}" + (
+            f"/{config.hessian}" if config.transcription == "single_shooting" else ""
+        )
         times, iterations, converged, escapes = [], [], [], []
         runs = [(c, seed) for c in CONDITIONS for seed in range(args.seeds)]
         for (name, parameters, z0), seed in tqdm(runs, desc=label, leave=False):
             controller = CartPoleNMPC(parameters, config)
-            t, it, ok, escape = episode(controller, parameters, z0, args.seconds,
-                                        np.random.default_rng(seed))
+            t, it, ok, escape = episode(
+                controller, parameters, z0, args.seconds, np.random.default_rng(seed)
+            )
             times += t
             iterations += it
             converged += ok
             if escape is not None:
                 escapes.append(f"{name} seed {seed} at {escape:.2f} s")
         micro = np.array(times) * 1e6
-        print(f"{label}: {len(micro)} solves, median {np.median(micro):.0f} us, "
-              f"p95 {np.percentile(micro, 95):.0f} us, max {micro.max():.0f} us; iterations "
-              f"mean {np.mean(iterations):.2f}, max {max(iterations)}; not converged "
-              f"{len(converged) - sum(converged)}; escaped: {', '.join(escapes) or 'none'}")
+        print(
+            f"{label}: {len(micro)} solves, median {np.median(micro):.0f} us, "
+            f"p95 {np.percentile(micro, 95):.0f} us, max {micro.max():.0f} us; iterations "
+            f"mean {np.mean(iterations):.2f}, max {max(iterations)}; not converged "
+            f"{len(converged) - sum(converged)}; escaped: {', '.join(escapes) or 'none'}"
+        )
 
     z0 = np.array([0.1, 0.0, 0.0, 0.0])
     ipopt_solve(NOMINAL, NMPCConfig(), z0)  # builds the NLP once
@@ -138,8 +160,10 @@ def main(argv=None) -> None:
         start = time.perf_counter()
         ipopt_solve(NOMINAL, NMPCConfig(), z0 + np.random.default_rng(0).normal(0, 0.01, 4))
         durations.append(time.perf_counter() - start)
-    print(f"IPOPT (exact Hessian, from Python, NLP built once) on the same problem: median "
-          f"{np.median(durations) * 1e3:.1f} ms over {len(durations)} solves")
+    print(
+        f"IPOPT (exact Hessian, from Python, NLP built once) on the same problem: median "
+        f"{np.median(durations) * 1e3:.1f} ms over {len(durations)} solves"
+    )
     print(f"(machine shared with other jobs; load average {os.getloadavg()[0]:.1f})")
 
 

@@ -29,12 +29,21 @@ def paper_derivative(z, force, p: CartPoleParameters):
     """dz/dt from the paper's eq. cartpole (with d), mass matrix solved by numpy."""
     _, xdot, theta, thetadot = z
     coupling = p.pole_mass * p.pole_length * np.cos(theta)
-    mass = np.array([[p.cart_mass + p.pole_mass, coupling],
-                     [coupling, p.pole_inertia + p.pole_mass * p.pole_length ** 2]])
-    forces = np.array([
-        force - p.cart_friction * xdot + p.pole_mass * p.pole_length * np.sin(theta) * thetadot ** 2,
-        -p.pole_damping * thetadot
-        + p.pole_mass * p.pole_length * p.gravity * np.sin(theta) * p.destabilizing_amplifier])
+    mass = np.array(
+        [
+            [p.cart_mass + p.pole_mass, coupling],
+            [coupling, p.pole_inertia + p.pole_mass * p.pole_length**2],
+        ]
+    )
+    forces = np.array(
+        [
+            force
+            - p.cart_friction * xdot
+            + p.pole_mass * p.pole_length * np.sin(theta) * thetadot**2,
+            -p.pole_damping * thetadot
+            + p.pole_mass * p.pole_length * p.gravity * np.sin(theta) * p.destabilizing_amplifier,
+        ]
+    )
     xddot, thetaddot = np.linalg.solve(mass, forces)
     return np.array([xdot, xddot, thetadot, thetaddot])
 
@@ -59,42 +68,52 @@ def predict(z0, inputs, p, config: NMPCConfig):
     return np.array(states)
 
 
-def paper_cost(z0, moves, previous_command, p, config: NMPCConfig, reference=np.zeros(4)):
+def paper_cost(z0, moves, previous_command, p, config: NMPCConfig, reference=(0.0, 0.0, 0.0, 0.0)):
     """J as NMPCConfig documents it, evaluated term by term."""
     q, terminal = config.weights_in_state_order()
+    reference = np.asarray(reference, dtype=float)
     horizon, free = config.prediction_horizon, config.control_horizon
     inputs = [moves[min(k, free - 1)] for k in range(horizon)]
     states = predict(z0, inputs, p, config)
-    cost = sum((states[k] - reference) @ np.diag(q) @ (states[k] - reference)
-               for k in range(1, horizon))
+    cost = sum(
+        (states[k] - reference) @ np.diag(q) @ (states[k] - reference) for k in range(1, horizon)
+    )
     cost += (states[horizon] - reference) @ np.diag(terminal) @ (states[horizon] - reference)
     previous = previous_command
     for k, u in enumerate(inputs):
         if config.first_move_penalised or k > 0:
-            cost += config.effort_weight * u ** 2 + config.rate_weight * (u - previous) ** 2
+            cost += config.effort_weight * u**2 + config.rate_weight * (u - previous) ** 2
         previous = u
     return cost
 
 
-def closed_loop(controller, z0, p, seconds, actuator_tau=None, rng=None, sensing=CartPoleSensing()):
+def closed_loop(controller, z0, p, seconds, actuator_tau=None, rng=None, sensing=None):
     """A MuJoCo-free plant: paper's equations + optional first-order actuator, RK4 at 100 Hz."""
     h, hold = 0.01, 2
+    sigma = (sensing or CartPoleSensing()).as_vector()
     z = np.asarray(z0, dtype=float)
     u_act = 0.0
     controller.reset()
     states, commands = [z], []
-    for _ in range(int(round(seconds / (h * hold)))):
-        measured = z if rng is None else z + rng.normal(0.0, sensing.as_vector())
+    for _ in range(round(seconds / (h * hold))):
+        measured = z if rng is None else z + rng.normal(0.0, sigma)
         command = controller.act(measured)
         commands.append(command)
         for _ in range(hold):
             if actuator_tau is None:
                 z = rk4(z, command, p, h)
             else:  # RK4 on the augmented state [z, u_act]
-                def f(s):
-                    return np.append(paper_derivative(s[:4], s[4], p), (command - s[4]) / actuator_tau)
+
+                def f(s, command=command):
+                    return np.append(
+                        paper_derivative(s[:4], s[4], p), (command - s[4]) / actuator_tau
+                    )
+
                 s = np.append(z, u_act)
-                k1 = f(s); k2 = f(s + h / 2 * k1); k3 = f(s + h / 2 * k2); k4 = f(s + h * k3)
+                k1 = f(s)
+                k2 = f(s + h / 2 * k1)
+                k3 = f(s + h / 2 * k2)
+                k4 = f(s + h * k3)
                 s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 z, u_act = s[:4], s[4]
         states.append(z)
@@ -118,22 +137,45 @@ IPOPT_CASES = [
     ("nominal-swapped", NOMINAL, NMPCConfig(weight_order="swapped"), [0, 1, 3, 4]),
     ("nominal-literal-sum", NOMINAL, NMPCConfig(first_move_penalised=False), [0, 1, 2, 3, 4]),
     ("d3", NOMINAL.replace(destabilizing_amplifier=3.0), NMPCConfig(), [0, 1, 2, 3, 4]),
-    ("d3-swapped", NOMINAL.replace(destabilizing_amplifier=3.0),
-     NMPCConfig(weight_order="swapped"), [0, 1, 3]),
-    ("M0.1-swapped", NOMINAL.replace(cart_mass=0.1), NMPCConfig(weight_order="swapped"),
-     [0, 1, 2, 3]),
+    (
+        "d3-swapped",
+        NOMINAL.replace(destabilizing_amplifier=3.0),
+        NMPCConfig(weight_order="swapped"),
+        [0, 1, 3],
+    ),
+    (
+        "M0.1-swapped",
+        NOMINAL.replace(cart_mass=0.1),
+        NMPCConfig(weight_order="swapped"),
+        [0, 1, 2, 3],
+    ),
     ("M0.2", NOMINAL.replace(cart_mass=0.2), NMPCConfig(), [0, 1, 3, 4]),
-    ("M0.2-gauss-newton", NOMINAL.replace(cart_mass=0.2), NMPCConfig(hessian="gauss_newton"),
-     [0, 1, 3, 4]),
-    ("nominal-multiple-shooting", NOMINAL, NMPCConfig(transcription="multiple_shooting"),
-     [0, 1, 2, 3, 4]),
-    ("d2.5-multiple-shooting", NOMINAL.replace(destabilizing_amplifier=2.5),
-     NMPCConfig(transcription="multiple_shooting"), [0, 1, 4]),
+    (
+        "M0.2-gauss-newton",
+        NOMINAL.replace(cart_mass=0.2),
+        NMPCConfig(hessian="gauss_newton"),
+        [0, 1, 3, 4],
+    ),
+    (
+        "nominal-multiple-shooting",
+        NOMINAL,
+        NMPCConfig(transcription="multiple_shooting"),
+        [0, 1, 2, 3, 4],
+    ),
+    (
+        "d2.5-multiple-shooting",
+        NOMINAL.replace(destabilizing_amplifier=2.5),
+        NMPCConfig(transcription="multiple_shooting"),
+        [0, 1, 4],
+    ),
 ]
 
 
-@pytest.mark.parametrize("parameters, config, indices", [case[1:] for case in IPOPT_CASES],
-                         ids=[case[0] for case in IPOPT_CASES])
+@pytest.mark.parametrize(
+    "parameters, config, indices",
+    [case[1:] for case in IPOPT_CASES],
+    ids=[case[0] for case in IPOPT_CASES],
+)
 def test_moves_match_ipopt(parameters, config, indices):
     controller = CartPoleNMPC(parameters, config)
     for z0 in (STATES[i] for i in indices):
@@ -149,8 +191,11 @@ def test_moves_match_ipopt_with_time_varying_reference_and_light_cart():
     reference[:, 0] = np.linspace(0.0, 0.5, 40)
     result = controller.solve(np.array([0.0, 0.2, 0.1, 0.0]), -1.0, reference)
     np.testing.assert_allclose(
-        result.moves, ipopt_solve(parameters, NMPCConfig(), [0.0, 0.2, 0.1, 0.0], -1.0, reference),
-        atol=1e-4, rtol=0)
+        result.moves,
+        ipopt_solve(parameters, NMPCConfig(), [0.0, 0.2, 0.1, 0.0], -1.0, reference),
+        atol=1e-4,
+        rtol=0,
+    )
 
 
 def test_far_solution_is_an_ipopt_local_optimum():
@@ -187,21 +232,26 @@ def test_multiple_shooting_warm_start_reaches_the_single_shooting_optimum():
     first = controller.solve(np.array([0.1, 0.0, 0.02, 0.0]), 0.0)
     nodes = np.vstack([first.nodes[1:], first.nodes[-1:]]) + 0.01  # shifted and disturbed
     z0 = np.array([0.11, -0.05, 0.0, 0.1])
-    result = controller.solve(z0, first.moves[0], None, np.append(first.moves[1:], first.moves[-1]),
-                              nodes)
+    result = controller.solve(
+        z0, first.moves[0], None, np.append(first.moves[1:], first.moves[-1]), nodes
+    )
     assert result.converged and result.defect_max < 1e-8
     np.testing.assert_allclose(result.nodes, result.predicted_states, atol=1e-8)
-    np.testing.assert_allclose(result.moves, ipopt_solve(NOMINAL, config, z0, first.moves[0]),
-                               atol=1e-4, rtol=0)
+    np.testing.assert_allclose(
+        result.moves, ipopt_solve(NOMINAL, config, z0, first.moves[0]), atol=1e-4, rtol=0
+    )
 
 
 def test_cost_and_prediction_match_an_independent_evaluation():
     config = NMPCConfig()
     z0 = np.array([0.2, -0.3, 0.15, 0.4])
     result = CartPoleNMPC(NOMINAL, config).solve(z0, previous_command=1.5)
-    assert result.cost == pytest.approx(paper_cost(z0, result.moves, 1.5, NOMINAL, config), rel=1e-10)
+    assert result.cost == pytest.approx(
+        paper_cost(z0, result.moves, 1.5, NOMINAL, config), rel=1e-10
+    )
     np.testing.assert_allclose(
-        result.predicted_states, predict(z0, result.predicted_inputs, NOMINAL, config), atol=1e-10)
+        result.predicted_states, predict(z0, result.predicted_inputs, NOMINAL, config), atol=1e-10
+    )
 
 
 def test_last_move_is_held_to_the_end_of_the_horizon():
@@ -219,8 +269,10 @@ def test_first_move_effort_is_penalised():
     moves = np.linspace(1.0, -1.0, 10)
     config = NMPCConfig()
     with_terms = paper_cost(z0, moves, 2.0, NOMINAL, config)
-    without = paper_cost(z0, moves, 2.0, NOMINAL, dataclasses.replace(config, first_move_penalised=False))
-    assert with_terms - without == pytest.approx(0.01 * 1.0 ** 2 + 0.002 * (1.0 - 2.0) ** 2)
+    without = paper_cost(
+        z0, moves, 2.0, NOMINAL, dataclasses.replace(config, first_move_penalised=False)
+    )
+    assert with_terms - without == pytest.approx(0.01 * 1.0**2 + 0.002 * (1.0 - 2.0) ** 2)
     # ... so the solution depends on the previous command only when u_0 is penalised.
     a, b = (with_first.solve(z0, u).moves for u in (0.0, 5.0))
     assert abs(a[0] - b[0]) > 1e-3
@@ -259,14 +311,23 @@ def test_robust_start_is_the_cheaper_of_shifted_and_linear_mpc():
     shifted_guess = np.full(10, -20.0)  # a deliberately poor warm start
     result = CartPoleNMPC(NOMINAL, config).solve(z0, 0.0, None, shifted_guess)
     assert result.start == "linear"
-    assert result.cost_shifted_start == pytest.approx(paper_cost(z0, shifted_guess, 0.0, NOMINAL, config))
+    assert result.cost_shifted_start == pytest.approx(
+        paper_cost(z0, shifted_guess, 0.0, NOMINAL, config)
+    )
     # Independent linear MPC: finite-difference linearisation of the sample map at the upright,
     # then the exact minimiser of the quadratic cost by least squares.
     step = 1e-6
     zero = np.zeros(4)
-    predict_one = lambda z, u: predict(z, [u], NOMINAL, config)[1]  # noqa: E731
-    a = np.column_stack([(predict_one(zero + step * e, 0.0) - predict_one(zero - step * e, 0.0))
-                         / (2 * step) for e in np.eye(4)])
+
+    def predict_one(z, u):
+        return predict(z, [u], NOMINAL, config)[1]
+
+    a = np.column_stack(
+        [
+            (predict_one(zero + step * e, 0.0) - predict_one(zero - step * e, 0.0)) / (2 * step)
+            for e in np.eye(4)
+        ]
+    )
     b = (predict_one(zero, step) - predict_one(zero, -step)) / (2 * step)
     q, terminal = config.weights_in_state_order()
     rows, offsets = [], []
@@ -286,7 +347,8 @@ def test_robust_start_is_the_cheaper_of_shifted_and_linear_mpc():
     offsets.append(np.zeros(10))
     linear_moves = np.linalg.lstsq(np.vstack(rows), -np.concatenate(offsets), rcond=None)[0]
     assert result.cost_linear_start == pytest.approx(
-        paper_cost(z0, linear_moves, 0.0, NOMINAL, config), rel=1e-6)
+        paper_cost(z0, linear_moves, 0.0, NOMINAL, config), rel=1e-6
+    )
     assert result.cost_linear_start < result.cost_shifted_start
     # The shifted start is kept when it is the cheaper one.
     converged = result.moves
@@ -325,10 +387,15 @@ def test_closed_loop_stabilises_the_upright(actuator_tau):
 
 
 def test_closed_loop_with_swapped_weights_returns_home():
-    states, _ = closed_loop(CartPoleNMPC(config=NMPCConfig(weight_order="swapped")),
-                            [0.1, 0, 0, 0], NOMINAL, 12.0, NOMINAL.actuator_tau)
+    states, _ = closed_loop(
+        CartPoleNMPC(config=NMPCConfig(weight_order="swapped")),
+        [0.1, 0, 0, 0],
+        NOMINAL,
+        12.0,
+        NOMINAL.actuator_tau,
+    )
     # Weighing theta 20 and xdot 0.3 brings the cart back in decaying swings (period ~5.5 s).
-    envelope = [np.max(np.abs(states[i:i + 150, 0])) for i in (75, 225, 375)]
+    envelope = [np.max(np.abs(states[i : i + 150, 0])) for i in (75, 225, 375)]
     assert envelope[0] > envelope[1] > envelope[2]
     assert np.max(np.abs(states[-100:])) < 2e-3
 
@@ -337,8 +404,9 @@ def test_unpenalised_first_move_chatters():
     noise = [np.random.default_rng(3) for _ in range(2)]
     rates = []
     for config, rng in zip((NMPCConfig(), NMPCConfig(first_move_penalised=False)), noise):
-        _, commands = closed_loop(CartPoleNMPC(config=config), [0.1, 0, 0, 0], NOMINAL, 4.0,
-                                  NOMINAL.actuator_tau, rng)
+        _, commands = closed_loop(
+            CartPoleNMPC(config=config), [0.1, 0, 0, 0], NOMINAL, 4.0, NOMINAL.actuator_tau, rng
+        )
         rates.append(np.mean(np.abs(np.diff(commands))))
     assert rates[1] > 2 * rates[0]
 
@@ -353,16 +421,19 @@ def test_describe_records_every_option():
     assert description["state_weights"] == [1.0, 20.0, 0.3, 2.0]
 
 
-@pytest.mark.parametrize("changes, message", [
-    ({"weight_order": "xyz"}, "weight_order"),
-    ({"initial_guess": "zero"}, "initial_guess"),
-    ({"control_horizon": 50}, "control_horizon"),
-    ({"prediction_horizon": 0}, "prediction_horizon"),
-    ({"state_weights": (1.0, 2.0)}, "state_weights"),
-    ({"control_dt": -0.02}, "control_dt"),
-    ({"transcription": "collocation"}, "transcription"),
-    ({"hessian": "exact"}, "hessian"),
-])
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"weight_order": "xyz"}, "weight_order"),
+        ({"initial_guess": "zero"}, "initial_guess"),
+        ({"control_horizon": 50}, "control_horizon"),
+        ({"prediction_horizon": 0}, "prediction_horizon"),
+        ({"state_weights": (1.0, 2.0)}, "state_weights"),
+        ({"control_dt": -0.02}, "control_dt"),
+        ({"transcription": "collocation"}, "transcription"),
+        ({"hessian": "exact"}, "hessian"),
+    ],
+)
 def test_bad_configuration_is_rejected(changes, message):
     with pytest.raises(ValueError, match=message):
         NMPCConfig(**changes)
@@ -383,7 +454,9 @@ def test_cache_builds_when_missing_rebuilds_when_stale_or_corrupt(tmp_path, monk
     _nmpc_build.load_solver()
     assert path.exists()
     # Stale: any change to what goes into the build names a different library, built on demand.
-    monkeypatch.setattr(_nmpc_build, "DRIVER_SOURCE", _nmpc_build.DRIVER_SOURCE + "\n/* changed */\n")
+    monkeypatch.setattr(
+        _nmpc_build, "DRIVER_SOURCE", _nmpc_build.DRIVER_SOURCE + "\n/* changed */\n"
+    )
     stale_path = _nmpc_build.library_path()
     assert stale_path != path and not stale_path.exists()
     _nmpc_build.load_solver()
@@ -403,10 +476,19 @@ def test_escape_mechanism_of_the_shifted_single_shooting_start():
     # start and multiple shooting from the same shifted start keep it upright.
     parameters = NOMINAL.replace(destabilizing_amplifier=2.5)
     peaks = {}
-    for config in (NMPCConfig(), NMPCConfig(initial_guess="robust"),
-                   NMPCConfig(transcription="multiple_shooting")):
-        states, _ = closed_loop(CartPoleNMPC(parameters, config), [0.1, 0, 0, 0], parameters, 1.5,
-                                parameters.actuator_tau, np.random.default_rng(0))
+    for config in (
+        NMPCConfig(),
+        NMPCConfig(initial_guess="robust"),
+        NMPCConfig(transcription="multiple_shooting"),
+    ):
+        states, _ = closed_loop(
+            CartPoleNMPC(parameters, config),
+            [0.1, 0, 0, 0],
+            parameters,
+            1.5,
+            parameters.actuator_tau,
+            np.random.default_rng(0),
+        )
         peaks[(config.initial_guess, config.transcription)] = np.max(np.abs(states[:, 2]))
     assert peaks[("shifted", "single_shooting")] > np.pi / 2
     assert peaks[("robust", "single_shooting")] < 0.05
@@ -414,12 +496,21 @@ def test_escape_mechanism_of_the_shifted_single_shooting_start():
 
 
 def test_concurrent_processes_build_one_valid_library(tmp_path):
-    script = ("import numpy as np; from mjcsd.control.nmpc import CartPoleNMPC; "
-              "print(CartPoleNMPC().act(np.array([0.1, 0.0, 0.0, 0.0])))")
+    script = (
+        "import numpy as np; from mjcsd.control.nmpc import CartPoleNMPC; "
+        "print(CartPoleNMPC().act(np.array([0.1, 0.0, 0.0, 0.0])))"
+    )
     environment = {**os.environ, "MJCSD_CACHE": str(tmp_path)}
-    processes = [subprocess.Popen([sys.executable, "-c", script], env=environment,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                 for _ in range(2)]
+    processes = [
+        subprocess.Popen(
+            [sys.executable, "-c", script],
+            env=environment,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
     outputs = [process.communicate(timeout=120) for process in processes]
     assert all(process.returncode == 0 for process in processes), outputs
     commands = [float(out.strip()) for out, _ in outputs]

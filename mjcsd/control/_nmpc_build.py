@@ -30,12 +30,26 @@ from mjcsd.control._nmpc_solver_source import DRIVER_SOURCE
 
 STATE_SIZE = 4  # z = [x, xdot, theta, thetadot]
 PARAMETER_NAMES = (
-    "cart_mass", "pole_mass", "pole_length", "pole_inertia", "pole_damping", "cart_friction",
-    "gravity", "destabilizing_amplifier",
+    "cart_mass",
+    "pole_mass",
+    "pole_length",
+    "pole_inertia",
+    "pole_damping",
+    "cart_friction",
+    "gravity",
+    "destabilizing_amplifier",
 )
 INFO_FIELDS = (
-    "iterations", "converged", "cost", "start_linear", "cost_shifted_start", "cost_linear_start",
-    "gradient_norm", "last_step_norm", "status", "defect_max",
+    "iterations",
+    "converged",
+    "cost",
+    "start_linear",
+    "cost_shifted_start",
+    "cost_linear_start",
+    "gradient_norm",
+    "last_step_norm",
+    "status",
+    "defect_max",
 )
 STATUS_MESSAGES = {
     0: "converged",
@@ -64,14 +78,15 @@ def cartpole_dynamics(state, force, parameters):
     """
     _, xdot, theta, thetadot = (state[i] for i in range(STATE_SIZE))
     cart_mass, pole_mass, length, inertia, pole_damping, cart_friction, gravity, amplifier = (
-        parameters[i] for i in range(len(PARAMETER_NAMES)))
+        parameters[i] for i in range(len(PARAMETER_NAMES))
+    )
     sin_t, cos_t = casadi.sin(theta), casadi.cos(theta)
     coupling = pole_mass * length * cos_t
     translational = cart_mass + pole_mass
-    rotational = inertia + pole_mass * length ** 2
-    rhs_cart = force - cart_friction * xdot + pole_mass * length * sin_t * thetadot ** 2
+    rotational = inertia + pole_mass * length**2
+    rhs_cart = force - cart_friction * xdot + pole_mass * length * sin_t * thetadot**2
     rhs_pole = -pole_damping * thetadot + pole_mass * length * gravity * sin_t * amplifier
-    determinant = translational * rotational - coupling ** 2
+    determinant = translational * rotational - coupling**2
     xddot = (rotational * rhs_cart - coupling * rhs_pole) / determinant
     thetaddot = (translational * rhs_pole - coupling * rhs_cart) / determinant
     return casadi.vertcat(xdot, xddot, thetadot, thetaddot)
@@ -92,21 +107,29 @@ def rk4_step_function() -> casadi.Function:
     k4 = cartpole_dynamics(state + step * k3, force, parameters)
     next_state = state + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return casadi.Function(
-        STEP_FUNCTION_NAME, [state, force, parameters, step],
-        [next_state, casadi.densify(casadi.jacobian(next_state, state)),
-         casadi.densify(casadi.jacobian(next_state, force))],
-        ["z", "u", "parameters", "h"], ["z_next", "a", "b"])
+        STEP_FUNCTION_NAME,
+        [state, force, parameters, step],
+        [
+            next_state,
+            casadi.densify(casadi.jacobian(next_state, state)),
+            casadi.densify(casadi.jacobian(next_state, force)),
+        ],
+        ["z", "u", "parameters", "h"],
+        ["z_next", "a", "b"],
+    )
 
 
 def solver_source() -> str:
     """The complete C translation unit: CasADi's generated RK4 step, then the driver."""
     step = rk4_step_function()
     generator = casadi.CodeGenerator(
-        "mjcsd_nmpc_generated", {"with_header": False, "casadi_real": "double"})
+        "mjcsd_nmpc_generated", {"with_header": False, "casadi_real": "double"}
+    )
     generator.add(step)
     sizes = "".join(
         f"#define MJCSD_STEP_SZ_{name.upper()} {int(getattr(step, 'sz_' + name)())}\n"
-        for name in ("arg", "res", "iw", "w"))
+        for name in ("arg", "res", "iw", "w")
+    )
     return generator.dump() + "\n" + sizes + DRIVER_SOURCE
 
 
@@ -121,16 +144,18 @@ def _compiler() -> str:
     compiler = os.environ.get("CC", "gcc")
     if shutil.which(compiler) is None:
         raise RuntimeError(
-            f"the cart-pole NMPC needs a C compiler to build its solver; {compiler!r} was not found "
-            "(install gcc or set CC)")
+            f"the cart-pole NMPC needs a C compiler to build its solver; {compiler!r} was not "
+            "found (install gcc or set CC)"
+        )
     return compiler
 
 
 def library_path(source: str | None = None) -> pathlib.Path:
     """Cache path of the library built from `source`; its name is the build's hash."""
     source = solver_source() if source is None else source
-    key = "\n".join([source, _compiler(), " ".join(COMPILE_FLAGS), platform.machine(),
-                     casadi.__version__])
+    key = "\n".join(
+        [source, _compiler(), " ".join(COMPILE_FLAGS), platform.machine(), casadi.__version__]
+    )
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     return cache_directory() / f"cartpole_nmpc_{digest}.so"
 
@@ -145,7 +170,10 @@ def compile_library(source: str, target: pathlib.Path) -> None:
     try:
         result = subprocess.run(
             [_compiler(), *COMPILE_FLAGS, "-o", so_path, c_path, "-lm"],
-            capture_output=True, text=True, check=False)
+            capture_output=True,
+            text=True,
+            check=False,
+        )
         if result.returncode != 0:
             raise RuntimeError(f"compiling the NMPC solver failed: {result.stderr.strip()}")
         os.replace(so_path, target)
@@ -161,12 +189,32 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     solve = library.mjcsd_nmpc_solve
     solve.restype = ctypes.c_int
     solve.argtypes = [
-        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int,
-        pointer, pointer, pointer, ctypes.c_double, ctypes.c_double,
-        pointer, ctypes.c_double, pointer,
-        pointer, ctypes.c_int, ctypes.c_int, ctypes.c_int, pointer, ctypes.c_int,
-        ctypes.c_int, ctypes.c_double, ctypes.c_double,
-        pointer, pointer, pointer, pointer,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_double,
+        ctypes.c_int,
+        pointer,
+        pointer,
+        pointer,
+        ctypes.c_double,
+        ctypes.c_double,
+        pointer,
+        ctypes.c_double,
+        pointer,
+        pointer,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_int,
+        pointer,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_double,
+        ctypes.c_double,
+        pointer,
+        pointer,
+        pointer,
+        pointer,
     ]
     return library
 

@@ -25,12 +25,18 @@ def _acceleration(state, force, parameters: CartPoleParameters):
     xdot, theta, thetadot = state[1], state[2], state[3]
     mass_matrix = casadi.vertcat(
         casadi.horzcat(p.cart_mass + p.pole_mass, p.pole_mass * p.pole_length * casadi.cos(theta)),
-        casadi.horzcat(p.pole_mass * p.pole_length * casadi.cos(theta),
-                       p.pole_inertia + p.pole_mass * p.pole_length ** 2))
+        casadi.horzcat(
+            p.pole_mass * p.pole_length * casadi.cos(theta),
+            p.pole_inertia + p.pole_mass * p.pole_length**2,
+        ),
+    )
     forces = casadi.vertcat(
-        force - p.cart_friction * xdot + p.pole_mass * p.pole_length * casadi.sin(theta) * thetadot ** 2,
+        force
+        - p.cart_friction * xdot
+        + p.pole_mass * p.pole_length * casadi.sin(theta) * thetadot**2,
         -p.pole_damping * thetadot
-        + p.pole_mass * p.pole_length * p.gravity * casadi.sin(theta) * p.destabilizing_amplifier)
+        + p.pole_mass * p.pole_length * p.gravity * casadi.sin(theta) * p.destabilizing_amplifier,
+    )
     return casadi.solve(mass_matrix, forces)
 
 
@@ -66,38 +72,59 @@ def _ipopt_solver(parameters: CartPoleParameters, config: NMPCConfig, tolerance:
     for k in range(horizon):
         u = moves[min(k, free - 1)]  # the last free move is held to the end of the horizon
         if config.first_move_penalised or k > 0:
-            cost += config.effort_weight * u ** 2
+            cost += config.effort_weight * u**2
             if k < free:
                 cost += config.rate_weight * (u - previous) ** 2
         previous = u
         z = _sample(z, u, parameters, config)
         error = z - reference[:, k]
         weight = q if k + 1 < horizon else p
-        cost += casadi.sum1(casadi.DM(weight) * error ** 2)
-    nlp = {"x": moves, "f": cost,
-           "p": casadi.vertcat(initial_state, previous_command, casadi.vec(reference))}
-    return casadi.nlpsol("nmpc_reference", "ipopt", nlp, {
-        "ipopt.tol": tolerance, "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
+        cost += casadi.sum1(casadi.DM(weight) * error**2)
+    nlp = {
+        "x": moves,
+        "f": cost,
+        "p": casadi.vertcat(initial_state, previous_command, casadi.vec(reference)),
+    }
+    return casadi.nlpsol(
+        "nmpc_reference",
+        "ipopt",
+        nlp,
+        {"ipopt.tol": tolerance, "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"},
+    )
 
 
-def ipopt_solve(parameters: CartPoleParameters, config: NMPCConfig, state, previous_command=0.0,
-                reference=None, initial_moves=None, tolerance: float = 1e-10) -> np.ndarray:
+def ipopt_solve(
+    parameters: CartPoleParameters,
+    config: NMPCConfig,
+    state,
+    previous_command=0.0,
+    reference=None,
+    initial_moves=None,
+    tolerance: float = 1e-10,
+) -> np.ndarray:
     """The N_c optimal moves found by IPOPT (exact Hessian) for the same NMPC problem.
 
     `tolerance` is IPOPT's; below about 1e-10 IPOPT can stop on "search direction becomes too
     small" at the optimum of these badly scaled problems.
     """
     horizon, free = config.prediction_horizon, config.control_horizon
-    reference = np.zeros((horizon, 4)) if reference is None else np.broadcast_to(
-        np.asarray(reference, dtype=float), (horizon, 4))
+    reference = (
+        np.zeros((horizon, 4))
+        if reference is None
+        else np.broadcast_to(np.asarray(reference, dtype=float), (horizon, 4))
+    )
     # Options that only steer the compiled solver do not change the problem: share one NLP.
     problem = dataclasses.replace(
-        config, initial_guess="shifted", transcription="single_shooting", max_iterations=1,
-        step_tolerance=0.0, decrease_tolerance=0.0)
+        config,
+        initial_guess="shifted",
+        transcription="single_shooting",
+        max_iterations=1,
+        step_tolerance=0.0,
+        decrease_tolerance=0.0,
+    )
     solver = _ipopt_solver(parameters, problem, tolerance)
     start = np.zeros(free) if initial_moves is None else np.asarray(initial_moves, dtype=float)
-    values = np.concatenate([np.asarray(state, dtype=float), [previous_command],
-                             reference.ravel()])
+    values = np.concatenate([np.asarray(state, dtype=float), [previous_command], reference.ravel()])
     result = solver(x0=start, p=values)
     if not solver.stats()["success"]:
         raise RuntimeError(f"IPOPT reference solve failed: {solver.stats()['return_status']}")

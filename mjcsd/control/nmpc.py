@@ -105,17 +105,25 @@ class NMPCConfig:
     decrease_tolerance: float = 1e-15  # relative, a few machine epsilons
 
     def __post_init__(self) -> None:
-        for name in ("prediction_horizon", "control_horizon", "integration_substeps",
-                     "max_iterations", "secant_from_iteration"):
+        for name in (
+            "prediction_horizon",
+            "control_horizon",
+            "integration_substeps",
+            "max_iterations",
+            "secant_from_iteration",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if self.control_horizon > self.prediction_horizon:
             raise ValueError(
                 f"control_horizon ({self.control_horizon}) must not exceed prediction_horizon "
-                f"({self.prediction_horizon})")
+                f"({self.prediction_horizon})"
+            )
         if not (math.isfinite(self.control_dt) and self.control_dt > 0):
-            raise ValueError(f"control_dt must be a positive finite number, got {self.control_dt!r}")
+            raise ValueError(
+                f"control_dt must be a positive finite number, got {self.control_dt!r}"
+            )
         for name in ("state_weights", "terminal_weights"):
             value = tuple(getattr(self, name))
             if len(value) != 4 or not all(math.isfinite(w) and w >= 0 for w in value):
@@ -126,15 +134,19 @@ class NMPCConfig:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
         if self.weight_order not in WEIGHT_ORDERS:
-            raise ValueError(f"weight_order must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}")
+            raise ValueError(
+                f"weight_order must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}"
+            )
         if self.transcription not in TRANSCRIPTIONS:
             raise ValueError(
-                f"transcription must be one of {TRANSCRIPTIONS}, got {self.transcription!r}")
+                f"transcription must be one of {TRANSCRIPTIONS}, got {self.transcription!r}"
+            )
         if self.hessian not in HESSIANS:
             raise ValueError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
         if self.initial_guess not in INITIAL_GUESSES:
             raise ValueError(
-                f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}")
+                f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}"
+            )
 
     def weights_in_state_order(self) -> tuple[np.ndarray, np.ndarray]:
         """Diagonals of Q and P indexed like z = [x, xdot, theta, thetadot]."""
@@ -175,6 +187,10 @@ class NMPCSolve:
     solve_time_s: float
 
 
+_NOMINAL_PARAMETERS = CartPoleParameters()
+_DEFAULT_CONFIG = NMPCConfig()
+
+
 class CartPoleNMPC:
     """The paper's NMPC for the cart-pole, with a warm start and the previous command as state.
 
@@ -183,17 +199,23 @@ class CartPoleNMPC:
     the next Delta-u and the solution for the next (shifted) initial guess.
     """
 
-    def __init__(self, parameters: CartPoleParameters = CartPoleParameters(),
-                 config: NMPCConfig = NMPCConfig()) -> None:
+    def __init__(
+        self,
+        parameters: CartPoleParameters = _NOMINAL_PARAMETERS,
+        config: NMPCConfig = _DEFAULT_CONFIG,
+    ) -> None:
+        # The project's rule is that bad input raises ValueError, wrong types included.
         if not isinstance(parameters, CartPoleParameters):
-            raise ValueError(f"parameters must be CartPoleParameters, got {type(parameters).__name__}")
+            kind = type(parameters).__name__
+            raise ValueError(f"parameters must be CartPoleParameters, got {kind}")  # noqa: TRY004
         if not isinstance(config, NMPCConfig):
-            raise ValueError(f"config must be NMPCConfig, got {type(config).__name__}")
+            raise ValueError(f"config must be NMPCConfig, got {type(config).__name__}")  # noqa: TRY004
         self.parameters = parameters
         self.config = config
         self._library = _nmpc_build.load_solver()
         self._parameter_vector = np.array(
-            [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES], dtype=float)
+            [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES], dtype=float
+        )
         self._q, self._p = config.weights_in_state_order()
         self._zero_reference = np.zeros((config.prediction_horizon, 4))
         self._no_nodes = np.zeros((config.prediction_horizon + 1, 4))
@@ -218,10 +240,14 @@ class CartPoleNMPC:
             return None
         return np.vstack([self._previous_nodes[1:], self._previous_nodes[-1:]])
 
-    def solve(self, state: np.ndarray, previous_command: float = 0.0,
-              reference: np.ndarray | None = None,
-              initial_moves: np.ndarray | None = None,
-              initial_nodes: np.ndarray | None = None) -> NMPCSolve:
+    def solve(
+        self,
+        state: np.ndarray,
+        previous_command: float = 0.0,
+        reference: np.ndarray | None = None,
+        initial_moves: np.ndarray | None = None,
+        initial_nodes: np.ndarray | None = None,
+    ) -> NMPCSolve:
         """Solves the NMPC problem at `state` without touching the controller's memory.
 
         reference: None (the upright at the origin), a 4-vector held over the horizon, or an
@@ -234,24 +260,30 @@ class CartPoleNMPC:
         config = self.config
         state = np.ascontiguousarray(state, dtype=float)
         if state.shape != (4,) or not np.all(np.isfinite(state)):
-            raise ValueError(f"state must be 4 finite numbers [x, xdot, theta, thetadot], got {state!r}")
+            raise ValueError(
+                f"state must be 4 finite numbers [x, xdot, theta, thetadot], got {state!r}"
+            )
         if not math.isfinite(previous_command):
             raise ValueError(f"previous_command must be finite, got {previous_command!r}")
         reference_array = self._reference_array(reference)
         if initial_moves is None:
             initial_moves = np.zeros(config.control_horizon)
         initial_moves = np.ascontiguousarray(initial_moves, dtype=float)
-        if initial_moves.shape != (config.control_horizon,) or not np.all(np.isfinite(initial_moves)):
+        if initial_moves.shape != (config.control_horizon,) or not np.all(
+            np.isfinite(initial_moves)
+        ):
             raise ValueError(
                 f"initial_moves must be {config.control_horizon} finite numbers, got shape "
-                f"{initial_moves.shape}")
+                f"{initial_moves.shape}"
+            )
         have_nodes = initial_nodes is not None
         if have_nodes:
             initial_nodes = np.ascontiguousarray(initial_nodes, dtype=float)
             if initial_nodes.shape != (config.prediction_horizon + 1, 4):
                 raise ValueError(
                     f"initial_nodes must have shape ({config.prediction_horizon + 1}, 4), got "
-                    f"{initial_nodes.shape}")
+                    f"{initial_nodes.shape}"
+                )
         else:
             initial_nodes = self._no_nodes
         moves = np.empty(config.control_horizon)
@@ -259,16 +291,33 @@ class CartPoleNMPC:
         nodes = np.empty((config.prediction_horizon + 1, 4))
         info = np.empty(len(_nmpc_build.INFO_FIELDS))
         self._library.mjcsd_nmpc_solve(
-            config.prediction_horizon, config.control_horizon, config.integration_substeps,
-            config.control_dt, int(config.first_move_penalised),
-            self._parameter_vector, self._q, self._p, config.effort_weight, config.rate_weight,
-            state, float(previous_command), reference_array,
-            initial_moves, int(config.initial_guess == "robust"),
+            config.prediction_horizon,
+            config.control_horizon,
+            config.integration_substeps,
+            config.control_dt,
+            int(config.first_move_penalised),
+            self._parameter_vector,
+            self._q,
+            self._p,
+            config.effort_weight,
+            config.rate_weight,
+            state,
+            float(previous_command),
+            reference_array,
+            initial_moves,
+            int(config.initial_guess == "robust"),
             int(config.transcription == "multiple_shooting"),
             config.secant_from_iteration if config.hessian == "structured_secant" else 0,
-            initial_nodes, int(have_nodes),
-            config.max_iterations, config.step_tolerance, config.decrease_tolerance,
-            moves, states, nodes, info)
+            initial_nodes,
+            int(have_nodes),
+            config.max_iterations,
+            config.step_tolerance,
+            config.decrease_tolerance,
+            moves,
+            states,
+            nodes,
+            info,
+        )
         held = np.minimum(np.arange(config.prediction_horizon), config.control_horizon - 1)
         fields = dict(zip(_nmpc_build.INFO_FIELDS, info))
         return NMPCSolve(
@@ -288,15 +337,21 @@ class CartPoleNMPC:
             solve_time_s=time.perf_counter() - start_time,
         )
 
-    def act(self, observation: np.ndarray, reference: np.ndarray | None = None,
-            t: float = 0.0) -> float:
+    def act(
+        self, observation: np.ndarray, reference: np.ndarray | None = None, t: float = 0.0
+    ) -> float:
         """The command u_cmd [N] for the measured state z = [x, xdot, theta, thetadot].
 
         `t` [s] is accepted for the controller protocol; the reference is passed explicitly.
         """
         del t
-        result = self.solve(observation, self.previous_command, reference, self.shifted_guess(),
-                            self.shifted_nodes())
+        result = self.solve(
+            observation,
+            self.previous_command,
+            reference,
+            self.shifted_guess(),
+            self.shifted_nodes(),
+        )
         self.last_solve = result
         self._previous_moves = result.moves
         self._previous_nodes = result.nodes
@@ -305,8 +360,11 @@ class CartPoleNMPC:
 
     def describe(self) -> dict:
         """Every option that decides results, as plain values, for recording beside them."""
-        description = {"controller": "cartpole_nmpc", "solver": "gauss_newton_compiled",
-                       "solver_build": pathlib.Path(self._library._name).stem}
+        description = {
+            "controller": "cartpole_nmpc",
+            "solver": "gauss_newton_compiled",
+            "solver_build": pathlib.Path(self._library._name).stem,
+        }
         for field in dataclasses.fields(self.config):
             value = getattr(self.config, field.name)
             description[field.name] = list(value) if isinstance(value, tuple) else value
@@ -324,5 +382,6 @@ class CartPoleNMPC:
         if reference.shape != (horizon, 4) or not np.all(np.isfinite(reference)):
             raise ValueError(
                 f"reference must be 4 finite numbers or a ({horizon}, 4) array, got shape "
-                f"{reference.shape}")
+                f"{reference.shape}"
+            )
         return np.ascontiguousarray(reference)
