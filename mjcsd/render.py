@@ -42,6 +42,7 @@ __all__ = [
     "DEFAULT_FPS",
     "DEFAULT_SIZE",
     "IndicatorPanel",
+    "OrbitCamera",
     "RenderUnavailable",
     "SceneDecorations",
     "add_video_arguments",
@@ -387,11 +388,40 @@ def _add_polyline(scene, points: np.ndarray, rgba, width: float) -> None:
         scene.ngeom += 1
 
 
+@dataclasses.dataclass(frozen=True)
+class OrbitCamera:
+    """A camera defined in code rather than in the MJCF: it looks at `lookat` [m, world] from
+    `distance` [m], `azimuth` and `elevation` [deg] (MuJoCo's free-camera convention), or, with
+    `track_body`, keeps that view of the named body as it moves.  Picklable, unlike MjvCamera."""
+
+    lookat: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    distance: float = 10.0
+    azimuth: float = 90.0
+    elevation: float = -30.0
+    track_body: str | None = None
+
+    def to_mjv(self, model):
+        import mujoco
+
+        camera = mujoco.MjvCamera()
+        camera.lookat[:] = self.lookat
+        camera.distance, camera.azimuth, camera.elevation = self.distance, self.azimuth, self.elevation
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        if self.track_body is not None:
+            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.track_body)
+            if body < 0:
+                raise ValueError(f"no body named {self.track_body!r} to track")
+            camera.type, camera.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, body
+        return camera
+
+
 def _camera(model, camera):
     import mujoco
 
     if isinstance(camera, mujoco.MjvCamera):
         return camera
+    if isinstance(camera, OrbitCamera):
+        return camera.to_mjv(model)
     if isinstance(camera, str):
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
             names = [model.camera(i).name for i in range(model.ncam)]

@@ -320,6 +320,27 @@ def test_frames_are_not_blank_and_follow_the_body():
 
 
 @pytest.mark.render
+def test_orbit_camera_tracking_a_body_keeps_it_in_view():
+    needs_gl()
+    import pickle
+
+    model = box_model()
+    record = make_record(x_of_t=lambda t: 1.5 * (t - 0.5))
+    follow = render.OrbitCamera(distance=2.0, azimuth=90, elevation=-10, track_body="box")
+    assert pickle.loads(pickle.dumps(follow)) == follow  # can travel to a child process
+    frames = list(render.render_frames(record, model, camera=follow, times=[0.0, 1.0], size=(96, 64)))
+    columns = [np.nonzero(red_mask(f))[1].mean() for f in frames]
+    assert abs(columns[0] - columns[1]) < 3  # the camera moved with the box
+    fixed = render.OrbitCamera(lookat=(0, 0, 0.3), distance=2.0, azimuth=90, elevation=-10)
+    frames = list(render.render_frames(record, model, camera=fixed, times=[0.0, 1.0], size=(96, 64)))
+    columns = [np.nonzero(red_mask(f))[1].mean() for f in frames]
+    assert columns[1] - columns[0] > 20
+    with pytest.raises(ValueError, match="no body named 'nope'"):
+        next(render.render_frames(record, model, camera=render.OrbitCamera(track_body="nope"), times=[0.0],
+                                  size=(96, 64)))
+
+
+@pytest.mark.render
 def test_decorations_are_drawn():
     needs_gl()
     model = box_model()
@@ -334,6 +355,12 @@ def test_decorations_are_drawn():
     assert red_mask(decorated).sum() < red_mask(plain).sum() - 50  # the red box is now blue
     assert blue_mask(decorated).sum() > blue_mask(plain).sum() + 50
     assert green(decorated) > green(plain) + 30
+    marked = next(render.render_frames(record, model, camera="side", times=[0.5], size=(96, 64),
+                                       decorations=render.SceneDecorations(marker_body="box", marker_radius=0.4)))
+    assert np.abs(marked.astype(int) - plain).sum(axis=-1).astype(bool).sum() > 200  # a halo round the box
+    with pytest.raises(ValueError, match="no body named"):
+        next(render.render_frames(record, model, camera="side", times=[0.5], size=(96, 64),
+                                  decorations=render.SceneDecorations(marker_body="nope")))
     with pytest.raises(ValueError, match="no geom named"):
         next(render.render_frames(record, model, camera="side", times=[0.5], size=(96, 64),
                                   decorations=render.SceneDecorations(geom_rgba={"nope": (1, 0, 0, 1)})))
