@@ -102,13 +102,29 @@ def test_one_run_is_fixed_by_its_seed():
     assert a["n_solves"] == 25 and len(a["solve_times_us"]) == 25
 
 
+class _Record:
+    def __init__(self, u_cmd):
+        self.log = {"u_cmd": np.repeat(u_cmd, 2)}  # held for two 100 Hz steps
+
+
+def test_chatter_is_a_command_flipping_sign_at_the_controller_rate():
+    rng = np.random.default_rng(0)
+    flipping = 20.0 * (-1.0) ** np.arange(500) + rng.normal(0, 1, 500)
+    assert study._command_ac1_end(_Record(flipping)) < -0.9
+    smooth = np.sin(np.arange(500) * 2 * np.pi * 2 / 50) + rng.normal(0, 0.1, 500)  # 2 Hz
+    assert study._command_ac1_end(_Record(smooth)) > 0.5
+    assert study._command_ac1_end(_Record(np.zeros(500))) is None
+    assert study._command_ac1_end(_Record(flipping[:50])) is None  # shorter than the window
+
+
 def _fake_results():
     rows = []
     for seed, (outcome, t, mae, ac1) in enumerate([("stable", None, 0.01, 0.7), ("stable", None, 0.03, 0.8),
                                                    ("escaped", 2.0, 0.5, 0.95), ("escaped", 4.0, 0.7, 0.97),
                                                    ("diverged", None, None, None)]):
         rows.append({"condition": "d=2", "seed": seed, "outcome": outcome, "escape_time_s": t,
-                     "mae_theta_rad": mae, "median_ac1_pearson": ac1, "median_ac1_acf": ac1 and ac1 - 0.03})
+                     "mae_theta_rad": mae, "median_ac1_pearson": ac1, "median_ac1_acf": ac1 and ac1 - 0.03,
+                     "command_ac1_end": (-0.9, 0.3, -0.95, 0.1, None)[seed]})
     return pd.DataFrame(rows)
 
 
@@ -122,6 +138,7 @@ def test_table_statistics_follow_the_stated_rules():
     assert row["mean_escape_time_s"] == pytest.approx(3.0)
     assert row["mae_theta_rad"] == pytest.approx((0.01 + 0.03 + 0.5 + 0.7) / 4)  # diverged runs left out
     assert row["median_ac1"] == pytest.approx(0.75)  # only the runs that did not escape
+    assert row["chattering_pct"] == pytest.approx(50.0)  # of the runs that did not escape
     assert study.summarize(_fake_results(), conditions, "acf").set_index("condition").loc["d=2", "median_ac1"] \
         == pytest.approx(0.72)
     empty = table.set_index("condition").loc["d=1.5"]

@@ -46,7 +46,14 @@ from mjcsd.systems.cartpole import (
     CartPoleTask,
     build_model,
 )
-from mjcsd.systems.cartpole_parameters import CONTROL_HOLD_STEPS, CartPoleParameters, CartPoleSensing
+from mjcsd.systems.cartpole_parameters import (
+    CONTROL_HOLD_STEPS,
+    SIMULATION_RATE_HZ,
+    CartPoleParameters,
+    CartPoleSensing,
+)
+
+CARTPOLE_CONTROL_DT_S = 1.0 / SIMULATION_RATE_HZ  # one plant step [s]
 
 DESTABILIZE = "III-A-3"  # Section III-A-3, "Closed-loop instability"
 MASS = "III-A-4"  # Section III-A-4, "Closed-loop resilience to perturbations"
@@ -73,7 +80,14 @@ TRACED_SEEDS = 3  # runs per condition whose time series are kept for the figure
 
 TABLE_COLUMNS = ("condition", "M", "d", "actuator_tau", "n_runs", "escaped_pct",
                  "mean_escape_time_s", "mae_theta_rad", "median_ac1")
-EXTRA_COLUMNS = ("experiment", "noise", "diverged_pct", "ac1_estimator")
+EXTRA_COLUMNS = ("experiment", "noise", "diverged_pct", "chattering_pct", "ac1_estimator")
+# A run "chatters" when, over its last CHATTER_WINDOW_S before the end or the escape, the NMPC's
+# 50 Hz command sequence has a lag-1 autocorrelation below CHATTER_AC1: the command flips sign
+# every sample, a limit cycle at the controller's Nyquist frequency (25 Hz).  Our criterion; the
+# paper has none.  AC1 of u_act with D = 4 reads about 0 there, not 1 (the detrending window is
+# one period of that cycle), so the table counts these runs apart.
+CHATTER_WINDOW_S = 2.0
+CHATTER_AC1 = -0.5
 
 
 class StudyError(RuntimeError):
@@ -280,12 +294,13 @@ def run_metrics(record: EpisodeRecord, solves: _SolveLog | None = None, *, trace
         "failure_reason": record.failure_reason,
         "simulated_s": float(record.time[-1]) if len(record.time) else 0.0,
         "mae_theta_rad": float(np.mean(np.abs(theta))) if len(theta) else None,
+        "command_ac1_end": _command_ac1_end(record),
         "wall_time_s": record.wall_time_s,
     }
     ac1 = {"pearson": record.ac1[:, 0]}
     ac1["acf"] = _ac1(u_act, "acf")
     for estimator, values in ac1.items():
-        finite = values[np.isfinite(values)]
+        finite = values[np.isfinite(values)]  # as indicators.median_ac1, but None for a run too short
         out[f"median_ac1_{estimator}"] = float(np.median(finite)) if len(finite) else None
     if solves is not None:
         out["n_solves"] = len(solves.solve_times_s)
@@ -304,6 +319,18 @@ def run_metrics(record: EpisodeRecord, solves: _SolveLog | None = None, *, trace
             "ac1_acf": _json_list(ac1["acf"]),
         }
     return out
+
+
+def _command_ac1_end(record: EpisodeRecord) -> float | None:
+    """Lag-1 autocorrelation of the 50 Hz command over the run's last `CHATTER_WINDOW_S`."""
+    if not record.log:
+        return None
+    commands = record.log["u_cmd"][::CONTROL_HOLD_STEPS]
+    count = int(round(CHATTER_WINDOW_S / (CONTROL_HOLD_STEPS * CARTPOLE_CONTROL_DT_S)))
+    tail = commands[-count:]
+    if len(tail) < count or np.std(tail[1:]) == 0 or np.std(tail[:-1]) == 0:
+        return None
+    return float(np.corrcoef(tail[:-1], tail[1:])[0, 1])
 
 
 def _ac1(signal: np.ndarray, estimator: str) -> np.ndarray:
@@ -372,9 +399,18 @@ def summarize(results, conditions: Sequence[Condition], estimator: str = "pearso
             "experiment": condition.experiment,
             "noise": condition.noise,
             "diverged_pct": 100.0 * float((outcome == DIVERGED).sum()) / n if n else math.nan,
+            "chattering_pct": _chattering_pct(stable),
             "ac1_estimator": estimator,
         })
     return pd.DataFrame(rows, columns=list(TABLE_COLUMNS + EXTRA_COLUMNS))
+
+
+def _chattering_pct(stable) -> float:
+    """Per cent of the runs that did not escape whose command chattered at the end (NaN: none)."""
+    if not len(stable) or "command_ac1_end" not in stable.columns:
+        return math.nan
+    values = stable["command_ac1_end"].astype(float)
+    return 100.0 * float((values < CHATTER_AC1).sum()) / len(stable)
 
 
 def _fmt(value, style: str) -> str:
@@ -418,6 +454,12 @@ def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Tabl
         "|theta| up to the end of the run or the escape (our runs stop at |theta| = 90 deg, so escaped "
         "rows are not comparable with the paper's, which averaged over the fallen pole too).",
     ]
+    chattering = table[table["chattering_pct"] > 0]
+    if len(chattering):
+        lines.append(f"Runs that stayed up but ended in a 25 Hz command chatter (lag-1 autocorrelation of the "
+                     f"50 Hz command < {CHATTER_AC1:g} over the last {CHATTER_WINDOW_S:g} s; their AC1 of u_act is "
+                     "near 0, and they count in the median): " + ", ".join(
+                         f"{r['condition']} {r['chattering_pct']:.0f} %" for _, r in chattering.iterrows()) + ".")
     diverged = table[table["diverged_pct"] > 0]
     if len(diverged):
         lines.append("Diverged runs (numerics, counted apart): " + ", ".join(
