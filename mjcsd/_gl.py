@@ -2,7 +2,7 @@
 
 MuJoCo reads ``MUJOCO_GL`` once, when `mujoco` is first imported, and PyOpenGL fixes its platform
 at the same moment, so a backend cannot be switched inside a process afterwards.  Importing
-`mjcsd` imports this module first; it sets ``MUJOCO_GL=egl`` when the variable is unset (EGL is
+`mjcsd` imports this module first; on Linux it sets ``MUJOCO_GL=egl`` when the variable is unset (EGL is
 headless: Mesa's software rasteriser on a CPU-only machine, the vendor's driver on a GPU
 machine), or ``osmesa`` when the EGL libraries cannot be loaded but OSMesa's can.  When the
 chosen backend's libraries are missing altogether it sets ``MUJOCO_GL=disable`` instead: a
@@ -23,7 +23,6 @@ import ctypes
 import dataclasses
 import functools
 import os
-import subprocess
 import sys
 import warnings
 
@@ -75,6 +74,8 @@ def _choose() -> tuple[str | None, str | None, str]:
     wanted = (asked or "").strip().lower()
     if wanted and wanted not in BACKENDS:
         return asked, None, wanted  # glfw, glx, disable, ...: left to the user and to mujoco
+    if not wanted and not sys.platform.startswith("linux"):
+        return asked, None, ""  # macOS (CGL) and Windows (WGL) render offscreen with mujoco's default
     problems = []
     for backend in [wanted] if wanted else BACKENDS:
         missing = missing_libraries(backend)
@@ -139,6 +140,8 @@ def probe_in_subprocess(backend: str) -> str | None:
         return f"cannot load {', '.join(missing)}"
     environment = dict(os.environ, MUJOCO_GL=backend)
     environment.pop("PYOPENGL_PLATFORM", None)  # mujoco sets it to match the backend
+    import subprocess
+
     script = _PROBE + "\nprint('ok')\n"
     try:
         done = subprocess.run([sys.executable, "-c", script], env=environment, capture_output=True,
