@@ -2,9 +2,9 @@
 
 MuJoCo reads ``MUJOCO_GL`` once, when `mujoco` is first imported, and PyOpenGL fixes its platform
 at the same moment, so a backend cannot be switched inside a process afterwards.  Importing
-`mjcsd` imports this module first; on Linux it sets ``MUJOCO_GL=egl`` when the variable is unset (EGL is
-headless: Mesa's software rasteriser on a CPU-only machine, the vendor's driver on a GPU
-machine), or ``osmesa`` when the EGL libraries cannot be loaded but OSMesa's can.  When the
+`mjcsd` imports this module first; on Linux it sets ``MUJOCO_GL=egl`` when the variable is
+unset (EGL is headless: Mesa's software rasteriser on a CPU-only machine, the vendor's driver on
+a GPU machine), or ``osmesa`` when the EGL libraries cannot be loaded but OSMesa's can.  When the
 chosen backend's libraries are missing altogether it sets ``MUJOCO_GL=disable`` instead: a
 missing OSMesa makes ``import mujoco`` itself fail deep inside PyOpenGL, and simulation must
 never depend on GL.  An explicit ``MUJOCO_GL`` is the user's choice and is never replaced by
