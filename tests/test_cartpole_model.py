@@ -203,3 +203,11 @@ def test_bad_parameters_raise_value_errors():
         CartPolePlant(initial_state=(0, 0, 0))
     with pytest.raises(ValueError, match="noise"):
         CartPolePlant(sensing=CartPoleSensing(sigma_x=-0.1))
+
+
+def test_plants_with_equal_parameters_own_separate_models():
+    first, second = CartPolePlant(), CartPolePlant()
+    assert first.model is not second.model
+    first.model.body_mass[first.model.body("cart").id] = 9.0
+    assert second.model.body_mass[second.model.body("cart").id] == pytest.approx(2.0)
+    assert CartPolePlant().model.body_mass[first.model.body("cart").id] == pytest.approx(2.0)

@@ -18,6 +18,8 @@ actual force u_act, integrated by RK4 together with the state.
 from __future__ import annotations
 
 import collections
+import copy
+import functools
 import math
 from pathlib import Path
 from typing import Any
@@ -53,12 +55,12 @@ STABLE = "stable"
 # with a trailing mean of D = 4 samples (F_m = 6.25 Hz) and an AC1 window of W = 8 D = 32.
 CARTPOLE_INDICATOR = IndicatorSettings(detrend_window=4, window=32, channels=("u_act",))
 
-_NUMERIC_WARNINGS = (
+_NUMERIC_WARNINGS = [int(w) for w in (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADCTRL,
-)
+)]
 
 
 def build_model(parameters: CartPoleParameters = CartPoleParameters()) -> mujoco.MjModel:
@@ -93,6 +95,12 @@ def build_model(parameters: CartPoleParameters = CartPoleParameters()) -> mujoco
     return spec.compile()
 
 
+@functools.lru_cache(maxsize=32)
+def _compiled(parameters: CartPoleParameters) -> mujoco.MjModel:
+    # Compiling the MJCF takes tens of ms, far more than a copy; sweeps build one plant per run.
+    return build_model(parameters)
+
+
 class CartPolePlant:
     """The cart-pole as an `mjcsd.episode.Plant`, stepped at 100 Hz (one RK4 step per call).
 
@@ -125,7 +133,7 @@ class CartPolePlant:
         self.sensing = sensing
         self.measurement_delay = int(measurement_delay)
         self.initial_state = _state_vector(initial_state)
-        self.model = build_model(parameters)
+        self.model = copy.copy(_compiled(parameters))  # the plant's own: nothing else sees changes to it
         self.data = mujoco.MjData(self.model)
         self._slider_q = self.model.jnt_qposadr[self.model.joint(SLIDER_JOINT).id]
         self._hinge_q = self.model.jnt_qposadr[self.model.joint(HINGE_JOINT).id]
@@ -209,9 +217,10 @@ class CartPolePlant:
     def numerics_ok(self) -> bool:
         """False after a NaN/inf in the state or any MuJoCo numerical warning (MuJoCo resets on those)."""
         d = self.data
-        if any(d.warning[w].number > 0 for w in _NUMERIC_WARNINGS):
+        if d.warning.number[_NUMERIC_WARNINGS].any():
             return False
-        return bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act)))
+        # one NaN or inf anywhere makes the sum non-finite (inf - inf is NaN)
+        return math.isfinite(d.qpos.sum() + d.qvel.sum() + d.act.sum())
 
     def describe(self) -> dict[str, Any]:
         p = self.parameters
