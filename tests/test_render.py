@@ -465,3 +465,25 @@ def test_a_healthy_rotor_keeps_the_propeller_colour_of_the_quadrotor_model():
     material = model.geom_matid[prop]
     colour = model.mat_rgba[material] if material >= 0 else model.geom_rgba[prop]
     np.testing.assert_allclose(render.effectiveness_rgba(1.0), colour, atol=1e-6)
+
+
+@pytest.mark.render
+def test_mujoco_imported_before_mjcsd_still_renders(tmp_path):
+    """MUJOCO_GL unset and mujoco first: its default (GLFW) has no display here, so a child renders."""
+    needs_gl()
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY")}
+    script = textwrap.dedent(f"""
+        import mujoco
+        import sys
+        sys.path.insert(0, {str(REPOSITORY / 'tests')!r})
+        import test_render as t
+        from mjcsd import render
+        print(render.render_available())
+        render.render_episode(t.make_record(n_steps=20), t.box_model(), {str(tmp_path / 'first.mp4')!r},
+                              camera="side", fps=10, size=(64, 48), overlay=False, hold_s=0, progress=False)
+    """)
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=180,
+                          cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    frames, _ = decode(tmp_path / "first.mp4")
+    assert len(frames) == 3
