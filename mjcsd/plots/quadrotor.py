@@ -81,16 +81,18 @@ def spiral_trajectories_figure(panels: Sequence[Mapping], *, title: str = "") ->
     LOC 0 %"), ``reference`` ((n, 3) NED) and ``paths`` (a list of (n_i, 3) NED arrays, the
     flights kept for plotting; a path ends where its flight lost control or diverged).
     """
-    figure = Figure(figsize=(3.4 * max(len(panels), 1), 4.0), layout="constrained")
+    # No constrained layout: it cannot place 3-D axes beneath a title without overlap.
+    figure = Figure(figsize=(3.4 * max(len(panels), 1), 4.6))
+    figure.subplots_adjust(left=0.01, right=0.97, bottom=0.04, top=0.80, wspace=0.12)
     for k, panel in enumerate(panels):
         axis = figure.add_subplot(1, max(len(panels), 1), k + 1, projection="3d")
         reference = np.asarray(panel["reference"])
-        if len(reference):
-            axis.plot(reference[:, 1], reference[:, 0], -reference[:, 2], "k--", lw=0.8)
         for path in panel["paths"]:
             path = np.asarray(path)
             if len(path):
                 axis.plot(path[:, 1], path[:, 0], -path[:, 2], lw=0.7, alpha=0.8)
+        if len(reference):  # drawn last, so that it shows where flights follow it closely
+            axis.plot(reference[:, 1], reference[:, 0], -reference[:, 2], "k:", lw=0.8)
         points = [np.asarray(p) for p in [reference, *panel["paths"]] if len(p)]
         if points:
             stacked = np.vstack(points)
@@ -102,7 +104,7 @@ def spiral_trajectories_figure(panels: Sequence[Mapping], *, title: str = "") ->
         axis.tick_params(labelsize=6)
         axis.set_title(f"{panel['label']}\n{panel['counts']}", fontsize=8)
     if title:
-        figure.suptitle(title)
+        figure.suptitle(title, y=0.98)
     return figure
 
 
