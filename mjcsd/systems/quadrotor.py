@@ -142,14 +142,34 @@ def euler_from_rotation(rotation: np.ndarray) -> np.ndarray:
 def rotation_from_euler(euler: np.ndarray) -> np.ndarray:
     """Body -> inertial rotation matrix of ZYX Euler angles (roll, pitch, yaw) [rad]."""
     roll, pitch, yaw = euler
+    return np.array(_rotation_entries(float(roll), float(pitch), float(yaw))).reshape(3, 3)
+
+
+def _rotation_entries(roll: float, pitch: float, yaw: float) -> list[float]:
+    """`rotation_from_euler` row by row as a list of nine Python floats."""
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array([  # the ZYX product Rz(yaw) Ry(pitch) Rx(roll)
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return [  # the ZYX product Rz(yaw) Ry(pitch) Rx(roll)
+        cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+        sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+        -sp, cp * sr, cp * cr,
+    ]
+
+
+def _ned_quaternion(qpos: list[float]) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) body FRD -> NED from MuJoCo's free-joint qpos (a list)."""
+    w, x, y, z = qpos[3], qpos[4], -qpos[5], -qpos[6]  # S q S: y and z flip
+    norm = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return w * norm, x * norm, y * norm, z * norm
+
+
+def _euler_from_quaternion(w: float, x: float, y: float, z: float) -> list[float]:
+    """ZYX Euler angles (roll, pitch, yaw) [rad] of a unit quaternion, on Python floats."""
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return [roll, pitch, yaw]
 
 
 def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
@@ -240,6 +260,8 @@ class QuadrotorPlant:
         # The paper's sensing is noise on the state, not an IMU: skip the IMU sensors (a quarter
         # of the step's cost).  Clear the flag to read body_gyro / body_linacc / body_quat.
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+        # Free flight has no constraints (contacts are off in the scene): skip the solver's setup.
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
         self.data = mujoco.MjData(self.model)
         actuator = lambda name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)  # noqa: E731
         self._thrust_ids = np.array([actuator(n) for n in THRUST_ACTUATORS])
@@ -249,12 +271,53 @@ class QuadrotorPlant:
         self._cross_act = _as_slice(self.model.actuator_actadr[self._cross_ids])
         self._square_act = _as_slice(self.model.actuator_actadr[self._square_ids])
         self._hover_key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY)
+        # Views into MjData (its arrays keep their memory for the plant's life), so a step
+        # writes and reads them with no lookups or copies.
+        data = self.data
+        if not all(isinstance(i, slice) for i in (self._thrust_ctrl, self._cross_act, self._square_act)):
+            raise RuntimeError("assets/quadrotor.xml must list each kind of thrust actuator in rotor order")
+        self._ctrl_thrust = data.ctrl[self._thrust_ctrl]
+        self._act_cross = data.act[self._cross_act]
+        self._act_square = data.act[self._square_act]
+        self._qpos, self._qvel, self._act = data.qpos, data.qvel, data.act
+        self._qpos_position, self._qvel_linear, self._qvel_angular = data.qpos[0:3], data.qvel[0:3], data.qvel[3:6]
+        self._warnings = data.warning.number
         self._spin = _spin_sign()
+        self._spin_list = self._spin.tolist()
         if vibration is not None:
             self._imbalance_ids = np.array([actuator(n) for n in IMBALANCE_ACTUATORS[vibration.rotor - 1]])
+            imbalance_ctrl = _as_slice(self._imbalance_ids)
+            if not isinstance(imbalance_ctrl, slice):
+                raise RuntimeError("assets/quadrotor.xml must list each rotor's imbalance_x before its imbalance_y")
+            self._imbalance_ctrl = data.ctrl[imbalance_ctrl]  # (x, y) view
         self._decay = math.exp(-self.control_dt / parameters.motor_tau)
+        self._one_minus_decay = 1.0 - self._decay
         self._rng = np.random.default_rng(0)
         self.reset(self._rng)
+
+    @property
+    def rotor_limits(self) -> RotorLimits | None:
+        """Commands are clipped to [omega_min, omega_max]; None: no limits."""
+        return self._rotor_limits
+
+    @rotor_limits.setter
+    def rotor_limits(self, limits: RotorLimits | None) -> None:
+        self._rotor_limits = limits
+        # The limits as arrays: numpy converts a scalar operand on every call.
+        self._omega_min = None if limits is None else np.full(4, float(limits.omega_min))
+        self._omega_max = None if limits is None else np.full(4, float(limits.omega_max))
+
+    @property
+    def rotor_speed_noise(self) -> EscTelemetry | None:
+        """The ESC telemetry model of the rotor-speed measurement; None: exact speeds."""
+        return self._rotor_speed_noise
+
+    @rotor_speed_noise.setter
+    def rotor_speed_noise(self, telemetry: EscTelemetry | None) -> None:
+        self._rotor_speed_noise = telemetry
+        # One standard-normal draw per step: position, velocity, Euler angles, body rates
+        # (3 each), then the ESC's period jitter (one per rotor).
+        self._noise_size = 12 if telemetry is None else 16
 
     # ----------------------------------------------------------------- episode interface
 
@@ -280,50 +343,56 @@ class QuadrotorPlant:
         """The noisy measurement of the current state (NED / FRD).
 
         The noise is drawn once per control step (at the end of `step` and in `reset`), so
-        repeated calls return the same measurement; each step makes fresh arrays.
+        repeated calls return the same measurement; each step makes fresh arrays (views of one
+        new buffer, so writing into one field of a measurement never touches the plant).
         """
         return self._measurement
 
     def step(self, rotor_speed_command: np.ndarray) -> None:
         """Advance one control period with the commanded rotor speeds [rad/s] held (clipped to the limits)."""
+        # Every operation on the four-vectors writes into existing memory where it can: at
+        # ~0.4 us per numpy call, allocation and lookups cost as much as MuJoCo's step.
         command = np.array(rotor_speed_command, dtype=float).reshape(4)
-        if self.rotor_limits is not None:
+        if self._omega_min is not None:
             # np.clip costs several microseconds on four numbers; this is the same, and keeps NaN.
-            np.minimum(np.maximum(command, self.rotor_limits.omega_min, out=command),
-                       self.rotor_limits.omega_max, out=command)
+            np.minimum(np.maximum(command, self._omega_min, out=command), self._omega_max, out=command)
         self._command = command
         if not self._fault_active and self.time >= self.fault_start_s - 1e-9:
             self._apply_fault(True)
         offset = self._rotor_speeds - command  # d = omega(0) - c
-        data = self.data
-        data.ctrl[self._thrust_ctrl] = command * command
-        data.act[self._cross_act] = 2.0 * command * offset
-        data.act[self._square_act] = offset * offset
-        tau = self.parameters.motor_tau
+        np.multiply(command, command, out=self._ctrl_thrust)
+        cross = self._act_cross
+        np.multiply(command, offset, out=cross)
+        np.add(cross, cross, out=cross)  # 2 c d (a doubling is exact, so the order does not matter)
+        np.multiply(offset, offset, out=self._act_square)
         if self.vibration is None or not self._fault_active:
-            mujoco.mj_step(self.model, data, nstep=self.substeps)
+            mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         else:
             self._step_with_imbalance(command, offset)
         self._rotor_speeds = command + offset * self._decay
-        # phi-dot = spin * omega integrates in closed form over the period.
-        self._rotor_angles = (self._rotor_angles + self._spin * (
-            command * self.control_dt + offset * tau * (1.0 - self._decay))) % (2.0 * np.pi)
+        # phi-dot = spin * omega integrates in closed form over the period:
+        # phi += spin (c dt + d tau (1 - e^(-dt / tau))).
+        # (On Python floats: numpy's remainder alone costs as much as this whole line.)
+        dt, tau, one_minus_decay, full_turn = self.control_dt, self.parameters.motor_tau, self._one_minus_decay, 2.0 * math.pi
+        self._rotor_angles = np.array([
+            (angle + spin * (c * dt + d * tau * one_minus_decay)) % full_turn
+            for angle, spin, c, d in zip(self._rotor_angles.tolist(), self._spin_list, command.tolist(), offset.tolist())])
         self.time += self.control_dt
         self._measure()
 
     def log_row(self) -> dict:
         """True state, measurement and command after the last step (vectors as arrays)."""
-        position, velocity, euler, rates = self._true_state
+        true_state = np.array(self._true_state)  # position, velocity, euler, rates: one array, four views
         return {
-            "position_ned": np.array(position),
-            "velocity_ned": np.array(velocity),
-            "euler": np.array(euler),
-            "body_rates": np.array(rates),
-            "rotor_speeds": self.rotor_speeds,
+            "position_ned": true_state[0:3],
+            "velocity_ned": true_state[3:6],
+            "euler": true_state[6:9],
+            "body_rates": true_state[9:12],
+            "rotor_speeds": self._rotor_speeds.copy(),
             "rotor_speeds_measured": self._measurement.rotor_speeds.copy(),
             "rotor_commands": self._command.copy(),
             "rotor_angles": self._rotor_angles.copy(),
-            "qpos": self.data.qpos.copy(),
+            "qpos": self._qpos.copy(),
         }
 
     def monitored(self) -> np.ndarray:
@@ -332,45 +401,49 @@ class QuadrotorPlant:
 
     def numerics_ok(self) -> bool:
         """False once the state is NaN/inf or MuJoCo has raised any warning (e.g. bad QACC)."""
-        data = self.data
-        # One sum per array: any NaN or inf makes the total non-finite (cheaper than isfinite).
-        total = float(data.qpos.sum()) + float(data.qvel.sum()) + float(data.act.sum()) + float(self._rotor_speeds.sum())
-        return math.isfinite(total) and not data.warning.number.any()
+        # Any NaN or inf makes the sum non-finite; on these few numbers, Python's sum over a
+        # list is several times cheaper than numpy's isfinite or sum.
+        total = (sum(self._qpos.tolist()) + sum(self._qvel.tolist()) + sum(self._act.tolist())
+                 + sum(self._rotor_speeds.tolist()))
+        return math.isfinite(total) and not any(self._warnings.tolist())
 
     # ----------------------------------------------------------------- true state (NED / FRD)
 
     @property
     def position_ned(self) -> np.ndarray:
         """Position [m], NED."""
-        return _FLIP * self.data.qpos[0:3]
+        return _FLIP * self._qpos_position
 
     @property
     def velocity_ned(self) -> np.ndarray:
         """Velocity [m/s], NED (MuJoCo's free-joint linear velocity is in the world frame)."""
-        return _FLIP * self.data.qvel[0:3]
+        return _FLIP * self._qvel_linear
 
     @property
     def rotation(self) -> np.ndarray:
         """Rotation matrix body FRD -> NED (the paper's R is its transpose)."""
-        world_body = np.empty(9)
-        mujoco.mju_quat2Mat(world_body, self.data.qpos[3:7])
-        return _FLIP[:, None] * world_body.reshape(3, 3) * _FLIP[None, :]
+        w, x, y, z = _ned_quaternion(self._qpos.tolist())
+        return np.array([  # the rotation matrix of a unit quaternion
+            1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+        ]).reshape(3, 3)
 
     @property
     def quaternion(self) -> np.ndarray:
         """Attitude quaternion (w, x, y, z), body FRD -> NED."""
-        w, x, y, z = self.data.qpos[3:7]
-        return np.array([w, x, -y, -z])
+        qpos = self._qpos.tolist()
+        return np.array([qpos[3], qpos[4], -qpos[5], -qpos[6]])
 
     @property
     def euler(self) -> np.ndarray:
         """Roll, pitch, yaw (ZYX) [rad] of the FRD body in NED."""
-        return euler_from_rotation(self.rotation)
+        return np.array(_euler_from_quaternion(*_ned_quaternion(self._qpos.tolist())))
 
     @property
     def body_rates(self) -> np.ndarray:
         """Omega = (p, q, r) [rad/s], FRD (MuJoCo's free-joint angular velocity is in the body frame)."""
-        return _FLIP * self.data.qvel[3:6]
+        return _FLIP * self._qvel_angular
 
     @property
     def rotor_speeds(self) -> np.ndarray:
@@ -417,10 +490,10 @@ class QuadrotorPlant:
         half_turn = 0.5 * omega_mid * h
         amplitude = self.vibration.imbalance * omega_mid ** 2 * np.sinc(half_turn / np.pi)
         forces = np.stack([amplitude * np.cos(phi_mid), amplitude * np.sin(phi_mid)], axis=1)
-        ids = self._imbalance_ids
+        model, data, ctrl = self.model, self.data, self._imbalance_ctrl
         for force in forces:
-            self.data.ctrl[ids] = force
-            mujoco.mj_step(self.model, self.data)
+            ctrl[:] = force
+            mujoco.mj_step(model, data)
 
     def _measure(self) -> None:
         """Draw this step's measurement and cache the true state for `log_row`.
@@ -428,39 +501,34 @@ class QuadrotorPlant:
         Written on Python floats: the ~30 tiny numpy operations it replaces cost more than the
         physics step itself.
         """
-        rng, sensing = self._rng, self.sensing
-        qpos = self.data.qpos.tolist()
-        qvel = self.data.qvel.tolist()
+        sensing = self.sensing
+        qpos = self._qpos.tolist()
+        qvel = self._qvel.tolist()
         north, west, up = qpos[0:3]
         vn, vw, vu = qvel[0:3]
-        position = [north, -west, -up]
-        velocity = [vn, -vw, -vu]
-        rates = [qvel[3], -qvel[4], -qvel[5]]
-        w, x, y, z = qpos[3], qpos[4], -qpos[5], -qpos[6]  # FRD -> NED quaternion
-        norm = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w * norm, x * norm, y * norm, z * norm
-        roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        self._true_state = (position, velocity, [roll, pitch, yaw], rates)
+        p, q, r = qvel[3], -qvel[4], -qvel[5]
+        roll, pitch, yaw = _euler_from_quaternion(*_ned_quaternion(qpos))
+        self._true_state = (north, -west, -up, vn, -vw, -vu, roll, pitch, yaw, p, q, r)
 
-        noise = rng.standard_normal(12).tolist()
+        # The whole step's noise in one draw (see `_noise_size`); a Generator's normals do not
+        # depend on how they are batched, so this is the stream of separate draws.
+        noise = self._rng.standard_normal(self._noise_size).tolist()
         sp, sv, sa, sr = (sensing.sigma_position, sensing.sigma_velocity,
                           sensing.sigma_attitude, sensing.sigma_rate)
-        euler = [roll + sa * noise[6], pitch + sa * noise[7],
-                 (yaw + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi]
-        if self.rotor_speed_noise is None:
-            rotor_speeds = self._rotor_speeds.copy()
-        else:
-            rotor_speeds = self.rotor_speed_noise.measure(self._rotor_speeds, rng)
+        roll, pitch = roll + sa * noise[6], pitch + sa * noise[7]
+        yaw = (yaw + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
+        rotor_speeds = self._rotor_speeds.tolist()
+        if self._rotor_speed_noise is not None:
+            rotor_speeds = self._rotor_speed_noise.reported_speeds(rotor_speeds, noise[12:16])
+        # One fresh array per step, handed out as views: cheaper than six small arrays.
+        values = np.array([north + sp * noise[0], -west + sp * noise[1], -up + sp * noise[2],
+                           vn + sv * noise[3], -vw + sv * noise[4], -vu + sv * noise[5],
+                           roll, pitch, yaw,
+                           p + sr * noise[9], q + sr * noise[10], r + sr * noise[11],
+                           *rotor_speeds, *_rotation_entries(roll, pitch, yaw)])
         self._measurement = QuadrotorMeasurement(
-            time=self.time,
-            position=np.array([position[i] + sp * noise[i] for i in range(3)]),
-            velocity=np.array([velocity[i] + sv * noise[3 + i] for i in range(3)]),
-            rotation=rotation_from_euler(euler),
-            euler=np.array(euler),
-            body_rates=np.array([rates[i] + sr * noise[9 + i] for i in range(3)]),
-            rotor_speeds=rotor_speeds)
+            time=self.time, position=values[0:3], velocity=values[3:6], euler=values[6:9],
+            body_rates=values[9:12], rotor_speeds=values[12:16], rotation=values[16:25].reshape(3, 3))
 
 
 def _as_slice(indices: np.ndarray) -> slice | np.ndarray:

@@ -114,23 +114,42 @@ class EscTelemetry:
         longest period the encoding holds, 511 << 7 us, is the slowest speed it reports.
         """
         omega = np.asarray(rotor_speeds, dtype=float)
-        jitter = (self.period_jitter_us * rng.standard_normal(omega.shape)).tolist()
-        scale = 2.0 * math.pi * 1e6 / self.pole_pairs  # omega [rad/s] * period [us]
-        reported = []
-        # Four numbers: plain Python floats are several times faster than numpy here.
-        for speed, dt in zip(omega.tolist(), jitter):
-            if not math.isfinite(speed) or speed <= 0.0:
-                reported.append(speed if not math.isfinite(speed) else 0.0)
-                continue
-            period = max(scale / speed + dt, 1.0)  # [us] per electrical turn
-            if self.quantise:
-                # Betaflight's encoding: the smallest exponent whose mantissa fits in 9 bits.
-                exponent = min(7, max(0, math.ceil(math.log2(period / 511.0))))
-                step = float(1 << exponent)
-                period = min(511, max(1, round(period / step))) * step
-            reported.append(scale / period)
+        reported = self.reported_speeds(omega.ravel().tolist(), rng.standard_normal(omega.size).tolist())
         return np.array(reported).reshape(omega.shape)
 
+    def reported_speeds(self, rotor_speeds: list[float], unit_noise: list[float]) -> list[float]:
+        """`measure` on plain lists, with the jitter's standard-normal draws given (one per speed).
+
+        The plant draws all of a step's noise in one call and hands the ESC its share; `measure`
+        draws the same numbers from `rng` (a Generator's normals do not depend on how they are
+        batched), so both give identical results for the same stream.
+        """
+        jitter_us = self.period_jitter_us
+        quantise = self.quantise
+        scale = 2.0 * math.pi * 1e6 / self.pole_pairs  # omega [rad/s] * period [us]
+        inf = math.inf
+        reported = []
+        # Four numbers: plain Python floats are several times faster than numpy here.
+        for speed, noise in zip(rotor_speeds, unit_noise):
+            if not 0.0 < speed < inf:  # stopped (reports 0), or NaN / inf (passed on)
+                reported.append(0.0 if -inf < speed <= 0.0 else speed)
+                continue
+            period = scale / speed + jitter_us * noise  # [us] per electrical turn
+            if period < 1.0:
+                period = 1.0
+            if quantise:
+                # Betaflight's encoding: the smallest exponent (at most 7) whose mantissa fits in
+                # 9 bits, i.e. period <= 511 << exponent.
+                step, largest = 1.0, 511.0  # 1 << exponent, 511 << exponent
+                while period > largest and step < 128.0:
+                    step += step
+                    largest += largest
+                # The mantissa is >= 1 (period >= 1, and > 255 once the exponent is > 0); it
+                # tops out at 511 only for periods past the longest that 511 << 7 holds.
+                mantissa = round(period / step)
+                period = (mantissa if mantissa < 511 else 511) * step
+            reported.append(scale / period)
+        return reported
 
 CONTROL_RATE_HZ = 250.0  # Section III-B-2: the simulation and controller run at 250 Hz
 
