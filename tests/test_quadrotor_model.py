@@ -472,3 +472,33 @@ def test_bad_arguments_raise_value_error():
         QuadrotorPlant(fault_start_s=-1.0)
     with pytest.raises(ValueError):
         QuadrotorSensing(sigma_rate=-0.1)
+
+
+# ------------------------------------------------------------------ fast paths against the plain ones
+
+def test_attitude_properties_agree_with_mujocos_quaternion_to_matrix():
+    """`rotation` / `euler` are plain arithmetic on qpos; MuJoCo's mju_quat2Mat is the reference."""
+    plant = quiet_plant()
+    rng = np.random.default_rng(6)
+    for _ in range(50):
+        quaternion = rng.normal(size=4)
+        plant.data.qpos[3:7] = quaternion / np.linalg.norm(quaternion)
+        world_body = np.empty(9)
+        mujoco.mju_quat2Mat(world_body, plant.data.qpos[3:7])
+        expected = quad._FLIP[:, None] * world_body.reshape(3, 3) * quad._FLIP[None, :]
+        np.testing.assert_allclose(plant.rotation, expected, atol=1e-14)
+        np.testing.assert_allclose(plant.euler, quad.euler_from_rotation(expected), atol=1e-9)
+        np.testing.assert_allclose(quad.rotation_from_euler(plant.euler), expected, atol=1e-12)
+
+
+def test_esc_telemetry_on_lists_equals_measure_on_one_stream():
+    """The plant hands the ESC its share of one batched draw; `measure` draws it itself."""
+    esc = EscTelemetry()
+    speeds = np.array([0.0, -1.0, np.nan, 20.0, 300.0, 1104.0, 2200.0, 5e4])
+    drawn = esc.measure(speeds, np.random.default_rng(3))
+    unit_noise = np.random.default_rng(3).standard_normal(len(speeds)).tolist()
+    np.testing.assert_array_equal(esc.reported_speeds(speeds.tolist(), unit_noise), drawn)
+    batched = np.random.default_rng(3).standard_normal(12 + len(speeds))[12:]
+    separate = np.random.default_rng(3)
+    separate.standard_normal(12)
+    np.testing.assert_array_equal(batched, separate.standard_normal(len(speeds)))
