@@ -454,6 +454,9 @@ def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Tabl
         "|theta| up to the end of the run or the escape (our runs stop at |theta| = 90 deg, so escaped "
         "rows are not comparable with the paper's, which averaged over the fallen pole too).",
     ]
+    if (~table["noise"].astype(bool)).any():
+        lines.append("Noise-free rows: once such a run has settled, u_act is at round-off level and its AC1 "
+                     "says nothing about resilience; they show whether the pole is held at all.")
     chattering = table[table["chattering_pct"] > 0]
     if len(chattering):
         lines.append(f"Runs that stayed up but ended in a 25 Hz command chatter (lag-1 autocorrelation of the "
