@@ -4,7 +4,7 @@ Runs both Table I experiments (and the noise-free baseline) once per variant: th
 (shifted NMPC initial guess, no measurement delay, Q/P in the paper's state order, Pearson AC1),
 then each with one choice changed (robust initial guess; a one-sample measurement delay; the Q/P
 diagonals in the order [x, theta, xdot, thetadot]; the acf AC1 estimator, recomputed from the
-paper variant's runs).  Writes OUT/<variant>/ (each as the experiment scripts write it),
+paper variant's runs), and the robust initial guess together with the one-sample delay.  Writes OUT/<variant>/ (each as the experiment scripts write it),
 OUT/tables.csv (every variant's Table I), OUT/variants.csv and OUT/variants.md (conclusion x
 variant, with the evidence).
 

@@ -203,10 +203,10 @@ class Variant:
 
     @property
     def label(self) -> str:
-        """"paper" for the defaults, else the changed choices, e.g. "measurement_delay=1"."""
+        """"paper" for the defaults, else the changed choices, e.g. "initial_guess=robust+measurement_delay=1"."""
         changed = [f"{f.name}={getattr(self, f.name)}" for f in dataclasses.fields(self)
                    if getattr(self, f.name) != f.default]
-        return ",".join(changed) or "paper"
+        return "+".join(changed) or "paper"
 
 
 def _number(value: float) -> str:
@@ -649,13 +649,15 @@ def render_video(condition: Condition, seed: int, *, duration_s: float, variant:
 # Which of the paper's conclusions hold under which choice
 
 
-VARIANTS = {
-    "paper": Variant(),
-    "initial_guess=robust": Variant(initial_guess="robust"),
-    "measurement_delay=1": Variant(measurement_delay=1),
-    "weight_order=swapped": Variant(weight_order="swapped"),
-    "estimator=acf": Variant(estimator="acf"),
-}
+VARIANTS = {variant.label: variant for variant in (
+    Variant(),
+    Variant(initial_guess="robust"),
+    Variant(measurement_delay=1),
+    Variant(weight_order="swapped"),
+    Variant(estimator="acf"),
+    # DESIGN.md's exploration: the robust start removed the escapes, a delay brought the d rows' back.
+    Variant(initial_guess="robust", measurement_delay=1),
+)}
 
 
 def _row(table, experiment: str, cart_mass: float, d: float, actuator: bool = True, noise: bool = True):
@@ -744,8 +746,8 @@ def conclusions_markdown(results_by_variant: Mapping[str, list[dict[str, Any]]])
             cells.append(f"{verdict} ({item['evidence']})")
         lines.append(f"| {entry['statement']} | " + " | ".join(cells) + " |")
     lines += ["", "Variants: `paper` = shifted initial guess, no measurement delay, Q/P in the paper's state "
-              "order, Pearson AC1; each other column changes one choice.  `estimator=acf` recomputes AC1 "
-              "from the `paper` runs (no new simulations)."]
+              "order, Pearson AC1; each other column changes the choices it names.  `estimator=acf` "
+              "recomputes AC1 from the `paper` runs (no new simulations)."]
     return "\n".join(lines) + "\n"
 
 
