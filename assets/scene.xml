@@ -1,7 +1,8 @@
 <!--
   Scene for the quadrotor: includes quadrotor.xml and adds a floor, lights and a fixed wide camera.
-  The world origin is the NED origin of the flights; the floor sits 2 m below it and is visual
-  only (contacts are disabled): the paper's rotor-local model is free flight with no ground.
+  The world origin is the NED origin of the flights and the floor is its z = 0 plane, so the
+  trajectories' 2 m altitude (NED z = -2) is 2 m above the floor.  The floor is visual only
+  (contacts are disabled): the paper's rotor-local model is free flight with no ground.
 -->
 <mujoco model="quadrotor scene">
   <include file="quadrotor.xml"/>
@@ -28,9 +29,12 @@
 
   <worldbody>
     <light name="sun" pos="0 0 8" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" pos="0 0 -2" material="groundplane"
+    <geom name="floor" type="plane" size="0 0 0.05" pos="0 0 0" material="groundplane"
           contype="0" conaffinity="0"/>
-    <!-- Looks at the NED origin from 9 m south-east and 2.5 m up: frames the 5 m lemniscate and 3 m spiral. -->
-    <camera name="wide" pos="-7 -5.5 2.5" xyaxes="0.618 -0.786 0 0.189 0.148 0.971" fovy="55"/>
+    <!-- Looks down 35 deg at the lemniscate's centre (0, 0, 2) from 12.2 m away, 7 m above the
+         flight plane and 10 m to the west-north-west, so the whole figure-eight (+-5 m north,
+         +-2.5 m east) shows as a figure-eight; the spiral's lower turns are in frame, its top
+         (up to 11 m) leaves it (use the chase camera there). -->
+    <camera name="wide" pos="-3.6 9.3 9" xyaxes="-0.933 -0.361 0 0.207 -0.536 0.818" fovy="55"/>
   </worldbody>
 </mujoco>

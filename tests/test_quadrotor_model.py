@@ -502,3 +502,33 @@ def test_esc_telemetry_on_lists_equals_measure_on_one_stream():
     separate = np.random.default_rng(3)
     separate.standard_normal(12)
     np.testing.assert_array_equal(batched, separate.standard_normal(len(speeds)))
+
+
+# ------------------------------------------------------------------ scene
+
+def test_wide_camera_frames_the_whole_lemniscate_as_a_figure_eight():
+    """Pinhole projection of the lemniscate through the `wide` camera (fovy is vertical in MuJoCo).
+
+    Every point lands inside the frame with a margin, and the figure spans a good part of it in
+    both directions (seen from 1 m above the flight plane it was a flat line a few pixels high).
+    """
+    from mjcsd.trajectories import make_trajectory
+
+    model = quad.load_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    camera = model.camera(quad.WIDE_CAMERA)
+    trajectory = make_trajectory("lemniscate")
+    points = np.array([trajectory.sample(t).position for t in np.arange(0.0, 20.0, 0.02)]) * quad._FLIP
+    axes = data.cam_xmat[camera.id].reshape(3, 3)  # columns: camera x (right), y (up), z (backwards)
+    local = (points - data.cam_xpos[camera.id]) @ axes
+    depth = -local[:, 2]
+    assert depth.min() > 5.0
+    tan_half = math.tan(math.radians(camera.fovy[0]) / 2)
+    aspect = model.vis.global_.offwidth / model.vis.global_.offheight
+    horizontal = local[:, 0] / depth / (tan_half * aspect)  # -1 .. 1 across the frame
+    vertical = local[:, 1] / depth / tan_half
+    assert np.abs(horizontal).max() < 0.9 and np.abs(vertical).max() < 0.9
+    assert np.ptp(horizontal) > 0.8 and np.ptp(vertical) > 0.5
+    # The floor is the NED origin's plane: the flights' 2 m altitude is 2 m above it.
+    assert model.geom("floor").pos[2] == 0.0
