@@ -532,3 +532,22 @@ def test_wide_camera_frames_the_whole_lemniscate_as_a_figure_eight():
     assert np.ptp(horizontal) > 0.8 and np.ptp(vertical) > 0.5
     # The floor is the NED origin's plane: the flights' 2 m altitude is 2 m above it.
     assert model.geom("floor").pos[2] == 0.0
+
+
+# ------------------------------------------------------------------ frames
+
+def test_ned_world_conversion_round_trips_and_maps_a_known_point():
+    # 1 m north, 2 m east, 3 m up (NED z = -3) is MuJoCo's x = 1, y = -2 (west), z = 3.
+    np.testing.assert_array_equal(quad.ned_to_world([1.0, 2.0, -3.0]), [1.0, -2.0, 3.0])
+    np.testing.assert_array_equal(quad.world_to_ned([1.0, -2.0, 3.0]), [1.0, 2.0, -3.0])
+    points = np.random.default_rng(1).normal(size=(5, 7, 3))
+    np.testing.assert_array_equal(quad.world_to_ned(quad.ned_to_world(points)), points)
+    assert quad.ned_to_world(points).shape == (5, 7, 3)
+    # The plant's own convention: reset at a NED position puts the free joint at its world image.
+    plant = quiet_plant()
+    plant.reset(np.random.default_rng(0), position=(4.0, -1.0, -2.0))
+    np.testing.assert_array_equal(plant.data.qpos[0:3], quad.ned_to_world([4.0, -1.0, -2.0]))
+    np.testing.assert_array_equal(quad.world_to_ned(plant.data.qpos[0:3]), plant.position_ned)
+    for bad in (1.0, [1.0, 2.0], np.zeros((4, 2))):
+        with pytest.raises(ValueError):
+            quad.ned_to_world(bad)

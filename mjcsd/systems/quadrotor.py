@@ -24,7 +24,8 @@ lever, roll and pitch moments); the yaw gear nu is unchanged (eq. loe, DESIGN.md
 
 Frames: MuJoCo world x north, y west, z up, with its origin at the NED origin; body x forward,
 y left, z up.  Both conversions to NED / FRD are the rotation S = diag(1, -1, -1) (a half turn
-about x), so a NED/FRD vector is S times the MuJoCo one and R_ned_frd = S R_world_body S.
+about x), so a NED/FRD vector is S times the MuJoCo one and R_ned_frd = S R_world_body S;
+`ned_to_world` and `world_to_ned` convert arrays of points (for drawing paths in the scene).
 
 Sensing (drawn once per control step from the generator handed to `reset`): white Gaussian
 noise as in the paper (Section III-B-2) on each ZYX Euler angle (sigma 0.01 rad; the reported
@@ -118,6 +119,27 @@ class BladeImbalance:
     def force_amplitude(self, rotor_speed: float) -> float:
         """|F| = m_u r_u omega^2 [N] at rotor speed `rotor_speed` [rad/s]."""
         return self.imbalance * rotor_speed ** 2
+
+
+def ned_to_world(points) -> np.ndarray:
+    """NED points or vectors [m] (shape (..., 3)) -> MuJoCo world coordinates (x north, y west, z up).
+
+    The map is S = diag(1, -1, -1) (a half turn about north); both frames share the origin, so
+    it holds for positions, velocities and forces alike.  Returns a new float array.
+    """
+    return _flip_points(points, "points")
+
+
+def world_to_ned(points) -> np.ndarray:
+    """MuJoCo world coordinates (x north, y west, z up) (shape (..., 3)) -> NED; the inverse of `ned_to_world`."""
+    return _flip_points(points, "points")
+
+
+def _flip_points(points, name: str) -> np.ndarray:
+    array = np.asarray(points, dtype=float)
+    if array.ndim == 0 or array.shape[-1] != 3:
+        raise ValueError(f"{name} must have a last axis of length 3, got shape {array.shape}")
+    return array * _FLIP
 
 
 def loss_of_effectiveness_vector(loss: float, rotor: int) -> tuple[float, float, float, float]:
@@ -325,7 +347,7 @@ class QuadrotorPlant:
         """Start level at `position` (NED) [m] with heading `yaw` [rad], at rest, rotors at hover speed."""
         self._rng = rng
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._hover_key)
-        self.data.qpos[0:3] = _FLIP * np.asarray(position, dtype=float)
+        self.data.qpos[0:3] = ned_to_world(position)
         # A heading yaw about z-down is a turn of -yaw about the world's z-up.
         self.data.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2))
         self.data.qvel[:] = 0.0
