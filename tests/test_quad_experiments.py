@@ -125,4 +125,5 @@ def test_omega_max_study_writes_its_table_and_figure(tmp_path, capsys):
     table = pd.read_csv(tmp_path / "omega_max_table.csv")
     assert sorted(table["omega_max"]) == [1500.0, 2600.0] and set(table["lambda"]) == {0.5}
     assert (tmp_path / "fig_loc_vs_omega_max.png").stat().st_size > 1000
+    assert "omega_max [rad/s]" in (tmp_path / "omega_max_comparison.md").read_text()
     assert "omega max figure" in capsys.readouterr().out

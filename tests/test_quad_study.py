@@ -264,3 +264,23 @@ def test_exact_rotor_speeds_are_the_true_ones_and_esc_telemetry_is_not():
     assert 0.0 < np.abs(difference).max() < 20.0  # DShot quantisation and jitter, a few rad/s
     assert study.loe_specs(["hover"], [0.5], [0], base=study.FlightConfig(esc_telemetry=False))[0].condition == \
         "hover_lambda0.5_exact"
+
+
+def test_omega_max_comparison_says_which_statements_hold_at_each_limit():
+    rows = []
+    for omega_max, (hover_loc, lemniscate_loc) in {1500.0: (100.0, 100.0), 2200.0: (0.0, 100.0),
+                                                   2600.0: (0.0, 0.0)}.items():
+        for lam in (0.2, 0.1):
+            rows += [{"trajectory": "hover", "lambda": lam, "loe_pct": 100 * (1 - lam), "omega_max": omega_max,
+                      "loc_pct": hover_loc if lam == 0.1 else 0.0},
+                     {"trajectory": "lemniscate", "lambda": lam, "loe_pct": 100 * (1 - lam), "omega_max": omega_max,
+                      "loc_pct": lemniscate_loc}]
+    table = pd.DataFrame(rows).assign(n_runs=10, n_diverged=0, mean_loc_time_s=np.nan,
+                                      median_max_yaw_rate_rad_s=0.0)
+    lines = [line for line in study.omega_max_comparison(table).splitlines() if line.startswith("| ")]
+    by_limit = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ") for line in lines[1:]}
+    # columns: omega_max, T/W, hover holds, lem 80, lem 90, spiral 90, all four
+    assert by_limit["1500"][2:] == ["no", "yes", "yes", "not run", "no"]
+    assert by_limit["2200"][2:] == ["yes", "yes", "yes", "not run", "not run"]
+    assert by_limit["2600"][2:] == ["yes", "no", "no", "not run", "no"]
+    assert float(by_limit["2200"][1]) == pytest.approx((2200.0 / 1104.1) ** 2, rel=1e-3)

@@ -137,9 +137,11 @@ def hover_ac1_figure(loe_pct: Sequence[float], median_ac1_per_rotor: Sequence[np
     return figure
 
 
-def loss_of_control_vs_rotor_limit_figure(table, *, title: str = "") -> Figure:
+def loss_of_control_vs_rotor_limit_figure(table, *, hover_rotor_speed: float | None = None,
+                                          title: str = "") -> Figure:
     """Loss-of-control rate [%] against the top rotor speed, one panel per trajectory, a line
-    per LOE.  `table` has columns ``trajectory, loe_pct, omega_max, loc_pct``."""
+    per LOE.  `table` has columns ``trajectory, loe_pct, omega_max, loc_pct``.  With
+    `hover_rotor_speed` [rad/s] a top axis shows the thrust-to-weight ratio (omega_max / it)^2."""
     trajectories = list(dict.fromkeys(table["trajectory"]))
     figure = Figure(figsize=(4.2 * max(len(trajectories), 1), 3.8), layout="constrained")
     axes = np.atleast_1d(figure.subplots(1, max(len(trajectories), 1), sharey=True))
@@ -150,6 +152,11 @@ def loss_of_control_vs_rotor_limit_figure(table, *, title: str = "") -> Figure:
             axis.plot(group["omega_max"], group["loc_pct"], "o-", ms=3, label=f"LOE {loe_pct:g} %")
         axis.set_title(name)
         axis.set_xlabel("top rotor speed omega_max [rad/s]")
+        if hover_rotor_speed:
+            top = axis.secondary_xaxis("top", functions=(
+                lambda w: (np.asarray(w) / hover_rotor_speed) ** 2,
+                lambda r: hover_rotor_speed * np.sqrt(np.maximum(np.asarray(r), 0.0))))
+            top.set_xlabel("thrust-to-weight ratio", fontsize=8)
         axis.set_ylim(-3, 103)
         axis.grid(alpha=0.3)
     axes[0].set_ylabel("loss of control [% of runs]")

@@ -692,6 +692,35 @@ def paper_comparison(table: pd.DataFrame, runs: pd.DataFrame) -> str:
 # The sweep's figures and files
 
 
+def omega_max_comparison(study_table: pd.DataFrame) -> str:
+    """A Markdown table: for each top rotor speed, which of the paper's loss-of-control
+    statements hold (over the lambdas the study flew; "not run" where it flew no such case)."""
+    def holds(rows: pd.DataFrame, trajectory: str, lam: float | None, value: float) -> str:
+        rows = rows[rows["trajectory"] == trajectory]
+        if lam is not None:
+            rows = rows[np.isclose(rows["lambda"], lam)]
+        if rows.empty:
+            return "not run"
+        return "yes" if bool((rows["loc_pct"] == value).all()) else "no"
+
+    lines = ["# Loss of control against the top rotor speed", "",
+             "Does each statement of the paper (Section III-B-4) hold at this rotor limit?  "
+             "(hover: over every LOE the study flew.)", "",
+             "| omega_max [rad/s] | T/W | hover holds | lemniscate LOC 100 % at 80 % LOE | "
+             "lemniscate LOC 100 % at 90 % LOE | spiral LOC 100 % at 90 % LOE | all four |",
+             "|---|---|---|---|---|---|---|"]
+    hover_speed = QuadrotorParameters().hover_rotor_speed()
+    for omega_max, rows in study_table.groupby("omega_max"):
+        verdicts = [holds(rows, "hover", None, 0.0), holds(rows, "lemniscate", 0.2, 100.0),
+                    holds(rows, "lemniscate", 0.1, 100.0), holds(rows, "spiral", 0.1, 100.0)]
+        every = "yes" if all(v == "yes" for v in verdicts) else ("no" if "no" in verdicts else "not run")
+        lines.append(f"| {omega_max:g} | {(omega_max / hover_speed) ** 2:.2f} | " + " | ".join(verdicts)
+                     + f" | {every} |")
+    columns = ["trajectory", "lambda", "loe_pct", "omega_max", "n_runs", "n_diverged", "loc_pct",
+               "mean_loc_time_s", "median_max_yaw_rate_rad_s"]
+    return "\n".join(lines + ["", "## All conditions", "", markdown_table(study_table, columns), ""])
+
+
 def spiral_figure(runs: pd.DataFrame, load_timeseries, *, trajectory: str = "spiral"):
     """The paper's figure 5 from the kept time series: flown paths per LOE, with N (runs that did
     not diverge) and the loss-of-control rate.  `load_timeseries(row)` returns a run's frame or
@@ -837,9 +866,11 @@ def run_loe_sweep(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFra
                           omega_max_values=args.omega_max_study)
         study_table = loe_table(_sweep(specs, study_store, args, 0), keys=("trajectory", "lambda", "omega_max"))
         paths["omega max table"] = cli.write_csv_atomic(out / "omega_max_table.csv", study_table)
+        paths["omega max comparison"] = cli.write_text_atomic(out / "omega_max_comparison.md",
+                                                             omega_max_comparison(study_table))
         paths["omega max figure"] = cli.write_figure_atomic(
             out / "fig_loc_vs_omega_max.png", quadrotor_plots.loss_of_control_vs_rotor_limit_figure(
-                study_table, title=f"Loss of control against the top rotor speed ({len(study_seeds)} seeds per point, "
+                study_table, hover_rotor_speed=QuadrotorParameters().hover_rotor_speed(), title=f"Loss of control against the top rotor speed ({len(study_seeds)} seeds per point, "
                                    f"{base.duration_s:g} s flights)"), dpi=120)
     video_seeds = render.video_seeds(args, seeds)
     for spec in loe_specs(args.trajectories, args.lambdas, video_seeds, base=base) if video_seeds else ():
