@@ -15,7 +15,7 @@ import pytest
 
 import rotor_local_model as reference
 from mjcsd.systems import quadrotor as quad
-from mjcsd.systems.quadrotor import BladeImbalance, QuadrotorPlant, loss_of_effectiveness_vector
+from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter, QuadrotorPlant, loss_of_effectiveness_vector
 from mjcsd.systems.quadrotor_parameters import (
     ROTOR_LAYOUT,
     ROTOR_YAW_SIGN,
@@ -26,6 +26,7 @@ from mjcsd.systems.quadrotor_parameters import (
 )
 
 PARAMETERS = QuadrotorParameters()
+CONTROL_RATE = 250.0  # [Hz], the paper's loop rate
 HOVER = PARAMETERS.hover_rotor_speed()
 QUIET = QuadrotorSensing(sigma_attitude=0.0, sigma_velocity=0.0, sigma_rate=0.0)
 
@@ -551,3 +552,134 @@ def test_ned_world_conversion_round_trips_and_maps_a_known_point():
     for bad in (1.0, [1.0, 2.0], np.zeros((4, 2))):
         with pytest.raises(ValueError):
             quad.ned_to_world(bad)
+
+
+
+# ------------------------------------------------------------------ gyro filter (not in the paper)
+
+def test_gyro_filter_is_scipys_butterworth():
+    signal = pytest.importorskip("scipy.signal")
+    for cutoff, rate in ((100.0, 4000.0), (60.0, 2000.0), (400.0, 1000.0)):
+        b, a = signal.butter(2, cutoff, fs=rate)
+        b0, b1, b2, a1, a2 = GyroFilter(cutoff_hz=cutoff).coefficients(rate)
+        np.testing.assert_allclose([b0, b1, b2], b, rtol=1e-12)
+        np.testing.assert_allclose([1.0, a1, a2], a, rtol=1e-12, atol=1e-15)
+        frequencies = np.array([1.0, cutoff, 1.7 * cutoff, 0.45 * rate])
+        _, response = signal.freqz(b, a, worN=frequencies, fs=rate)
+        np.testing.assert_allclose(GyroFilter(cutoff_hz=cutoff).gain(frequencies, rate), np.abs(response), rtol=1e-10)
+    assert GyroFilter().gain(100.0, 4000.0) == pytest.approx(1 / math.sqrt(2), rel=1e-12)  # -3 dB at the cut-off
+
+
+def _hover_with_vibration(gyro_filter, steps):
+    plant = quiet_plant(vibration=BladeImbalance(), gyro_filter=gyro_filter)
+    measured, true = [], []
+    for _ in range(steps):
+        plant.step(np.full(4, HOVER))
+        measured.append(plant.observe().body_rates)
+        true.append(plant.log_row()["body_rates"])
+    return np.array(measured), np.array(true)
+
+
+def test_gyro_filter_attenuates_the_aliased_vibration_by_its_designed_gain():
+    """Blade imbalance at hover: 175.7 Hz rocking, sampled at 250 Hz, shows up at 74.3 Hz.
+
+    The same flight with and without the filter (the physics is identical): the 74 Hz line of
+    the measured body rates shrinks by |H(175.7 Hz)| of the filter run at 4 kHz (0.306), not by
+    |H(74 Hz)| (0.89) as a filter after the sampler would; the amplitude is summed over the
+    Hann window's main lobe (Parseval), per rate axis.
+    """
+    gyro_filter = GyroFilter()
+    skip, steps = 50, 550  # the first 0.2 s hold the filter's start-up transient
+    raw, true_raw = _hover_with_vibration(None, steps)
+    filtered, true_filtered = _hover_with_vibration(gyro_filter, steps)
+    np.testing.assert_array_equal(true_filtered, true_raw)  # the filter does not touch the physics
+    np.testing.assert_array_equal(raw, true_raw)  # quiet sensing: raw measurement = point sample
+    rotor_hz = HOVER / (2 * np.pi)
+    alias_hz = CONTROL_RATE - rotor_hz
+    raw, filtered = raw[skip:], filtered[skip:]
+    window = np.hanning(len(raw))
+    frequencies = np.fft.rfftfreq(len(raw), 1.0 / CONTROL_RATE)
+    line = np.argmin(np.abs(frequencies - alias_hz))
+    lobe = slice(line - 4, line + 5)
+    designed = gyro_filter.gain(rotor_hz, quad.PHYSICS_RATE_WITH_VIBRATION_HZ)
+    assert designed == pytest.approx(0.306, abs=0.002)
+    for axis in range(3):
+        raw_spectrum = np.abs(np.fft.rfft((raw[:, axis] - raw[:, axis].mean()) * window))
+        filtered_spectrum = np.abs(np.fft.rfft((filtered[:, axis] - filtered[:, axis].mean()) * window))
+        assert abs(frequencies[np.argmax(raw_spectrum)] - alias_hz) < 1.0  # the vibration dominates, aliased
+        ratio = math.sqrt(np.sum(filtered_spectrum[lobe] ** 2) / np.sum(raw_spectrum[lobe] ** 2))
+        assert ratio == pytest.approx(designed, rel=0.01)
+
+
+def test_gyro_filter_without_vibration_only_delays_the_rates():
+    """Smooth 2 Hz roll manoeuvre: filtered rates = true rates delayed by the group delay.
+
+    The delay is scipy's group delay of the same Butterworth at 2 Hz (2.25 ms at 100 Hz); the
+    residual after removing it is far below the error of ignoring it (about omega * delay).
+    """
+    signal = pytest.importorskip("scipy.signal")
+    gyro_filter = GyroFilter(filter_velocity=True)
+    rate = quad.PHYSICS_RATE_WITH_VIBRATION_HZ
+    b, a = signal.butter(2, gyro_filter.cutoff_hz, fs=rate)
+    _, delay_samples = signal.group_delay((b, a), w=[2.0], fs=rate)
+    delay = delay_samples[0] / rate
+    assert delay == pytest.approx(math.sqrt(2) / (2 * math.pi * gyro_filter.cutoff_hz), rel=0.01)
+    roll_pattern = np.array([-1.0, -1.0, 1.0, 1.0])  # M_c row 1: rotors 3 and 4 roll right
+    times = np.arange(1, 251) / CONTROL_RATE
+    commands = HOVER + 40.0 * np.sin(2 * np.pi * 2.0 * times)[:, None] * roll_pattern
+    plain = quiet_plant(physics_rate_hz=rate)
+    filtered_plant = quiet_plant(gyro_filter=gyro_filter)
+    assert filtered_plant.physics_rate_hz == rate
+    true, measured, true_velocity, measured_velocity = [], [], [], []
+    for command in commands:
+        plain.step(command)
+        filtered_plant.step(command)
+        row = filtered_plant.log_row()
+        for key in ("position_ned", "velocity_ned", "euler", "body_rates", "rotor_speeds", "qpos"):
+            np.testing.assert_array_equal(row[key], plain.log_row()[key])
+        np.testing.assert_array_equal(row["body_rates_filtered"], filtered_plant.observe().body_rates)
+        true.append(row["body_rates"][0])
+        measured.append(filtered_plant.observe().body_rates[0])
+        true_velocity.append(row["velocity_ned"][1])
+        measured_velocity.append(filtered_plant.observe().velocity[1])
+    true, measured = np.array(true), np.array(measured)
+    amplitude = np.abs(true).max()
+    assert amplitude > 0.5  # rad/s: a real manoeuvre
+    delayed = np.interp(times - delay, times, true)
+    settled = times > 0.05
+    lag_error = np.abs(measured - true)[settled].max()
+    residual = np.abs(measured - delayed)[settled].max()
+    assert lag_error > 0.01 * amplitude
+    assert residual < 0.05 * lag_error
+    delayed_velocity = np.interp(times - delay, times, true_velocity)
+    assert np.abs(np.array(measured_velocity) - delayed_velocity)[settled].max() < 0.05 * np.abs(
+        np.array(measured_velocity) - true_velocity)[settled].max()
+    # Without `filter_velocity` the velocity stays a point sample.
+    unfiltered_velocity = quiet_plant(gyro_filter=GyroFilter())
+    unfiltered_velocity.step(commands[0])
+    np.testing.assert_array_equal(unfiltered_velocity.observe().velocity, unfiltered_velocity.velocity_ned)
+
+
+def test_gyro_filtered_flights_are_deterministic():
+    def measurements(seed):
+        plant = QuadrotorPlant(vibration=BladeImbalance(), gyro_filter=GyroFilter(filter_velocity=True))
+        plant.reset(np.random.default_rng(seed))
+        out = []
+        for k in range(40):
+            plant.step(np.full(4, HOVER + 10.0 * math.sin(k)))
+            m = plant.observe()
+            out.append(np.concatenate([m.velocity, m.euler, m.body_rates, m.rotor_speeds]))
+        return np.array(out)
+
+    np.testing.assert_array_equal(measurements(4), measurements(4))
+    assert not np.array_equal(measurements(4), measurements(5))
+
+
+def test_gyro_filter_rejects_bad_cutoffs():
+    for bad in (0.0, -5.0, math.nan, math.inf):
+        with pytest.raises(ValueError):
+            GyroFilter(cutoff_hz=bad)
+    with pytest.raises(ValueError):
+        QuadrotorPlant(gyro_filter=GyroFilter(cutoff_hz=2000.0))  # at the 4 kHz Nyquist rate
+    with pytest.raises(ValueError):
+        QuadrotorPlant(gyro_filter=GyroFilter(cutoff_hz=130.0), physics_rate_hz=250.0)  # past 125 Hz

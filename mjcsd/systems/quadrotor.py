@@ -34,7 +34,10 @@ component (0.01 m/s) and on each FRD body rate (0.009 rad/s); no position noise 
 none; `QuadrotorSensing.sigma_position` adds it).  Rotor speeds are reported as a bidirectional
 DShot ESC does (`EscTelemetry`): the electrical period in microseconds with 0.5 us Gaussian
 jitter, quantised to the protocol's 9-bit mantissa / 3-bit exponent (about 2.7 rad/s steps at
-hover).  The true state is never noisy; `log_row` records both.
+hover).  The true state is never noisy; `log_row` records both.  Optionally (`GyroFilter`, not
+in the paper) the body rates are sampled at the physics rate and low-pass filtered before the
+control-rate sample, as a flight controller's gyro path does, so that blade vibration above
+125 Hz is attenuated instead of aliasing into the controller.
 """
 
 from __future__ import annotations
@@ -119,6 +122,53 @@ class BladeImbalance:
     def force_amplitude(self, rotor_speed: float) -> float:
         """|F| = m_u r_u omega^2 [N] at rotor speed `rotor_speed` [rad/s]."""
         return self.imbalance * rotor_speed ** 2
+
+
+@dataclasses.dataclass(frozen=True)
+class GyroFilter:
+    """Low-pass filter on the body rates, run at the physics rate before the control-rate sample.
+
+    Not in the paper (its model point-samples the state at 250 Hz).  A real flight controller
+    samples its gyro at kHz rates and low-pass filters it before the control loop uses it
+    (Betaflight and Indiflight: a gyro low-pass plus RPM-tracking notch filters), so that a
+    propeller's vibration above the control loop's Nyquist rate (a 3-inch rotor turns at
+    ~176 Hz at hover; the loop's Nyquist rate is 125 Hz) is attenuated instead of aliasing
+    into the controller (176 Hz shows up at 250 - 176 = 74 Hz).  This is a second-order
+    Butterworth low-pass with cut-off `cutoff_hz` (default 100 Hz: Betaflight's default gyro
+    low-pass 1 is a first-order 250 Hz filter on 5-inch craft; 100 Hz is a choice for a loop
+    that samples at 250 Hz, not a measured value), discretised with the bilinear transform
+    with the cut-off pre-warped (what `scipy.signal.butter(2, cutoff_hz, fs=rate)` gives).
+    At 175.7 Hz, sampled at 4 kHz, it passes 31 % of the amplitude (-10 dB); at low frequency
+    it delays the signal by its group delay sqrt(2) / (2 pi cutoff_hz) (2.25 ms at 100 Hz).
+    No notch filter is modelled.
+
+    `filter_velocity` also filters the NED velocity handed to the controller (in Indiflight the
+    velocity comes from an estimator fed by the same filtered IMU); attitude and position stay
+    point samples.  The paper's white noise is added after the filter, at the control rate.
+    """
+
+    cutoff_hz: float = 100.0  # f_c [Hz], the -3 dB frequency
+    filter_velocity: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.cutoff_hz) and self.cutoff_hz > 0):
+            raise ValueError(f"cutoff_hz must be a positive number of Hz, got {self.cutoff_hz!r}")
+
+    def coefficients(self, sample_rate_hz: float) -> tuple[float, float, float, float, float]:
+        """(b0, b1, b2, a1, a2) of H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2)."""
+        if not (math.isfinite(sample_rate_hz) and self.cutoff_hz < sample_rate_hz / 2.0):
+            raise ValueError(
+                f"cutoff_hz {self.cutoff_hz!r} must be below the Nyquist rate of {sample_rate_hz!r} Hz sampling")
+        k = math.tan(math.pi * self.cutoff_hz / sample_rate_hz)  # pre-warped analogue cut-off
+        norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+        b0 = k * k * norm
+        return b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm
+
+    def gain(self, frequency_hz, sample_rate_hz: float) -> np.ndarray:
+        """|H| of the discrete filter at `frequency_hz` (array-like) when run at `sample_rate_hz`."""
+        b0, b1, b2, a1, a2 = self.coefficients(sample_rate_hz)
+        z = np.exp(-2j * np.pi * np.asarray(frequency_hz, dtype=float) / sample_rate_hz)  # z^-1
+        return np.abs((b0 + b1 * z + b2 * z * z) / (1.0 + a1 * z + a2 * z * z))
 
 
 def ned_to_world(points) -> np.ndarray:
@@ -245,6 +295,13 @@ class QuadrotorPlant:
         `PHYSICS_RATE_HZ` (250 Hz, one RK4 step per period) without vibration, `PHYSICS_RATE_WITH_VIBRATION_HZ` (4 kHz) with.
     rotor_speed_noise : an `EscTelemetry` (default: DShot period quantisation and 0.5 us jitter)
         or None for exact rotor-speed measurements.
+    gyro_filter : a `GyroFilter`, or None (default, the paper's point samples).  With one the
+        body rates (and, if asked, the velocity) are sampled after every physics substep and
+        filtered there, which steps MuJoCo one substep per call (slower); the physics rate then
+        defaults to `PHYSICS_RATE_WITH_VIBRATION_HZ` (4 kHz, a flight controller's gyro rate)
+        with or without vibration.  The true state (and `log_row`'s) is never filtered;
+        `log_row` adds the filter's outputs as ``body_rates_filtered`` (and
+        ``velocity_filtered_ned``).  It does not change the physics.
     """
 
     control_dt: float = 1.0 / CONTROL_RATE_HZ
@@ -256,14 +313,16 @@ class QuadrotorPlant:
                  fault_start_s: float = 0.0,
                  vibration: BladeImbalance | None = None,
                  physics_rate_hz: float | None = None,
-                 rotor_speed_noise: EscTelemetry | None = EscTelemetry()) -> None:
+                 rotor_speed_noise: EscTelemetry | None = EscTelemetry(),
+                 gyro_filter: GyroFilter | None = None) -> None:
         lambdas = np.asarray(loss_of_effectiveness, dtype=float)
         if lambdas.shape != (4,) or not np.all((lambdas > 0) & (lambdas <= 1)):
             raise ValueError(f"loss_of_effectiveness must be four numbers in (0, 1], got {loss_of_effectiveness!r}")
         if not (math.isfinite(fault_start_s) and fault_start_s >= 0):
             raise ValueError(f"fault_start_s must be >= 0, got {fault_start_s!r}")
         if physics_rate_hz is None:
-            physics_rate_hz = PHYSICS_RATE_HZ if vibration is None else PHYSICS_RATE_WITH_VIBRATION_HZ
+            physics_rate_hz = (PHYSICS_RATE_HZ if vibration is None and gyro_filter is None
+                               else PHYSICS_RATE_WITH_VIBRATION_HZ)
         substeps = physics_rate_hz / CONTROL_RATE_HZ
         if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
             raise ValueError(
@@ -277,6 +336,9 @@ class QuadrotorPlant:
         self.rotor_speed_noise = rotor_speed_noise
         self.physics_rate_hz = float(physics_rate_hz)
         self.substeps = int(round(substeps))
+        self.gyro_filter = gyro_filter
+        # (b0, b1, b2, a1, a2) at the physics rate; raises if the cut-off is past its Nyquist rate.
+        self._filter_coefficients = None if gyro_filter is None else gyro_filter.coefficients(self.physics_rate_hz)
 
         self.model = load_model(parameters, self.physics_rate_hz)
         # The paper's sensing is noise on the state, not an IMU: skip the IMU sensors (a quarter
@@ -359,6 +421,8 @@ class QuadrotorPlant:
         self._fault_active = None
         self._apply_fault(self.fault_start_s <= 0.0)
         mujoco.mj_forward(self.model, self.data)
+        if self.gyro_filter is not None:
+            self._reset_filter()
         self._measure()
 
     def observe(self) -> QuadrotorMeasurement:
@@ -387,10 +451,13 @@ class QuadrotorPlant:
         np.multiply(command, offset, out=cross)
         np.add(cross, cross, out=cross)  # 2 c d (a doubling is exact, so the order does not matter)
         np.multiply(offset, offset, out=self._act_square)
-        if self.vibration is None or not self._fault_active:
-            mujoco.mj_step(self.model, self.data, nstep=self.substeps)
-        else:
+        vibrating = self.vibration is not None and self._fault_active
+        if self.gyro_filter is not None:
+            self._step_filtered(self._imbalance_forces(command, offset) if vibrating else None)
+        elif vibrating:
             self._step_with_imbalance(command, offset)
+        else:
+            mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         self._rotor_speeds = command + offset * self._decay
         # phi-dot = spin * omega integrates in closed form over the period:
         # phi += spin (c dt + d tau (1 - e^(-dt / tau))).
@@ -405,7 +472,7 @@ class QuadrotorPlant:
     def log_row(self) -> dict:
         """True state, measurement and command after the last step (vectors as arrays)."""
         true_state = np.array(self._true_state)  # position, velocity, euler, rates: one array, four views
-        return {
+        row = {
             "position_ned": true_state[0:3],
             "velocity_ned": true_state[3:6],
             "euler": true_state[6:9],
@@ -416,6 +483,12 @@ class QuadrotorPlant:
             "rotor_angles": self._rotor_angles.copy(),
             "qpos": self._qpos.copy(),
         }
+        if self.gyro_filter is not None:
+            filtered = np.array(self._filter_output)
+            row["body_rates_filtered"] = filtered[0:3]
+            if self.gyro_filter.filter_velocity:
+                row["velocity_filtered_ned"] = filtered[3:6]
+        return row
 
     def monitored(self) -> np.ndarray:
         """The four measured rotor speeds [rad/s] (the paper's AC1 signal, Section III-B-3)."""
@@ -501,6 +574,13 @@ class QuadrotorPlant:
 
     def _step_with_imbalance(self, command: np.ndarray, offset: np.ndarray) -> None:
         """Substep loop with the imbalance force set per substep (its mean over the substep)."""
+        model, data, ctrl = self.model, self.data, self._imbalance_ctrl
+        for force in self._imbalance_forces(command, offset):
+            ctrl[:] = force
+            mujoco.mj_step(model, data)
+
+    def _imbalance_forces(self, command: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """(substeps, 2) in-plane imbalance force [N] for each substep of the coming period."""
         rotor = self.vibration.rotor - 1
         tau = self.parameters.motor_tau
         h = self.control_dt / self.substeps
@@ -511,11 +591,40 @@ class QuadrotorPlant:
         # Mean of (cos phi, sin phi) over a substep in which phi advances by omega h: sinc factor.
         half_turn = 0.5 * omega_mid * h
         amplitude = self.vibration.imbalance * omega_mid ** 2 * np.sinc(half_turn / np.pi)
-        forces = np.stack([amplitude * np.cos(phi_mid), amplitude * np.sin(phi_mid)], axis=1)
-        model, data, ctrl = self.model, self.data, self._imbalance_ctrl
-        for force in forces:
-            ctrl[:] = force
+        return np.stack([amplitude * np.cos(phi_mid), amplitude * np.sin(phi_mid)], axis=1)
+
+    def _filter_input(self) -> list[float]:
+        """What the filter sees: FRD body rates, then (if filtered) the NED velocity."""
+        qvel = self._qvel.tolist()
+        if self.gyro_filter.filter_velocity:
+            return [qvel[3], -qvel[4], -qvel[5], qvel[0], -qvel[1], -qvel[2]]
+        return [qvel[3], -qvel[4], -qvel[5]]
+
+    def _reset_filter(self) -> None:
+        """Start the filter in its steady state for the present rates (no start-up transient)."""
+        b0, b1, b2, a1, a2 = self._filter_coefficients
+        x = self._filter_input()
+        # Direct form II transposed at rest with input = output = x (unit DC gain).
+        self._filter_state = [[(b1 - a1 + b2 - a2) * v for v in x], [(b2 - a2) * v for v in x]]
+        self._filter_output = x
+
+    def _step_filtered(self, forces: np.ndarray | None) -> None:
+        """One period substep by substep, filtering the sampled rates after each substep."""
+        model, data = self.model, self.data
+        b0, b1, b2, a1, a2 = self._filter_coefficients
+        state1, state2 = self._filter_state
+        output = self._filter_output
+        channels = range(len(output))
+        for k in range(self.substeps):
+            if forces is not None:
+                self._imbalance_ctrl[:] = forces[k]
             mujoco.mj_step(model, data)
+            x = self._filter_input()
+            for i in channels:  # direct form II transposed, per channel
+                y = b0 * x[i] + state1[i]
+                state1[i] = b1 * x[i] - a1 * y + state2[i]
+                state2[i] = b2 * x[i] - a2 * y
+                output[i] = y
 
     def _measure(self) -> None:
         """Draw this step's measurement and cache the true state for `log_row`.
@@ -531,6 +640,13 @@ class QuadrotorPlant:
         p, q, r = qvel[3], -qvel[4], -qvel[5]
         roll, pitch, yaw = _euler_from_quaternion(*_ned_quaternion(qpos))
         self._true_state = (north, -west, -up, vn, -vw, -vu, roll, pitch, yaw, p, q, r)
+        # What the controller's sensors give before the noise: point samples, or filtered ones.
+        measured_velocity = (vn, -vw, -vu)
+        if self.gyro_filter is not None:
+            filtered = self._filter_output
+            p, q, r = filtered[0:3]
+            if self.gyro_filter.filter_velocity:
+                measured_velocity = filtered[3:6]
 
         # The whole step's noise in one draw (see `_noise_size`); a Generator's normals do not
         # depend on how they are batched, so this is the stream of separate draws.
@@ -543,8 +659,9 @@ class QuadrotorPlant:
         if self._rotor_speed_noise is not None:
             rotor_speeds = self._rotor_speed_noise.reported_speeds(rotor_speeds, noise[12:16])
         # One fresh array per step, handed out as views: cheaper than six small arrays.
+        vn, ve, vd = measured_velocity
         values = np.array([north + sp * noise[0], -west + sp * noise[1], -up + sp * noise[2],
-                           vn + sv * noise[3], -vw + sv * noise[4], -vu + sv * noise[5],
+                           vn + sv * noise[3], ve + sv * noise[4], vd + sv * noise[5],
                            roll, pitch, yaw,
                            p + sr * noise[9], q + sr * noise[10], r + sr * noise[11],
                            *rotor_speeds, *_rotation_entries(roll, pitch, yaw)])
