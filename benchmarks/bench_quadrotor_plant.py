@@ -1,13 +1,19 @@
 """Speed and accuracy of the MuJoCo quadrotor plant, per physics rate, with and without vibration.
 
 Speed: control steps per second of CPU time (`time.process_time`, so that other jobs on a shared
-machine do not count; wall-clock figures are printed beside it) and the real-time factor of the
-work the episode loop does per step (`step`, `observe`, `log_row`, `monitored`, `numerics_ok`), with no controller, under rotor
-commands near hover; the median of several repeats is printed.  Accuracy: the largest position,
-attitude and body-rate errors against the paper's rotor-local model (tests/rotor_local_model.py,
-RK4 at 4 kHz) over 3 s of white-noise rotor commands (+-200 rad/s about hover).
+machine do not count; wall-clock figures are printed beside it), the CPU microseconds per step
+and the real-time factor of the plant's share of the episode loop's work per step (`step`,
+`observe`, `log_row`, `monitored`, `numerics_ok`, and the `position_ned` and `euler` that the
+quadrotor task reads), with no controller, under rotor commands near hover; the median of
+several repeats is printed.  Configurations: physics rates, blade-imbalance vibration, and the
+optional gyro filter (`GyroFilter`, sampled and filtered at every physics substep).
+`--flights N` adds the real-time factor of N whole closed-loop flights (plant + INDI + task,
+`mjcsd.studies.quadrotor.fly`, 20 s lemniscate with 20 % LOE on rotor 3), per CPU second.
+Accuracy: the largest position, attitude and body-rate errors against the paper's rotor-local
+model (tests/rotor_local_model.py, RK4 at 4 kHz) over 3 s of white-noise rotor commands
+(+-200 rad/s about hover).
 
-    .venv/bin/python benchmarks/bench_quadrotor_plant.py [--steps 5000] [--repeats 5]
+    .venv/bin/python benchmarks/bench_quadrotor_plant.py [--steps 5000] [--repeats 5] [--flights 3]
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import rotor_local_model as reference  # noqa: E402
-from mjcsd.systems.quadrotor import BladeImbalance, QuadrotorPlant  # noqa: E402
+from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter, QuadrotorPlant  # noqa: E402
 from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, QuadrotorSensing  # noqa: E402
 
 PARAMETERS = QuadrotorParameters()
@@ -41,6 +47,8 @@ def steps_per_second(plant: QuadrotorPlant, steps: int, rng: np.random.Generator
         plant.log_row()
         plant.monitored()
         plant.numerics_ok()
+        plant.position_ned
+        plant.euler
     return steps / (time.process_time() - cpu), steps / (time.perf_counter() - wall)
 
 
@@ -67,9 +75,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="control steps per timing (5000 = 20 s)")
     parser.add_argument("--repeats", type=int, default=5, help="timings per configuration (median printed)")
+    parser.add_argument("--flights", type=int, default=0, help="also time this many closed-loop flights (0: none)")
     args = parser.parse_args()
-    if args.steps < 1 or args.repeats < 1:
-        parser.error("--steps and --repeats must be positive")
+    if args.steps < 1 or args.repeats < 1 or args.flights < 0:
+        parser.error("--steps and --repeats must be positive, --flights non-negative")
 
     configurations = [
         ("no vibration, 250 Hz physics (default)", dict()),
@@ -77,15 +86,35 @@ def main() -> None:
         ("no vibration, 1 kHz physics", dict(physics_rate_hz=1000.0)),
         ("blade imbalance, 4 kHz physics (default)", dict(vibration=BladeImbalance())),
         ("blade imbalance, 2 kHz physics", dict(vibration=BladeImbalance(), physics_rate_hz=2000.0)),
+        ("blade imbalance + gyro filter, 4 kHz", dict(vibration=BladeImbalance(), gyro_filter=GyroFilter())),
+        ("blade imbalance + gyro + velocity filter", dict(vibration=BladeImbalance(),
+                                                          gyro_filter=GyroFilter(filter_velocity=True))),
+        ("no vibration, gyro filter, 4 kHz", dict(gyro_filter=GyroFilter())),
     ]
     rng = np.random.default_rng(0)
-    print(f"{'configuration':44s} {'steps/cpu-s':>11s} {'x real time':>11s} {'wall: steps/s':>13s} {'x real time':>11s}")
+    print(f"{'configuration':44s} {'steps/cpu-s':>11s} {'us/step':>8s} {'x real time':>11s} "
+          f"{'wall: steps/s':>13s} {'x real time':>11s}")
     for name, options in configurations:
         plant = QuadrotorPlant(**options)
-        timings = [steps_per_second(plant, args.steps, rng) for _ in range(args.repeats)]
+        # The slow (4 kHz) configurations get a fifth of the steps: the same error, less waiting.
+        steps = args.steps if plant.substeps < 8 else max(1, args.steps // 5)
+        timings = [steps_per_second(plant, steps, rng) for _ in range(args.repeats)]
         cpu = statistics.median(t[0] for t in timings)
         wall = statistics.median(t[1] for t in timings)
-        print(f"{name:44s} {cpu:11.0f} {cpu * plant.control_dt:11.1f} {wall:13.0f} {wall * plant.control_dt:11.1f}")
+        print(f"{name:44s} {cpu:11.0f} {1e6 / cpu:8.1f} {cpu * plant.control_dt:11.1f} "
+              f"{wall:13.0f} {wall * plant.control_dt:11.1f}")
+
+    if args.flights:
+        from mjcsd.studies.quadrotor import FlightConfig, fly
+
+        config = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.2)
+        factors = []
+        for seed in range(args.flights):
+            cpu = time.process_time()
+            record = fly(config, seed)
+            factors.append(record.time[-1] / (time.process_time() - cpu))
+        print(f"\nclosed-loop flight (plant + INDI + task), 20 s lemniscate, LOE 20 % on rotor 3: "
+              f"{statistics.median(factors):.1f}x real time per CPU second (median of {args.flights})")
 
     print("\naccuracy vs the rotor-local model, 3 s of white-noise commands (max abs error)")
     print(f"{'physics rate':>12s} {'position [m]':>13s} {'attitude [rad]':>15s} {'rates [rad/s]':>14s}")

@@ -374,6 +374,10 @@ class QuadrotorPlant:
             if not isinstance(imbalance_ctrl, slice):
                 raise RuntimeError("assets/quadrotor.xml must list each rotor's imbalance_x before its imbalance_y")
             self._imbalance_ctrl = data.ctrl[imbalance_ctrl]  # (x, y) view
+        # Substep midpoints t and the rotor response's e^(-t / tau), 1 - e^(-t / tau) there.
+        t_mid = (np.arange(self.substeps) + 0.5) * (self.control_dt / self.substeps)
+        decay_mid = np.exp(-t_mid / parameters.motor_tau)
+        self._substep_times = (t_mid, decay_mid, 1.0 - decay_mid)
         self._decay = math.exp(-self.control_dt / parameters.motor_tau)
         self._one_minus_decay = 1.0 - self._decay
         self._rng = np.random.default_rng(0)
@@ -575,23 +579,24 @@ class QuadrotorPlant:
     def _step_with_imbalance(self, command: np.ndarray, offset: np.ndarray) -> None:
         """Substep loop with the imbalance force set per substep (its mean over the substep)."""
         model, data, ctrl = self.model, self.data, self._imbalance_ctrl
-        for force in self._imbalance_forces(command, offset):
-            ctrl[:] = force
+        for force_x, force_y in self._imbalance_forces(command, offset):
+            ctrl[0] = force_x
+            ctrl[1] = force_y
             mujoco.mj_step(model, data)
 
-    def _imbalance_forces(self, command: np.ndarray, offset: np.ndarray) -> np.ndarray:
-        """(substeps, 2) in-plane imbalance force [N] for each substep of the coming period."""
+    def _imbalance_forces(self, command: np.ndarray, offset: np.ndarray) -> list[tuple[float, float]]:
+        """In-plane imbalance force (x, y) [N] for each substep of the coming period."""
         rotor = self.vibration.rotor - 1
         tau = self.parameters.motor_tau
         h = self.control_dt / self.substeps
         c, d, spin = command[rotor], offset[rotor], self._spin[rotor]
-        t_mid = (np.arange(self.substeps) + 0.5) * h
-        omega_mid = c + d * np.exp(-t_mid / tau)
-        phi_mid = self._rotor_angles[rotor] + spin * (c * t_mid + d * tau * (1.0 - np.exp(-t_mid / tau)))
+        t_mid, decay_mid, rise_mid = self._substep_times
+        omega_mid = c + d * decay_mid
+        phi_mid = self._rotor_angles[rotor] + spin * (c * t_mid + d * tau * rise_mid)
         # Mean of (cos phi, sin phi) over a substep in which phi advances by omega h: sinc factor.
         half_turn = 0.5 * omega_mid * h
         amplitude = self.vibration.imbalance * omega_mid ** 2 * np.sinc(half_turn / np.pi)
-        return np.stack([amplitude * np.cos(phi_mid), amplitude * np.sin(phi_mid)], axis=1)
+        return list(zip((amplitude * np.cos(phi_mid)).tolist(), (amplitude * np.sin(phi_mid)).tolist()))
 
     def _filter_input(self) -> list[float]:
         """What the filter sees: FRD body rates, then (if filtered) the NED velocity."""
@@ -617,7 +622,7 @@ class QuadrotorPlant:
         channels = range(len(output))
         for k in range(self.substeps):
             if forces is not None:
-                self._imbalance_ctrl[:] = forces[k]
+                self._imbalance_ctrl[0], self._imbalance_ctrl[1] = forces[k]
             mujoco.mj_step(model, data)
             x = self._filter_input()
             for i in channels:  # direct form II transposed, per channel
