@@ -47,8 +47,7 @@ def steps_per_second(plant: QuadrotorPlant, steps: int, rng: np.random.Generator
         plant.log_row()
         plant.monitored()
         plant.numerics_ok()
-        plant.position_ned
-        plant.euler
+        _ = plant.position_ned, plant.euler  # what the quadrotor task reads
     return steps / (time.process_time() - cpu), steps / (time.perf_counter() - wall)
 
 

@@ -15,7 +15,12 @@ import pytest
 
 import rotor_local_model as reference
 from mjcsd.systems import quadrotor as quad
-from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter, QuadrotorPlant, loss_of_effectiveness_vector
+from mjcsd.systems.quadrotor import (
+    BladeImbalance,
+    GyroFilter,
+    QuadrotorPlant,
+    loss_of_effectiveness_vector,
+)
 from mjcsd.systems.quadrotor_parameters import (
     ROTOR_LAYOUT,
     ROTOR_YAW_SIGN,

@@ -336,7 +336,7 @@ class QuadrotorPlant:
         self.rotor_speed_noise = rotor_speed_noise
         self.physics_rate_hz = float(physics_rate_hz)
         self.substeps = int(round(substeps))
-        self.gyro_filter = gyro_filter
+        self._gyro_filter = gyro_filter
         # (b0, b1, b2, a1, a2) at the physics rate; raises if the cut-off is past its Nyquist rate.
         self._filter_coefficients = None if gyro_filter is None else gyro_filter.coefficients(self.physics_rate_hz)
 
@@ -382,6 +382,11 @@ class QuadrotorPlant:
         self._one_minus_decay = 1.0 - self._decay
         self._rng = np.random.default_rng(0)
         self.reset(self._rng)
+
+    @property
+    def gyro_filter(self) -> GyroFilter | None:
+        """The gyro low-pass filter, fixed at construction (it sets the physics rate); None: off."""
+        return self._gyro_filter
 
     @property
     def rotor_limits(self) -> RotorLimits | None:
@@ -466,10 +471,10 @@ class QuadrotorPlant:
         # phi-dot = spin * omega integrates in closed form over the period:
         # phi += spin (c dt + d tau (1 - e^(-dt / tau))).
         # (On Python floats: numpy's remainder alone costs as much as this whole line.)
-        dt, tau, one_minus_decay, full_turn = self.control_dt, self.parameters.motor_tau, self._one_minus_decay, 2.0 * math.pi
-        self._rotor_angles = np.array([
-            (angle + spin * (c * dt + d * tau * one_minus_decay)) % full_turn
-            for angle, spin, c, d in zip(self._rotor_angles.tolist(), self._spin_list, command.tolist(), offset.tolist())])
+        dt, tau, rise = self.control_dt, self.parameters.motor_tau, self._one_minus_decay
+        angles = zip(self._rotor_angles.tolist(), self._spin_list, command.tolist(), offset.tolist())
+        self._rotor_angles = np.array([(angle + spin * (c * dt + d * tau * rise)) % (2.0 * math.pi)
+                                       for angle, spin, c, d in angles])
         self.time += self.control_dt
         self._measure()
 
@@ -607,7 +612,7 @@ class QuadrotorPlant:
 
     def _reset_filter(self) -> None:
         """Start the filter in its steady state for the present rates (no start-up transient)."""
-        b0, b1, b2, a1, a2 = self._filter_coefficients
+        _, b1, b2, a1, a2 = self._filter_coefficients
         x = self._filter_input()
         # Direct form II transposed at rest with input = output = x (unit DC gain).
         self._filter_state = [[(b1 - a1 + b2 - a2) * v for v in x], [(b2 - a2) * v for v in x]]

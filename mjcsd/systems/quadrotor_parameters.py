@@ -135,7 +135,7 @@ class EscTelemetry:
                 reported.append(0.0 if -inf < speed <= 0.0 else speed)
                 continue
             period = scale / speed + jitter_us * noise  # [us] per electrical turn
-            if period < 1.0:
+            if period < 1.0:  # (plain comparisons: the min/max builtins cost more here)
                 period = 1.0
             if quantise:
                 # Betaflight's encoding: the smallest exponent (at most 7) whose mantissa fits in
