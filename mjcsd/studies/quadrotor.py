@@ -26,6 +26,11 @@ Choices the paper leaves open, stated here once:
   of the per-run medians (as the cart-pole table counts only runs that did not escape);
   ``median_ac1_rotor1..4`` are the same for every rotor and ``median_ac1_with_loc`` takes in
   every run that did not diverge.
+- The monitored rotor speeds are the plant's ESC telemetry by default (DShot period
+  quantisation and jitter, `mjcsd.systems.quadrotor_parameters.EscTelemetry`); the paper's
+  simulation adds noise to attitude, velocity and rates only, which `esc_telemetry=False`
+  (``--exact-rotor-speeds``) reproduces.  The telemetry's noise grows as omega^2, so it lowers
+  the AC1 of a fast-spinning (damaged) rotor most.
 """
 
 from __future__ import annotations
@@ -443,7 +448,7 @@ def single_flight_parser(trajectory: str) -> argparse.ArgumentParser:
         description=f"One quadrotor flight on the {trajectory} trajectory under cascaded INDI, with a "
                     f"loss of effectiveness (LOE) on one rotor (paper Section III-B).  Prints the outcome, "
                     f"the tracking error and the median AC1 per rotor; writes DIR/summary.json, "
-                    f"DIR/timeseries.csv and figures.")
+                    f"DIR/timeseries.csv and figures, and a video in renders/ unless --no-video.")
     parser.add_argument("--loe", type=cli.fraction_open, default=0.0, metavar="F",
                         help="fraction of the damaged rotor's thrust lost, in [0, 1): 0.2 is lambda = 0.8 "
                              "(default: 0, healthy)")
