@@ -127,3 +127,17 @@ def test_omega_max_study_writes_its_table_and_figure(tmp_path, capsys):
     assert (tmp_path / "fig_loc_vs_omega_max.png").stat().st_size > 1000
     assert "omega_max [rad/s]" in (tmp_path / "omega_max_comparison.md").read_text()
     assert "omega max figure" in capsys.readouterr().out
+
+
+@pytest.mark.render
+def test_single_flight_renders_a_video_by_default(tmp_path, capsys):
+    from mjcsd import render
+
+    available, reason = render.render_available()
+    if not available:
+        pytest.skip(reason)
+    video = tmp_path / "flight.mp4"
+    study.single_flight_main("hover", ["--loe", "0.5", "--duration", "0.5", "--video", str(video), "--size", "160x120",
+                                       "--quiet", "--out", str(tmp_path)])
+    assert video.stat().st_size > 1000
+    assert f"video: {video}" in capsys.readouterr().out
