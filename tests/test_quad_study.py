@@ -284,3 +284,14 @@ def test_omega_max_comparison_says_which_statements_hold_at_each_limit():
     assert by_limit["2200"][2:] == ["yes", "yes", "yes", "not run", "not run"]
     assert by_limit["2600"][2:] == ["yes", "no", "no", "not run", "no"]
     assert float(by_limit["2200"][1]) == pytest.approx((2200.0 / 1104.1) ** 2, rel=1e-3)
+
+
+def test_a_flight_that_diverges_at_once_is_its_own_outcome_and_still_summarised(tmp_path):
+    flight = study.build_flight(study.FlightConfig(trajectory="spiral", duration_s=0.5))
+    flight.plant.numerics_ok = lambda: False  # as after a NaN or a MuJoCo warning in the first step
+    record = study.fly_built(flight, seed=0)
+    assert record.outcome == "diverged" and record.failure_time_s == pytest.approx(0.004)
+    summary = study.flight_summary(record)
+    assert summary["loc_time_s"] is None and math.isnan(summary["rms_position_error_m"])
+    paths = study.write_flight_outputs(record, tmp_path)
+    assert all(path.exists() for path in paths.values())

@@ -279,8 +279,10 @@ def fly_built(flight: Flight, seed: int) -> EpisodeRecord:
         reset_options={"position": np.asarray(start.position, dtype=float), "yaw": float(start.yaw)},
         metadata=config.describe(),
     )
-    # `failure` ran once after every logged step, so its log lines up with the record's rows.
     n = len(record.time)
+    if n == 0:  # diverged in its first step: give every logged quantity its shape, with no rows
+        record.log = {name: np.empty((0, *np.shape(value))) for name, value in flight.plant.log_row().items()}
+    # `failure` ran once after every logged step, so its log lines up with the record's rows.
     record.log["reference_position_ned"] = np.asarray(flight.task.reference_log[:n], dtype=float).reshape(n, 3)
     record.log["position_error_m"] = np.asarray(flight.task.error_log[:n], dtype=float)
     record.metadata["loc_criterion"] = flight.task.last_criterion if record.outcome == LOSS_OF_CONTROL else None
@@ -344,8 +346,12 @@ def _json_safe(value):
 
 
 def flight_frame(record: EpisodeRecord):
-    """The flight's time series as a DataFrame (true state, reference, error, rotor speeds, AC1)."""
-    return record.frame()
+    """The flight's time series as a DataFrame (true state, reference, error, rotor speeds, AC1).
+
+    A flight that diverged in its first step has no rows: an empty frame (`EpisodeRecord.frame`
+    cannot reshape zero-row vectors).
+    """
+    return record.frame() if len(record.time) else pd.DataFrame({"time": record.time})
 
 
 def flight_title(summary: Mapping[str, Any]) -> str:
@@ -473,7 +479,7 @@ def single_flight_main(trajectory: str, argv: Sequence[str] | None = None) -> di
     paths = write_flight_outputs(record, args.out)
     summary = json_summary(record)
     print(format_flight_report(summary))
-    if render.video_request(args):
+    if render.video_request(args) and len(record.time):
         target = render.video_path(f"quad_{trajectory}", _video_parameters(config), args.seed, args.video)
         try:
             paths["video"] = render_flight(record, flight.plant.model, target, camera=args.camera, fps=args.fps,
