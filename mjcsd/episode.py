@@ -174,7 +174,8 @@ def _add_columns(columns: dict[str, np.ndarray], name: str, values: np.ndarray) 
     if values.ndim == 1:
         columns[name] = values
     else:
-        flat = values.reshape(values.shape[0], -1)
+        # An explicit width: reshape(0, -1) is ambiguous for a record with no rows.
+        flat = values.reshape(values.shape[0], int(np.prod(values.shape[1:])))
         for j in range(flat.shape[1]):
             columns[f"{name}_{j}"] = flat[:, j]
 

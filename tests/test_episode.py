@@ -173,3 +173,12 @@ def test_indicator_settings_validate():
         IndicatorSettings(2, 2, ("x",))
     with pytest.raises(ValueError):
         IndicatorSettings(2, 10, ())
+
+
+def test_frame_of_a_run_that_failed_in_its_first_step():
+    record = run_episode(ScalarPlant(nan_at=1), Proportional(0.5), Regulate(), duration_s=1.0,
+                         seed=0, indicator=IndicatorSettings(2, 10, ("x",)))
+    assert record.outcome == "diverged" and len(record.time) == 0
+    record.log["pair"] = np.empty((0, 2))
+    frame = record.frame()
+    assert len(frame) == 0 and {"pair_0", "pair_1", "ac1_x"} <= set(frame.columns)
