@@ -24,7 +24,7 @@ def ac1_against_imbalance_figure(table, *, damaged_rotor: int, healthy_rotor: in
     trajectories = list(dict.fromkeys(table["trajectory"]))
     if not trajectories:
         raise ValueError("the table has no conditions to plot")
-    losses = sorted(set(float(v) for v in table["loe_pct"]))
+    losses = sorted({float(v) for v in table["loe_pct"]})
     colours = {loss: colour for loss, colour in zip(losses, _colours(len(losses)))}
     figure = Figure(figsize=(10, 3.4 * len(trajectories) + 0.6), layout="constrained")
     axes = np.atleast_2d(figure.subplots(len(trajectories), 2, sharey=True, squeeze=False))

@@ -39,7 +39,7 @@ import dataclasses
 import math
 import sys
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -338,12 +338,12 @@ def vibration_report(table: pd.DataFrame) -> str:
     healthy = diagonal_rotor(rotor)
     first = table.iloc[0]
     lines = ["# Blade-vibration study", "",
-             f"Damaged rotor {rotor} (LOE and blade imbalance); healthy reference rotor {healthy} (diagonally "
+             (f"Damaged rotor {rotor} (LOE and blade imbalance); healthy reference rotor {healthy} (diagonally "
              f"opposite).  Imbalance scale 1 = m_u r_u {BladeImbalance().imbalance:.2g} kg m (the plant's default: "
              f"20 mg at 35 mm).  Physics at {first['physics_rate_hz']:g} Hz for every flight, control and AC1 at "
              f"{CONTROL_RATE_HZ:g} Hz (D = {DETREND_WINDOW}, W = {AC1_WINDOW}, {ROTOR_INDICATOR.estimator}), "
              f"{first['duration_s']:g} s flights.  Median AC1 is over the runs that kept control; LOC % over "
-             "those that did not diverge.", ""]
+             "those that did not diverge."), ""]
     answers = ["## Answers", ""]
     deltas: dict[tuple[str, bool], list[float]] = {}
     for (trajectory, filtered), rows in table.groupby(["trajectory", "gyro_filter"], sort=False):
@@ -384,7 +384,7 @@ def vibration_report(table: pd.DataFrame) -> str:
         else "unchanged by vibration in every condition flown") + ".")
     aliased = table["aliased_frequency_at_hover_hz"].astype(float)
     line_ac1 = table["aliased_line_ac1_at_hover"].astype(float)
-    answers += ["", "Why vibration moves AC1: the imbalance force turns at the damaged rotor's frequency "
+    answers += ["", ("Why vibration moves AC1: the imbalance force turns at the damaged rotor's frequency "
                 "(~176 Hz at hover, higher as LOE makes that rotor spin faster), above the 125 Hz Nyquist rate of "
                 f"the 250 Hz loop, so the body rates the controller samples carry it aliased to a line at "
                 f"{aliased.min():.0f}-{aliased.max():.0f} Hz (column `aliased_frequency_at_hover_hz`).  INDI feeds "
@@ -397,7 +397,7 @@ def vibration_report(table: pd.DataFrame) -> str:
                 "vibrating craft reads the aliasing), not about stability.  A gyro low-pass before the sample "
                 "attenuates the line (a 100 Hz second-order Butterworth passes ~31 % at 176 Hz) and so restores "
                 f"part of the AC1.  `median_body_rate_rms_above_band` is the true body-rate RMS above "
-                f"{VIBRATION_BAND_HZ:g} Hz (where the line lands).", ""]
+                f"{VIBRATION_BAND_HZ:g} Hz (where the line lands)."), ""]
     columns = ["trajectory", "gyro_filter", "loe_pct", "imbalance_scale", "n_runs", "n_diverged", "loc_pct",
                "median_ac1_damaged", f"median_ac1_rotor{healthy}", "median_rms_position_error_m",
                "median_max_yaw_rate_rad_s", "median_rotor_speed_std_damaged", "median_body_rate_rms_above_band"]

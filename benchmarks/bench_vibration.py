@@ -1,0 +1,76 @@
+"""Speed of the blade-vibration study: wall time of one 20 s flight per kind of plant, and of the
+default study on the cores given.
+
+Kinds: the quadrotor study's plain plant (250 Hz physics), the study's scale-0 plant (4 kHz
+physics, no imbalance), with the default imbalance, and with the imbalance and the gyro filter
+(the filter steps MuJoCo one substep per call).  Each figure is the median of `--repeats`
+flights (hover, LOE 21.5 %).  `--study` also times `experiments/quad_vibration.py` with its
+default grid and `--seeds N` into a fresh temp folder.  The machine is shared: the load average
+is printed beside the figures.
+
+    python benchmarks/bench_vibration.py [--repeats 3] [--duration 20] [--study] [--seeds 1] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from mjcsd.cli import positive_float, positive_int
+from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
+from mjcsd.studies.vibration import VibrationCondition, fly_vibration
+
+ROOT = Path(__file__).resolve().parents[1]
+LOSS = 0.215
+
+
+def _time(fly, repeats: int) -> float:
+    times = []
+    for seed in range(repeats):
+        started = time.perf_counter()
+        fly(seed)
+        times.append(time.perf_counter() - started)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--duration", type=positive_float, default=20.0)
+    parser.add_argument("--study", action="store_true", help="also time the default study")
+    parser.add_argument("--seeds", type=positive_int, default=1, help="seeds of the timed study (default: 1)")
+    parser.add_argument("--jobs", type=positive_int, default=2)
+    args = parser.parse_args()
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
+    kinds = {
+        "plain plant, 250 Hz (quadrotor study)": lambda seed: fly_built(
+            build_flight(FlightConfig(loss_of_effectiveness=LOSS, duration_s=args.duration)), seed),
+    }
+    for label, scale, filtered in (("scale 0, 4 kHz", 0.0, False), ("imbalance x1, 4 kHz", 1.0, False),
+                                   ("imbalance x1 + gyro filter, 4 kHz", 1.0, True)):
+        condition = VibrationCondition(loss_of_effectiveness=LOSS, imbalance_scale=scale, gyro_filter=filtered,
+                                       duration_s=args.duration)
+        kinds[label] = lambda seed, condition=condition: fly_vibration(condition, seed)
+    for label, fly in kinds.items():
+        seconds = _time(fly, args.repeats)
+        print(f"{label:40s} {seconds:6.2f} s per {args.duration:g} s flight ({args.duration / seconds:5.1f}x real time)")
+    if args.study:
+        with tempfile.TemporaryDirectory() as folder:
+            started = time.perf_counter()
+            subprocess.run([sys.executable, str(ROOT / "experiments" / "quad_vibration.py"), "--seeds", str(args.seeds),
+                            "--jobs", str(args.jobs), "--duration", str(args.duration), "--quiet", "--out", folder],
+                           check=True, stdout=subprocess.DEVNULL)
+            seconds = time.perf_counter() - started
+        print(f"default study, {args.seeds} seed(s), --jobs {args.jobs}: {seconds:.0f} s "
+              f"({seconds / args.seeds:.0f} s per seed)")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
