@@ -170,3 +170,28 @@ def test_video_seeds_render_the_first_seeds(tmp_path, monkeypatch):
     videos = list((tmp_path / "renders").glob("*.mp4"))
     assert len(videos) == 1 and "imbalance1" in videos[0].name and "seed0" in videos[0].name
     assert videos[0].stat().st_size > 1000
+
+
+def test_table_counts_and_medians_over_the_right_runs():
+    """loc_pct over the runs that did not diverge; AC1 medians over those that kept control."""
+    base = {"study_trajectory": "hover", "gyro_filter": False, "loe_pct": 21.5, "imbalance_scale": 1.0, "rotor": 3,
+            "imbalance_kg_m": 7e-7, "imbalance_force_at_hover_n": 1.1, "aliased_frequency_at_hover_hz": 52.0,
+            "aliased_line_ac1_at_hover": 0.26, "gyro_cutoff_hz": None, "physics_rate_hz": 4000.0, "duration_s": 20.0,
+            "rms_position_error_m": 0.1, "max_yaw_rate_rad_s": 1.0, "rotor_speed_std_rotor3": 5.0,
+            "body_rate_rms_above_band": 0.2, "loc_time_s": None}
+    rows = []
+    for outcome, ac1 in (("tracked", 0.2), ("tracked", 0.4), ("loss_of_control", 0.9), ("diverged", 0.0),
+                         ("tracked", 0.3)):
+        row = dict(base, outcome=outcome, **{f"median_ac1_rotor{j}": ac1 + (j == 2) for j in (1, 2, 3, 4)})
+        if outcome == "loss_of_control":
+            row["loc_time_s"] = 4.0
+        rows.append(row)
+    table = vibration.vibration_table(pd.DataFrame(rows))
+    row = table.iloc[0]
+    assert (row["n_runs"], row["n_diverged"], row["n_loc"]) == (5, 1, 1)
+    assert row["loc_pct"] == pytest.approx(25.0)
+    assert row["median_ac1_damaged"] == pytest.approx(0.3)
+    assert (row["min_ac1_damaged"], row["max_ac1_damaged"]) == pytest.approx((0.2, 0.4))
+    assert row["median_ac1_rotor2"] == pytest.approx(1.3)
+    assert row["mean_loc_time_s"] == pytest.approx(4.0)
+    assert row["trajectory"] == "hover"

@@ -296,6 +296,10 @@ def vibration_table(runs: pd.DataFrame) -> pd.DataFrame:
             "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan,
             "median_ac1_damaged": _median(group.loc[tracked, f"median_ac1_rotor{rotor}"]),
         })
+        per_run = group.loc[tracked, f"median_ac1_rotor{rotor}"].to_numpy(float)
+        per_run = per_run[np.isfinite(per_run)]
+        row["min_ac1_damaged"] = float(per_run.min()) if len(per_run) else math.nan
+        row["max_ac1_damaged"] = float(per_run.max()) if len(per_run) else math.nan
         for j in (1, 2, 3, 4):
             row[f"median_ac1_rotor{j}"] = _median(group.loc[tracked, f"median_ac1_rotor{j}"])
         row["median_rms_position_error_m"] = _median(group.loc[tracked, "rms_position_error_m"])
@@ -346,6 +350,7 @@ def vibration_report(table: pd.DataFrame) -> str:
              "those that did not diverge."), ""]
     answers = ["## Answers", ""]
     deltas: dict[tuple[str, bool], list[float]] = {}
+    separations: list[bool] = []
     for (trajectory, filtered), rows in table.groupby(["trajectory", "gyro_filter"], sort=False):
         label = f"**{trajectory}, gyro filter {'on' if filtered else 'off'}**"
         parts = []
@@ -359,6 +364,10 @@ def vibration_report(table: pd.DataFrame) -> str:
             for _, row in shaken.iterrows():
                 delta = row["median_ac1_damaged"] - base["median_ac1_damaged"]
                 deltas.setdefault((trajectory, bool(filtered)), []).append(delta)
+                # Per-run ranges apart: every shaken run on one side of every unshaken one.
+                separated = (row["max_ac1_damaged"] < base["min_ac1_damaged"]
+                             or row["min_ac1_damaged"] > base["max_ac1_damaged"])
+                separations.append(bool(separated))
                 changes.append(f"x{row['imbalance_scale']:g}: {_fmt(row['median_ac1_damaged'])} "
                                f"({'+' if delta >= 0 else ''}{_fmt(delta, 2)}), LOC {_fmt(row['loc_pct'])} %")
             parts.append(f"LOE {loe:g} %: AC1 {_fmt(base['median_ac1_damaged'])} and LOC {_fmt(base['loc_pct'])} % "
@@ -374,6 +383,10 @@ def vibration_report(table: pd.DataFrame) -> str:
         answers.append(f"- {trajectory}, filter {'on' if filtered else 'off'}: vibration {direction} the damaged "
                        f"rotor's median AC1 ({sum(v < 0 for v in finite)} of {len(finite)} conditions lower; change {_fmt(min(finite), 2)} .. {_fmt(max(finite), 2)} over the "
                        "LOE x imbalance grid).")
+    if separations:
+        answers.append(f"- In {sum(separations)} of {len(separations)} shaken conditions the per-run median AC1s "
+                       "(columns `min_ac1_damaged`, `max_ac1_damaged`) do not overlap those of the same LOE without "
+                       "vibration: every shaken run lies on one side of every unshaken one.")
     loc_changes = []
     for (trajectory, filtered, loe), rows in table.groupby(["trajectory", "gyro_filter", "loe_pct"], sort=False):
         base = _baseline(rows)
@@ -399,7 +412,8 @@ def vibration_report(table: pd.DataFrame) -> str:
                 f"part of the AC1.  `median_body_rate_rms_above_band` is the true body-rate RMS above "
                 f"{VIBRATION_BAND_HZ:g} Hz (where the line lands)."), ""]
     columns = ["trajectory", "gyro_filter", "loe_pct", "imbalance_scale", "n_runs", "n_diverged", "loc_pct",
-               "median_ac1_damaged", f"median_ac1_rotor{healthy}", "median_rms_position_error_m",
+               "median_ac1_damaged", "min_ac1_damaged", "max_ac1_damaged", f"median_ac1_rotor{healthy}",
+               "median_rms_position_error_m",
                "median_max_yaw_rate_rad_s", "median_rotor_speed_std_damaged", "median_body_rate_rms_above_band"]
     lines += answers + ["## All conditions", "", markdown_table(table, columns), ""]
     return "\n".join(lines)
