@@ -177,7 +177,7 @@ def test_table_counts_and_medians_over_the_right_runs():
     base = {"study_trajectory": "hover", "gyro_filter": False, "loe_pct": 21.5, "imbalance_scale": 1.0, "rotor": 3,
             "imbalance_kg_m": 7e-7, "imbalance_force_at_hover_n": 1.1, "aliased_frequency_at_hover_hz": 52.0,
             "aliased_line_ac1_at_hover": 0.26, "gyro_cutoff_hz": None, "physics_rate_hz": 4000.0, "duration_s": 20.0,
-            "rms_position_error_m": 0.1, "max_yaw_rate_rad_s": 1.0, "rotor_speed_std_rotor3": 5.0,
+            "rms_position_error_m": 0.1, "max_yaw_rate_rad_s": 1.0, "rotor_speed_std_rotor3": 5.0, "rotor_speed_rms_above_band_rotor3": 1.0,
             "body_rate_rms_above_band": 0.2, "loc_time_s": None}
     rows = []
     for outcome, ac1 in (("tracked", 0.2), ("tracked", 0.4), ("loss_of_control", 0.9), ("diverged", 0.0),

@@ -220,8 +220,9 @@ def band_rms(signal: np.ndarray, sample_rate_hz: float, low_hz: float) -> float:
 
 def vibration_summary(record: EpisodeRecord) -> dict[str, Any]:
     """`flight_summary` plus the spread of each rotor's measured speed (``rotor_speed_std_rotorN``
-    [rad/s]) and the true body rates' RMS above `VIBRATION_BAND_HZ` (``body_rate_rms_above_band``
-    [rad/s], sampled at the control rate, where the rotor line has aliased)."""
+    [rad/s]), its RMS above `VIBRATION_BAND_HZ` (``rotor_speed_rms_above_band_rotorN`` [rad/s]) and
+    the true body rates' RMS there (``body_rate_rms_above_band`` [rad/s]): sampled at the control
+    rate, that band is where the rotor line has aliased."""
     summary = flight_summary(record)
     summary.pop("reference", None)
     speeds = record.monitored
@@ -229,6 +230,9 @@ def vibration_summary(record: EpisodeRecord) -> dict[str, Any]:
         column = speeds[:, j]
         column = column[np.isfinite(column)]
         summary[f"rotor_speed_std_rotor{j + 1}"] = float(np.std(column)) if len(column) > 1 else math.nan
+    for j in range(speeds.shape[1]):
+        finite = speeds[np.all(np.isfinite(speeds), axis=1)]
+        summary[f"rotor_speed_rms_above_band_rotor{j + 1}"] = band_rms(finite[:, j], CONTROL_RATE_HZ, VIBRATION_BAND_HZ)
     summary["body_rate_rms_above_band"] = band_rms(record.log["body_rates"], CONTROL_RATE_HZ, VIBRATION_BAND_HZ)
     summary["vibration_band_hz"] = VIBRATION_BAND_HZ
     return summary
@@ -305,6 +309,8 @@ def vibration_table(runs: pd.DataFrame) -> pd.DataFrame:
         row["median_rms_position_error_m"] = _median(group.loc[tracked, "rms_position_error_m"])
         row["median_max_yaw_rate_rad_s"] = _median(group.loc[~diverged, "max_yaw_rate_rad_s"])
         row["median_rotor_speed_std_damaged"] = _median(group.loc[tracked, f"rotor_speed_std_rotor{rotor}"])
+        row["median_rotor_speed_rms_above_band_damaged"] = _median(
+            group.loc[tracked, f"rotor_speed_rms_above_band_rotor{rotor}"])
         row["median_body_rate_rms_above_band"] = _median(group.loc[tracked, "body_rate_rms_above_band"])
         row["mean_loc_time_s"] = float(group.loc[lost, "loc_time_s"].mean()) if lost.any() else math.nan
         matching = errors
@@ -401,7 +407,8 @@ def vibration_report(table: pd.DataFrame) -> str:
                 "(~176 Hz at hover, higher as LOE makes that rotor spin faster), above the 125 Hz Nyquist rate of "
                 f"the 250 Hz loop, so the body rates the controller samples carry it aliased to a line at "
                 f"{aliased.min():.0f}-{aliased.max():.0f} Hz (column `aliased_frequency_at_hover_hz`).  INDI feeds "
-                "the measured rates back into the rotor commands, so the monitored rotor speeds gain that line.  A "
+                "the measured rates back into the rotor commands, so the monitored rotor speeds gain that line "
+                "(`median_rotor_speed_rms_above_band_damaged`).  A "
                 "sinusoid sampled at f_s has lag-1 autocorrelation cos(2 pi f_a / f_s) whatever its amplitude "
                 f"(here {line_ac1.min():.2f} to {line_ac1.max():.2f}, `aliased_line_ac1_at_hover`), and the D = 3 "
                 "detrend keeps it, so the indicator becomes a variance-weighted blend of the closed loop's AC1 and "
@@ -414,7 +421,8 @@ def vibration_report(table: pd.DataFrame) -> str:
     columns = ["trajectory", "gyro_filter", "loe_pct", "imbalance_scale", "n_runs", "n_diverged", "loc_pct",
                "median_ac1_damaged", "min_ac1_damaged", "max_ac1_damaged", f"median_ac1_rotor{healthy}",
                "median_rms_position_error_m",
-               "median_max_yaw_rate_rad_s", "median_rotor_speed_std_damaged", "median_body_rate_rms_above_band"]
+               "median_max_yaw_rate_rad_s", "median_rotor_speed_std_damaged", "median_rotor_speed_rms_above_band_damaged",
+               "median_body_rate_rms_above_band"]
     lines += answers + ["## All conditions", "", markdown_table(table, columns), ""]
     return "\n".join(lines)
 
