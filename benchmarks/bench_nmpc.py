@@ -1,8 +1,8 @@
 """Speed of the cart-pole NMPC: compile time, and solve times over closed-loop episodes.
 
-Each episode runs the NMPC (50 Hz) on a MuJoCo-free plant written here: the paper's equations
-with the first-order actuator (tau = 33.3 ms), RK4 at 100 Hz, white measurement noise of the
-paper's scales (Section III-A-1), on the Table I conditions (nominal, d = 2.5, 3, M = 0.2, 0.1).
+Each episode runs the NMPC (50 Hz) on the MuJoCo cart-pole plant (first-order actuator,
+tau = 33.3 ms, RK4 at 100 Hz, white measurement noise of the paper's scales, Section III-A-1)
+on the Table I conditions (nominal, d = 2.5, 3, M = 0.2, 0.1).
 For each solver variant (initial guess, transcription, Hessian) it prints the median, p95 and
 maximum solve time (the whole `solve` call from Python), iterations, unconverged solves and
 escapes; then a few IPOPT solves of the same problem for comparison, and the time to build the
@@ -25,12 +25,8 @@ from mjcsd.cli import positive_float, positive_int
 from mjcsd.control import _nmpc_build
 from mjcsd.control._nmpc_reference import ipopt_solve
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
-from mjcsd.systems.cartpole_parameters import (
-    CONTROL_HOLD_STEPS,
-    SIMULATION_RATE_HZ,
-    CartPoleParameters,
-    CartPoleSensing,
-)
+from mjcsd.systems.cartpole import CartPolePlant
+from mjcsd.systems.cartpole_parameters import CONTROL_HOLD_STEPS, SIMULATION_RATE_HZ, CartPoleParameters
 
 NOMINAL = CartPoleParameters()
 CONDITIONS = [  # (name, parameters, z_0): Table I rows (Section III-A-3 and III-A-4)
@@ -42,50 +38,22 @@ CONDITIONS = [  # (name, parameters, z_0): Table I rows (Section III-A-3 and III
 ]
 
 
-def plant_derivative(s, command, p: CartPoleParameters):
-    """d/dt [x, xdot, theta, thetadot, u_act]: the paper's eqs. (cartpole with d, actuator)."""
-    _, xdot, theta, thetadot, force = s
-    coupling = p.pole_mass * p.pole_length * np.cos(theta)
-    mass = np.array(
-        [
-            [p.cart_mass + p.pole_mass, coupling],
-            [coupling, p.pole_inertia + p.pole_mass * p.pole_length**2],
-        ]
-    )
-    forces = np.array(
-        [
-            force
-            - p.cart_friction * xdot
-            + p.pole_mass * p.pole_length * np.sin(theta) * thetadot**2,
-            -p.pole_damping * thetadot
-            + p.pole_mass * p.pole_length * p.gravity * np.sin(theta) * p.destabilizing_amplifier,
-        ]
-    )
-    xddot, thetaddot = np.linalg.solve(mass, forces)
-    return np.array([xdot, xddot, thetadot, thetaddot, (command - force) / p.actuator_tau])
-
-
 def episode(controller, parameters, z0, seconds, rng):
     """Solve times [s], iterations, converged flags, and the escape time (None if none)."""
-    h = 1.0 / SIMULATION_RATE_HZ
-    s = np.append(np.asarray(z0, dtype=float), 0.0)
-    sigma = np.array(CartPoleSensing().as_vector())
+    plant = CartPolePlant(parameters)
+    plant.reset(rng, initial_state=z0)
     controller.reset()
     times, iterations, converged = [], [], []
     for sample in range(round(seconds * SIMULATION_RATE_HZ / CONTROL_HOLD_STEPS)):
-        command = controller.act(s[:4] + rng.normal(0.0, sigma))
+        command = controller.act(plant.observe())
         solve = controller.last_solve
         times.append(solve.solve_time_s)
         iterations.append(solve.iterations)
         converged.append(solve.converged)
         for _ in range(CONTROL_HOLD_STEPS):
-            k1 = plant_derivative(s, command, parameters)
-            k2 = plant_derivative(s + h / 2 * k1, command, parameters)
-            k3 = plant_derivative(s + h / 2 * k2, command, parameters)
-            k4 = plant_derivative(s + h * k3, command, parameters)
-            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if abs(s[2]) >= np.pi / 2:
-            return times, iterations, converged, (sample + 1) * CONTROL_HOLD_STEPS * h
+            plant.step(command)
+        if abs(plant.theta) >= np.pi / 2:
+            return times, iterations, converged, (sample + 1) * CONTROL_HOLD_STEPS / SIMULATION_RATE_HZ
     return times, iterations, converged, None
 
 

@@ -19,21 +19,10 @@ from mjcsd.systems.cartpole import (
     build_model,
 )
 from mjcsd.systems.cartpole_parameters import CartPoleParameters, CartPoleSensing
+from cartpole_reference import paper_accelerations
 
 D_GRID = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
 M_GRID = (0.1, 0.2, 1.0, 2.0, 3.0)
-
-
-def paper_accelerations(p: CartPoleParameters, z, u_act):
-    """[xddot, thetaddot] solved from the paper's equations (Section III-A-3, with d)."""
-    x, xdot, theta, thetadot = z
-    M, m, l, I, c, b, g, d = (p.cart_mass, p.pole_mass, p.pole_length, p.pole_inertia,
-                              p.pole_damping, p.cart_friction, p.gravity, p.destabilizing_amplifier)
-    mass = np.array([[M + m, m * l * math.cos(theta)],
-                     [m * l * math.cos(theta), I + m * l**2]])
-    rhs = np.array([u_act - b * xdot + m * l * math.sin(theta) * thetadot**2,
-                    -c * thetadot + m * l * g * math.sin(theta) * d])
-    return np.linalg.solve(mass, rhs)
 
 
 def _set_state(model, data, z, u_act):

@@ -21,31 +21,9 @@ from mjcsd.control import _nmpc_build
 from mjcsd.control._nmpc_reference import ipopt_solve
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
 from mjcsd.systems.cartpole_parameters import CartPoleParameters, CartPoleSensing
+from cartpole_reference import paper_derivative
 
 NOMINAL = CartPoleParameters()
-
-
-def paper_derivative(z, force, p: CartPoleParameters):
-    """dz/dt from the paper's eq. cartpole (with d), mass matrix solved by numpy."""
-    _, xdot, theta, thetadot = z
-    coupling = p.pole_mass * p.pole_length * np.cos(theta)
-    mass = np.array(
-        [
-            [p.cart_mass + p.pole_mass, coupling],
-            [coupling, p.pole_inertia + p.pole_mass * p.pole_length**2],
-        ]
-    )
-    forces = np.array(
-        [
-            force
-            - p.cart_friction * xdot
-            + p.pole_mass * p.pole_length * np.sin(theta) * thetadot**2,
-            -p.pole_damping * thetadot
-            + p.pole_mass * p.pole_length * p.gravity * np.sin(theta) * p.destabilizing_amplifier,
-        ]
-    )
-    xddot, thetaddot = np.linalg.solve(mass, forces)
-    return np.array([xdot, xddot, thetadot, thetaddot])
 
 
 def rk4(z, force, p, h):
