@@ -884,19 +884,19 @@ def run_loe_sweep(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFra
                 study_table, hover_rotor_speed=QuadrotorParameters().hover_rotor_speed(), title=f"Loss of control against the top rotor speed ({len(study_seeds)} seeds per point, "
                                    f"{base.duration_s:g} s flights)"), dpi=120)
     video_seeds = render.video_seeds(args, seeds)
-    for spec in loe_specs(args.trajectories, args.lambdas, video_seeds, base=base) if video_seeds else ():
+    if video_seeds:
+        paths.update(render_flights(_sweep_video_flights(loe_specs(args.trajectories, args.lambdas, video_seeds,
+                                                                   base=base)), args))
+    return paths, table
+
+
+def _sweep_video_flights(specs):
+    for spec in specs:
         config = _config_from_params(spec.params["flight"])
         flight = build_flight(config)
         record = fly_built(flight, spec.seed)
         target = render.video_path(f"quad_loe_sweep_{config.trajectory}", _video_parameters(config), spec.seed)
-        try:
-            paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
-                record, flight.plant.model, target, camera=args.camera or CHASE_CAMERA, fps=args.fps,
-                size=args.size, progress=not args.quiet)
-        except render.RenderUnavailable as error:
-            print(f"no videos: {error}")
-            break
-    return paths, table
+        yield f"video {spec.condition} seed {spec.seed}", record, flight.plant.model, target
 
 
 def sweep_main(argv: Sequence[str] | None = None):
@@ -941,6 +941,21 @@ def render_flight(record: EpisodeRecord, model, path, *, camera: str = CHASE_CAM
     return render.render_episode(record, model, path, camera=camera, fault=fault,
                                  title=f"{record.metadata['trajectory']}, seed {record.seed}",
                                  decorations=decorations, **options)
+
+
+def render_flights(flights, args: argparse.Namespace) -> dict[str, Path]:
+    """Render each (label, record, model, path) of `flights` with the video flags of `args`
+    (`--camera`, `--fps`, `--size`, `--quiet`); returns {label: path}.  `flights` is consumed
+    lazily, so where GL is missing the first failure says why once and nothing more is flown."""
+    paths = {}
+    for label, record, model, target in flights:
+        try:
+            paths[label] = render_flight(record, model, target, camera=args.camera or CHASE_CAMERA,
+                                         fps=args.fps, size=args.size, progress=not args.quiet)
+        except render.RenderUnavailable as error:
+            print(f"no videos: {error}")
+            break
+    return paths
 
 
 def _video_parameters(config: FlightConfig) -> dict[str, Any]:

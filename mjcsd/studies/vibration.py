@@ -50,7 +50,7 @@ from mjcsd.plots import vibration as vibration_plots
 from mjcsd.studies.quadrotor import (AC1_WINDOW, DAMAGED_ROTOR, DETREND_WINDOW, LOSS_OF_CONTROL,
                                      ROTOR_INDICATOR, TRACKED, Flight, FlightConfig, QuadrotorTask,
                                      build_flight, flight_summary, fly_built, markdown_table,
-                                     render_flight)
+                                     render_flights)
 from mjcsd.sweep import RunSpec, grid, run_sweep
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, PHYSICS_RATE_WITH_VIBRATION_HZ, WIDE_CAMERA,
                                      BladeImbalance, GyroFilter, QuadrotorPlant)
@@ -506,21 +506,20 @@ def run_study(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFrame]:
               f"W = {AC1_WINDOW}; {len(seeds)} seed{'s' if len(seeds) > 1 else ''} per point, {args.duration:g} s flights)")
     paths["figure"] = cli.write_figure_atomic(out / "ac1_vs_imbalance.png", figure, dpi=120)
     video_seeds = render.video_seeds(args, seeds)
-    for spec in _specs(args, video_seeds) if video_seeds else ():
+    if video_seeds:
+        paths.update(render_flights(_video_flights(_specs(args, video_seeds)), args))
+    return paths, table
+
+
+def _video_flights(specs):
+    for spec in specs:
         condition = VibrationCondition(**spec.params["vibration_flight"])
         record, flight = fly_vibration(condition, spec.seed)
         target = render.video_path(
             f"quad_vibration_{condition.trajectory}",
             {"loe": condition.loss_of_effectiveness, "rotor": condition.damaged_rotor,
              "imbalance": condition.imbalance_scale, "filter": "on" if condition.gyro_filter else "off"}, spec.seed)
-        try:
-            paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
-                record, flight.plant.model, target, camera=args.camera or CHASE_CAMERA, fps=args.fps,
-                size=args.size, progress=not args.quiet)
-        except render.RenderUnavailable as error:
-            print(f"no videos: {error}")
-            break
-    return paths, table
+        yield f"video {spec.condition} seed {spec.seed}", record, flight.plant.model, target
 
 
 def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
