@@ -1290,6 +1290,12 @@ def main(argv=None) -> int:
 
     parser = _build_parser()
     args = parser.parse_args(argv)
+    if args.plot:
+        from mjcsd.plots.indicators import figure_format, supported_figure_formats
+
+        if figure_format(args.plot) not in supported_figure_formats():
+            parser.error(f"--plot: cannot draw a {figure_format(args.plot)!r} file; use one of "
+                         f"{', '.join(sorted(supported_figure_formats()))}")
     time_column, time, columns, signals = _load_log(args, parser)
     fs, time = _sampling(args, parser, time_column, time, len(next(iter(signals.values()))))
 

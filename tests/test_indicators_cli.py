@@ -200,6 +200,7 @@ def _write(tmp_path, name, table):
         ("good", [], "pass --detrend-window D"),
         ("good", ["--detrend-window", "3", "--resample", "-5"], "--resample must be positive"),
         ("constant", ["--detrend-window", "3"], "column 'omega1' has no valid AC1"),
+        ("good", ["--detrend-window", "3", "--plot", "fig.xyz"], "--plot: cannot draw a 'xyz' file"),
         (
             "good",
             ["--detrend-window", "3", "--estimator", "spearman"],
@@ -241,3 +242,13 @@ def test_cli_missing_file(tmp_path, capsys):
         run_cli(tmp_path / "nope.csv", "--detrend-window", 3, "--output", tmp_path / "o.csv")
     assert stop.value.code == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_cli_plot_without_suffix_is_png_and_svg_is_svg(tmp_path):
+    rng = np.random.default_rng(3)
+    table = pd.DataFrame({"time": np.arange(300) / 100.0, "omega1": 1100 + rng.standard_normal(300)})
+    path = _write(tmp_path, "in.csv", table)
+    for name, magic in (("figure", b"\x89PNG"), ("figure.svg", b"<?xml")):
+        assert run_cli(path, "--columns", "omega1", "--detrend-window", 3, "--output", tmp_path / "o.csv",
+                       "--plot", tmp_path / name) == 0
+        assert (tmp_path / name).read_bytes().startswith(magic)

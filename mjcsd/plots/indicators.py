@@ -8,9 +8,22 @@ the Agg backend, so it draws on a headless machine; the PNG is written atomicall
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
+
+from mjcsd.io import write_figure_atomic
+
+
+def figure_format(path) -> str:
+    """The image format a path asks for: its suffix, PNG where it has none."""
+    return os.path.splitext(str(path))[1].lstrip(".").lower() or "png"
+
+
+def supported_figure_formats() -> set[str]:
+    """The formats matplotlib's Agg canvas writes (png, pdf, svg, ...)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return set(FigureCanvasAgg.get_supported_filetypes())
 
 
 def plot_signals_and_ac1(time, signals, ac1, *, path, title="", dpi=120):
@@ -49,18 +62,5 @@ def plot_signals_and_ac1(time, signals, ac1, *, path, title="", dpi=120):
     if title:
         figure.suptitle(title, fontsize=10)
 
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(
-        dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            figure.savefig(stream, format=os.path.splitext(path)[1].lstrip(".") or "png", dpi=dpi)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.remove(temporary)
-        raise
+    write_figure_atomic(path, figure, dpi=dpi, format=figure_format(path))
     return path
