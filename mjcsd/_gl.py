@@ -28,7 +28,7 @@ import warnings
 
 BACKENDS = ("egl", "osmesa")  # tried in this order when MUJOCO_GL is unset
 INSTALL_HINT = (
-    "install the Debian packages libegl1 libgl1-mesa-dri (EGL) or libosmesa6 (OSMesa)")
+    "install the Debian packages libegl1 libopengl0 libgl1-mesa-dri (EGL) or libosmesa6 (OSMesa)")
 _DISABLED = ("disable", "disabled", "off", "false", "0")
 
 # Shared libraries each backend needs, as PyOpenGL looks them up (lib<name>.so[.N]).

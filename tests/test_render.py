@@ -238,7 +238,7 @@ def test_backend_fallback_logic(monkeypatch):
         _gl.backend_status.cache_clear()
         available, reason = _gl.render_available()
         assert not available and "libosmesa6" in reason and "\n" not in reason
-        with pytest.raises(_gl.RenderUnavailable, match="libegl1 libgl1-mesa-dri"):
+        with pytest.raises(_gl.RenderUnavailable, match="libegl1 libopengl0 libgl1-mesa-dri"):
             render.render_episode(make_record(), None, "never.mp4", camera=0)
     finally:
         _gl.backend_status.cache_clear()
@@ -270,7 +270,7 @@ def run_without_gl(**environment):
 def test_disabled_gl_still_imports_and_simulates_and_says_what_to_install():
     done = run_without_gl(MUJOCO_GL="disable")
     assert done.returncode == 0, done.stderr
-    assert "libegl1 libgl1-mesa-dri" in done.stdout and "libosmesa6" in done.stdout
+    assert "libegl1 libopengl0 libgl1-mesa-dri" in done.stdout and "libosmesa6" in done.stdout
     assert "Traceback" not in done.stdout + done.stderr
 
 
