@@ -1,5 +1,6 @@
-"""Speed of the quadrotor study: a 20 s flight's real-time factor on one core, and the LOE sweep's
-wall time with ``--jobs 2``.
+"""Speed of the quadrotor study: a 20 s flight's real-time factor, and the LOE sweep's wall time.
+
+The flight is timed on one core; the sweep with ``--jobs 2``.
 
 Targets (the issue): at least 100x real time per flight; the 1,500-flight sweep in at most 10
 minutes.  The flight figure is the median of `--repeats` flights per trajectory (LOE 0), split
@@ -8,7 +9,7 @@ sweep figure times `experiments/quad_loe_sweep.py` with `--seeds N` into a fresh
 scales it linearly to 1,500 flights (`--sweep-seeds 100` times the real thing).  Timings on a
 shared machine are pessimistic; the load average is printed beside them.
 
-    python benchmarks/bench_quad_flight.py [--repeats 3] [--sweep-seeds 4] [--jobs 2] [--no-sweep]
+    python benchmarks/bench_quad_flight.py [--repeats 3] [--sweep-seeds 4] [--jobs 2]     (--sweep-seeds 0: flights only)
 """
 
 from __future__ import annotations
