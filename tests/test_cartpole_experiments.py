@@ -223,15 +223,9 @@ def test_runs_that_raise_stop_the_study_with_one_message(tmp_path, monkeypatch, 
 
 @pytest.mark.render
 @pytest.mark.slow
-def test_video_seeds_render_replayed_episodes(tmp_path, monkeypatch):
-    from mjcsd import render
-
-    available, reason = render.render_available()
-    if not available:
-        pytest.skip(reason)
-    monkeypatch.setattr(render, "renders_dir", lambda: tmp_path / "renders")
+def test_video_seeds_render_replayed_episodes(tmp_path, renders_folder):
     _script("cartpole_destabilize").main(["--seeds", "1", "--duration", "0.3", "--backend", "serial", "--quiet",
                                           "--conditions", "d=3", "--video-seeds", "1", "--size", "128x96",
                                           "--out", str(tmp_path / "out")])
-    videos = list((tmp_path / "renders").glob("*.mp4"))
+    videos = list(renders_folder.glob("*.mp4"))
     assert len(videos) == 1 and "d-3_seed0" in videos[0].name and videos[0].stat().st_size > 1000

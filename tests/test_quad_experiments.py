@@ -130,12 +130,7 @@ def test_omega_max_study_writes_its_table_and_figure(tmp_path, capsys):
 
 
 @pytest.mark.render
-def test_single_flight_renders_a_video_by_default(tmp_path, capsys):
-    from mjcsd import render
-
-    available, reason = render.render_available()
-    if not available:
-        pytest.skip(reason)
+def test_single_flight_renders_a_video_by_default(tmp_path, capsys, gl_available):
     video = tmp_path / "flight.mp4"
     study.single_flight_main("hover", ["--loe", "0.5", "--duration", "0.5", "--video", str(video), "--size", "160x120",
                                        "--quiet", "--out", str(tmp_path)])

@@ -299,15 +299,9 @@ def test_a_flight_that_diverges_at_once_is_its_own_outcome_and_still_summarised(
 
 @pytest.mark.render
 @pytest.mark.slow
-def test_sweep_video_seeds_render_the_first_seeds_of_each_condition(tmp_path, monkeypatch):
-    from mjcsd import render
-
-    available, reason = render.render_available()
-    if not available:
-        pytest.skip(reason)
-    monkeypatch.setattr(render, "renders_dir", lambda: tmp_path / "renders")
+def test_sweep_video_seeds_render_the_first_seeds_of_each_condition(tmp_path, renders_folder):
     study.sweep_main(["--seeds", "2", "--duration", "0.3", "--trajectories", "hover", "--lambdas", "1,0.5",
                       "--video-seeds", "1", "--size", "128x96", "--backend", "serial", "--quiet",
                       "--out", str(tmp_path / "out")])
-    videos = sorted(path.name for path in (tmp_path / "renders").glob("*.mp4"))
+    videos = sorted(path.name for path in renders_folder.glob("*.mp4"))
     assert videos == ["quad_loe_sweep_hover_loe0.5_rotor3_seed0.mp4", "quad_loe_sweep_hover_loe0_rotor3_seed0.mp4"]

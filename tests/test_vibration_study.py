@@ -157,17 +157,11 @@ def test_bad_input_exits_2_with_one_line(flags, tmp_path, capsys):
 
 @pytest.mark.render
 @pytest.mark.slow
-def test_video_seeds_render_the_first_seeds(tmp_path, monkeypatch):
-    from mjcsd import render
-
-    available, reason = render.render_available()
-    if not available:
-        pytest.skip(reason)
-    monkeypatch.setattr(render, "renders_dir", lambda: tmp_path / "renders")
+def test_video_seeds_render_the_first_seeds(tmp_path, renders_folder):
     vibration.main(["--seeds", "2", "--duration", "0.3", "--loe", "20", "--imbalance-scale", "1", "--trajectories",
                     "hover", "--gyro-filter", "off", "--video-seeds", "1", "--size", "128x96", "--backend", "serial",
                     "--quiet", "--out", str(tmp_path / "out")])
-    videos = list((tmp_path / "renders").glob("*.mp4"))
+    videos = list(renders_folder.glob("*.mp4"))
     assert len(videos) == 1 and "imbalance1" in videos[0].name and "seed0" in videos[0].name
     assert videos[0].stat().st_size > 1000
 
