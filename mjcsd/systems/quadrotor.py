@@ -396,9 +396,9 @@ class QuadrotorPlant:
     @rotor_limits.setter
     def rotor_limits(self, limits: RotorLimits | None) -> None:
         self._rotor_limits = limits
-        # The limits as arrays: numpy converts a scalar operand on every call.
-        self._omega_min = None if limits is None else np.full(4, float(limits.omega_min))
-        self._omega_max = None if limits is None else np.full(4, float(limits.omega_max))
+        # The limits as Python floats: `step` clips the four commands on plain floats.
+        self._omega_min = None if limits is None else float(limits.omega_min)
+        self._omega_max = None if limits is None else float(limits.omega_max)
 
     @property
     def rotor_speed_noise(self) -> EscTelemetry | None:
@@ -424,9 +424,11 @@ class QuadrotorPlant:
         self.data.qvel[:] = 0.0
         self.time = 0.0
         hover = self.parameters.hover_rotor_speed()
-        self._rotor_speeds = np.full(4, hover)
-        self._rotor_angles = np.zeros(4)
-        self._command = np.full(4, hover)
+        # The rotor state is kept as tuples of four Python floats (see `step`); the properties and
+        # `log_row` hand out fresh arrays.
+        self._rotor_speeds = (hover,) * 4
+        self._rotor_angles = (0.0,) * 4
+        self._command = (hover,) * 4
         self._fault_active = None
         self._apply_fault(self.fault_start_s <= 0.0)
         mujoco.mj_forward(self.model, self.data)
@@ -445,36 +447,43 @@ class QuadrotorPlant:
 
     def step(self, rotor_speed_command: np.ndarray) -> None:
         """Advance one control period with the commanded rotor speeds [rad/s] held (clipped to the limits)."""
-        # Every operation on the four-vectors writes into existing memory where it can: at
-        # ~0.4 us per numpy call, allocation and lookups cost as much as MuJoCo's step.
-        command = np.array(rotor_speed_command, dtype=float).reshape(4)
-        if self._omega_min is not None:
-            # np.clip costs several microseconds on four numbers; this is the same, and keeps NaN.
-            np.minimum(np.maximum(command, self._omega_min, out=command), self._omega_max, out=command)
-        self._command = command
+        # The four-vectors are worked on as Python floats: at ~0.5 us per numpy call on four
+        # numbers, numpy costs more here than MuJoCo's step.  Every operation is the one numpy
+        # did, element by element, so the results are the same to the bit.
+        # (Written out rotor by rotor: a comprehension costs twice as much as the arithmetic.)
+        command = np.asarray(rotor_speed_command, dtype=float).reshape(4).tolist()
+        low, high = self._omega_min, self._omega_max
+        if low is not None:
+            # np.minimum(np.maximum(c, low), high) on floats, NaN kept (both comparisons fail).
+            command = [low if c < low else (high if c > high else c) for c in command]
+        c1, c2, c3, c4 = self._command = tuple(command)
         if not self._fault_active and self.time >= self.fault_start_s - 1e-9:
             self._apply_fault(True)
-        offset = self._rotor_speeds - command  # d = omega(0) - c
-        np.multiply(command, command, out=self._ctrl_thrust)
-        cross = self._act_cross
-        np.multiply(command, offset, out=cross)
-        np.add(cross, cross, out=cross)  # 2 c d (a doubling is exact, so the order does not matter)
-        np.multiply(offset, offset, out=self._act_square)
+        w1, w2, w3, w4 = self._rotor_speeds
+        offset = d1, d2, d3, d4 = w1 - c1, w2 - c2, w3 - c3, w4 - c4  # d = omega(0) - c
+        self._ctrl_thrust[:] = (c1 * c1, c2 * c2, c3 * c3, c4 * c4)
+        # 2 c d as (c d) + (c d): the doubling numpy did (exact, so the order does not matter).
+        x1, x2, x3, x4 = c1 * d1, c2 * d2, c3 * d3, c4 * d4
+        self._act_cross[:] = (x1 + x1, x2 + x2, x3 + x3, x4 + x4)
+        self._act_square[:] = (d1 * d1, d2 * d2, d3 * d3, d4 * d4)
         vibrating = self.vibration is not None and self._fault_active
         if self.gyro_filter is not None:
             self._step_filtered(self._imbalance_forces(command, offset) if vibrating else None)
         elif vibrating:
             self._step_with_imbalance(command, offset)
         else:
-            mujoco.mj_step(self.model, self.data, nstep=self.substeps)
-        self._rotor_speeds = command + offset * self._decay
+            mujoco.mj_step(self.model, self.data, self.substeps)  # (a keyword costs pybind ~0.3 us)
+        decay = self._decay
+        self._rotor_speeds = (c1 + d1 * decay, c2 + d2 * decay, c3 + d3 * decay, c4 + d4 * decay)
         # phi-dot = spin * omega integrates in closed form over the period:
         # phi += spin (c dt + d tau (1 - e^(-dt / tau))).
-        # (On Python floats: numpy's remainder alone costs as much as this whole line.)
-        dt, tau, rise = self.control_dt, self.parameters.motor_tau, self._one_minus_decay
-        angles = zip(self._rotor_angles.tolist(), self._spin_list, command.tolist(), offset.tolist())
-        self._rotor_angles = np.array([(angle + spin * (c * dt + d * tau * rise)) % (2.0 * math.pi)
-                                       for angle, spin, c, d in angles])
+        dt, tau, rise, turn = self.control_dt, self.parameters.motor_tau, self._one_minus_decay, 2.0 * math.pi
+        a1, a2, a3, a4 = self._rotor_angles
+        s1, s2, s3, s4 = self._spin_list
+        self._rotor_angles = ((a1 + s1 * (c1 * dt + d1 * tau * rise)) % turn,
+                              (a2 + s2 * (c2 * dt + d2 * tau * rise)) % turn,
+                              (a3 + s3 * (c3 * dt + d3 * tau * rise)) % turn,
+                              (a4 + s4 * (c4 * dt + d4 * tau * rise)) % turn)
         self.time += self.control_dt
         self._measure()
 
@@ -486,10 +495,10 @@ class QuadrotorPlant:
             "velocity_ned": true_state[3:6],
             "euler": true_state[6:9],
             "body_rates": true_state[9:12],
-            "rotor_speeds": self._rotor_speeds.copy(),
+            "rotor_speeds": np.array(self._rotor_speeds),
             "rotor_speeds_measured": self._measurement.rotor_speeds.copy(),
-            "rotor_commands": self._command.copy(),
-            "rotor_angles": self._rotor_angles.copy(),
+            "rotor_commands": np.array(self._command),
+            "rotor_angles": np.array(self._rotor_angles),
             "qpos": self._qpos.copy(),
         }
         if self.gyro_filter is not None:
@@ -508,7 +517,7 @@ class QuadrotorPlant:
         # Any NaN or inf makes the sum non-finite; on these few numbers, Python's sum over a
         # list is several times cheaper than numpy's isfinite or sum.
         total = (sum(self._qpos.tolist()) + sum(self._qvel.tolist()) + sum(self._act.tolist())
-                 + sum(self._rotor_speeds.tolist()))
+                 + sum(self._rotor_speeds))
         return math.isfinite(total) and not any(self._warnings.tolist())
 
     # ----------------------------------------------------------------- true state (NED / FRD)
@@ -552,17 +561,17 @@ class QuadrotorPlant:
     @property
     def rotor_speeds(self) -> np.ndarray:
         """True rotor speeds omega_i [rad/s]."""
-        return self._rotor_speeds.copy()
+        return np.array(self._rotor_speeds)
 
     @property
     def rotor_angles(self) -> np.ndarray:
         """Rotor angles phi_i [rad] in [0, 2 pi), about body z-up, in each rotor's spin direction."""
-        return self._rotor_angles.copy()
+        return np.array(self._rotor_angles)
 
     @property
     def rotor_commands(self) -> np.ndarray:
         """The last (clipped) rotor-speed command [rad/s]."""
-        return self._command.copy()
+        return np.array(self._command)
 
     @property
     def active_loss_of_effectiveness(self) -> np.ndarray:
@@ -581,7 +590,7 @@ class QuadrotorPlant:
                 self.model.actuator_gear[ids[i]] = gear
         self._fault_active = active
 
-    def _step_with_imbalance(self, command: np.ndarray, offset: np.ndarray) -> None:
+    def _step_with_imbalance(self, command: tuple[float, ...], offset: tuple[float, ...]) -> None:
         """Substep loop with the imbalance force set per substep (its mean over the substep)."""
         model, data, ctrl = self.model, self.data, self._imbalance_ctrl
         for force_x, force_y in self._imbalance_forces(command, offset):
@@ -589,7 +598,7 @@ class QuadrotorPlant:
             ctrl[1] = force_y
             mujoco.mj_step(model, data)
 
-    def _imbalance_forces(self, command: np.ndarray, offset: np.ndarray) -> list[tuple[float, float]]:
+    def _imbalance_forces(self, command: tuple[float, ...], offset: tuple[float, ...]) -> list[tuple[float, float]]:
         """In-plane imbalance force (x, y) [N] for each substep of the coming period."""
         rotor = self.vibration.rotor - 1
         tau = self.parameters.motor_tau
@@ -665,7 +674,7 @@ class QuadrotorPlant:
                           sensing.sigma_attitude, sensing.sigma_rate)
         roll, pitch = roll + sa * noise[6], pitch + sa * noise[7]
         yaw = (yaw + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
-        rotor_speeds = self._rotor_speeds.tolist()
+        rotor_speeds = self._rotor_speeds
         if self._rotor_speed_noise is not None:
             rotor_speeds = self._rotor_speed_noise.reported_speeds(rotor_speeds, noise[12:16])
         # One fresh array per step, handed out as views: cheaper than six small arrays.
