@@ -1,4 +1,5 @@
-"""Same seed, same flight: regression values for the quadrotor closed loop.
+"""Same seed, same flight: regression values for the quadrotor closed loop, and the fast paths
+of the loop checked against the straightforward numpy formulations they replace.
 
 The REGRESSION VALUES below were recorded from flights of the code as it was *before* the
 speed-ups of the flight loop (plant step, INDI controller, trajectory, episode loop were moved
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 
 from mjcsd import indicators
+from mjcsd.control.indi import _Biquad, butterworth_lowpass
 from mjcsd.studies.quadrotor import FlightConfig, fly
 from mjcsd.studies.vibration import VibrationCondition, fly_vibration
 
@@ -118,3 +120,28 @@ def test_vibration_flight_matches_its_regression_values(options, seed, duration,
     record, _ = fly_vibration(VibrationCondition(duration_s=duration, **options), seed)
     assert record.outcome == "tracked"
     _assert_numbers(_numbers(record), expected)
+
+
+# --- fast paths against the straightforward formulations --------------------------------------
+
+def _numpy_biquad(b, a, inputs):
+    """The filter bank as it was: transposed direct form II on numpy vectors."""
+    x0 = inputs[0]
+    s2 = (b[2] - a[2]) * x0
+    s1 = (b[1] - a[1]) * x0 + s2
+    outputs = []
+    for x in inputs:
+        y = b[0] * x + s1
+        s1 = b[1] * x - a[1] * y + s2
+        s2 = b[2] * x - a[2] * y
+        outputs.append(y)
+    return np.array(outputs)
+
+
+def test_float_biquad_is_the_numpy_biquad_to_the_bit():
+    b, a = butterworth_lowpass(20.0, 250.0)
+    inputs = np.random.default_rng(3).normal(1000.0, 50.0, (300, 7))
+    bank = _Biquad(b, a, channels=7)
+    bank.settle(inputs[0].tolist())
+    outputs = np.array([bank(x.tolist()) for x in inputs])
+    np.testing.assert_array_equal(outputs, _numpy_biquad(b, a, inputs))

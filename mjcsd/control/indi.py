@@ -60,6 +60,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import operator
 
 import numpy as np
 
@@ -67,6 +68,7 @@ from mjcsd.systems.quadrotor_parameters import (CONTROL_RATE_HZ, QuadrotorMeasur
                                                 QuadrotorParameters, RotorLimits)
 
 ALLOCATIONS = ("yaw-last", "least-squares")
+_SHAPE = operator.attrgetter("shape")  # array -> its shape, called from C by map()
 SPECIFIC_FORCE_SOURCES = ("velocity", "rotor-model")
 
 
@@ -130,25 +132,36 @@ def butterworth_lowpass(cutoff_hz: float, sample_rate_hz: float) -> tuple[np.nda
 
 
 class _Biquad:
-    """Second-order IIR filters on a vector signal (transposed direct form II), unit DC gain;
-    each channel has its own coefficients (rows of `b`, `a`: one (3,) pair per channel)."""
+    """Second-order IIR filters (transposed direct form II) on `channels` channels of Python floats,
+    all with the same coefficients (b, a) of unit DC gain.
 
-    def __init__(self, b: np.ndarray, a: np.ndarray) -> None:
-        self.b0, self.b1, self.b2 = (np.ascontiguousarray(column) for column in np.asarray(b).T)
-        self.a1, self.a2 = (np.ascontiguousarray(column) for column in np.asarray(a)[:, 1:].T)
-        self.s1 = np.zeros_like(self.b0)
-        self.s2 = np.zeros_like(self.b0)
+    The controller filters 14 numbers per step: as plain floats in a loop this is faster than
+    numpy's elementwise calls on arrays that small, and each operation is the one numpy did per
+    element, so the results are the same to the bit.
+    """
 
-    def settle(self, x: np.ndarray) -> None:
+    def __init__(self, b, a, channels: int) -> None:
+        self.b0, self.b1, self.b2 = (float(v) for v in b)
+        self.a1, self.a2 = float(a[1]), float(a[2])
+        self.s1 = [0.0] * channels
+        self.s2 = [0.0] * channels
+
+    def settle(self, x: list[float]) -> None:
         """Put the filter in steady state at a constant input x (output x)."""
-        self.s2 = (self.b2 - self.a2) * x
-        self.s1 = (self.b1 - self.a1) * x + self.s2
+        b1, b2, a1, a2 = self.b1, self.b2, self.a1, self.a2
+        self.s2 = [(b2 - a2) * v for v in x]
+        self.s1 = [(b1 - a1) * v + s2 for v, s2 in zip(x, self.s2)]
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        y = self.b0 * x + self.s1
-        self.s1 = self.b1 * x - self.a1 * y + self.s2
-        self.s2 = self.b2 * x - self.a2 * y
-        return y
+    def __call__(self, x: list[float]) -> list[float]:
+        b0, b1, b2, a1, a2 = self.b0, self.b1, self.b2, self.a1, self.a2
+        s1, s2 = self.s1, self.s2
+        out = []
+        for i, v in enumerate(x):
+            y = b0 * v + s1[i]
+            s1[i] = b1 * v - a1 * y + s2[i]
+            s2[i] = b2 * v - a2 * y
+            out.append(y)
+        return out
 
 
 def _quaternion_of_rotation(m: np.ndarray) -> tuple[float, float, float, float]:
@@ -251,20 +264,15 @@ class CascadedINDI:
             for free in itertools.chain.from_iterable(
                 itertools.combinations(range(4), k) for k in range(1, 5))}
 
-        # One bank of filters, 14 channels: the rate loop's (body-rate derivative, omega^2) at the
-        # angular-acceleration cutoff, then the thrust loop's (velocity derivative, omega^2) at
-        # the specific-force cutoff.  Its input is built from the stacked measurement
-        # (rates, velocity, omega^2) and the previous one with `_weights_now`, `_weights_before`
-        # and `_channels`.
-        rate_b, rate_a = butterworth_lowpass(config.angular_acceleration_cutoff_hz, sample_rate)
-        force_b, force_a = butterworth_lowpass(config.specific_force_cutoff_hz, sample_rate)
-        self._filter_b = np.vstack([np.tile(rate_b, (7, 1)), np.tile(force_b, (7, 1))])
-        self._filter_a = np.vstack([np.tile(rate_a, (7, 1)), np.tile(force_a, (7, 1))])
-        # Differences over one step are mean derivatives over it; pair them with the mean of
-        # omega^2 over the same step so the filtered derivative and omega^2 stay in step.
-        self._weights_now = np.array([1.0 / self.control_dt] * 6 + [0.5] * 4)
-        self._weights_before = np.array([-1.0 / self.control_dt] * 6 + [0.5] * 4)
-        self._channels = np.array([0, 1, 2, 6, 7, 8, 9, 3, 4, 5, 6, 7, 8, 9])
+        # Two banks of filters, 7 channels each: the rate loop's (body-rate derivative, omega^2) at
+        # the angular-acceleration cutoff and the thrust loop's (velocity derivative, omega^2) at
+        # the specific-force cutoff.  Differences over one step are mean derivatives over it; pair
+        # them with the mean of omega^2 over the same step so the filtered derivative and omega^2
+        # stay in step.
+        self._rate_filter_ba = butterworth_lowpass(config.angular_acceleration_cutoff_hz, sample_rate)
+        self._force_filter_ba = butterworth_lowpass(config.specific_force_cutoff_hz, sample_rate)
+        self._inverse_dt = 1.0 / self.control_dt
+        self._minus_inverse_dt = -1.0 / self.control_dt
         self._tan_max_tilt = math.tan(math.radians(config.max_tilt_deg))
         self._torque_rows = self._torque_matrix.tolist()
         self._inverse_rows = self._inverse.tolist()
@@ -272,17 +280,39 @@ class CascadedINDI:
 
     def reset(self) -> None:
         """Forget all history (filters, previous samples); the next call starts afresh."""
-        self._filter = _Biquad(self._filter_b, self._filter_a)
-        self._previous = None  # last (rates, velocity, omega^2), stacked
+        self._rate_filter = _Biquad(*self._rate_filter_ba, channels=7)
+        self._force_filter = _Biquad(*self._force_filter_ba, channels=7)
+        self._previous = None  # last (rates, velocity, omega^2), one list of 10 floats
         self.last = {}  # diagnostics of the latest call: thrust, torque, rate command, ...
 
     # --- input checks -------------------------------------------------------------------------
+    # The measurement's and the reference's vectors, in the order `act` reads them.
+    _INPUTS = (("measurement.position", (3,)), ("measurement.velocity", (3,)),
+               ("measurement.rotation", (3, 3)), ("measurement.body_rates", (3,)),
+               ("measurement.rotor_speeds", (4,)), ("reference.position", (3,)),
+               ("reference.velocity", (3,)), ("reference.acceleration", (3,)), ("reference.jerk", (3,)))
+    _INPUT_SHAPES = [shape for _, shape in _INPUTS]
+    _INPUT_DTYPES = (float,) * len(_INPUTS)
+
+    @classmethod
+    def _checked(cls, values) -> list[np.ndarray]:
+        """The `_INPUTS` as float arrays; ValueError naming the first one of the wrong shape."""
+        # (map runs the loop in C: no comprehension frame, which costs as much as the calls.)
+        arrays = list(map(np.asarray, values, cls._INPUT_DTYPES))
+        if list(map(_SHAPE, arrays)) != cls._INPUT_SHAPES:
+            for (name, shape), array in zip(cls._INPUTS, arrays):
+                if array.shape != shape:
+                    raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
+        return arrays
+
     @staticmethod
-    def _checked(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
-        array = np.asarray(value, dtype=float)
-        if array.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
-        return array
+    def _check_finite(arrays: list[np.ndarray], measurement, reference) -> None:
+        """Raise if any input is NaN or inf: `NonFiniteMeasurement` for the measurement first."""
+        if not all(np.isfinite(array).all() for array in arrays[:5]):
+            raise NonFiniteMeasurement(f"measurement at t={measurement.time!r} holds NaN or inf")
+        if not (all(np.isfinite(array).all() for array in arrays[5:]) and math.isfinite(reference.yaw)
+                and math.isfinite(reference.yaw_rate)):
+            raise ValueError("reference holds NaN or inf")
 
     def act(self, measurement: QuadrotorMeasurement, reference, t: float) -> np.ndarray:
         """Rotor-speed commands [rad/s], shape (4,), for one control step.
@@ -295,48 +325,49 @@ class CascadedINDI:
         ValueError for wrongly shaped input and `NonFiniteMeasurement` (a ValueError) if the
         measurement holds NaN or inf.
         """
-        position = self._checked("measurement.position", measurement.position, (3,))
-        velocity = self._checked("measurement.velocity", measurement.velocity, (3,))
-        rotation = self._checked("measurement.rotation", measurement.rotation, (3, 3))
-        rates = self._checked("measurement.body_rates", measurement.body_rates, (3,))
-        omega = self._checked("measurement.rotor_speeds", measurement.rotor_speeds, (4,))
-        reference_position = self._checked("reference.position", reference.position, (3,))
-        reference_velocity = self._checked("reference.velocity", reference.velocity, (3,))
-        reference_acceleration = self._checked("reference.acceleration", reference.acceleration, (3,))
-        reference_jerk = self._checked("reference.jerk", reference.jerk, (3,))
-        everything = np.concatenate((position, velocity, rotation.ravel(), rates, omega,
-                                     reference_position, reference_velocity,
-                                     reference_acceleration, reference_jerk))
-        if not (np.isfinite(everything).all() and math.isfinite(reference.yaw)
-                and math.isfinite(reference.yaw_rate)):
-            if not np.isfinite(everything[:22]).all():
-                raise NonFiniteMeasurement(f"measurement at t={measurement.time!r} holds NaN or inf")
-            raise ValueError("reference holds NaN or inf")
+        # All the arithmetic is on Python floats (cheaper than numpy on 3-vectors); only the
+        # rotation stays an array, for the matrix product in `tilt_prioritised_error`.
+        arrays = self._checked((measurement.position, measurement.velocity, measurement.rotation,
+                                measurement.body_rates, measurement.rotor_speeds, reference.position,
+                                reference.velocity, reference.acceleration, reference.jerk))
+        position, velocity, rotation, rates, omega, reference_position, reference_velocity, \
+            reference_acceleration, reference_jerk = map(np.ndarray.tolist, arrays)
+        # One sum finds any NaN or inf (a finite sum has finite terms); only when it is not
+        # finite (or overflows) are the inputs checked one by one.
+        total = sum(position + velocity + rotation[0] + rotation[1] + rotation[2] + rates + omega
+                    + reference_position + reference_velocity + reference_acceleration + reference_jerk)
+        if not math.isfinite(total + reference.yaw + reference.yaw_rate):
+            self._check_finite(arrays, measurement, reference)
         config = self.config
-        dt = self.control_dt
         gravity = self._gravity
 
         # --- filtered feedback, synchronised: the same filter on each derivative and on omega^2
-        stacked = np.concatenate((rates, velocity, omega * omega))
+        # (Written out per component: a comprehension costs twice the arithmetic on 3 or 4 numbers.)
+        p, q, r = rates
+        vx, vy, vz = velocity
+        w1, w2, w3, w4 = omega
+        stacked = (p, q, r, vx, vy, vz, w1 * w1, w2 * w2, w3 * w3, w4 * w4)
         if self._previous is None:  # first call: start as if the craft had been steady
             self._previous = stacked
-            steady = stacked * (self._weights_now + self._weights_before)  # zero derivatives
-            self._filter.settle(steady[self._channels])
-        filtered = self._filter((stacked * self._weights_now
-                                 + self._previous * self._weights_before)[self._channels]).tolist()
+            zero = self._inverse_dt + self._minus_inverse_dt  # the derivative weights' sum
+            steady = [v * zero for v in stacked[:6]] + list(stacked[6:])  # zero derivatives
+            self._rate_filter.settle(steady[0:3] + steady[6:10])
+            self._force_filter.settle(steady[3:10])
+        now, before = self._inverse_dt, self._minus_inverse_dt
+        pp, pq, pr, pvx, pvy, pvz, pu1, pu2, pu3, pu4 = self._previous
+        u1, u2, u3, u4 = stacked[6:]
+        mean_u = (u1 * 0.5 + pu1 * 0.5, u2 * 0.5 + pu2 * 0.5, u3 * 0.5 + pu3 * 0.5, u4 * 0.5 + pu4 * 0.5)
         self._previous = stacked
-        alpha_x, alpha_y, alpha_z = filtered[0:3]  # angular acceleration [rad/s^2]
-        u_rate_loop = filtered[3:7]
-        acceleration_x, acceleration_y, acceleration_z = filtered[7:10]  # NED [m/s^2]
-        u_thrust_loop = filtered[10:14]
+        alpha_x, alpha_y, alpha_z, *u_rate_loop = self._rate_filter(
+            (p * now + pp * before, q * now + pq * before, r * now + pr * before, *mean_u))
+        acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter(
+            (vx * now + pvx * before, vy * now + pvy * before, vz * now + pvz * before, *mean_u))  # NED [m/s^2]
 
-        # --- position and velocity loops -> desired specific force (NED); 3-vectors as floats,
-        # which is cheaper than numpy at this size
-        px, py, pz = position.tolist()
-        vx, vy, vz = velocity.tolist()
-        rpx, rpy, rpz = reference_position.tolist()
-        rvx, rvy, rvz = reference_velocity.tolist()
-        rax, ray, raz = reference_acceleration.tolist()
+        # --- position and velocity loops -> desired specific force (NED)
+        px, py, pz = position
+        rpx, rpy, rpz = reference_position
+        rvx, rvy, rvz = reference_velocity
+        rax, ray, raz = reference_acceleration
         kp, kv = config.position_gain, config.velocity_gain
         fx = rax + kv * (rvx + kp * (rpx - px) - vx)
         fy = ray + kv * (rvy + kp * (rpy - py) - vy)
@@ -355,15 +386,15 @@ class CascadedINDI:
         y_norm = math.sqrt(yx * yx + yy * yy + yz * yz)
         yx, yy, yz = yx / y_norm, yy / y_norm, yz / y_norm
         xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx  # x = y x z
-        desired_rotation = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
-        error_x, error_y, error_yaw = tilt_prioritised_error(rotation, desired_rotation)
+        desired_rotation = np.array((xx, yx, zx, xy, yy, zy, xz, yz, zz)).reshape(3, 3)
+        error_x, error_y, error_yaw = tilt_prioritised_error(arrays[2], desired_rotation)
         rate_x = config.attitude_gain * error_x
         rate_y = config.attitude_gain * error_y
         rate_z = config.yaw_gain * error_yaw + float(reference.yaw_rate)
         if config.rate_feedforward:
             # d/dt(thrust axis) from the reference jerk: b3-dot = -(j - (j.b3) b3) / |f|, and
             # b3-dot = q b1 - p b2 in terms of body rates.
-            jx, jy, jz = reference_jerk.tolist()
+            jx, jy, jz = reference_jerk
             along = jx * zx + jy * zy + jz * zz
             ax = -(jx - along * zx) / force_norm
             ay = -(jy - along * zy) / force_norm
@@ -372,20 +403,19 @@ class CascadedINDI:
             rate_y += ax * xx + ay * xy + az * xz
 
         # --- rate loop (INDI): torque = M_c u_f + I_v (alpha_c - alpha_f)
-        p, q, r = rates.tolist()
         ix, iy, iz = self._inertia_list
-        roll_row, pitch_row, yaw_row = self._torque_rows
+        (g11, g12, g13, g14), (g21, g22, g23, g24), (g31, g32, g33, g34) = self._torque_rows
+        f1, f2, f3, f4 = u_rate_loop
+        # (sum() of the products, as before: from Python 3.12 on sum() of floats is compensated,
+        # so an explicit a + b + c would not round the same there.)
         torque = (
-            sum(g * u for g, u in zip(roll_row, u_rate_loop))
-            + ix * (config.rate_gain * (rate_x - p) - alpha_x),
-            sum(g * u for g, u in zip(pitch_row, u_rate_loop))
-            + iy * (config.rate_gain * (rate_y - q) - alpha_y),
-            sum(g * u for g, u in zip(yaw_row, u_rate_loop))
-            + iz * (config.yaw_rate_gain * (rate_z - r) - alpha_z),
+            sum((g11 * f1, g12 * f2, g13 * f3, g14 * f4)) + ix * (config.rate_gain * (rate_x - p) - alpha_x),
+            sum((g21 * f1, g22 * f2, g23 * f3, g24 * f4)) + iy * (config.rate_gain * (rate_y - q) - alpha_y),
+            sum((g31 * f1, g32 * f2, g33 * f3, g34 * f4)) + iz * (config.yaw_rate_gain * (rate_z - r) - alpha_z),
         )
 
         # --- thrust loop (INDI on specific force along -b3)
-        bx, by, bz = rotation[:, 2].tolist()  # body z axis in NED
+        bx, by, bz = rotation[0][2], rotation[1][2], rotation[2][2]  # body z axis in NED
         specific_force_desired = -(fx * bx + fy * by + fz * bz)
         thrust_model = self._kappa * sum(u_thrust_loop) / self._mass
         if config.specific_force_source == "velocity":
@@ -396,10 +426,10 @@ class CascadedINDI:
         thrust = self._mass * (thrust_model + specific_force_desired - specific_force_measured)
 
         if config.allocation == "yaw-last":
-            u = self.allocate_yaw_last(thrust, torque)
+            u = self._allocate_yaw_last(thrust, torque)
         else:
-            u = self.allocate_least_squares(thrust, torque)
-        command = np.sqrt(u)
+            u = self._allocate_least_squares(thrust, torque)
+        command = np.array(list(map(math.sqrt, u)))  # u >= u_min >= 0 (or NaN): never negative
         self.last = {"thrust": thrust, "torque": torque, "rate_command": (rate_x, rate_y, rate_z),
                      "angular_acceleration": (alpha_x, alpha_y, alpha_z),
                      "specific_force": specific_force_measured, "thrust_axis": (zx, zy, zz)}
@@ -407,6 +437,11 @@ class CascadedINDI:
 
     # --- allocation ---------------------------------------------------------------------------
     def allocate_yaw_last(self, thrust: float, torque) -> np.ndarray:
+        """u = omega^2 [rad^2/s^2] (4,) for thrust [N] and torque (roll, pitch, yaw) [N m]; see
+        `_allocate_yaw_last`."""
+        return np.array(self._allocate_yaw_last(thrust, torque))
+
+    def _allocate_yaw_last(self, thrust: float, torque) -> list[float]:
         """u = omega^2 [rad^2/s^2] (4,) for thrust [N] and torque (roll, pitch, yaw) [N m].
 
         Priorities: roll and pitch torque first (scaled down together, keeping their ratio, only
@@ -426,7 +461,7 @@ class CascadedINDI:
         roll, pitch, yaw = float(torque[0]), float(torque[1]), float(torque[2])
         exact = [a * thrust + b * roll + c * pitch + d * yaw for a, b, c, d in self._inverse_rows]
         if min(exact) >= u_min and max(exact) <= u_max:
-            return np.array(exact)
+            return exact
         span = u_max - u_min
         rp = [r * roll + p * pitch for r, p in self._roll_pitch_lists]
         plus, minus = self._yaw_plus, self._yaw_minus
@@ -444,9 +479,13 @@ class CascadedINDI:
                        min(rp[j] + collective - u_min for j in minus))
         yaw_part = min(max(self._yaw_per_newton_metre * yaw, yaw_low), yaw_high)
         u = [rp[i] + collective + sign * yaw_part for i, sign in enumerate(self._yaw_signs)]
-        return np.array([min(max(value, u_min), u_max) for value in u])  # clip: round-off only
+        return [min(max(value, u_min), u_max) for value in u]  # clip: round-off only
 
     def allocate_least_squares(self, thrust: float, torque: np.ndarray) -> np.ndarray:
+        """u = omega^2 [rad^2/s^2] (4,), bounded least squares; see `_allocate_least_squares`."""
+        return np.array(self._allocate_least_squares(thrust, torque))
+
+    def _allocate_least_squares(self, thrust: float, torque) -> list[float]:
         """u = omega^2 minimising the authority-weighted residual of all four channels, bounded.
 
         No priorities: when the demand does not fit, every channel gives a little.  Solved by a
@@ -457,7 +496,7 @@ class CascadedINDI:
         u_min, u_max = self._u_min, self._u_max
         x = [sum(g * d for g, d in zip(row, demand)) for row in self._inverse_rows]
         if min(x) >= u_min and max(x) <= u_max:
-            return np.array(x)
+            return x
         # Normal equations of the weighted problem: N = A^T A, c = A^T b; the inverse of N
         # restricted to every subset of free rotors is precomputed (`_ls_free_inverses`).
         normal = self._ls_normal
@@ -501,7 +540,7 @@ class CascadedINDI:
             if release is None:
                 break
             bound[release] = False
-        return np.array([min(max(v, u_min), u_max) for v in x])
+        return [min(max(v, u_min), u_max) for v in x]
 
     def describe(self) -> dict:
         """The controller's settings (for run metadata)."""
