@@ -217,24 +217,30 @@ def run_episode(
     monitored: list[np.ndarray] = []
     outcome, failure_time, reason = task.nominal_outcome, None, None
     command = None
+    # The loop runs thousands of times for a few tens of microseconds of work each: the bound
+    # methods and the step are looked up once, here.
+    dt = plant.control_dt
+    act, observe, reference, step = controller.act, plant.observe, task.reference, plant.step
+    numerics_ok, log_row, plant_monitored, check_failure = (
+        plant.numerics_ok, plant.log_row, plant.monitored, task.failure)
     for k in range(n_steps):
-        t = k * plant.control_dt
-        t_next = (k + 1) * plant.control_dt
+        t = k * dt
+        t_next = (k + 1) * dt
         try:
             if k % hold_steps == 0:
-                command = controller.act(plant.observe(), task.reference(t), t)
-                if not np.all(np.isfinite(command)):
+                command = act(observe(), reference(t), t)
+                if not _all_finite(command):
                     raise NumericalDivergence(f"controller returned a non-finite command at t={t:.3f} s")
-            plant.step(command)
+            step(command)
         except (NumericalDivergence, FloatingPointError) as error:
             outcome, failure_time, reason = DIVERGED, t_next, str(error) or type(error).__name__
             break
-        if not plant.numerics_ok():
+        if not numerics_ok():
             outcome, failure_time, reason = DIVERGED, t_next, "plant numerics failed (NaN or simulator warning)"
             break
-        rows.append(plant.log_row())
-        monitored.append(np.atleast_1d(np.asarray(plant.monitored(), dtype=float)))
-        failure = task.failure(plant, t_next)
+        rows.append(log_row())
+        monitored.append(np.atleast_1d(np.asarray(plant_monitored(), dtype=float)))
+        failure = check_failure(plant, t_next)
         if failure is not None:
             outcome, failure_time, reason = failure, t_next, failure
             break
@@ -262,6 +268,20 @@ def run_episode(
         wall_time_s=_time.perf_counter() - started,
         metadata=dict(metadata or {}),
     )
+
+
+def _all_finite(command: Any) -> bool:
+    """``np.all(np.isfinite(command))``, cheaper for the float and small float array a controller returns.
+
+    A sum of floats is finite only if every term is, so a finite sum settles it; anything else
+    (a NaN or inf, an overflowing sum, another type) gets numpy's answer.
+    """
+    if type(command) is float:
+        return math.isfinite(command)
+    if type(command) is np.ndarray and command.dtype == np.float64 and command.ndim == 1:
+        if math.isfinite(sum(command.tolist())):
+            return True
+    return bool(np.all(np.isfinite(command)))
 
 
 def _indicator(signal: np.ndarray, settings: IndicatorSettings) -> np.ndarray:

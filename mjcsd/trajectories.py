@@ -120,8 +120,12 @@ def _compose(start, curve, phase_rate, phase_acc, phase_jerk, yaw) -> Trajectory
                       [0.0, phase_rate, 0.0, 0.0],
                       [0.0, phase_acc, phase_rate * phase_rate, 0.0],
                       [0.0, phase_jerk, 3.0 * phase_rate * phase_acc, phase_rate**3]])
-    out = chain @ np.array(curve)
-    out[0] += start
+    # The start is added to the offset before the product, on floats: the product's first row
+    # is 1 * r + 0 * d1 + 0 * d2 + 0 * d3 = r exactly, so this is the sum adding it afterwards
+    # gave, without two numpy calls.
+    (x, y, z), d1, d2, d3 = curve
+    north, east, down = start
+    out = chain @ np.array(((x + north, y + east, z + down), d1, d2, d3))
     return TrajectorySample(out[0], out[1], out[2], out[3], yaw, 0.0)
 
 

@@ -12,13 +12,17 @@ bit); a change that is meant to change behaviour re-records them and says so.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from mjcsd import indicators
 from mjcsd.control.indi import _Biquad, butterworth_lowpass
+from mjcsd.episode import _all_finite
 from mjcsd.studies.quadrotor import FlightConfig, fly
 from mjcsd.studies.vibration import VibrationCondition, fly_vibration
+from mjcsd.trajectories import AscendingSpiral, LemniscateOfGerono
 
 RTOL = 1e-9
 
@@ -145,3 +149,45 @@ def test_float_biquad_is_the_numpy_biquad_to_the_bit():
     bank.settle(inputs[0].tolist())
     outputs = np.array([bank(x.tolist()) for x in inputs])
     np.testing.assert_array_equal(outputs, _numpy_biquad(b, a, inputs))
+
+
+def _plain_compose(start, curve, rate, acc, jerk):
+    """The chain rule as `_compose` first wrote it: the 4 x 4 product, then the start added."""
+    chain = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, rate, 0.0, 0.0], [0.0, acc, rate * rate, 0.0],
+                      [0.0, jerk, 3.0 * rate * acc, rate**3]])
+    out = chain @ np.array(curve)
+    out[0] += start
+    return out
+
+
+@pytest.mark.parametrize("trajectory", [
+    LemniscateOfGerono(), LemniscateOfGerono(speed_reading="mean"), LemniscateOfGerono(speed_reading="constant"),
+    AscendingSpiral(), AscendingSpiral(start=(1.5, -2.0, -3.0))],
+    ids=["lemniscate-peak", "lemniscate-mean", "lemniscate-constant", "spiral", "spiral-elsewhere"])
+def test_trajectory_samples_are_the_plain_chain_rule_product_to_the_bit(trajectory, monkeypatch):
+    """`_compose` adds the start before its matrix product: the same numbers, signs of zero included."""
+    from mjcsd import trajectories
+
+    calls = []
+    compose = trajectories._compose
+
+    def both(start, curve, rate, acc, jerk, yaw):
+        calls.append((_plain_compose(start, curve, rate, acc, jerk), compose(start, curve, rate, acc, jerk, yaw)))
+        return calls[-1][1]
+
+    monkeypatch.setattr(trajectories, "_compose", both)
+    for t in np.linspace(0.0, 12.0, 301).tolist():
+        trajectory.sample(t)
+    assert len(calls) == 301
+    for plain, sample in calls:
+        got = np.array([sample.position, sample.velocity, sample.acceleration, sample.jerk])
+        np.testing.assert_array_equal(got, plain)
+        np.testing.assert_array_equal(np.signbit(got), np.signbit(plain))
+
+
+@pytest.mark.parametrize("command", [
+    np.array([1.0, 2.0, 3.0, 4.0]), np.array([1.0, np.nan]), np.array([1.0, np.inf]), np.array([1e308, 1e308]),
+    1.0, math.inf, math.nan, np.float64(2.0), np.array(3.0), [1.0, 2.0], np.array([[1.0, np.nan]]), np.array([1, 2]),
+    np.array([1.0, 2.0], dtype=np.float32)])
+def test_all_finite_agrees_with_numpy(command):
+    assert _all_finite(command) == bool(np.all(np.isfinite(command)))
