@@ -489,16 +489,18 @@ class QuadrotorPlant:
 
     def log_row(self) -> dict:
         """True state, measurement and command after the last step (vectors as arrays)."""
-        true_state = np.array(self._true_state)  # position, velocity, euler, rates: one array, four views
+        # Position, velocity, euler, rates, rotor speeds, commands and angles: one new array and
+        # views of it (a view costs a third of a small array made from a list).
+        state = np.array(self._true_state + self._rotor_speeds + self._command + self._rotor_angles)
         row = {
-            "position_ned": true_state[0:3],
-            "velocity_ned": true_state[3:6],
-            "euler": true_state[6:9],
-            "body_rates": true_state[9:12],
-            "rotor_speeds": np.array(self._rotor_speeds),
+            "position_ned": state[0:3],
+            "velocity_ned": state[3:6],
+            "euler": state[6:9],
+            "body_rates": state[9:12],
+            "rotor_speeds": state[12:16],
             "rotor_speeds_measured": self._measurement.rotor_speeds.copy(),
-            "rotor_commands": np.array(self._command),
-            "rotor_angles": np.array(self._rotor_angles),
+            "rotor_commands": state[16:20],
+            "rotor_angles": state[20:24],
             "qpos": self._qpos.copy(),
         }
         if self.gyro_filter is not None:
