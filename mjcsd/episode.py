@@ -239,7 +239,7 @@ def run_episode(
             outcome, failure_time, reason = DIVERGED, t_next, "plant numerics failed (NaN or simulator warning)"
             break
         rows.append(log_row())
-        monitored.append(np.atleast_1d(np.asarray(plant_monitored(), dtype=float)))
+        monitored.append(_as_signal_row(plant_monitored()))
         failure = check_failure(plant, t_next)
         if failure is not None:
             outcome, failure_time, reason = failure, t_next, failure
@@ -282,6 +282,14 @@ def _all_finite(command: Any) -> bool:
         if math.isfinite(sum(command.tolist())):
             return True
     return bool(np.all(np.isfinite(command)))
+
+
+def _as_signal_row(value: Any) -> np.ndarray:
+    """``np.atleast_1d(np.asarray(value, dtype=float))``: a 1-D float array is returned as it is,
+    as those two calls would, without their cost (about a microsecond a step)."""
+    if type(value) is np.ndarray and value.ndim == 1 and value.dtype == np.float64:
+        return value
+    return np.atleast_1d(np.asarray(value, dtype=float))
 
 
 def _indicator(signal: np.ndarray, settings: IndicatorSettings) -> np.ndarray:

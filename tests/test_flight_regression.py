@@ -19,7 +19,7 @@ import pytest
 
 from mjcsd import indicators
 from mjcsd.control.indi import _Biquad, butterworth_lowpass
-from mjcsd.episode import _all_finite
+from mjcsd.episode import _all_finite, _as_signal_row
 from mjcsd.studies.quadrotor import FlightConfig, fly
 from mjcsd.studies.vibration import VibrationCondition, fly_vibration
 from mjcsd.trajectories import AscendingSpiral, LemniscateOfGerono
@@ -191,3 +191,13 @@ def test_trajectory_samples_are_the_plain_chain_rule_product_to_the_bit(trajecto
     np.array([1.0, 2.0], dtype=np.float32)])
 def test_all_finite_agrees_with_numpy(command):
     assert _all_finite(command) == bool(np.all(np.isfinite(command)))
+
+
+@pytest.mark.parametrize("value", [np.array([1.0, 2.0]), np.array(3.0), 4.0, [5.0, 6.0], np.array([1, 2]),
+                                   np.array([[1.0, 2.0]]), np.array([1.0], dtype=np.float32)])
+def test_signal_row_is_atleast_1d_of_asarray(value):
+    expected = np.atleast_1d(np.asarray(value, dtype=float))
+    got = _as_signal_row(value)
+    assert got.dtype == expected.dtype and got.shape == expected.shape
+    np.testing.assert_array_equal(got, expected)
+    assert (got is value) == (expected is value)  # the same object back exactly when numpy gives it back
