@@ -1,0 +1,291 @@
+"""Tables and the report of the real-craft study: the three questions, answered with numbers.
+
+The per-condition table (`condition_table`) has one row per task x chain x LOE x damage variant:
+run counts, loss of control (LOC, with a Wilson 95 % interval), flyaways, the damaged rotor's
+and every rotor's median AC1 at both of the paper's indicator settings (columns
+``ac1_250hz_*``: 250 Hz, D 3, W 24, the simulation's Section III-B-3; ``ac1_500hz_*``: 500 Hz,
+D 6, W 48, the real flights' Section IV-A), rotor saturation and the damaged rotor's speed RMS
+above 50 Hz (where its vibration lines land).  Median AC1s are over the runs that kept control,
+LOC % over those that did not diverge.
+
+`report` answers, from that table and the per-run rows:
+1. how much of the sim-to-real AC1 difference the signal chain alone explains, with no vibration
+   (split into the chain's dynamics at the same indicator and the indicator's own rate/settings);
+2. which damage term, if any, raises AC1 on the real chain, and which causes loss of control in
+   the lemniscate at 21.5 % LOE;
+3. whether the paper's hover finding holds (no difference between 0 % and 14.6 %, higher AC1 at
+   21.5 %).
+"Raises"/"differs" are judged per run, by a Mann-Whitney U test of the per-run median AC1s
+(scipy.stats; two-sided for a difference, one-sided for "higher"), at the 5 % level: with five
+flights a side the smallest one-sided p-value such a test can give is 1/252, so it can call a
+clear separation significant and says "not detectable" otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from mjcsd.episode import DIVERGED
+from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, TRACKED, markdown_table
+from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
+                                             PAPER_CHAIN, REAL_CHAIN)
+from mjcsd.studies.vibration import VIBRATION_BAND_HZ
+
+CONDITION_KEYS = ("task", "chain", "loe_pct", "damage")
+SIGNIFICANCE = 0.05
+RATES = (INDICATOR_250HZ[0], INDICATOR_500HZ[0])
+
+
+def _median(values) -> float:
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    return float(np.median(values)) if len(values) else math.nan
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval (95 % by default) of a binomial proportion, in percent; NaNs for 0 trials."""
+    if trials < 0 or not 0 <= successes <= trials:
+        raise ValueError(f"need 0 <= successes <= trials, got {successes} of {trials}")
+    if trials == 0:
+        return math.nan, math.nan
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
+    return 100.0 * max(0.0, centre - half), 100.0 * min(1.0, centre + half)
+
+
+def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per condition (module docstring); runs whose code raised are counted in ``n_errors``."""
+    rows = []
+    errors = runs[runs["outcome"] == "error"]
+    runs = runs[runs["outcome"] != "error"]
+    for values, group in runs.groupby(list(CONDITION_KEYS), sort=False):
+        row: dict[str, Any] = dict(zip(CONDITION_KEYS, values))
+        rotor = int(group["rotor"].iloc[0])
+        diverged = group["outcome"] == DIVERGED
+        lost = group["outcome"] == LOSS_OF_CONTROL
+        tracked = group["outcome"] == TRACKED
+        completed = int((~diverged).sum())
+        low, high = wilson_interval(int(lost.sum()), completed)
+        row.update({"n_runs": len(group), "n_diverged": int(diverged.sum()), "n_loc": int(lost.sum()),
+                    "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan,
+                    "loc_pct_low": low, "loc_pct_high": high,
+                    "n_flyaway": int(group.loc[~diverged, "flyaway"].astype(bool).sum())})
+        for rate in RATES:
+            damaged = group.loc[tracked, f"ac1_{rate:g}hz_rotor{rotor}"].to_numpy(float)
+            damaged = damaged[np.isfinite(damaged)]
+            row[f"ac1_{rate:g}hz_damaged"] = _median(damaged)
+            row[f"ac1_{rate:g}hz_damaged_min"] = float(damaged.min()) if len(damaged) else math.nan
+            row[f"ac1_{rate:g}hz_damaged_max"] = float(damaged.max()) if len(damaged) else math.nan
+            row[f"ac1_{rate:g}hz_max_rotor"] = _median(group.loc[tracked, f"ac1_{rate:g}hz_max_rotor"])
+            for j in (1, 2, 3, 4):
+                row[f"ac1_{rate:g}hz_rotor{j}"] = _median(group.loc[tracked, f"ac1_{rate:g}hz_rotor{j}"])
+            row[f"rms_above_band_{rate:g}hz_damaged"] = _median(group.loc[tracked, f"rms_above_band_{rate:g}hz_damaged"])
+        row["any_rotor_saturated_pct"] = _median(group.loc[~diverged, "any_rotor_saturated_pct"])
+        row["damaged_rotor_saturated_pct"] = _median(group.loc[~diverged, "damaged_rotor_saturated_pct"])
+        row["median_max_climb_m"] = _median(group.loc[~diverged, "max_climb_above_reference_m"])
+        row["median_rms_position_error_m"] = _median(group.loc[tracked, "rms_position_error_m"])
+        row["median_real_time_factor"] = _median(group["real_time_factor"])
+        matching = errors
+        for key, value in zip(CONDITION_KEYS, values):
+            if key in matching:
+                matching = matching[matching[key] == value]
+        row["n_errors"] = len(matching)
+        row["rotor"] = rotor
+        row["rotor_frequency_at_hover_hz"] = float(group["rotor_frequency_at_hover_hz"].iloc[0])
+        for rate in RATES:
+            row[f"aliased_1p_at_{rate:g}hz"] = float(group[f"aliased_1p_at_{rate:g}hz"].iloc[0])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _runs_of(runs: pd.DataFrame, **where) -> pd.DataFrame:
+    mask = runs["outcome"] == TRACKED
+    for key, value in where.items():
+        mask &= np.isclose(runs[key], value) if isinstance(value, float) else runs[key] == value
+    return runs[mask]
+
+
+def compare(first: np.ndarray, second: np.ndarray, alternative: str) -> float:
+    """Mann-Whitney U p-value of two samples of per-run AC1s (NaN if either has < 2 finite runs)."""
+    first, second = np.asarray(first, float), np.asarray(second, float)
+    first, second = first[np.isfinite(first)], second[np.isfinite(second)]
+    if len(first) < 2 or len(second) < 2:
+        return math.nan
+    from scipy import stats  # here: scipy.stats alone costs a second of start-up
+
+    return float(stats.mannwhitneyu(first, second, alternative=alternative).pvalue)
+
+
+def _fmt(value, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    return f"{value:.{digits}g}" if isinstance(value, float) else str(value)
+
+
+def _signed(value: float) -> str:
+    return "n/a" if not math.isfinite(value) else f"{value:+.3f}"
+
+
+def _ac1_column(rate: float, rotor: int | None) -> str:
+    return f"ac1_{rate:g}hz_max_rotor" if rotor is None else f"ac1_{rate:g}hz_rotor{rotor}"
+
+
+def _question_1(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str]:
+    lines = ["## 1. How much of the sim-to-real AC1 difference does the signal chain alone explain?", "",
+             ("No vibration (damage `none`: the thrust loss alone).  *Sim* is the paper's chain with its own "
+              "indicator (250 Hz, D 3, W 24); *real* is the real craft's chain with the real flights' indicator "
+              "(500 Hz, D 6, W 48).  The difference splits into the chain's dynamics read with the same "
+              "250 Hz indicator, and the indicator's rate and windows on the real chain's signal."), "",
+             "| task | LOE % | sim AC1 (250 Hz) | real AC1 (250 Hz) | real AC1 (500 Hz) | total | chain dynamics "
+             "| indicator rate/windows | real > sim (p) |", "|---|---|---|---|---|---|---|---|---|"]
+    none = table[table["damage"] == "none"]
+    for (task, loe), rows in none.groupby(["task", "loe_pct"], sort=False):
+        sim, real = rows[rows["chain"] == PAPER_CHAIN], rows[rows["chain"] == REAL_CHAIN]
+        if sim.empty or real.empty:
+            continue
+        sim_250 = float(sim[f"ac1_250hz_rotor{rotor}"].iloc[0])
+        real_250 = float(real[f"ac1_250hz_rotor{rotor}"].iloc[0])
+        real_500 = float(real[f"ac1_500hz_rotor{rotor}"].iloc[0])
+        p = compare(_runs_of(runs, task=task, chain=REAL_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"],
+                    _runs_of(runs, task=task, chain=PAPER_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_250hz_rotor{rotor}"],
+                    "greater")
+        lines.append(f"| {task} | {loe:g} | {_fmt(sim_250)} | {_fmt(real_250)} | {_fmt(real_500)} | "
+                     f"{_signed(real_500 - sim_250)} | {_signed(real_250 - sim_250)} | {_signed(real_500 - real_250)} | "
+                     f"{_fmt(p, 2)} |")
+    return lines + [""]
+
+
+def _question_2(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str]:
+    lines = ["## 2. Which damage term raises AC1 on the real chain, and which causes loss of control?", "",
+             (f"Change of the damaged rotor's median AC1 (500 Hz, D 6, W 48) from the same LOE without vibration, "
+              f"with the one-sided Mann-Whitney p-value of the per-run medians (raised if p < {SIGNIFICANCE:g}); "
+              "LOC is the number of flights that lost control of those that did not diverge."), ""]
+    real = table[table["chain"] == REAL_CHAIN]
+    raising: list[str] = []
+    for (task, loe), rows in real[real["loe_pct"] > 0].groupby(["task", "loe_pct"], sort=False):
+        base = rows[rows["damage"] == "none"]
+        if base.empty:
+            continue
+        base_ac1 = float(base[f"ac1_500hz_rotor{rotor}"].iloc[0])
+        base_runs = _runs_of(runs, task=task, chain=REAL_CHAIN, damage="none", loe_pct=float(loe))
+        parts = []
+        for damage in DAMAGE_VARIANTS[1:]:
+            row = rows[rows["damage"] == damage]
+            if row.empty:
+                continue
+            row = row.iloc[0]
+            p = compare(_runs_of(runs, task=task, chain=REAL_CHAIN, damage=damage, loe_pct=float(loe))[
+                f"ac1_500hz_rotor{rotor}"], base_runs[f"ac1_500hz_rotor{rotor}"], "greater")
+            if math.isfinite(p) and p < SIGNIFICANCE:
+                raising.append(f"`{damage}` ({task}, {loe:g} %)")
+            parts.append(f"`{damage}` {_signed(float(row[f'ac1_500hz_rotor{rotor}']) - base_ac1)} (p {_fmt(p, 2)}), "
+                         f"LOC {int(row['n_loc'])}/{int(row['n_runs'] - row['n_diverged'])}, "
+                         f"flyaways {int(row['n_flyaway'])}")
+        lines.append(f"- **{task}, LOE {loe:g} %** (no vibration: AC1 {_fmt(base_ac1)}, LOC "
+                     f"{int(base['n_loc'].iloc[0])}/{int(base['n_runs'].iloc[0] - base['n_diverged'].iloc[0])}): "
+                     + "; ".join(parts) + ".")
+    lines += ["", "Raises AC1 significantly: " + (", ".join(raising) if raising else "no damage term, in any condition flown") + "."]
+    worst = real[(real["task"] == "lemniscate_flight") & np.isclose(real["loe_pct"], real["loe_pct"].max())]
+    if not worst.empty:
+        losing = worst[worst["n_loc"] > 0]
+        loe = float(worst["loe_pct"].iloc[0])
+        lines.append(f"Loss of control in the lemniscate at {loe:g} % LOE on the real chain: " + (
+            ", ".join(f"`{r['damage']}` {int(r['n_loc'])}/{int(r['n_runs'] - r['n_diverged'])} "
+                      f"(Wilson 95 % {r['loc_pct_low']:.0f}-{r['loc_pct_high']:.0f} %)" for _, r in losing.iterrows())
+            if not losing.empty else "none of the variants (the paper: five of five flights lost, three crashes "
+                                     "and two flyaways)") + ".")
+    return lines + [""]
+
+
+def _question_3(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str]:
+    lines = ["## 3. Does the paper's hover finding hold?", "",
+             ("The paper (Section IV-B): hover AC1 shows no apparent difference between 0 % and 14.6 % LOE, and is "
+              "significantly higher at 21.5 %.  Per chain and damage variant, read on the damaged rotor and on the "
+              "largest of the four rotors' AC1 (the paper does not say which signal), with the Mann-Whitney "
+              "p-values of 14.6 % vs 0 % (two-sided) and 21.5 % > 0 % (one-sided)."), "",
+             "| chain | indicator | damage | signal | AC1 0 % | AC1 14.6 % | AC1 21.5 % | p(14.6 vs 0) | p(21.5 > 0) | holds |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    hover = table[table["task"] == "hover"]
+    losses = sorted({float(v) for v in hover["loe_pct"]})
+    if len(losses) < 3:
+        return lines + ["", "(needs the three LOE levels flown at hover)", ""]
+    zero, middle, top = losses[0], losses[1], losses[-1]
+    verdicts = []
+    for chain in (PAPER_CHAIN, REAL_CHAIN):
+        rate = INDICATOR_250HZ[0] if chain == PAPER_CHAIN else INDICATOR_500HZ[0]
+        for damage in DAMAGE_VARIANTS:
+            if hover[(hover["chain"] == chain) & (hover["damage"] == damage)].empty:
+                continue
+            for signal, signal_rotor in (("damaged rotor", rotor), ("max over rotors", None)):
+                column = _ac1_column(rate, signal_rotor)
+                samples = {}
+                for loe in (zero, middle, top):
+                    # At 0 % LOE every damage variant is the undamaged flight.
+                    samples[loe] = _runs_of(runs, task="hover", chain=chain, loe_pct=loe,
+                                            damage=damage if loe > 0 else "none")[column].to_numpy(float)
+                if any(len(v) == 0 for v in samples.values()):
+                    continue
+                p_same = compare(samples[middle], samples[zero], "two-sided")
+                p_higher = compare(samples[top], samples[zero], "greater")
+                holds = (math.isfinite(p_same) and p_same >= SIGNIFICANCE and math.isfinite(p_higher)
+                         and p_higher < SIGNIFICANCE)
+                verdicts.append((chain, damage, signal, holds))
+                lines.append(f"| {chain} | {rate:g} Hz | {damage} | {signal} | {_fmt(_median(samples[zero]))} | "
+                             f"{_fmt(_median(samples[middle]))} | {_fmt(_median(samples[top]))} | {_fmt(p_same, 2)} | "
+                             f"{_fmt(p_higher, 2)} | {'yes' if holds else 'no'} |")
+    holding = [f"{c} / {d} / {s}" for c, d, s, ok in verdicts if ok]
+    lines += ["", "The finding holds for: " + ("; ".join(holding) if holding else "no chain, damage variant and signal flown") + "."]
+    return lines + [""]
+
+
+def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: float) -> str:
+    """The study's Markdown report: the three answers, then every condition."""
+    if table.empty:
+        return "# Real-craft study\n\nNo runs.\n"
+    rotor = int(table["rotor"].iloc[0])
+    lines = ["# Real-craft study: can a damaged blade's vibration explain the sim-to-real gap?", "",
+             (f"{seeds} flight{'s' if seeds != 1 else ''} of {duration_s:g} s per condition, damaged rotor {rotor}; "
+              f"median AC1 over the flights that kept control; flyaway: more than {FLYAWAY_CLIMB_M:g} m above the "
+              "reference altitude.  Chains, damage terms and sources: `docs/real-craft-chain.md`, "
+              "`docs/blade-damage.md`."), ""]
+    lines += _question_1(table, runs, rotor) + _question_2(table, runs, rotor) + _question_3(table, runs, rotor)
+    columns = ["task", "chain", "loe_pct", "damage", "n_runs", "n_diverged", "n_loc", "n_flyaway",
+               "ac1_250hz_damaged", "ac1_500hz_damaged", "ac1_500hz_max_rotor", "damaged_rotor_saturated_pct",
+               "median_max_climb_m", f"rms_above_band_500hz_damaged", "median_real_time_factor"]
+    lines += ["## All conditions", "",
+              (f"`rms_above_band_*`: the damaged rotor's measured speed RMS above {VIBRATION_BAND_HZ:g} Hz "
+               "[rad/s]; `*_saturated_pct`: share of the flight a rotor command sat at a limit."), "",
+              markdown_table(table, columns), ""]
+    return "\n".join(lines)
+
+
+def worst_flights(runs: pd.DataFrame, count: int) -> pd.DataFrame:
+    """The `count` worst flights: losses of control first (earliest first), then the largest position errors."""
+    flown = runs[runs["outcome"].isin([TRACKED, LOSS_OF_CONTROL])].copy()
+    flown["_lost"] = flown["outcome"] == LOSS_OF_CONTROL
+    flown["_time"] = flown["loc_time_s"].astype(float).fillna(math.inf)
+    flown = flown.sort_values(["_lost", "_time", "max_position_error_m"], ascending=[False, True, False])
+    return flown.head(count).drop(columns=["_lost", "_time"])
+
+
+def spectrum(signal: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Welch power spectral density [(rad/s)^2/Hz] of a finite, mean-removed signal (1 s segments)."""
+    from scipy import signal as scipy_signal
+
+    values = np.asarray(signal, dtype=float)
+    values = values[np.isfinite(values)]
+    if len(values) < 16:
+        return np.empty(0), np.empty(0)
+    return scipy_signal.welch(values - values.mean(), fs=rate_hz, nperseg=min(len(values), int(rate_hz)))
+
+
+def line_positions(rotor_frequency_hz: float, rate_hz: float, harmonics: Sequence[int] = (1, 2, 3)) -> list[tuple[int, float]]:
+    """Where the hP lines of a rotor at `rotor_frequency_hz` appear when sampled at `rate_hz`."""
+    from mjcsd.studies.vibration import aliased_frequency
+
+    return [(h, aliased_frequency(h * rotor_frequency_hz, rate_hz)) for h in harmonics]

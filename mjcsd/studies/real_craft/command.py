@@ -1,0 +1,178 @@
+"""Command line of the real-craft study (`experiments/quad_real_craft.py`): the only part of the
+study that knows argparse; everything below it takes a `RealCraftCondition`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from mjcsd import cli, render
+from mjcsd.studies.quadrotor import CHASE_CAMERA, markdown_table, render_flight
+from mjcsd.studies.real_craft import analysis
+from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, DEFAULT_DURATION_S,
+                                             FLIGHT_LOSS_OF_EFFECTIVENESS, FLIGHTS_PER_CONDITION, RESAMPLINGS,
+                                             TASKS, RealCraftCondition, condition_from_spec, study_conditions,
+                                             study_specs)
+from mjcsd.studies.real_craft.run import blade_damage, fly_condition, run_spec, signal_chain
+from mjcsd.sweep import StoreConflict, load_timeseries, run_sweep
+
+DEFAULT_WORST_VIDEOS = 2
+
+
+def _loss_value(text: str) -> float:
+    """A LOE in percent, [0, 100) (the paper's Section IV quotes percentages)."""
+    value = cli.non_negative_float(text)
+    if value >= 100.0:
+        raise argparse.ArgumentTypeError(f"LOE must be a percentage in [0, 100), got {text!r}")
+    return value
+
+
+def _rotor_number(text: str) -> int:
+    value = cli.non_negative_int(text)
+    if value not in (1, 2, 3, 4):
+        raise argparse.ArgumentTypeError(f"must be a rotor number 1-4, got {text!r}")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description="Real-craft study: the paper's Section IV flights (hover and the 2 m / 2.5 m/s lemniscate at "
+                    "LOE 0 / 14.6 / 21.5 % on the aft-left rotor) on the paper's simulation chain and on the real "
+                    "flight controller's chain, with a cut blade's damage terms one at a time and together.  Writes "
+                    "DIR/table.csv, DIR/runs.csv, DIR/report.md, DIR/ac1_vs_loe.png, DIR/spectra.png, videos of the "
+                    "worst flights, and the resumable per-run store in DIR.")
+    parser.add_argument("--tasks", type=cli.choice_list(TASKS), default=list(TASKS), metavar="NAMES",
+                        help=f"comma-separated of {','.join(TASKS)} (default: both)")
+    parser.add_argument("--loe", type=cli.comma_list(_loss_value), default=[100 * v for v in FLIGHT_LOSS_OF_EFFECTIVENESS],
+                        metavar="PCT", help="LOE of the damaged rotor in percent, comma-separated (default: the paper's "
+                        "real flights, " + ",".join(f"{100 * v:g}" for v in FLIGHT_LOSS_OF_EFFECTIVENESS) + ")")
+    parser.add_argument("--chains", type=cli.choice_list(CHAINS), default=list(CHAINS), metavar="NAMES",
+                        help=f"signal chains, comma-separated of {','.join(CHAINS)} (default: both)")
+    parser.add_argument("--damage", type=cli.choice_list(DAMAGE_VARIANTS), default=list(DAMAGE_VARIANTS),
+                        metavar="NAMES", help=f"damage variants, comma-separated of {','.join(DAMAGE_VARIANTS)} "
+                        "(default: all of them; at 0 %% LOE only 'none' is flown)")
+    parser.add_argument("--resampling", choices=RESAMPLINGS, default=RESAMPLINGS[0],
+                        help="how the real chain's 1 kHz log becomes the 500 Hz (and 250 Hz) indicator signal "
+                             f"(default: {RESAMPLINGS[0]}; the paper does not say)")
+    parser.add_argument("--rotor", type=_rotor_number, default=RealCraftCondition().damaged_rotor, metavar="I",
+                        help="damaged rotor 1-4 (default: 3, the paper's aft-left rotor)")
+    cli.add_common_arguments(parser, sweep=True, seeds_default=FLIGHTS_PER_CONDITION,
+                             duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_real_craft")
+    group = parser.add_argument_group("video")
+    group.add_argument("--worst-videos", type=cli.non_negative_int, default=DEFAULT_WORST_VIDEOS, metavar="K",
+                       help=f"render the K worst flights (losses of control first; default {DEFAULT_WORST_VIDEOS}, "
+                            "0: none)")
+    group.add_argument("--fps", type=cli.positive_float, default=render.DEFAULT_FPS,
+                       help=f"video frames per second (default {render.DEFAULT_FPS:g})")
+    group.add_argument("--size", type=render.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
+                       help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
+    return parser
+
+
+def _conditions(args: argparse.Namespace) -> list[RealCraftCondition]:
+    base = RealCraftCondition(damaged_rotor=args.rotor, duration_s=args.duration, resampling=args.resampling)
+    return study_conditions(args.tasks, [v / 100.0 for v in args.loe], args.chains, args.damage, base=base)
+
+
+def _spectra_panels(runs: pd.DataFrame, store: Path):
+    """Hover at the highest LOE: per chain and indicator rate, the spectra of variants none and all."""
+    hover = runs[(runs["task"] == "hover") & (runs["outcome"] != "error")]
+    if hover.empty:
+        return []
+    top = hover["loe_pct"].max()
+    panels = []
+    for chain in CHAINS:
+        rows = hover[(hover["chain"] == chain) & (hover["loe_pct"] == top)]
+        rows = rows[rows["seed"] == rows["seed"].min()] if not rows.empty else rows
+        rates = [250.0] if chain == "paper" else [500.0, 1000.0]
+        for rate in rates:
+            curves, frequency = [], None
+            for _, row in rows.iterrows():
+                series = load_timeseries(store, row["key"])
+                column = f"measured_{rate:g}hz"
+                if series is None or column not in series:
+                    continue
+                f, power = analysis.spectrum(series[column].to_numpy(float), rate)
+                curves.append((f"damage {row['damage']}", f, power))
+                frequency = float(row["rotor_frequency_at_hover_hz"])
+            if curves:
+                panels.append((f"{chain} chain, hover, LOE {top:g} %, rotor {int(rows['rotor'].iloc[0])}",
+                               curves, rate, analysis.line_positions(frequency, rate)))
+    return panels
+
+
+def _videos(runs: pd.DataFrame, args: argparse.Namespace, specs) -> dict[str, Path]:
+    from mjcsd.flight import flight_model
+
+    by_key = {spec.key: spec for spec in specs}
+    paths: dict[str, Path] = {}
+    for _, row in analysis.worst_flights(runs, args.worst_videos).iterrows():
+        spec = by_key[row["key"]]
+        condition = condition_from_spec(spec)
+        record = fly_condition(condition, spec.seed)
+        model = flight_model(condition.flight_config(), chain=signal_chain(condition), damage=blade_damage(condition))
+        target = render.video_path(f"quad_real_craft_{condition.task}",
+                                   {"loe": condition.loss_of_effectiveness, "chain": condition.chain,
+                                    "damage": condition.damage}, spec.seed)
+        try:
+            paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
+                record, model, target, camera=CHASE_CAMERA, fps=args.fps, size=args.size, progress=not args.quiet)
+        except render.RenderUnavailable as error:
+            print(f"no videos: {error}")
+            break
+    return paths
+
+
+def run_study(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFrame]:
+    """Fly the grid into the store `args.out`; write the table, runs, report, figures and videos."""
+    from mjcsd.plots import real_craft as plots
+
+    out = Path(args.out)
+    seeds = cli.seeds_from_arguments(args)
+    specs = study_specs(_conditions(args), seeds)
+    first_seed = min(seeds)
+    runs = run_sweep(run_spec, specs, out, keep_timeseries=lambda spec: spec.seed == first_seed,
+                     **{**cli.sweep_options(args), "name": "quad_real_craft"})
+    table = analysis.condition_table(runs)
+    paths = {"table": cli.write_csv_atomic(out / "table.csv", table),
+             "runs": cli.write_csv_atomic(out / "runs.csv", runs),
+             "report": cli.write_text_atomic(out / "report.md", analysis.report(
+                 table, runs, seeds=len(seeds), duration_s=args.duration))}
+    if not table.empty:
+        paths["ac1_figure"] = cli.write_figure_atomic(out / "ac1_vs_loe.png", plots.ac1_against_loe_figure(
+            table, damaged_rotor=args.rotor, title=f"Median AC1 of the damaged rotor's measured speed "
+                                                   f"({len(seeds)} flights per point, {args.duration:g} s)"), dpi=120)
+    panels = _spectra_panels(runs, out)
+    if panels:
+        paths["spectra"] = cli.write_figure_atomic(out / "spectra.png", plots.spectra_figure(
+            panels, title="Damaged rotor's measured speed: Welch spectra, rotor lines marked where sampling puts them"),
+            dpi=120)
+    if args.worst_videos:
+        paths.update(_videos(runs, args, specs))
+    return paths, table
+
+
+def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
+    arguments = parser()
+    args = cli.parse_arguments(arguments, argv)
+    try:
+        for condition in _conditions(args):
+            signal_chain(condition)
+            blade_damage(condition)
+    except ValueError as error:
+        arguments.error(str(error))
+    try:
+        paths, table = run_study(args)
+    except StoreConflict as error:
+        print(f"{arguments.prog}: error: {error}; use another --out", file=sys.stderr)
+        raise SystemExit(2) from None
+    columns = ["task", "chain", "loe_pct", "damage", "n_runs", "n_loc", "n_flyaway", "ac1_250hz_damaged",
+               "ac1_500hz_damaged"]
+    print(markdown_table(table, columns))
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+    return table

@@ -1,0 +1,159 @@
+"""Fly one condition of the real-craft study and reduce the flight to its summary.
+
+`fly_condition` builds the damage (`mjcsd.systems.blade_damage.BladeDamage`, from the condition's
+LOE), the chain (the real craft's `IndiflightProfile`, or None for the paper's) and flies the
+compiled flight loop (`mjcsd.flight.fly_compiled`).  `flight_measures` computes, from the flight's
+log, what the table needs: the indicator at both of the paper's settings (250 Hz / D 3 / W 24 and
+500 Hz / D 6 / W 48) wherever the chain's signal allows it, rotor saturation, the largest climb
+above the reference (flyaways) and the rotor-speed power where the damaged rotor's lines land.
+`run_spec` is the picklable sweep entry; it imports neither matplotlib nor the report.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from mjcsd import indicators
+from mjcsd.episode import EpisodeRecord
+from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, flight_summary
+from mjcsd.studies.real_craft.config import (FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ, PAPER_CHAIN,
+                                             RealCraftCondition, condition_from_spec)
+from mjcsd.studies.vibration import VIBRATION_BAND_HZ, aliased_frequency, band_rms
+from mjcsd.sweep import RunResult, RunSpec
+from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
+
+# Which damage terms each variant switches on (keyword arguments of `BladeDamage`).
+_TERMS = {
+    "mass": {"mass": True, "aerodynamic": False, "harmonics": False, "ripple": False},
+    "aero": {"mass": False, "aerodynamic": True, "harmonics": False, "ripple": False},
+    "harmonics": {"mass": False, "aerodynamic": False, "harmonics": True, "ripple": False},
+    "ripple": {"mass": False, "aerodynamic": False, "harmonics": False, "ripple": True},
+    "all": {"mass": True, "aerodynamic": True, "harmonics": True, "ripple": True},
+}
+
+
+def blade_damage(condition: RealCraftCondition):
+    """The condition's cut blade with the variant's terms switched on, or None ("none")."""
+    if condition.damage == "none":
+        return None
+    from mjcsd.systems.blade_damage import BladeDamage
+
+    return BladeDamage.from_loss_of_effectiveness(condition.loss_of_effectiveness, rotor=condition.damaged_rotor,
+                                                  **_TERMS[condition.damage])
+
+
+def signal_chain(condition: RealCraftCondition):
+    """The real craft's chain profile, or None for the paper's chain."""
+    if condition.chain == PAPER_CHAIN:
+        return None
+    from mjcsd.systems.indiflight import IndiflightProfile
+
+    return IndiflightProfile(resampling=condition.resampling)
+
+
+def fly_condition(condition: RealCraftCondition, seed: int) -> EpisodeRecord:
+    """Fly one flight; the record's metadata carries the condition (`RealCraftCondition.describe`)."""
+    from mjcsd.flight import fly_compiled
+
+    record = fly_compiled(condition.flight_config(), seed, chain=signal_chain(condition),
+                          damage=blade_damage(condition), trajectory=condition.trajectory())
+    record.metadata.update(condition.describe())
+    return record
+
+
+def _rate(record: EpisodeRecord, key: str, default: float) -> float:
+    return float(record.metadata.get(key) or default)
+
+
+def _median_ac1(signal: np.ndarray, detrend: int, window: int) -> list[float]:
+    """Median AC1 per column over the flight (NaN where the flight is shorter than one window)."""
+    signal = np.asarray(signal, dtype=float).reshape(len(signal), -1)
+    if len(signal) < detrend - 1 + window:
+        return [math.nan] * signal.shape[1]
+    ac1 = indicators.resilience_indicator(signal, detrend, window)
+    return [float(indicators.median_ac1(column)) if np.isfinite(column).any() else math.nan for column in ac1.T]
+
+
+def indicator_signals(record: EpisodeRecord, condition: RealCraftCondition) -> dict[float, np.ndarray]:
+    """The measured rotor speeds at each rate the paper's indicators use, where the chain has them.
+
+    The paper's chain samples at 250 Hz: its monitored signal is the 250 Hz signal, and it has
+    no 500 Hz one.  The real chain's monitored signal is its 1 kHz log resampled to 500 Hz; its
+    250 Hz signal is the same log resampled to 250 Hz by the same method.
+    """
+    if condition.chain == PAPER_CHAIN:
+        return {INDICATOR_250HZ[0]: record.monitored}
+    from mjcsd.systems.sensing import resample_log
+
+    log_rate = _rate(record, "log_rate_hz", 1000.0)
+    measured = record.log["rotor_speeds_measured"]
+    return {INDICATOR_500HZ[0]: record.monitored,
+            INDICATOR_250HZ[0]: resample_log(measured, log_rate, INDICATOR_250HZ[0], condition.resampling)}
+
+
+def flight_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dict[str, Any]:
+    """The study's per-flight numbers (module docstring); keys are documented in `analysis`."""
+    out: dict[str, Any] = {}
+    signals = indicator_signals(record, condition)
+    for rate, detrend, window in (INDICATOR_250HZ, INDICATOR_500HZ):
+        values = (_median_ac1(signals[rate], detrend, window) if rate in signals else [math.nan] * 4)
+        for j, value in enumerate(values, start=1):
+            out[f"ac1_{rate:g}hz_rotor{j}"] = value
+        out[f"ac1_{rate:g}hz_max_rotor"] = max(values) if all(math.isfinite(v) for v in values) else math.nan
+    commands = record.log.get("rotor_commands")
+    omega_max = float(record.metadata.get("omega_max") or RotorLimits().omega_max)
+    omega_min = RotorLimits().omega_min
+    if commands is not None and len(commands):
+        rotor = condition.damaged_rotor - 1
+        high, low = commands >= omega_max * (1 - 1e-12), commands <= omega_min * (1 + 1e-12)
+        out["any_rotor_saturated_pct"] = 100.0 * float(np.mean(np.any(high | low, axis=1)))
+        out["damaged_rotor_saturated_pct"] = 100.0 * float(np.mean(high[:, rotor] | low[:, rotor]))
+    else:
+        out["any_rotor_saturated_pct"] = out["damaged_rotor_saturated_pct"] = math.nan
+    position, reference = record.log.get("position_ned"), record.log.get("reference_position_ned")
+    if position is not None and len(position):
+        climb = float(np.max(reference[:, 2] - position[:, 2]))  # NED: above the reference is -z
+        out["max_climb_above_reference_m"] = climb
+        out["flyaway"] = bool(climb > FLYAWAY_CLIMB_M)
+    else:
+        out["max_climb_above_reference_m"], out["flyaway"] = math.nan, False
+    # Where the damaged rotor's lines land: its speed at hover carrying its share of the weight.
+    hover_speed = QuadrotorParameters().hover_rotor_speed() / math.sqrt(1.0 - condition.loss_of_effectiveness)
+    frequency = hover_speed / (2.0 * math.pi)
+    out["rotor_frequency_at_hover_hz"] = frequency
+    for rate in (INDICATOR_250HZ[0], INDICATOR_500HZ[0]):
+        out[f"aliased_1p_at_{rate:g}hz"] = aliased_frequency(frequency, rate)
+        signal = signals.get(rate)
+        finite = None if signal is None else signal[np.all(np.isfinite(signal), axis=1)]
+        out[f"rms_above_band_{rate:g}hz_damaged"] = (
+            band_rms(finite[:, condition.damaged_rotor - 1], rate, VIBRATION_BAND_HZ) if finite is not None else math.nan)
+    out["loc"] = record.outcome == LOSS_OF_CONTROL
+    return out
+
+
+def flight_timeseries(record: EpisodeRecord, condition: RealCraftCondition) -> pd.DataFrame:
+    """The damaged rotor's measured speed at the log rate and at each indicator rate (for spectra)."""
+    rotor = condition.damaged_rotor - 1
+    columns: dict[str, np.ndarray] = {}
+    for rate, signal in indicator_signals(record, condition).items():
+        columns[f"measured_{rate:g}hz"] = np.asarray(signal, dtype=float)[:, rotor]
+    if condition.chain != PAPER_CHAIN:
+        columns[f"measured_{_rate(record, 'log_rate_hz', 1000.0):g}hz"] = record.log["rotor_speeds_measured"][:, rotor]
+    length = max((len(v) for v in columns.values()), default=0)
+    # Columns of different rates share one frame: shorter ones are padded with NaN at the end.
+    return pd.DataFrame({name: np.concatenate([values, np.full(length - len(values), np.nan)])
+                         for name, values in columns.items()})
+
+
+def run_spec(spec: RunSpec) -> RunResult:
+    """Fly one sweep run (module level, so process pools and Dask can pickle it)."""
+    condition = condition_from_spec(spec)
+    record = fly_condition(condition, spec.seed)
+    summary = flight_summary(record)
+    summary.pop("reference", None)
+    summary.update(flight_measures(record, condition))
+    return RunResult(summary=summary, timeseries=flight_timeseries(record, condition))
