@@ -23,7 +23,10 @@
   (the filter actuators keep ctrl = 0, so their act decays exactly as the two exponentials).
   MuJoCo's RK4 then integrates omega^2 continuously inside the period, with no Python work per
   substep.  rotorN_imbalance_x / _y apply the in-plane blade-imbalance force [N] at the propeller
-  hub, rotorN_hub, 12 mm above the centre of mass (zero unless a damaged blade is simulated).
+  hub, rotorN_hub, 12 mm above the centre of mass, and rotorN_moment_x / _y an in-plane hub
+  moment [N m] there (a cut blade's aerodynamic asymmetry); all zero unless a damaged blade is
+  simulated, and the plant compiles the model without them when none is (they cost ~20 % of a
+  step even at zero).
   Thrust acts along z, so its torque does not depend on the height of rotorN.
 -->
 <mujoco model="quadrotor">
@@ -120,6 +123,14 @@
     <general name="rotor3_imbalance_y" class="rotor_imbalance" site="rotor3_hub" gear="0 1 0 0 0 0"/>
     <general name="rotor4_imbalance_x" class="rotor_imbalance" site="rotor4_hub" gear="1 0 0 0 0 0"/>
     <general name="rotor4_imbalance_y" class="rotor_imbalance" site="rotor4_hub" gear="0 1 0 0 0 0"/>
+    <general name="rotor1_moment_x" class="rotor_imbalance" site="rotor1_hub" gear="0 0 0 1 0 0"/>
+    <general name="rotor1_moment_y" class="rotor_imbalance" site="rotor1_hub" gear="0 0 0 0 1 0"/>
+    <general name="rotor2_moment_x" class="rotor_imbalance" site="rotor2_hub" gear="0 0 0 1 0 0"/>
+    <general name="rotor2_moment_y" class="rotor_imbalance" site="rotor2_hub" gear="0 0 0 0 1 0"/>
+    <general name="rotor3_moment_x" class="rotor_imbalance" site="rotor3_hub" gear="0 0 0 1 0 0"/>
+    <general name="rotor3_moment_y" class="rotor_imbalance" site="rotor3_hub" gear="0 0 0 0 1 0"/>
+    <general name="rotor4_moment_x" class="rotor_imbalance" site="rotor4_hub" gear="0 0 0 1 0 0"/>
+    <general name="rotor4_moment_y" class="rotor_imbalance" site="rotor4_hub" gear="0 0 0 0 1 0"/>
   </actuator>
 
   <sensor>
@@ -131,6 +142,6 @@
   <keyframe>
     <!-- Level hover at the NED origin: omega_hover^2 = m g / (4 kappa) = 1.2178e6 rad^2/s^2. -->
     <key name="hover" qpos="0 0 0 1 0 0 0"
-         ctrl="1.2178e6 1.2178e6 1.2178e6 1.2178e6 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>
+         ctrl="1.2178e6 1.2178e6 1.2178e6 1.2178e6 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -323,7 +323,7 @@ def test_random_controls_raise_no_mujoco_warning():
     mujoco.mj_resetDataKeyframe(model, data, model.key(quad.HOVER_KEY).id)
     for _ in range(500):
         data.ctrl[:4] = rng.uniform(0.8, 1.2, 4) * HOVER ** 2
-        data.ctrl[12:] = rng.normal(0.0, 0.5, 8)
+        data.ctrl[12:] = rng.normal(0.0, 0.5, model.nu - 12)  # hub forces and moments [N, N m]
         mujoco.mj_step(model, data, nstep=4)
     assert not data.warning.number.any()
     assert np.isfinite(data.qpos).all()
@@ -405,8 +405,10 @@ def test_vibration_is_off_by_default():
     plant = QuadrotorPlant()
     assert plant.vibration is None and plant.physics_rate_hz == quad.PHYSICS_RATE_HZ
     plant.step(np.full(4, HOVER))
-    imbalance = [plant.model.actuator(n).id for pair in quad.IMBALANCE_ACTUATORS for n in pair]
-    np.testing.assert_array_equal(plant.data.ctrl[imbalance], 0.0)
+    # Without a damaged blade the model carries no hub-load actuators at all (they cost mj_step time).
+    names = {plant.model.actuator(i).name for i in range(plant.model.nu)}
+    hub_loads = {n for pairs in (quad.IMBALANCE_ACTUATORS, quad.MOMENT_ACTUATORS) for pair in pairs for n in pair}
+    assert names and not names & hub_loads
     assert QuadrotorPlant(vibration=BladeImbalance()).physics_rate_hz == quad.PHYSICS_RATE_WITH_VIBRATION_HZ
 
 

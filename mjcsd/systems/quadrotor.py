@@ -72,6 +72,7 @@ THRUST_ACTUATORS = tuple(f"{site}_thrust" for site in ROTOR_SITES)
 THRUST_CROSS_ACTUATORS = tuple(f"{site}_thrust_cross" for site in ROTOR_SITES)
 THRUST_SQUARE_ACTUATORS = tuple(f"{site}_thrust_square" for site in ROTOR_SITES)
 IMBALANCE_ACTUATORS = tuple((f"{site}_imbalance_x", f"{site}_imbalance_y") for site in ROTOR_SITES)
+MOMENT_ACTUATORS = tuple((f"{site}_moment_x", f"{site}_moment_y") for site in ROTOR_SITES)
 HOVER_KEY = "hover"
 CHASE_CAMERA = "chase"
 WIDE_CAMERA = "wide"
@@ -245,12 +246,33 @@ def _euler_from_quaternion(w: float, x: float, y: float, z: float) -> list[float
 
 
 def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
-               physics_rate_hz: float = PHYSICS_RATE_HZ) -> mujoco.MjModel:
-    """Compile `assets/scene.xml` with mass, inertia, rotor coefficients, tau and gravity from `parameters`."""
+               physics_rate_hz: float = PHYSICS_RATE_HZ, *, damage_actuators: bool = True,
+               lag_actuators: bool = True, integrator: str = "RK4") -> mujoco.MjModel:
+    """Compile `assets/scene.xml` with mass, inertia, rotor coefficients, tau and gravity from `parameters`.
+
+    `damage_actuators` False leaves out the hub-load actuators (``rotorN_imbalance_x/_y``,
+    ``rotorN_moment_x/_y``): a flight without blade damage does not pay for them (about 20 % of
+    `mj_step`, measured, though they only ever add zeros).  `lag_actuators` False leaves out the
+    two filter actuators per rotor (``rotorN_thrust_cross/_square``), for a loop that sets the
+    plain thrust actuator every substep instead (`mjcsd.flight`); `integrator` is MuJoCo's
+    ("RK4", "Euler", "implicit", "implicitfast").
+    """
+    integrators = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+                   "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                   "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+    if integrator not in integrators:
+        raise ValueError(f"integrator must be one of {sorted(integrators)}, got {integrator!r}")
     spec = mujoco.MjSpec.from_file(str(SCENE_PATH))
     spec.option.timestep = 1.0 / physics_rate_hz
     spec.option.gravity = [0.0, 0.0, -parameters.gravity]
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    spec.option.integrator = integrators[integrator]
+    removed = []
+    if not damage_actuators:
+        removed += [name for pair in IMBALANCE_ACTUATORS + MOMENT_ACTUATORS for name in pair]
+    if not lag_actuators:
+        removed += list(THRUST_CROSS_ACTUATORS + THRUST_SQUARE_ACTUATORS)
+    for name in removed:
+        spec.delete(spec.actuator(name))
     body = spec.body(BODY)
     body.mass = parameters.mass
     body.inertia = list(parameters.inertia)
@@ -258,10 +280,12 @@ def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
     body.iquat = [1.0, 0.0, 0.0, 0.0]
     for i in range(4):
         gear = _rotor_gear(parameters, i, 1.0)
-        for names in (THRUST_ACTUATORS, THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS):
-            spec.actuator(names[i]).gear = gear
-        spec.actuator(THRUST_CROSS_ACTUATORS[i]).dynprm[0] = parameters.motor_tau
-        spec.actuator(THRUST_SQUARE_ACTUATORS[i]).dynprm[0] = parameters.motor_tau / 2.0
+        spec.actuator(THRUST_ACTUATORS[i]).gear = gear
+        if lag_actuators:
+            for names in (THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS):
+                spec.actuator(names[i]).gear = gear
+            spec.actuator(THRUST_CROSS_ACTUATORS[i]).dynprm[0] = parameters.motor_tau
+            spec.actuator(THRUST_SQUARE_ACTUATORS[i]).dynprm[0] = parameters.motor_tau / 2.0
         site = spec.site(ROTOR_SITES[i])
         site.pos = [site.pos[0] / abs(site.pos[0]) * parameters.arm,
                     site.pos[1] / abs(site.pos[1]) * parameters.arm, site.pos[2]]
@@ -340,7 +364,7 @@ class QuadrotorPlant:
         # (b0, b1, b2, a1, a2) at the physics rate; raises if the cut-off is past its Nyquist rate.
         self._filter_coefficients = None if gyro_filter is None else gyro_filter.coefficients(self.physics_rate_hz)
 
-        self.model = load_model(parameters, self.physics_rate_hz)
+        self.model = load_model(parameters, self.physics_rate_hz, damage_actuators=vibration is not None)
         # The paper's sensing is noise on the state, not an IMU: skip the IMU sensors (a quarter
         # of the step's cost).  Clear the flag to read body_gyro / body_linacc / body_quat.
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR

@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from mjcsd.flight.paper_sensing import reported_speeds
+
 # Body-frame rotor positions (x forward, y right) in units of b, in rotor order 1..4.
 ROTOR_LAYOUT = ((-1.0, +1.0), (+1.0, +1.0), (-1.0, -1.0), (+1.0, -1.0))
 # Sign of each rotor's yaw reaction torque about body z (down), row 3 of M_c.
@@ -124,32 +126,10 @@ class EscTelemetry:
         draws the same numbers from `rng` (a Generator's normals do not depend on how they are
         batched), so both give identical results for the same stream.
         """
-        jitter_us = self.period_jitter_us
-        quantise = self.quantise
-        scale = 2.0 * math.pi * 1e6 / self.pole_pairs  # omega [rad/s] * period [us]
-        inf = math.inf
-        reported = []
-        # Four numbers: plain Python floats are several times faster than numpy here.
-        for speed, noise in zip(rotor_speeds, unit_noise):
-            if not 0.0 < speed < inf:  # stopped (reports 0), or NaN / inf (passed on)
-                reported.append(0.0 if -inf < speed <= 0.0 else speed)
-                continue
-            period = scale / speed + jitter_us * noise  # [us] per electrical turn
-            if period < 1.0:  # (plain comparisons: the min/max builtins cost more here)
-                period = 1.0
-            if quantise:
-                # Betaflight's encoding: the smallest exponent (at most 7) whose mantissa fits in
-                # 9 bits, i.e. period <= 511 << exponent.
-                step, largest = 1.0, 511.0  # 1 << exponent, 511 << exponent
-                while period > largest and step < 128.0:
-                    step += step
-                    largest += largest
-                # The mantissa is >= 1 (period >= 1, and > 255 once the exponent is > 0); it
-                # tops out at 511 only for periods past the longest that 511 << 7 holds.
-                mantissa = round(period / step)
-                period = (mantissa if mantissa < 511 else 511) * step
-            reported.append(scale / period)
-        return reported
+        # The encoding is `mjcsd.flight.paper_sensing.esc_reported_speeds`, the one implementation
+        # the compiled flight loop calls too (a plain loop; numba-compiled where numba is present).
+        return reported_speeds(rotor_speeds, unit_noise, self.pole_pairs, self.period_jitter_us,
+                               self.quantise).tolist()
 
 CONTROL_RATE_HZ = 250.0  # Section III-B-2: the simulation and controller run at 250 Hz
 
