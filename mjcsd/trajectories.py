@@ -352,3 +352,94 @@ def peak_thrust_to_weight(trajectory: Trajectory, duration: float, gravity: floa
         specific_thrust = trajectory.sample(float(t)).acceleration - gravity_vector
         peak = max(peak, float(np.sqrt(specific_thrust @ specific_thrust)))
     return peak / gravity
+
+
+def _smooth_phase_table(t: np.ndarray, rate: float, ramp_time: float) -> np.ndarray:
+    """`smooth_phase` at each of the times `t` (1-D), (4, n): the same operations, elementwise."""
+    out = np.zeros((4, t.size))
+    after = t >= ramp_time
+    after &= t > 0.0
+    out[0, after] = rate * (t[after] - 0.5 * ramp_time)
+    out[1, after] = rate
+    during = (t > 0.0) & ~after
+    if during.any():
+        u = t[during] / ramp_time
+        u2 = u * u
+        u3 = u2 * u
+        out[0, during] = rate * ramp_time * u2 * u2 * (2.5 - 3.0 * u + u2)
+        out[1, during] = rate * u3 * (10.0 - 15.0 * u + 6.0 * u2)
+        out[2, during] = rate / ramp_time * 30.0 * u2 * (1.0 - 2.0 * u + u2)
+        out[3, during] = rate / ramp_time**2 * 60.0 * u * (1.0 - 3.0 * u + 2.0 * u2)
+    return out
+
+
+def _compose_table(start, curve: np.ndarray, phases: np.ndarray) -> np.ndarray:
+    """`_compose` for many instants: `curve` (n, 4, 3) (offset, d1, d2, d3), `phases` (4, n).
+
+    The chain-rule matrices are multiplied by numpy's (batched) matmul, as `_compose` does one by
+    one, so the samples are the same numbers (a test checks them to the bit).
+    """
+    _, rate, acc, jerk = phases
+    n = rate.size
+    chain = np.zeros((n, 4, 4))
+    chain[:, 0, 0] = 1.0
+    chain[:, 1, 1] = rate
+    chain[:, 2, 1] = acc
+    chain[:, 2, 2] = rate * rate
+    chain[:, 3, 1] = jerk
+    chain[:, 3, 2] = 3.0 * rate * acc
+    # Python's float power (C pow), as `_compose` computes phase_rate**3: numpy's array power rounds
+    # differently.
+    chain[:, 3, 3] = [value**3 for value in rate.tolist()]
+    curve = curve.copy()
+    curve[:, 0, :] += np.asarray(start, dtype=float)
+    return chain @ curve
+
+
+def sample_table(trajectory: Trajectory, times) -> np.ndarray:
+    """The reference at each of `times` [s] as an (n, 14) array: NED position, velocity,
+    acceleration, jerk (3 each), yaw, yaw rate; row k equals ``trajectory.sample(times[k])``.
+
+    The hover, the lemniscate (peak and mean speed readings) and the spiral are evaluated on
+    whole arrays (a flight's 5,000 samples in ~1 ms instead of ~25 ms); any other trajectory,
+    and the constant-speed lemniscate (a Newton inversion per instant), sample by sample.
+    """
+    times = np.asarray(times, dtype=float).ravel()
+    if not np.all(np.isfinite(times)):
+        raise ValueError("times must be finite")
+    out = np.zeros((times.size, 14))
+    if isinstance(trajectory, Hover) and type(trajectory).sample is Hover.sample:
+        out[:, 0:3] = trajectory.start
+        out[:, 12] = trajectory.yaw
+        return out
+    if type(trajectory) is LemniscateOfGerono and trajectory.speed_reading != "constant":
+        phases = _smooth_phase_table(times, trajectory.phase_rate, trajectory.ramp_time_s)
+        phase = phases[0]
+        a = trajectory.amplitude_m
+        s1, c1 = np.sin(phase), np.cos(phase)
+        s2, c2 = np.sin(2.0 * phase), np.cos(2.0 * phase)
+        curve = np.zeros((times.size, 4, 3))
+        curve[:, 0, 0], curve[:, 0, 1] = a * s1, 0.5 * a * s2
+        curve[:, 1, 0], curve[:, 1, 1] = a * c1, a * c2
+        curve[:, 2, 0], curve[:, 2, 1] = -a * s1, -2.0 * a * s2
+        curve[:, 3, 0], curve[:, 3, 1] = -a * c1, -4.0 * a * c2
+    elif type(trajectory) is AscendingSpiral:
+        phases = _smooth_phase_table(times, trajectory.phase_rate, trajectory.ramp_time_s)
+        phase = phases[0]
+        r = trajectory.radius_m
+        climb = -trajectory.climb_rate_m_s / trajectory.phase_rate
+        s, c = np.sin(phase), np.cos(phase)
+        curve = np.zeros((times.size, 4, 3))
+        curve[:, 0, 0], curve[:, 0, 1], curve[:, 0, 2] = r * s, r * (1.0 - c), climb * phase
+        curve[:, 1, 0], curve[:, 1, 1], curve[:, 1, 2] = r * c, r * s, climb
+        curve[:, 2, 0], curve[:, 2, 1] = -r * s, r * c
+        curve[:, 3, 0], curve[:, 3, 1] = -r * c, -r * s
+    else:
+        for k, t in enumerate(times.tolist()):
+            sample = trajectory.sample(t)
+            out[k] = np.concatenate([sample.position, sample.velocity, sample.acceleration, sample.jerk,
+                                     [sample.yaw, sample.yaw_rate]])
+        return out
+    out[:, 0:12] = _compose_table(trajectory.start, curve, phases).reshape(times.size, 12)
+    out[:, 12] = trajectory.yaw
+    return out

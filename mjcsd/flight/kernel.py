@@ -1,0 +1,448 @@
+"""The compiled flight loop: physics substeps, sensing, INDI, failure checks and the recorder.
+
+One numba kernel, `run_flight`, flies a whole quadrotor flight on flat float64 arrays; it calls
+MuJoCo's `mj_step` directly (`mjcsd.flight._jit`) and the INDI kernel
+(`mjcsd.control.indi_kernel.indi_step`).  `mjcsd.flight.loop.fly_compiled` builds its inputs
+and turns its outputs into an `EpisodeRecord`.  The loop is the Python path's
+(`mjcsd.episode.run_episode` with `QuadrotorPlant`, `CascadedINDI` and `QuadrotorTask`), step
+for step and, where the arithmetic is the same, operation for operation:
+
+    for each controller step k (t = k dt):
+        command = INDI(measurement, reference(t))             non-finite input/output: diverged
+        clip the command; switch the fault on when it is due
+        for each physics substep j:                           (`substeps` per controller step)
+            rotor thrust from the closed-form omega(t)        (mode FILTER or MEAN_SQUARE)
+            damage hub loads for the substep                   (harmonic coefficients, if any)
+            mj_step
+            [real-craft chain: the gyro is sampled here, every physics step]
+            gyro low-pass filter sample (`GyroFilter`, the vibration study)
+        rotor speeds and angles in closed form at the end of the step
+        numerics: state finite and no MuJoCo warning, else diverged
+        measurement (noise row k + 1, ESC telemetry)
+        every `log_every` steps: log row, monitored signal, loss-of-control check
+
+Rates: the physics rate is `substeps` times the controller rate; the controller (and the
+paper chain's sensing) run every controller step; the log and the loss-of-control check every
+`log_every` controller steps.
+
+Rotor thrust (the plant's trick, `mjcsd.systems.quadrotor`): with the command c held over a
+controller step and d = omega(0) - c, omega(t)^2 = c^2 + 2 c d e^(-t/tau) + d^2 e^(-2t/tau).
+Mode FILTER sets, once per controller step, ctrl = c^2 of the plain actuator and the activations
+2 c d and d^2 of the two filter actuators (time constants tau and tau/2), which MuJoCo's RK4
+integrates with the body: bit-compatible with the plant.  Mode MEAN_SQUARE (models without the
+filter actuators, any integrator) sets the plain actuator's ctrl each substep to the exact mean
+of omega(t)^2 over that substep.
+
+Damage hub loads (rotor i, harmonic h = 1..3, row h - 1 of its (3, 6) coefficient array:
+force coefficient F_h [N s^2], moment coefficient M_h [N m s^2], ripple per advance ratio,
+force phase, moment phase, ripple phase [rad]): per substep, with omega and the rotor angle phi
+at the substep's midpoint and the mean of cos / sin over the substep (the sinc factor
+sin(h omega dt / 2) / (h omega dt / 2), as numpy's `sinc` computes it),
+    force  = F_h omega^2 sinc (cos(h phi + force phase),  sin(h phi + force phase))
+    moment = M_h omega^2 sinc (cos(h phi + moment phase), sin(h phi + moment phase))
+in the rotor's hub frame (body axes), summed over the harmonics.  A `BladeImbalance` is
+F_1 = m_u r_u with everything else 0: the plant's `_imbalance_forces` exactly.  The thrust
+ripple (forward flight) is not applied by this loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mjcsd.flight._jit import mj_step, njit
+from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
+                                        rotation_from_euler)
+
+from mjcsd.control.indi_kernel import _fused_multiply_add, indi_step
+
+# Rotor-thrust modes.
+FILTER = 0
+MEAN_SQUARE = 1
+
+# Outcome codes of `run_flight`.
+NOMINAL = 0
+LOC_POSITION = 1
+LOC_ATTITUDE = 2
+DIVERGED_MEASUREMENT = 3  # INDI refused a non-finite measurement
+BAD_REFERENCE = 4  # INDI refused a non-finite reference (an error of the caller, not a divergence)
+DIVERGED_COMMAND = 5  # INDI returned a non-finite command
+DIVERGED_PLANT = 6  # NaN / inf state or a MuJoCo warning
+
+# Float settings, `settings[...]`.
+S_CONTROL_DT = 0
+S_TAU = 1
+S_DECAY = 2  # e^(-control_dt / tau)
+S_ONE_MINUS_DECAY = 3
+S_OMEGA_MIN = 4  # NaN: no limits
+S_OMEGA_MAX = 5
+S_FAULT_START = 6
+S_SIGMA_POSITION = 7
+S_SIGMA_VELOCITY = 8
+S_SIGMA_ATTITUDE = 9
+S_SIGMA_RATE = 10
+S_ESC_SCALE = 11  # 2 pi 1e6 / pole pairs; 0: exact rotor speeds
+S_ESC_JITTER = 12
+S_POSITION_LIMIT = 13
+S_ATTITUDE_LIMIT = 14  # [rad]
+S_HOVER = 15  # initial rotor speed [rad/s]
+S_SUBSTEP_DT = 16
+S_GYRO_B0 = 17  # GyroFilter coefficients b0, b1, b2, a1, a2 (S_GYRO_B0 .. + 4)
+N_SETTINGS = 22
+
+# Integer settings, `flags[...]`.
+F_STEPS = 0  # controller steps
+F_SUBSTEPS = 1
+F_LOG_EVERY = 2
+F_ROTOR_MODE = 3
+F_ESC_QUANTISE = 4
+F_GYRO_FILTER = 5  # 0 none, 3 body rates, 6 body rates and velocity
+F_FAULT_ACTIVE = 6  # at the start
+F_DAMAGE = 7  # 1: some rotor carries damage loads
+F_NOISE_SIZE = 8
+N_FLAGS = 9
+
+# Log columns (one row per logged step), in `mjcsd.flight.loop.LOG_FIELDS` order.
+L_POSITION = 0
+L_VELOCITY = 3
+L_EULER = 6
+L_RATES = 9
+L_ROTOR_SPEEDS = 12
+L_ROTOR_MEASURED = 16
+L_COMMANDS = 20
+L_ANGLES = 24
+L_QPOS = 28
+L_REFERENCE = 35
+L_ERROR = 38
+L_RATES_FILTERED = 39
+L_VELOCITY_FILTERED = 42
+LOG_WIDTH = 45
+
+# Measurement vector handed to INDI: position, velocity, rotation (9), rates, rotor speeds.
+M_SIZE = 22
+
+
+@njit
+def _set_rotor_gear(gear, rotor_actuators, rotor_gear):
+    """Write each rotor's (6,) gear into its thrust actuators (the loss of effectiveness)."""
+    for i in range(4):
+        for a in range(rotor_actuators.shape[1]):
+            if rotor_actuators[i, a] >= 0:
+                for j in range(6):
+                    gear[rotor_actuators[i, a], j] = rotor_gear[i, j]
+
+
+@njit
+def _hub_loads(coefficients, phi, omega, substep_dt, out):
+    """Mean in-plane force (x, y) [N] and moment (x, y) [N m] over a substep (module docstring)."""
+    out[0] = 0.0
+    out[1] = 0.0
+    out[2] = 0.0
+    out[3] = 0.0
+    square = omega ** 2
+    for h in range(3):
+        force = coefficients[h, 0]
+        moment = coefficients[h, 1]
+        if force == 0.0 and moment == 0.0:
+            continue
+        harmonic = h + 1.0
+        # numpy's sinc(x) = sin(pi x) / (pi x) at x = (h omega dt / 2) / pi, as the plant computes it
+        x = math.pi * ((0.5 * (harmonic * omega) * substep_dt) / math.pi)
+        if x == 0.0:
+            x = 2.220446049250313e-16
+        sinc = math.sin(x) / x
+        angle = harmonic * phi
+        if force != 0.0:
+            amplitude = force * square * sinc
+            out[0] += amplitude * math.cos(angle + coefficients[h, 3])
+            out[1] += amplitude * math.sin(angle + coefficients[h, 3])
+        if moment != 0.0:
+            amplitude = moment * square * sinc
+            out[2] += amplitude * math.cos(angle + coefficients[h, 4])
+            out[3] += amplitude * math.sin(angle + coefficients[h, 4])
+
+
+@njit
+def _measure(qpos, qvel, rotor_speeds, filtered, noise, settings, flags, scratch, measurement, true_state):
+    """The paper chain's measurement (the plant's `_measure`): noisy state for INDI, true state.
+
+    `measurement` (M_SIZE) gets position, velocity, rotation, rates and rotor speeds;
+    `true_state` (16): NED position, velocity, Euler angles, FRD rates and the noisy rotor speeds
+    at 12..15 (the monitored signal).
+    """
+    north, west, up = qpos[0], qpos[1], qpos[2]
+    vn, vw, vu = qvel[0], qvel[1], qvel[2]
+    p, q, r = qvel[3], -qvel[4], -qvel[5]
+    ned_quaternion(qpos, scratch)
+    euler_from_quaternion(scratch, scratch[4:7])
+    roll, pitch, yaw = scratch[4], scratch[5], scratch[6]
+    true_state[0] = north
+    true_state[1] = -west
+    true_state[2] = -up
+    true_state[3] = vn
+    true_state[4] = -vw
+    true_state[5] = -vu
+    true_state[6] = roll
+    true_state[7] = pitch
+    true_state[8] = yaw
+    true_state[9] = p
+    true_state[10] = q
+    true_state[11] = r
+    mvn, mve, mvd = vn, -vw, -vu
+    gyro = flags[F_GYRO_FILTER]
+    if gyro >= 3:
+        p, q, r = filtered[0], filtered[1], filtered[2]
+    if gyro == 6:
+        mvn, mve, mvd = filtered[3], filtered[4], filtered[5]
+    sp = settings[S_SIGMA_POSITION]
+    sv = settings[S_SIGMA_VELOCITY]
+    sa = settings[S_SIGMA_ATTITUDE]
+    sr = settings[S_SIGMA_RATE]
+    roll = roll + sa * noise[6]
+    pitch = pitch + sa * noise[7]
+    yaw = (yaw + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
+    if settings[S_ESC_SCALE] > 0.0:
+        esc_reported_speeds(rotor_speeds, noise[12:16], settings[S_ESC_SCALE], settings[S_ESC_JITTER],
+                            flags[F_ESC_QUANTISE] != 0, measurement[18:22])
+    else:
+        for i in range(4):
+            measurement[18 + i] = rotor_speeds[i]
+    measurement[0] = north + sp * noise[0]
+    measurement[1] = -west + sp * noise[1]
+    measurement[2] = -up + sp * noise[2]
+    measurement[3] = mvn + sv * noise[3]
+    measurement[4] = mve + sv * noise[4]
+    measurement[5] = mvd + sv * noise[5]
+    rotation_from_euler(roll, pitch, yaw, measurement, 6)
+    measurement[15] = p + sr * noise[9]
+    measurement[16] = q + sr * noise[10]
+    measurement[17] = r + sr * noise[11]
+    for i in range(4):
+        true_state[12 + i] = measurement[18 + i]
+
+
+@njit
+def _gyro_input(qvel, x):
+    """What the `GyroFilter` samples: FRD body rates, then the NED velocity."""
+    x[0] = qvel[3]
+    x[1] = -qvel[4]
+    x[2] = -qvel[5]
+    x[3] = qvel[0]
+    x[4] = -qvel[1]
+    x[5] = -qvel[2]
+
+
+@njit
+def _plant_ok(qpos, qvel, act, rotor_speeds, warnings):
+    """The plant's `numerics_ok`: every state number finite and no MuJoCo warning raised."""
+    for v in qpos:
+        if not math.isfinite(v):
+            return False
+    for v in qvel:
+        if not math.isfinite(v):
+            return False
+    for v in act:
+        if not math.isfinite(v):
+            return False
+    for v in rotor_speeds:
+        if not math.isfinite(v):
+            return False
+    for w in warnings:
+        if w != 0:
+            return False
+    return True
+
+
+@njit
+def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
+               rotor_actuators, lag_adr, damage_ids, rotor_gear_healthy, rotor_gear_fault,
+               damage_coefficients, spin, substep_times, settings, flags,
+               references, noise, indi_params, indi_state, log, monitored, info):
+    """Fly one flight (module docstring).  Returns (outcome code, logged rows).
+
+    `model`, `data`: the `_address` of the MjModel / MjData; `qpos` ... `gear` views of their
+    arrays.  `rotor_actuators` (4, 3) each rotor's thrust, cross and square actuator ids (-1
+    where absent), `lag_adr` (4, 2) the activation addresses of the cross and square
+    actuators; `damage_ids` (4, 4) ctrl ids of each rotor's hub force
+    x, y and moment x, y (-1: none).  `rotor_gear_*` (4, 6) the rotors' gears before / after the
+    fault.  `damage_coefficients` (4, 3, 6) per rotor.  `spin` (4,) rotor spin signs about
+    z-up.  `substep_times` (3, substeps): midpoint times, e^(-t/tau), 1 - e^(-t/tau) there.
+    `references` (steps + 1, 14) the reference at t = k dt; `noise` (steps + 1, noise size) the
+    standard normals of reset (row 0) and of each step.  `log` (rows, LOG_WIDTH), `monitored`
+    (rows, 4) are filled up to the returned row count; `info` gets [time of the plant clock at
+    the failure, controller step of the failure].
+    """
+    steps = flags[F_STEPS]
+    substeps = flags[F_SUBSTEPS]
+    log_every = flags[F_LOG_EVERY]
+    mode = flags[F_ROTOR_MODE]
+    gyro = flags[F_GYRO_FILTER]
+    dt = settings[S_CONTROL_DT]
+    h = settings[S_SUBSTEP_DT]
+    tau = settings[S_TAU]
+    decay = settings[S_DECAY]
+    rise = settings[S_ONE_MINUS_DECAY]
+    low = settings[S_OMEGA_MIN]
+    high = settings[S_OMEGA_MAX]
+    limited = not math.isnan(low)
+    position_limit = settings[S_POSITION_LIMIT]
+    attitude_limit = settings[S_ATTITUDE_LIMIT]
+    b0 = settings[S_GYRO_B0]
+    b1 = settings[S_GYRO_B0 + 1]
+    b2 = settings[S_GYRO_B0 + 2]
+    a1 = settings[S_GYRO_B0 + 3]
+    a2 = settings[S_GYRO_B0 + 4]
+    turn = 2.0 * math.pi
+
+    omega = np.full(4, settings[S_HOVER])
+    angles = np.zeros(4)
+    command = np.full(4, settings[S_HOVER])
+    offset = np.zeros(4)
+    measurement = np.zeros(M_SIZE)
+    true_state = np.zeros(16)
+    scratch = np.zeros(8)
+    loads = np.zeros(4)
+    x = np.zeros(6)
+    state1 = np.zeros(6)
+    state2 = np.zeros(6)
+    filtered = np.zeros(6)
+    raw = np.zeros(4)
+    fault_active = flags[F_FAULT_ACTIVE] != 0
+    damage = flags[F_DAMAGE] != 0
+    clock = 0.0  # the plant's time, a running sum of control_dt as the plant keeps it
+
+    if gyro > 0:  # steady state at the present rates (the plant's `_reset_filter`)
+        _gyro_input(qvel, x)
+        for i in range(gyro):
+            state1[i] = (b1 - a1 + b2 - a2) * x[i]
+            state2[i] = (b2 - a2) * x[i]
+            filtered[i] = x[i]
+    _measure(qpos, qvel, omega, filtered, noise[0], settings, flags, scratch, measurement, true_state)
+
+    row = 0
+    for k in range(steps):
+        # ---- controller
+        status = indi_step(indi_params, indi_state, measurement, references[k], raw)
+        if status == 1:
+            info[0] = clock
+            info[1] = k
+            return DIVERGED_MEASUREMENT, row
+        if status != 0:
+            info[0] = clock
+            info[1] = k
+            return BAD_REFERENCE, row
+        for i in range(4):
+            if not math.isfinite(raw[i]):
+                info[0] = clock
+                info[1] = k
+                return DIVERGED_COMMAND, row
+
+        # ---- plant step (`QuadrotorPlant.step`)
+        for i in range(4):
+            c = raw[i]
+            if limited:  # NaN kept: both comparisons fail
+                c = low if c < low else (high if c > high else c)
+            command[i] = c
+        if not fault_active and clock >= settings[S_FAULT_START] - 1e-9:
+            _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
+            fault_active = True
+        for i in range(4):
+            offset[i] = omega[i] - command[i]
+        if mode == FILTER:
+            for i in range(4):
+                c = command[i]
+                d = offset[i]
+                ctrl[rotor_actuators[i, 0]] = c * c
+                cd = c * d
+                act[lag_adr[i, 0]] = cd + cd
+                act[lag_adr[i, 1]] = d * d
+        vibrating = damage and fault_active
+        for j in range(substeps):
+            if mode == MEAN_SQUARE:
+                t0 = j * h
+                e0 = math.exp(-t0 / tau)
+                e1 = math.exp(-(t0 + h) / tau)
+                for i in range(4):
+                    c = command[i]
+                    d = offset[i]
+                    ctrl[rotor_actuators[i, 0]] = (c * c + 2.0 * c * d * tau / h * (e0 - e1)
+                                           + d * d * 0.5 * tau / h * (e0 * e0 - e1 * e1))
+            if vibrating:
+                t_mid = substep_times[0, j]
+                decay_mid = substep_times[1, j]
+                rise_mid = substep_times[2, j]
+                for i in range(4):
+                    if damage_ids[i, 0] < 0:
+                        continue
+                    c = command[i]
+                    d = offset[i]
+                    omega_mid = c + d * decay_mid
+                    phi_mid = angles[i] + spin[i] * (c * t_mid + d * tau * rise_mid)
+                    _hub_loads(damage_coefficients[i], phi_mid, omega_mid, h, loads)
+                    for m in range(4):
+                        if damage_ids[i, m] >= 0:
+                            ctrl[damage_ids[i, m]] = loads[m]
+            mj_step(model, data)
+            # ---- [real-craft chain: sample the gyro here, every physics step]
+            if gyro > 0:  # `GyroFilter`: direct form II transposed, per channel
+                _gyro_input(qvel, x)
+                for i in range(gyro):
+                    y = b0 * x[i] + state1[i]
+                    state1[i] = b1 * x[i] - a1 * y + state2[i]
+                    state2[i] = b2 * x[i] - a2 * y
+                    filtered[i] = y
+        for i in range(4):
+            c = command[i]
+            d = offset[i]
+            omega[i] = c + d * decay
+            # phi-dot = spin omega in closed form over the step
+            angles[i] = (angles[i] + spin[i] * (c * dt + d * tau * rise)) % turn
+        clock += dt
+
+        if not _plant_ok(qpos, qvel, act, omega, warnings):
+            info[0] = clock
+            info[1] = k
+            return DIVERGED_PLANT, row
+        _measure(qpos, qvel, omega, filtered, noise[k + 1], settings, flags, scratch, measurement, true_state)
+
+        # ---- recorder and loss-of-control check (`QuadrotorTask.failure` at t = (k + 1) dt)
+        if (k + 1) % log_every != 0:
+            continue
+        out = log[row]
+        for i in range(12):
+            out[L_POSITION + i] = true_state[i]
+        for i in range(4):
+            out[L_ROTOR_SPEEDS + i] = omega[i]
+            out[L_ROTOR_MEASURED + i] = true_state[12 + i]
+            out[L_COMMANDS + i] = command[i]
+            out[L_ANGLES + i] = angles[i]
+            monitored[row, i] = true_state[12 + i]
+        for i in range(7):
+            out[L_QPOS + i] = qpos[i]
+        for i in range(6):
+            out[L_RATES_FILTERED + i] = filtered[i]
+        reference = references[k + 1]
+        # the true NED position is S qpos[0:3]: (qpos0, -qpos1, -qpos2)
+        e0 = qpos[0] - reference[0]
+        e1 = -qpos[1] - reference[1]
+        e2 = -qpos[2] - reference[2]
+        # numpy's `difference @ difference` (the task's) is OpenBLAS's ddot, a fused multiply-add
+        # chain on x86-64 with FMA (measured: bit-equal; plain sums differ in ~20 % of cases)
+        error = math.sqrt(_fused_multiply_add(e2, e2, _fused_multiply_add(e1, e1, e0 * e0)))
+        out[L_REFERENCE] = reference[0]
+        out[L_REFERENCE + 1] = reference[1]
+        out[L_REFERENCE + 2] = reference[2]
+        out[L_ERROR] = error
+        row += 1
+        if not error <= position_limit:  # a NaN position counts as lost too
+            info[0] = clock
+            info[1] = k
+            return LOC_POSITION, row
+        if abs(true_state[6]) > attitude_limit or abs(true_state[7]) > attitude_limit:
+            info[0] = clock
+            info[1] = k
+            return LOC_ATTITUDE, row
+    info[0] = clock
+    info[1] = steps
+    return NOMINAL, row

@@ -1,0 +1,276 @@
+"""`fly_compiled`: one quadrotor flight through the compiled loop (`mjcsd.flight.kernel`).
+
+It prepares what the kernel needs in Python (the MuJoCo model and its reset, the controller's
+packed settings, the reference at every controller step, the whole flight's measurement noise
+drawn up front), runs the kernel once, and builds the same `EpisodeRecord` as
+`mjcsd.studies.quadrotor.fly_built` (log names, shapes and meaning, reference and error logs,
+metadata, AC1 computed afterwards with `mjcsd.indicators`).
+
+The noise: the plant draws, from `np.random.default_rng(seed)`, 12 standard normals at reset and
+per control step (position, velocity, Euler angles, body rates), or 16 with the ESC telemetry
+(one period jitter per rotor).  A Generator's normals do not depend on how they are batched, so
+drawing (steps + 1) x 12 (or 16) at once gives the same numbers in the same order.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+import time as _time
+
+import mujoco
+import numpy as np
+
+from mjcsd.episode import DIVERGED, EpisodeRecord, _indicator
+from mjcsd.flight._jit import compiled_loop_unavailable
+from mjcsd.systems.quadrotor import (HOVER_KEY, IMBALANCE_ACTUATORS, MOMENT_ACTUATORS, PHYSICS_RATE_HZ,
+                                     PHYSICS_RATE_WITH_VIBRATION_HZ, THRUST_ACTUATORS,
+                                     THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS, BladeImbalance,
+                                     GyroFilter, _rotor_gear, _spin_sign, load_model, ned_to_world)
+from mjcsd.systems.quadrotor_parameters import (CONTROL_RATE_HZ, EscTelemetry, QuadrotorParameters,
+                                                QuadrotorSensing)
+from mjcsd.trajectories import sample_table
+
+# The paper chain's log, in `QuadrotorPlant.log_row` order: name -> (first column, width) in the
+# kernel's log rows (`mjcsd.flight.kernel.L_*`).
+LOG_FIELDS = {
+    "position_ned": (0, 3),
+    "velocity_ned": (3, 3),
+    "euler": (6, 3),
+    "body_rates": (9, 3),
+    "rotor_speeds": (12, 4),
+    "rotor_speeds_measured": (16, 4),
+    "rotor_commands": (20, 4),
+    "rotor_angles": (24, 4),
+    "qpos": (28, 7),
+}
+FILTER_FIELDS = {"body_rates_filtered": (39, 3), "velocity_filtered_ned": (42, 3)}
+TASK_FIELDS = {"reference_position_ned": (35, 3), "position_error_m": (38, 1)}
+
+
+class CompiledLoopUnavailable(RuntimeError):
+    """The compiled loop cannot run here (numba missing or MuJoCo's library not bindable)."""
+
+
+@functools.lru_cache(maxsize=64)
+def _controller_description(parameters, limits, indi_config, control_dt: float) -> dict:
+    from mjcsd.control.indi import CascadedINDI
+
+    return CascadedINDI(parameters, limits, indi_config, control_dt).describe()
+
+
+def controller_description(parameters, limits, indi_config, control_dt: float) -> dict:
+    """`CascadedINDI.describe()` of the controller the flight runs (a fresh copy each call)."""
+    return copy.deepcopy(_controller_description(parameters, limits, indi_config, control_dt))
+
+
+@functools.lru_cache(maxsize=16)
+def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators: bool) -> mujoco.MjModel:
+    """The flight's model as the plant compiles it (sensors and constraints off); each flight
+    flies a copy (a copy costs ~0.1 ms, compiling the spec ~20 ms)."""
+    model = load_model(parameters, physics_rate_hz, damage_actuators=damage_actuators)
+    # As `QuadrotorPlant`: the paper's sensing is noise on the state, not MuJoCo's IMU sensors,
+    # and free flight has no constraints.
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    return model
+
+
+def _damage_coefficients(damage) -> np.ndarray:
+    """(4, 3, 6) per-rotor hub-load coefficients (`mjcsd.flight.kernel` docstring) of `damage`."""
+    coefficients = np.zeros((4, 3, 6))
+    if damage is None:
+        return coefficients
+    if isinstance(damage, BladeImbalance):
+        # A rotating mass imbalance: harmonic 1, force coefficient m_u r_u [kg m = N s^2], phase 0.
+        coefficients[damage.rotor - 1, 0, 0] = damage.imbalance
+        return coefficients
+    load_coefficients = getattr(damage, "load_coefficients", None)
+    if load_coefficients is None or not hasattr(damage, "rotor"):
+        raise ValueError(f"damage must be a BladeImbalance or a BladeDamage, got {type(damage).__name__}")
+    rotor_coefficients = np.asarray(load_coefficients(), dtype=float)
+    if rotor_coefficients.shape != (3, 6) or not np.all(np.isfinite(rotor_coefficients)):
+        raise ValueError(f"damage load coefficients must be a finite (3, 6) array, got {rotor_coefficients.shape}")
+    coefficients[int(damage.rotor) - 1] = rotor_coefficients
+    return coefficients
+
+
+def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: QuadrotorParameters | None = None,
+                 physics_rate_hz: float | None = None, trajectory=None) -> EpisodeRecord:
+    """Fly `config` (a `mjcsd.studies.quadrotor.FlightConfig`) with `seed` through the compiled loop.
+
+    `chain`: None for the paper's simulation chain (today's plant: 250 Hz point samples with the
+    paper's noise, ESC telemetry unless `config.esc_telemetry` is False), or a
+    `mjcsd.systems.quadrotor.GyroFilter` for the paper chain with the vibration study's gyro
+    low-pass at the physics rate.  `damage`: None, or a `BladeImbalance` (the rotating mass
+    imbalance, from `config.fault_start_s` on, like the plant's).  `parameters`: the airframe
+    (default the paper's), which the controller also takes as its nominal model, as
+    `build_flight` does.  `physics_rate_hz`: default 250 Hz, or 4 kHz with damage or a gyro filter
+    (the plant's defaults); a multiple of the 250 Hz control rate.  `trajectory` replaces
+    `config.make_trajectory()` (the vibration study's Section IV lemniscate).
+
+    Returns the `EpisodeRecord` that `mjcsd.studies.quadrotor.fly` gives for the same flight.
+    Raises `CompiledLoopUnavailable` where numba is missing (use `fly_built`, the Python path).
+    """
+    started = _time.perf_counter()
+    reason = compiled_loop_unavailable()
+    if reason:
+        raise CompiledLoopUnavailable(
+            f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.fly_built")
+    from mjcsd.flight import kernel
+    from mjcsd.control.indi_kernel import new_indi_state, pack_indi
+    from mjcsd.studies.quadrotor import (LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M, ATTITUDE_LIMIT_DEG,
+                                         ROTOR_INDICATOR, TRACKED, FlightConfig)
+
+    if not isinstance(config, FlightConfig):
+        raise ValueError(f"config must be a FlightConfig, got {type(config).__name__}")
+    if int(seed) != seed or int(seed) < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = int(seed)
+    if chain is not None and not isinstance(chain, GyroFilter):
+        raise ValueError(f"chain must be None (the paper's chain) or a GyroFilter, got {type(chain).__name__}")
+    gyro_filter = chain
+    parameters = parameters or QuadrotorParameters()
+    if not isinstance(parameters, QuadrotorParameters):
+        raise ValueError("parameters must be a QuadrotorParameters")
+    coefficients = _damage_coefficients(damage)
+    limits = config.rotor_limits()
+    indi_config = config.indi_config()
+    trajectory = trajectory if trajectory is not None else config.make_trajectory()
+    control_dt = 1.0 / CONTROL_RATE_HZ
+    if physics_rate_hz is None:
+        physics_rate_hz = PHYSICS_RATE_HZ if damage is None and gyro_filter is None else PHYSICS_RATE_WITH_VIBRATION_HZ
+    substeps = physics_rate_hz / CONTROL_RATE_HZ
+    if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
+        raise ValueError(
+            f"physics_rate_hz must be a multiple of the {CONTROL_RATE_HZ:g} Hz control rate, got {physics_rate_hz!r}")
+    substeps = int(round(substeps))
+    physics_rate_hz = float(physics_rate_hz)
+    gyro_coefficients = (0.0,) * 5 if gyro_filter is None else gyro_filter.coefficients(physics_rate_hz)
+    steps = int(round(config.duration_s / control_dt))
+    if steps < 1:
+        raise ValueError(f"duration_s={config.duration_s} is shorter than one control step")
+
+    # ---- the model, with only the actuators this flight uses, reset as `QuadrotorPlant.reset` does
+    model = copy.copy(_base_model(parameters, physics_rate_hz, damage is not None))
+    data = mujoco.MjData(model)
+    actuator = functools.partial(mujoco.mj_name2id, model, mujoco.mjtObj.mjOBJ_ACTUATOR)
+    rotor_actuators = np.array([[actuator(THRUST_ACTUATORS[i]), actuator(THRUST_CROSS_ACTUATORS[i]),
+                                 actuator(THRUST_SQUARE_ACTUATORS[i])] for i in range(4)], dtype=np.int64)
+    lag_adr = model.actuator_actadr[rotor_actuators[:, 1:]].astype(np.int64)
+    damage_ids = np.full((4, 4), -1, dtype=np.int64)
+    if damage is not None:
+        for i in range(4):
+            if np.any(coefficients[i, :, 0:2] != 0.0):
+                names = IMBALANCE_ACTUATORS[i] + MOMENT_ACTUATORS[i]
+                damage_ids[i] = [actuator(name) for name in names]
+    lambdas = config.effectiveness_per_rotor()
+    gear_healthy = np.array([_rotor_gear(parameters, i, 1.0) for i in range(4)])
+    gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
+    fault_active = config.fault_start_s <= 0.0
+
+    references = sample_table(trajectory, control_dt * np.arange(steps + 1))
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
+    data.qpos[0:3] = ned_to_world(references[0, 0:3])
+    yaw = float(references[0, 12])
+    data.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2))
+    data.qvel[:] = 0.0
+    for i in range(4):
+        for actuator_id in rotor_actuators[i]:
+            model.actuator_gear[actuator_id] = gear_fault[i] if fault_active else gear_healthy[i]
+    mujoco.mj_forward(model, data)
+
+    # ---- sensing, controller, settings
+    telemetry = EscTelemetry() if config.esc_telemetry else None
+    sensing = QuadrotorSensing()
+    noise_size = 12 if telemetry is None else 16
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal((steps + 1) * noise_size).reshape(steps + 1, noise_size)
+    indi_params = pack_indi(parameters, limits, indi_config, control_dt)
+    indi_state = new_indi_state(indi_params)
+
+    settings = np.zeros(kernel.N_SETTINGS)
+    settings[kernel.S_CONTROL_DT] = control_dt
+    settings[kernel.S_TAU] = parameters.motor_tau
+    decay = math.exp(-control_dt / parameters.motor_tau)
+    settings[kernel.S_DECAY] = decay
+    settings[kernel.S_ONE_MINUS_DECAY] = 1.0 - decay
+    settings[kernel.S_OMEGA_MIN] = limits.omega_min
+    settings[kernel.S_OMEGA_MAX] = limits.omega_max
+    settings[kernel.S_FAULT_START] = config.fault_start_s
+    settings[kernel.S_SIGMA_POSITION] = sensing.sigma_position
+    settings[kernel.S_SIGMA_VELOCITY] = sensing.sigma_velocity
+    settings[kernel.S_SIGMA_ATTITUDE] = sensing.sigma_attitude
+    settings[kernel.S_SIGMA_RATE] = sensing.sigma_rate
+    if telemetry is not None:
+        settings[kernel.S_ESC_SCALE] = 2.0 * math.pi * 1e6 / telemetry.pole_pairs
+        settings[kernel.S_ESC_JITTER] = telemetry.period_jitter_us
+    settings[kernel.S_POSITION_LIMIT] = float(POSITION_ERROR_LIMIT_M)
+    settings[kernel.S_ATTITUDE_LIMIT] = math.radians(ATTITUDE_LIMIT_DEG)
+    settings[kernel.S_HOVER] = parameters.hover_rotor_speed()
+    h = control_dt / substeps
+    settings[kernel.S_SUBSTEP_DT] = h
+    settings[kernel.S_GYRO_B0:kernel.S_GYRO_B0 + 5] = gyro_coefficients
+    flags = np.zeros(kernel.N_FLAGS, dtype=np.int64)
+    flags[kernel.F_STEPS] = steps
+    flags[kernel.F_SUBSTEPS] = substeps
+    flags[kernel.F_LOG_EVERY] = 1
+    flags[kernel.F_ROTOR_MODE] = kernel.FILTER
+    flags[kernel.F_ESC_QUANTISE] = 1 if telemetry is not None and telemetry.quantise else 0
+    flags[kernel.F_GYRO_FILTER] = 0 if gyro_filter is None else (6 if gyro_filter.filter_velocity else 3)
+    flags[kernel.F_FAULT_ACTIVE] = 1 if fault_active else 0
+    flags[kernel.F_DAMAGE] = 1 if np.any(damage_ids >= 0) else 0
+    flags[kernel.F_NOISE_SIZE] = noise_size
+    # Substep midpoints and the rotor response there (the plant's `_substep_times`).
+    t_mid = (np.arange(substeps) + 0.5) * (control_dt / substeps)
+    decay_mid = np.exp(-t_mid / parameters.motor_tau)
+    substep_times = np.vstack([t_mid, decay_mid, 1.0 - decay_mid])
+
+    log = np.zeros((steps, kernel.LOG_WIDTH))
+    monitored = np.zeros((steps, 4))
+    info = np.zeros(2)
+    code, rows = kernel.run_flight(
+        model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
+        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_healthy, gear_fault, coefficients,
+        _spin_sign(), substep_times, settings, flags, references, noise, indi_params, indi_state,
+        log, monitored, info)
+
+    # ---- the record, as `run_episode` and `fly_built` make it
+    outcome, failure_time, failure_reason, criterion = TRACKED, None, None, None
+    step = int(info[1])
+    t_next = (step + 1) * control_dt
+    if code == kernel.LOC_POSITION or code == kernel.LOC_ATTITUDE:
+        criterion = "position_error" if code == kernel.LOC_POSITION else "attitude"
+        outcome, failure_time, failure_reason = LOSS_OF_CONTROL, t_next, LOSS_OF_CONTROL
+    elif code == kernel.DIVERGED_MEASUREMENT:
+        outcome, failure_time = DIVERGED, t_next
+        failure_reason = f"measurement at t={float(info[0])!r} holds NaN or inf"
+    elif code == kernel.DIVERGED_COMMAND:
+        outcome, failure_time = DIVERGED, t_next
+        failure_reason = f"controller returned a non-finite command at t={step * control_dt:.3f} s"
+    elif code == kernel.DIVERGED_PLANT:
+        outcome, failure_time = DIVERGED, t_next
+        failure_reason = "plant numerics failed (NaN or simulator warning)"
+    elif code == kernel.BAD_REFERENCE:
+        raise ValueError("reference holds NaN or inf")
+
+    fields = dict(LOG_FIELDS)
+    if gyro_filter is not None:
+        fields["body_rates_filtered"] = FILTER_FIELDS["body_rates_filtered"]
+        if gyro_filter.filter_velocity:
+            fields["velocity_filtered_ned"] = FILTER_FIELDS["velocity_filtered_ned"]
+    fields.update(TASK_FIELDS)
+    record_log = {}
+    for name, (first, width) in fields.items():
+        values = log[:rows, first:first + width]
+        record_log[name] = values[:, 0].copy() if name == "position_error_m" else values.copy()
+    signal = monitored[:rows].copy()
+    metadata = config.describe()
+    metadata["loc_criterion"] = criterion
+    metadata["controller"] = controller_description(parameters, limits, indi_config, control_dt)
+    return EpisodeRecord(
+        outcome=outcome, nominal_outcome=TRACKED, failure_time_s=failure_time, failure_reason=failure_reason,
+        time=control_dt * np.arange(1, rows + 1), log=record_log, monitored=signal,
+        ac1=_indicator(signal, ROTOR_INDICATOR), indicator=ROTOR_INDICATOR, seed=seed,
+        duration_s=float(config.duration_s), wall_time_s=_time.perf_counter() - started, metadata=metadata)
