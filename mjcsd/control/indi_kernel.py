@@ -291,13 +291,11 @@ def _fused_multiply_add(typingctx, a, b, c):
     signature = _numba_types.float64(_numba_types.float64, _numba_types.float64,
                                      _numba_types.float64)
 
-    def codegen(context, builder, sig, args):
-        values = [context.cast(builder, v, t, _numba_types.float64)
-                  for v, t in zip(args, sig.args)]
-        double = values[0].type
+    def codegen(context, builder, sig, args):  # (numba casts the arguments to float64 first)
+        double = llvmlite.ir.DoubleType()
         function = builder.module.declare_intrinsic(
             "llvm.fma", [double], fnty=llvmlite.ir.FunctionType(double, [double, double, double]))
-        return builder.call(function, values)
+        return builder.call(function, args)
 
     return signature, codegen
 
@@ -737,29 +735,26 @@ class CompiledINDI:
                 "specific_force": values[S_SPECIFIC_FORCE],
                 "thrust_axis": tuple(values[S_THRUST_AXIS:S_THRUST_AXIS + 3])}
 
+    _SHAPES = [shape for _, shape in _INPUTS]
+    _DTYPES = (float,) * len(_INPUTS)
+
     def _pack_inputs(self, measurement, reference) -> None:
         """Copy the measurement and reference into the kernel's vectors; ValueError naming the
         first input of the wrong shape."""
-        values = (measurement.position, measurement.velocity, measurement.rotation,
-                  measurement.body_rates, measurement.rotor_speeds, reference.position,
-                  reference.velocity, reference.acceleration, reference.jerk)
-        arrays = [np.asarray(value, dtype=float) for value in values]
-        for (name, shape), array in zip(self._INPUTS, arrays):
-            if array.shape != shape:
-                raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
-        m = self._measurement
-        m[M_POSITION:M_POSITION + 3] = arrays[0]
-        m[M_VELOCITY:M_VELOCITY + 3] = arrays[1]
-        m[M_ROTATION:M_ROTATION + 9] = arrays[2].ravel()
-        m[M_BODY_RATES:M_BODY_RATES + 3] = arrays[3]
-        m[M_ROTOR_SPEEDS:M_ROTOR_SPEEDS + 4] = arrays[4]
-        ref = self._reference
-        ref[R_POSITION:R_POSITION + 3] = arrays[5]
-        ref[R_VELOCITY:R_VELOCITY + 3] = arrays[6]
-        ref[R_ACCELERATION:R_ACCELERATION + 3] = arrays[7]
-        ref[R_JERK:R_JERK + 3] = arrays[8]
-        ref[R_YAW] = reference.yaw
-        ref[R_YAW_RATE] = reference.yaw_rate
+        arrays = list(map(np.asarray, (
+            measurement.position, measurement.velocity, measurement.rotation,
+            measurement.body_rates, measurement.rotor_speeds, reference.position,
+            reference.velocity, reference.acceleration, reference.jerk), self._DTYPES))
+        if [array.shape for array in arrays] != self._SHAPES:
+            for (name, shape), array in zip(self._INPUTS, arrays):
+                if array.shape != shape:
+                    raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
+        position, velocity, rotation, rates, omega, *reference_vectors = arrays
+        # In the M_* and R_* order (one C call each, cheaper than a slice assignment per input).
+        np.concatenate((position, velocity, rotation.ravel(), rates, omega), out=self._measurement)
+        np.concatenate(reference_vectors, out=self._reference[:R_YAW])
+        self._reference[R_YAW] = reference.yaw
+        self._reference[R_YAW_RATE] = reference.yaw_rate
 
     def act(self, measurement, reference, t: float) -> np.ndarray:
         """Rotor-speed commands [rad/s], shape (4,), for one control step (`CascadedINDI.act`).
