@@ -264,8 +264,17 @@ def fly(config: FlightConfig, seed: int, parameters: QuadrotorParameters | None 
     `record.log` gains ``reference_position_ned`` (n, 3) [m] and ``position_error_m`` (n,) at
     the record's times, and `record.metadata` the flight's conditions (`FlightConfig.describe`)
     and which loss-of-control limit fired (``loc_criterion``).
+
+    Flown by the compiled loop (`mjcsd.flight.fly_compiled`: physics, sensing, INDI and logging
+    in one numba kernel), which gives the record of the Python path
+    ``fly_built(build_flight(config, parameters), seed)`` (tests/test_flight_kernel.py); where
+    numba is missing, by that Python path.
     """
-    return fly_built(build_flight(config, parameters), seed)
+    from mjcsd.flight import compiled_loop_unavailable, fly_compiled
+
+    if compiled_loop_unavailable():
+        return fly_built(build_flight(config, parameters), seed)
+    return fly_compiled(config, seed, parameters=parameters)
 
 
 def fly_built(flight: Flight, seed: int) -> EpisodeRecord:
