@@ -312,3 +312,26 @@ def test_second_process_loads_the_kernel_from_the_cache():
                                       capture_output=True, text=True).stdout)
             for _ in range(2)]
     assert runs[1] == {"status": STATUS_OK, "hits": 1, "misses": 0}, runs
+
+
+def test_source_digest_is_this_files_hash():
+    import hashlib
+    from pathlib import Path
+    assert indi_kernel.KERNEL_SOURCE_DIGEST == hashlib.sha256(
+        Path(indi_kernel.__file__).read_bytes()).hexdigest()
+
+
+def test_without_numba_the_import_error_says_so_and_the_python_controller_works():
+    script = textwrap.dedent("""
+        import sys
+        sys.modules["numba"] = None  # as if numba were not installed
+        from mjcsd.control.indi import CascadedINDI
+        from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
+        CascadedINDI(QuadrotorParameters(), RotorLimits())
+        try:
+            import mjcsd.control.indi_kernel
+        except ImportError as error:
+            print(error)
+    """)
+    result = subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, text=True)
+    assert "needs numba" in result.stdout and "CascadedINDI works without it" in result.stdout

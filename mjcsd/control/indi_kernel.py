@@ -48,15 +48,38 @@ rounds the same; Python's `min`/`max` keep the first of equal values, and so do 
   difference is one rounding of the tilt-limited force.
 
 Everything else (sqrt, sin, cos, the divisions) is correctly rounded or the same C library call
-on both sides, and numba does not contract multiply-adds without fastmath (not used).  The
-reference is bit-for-bit on this machine in the tests; the tests' tolerance is 1e-12 relative.
+on both sides, and numba does not contract multiply-adds without fastmath (not used).  Measured
+on the development machine: bit-equal to the Python class on every random call and closed-loop
+flight of the tests (the tests' tolerance is 1e-12 relative).  From Python 3.12 on `sum()` of
+floats is compensated, so the Python class itself rounds its four-term sums differently there.
+
+Caching.  Every kernel here is `numba.njit(cache=True)`: the first process compiles (a few
+seconds) and writes the machine code beside this file (or to numba's user cache directory), and
+later processes load it (a fraction of a second).  numba keys a cached function on its own
+file only: a cached function in another module that calls `indi_step` keeps its old copy of the
+kernel when this file changes.  `KERNEL_SOURCE_DIGEST` (the SHA-256 of this file) is there for
+such callers: numba's cache key includes the values a function closes over, so a caller built
+as a closure that references the digest is recompiled whenever the kernel changes::
+
+    def _build_loop(kernel_digest):
+        @numba.njit(cache=True)
+        def loop(...):
+            kernel_digest  # part of numba's cache key
+            ... indi_step(...) ...
+        return loop
+    loop = _build_loop(indi_kernel.KERNEL_SOURCE_DIGEST)
+
+Without numba installed this module raises ImportError saying so; `mjcsd.control.indi` (the
+Python reference) does not need it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -73,6 +96,9 @@ except ImportError as error:  # pragma: no cover - numba is a dependency of the 
 from mjcsd.control.indi import INDIConfig, NonFiniteMeasurement, butterworth_lowpass
 from mjcsd.systems.quadrotor_parameters import (CONTROL_RATE_HZ, QuadrotorParameters,
                                                 RotorLimits)
+
+
+KERNEL_SOURCE_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()  # see "Caching"
 
 
 class _Layout:
