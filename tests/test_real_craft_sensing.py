@@ -348,7 +348,7 @@ def test_profile_numbers_and_names():
     lambda: IndiflightProfile(telemetry_dropout_probability=1.0),
     lambda: IndiflightProfile(motor_poles=13),
     lambda: IndiflightProfile(rpm_filter_harmonics=4),
-    lambda: IndiflightProfile(resample_method="spline"),
+    lambda: IndiflightProfile(resampling="spline"),
     lambda: IndiflightProfile(logged_rotor_speed="rpm"),
     lambda: IndiflightProfile(gyro_lpf1_type="pt4"),
     lambda: IndiflightProfile(log_rate_hz=300.0),

@@ -31,7 +31,7 @@ Where the paper's craft may differ from the CineRat profile (open, documented, n
   centred on the *simulated* rotor speeds, so they sit at 176 / 351 / 527 Hz at hover.
 - log rate: CineRat logs at ``blackbox_sample_rate = 1/4`` of 2 kHz = 500 Hz; the paper says
   1000 Hz resampled to 500 Hz, so its craft was configured differently (1/2), how it resampled
-  is not said (`resample_method`).
+  is not said (`resampling`).
 - which rotor speed the paper's AC1 used: the blackbox holds ``omega`` (the INDI 15 Hz
   synchronous low-pass of the telemetry) and ``omegaUnfiltered`` (raw telemetry) [B]
   (`logged_rotor_speed`).
@@ -158,7 +158,7 @@ class IndiflightProfile:
     - `telemetry_dropout_probability` 0.0 (not published; a chosen rate may be set).
 
     Log and indicator
-    - `log_rate_hz` 1000 Hz, `resample_rate_hz` 500 Hz ([paper] Section IV), `resample_method`
+    - `log_rate_hz` 1000 Hz, `resample_rate_hz` 500 Hz ([paper] Section IV), `resampling`
       "decimate" | "average" | "interpolate" (not said in the paper; the blackbox itself logs
       plain point samples every N-th loop [B]).
     - `logged_rotor_speed` "omega" (the blackbox field named omega: the INDI-filtered telemetry)
@@ -201,7 +201,7 @@ class IndiflightProfile:
     # log and indicator
     log_rate_hz: float = 1000.0
     resample_rate_hz: float = 500.0
-    resample_method: str = "decimate"
+    resampling: str = "decimate"
     logged_rotor_speed: str = "omega"
     log_round_rad_s: bool = True
     ac1_detrend_window: int = 6
@@ -265,14 +265,14 @@ class IndiflightProfile:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"log_rate_hz {self.log_rate_hz!r} must be the INDI rate {self.indi_rate_hz!r} Hz "
                              f"divided by a whole number (the blackbox logs every N-th loop)")
-        if self.resample_method not in RESAMPLE_METHODS:
-            raise ValueError(f"unknown resample_method {self.resample_method!r}; known: {', '.join(RESAMPLE_METHODS)}")
+        if self.resampling not in RESAMPLE_METHODS:
+            raise ValueError(f"unknown resampling {self.resampling!r}; known: {', '.join(RESAMPLE_METHODS)}")
         if self.resample_rate_hz > self.log_rate_hz:
             raise ValueError(f"resample_rate_hz {self.resample_rate_hz!r} must not exceed log_rate_hz {self.log_rate_hz!r}")
-        if self.resample_method != "interpolate":
+        if self.resampling != "interpolate":
             step = self.log_rate_hz / self.resample_rate_hz
             if abs(step - round(step)) > 1e-9:
-                raise ValueError(f"resample_method {self.resample_method!r} needs log_rate_hz / resample_rate_hz "
+                raise ValueError(f"resampling {self.resampling!r} needs log_rate_hz / resample_rate_hz "
                                  f"to be a whole number, got {step!r}")
         if self.logged_rotor_speed not in LOGGED_ROTOR_SPEEDS:
             raise ValueError(f"unknown logged_rotor_speed {self.logged_rotor_speed!r}; "
