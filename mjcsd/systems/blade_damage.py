@@ -55,6 +55,7 @@ is cos(phi + spin pi / 2) in phase.  See docs/blade-damage.md for the derivation
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numba
@@ -68,8 +69,9 @@ HARMONICS = 3
 READINGS = ("thrust", "rotor_speed")
 
 _INCH = 0.0254  # [m]
-# de Alvear Cardenas' measured blade (joigalcar3/Blade_damage, user_input.py), a Bebop 2 tri-blade:
-# radius 75 mm, hub radius 11 mm, chord 13 mm at the hub, 20 mm 32 mm further out, 8 mm at the tip,
+# de Alvear Cardenas' measured Parrot Bebop 2 tri-blade (joigalcar3/Blade_damage, user_input.py and
+# README.md): radius 75 mm,
+# hub radius 11 mm, chord 13 mm at the hub, 20 mm a further 32 mm out, 8 mm at the tip.
 _BEBOP_RADIUS = 0.075
 _BEBOP_STATIONS = (0.011 / _BEBOP_RADIUS, 0.043 / _BEBOP_RADIUS, 1.0)
 _BEBOP_CHORDS = (0.013 / _BEBOP_RADIUS, 0.020 / _BEBOP_RADIUS, 0.008 / _BEBOP_RADIUS)  # c / R
@@ -81,7 +83,7 @@ class PropellerModel:
 
     Geometry: radius 38.1 mm (a 3-inch, 76.2 mm, propeller), 3 blades (3-inch craft commonly fly
     tri-blades; the paper's craft is a 3-inch quadrotor, Section IV, and does not name its
-    propeller).  Planform: de Alvear Cardenas' measured tri-blade (github
+    propeller).  Planform: de Alvear Cardenas' measured Bebop 2 tri-blade (github
     `joigalcar3/Blade_damage`, `user_input.py`: radius 75 mm, hub radius 11 mm, chords 13 / 20 /
     8 mm at the hub / 32 mm further out / the tip) scaled to R: hub radius 5.6 mm, chords 6.6 /
     10.2 / 4.1 mm at r / R = 0.147 / 0.573 / 1, piecewise linear; solidity B c_mean / (pi R) =
@@ -91,8 +93,8 @@ class PropellerModel:
     rotor, m g / 4 at the paper's 0.433 kg, at 20000 rpm, the hover speed the TU Delft 3-inch
     Indiflight profile assumes (tudelft/indiflightSupport,
     Documentation/Drones/CineRat/MTKS_CineRat_profile.txt: indi_act_hover_rpm = 20000).  The
-    damage fractions depend little on the pitch (1.6 to 3 inch changes the LOE of a given cut
-    by under 10 % of itself).  (De Alvear's measured twist, 26.39 -> 4.46 deg, is a much
+    cut that gives a loss depends on the pitch only mildly: from 1.6 to 3 inch the one-blade
+    cut for the paper's 14.6 % LOE goes from 0.40 to 0.35 R, for 21.5 % from 0.71 to 0.56 R.  (De Alvear's measured twist, 26.39 -> 4.46 deg, is a much
     flatter tip; `twists_deg` takes any station-wise twist instead of `pitch_m`.)
 
     Aerodynamics (estimates, not measured for this propeller): lift slope a = 5.7 /rad (0.9 x
@@ -300,6 +302,28 @@ class _RotorLoads:
     lost_thrust_per_speed: float  # S_intact - S_cut: the forward-flight sensitivity it lacks
 
 
+@functools.lru_cache(maxsize=256)
+def _damaged_rotor(prop: PropellerModel, cut_fraction: float, blades_cut: int) -> _RotorLoads:
+    """Blade-element integrals of a rotor with `blades_cut` blades cut at r = 1 - cut_fraction."""
+    count, hub, cut = prop.blade_count, prop.hub_ratio, 1.0 - cut_fraction
+    healthy = prop.healthy_blade()
+    healthy_thrust, healthy_torque = count * healthy["thrust"], count * healthy["torque"]
+    if cut_fraction == 0.0:
+        return _RotorLoads(healthy_thrust, healthy_torque, healthy_thrust, healthy_torque, 0.0, 0.0, 0.0, 0.0)
+    if blades_cut == count:  # a smaller rotor: tip at the cut, nothing asymmetric
+        blade = prop.blade_integrals(hub, cut, count, tip_ratio=cut)
+        return _RotorLoads(healthy_thrust, healthy_torque, count * blade["thrust"], count * blade["torque"],
+                           0.0, 0.0, 0.0, 0.0)
+    inner = prop.blade_integrals(hub, cut, count)  # every blade sweeps the inner annulus
+    outer = prop.blade_integrals(cut, 1.0, count - 1)  # the intact blades alone sweep the outer one
+    # Inboard of the cut the intact and cut blades carry the same loads, so what the cut blade
+    # lacks against an intact one is the intact blades' outer part.
+    return _RotorLoads(healthy_thrust, healthy_torque,
+                       count * inner["thrust"] + (count - 1) * outer["thrust"],
+                       count * inner["torque"] + (count - 1) * outer["torque"],
+                       outer["thrust"], outer["lift_moment"], outer["drag"], outer["thrust_per_speed"])
+
+
 @dataclasses.dataclass(frozen=True)
 class BladeDamage:
     """A cut propeller: the fraction of the radius cut off the tip of one blade (or of all blades).
@@ -393,26 +417,9 @@ class BladeDamage:
         return float(ROTOR_YAW_SIGN[self.rotor - 1])
 
     def _rotor_loads(self) -> _RotorLoads:
-        prop = self.propeller
-        count, hub, cut = prop.blade_count, prop.hub_ratio, self.cut_ratio
-        healthy = prop.healthy_blade()
-        if self.cut_fraction == 0.0:
-            return _RotorLoads(count * healthy["thrust"], count * healthy["torque"],
-                               count * healthy["thrust"], count * healthy["torque"], 0.0, 0.0, 0.0, 0.0)
-        if self.blades_cut == count:  # a smaller rotor: tip at the cut, nothing asymmetric
-            blade = prop.blade_integrals(hub, cut, count, tip_ratio=cut)
-            return _RotorLoads(count * healthy["thrust"], count * healthy["torque"],
-                               count * blade["thrust"], count * blade["torque"], 0.0, 0.0, 0.0, 0.0)
-        inner = prop.blade_integrals(hub, cut, count)  # every blade, all blades present
-        outer = prop.blade_integrals(cut, 1.0, count - 1)  # intact blades only
-        intact = {key: inner[key] + outer[key] for key in inner}
-        thrust = count * inner["thrust"] + (count - 1) * outer["thrust"]
-        torque = count * inner["torque"] + (count - 1) * outer["torque"]
-        # The intact and cut blades carry the same loads inboard of the cut, so what the cut
-        # blade lacks is the intact blades' outer part.
-        return _RotorLoads(count * healthy["thrust"], count * healthy["torque"], thrust, torque,
-                           intact["thrust"] - inner["thrust"], intact["lift_moment"] - inner["lift_moment"],
-                           intact["drag"] - inner["drag"], intact["thrust_per_speed"] - inner["thrust_per_speed"])
+        return _damaged_rotor(self.propeller, self.cut_fraction, self.blades_cut)
+
+    # ------------------------------------------------------------------ summaries
 
     def thrust_fraction(self) -> float:
         """lambda_T = T_damaged / T_healthy at the same rotor speed (kappa_dmg = lambda kappa, eq. loe)."""
