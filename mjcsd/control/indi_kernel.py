@@ -40,7 +40,7 @@ rounds the same; Python's `min`/`max` keep the first of equal values, and so do 
   product to OpenBLAS's dgemm.  On x86-64 with FMA its small-matrix kernels form each element as
   a fused multiply-add chain over k = 0, 1, 2 (measured on the development machine: bit-equal on
   20,000 random rotation pairs, while a plain multiply-then-add loop differed in 97 % of them),
-  so the kernel does the same with `_fused_multiply_add`.  A BLAS that sums otherwise gives
+  so the kernel does the same with `fused_multiply_add`.  A BLAS that sums otherwise gives
   results that differ in the last bits.
 - `math.hypot` (the horizontal force in the tilt limit) is CPython's own algorithm in Python and
   the C library's `hypot` in numba; they differ in the last bit for about 0.2 % of arguments
@@ -310,8 +310,9 @@ def new_indi_state(params: np.ndarray) -> np.ndarray:
 
 # --- compiled pieces -----------------------------------------------------------------------------
 @_intrinsic
-def _fused_multiply_add(typingctx, a, b, c):
-    """a * b + c with one rounding (LLVM's llvm.fma.f64: the FMA instruction, or libm's fma)."""
+def fused_multiply_add(typingctx, a, b, c):
+    """a * b + c with one rounding (LLVM's llvm.fma.f64: the FMA instruction, or libm's fma),
+    callable from compiled code only."""
     if not all(isinstance(v, _numba_types.Float) for v in (a, b, c)):
         return None
     signature = _numba_types.float64(_numba_types.float64, _numba_types.float64,
@@ -324,6 +325,9 @@ def _fused_multiply_add(typingctx, a, b, c):
         return builder.call(function, args)
 
     return signature, codegen
+
+
+_fused_multiply_add = fused_multiply_add  # the name mjcsd.flight.kernel imports
 
 
 @numba.njit(cache=True)
@@ -417,7 +421,7 @@ def _tilt_prioritised_error(rotation, desired):
         for j in range(3):
             total = 0.0
             for k in range(3):
-                total = _fused_multiply_add(rotation[3 * k + i], desired[3 * k + j], total)
+                total = fused_multiply_add(rotation[3 * k + i], desired[3 * k + j], total)
             relative[3 * i + j] = total
     w, x, y, z = _quaternion_of_rotation(relative)
     norm = math.sqrt(w * w + z * z)
