@@ -57,6 +57,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
 
 import numba
 import numpy as np
@@ -69,9 +70,15 @@ HARMONICS = 3
 READINGS = ("thrust", "rotor_speed")
 
 _INCH = 0.0254  # [m]
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 # de Alvear Cardenas' measured Parrot Bebop 2 tri-blade (joigalcar3/Blade_damage, user_input.py and
-# README.md): radius 75 mm,
-# hub radius 11 mm, chord 13 mm at the hub, 20 mm a further 32 mm out, 8 mm at the tip.
+# README.md): radius 75 mm, hub radius 11 mm, chord 13 mm at the hub, 20 mm a further 32 mm out,
+# 8 mm at the tip.
 _BEBOP_RADIUS = 0.075
 _BEBOP_STATIONS = (0.011 / _BEBOP_RADIUS, 0.043 / _BEBOP_RADIUS, 1.0)
 _BEBOP_CHORDS = (0.013 / _BEBOP_RADIUS, 0.020 / _BEBOP_RADIUS, 0.008 / _BEBOP_RADIUS)  # c / R
@@ -134,9 +141,9 @@ class PropellerModel:
         for name in ("radius_m", "hub_radius_m", "lift_slope_per_rad", "material_density_kg_m3",
                      "thickness_hub_m", "thickness_tip_m"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PropellerModel.{name} must be a positive finite number, got {value!r}")
-        if not (isinstance(self.drag_coefficient, (int, float)) and math.isfinite(self.drag_coefficient)
+        if not (_is_number(self.drag_coefficient) and math.isfinite(self.drag_coefficient)
                 and self.drag_coefficient >= 0):
             raise ValueError(f"PropellerModel.drag_coefficient must be >= 0, got {self.drag_coefficient!r}")
         if not (isinstance(self.blade_count, int) and not isinstance(self.blade_count, bool)
@@ -162,8 +169,7 @@ class PropellerModel:
         if (self.pitch_m is None) == (self.twists_deg is None):
             raise ValueError("PropellerModel needs exactly one of pitch_m and twists_deg")
         if self.pitch_m is not None:
-            if isinstance(self.pitch_m, bool) or not isinstance(self.pitch_m, (int, float)) \
-                    or not math.isfinite(self.pitch_m) or self.pitch_m <= 0:
+            if not _is_number(self.pitch_m) or not math.isfinite(self.pitch_m) or self.pitch_m <= 0:
                 raise ValueError(f"PropellerModel.pitch_m must be a positive finite number, got {self.pitch_m!r}")
         else:
             twists = np.asarray(self.twists_deg, dtype=float)
@@ -357,7 +363,7 @@ class BladeDamage:
             raise ValueError(f"propeller must be a PropellerModel, got {self.propeller!r}")
         limit = 1.0 - self.propeller.hub_ratio
         value = self.cut_fraction
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not _is_number(value) or not math.isfinite(value):
             raise ValueError(f"cut_fraction must be a finite number, got {value!r}")
         if value < 0:
             raise ValueError(f"cut_fraction must be >= 0 (negative damage), got {value!r}")
@@ -370,9 +376,10 @@ class BladeDamage:
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         harmonics = self.harmonics
         if (not isinstance(harmonics, (tuple, list)) or len(harmonics) != 2
-                or not all(isinstance(h, (int, float)) and not isinstance(h, bool) and math.isfinite(h) and h >= 0
-                           for h in harmonics)):
+                or not all(_is_number(h) and math.isfinite(h) and h >= 0 for h in harmonics)):
             raise ValueError(f"harmonics must be two non-negative fractions (h2, h3) of 1P, got {harmonics!r}")
+        object.__setattr__(self, "harmonics", (float(harmonics[0]), float(harmonics[1])))
+        object.__setattr__(self, "cut_fraction", float(value))
         if self.rotor not in (1, 2, 3, 4) or isinstance(self.rotor, bool):
             raise ValueError(f"rotor must be 1..4, got {self.rotor!r}")
 
@@ -389,7 +396,7 @@ class BladeDamage:
 
         if reading not in READINGS:
             raise ValueError(f"reading must be one of {READINGS}, got {reading!r}")
-        if isinstance(loss, bool) or not isinstance(loss, (int, float)) or not math.isfinite(loss) or loss < 0:
+        if not _is_number(loss) or not math.isfinite(loss) or loss < 0:
             raise ValueError(f"loss of effectiveness must be a finite number >= 0, got {loss!r}")
         if "cut_fraction" in options:
             raise ValueError("from_loss_of_effectiveness sets cut_fraction itself; do not pass it")
@@ -550,8 +557,7 @@ class BladeDamage:
 
 def mass_imbalance_coefficients(imbalance_kg_m: float) -> np.ndarray:
     """The (3, 6) coefficients of a pure mass imbalance m_u r_u [kg m] (the plant's `BladeImbalance`)."""
-    if isinstance(imbalance_kg_m, bool) or not isinstance(imbalance_kg_m, (int, float)) \
-            or not math.isfinite(imbalance_kg_m) or imbalance_kg_m < 0:
+    if not _is_number(imbalance_kg_m) or not math.isfinite(imbalance_kg_m) or imbalance_kg_m < 0:
         raise ValueError(f"imbalance must be a non-negative finite number [kg m], got {imbalance_kg_m!r}")
     coefficients = np.zeros((HARMONICS, 6))
     coefficients[0, FORCE] = float(imbalance_kg_m)
