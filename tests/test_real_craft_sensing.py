@@ -365,3 +365,42 @@ def test_bad_input_is_a_one_line_value_error(make):
     with pytest.raises(ValueError) as info:
         make()
     assert "\n" not in str(info.value)
+
+
+# ------------------------------------------------------------------------ rate-loop phase sweep
+
+@pytest.mark.parametrize("mount", [None, SoftMount(120.0, 0.05)])
+def test_measured_gyro_paths_equal_the_product_of_the_designs(mount):
+    """The kernels' gain and phase, measured on sines, equal the stage designs multiplied
+    (phases summed) on both of Indiflight's gyro paths."""
+    prof = IndiflightProfile(soft_mount=mount)
+    hover_hz = np.full(4, 1104.0 / (2 * math.pi))
+    for f in (3.0, 25.0, 90.0):
+        stages = sensing.rate_loop_stages(prof, f, hover_hz, PHYSICS_HZ)
+        measured = sensing.measure_gyro_paths(prof, f, hover_hz, PHYSICS_HZ)
+        inside = [n for n in sensing.RATE_ERROR_PATH if n not in ("inner_loop_offset", "output_hold")]
+        np.testing.assert_allclose(measured["rate_error"], sensing.path_response(stages, inside), rtol=1e-8)
+        inside = [n for n in sensing.INDI_PATH if n not in ("inner_loop_offset", "output_hold")]
+        np.testing.assert_allclose(measured["indi"], sensing.path_response(stages, inside), rtol=1e-8)
+        # the delays outside the kernels: 2 gyro samples at 8 kHz, half a 2 kHz period
+        assert np.angle(stages["inner_loop_offset"]) == pytest.approx(-2 * math.pi * f * 250e-6)
+        assert np.angle(stages["output_hold"]) == pytest.approx(-2 * math.pi * f * 250e-6)
+
+
+def test_rate_loop_phase_script_prints_stages_and_checks_against_the_kernels():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "experiments" / "rate_loop_phase.py"
+    done = subprocess.run([sys.executable, str(script), "--check", "--freqs", "2,20,60", "--soft-mount", "200,0.1"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    worst = float(next(line for line in lines if line.startswith("largest |measured - design|")).split("=")[1].split()[0])
+    assert worst < 1e-6
+    for line in lines:
+        if "sum of stage phases" in line:
+            assert float(line.split("<=")[1].split()[0]) < 1e-9
+    bad = subprocess.run([sys.executable, str(script), "--freqs", "1500"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()[-1]) > 0
