@@ -330,6 +330,32 @@ def test_hover_amplitudes_of_the_paper_losses_are_physical():
         assert summary["force_fraction_of_weight"] == pytest.approx(summary["force_n"] / weight)
 
 
+def test_hub_loads_is_callable_from_compiled_code():
+    """The flight loop calls the kernel from its own njit loop."""
+    import numba
+
+    @numba.njit
+    def revolution(coefficients, omega, samples, out):
+        total = np.zeros(5)
+        for k in range(samples):
+            hub_loads(coefficients, 2.0 * np.pi * k / samples, omega, 0.0, 0.0, out)
+            for i in range(5):
+                total[i] += out[i]
+        return total / samples
+
+    coefficients = BladeDamage(0.3).load_coefficients()
+    mean = revolution(coefficients, 1100.0, 64, np.zeros(5))
+    np.testing.assert_allclose(mean[:4], 0.0, atol=1e-12)  # a rotating load averages out
+    assert mean[4] == 1.0
+
+
+def test_describe_is_a_flat_record():
+    record = BladeDamage.from_loss_of_effectiveness(0.146).describe()
+    assert record["loss_of_effectiveness"] == pytest.approx(0.146)
+    assert all(isinstance(value, (int, float, bool, str)) for value in record.values())
+    assert BladeDamage(0.0).describe()["centre_of_lost_lift_m"] == 0.0
+
+
 # ---------------------------------------------------------------------- bad input
 
 @pytest.mark.parametrize("options, match", [

@@ -543,7 +543,11 @@ class BladeDamage:
         return coefficients
 
     def hover_loads(self, parameters: QuadrotorParameters = QuadrotorParameters()) -> dict[str, float]:
-        """Load amplitudes at the damaged rotor's trimmed hover speed (a summary for reports)."""
+        """1P load amplitudes at the damaged rotor's trimmed hover speed (a summary for reports).
+
+        The speed is `hover_speed_ratio()` times the healthy hover speed of `parameters`, i.e. with
+        the cut blade's torque fraction in the yaw balance.
+        """
         omega = parameters.hover_rotor_speed() * self.hover_speed_ratio()
         coefficients = self.load_coefficients(parameters)
         weight = parameters.mass * parameters.gravity
@@ -553,6 +557,23 @@ class BladeDamage:
                 "moment_n_m": coefficients[0, MOMENT] * omega ** 2,
                 "moment_fraction_of_weight_times_arm": coefficients[0, MOMENT] * omega ** 2 / (weight * parameters.arm),
                 "mass_force_n": self.imbalance_kg_m() * omega ** 2 if self.mass else 0.0}
+
+    def describe(self, parameters: QuadrotorParameters = QuadrotorParameters()) -> dict[str, float | int | bool | str]:
+        """Flat record of the damage and everything derived from it (for tables and episode metadata)."""
+        centre = self.centre_of_lost_lift_m()
+        record = {"cut_fraction": self.cut_fraction, "cut_length_m": self.cut_fraction * self.propeller.radius_m,
+                  "blades_cut": self.blades_cut, "rotor": self.rotor, "mass": self.mass,
+                  "aerodynamic": self.aerodynamic, "ripple": self.ripple,
+                  "harmonic_2": self.harmonics[0], "harmonic_3": self.harmonics[1],
+                  "loss_of_effectiveness": self.loss_of_effectiveness("thrust"),
+                  "loss_of_effectiveness_rotor_speed": self.loss_of_effectiveness("rotor_speed"),
+                  "thrust_fraction": self.thrust_fraction(), "torque_fraction": self.torque_fraction(),
+                  "lost_lift_fraction": self.lost_lift_fraction(),
+                  "centre_of_lost_lift_m": centre if math.isfinite(centre) else 0.0,
+                  "removed_mass_kg": self.removed_mass_kg(), "imbalance_kg_m": self.imbalance_kg_m(),
+                  "ripple_per_advance_ratio": self.ripple_per_advance_ratio()}
+        record.update({f"hover_{key}": float(value) for key, value in self.hover_loads(parameters).items()})
+        return record
 
 
 def mass_imbalance_coefficients(imbalance_kg_m: float) -> np.ndarray:
