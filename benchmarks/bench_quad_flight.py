@@ -1,20 +1,29 @@
-"""Speed of the quadrotor study: a 20 s flight's real-time factor, and the LOE sweep's wall time.
+"""Speed of a quadrotor flight: the compiled loop against a bare mj_step loop, the Python path, and the LOE sweep.
 
-The flight is timed on one core; the sweep with ``--jobs 2``.
+Printed in one run, as medians of `--repeats` interleaved repeats (so a busy machine slows all
+of them alike), for 20 s flights at 250 Hz (hover and lemniscate, LOE 0):
 
-Targets (the issue): at least 100x real time per flight; the 1,500-flight sweep in at most 10
-minutes.  The flight figure is the median of `--repeats` flights per trajectory (LOE 0), split
-into the plant's step, the controller's act and the rest of the loop (task, logging, AC1).  The
-sweep figure times `experiments/quad_loe_sweep.py` with `--seeds N` into a fresh temp folder and
-scales it linearly to 1,500 flights (`--sweep-seeds 100` times the real thing).  Timings on a
-shared machine are pessimistic; the load average is printed beside them.
+- the floor: a bare Python loop of `mujoco.mj_step` over the same model the compiled flight flies
+  (the scene without hub-load actuators, 250 Hz RK4, from the hover keyframe), 5,000 steps;
+- the compiled flight (`mjcsd.flight.fly_compiled`, everything from building the model to the
+  record with its AC1) and its ratio to the floor (target <= 1.25x), and its real-time factor;
+- the Python path (`fly_built(build_flight(...))`) for comparison;
+- a 20 s flight with blade vibration (`BladeImbalance` on rotor 3, 20 % LOE, 4 kHz physics):
+  real-time factor (target >= 20x) and its ratio to a bare 4 kHz loop on its model;
+- once, the compile cost of a first run: a fresh process with an empty numba cache
+  (`NUMBA_CACHE_DIR`) flies one short flight, against a second process that loads the cache
+  (target < 30 s);
+- with `--sweep-seeds N` (default 4), `experiments/quad_loe_sweep.py --seeds N --jobs J` into
+  a fresh folder, scaled linearly to the 1,500-flight sweep (`--sweep-seeds 100` is the real one;
+  target <= 2 min).
 
-    python benchmarks/bench_quad_flight.py [--repeats 3] [--sweep-seeds 4] [--jobs 2]     (--sweep-seeds 0: flights only)
+    python benchmarks/bench_quad_flight.py [--repeats 5] [--python-repeats 2] [--sweep-seeds 4] [--jobs 2]
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import statistics
 import subprocess
@@ -23,49 +32,93 @@ import tempfile
 import time
 from pathlib import Path
 
+import mujoco
+
 from mjcsd.cli import non_negative_int, positive_int
+from mjcsd.flight import fly_compiled
+from mjcsd.flight.loop import _base_model
 from mjcsd.studies import quadrotor as study
+from mjcsd.systems.quadrotor import PHYSICS_RATE_HZ, PHYSICS_RATE_WITH_VIBRATION_HZ, BladeImbalance
+from mjcsd.systems.quadrotor_parameters import QuadrotorParameters
 
 ROOT = Path(__file__).resolve().parents[1]
 FLIGHT_S = 20.0
 SWEEP_FLIGHTS = 1500  # 3 trajectories x 5 LOE x 100 seeds
 
 
-class _Timed:
-    """Wraps a method and adds up its wall time."""
-
-    def __init__(self, method):
-        self.method, self.seconds = method, 0.0
-
-    def __call__(self, *args, **kwargs):
-        started = time.perf_counter()
-        try:
-            return self.method(*args, **kwargs)
-        finally:
-            self.seconds += time.perf_counter() - started
-
-
-def time_flight(trajectory: str, seed: int) -> dict[str, float]:
-    flight = study.build_flight(study.FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S))
-    step = flight.plant.step = _Timed(flight.plant.step)
-    act = flight.controller.act = _Timed(flight.controller.act)
+def bare_loop(physics_rate_hz: float, damage_actuators: tuple) -> float:
+    """Wall seconds of a Python loop of mj_step over FLIGHT_S simulated seconds."""
+    model = copy.copy(_base_model(QuadrotorParameters(), physics_rate_hz, damage_actuators))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    steps = int(round(FLIGHT_S * physics_rate_hz))
+    step = mujoco.mj_step
     started = time.perf_counter()
-    record = study.fly_built(flight, seed)
-    wall = time.perf_counter() - started
-    simulated = float(record.time[-1])
-    return {"wall_s": wall, "real_time_factor": simulated / wall, "plant_s": step.seconds,
-            "controller_s": act.seconds, "rest_s": wall - step.seconds - act.seconds, "outcome": record.outcome}
+    for _ in range(steps):
+        step(model, data)
+    return time.perf_counter() - started
 
 
-def bench_flights(repeats: int) -> None:
-    print(f"one {FLIGHT_S:g} s flight, one process (median of {repeats}); load average {os.getloadavg()[0]:.1f}")
-    print(f"{'trajectory':<12}{'wall [s]':>10}{'x real time':>13}{'plant [s]':>11}{'INDI [s]':>10}{'rest [s]':>10}")
-    for trajectory in ("hover", "lemniscate", "spiral"):
-        runs = [time_flight(trajectory, seed) for seed in range(repeats)]
-        median = {key: statistics.median(run[key] for run in runs)
-                  for key in ("wall_s", "real_time_factor", "plant_s", "controller_s", "rest_s")}
-        print(f"{trajectory:<12}{median['wall_s']:>10.3f}{median['real_time_factor']:>13.1f}"
-              f"{median['plant_s']:>11.3f}{median['controller_s']:>10.3f}{median['rest_s']:>10.3f}")
+def timed(function) -> float:
+    started = time.perf_counter()
+    function()
+    return time.perf_counter() - started
+
+
+def compile_cost() -> None:
+    """One short flight in a fresh process with an empty numba cache, then again with that cache."""
+    script = ("import time; t = time.perf_counter()\n"
+              "from mjcsd.flight import fly_compiled\n"
+              "from mjcsd.studies.quadrotor import FlightConfig\n"
+              "fly_compiled(FlightConfig(duration_s=0.1), 0)\n"
+              "first = time.perf_counter() - t; t = time.perf_counter()\n"
+              "fly_compiled(FlightConfig(duration_s=0.1), 0)\n"
+              "print(first, time.perf_counter() - t)\n")
+    with tempfile.TemporaryDirectory(prefix="bench_numba_cache_") as cache:
+        environment = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        runs = []
+        for _ in range(2):
+            output = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=environment, check=True,
+                                    capture_output=True, text=True).stdout.split()
+            runs.append((float(output[0]), float(output[1])))
+    (fresh, warm), (cached, _) = runs
+    print(f"first run after install (empty numba cache): imports + compile + a 0.1 s flight {fresh:.1f} s "
+          f"(target < 30 s); with the cache: {cached:.2f} s; a warm 0.1 s flight {warm * 1e3:.1f} ms")
+
+
+def bench_flights(repeats: int, python_repeats: int) -> None:
+    print(f"20 s flights, one process, medians of {repeats} interleaved repeats; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    fly_compiled(study.FlightConfig(duration_s=0.1), 0)  # loads (or compiles) the kernels
+    bare = []
+    compiled = {"hover": [], "lemniscate": []}
+    for seed in range(repeats):
+        bare.append(bare_loop(PHYSICS_RATE_HZ, ()))
+        for trajectory in compiled:
+            config = study.FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
+            compiled[trajectory].append(timed(lambda: fly_compiled(config, seed)))
+    floor = statistics.median(bare)
+    print(f"{'':<34}{'wall [ms]':>10}{'x bare loop':>13}{'x real time':>13}")
+    print(f"{'bare Python mj_step loop, 250 Hz':<34}{floor * 1e3:>10.1f}{1.0:>13.2f}{FLIGHT_S / floor:>13.0f}")
+    for trajectory, times in compiled.items():
+        wall = statistics.median(times)
+        print(f"{'compiled flight, ' + trajectory:<34}{wall * 1e3:>10.1f}{wall / floor:>13.2f}{FLIGHT_S / wall:>13.0f}")
+    for trajectory in compiled if python_repeats else ():
+        config = study.FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
+        times = [timed(lambda: study.fly_built(study.build_flight(config), seed)) for seed in range(python_repeats)]
+        wall = statistics.median(times)
+        print(f"{'Python path, ' + trajectory:<34}{wall * 1e3:>10.1f}{wall / floor:>13.2f}{FLIGHT_S / wall:>13.0f}")
+    print("  (target: compiled flight <= 1.25x the bare loop)")
+
+    vibration = study.FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, duration_s=FLIGHT_S)
+    imbalance = BladeImbalance(rotor=3)
+    bare_fast, shaken = [], []
+    for seed in range(max(1, repeats // 2)):
+        bare_fast.append(bare_loop(PHYSICS_RATE_WITH_VIBRATION_HZ, (imbalance.rotor,)))
+        shaken.append(timed(lambda: fly_compiled(vibration, seed, damage=imbalance)))
+    floor_fast, wall = statistics.median(bare_fast), statistics.median(shaken)
+    print(f"blade vibration, 4 kHz physics, 20 % LOE hover: {wall:.2f} s, {FLIGHT_S / wall:.0f}x real time "
+          f"(target >= 20x); {wall / floor_fast:.2f}x a bare 4 kHz mj_step loop on its model ({floor_fast:.2f} s)")
 
 
 def bench_sweep(seeds: int, jobs: int) -> None:
@@ -80,17 +133,22 @@ def bench_sweep(seeds: int, jobs: int) -> None:
     scaled = wall * SWEEP_FLIGHTS / flights
     print(f"LOE sweep, {flights} flights of {FLIGHT_S:g} s with --jobs {jobs}: {wall:.1f} s "
           f"({flights / wall:.2f} flights/s; load average {load:.1f} at the start)")
-    print(f"  scaled to {SWEEP_FLIGHTS} flights: {scaled / 60:.1f} min (target <= 10 min)")
+    print(f"  scaled to {SWEEP_FLIGHTS} flights: {scaled / 60:.1f} min (target <= 2 min)")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=positive_int, default=3, help="flights per trajectory (default 3)")
+    parser.add_argument("--repeats", type=positive_int, default=5, help="compiled flights and bare loops (default 5)")
+    parser.add_argument("--python-repeats", type=non_negative_int, default=2,
+                        help="Python-path flights per trajectory (default 2)")
     parser.add_argument("--sweep-seeds", type=non_negative_int, default=4,
                         help="seeds per condition of the timed sweep (default 4: 60 flights; 0 skips it)")
     parser.add_argument("--jobs", type=positive_int, default=2, help="sweep jobs (default 2)")
+    parser.add_argument("--no-compile-cost", action="store_true", help="skip the fresh-cache compile measurement")
     args = parser.parse_args()
-    bench_flights(args.repeats)
+    if not args.no_compile_cost:
+        compile_cost()
+    bench_flights(args.repeats, args.python_repeats)
     if args.sweep_seeds:
         bench_sweep(args.sweep_seeds, args.jobs)
 

@@ -66,15 +66,32 @@ def controller_description(parameters, limits, indi_config, control_dt: float) -
 
 
 @functools.lru_cache(maxsize=16)
-def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators: bool) -> mujoco.MjModel:
-    """The flight's model as the plant compiles it (sensors and constraints off); each flight
-    flies a copy (a copy costs ~0.1 ms, compiling the spec ~20 ms)."""
+def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators) -> mujoco.MjModel:
+    """The flight's model as the plant compiles it (sensors and constraints off)."""
     model = load_model(parameters, physics_rate_hz, damage_actuators=damage_actuators)
     # As `QuadrotorPlant`: the paper's sensing is noise on the state, not MuJoCo's IMU sensors,
     # and free flight has no constraints.
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
     return model
+
+
+@functools.lru_cache(maxsize=16)
+def _flight_model(parameters: QuadrotorParameters, physics_rate_hz: float,
+                  damage_actuators: tuple) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """A model and data this process's flights reuse (compiling the spec costs ~20 ms, a copy and
+    a new MjData ~2 ms, a 20 s flight ~60 ms).  A flight changes nothing in the model but the
+    thrust actuators' gears, which every flight sets at its reset, and resets the data from the
+    keyframe; the kernel holds the GIL, so no two flights of a process share them at once."""
+    model = copy.copy(_base_model(parameters, physics_rate_hz, damage_actuators))
+    return model, mujoco.MjData(model)
+
+
+@functools.lru_cache(maxsize=64)
+def _packed_indi(parameters, limits, indi_config, control_dt: float) -> np.ndarray:
+    from mjcsd.control.indi_kernel import pack_indi
+
+    return pack_indi(parameters, limits, indi_config, control_dt)
 
 
 def _damage_coefficients(damage) -> np.ndarray:
@@ -119,7 +136,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         raise CompiledLoopUnavailable(
             f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.fly_built")
     from mjcsd.flight import kernel
-    from mjcsd.control.indi_kernel import new_indi_state, pack_indi
+    from mjcsd.control.indi_kernel import new_indi_state
     from mjcsd.studies.quadrotor import (LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M, ATTITUDE_LIMIT_DEG,
                                          ROTOR_INDICATOR, TRACKED, FlightConfig)
 
@@ -153,18 +170,16 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         raise ValueError(f"duration_s={config.duration_s} is shorter than one control step")
 
     # ---- the model, with only the actuators this flight uses, reset as `QuadrotorPlant.reset` does
-    model = copy.copy(_base_model(parameters, physics_rate_hz, damage is not None))
-    data = mujoco.MjData(model)
+    damaged = tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:2] != 0.0))
+    model, data = _flight_model(parameters, physics_rate_hz, damaged)
     actuator = functools.partial(mujoco.mj_name2id, model, mujoco.mjtObj.mjOBJ_ACTUATOR)
     rotor_actuators = np.array([[actuator(THRUST_ACTUATORS[i]), actuator(THRUST_CROSS_ACTUATORS[i]),
                                  actuator(THRUST_SQUARE_ACTUATORS[i])] for i in range(4)], dtype=np.int64)
     lag_adr = model.actuator_actadr[rotor_actuators[:, 1:]].astype(np.int64)
     damage_ids = np.full((4, 4), -1, dtype=np.int64)
-    if damage is not None:
-        for i in range(4):
-            if np.any(coefficients[i, :, 0:2] != 0.0):
-                names = IMBALANCE_ACTUATORS[i] + MOMENT_ACTUATORS[i]
-                damage_ids[i] = [actuator(name) for name in names]
+    for rotor in damaged:
+        names = IMBALANCE_ACTUATORS[rotor - 1] + MOMENT_ACTUATORS[rotor - 1]
+        damage_ids[rotor - 1] = [actuator(name) for name in names]
     lambdas = config.effectiveness_per_rotor()
     gear_healthy = np.array([_rotor_gear(parameters, i, 1.0) for i in range(4)])
     gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
@@ -187,7 +202,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     noise_size = 12 if telemetry is None else 16
     rng = np.random.default_rng(seed)
     noise = rng.standard_normal((steps + 1) * noise_size).reshape(steps + 1, noise_size)
-    indi_params = pack_indi(parameters, limits, indi_config, control_dt)
+    indi_params = _packed_indi(parameters, limits, indi_config, control_dt).copy()
     indi_state = new_indi_state(indi_params)
 
     settings = np.zeros(kernel.N_SETTINGS)
@@ -227,8 +242,9 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     decay_mid = np.exp(-t_mid / parameters.motor_tau)
     substep_times = np.vstack([t_mid, decay_mid, 1.0 - decay_mid])
 
-    log = np.zeros((steps, kernel.LOG_WIDTH))
-    monitored = np.zeros((steps, 4))
+    log = np.empty((steps, kernel.LOG_WIDTH))
+    log[:, kernel.L_RATES_FILTERED:] = 0.0  # (kept 0 without a gyro filter)
+    monitored = np.empty((steps, 4))
     info = np.zeros(2)
     code, rows = kernel.run_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,

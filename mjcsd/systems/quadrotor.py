@@ -246,13 +246,14 @@ def _euler_from_quaternion(w: float, x: float, y: float, z: float) -> list[float
 
 
 def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
-               physics_rate_hz: float = PHYSICS_RATE_HZ, *, damage_actuators: bool = True,
+               physics_rate_hz: float = PHYSICS_RATE_HZ, *, damage_actuators=True,
                lag_actuators: bool = True, integrator: str = "RK4") -> mujoco.MjModel:
     """Compile `assets/scene.xml` with mass, inertia, rotor coefficients, tau and gravity from `parameters`.
 
-    `damage_actuators` False leaves out the hub-load actuators (``rotorN_imbalance_x/_y``,
-    ``rotorN_moment_x/_y``): a flight without blade damage does not pay for them (about 20 % of
-    `mj_step`, measured, though they only ever add zeros).  `lag_actuators` False leaves out the
+    `damage_actuators`: True keeps every rotor's hub-load actuators (``rotorN_imbalance_x/_y``,
+    ``rotorN_moment_x/_y``), False none, or a collection of rotor numbers (1..4) keeps only
+    theirs: a flight without blade damage does not pay for them (about 20 % of `mj_step`,
+    measured, though they only ever add zeros).  `lag_actuators` False leaves out the
     two filter actuators per rotor (``rotorN_thrust_cross/_square``), for a loop that sets the
     plain thrust actuator every substep instead (`mjcsd.flight`); `integrator` is MuJoCo's
     ("RK4", "Euler", "implicit", "implicitfast").
@@ -266,9 +267,15 @@ def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
     spec.option.timestep = 1.0 / physics_rate_hz
     spec.option.gravity = [0.0, 0.0, -parameters.gravity]
     spec.option.integrator = integrators[integrator]
+    if damage_actuators is True or damage_actuators is False:
+        kept = (1, 2, 3, 4) if damage_actuators else ()
+    else:
+        kept = tuple(damage_actuators)
+        if not set(kept) <= {1, 2, 3, 4}:
+            raise ValueError(f"damage_actuators must be True, False or rotor numbers 1..4, got {damage_actuators!r}")
     removed = []
-    if not damage_actuators:
-        removed += [name for pair in IMBALANCE_ACTUATORS + MOMENT_ACTUATORS for name in pair]
+    for rotor in set((1, 2, 3, 4)) - set(kept):
+        removed += list(IMBALANCE_ACTUATORS[rotor - 1] + MOMENT_ACTUATORS[rotor - 1])
     if not lag_actuators:
         removed += list(THRUST_CROSS_ACTUATORS + THRUST_SQUARE_ACTUATORS)
     for name in removed:
@@ -364,7 +371,8 @@ class QuadrotorPlant:
         # (b0, b1, b2, a1, a2) at the physics rate; raises if the cut-off is past its Nyquist rate.
         self._filter_coefficients = None if gyro_filter is None else gyro_filter.coefficients(self.physics_rate_hz)
 
-        self.model = load_model(parameters, self.physics_rate_hz, damage_actuators=vibration is not None)
+        self.model = load_model(parameters, self.physics_rate_hz,
+                                damage_actuators=() if vibration is None else (vibration.rotor,))
         # The paper's sensing is noise on the state, not an IMU: skip the IMU sensors (a quarter
         # of the step's cost).  Clear the flag to read body_gyro / body_linacc / body_quat.
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
