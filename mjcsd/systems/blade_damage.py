@@ -101,8 +101,9 @@ class PropellerModel:
     Indiflight profile assumes (tudelft/indiflightSupport,
     Documentation/Drones/CineRat/MTKS_CineRat_profile.txt: indi_act_hover_rpm = 20000).  The
     cut that gives a loss depends on the pitch only mildly: from 1.6 to 3 inch the one-blade
-    cut for the paper's 14.6 % LOE goes from 0.40 to 0.35 R, for 21.5 % from 0.71 to 0.56 R.  (De Alvear's measured twist, 26.39 -> 4.46 deg, is a much
-    flatter tip; `twists_deg` takes any station-wise twist instead of `pitch_m`.)
+    cut for the paper's 14.6 % LOE goes from 0.40 to 0.35 R, for 21.5 % from 0.71 to 0.56 R.
+    (De Alvear's measured twist, 26.39 -> 4.46 deg, has a much flatter tip; `twists_deg` takes
+    any station-wise twist instead of `pitch_m`.)
 
     Aerodynamics (estimates, not measured for this propeller): lift slope a = 5.7 /rad (0.9 x
     2 pi, a thin cambered section at the Reynolds numbers of 1e4-5e4 a 3-inch tip sees), profile
@@ -538,7 +539,7 @@ class BladeDamage:
             for amplitude, phase in ((FORCE, FORCE_PHASE), (MOMENT, MOMENT_PHASE), (RIPPLE, RIPPLE_PHASE)):
                 if fraction > 0 and coefficients[0, amplitude] > 0:
                     coefficients[row, amplitude] = fraction * coefficients[0, amplitude]
-                    # A load concentrated at the cut blade: its harmonics peak where the 1P does.
+                    # A chosen convention (not derived): the hP line peaks where the 1P line does.
                     coefficients[row, phase] = _wrap(harmonic * coefficients[0, phase])
         return coefficients
 
