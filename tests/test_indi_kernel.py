@@ -101,6 +101,33 @@ def test_random_sequences_equal_the_python_controller(config):
     assert bound_rotors > steps // 4
 
 
+def test_hypot_equals_pythons():
+    """The kernel's hypot (the tilt limit's horizontal force) against CPython's math.hypot."""
+    rng = np.random.default_rng(1)
+    n = 100_000
+    x = rng.normal(size=n) * 10.0 ** rng.uniform(-30, 30, n)
+    y = rng.normal(size=n) * 10.0 ** rng.uniform(-30, 30, n)
+    special = [0.0, -0.0, 1.0, -3.0, 1e-300, 3e-305, 1e300, 1.7e308, math.inf, -math.inf]
+    pairs = list(zip(x.tolist(), y.tolist())) + list(itertools.product(special, repeat=2))
+    for a, b in pairs:
+        assert indi_kernel.hypot(a, b) == math.hypot(a, b), (a, b)
+    assert math.isnan(indi_kernel.hypot(math.nan, 1.0)) and indi_kernel.hypot(math.nan, math.inf) == math.inf
+
+
+def test_tilt_prioritised_error_equals_the_python_function():
+    """The attitude error on random attitude pairs, tilt errors up to 180 deg included."""
+    from mjcsd.control.indi import tilt_prioritised_error
+    rng = np.random.default_rng(2)
+    flip = Rotation.from_rotvec([math.pi, 0.0, 0.0]).as_matrix()  # a 180 deg tilt error
+    for k in range(3000):
+        rotation = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
+        desired = (rotation @ flip if k % 100 == 0 else
+                   Rotation.random(random_state=rng.integers(2**31)).as_matrix())
+        expected = tilt_prioritised_error(rotation, desired)
+        got = indi_kernel._tilt_prioritised_error(rotation.ravel(), desired.ravel())
+        np.testing.assert_allclose(got, expected, rtol=RTOL, atol=1e-15)
+
+
 @pytest.mark.parametrize("allocation", ["yaw_last", "least_squares"])
 def test_allocations_equal_the_python_allocations(allocation):
     """Demands from hover to far past the rotors' limits, through both classes' public methods."""

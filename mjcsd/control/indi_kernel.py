@@ -42,10 +42,14 @@ rounds the same; Python's `min`/`max` keep the first of equal values, and so do 
   20,000 random rotation pairs, while a plain multiply-then-add loop differed in 97 % of them),
   so the kernel does the same with `fused_multiply_add`.  A BLAS that sums otherwise gives
   results that differ in the last bits.
-- `math.hypot` (the horizontal force in the tilt limit) is CPython's own algorithm in Python and
-  the C library's `hypot` in numba; they differ in the last bit for about 0.2 % of arguments
-  (measured, 200,000 random pairs).  It only matters when the tilt limit is active, and the
-  difference is one rounding of the tilt-limited force.
+- `math.hypot` (the horizontal force in the tilt limit) is CPython's own, nearly always correctly
+  rounded algorithm in Python, and the C library's `hypot` in numba; those two differ in the last
+  bit for about 0.6 % of arguments (measured, 6 million random pairs), which made 16 of 24,000
+  random tilt-limited calls differ by up to 4e-15.  The kernel uses `hypot` below instead:
+  sqrt(x^2 + y^2) with Borges' fused-multiply-add correction (C. F. Borges, "An improved
+  algorithm for hypot(a, b)", arXiv:1904.09481, 2019, the "fused" variant), correctly rounded
+  in all but rare cases by Borges' analysis, and equal to Python's on all of those 6 million
+  pairs and the tests' special values.
 
 Everything else (sqrt, sin, cos, the divisions) is correctly rounded or the same C library call
 on both sides, and numba does not contract multiply-adds without fastmath (not used).  Measured
@@ -328,6 +332,36 @@ def fused_multiply_add(typingctx, a, b, c):
 
 
 _fused_multiply_add = fused_multiply_add  # the name mjcsd.flight.kernel imports
+
+
+@numba.njit(cache=True)
+def hypot(x, y):
+    """sqrt(x^2 + y^2), without overflow and (nearly always) correctly rounded: Python's
+    `math.hypot` to the bit in the tests (Borges 2019, module docstring).
+
+    The root of fma(x, x, y^2), then one Newton-like step h - (h^2 - x^2 - y^2) / (2 h) with the
+    residual formed exactly by fused multiply-adds; the arguments are first scaled by a power of
+    two (exact) to put the larger in [0.5, 1).  inf if either is infinite, else NaN if either is.
+    """
+    x, y = abs(x), abs(y)
+    if math.isinf(x) or math.isinf(y):
+        return math.inf
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    if x < y:
+        x, y = y, x
+    if y == 0.0:
+        return x
+    unscale = 1.0
+    if x < 1e-300:  # so tiny that 1 / x would overflow: bring it up first (exactly)
+        x, y, unscale = x * 2.0**600, y * 2.0**600, 2.0**-600
+    scale = math.ldexp(1.0, -math.frexp(x)[1])
+    x, y = x * scale, y * scale
+    h = math.sqrt(fused_multiply_add(x, x, y * y))
+    h_squared, x_squared = h * h, x * x
+    residual = (fused_multiply_add(-y, y, h_squared - x_squared) + fused_multiply_add(h, h, -h_squared)
+                - fused_multiply_add(x, x, -x_squared))  # h^2 - x^2 - y^2
+    return (h - residual / (2.0 * h)) / scale * unscale
 
 
 @numba.njit(cache=True)
@@ -639,7 +673,7 @@ def indi_step(params, state, measurement, reference, command):
     fz = _py_min(reference[R_ACCELERATION + 2] + kv * (
         reference[R_VELOCITY + 2] + kp * (reference[R_POSITION + 2] - pz) - vz) - gravity,
         -params[P_MIN_VERTICAL_SPECIFIC_FORCE])
-    horizontal = math.hypot(fx, fy)
+    horizontal = hypot(fx, fy)
     horizontal_limit = -fz * params[P_TAN_MAX_TILT]
     if horizontal > horizontal_limit:  # tilt limit: give up horizontal acceleration first
         fx, fy = fx * horizontal_limit / horizontal, fy * horizontal_limit / horizontal
