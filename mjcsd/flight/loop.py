@@ -94,6 +94,22 @@ def _packed_indi(parameters, limits, indi_config, control_dt: float) -> np.ndarr
     return pack_indi(parameters, limits, indi_config, control_dt)
 
 
+@functools.lru_cache(maxsize=32)
+def _reference_table(trajectory, steps: int, control_dt: float) -> np.ndarray:
+    """The reference at t = k control_dt, k = 0..steps (`sample_table`), kept for the next flight
+    of the same trajectory (a sweep flies each one with many seeds)."""
+    table = sample_table(trajectory, control_dt * np.arange(steps + 1))
+    table.flags.writeable = False
+    return table
+
+
+@functools.lru_cache(maxsize=32)
+def _configured_trajectory(name: str, speed_reading: str, climb_rate_m_s):
+    from mjcsd.studies.quadrotor import FlightConfig
+
+    return FlightConfig(trajectory=name, speed_reading=speed_reading, climb_rate_m_s=climb_rate_m_s).make_trajectory()
+
+
 def _damage_coefficients(damage) -> np.ndarray:
     """(4, 3, 6) per-rotor hub-load coefficients (`mjcsd.flight.kernel` docstring) of `damage`."""
     coefficients = np.zeros((4, 3, 6))
@@ -154,7 +170,8 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     coefficients = _damage_coefficients(damage)
     limits = config.rotor_limits()
     indi_config = config.indi_config()
-    trajectory = trajectory if trajectory is not None else config.make_trajectory()
+    if trajectory is None:
+        trajectory = _configured_trajectory(config.trajectory, config.speed_reading, config.climb_rate_m_s)
     control_dt = 1.0 / CONTROL_RATE_HZ
     if physics_rate_hz is None:
         physics_rate_hz = PHYSICS_RATE_HZ if damage is None and gyro_filter is None else PHYSICS_RATE_WITH_VIBRATION_HZ
@@ -185,7 +202,10 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
     fault_active = config.fault_start_s <= 0.0
 
-    references = sample_table(trajectory, control_dt * np.arange(steps + 1))
+    try:
+        references = _reference_table(trajectory, steps, control_dt).copy()
+    except TypeError:  # a trajectory that cannot be hashed: not kept
+        references = sample_table(trajectory, control_dt * np.arange(steps + 1))
     mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
     data.qpos[0:3] = ned_to_world(references[0, 0:3])
     yaw = float(references[0, 12])
