@@ -37,11 +37,11 @@ rounds the same; Python's `min`/`max` keep the first of equal values, and so do 
 `_py_max`).  Two of its operations are not plain IEEE arithmetic and are matched as follows:
 
 - `rotation.T @ desired_rotation` (the attitude error) is numpy's matmul, which hands a 3 x 3
-  product to OpenBLAS's dgemm.  On x86-64 with FMA its small-matrix kernels form each element as
-  a fused multiply-add chain over k = 0, 1, 2 (measured on the development machine: bit-equal on
-  20,000 random rotation pairs, while a plain multiply-then-add loop differed in 97 % of them),
-  so the kernel does the same with `fused_multiply_add`.  A BLAS that sums otherwise gives
-  results that differ in the last bits.
+  product to OpenBLAS's dgemm, whose kernel on the development machine (x86-64 with AVX-512 and
+  FMA, numpy 2.4's OpenBLAS 0.3.31) forms each element as a fused multiply-add chain over
+  k = 0, 1, 2 from 0: measured bit-equal on 20,000 random rotation pairs, where a plain
+  multiply-then-add loop differed in 97 % of them.  The kernel does the same with
+  `fused_multiply_add`.  A BLAS that sums otherwise makes the two differ in the last bits.
 - `math.hypot` (the horizontal force in the tilt limit) is CPython's own, nearly always correctly
   rounded algorithm in Python, and the C library's `hypot` in numba; those two differ in the last
   bit for about 0.6 % of arguments (measured, 6 million random pairs), which made 16 of 24,000
