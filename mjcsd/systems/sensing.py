@@ -271,7 +271,13 @@ def gyro_chain_response(profile: IndiflightProfile, f_hz, motor_hz, physics_rate
 
 @numba.njit(cache=True)
 def _update_notch(params, state, motor, harmonic, motor_hz):
-    """Betaflight's rpmFilterUpdate for one notch (the same coefficients serve all three axes)."""
+    """Betaflight's rpmFilterUpdate for one notch (the same coefficients serve all three axes).
+
+    A non-finite motor frequency (a diverged flight) leaves the notch as it was, so the gyro
+    chain itself stays finite.
+    """
+    if not (-math.inf < motor_hz < math.inf):
+        return
     centre = (harmonic + 1) * motor_hz
     if centre < params[G_MIN_HZ]:
         centre = params[G_MIN_HZ]
