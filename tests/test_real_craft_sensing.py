@@ -45,7 +45,7 @@ def phasors(t, y, freqs):
 
 
 @pytest.mark.parametrize("mount", [None, SoftMount(150.0, 0.08), SoftMount(350.0, 0.2)])
-@pytest.mark.parametrize("lpf_type", ["pt1", "biquad"])
+@pytest.mark.parametrize("lpf_type", ["pt1", "pt2", "pt3", "biquad"])
 def test_chain_gain_and_phase_equal_the_product_of_stage_responses(mount, lpf_type):
     prof = IndiflightProfile(soft_mount=mount, gyro_lpf1_type=lpf_type)
     freqs = [176.0, 7.0]  # the propeller line and a slow manoeuvre
@@ -277,6 +277,17 @@ def test_lost_frames_hold_the_last_value_and_count():
                 last = rows[i, m]
     again, _, _ = run_telemetry(prof, speeds, normals, uniforms)
     np.testing.assert_array_equal(rows, again)
+
+
+def test_stopped_rotor_reports_zero_and_unquantised_periods_still_decode():
+    speeds = np.array([[0.0, 1104.0, 1500.0, 800.0]] * 3)
+    rows, hz, _ = run_telemetry(IndiflightProfile(), speeds, np.zeros((3, 4)), np.ones((3, 4)))
+    assert rows[-1, 0] == 0.0 and hz[-1, 0] == 0.0 and rows[-1, 4] == 0.0
+    # no period quantisation and no jitter: only the firmware's eRPM/100 rounding is left
+    exact = dataclasses.replace(IndiflightProfile(), telemetry_quantise=False, telemetry_period_jitter_us=0.0)
+    rows, _, _ = run_telemetry(exact, speeds, np.zeros((3, 4)), np.ones((3, 4)))
+    unit = 100 / 60 / 6 * 2 * math.pi
+    np.testing.assert_allclose(rows[-1, 1:4], np.floor(speeds[0, 1:] / unit + 0.5) * unit, rtol=1e-12)
 
 
 def test_log_rotor_speeds_choice_and_rounding():
