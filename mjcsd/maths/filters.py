@@ -14,8 +14,9 @@ Coefficient convention
     a section with ``b1 = b2 = a2 = 0``.  A cascade is a 2-D array of shape (n, 5), sections
     applied in row order.  `to_sos` converts to scipy's (n, 6) ``sos`` layout.
 
-Designs and their sources (read, not copied: ``src/main/common/filter.c`` in both
-``betaflight/betaflight`` and ``tudelft/indiflight``, which are the same there)
+Designs and their sources (read, not copied: ``src/main/common/filter.c`` in
+``tudelft/indiflight`` and ``betaflight/betaflight``; their PT1 and biquad formulas agree, and
+the stored Betaflight version predates PT2/PT3, which are read from Indiflight's)
 - `pt1_gain` / `pt1_lowpass`: Betaflight's PT1, ``state += k (input - state)`` with
   ``k = dT / (RC + dT)``, ``RC = 1 / (2 pi f_cut)``.  This is the backward-Euler discretisation
   of 1 / (1 + s RC) (tested against scipy's ``cont2discrete(..., method="backward_diff")``); its
