@@ -33,6 +33,17 @@ Signatures (stable; the flight loop calls exactly these)::
     resample_log(values, in_rate_hz, out_rate_hz, method, *, timestamps_s=None) -> np.ndarray
     log_rotor_speeds(omega_out_rows, profile) -> np.ndarray        # the blackbox's rounding/choice
     indi_sync_lowpass(profile) -> (b0, b1, b2, a1, a2)             # for pack_indi(rate_filter=...)
+    gyro_chain_response(profile, f_hz, motor_hz, physics_rate_hz) -> dict   # per-stage responses
+    rate_loop_stages(profile, f_hz, motor_hz, physics_rate_hz) -> dict      # phase budget stages
+    measure_gyro_paths(profile, f_hz, motor_hz, physics_rate_hz) -> dict    # kernels on a sine
+
+Feeding INDI: Indiflight's rate error uses out[6:9] (gyroADCf) while its angular-acceleration
+feedback differentiates out[3:6] (gyroADCafterRpm) and then applies the 15 Hz synchronous
+low-pass (`indi_sync_lowpass`).  A controller with one body-rate input has to pick one: out[3:6]
+keeps the INDI path as the firmware has it (the P term then misses the gyro low-pass, ~1.6 ms of
+lag at low frequency), out[6:9] adds the gyro low-pass's lag to the INDI path.  The rotor
+speeds INDI feeds back are omega_out[0:4] (it filters them itself), the blackbox's omega is
+omega_out[4:8].
 
 Firmware behaviour modelled (sources: ``tudelft/indiflight`` ``src/main/sensors/gyro.c``,
 ``gyro_filter_impl.c``, ``src/main/fc/core.c``, ``src/main/flight/rpm_filter.c``,
