@@ -104,8 +104,10 @@ class IndiflightProfile:
     """Indiflight's signal chain on a 3-inch quadrotor ("indiflight-3inch"); sources in brackets.
 
     Rates
-    - `gyro_rate_hz` 8000 Hz: gyro sampled at 8 kHz ([P]: logs' ``looptime`` 125 us; [G]
-      ``taskGyroSample``).
+    - `gyro_rate_hz` 8000 Hz: gyro sampled at 8 kHz (``gyroSetSampleRate`` in
+      ``src/main/drivers/accgyro/gyro_sync.c``: 8 kHz for the MPU6000 / ICM-426xx class of
+      chips a MATEKH743 carries (BMI270: 3.2 kHz); read in ``taskGyroSample`` [G]; TU Delft's
+      published CineRat logs give ``looptime`` 125 us).
     - `pid_process_denom` 4: filtering and INDI run every 4th gyro sample, 2 kHz ([P]
       ``pid_process_denom = 4``; [G] ``gyroFilterReady`` / ``gyro.targetLooptime``).  The gyro
       low-pass, the RPM notches and the telemetry low-pass all run at this 2 kHz rate on the
