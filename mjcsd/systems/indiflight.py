@@ -22,6 +22,10 @@ Sources (read with the search tools; no code taken):
   [I]  ``tudelft/indiflight`` ``src/main/flight/indi_init.c``, ``src/main/flight/indi.c``.
   [B]  ``tudelft/indiflight`` ``src/main/blackbox/blackbox.c``.
   [D]  ``tudelft/indiflight`` ``src/main/drivers/dshot.c``, ``src/main/drivers/accgyro/accgyro.h``.
+  [L]  the header of a published Indiflight 5.0.0 STM32H743 blackbox log of TU Delft's:
+       ``tudelft/indiflightSupport``
+       ``Documentation/Papers/Data/IMAV2024_ExperimentData/LOG00472.BFL`` (commit 44abf26,
+       logged 2024-06-12; removed from the repository later).
   [paper] Section IV (1000 Hz log resampled to 500 Hz), IV-A (D = 6, W = 48), III-B (250 Hz,
        D = 3, W = 24).
 
@@ -106,8 +110,11 @@ class IndiflightProfile:
     Rates
     - `gyro_rate_hz` 8000 Hz: gyro sampled at 8 kHz (``gyroSetSampleRate`` in
       ``src/main/drivers/accgyro/gyro_sync.c``: 8 kHz for the MPU6000 / ICM-426xx class of
-      chips a MATEKH743 carries (BMI270: 3.2 kHz); read in ``taskGyroSample`` [G]; TU Delft's
-      published CineRat logs give ``looptime`` 125 us).
+      chips a MATEKH743 carries (BMI270: 3.2 kHz); read in ``taskGyroSample`` [G]).  [L]
+      confirms: ``looptime:125``, ``pid_process_denom:4``, ``P interval:4`` (log at 500 Hz),
+      ``gyro_lpf1_type:0`` (PT1) at 100 Hz, ``gyro_lpf2_static_hz:0``, ``dyn_notch_count:0``,
+      RPM filter 3 / 500 / 60 / 50 / 150, ``motor_poles:12``, ``dshot_bidir:1``,
+      ``motor_output_limit:100``.
     - `pid_process_denom` 4: filtering and INDI run every 4th gyro sample, 2 kHz ([P]
       ``pid_process_denom = 4``; [G] ``gyroFilterReady`` / ``gyro.targetLooptime``).  The gyro
       low-pass, the RPM notches and the telemetry low-pass all run at this 2 kHz rate on the
