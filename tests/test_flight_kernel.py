@@ -225,26 +225,74 @@ def test_the_model_without_hub_load_actuators_flies_the_same_physics():
     np.testing.assert_array_equal(datas[0].qvel, datas[1].qvel)
 
 
-@pytest.mark.parametrize("harmonic", [1, 2, 3])
-def test_hub_loads_are_the_mean_of_the_rotating_load_over_a_substep(harmonic):
-    """Force and moment of harmonic h: the time average of F omega^2 (cos, sin)(h phi + phase)
-    over a substep in which phi advances by omega dt from phi0 (quadrature, scipy)."""
-    from mjcsd.flight.kernel import _hub_loads
+def test_rotor_mean_square_is_the_mean_of_omega_squared_over_the_substep():
+    """The MEAN_SQUARE thrust: the time average of (c + d e^(-t/tau))^2 over [t0, t0 + h] (scipy quad)."""
+    from mjcsd.flight.kernel import rotor_mean_square
 
-    coefficients = np.zeros((3, 6))
-    coefficients[harmonic - 1] = [7e-7, 3e-8, 0.0, 0.4, -1.1, 0.0]
-    omega, dt, phi0 = 1300.0, 1.0 / 4000.0, 0.7
-    out = np.zeros(4)
-    _hub_loads(coefficients, phi0 + 0.5 * omega * dt, omega, dt, out)
-    force, moment = coefficients[harmonic - 1, 0:2] * omega**2
-    phases = coefficients[harmonic - 1, 3:5]
+    c, d, tau, h = 1150.0, -240.0, 0.017, 1.0 / 8000.0
+    for t0 in (0.0, 3 * h, 0.0004):
+        expected = integrate.quad(lambda t: (c + d * math.exp(-t / tau)) ** 2, t0, t0 + h,
+                                  epsabs=0, epsrel=1e-13)[0] / h
+        assert rotor_mean_square(c, d, t0, h, tau) == pytest.approx(expected, rel=1e-12)
 
-    def mean(function):
-        return integrate.quad(lambda t: function(harmonic * (phi0 + omega * t)), 0.0, dt, epsabs=0, epsrel=1e-12)[0] / dt
 
-    expected = [force * mean(lambda a: math.cos(a + phases[0])), force * mean(lambda a: math.sin(a + phases[0])),
-                moment * mean(lambda a: math.cos(a + phases[1])), moment * mean(lambda a: math.sin(a + phases[1]))]
-    np.testing.assert_allclose(out, expected, rtol=1e-10, atol=1e-15)
+@pytest.mark.parametrize("mode", [0, 1], ids=["filter", "mean-square"])
+def test_damage_loads_go_to_the_hub_actuators_and_the_ripple_scales_the_thrust(mode):
+    """`_apply_damage` writes `hub_loads_in_wind` at the substep's midpoint (advance ratio and azimuth
+    from the body velocity) to the hub actuators and multiplies the rotor's thrust by 1 + ripple."""
+    from mjcsd.flight.kernel import MEAN_SQUARE, _apply_damage
+    from mjcsd.systems.blade_damage import BladeDamage, hub_loads_in_wind
+
+    damage = BladeDamage(0.2, rotor=2)
+    coefficients = np.zeros((4, 3, 6))
+    coefficients[1] = damage.load_coefficients()
+    assert coefficients[1, 0, 2] != 0.0  # this damage has a ripple
+    qpos = np.array([0.0, 0.0, 1.0, math.cos(0.2), 0.0, 0.0, math.sin(0.2)])  # yawed 0.4 rad
+    qvel = np.array([3.0, 1.0, 0.5, 0.0, 0.0, 0.0])
+    rotor_actuators = np.array([[0, 4, 8], [1, 5, 9], [2, 6, 10], [3, 7, 11]])
+    if mode == MEAN_SQUARE:
+        rotor_actuators[:, 1:] = -1
+    damage_ids = np.full((4, 4), -1)
+    damage_ids[1] = [12, 13, 14, 15]
+    ctrl = np.full(16, 2.0)
+    gear = np.ones((12, 6))
+    base_gear = np.arange(24.0).reshape(4, 6)
+    command, offset = np.full(4, 1100.0), np.full(4, 30.0)
+    angles, spin = np.array([0.1, 0.2, 0.3, 0.4]), np.array([1.0, -1.0, -1.0, 1.0])
+    tau, h, j = 0.017, 1.0 / 8000.0, 2
+    t_mid = (np.arange(4) + 0.5) * h
+    substep_times = np.vstack([t_mid, np.exp(-t_mid / tau), 1.0 - np.exp(-t_mid / tau)])
+    _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, coefficients, True,
+                  damage.propeller.radius_m, base_gear, command, offset, angles, spin, substep_times, tau, h,
+                  np.zeros(5), np.zeros(3))
+    omega = 1100.0 + 30.0 * substep_times[1, j]
+    phi = 0.2 - (1100.0 * t_mid[j] + 30.0 * tau * substep_times[2, j])
+    # body velocity: the world velocity turned back by the 0.4 rad yaw
+    vx, vy = 3.0 * math.cos(0.4) + 1.0 * math.sin(0.4), -3.0 * math.sin(0.4) + 1.0 * math.cos(0.4)
+    expected = np.zeros(5)
+    hub_loads_in_wind(coefficients[1], phi, omega, h, math.hypot(vx, vy) / (omega * damage.propeller.radius_m),
+                      math.atan2(vy, vx), expected)
+    np.testing.assert_allclose(ctrl[12:16], expected[:4], rtol=1e-12)
+    assert expected[4] != 1.0
+    if mode == MEAN_SQUARE:
+        assert ctrl[1] == pytest.approx(2.0 * expected[4], rel=1e-14) and ctrl[0] == 2.0
+        np.testing.assert_array_equal(gear, 1.0)
+    else:
+        for actuator in (1, 5, 9):
+            np.testing.assert_allclose(gear[actuator], base_gear[1] * expected[4], rtol=1e-14)
+        np.testing.assert_array_equal(gear[[0, 2, 3, 4, 6, 7, 8, 10, 11]], 1.0)
+
+
+def test_a_mass_only_blade_damage_flies_as_the_blade_imbalance_of_the_same_m_u_r_u():
+    from mjcsd.systems.blade_damage import BladeDamage
+
+    damage = BladeDamage(0.1, mass=True, aerodynamic=False, ripple=False, rotor=3)
+    imbalance = BladeImbalance(rotor=3, imbalance_mass_kg=damage.imbalance_kg_m() / 0.035, imbalance_radius_m=0.035)
+    config = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.15, duration_s=0.3)
+    first, second = fly_compiled(config, 2, damage=damage), fly_compiled(config, 2, damage=imbalance)
+    assert first.outcome == second.outcome == "tracked"
+    np.testing.assert_allclose(first.log["position_ned"], second.log["position_ned"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(first.log["body_rates"], second.log["body_rates"], rtol=0, atol=1e-9)
 
 
 def test_without_numba_the_package_flies_the_python_path_and_fly_compiled_says_why():

@@ -33,16 +33,15 @@ integrates with the body: bit-compatible with the plant.  Mode MEAN_SQUARE (mode
 filter actuators, any integrator) sets the plain actuator's ctrl each substep to the exact mean
 of omega(t)^2 over that substep.
 
-Damage hub loads (rotor i, harmonic h = 1..3, row h - 1 of its (3, 6) coefficient array:
-force coefficient F_h [N s^2], moment coefficient M_h [N m s^2], ripple per advance ratio,
-force phase, moment phase, ripple phase [rad]): per substep, with omega and the rotor angle phi
-at the substep's midpoint and the mean of cos / sin over the substep (the sinc factor
-sin(h omega dt / 2) / (h omega dt / 2), as numpy's `sinc` computes it),
-    force  = F_h omega^2 sinc (cos(h phi + force phase),  sin(h phi + force phase))
-    moment = M_h omega^2 sinc (cos(h phi + moment phase), sin(h phi + moment phase))
-in the rotor's hub frame (body axes), summed over the harmonics.  A `BladeImbalance` is
-F_1 = m_u r_u with everything else 0: the plant's `_imbalance_forces` exactly.  The thrust
-ripple (forward flight) is not applied by this loop.
+Damage hub loads (rotor i, its (3, 6) coefficient array of `mjcsd.systems.blade_damage`, rows
+1P, 2P, 3P: force [N s^2], moment [N m s^2], ripple per advance ratio, and their phases) come
+from that module's `hub_loads_in_wind` per substep, with omega and the rotor angle phi at the
+substep's midpoint: the substep means (sinc factor) of the rotating in-plane force and moment,
+written to the rotor's hub actuators, and the forward-flight thrust factor 1 + ripple, at the
+advance ratio |v_inplane| / (omega R) and the body-frame flight azimuth of the moment (the body
+velocity at the substep's start), applied to the rotor's thrust (and, through the same
+actuators, its yaw torque).  A `BladeImbalance` is F_1 = m_u r_u with everything else 0: the
+plant's `_imbalance_forces` exactly.
 """
 
 from __future__ import annotations
@@ -52,10 +51,11 @@ import math
 import numpy as np
 
 from mjcsd.flight._jit import mj_step, njit
+from mjcsd.systems.blade_damage import hub_loads_in_wind
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
 
-from mjcsd.control.indi_kernel import _fused_multiply_add, indi_step
+from mjcsd.control.indi_kernel import fused_multiply_add, indi_step
 
 # Rotor-thrust modes.
 FILTER = 0
@@ -89,7 +89,8 @@ S_ATTITUDE_LIMIT = 14  # [rad]
 S_HOVER = 15  # initial rotor speed [rad/s]
 S_SUBSTEP_DT = 16
 S_GYRO_B0 = 17  # GyroFilter coefficients b0, b1, b2, a1, a2 (S_GYRO_B0 .. + 4)
-N_SETTINGS = 22
+S_PROPELLER_RADIUS = 22  # [m], for the advance ratio of the thrust ripple
+N_SETTINGS = 23
 
 # Integer settings, `flags[...]`.
 F_STEPS = 0  # controller steps
@@ -101,7 +102,8 @@ F_GYRO_FILTER = 5  # 0 none, 3 body rates, 6 body rates and velocity
 F_FAULT_ACTIVE = 6  # at the start
 F_DAMAGE = 7  # 1: some rotor carries damage loads
 F_NOISE_SIZE = 8
-N_FLAGS = 9
+F_RIPPLE = 9  # 1: some damaged rotor has a forward-flight thrust ripple
+N_FLAGS = 10
 
 # Log columns (one row per logged step), in `mjcsd.flight.loop.LOG_FIELDS` order.
 L_POSITION = 0
@@ -134,33 +136,63 @@ def _set_rotor_gear(gear, rotor_actuators, rotor_gear):
 
 
 @njit
-def _hub_loads(coefficients, phi, omega, substep_dt, out):
-    """Mean in-plane force (x, y) [N] and moment (x, y) [N m] over a substep (module docstring)."""
-    out[0] = 0.0
-    out[1] = 0.0
-    out[2] = 0.0
-    out[3] = 0.0
-    square = omega ** 2
-    for h in range(3):
-        force = coefficients[h, 0]
-        moment = coefficients[h, 1]
-        if force == 0.0 and moment == 0.0:
+def _body_velocity(qpos, qvel, out):
+    """The world-frame linear velocity qvel[0:3] in the body frame (x forward, y left, z up)."""
+    w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
+    vx, vy, vz = qvel[0], qvel[1], qvel[2]
+    # v_body = R^T v, with R the rotation matrix of the unit quaternion (w, x, y, z)
+    out[0] = (1.0 - 2.0 * (y * y + z * z)) * vx + 2.0 * (x * y + w * z) * vy + 2.0 * (x * z - w * y) * vz
+    out[1] = 2.0 * (x * y - w * z) * vx + (1.0 - 2.0 * (x * x + z * z)) * vy + 2.0 * (y * z + w * x) * vz
+    out[2] = 2.0 * (x * z + w * y) * vx + 2.0 * (y * z - w * x) * vy + (1.0 - 2.0 * (x * x + y * y)) * vz
+
+
+@njit
+def rotor_mean_square(c, d, t0, h, tau):
+    """Exact mean of omega(t)^2 over [t0, t0 + h] for omega(t) = c + d e^(-t / tau) [rad^2/s^2]."""
+    e0 = math.exp(-t0 / tau)
+    e1 = math.exp(-(t0 + h) / tau)
+    return c * c + 2.0 * c * d * tau / h * (e0 - e1) + d * d * 0.5 * tau / h * (e0 * e0 - e1 * e1)
+
+
+@njit
+def _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, coefficients, ripple_on,
+                  propeller_radius, rotor_gear_now, command, offset, angles, spin, substep_times, tau, h,
+                  loads, velocity):
+    """Substep j's hub loads of every damaged rotor (`hub_loads_in_wind`, module docstring): the
+    in-plane force and moment actuators' ctrl, and the forward-flight thrust ripple as a factor
+    on the rotor's thrust (its ctrl in mode MEAN_SQUARE, its actuators' gear in mode FILTER)."""
+    t_mid = substep_times[0, j]
+    decay_mid = substep_times[1, j]
+    rise_mid = substep_times[2, j]
+    if ripple_on:
+        _body_velocity(qpos, qvel, velocity)
+        airspeed = math.sqrt(velocity[0] * velocity[0] + velocity[1] * velocity[1])
+        azimuth = math.atan2(velocity[1], velocity[0])
+    for i in range(4):
+        if damage_ids[i, 0] < 0:
             continue
-        harmonic = h + 1.0
-        # numpy's sinc(x) = sin(pi x) / (pi x) at x = (h omega dt / 2) / pi, as the plant computes it
-        x = math.pi * ((0.5 * (harmonic * omega) * substep_dt) / math.pi)
-        if x == 0.0:
-            x = 2.220446049250313e-16
-        sinc = math.sin(x) / x
-        angle = harmonic * phi
-        if force != 0.0:
-            amplitude = force * square * sinc
-            out[0] += amplitude * math.cos(angle + coefficients[h, 3])
-            out[1] += amplitude * math.sin(angle + coefficients[h, 3])
-        if moment != 0.0:
-            amplitude = moment * square * sinc
-            out[2] += amplitude * math.cos(angle + coefficients[h, 4])
-            out[3] += amplitude * math.sin(angle + coefficients[h, 4])
+        c = command[i]
+        d = offset[i]
+        omega_mid = c + d * decay_mid
+        phi_mid = angles[i] + spin[i] * (c * t_mid + d * tau * rise_mid)
+        advance_ratio = 0.0
+        azimuth_i = 0.0
+        if ripple_on and omega_mid > 0.0:
+            advance_ratio = airspeed / (omega_mid * propeller_radius)
+            azimuth_i = azimuth
+        hub_loads_in_wind(coefficients[i], phi_mid, omega_mid, h, advance_ratio, azimuth_i, loads)
+        for m in range(4):
+            ctrl[damage_ids[i, m]] = loads[m]
+        if ripple_on:
+            factor = loads[4]
+            if mode == MEAN_SQUARE:
+                ctrl[rotor_actuators[i, 0]] *= factor
+            else:
+                for a in range(3):
+                    actuator = rotor_actuators[i, a]
+                    if actuator >= 0:
+                        for g in range(6):
+                            gear[actuator, g] = rotor_gear_now[i, g] * factor
 
 
 @njit
@@ -302,7 +334,8 @@ def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
     measurement = np.zeros(M_SIZE)
     true_state = np.zeros(16)
     scratch = np.zeros(8)
-    loads = np.zeros(4)
+    loads = np.zeros(5)
+    velocity = np.zeros(3)
     x = np.zeros(6)
     state1 = np.zeros(6)
     state2 = np.zeros(6)
@@ -310,6 +343,7 @@ def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
     raw = np.zeros(4)
     fault_active = flags[F_FAULT_ACTIVE] != 0
     damage = flags[F_DAMAGE] != 0
+    ripple_on = flags[F_RIPPLE] != 0
     clock = 0.0  # the plant's time, a running sum of control_dt as the plant keeps it
 
     if gyro > 0:  # steady state at the present rates (the plant's `_reset_filter`)
@@ -360,29 +394,12 @@ def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
         vibrating = damage and fault_active
         for j in range(substeps):
             if mode == MEAN_SQUARE:
-                t0 = j * h
-                e0 = math.exp(-t0 / tau)
-                e1 = math.exp(-(t0 + h) / tau)
                 for i in range(4):
-                    c = command[i]
-                    d = offset[i]
-                    ctrl[rotor_actuators[i, 0]] = (c * c + 2.0 * c * d * tau / h * (e0 - e1)
-                                           + d * d * 0.5 * tau / h * (e0 * e0 - e1 * e1))
+                    ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
             if vibrating:
-                t_mid = substep_times[0, j]
-                decay_mid = substep_times[1, j]
-                rise_mid = substep_times[2, j]
-                for i in range(4):
-                    if damage_ids[i, 0] < 0:
-                        continue
-                    c = command[i]
-                    d = offset[i]
-                    omega_mid = c + d * decay_mid
-                    phi_mid = angles[i] + spin[i] * (c * t_mid + d * tau * rise_mid)
-                    _hub_loads(damage_coefficients[i], phi_mid, omega_mid, h, loads)
-                    for m in range(4):
-                        if damage_ids[i, m] >= 0:
-                            ctrl[damage_ids[i, m]] = loads[m]
+                _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
+                              ripple_on, settings[S_PROPELLER_RADIUS], rotor_gear_fault, command, offset, angles,
+                              spin, substep_times, tau, h, loads, velocity)
             mj_step(model, data)
             # ---- [real-craft chain: sample the gyro here, every physics step]
             if gyro > 0:  # `GyroFilter`: direct form II transposed, per channel
@@ -429,7 +446,7 @@ def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
         e2 = -qpos[2] - reference[2]
         # numpy's `difference @ difference` (the task's) is OpenBLAS's ddot, a fused multiply-add
         # chain on x86-64 with FMA (measured: bit-equal; plain sums differ in ~20 % of cases)
-        error = math.sqrt(_fused_multiply_add(e2, e2, _fused_multiply_add(e1, e1, e0 * e0)))
+        error = math.sqrt(fused_multiply_add(e2, e2, fused_multiply_add(e1, e1, e0 * e0)))
         out[L_REFERENCE] = reference[0]
         out[L_REFERENCE + 1] = reference[1]
         out[L_REFERENCE + 2] = reference[2]

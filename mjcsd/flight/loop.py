@@ -110,7 +110,7 @@ def _configured_trajectory(name: str, speed_reading: str, climb_rate_m_s):
     return FlightConfig(trajectory=name, speed_reading=speed_reading, climb_rate_m_s=climb_rate_m_s).make_trajectory()
 
 
-def _damage_coefficients(damage) -> np.ndarray:
+def _damage_coefficients(damage, parameters: QuadrotorParameters) -> np.ndarray:
     """(4, 3, 6) per-rotor hub-load coefficients (`mjcsd.flight.kernel` docstring) of `damage`."""
     coefficients = np.zeros((4, 3, 6))
     if damage is None:
@@ -119,10 +119,11 @@ def _damage_coefficients(damage) -> np.ndarray:
         # A rotating mass imbalance: harmonic 1, force coefficient m_u r_u [kg m = N s^2], phase 0.
         coefficients[damage.rotor - 1, 0, 0] = damage.imbalance
         return coefficients
-    load_coefficients = getattr(damage, "load_coefficients", None)
-    if load_coefficients is None or not hasattr(damage, "rotor"):
+    from mjcsd.systems.blade_damage import BladeDamage
+
+    if not isinstance(damage, BladeDamage):
         raise ValueError(f"damage must be a BladeImbalance or a BladeDamage, got {type(damage).__name__}")
-    rotor_coefficients = np.asarray(load_coefficients(), dtype=float)
+    rotor_coefficients = np.asarray(damage.load_coefficients(parameters), dtype=float)
     if rotor_coefficients.shape != (3, 6) or not np.all(np.isfinite(rotor_coefficients)):
         raise ValueError(f"damage load coefficients must be a finite (3, 6) array, got {rotor_coefficients.shape}")
     coefficients[int(damage.rotor) - 1] = rotor_coefficients
@@ -167,7 +168,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     parameters = parameters or QuadrotorParameters()
     if not isinstance(parameters, QuadrotorParameters):
         raise ValueError("parameters must be a QuadrotorParameters")
-    coefficients = _damage_coefficients(damage)
+    coefficients = _damage_coefficients(damage, parameters)
     limits = config.rotor_limits()
     indi_config = config.indi_config()
     if trajectory is None:
@@ -187,7 +188,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         raise ValueError(f"duration_s={config.duration_s} is shorter than one control step")
 
     # ---- the model, with only the actuators this flight uses, reset as `QuadrotorPlant.reset` does
-    damaged = tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:2] != 0.0))
+    damaged = tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:3] != 0.0))
     model, data = _flight_model(parameters, physics_rate_hz, damaged)
     actuator = functools.partial(mujoco.mj_name2id, model, mujoco.mjtObj.mjOBJ_ACTUATOR)
     rotor_actuators = np.array([[actuator(THRUST_ACTUATORS[i]), actuator(THRUST_CROSS_ACTUATORS[i]),
@@ -257,6 +258,8 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     flags[kernel.F_FAULT_ACTIVE] = 1 if fault_active else 0
     flags[kernel.F_DAMAGE] = 1 if np.any(damage_ids >= 0) else 0
     flags[kernel.F_NOISE_SIZE] = noise_size
+    flags[kernel.F_RIPPLE] = 1 if np.any(coefficients[:, :, 2] != 0.0) else 0
+    settings[kernel.S_PROPELLER_RADIUS] = damage.propeller.radius_m if flags[kernel.F_RIPPLE] else 0.0
     # Substep midpoints and the rotor response there (the plant's `_substep_times`).
     t_mid = (np.arange(substeps) + 0.5) * (control_dt / substeps)
     decay_mid = np.exp(-t_mid / parameters.motor_tau)
