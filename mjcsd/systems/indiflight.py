@@ -30,12 +30,15 @@ Sources (read with the search tools; no code taken):
        D = 3, W = 24).
 
 Where the paper's craft may differ from the CineRat profile (open, documented, not guessed):
-- hover speed: CineRat's ``indi_act_hover_rpm = 20000`` (333 Hz) is an INDI configuration value;
-  the paper's simulated kappa gives 1104 rad/s (10.5 krpm, 176 Hz).  The RPM notches here are
-  centred on the *simulated* rotor speeds, so they sit at 176 / 351 / 527 Hz at hover.
-- log rate: CineRat logs at ``blackbox_sample_rate = 1/4`` of 2 kHz = 500 Hz; the paper says
-  1000 Hz resampled to 500 Hz, so its craft was configured differently (1/2), how it resampled
-  is not said (`resampling`).
+- hover speed: CineRat's ``indi_act_hover_rpm = 20000`` (333 Hz) is an INDI configuration value,
+  and TU Delft's published logs of this craft hover at ~1950 rad/s (310 Hz; [L] and
+  ``IROS2024_ExperimentData/LOG00262.BFL``, see ``docs/real-craft-chain.md``); the paper's
+  simulated kappa gives 1104 rad/s (10.5 krpm, 176 Hz).  The RPM notches here are centred on
+  the *simulated* rotor speeds, so they sit at 176 / 351 / 527 Hz at hover.
+- log rate: CineRat logs at ``blackbox_sample_rate = 1/4`` of 2 kHz = 500 Hz (the published
+  logs: ~505 Hz, intervals 1.95-2.22 ms); the paper says 1000 Hz resampled to 500 Hz, so its
+  craft was configured differently (1/2) or "1000 Hz" is loose; how it resampled is not said
+  (`resampling`; irregular intervals suggest interpolation onto a regular grid).
 - which rotor speed the paper's AC1 used: the blackbox holds ``omega`` (the INDI 15 Hz
   synchronous low-pass of the telemetry) and ``omegaUnfiltered`` (raw telemetry) [B]
   (`logged_rotor_speed`).
