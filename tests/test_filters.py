@@ -15,10 +15,6 @@ def freqz(b, a, f, fs):
     return signal.freqz(b, a, worN=f, fs=fs)[1]
 
 
-def sos_response(sections, f, fs):
-    return signal.sosfreqz(filters.to_sos(sections), worN=f, fs=fs)[1]
-
-
 def random_signal(n=4000, seed=0):
     return np.random.default_rng(seed).standard_normal(n)
 
