@@ -66,9 +66,11 @@ def controller_description(parameters, limits, indi_config, control_dt: float) -
 
 
 @functools.lru_cache(maxsize=16)
-def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators) -> mujoco.MjModel:
+def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators,
+                lag_actuators: bool = True, integrator: str = "RK4") -> mujoco.MjModel:
     """The flight's model as the plant compiles it (sensors and constraints off)."""
-    model = load_model(parameters, physics_rate_hz, damage_actuators=damage_actuators)
+    model = load_model(parameters, physics_rate_hz, damage_actuators=damage_actuators,
+                       lag_actuators=lag_actuators, integrator=integrator)
     # As `QuadrotorPlant`: the paper's sensing is noise on the state, not MuJoCo's IMU sensors,
     # and free flight has no constraints.
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
@@ -77,13 +79,13 @@ def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_
 
 
 @functools.lru_cache(maxsize=16)
-def _flight_model(parameters: QuadrotorParameters, physics_rate_hz: float,
-                  damage_actuators: tuple) -> tuple[mujoco.MjModel, mujoco.MjData]:
+def _flight_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators: tuple,
+                  lag_actuators: bool = True, integrator: str = "RK4") -> tuple[mujoco.MjModel, mujoco.MjData]:
     """A model and data this process's flights reuse (compiling the spec costs ~20 ms, a copy and
     a new MjData ~2 ms, a 20 s flight ~60 ms).  A flight changes nothing in the model but the
     thrust actuators' gears, which every flight sets at its reset, and resets the data from the
     keyframe; the kernel holds the GIL, so no two flights of a process share them at once."""
-    model = copy.copy(_base_model(parameters, physics_rate_hz, damage_actuators))
+    model = copy.copy(_base_model(parameters, physics_rate_hz, damage_actuators, lag_actuators, integrator))
     return model, mujoco.MjData(model)
 
 
@@ -162,12 +164,20 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     if int(seed) != seed or int(seed) < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     seed = int(seed)
-    if chain is not None and not isinstance(chain, GyroFilter):
-        raise ValueError(f"chain must be None (the paper's chain) or a GyroFilter, got {type(chain).__name__}")
-    gyro_filter = chain
+    from mjcsd.systems.indiflight import IndiflightProfile
+
     parameters = parameters or QuadrotorParameters()
     if not isinstance(parameters, QuadrotorParameters):
         raise ValueError("parameters must be a QuadrotorParameters")
+    if isinstance(chain, IndiflightProfile):
+        from mjcsd.flight.real_craft import fly_real_craft
+
+        return fly_real_craft(config, seed, chain, damage=damage, parameters=parameters,
+                              physics_rate_hz=physics_rate_hz, trajectory=trajectory, started=started)
+    if chain is not None and not isinstance(chain, GyroFilter):
+        raise ValueError("chain must be None (the paper's chain), a GyroFilter or an IndiflightProfile, "
+                         f"got {type(chain).__name__}")
+    gyro_filter = chain
     coefficients = _damage_coefficients(damage, parameters)
     limits = config.rotor_limits()
     indi_config = config.indi_config()
