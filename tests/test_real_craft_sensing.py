@@ -415,3 +415,22 @@ def test_rate_loop_phase_script_prints_stages_and_checks_against_the_kernels():
             assert float(line.split("<=")[1].split()[0]) < 1e-9
     bad = subprocess.run([sys.executable, str(script), "--freqs", "1500"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()[-1]) > 0
+
+
+def test_notches_start_off_and_are_all_computed_once_motor_frequencies_arrive():
+    prof = IndiflightProfile()
+    params = sensing.pack_gyro_chain(prof, PHYSICS_HZ)
+    state = sensing.new_gyro_chain_state(params)
+    out = np.zeros(9)
+    x = np.random.default_rng(8).standard_normal((8, 3))
+    for j in range(8):  # two filter iterations before any telemetry: the notches pass everything
+        sensing.gyro_chain_step(params, state, x[j], np.zeros(4), out)
+    np.testing.assert_allclose(out[3:6], out[0:3], rtol=1e-15)
+    for _ in range(4):
+        sensing.gyro_chain_step(params, state, np.zeros(3), MOTOR_HZ, out)
+    coef, weight = notch_bank(state)
+    for m in range(4):
+        for h in range(3):
+            c, w = firmware_notch(prof, MOTOR_HZ[m], h + 1)
+            np.testing.assert_allclose(coef[m, h], c, rtol=1e-13)
+            assert weight[m, h] == pytest.approx(w)

@@ -66,9 +66,11 @@ Firmware behaviour modelled (sources: ``tudelft/indiflight`` ``src/main/sensors/
   x 100 / 60 / pole pairs to Hz (x 2 pi to rad/s); lost frames hold the last value.
 
 Start-up: the firmware starts its filters at zero on the ground; a simulated flight starts in
-the air, so the first filter iteration computes every notch from the motor frequencies it is
-handed, and the first telemetry call takes every frame and settles both telemetry low-passes at
-the decoded value (steady state, as the INDI kernel settles its own filters).
+the air, so the first filter iteration handed a positive motor frequency computes every notch
+from the motor frequencies (until then the notches are off: weight 0, as the firmware
+initialises them, and the round robin runs as usual), and the first telemetry call takes every
+frame and settles both telemetry low-passes at the decoded value (steady state, as the INDI
+kernel settles its own filters).
 """
 
 from __future__ import annotations
@@ -333,7 +335,8 @@ def gyro_chain_step(params, state, rates_frd, motor_hz, out):
         return 0
     # filter iteration (the INDI rate)
     harmonics = int(params[G_HARMONICS])
-    if state[S_STARTED] == 0.0:
+    if state[S_STARTED] == 0.0 and (motor_hz[0] > 0.0 or motor_hz[1] > 0.0 or motor_hz[2] > 0.0
+                                    or motor_hz[3] > 0.0):
         for motor in range(MOTORS):
             for harmonic in range(harmonics):
                 _update_notch(params, state, motor, harmonic, motor_hz[motor])
