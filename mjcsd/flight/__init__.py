@@ -3,7 +3,13 @@ numba kernel that calls MuJoCo's `mj_step`).
 
 `fly_compiled(config, seed, ...)` flies one `mjcsd.studies.quadrotor.FlightConfig` and returns
 the same `mjcsd.episode.EpisodeRecord` as the Python path (`mjcsd.studies.quadrotor.fly_built`),
-which stays the reference the tests compare it with.  The package imports lazily: the kernels'
+which stays the reference the tests compare it with; with ``chain=IndiflightProfile(...)`` it
+flies the real craft's signal chain instead (`mjcsd.flight.real_craft`).  `flight_model` gives
+the MuJoCo model a flight flies, for rendering its record.
+
+Modules: `_jit` (numba or its absence, `mj_step` for compiled code), `paper_sensing` (the ESC
+telemetry and attitude kernels), `kernel` (the paper chain's loop), `real_craft` (the real
+chain's loop), `loop` (`fly_compiled`: inputs in, record out).  The package imports lazily: the kernels'
 modules (`paper_sensing`) are light, and importing `mjcsd.flight` does not compile anything.
 """
 
@@ -11,11 +17,11 @@ from __future__ import annotations
 
 from mjcsd.flight._jit import NUMBA_AVAILABLE, compiled_loop_unavailable
 
-__all__ = ["NUMBA_AVAILABLE", "compiled_loop_unavailable", "fly_compiled", "CompiledLoopUnavailable"]
+__all__ = ["NUMBA_AVAILABLE", "compiled_loop_unavailable", "fly_compiled", "flight_model", "CompiledLoopUnavailable"]
 
 
 def __getattr__(name):
-    if name in ("fly_compiled", "CompiledLoopUnavailable"):
+    if name in ("fly_compiled", "flight_model", "CompiledLoopUnavailable"):
         from mjcsd.flight import loop
 
         return getattr(loop, name)

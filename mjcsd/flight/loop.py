@@ -323,3 +323,20 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         time=control_dt * np.arange(1, rows + 1), log=record_log, monitored=signal,
         ac1=_indicator(signal, ROTOR_INDICATOR), indicator=ROTOR_INDICATOR, seed=seed,
         duration_s=float(config.duration_s), wall_time_s=_time.perf_counter() - started, metadata=metadata)
+
+
+def flight_model(config, *, chain=None, damage=None, parameters: QuadrotorParameters | None = None,
+                 physics_rate_hz: float | None = None) -> mujoco.MjModel:
+    """A fresh copy of the MuJoCo model `fly_compiled` flies for these settings (for rendering a
+    record: the same bodies, sites and actuators; its rotor gears are the healthy ones)."""
+    from mjcsd.systems.indiflight import IndiflightProfile
+
+    parameters = parameters or QuadrotorParameters()
+    coefficients = _damage_coefficients(damage, parameters)
+    damaged = tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:3] != 0.0))
+    if isinstance(chain, IndiflightProfile):
+        rate = float(chain.gyro_rate_hz if physics_rate_hz is None else physics_rate_hz)
+        return copy.copy(_base_model(parameters, rate, damaged, False, "Euler"))
+    if physics_rate_hz is None:
+        physics_rate_hz = PHYSICS_RATE_HZ if damage is None and chain is None else PHYSICS_RATE_WITH_VIBRATION_HZ
+    return copy.copy(_base_model(parameters, float(physics_rate_hz), damaged))
