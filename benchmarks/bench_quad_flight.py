@@ -10,6 +10,8 @@ of them alike), for 20 s flights at 250 Hz (hover and lemniscate, LOE 0):
 - the Python path (`fly_built(build_flight(...))`) for comparison;
 - a 20 s flight with blade vibration (`BladeImbalance` on rotor 3, 20 % LOE, 4 kHz physics):
   real-time factor (target >= 20x) and its ratio to a bare 4 kHz loop on its model;
+- the real craft's chain (`chain=IndiflightProfile()`: 8 kHz physics, 2 kHz INDI), hover and a
+  lemniscate with a 21.5 % LOE cut blade: real-time factor (target >= 10x);
 - once, the compile cost of a first run: a fresh process with an empty numba cache
   (`NUMBA_CACHE_DIR`) flies one short flight, against a second process that loads the cache
   (target < 30 s);
@@ -121,6 +123,23 @@ def bench_flights(repeats: int, python_repeats: int) -> None:
           f"(target >= 20x); {wall / floor_fast:.2f}x a bare 4 kHz mj_step loop on its model ({floor_fast:.2f} s)")
 
 
+def bench_real_craft(repeats: int) -> None:
+    """The real craft's chain (8 kHz physics, 2 kHz INDI, gyro chain every physics step)."""
+    from mjcsd.systems.blade_damage import BladeDamage
+    from mjcsd.systems.indiflight import IndiflightProfile
+
+    profile = IndiflightProfile()
+    damage = BladeDamage.from_loss_of_effectiveness(0.215)
+    cases = {"hover, no damage": (study.FlightConfig(trajectory="hover", duration_s=FLIGHT_S), None),
+             "lemniscate, 21.5 % LOE cut blade": (study.FlightConfig(
+                 trajectory="lemniscate", loss_of_effectiveness=0.215, duration_s=FLIGHT_S), damage)}
+    fly_compiled(study.FlightConfig(duration_s=0.1), 0, chain=profile, damage=damage)
+    for label, (config, case_damage) in cases.items():
+        wall = statistics.median(timed(lambda: fly_compiled(config, seed, chain=profile, damage=case_damage))
+                                 for seed in range(max(1, repeats // 2)))
+        print(f"real-craft chain, {label}: {wall:.2f} s, {FLIGHT_S / wall:.0f}x real time (target >= 10x)")
+
+
 def bench_sweep(seeds: int, jobs: int) -> None:
     flights = 15 * seeds
     with tempfile.TemporaryDirectory(prefix="bench_quad_sweep_") as folder:
@@ -149,6 +168,7 @@ def main() -> None:
     if not args.no_compile_cost:
         compile_cost()
     bench_flights(args.repeats, args.python_repeats)
+    bench_real_craft(args.repeats)
     if args.sweep_seeds:
         bench_sweep(args.sweep_seeds, args.jobs)
 

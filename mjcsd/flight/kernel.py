@@ -50,7 +50,8 @@ import math
 
 import numpy as np
 
-from mjcsd.flight._jit import mj_step, njit
+from mjcsd.flight._jit import njit
+from mjcsd.flight._mujoco import mj_step
 from mjcsd.systems.blade_damage import hub_loads_in_wind
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)

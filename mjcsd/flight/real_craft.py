@@ -47,7 +47,8 @@ import math
 import numpy as np
 
 from mjcsd.control.indi_kernel import indi_step
-from mjcsd.flight._jit import mj_step, njit
+from mjcsd.flight._jit import njit
+from mjcsd.flight._mujoco import mj_step
 from mjcsd.flight.kernel import (BAD_REFERENCE, DIVERGED_COMMAND, DIVERGED_MEASUREMENT, DIVERGED_PLANT,
                                  F_DAMAGE, F_FAULT_ACTIVE, F_LOG_EVERY, F_RIPPLE, F_ROTOR_MODE, F_STEPS,
                                  F_SUBSTEPS, FILTER, LOC_ATTITUDE, LOC_POSITION, M_SIZE, MEAN_SQUARE, NOMINAL,

@@ -17,8 +17,6 @@ import math
 
 import numpy as np
 
-from mjcsd.flight.paper_sensing import reported_speeds
-
 # Body-frame rotor positions (x forward, y right) in units of b, in rotor order 1..4.
 ROTOR_LAYOUT = ((-1.0, +1.0), (+1.0, +1.0), (-1.0, -1.0), (+1.0, -1.0))
 # Sign of each rotor's yaw reaction torque about body z (down), row 3 of M_c.
@@ -128,6 +126,9 @@ class EscTelemetry:
         """
         # The encoding is `mjcsd.flight.paper_sensing.esc_reported_speeds`, the one implementation
         # the compiled flight loop calls too (a plain loop; numba-compiled where numba is present).
+        # Imported here: this module stays free of numba (and the scipy numba imports) until used.
+        from mjcsd.flight.paper_sensing import reported_speeds
+
         return reported_speeds(rotor_speeds, unit_noise, self.pole_pairs, self.period_jitter_us,
                                self.quantise).tolist()
 
