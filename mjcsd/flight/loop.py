@@ -137,17 +137,26 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     """Fly `config` (a `mjcsd.studies.quadrotor.FlightConfig`) with `seed` through the compiled loop.
 
     `chain`: None for the paper's simulation chain (today's plant: 250 Hz point samples with the
-    paper's noise, ESC telemetry unless `config.esc_telemetry` is False), or a
+    paper's noise, ESC telemetry unless `config.esc_telemetry` is False); a
     `mjcsd.systems.quadrotor.GyroFilter` for the paper chain with the vibration study's gyro
-    low-pass at the physics rate.  `damage`: None, or a `BladeImbalance` (the rotating mass
-    imbalance, from `config.fault_start_s` on, like the plant's).  `parameters`: the airframe
-    (default the paper's), which the controller also takes as its nominal model, as
-    `build_flight` does.  `physics_rate_hz`: default 250 Hz, or 4 kHz with damage or a gyro filter
-    (the plant's defaults); a multiple of the 250 Hz control rate.  `trajectory` replaces
-    `config.make_trajectory()` (the vibration study's Section IV lemniscate).
+    low-pass at the physics rate; or a `mjcsd.systems.indiflight.IndiflightProfile` for the real
+    craft's chain (`mjcsd.flight.real_craft`; `config.esc_telemetry` does not apply there, the
+    profile's DShot telemetry does).
+    `damage`: None, a `BladeImbalance` (the rotating mass imbalance) or a
+    `mjcsd.systems.blade_damage.BladeDamage` (its hub loads: 1P..3P in-plane force and moment,
+    the forward-flight thrust ripple), from `config.fault_start_s` on, like the plant's.  The
+    thrust loss is always the config's (`FlightConfig.loss_of_effectiveness` on
+    `damaged_rotor`): for a `BladeDamage` pass ``loss_of_effectiveness=damage.loss_of_effectiveness()``
+    and ``damaged_rotor=damage.rotor``.
+    `parameters`: the airframe (default the paper's), which the controller also takes as its
+    nominal model, as `build_flight` does.  `physics_rate_hz`: paper chain, default 250 Hz, or
+    4 kHz with damage or a gyro filter (the plant's defaults), a multiple of the 250 Hz control
+    rate; real chain, default the profile's gyro rate.  `trajectory` replaces
+    `config.make_trajectory()` (e.g. the Section IV lemniscate).
 
-    Returns the `EpisodeRecord` that `mjcsd.studies.quadrotor.fly` gives for the same flight.
-    Raises `CompiledLoopUnavailable` where numba is missing (use `fly_built`, the Python path).
+    For the paper chain, returns the `EpisodeRecord` that `mjcsd.studies.quadrotor.fly_built`
+    gives for the same flight (tests/test_flight_kernel.py).  Raises `CompiledLoopUnavailable`
+    where numba is missing (use `fly_built`, the Python path).
     """
     started = _time.perf_counter()
     reason = compiled_loop_unavailable()
@@ -318,6 +327,8 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     metadata = config.describe()
     metadata["loc_criterion"] = criterion
     metadata["controller"] = controller_description(parameters, limits, indi_config, control_dt)
+    if damage is not None and not isinstance(damage, BladeImbalance):
+        metadata["damage"] = damage.describe(parameters)
     return EpisodeRecord(
         outcome=outcome, nominal_outcome=TRACKED, failure_time_s=failure_time, failure_reason=failure_reason,
         time=control_dt * np.arange(1, rows + 1), log=record_log, monitored=signal,

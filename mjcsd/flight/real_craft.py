@@ -35,6 +35,12 @@ paper's chain (`mjcsd.flight.kernel.run_flight`), with the profile's numbers
   log's; `record.monitored` and `record.ac1` are on the 500 Hz grid (`metadata`
   ``monitored_rate_hz``), so `EpisodeRecord.frame` (one table) does not apply to this record.
 
+Not modelled from the profile: the plant keeps the paper's motor lag (`QuadrotorParameters.motor_tau`,
+17 ms; the profile's 25 ms is INDI's actuator model in the firmware, and this INDI feeds back the
+measured rotor speeds instead); the profile's WLS allocation weights and actuator nonlinearity
+(this INDI allocates with its own `INDIConfig.allocation`); the position and velocity come from
+the paper's noisy point samples, not an EKF.
+
 The noise, from `np.random.default_rng(seed)`, in this order: (steps) x 13 standard normals
 (position, velocity, Euler angles, telemetry period jitter per rotor), (preroll + steps x
 substeps) x 3 standard normals (the gyro samples), and, with dropouts, (steps) x 4 uniforms.
