@@ -318,3 +318,15 @@ def test_without_numba_the_package_flies_the_python_path_and_fly_compiled_says_w
     assert 1090.0 < float(lines[0]) < 1110.0
     assert lines[1].startswith("unavailable: the compiled flight loop is unavailable: numba could not be imported")
     assert "fly_built" in lines[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("trajectory", ["hover", "lemniscate", "spiral"])
+def test_a_seeded_loe_sweep_gives_the_python_paths_outcomes_and_numbers(trajectory):
+    """The sweep's conditions (the paper's lambda grid, 20 s flights), two seeds each."""
+    from mjcsd.studies.quadrotor import EFFECTIVENESS_GRID
+
+    for effectiveness in EFFECTIVENESS_GRID:
+        config = FlightConfig.from_effectiveness(effectiveness, trajectory=trajectory)
+        for seed in (0, 1):
+            assert_same_flight(python_flight(config, seed), fly_compiled(config, seed))
