@@ -105,6 +105,17 @@ def _reference_table(trajectory, steps: int, control_dt: float) -> np.ndarray:
     return table
 
 
+def _references(trajectory, steps: int, control_dt: float) -> np.ndarray:
+    """`_reference_table`, or a fresh (read-only, like it) table for a trajectory that cannot be
+    hashed; the kernels only read it."""
+    try:
+        return _reference_table(trajectory, steps, control_dt)
+    except TypeError:
+        table = sample_table(trajectory, control_dt * np.arange(steps + 1))
+        table.flags.writeable = False
+        return table
+
+
 @functools.lru_cache(maxsize=32)
 def _configured_trajectory(name: str, speed_reading: str, climb_rate_m_s):
     from mjcsd.studies.quadrotor import FlightConfig
@@ -222,10 +233,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
     fault_active = config.fault_start_s <= 0.0
 
-    try:
-        references = _reference_table(trajectory, steps, control_dt).copy()
-    except TypeError:  # a trajectory that cannot be hashed: not kept
-        references = sample_table(trajectory, control_dt * np.arange(steps + 1))
+    references = _references(trajectory, steps, control_dt)
     mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
     data.qpos[0:3] = ned_to_world(references[0, 0:3])
     yaw = float(references[0, 12])
@@ -319,11 +327,10 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         if gyro_filter.filter_velocity:
             fields["velocity_filtered_ned"] = FILTER_FIELDS["velocity_filtered_ned"]
     fields.update(TASK_FIELDS)
-    record_log = {}
-    for name, (first, width) in fields.items():
-        values = log[:rows, first:first + width]
-        record_log[name] = values[:, 0].copy() if name == "position_error_m" else values.copy()
-    signal = monitored[:rows].copy()
+    # Views of the one log buffer (no copies): each field its own columns.
+    record_log = {name: log[:rows, first] if name == "position_error_m" else log[:rows, first:first + width]
+                  for name, (first, width) in fields.items()}
+    signal = monitored[:rows]
     metadata = config.describe()
     metadata["loc_criterion"] = criterion
     metadata["controller"] = controller_description(parameters, limits, indi_config, control_dt)

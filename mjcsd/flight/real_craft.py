@@ -333,10 +333,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
     fault_active = config.fault_start_s <= 0.0
 
-    try:
-        references = loop._reference_table(trajectory, steps, control_dt).copy()
-    except TypeError:
-        references = loop.sample_table(trajectory, control_dt * np.arange(steps + 1))
+    references = loop._references(trajectory, steps, control_dt)
     mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
     data.qpos[0:3] = ned_to_world(references[0, 0:3])
     yaw = float(references[0, 12])
