@@ -72,20 +72,24 @@ def compile_cost() -> None:
     script = ("import time; t = time.perf_counter()\n"
               "from mjcsd.flight import fly_compiled\n"
               "from mjcsd.studies.quadrotor import FlightConfig\n"
+              "from mjcsd.systems.indiflight import IndiflightProfile\n"
               "fly_compiled(FlightConfig(duration_s=0.1), 0)\n"
               "first = time.perf_counter() - t; t = time.perf_counter()\n"
               "fly_compiled(FlightConfig(duration_s=0.1), 0)\n"
-              "print(first, time.perf_counter() - t)\n")
+              "warm = time.perf_counter() - t; t = time.perf_counter()\n"
+              "fly_compiled(FlightConfig(duration_s=0.1), 0, chain=IndiflightProfile())\n"
+              "print(first, warm, time.perf_counter() - t)\n")
     with tempfile.TemporaryDirectory(prefix="bench_numba_cache_") as cache:
         environment = dict(os.environ, NUMBA_CACHE_DIR=cache)
         runs = []
         for _ in range(2):
             output = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=environment, check=True,
                                     capture_output=True, text=True).stdout.split()
-            runs.append((float(output[0]), float(output[1])))
-    (fresh, warm), (cached, _) = runs
+            runs.append([float(value) for value in output])
+    (fresh, warm, real), (cached, _, real_cached) = runs
     print(f"first run after install (empty numba cache): imports + compile + a 0.1 s flight {fresh:.1f} s "
-          f"(target < 30 s); with the cache: {cached:.2f} s; a warm 0.1 s flight {warm * 1e3:.1f} ms")
+          f"(target < 30 s), then the real-craft chain's kernels {real:.1f} s; with the cache: {cached:.2f} s "
+          f"and {real_cached:.2f} s; a warm 0.1 s flight {warm * 1e3:.1f} ms")
 
 
 def bench_flights(repeats: int, python_repeats: int) -> None:

@@ -7,8 +7,9 @@ and the real-time factor of the plant's share of the episode loop's work per ste
 quadrotor task reads), with no controller, under rotor commands near hover; the median of
 several repeats is printed.  Configurations: physics rates, blade-imbalance vibration, and the
 optional gyro filter (`GyroFilter`, sampled and filtered at every physics substep).
-`--flights N` adds the real-time factor of N whole closed-loop flights (plant + INDI + task,
-`mjcsd.studies.quadrotor.fly`, 20 s lemniscate with 20 % LOE on rotor 3), per CPU second.
+`--flights N` adds the real-time factor of N whole closed-loop flights (20 s lemniscate with
+20 % LOE on rotor 3), per CPU second, by the compiled loop (`mjcsd.studies.quadrotor.fly`) and
+by the Python path through this plant (`fly_built`).
 Accuracy: the largest position, attitude and body-rate errors against the paper's rotor-local
 model (tests/rotor_local_model.py, RK4 at 4 kHz) over 3 s of white-noise rotor commands
 (+-200 rad/s about hover).
@@ -104,16 +105,20 @@ def main() -> None:
               f"{wall:13.0f} {wall * plant.control_dt:11.1f}")
 
     if args.flights:
-        from mjcsd.studies.quadrotor import FlightConfig, fly
+        from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly, fly_built
 
         config = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.2)
-        factors = []
-        for seed in range(args.flights):
-            cpu = time.process_time()
-            record = fly(config, seed)
-            factors.append(record.time[-1] / (time.process_time() - cpu))
-        print(f"\nclosed-loop flight (plant + INDI + task), 20 s lemniscate, LOE 20 % on rotor 3: "
-              f"{statistics.median(factors):.1f}x real time per CPU second (median of {args.flights})")
+        fly(FlightConfig(duration_s=0.1), 0)  # loads the compiled kernels
+        for label, flight in (("compiled loop (fly)", lambda seed: fly(config, seed)),
+                              ("Python path (fly_built: this plant + CascadedINDI + run_episode)",
+                               lambda seed: fly_built(build_flight(config), seed))):
+            factors = []
+            for seed in range(args.flights):
+                cpu = time.process_time()
+                record = flight(seed)
+                factors.append(record.time[-1] / (time.process_time() - cpu))
+            print(f"\nclosed-loop flight, {label}, 20 s lemniscate, LOE 20 % on rotor 3: "
+                  f"{statistics.median(factors):.1f}x real time per CPU second (median of {args.flights})")
 
     print("\naccuracy vs the rotor-local model, 3 s of white-noise commands (max abs error)")
     print(f"{'physics rate':>12s} {'position [m]':>13s} {'attitude [rad]':>15s} {'rates [rad/s]':>14s}")
