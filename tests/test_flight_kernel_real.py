@@ -185,3 +185,24 @@ def test_an_output_limit_caps_the_commands():
     record = fly_compiled(FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.5, duration_s=0.5), 0,
                           chain=profile)
     assert record.log["rotor_commands"].max() <= 2200.0 * math.sqrt(0.5) + 1e-9
+
+
+def test_lost_telemetry_frames_hold_the_last_value():
+    """With most DShot frames lost the decoded telemetry changes far less often (held values)."""
+    config = FlightConfig(trajectory="hover", duration_s=0.5)
+
+    def changes(probability):
+        profile = IndiflightProfile(telemetry_dropout_probability=probability)
+        telemetry = fly_compiled(config, 3, chain=profile).log["rotor_speeds_telemetry"]
+        return int(np.count_nonzero(np.diff(telemetry, axis=0)))
+
+    assert changes(0.9) < 0.5 * changes(0.0)
+
+
+def test_a_mid_flight_fault_on_the_real_chain_starts_at_its_time():
+    config = FlightConfig(trajectory="hover", loss_of_effectiveness=0.5, fault_start_s=0.4, duration_s=0.8)
+    record = fly_compiled(config, 0, chain=IndiflightProfile())
+    commands, time = record.log["rotor_commands"], record.time
+    before, after = commands[(time > 0.2) & (time < 0.4)], commands[time > 0.6]
+    assert abs(before[:, 2].mean() - before[:, 0].mean()) < 20.0  # rad/s: healthy until 0.4 s
+    assert after[:, 2].mean() > before[:, 2].mean() + 150.0  # rotor 3 then works for its lost half
