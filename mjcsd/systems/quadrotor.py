@@ -399,7 +399,6 @@ class QuadrotorPlant:
         self._qpos_position, self._qvel_linear, self._qvel_angular = data.qpos[0:3], data.qvel[0:3], data.qvel[3:6]
         self._warnings = data.warning.number
         self._spin = _spin_sign()
-        self._spin_list = self._spin.tolist()
         if vibration is not None:
             self._imbalance_ids = np.array([actuator(n) for n in IMBALANCE_ACTUATORS[vibration.rotor - 1]])
             imbalance_ctrl = _as_slice(self._imbalance_ids)
@@ -428,9 +427,6 @@ class QuadrotorPlant:
     @rotor_limits.setter
     def rotor_limits(self, limits: RotorLimits | None) -> None:
         self._rotor_limits = limits
-        # The limits as Python floats: `step` clips the four commands on plain floats.
-        self._omega_min = None if limits is None else float(limits.omega_min)
-        self._omega_max = None if limits is None else float(limits.omega_max)
 
     @property
     def rotor_speed_noise(self) -> EscTelemetry | None:
@@ -456,11 +452,9 @@ class QuadrotorPlant:
         self.data.qvel[:] = 0.0
         self.time = 0.0
         hover = self.parameters.hover_rotor_speed()
-        # The rotor state is kept as tuples of four Python floats (see `step`); the properties and
-        # `log_row` hand out fresh arrays.
-        self._rotor_speeds = (hover,) * 4
-        self._rotor_angles = (0.0,) * 4
-        self._command = (hover,) * 4
+        self._rotor_speeds = np.full(4, hover)
+        self._rotor_angles = np.zeros(4)
+        self._command = np.full(4, hover)
         self._fault_active = None
         self._apply_fault(self.fault_start_s <= 0.0)
         mujoco.mj_forward(self.model, self.data)
@@ -479,60 +473,48 @@ class QuadrotorPlant:
 
     def step(self, rotor_speed_command: np.ndarray) -> None:
         """Advance one control period with the commanded rotor speeds [rad/s] held (clipped to the limits)."""
-        # The four-vectors are worked on as Python floats: at ~0.5 us per numpy call on four
-        # numbers, numpy costs more here than MuJoCo's step.  Every operation is the one numpy
-        # did, element by element, so the results are the same to the bit.
-        # (Written out rotor by rotor: a comprehension costs twice as much as the arithmetic.)
-        command = np.asarray(rotor_speed_command, dtype=float).reshape(4).tolist()
-        low, high = self._omega_min, self._omega_max
-        if low is not None:
-            # np.minimum(np.maximum(c, low), high) on floats, NaN kept (both comparisons fail).
-            command = [low if c < low else (high if c > high else c) for c in command]
-        c1, c2, c3, c4 = self._command = tuple(command)
+        # (The compiled flight loop, `mjcsd.flight`, does the same operations in the same order,
+        # so the two agree to the bit; this is the readable reference.)
+        command = np.array(rotor_speed_command, dtype=float).reshape(4)
+        limits = self._rotor_limits
+        if limits is not None:  # (a NaN command stays NaN)
+            command = np.minimum(np.maximum(command, limits.omega_min), limits.omega_max)
+        self._command = command
         if not self._fault_active and self.time >= self.fault_start_s - 1e-9:
             self._apply_fault(True)
-        w1, w2, w3, w4 = self._rotor_speeds
-        offset = d1, d2, d3, d4 = w1 - c1, w2 - c2, w3 - c3, w4 - c4  # d = omega(0) - c
-        self._ctrl_thrust[:] = (c1 * c1, c2 * c2, c3 * c3, c4 * c4)
-        # 2 c d as (c d) + (c d): the doubling numpy did (exact, so the order does not matter).
-        x1, x2, x3, x4 = c1 * d1, c2 * d2, c3 * d3, c4 * d4
-        self._act_cross[:] = (x1 + x1, x2 + x2, x3 + x3, x4 + x4)
-        self._act_square[:] = (d1 * d1, d2 * d2, d3 * d3, d4 * d4)
+        offset = self._rotor_speeds - command  # d = omega(0) - c
+        self._ctrl_thrust[:] = command * command
+        self._act_cross[:] = 2.0 * command * offset
+        self._act_square[:] = offset * offset
         vibrating = self.vibration is not None and self._fault_active
         if self.gyro_filter is not None:
             self._step_filtered(self._imbalance_forces(command, offset) if vibrating else None)
         elif vibrating:
             self._step_with_imbalance(command, offset)
         else:
-            mujoco.mj_step(self.model, self.data, self.substeps)  # (a keyword costs pybind ~0.3 us)
-        decay = self._decay
-        self._rotor_speeds = (c1 + d1 * decay, c2 + d2 * decay, c3 + d3 * decay, c4 + d4 * decay)
+            mujoco.mj_step(self.model, self.data, self.substeps)
+        self._rotor_speeds = command + offset * self._decay
         # phi-dot = spin * omega integrates in closed form over the period:
         # phi += spin (c dt + d tau (1 - e^(-dt / tau))).
-        dt, tau, rise, turn = self.control_dt, self.parameters.motor_tau, self._one_minus_decay, 2.0 * math.pi
-        a1, a2, a3, a4 = self._rotor_angles
-        s1, s2, s3, s4 = self._spin_list
-        self._rotor_angles = ((a1 + s1 * (c1 * dt + d1 * tau * rise)) % turn,
-                              (a2 + s2 * (c2 * dt + d2 * tau * rise)) % turn,
-                              (a3 + s3 * (c3 * dt + d3 * tau * rise)) % turn,
-                              (a4 + s4 * (c4 * dt + d4 * tau * rise)) % turn)
+        tau = self.parameters.motor_tau
+        self._rotor_angles = (self._rotor_angles + self._spin * (command * self.control_dt
+                                                                 + offset * tau * self._one_minus_decay)
+                              ) % (2.0 * math.pi)
         self.time += self.control_dt
         self._measure()
 
     def log_row(self) -> dict:
         """True state, measurement and command after the last step (vectors as arrays)."""
-        # Position, velocity, euler, rates, rotor speeds, commands and angles: one new array and
-        # views of it (a view costs a third of a small array made from a list).
-        state = np.array(self._true_state + self._rotor_speeds + self._command + self._rotor_angles)
+        state = np.array(self._true_state)
         row = {
             "position_ned": state[0:3],
             "velocity_ned": state[3:6],
             "euler": state[6:9],
             "body_rates": state[9:12],
-            "rotor_speeds": state[12:16],
+            "rotor_speeds": self._rotor_speeds.copy(),
             "rotor_speeds_measured": self._measurement.rotor_speeds.copy(),
-            "rotor_commands": state[16:20],
-            "rotor_angles": state[20:24],
+            "rotor_commands": self._command.copy(),
+            "rotor_angles": self._rotor_angles.copy(),
             "qpos": self._qpos.copy(),
         }
         if self.gyro_filter is not None:
@@ -548,11 +530,8 @@ class QuadrotorPlant:
 
     def numerics_ok(self) -> bool:
         """False once the state is NaN/inf or MuJoCo has raised any warning (e.g. bad QACC)."""
-        # Any NaN or inf makes the sum non-finite; on these few numbers, Python's sum over a
-        # list is several times cheaper than numpy's isfinite or sum.
-        total = (sum(self._qpos.tolist()) + sum(self._qvel.tolist()) + sum(self._act.tolist())
-                 + sum(self._rotor_speeds))
-        return math.isfinite(total) and not any(self._warnings.tolist())
+        finite = all(np.isfinite(values).all() for values in (self._qpos, self._qvel, self._act, self._rotor_speeds))
+        return bool(finite) and not self._warnings.any()
 
     # ----------------------------------------------------------------- true state (NED / FRD)
 
@@ -595,17 +574,17 @@ class QuadrotorPlant:
     @property
     def rotor_speeds(self) -> np.ndarray:
         """True rotor speeds omega_i [rad/s]."""
-        return np.array(self._rotor_speeds)
+        return self._rotor_speeds.copy()
 
     @property
     def rotor_angles(self) -> np.ndarray:
         """Rotor angles phi_i [rad] in [0, 2 pi), about body z-up, in each rotor's spin direction."""
-        return np.array(self._rotor_angles)
+        return self._rotor_angles.copy()
 
     @property
     def rotor_commands(self) -> np.ndarray:
         """The last (clipped) rotor-speed command [rad/s]."""
-        return np.array(self._command)
+        return self._command.copy()
 
     @property
     def active_loss_of_effectiveness(self) -> np.ndarray:
@@ -624,7 +603,7 @@ class QuadrotorPlant:
                 self.model.actuator_gear[ids[i]] = gear
         self._fault_active = active
 
-    def _step_with_imbalance(self, command: tuple[float, ...], offset: tuple[float, ...]) -> None:
+    def _step_with_imbalance(self, command: np.ndarray, offset: np.ndarray) -> None:
         """Substep loop with the imbalance force set per substep (its mean over the substep)."""
         model, data, ctrl = self.model, self.data, self._imbalance_ctrl
         for force_x, force_y in self._imbalance_forces(command, offset):
@@ -632,7 +611,7 @@ class QuadrotorPlant:
             ctrl[1] = force_y
             mujoco.mj_step(model, data)
 
-    def _imbalance_forces(self, command: tuple[float, ...], offset: tuple[float, ...]) -> list[tuple[float, float]]:
+    def _imbalance_forces(self, command: np.ndarray, offset: np.ndarray) -> list[tuple[float, float]]:
         """In-plane imbalance force (x, y) [N] for each substep of the coming period."""
         rotor = self.vibration.rotor - 1
         tau = self.parameters.motor_tau
