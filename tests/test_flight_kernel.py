@@ -330,3 +330,15 @@ def test_a_seeded_loe_sweep_gives_the_python_paths_outcomes_and_numbers(trajecto
         config = FlightConfig.from_effectiveness(effectiveness, trajectory=trajectory)
         for seed in (0, 1):
             assert_same_flight(python_flight(config, seed), fly_compiled(config, seed))
+
+
+def test_flights_in_threads_do_not_share_a_model():
+    """Each thread flies its own MuJoCo data: concurrent flights give the records flown alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    configs = [FlightConfig(trajectory=name, duration_s=0.4) for name in ("hover", "lemniscate", "spiral")] * 2
+    alone = [fly_compiled(config, seed) for seed, config in enumerate(configs)]
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        together = list(pool.map(lambda item: fly_compiled(item[1], item[0]), enumerate(configs)))
+    for first, second in zip(alone, together):
+        np.testing.assert_array_equal(first.log["position_ned"], second.log["position_ned"])

@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import functools
 import math
+import threading
 import time as _time
 
 import mujoco
@@ -78,13 +79,18 @@ def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_
     return model
 
 
-@functools.lru_cache(maxsize=16)
 def _flight_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators: tuple,
                   lag_actuators: bool = True, integrator: str = "RK4") -> tuple[mujoco.MjModel, mujoco.MjData]:
-    """A model and data this process's flights reuse (compiling the spec costs ~20 ms, a copy and
-    a new MjData ~2 ms, a 20 s flight ~60 ms).  A flight changes nothing in the model but the
+    """A model and data the flights of this thread reuse (compiling the spec costs ~20 ms, a copy
+    and a new MjData ~2 ms, a 20 s flight ~60 ms).  A flight changes nothing in the model but the
     thrust actuators' gears, which every flight sets at its reset, and resets the data from the
-    keyframe; the kernel holds the GIL, so no two flights of a process share them at once."""
+    keyframe; one pair per thread, so flights in threads never share one."""
+    return _thread_flight_model(threading.get_ident(), parameters, physics_rate_hz, damage_actuators,
+                                lag_actuators, integrator)
+
+
+@functools.lru_cache(maxsize=32)
+def _thread_flight_model(thread: int, parameters, physics_rate_hz, damage_actuators, lag_actuators, integrator):
     model = copy.copy(_base_model(parameters, physics_rate_hz, damage_actuators, lag_actuators, integrator))
     return model, mujoco.MjData(model)
 
