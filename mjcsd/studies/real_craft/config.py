@@ -14,7 +14,8 @@ shake the craft:
 - ``none``: the thrust loss alone (the paper's simulation, Section III-B-4);
 - ``mass``: plus the rotating mass imbalance of the missing tip;
 - ``aero``: plus the once-per-revolution hub moment of the missing lift;
-- ``harmonics``: plus the 2P and 3P lines of the aerodynamic asymmetry;
+- ``harmonics``: the aerodynamic 1P terms plus their 2P and 3P lines (the lines scale the 1P
+  terms they ride on, so they cannot fly alone; read this variant against ``aero``);
 - ``ripple``: plus the forward-flight thrust ripple (scaled by the advance ratio);
 - ``all``: every term together.
 
@@ -50,6 +51,10 @@ DAMAGE_VARIANTS = ("none", "mass", "aero", "harmonics", "ripple", "all")
 # 1000 Hz and resampled to a constant 500 Hz", method not given).
 RESAMPLINGS = ("decimate", "average", "interpolate")
 DEFAULT_DURATION_S = 20.0  # the quadrotor studies' flight length
+# 2P and 3P amplitudes as fractions of the 1P line.  No source read fixes them for a cut 3-inch
+# propeller (docs/blade-damage.md); 0.3 is the top of the range offered there, so the variants
+# that carry them show the most these lines can do within it.
+HARMONIC_FRACTIONS = (0.3, 0.3)
 
 # The indicator settings of the two chains (paper Sections III-B-3 and IV-A): D samples of
 # moving-average detrending and a W-sample AC1 window at the monitored signal's rate.
@@ -75,6 +80,8 @@ class RealCraftCondition:
     resampling: how the real chain's 1 kHz log becomes the 500 Hz signal AC1 is computed on
         ("decimate", "average", "interpolate"; the paper does not say which); ignored by the
         paper chain.
+    harmonic_fractions: (h2, h3), the 2P and 3P lines as fractions of 1P in the variants that
+        carry them ("harmonics", "all").
     """
 
     task: str = "hover"
@@ -84,6 +91,7 @@ class RealCraftCondition:
     damaged_rotor: int = DAMAGED_ROTOR
     duration_s: float = DEFAULT_DURATION_S
     resampling: str = "decimate"
+    harmonic_fractions: tuple[float, float] = HARMONIC_FRACTIONS
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -97,6 +105,11 @@ class RealCraftCondition:
         if self.loss_of_effectiveness == 0.0 and self.damage != "none":
             raise ValueError("a damage variant other than 'none' needs a loss of effectiveness above 0 "
                              "(no cut, no damage)")
+        fractions = self.harmonic_fractions
+        if (len(fractions) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
+                                           for v in fractions)):
+            raise ValueError(f"harmonic_fractions must be two non-negative numbers, got {fractions!r}")
+        object.__setattr__(self, "harmonic_fractions", (float(fractions[0]), float(fractions[1])))
         self.flight_config()  # validates LOE, rotor and duration
 
     def flight_config(self) -> FlightConfig:
@@ -118,7 +131,8 @@ class RealCraftCondition:
     def describe(self) -> dict[str, Any]:
         """Flat, JSON-ready conditions (added to every flight's summary)."""
         return {"task": self.task, "chain": self.chain, "damage": self.damage,
-                "loe_pct": round(100.0 * self.loss_of_effectiveness, 6), "resampling": self.resampling}
+                "loe_pct": round(100.0 * self.loss_of_effectiveness, 6), "resampling": self.resampling,
+                "harmonic_2p": self.harmonic_fractions[0], "harmonic_3p": self.harmonic_fractions[1]}
 
 
 def study_conditions(tasks: Sequence[str] = TASKS, losses: Sequence[float] = FLIGHT_LOSS_OF_EFFECTIVENESS,

@@ -26,14 +26,17 @@ from mjcsd.studies.vibration import VIBRATION_BAND_HZ, aliased_frequency, band_r
 from mjcsd.sweep import RunResult, RunSpec
 from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
 
-# Which damage terms each variant switches on (keyword arguments of `BladeDamage`).
+# Which damage terms each variant switches on (keyword arguments of `BladeDamage`).  The 2P/3P
+# lines scale the 1P terms they ride on, so they cannot fly alone: "harmonics" is the
+# aerodynamic 1P terms with their 2P/3P lines, to be read against "aero".
 _TERMS = {
-    "mass": {"mass": True, "aerodynamic": False, "harmonics": False, "ripple": False},
-    "aero": {"mass": False, "aerodynamic": True, "harmonics": False, "ripple": False},
-    "harmonics": {"mass": False, "aerodynamic": False, "harmonics": True, "ripple": False},
-    "ripple": {"mass": False, "aerodynamic": False, "harmonics": False, "ripple": True},
-    "all": {"mass": True, "aerodynamic": True, "harmonics": True, "ripple": True},
+    "mass": {"mass": True, "aerodynamic": False, "ripple": False},
+    "aero": {"mass": False, "aerodynamic": True, "ripple": False},
+    "harmonics": {"mass": False, "aerodynamic": True, "ripple": False},
+    "ripple": {"mass": False, "aerodynamic": False, "ripple": True},
+    "all": {"mass": True, "aerodynamic": True, "ripple": True},
 }
+_WITH_HARMONICS = ("harmonics", "all")
 
 
 def blade_damage(condition: RealCraftCondition):
@@ -42,8 +45,9 @@ def blade_damage(condition: RealCraftCondition):
         return None
     from mjcsd.systems.blade_damage import BladeDamage
 
+    harmonics = condition.harmonic_fractions if condition.damage in _WITH_HARMONICS else (0.0, 0.0)
     return BladeDamage.from_loss_of_effectiveness(condition.loss_of_effectiveness, rotor=condition.damaged_rotor,
-                                                  **_TERMS[condition.damage])
+                                                  harmonics=tuple(harmonics), **_TERMS[condition.damage])
 
 
 def signal_chain(condition: RealCraftCondition):
