@@ -106,7 +106,9 @@ class EpisodeRecord:
 
     `time[k]` is the time at the end of control step k; `log[name][k]` is the plant's log row
     after that step; `monitored[k]` the monitored signal then and `ac1[k]` the indicator's value
-    stamped at that sample (NaN during warm-up).  `failure_time_s` is the time of the failure
+    stamped at that sample (NaN during warm-up).  (The compiled loop's real-craft chain logs at
+    1 kHz and monitors at 500 Hz: there `time` and `log` are the log's, `monitored` and `ac1`
+    on their own grid, `metadata["monitored_rate_hz"]`.)  `failure_time_s` is the time of the failure
     (escape, loss of control, divergence) or None for a run that did not fail.
     """
 
@@ -158,15 +160,22 @@ class EpisodeRecord:
         return out
 
     def frame(self):
-        """The time series as a pandas DataFrame: vectors become columns ``name_0 .. name_k``."""
+        """The time series as a pandas DataFrame: vectors become columns ``name_0 .. name_k``.
+
+        The monitored signal and its AC1 are columns when they are sampled at the log's times;
+        a record whose monitored signal has its own rate (the real-craft chain of
+        `mjcsd.flight`: a 1 kHz log, the monitored rotor speeds resampled to 500 Hz) leaves them
+        out (read `monitored` and `ac1`).
+        """
         import pandas as pd
 
         columns: dict[str, np.ndarray] = {"time": self.time}
         for name, values in self.log.items():
             _add_columns(columns, name, values)
-        for j, name in enumerate(self.indicator.channels):
-            columns[f"monitored_{name}"] = self.monitored[:, j]
-            columns[f"ac1_{name}"] = self.ac1[:, j]
+        if len(self.monitored) == len(self.time):
+            for j, name in enumerate(self.indicator.channels):
+                columns[f"monitored_{name}"] = self.monitored[:, j]
+                columns[f"ac1_{name}"] = self.ac1[:, j]
         return pd.DataFrame(columns)
 
 

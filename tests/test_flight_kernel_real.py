@@ -206,3 +206,9 @@ def test_a_mid_flight_fault_on_the_real_chain_starts_at_its_time():
     before, after = commands[(time > 0.2) & (time < 0.4)], commands[time > 0.6]
     assert abs(before[:, 2].mean() - before[:, 0].mean()) < 20.0  # rad/s: healthy until 0.4 s
     assert after[:, 2].mean() > before[:, 2].mean() + 150.0  # rotor 3 then works for its lost half
+
+
+def test_the_real_chain_record_makes_a_frame_of_its_log(hover_record):
+    frame = hover_record.frame()
+    assert len(frame) == len(hover_record.time)
+    assert "rotor_speeds_measured_2" in frame and not any(name.startswith("monitored_") for name in frame)

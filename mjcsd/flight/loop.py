@@ -149,6 +149,15 @@ def _damage_coefficients(damage, parameters: QuadrotorParameters) -> np.ndarray:
     return coefficients
 
 
+def damage_metadata(damage, parameters: QuadrotorParameters) -> dict:
+    """Flat ``damage_*`` entries describing a `BladeDamage` or `BladeImbalance` (none for None)."""
+    if damage is None:
+        return {}
+    if isinstance(damage, BladeImbalance):
+        return {"damage_rotor": damage.rotor, "damage_imbalance_kg_m": damage.imbalance}
+    return {f"damage_{key}": value for key, value in damage.describe(parameters).items()}
+
+
 def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: QuadrotorParameters | None = None,
                  physics_rate_hz: float | None = None, trajectory=None) -> EpisodeRecord:
     """Fly `config` (a `mjcsd.studies.quadrotor.FlightConfig`) with `seed` through the compiled loop.
@@ -340,8 +349,8 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     metadata = config.describe()
     metadata["loc_criterion"] = criterion
     metadata["controller"] = controller_description(parameters, limits, indi_config, control_dt)
-    if damage is not None and not isinstance(damage, BladeImbalance):
-        metadata["damage"] = damage.describe(parameters)
+    if not isinstance(damage, BladeImbalance):  # (the Python path's metadata has none for it)
+        metadata.update(damage_metadata(damage, parameters))
     return EpisodeRecord(
         outcome=outcome, nominal_outcome=TRACKED, failure_time_s=failure_time, failure_reason=failure_reason,
         time=control_dt * np.arange(1, rows + 1), log=record_log, monitored=signal,

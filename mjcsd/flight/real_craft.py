@@ -444,12 +444,10 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     controller["rate_filter"] = list(sync)
     controller["force_filter"] = list(sync)
     metadata["controller"] = controller
-    metadata.update({"chain": profile.name, "physics_rate_hz": physics_rate_hz, "indi_rate_hz": indi_rate,
+    metadata.update({"signal_chain": profile.name, "physics_rate_hz": physics_rate_hz, "indi_rate_hz": indi_rate,
                      "log_rate_hz": float(profile.log_rate_hz), "monitored_rate_hz": float(profile.resample_rate_hz),
-                     "resampling": profile.resampling, "integrator": "Euler, substep-mean thrust",
-                     "chain_profile": profile.describe()})
-    if damage is not None and hasattr(damage, "describe"):
-        metadata["damage"] = damage.describe(parameters)
+                     "resampling": profile.resampling, "integrator": "Euler, substep-mean thrust"})
+    metadata.update(loop.damage_metadata(damage, parameters))
     return EpisodeRecord(
         outcome=outcome, nominal_outcome=TRACKED, failure_time_s=failure_time, failure_reason=failure_reason,
         time=(control_dt * log_every) * np.arange(1, rows + 1), log=record_log, monitored=signal,
