@@ -13,7 +13,6 @@ from __future__ import annotations
 
 try:  # numba is a dependency, but a broken or missing install must not break the package
     import numba
-    from numba import types as _types
 
     NUMBA_AVAILABLE = True
     NUMBA_ERROR = ""

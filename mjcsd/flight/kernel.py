@@ -1,7 +1,7 @@
 """The compiled flight loop: physics substeps, sensing, INDI, failure checks and the recorder.
 
 One numba kernel, `run_flight`, flies a whole quadrotor flight on flat float64 arrays; it calls
-MuJoCo's `mj_step` directly (`mjcsd.flight._jit`) and the INDI kernel
+MuJoCo's `mj_step` directly (`mjcsd.flight._mujoco`) and the INDI kernel
 (`mjcsd.control.indi_kernel.indi_step`).  `mjcsd.flight.loop.fly_compiled` builds its inputs
 and turns its outputs into an `EpisodeRecord`.  The loop is the Python path's
 (`mjcsd.episode.run_episode` with `QuadrotorPlant`, `CascadedINDI` and `QuadrotorTask`), step
@@ -14,7 +14,8 @@ for step and, where the arithmetic is the same, operation for operation:
             rotor thrust from the closed-form omega(t)        (mode FILTER or MEAN_SQUARE)
             damage hub loads for the substep                   (harmonic coefficients, if any)
             mj_step
-            [real-craft chain: the gyro is sampled here, every physics step]
+            [the real-craft chain samples its gyro here, every physics step:
+             `mjcsd.flight.real_craft.run_real_craft_flight`]
             gyro low-pass filter sample (`GyroFilter`, the vibration study)
         rotor speeds and angles in closed form at the end of the step
         numerics: state finite and no MuJoCo warning, else diverged
@@ -38,8 +39,8 @@ Damage hub loads (rotor i, its (3, 6) coefficient array of `mjcsd.systems.blade_
 from that module's `hub_loads_in_wind` per substep, with omega and the rotor angle phi at the
 substep's midpoint: the substep means (sinc factor) of the rotating in-plane force and moment,
 written to the rotor's hub actuators, and the forward-flight thrust factor 1 + ripple, at the
-advance ratio |v_inplane| / (omega R) and the body-frame flight azimuth of the moment (the body
-velocity at the substep's start), applied to the rotor's thrust (and, through the same
+advance ratio |v_inplane| / (omega R) and the body-frame azimuth of the flight direction (the
+body velocity at the substep's start), applied to the rotor's thrust (and, through the same
 actuators, its yaw torque).  A `BladeImbalance` is F_1 = m_u r_u with everything else 0: the
 plant's `_imbalance_forces` exactly.
 """
@@ -50,13 +51,12 @@ import math
 
 import numpy as np
 
+from mjcsd.control.indi_kernel import fused_multiply_add, indi_step
 from mjcsd.flight._jit import njit
 from mjcsd.flight._mujoco import mj_step
-from mjcsd.systems.blade_damage import hub_loads_in_wind
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
-
-from mjcsd.control.indi_kernel import fused_multiply_add, indi_step
+from mjcsd.systems.blade_damage import hub_loads_in_wind
 
 # Rotor-thrust modes.
 FILTER = 0
@@ -402,7 +402,7 @@ def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
                               ripple_on, settings[S_PROPELLER_RADIUS], rotor_gear_fault, command, offset, angles,
                               spin, substep_times, tau, h, loads, velocity)
             mj_step(model, data)
-            # ---- [real-craft chain: sample the gyro here, every physics step]
+            # ---- [the real-craft chain samples its gyro here, every physics step (real_craft.py)]
             if gyro > 0:  # `GyroFilter`: direct form II transposed, per channel
                 _gyro_input(qvel, x)
                 for i in range(gyro):
