@@ -342,3 +342,39 @@ def test_flights_in_threads_do_not_share_a_model():
         together = list(pool.map(lambda item: fly_compiled(item[1], item[0]), enumerate(configs)))
     for first, second in zip(alone, together):
         np.testing.assert_array_equal(first.log["position_ned"], second.log["position_ned"])
+
+
+class _BrokenTrajectory:
+    """A hover whose reference turns NaN after 0.1 s (a caller's bug, not a divergence)."""
+
+    name = "broken"
+
+    def sample(self, t):
+        from mjcsd.trajectories import TrajectorySample
+
+        value = math.nan if t > 0.1 else 0.0
+        return TrajectorySample(np.array([0.0, 0.0, -2.0 + value]), np.zeros(3), np.zeros(3), np.zeros(3))
+
+    def describe(self):
+        return {"name": self.name}
+
+
+def test_a_non_finite_reference_fails_as_on_the_python_path():
+    """The task checks the reference position after each step before INDI reads it: both paths
+    call the flight lost (a NaN position error) at the same time."""
+    config = FlightConfig(duration_s=0.3)
+    flight = build_flight(config)
+    flight.task.trajectory = _BrokenTrajectory()
+    python = fly_built(flight, 0)
+    compiled = fly_compiled(config, 0, trajectory=_BrokenTrajectory())
+    assert python.outcome == "loss_of_control"
+    assert_same_flight(python, compiled)
+
+
+def test_a_non_finite_reference_reaching_indi_is_an_error():
+    """On the real chain INDI (2 kHz) meets the NaN reference before the 1 kHz check does: the
+    caller's error, raised as `CascadedINDI` raises it."""
+    from mjcsd.systems.indiflight import IndiflightProfile
+
+    with pytest.raises(ValueError, match="reference holds NaN or inf"):
+        fly_compiled(FlightConfig(duration_s=0.3), 0, chain=IndiflightProfile(), trajectory=_BrokenTrajectory())
