@@ -4,7 +4,9 @@ Printed in one run, as medians of `--repeats` interleaved repeats (so a busy mac
 of them alike), for 20 s flights at 250 Hz (hover and lemniscate, LOE 0):
 
 - the floor: a bare Python loop of `mujoco.mj_step` over the same model the compiled flight flies
-  (the scene without hub-load actuators, 250 Hz RK4, from the hover keyframe), 5,000 steps;
+  (the scene without hub-load actuators, 250 Hz RK4, from the hover keyframe), 5,000 steps, at
+  rest and with the craft in motion (MuJoCo's step costs more for a moving body: measured
+  ~1 us of ~9 us here);
 - the compiled flight (`mjcsd.flight.fly_compiled`, everything from building the model to the
   record with its AC1) and its ratio to the floor (target <= 1.25x), and its real-time factor;
 - the Python path (`fly_built(build_flight(...))`) for comparison;
@@ -48,11 +50,15 @@ FLIGHT_S = 20.0
 SWEEP_FLIGHTS = 1500  # 3 trajectories x 5 LOE x 100 seeds
 
 
-def bare_loop(physics_rate_hz: float, damage_actuators: tuple) -> float:
-    """Wall seconds of a Python loop of mj_step over FLIGHT_S simulated seconds."""
+def bare_loop(physics_rate_hz: float, damage_actuators: tuple, moving: bool = False) -> float:
+    """Wall seconds of a Python loop of mj_step over FLIGHT_S simulated seconds, from the hover
+    keyframe at rest, or (`moving`) with the craft drifting and turning slowly (1 m/s, 0.1 rad/s):
+    MuJoCo's step costs measurably less for a body at rest than for one in motion, as in a flight."""
     model = copy.copy(_base_model(QuadrotorParameters(), physics_rate_hz, damage_actuators))
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
+    if moving:
+        data.qvel[:] = (1.0, 0.5, 0.0, 0.1, 0.05, 0.02)
     steps = int(round(FLIGHT_S * physics_rate_hz))
     step = mujoco.mj_step
     started = time.perf_counter()
@@ -96,19 +102,23 @@ def bench_flights(repeats: int, python_repeats: int) -> None:
     print(f"20 s flights, one process, medians of {repeats} interleaved repeats; "
           f"load average {os.getloadavg()[0]:.1f}")
     fly_compiled(study.FlightConfig(duration_s=0.1), 0)  # loads (or compiles) the kernels
-    bare = []
+    bare, bare_moving = [], []
     compiled = {"hover": [], "lemniscate": []}
     for seed in range(repeats):
         bare.append(bare_loop(PHYSICS_RATE_HZ, ()))
+        bare_moving.append(bare_loop(PHYSICS_RATE_HZ, (), moving=True))
         for trajectory in compiled:
             config = study.FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
             compiled[trajectory].append(timed(lambda: fly_compiled(config, seed)))
     floor = statistics.median(bare)
     print(f"{'':<34}{'wall [ms]':>10}{'x bare loop':>13}{'x real time':>13}")
+    moving = statistics.median(bare_moving)
     print(f"{'bare Python mj_step loop, 250 Hz':<34}{floor * 1e3:>10.1f}{1.0:>13.2f}{FLIGHT_S / floor:>13.0f}")
+    print(f"{'  the same, craft in motion':<34}{moving * 1e3:>10.1f}{moving / floor:>13.2f}{FLIGHT_S / moving:>13.0f}")
     for trajectory, times in compiled.items():
         wall = statistics.median(times)
-        print(f"{'compiled flight, ' + trajectory:<34}{wall * 1e3:>10.1f}{wall / floor:>13.2f}{FLIGHT_S / wall:>13.0f}")
+        print(f"{'compiled flight, ' + trajectory:<34}{wall * 1e3:>10.1f}{wall / floor:>13.2f}{FLIGHT_S / wall:>13.0f}"
+              f"   ({wall / moving:.2f}x the loop in motion)")
     for trajectory in compiled if python_repeats else ():
         config = study.FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
         times = [timed(lambda: study.fly_built(study.build_flight(config), seed)) for seed in range(python_repeats)]
