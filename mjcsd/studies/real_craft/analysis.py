@@ -85,6 +85,11 @@ def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
             for j in (1, 2, 3, 4):
                 row[f"ac1_{rate:g}hz_rotor{j}"] = _median(group.loc[tracked, f"ac1_{rate:g}hz_rotor{j}"])
             row[f"rms_above_band_{rate:g}hz_damaged"] = _median(group.loc[tracked, f"rms_above_band_{rate:g}hz_damaged"])
+        for column in [c for c in group.columns if c.startswith("ac1_500hz_omega")]:
+            row[column] = _median(group.loc[tracked, column])
+        for column in ("logged_rotor_speed", "other_rotor_speed"):
+            if column in group:
+                row[column] = group[column].iloc[0]
         row["any_rotor_saturated_pct"] = _median(group.loc[~diverged, "any_rotor_saturated_pct"])
         row["damaged_rotor_saturated_pct"] = _median(group.loc[~diverged, "damaged_rotor_saturated_pct"])
         row["median_max_climb_m"] = _median(group.loc[~diverged, "max_climb_above_reference_m"])
@@ -141,8 +146,13 @@ def _question_1(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
               "indicator (250 Hz, D 3, W 24); *real* is the real craft's chain with the real flights' indicator "
               "(500 Hz, D 6, W 48).  The difference splits into the chain's dynamics read with the same "
               "250 Hz indicator, and the indicator's rate and windows on the real chain's signal."), "",
+             ("The real chain's log holds two rotor speeds (the blackbox's `omega`, the INDI-filtered telemetry, "
+              "and `omegaUnfiltered`, the raw telemetry); the paper does not say which its AC1 used.  The columns "
+              "from *real AC1 (250 Hz)* to *real > sim* read the profile's logged field; the last column reads the "
+              "other one."), "",
              "| task | LOE % | sim AC1 (250 Hz) | real AC1 (250 Hz) | real AC1 (500 Hz) | total | chain dynamics "
-             "| indicator rate/windows | real > sim (p) |", "|---|---|---|---|---|---|---|---|---|"]
+             "| indicator rate/windows | real > sim (p) | real AC1 (500 Hz), other field |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     none = table[table["damage"] == "none"]
     for (task, loe), rows in none.groupby(["task", "loe_pct"], sort=False):
         sim, real = rows[rows["chain"] == PAPER_CHAIN], rows[rows["chain"] == REAL_CHAIN]
@@ -154,9 +164,12 @@ def _question_1(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
         p = compare(_runs_of(runs, task=task, chain=REAL_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"],
                     _runs_of(runs, task=task, chain=PAPER_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_250hz_rotor{rotor}"],
                     "greater")
+        other = real["other_rotor_speed"].iloc[0] if "other_rotor_speed" in real else None
+        column = f"ac1_500hz_{other}_rotor{rotor}"
+        other_text = f"{_fmt(float(real[column].iloc[0]))} (`{other}`)" if column in real else "n/a"
         lines.append(f"| {task} | {loe:g} | {_fmt(sim_250)} | {_fmt(real_250)} | {_fmt(real_500)} | "
                      f"{_signed(real_500 - sim_250)} | {_signed(real_250 - sim_250)} | {_signed(real_500 - real_250)} | "
-                     f"{_fmt(p, 2)} |")
+                     f"{_fmt(p, 2)} | {other_text} |")
     return lines + [""]
 
 
@@ -221,8 +234,12 @@ def _question_3(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
         for damage in DAMAGE_VARIANTS:
             if hover[(hover["chain"] == chain) & (hover["damage"] == damage)].empty:
                 continue
-            for signal, signal_rotor in (("damaged rotor", rotor), ("max over rotors", None)):
-                column = _ac1_column(rate, signal_rotor)
+            signals = [("damaged rotor", _ac1_column(rate, rotor)), ("max over rotors", _ac1_column(rate, None))]
+            if chain == REAL_CHAIN and "other_rotor_speed" in runs:
+                other = runs.loc[runs["chain"] == REAL_CHAIN, "other_rotor_speed"].dropna()
+                if len(other):
+                    signals.append((f"damaged rotor, `{other.iloc[0]}`", f"ac1_500hz_{other.iloc[0]}_rotor{rotor}"))
+            for signal, column in signals:
                 samples = {}
                 for loe in (zero, middle, top):
                     # At 0 % LOE every damage variant is the undamaged flight.
@@ -243,6 +260,35 @@ def _question_3(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
     return lines + [""]
 
 
+def _next_candidates(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str]:
+    """What to model next when no damage term reproduces the real flights (said only then)."""
+    real = table[(table["chain"] == REAL_CHAIN) & (table["damage"] != "none")]
+    if real.empty:
+        return []
+    raised = False
+    for (task, loe), rows in real.groupby(["task", "loe_pct"], sort=False):
+        base = _runs_of(runs, task=task, chain=REAL_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"]
+        for damage in rows["damage"]:
+            shaken = _runs_of(runs, task=task, chain=REAL_CHAIN, damage=damage, loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"]
+            p = compare(shaken, base, "greater")
+            raised |= math.isfinite(p) and p < SIGNIFICANCE
+    lost = bool((real["n_loc"] > 0).any())
+    if raised and lost:
+        return []
+    missing = " and ".join(([] if raised else ["raises AC1"]) + ([] if lost else ["causes loss of control"]))
+    return ["## If no modelled term does it: the next candidates", "",
+            (f"No damage term flown here {missing} on the real chain.  Candidates this testbed does not model yet, "
+             "roughly in order of how directly they reach the rotor-speed signal: (1) the airframe's operating point "
+             "(the public logs of TU Delft's 3-inch craft hover near 1950 rad/s, not the ~1100 rad/s the paper's "
+             "simulated thrust coefficient gives, so their rotor lines, telemetry resolution and thrust margin "
+             "differ; `docs/real-craft-chain.md`); (2) the accelerometer: Indiflight's thrust INDI feeds back a "
+             "vibrating accelerometer where this loop differentiates the velocity; (3) frame and IMU-mount "
+             "resonances near the rotor lines (the profile's `SoftMount` stage, off by default, is the place to "
+             "start); (4) the motor and ESC: a cut propeller's changed inertia and drag torque inside the ESC's own "
+             "speed loop, and the firmware's actuator model (25 ms, nonlinearity) that this INDI replaces by "
+             "measured speeds."), ""]
+
+
 def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: float) -> str:
     """The study's Markdown report: the three answers, then every condition."""
     if table.empty:
@@ -254,6 +300,7 @@ def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: f
               "reference altitude.  Chains, damage terms and sources: `docs/real-craft-chain.md`, "
               "`docs/blade-damage.md`."), ""]
     lines += _question_1(table, runs, rotor) + _question_2(table, runs, rotor) + _question_3(table, runs, rotor)
+    lines += _next_candidates(table, runs, rotor)
     columns = ["task", "chain", "loe_pct", "damage", "n_runs", "n_diverged", "n_loc", "n_flyaway",
                "ac1_250hz_damaged", "ac1_500hz_damaged", "ac1_500hz_max_rotor", "damaged_rotor_saturated_pct",
                "median_max_climb_m", f"rms_above_band_500hz_damaged", "median_real_time_factor"]

@@ -99,6 +99,21 @@ def indicator_signals(record: EpisodeRecord, condition: RealCraftCondition) -> d
             INDICATOR_250HZ[0]: resample_log(measured, log_rate, INDICATOR_250HZ[0], condition.resampling)}
 
 
+def other_blackbox_signal(record: EpisodeRecord, condition: RealCraftCondition) -> tuple[str, np.ndarray]:
+    """The real chain's other logged rotor speed at 500 Hz: the blackbox has both ``omega`` (the
+    INDI-filtered telemetry) and ``omegaUnfiltered`` (the raw telemetry), and the paper does not
+    say which its AC1 used; the record monitors the profile's `logged_rotor_speed`."""
+    import dataclasses
+
+    from mjcsd.systems.sensing import log_rotor_speeds, resample_log
+
+    profile = signal_chain(condition)
+    other = "omega_unfiltered" if profile.logged_rotor_speed == "omega" else "omega"
+    rows = np.hstack([record.log["rotor_speeds_telemetry"], record.log["rotor_speeds_indi_filtered"]])
+    logged = log_rotor_speeds(rows, dataclasses.replace(profile, logged_rotor_speed=other))
+    return other, resample_log(logged, _rate(record, "log_rate_hz", 1000.0), INDICATOR_500HZ[0], condition.resampling)
+
+
 def flight_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dict[str, Any]:
     """The study's per-flight numbers (module docstring); keys are documented in `analysis`."""
     out: dict[str, Any] = {}
@@ -108,6 +123,15 @@ def flight_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dic
         for j, value in enumerate(values, start=1):
             out[f"ac1_{rate:g}hz_rotor{j}"] = value
         out[f"ac1_{rate:g}hz_max_rotor"] = max(values) if all(math.isfinite(v) for v in values) else math.nan
+    # The same indicator on the blackbox's other rotor-speed field (real chain only): columns
+    # ``ac1_500hz_omega_rotorN`` and ``ac1_500hz_omega_unfiltered_rotorN`` name the field.
+    if condition.chain != PAPER_CHAIN:
+        other, signal = other_blackbox_signal(record, condition)
+        out["logged_rotor_speed"], out["other_rotor_speed"] = signal_chain(condition).logged_rotor_speed, other
+        fields = {other: signal, out["logged_rotor_speed"]: signals[INDICATOR_500HZ[0]]}
+        for field, values in fields.items():
+            for j, value in enumerate(_median_ac1(values, *INDICATOR_500HZ[1:]), start=1):
+                out[f"ac1_500hz_{field}_rotor{j}"] = value
     commands = record.log.get("rotor_commands")
     omega_max = float(record.metadata.get("omega_max") or RotorLimits().omega_max)
     omega_min = RotorLimits().omega_min
