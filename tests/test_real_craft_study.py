@@ -88,7 +88,7 @@ def _synthetic_runs() -> pd.DataFrame:
                    "max_position_error_m": 40.0 if lost else 0.3, "real_time_factor": 30.0,
                    "any_rotor_saturated_pct": 0.0, "damaged_rotor_saturated_pct": 0.0,
                    "max_climb_above_reference_m": 3.0 if lost and seed < 2 else 0.1,
-                   "rotor_frequency_at_hover_hz": 176.0, "aliased_1p_at_250hz": 74.0, "aliased_1p_at_500hz": 176.0,
+                   "damaged_rotor_frequency_hz": 176.0, "aliased_1p_at_250hz": 74.0, "aliased_1p_at_500hz": 176.0,
                    **condition.describe()}
             for rate in ("250", "500"):
                 values = level + 0.01 * rng.standard_normal(4)

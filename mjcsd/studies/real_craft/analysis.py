@@ -101,9 +101,9 @@ def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
                 matching = matching[matching[key] == value]
         row["n_errors"] = len(matching)
         row["rotor"] = rotor
-        row["rotor_frequency_at_hover_hz"] = float(group["rotor_frequency_at_hover_hz"].iloc[0])
+        row["damaged_rotor_frequency_hz"] = _median(group["damaged_rotor_frequency_hz"])
         for rate in RATES:
-            row[f"aliased_1p_at_{rate:g}hz"] = float(group[f"aliased_1p_at_{rate:g}hz"].iloc[0])
+            row[f"aliased_1p_at_{rate:g}hz"] = _median(group[f"aliased_1p_at_{rate:g}hz"])
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -180,6 +180,7 @@ def _question_2(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
               "LOC is the number of flights that lost control of those that did not diverge."), ""]
     real = table[table["chain"] == REAL_CHAIN]
     raising: list[str] = []
+    tests = 0
     for (task, loe), rows in real[real["loe_pct"] > 0].groupby(["task", "loe_pct"], sort=False):
         base = rows[rows["damage"] == "none"]
         if base.empty:
@@ -194,6 +195,7 @@ def _question_2(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
             row = row.iloc[0]
             p = compare(_runs_of(runs, task=task, chain=REAL_CHAIN, damage=damage, loe_pct=float(loe))[
                 f"ac1_500hz_rotor{rotor}"], base_runs[f"ac1_500hz_rotor{rotor}"], "greater")
+            tests += math.isfinite(p)
             if math.isfinite(p) and p < SIGNIFICANCE:
                 raising.append(f"`{damage}` ({task}, {loe:g} %)")
             parts.append(f"`{damage}` {_signed(float(row[f'ac1_500hz_rotor{rotor}']) - base_ac1)} (p {_fmt(p, 2)}), "
@@ -202,7 +204,10 @@ def _question_2(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
         lines.append(f"- **{task}, LOE {loe:g} %** (no vibration: AC1 {_fmt(base_ac1)}, LOC "
                      f"{int(base['n_loc'].iloc[0])}/{int(base['n_runs'].iloc[0] - base['n_diverged'].iloc[0])}): "
                      + "; ".join(parts) + ".")
-    lines += ["", "Raises AC1 significantly: " + (", ".join(raising) if raising else "no damage term, in any condition flown") + "."]
+    lines += ["", "Raises AC1 significantly: " + (", ".join(raising) if raising else "no damage term, in any condition flown")
+              + f" ({len(raising)} of {tests} tests; about {SIGNIFICANCE * tests:.1f} would pass at "
+              f"{SIGNIFICANCE:g} by chance alone, so a few isolated passes are no evidence; read the size of the "
+              "change beside it)."]
     worst = real[(real["task"] == "lemniscate_flight") & np.isclose(real["loe_pct"], real["loe_pct"].max())]
     if not worst.empty:
         losing = worst[worst["n_loc"] > 0]
@@ -256,7 +261,9 @@ def _question_3(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
                              f"{_fmt(_median(samples[middle]))} | {_fmt(_median(samples[top]))} | {_fmt(p_same, 2)} | "
                              f"{_fmt(p_higher, 2)} | {'yes' if holds else 'no'} |")
     holding = [f"{c} / {d} / {s}" for c, d, s, ok in verdicts if ok]
-    lines += ["", "The finding holds for: " + ("; ".join(holding) if holding else "no chain, damage variant and signal flown") + "."]
+    lines += ["", "The finding holds for: " + ("; ".join(holding) if holding else "no chain, damage variant and signal flown")
+              + f" ({len(holding)} of {len(verdicts)} readings; each needs one test to pass and one to fail, so an "
+              "isolated pass is weak evidence: read the AC1 columns beside it)."]
     return lines + [""]
 
 

@@ -4,6 +4,7 @@ study that knows argparse; everything below it takes a `RealCraftCondition`."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -98,8 +99,8 @@ def _spectra_panels(runs: pd.DataFrame, store: Path):
                     continue
                 f, power = analysis.spectrum(series[column].to_numpy(float), rate)
                 curves.append((f"damage {row['damage']}", f, power))
-                frequency = float(row["rotor_frequency_at_hover_hz"])
-            if curves:
+            frequency = float(rows["damaged_rotor_frequency_hz"].median()) if len(rows) else None
+            if curves and frequency is not None and math.isfinite(frequency):
                 panels.append((f"{chain} chain, hover, LOE {top:g} %, rotor {int(rows['rotor'].iloc[0])}",
                                curves, rate, analysis.line_positions(frequency, rate)))
     return panels

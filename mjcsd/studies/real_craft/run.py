@@ -149,10 +149,14 @@ def flight_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dic
         out["flyaway"] = bool(climb > FLYAWAY_CLIMB_M)
     else:
         out["max_climb_above_reference_m"], out["flyaway"] = math.nan, False
-    # Where the damaged rotor's lines land: its speed at hover carrying its share of the weight.
-    hover_speed = QuadrotorParameters().hover_rotor_speed() / math.sqrt(1.0 - condition.loss_of_effectiveness)
+    # Where the damaged rotor's lines land: its median true speed over the flight (the trim with a
+    # weak rotor is not simply omega_hover / sqrt(lambda): yaw balance moves it too).
+    speeds = record.log.get("rotor_speeds")
+    finite = speeds[np.all(np.isfinite(speeds), axis=1), condition.damaged_rotor - 1] if speeds is not None else []
+    hover_speed = (float(np.median(finite)) if len(finite)
+                   else QuadrotorParameters().hover_rotor_speed() / math.sqrt(1.0 - condition.loss_of_effectiveness))
     frequency = hover_speed / (2.0 * math.pi)
-    out["rotor_frequency_at_hover_hz"] = frequency
+    out["damaged_rotor_frequency_hz"] = frequency
     for rate in (INDICATOR_250HZ[0], INDICATOR_500HZ[0]):
         out[f"aliased_1p_at_{rate:g}hz"] = aliased_frequency(frequency, rate)
         signal = signals.get(rate)
