@@ -135,9 +135,26 @@ def test_worst_flights_put_losses_of_control_first():
     ["--tasks", "loop"], ["--chains", "betaflight"], ["--damage", "dent"], ["--loe", "100"], ["--loe", "-1"],
     ["--rotor", "7"], ["--resampling", "spline"], ["--seeds", "0"], ["--worst-videos", "-1"],
     ["--duration", "nan"], ["--loe", "0", "--damage", "mass"],
+    ["--rpm-q", "0"], ["--rpm-q", "-1"], ["--rpm-harmonics", "4"], ["--gyro-lpf", "1000"], ["--gyro-lpf", "-5"],
+    ["--soft-mount", "4000,0.1"], ["--soft-mount", "200"], ["--soft-mount", "200,1.5"], ["--harmonics", "-0.1,0"],
+    ["--harmonics", "0.3"], ["--logged-rotor-speed", "gyro"],
 ])
 def test_command_line_refuses_bad_input_with_exit_2(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main([*argv, "--out", str(tmp_path / "out"), "--quiet"])
     assert exit_info.value.code == 2
     assert "error" in capsys.readouterr().err.strip().splitlines()[-1]
+
+
+def test_chain_options_reach_the_profile_and_the_store_key():
+    from mjcsd.studies.real_craft.run import signal_chain
+
+    plain = RealCraftCondition(chain=REAL_CHAIN)
+    changed = RealCraftCondition(chain=REAL_CHAIN, chain_options={"rpm_filter_harmonics": 0, "soft_mount": [150, 0.1]})
+    profile = signal_chain(changed)
+    assert profile.rpm_filter_harmonics == 0 and profile.soft_mount.natural_hz == 150
+    assert signal_chain(plain) == type(profile)()  # no options: the profile as published
+    spec, other = study_specs([plain], [0])[0], study_specs([changed], [0])[0]
+    assert spec.condition == other.condition and spec.params != other.params  # the store refuses the mix
+    with pytest.raises(ValueError, match="twice"):
+        RealCraftCondition(chain_options=(("rpm_filter_q", 1.0), ("rpm_filter_q", 2.0)))

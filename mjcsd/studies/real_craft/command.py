@@ -15,7 +15,8 @@ from mjcsd import cli, render
 from mjcsd.studies.quadrotor import CHASE_CAMERA, markdown_table, render_flight
 from mjcsd.studies.real_craft import analysis
 from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, DEFAULT_DURATION_S,
-                                             FLIGHT_LOSS_OF_EFFECTIVENESS, FLIGHTS_PER_CONDITION, RESAMPLINGS,
+                                             FLIGHT_LOSS_OF_EFFECTIVENESS, FLIGHTS_PER_CONDITION,
+                                             HARMONIC_FRACTIONS, RESAMPLINGS,
                                              TASKS, RealCraftCondition, condition_from_spec, study_conditions,
                                              study_specs)
 from mjcsd.studies.real_craft.run import blade_damage, fly_condition, run_spec, signal_chain
@@ -59,6 +60,23 @@ def parser() -> argparse.ArgumentParser:
     parser.add_argument("--resampling", choices=RESAMPLINGS, default=RESAMPLINGS[0],
                         help="how the real chain's 1 kHz log becomes the 500 Hz (and 250 Hz) indicator signal "
                              f"(default: {RESAMPLINGS[0]}; the paper does not say)")
+    chain = parser.add_argument_group("the real chain's profile (default: as published; see docs/real-craft-chain.md)")
+    chain.add_argument("--soft-mount", type=cli.comma_list(cli.positive_float, allow_duplicates=True), default=None,
+                       metavar="HZ,ZETA", help="an IMU soft mount: natural frequency [Hz] and damping ratio "
+                       "(typical 80-400 Hz, 0.05-0.2; default: none)")
+    chain.add_argument("--gyro-lpf", type=cli.non_negative_float, default=None, metavar="HZ",
+                       help="gyro low-pass cut-off in Hz, 0: off (default: the profile's 100)")
+    chain.add_argument("--rpm-harmonics", type=cli.non_negative_int, default=None, metavar="N",
+                       help="RPM notch harmonics per motor, 0-3, 0: no RPM filter (default: the profile's 3)")
+    chain.add_argument("--rpm-q", type=cli.positive_float, default=None, metavar="Q",
+                       help="Q of the RPM notches (default: the profile's 5)")
+    chain.add_argument("--logged-rotor-speed", choices=("omega", "omega_unfiltered"), default=None,
+                       help="which blackbox rotor speed the indicator reads (default: the profile's omega; the "
+                            "other one is reported beside it)")
+    parser.add_argument("--harmonics", type=cli.comma_list(cli.non_negative_float, allow_duplicates=True),
+                        default=list(HARMONIC_FRACTIONS), metavar="H2,H3",
+                        help="2P and 3P lines as fractions of 1P in the 'harmonics' and 'all' variants (default: "
+                             + ",".join(f"{v:g}" for v in HARMONIC_FRACTIONS) + ")")
     parser.add_argument("--rotor", type=_rotor_number, default=RealCraftCondition().damaged_rotor, metavar="I",
                         help="damaged rotor 1-4 (default: 3, the paper's aft-left rotor)")
     cli.add_common_arguments(parser, sweep=True, seeds_default=FLIGHTS_PER_CONDITION,
@@ -74,8 +92,20 @@ def parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _chain_options(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
+    if args.soft_mount is not None and len(args.soft_mount) != 2:
+        raise ValueError(f"--soft-mount takes two numbers, HZ,ZETA; got {len(args.soft_mount)}")
+    given = {"soft_mount": None if args.soft_mount is None else tuple(args.soft_mount),
+             "gyro_lpf1_hz": args.gyro_lpf, "rpm_filter_harmonics": args.rpm_harmonics,
+             "rpm_filter_q": args.rpm_q, "logged_rotor_speed": args.logged_rotor_speed}
+    return tuple((name, value) for name, value in given.items() if value is not None)
+
+
 def _conditions(args: argparse.Namespace) -> list[RealCraftCondition]:
-    base = RealCraftCondition(damaged_rotor=args.rotor, duration_s=args.duration, resampling=args.resampling)
+    if len(args.harmonics) != 2:
+        raise ValueError(f"--harmonics takes two fractions, H2,H3; got {len(args.harmonics)}")
+    base = RealCraftCondition(damaged_rotor=args.rotor, duration_s=args.duration, resampling=args.resampling,
+                              harmonic_fractions=tuple(args.harmonics), chain_options=_chain_options(args))
     return study_conditions(args.tasks, [v / 100.0 for v in args.loe], args.chains, args.damage, base=base)
 
 

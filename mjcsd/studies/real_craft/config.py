@@ -82,6 +82,9 @@ class RealCraftCondition:
         paper chain.
     harmonic_fractions: (h2, h3), the 2P and 3P lines as fractions of 1P in the variants that
         carry them ("harmonics", "all").
+    chain_options: overrides of the real chain's `IndiflightProfile` fields, as (name, value)
+        pairs (e.g. ``(("rpm_filter_harmonics", 0),)`` turns the RPM notches off, ``soft_mount``
+        takes (natural Hz, damping)); empty: the profile as published.  Ignored by the paper chain.
     """
 
     task: str = "hover"
@@ -92,6 +95,7 @@ class RealCraftCondition:
     duration_s: float = DEFAULT_DURATION_S
     resampling: str = "decimate"
     harmonic_fractions: tuple[float, float] = HARMONIC_FRACTIONS
+    chain_options: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -110,6 +114,12 @@ class RealCraftCondition:
                                            for v in fractions)):
             raise ValueError(f"harmonic_fractions must be two non-negative numbers, got {fractions!r}")
         object.__setattr__(self, "harmonic_fractions", (float(fractions[0]), float(fractions[1])))
+        options = tuple((str(name), tuple(value) if isinstance(value, list) else value)
+                        for name, value in (self.chain_options.items() if isinstance(self.chain_options, dict)
+                                            else self.chain_options))
+        if len({name for name, _ in options}) != len(options):
+            raise ValueError(f"chain_options names a field twice: {options!r}")
+        object.__setattr__(self, "chain_options", tuple(sorted(options)))
         self.flight_config()  # validates LOE, rotor and duration
 
     def flight_config(self) -> FlightConfig:
@@ -132,7 +142,8 @@ class RealCraftCondition:
         """Flat, JSON-ready conditions (added to every flight's summary)."""
         return {"task": self.task, "chain": self.chain, "damage": self.damage,
                 "loe_pct": round(100.0 * self.loss_of_effectiveness, 6), "resampling": self.resampling,
-                "harmonic_2p": self.harmonic_fractions[0], "harmonic_3p": self.harmonic_fractions[1]}
+                "harmonic_2p": self.harmonic_fractions[0], "harmonic_3p": self.harmonic_fractions[1],
+                "chain_options": ",".join(f"{name}={value}" for name, value in self.chain_options) or None}
 
 
 def study_conditions(tasks: Sequence[str] = TASKS, losses: Sequence[float] = FLIGHT_LOSS_OF_EFFECTIVENESS,

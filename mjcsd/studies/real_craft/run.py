@@ -54,9 +54,12 @@ def signal_chain(condition: RealCraftCondition):
     """The real craft's chain profile, or None for the paper's chain."""
     if condition.chain == PAPER_CHAIN:
         return None
-    from mjcsd.systems.indiflight import IndiflightProfile
+    from mjcsd.systems.indiflight import IndiflightProfile, SoftMount
 
-    return IndiflightProfile(resampling=condition.resampling)
+    options = dict(condition.chain_options)
+    if options.get("soft_mount") is not None:
+        options["soft_mount"] = SoftMount(*options["soft_mount"])
+    return IndiflightProfile(resampling=condition.resampling, **options)
 
 
 def fly_condition(condition: RealCraftCondition, seed: int) -> EpisodeRecord:
