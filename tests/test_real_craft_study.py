@@ -158,3 +158,40 @@ def test_chain_options_reach_the_profile_and_the_store_key():
     assert spec.condition == other.condition and spec.params != other.params  # the store refuses the mix
     with pytest.raises(ValueError, match="twice"):
         RealCraftCondition(chain_options=(("rpm_filter_q", 1.0), ("rpm_filter_q", 2.0)))
+
+
+@pytest.mark.parametrize("chain", [PAPER_CHAIN, REAL_CHAIN])
+def test_a_cut_blade_with_every_term_off_flies_as_no_damage(chain):
+    """With every damage term at zero the flight equals the undamaged one (same LOE, same physics)."""
+    from mjcsd.flight import fly_compiled
+    from mjcsd.studies.real_craft.run import PAPER_CHAIN_PHYSICS_RATE_HZ, signal_chain
+    from mjcsd.systems.blade_damage import BladeDamage
+
+    condition = RealCraftCondition(task="lemniscate_flight", loss_of_effectiveness=0.215, chain=chain, duration_s=1.0)
+    silent = BladeDamage.from_loss_of_effectiveness(0.215, mass=False, aerodynamic=False, ripple=False)
+    physics = PAPER_CHAIN_PHYSICS_RATE_HZ if chain == PAPER_CHAIN else None
+    records = [fly_compiled(condition.flight_config(), 3, chain=signal_chain(condition), damage=damage,
+                            trajectory=condition.trajectory(), physics_rate_hz=physics) for damage in (None, silent)]
+    assert records[0].outcome == records[1].outcome
+    np.testing.assert_allclose(records[1].log["position_ned"], records[0].log["position_ned"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(records[1].monitored, records[0].monitored, rtol=0, atol=1e-9)
+
+
+def test_a_short_study_runs_end_to_end(tmp_path, capsys):
+    """Two conditions on each chain, one short flight each: every output file, a report with the
+    three answers, the rerun resumes (nothing flown twice)."""
+    argv = ["--tasks", "hover", "--loe", "0,21.5", "--damage", "none,mass", "--seeds", "1", "--duration", "1",
+            "--jobs", "1", "--backend", "serial", "--worst-videos", "0", "--quiet", "--out", str(tmp_path / "study")]
+    table = main(argv)
+    assert len(table) == 2 * 3 and set(table["chain"]) == {PAPER_CHAIN, REAL_CHAIN}
+    for name in ("table.csv", "runs.csv", "report.md", "ac1_vs_loe.png", "spectra.png"):
+        assert (tmp_path / "study" / name).stat().st_size > 0
+    report = (tmp_path / "study" / "report.md").read_text()
+    assert "## 1." in report and "## 2." in report and "## 3." in report
+    real = table[table["chain"] == REAL_CHAIN]
+    assert real["ac1_500hz_damaged"].notna().all() and table.loc[table["chain"] == PAPER_CHAIN, "ac1_500hz_damaged"].isna().all()
+    runs_before = sorted(p.name for p in (tmp_path / "study" / "runs").iterdir())
+    again = main(argv)
+    assert sorted(p.name for p in (tmp_path / "study" / "runs").iterdir()) == runs_before
+    pd.testing.assert_frame_equal(again.drop(columns=["median_real_time_factor"]),
+                                  table.drop(columns=["median_real_time_factor"]))

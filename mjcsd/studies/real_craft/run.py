@@ -24,6 +24,7 @@ from mjcsd.studies.real_craft.config import (FLYAWAY_CLIMB_M, INDICATOR_250HZ, I
                                              RealCraftCondition, condition_from_spec)
 from mjcsd.studies.vibration import VIBRATION_BAND_HZ, aliased_frequency, band_rms
 from mjcsd.sweep import RunResult, RunSpec
+from mjcsd.systems.quadrotor import PHYSICS_RATE_WITH_VIBRATION_HZ as PAPER_CHAIN_PHYSICS_RATE_HZ
 from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
 
 # Which damage terms each variant switches on (keyword arguments of `BladeDamage`).  The 2P/3P
@@ -66,8 +67,13 @@ def fly_condition(condition: RealCraftCondition, seed: int) -> EpisodeRecord:
     """Fly one flight; the record's metadata carries the condition (`RealCraftCondition.describe`)."""
     from mjcsd.flight import fly_compiled
 
+    # Every paper-chain flight steps its physics at 4 kHz, damaged or not, so that the variants
+    # differ by their loads alone, not by the integration step (as in the vibration study); the
+    # real chain's physics runs at its gyro rate (8 kHz) whatever the damage.
+    physics = PAPER_CHAIN_PHYSICS_RATE_HZ if condition.chain == PAPER_CHAIN else None
     record = fly_compiled(condition.flight_config(), seed, chain=signal_chain(condition),
-                          damage=blade_damage(condition), trajectory=condition.trajectory())
+                          damage=blade_damage(condition), trajectory=condition.trajectory(),
+                          physics_rate_hz=physics)
     record.metadata.update(condition.describe())
     return record
 
