@@ -54,6 +54,7 @@ __all__ = [
     "RunSpec",
     "StoreBusy",
     "StoreConflict",
+    "SweepBackendError",
     "SweepInterrupted",
     "conditions_product",
     "grid",
@@ -67,7 +68,9 @@ SWEEP_FILE = "sweep.json"
 RUNS_DIR = "runs"
 TIMESERIES_DIR = "timeseries"
 LOCK_FILE = ".lock"
-RECORD_FORMAT = 1  # version of the per-run JSON layout
+RECORD_FORMAT = 2  # version of the per-run JSON layout (2: checksums of the record and its Parquet)
+STATUSES = ("done", "error")
+DAMAGED_DIR = "damaged"
 
 # Thread pools of the numerical libraries a worker may load.  Each worker is one job; with
 # these unset, 2 jobs on 2 cores would each start a 2-thread BLAS pool and oversubscribe.
@@ -92,6 +95,18 @@ class StoreConflict(ValueError):
 
 class StoreBusy(RuntimeError):
     """Another sweep holds the store's lock (two writers would race on the same runs)."""
+
+
+class SweepBackendError(RuntimeError):
+    """Where the runs execute went away or cannot be reached (a Dask scheduler); every stored run is kept.
+
+    `exit_code` is what a command line should end with: 2 for an address that cannot be
+    reached (an input to fix), 1 for a scheduler lost during the sweep.
+    """
+
+    def __init__(self, message: str, *, exit_code: int = 1):
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 def _canonical_json(obj: Any) -> str:
@@ -303,6 +318,21 @@ def _worker_alive() -> int:
     return os.getpid()
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT in this process for the body (only in the main thread; elsewhere a no-op)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _initialize_process_worker() -> None:
     # Ctrl-C reaches the whole process group; only the parent decides what it means.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -327,27 +357,155 @@ def _one_thread_per_worker() -> Iterator[None]:
 
 # --- the store -----------------------------------------------------------------------------------
 
-def _read_records(store: Path) -> dict[str, dict[str, Any]]:
+def _record_checksum(record: Mapping[str, Any]) -> str:
+    """SHA-256 of a record's canonical JSON without its own ``checksum`` field.
+
+    Floats are written by `repr` and read back exactly, so the digest of a record read back is
+    the digest of the record written, whatever the file's indentation.
+    """
+    body = {name: value for name, value in record.items() if name != "checksum"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=True,
+                      default=json_default)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def _record_problem(record: Any, stem: str) -> str | None:
+    """What is wrong with a parsed run record (its schema and checksum), None if nothing."""
+    if not isinstance(record, dict):
+        return f"not a JSON object but {type(record).__name__}"
+    form = record.get("format")
+    if form not in (1, RECORD_FORMAT) or isinstance(form, bool):
+        return f"unknown record format {form!r}"
+    if form >= 2:  # format 1 (before checksums) is read on its schema alone
+        if not isinstance(record.get("checksum"), str):
+            return "no checksum"
+        if record["checksum"] != _record_checksum(record):
+            return "checksum mismatch: changed or damaged after it was written"
+    if record.get("key") != stem:
+        return f"key {record.get('key')!r} is not its file name"
+    if not isinstance(record.get("spec"), dict):
+        return "no spec"
+    status = record.get("status")
+    if status not in STATUSES:
+        return f"unknown status {status!r}"
+    if status == "done" and not isinstance(record.get("summary"), dict):
+        return "status done without a summary"
+    if status == "error" and not (isinstance(record.get("error"), dict)
+                                  and isinstance(record["error"].get("message"), str)):
+        return "status error without an error message"
+    timeseries = record.get("timeseries")
+    if timeseries is not None:
+        if timeseries != f"{TIMESERIES_DIR}/{stem}.parquet":
+            return f"time-series path {timeseries!r} is not this run's"
+        if form >= 2 and not isinstance(record.get("timeseries_sha256"), str):
+            return "a time series without its checksum"
+    return None
+
+
+def _warn(text: str) -> None:
+    """A one-line warning on stderr, shown even with progress off (damage is never silent)."""
+    from tqdm import tqdm
+
+    tqdm.write(f"warning: {text}", file=sys.stderr)
+
+
+def _set_aside(store: Path, path: Path, reason: str, what: str) -> Path:
+    """Move a damaged file of the store to ``store/damaged/`` (never deleted) and say so in one line."""
+    stamp = _datetime.datetime.now(_datetime.timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
+    target = store / DAMAGED_DIR / f"{path.name}.{stamp}"
+    target.parent.mkdir(exist_ok=True)
+    os.replace(path, target)
+    _warn(f"{path.relative_to(store)} in {store} is damaged ({reason}); moved to "
+          f"{target.relative_to(store)}, {what}")
+    return target
+
+
+def _read_record(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """(record with its spec parsed, None) or (None, what is wrong with the file)."""
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        return None, f"unreadable: {error.strerror or error}"
+    if not data.strip():
+        return None, "empty"
+    try:
+        record = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as error:
+        return None, f"not JSON: {' '.join(str(error).split())[:120]}"
+    problem = _record_problem(record, path.stem)
+    if problem:
+        return None, problem
+    try:
+        spec = RunSpec.from_json(record["spec"])
+    except (ValueError, KeyError, TypeError) as error:
+        return None, f"bad spec: {' '.join(str(error).split())[:120]}"
+    if spec.key != path.stem:
+        # An intact record (its checksum holds) under another key: a store written by another
+        # key scheme, or files copied between stores.  Not damage; never rerun over it.
+        raise StoreConflict(f"run record {path} holds the spec of key {spec.key}, not {path.stem}: "
+                            "the store was edited or mixes key schemes; use another store")
+    record["spec"] = spec
+    return record, None
+
+
+def _read_records(store: Path, *, heal: bool = False) -> dict[str, dict[str, Any]]:
+    """Every valid run record of `store` by key.
+
+    A record that fails its schema or checksum is left out with a one-line warning; with
+    `heal` (the sweep, holding the store's lock) it is also moved to ``damaged/``, so that the
+    run is redone.  A time series a record points to that is missing or fails its checksum is
+    moved aside likewise (`heal`) and the record kept without it.
+    """
     records: dict[str, dict[str, Any]] = {}
     runs = store / RUNS_DIR
     if not runs.is_dir():
         return records
     for path in sorted(runs.glob("*.json")):
-        try:
-            record = json.loads(path.read_text(encoding="utf-8"))
-            spec = RunSpec.from_json(record["spec"])
-        except (OSError, ValueError, KeyError, TypeError) as error:
-            raise ValueError(f"unreadable run record {path}: {error}") from None
-        if spec.key != path.stem or record.get("key") != path.stem:
-            raise StoreConflict(f"run record {path} holds the spec of key {spec.key}, not {path.stem}: "
-                             "the store was edited or mixes key schemes; use another store")
-        record["spec"] = spec
+        record, problem = _read_record(path)
+        if record is None:
+            if heal:
+                _set_aside(store, path, problem, "the run will be redone")
+            else:
+                _warn(f"{path} is damaged ({problem}); left out (a sweep on this store redoes it)")
+            continue
+        if record.get("timeseries"):
+            problem = _timeseries_problem(store, record)
+            if problem:
+                parquet = store / record["timeseries"]
+                if heal and parquet.is_file():
+                    _set_aside(store, parquet, problem, "its run will be redone where the time series is asked for")
+                elif heal:
+                    _warn(f"{parquet} is missing; its run will be redone where the time series is asked for")
+                else:
+                    _warn(f"{parquet} is damaged ({problem}); left out")
+                record["timeseries"] = None
         records[path.stem] = record
     return records
 
 
+def _timeseries_problem(store: Path, record: Mapping[str, Any]) -> str | None:
+    path = store / record["timeseries"]
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return "missing"
+    except OSError as error:
+        return f"unreadable: {error.strerror or error}"
+    expected = record.get("timeseries_sha256")
+    if expected is not None:
+        return None if hashlib.sha256(data).hexdigest() == expected else "checksum mismatch"
+    try:  # a format-1 record: no checksum; at least the file must be a whole Parquet file
+        import pyarrow.parquet as pq
+
+        pq.read_metadata(_bytes_io.BytesIO(data))
+    except Exception as error:  # noqa: BLE001 - pyarrow raises several types for a bad file
+        return f"not a readable Parquet file: {' '.join(str(error).split())[:120]}"
+    return None
+
+
 def _record(spec: RunSpec, payload: Mapping[str, Any], timeseries_file: str | None) -> dict[str, Any]:
-    return {
+    timeseries = payload.get("timeseries") if timeseries_file else None
+    record = {
         "format": RECORD_FORMAT,
         "key": spec.key,
         "spec": spec.to_json(),
@@ -355,10 +513,13 @@ def _record(spec: RunSpec, payload: Mapping[str, Any], timeseries_file: str | No
         "summary": payload["summary"],
         "error": payload["error"],
         "timeseries": timeseries_file,
+        "timeseries_sha256": hashlib.sha256(timeseries).hexdigest() if timeseries is not None else None,
         "wall_time_s": payload.get("wall_time_s"),
         "worker": payload.get("worker"),
         "finished_at": _now(),
     }
+    record["checksum"] = _record_checksum(record)
+    return record
 
 
 def _now() -> str:
@@ -376,11 +537,11 @@ def _versions() -> dict[str, str]:
 
 
 @contextlib.contextmanager
-def _store_lock(store: Path) -> Iterator[None]:
+def _store_lock(store: Path) -> Iterator[bool]:
     try:
         import fcntl
     except ImportError:  # no advisory locks on this platform; one writer is then the user's job
-        yield
+        yield False
         return
     with open(store / LOCK_FILE, "a+") as handle:
         try:
@@ -388,7 +549,7 @@ def _store_lock(store: Path) -> Iterator[None]:
         except BlockingIOError:
             raise StoreBusy(f"store {store} is in use by another sweep") from None
         try:
-            yield
+            yield True
         finally:
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
@@ -482,15 +643,15 @@ def run_sweep(
     store.mkdir(parents=True, exist_ok=True)
     name = name or store.resolve().name
     say = _Messages(progress)
-    with _store_lock(store):
-        records = _read_records(store)
+    with _store_lock(store) as locked:
+        records = _read_records(store, heal=True)
         _check_consistent(specs, records, store)
         todo = [spec for spec in specs if not _finished(records.get(spec.key), store, keep(spec), retry_errors)]
         skipped = len(specs) - len(todo)
         session = {"started_at": _now(), "finished_at": None, "status": "running", "host": socket.gethostname(),
-                   "backend": backend, "jobs": jobs, "requested": len(specs), "skipped": skipped, "ran": 0,
+                   "pid": os.getpid(), "backend": backend, "jobs": jobs, "requested": len(specs), "skipped": skipped, "ran": 0,
                    "errors": 0, "kept_timeseries": sum(map(keep, todo)), "versions": _versions()}
-        description = _start_session(store, name, session)
+        description = _start_session(store, name, session, locked=locked)
         say(f"sweep {name}: {len(specs)} runs, {skipped} already in {store} (skipped), {len(todo)} to run"
             + (f" on {backend} with {jobs} jobs" if todo else ""))
 
@@ -571,22 +732,56 @@ def _finished(record: Mapping[str, Any] | None, store: Path, keep_timeseries: bo
         return False
     if record["status"] == "error":
         return not retry_errors
-    if keep_timeseries and not (record.get("timeseries") and (store / record["timeseries"]).is_file()):
+    if keep_timeseries and not record.get("timeseries"):  # none, or one found damaged on reading
         return False
     return True
 
 
-def _start_session(store: Path, name: str, session: dict[str, Any]) -> dict[str, Any]:
+def _start_session(store: Path, name: str, session: dict[str, Any], *, locked: bool = True) -> dict[str, Any]:
+    """Append `session` to ``sweep.json`` (a damaged one is set aside and started afresh).
+
+    Sessions still marked "running" were ended without closing (SIGKILL, power loss): with the
+    store's lock held by this session (`locked`) none of them can be alive, so each is marked
+    "stale"; without a lock (no `fcntl`), only those of this host whose process is gone.
+    """
     path = store / SWEEP_FILE
     description: dict[str, Any] = {"name": name, "sessions": []}
     if path.is_file():
+        problem = None
         try:
-            description = json.loads(path.read_text(encoding="utf-8"))
-        except ValueError as error:
-            raise ValueError(f"unreadable sweep description {path}: {error}") from None
-    description.setdefault("sessions", []).append(session)
+            loaded = json.loads(path.read_bytes().decode("utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as error:
+            problem = f"not JSON: {' '.join(str(error).split())[:120]}"
+        else:
+            if not (isinstance(loaded, dict) and isinstance(loaded.get("sessions"), list)
+                    and all(isinstance(entry, dict) for entry in loaded["sessions"])):
+                problem = "not a sweep description (no list of sessions)"
+            else:
+                description = loaded
+        if problem:
+            _set_aside(store, path, problem, "a new one is started (the runs are unaffected)")
+    for entry in description["sessions"]:
+        if entry.get("status") == "running" and (locked or _process_gone(entry)):
+            entry["status"] = "stale"
+            entry["stale_note"] = (f"found still marked running at {_now()}: its process ended without "
+                                   "closing the session (killed, or the machine went down)")
+    description["sessions"].append(session)
     write_json_atomic(path, description)
     return description
+
+
+def _process_gone(session: Mapping[str, Any]) -> bool:
+    """True when `session` ran on this host and its process no longer exists."""
+    pid = session.get("pid")
+    if session.get("host") != socket.gethostname() or not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # alive, owned by someone else
+        return False
+    return pid == os.getpid()  # this very process cannot be running another session of it
 
 
 def _end_session(store: Path, description: dict[str, Any], session: dict[str, Any], status: str) -> None:
@@ -639,7 +834,9 @@ class _Pool:
     def check_workers_start(self) -> None:
         """Raise if a worker dies before it runs anything (then every run would, for the same reason)."""
         try:
-            self.executor.submit(_worker_alive).result()
+            with _sigint_ignored():
+                future = self.executor.submit(_worker_alive)
+            future.result()
         except concurrent.futures.process.BrokenProcessPool:
             self.kill()
             raise RuntimeError(
@@ -647,7 +844,12 @@ class _Pool:
                 "that starts a sweep must guard its entry point with `if __name__ == \"__main__\":`") from None
 
     def submit(self, run_fn, spec: RunSpec, keep_timeseries: bool) -> concurrent.futures.Future:
-        return self.executor.submit(_execute, run_fn, spec, keep_timeseries)
+        # A submit may start a worker (spawn: fork + exec).  A worker that inherits SIGINT
+        # ignored never installs Python's KeyboardInterrupt handler, so a Ctrl-C while it is
+        # still importing cannot print its traceback; the parent ignores Ctrl-C only for the
+        # few milliseconds of the start (a Ctrl-C exactly then is lost: press it again).
+        with _sigint_ignored():
+            return self.executor.submit(_execute, run_fn, spec, keep_timeseries)
 
     def close(self) -> None:
         self.executor.shutdown(wait=True, cancel_futures=True)
@@ -756,17 +958,54 @@ def _isolate(run_fn, suspects: Sequence[RunSpec], keep: Keep, finish: Finish, st
     pool.close()
 
 
+DASK_CONNECT_TIMEOUT_S = 10.0  # to reach a scheduler, and to reconnect to one that went away
+DASK_LOST_TIMEOUT_S = 45.0  # a client not connected for this long ends the sweep (Dask's own reconnect gives up sooner)
+DASK_POLL_S = 1.0  # how often the sweep looks at its connection while it waits for runs
+
+
+def _scheduler_host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of a TCP scheduler address (``tcp://``, ``tls://`` or bare ``HOST:PORT``), else None."""
+    match = re.fullmatch(r"(?:(tcp|tls)://)?\[?([^\s\[\]/]+?)\]?:(\d+)/?", address.strip())
+    if match is None or ("://" in address and match.group(1) is None):
+        return None
+    return match.group(2), int(match.group(3))
+
+
+def _check_scheduler_reachable(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S) -> None:
+    """Refuse at once an address where nothing listens (Dask would retry for its whole timeout)."""
+    host_port = _scheduler_host_port(address)
+    if host_port is None:
+        return  # another transport (inproc://, ucx://): left to Dask
+    try:
+        with socket.create_connection(host_port, timeout=timeout_s):
+            pass
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise SweepBackendError(f"no Dask scheduler reachable at {address}: {reason}", exit_code=2) from None
+
+
+def _connect_dask(address: str):
+    from dask.distributed import Client
+
+    _check_scheduler_reachable(address)
+    try:
+        return Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError) as error:
+        raise SweepBackendError(f"cannot connect to the Dask scheduler at {address}: {_one_line(error)}",
+                                exit_code=2) from None
+
+
 def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs: int,
               address: str | None, client: Any, say: Callable[[str], None]) -> None:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster, wait
     except ImportError:
         raise ValueError("backend 'dask' needs dask[distributed]: pip install 'mjcsd[dask]'") from None
     with contextlib.ExitStack() as stack:
         stack.enter_context(_one_thread_per_worker())
         if client is None:
             if address is not None:
-                client = stack.enter_context(Client(address))
+                client = stack.enter_context(_connect_dask(address))
             else:
                 cluster = stack.enter_context(LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                                                            dashboard_address=None))
@@ -775,26 +1014,55 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
         window = max(2 * threads, 2 * jobs)
         pending = deque(todo)
         in_flight: dict[Any, RunSpec] = {}
+        disconnected_since: float | None = None
 
-        def submit() -> Any:
-            spec = pending.popleft()
-            future = client.submit(_execute, run_fn, spec, keep(spec), pure=False)
-            in_flight[future] = spec
-            return future
+        def check_connection() -> None:
+            nonlocal disconnected_since
+            status = getattr(client, "status", "running")
+            if status == "running":
+                disconnected_since = None
+                return
+            now = time.monotonic()
+            disconnected_since = disconnected_since or now
+            if status in ("closed", "closing", "failed") or now - disconnected_since > DASK_LOST_TIMEOUT_S:
+                raise SweepBackendError(
+                    f"lost the Dask scheduler at {address or 'the given client'} (client {status}); every finished "
+                    f"run is stored, {len(pending) + len(in_flight)} were not run: run the same sweep again to resume",
+                    exit_code=1)
 
-        completed = as_completed([submit() for _ in range(min(window, len(pending)))])
         try:
-            for future in completed:
-                spec = in_flight.pop(future)
+            while pending or in_flight:
+                check_connection()
+                while pending and len(in_flight) < window and disconnected_since is None:
+                    spec = pending.popleft()
+                    in_flight[client.submit(_execute, run_fn, spec, keep(spec), pure=False)] = spec
                 try:
-                    payload = future.result()
-                except Exception as error:  # noqa: BLE001 - a lost worker, a cancelled task
-                    payload = _failure_payload(_one_line(error), type(error).__name__)
-                finish(spec, payload)
-                if pending:
-                    completed.add(submit())
+                    done, _ = wait(list(in_flight), timeout=DASK_POLL_S, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    continue
+                except concurrent.futures.CancelledError:  # Dask's wait raises when a future was cancelled
+                    done = [future for future in in_flight if future.done()]
+                for future in done:
+                    spec = in_flight.pop(future)
+                    if future.status == "cancelled":
+                        # Cancelled by Dask, not by this sweep (a lost scheduler cancels every
+                        # future): not a result of the run; submitted again once connected.
+                        pending.appendleft(spec)
+                        continue
+                    try:
+                        payload = future.result()
+                    except Exception as error:  # noqa: BLE001 - a run that kills its workers (KilledWorker)
+                        payload = _failure_payload(_one_line(error), type(error).__name__)
+                    finish(spec, payload)
+                if disconnected_since is None and any(f.status == "cancelled" for f in done):
+                    time.sleep(0.1)  # give the client a moment to notice a lost connection
         except KeyboardInterrupt:
-            client.cancel(list(in_flight))
+            with contextlib.suppress(Exception):
+                client.cancel(list(in_flight))
+            raise
+        except SweepBackendError:
+            with contextlib.suppress(Exception):
+                client.cancel(list(in_flight))
             raise
 
 
@@ -858,10 +1126,24 @@ def load_results(store: str | os.PathLike[str], *, include_errors: bool = True):
 
 
 def load_timeseries(store: str | os.PathLike[str], key: str):
-    """The stored time series (a DataFrame) of the run with `key`; `ValueError` if there is none."""
-    path = Path(store) / TIMESERIES_DIR / f"{key}.parquet"
+    """The stored time series (a DataFrame) of the run with `key`; `ValueError` if there is none.
+
+    The file is checked against the checksum its run record holds: a damaged one is a
+    `ValueError` (with a one-line warning), never a silently shorter series.
+    """
+    store = Path(store)
+    path = store / TIMESERIES_DIR / f"{key}.parquet"
     if not path.is_file():
         raise ValueError(f"no time series stored for run {key} in {store}")
+    record_path = store / RUNS_DIR / f"{key}.json"
+    record, problem = _read_record(record_path) if record_path.is_file() else (None, None)
+    if record is not None and record.get("timeseries"):
+        problem = _timeseries_problem(store, record)
+    elif record is None and problem is None:
+        problem = _timeseries_problem(store, {"timeseries": f"{TIMESERIES_DIR}/{key}.parquet"})
+    if problem:
+        _warn(f"time series {path} is damaged ({problem}); a sweep on this store redoes its run")
+        raise ValueError(f"the time series of run {key} in {store} is damaged ({problem})")
     import pandas as pd
 
     return pd.read_parquet(path)

@@ -216,7 +216,8 @@ def test_a_record_whose_spec_differs_from_its_key_is_an_error(tmp_path):
     run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
     path = store / "runs" / f"{specs[0].key}.json"
     record = json.loads(path.read_text())
-    record["spec"]["params"]["scale"] = 1.5  # a hand-edited (or foreign) record under the same key
+    record["spec"]["params"]["scale"] = 1.5  # a foreign record (intact: its checksum holds) under the same key
+    record["checksum"] = sweep._record_checksum(record)
     path.write_text(json.dumps(record))
     with pytest.raises(sweep.StoreConflict, match=f"holds the spec of key .* not {specs[0].key}"):
         run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
