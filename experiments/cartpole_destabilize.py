@@ -19,9 +19,9 @@ from mjcsd.studies import cartpole as study
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--amplifiers", type=cli.comma_list(cli.positive_float),
+    parser.add_argument("--amplifiers", type=cli.comma_list(study.amplifier_value),
                         default=list(study.DESTABILIZE_AMPLIFIERS), metavar="D,..",
-                        help="destabilising amplifiers d, each > 0 (default: 0.5,1,1.5,2,2.5,3)")
+                        help="destabilising amplifiers d, each in (0, 1e4] (default: 0.5,1,1.5,2,2.5,3)")
     study.add_experiment_arguments(parser)
     cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
                              duration_default=study.DEFAULT_DURATION_S,

@@ -21,10 +21,10 @@ from mjcsd.studies import cartpole as study
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--masses", type=cli.comma_list(cli.positive_float), default=list(study.MASS_VALUES),
-                        metavar="KG,..", help="cart masses M with the actuator lag, each > 0 "
+    parser.add_argument("--masses", type=cli.comma_list(study.cart_mass_value), default=list(study.MASS_VALUES),
+                        metavar="KG,..", help="cart masses M with the actuator lag, each in [1e-3, 1e4] kg "
                                               "(default: 0.1,0.2,1,2,3)")
-    parser.add_argument("--masses-without-actuator", type=cli.comma_list(cli.positive_float),
+    parser.add_argument("--masses-without-actuator", type=cli.comma_list(study.cart_mass_value),
                         default=list(study.MASS_VALUES_WITHOUT_ACTUATOR), metavar="KG,..",
                         help="cart masses M without the actuator lag (default: 0.1)")
     parser.add_argument("--no-baseline", action="store_true",

@@ -24,11 +24,13 @@ def main(argv=None):
     parser.add_argument("--variants", type=cli.choice_list(study.VARIANTS), default=list(study.VARIANTS),
                         metavar="NAMES", help=f"variants to run (default: all: {', '.join(study.VARIANTS)})")
     cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
-                             duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_variants")
+                             duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_variants",
+                             duration_minimum_s=study.SHORTEST_DURATION_S)
     args = cli.parse_arguments(parser, argv)
     try:
-        _, verdicts = study.run_variants(args.variants, cli.seeds_from_arguments(args), out=args.out,
-                                         duration_s=args.duration, sweep_options=cli.sweep_options(args))
+        with cli.sweep_errors(parser):
+            _, verdicts = study.run_variants(args.variants, cli.seeds_from_arguments(args), out=args.out,
+                                             duration_s=args.duration, sweep_options=cli.sweep_options(args))
     except study.StudyError as error:
         raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
     print(study.conclusions_markdown(verdicts), end="")

@@ -13,12 +13,13 @@ The atomic file writers of `mjcsd.io` are re-exported here, so a script needs on
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import re
 import sys
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence, TypeVar
+from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
 
 from mjcsd.io import (  # re-exported: scripts write their outputs with these
     write_csv_atomic,
@@ -31,13 +32,17 @@ from mjcsd.io import (  # re-exported: scripts write their outputs with these
 __all__ = [
     "BACKENDS",
     "add_common_arguments",
+    "check_out_dir",
+    "check_output_file",
     "choice_list",
     "comma_list",
     "dask_address",
     "default_jobs",
     "exit_on_interrupt",
+    "float_in",
     "float_list",
     "fraction_open",
+    "int_in",
     "non_negative_float",
     "non_negative_int",
     "parse_arguments",
@@ -46,6 +51,7 @@ __all__ = [
     "prepare_out_dir",
     "seeds_from_arguments",
     "size_wh",
+    "sweep_errors",
     "sweep_options",
     "write_csv_atomic",
     "write_figure_atomic",
@@ -57,6 +63,20 @@ __all__ = [
 T = TypeVar("T")
 
 BACKENDS = ("process", "dask", "serial")  # the `mjcsd.sweep.run_sweep` backends
+
+# Range checks of the common flags: what the code can actually do, not what a type allows.
+# Seeds per condition: the sweep holds every run's spec (~1 KB) in memory and a store file per
+# run; 10^5 seeds of 30 conditions are 3 million files already.
+MAX_SEEDS = 100_000
+# Seeds go to numpy's SeedSequence and into the result tables as int64: keep them in int64.
+MAX_SEED = 2**63 - 1
+# Simulated seconds per run: episodes log every step in memory (the quadrotor ~80 float64 values
+# at 250 Hz, ~0.6 GB for an hour), and a run is one process's work.
+MAX_DURATION_S = 3600.0
+# Parallel runs: a process pool of more than a few workers per core only adds memory (each is a
+# whole interpreter with MuJoCo, ~150 MB); a Dask cluster's size is its own.
+MAX_JOBS_PER_CORE = 4
+MAX_JOBS = 4096
 
 
 def _integer(text: str) -> int:
@@ -106,6 +126,36 @@ def non_negative_float(text: str) -> float:
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a non-negative number, got {text!r}")
     return value
+
+
+def int_in(minimum: int, maximum: int, *, why: str = "") -> Callable[[str], int]:
+    """A type function for an integer in [minimum, maximum]; `why` says where the bound comes from."""
+
+    def parse(text: str) -> int:
+        value = _integer(text)
+        if not minimum <= value <= maximum:
+            reason = f" ({why})" if why else ""
+            raise argparse.ArgumentTypeError(f"must be an integer from {minimum} to {maximum}{reason}, got {text!r}")
+        return value
+
+    parse.__name__ = f"int_in({minimum}, {maximum})"
+    return parse
+
+
+def float_in(minimum: float, maximum: float, *, open_minimum: bool = False, why: str = "") -> Callable[[str], float]:
+    """A type function for a finite number in [minimum, maximum] (or (minimum, maximum] with `open_minimum`)."""
+
+    def parse(text: str) -> float:
+        value = _finite_float(text)
+        low_ok = value > minimum if open_minimum else value >= minimum
+        if not (low_ok and value <= maximum):
+            reason = f" ({why})" if why else ""
+            interval = f"{'(' if open_minimum else '['}{minimum:g}, {maximum:g}]"
+            raise argparse.ArgumentTypeError(f"must be a number in {interval}{reason}, got {text!r}")
+        return value
+
+    parse.__name__ = f"float_in({minimum:g}, {maximum:g})"
+    return parse
 
 
 def fraction_open(text: str) -> float:
@@ -230,6 +280,7 @@ def add_common_arguments(
     duration_default: float | None = 10.0,
     out_default: str | os.PathLike[str] | None = None,
     jobs_default: int | None = None,
+    duration_minimum_s: float = 0.0,
 ) -> argparse.ArgumentParser:
     """Add the flags every study shares to `parser` and return it.
 
@@ -237,17 +288,20 @@ def add_common_arguments(
     ``--backend {process,dask,serial}``, ``--dask-address ADDR``.  sweep=False: ``--seed K``.
     Both: ``--duration S`` (omitted when `duration_default` is None), ``--out DIR`` (required
     when `out_default` is None), ``--quiet``.  ``--jobs`` defaults to every core this process
-    may use (`default_jobs`).
+    may use (`default_jobs`).  `duration_minimum_s`: the shortest ``--duration`` accepted (a
+    study's control step; default: any positive time).
     """
     group = parser.add_argument_group("common options")
     if sweep:
-        group.add_argument("--seeds", type=positive_int, default=seeds_default, metavar="N",
-                           help=f"number of seeded runs per condition (default: {seeds_default})")
-        group.add_argument("--first-seed", type=non_negative_int, default=0, metavar="K",
+        group.add_argument("--seeds", type=int_in(1, MAX_SEEDS, why="seeds per condition"), default=seeds_default,
+                           metavar="N", help=f"number of seeded runs per condition, at most {MAX_SEEDS} "
+                                             f"(default: {seeds_default})")
+        group.add_argument("--first-seed", type=int_in(0, MAX_SEED, why="seeds are int64"), default=0, metavar="K",
                            help="first seed; the runs use seeds K .. K+N-1 (default: 0)")
         jobs = default_jobs() if jobs_default is None else jobs_default
-        group.add_argument("--jobs", type=positive_int, default=jobs, metavar="K",
-                           help=f"parallel runs (default: {jobs}, the cores available)")
+        group.add_argument("--jobs", type=int_in(1, MAX_JOBS), default=jobs, metavar="K",
+                           help=f"parallel runs (default: {jobs}, the cores available; the process backend takes "
+                                f"at most {MAX_JOBS_PER_CORE} per core)")
         group.add_argument("--backend", choices=BACKENDS, default=None,
                            help="where the runs execute: a local process pool, a Dask cluster, or serially "
                                 "in this process (default: dask when --dask-address is given, else process)")
@@ -255,11 +309,15 @@ def add_common_arguments(
                            help="scheduler of a running Dask cluster, e.g. tcp://HOST:8786 "
                                 "(default with --backend dask: a local cluster of --jobs workers)")
     else:
-        group.add_argument("--seed", type=non_negative_int, default=seed_default, metavar="K",
+        group.add_argument("--seed", type=int_in(0, MAX_SEED, why="seeds are int64"), default=seed_default,
+                           metavar="K",
                            help=f"seed of the run (default: {seed_default})")
     if duration_default is not None:
-        group.add_argument("--duration", type=positive_float, default=float(duration_default), metavar="S",
-                           help=f"simulated time per run in s (default: {duration_default:g})")
+        duration_type = (float_in(duration_minimum_s, MAX_DURATION_S, why="at least one control step")
+                         if duration_minimum_s > 0 else float_in(0.0, MAX_DURATION_S, open_minimum=True))
+        group.add_argument("--duration", type=duration_type,
+                           default=float(duration_default), metavar="S",
+                           help=f"simulated time per run in s, at most {MAX_DURATION_S:g} (default: {duration_default:g})")
     if out_default is None:
         group.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     else:
@@ -272,9 +330,12 @@ def add_common_arguments(
 def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> argparse.Namespace:
     """`parser.parse_args(argv)`, then the checks that involve several common flags.
 
-    Refuses ``--dask-address`` with ``--backend`` other than dask, and resolves the default
-    backend (dask when an address is given, else process).  `--out` is created if it does not
-    exist; an `--out` that is a file is refused.
+    Refuses ``--dask-address`` with ``--backend`` other than dask, more process-backend jobs
+    than `MAX_JOBS_PER_CORE` per core, seeds past `MAX_SEED`, and an ``--out`` that cannot
+    be a folder (a file, a path under a file, a folder that cannot be written); resolves the
+    default backend (dask when an address is given, else process).  ``--out`` is *not*
+    created here: it is created by the first file written into it, so a run refused later
+    leaves no empty folder behind.
     """
     args = parser.parse_args(argv)
     if hasattr(args, "backend"):
@@ -282,12 +343,73 @@ def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None 
             parser.error(f"--dask-address needs --backend dask, not --backend {args.backend}")
         if args.backend is None:
             args.backend = "dask" if args.dask_address is not None else "process"
+        if args.backend == "process" and args.jobs > MAX_JOBS_PER_CORE * default_jobs():
+            parser.error(f"--jobs {args.jobs} is more than {MAX_JOBS_PER_CORE} worker processes per core of the "
+                         f"{default_jobs()} available; use --backend dask for a cluster")
+        if args.backend == "dask" and args.dask_address is not None:
+            from mjcsd.sweep import SweepBackendError, check_scheduler_reachable
+
+            try:
+                check_scheduler_reachable(args.dask_address)
+            except SweepBackendError as error:
+                parser.error(f"--dask-address: {error}")
+    if hasattr(args, "first_seed") and args.first_seed + args.seeds - 1 > MAX_SEED:
+        parser.error(f"--first-seed {args.first_seed} with --seeds {args.seeds} goes past the largest seed {MAX_SEED}")
     if getattr(args, "out", None) is not None:
         try:
-            args.out = prepare_out_dir(args.out)
-        except (ValueError, OSError) as error:
+            args.out = check_out_dir(args.out)
+        except ValueError as error:
             parser.error(f"--out: {error}")
     return args
+
+
+def check_out_dir(path: str | os.PathLike[str]) -> Path:
+    """`path` (user-expanded) if it is, or can be made, a writable folder; nothing is created.
+
+    Raises `ValueError` when `path` is a file, lies under a file, or its nearest existing
+    folder cannot be written.
+    """
+    folder = Path(path).expanduser()
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"output path {folder} exists and is not a folder")
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"output path {folder} is under {existing}, which is not a folder")
+    if not _writable(existing):
+        raise ValueError(f"output path {folder}: {existing} is not writable")
+    return folder
+
+
+def _writable(folder: Path) -> bool:
+    """Whether a file can be created in `folder`: tried with a temp file, removed at once
+    (permission bits alone say nothing for root or on a read-only file system)."""
+    import tempfile
+
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return False
+    try:
+        handle, name = tempfile.mkstemp(dir=folder, prefix=".mjcsd-write-test.", suffix=".tmp")
+    except OSError:
+        return False
+    os.close(handle)
+    os.unlink(name)
+    return True
+
+
+def check_output_file(path: str | os.PathLike[str]) -> Path:
+    """`path` if a file can be written there (atomically, beside it); nothing is created.
+
+    Raises `ValueError` for a folder, a path under a file, or a folder that cannot be written.
+    """
+    target = Path(path).expanduser()
+    if target.is_dir():
+        raise ValueError(f"{target} is a folder, not a file")
+    if target.name in ("", ".", ".."):
+        raise ValueError(f"{target} names no file")
+    check_out_dir(target.parent if str(target.parent) else Path("."))
+    return target
 
 
 def seeds_from_arguments(args: argparse.Namespace) -> list[int]:
@@ -303,6 +425,32 @@ def sweep_options(args: argparse.Namespace) -> dict[str, Any]:
         "dask_address": args.dask_address,
         "progress": not args.quiet,
     }
+
+
+@contextlib.contextmanager
+def sweep_errors(parser: argparse.ArgumentParser) -> Iterator[None]:
+    """Turn the sweep's refusals into one line ``<prog>: error: ...`` on stderr and an exit code.
+
+    A store holding other settings under the same condition names (`StoreConflict`) or in use
+    by another sweep (`StoreBusy`), and a Dask scheduler that cannot be reached: exit 2 (an
+    input to change); a scheduler lost during the sweep: exit 1.  Every finished run stays in
+    the store.
+    """
+    from mjcsd.sweep import StoreBusy, StoreConflict, SweepBackendError
+
+    try:
+        yield
+    except StoreConflict as error:
+        _fail(parser, f"{error}; use another --out", 2)
+    except StoreBusy as error:
+        _fail(parser, f"{error}; wait for it or use another --out", 2)
+    except SweepBackendError as error:
+        _fail(parser, str(error), error.exit_code)
+
+
+def _fail(parser: argparse.ArgumentParser, message: str, code: int) -> None:
+    print(f"{parser.prog}: error: {' '.join(message.split())}", file=sys.stderr)
+    raise SystemExit(code) from None
 
 
 def exit_on_interrupt(main: Callable[..., T]) -> Callable[..., T]:

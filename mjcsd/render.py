@@ -665,16 +665,33 @@ def video_path(experiment: str, parameters: Mapping[str, Any], seed: int, overri
     return renders_dir() / ("_".join(parts) + ".mp4")
 
 
+MAX_VIDEO_SIDE = 4096  # [px] a frame of 4096x4096 RGB is 48 MiB; larger ones exhaust memory at any length
+MAX_FPS = 240.0  # [frames/s] each frame is a render of its own; more is a typing mistake
+
+
 def video_size(text: str) -> tuple[int, int]:
-    """``WIDTHxHEIGHT`` for a video: both even (H.264 4:2:0) and at least 64x64 px."""
+    """``WIDTHxHEIGHT`` for a video: both even (H.264 4:2:0), at least 64x64 and at most 4096x4096 px."""
     from mjcsd.cli import size_wh
 
     width, height = size_wh(text)
     if width < 64 or height < 64:
         raise argparse.ArgumentTypeError(f"video size must be at least 64x64, got {text!r}")
+    if width > MAX_VIDEO_SIDE or height > MAX_VIDEO_SIDE:
+        raise argparse.ArgumentTypeError(f"video size must be at most {MAX_VIDEO_SIDE}x{MAX_VIDEO_SIDE}, got {text!r}")
     if width % 2 or height % 2:
         raise argparse.ArgumentTypeError(f"video width and height must be even (H.264), got {text!r}")
     return width, height
+
+
+def video_file(text: str) -> str:
+    """A path a video file can be written to (not a folder, not under a file, writable); kept as given."""
+    from mjcsd.cli import check_output_file
+
+    try:
+        check_output_file(text)
+        return text
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def add_video_arguments(parser: argparse.ArgumentParser, *, default_on: bool,
@@ -684,17 +701,17 @@ def add_video_arguments(parser: argparse.ArgumentParser, *, default_on: bool,
     Single-run scripts (`default_on`) render unless ``--no-video``; sweeps render nothing unless
     ``--video-seeds K`` (the first K seeds of each condition).  `cameras` limits ``--camera``.
     """
-    from mjcsd.cli import non_negative_int, positive_float
+    from mjcsd.cli import float_in, int_in
 
     group = parser.add_argument_group("video")
     if default_on:
         group.add_argument("--no-video", action="store_true", help="do not render a video")
-        group.add_argument("--video", metavar="PATH", default=None,
+        group.add_argument("--video", metavar="PATH", default=None, type=video_file,
                            help="video file (default: renders/<experiment>_<parameters>_seed<k>.mp4)")
     else:
-        group.add_argument("--video-seeds", metavar="K", type=non_negative_int, default=0,
+        group.add_argument("--video-seeds", metavar="K", type=int_in(0, 10_000), default=0,
                            help="render videos of the first K seeds of each condition (default 0: none)")
-    group.add_argument("--fps", type=positive_float, default=DEFAULT_FPS,
+    group.add_argument("--fps", type=float_in(0.0, MAX_FPS, open_minimum=True), default=DEFAULT_FPS,
                        help=f"video frames per second; real time at any fps (default {DEFAULT_FPS:g})")
     group.add_argument("--size", type=video_size, default=DEFAULT_SIZE, metavar="WxH",
                        help=f"video frame size in pixels, panel included (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")

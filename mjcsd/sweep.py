@@ -54,6 +54,7 @@ __all__ = [
     "RunSpec",
     "StoreBusy",
     "StoreConflict",
+    "check_scheduler_reachable",
     "SweepBackendError",
     "SweepInterrupted",
     "conditions_product",
@@ -971,7 +972,7 @@ def _scheduler_host_port(address: str) -> tuple[str, int] | None:
     return match.group(2), int(match.group(3))
 
 
-def _check_scheduler_reachable(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S) -> None:
+def check_scheduler_reachable(address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S) -> None:
     """Refuse at once an address where nothing listens (Dask would retry for its whole timeout)."""
     host_port = _scheduler_host_port(address)
     if host_port is None:
@@ -987,7 +988,7 @@ def _check_scheduler_reachable(address: str, timeout_s: float = DASK_CONNECT_TIM
 def _connect_dask(address: str):
     from dask.distributed import Client
 
-    _check_scheduler_reachable(address)
+    check_scheduler_reachable(address)
     try:
         return Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as error:

@@ -182,20 +182,20 @@ def test_conclusions_are_checked_on_the_table():
 
 
 @pytest.mark.parametrize("script, argv, message", [
-    ("cartpole_mass", ["--masses", "0"], "positive"),
-    ("cartpole_mass", ["--masses", "1,-0.5"], "positive"),
-    ("cartpole_mass", ["--masses-without-actuator", "0"], "positive"),
-    ("cartpole_destabilize", ["--amplifiers", "0"], "positive"),
-    ("cartpole_destabilize", ["--amplifiers", "-1"], "positive"),
+    ("cartpole_mass", ["--masses", "0"], "must be a number in [0.001, 10000]"),
+    ("cartpole_mass", ["--masses", "1,-0.5"], "item 2"),
+    ("cartpole_mass", ["--masses-without-actuator", "0"], "must be a number in"),
+    ("cartpole_destabilize", ["--amplifiers", "0"], "must be a number in (0, 10000]"),
+    ("cartpole_destabilize", ["--amplifiers", "-1"], "must be a number in (0"),
     ("cartpole_destabilize", ["--conditions", "d=7"], "unknown condition"),
     ("cartpole_mass", ["--conditions", "M=0.1,heavy"], "unknown condition"),
-    ("cartpole_destabilize", ["--seeds", "0"], "positive integer"),
-    ("cartpole_mass", ["--duration", "0"], "positive"),
-    ("cartpole_destabilize", ["--duration", "-1"], "positive"),
-    ("cartpole_destabilize", ["--measurement-delay", "-1"], "non-negative"),
+    ("cartpole_destabilize", ["--seeds", "0"], "integer from 1"),
+    ("cartpole_mass", ["--duration", "0"], "argument --duration"),
+    ("cartpole_destabilize", ["--duration", "-1"], "argument --duration"),
+    ("cartpole_destabilize", ["--measurement-delay", "-1"], "integer from 0 to 1000"),
     ("cartpole_destabilize", ["--estimator", "spearman"], "invalid choice"),
     ("cartpole_variants", ["--variants", "paper,fast"], "unknown name"),
-    ("cartpole_variants", ["--seeds", "-3"], "positive integer"),
+    ("cartpole_variants", ["--seeds", "-3"], "integer from 1"),
 ])
 def test_bad_input_is_one_line_and_exit_code_2(tmp_path, capsys, script, argv, message):
     with pytest.raises(SystemExit) as exit_info:

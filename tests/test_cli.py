@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import socket
 import json
 import math
 import os
@@ -119,15 +120,18 @@ def test_sweep_arguments_defaults_and_overrides(tmp_path):
     assert (args.seeds, args.first_seed, args.duration, args.quiet) == (7, 0, 4.0, False)
     assert args.jobs == cli.default_jobs() >= 1
     assert args.backend == "process" and args.dask_address is None
-    assert args.out == tmp_path / "out" and args.out.is_dir()
+    assert args.out == tmp_path / "out" and not args.out.exists()  # created by the first file written
     assert cli.seeds_from_arguments(args) == list(range(7))
 
-    args = cli.parse_arguments(parser, ["--seeds", "3", "--first-seed", "10", "--jobs", "2", "--duration", "1.5",
-                                        "--quiet", "--dask-address", "tcp://127.0.0.1:8786"])
+    with socket.socket() as listening:  # the address is checked for a listener at parse time
+        listening.bind(("127.0.0.1", 0))
+        listening.listen()
+        address = f"tcp://127.0.0.1:{listening.getsockname()[1]}"
+        args = cli.parse_arguments(parser, ["--seeds", "3", "--first-seed", "10", "--jobs", "2", "--duration", "1.5",
+                                            "--quiet", "--dask-address", address])
     assert cli.seeds_from_arguments(args) == [10, 11, 12]
     assert args.backend == "dask"  # implied by the address
-    assert cli.sweep_options(args) == {"jobs": 2, "backend": "dask", "dask_address": "tcp://127.0.0.1:8786",
-                                       "progress": False}
+    assert cli.sweep_options(args) == {"jobs": 2, "backend": "dask", "dask_address": address, "progress": False}
 
 
 def test_single_run_arguments(tmp_path):
@@ -205,7 +209,7 @@ def test_a_real_script_exits_2_without_traceback(tmp_path):
                             cwd=tmp_path)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1] == \
-        "study: error: argument --seeds: must be a positive integer, got '-3'"
+        "study: error: argument --seeds: must be an integer from 1 to 100000 (seeds per condition), got '-3'"
     assert "Traceback" not in result.stderr
 
 

@@ -549,6 +549,33 @@ def traces_by_condition(results, conditions: Sequence[Condition]) -> dict[str, l
 # Command-line pieces shared by the experiment scripts
 
 
+# Ranges of the cart-pole flags.  A delay buffer holds one state per delayed sample, and a delay
+# of a whole run or more means the controller never sees a measurement: at most 10 s (1000
+# samples at 100 Hz), and fewer samples than the run has.  Cart masses and amplifiers: a run
+# was flown at both ends (M 1e-3 and 1e4 kg at d = 1; d up to 1e4 at M = 2 kg) without an
+# error of MuJoCo or of the NMPC; outside, MuJoCo refuses the model (M 1e-300 kg) or gravity
+# overflows (d 1e308).
+MAX_MEASUREMENT_DELAY = 1000
+CART_MASS_RANGE_KG = (1e-3, 1e4)
+MAX_AMPLIFIER = 1e4
+SHORTEST_DURATION_S = CONTROL_HOLD_STEPS * CARTPOLE_CONTROL_DT_S  # one NMPC step [s]
+
+
+def cart_mass_value(text: str) -> float:
+    """A cart mass M [kg] in `CART_MASS_RANGE_KG` (the type of ``--masses``)."""
+    from mjcsd import cli
+
+    low, high = CART_MASS_RANGE_KG
+    return cli.float_in(low, high, why="cart masses a run was tested at")(text)
+
+
+def amplifier_value(text: str) -> float:
+    """A destabilising amplifier d in (0, `MAX_AMPLIFIER`] (the type of ``--amplifiers``)."""
+    from mjcsd import cli
+
+    return cli.float_in(0.0, MAX_AMPLIFIER, open_minimum=True, why="d scales gravity")(text)
+
+
 def add_variant_arguments(parser) -> None:
     """``--initial-guess``, ``--measurement-delay``, ``--weight-order``, ``--estimator`` (see `Variant`)."""
     from mjcsd import cli
@@ -558,9 +585,10 @@ def add_variant_arguments(parser) -> None:
     group.add_argument("--initial-guess", choices=INITIAL_GUESSES, default=Variant.initial_guess,
                        help="NMPC start: the shifted previous solution, or the cheaper of that and the "
                             "linear-MPC solution (default: %(default)s)")
-    group.add_argument("--measurement-delay", type=cli.non_negative_int, default=Variant.measurement_delay,
+    group.add_argument("--measurement-delay", type=cli.int_in(0, MAX_MEASUREMENT_DELAY), default=Variant.measurement_delay,
                        metavar="SAMPLES", help="the controller sees the measurement this many 100 Hz samples "
-                                               "old (default: %(default)s)")
+                                               f"old, at most {MAX_MEASUREMENT_DELAY} and fewer than the run's "
+                                               "samples (default: %(default)s)")
     group.add_argument("--weight-order", choices=WEIGHT_ORDERS, default=Variant.weight_order,
                        help="state order of the Q and P diagonals: the paper's z = [x, xdot, theta, thetadot] "
                             "or [x, theta, xdot, thetadot] (default: %(default)s)")
@@ -610,10 +638,18 @@ def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str,
 
     conditions = select_conditions(parser, conditions, args)
     variant = variant_from_arguments(args)
+    samples = int(round(args.duration / CARTPOLE_CONTROL_DT_S))
+    if args.duration < SHORTEST_DURATION_S:
+        parser.error(f"argument --duration: must be at least one NMPC step, {SHORTEST_DURATION_S:g} s, "
+                     f"got {args.duration:g}")
+    if variant.measurement_delay >= samples:
+        parser.error(f"argument --measurement-delay: {variant.measurement_delay} samples is not shorter than the "
+                     f"{samples} samples of a {args.duration:g} s run")
     seeds = cli.seeds_from_arguments(args)
     try:
-        table, _ = run_study(conditions, seeds, out=args.out, duration_s=args.duration,
-                             variant=variant, sweep_options=cli.sweep_options(args), title=title)
+        with cli.sweep_errors(parser):
+            table, _ = run_study(conditions, seeds, out=args.out, duration_s=args.duration,
+                                 variant=variant, sweep_options=cli.sweep_options(args), title=title)
     except StudyError as error:
         raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
     print(markdown_table(table, conditions, title=title), end="")

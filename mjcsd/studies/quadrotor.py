@@ -51,9 +51,11 @@ from mjcsd.episode import DIVERGED, EpisodeRecord, IndicatorSettings, run_episod
 from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic
 from mjcsd.plots import quadrotor as quadrotor_plots
 from mjcsd.sweep import RunResult, RunSpec, grid, load_timeseries, run_sweep
+from mjcsd.sweep import StoreConflict  # noqa: F401 - the one store-conflict class, re-exported for callers
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, ROTOR_PROPS, WIDE_CAMERA, QuadrotorPlant,
                                      loss_of_effectiveness_vector)
 from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, QuadrotorSensing, RotorLimits
+from mjcsd.systems.quadrotor_parameters import CONTROL_RATE_HZ
 from mjcsd.trajectories import TRAJECTORY_NAMES, Trajectory, make_trajectory
 
 # Section III-B-4 ("Instabilities from system faults"): the loss-of-control criteria, the
@@ -174,8 +176,9 @@ class FlightConfig:
             raise ValueError(f"damaged_rotor must be 1, 2, 3 or 4, got {self.damaged_rotor!r}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
-        if not (math.isfinite(self.fault_start_s) and self.fault_start_s >= 0):
-            raise ValueError(f"fault_start_s must be >= 0, got {self.fault_start_s!r}")
+        if not (math.isfinite(self.fault_start_s) and 0 <= self.fault_start_s < self.duration_s):
+            raise ValueError(f"--fault-start {self.fault_start_s!r} s must be >= 0 and before the end of the "
+                             f"{self.duration_s:g} s flight")
         if self.omega_max is not None and not (math.isfinite(self.omega_max) and self.omega_max > 0):
             raise ValueError(f"omega_max must be a positive number of rad/s, got {self.omega_max!r}")
 
@@ -408,6 +411,21 @@ def _rotor_number(text: str) -> int:
     return value
 
 
+# Range of --omega-max [rad/s]: above the idle speed `RotorLimits.omega_min` (the plant needs
+# omega_min < omega_max) and at most 10x the default top speed (100x its thrust: no 3-inch motor).
+OMEGA_MAX_LIMIT = 10.0 * RotorLimits().omega_max
+CLIMB_RATE_LIMIT_M_S = 100.0  # [m/s] a cap on --climb-rate, ~5x what a 3-inch racer climbs
+
+
+def _omega_max_value(text: str) -> float:
+    value = cli.positive_float(text)
+    if not RotorLimits().omega_min < value <= OMEGA_MAX_LIMIT:
+        raise argparse.ArgumentTypeError(
+            f"must be a top rotor speed above the idle speed {RotorLimits().omega_min:g} and at most "
+            f"{OMEGA_MAX_LIMIT:g} rad/s, got {text!r}")
+    return value
+
+
 def add_flight_arguments(parser: argparse.ArgumentParser, *, trajectories: Sequence[str]) -> None:
     """The flags that shape a flight, shared by the single-flight scripts and the sweep."""
     group = parser.add_argument_group("flight")
@@ -417,7 +435,7 @@ def add_flight_arguments(parser: argparse.ArgumentParser, *, trajectories: Seque
     group.add_argument("--fault-start", type=cli.non_negative_float, default=0.0, metavar="S",
                        help="time the LOE starts, in s (default: 0, a fixed condition of the whole flight, "
                             "as in the paper; a later time makes it a step fault)")
-    group.add_argument("--omega-max", type=cli.positive_float, default=None, metavar="RAD_S",
+    group.add_argument("--omega-max", type=_omega_max_value, default=None, metavar="RAD_S",
                        help=f"top rotor speed in rad/s (default: {RotorLimits().omega_max:g}, "
                             f"RotorLimits' thrust-to-weight {RotorLimits().thrust_to_weight():.2f})")
     group.add_argument("--exact-rotor-speeds", action="store_true",
@@ -430,7 +448,7 @@ def add_flight_arguments(parser: argparse.ArgumentParser, *, trajectories: Seque
                            help="what the lemniscate's 5 m/s means: peak or mean path speed (default: peak)")
     if "spiral" in trajectories:
         default_climb = make_trajectory("spiral").describe()["climb_rate_m_s"]
-        group.add_argument("--climb-rate", type=cli.non_negative_float, default=None, metavar="M_S",
+        group.add_argument("--climb-rate", type=cli.float_in(0.0, CLIMB_RATE_LIMIT_M_S), default=None, metavar="M_S",
                            help=f"the spiral's climb rate in m/s (default: {default_climb:g}; not in the paper)")
 
 
@@ -460,7 +478,8 @@ def single_flight_parser(trajectory: str) -> argparse.ArgumentParser:
                              "(default: 0, healthy)")
     add_flight_arguments(parser, trajectories=(trajectory,))
     cli.add_common_arguments(parser, sweep=False, duration_default=DEFAULT_DURATION_S,
-                             out_default=Path("results") / f"quad_{trajectory}")
+                             out_default=Path("results") / f"quad_{trajectory}",
+                             duration_minimum_s=1.0 / CONTROL_RATE_HZ)
     render.add_video_arguments(parser, default_on=True, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser
@@ -797,21 +816,22 @@ def sweep_parser() -> argparse.ArgumentParser:
                         metavar="L", help="thrust effectiveness lambda of the damaged rotor, in (0, 1] "
                                           f"(default: the paper's {','.join(f'{v:g}' for v in EFFECTIVENESS_GRID)})")
     add_flight_arguments(parser, trajectories=TRAJECTORY_NAMES)
-    parser.add_argument("--timeseries-seeds", type=cli.non_negative_int, default=5, metavar="K",
+    parser.add_argument("--timeseries-seeds", type=cli.int_in(0, cli.MAX_SEEDS), default=5, metavar="K",
                         help="keep the time series of the first K seeds of each condition (figure 5; default: 5)")
-    parser.add_argument("--omega-max-study", type=cli.comma_list(cli.positive_float), nargs="?", default=None,
+    parser.add_argument("--omega-max-study", type=cli.comma_list(_omega_max_value), nargs="?", default=None,
                         const=list(OMEGA_MAX_STUDY_DEFAULT), metavar="RAD_S",
                         help="also sweep the top rotor speed over these values (default values when given "
                              f"without: {','.join(f'{v:g}' for v in OMEGA_MAX_STUDY_DEFAULT)}) with "
                              "--omega-max-seeds seeds, and plot the loss-of-control rate against it")
-    parser.add_argument("--omega-max-seeds", type=cli.positive_int, default=10, metavar="N",
+    parser.add_argument("--omega-max-seeds", type=cli.int_in(1, cli.MAX_SEEDS), default=10, metavar="N",
                         help="seeds per condition of the --omega-max-study (default: 10)")
     parser.add_argument("--omega-max-lambdas", type=cli.comma_list(_effectiveness_value),
                         default=list(OMEGA_MAX_STUDY_LAMBDAS), metavar="L",
                         help="lambdas of the --omega-max-study (default: "
                              f"{','.join(f'{v:g}' for v in OMEGA_MAX_STUDY_LAMBDAS)}, where the limit matters)")
     cli.add_common_arguments(parser, sweep=True, seeds_default=SEEDS_PER_CONDITION,
-                             duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_loe_sweep")
+                             duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_loe_sweep",
+                             duration_minimum_s=1.0 / CONTROL_RATE_HZ)
     render.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser
@@ -819,10 +839,6 @@ def sweep_parser() -> argparse.ArgumentParser:
 
 def _base_config(args: argparse.Namespace) -> FlightConfig:
     return config_from_arguments(args, "hover", 0.0)
-
-
-class StoreConflict(ValueError):
-    """The sweep's folder already holds runs of other settings under the same condition names."""
 
 
 def _sweep(specs: Sequence[RunSpec], store: Path, args: argparse.Namespace, timeseries_seeds: int) -> pd.DataFrame:
@@ -834,10 +850,7 @@ def _sweep(specs: Sequence[RunSpec], store: Path, args: argparse.Namespace, time
     frames = []
     for keep, part in ((True, [s for s in specs if s.seed in kept]), (False, [s for s in specs if s.seed not in kept])):
         if part:
-            try:
-                frames.append(run_sweep(run_flight_spec, part, store, keep_timeseries=keep, **options))
-            except ValueError as error:  # the store holds another experiment under these names
-                raise StoreConflict(str(error)) from None
+            frames.append(run_sweep(run_flight_spec, part, store, keep_timeseries=keep, **options))
     order = {spec.key: k for k, spec in enumerate(specs)}
     runs = pd.concat(frames, ignore_index=True)
     return runs.sort_values("key", key=lambda keys: keys.map(order)).reset_index(drop=True)
@@ -906,11 +919,8 @@ def sweep_main(argv: Sequence[str] | None = None):
         _base_config(args)
     except ValueError as error:
         parser.error(str(error))
-    try:
+    with cli.sweep_errors(parser):
         paths, table = run_loe_sweep(args)
-    except StoreConflict as error:
-        print(f"{parser.prog}: error: {error}; use another --out", file=sys.stderr)
-        raise SystemExit(2) from None
     columns = ["trajectory", "lambda", "loe_pct", "n_runs", "n_diverged", "loc_pct", "median_ac1"]
     print(markdown_table(table, columns))
     for name, path in paths.items():

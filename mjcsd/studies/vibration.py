@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import sys
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -439,6 +438,20 @@ def _loss_value(text: str) -> float:
     return value
 
 
+# At most 100x the default blade imbalance (0.85 N at hover, `BladeImbalance`): 85 N, ~20x the
+# craft's weight, far past any prop that still turns.
+MAX_IMBALANCE_SCALE = 100.0
+
+
+def _gyro_cutoff(text: str) -> float:
+    """A gyro low-pass cut-off [Hz] below the Nyquist rate of the study's physics rate (where it runs)."""
+    value = cli.positive_float(text)
+    if value >= PHYSICS_RATE_HZ / 2:
+        raise argparse.ArgumentTypeError(f"must be below the Nyquist rate {PHYSICS_RATE_HZ / 2:g} Hz of the "
+                                         f"{PHYSICS_RATE_HZ:g} Hz physics, got {text!r}")
+    return value
+
+
 def _rotor_number(text: str) -> int:
     value = cli.non_negative_int(text)
     if value not in (1, 2, 3, 4):
@@ -455,7 +468,8 @@ def parser() -> argparse.ArgumentParser:
     parser.add_argument("--loe", type=cli.comma_list(_loss_value), default=[100 * v for v in FLIGHT_LOSS_OF_EFFECTIVENESS],
                         metavar="PCT", help="LOE of the damaged rotor in percent, comma-separated (default: the paper's "
                         "real flights, " + ",".join(f"{100 * v:g}" for v in FLIGHT_LOSS_OF_EFFECTIVENESS) + ")")
-    parser.add_argument("--imbalance-scale", type=cli.comma_list(cli.non_negative_float), default=list(IMBALANCE_SCALES),
+    parser.add_argument("--imbalance-scale", type=cli.comma_list(cli.float_in(0.0, MAX_IMBALANCE_SCALE)),
+                        default=list(IMBALANCE_SCALES),
                         metavar="S", help="blade imbalance as multiples of the plant's default m_u r_u = "
                         f"{BladeImbalance().imbalance:.2g} kg m (0: none; default: "
                         + ",".join(f"{v:g}" for v in IMBALANCE_SCALES) + ")")
@@ -465,14 +479,15 @@ def parser() -> argparse.ArgumentParser:
                         f"default: {','.join(DEFAULT_TRAJECTORIES)})")
     parser.add_argument("--gyro-filter", choices=tuple(GYRO_FILTER_MODES), default="both",
                         help="the plant's anti-alias gyro low-pass: off, on, or both (default: both)")
-    parser.add_argument("--gyro-cutoff", type=cli.positive_float, default=GyroFilter().cutoff_hz, metavar="HZ",
+    parser.add_argument("--gyro-cutoff", type=_gyro_cutoff, default=GyroFilter().cutoff_hz, metavar="HZ",
                         help=f"gyro filter cut-off in Hz (default: {GyroFilter().cutoff_hz:g})")
     parser.add_argument("--rotor", type=_rotor_number, default=DAMAGED_ROTOR, metavar="I",
                         help=f"damaged rotor 1-4 (default: {DAMAGED_ROTOR}, the paper's aft-left rotor)")
     parser.add_argument("--exact-rotor-speeds", action="store_true",
                         help="measure rotor speeds exactly instead of through the DShot ESC telemetry model")
     cli.add_common_arguments(parser, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=DEFAULT_DURATION_S,
-                             out_default=Path("results") / "quad_vibration")
+                             out_default=Path("results") / "quad_vibration",
+                             duration_minimum_s=1.0 / CONTROL_RATE_HZ)
     render.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser
@@ -529,11 +544,8 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         _specs(args, [0])
     except ValueError as error:
         arguments.error(str(error))
-    try:
+    with cli.sweep_errors(arguments):
         paths, table = run_study(args)
-    except ValueError as error:  # e.g. the store holds other settings under these condition names
-        print(f"{arguments.prog}: error: {error}; use another --out", file=sys.stderr)
-        raise SystemExit(2) from None
     columns = ["trajectory", "gyro_filter", "loe_pct", "imbalance_scale", "n_runs", "n_diverged", "loc_pct",
                "median_ac1_damaged", f"median_ac1_rotor{diagonal_rotor(args.rotor)}"]
     print(markdown_table(table, columns))

@@ -1,0 +1,263 @@
+"""Every script refuses bad input cleanly: exit code 2, the error on the last line of stderr, no
+traceback, and nothing left behind (no --out folder, no output file, no half-written output).
+
+One table over every script and flag: the cases of issue 11 first, then a range check of each
+flag (non-finite, negative, zero, absurdly large, wrong kind of path).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import stat
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjcsd import indicators, sweep
+from mjcsd.studies import quadrotor, vibration
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = ("cartpole_destabilize", "cartpole_mass", "cartpole_variants", "quad_hover", "quad_lemniscate",
+           "quad_spiral", "quad_loe_sweep", "quad_vibration")
+
+
+def _experiment(name):
+    spec = importlib.util.spec_from_file_location(f"_bad_input_{name}", ROOT / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.main
+
+
+def _entry_point(script: str):
+    if script.startswith("cartpole"):
+        return _experiment(script)
+    if script in ("quad_hover", "quad_lemniscate", "quad_spiral"):
+        trajectory = script.split("_", 1)[1]
+        return lambda argv: quadrotor.single_flight_main(trajectory, argv)
+    if script == "quad_loe_sweep":
+        return quadrotor.sweep_main
+    if script == "quad_vibration":
+        return vibration.main
+    return indicators.main
+
+
+def _unused_port() -> str:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return str(probe.getsockname()[1])
+
+
+# (script, argv, fragment of the last line).  {tmp}: a scratch folder; {log}: a good CSV log;
+# {file}: an existing file; {ro}: a read-only folder; {port}: a loopback port where nothing listens.
+CASES = [
+    # --- the cases issue 11 lists ---
+    ("quad_loe_sweep", ["--omega-max", "1"], "--omega-max"),
+    ("quad_hover", ["--omega-max", "1e-3"], "--omega-max"),
+    ("cartpole_destabilize", ["--conditions", "nope"], "unknown condition"),
+    ("cartpole_mass", ["--masses", "1e-300"], "--masses"),
+    ("cartpole_destabilize", ["--measurement-delay", "100000000"], "--measurement-delay"),
+    ("cartpole_destabilize", ["--amplifiers", "1e308"], "--amplifiers"),
+    ("cartpole_destabilize", ["--seeds", "1000000000000"], "--seeds"),
+    ("indicators", ["{tmp}", "--fs", "100", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "is a folder"),
+    ("indicators", ["{log}", "--columns", ",", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--columns"),
+    ("indicators", ["{log}", "--resample", "1e9", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--resample"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}"], "--output"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{ro}/o.csv"], "not writable"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{file}/o.csv"], "not a folder"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--plot", "{ro}/p.png"],
+     "not writable"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--plot", "{tmp}"], "--plot"),
+    ("indicators", ["{text_log}", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "not a number"),
+    ("indicators", ["{log}", "--columns", "time", "--detrend-window", "3", "--output", "{tmp}/o.csv"],
+     "time column"),
+    # --- common flags of the studies ---
+    ("quad_loe_sweep", ["--seeds", "0"], "--seeds"),
+    ("quad_vibration", ["--seeds", "nan"], "--seeds"),
+    ("cartpole_mass", ["--first-seed", "-1"], "--first-seed"),
+    ("cartpole_mass", ["--first-seed", str(2**63)], "--first-seed"),
+    ("cartpole_mass", ["--first-seed", str(2**63 - 2), "--seeds", "5"], "largest seed"),
+    ("quad_hover", ["--seed", "-1"], "--seed"),
+    ("quad_hover", ["--seed", "1.5"], "--seed"),
+    ("quad_loe_sweep", ["--jobs", "0"], "--jobs"),
+    ("quad_loe_sweep", ["--jobs", "1000000"], "--jobs"),
+    ("cartpole_destabilize", ["--jobs", "4000"], "worker processes per core"),
+    ("quad_hover", ["--duration", "inf"], "--duration"),
+    ("quad_hover", ["--duration", "-2"], "--duration"),
+    ("cartpole_variants", ["--duration", "1e308"], "--duration"),
+    ("quad_spiral", ["--duration", "0"], "--duration"),
+    ("quad_loe_sweep", ["--backend", "serial", "--dask-address", "tcp://127.0.0.1:1"], "--dask-address needs"),
+    ("quad_loe_sweep", ["--dask-address", "not an address"], "--dask-address"),
+    ("cartpole_destabilize", ["--dask-address", "tcp://127.0.0.1:{port}", "--conditions", "d=1", "--seeds", "1"],
+     "no Dask scheduler reachable"),
+    ("quad_hover", ["--out", "{file}"], "not a folder"),
+    ("quad_hover", ["--out", "{file}/sub"], "not a folder"),
+    ("cartpole_mass", ["--out", "{ro}/out"], "not writable"),
+    # --- video flags ---
+    ("quad_hover", ["--fps", "0"], "--fps"),
+    ("quad_hover", ["--fps", "1e9"], "--fps"),
+    ("quad_hover", ["--size", "100000x100000"], "--size"),
+    ("quad_hover", ["--size", "640x481"], "--size"),
+    ("quad_hover", ["--video", "{tmp}"], "--video"),
+    ("quad_hover", ["--video", "{file}/v.mp4"], "--video"),
+    ("quad_loe_sweep", ["--video-seeds", "-1"], "--video-seeds"),
+    # --- quadrotor flight flags ---
+    ("quad_hover", ["--loe", "1"], "--loe"),
+    ("quad_hover", ["--loe", "nan"], "--loe"),
+    ("quad_hover", ["--rotor", "5"], "--rotor"),
+    ("quad_hover", ["--omega-max", "300"], "--omega-max"),
+    ("quad_hover", ["--omega-max", "1e12"], "--omega-max"),
+    ("quad_hover", ["--fault-start", "-1"], "--fault-start"),
+    ("quad_hover", ["--fault-start", "30", "--duration", "20"], "--fault-start"),
+    ("quad_spiral", ["--climb-rate", "1e308"], "--climb-rate"),
+    ("quad_spiral", ["--climb-rate", "-1"], "--climb-rate"),
+    ("quad_lemniscate", ["--speed-reading", "fast"], "--speed-reading"),
+    ("quad_lemniscate", ["--allocation", "magic"], "--allocation"),
+    ("quad_loe_sweep", ["--lambdas", "0"], "--lambdas"),
+    ("quad_loe_sweep", ["--lambdas", "1.5"], "--lambdas"),
+    ("quad_loe_sweep", ["--lambdas", "0.5,0.5"], "--lambdas"),
+    ("quad_loe_sweep", ["--trajectories", "circle"], "--trajectories"),
+    ("quad_loe_sweep", ["--timeseries-seeds", "-1"], "--timeseries-seeds"),
+    ("quad_loe_sweep", ["--omega-max-study", "1"], "--omega-max-study"),
+    ("quad_loe_sweep", ["--omega-max-seeds", "1000000000000"], "--omega-max-seeds"),
+    ("quad_loe_sweep", ["--omega-max-lambdas", "0"], "--omega-max-lambdas"),
+    # --- vibration flags ---
+    ("quad_vibration", ["--loe", "100"], "--loe"),
+    ("quad_vibration", ["--imbalance-scale", "-1"], "--imbalance-scale"),
+    ("quad_vibration", ["--imbalance-scale", "1e308"], "--imbalance-scale"),
+    ("quad_vibration", ["--gyro-cutoff", "0"], "--gyro-cutoff"),
+    ("quad_vibration", ["--gyro-cutoff", "1e9"], "--gyro-cutoff"),
+    ("quad_vibration", ["--rotor", "0"], "--rotor"),
+    ("quad_vibration", ["--trajectories", "circle"], "--trajectories"),
+    # --- cart-pole flags ---
+    ("cartpole_mass", ["--masses", "0"], "--masses"),
+    ("cartpole_mass", ["--masses", "1e9"], "--masses"),
+    ("cartpole_mass", ["--masses-without-actuator", "-1"], "--masses-without-actuator"),
+    ("cartpole_destabilize", ["--amplifiers", "nan"], "--amplifiers"),
+    ("cartpole_destabilize", ["--measurement-delay", "-1"], "--measurement-delay"),
+    ("cartpole_destabilize", ["--measurement-delay", "200", "--duration", "1"], "--measurement-delay"),
+    ("cartpole_mass", ["--conditions", ""], "unknown condition"),
+    ("cartpole_mass", ["--conditions", "M=2,,M=3"], "unknown condition"),
+    ("cartpole_variants", ["--variants", ","], "--variants"),
+    # --- the indicator command ---
+    ("indicators", ["{tmp}/missing.csv", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "no such file"),
+    ("indicators", ["{binary}", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "readable"),
+    ("indicators", ["{log}", "--output", "{tmp}/o.csv"], "--detrend-window"),
+    ("indicators", ["{log}", "--detrend-window", "0", "--output", "{tmp}/o.csv"], "--detrend-window"),
+    ("indicators", ["{log}", "--detrend-window", "1e12", "--output", "{tmp}/o.csv"], "--detrend-window"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--window", "2", "--output", "{tmp}/o.csv"], "--window"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--window", "1000000000000", "--output", "{tmp}/o.csv"],
+     "--window"),
+    ("indicators", ["{log}", "--cutoff", "nan", "--output", "{tmp}/o.csv"], "--cutoff"),
+    ("indicators", ["{log}", "--cutoff", "-5", "--output", "{tmp}/o.csv"], "--cutoff"),
+    ("indicators", ["{log}", "--cutoff", "1000", "--output", "{tmp}/o.csv"], "cutoff"),
+    ("indicators", ["{log}", "--fs", "nan", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--fs"),
+    ("indicators", ["{log}", "--fs", "-100", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--fs"),
+    ("indicators", ["{log}", "--resample", "0", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--resample"),
+    ("indicators", ["{log}", "--resample", "inf", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--resample"),
+    ("indicators", ["{log}", "--columns", "x,x", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--columns"),
+    ("indicators", ["{log}", "--columns", "nope", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "nope"),
+    ("indicators", ["{log}", "--time-column", "x", "--detrend-window", "3", "--output", "{tmp}/o.csv"],
+     "time column"),
+    ("indicators", ["{log}", "--time-unit", "h", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--time-unit"),
+    ("indicators", ["{log}", "--estimator", "kendall", "--detrend-window", "3", "--output", "{tmp}/o.csv"],
+     "--estimator"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{log}"], "--output"),
+    ("indicators", ["{tiny_log}", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "rows"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--plot", "{tmp}/p.xyz"],
+     "--plot"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--gaps", "sometimes"], "--gaps"),
+]
+
+
+@pytest.fixture
+def places(tmp_path):
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    rng = np.random.default_rng(0)
+    log = scratch / "log.csv"
+    n = 400
+    log.write_text("time,x,y\n" + "".join(f"{k / 100:.2f},{v:.6f},{w:.6f}\n"
+                                          for k, (v, w) in enumerate(rng.standard_normal((n, 2)))))
+    text_log = scratch / "text_log.csv"
+    lines = log.read_text().splitlines()
+    lines[300] = lines[300].split(",")[0] + ",oops," + lines[300].split(",")[2]  # a text cell in a default column
+    text_log.write_text("\n".join(lines) + "\n")
+    tiny = scratch / "tiny.csv"
+    tiny.write_text("time,x\n0,1\n0.01,2\n0.02,1.5\n0.03,1.7\n")
+    binary = scratch / "binary.csv"
+    binary.write_bytes(rng.integers(0, 256, 2048, dtype=np.uint8).tobytes())
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    common = {"tmp": scratch, "log": log, "text_log": text_log, "tiny_log": tiny, "binary": binary, "file": a_file,
+              "port": _unused_port()}
+    if os.geteuid() == 0:  # root writes into any folder; a pseudo file system refuses even root
+        read_only = Path("/proc")
+        yield {**common, "ro": read_only}
+    else:
+        read_only = tmp_path / "read_only"
+        read_only.mkdir()
+        read_only.chmod(stat.S_IRUSR | stat.S_IXUSR)
+        yield {**common, "ro": read_only}
+        read_only.chmod(stat.S_IRWXU)
+
+
+class AcceptedBadInput(AssertionError):
+    pass
+
+
+def _accepted(*args, **kwargs):
+    raise AcceptedBadInput("the bad input was accepted: the study started")
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(path.relative_to(folder)): path.read_bytes() for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+@pytest.mark.parametrize("script, argv, fragment", CASES, ids=[f"{c[0]} {' '.join(c[1])}" for c in CASES])
+def test_bad_input_is_refused_cleanly(script, argv, fragment, places, tmp_path, capsys, monkeypatch):
+    from mjcsd import render
+
+    renders = tmp_path / "renders"
+    monkeypatch.setattr(render, "renders_dir", lambda: renders)
+    for module, name in ((sweep, "run_sweep"), (quadrotor, "run_sweep"), (vibration, "run_sweep"),
+                         (quadrotor, "fly_built")):
+        monkeypatch.setattr(module, name, _accepted)  # a bad input that got past the checks fails here, at once
+    argv = [item.format(**places) for item in argv]
+    out = tmp_path / "out"
+    if script != "indicators" and "--out" not in argv:
+        argv += ["--out", str(out)]
+    before = _tree(tmp_path)
+    with pytest.raises(SystemExit) as exit_info:
+        _entry_point(script)(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err and fragment in err[-1] and "error" in err[-1], err
+    assert "Traceback" not in "\n".join(err)
+    assert not out.exists()  # no empty --out folder
+    assert _tree(tmp_path) == before  # nothing written, nothing half-written
+    assert not renders.exists()  # no video either
+
+
+@pytest.mark.parametrize("script", ["cartpole_destabilize", "cartpole_variants"])
+def test_a_changed_condition_under_the_same_out_is_refused_in_one_line(script, tmp_path, capsys):
+    out = tmp_path / "out"
+    first = ["--seeds", "1", "--duration", "0.04", "--backend", "serial", "--quiet", "--out", str(out)]
+    if script == "cartpole_destabilize":
+        first += ["--conditions", "d=1"]
+    else:
+        first += ["--variants", "paper"]
+    _entry_point(script)(first)
+    stored = _tree(out)
+    capsys.readouterr()
+    changed = [("0.06" if item == "0.04" else item) for item in first]  # the same names, another duration
+    with pytest.raises(SystemExit) as exit_info:
+        _entry_point(script)(changed)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "already holds condition" in err[0] and err[0].endswith("use another --out")
+    assert {name: data for name, data in _tree(out).items() if not name.endswith("sweep.json")} == \
+        {name: data for name, data in stored.items() if not name.endswith("sweep.json")}
