@@ -153,7 +153,7 @@ CASES = [
      "--window"),
     ("indicators", ["{log}", "--cutoff", "nan", "--output", "{tmp}/o.csv"], "--cutoff"),
     ("indicators", ["{log}", "--cutoff", "-5", "--output", "{tmp}/o.csv"], "--cutoff"),
-    ("indicators", ["{log}", "--cutoff", "1000", "--output", "{tmp}/o.csv"], "cutoff"),
+    ("indicators", ["{log}", "--cutoff", "1000", "--output", "{tmp}/o.csv"], "Fs / 4"),
     ("indicators", ["{log}", "--fs", "nan", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--fs"),
     ("indicators", ["{log}", "--fs", "-100", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--fs"),
     ("indicators", ["{log}", "--resample", "0", "--detrend-window", "3", "--output", "{tmp}/o.csv"], "--resample"),

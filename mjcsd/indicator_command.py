@@ -1,0 +1,903 @@
+"""The indicator command (``mjcsd-indicators``, ``python -m mjcsd.indicators``): resilience
+indicators of a logged signal, read, computed and written chunk by chunk.
+
+Logs of any length: the log is read in chunks of `CHUNK_ROWS` rows or more (pyarrow's
+streaming CSV reader, or a Parquet file's row batches), each chunk's indicators are computed
+with the batch functions of `mjcsd.indicators` and appended to the output, so memory does not
+grow with the log.  The state carried from one chunk to the next is what the indicator's
+window needs: each output row depends only on its own and the previous ``D - 1 + W - 1``
+samples (trailing moving average over D, then a window of W detrended values), so the last
+``D + W - 2`` samples of each column are prepended to the next chunk and their outputs
+dropped; the output equals the whole-log computation to round-off.  The median AC1 is exact:
+each column's finite AC1 values go to a temporary file beside the output and the median is
+found by two passes of bucket selection over it (`_file_median`), never by loading them all.
+
+Gaps (cells that are empty or NaN; `--gaps`): ``error`` (default) refuses the first one;
+``break`` sets every window that contains a gap to NaN and restarts the indicator after it,
+with its warm-up (as a rolling window over a series with missing values does in pandas and
+ewstools); ``interpolate`` fills gaps of at most ``--max-gap`` rows linearly between their
+neighbours and treats longer ones (and those at the start or end of the log) as ``break``.
+The JSON sidecar reports, per column, the number of gaps, the missing rows, the longest gap
+and the gap lengths (the first `MAX_REPORTED_GAPS`).  With ``--resample`` the gaps are those
+of the resampled series (a missing sample makes its neighbouring grid points missing).
+
+Every output (the table, its JSON sidecar, the figure) is written to a temp file and renamed
+only when everything has been computed, so a refused or failed run leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import re
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from mjcsd import indicators as ind
+
+CHUNK_ROWS = 1 << 18  # rows per computed chunk (at least; more for long windows)
+CSV_BLOCK_BYTES = 1 << 20  # pyarrow's CSV reader block: it reads ~35 blocks ahead, so this bounds its memory
+MAX_WINDOW = 1_000_000  # samples of D or W: a chunk holds a few windows, ~8 MB per column each
+MAX_UPSAMPLING = 10.0  # --resample at most this multiple of the log's rate (more adds no information)
+MAX_REPORTED_GAPS = 10_000  # gap lengths listed per column in the JSON sidecar
+PLOT_POINTS = 200_000  # rows kept (evenly strided) for the figure
+TIME_COLUMNS = ("time", "t", "timestamp")
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+UNIFORM_TOLERANCE = 0.01  # sampling steps may jitter by this fraction before a log counts as non-uniform
+GAP_POLICIES = ("error", "break", "interpolate")
+PARQUET_SUFFIXES = (".parquet", ".pq")
+
+
+class Refused(Exception):
+    """Bad input: the command ends with ``<prog>: error: <message>`` and exit code 2."""
+
+
+def _prog() -> str:
+    name = os.path.basename(sys.argv[0] or "")
+    return "mjcsd-indicators" if name.startswith("mjcsd-indicators") else "python -m mjcsd.indicators"
+
+
+# --- flags -------------------------------------------------------------------------------------
+
+def _number(text: str) -> float:
+    try:
+        value = float(str(text).strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = _number(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
+    return value
+
+
+def _samples(minimum: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(str(text).strip(), 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{what} must be >= {minimum}, got {text!r}")
+        if value > MAX_WINDOW:
+            raise argparse.ArgumentTypeError(f"{what} must be at most {MAX_WINDOW} samples, got {text!r}")
+        return value
+
+    return parse
+
+
+def _column_list(text: str) -> list[str]:
+    names = [name.strip() for name in str(text).split(",")]
+    if not any(names):
+        raise argparse.ArgumentTypeError(f"must name at least one column, got {text!r}")
+    if "" in names:
+        raise argparse.ArgumentTypeError(f"has an empty name in {text!r}")
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise argparse.ArgumentTypeError(f"names {', '.join(repeated)} twice")
+    return names
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=_prog(),
+        description=(
+            "Resilience indicators of a logged signal (the paper's Section II): trailing "
+            "moving-average detrending over D samples, then rolling lag-1 autocorrelation "
+            "(AC1) and variance over W samples, per column, causal, NaN during warm-up. "
+            "Writes the input rows' time plus ac1_<column> and var_<column> (variance of the "
+            "detrended signal, ddof 1) per column (CSV, or Parquet for an OUT ending in .parquet), "
+            "and OUT.json beside it with the settings and the gaps found; prints the median AC1 "
+            "per column.  Reads CSV or Parquet, in chunks: logs of any length."
+        ),
+    )
+    parser.add_argument("signals", metavar="SIGNALS", help="log with a header row: CSV, or Parquet (.parquet)")
+    parser.add_argument("--columns", type=_column_list,
+                        help="comma-separated signal columns (default: every numeric column but the time)")
+    parser.add_argument("--fs", type=_positive, help="sampling rate Fs [Hz]; may be omitted when a time column gives it")
+    parser.add_argument("--time-column",
+                        help=f"name of the time column (default: the first of {', '.join(TIME_COLUMNS)})")
+    parser.add_argument("--time-unit", choices=tuple(TIME_UNITS), default="s",
+                        help="unit of the time column (default: s)")
+    parser.add_argument("--detrend-window", type=_samples(1, "detrend window D"),
+                        help="D, samples of the trailing moving average (default: from --cutoff)")
+    parser.add_argument("--cutoff", type=_positive,
+                        help="Fm [Hz]: choose D = floor(Fs / (4 Fm)) and W = 8 D (the paper's rules)")
+    parser.add_argument("--window", type=_samples(3, "AC1 window W"), help="W, samples of the AC1 window (default: 8 D)")
+    parser.add_argument("--estimator", choices=ind.ESTIMATORS, default="pearson",
+                        help="AC1 convention: pearson (W-1 lagged pairs, each with its own mean, as pandas "
+                             "autocorr and ewstools; default) or acf (one window mean, as R's acf)")
+    parser.add_argument("--resample", type=float, metavar="HZ",
+                        help="first resample to a constant HZ (at most 10x the log's rate) by linear "
+                             "interpolation onto a uniform grid starting at the first sample (the paper turns "
+                             "1000 Hz logs into 500 Hz)")
+    parser.add_argument("--gaps", choices=GAP_POLICIES, default="error",
+                        help="empty or NaN cells: refuse them (error, default), NaN for every window holding one "
+                             "and a fresh start after it (break), or fill gaps of at most --max-gap rows "
+                             "linearly (interpolate; longer ones break)")
+    parser.add_argument("--max-gap", type=_samples(1, "--max-gap"), metavar="ROWS",
+                        help="longest gap --gaps interpolate fills, in rows")
+    parser.add_argument("--output", required=True, metavar="OUT.csv",
+                        help="output table: CSV, or Parquet when it ends in .parquet")
+    parser.add_argument("--plot", metavar="FILE.png", help="also draw the signals and their AC1")
+    return parser
+
+
+def _check_path_for_writing(path: str, flag: str) -> Path:
+    from mjcsd.cli import check_output_file
+
+    try:
+        return check_output_file(path)
+    except ValueError as error:
+        raise Refused(f"{flag}: {error}") from None
+
+
+def _check_flags(args: argparse.Namespace) -> None:
+    if args.resample is not None and not (math.isfinite(args.resample) and args.resample > 0):
+        raise Refused(f"--resample must be positive, got {args.resample}")
+    if args.max_gap is not None and args.gaps != "interpolate":
+        raise Refused("--max-gap needs --gaps interpolate")
+    if args.gaps == "interpolate" and args.max_gap is None:
+        raise Refused("--gaps interpolate needs --max-gap ROWS, the longest gap to fill")
+    if args.detrend_window is None and args.cutoff is None:
+        raise Refused("pass --detrend-window D (or --cutoff Fm to apply the paper's rule)")
+    source = Path(args.signals)
+    if source.is_dir():
+        raise Refused(f"{args.signals} is a folder, not a log file")
+    if not source.exists():
+        raise Refused(f"{args.signals}: no such file")
+    output = _check_path_for_writing(args.output, "--output")
+    if output.exists() and output.resolve() == source.resolve():
+        raise Refused("--output would overwrite the input log")
+    if args.plot:
+        from mjcsd.plots.indicators import figure_format, supported_figure_formats
+
+        if figure_format(args.plot) not in supported_figure_formats():
+            raise Refused(f"--plot: cannot draw a {figure_format(args.plot)!r} file; use one of "
+                          f"{', '.join(sorted(supported_figure_formats()))}")
+        plot = _check_path_for_writing(args.plot, "--plot")
+        if plot.resolve() == output.resolve() or plot.resolve() == source.resolve():
+            raise Refused("--plot must be a file of its own, not the input or the output")
+
+
+def _settings_path(output: str) -> str:
+    path = os.path.splitext(output)[0] + ".json"
+    return output + ".json" if os.path.abspath(path) == os.path.abspath(output) else path
+
+
+# --- reading -----------------------------------------------------------------------------------
+
+def _is_parquet(path: str) -> bool:
+    if path.lower().endswith(PARQUET_SUFFIXES):
+        return True
+    with contextlib.suppress(OSError):
+        with open(path, "rb") as handle:
+            return handle.read(4) == b"PAR1"
+    return False
+
+
+class _Log:
+    """A CSV or Parquet log: its column names and a chunk iterator of float64 columns."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.parquet = _is_parquet(path)
+        self.notes: list[str] = []
+        if self.parquet:
+            import pyarrow.parquet as pq
+
+            try:
+                self._file = pq.ParquetFile(path)
+            except Exception as error:  # noqa: BLE001 - pyarrow raises several types for a bad file
+                raise Refused(f"{path}: not a readable Parquet file ({_first_line(error)})") from None
+            schema = self._file.schema_arrow
+            self.raw_names = list(schema.names)
+            self._types = {name: schema.field(name).type for name in schema.names}
+            self.rows_hint = self._file.metadata.num_rows
+        else:
+            self._open_csv_schema()
+        self.names = [str(name).strip() for name in self.raw_names]
+        self._raw = dict(zip(self.names, self.raw_names))
+
+    def _open_csv_schema(self) -> None:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+
+        try:
+            reader = pacsv.open_csv(self.path, read_options=pacsv.ReadOptions(block_size=CSV_BLOCK_BYTES))
+            try:
+                self._first = reader.read_next_batch()
+            except StopIteration:
+                self._first = None
+        except (pa.ArrowInvalid, UnicodeDecodeError, OSError) as error:
+            raise Refused(f"{self.path}: not a readable CSV ({_first_line(error)})") from None
+        self.raw_names = list(reader.schema.names)
+        self._types = {name: reader.schema.field(name).type for name in reader.schema.names}
+        self.rows_hint = None
+        if len(set(self.raw_names)) != len(self.raw_names):
+            raise Refused(f"{self.path}: repeated column names in the header")
+
+    def is_numeric(self, name: str) -> bool:
+        import pyarrow as pa
+
+        kind = self._types[self._raw[name]]
+        return pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_null(kind) \
+            or pa.types.is_decimal(kind)
+
+    def text_column_problem(self, name: str) -> str | None:
+        """For a text column of a CSV: None if no cell of its first block is a number (a text
+        column), else where the first text cell among numbers is."""
+        if self.parquet or self._first is None:
+            return None
+        import pandas as pd
+
+        values = self._first.column(self._raw[name]).to_pandas()
+        numbers = pd.to_numeric(values, errors="coerce")
+        if numbers.notna().sum() == 0:
+            return None
+        bad = numbers.isna() & values.notna()
+        row = int(np.argmax(bad.to_numpy()))
+        return f"column {name!r} row {row + 1}: value is not a number ({values.iloc[row]!r})"
+
+    def chunks(self, columns: list[str], rows: int) -> Iterator[dict[str, np.ndarray]]:
+        """Chunks of at least `rows` rows (the last may be shorter): {name: float64 array}."""
+        pending: list[dict[str, np.ndarray]] = []
+        count = 0
+        for batch in self._batches(columns):
+            pending.append(batch)
+            count += len(next(iter(batch.values())))
+            if count >= rows:
+                yield _concatenate(pending)
+                pending, count = [], 0
+        if pending:
+            yield _concatenate(pending)
+
+    def _batches(self, columns: list[str]) -> Iterator[dict[str, np.ndarray]]:
+        import pyarrow as pa
+
+        raw = [self._raw[name] for name in columns]
+        if self.parquet:
+            for batch in self._file.iter_batches(batch_size=CHUNK_ROWS, columns=raw):
+                yield {name: _floats(batch.column(index)) for index, name in enumerate(columns)}
+            return
+        import pyarrow.csv as pacsv
+
+        convert = pacsv.ConvertOptions(include_columns=raw, column_types={name: pa.float64() for name in raw})
+        rows = 0
+        reader = None
+        while True:
+            try:
+                if reader is None:  # opening reads (and converts) the first block already
+                    reader = pacsv.open_csv(self.path, read_options=pacsv.ReadOptions(block_size=CSV_BLOCK_BYTES),
+                                            convert_options=convert)
+                batch = reader.read_next_batch()
+            except StopIteration:
+                return
+            except pa.ArrowInvalid as error:
+                raise Refused(self._locate_bad_cell(columns, rows) or
+                              f"{self.path}: unreadable after row {rows} ({_first_line(error)})") from None
+            rows += batch.num_rows
+            yield {name: _floats(batch.column(index)) for index, name in enumerate(columns)}
+
+    def _locate_bad_cell(self, columns: list[str], start: int) -> str | None:
+        """The first cell at or after data row `start` that is not a number (the error path only)."""
+        import pandas as pd
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+
+        raw = [self._raw[name] for name in columns]
+        convert = pacsv.ConvertOptions(include_columns=raw, column_types={name: pa.string() for name in raw},
+                                       strings_can_be_null=True)
+        reader = pacsv.open_csv(self.path, read_options=pacsv.ReadOptions(block_size=CSV_BLOCK_BYTES),
+                                convert_options=convert)
+        offset = 0
+        for batch in reader:
+            for index, name in enumerate(columns):
+                values = batch.column(index).to_pandas()
+                bad = pd.to_numeric(values, errors="coerce").isna() & values.notna()
+                if bad.any():
+                    row = int(np.argmax(bad.to_numpy()))
+                    what = "time column" if name == getattr(self, "time_column", None) else "column"
+                    return f"{what} {name!r} row {offset + row + 1}: value is not a number ({values.iloc[row]!r})"
+            offset += batch.num_rows
+        return None
+
+
+def _floats(column) -> np.ndarray:
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if not pa.types.is_float64(column.type):
+        column = pc.cast(column, pa.float64())
+    return np.asarray(column.to_numpy(zero_copy_only=False), dtype=np.float64)
+
+
+def _concatenate(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    if len(parts) == 1:
+        return parts[0]
+    return {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__
+
+
+def _choose_columns(log: _Log, args: argparse.Namespace) -> tuple[str | None, list[str]]:
+    time_column = args.time_column
+    if time_column is not None and time_column not in log.names:
+        raise Refused(f"time column {time_column!r} is not in {args.signals}")
+    if time_column is None:
+        lowered = {name.lower(): name for name in log.names}
+        time_column = next((lowered[c] for c in TIME_COLUMNS if c in lowered), None)
+    log.time_column = time_column
+    if args.columns:
+        missing = [name for name in args.columns if name not in log.names]
+        if missing:
+            raise Refused(f"column(s) {', '.join(missing)} not in {args.signals} (it has: {', '.join(log.names)})")
+        if time_column in args.columns:
+            raise Refused(f"--columns: {time_column!r} is the time column (its AC1 says nothing); name the "
+                          "signals, or pass --time-column for another time column")
+        for name in args.columns:
+            if not log.is_numeric(name):
+                problem = log.text_column_problem(name)
+                if problem is None and not log.parquet and log._first is not None:
+                    values = log._first.column(log._raw[name]).to_pandas()
+                    problem = f"column {name!r} row 1: value is not a finite number ({values.iloc[0]!r})"
+                raise Refused(problem or f"column {name!r} is not numeric")
+        return time_column, list(args.columns)
+    columns = []
+    for name in log.names:
+        if name == time_column:
+            continue
+        if log.is_numeric(name):
+            columns.append(name)
+            continue
+        problem = log.text_column_problem(name)
+        if problem:  # numbers with a text cell: a damaged log, never a column silently dropped
+            raise Refused(problem)
+        log.notes.append(f"column {name!r} is text, left out")
+    if not columns:
+        raise Refused(f"{args.signals} has no numeric signal column")
+    return time_column, columns
+
+
+# --- gaps and the indicator, chunk by chunk ------------------------------------------------------
+
+class _Gaps:
+    """Gap bookkeeping of one column across chunks (runs of NaN)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.missing = 0
+        self.longest = 0
+        self.lengths: list[int] = []
+        self.filled = 0
+        self.filled_rows = 0
+        self.open_run = 0  # length of a gap still open at the end of the rows seen
+
+    def close_run(self, length: int, filled: bool) -> None:
+        self.count += 1
+        self.missing += length
+        self.longest = max(self.longest, length)
+        if len(self.lengths) < MAX_REPORTED_GAPS:
+            self.lengths.append(length)
+        if filled:
+            self.filled += 1
+            self.filled_rows += length
+
+    def report(self, policy: str) -> dict[str, Any]:
+        out = {"gaps": self.count, "missing_rows": self.missing, "longest_gap_rows": self.longest,
+               "gap_lengths_rows": self.lengths}
+        if self.count > len(self.lengths):
+            out["gap_lengths_truncated_to"] = MAX_REPORTED_GAPS
+        if policy == "interpolate":
+            out["interpolated_gaps"], out["interpolated_rows"] = self.filled, self.filled_rows
+        return out
+
+
+def _runs(missing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and ends (exclusive) of the runs of True in a boolean array."""
+    if not missing.any():
+        empty = np.empty(0, dtype=np.int64)
+        return empty, empty
+    padded = np.concatenate(([False], missing, [False])).astype(np.int8)
+    change = np.flatnonzero(np.diff(padded))
+    return change[0::2], change[1::2]
+
+
+class _Column:
+    """The indicator of one column over consecutive chunks: the carried samples and the gaps."""
+
+    def __init__(self, name: str, detrend_window: int, window: int, estimator: str, policy: str,
+                 max_gap: int | None):
+        self.name = name
+        self.detrend_window, self.window, self.estimator = detrend_window, window, estimator
+        self.policy, self.max_gap = policy, max_gap
+        self.carry = np.empty(0)
+        self.span = detrend_window + window - 2  # samples of history an output needs
+        self.gaps = _Gaps()
+        self.last_finite: float | None = None  # the value before the rows to come (for interpolation)
+
+    def crossing_start(self, values: np.ndarray, usable: int) -> int | None:
+        """Start of a gap short enough to fill that `usable` would cut in two (else None)."""
+        if usable <= 0 or usable >= len(values) or np.isfinite(values[usable - 1]) or np.isfinite(values[usable]):
+            return None
+        start = usable - 1
+        while start > 0 and not np.isfinite(values[start - 1]):
+            start -= 1
+        end = usable
+        while end < len(values) and not np.isfinite(values[end]):
+            end += 1
+        length = end - start + (self.gaps.open_run if start == 0 else 0)
+        return start if length <= self.max_gap else None
+
+    def fill(self, values: np.ndarray, usable: int, final: bool, first_row: int) -> np.ndarray:
+        """Apply the gap policy to rows ``[0, usable)`` of a block; the rows after it come again
+        with the next block.  `final`: the block ends the log.  `first_row` (0-based) is the block's
+        first row, for messages.  Returns the rows ``[0, usable)``, filled where the policy fills."""
+        part = values[:usable]
+        finite = np.isfinite(part)
+        if finite.all():
+            if usable and self.gaps.open_run:
+                self.gaps.close_run(self.gaps.open_run, False)
+                self.gaps.open_run = 0
+            if usable:
+                self.last_finite = float(part[-1])
+            return part
+        infinite = np.isinf(part)
+        if infinite.any():
+            row = int(np.argmax(infinite))
+            raise Refused(f"column {self.name!r} row {first_row + row + 1}: value is not a finite number "
+                          f"({part[row]!r})")
+        if self.policy == "error":
+            row = int(np.argmax(~finite))
+            raise Refused(f"column {self.name!r} row {first_row + row + 1}: value is missing (NaN); "
+                          "pass --gaps break or --gaps interpolate for a log with dropouts")
+        if finite[0] and self.gaps.open_run:
+            self.gaps.close_run(self.gaps.open_run, False)
+            self.gaps.open_run = 0
+        part = part.copy()
+        starts, ends = _runs(~np.isfinite(values))
+        for start, end in zip(starts.tolist(), ends.tolist()):
+            if start >= usable:
+                break
+            continued = start == 0 and self.gaps.open_run > 0
+            length = end - start + (self.gaps.open_run if start == 0 else 0)
+            if end > usable or (end == len(values) and not final):
+                self.gaps.open_run = usable - start + (self.gaps.open_run if start == 0 else 0)
+                continue  # goes on past the rows handled now: counted when it ends
+            left = (self.last_finite if start == 0 else float(values[start - 1])) if not continued else None
+            closed = end < len(values)
+            filled = (self.policy == "interpolate" and closed and left is not None and length <= self.max_gap)
+            if filled:
+                right = float(values[end])
+                steps = np.arange(1, end - start + 1) / (end - start + 1)
+                part[start:end] = left + (right - left) * steps
+            self.gaps.close_run(length, filled)
+            if start == 0:
+                self.gaps.open_run = 0
+        if usable and np.isfinite(part[-1]):
+            self.last_finite = float(part[-1])
+        return part
+
+    def indicators(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """AC1 and variance of `values` (NaN where missing), continuing from the carried samples."""
+        x = np.concatenate((self.carry, values)) if len(self.carry) else values
+        ac1 = np.full(len(x), np.nan)
+        variance = np.full(len(x), np.nan)
+        missing = ~np.isfinite(x)
+        if missing.any():
+            starts, ends = _runs(~missing)
+        else:
+            starts, ends = np.array([0]), np.array([len(x)])
+        need = self.span + 1
+        for start, end in zip(starts.tolist(), ends.tolist()):
+            if end - start >= need:
+                part = x[start:end]
+                ac1[start:end] = ind.resilience_indicator(part, self.detrend_window, self.window, self.estimator)
+                variance[start:end] = ind.rolling_variance(ind.moving_average_detrend(part, self.detrend_window),
+                                                           self.window)
+        tail_start = int(np.flatnonzero(missing)[-1]) + 1 if missing.any() else 0
+        tail = x[tail_start:]
+        self.carry = tail[len(tail) - self.span:] if self.span and len(tail) > self.span else tail.copy()
+        if not self.span:
+            self.carry = np.empty(0)
+        skip = len(x) - len(values)
+        return ac1[skip:], variance[skip:]
+
+
+# --- exact median with bounded memory ----------------------------------------------------------
+
+def _file_median(path: Path, count: int, low: float, high: float) -> float:
+    """Exact median of the `count` float64 values in `path` (between `low` and `high`), reading it
+    in chunks: bucket counts locate the middle ranks, then only their buckets are loaded."""
+    if count == 0:
+        return math.nan
+    ranks = sorted({(count - 1) // 2, count // 2})
+    values = [_select(path, rank, low, high) for rank in ranks]
+    return float(sum(values) / len(values))
+
+
+def _select(path: Path, rank: int, low: float, high: float, budget: int = 4_000_000) -> float:
+    """The value of 0-based `rank` in sorted order among the file's values in [low, high]."""
+    below = 0  # values smaller than `low` (outside the current range)
+    while True:
+        if low == high:
+            return low
+        inside = []
+        bins = 4096
+        edges = np.linspace(low, high, bins + 1)
+        counts = np.zeros(bins, dtype=np.int64)
+        for block in _blocks(path):
+            part = block[(block >= low) & (block <= high)]
+            counts += np.histogram(part, bins=edges)[0]
+        cumulative = np.cumsum(counts)
+        target = rank - below
+        index = int(np.searchsorted(cumulative, target, side="right"))
+        before = int(cumulative[index - 1]) if index else 0
+        if counts[index] <= budget:
+            lo, hi = edges[index], edges[index + 1]
+            for block in _blocks(path):
+                if index == bins - 1:
+                    inside.append(block[(block >= lo) & (block <= hi)])
+                else:
+                    inside.append(block[(block >= lo) & (block < hi)])
+            chosen = np.concatenate(inside) if inside else np.empty(0)
+            return float(np.partition(chosen, target - before)[target - before])
+        below += before
+        low, high = float(edges[index]), float(edges[index + 1])
+        if index < bins - 1:
+            high = float(np.nextafter(high, -np.inf))
+
+
+def _blocks(path: Path, rows: int = 1 << 20) -> Iterator[np.ndarray]:
+    with open(path, "rb") as handle:
+        while True:
+            data = handle.read(rows * 8)
+            if not data:
+                return
+            yield np.frombuffer(data, dtype=np.float64)
+
+
+# --- the command -------------------------------------------------------------------------------
+
+class _Stride:
+    """Every k-th row for the figure, k doubling so that at most ~2 `PLOT_POINTS` rows are kept."""
+
+    def __init__(self) -> None:
+        self.step, self.seen, self.parts = 1, 0, []
+        self.kept = 0
+
+    def add(self, table: dict[str, np.ndarray]) -> None:
+        n = len(next(iter(table.values())))
+        first = (-self.seen) % self.step
+        picked = {name: values[first::self.step].copy() for name, values in table.items()}
+        self.parts.append(picked)
+        self.kept += len(next(iter(picked.values())))
+        self.seen += n
+        if self.kept > 2 * PLOT_POINTS:
+            merged = _concatenate(self.parts)
+            self.parts = [{name: values[::2] for name, values in merged.items()}]
+            self.kept = len(next(iter(self.parts[0].values())))
+            self.step *= 2
+
+    def table(self) -> dict[str, np.ndarray]:
+        return _concatenate(self.parts)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Compute and write everything `args` asks for; returns the settings written to the sidecar."""
+    _check_flags(args)
+    log = _Log(args.signals)
+    time_column, columns = _choose_columns(log, args)
+    read_columns = ([time_column] if time_column else []) + columns
+    unit = TIME_UNITS[args.time_unit]
+    output = Path(args.output)
+    parquet_out = output.suffix.lower() in PARQUET_SUFFIXES
+    settings_path = Path(_settings_path(args.output))
+
+    with contextlib.ExitStack() as stack:
+        # Scratch files live in the nearest existing folder of the output (one file system, so the
+        # final renames are atomic); missing folders are created only once everything is computed.
+        existing = output.parent.absolute()
+        while not existing.exists():
+            existing = existing.parent
+        scratch = Path(tempfile.mkdtemp(dir=existing, prefix=".mjcsd-indicators."))
+        stack.callback(shutil.rmtree, scratch, True)
+        table_temp = scratch / ("table" + (".parquet" if parquet_out else ".csv"))
+        medians_files = {name: open(scratch / f"ac1_{index}.f64", "wb") for index, name in enumerate(columns)}
+        for handle in medians_files.values():
+            stack.callback(handle.close)
+        finite_counts = dict.fromkeys(columns, 0)
+        bounds = {name: [math.inf, -math.inf] for name in columns}
+        writer = None
+        plot = _Stride() if args.plot else None
+        state: dict[str, Any] = {"rows_in": 0, "rows_out": 0, "fs": None, "step": None, "last_time": None,
+                                 "t0": None, "next_k": 0, "previous": None}
+        column_state: dict[str, _Column] = {}
+        held: dict[str, np.ndarray] | None = None  # rows held back by the gap policy
+        detrend_window = window = None
+        fs = resampled_from = None
+
+        chunk_rows = CHUNK_ROWS
+        if args.detrend_window and args.window:
+            chunk_rows = max(CHUNK_ROWS, 4 * (args.detrend_window + args.window))
+        chunks = log.chunks(read_columns, chunk_rows)
+        upcoming = next(chunks, None)
+        if upcoming is None:
+            raise Refused(f"{args.signals} has no data rows")
+        while upcoming is not None:
+            chunk = upcoming
+            upcoming = next(chunks, None)
+            final = upcoming is None
+            n = len(chunk[read_columns[0]])
+            first_row = state["rows_in"]
+            state["rows_in"] += n
+            # time: finite, increasing, uniform (or resampled); the rate from the first chunk
+            if time_column is not None:
+                time = chunk[time_column]
+                bad = ~np.isfinite(time)
+                if bad.any():
+                    row = int(np.argmax(bad))
+                    raise Refused(f"time column {time_column!r} row {first_row + row + 1}: "
+                                  f"{time[row]!r} is not a finite number")
+                if state["last_time"] is not None:
+                    time_steps = np.diff(np.concatenate(([state["last_time"]], time)))
+                    offset = 1
+                else:
+                    time_steps = np.diff(time)
+                    offset = 2
+                if time_steps.size and not (time_steps > 0).all():
+                    row = int(np.argmax(~(time_steps > 0))) + offset + first_row
+                    raise Refused(f"time column {time_column!r} is not strictly increasing at row {row}")
+                state["last_time"] = float(time[-1])
+                seconds = time * unit
+                if state["fs"] is None:
+                    if state["rows_in"] < 2:
+                        raise Refused("the log needs at least 2 rows")
+                    step = float(np.median(np.diff(seconds)))
+                    state["step"], state["fs"] = step, float(f"{1.0 / step:.9g}")
+                    if args.fs is not None and abs(args.fs - state["fs"]) > UNIFORM_TOLERANCE * args.fs:
+                        raise Refused(f"--fs {args.fs} Hz disagrees with time column {time_column!r} "
+                                      f"({state['fs']:.6g} Hz); check --time-unit")
+                if args.resample is None:
+                    all_steps = np.diff(seconds) if state["previous"] is None else np.diff(
+                        np.concatenate(([state["previous"][0]], seconds)))
+                    spread = float(np.max(np.abs(all_steps - state["step"]))) / state["step"] if all_steps.size else 0.0
+                    if spread > UNIFORM_TOLERANCE:
+                        raise Refused(f"time column {time_column!r} is not uniformly sampled (steps vary by "
+                                      f"{100 * spread:.3g} % of {state['step']:.6g} s): pass --resample HZ")
+            else:
+                if args.fs is None:
+                    raise Refused("no time column found: pass --fs (or --time-column)")
+                state["fs"] = args.fs
+                seconds = (first_row + np.arange(n)) / args.fs
+            signals = {name: chunk[name] for name in columns}
+            if fs is None:
+                fs = args.fs if args.fs is not None else state["fs"]
+                if args.resample is not None:
+                    if args.resample > MAX_UPSAMPLING * fs:
+                        raise Refused(f"--resample {args.resample:g} Hz is more than {MAX_UPSAMPLING:g} times the "
+                                      f"log's {fs:g} Hz (upsampling adds no information)")
+                    resampled_from, fs = fs, args.resample
+                detrend_window, window = _windows(args, fs)
+                column_state = {name: _Column(name, detrend_window, window, args.estimator, args.gaps, args.max_gap)
+                                for name in columns}
+            if args.resample is not None:
+                seconds, signals = _resample(state, seconds, signals, args.resample, final)
+            # the gap policy (rows whose short gap the next chunk may close are held back), then the indicator
+            block = {"__time": seconds, **signals}
+            if held is not None:
+                block = _concatenate([held, block])
+            size = len(block["__time"])
+            usable = size
+            if args.gaps == "interpolate" and not final:
+                usable = max(0, size - (args.max_gap + 1))
+                moved = True
+                while moved:
+                    moved = False
+                    for name in columns:
+                        start = column_state[name].crossing_start(block[name], usable)
+                        if start is not None:
+                            usable, moved = start, True
+            filled = {name: column_state[name].fill(block[name], usable, final and usable == size, state["rows_out"])
+                      for name in columns}
+            held = {name: values[usable:] for name, values in block.items()} if usable < size else None
+            out_time = block["__time"][:usable]
+            out = {time_column or "time": out_time / unit if time_column else out_time}
+            for name in columns:
+                ac1, variance = column_state[name].indicators(filled[name])
+                out[f"ac1_{name}"], out[f"var_{name}"] = ac1, variance
+                finite = ac1[np.isfinite(ac1)]
+                if finite.size:
+                    medians_files[name].write(finite.astype(np.float64).tobytes())
+                    finite_counts[name] += finite.size
+                    bounds[name][0] = min(bounds[name][0], float(finite.min()))
+                    bounds[name][1] = max(bounds[name][1], float(finite.max()))
+            state["rows_out"] += usable
+            writer = _write_rows(writer, table_temp, out, parquet_out)
+            if plot is not None:
+                plot.add({"__time": out_time, **{f"s_{n}": filled[n] for n in columns},
+                          **{f"a_{n}": out[f"ac1_{n}"] for n in columns}})
+        if writer is not None:
+            writer.close()
+        need = detrend_window + window - 1
+        if state["rows_out"] < need:
+            raise Refused(f"the indicator's window, D + W - 1 = {need} samples, is longer than the signal "
+                          f"({state['rows_out']} rows)")
+        for handle in medians_files.values():
+            handle.close()
+        medians = {}
+        for index, name in enumerate(columns):
+            if finite_counts[name] == 0:
+                raise Refused(f"column {name!r} has no valid AC1: every window is constant after detrending"
+                              + (" or shorter than D + W - 1 between gaps" if column_state[name].gaps.count else ""))
+            medians[name] = _file_median(scratch / f"ac1_{index}.f64", finite_counts[name], *bounds[name])
+        settings = {
+            "source": os.path.abspath(args.signals),
+            "input_format": "parquet" if log.parquet else "csv",
+            "output_format": "parquet" if parquet_out else "csv",
+            "columns": columns,
+            "ac1_estimator": args.estimator,
+            "detrend_window": detrend_window,
+            "ac1_window": window,
+            "variance_ddof": 1,
+            "variance_of": "detrended signal",
+            "sampling_rate_hz": fs,
+            "detrend_cutoff_hz": ind.detrend_cutoff_hz(fs, detrend_window),
+            "resampled_from_hz": resampled_from,
+            "resampling": None if resampled_from is None else "linear interpolation onto a uniform grid",
+            "time_column": time_column if time_column is not None else "time",
+            "time_unit": args.time_unit if time_column is not None else "s",
+            "rows_in": state["rows_in"],
+            "rows_out": state["rows_out"],
+            "gap_policy": args.gaps,
+            "max_gap_rows": args.max_gap,
+            "gaps": {name: column_state[name].gaps.report(args.gaps) for name in columns},
+            "notes": log.notes,
+            "median_ac1": medians,
+        }
+        settings_temp = scratch / "settings.json"
+        settings_temp.write_text(json.dumps(settings, indent=2) + "\n")
+        plot_temp = None
+        if plot is not None:
+            from mjcsd.plots.indicators import figure_format, plot_signals_and_ac1
+
+            kept = plot.table()
+            plot_temp = scratch / f"figure.{figure_format(args.plot)}"
+            plot_signals_and_ac1(kept["__time"], {n: kept[f"s_{n}"] for n in columns},
+                                 {n: kept[f"a_{n}"] for n in columns}, path=plot_temp,
+                                 title=f"AC1 ({args.estimator}), D = {detrend_window}, W = {window}, Fs = {fs:g} Hz")
+        # everything is computed: put the files in place
+        for target in (output, settings_path, Path(args.plot) if args.plot else None):
+            if target is not None:
+                target.parent.mkdir(parents=True, exist_ok=True)
+        for temp, target in ((table_temp, output), (settings_temp, settings_path), (plot_temp, args.plot)):
+            if temp is not None:
+                os.chmod(temp, 0o644)
+                os.replace(temp, target)
+    return settings
+
+
+def _last_finite(values: np.ndarray, previous: float | None) -> float | None:
+    finite = np.flatnonzero(np.isfinite(values))
+    return float(values[finite[-1]]) if finite.size else previous
+
+
+def _windows(args: argparse.Namespace, fs: float) -> tuple[int, int]:
+    detrend_window, window = args.detrend_window, args.window
+    if detrend_window is None:
+        try:
+            detrend_window, rule_window = ind.indicator_windows(fs, args.cutoff)
+        except ValueError as error:
+            raise Refused(str(error)) from None
+        window = rule_window if window is None else window
+        if detrend_window > MAX_WINDOW or window > MAX_WINDOW:
+            raise Refused(f"--cutoff {args.cutoff:g} Hz gives windows longer than {MAX_WINDOW} samples")
+    elif window is None:
+        window = 8 * detrend_window
+        if window > MAX_WINDOW:
+            raise Refused(f"W = 8 D = {window} is more than {MAX_WINDOW} samples; pass --window")
+    return detrend_window, window
+
+
+def _resample(state: dict[str, Any], seconds: np.ndarray, signals: dict[str, np.ndarray], rate: float,
+              final: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """This chunk's points of the uniform grid t0 + k / rate, interpolated linearly (the previous
+    chunk's last sample joins the two, so the result equals one interpolation over the whole log)."""
+    if state["t0"] is None:
+        state["t0"] = float(seconds[0])
+    t0 = state["t0"]
+    previous = state["previous"]
+    if previous is not None:
+        seconds_all = np.concatenate(([previous[0]], seconds))
+        signals_all = {name: np.concatenate(([previous[1][name]], values)) for name, values in signals.items()}
+    else:
+        seconds_all, signals_all = seconds, signals
+    span = (seconds_all[-1] - t0) * rate
+    last_k = int(math.floor(span * (1 + 1e-12))) if final else int(math.floor(span))
+    if not final and t0 + last_k / rate > seconds_all[-1]:
+        last_k -= 1
+    grid = t0 + np.arange(state["next_k"], last_k + 1) / rate
+    state["next_k"] = last_k + 1
+    state["previous"] = (float(seconds[-1]), {name: float(values[-1]) for name, values in signals.items()})
+    return grid, {name: np.interp(grid, seconds_all, values) for name, values in signals_all.items()}
+
+
+def _write_rows(writer, path: Path, columns: dict[str, np.ndarray], parquet: bool):
+    import pyarrow as pa
+
+    table = pa.table(columns)
+    if writer is None:
+        if parquet:
+            import pyarrow.parquet as pq
+
+            writer = pq.ParquetWriter(path, table.schema)
+        else:
+            import pyarrow.csv as pacsv
+
+            try:
+                options = pacsv.WriteOptions(quoting_style="none")
+                writer = pacsv.CSVWriter(path, table.schema, write_options=options)
+                writer.write_table(table.slice(0, 0))
+            except pa.ArrowInvalid:  # a column name that needs quotes
+                writer = pacsv.CSVWriter(path, table.schema)
+    writer.write_table(table)
+    return writer
+
+
+def main(argv=None) -> int:
+    """Command-line entry point (``mjcsd-indicators``, ``python -m mjcsd.indicators``)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        settings = run(args)
+    except Refused as refusal:
+        parser.error(" ".join(str(refusal).split()))
+    columns, medians = settings["columns"], settings["median_ac1"]
+    print(f"median AC1 ({args.estimator} estimator, D = {settings['detrend_window']}, W = {settings['ac1_window']}, "
+          f"Fs = {settings['sampling_rate_hz']:g} Hz) over the valid part:")
+    width = max(len(name) for name in columns)
+    for name in columns:
+        print(f"  {name:<{width}}  {medians[name]:+.4f}")
+    for note in settings["notes"]:
+        print(f"note: {note}")
+    gapped = {name: report for name, report in settings["gaps"].items() if report["gaps"]}
+    for name, report in gapped.items():
+        print(f"gaps in {name}: {report['gaps']} ({report['missing_rows']} rows, longest {report['longest_gap_rows']})")
+    print(f"wrote {args.output}")
+    return 0
