@@ -30,6 +30,11 @@ BACKENDS = ("egl", "osmesa")  # tried in this order when MUJOCO_GL is unset
 INSTALL_HINT = (
     "install the Debian packages libegl1 libopengl0 libgl1-mesa-dri (EGL) or libosmesa6 (OSMesa)")
 _DISABLED = ("disable", "disabled", "off", "false", "0")
+# The values mujoco 4's gl_context accepts for MUJOCO_GL on this platform (it raises at import
+# for any other).
+_MUJOCO_VALUES = _DISABLED + ("enable", "enabled", "on", "true", "1", "glfw") + (
+    ("glx", "egl", "osmesa") if sys.platform.startswith("linux") else
+    ("wgl",) if sys.platform.startswith("win") else ("cgl",) if sys.platform == "darwin" else ())
 
 # Shared libraries each backend needs, as PyOpenGL looks them up (lib<name>.so[.N]).
 _LIBRARIES = {"egl": (("EGL",), ("GL", "OpenGL")), "osmesa": (("OSMesa",),)}
@@ -72,6 +77,11 @@ def _choose() -> tuple[str | None, str | None, str]:
     if "mujoco" in sys.modules:  # too late to choose: mujoco already read the variable
         return asked, None, (asked or "").strip().lower()
     wanted = (asked or "").strip().lower()
+    if wanted and wanted not in _MUJOCO_VALUES:
+        # mujoco refuses to import with a value it does not know; simulation must not depend on GL
+        os.environ["MUJOCO_GL"] = "disable"
+        return asked, (f"MUJOCO_GL={asked!r} is not a backend MuJoCo knows "
+                       f"({', '.join(v for v in _MUJOCO_VALUES if v and v not in _DISABLED)})"), "disable"
     if wanted and wanted not in BACKENDS:
         return asked, None, wanted  # glfw, glx, disable, ...: left to the user and to mujoco
     if not wanted and not sys.platform.startswith("linux"):
@@ -168,7 +178,9 @@ def backend_status() -> BackendStatus:
     if here is None:
         return BackendStatus(True, current, True, f"{_label(current)} in this process")
     problems = [here if current in _DISABLED else f"{_label(current)}: {here}"]
-    if ASKED is None:  # an explicit MUJOCO_GL is never replaced by another backend
+    # An explicit MUJOCO_GL is never replaced by another backend; and when the start-up check
+    # already found every backend's libraries missing, probing them again would say it twice.
+    if ASKED is None and here != _STARTUP_PROBLEM:
         for backend in BACKENDS:
             if backend == current:
                 continue
@@ -177,8 +189,9 @@ def backend_status() -> BackendStatus:
                 return BackendStatus(True, backend, False,
                                      f"{problems[0]}; rendering in a child process with {_label(backend)}")
             problems.append(f"{_label(backend)}: {why_not}")
-    return BackendStatus(False, None, False,
-                         f"no OpenGL backend can render ({'; '.join(problems)}); {INSTALL_HINT}")
+    hint = ("unset MUJOCO_GL, or set it to egl or osmesa" if _STARTUP_PROBLEM and here == _STARTUP_PROBLEM
+            and _STARTUP_PROBLEM.startswith("MUJOCO_GL=") else INSTALL_HINT)
+    return BackendStatus(False, None, False, f"no OpenGL backend can render ({'; '.join(problems)}); {hint}")
 
 
 def render_available() -> tuple[bool, str]:

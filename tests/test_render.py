@@ -295,7 +295,7 @@ def test_invalid_backend_name_is_a_reason_not_a_crash():
     script = "import mjcsd.render as r; print(r.render_available())"
     done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert "False" in done.stdout and "invalid" in done.stdout and "libosmesa6" in done.stdout
+    assert "False" in done.stdout and "invalid" in done.stdout and "unset MUJOCO_GL" in done.stdout
 
 
 # ------------------------------------------------------------------------------------------
@@ -487,3 +487,31 @@ def test_mujoco_imported_before_mjcsd_still_renders(tmp_path):
     assert done.returncode == 0, done.stderr
     frames, _ = decode(tmp_path / "first.mp4")
     assert len(frames) == 3
+
+
+def test_an_invalid_mujoco_gl_still_simulates_and_says_what_to_set():
+    done = run_without_gl(MUJOCO_GL="nonsense")
+    assert done.returncode == 0, done.stderr
+    assert "MUJOCO_GL='nonsense' is not a backend MuJoCo knows" in done.stdout
+    assert "unset MUJOCO_GL, or set it to egl or osmesa" in done.stdout
+    assert "Traceback" not in done.stdout + done.stderr
+
+
+def test_missing_libraries_are_named_once(monkeypatch):
+    """When the start-up check found every backend's libraries missing, they are not probed (and named) again."""
+    problem = "egl: cannot load libEGL, libGL/libOpenGL; osmesa: cannot load libOSMesa"
+    monkeypatch.setattr(_gl, "_STARTUP_PROBLEM", problem)
+    monkeypatch.setattr(_gl, "ASKED", None)
+    monkeypatch.setenv("MUJOCO_GL", "disable")
+
+    def probed(backend):
+        raise AssertionError(f"{backend} probed again")
+
+    monkeypatch.setattr(_gl, "probe_in_subprocess", probed)
+    try:
+        _gl.backend_status.cache_clear()
+        available, reason = _gl.render_available()
+    finally:
+        _gl.backend_status.cache_clear()
+    assert not available
+    assert reason.count("libOSMesa") == 1 and reason.count("libEGL") == 1 and "libosmesa6" in reason
