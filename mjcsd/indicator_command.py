@@ -515,28 +515,38 @@ class _Column:
         return part
 
     def indicators(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """AC1 and variance of `values` (NaN where missing), continuing from the carried samples."""
+        """AC1 and variance of `values` (NaN where missing), continuing from the carried samples.
+
+        With gaps, the whole block is computed at once with each missing sample replaced by the
+        last value before it (any finite value would do: no output that is kept sees it), and
+        every output whose D - 1 + W - 1 samples of history hold a missing one is set to NaN: the
+        same as computing each stretch between gaps on its own, with its own warm-up.
+        """
         x = np.concatenate((self.carry, values)) if len(self.carry) else values
-        ac1 = np.full(len(x), np.nan)
-        variance = np.full(len(x), np.nan)
         missing = ~np.isfinite(x)
-        if missing.any():
-            starts, ends = _runs(~missing)
+        skip = len(x) - len(values)
+        if len(x) < self.span + 1 or missing.all():
+            ac1 = variance = np.full(len(x), np.nan)
         else:
-            starts, ends = np.array([0]), np.array([len(x)])
-        need = self.span + 1
-        for start, end in zip(starts.tolist(), ends.tolist()):
-            if end - start >= need:
-                part = x[start:end]
-                ac1[start:end] = ind.resilience_indicator(part, self.detrend_window, self.window, self.estimator)
-                variance[start:end] = ind.rolling_variance(ind.moving_average_detrend(part, self.detrend_window),
-                                                           self.window)
+            filled = x
+            if missing.any():
+                index = np.where(missing, 0, np.arange(len(x)))
+                np.maximum.accumulate(index, out=index)
+                filled = x[index]
+                filled[: int(np.argmax(~missing))] = x[~missing][0]  # leading gap: the first value
+            ac1 = ind.resilience_indicator(filled, self.detrend_window, self.window, self.estimator)
+            variance = ind.rolling_variance(ind.moving_average_detrend(filled, self.detrend_window), self.window)
+            if missing.any():
+                counts = np.concatenate(([0], np.cumsum(missing)))
+                ends = np.arange(1, len(x) + 1)
+                touched = counts[ends] - counts[np.maximum(ends - self.span - 1, 0)] > 0
+                ac1[touched] = np.nan
+                variance[touched] = np.nan
         tail_start = int(np.flatnonzero(missing)[-1]) + 1 if missing.any() else 0
         tail = x[tail_start:]
-        self.carry = tail[len(tail) - self.span:] if self.span and len(tail) > self.span else tail.copy()
+        self.carry = tail[len(tail) - self.span:].copy() if len(tail) > self.span else tail.copy()
         if not self.span:
             self.carry = np.empty(0)
-        skip = len(x) - len(values)
         return ac1[skip:], variance[skip:]
 
 
