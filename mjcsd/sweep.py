@@ -9,9 +9,20 @@ depend on the backend or the number of jobs: a run sees only its spec.
 
 Store layout (one folder per sweep; every file written atomically, see `mjcsd.io`)::
 
-    store/sweep.json               the sweep's name and one entry per session (versions, counts, times)
-    store/runs/<key>.json          one run: its spec, status ("done" or "error"), summary or error
+    store/sweep.json               the sweep's name and one entry per session (versions, counts, times, pid)
+    store/runs/<key>.json          one run: its spec, status ("done" or "error"), summary or error,
+                                   the SHA-256 of its time series and a SHA-256 of the record itself
     store/timeseries/<key>.parquet its time series, when asked for (keep_timeseries)
+    store/damaged/                 files found damaged, moved here (never deleted)
+
+The store heals: every record is validated when a sweep reads it (its schema: a known format
+and status, a summary for a done run, an error message for a failed one, its own key; and its
+checksum), and so is every time series a record points to (its checksum).  A file that fails
+(truncated, empty, garbled, binary, edited) is moved to ``damaged/`` with a one-line warning
+and is treated as missing: that run alone is redone.  A damaged ``sweep.json`` is moved aside
+and started afresh (it only describes sessions).  A session found still marked "running" by a
+later sweep (which holds the store's lock, so no other can be alive) was killed: it is marked
+"stale".  Records written before checksums (format 1) are read on their schema alone.
 
 Within one store a condition name stands for one set of parameters: asking for a spec whose
 condition and seed are stored with other parameters is an error, so results of two different

@@ -334,3 +334,44 @@ def test_a_scheduler_that_dies_mid_sweep_ends_it_with_a_clear_error_and_nothing_
     assert resumed.attrs["sweep"]["skipped"] == len(stored)
     pd.testing.assert_frame_equal(
         resumed, run_sweep(fixtures.noisy_mean, specs, tmp_path / "fresh", backend="serial", progress=False))
+
+
+# --- the studies on a damaged store ------------------------------------------------------------
+
+def test_the_quadrotor_sweep_redoes_a_damaged_record_and_time_series_instead_of_refusing(tmp_path, capsys):
+    from mjcsd.studies import quadrotor
+
+    out = tmp_path / "sweep"
+    argv = ["--trajectories", "hover", "--lambdas", "1,0.5", "--seeds", "2", "--duration", "0.2",
+            "--timeseries-seeds", "1", "--backend", "serial", "--quiet", "--out", str(out)]
+    first = quadrotor.sweep_main(argv)
+    records = sorted((out / "runs").glob("*.json"))
+    _truncate(records[0])
+    _garble(next(path for path in sorted((out / "timeseries").glob("*.parquet")) if path.stem != records[0].stem))
+    capsys.readouterr()
+    second = quadrotor.sweep_main(argv)
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 2 and len(list((out / "damaged").iterdir())) == 2
+    columns = ["trajectory", "lambda", "n_runs", "loc_pct", "median_ac1"]
+    pd.testing.assert_frame_equal(first[columns], second[columns])
+
+
+def test_a_cart_pole_study_redoes_a_damaged_record_instead_of_a_traceback(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "_faults_destabilize", Path(__file__).resolve().parents[1] / "experiments" / "cartpole_destabilize.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "cartpole"
+    argv = ["--seeds", "2", "--duration", "0.1", "--backend", "serial", "--quiet", "--conditions", "d=1",
+            "--out", str(out)]
+    script.main(argv)
+    table = (out / "table.csv").read_text()
+    victim = sorted((out / "runs" / "runs").glob("*.json"))[1]
+    victim.write_bytes(b"\x00\xff" * 40)
+    (out / "runs" / "sweep.json").write_text('{"name": "runs", "sess')
+    capsys.readouterr()
+    script.main(argv)
+    assert (out / "table.csv").read_text() == table
+    assert len([line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]) == 2
