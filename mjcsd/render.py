@@ -732,7 +732,8 @@ def video_seeds(args: argparse.Namespace, seeds: Sequence[int]) -> list[int]:
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m mjcsd.render``: say how this machine renders; ``--clip PATH`` also writes a test video."""
     parser = argparse.ArgumentParser(prog="python -m mjcsd.render", description=main.__doc__.split(":", 1)[1].strip())
-    parser.add_argument("--clip", metavar="PATH", help="write a 2-second test video of the quadrotor scene here")
+    parser.add_argument("--clip", metavar="PATH", type=video_file,
+                        help="write a 2-second test video of the quadrotor scene here")
     args = parser.parse_args(argv)
     available, reason = render_available()
     print(("renders: " if available else "cannot render: ") + reason)

@@ -40,6 +40,10 @@ def _entry_point(script: str):
         return quadrotor.sweep_main
     if script == "quad_vibration":
         return vibration.main
+    if script == "render":
+        from mjcsd import render
+
+        return render.main
     return indicators.main
 
 
@@ -170,6 +174,27 @@ CASES = [
     ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--plot", "{tmp}/p.xyz"],
      "--plot"),
     ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--gaps", "sometimes"], "--gaps"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--max-gap", "3"],
+     "--max-gap needs --gaps interpolate"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--gaps", "interpolate"],
+     "needs --max-gap"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--output", "{tmp}/o.csv", "--gaps", "interpolate",
+                    "--max-gap", "0"], "--max-gap"),
+    ("indicators", ["{log}", "--detrend-window", "300000", "--output", "{tmp}/o.csv"], "--window"),
+    ("indicators", ["{log}", "--detrend-window", "3", "--resample", "nan", "--output", "{tmp}/o.csv"],
+     "--resample"),
+    ("render", ["--clip", "{tmp}"], "--clip"),
+    ("render", ["--clip", "{file}/clip.mp4"], "--clip"),
+    # --- flags with fixed choices ---
+    ("quad_hover", ["--camera", "nope"], "--camera"),
+    ("quad_hover", ["--fps", "nan"], "--fps"),
+    ("quad_hover", ["--size", "0x0"], "--size"),
+    ("quad_vibration", ["--gyro-filter", "sometimes"], "--gyro-filter"),
+    ("quad_vibration", ["--gyro-cutoff", "2000", "--gyro-filter", "off"], "--gyro-cutoff"),
+    ("cartpole_destabilize", ["--initial-guess", "random"], "--initial-guess"),
+    ("cartpole_destabilize", ["--weight-order", "mixed"], "--weight-order"),
+    ("cartpole_mass", ["--duration", "0.01"], "NMPC step"),
+    ("quad_loe_sweep", ["--backend", "threads"], "--backend"),
 ]
 
 
@@ -228,7 +253,7 @@ def test_bad_input_is_refused_cleanly(script, argv, fragment, places, tmp_path, 
         monkeypatch.setattr(module, name, _accepted)  # a bad input that got past the checks fails here, at once
     argv = [item.format(**places) for item in argv]
     out = tmp_path / "out"
-    if script != "indicators" and "--out" not in argv:
+    if script not in ("indicators", "render") and "--out" not in argv:
         argv += ["--out", str(out)]
     before = _tree(tmp_path)
     with pytest.raises(SystemExit) as exit_info:
@@ -261,3 +286,35 @@ def test_a_changed_condition_under_the_same_out_is_refused_in_one_line(script, t
     assert len(err) == 1 and "already holds condition" in err[0] and err[0].endswith("use another --out")
     assert {name: data for name, data in _tree(out).items() if not name.endswith("sweep.json")} == \
         {name: data for name, data in stored.items() if not name.endswith("sweep.json")}
+
+
+def test_a_store_in_use_by_another_sweep_is_refused_in_one_line(tmp_path, capsys):
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    with sweep._store_lock(out / "runs"):
+        with pytest.raises(SystemExit) as exit_info:
+            _entry_point("cartpole_destabilize")(["--seeds", "1", "--duration", "0.04", "--backend", "serial",
+                                                  "--quiet", "--conditions", "d=1", "--out", str(out)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "in use by another sweep" in err[0] and "Traceback" not in err[0]
+
+
+@pytest.mark.parametrize("error, code", [
+    (sweep.StoreConflict("store s already holds condition 'a' seed 0 with parameters {}"), 2),
+    (sweep.StoreBusy("store s is in use by another sweep"), 2),
+    (sweep.SweepBackendError("no Dask scheduler reachable at tcp://127.0.0.1:1: Connection refused", exit_code=2), 2),
+    (sweep.SweepBackendError("lost the Dask scheduler at tcp://h:1 (client closed);\n every finished run is stored",
+                             exit_code=1), 1),
+])
+def test_sweep_errors_become_one_line_and_their_exit_code(error, code, capsys):
+    import argparse
+
+    from mjcsd import cli
+
+    with pytest.raises(SystemExit) as exit_info:
+        with cli.sweep_errors(argparse.ArgumentParser(prog="study")):
+            raise error
+    assert exit_info.value.code == code
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("study: error: ")
