@@ -65,6 +65,7 @@ __all__ = [
     "RunSpec",
     "StoreBusy",
     "StoreConflict",
+    "StoreWriteError",
     "check_scheduler_reachable",
     "SweepBackendError",
     "SweepInterrupted",
@@ -107,6 +108,10 @@ class StoreConflict(ValueError):
 
 class StoreBusy(RuntimeError):
     """Another sweep holds the store's lock (two writers would race on the same runs)."""
+
+
+class StoreWriteError(RuntimeError):
+    """A finished run could not be written to the store (a full disk, a quota); the runs stored before it are kept."""
 
 
 class SweepBackendError(RuntimeError):
@@ -368,6 +373,21 @@ def _one_thread_per_worker() -> Iterator[None]:
 
 
 # --- the store -----------------------------------------------------------------------------------
+
+def _remove_abandoned_temp_files(store: Path) -> int:
+    """Delete the temp files a killed writer left (``.<name>.<random>.tmp``, `mjcsd.io`); returns how many.
+
+    Only the holder of the store's lock writes to it, so with the lock held every such file is
+    a dead writer's half-written copy that nothing will ever read.
+    """
+    removed = 0
+    for folder in (store, store / RUNS_DIR, store / TIMESERIES_DIR):
+        for path in folder.glob(".*.tmp") if folder.is_dir() else ():
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+                removed += 1
+    return removed
+
 
 def _record_checksum(record: Mapping[str, Any]) -> str:
     """SHA-256 of a record's canonical JSON without its own ``checksum`` field.
@@ -656,12 +676,13 @@ def run_sweep(
     name = name or store.resolve().name
     say = _Messages(progress)
     with _store_lock(store) as locked:
+        abandoned = _remove_abandoned_temp_files(store) if locked else 0
         records = _read_records(store, heal=True)
         _check_consistent(specs, records, store)
         todo = [spec for spec in specs if not _finished(records.get(spec.key), store, keep(spec), retry_errors)]
         skipped = len(specs) - len(todo)
         session = {"started_at": _now(), "finished_at": None, "status": "running", "host": socket.gethostname(),
-                   "pid": os.getpid(), "backend": backend, "jobs": jobs, "requested": len(specs), "skipped": skipped, "ran": 0,
+                   "pid": os.getpid(), "removed_temp_files": abandoned, "backend": backend, "jobs": jobs, "requested": len(specs), "skipped": skipped, "ran": 0,
                    "errors": 0, "kept_timeseries": sum(map(keep, todo)), "versions": _versions()}
         description = _start_session(store, name, session, locked=locked)
         say(f"sweep {name}: {len(specs)} runs, {skipped} already in {store} (skipped), {len(todo)} to run"
@@ -676,9 +697,16 @@ def run_sweep(
             timeseries_file = None
             if payload.get("timeseries") is not None:
                 timeseries_file = f"{TIMESERIES_DIR}/{spec.key}.parquet"
-                write_bytes_atomic(store / timeseries_file, payload["timeseries"])  # before its record
             record = _record(spec, payload, timeseries_file)
-            write_json_atomic(store / RUNS_DIR / f"{spec.key}.json", record)
+            try:
+                if timeseries_file is not None:
+                    write_bytes_atomic(store / timeseries_file, payload["timeseries"])  # before its record
+                write_json_atomic(store / RUNS_DIR / f"{spec.key}.json", record)
+            except OSError as error:  # a full disk, a quota, a store on a file system that went away
+                stored = sum(1 for other in specs if other.key in records)
+                raise StoreWriteError(f"cannot write run {spec.key} to {store}: {error.strerror or error}; "
+                                      f"the {stored} runs stored before it are kept: run the same sweep again "
+                                      "once there is room") from None
             record["spec"] = spec
             records[spec.key] = record
             session["ran"] += 1
@@ -798,7 +826,11 @@ def _process_gone(session: Mapping[str, Any]) -> bool:
 
 def _end_session(store: Path, description: dict[str, Any], session: dict[str, Any], status: str) -> None:
     session["status"], session["finished_at"] = status, _now()
-    write_json_atomic(store / SWEEP_FILE, description)
+    try:
+        write_json_atomic(store / SWEEP_FILE, description)
+    except OSError as error:  # e.g. the disk that stopped the sweep is still full: the runs matter, not this
+        _warn(f"cannot update {store / SWEEP_FILE} ({error.strerror or error}); the next sweep marks "
+              "this session stale")
 
 
 class _Messages:

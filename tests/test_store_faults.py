@@ -375,3 +375,48 @@ def test_a_cart_pole_study_redoes_a_damaged_record_instead_of_a_traceback(tmp_pa
     script.main(argv)
     assert (out / "table.csv").read_text() == table
     assert len([line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]) == 2
+
+
+def test_a_full_disk_ends_the_sweep_with_one_clear_error_and_keeps_what_was_stored(tmp_path, monkeypatch, capsys):
+    import argparse
+    import errno
+
+    from mjcsd import cli
+
+    store = tmp_path / "store"
+    real_write = sweep.write_json_atomic
+    written = {"runs": 0}
+
+    def write_until_full(path, obj, **options):
+        if Path(path).parent.name == "runs":
+            if written["runs"] == 2:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            written["runs"] += 1
+        elif written["runs"] == 2:
+            raise OSError(errno.ENOSPC, "No space left on device")  # sweep.json cannot be closed either
+        return real_write(path, obj, **options)
+
+    monkeypatch.setattr(sweep, "write_json_atomic", write_until_full)
+    with pytest.raises(SystemExit) as exit_info:
+        with cli.sweep_errors(argparse.ArgumentParser(prog="study")):
+            run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
+    assert exit_info.value.code == 1
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("study: error: cannot write run") and "No space left on device" in last
+    assert "the 2 runs stored before it are kept" in last
+    monkeypatch.setattr(sweep, "write_json_atomic", real_write)
+    resumed = run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
+    assert resumed.attrs["sweep"]["skipped"] == 2
+    pd.testing.assert_frame_equal(resumed, _fresh(tmp_path))
+    assert [entry["status"] for entry in json.loads((store / "sweep.json").read_text())["sessions"]] == \
+        ["stale", "completed"]
+
+
+def test_temp_files_a_killed_writer_left_are_removed_by_the_next_sweep(tmp_path):
+    store = _store(tmp_path)
+    leftovers = [store / "runs" / f".{SPECS[0].key}.json.k3j2.tmp", store / ".sweep.json.x81.tmp"]
+    for path in leftovers:
+        path.write_text('{"half": ')
+    run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
+    assert not any(path.exists() for path in leftovers)
+    assert json.loads((store / "sweep.json").read_text())["sessions"][-1]["removed_temp_files"] == 2
