@@ -290,9 +290,21 @@ class _Log:
 
         raw = [self._raw[name] for name in columns]
         if self.parquet:
-            for batch in self._file.iter_batches(batch_size=CHUNK_ROWS, columns=raw):
+            for name in columns:
+                if not self.is_numeric(name):
+                    what = "time column" if name == getattr(self, "time_column", None) else "column"
+                    raise Refused(f"{what} {name!r} of {self.path} is not numeric ({self._types[self._raw[name]]})")
+            rows = 0
+            batches = self._file.iter_batches(batch_size=CHUNK_ROWS, columns=raw)
+            while True:
+                try:
+                    batch = next(batches)
+                except StopIteration:
+                    return
+                except Exception as error:  # noqa: BLE001 - a damaged row group: pyarrow raises several types
+                    raise Refused(f"{self.path}: unreadable after row {rows} ({_first_line(error)})") from None
+                rows += batch.num_rows
                 yield {name: _floats(batch.column(index)) for index, name in enumerate(columns)}
-            return
         import pyarrow.csv as pacsv
 
         convert = pacsv.ConvertOptions(include_columns=raw, column_types={name: pa.float64() for name in raw})
@@ -306,9 +318,12 @@ class _Log:
                 batch = reader.read_next_batch()
             except StopIteration:
                 return
-            except pa.ArrowInvalid as error:
-                raise Refused(self._locate_bad_cell(columns, rows) or
-                              f"{self.path}: unreadable after row {rows} ({_first_line(error)})") from None
+            except (pa.ArrowInvalid, OSError) as error:
+                try:
+                    where = self._locate_bad_cell(columns, rows)
+                except (pa.ArrowInvalid, OSError):  # not a bad number but a bad row (wrong number of fields)
+                    where = None
+                raise Refused(where or f"{self.path}: unreadable after data row {rows} ({_first_line(error)})") from None
             rows += batch.num_rows
             yield {name: _floats(batch.column(index)) for index, name in enumerate(columns)}
 
@@ -389,7 +404,7 @@ def _choose_columns(log: _Log, args: argparse.Namespace) -> tuple[str | None, li
         problem = log.text_column_problem(name)
         if problem:  # numbers with a text cell: a damaged log, never a column silently dropped
             raise Refused(problem)
-        log.notes.append(f"column {name!r} is text, left out")
+        log.notes.append(f"column {name!r} is not numeric, left out")
     if not columns:
         raise Refused(f"{args.signals} has no numeric signal column")
     return time_column, columns
@@ -563,35 +578,41 @@ def _file_median(path: Path, count: int, low: float, high: float) -> float:
 
 
 def _select(path: Path, rank: int, low: float, high: float, budget: int = 4_000_000) -> float:
-    """The value of 0-based `rank` in sorted order among the file's values in [low, high]."""
-    below = 0  # values smaller than `low` (outside the current range)
+    """The value of 0-based `rank` in sorted order of the file's values, all in [low, high].
+
+    Each pass counts the values in 4096 buckets over [low, high]; the bucket holding the rank is
+    loaded and partitioned once it holds at most `budget` values, else the range narrows to the
+    smallest and largest value in that bucket (so a bucket of one repeated value ends the search).
+    """
+    below = 0  # values below the current range
+    bins = 4096
     while True:
         if low == high:
             return low
-        inside = []
-        bins = 4096
         edges = np.linspace(low, high, bins + 1)
         counts = np.zeros(bins, dtype=np.int64)
         for block in _blocks(path):
-            part = block[(block >= low) & (block <= high)]
-            counts += np.histogram(part, bins=edges)[0]
+            counts += np.histogram(block[(block >= low) & (block <= high)], bins=edges)[0]
         cumulative = np.cumsum(counts)
         target = rank - below
         index = int(np.searchsorted(cumulative, target, side="right"))
         before = int(cumulative[index - 1]) if index else 0
+        lo, hi = float(edges[index]), float(edges[index + 1])
+
+        def in_bucket(block: np.ndarray) -> np.ndarray:
+            # np.histogram's buckets are half-open except the last, which holds its right edge
+            upper = block <= hi if index == bins - 1 else block < hi
+            return block[(block >= lo) & upper]
+
         if counts[index] <= budget:
-            lo, hi = edges[index], edges[index + 1]
-            for block in _blocks(path):
-                if index == bins - 1:
-                    inside.append(block[(block >= lo) & (block <= hi)])
-                else:
-                    inside.append(block[(block >= lo) & (block < hi)])
-            chosen = np.concatenate(inside) if inside else np.empty(0)
+            chosen = np.concatenate([in_bucket(block) for block in _blocks(path)] or [np.empty(0)])
             return float(np.partition(chosen, target - before)[target - before])
         below += before
-        low, high = float(edges[index]), float(edges[index + 1])
-        if index < bins - 1:
-            high = float(np.nextafter(high, -np.inf))
+        low, high = math.inf, -math.inf
+        for block in _blocks(path):
+            part = in_bucket(block)
+            if part.size:
+                low, high = min(low, float(part.min())), max(high, float(part.max()))
 
 
 def _blocks(path: Path, rows: int = 1 << 20) -> Iterator[np.ndarray]:

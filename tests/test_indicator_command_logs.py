@@ -89,6 +89,15 @@ def test_parquet_in_and_out_give_the_csv_results(tmp_path, small_chunks):
     assert settings["input_format"] == "parquet" and settings["output_format"] == "parquet"
 
 
+def test_median_of_mostly_one_repeated_value_is_exact(tmp_path):
+    values = np.concatenate([np.full(50, 0.3), [0.1, 0.9, -0.2, 0.30000000000000004]])
+    path = tmp_path / "v.f64"
+    path.write_bytes(values.tobytes())
+    for rank in range(len(values)):
+        assert command._select(path, rank, float(values.min()), float(values.max()), budget=3) == \
+            float(np.sort(values)[rank])
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_median_from_the_file_is_exact(tmp_path, seed):
     rng = np.random.default_rng(seed)
@@ -192,7 +201,7 @@ def test_a_text_column_is_left_out_with_a_note_and_a_text_cell_among_numbers_is_
     path = tmp_path / "log.csv"
     table.to_csv(path, index=False)
     assert command.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "o.csv")]) == 0
-    assert "note: column 'mode' is text, left out" in capsys.readouterr().out
+    assert "note: column 'mode' is not numeric, left out" in capsys.readouterr().out
     assert json.loads((tmp_path / "o.json").read_text())["columns"] == ["a", "b"]
     table["b"] = table["b"].astype(object)
     table.loc[250, "b"] = "oops"
@@ -207,3 +216,39 @@ def test_the_program_names_itself_as_it_was_called(monkeypatch):
     assert command.build_parser().prog == "mjcsd-indicators"
     monkeypatch.setattr("sys.argv", ["/x/mjcsd/indicators.py"])
     assert command.build_parser().prog == "python -m mjcsd.indicators"
+
+
+def _refusal(argv, capsys) -> str:
+    with pytest.raises(SystemExit) as stop:
+        command.main([str(item) for item in argv])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "Traceback" not in "\n".join(err)
+    return err[-1]
+
+
+def test_damage_far_into_a_long_log_is_refused_with_its_row_and_nothing_written(tmp_path, small_chunks, capsys):
+    _, table = _log(tmp_path, n=1500)
+    lines = (tmp_path / "log.csv").read_text().splitlines()
+    text_cell = list(lines)
+    text_cell[1201] = text_cell[1201].split(",")[0] + ",12..5," + text_cell[1201].split(",")[2]
+    (tmp_path / "text.csv").write_text("\n".join(text_cell) + "\n")
+    ragged = list(lines)
+    ragged[900] += ",7"
+    (tmp_path / "ragged.csv").write_text("\n".join(ragged) + "\n")
+    out = tmp_path / "o.csv"
+    line = _refusal([tmp_path / "text.csv", "--detrend-window", "3", "--output", out], capsys)
+    assert "column 'a' row 1201: value is not a number ('12..5')" in line
+    line = _refusal([tmp_path / "ragged.csv", "--detrend-window", "3", "--output", out], capsys)
+    assert "unreadable after data row" in line
+    parquet = tmp_path / "log.parquet"
+    table.to_parquet(parquet, row_group_size=100)
+    data = parquet.read_bytes()
+    damaged = tmp_path / "damaged.parquet"
+    damaged.write_bytes(data[:len(data) // 2])
+    line = _refusal([damaged, "--detrend-window", "3", "--output", out], capsys)
+    assert "not a readable Parquet file" in line or "unreadable after row" in line
+    table.assign(time=pd.to_datetime(table["time"], unit="s")).to_parquet(tmp_path / "dates.parquet")
+    line = _refusal([tmp_path / "dates.parquet", "--detrend-window", "3", "--output", out], capsys)
+    assert "time column 'time'" in line and "is not numeric" in line
+    assert not list(tmp_path.glob("o.*")) and not list(tmp_path.glob(".mjcsd-*"))
