@@ -177,8 +177,8 @@ class FlightConfig:
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
         if not (math.isfinite(self.fault_start_s) and 0 <= self.fault_start_s < self.duration_s):
-            raise ValueError(f"--fault-start {self.fault_start_s!r} s must be >= 0 and before the end of the "
-                             f"{self.duration_s:g} s flight")
+            raise ValueError(f"fault_start_s (--fault-start) must be >= 0 and before the end of the "
+                             f"{self.duration_s:g} s flight, got {self.fault_start_s!r}")
         if self.omega_max is not None and not (math.isfinite(self.omega_max) and self.omega_max > 0):
             raise ValueError(f"omega_max must be a positive number of rad/s, got {self.omega_max!r}")
 
