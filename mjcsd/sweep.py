@@ -17,7 +17,7 @@ Store layout (one folder per sweep; every file written atomically, see `mjcsd.io
 
 The store heals: every record is validated when a sweep reads it (its schema: a known format
 and status, a summary for a done run, an error message for a failed one, its own key; and its
-checksum), and so is every time series a record points to (its checksum).  A file that fails
+checksum), and so is each time series the sweep asks for (its checksum; `load_timeseries` checks too).  A file that fails
 (truncated, empty, garbled, binary, edited) is moved to ``damaged/`` with a one-line warning
 and is treated as missing: that run alone is redone.  A damaged ``sweep.json`` is moved aside
 and started afresh (it only describes sessions).  A session found still marked "running" by a
@@ -485,8 +485,9 @@ def _read_records(store: Path, *, heal: bool = False) -> dict[str, dict[str, Any
 
     A record that fails its schema or checksum is left out with a one-line warning; with
     `heal` (the sweep, holding the store's lock) it is also moved to ``damaged/``, so that the
-    run is redone.  A time series a record points to that is missing or fails its checksum is
-    moved aside likewise (`heal`) and the record kept without it.
+    run is redone.  Time series are checked where they are used (`_check_timeseries`, when a
+    sweep asks for a run's series; `load_timeseries`), so that resuming a store of many large
+    series does not read them all.
     """
     records: dict[str, dict[str, Any]] = {}
     runs = store / RUNS_DIR
@@ -500,19 +501,23 @@ def _read_records(store: Path, *, heal: bool = False) -> dict[str, dict[str, Any
             else:
                 _warn(f"{path} is damaged ({problem}); left out (a sweep on this store redoes it)")
             continue
-        if record.get("timeseries"):
-            problem = _timeseries_problem(store, record)
-            if problem:
-                parquet = store / record["timeseries"]
-                if heal and parquet.is_file():
-                    _set_aside(store, parquet, problem, "its run will be redone where the time series is asked for")
-                elif heal:
-                    _warn(f"{parquet} is missing; its run will be redone where the time series is asked for")
-                else:
-                    _warn(f"{parquet} is damaged ({problem}); left out")
-                record["timeseries"] = None
         records[path.stem] = record
     return records
+
+
+def _check_timeseries(store: Path, record: dict[str, Any]) -> bool:
+    """Whether the time series `record` points to is intact; a damaged one is moved to ``damaged/``
+    (a missing one only said), and the record forgets it, so that the run is redone."""
+    problem = _timeseries_problem(store, record)
+    if problem is None:
+        return True
+    parquet = store / record["timeseries"]
+    if parquet.is_file():
+        _set_aside(store, parquet, problem, "its run will be redone")
+    else:
+        _warn(f"{parquet} is missing; its run will be redone")
+    record["timeseries"] = None
+    return False
 
 
 def _timeseries_problem(store: Path, record: Mapping[str, Any]) -> str | None:
@@ -772,8 +777,8 @@ def _finished(record: Mapping[str, Any] | None, store: Path, keep_timeseries: bo
         return False
     if record["status"] == "error":
         return not retry_errors
-    if keep_timeseries and not record.get("timeseries"):  # none, or one found damaged on reading
-        return False
+    if keep_timeseries:
+        return bool(record.get("timeseries")) and _check_timeseries(store, record)
     return True
 
 

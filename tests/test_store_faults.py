@@ -204,8 +204,8 @@ def test_a_damaged_time_series_not_asked_for_again_keeps_the_summary(tmp_path):
     _truncate(store / "timeseries" / f"{SPECS[1].key}.parquet")
     frame = run_sweep(fixtures.with_timeseries, SPECS, store, backend="serial", progress=False)
     assert frame.attrs["sweep"]["ran"] == 0  # the summary is intact; only the series was asked for before
-    with pytest.raises(ValueError, match="no time series"):
-        load_timeseries(store, SPECS[1].key)
+    with pytest.raises(ValueError, match="damaged"):
+        load_timeseries(store, SPECS[1].key)  # and reading it says so
 
 
 # --- killed sessions ---------------------------------------------------------------------------
