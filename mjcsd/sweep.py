@@ -17,7 +17,8 @@ Store layout (one folder per sweep; every file written atomically, see `mjcsd.io
 
 The store heals: every record is validated when a sweep reads it (its schema: a known format
 and status, a summary for a done run, an error message for a failed one, its own key; and its
-checksum), and so is each time series the sweep asks for (its checksum; `load_timeseries` checks too).  A file that fails
+checksum), and so is each time series the sweep asks for (its checksum; `load_timeseries`
+checks too).  A file that fails
 (truncated, empty, garbled, binary, edited) is moved to ``damaged/`` with a one-line warning
 and is treated as missing: that run alone is redone.  A damaged ``sweep.json`` is moved aside
 and started afresh (it only describes sessions).  A session found still marked "running" by a
