@@ -433,16 +433,16 @@ def sweep_errors(parser: argparse.ArgumentParser) -> Iterator[None]:
 
     A store holding other settings under the same condition names (`StoreConflict`) or in use
     by another sweep (`StoreBusy`), and a Dask scheduler that cannot be reached: exit 2 (an
-    input to change); a scheduler lost during the sweep, or a store that cannot be written
-    (`StoreWriteError`, e.g. a full disk): exit 1.  Every finished run stays in
+    input to change); a scheduler lost during the sweep, a store that cannot be written
+    (`StoreWriteError`, e.g. a full disk), or runs that raised (`RunsRaised`): exit 1.  Every finished run stays in
     the store.
     """
-    from mjcsd.sweep import StoreBusy, StoreConflict, StoreWriteError, SweepBackendError
+    from mjcsd.sweep import RunsRaised, StoreBusy, StoreConflict, StoreWriteError, SweepBackendError
 
     try:
         yield
-    except StoreWriteError as error:
-        _fail(parser, str(error), 1)
+    except (StoreWriteError, RunsRaised) as error:
+        _fail(parser, str(error)[:2000], 1)
     except StoreConflict as error:
         _fail(parser, f"{error}; use another --out", 2)
     except StoreBusy as error:

@@ -64,6 +64,7 @@ __all__ = [
     "BACKENDS",
     "RunResult",
     "RunSpec",
+    "RunsRaised",
     "StoreBusy",
     "StoreConflict",
     "StoreWriteError",
@@ -74,6 +75,7 @@ __all__ = [
     "grid",
     "load_results",
     "load_timeseries",
+    "raise_for_errors",
     "run_sweep",
 ]
 
@@ -113,6 +115,23 @@ class StoreBusy(RuntimeError):
 
 class StoreWriteError(RuntimeError):
     """A finished run could not be written to the store (a full disk, a quota); the runs stored before it are kept."""
+
+
+class RunsRaised(RuntimeError):
+    """Some runs of a sweep raised (a bug or a broken install, not an outcome); see `raise_for_errors`."""
+
+
+def raise_for_errors(frame) -> None:
+    """Raise `RunsRaised` (one line: how many, and the first) when a `run_sweep` table holds errors.
+
+    A study calls this before its tables: a table over runs that raised would count them as
+    missing.  The runs stay in the store as errors and are run again by the next sweep.
+    """
+    if "error" not in frame.columns or not frame["error"].notna().any():
+        return
+    failed = frame[frame["error"].notna()]
+    raise RunsRaised(f"{len(failed)} of {len(frame)} runs raised (kept as errors in the store and run again "
+                     f"next time); the first, {failed['key'].iloc[0]}: {failed['error'].iloc[0]}")
 
 
 class SweepBackendError(RuntimeError):

@@ -318,3 +318,29 @@ def test_sweep_errors_become_one_line_and_their_exit_code(error, code, capsys):
     assert exit_info.value.code == code
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("study: error: ")
+
+
+def _broken_run(spec):
+    raise RuntimeError("solver library missing")
+
+
+@pytest.mark.parametrize("script, run_function, argv", [
+    ("quad_loe_sweep", (quadrotor, "run_flight_spec"), ["--trajectories", "hover", "--lambdas", "1"]),
+    ("quad_vibration", (vibration, "run_vibration_spec"), ["--trajectories", "hover", "--loe", "0",
+                                                           "--imbalance-scale", "1"]),
+])
+def test_runs_that_raise_end_a_quadrotor_study_with_one_line(script, run_function, argv, tmp_path, monkeypatch,
+                                                             capsys):
+    monkeypatch.setattr(*run_function, _broken_run)
+    with pytest.raises(SystemExit) as exit_info:
+        _entry_point(script)(argv + ["--seeds", "2", "--duration", "0.1", "--backend", "serial", "--quiet",
+                                     "--out", str(tmp_path / "out")])
+    assert exit_info.value.code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "runs raised" in err[-1] and "solver library missing" in err[-1] and err[-1].startswith(
+        f"{_prog_of(script)}: error:")
+    assert "Traceback" not in "\n".join(err)
+
+
+def _prog_of(script):
+    return {"quad_loe_sweep": quadrotor.sweep_parser().prog, "quad_vibration": vibration.parser().prog}[script]

@@ -51,7 +51,7 @@ from mjcsd.episode import DIVERGED, EpisodeRecord, IndicatorSettings, run_episod
 from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic
 from mjcsd.plots import quadrotor as quadrotor_plots
 from mjcsd.sweep import RunResult, RunSpec, grid, load_timeseries, run_sweep
-from mjcsd.sweep import StoreConflict  # noqa: F401 - the one store-conflict class, re-exported for callers
+from mjcsd.sweep import StoreConflict, raise_for_errors  # noqa: F401 - StoreConflict: the one class, re-exported
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, ROTOR_PROPS, WIDE_CAMERA, QuadrotorPlant,
                                      loss_of_effectiveness_vector)
 from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, QuadrotorSensing, RotorLimits
@@ -853,6 +853,7 @@ def _sweep(specs: Sequence[RunSpec], store: Path, args: argparse.Namespace, time
             frames.append(run_sweep(run_flight_spec, part, store, keep_timeseries=keep, **options))
     order = {spec.key: k for k, spec in enumerate(specs)}
     runs = pd.concat(frames, ignore_index=True)
+    raise_for_errors(runs)  # a table over runs that raised would count them as missing
     return runs.sort_values("key", key=lambda keys: keys.map(order)).reset_index(drop=True)
 
 

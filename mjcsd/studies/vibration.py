@@ -50,7 +50,7 @@ from mjcsd.studies.quadrotor import (AC1_WINDOW, DAMAGED_ROTOR, DETREND_WINDOW, 
                                      ROTOR_INDICATOR, TRACKED, Flight, FlightConfig, QuadrotorTask,
                                      build_flight, flight_summary, fly_built, markdown_table,
                                      render_flights)
-from mjcsd.sweep import RunSpec, grid, run_sweep
+from mjcsd.sweep import RunSpec, grid, raise_for_errors, run_sweep
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, PHYSICS_RATE_WITH_VIBRATION_HZ, WIDE_CAMERA,
                                      BladeImbalance, GyroFilter, QuadrotorPlant)
 from mjcsd.systems.quadrotor_parameters import CONTROL_RATE_HZ, QuadrotorParameters
@@ -510,6 +510,7 @@ def run_study(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFrame]:
     seeds = cli.seeds_from_arguments(args)
     runs = run_sweep(run_vibration_spec, _specs(args, seeds), out, keep_timeseries=False,
                      **{**cli.sweep_options(args), "name": "quad_vibration"})
+    raise_for_errors(runs)  # a table over runs that raised would count them as missing
     table = vibration_table(runs)
     paths = {"table": cli.write_csv_atomic(out / "table.csv", table),
              "runs": cli.write_csv_atomic(out / "runs.csv", runs),
