@@ -14,8 +14,9 @@ found by two passes of bucket selection over it (`_file_median`), never by loadi
 
 Gaps (cells that are empty or NaN; `--gaps`): ``error`` (default) refuses the first one;
 ``break`` sets every window that contains a gap to NaN and restarts the indicator after it,
-with its warm-up (as a rolling window over a series with missing values does in pandas and
-ewstools); ``interpolate`` fills gaps of at most ``--max-gap`` rows linearly between their
+with its warm-up (as a rolling window over a series with missing values does in pandas, and so
+in ewstools: ThomasMBury/ewstools, ``ewstools/core.py``, ``compute_auto`` is pandas' rolling
+``autocorr``); ``interpolate`` fills gaps of at most ``--max-gap`` rows linearly between their
 neighbours and treats longer ones (and those at the start or end of the log) as ``break``.
 The JSON sidecar reports, per column, the number of gaps, the missing rows, the longest gap
 and the gap lengths (the first `MAX_REPORTED_GAPS`).  With ``--resample`` the gaps are those
