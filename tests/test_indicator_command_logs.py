@@ -252,3 +252,22 @@ def test_damage_far_into_a_long_log_is_refused_with_its_row_and_nothing_written(
     line = _refusal([tmp_path / "dates.parquet", "--detrend-window", "3", "--output", out], capsys)
     assert "time column 'time'" in line and "is not numeric" in line
     assert not list(tmp_path.glob("o.*")) and not list(tmp_path.glob(".mjcsd-*"))
+
+
+def test_an_interrupt_half_way_leaves_nothing_behind(tmp_path, small_chunks, monkeypatch):
+    path, _ = _log(tmp_path, n=2000)
+    real_write = command._write_rows
+    calls = {"n": 0}
+
+    def write_then_interrupt(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise KeyboardInterrupt  # Ctrl-C while the output is half written
+        return real_write(*args, **kwargs)
+
+    monkeypatch.setattr(command, "_write_rows", write_then_interrupt)
+    before = sorted(tmp_path.iterdir())
+    with pytest.raises(KeyboardInterrupt):
+        command.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "new" / "o.csv"),
+                      "--plot", str(tmp_path / "p.png")])
+    assert sorted(tmp_path.iterdir()) == before  # no output, no sidecar, no figure, no scratch, no folder
