@@ -920,6 +920,9 @@ def main(argv=None) -> int:
         settings = run(args)
     except Refused as refusal:
         parser.error(" ".join(str(refusal).split()))
+    except KeyboardInterrupt:
+        print("interrupted: nothing was written", file=sys.stderr)
+        raise SystemExit(130) from None
     columns, medians = settings["columns"], settings["median_ac1"]
     print(f"median AC1 ({args.estimator} estimator, D = {settings['detrend_window']}, W = {settings['ac1_window']}, "
           f"Fs = {settings['sampling_rate_hz']:g} Hz) over the valid part:")

@@ -254,7 +254,7 @@ def test_damage_far_into_a_long_log_is_refused_with_its_row_and_nothing_written(
     assert not list(tmp_path.glob("o.*")) and not list(tmp_path.glob(".mjcsd-*"))
 
 
-def test_an_interrupt_half_way_leaves_nothing_behind(tmp_path, small_chunks, monkeypatch):
+def test_an_interrupt_half_way_leaves_nothing_behind(tmp_path, small_chunks, monkeypatch, capsys):
     path, _ = _log(tmp_path, n=2000)
     real_write = command._write_rows
     calls = {"n": 0}
@@ -267,7 +267,9 @@ def test_an_interrupt_half_way_leaves_nothing_behind(tmp_path, small_chunks, mon
 
     monkeypatch.setattr(command, "_write_rows", write_then_interrupt)
     before = sorted(tmp_path.iterdir())
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(SystemExit) as stop:
         command.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "new" / "o.csv"),
                       "--plot", str(tmp_path / "p.png")])
+    assert stop.value.code == 130
+    assert capsys.readouterr().err == "interrupted: nothing was written\n"
     assert sorted(tmp_path.iterdir()) == before  # no output, no sidecar, no figure, no scratch, no folder
