@@ -128,6 +128,22 @@ def non_negative_float(text: str) -> float:
     return value
 
 
+def rotor_number(text: str) -> int:
+    """A quadrotor rotor number, 1-4 (1 rear-right, 2 front-right, 3 rear-left, 4 front-left)."""
+    value = non_negative_int(text)
+    if value not in (1, 2, 3, 4):
+        raise argparse.ArgumentTypeError(f"must be a rotor number 1-4, got {text!r}")
+    return value
+
+
+def loss_percent(text: str) -> float:
+    """A loss of effectiveness in percent, [0, 100) (the paper's Section IV quotes percentages)."""
+    value = non_negative_float(text)
+    if value >= 100.0:
+        raise argparse.ArgumentTypeError(f"LOE must be a percentage in [0, 100), got {text!r}")
+    return value
+
+
 def int_in(minimum: int, maximum: int, *, why: str = "") -> Callable[[str], int]:
     """A type function for an integer in [minimum, maximum]; `why` says where the bound comes from."""
 

@@ -17,10 +17,11 @@ import pytest
 
 from mjcsd import indicators, sweep
 from mjcsd.studies import quadrotor, vibration
+from mjcsd.studies.real_craft import command as real_craft
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("cartpole_destabilize", "cartpole_mass", "cartpole_variants", "quad_hover", "quad_lemniscate",
-           "quad_spiral", "quad_loe_sweep", "quad_vibration")
+           "quad_spiral", "quad_loe_sweep", "quad_vibration", "quad_real_craft")
 
 
 def _experiment(name):
@@ -40,6 +41,8 @@ def _entry_point(script: str):
         return quadrotor.sweep_main
     if script == "quad_vibration":
         return vibration.main
+    if script == "quad_real_craft":
+        return real_craft.main
     if script == "render":
         from mjcsd import render
 
@@ -195,6 +198,33 @@ CASES = [
     ("cartpole_destabilize", ["--weight-order", "mixed"], "--weight-order"),
     ("cartpole_mass", ["--duration", "0.01"], "NMPC step"),
     ("quad_loe_sweep", ["--backend", "threads"], "--backend"),
+    # --- the real-craft study (issue 10: unknown profile names, filters at or past Nyquist, Q <= 0,
+    # negative damage) ---
+    ("quad_real_craft", ["--chains", "betaflight"], "--chains"),
+    ("quad_real_craft", ["--tasks", "loop"], "--tasks"),
+    ("quad_real_craft", ["--damage", "dent"], "--damage"),
+    ("quad_real_craft", ["--loe", "100"], "--loe"),
+    ("quad_real_craft", ["--loe", "-1"], "--loe"),
+    ("quad_real_craft", ["--loe", "0", "--damage", "mass"], "grid is empty"),
+    ("quad_real_craft", ["--rotor", "7"], "--rotor"),
+    ("quad_real_craft", ["--resampling", "spline"], "--resampling"),
+    ("quad_real_craft", ["--seeds", "0"], "--seeds"),
+    ("quad_real_craft", ["--duration", "nan"], "--duration"),
+    ("quad_real_craft", ["--worst-videos", "-1"], "--worst-videos"),
+    ("quad_real_craft", ["--rpm-q", "0"], "--rpm-q"),
+    ("quad_real_craft", ["--rpm-q", "-1"], "--rpm-q"),
+    ("quad_real_craft", ["--rpm-harmonics", "4"], "rpm_filter_harmonics"),
+    ("quad_real_craft", ["--gyro-lpf", "1000"], "Nyquist"),
+    ("quad_real_craft", ["--gyro-lpf", "-5"], "--gyro-lpf"),
+    ("quad_real_craft", ["--soft-mount", "4000,0.1"], "Nyquist"),
+    ("quad_real_craft", ["--soft-mount", "200"], "--soft-mount"),
+    ("quad_real_craft", ["--soft-mount", "200,1.5"], "damping"),
+    ("quad_real_craft", ["--harmonics", "-0.1,0"], "--harmonics"),
+    ("quad_real_craft", ["--harmonics", "0.3"], "--harmonics"),
+    ("quad_real_craft", ["--logged-rotor-speed", "gyro"], "--logged-rotor-speed"),
+    ("quad_real_craft", ["--fps", "0"], "--fps"),
+    ("quad_real_craft", ["--fps", "1e6"], "--fps"),
+    ("quad_real_craft", ["--worst-videos", "1000000"], "--worst-videos"),
 ]
 
 
@@ -249,7 +279,7 @@ def test_bad_input_is_refused_cleanly(script, argv, fragment, places, tmp_path, 
     renders = tmp_path / "renders"
     monkeypatch.setattr(render, "renders_dir", lambda: renders)
     for module, name in ((sweep, "run_sweep"), (quadrotor, "run_sweep"), (vibration, "run_sweep"),
-                         (quadrotor, "fly_built")):
+                         (real_craft, "run_sweep"), (quadrotor, "fly_built")):
         monkeypatch.setattr(module, name, _accepted)  # a bad input that got past the checks fails here, at once
     argv = [item.format(**places) for item in argv]
     out = tmp_path / "out"

@@ -131,19 +131,7 @@ def test_worst_flights_put_losses_of_control_first():
     assert list(worst["loc_time_s"]) == [3.0, 4.0, 5.0]
 
 
-@pytest.mark.parametrize("argv", [
-    ["--tasks", "loop"], ["--chains", "betaflight"], ["--damage", "dent"], ["--loe", "100"], ["--loe", "-1"],
-    ["--rotor", "7"], ["--resampling", "spline"], ["--seeds", "0"], ["--worst-videos", "-1"],
-    ["--duration", "nan"], ["--loe", "0", "--damage", "mass"],
-    ["--rpm-q", "0"], ["--rpm-q", "-1"], ["--rpm-harmonics", "4"], ["--gyro-lpf", "1000"], ["--gyro-lpf", "-5"],
-    ["--soft-mount", "4000,0.1"], ["--soft-mount", "200"], ["--soft-mount", "200,1.5"], ["--harmonics", "-0.1,0"],
-    ["--harmonics", "0.3"], ["--logged-rotor-speed", "gyro"],
-])
-def test_command_line_refuses_bad_input_with_exit_2(argv, tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main([*argv, "--out", str(tmp_path / "out"), "--quiet"])
-    assert exit_info.value.code == 2
-    assert "error" in capsys.readouterr().err.strip().splitlines()[-1]
+# Bad command-line input is in tests/test_bad_inputs.py, with every other script's.
 
 
 def test_chain_options_reach_the_profile_and_the_store_key():

@@ -413,11 +413,6 @@ def format_flight_report(summary: Mapping[str, Any]) -> str:
 # Command lines (the scripts in experiments/ call these)
 
 
-def _rotor_number(text: str) -> int:
-    value = cli.non_negative_int(text)
-    if value not in (1, 2, 3, 4):
-        raise argparse.ArgumentTypeError(f"must be a rotor number 1-4, got {text!r}")
-    return value
 
 
 # Range of --omega-max [rad/s]: above the idle speed `RotorLimits.omega_min` (the plant needs
@@ -438,7 +433,7 @@ def _omega_max_value(text: str) -> float:
 def add_flight_arguments(parser: argparse.ArgumentParser, *, trajectories: Sequence[str]) -> None:
     """The flags that shape a flight, shared by the single-flight scripts and the sweep."""
     group = parser.add_argument_group("flight")
-    group.add_argument("--rotor", type=_rotor_number, default=DAMAGED_ROTOR, metavar="I",
+    group.add_argument("--rotor", type=cli.rotor_number, default=DAMAGED_ROTOR, metavar="I",
                        help=f"damaged rotor, 1 rear-right, 2 front-right, 3 rear-left, 4 front-left "
                             f"(default: {DAMAGED_ROTOR}, the paper's aft-left rotor)")
     group.add_argument("--fault-start", type=cli.non_negative_float, default=0.0, metavar="S",

@@ -430,12 +430,6 @@ def vibration_report(table: pd.DataFrame) -> str:
 # Command line
 
 
-def _loss_value(text: str) -> float:
-    """A LOE in percent, [0, 100) (the paper's Section IV quotes percentages)."""
-    value = cli.non_negative_float(text)
-    if value >= 100.0:
-        raise argparse.ArgumentTypeError(f"LOE must be a percentage in [0, 100), got {text!r}")
-    return value
 
 
 # At most 100x the default blade imbalance (0.85 N at hover, `BladeImbalance`): 85 N, ~20x the
@@ -452,11 +446,6 @@ def _gyro_cutoff(text: str) -> float:
     return value
 
 
-def _rotor_number(text: str) -> int:
-    value = cli.non_negative_int(text)
-    if value not in (1, 2, 3, 4):
-        raise argparse.ArgumentTypeError(f"must be a rotor number 1-4, got {text!r}")
-    return value
 
 
 def parser() -> argparse.ArgumentParser:
@@ -465,7 +454,7 @@ def parser() -> argparse.ArgumentParser:
                     "damaged blade's rotating imbalance, over LOE x imbalance scale x trajectory x gyro filter x "
                     "seeds.  Writes DIR/table.csv, DIR/summary.md, DIR/ac1_vs_imbalance.png and the resumable "
                     "per-run store in DIR.")
-    parser.add_argument("--loe", type=cli.comma_list(_loss_value), default=[100 * v for v in FLIGHT_LOSS_OF_EFFECTIVENESS],
+    parser.add_argument("--loe", type=cli.comma_list(cli.loss_percent), default=[100 * v for v in FLIGHT_LOSS_OF_EFFECTIVENESS],
                         metavar="PCT", help="LOE of the damaged rotor in percent, comma-separated (default: the paper's "
                         "real flights, " + ",".join(f"{100 * v:g}" for v in FLIGHT_LOSS_OF_EFFECTIVENESS) + ")")
     parser.add_argument("--imbalance-scale", type=cli.comma_list(cli.float_in(0.0, MAX_IMBALANCE_SCALE)),
@@ -481,7 +470,7 @@ def parser() -> argparse.ArgumentParser:
                         help="the plant's anti-alias gyro low-pass: off, on, or both (default: both)")
     parser.add_argument("--gyro-cutoff", type=_gyro_cutoff, default=GyroFilter().cutoff_hz, metavar="HZ",
                         help=f"gyro filter cut-off in Hz (default: {GyroFilter().cutoff_hz:g})")
-    parser.add_argument("--rotor", type=_rotor_number, default=DAMAGED_ROTOR, metavar="I",
+    parser.add_argument("--rotor", type=cli.rotor_number, default=DAMAGED_ROTOR, metavar="I",
                         help=f"damaged rotor 1-4 (default: {DAMAGED_ROTOR}, the paper's aft-left rotor)")
     parser.add_argument("--exact-rotor-speeds", action="store_true",
                         help="measure rotor speeds exactly instead of through the DShot ESC telemetry model")

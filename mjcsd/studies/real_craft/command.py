@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 from typing import Sequence
 
@@ -20,24 +19,14 @@ from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, DEFAULT_DU
                                              TASKS, RealCraftCondition, condition_from_spec, study_conditions,
                                              study_specs)
 from mjcsd.studies.real_craft.run import blade_damage, fly_condition, run_spec, signal_chain
-from mjcsd.sweep import StoreConflict, load_timeseries, run_sweep
+from mjcsd.sweep import load_timeseries, raise_for_errors, run_sweep
 
 DEFAULT_WORST_VIDEOS = 2
+MAX_WORST_VIDEOS = 100  # each is a flight flown again and a minute of rendering
 
 
-def _loss_value(text: str) -> float:
-    """A LOE in percent, [0, 100) (the paper's Section IV quotes percentages)."""
-    value = cli.non_negative_float(text)
-    if value >= 100.0:
-        raise argparse.ArgumentTypeError(f"LOE must be a percentage in [0, 100), got {text!r}")
-    return value
 
 
-def _rotor_number(text: str) -> int:
-    value = cli.non_negative_int(text)
-    if value not in (1, 2, 3, 4):
-        raise argparse.ArgumentTypeError(f"must be a rotor number 1-4, got {text!r}")
-    return value
 
 
 def parser() -> argparse.ArgumentParser:
@@ -49,7 +38,7 @@ def parser() -> argparse.ArgumentParser:
                     "worst flights, and the resumable per-run store in DIR.")
     parser.add_argument("--tasks", type=cli.choice_list(TASKS), default=list(TASKS), metavar="NAMES",
                         help=f"comma-separated of {','.join(TASKS)} (default: both)")
-    parser.add_argument("--loe", type=cli.comma_list(_loss_value), default=[100 * v for v in FLIGHT_LOSS_OF_EFFECTIVENESS],
+    parser.add_argument("--loe", type=cli.comma_list(cli.loss_percent), default=[100 * v for v in FLIGHT_LOSS_OF_EFFECTIVENESS],
                         metavar="PCT", help="LOE of the damaged rotor in percent, comma-separated (default: the paper's "
                         "real flights, " + ",".join(f"{100 * v:g}" for v in FLIGHT_LOSS_OF_EFFECTIVENESS) + ")")
     parser.add_argument("--chains", type=cli.choice_list(CHAINS), default=list(CHAINS), metavar="NAMES",
@@ -77,15 +66,15 @@ def parser() -> argparse.ArgumentParser:
                         default=list(HARMONIC_FRACTIONS), metavar="H2,H3",
                         help="2P and 3P lines as fractions of 1P in the 'harmonics' and 'all' variants (default: "
                              + ",".join(f"{v:g}" for v in HARMONIC_FRACTIONS) + ")")
-    parser.add_argument("--rotor", type=_rotor_number, default=RealCraftCondition().damaged_rotor, metavar="I",
+    parser.add_argument("--rotor", type=cli.rotor_number, default=RealCraftCondition().damaged_rotor, metavar="I",
                         help="damaged rotor 1-4 (default: 3, the paper's aft-left rotor)")
     cli.add_common_arguments(parser, sweep=True, seeds_default=FLIGHTS_PER_CONDITION,
                              duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_real_craft")
     group = parser.add_argument_group("video")
-    group.add_argument("--worst-videos", type=cli.non_negative_int, default=DEFAULT_WORST_VIDEOS, metavar="K",
+    group.add_argument("--worst-videos", type=cli.int_in(0, MAX_WORST_VIDEOS), default=DEFAULT_WORST_VIDEOS, metavar="K",
                        help=f"render the K worst flights (losses of control first; default {DEFAULT_WORST_VIDEOS}, "
                             "0: none)")
-    group.add_argument("--fps", type=cli.positive_float, default=render.DEFAULT_FPS,
+    group.add_argument("--fps", type=cli.float_in(0.0, render.MAX_FPS, open_minimum=True), default=render.DEFAULT_FPS,
                        help=f"video frames per second (default {render.DEFAULT_FPS:g})")
     group.add_argument("--size", type=render.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
                        help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
@@ -168,6 +157,7 @@ def run_study(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFrame]:
     first_seed = min(seeds)
     runs = run_sweep(run_spec, specs, out, keep_timeseries=lambda spec: spec.seed == first_seed,
                      **{**cli.sweep_options(args), "name": "quad_real_craft"})
+    raise_for_errors(runs)  # a table over runs that raised would count them as missing
     table = analysis.condition_table(runs)
     paths = {"table": cli.write_csv_atomic(out / "table.csv", table),
              "runs": cli.write_csv_atomic(out / "runs.csv", runs),
@@ -196,11 +186,8 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
             blade_damage(condition)
     except ValueError as error:
         arguments.error(str(error))
-    try:
+    with cli.sweep_errors(arguments):
         paths, table = run_study(args)
-    except StoreConflict as error:
-        print(f"{arguments.prog}: error: {error}; use another --out", file=sys.stderr)
-        raise SystemExit(2) from None
     columns = ["task", "chain", "loe_pct", "damage", "n_runs", "n_loc", "n_flyaway", "ac1_250hz_damaged",
                "ac1_500hz_damaged"]
     print(markdown_table(table, columns))
