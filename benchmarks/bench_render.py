@@ -1,6 +1,6 @@
 """Frames per second of offscreen rendering of the quadrotor scene, with and without the speed settings.
 
-Prints, for 640x480 (or ``--size``) frames of `assets/scene.xml` from the chase and wide cameras:
+Prints, for 640x480 (or ``--size``) frames of `assets/quadrotor/scene.xml` from the chase and wide cameras:
 MuJoCo's renderer with the model's own visual settings (4x multisampling, 4096 shadow map,
 shadows and reflections on) against `mjcsd.render`'s fast settings; the same with the scene
 decorations (reference path, trail); and the whole video pipeline (`render_episode`: scene,
@@ -28,9 +28,10 @@ import numpy as np
 
 import mjcsd  # noqa: F401  (chooses the GL backend before mujoco is imported)
 from mjcsd import render
+from mjcsd.assets import model_path
 from mjcsd.episode import EpisodeRecord, IndicatorSettings
 
-SCENE = Path(__file__).resolve().parents[1] / "assets" / "scene.xml"
+SCENE = model_path("quadrotor")
 CONTROL_DT = 1 / 250  # [s] the quadrotor's control period (paper Section III-B-2)
 
 

@@ -744,7 +744,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         from mjcsd.episode import EpisodeRecord, IndicatorSettings
 
-        scene = Path(__file__).resolve().parents[1] / "assets" / "scene.xml"
+        from mjcsd.assets import model_path
+
+        scene = model_path("quadrotor")
         model = mujoco.MjModel.from_xml_path(str(scene))
         t = np.arange(1, 501) / 250.0
         qpos = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (len(t), 1))

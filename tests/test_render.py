@@ -435,7 +435,7 @@ def test_rendering_in_a_child_process(tmp_path, monkeypatch):
     assert not (tmp_path / "broken.mp4").exists()
 
 
-SCENES = {"assets/scene.xml": ("chase", "wide"), "assets/cartpole_scene.xml": ("fixed", "track")}
+SCENES = {"assets/quadrotor/scene.xml": ("chase", "wide"), "assets/cartpole/scene.xml": ("fixed", "track")}
 
 
 @pytest.mark.render
@@ -460,7 +460,7 @@ def test_the_project_scenes_render_from_each_camera(scene):
 def test_a_healthy_rotor_keeps_the_propeller_colour_of_the_quadrotor_model():
     import mujoco
 
-    model = mujoco.MjModel.from_xml_path(str(REPOSITORY / "assets" / "scene.xml"))
+    model = mujoco.MjModel.from_xml_path(str(REPOSITORY / "assets" / "quadrotor" / "scene.xml"))
     prop = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "rotor3_prop")
     material = model.geom_matid[prop]
     colour = model.mat_rgba[material] if material >= 0 else model.geom_rgba[prop]

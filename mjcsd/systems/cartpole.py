@@ -1,6 +1,6 @@
 """The MuJoCo inverted pendulum on a cart of the paper's Section III-A: plant, sensing and task.
 
-`CartPolePlant` compiles `assets/cartpole_scene.xml` with the numbers of a `CartPoleParameters`
+`CartPolePlant` compiles `assets/cartpole/scene.xml` with the numbers of a `CartPoleParameters`
 (cart mass M, the destabilising amplifier d, the actuator's tau or no actuator at all), steps it at
 100 Hz with RK4 and feeds the controller a noisy, optionally delayed measurement of the state
 z = [x, xdot, theta, thetadot]; the true state is logged beside it.  `CartPoleTask` says what is
@@ -21,12 +21,12 @@ import collections
 import copy
 import functools
 import math
-from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
+from mjcsd.assets import model_path
 from mjcsd.episode import IndicatorSettings
 from mjcsd.systems.cartpole_parameters import (
     SIMULATION_RATE_HZ,
@@ -34,11 +34,10 @@ from mjcsd.systems.cartpole_parameters import (
     CartPoleSensing,
 )
 
-ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
-MODEL_XML = ASSETS_DIR / "cartpole.xml"
-SCENE_XML = ASSETS_DIR / "cartpole_scene.xml"
+MODEL_XML = model_path("cartpole", "cartpole.xml")
+SCENE_XML = model_path("cartpole")
 
-# MJCF names code touches (assets/cartpole.xml, assets/cartpole_scene.xml).
+# MJCF names code touches (assets/cartpole/cartpole.xml, assets/cartpole/scene.xml).
 SLIDER_JOINT = "slider"
 HINGE_JOINT = "hinge"
 FORCE_ACTUATOR = "force"

@@ -1,6 +1,6 @@
 """The 3-inch quadrotor as a MuJoCo plant: rotor dynamics, loss of effectiveness, blade imbalance, sensing.
 
-`QuadrotorPlant` flies `assets/scene.xml` (which includes `assets/quadrotor.xml`) at the
+`QuadrotorPlant` flies `assets/quadrotor/scene.xml` (which includes `quadrotor.xml`) at the
 controller's rate (250 Hz, paper Section III-B-2) and reproduces the paper's rotor-local model
 (eqs. appE_rtrlcl_model_F and appE_rtrlcl_model_M with first-order rotor speeds) in MuJoCo; a
 test checks it against an independent RK4 integration of those equations.  On top of the paper
@@ -12,7 +12,7 @@ frames: inertial north-east-down (NED) and body forward-right-down (FRD).
 How omega-dot = (omega_cmd - omega) / tau and thrust kappa omega^2 are realised in MuJoCo: over
 a control period the command c is constant, so omega(t) = c + d exp(-t / tau) with
 d = omega(0) - c, and omega^2 = c^2 + 2 c d exp(-t / tau) + d^2 exp(-2 t / tau).  Each rotor has
-three site actuators, one per term (see the comment in `assets/quadrotor.xml`): a plain one with
+three site actuators, one per term (see the comment in `assets/quadrotor/quadrotor.xml`): a plain one with
 ctrl = c^2 and two first-order `filter` actuators (time constants tau and tau / 2, ctrl 0) whose
 activations are set to 2 c d and d^2 at the start of the period and then decay exactly as the
 exponentials, integrated by MuJoCo's RK4 together with the body.  So the force inside a period
@@ -44,11 +44,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from mjcsd.assets import model_path
 from mjcsd.systems.quadrotor_parameters import (
     CONTROL_RATE_HZ,
     ROTOR_YAW_SIGN,
@@ -59,7 +59,7 @@ from mjcsd.systems.quadrotor_parameters import (
     RotorLimits,
 )
 
-SCENE_PATH = Path(__file__).resolve().parents[2] / "assets" / "scene.xml"
+SCENE_PATH = model_path("quadrotor")
 
 # MJCF names used by code (ids are looked up once, in the constructor).
 BODY = "quadrotor"
@@ -248,7 +248,7 @@ def _euler_from_quaternion(w: float, x: float, y: float, z: float) -> list[float
 def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
                physics_rate_hz: float = PHYSICS_RATE_HZ, *, damage_actuators=True,
                lag_actuators: bool = True, integrator: str = "RK4") -> mujoco.MjModel:
-    """Compile `assets/scene.xml` with mass, inertia, rotor coefficients, tau and gravity from `parameters`.
+    """Compile `assets/quadrotor/scene.xml` with mass, inertia, rotor coefficients, tau and gravity from `parameters`.
 
     `damage_actuators`: True keeps every rotor's hub-load actuators (``rotorN_imbalance_x/_y``,
     ``rotorN_moment_x/_y``), False none, or a collection of rotor numbers (1..4) keeps only
@@ -391,7 +391,7 @@ class QuadrotorPlant:
         # writes and reads them with no lookups or copies.
         data = self.data
         if not all(isinstance(i, slice) for i in (self._thrust_ctrl, self._cross_act, self._square_act)):
-            raise RuntimeError("assets/quadrotor.xml must list each kind of thrust actuator in rotor order")
+            raise RuntimeError("assets/quadrotor/quadrotor.xml must list each kind of thrust actuator in rotor order")
         self._ctrl_thrust = data.ctrl[self._thrust_ctrl]
         self._act_cross = data.act[self._cross_act]
         self._act_square = data.act[self._square_act]
@@ -403,7 +403,7 @@ class QuadrotorPlant:
             self._imbalance_ids = np.array([actuator(n) for n in IMBALANCE_ACTUATORS[vibration.rotor - 1]])
             imbalance_ctrl = _as_slice(self._imbalance_ids)
             if not isinstance(imbalance_ctrl, slice):
-                raise RuntimeError("assets/quadrotor.xml must list each rotor's imbalance_x before its imbalance_y")
+                raise RuntimeError("assets/quadrotor/quadrotor.xml must list each rotor's imbalance_x before its imbalance_y")
             self._imbalance_ctrl = data.ctrl[imbalance_ctrl]  # (x, y) view
         # Substep midpoints t and the rotor response's e^(-t / tau), 1 - e^(-t / tau) there.
         t_mid = (np.arange(self.substeps) + 0.5) * (self.control_dt / self.substeps)

@@ -1,6 +1,6 @@
 <!--
   3-inch quadrotor of van Beers et al., "Indicators of resilience for autonomous control systems"
-  (Section III-B).  The robot only; assets/scene.xml adds the floor, lights and a fixed camera.
+  (Section III-B).  The robot only; scene.xml beside it adds the floor, lights and a fixed camera.
 
   Frames: MuJoCo world x north, y west, z up; body x forward, y left, z up (FLU).  The plant
   (mjcsd/systems/quadrotor.py) converts to the paper's NED / FRD.  Rotor order and spin follow the
