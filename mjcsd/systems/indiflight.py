@@ -86,8 +86,9 @@ class SoftMount:
 
     Modelled as the base-excitation transmissibility of a mass-spring-damper
     (`mjcsd.maths.filters.soft_mount_resonance`, bilinear transform pre-warped at the natural
-    frequency, run at the physics rate).  Typical ranges (issue brief; soft-mounted flight
-    controllers and gyro boards): natural frequency 80-400 Hz, damping ratio 0.05-0.2.  The
+    frequency, run at the physics rate).  Ranges to explore (an engineering estimate
+    for rubber-grommet or foam mounted flight controllers and gyro boards, not a measurement of
+    any craft): natural frequency 80-400 Hz, damping ratio 0.05-0.2.  The
     CineRat's mounting is not published; values outside the typical ranges are accepted (a
     study may sweep them) but must be physical: 0 < damping <= 1, natural frequency below
     the gyro's Nyquist frequency.
