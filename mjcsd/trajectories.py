@@ -7,7 +7,7 @@ reference, in the inertial north-east-down frame (z down, so altitude is -z).  E
 starts at rest at its `start` point and reaches its nominal speed through a smooth phase ramp
 (see `smooth_phase`), so the flight does not begin with a step to 5 m/s.  Numpy only.
 
-Choices the paper leaves open (DESIGN.md asks that they be stated):
+Choices the paper leaves open, stated here:
 
 - Lemniscate speed reading.  "5 m/s" on a curve whose speed varies can be the *peak* path speed
   (`speed_reading="peak"`, the default), the *mean* speed = path length / period (`"mean"`), or
@@ -15,7 +15,7 @@ Choices the paper leaves open (DESIGN.md asks that they be stated):
   because it is the reading that follows from the text alone: the craft never flies faster than
   the stated speed, as on the spiral, where the stated speed is the speed flown.  The mean
   reading runs the figure-eight about 1.45x faster in phase, so its accelerations are about 2.1x
-  larger (peak thrust/weight 1.52 instead of 1.14, DESIGN.md); the choice changes which
+  larger (peak thrust/weight 1.52 instead of 1.14, `peak_thrust_to_weight`); the choice changes which
   faults lose control, so the experiments expose it as a flag.  The constant-speed reading is
   the most demanding by far (thrust/weight 2.64): 5 m/s through the tight ends of the lobes.
 - Spiral speed: 4 m/s is the *horizontal* speed on the 3 m circle (it sets the centripetal

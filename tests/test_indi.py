@@ -270,7 +270,7 @@ def test_thrust_indi_rejects_what_the_rotor_model_alone_cannot():
 
 @pytest.mark.parametrize("margin, spins", [(1.1, False), (0.9, True)])
 def test_spin_threshold_is_the_yaw_balanced_thrust_capacity(margin, spins):
-    # DESIGN.md: with one rotor at lambda the yaw-balanced thrust capacity is
+    # With one rotor at lambda the yaw-balanced thrust capacity is
     # T/W (1 + 3 lambda) / 4.  Rotor limits set it 10 % above or below the weight: above, the
     # craft hovers without turning; below, yaw is given up and it spins up.
     thrust_to_weight = margin * 4.0 / (1.0 + 3.0 * 0.1)
@@ -284,7 +284,7 @@ def test_spin_threshold_is_the_yaw_balanced_thrust_capacity(margin, spins):
 
 
 def test_yaw_last_hovers_spinning_when_yaw_balance_is_out_of_reach():
-    # DESIGN.md: with one rotor at lambda = 0.1 the yaw-balanced thrust capacity is
+    # With one rotor at lambda = 0.1 the yaw-balanced thrust capacity is
     # T/W (1 + 3 lambda) / 4; with rotor limits giving T/W = 2.5 that is 0.81 < 1, but roll and
     # pitch can still be held with thrust 2.5 (2 + 2 lambda) / 4 = 1.375: hover, spinning.
     omega_max = PARAMETERS.hover_rotor_speed() * math.sqrt(2.5)

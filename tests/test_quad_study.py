@@ -248,7 +248,7 @@ def test_sweep_specs_cover_the_grid_and_run_function_rebuilds_the_flight():
 
 @pytest.mark.slow
 def test_a_saturated_weak_rotor_spins_the_craft_up_until_it_loses_control():
-    # DESIGN.md's mechanism: the weak rotor pinned at a low limit, yaw given up, tilt lost.
+    # The mechanism: the weak rotor pinned at a low limit, yaw given up, tilt lost.
     config = study.FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.8, omega_max=1700.0)
     summary = study.flight_summary(study.fly(config, seed=0))
     assert summary["outcome"] == study.LOSS_OF_CONTROL and summary["loc_criterion"] == "attitude"

@@ -1,5 +1,5 @@
 """Reference trajectories: derivatives consistent by finite differences, the speed readings,
-the smooth start, and the peak thrust figures DESIGN.md quotes."""
+the smooth start, and the peak thrust figures the trajectories' docstring quotes."""
 
 import math
 
@@ -67,7 +67,7 @@ def test_mean_reading_path_length_over_period_is_the_stated_speed():
     assert length / period == pytest.approx(5.0, rel=1e-6)
     # A closed curve: one period later the craft is where it was.
     np.testing.assert_allclose(points[-1], points[0], atol=1e-9)
-    # The readings differ by the ratio DESIGN.md quotes (about 1.45 in phase rate).
+    # The readings differ by the ratio the docstring quotes (about 1.45 in phase rate).
     peak = LemniscateOfGerono(speed_reading="peak")
     assert trajectory.phase_rate / peak.phase_rate == pytest.approx(1.45, abs=0.01)
 

@@ -10,7 +10,8 @@ A run ends "stable", "escaped" (|theta| >= 90 deg, Table I footnote) or "diverge
 
 Choices the paper leaves open, stated once here:
 
-- Episodes last `DEFAULT_DURATION_S` = 10 s (DESIGN.md); the NMPC acts every second 100 Hz step.
+- Episodes last `DEFAULT_DURATION_S` = 10 s (the paper gives no length; a flag); the NMPC acts
+  every second 100 Hz step.
 - MAE in theta of a run is the mean of |theta| (true, not measured) over the run's samples, up to
   the end or up to the escape: our episodes stop at |theta| = 90 deg, so an escaped run's MAE is
   at most pi/2 and is not comparable with the paper's escaped rows (0.5-2.8 rad), which evidently
@@ -18,7 +19,8 @@ Choices the paper leaves open, stated once here:
   not diverge.
 - Median AC1 of a run is the median over the finite part of its AC1 trace (after the warm-up of
   D - 1 + W - 1 samples); the table's median AC1 is the median of those per-run medians over the
-  runs that neither escaped nor diverged (DESIGN.md), NaN when every run escaped.
+  runs that neither escaped nor diverged (an escaped pole's AC1 reads the fall, not the
+  resilience), NaN when every run escaped.
 - The noise-free baseline (the paper's "states initialized outside the upright equilibrium")
   starts from each of `NOISE_FREE_INITIAL_STATES`, our choice; one run each (no noise, no seed).
 - The variants the paper leaves open (`Variant`): the NMPC's initial guess and Q/P state order
@@ -75,7 +77,7 @@ NOISE_FREE_INITIAL_STATES = {
     "thetadot0": (0.0, 0.0, 0.0, 0.5),
 }
 SEEDS_PER_CONDITION = 100  # Sections III-A-3 and III-A-4
-DEFAULT_DURATION_S = 10.0  # DESIGN.md: the paper gives no length
+DEFAULT_DURATION_S = 10.0  # [s] the paper gives no length; 10 s is a stated choice, a flag
 TRACED_SEEDS = 3  # runs per condition whose time series are kept for the figures
 
 TABLE_COLUMNS = ("condition", "M", "d", "actuator_tau", "n_runs", "escaped_pct",
@@ -691,7 +693,7 @@ VARIANTS = {variant.label: variant for variant in (
     Variant(measurement_delay=1),
     Variant(weight_order="swapped"),
     Variant(estimator="acf"),
-    # DESIGN.md's exploration: the robust start removed the escapes, a delay brought the d rows' back.
+    # Tried one at a time, the robust start removed the escapes and a delay brought the d rows' back.
     Variant(initial_guess="robust", measurement_delay=1),
 )}
 

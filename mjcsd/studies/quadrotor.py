@@ -10,12 +10,13 @@ nominal outcome), ``"loss_of_control"`` (the paper's criteria, `QuadrotorTask`) 
 Choices the paper leaves open, stated here once:
 
 - LOE is given as the fraction of thrust lost, ``loss_of_effectiveness`` = 1 - lambda (so
-  ``--loe 0.2`` is lambda = 0.8, eq. loe); it scales one rotor's kappa only (DESIGN.md), from
+  ``--loe 0.2`` is lambda = 0.8, eq. loe); it scales one rotor's kappa only (eq. loe; nu is left alone), from
   `fault_start_s` on (default 0: the paper's LOE is a fixed condition of the flight).
 - Flights are `DEFAULT_DURATION_S` = 20 s long: the paper gives no length; 20 s holds the 3 s
   ramp-in and two periods of the lemniscate (8.9 s with the peak-speed reading) and three turns
   of the spiral (4.7 s each).  Outcomes depend on it, because a weakened rotor's yaw-torque
-  deficit spins the craft up over time (DESIGN.md), so it is a flag everywhere.
+  deficit spins the craft up over time (the yaw torque the weak rotor can no longer balance
+  accumulates into yaw rate), so it is a flag everywhere.
 - "Position error" is the distance between the true position and the reference position at the
   same instant.  The attitude criterion uses the ZYX Euler angles: with pitch in [-90, 90] deg,
   "|roll| > 90 or |pitch| > 90 deg" is the same as the body z axis pointing above the horizon
@@ -70,7 +71,7 @@ AC1_WINDOW = 24
 
 TRACKED = "tracked"
 LOSS_OF_CONTROL = "loss_of_control"
-DAMAGED_ROTOR = 3  # the aft-left rotor the paper damages (DESIGN.md rotor order)
+DAMAGED_ROTOR = 3  # the aft-left rotor the paper damages (rotor order of M_c's signs, `quadrotor_parameters`)
 DEFAULT_DURATION_S = 20.0  # see the module docstring
 ROTOR_CHANNELS = ("rotor1", "rotor2", "rotor3", "rotor4")
 ROTOR_INDICATOR = IndicatorSettings(
@@ -804,7 +805,7 @@ def _effectiveness_value(text: str) -> float:
 
 # [rad/s]: T/W 1.85 .. 5.5 around the default 2200 (3.97); the yaw-balanced capacity with one
 # rotor at lambda, T/W (1 + 3 lambda) / 4, meets the trajectories' peak demand (~1.14) between
-# them for lambda = 0.5 .. 0.1 (DESIGN.md).
+# them for lambda = 0.5 .. 0.1 (`RotorLimits.thrust_capacity`).
 OMEGA_MAX_STUDY_DEFAULT = (1500.0, 1700.0, 1850.0, 2000.0, 2200.0, 2600.0)
 OMEGA_MAX_STUDY_LAMBDAS = (0.5, 0.2, 0.1)
 

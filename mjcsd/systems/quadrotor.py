@@ -20,7 +20,8 @@ is the continuous omega(t)^2, not a held sample, and a whole period is one
 `mj_step(nstep=k)` call with no Python work per substep.  The rotor speed itself is kept in
 closed form (exact for a held command).  Loss of effectiveness lambda scales the thrust gear
 kappa -> lambda kappa of all three actuators of the rotor (thrust and, through the site's
-lever, roll and pitch moments); the yaw gear nu is unchanged (eq. loe, DESIGN.md).
+lever, roll and pitch moments); the yaw gear nu is unchanged (eq. loe scales kappa_i alone and
+leaves nu_i, the yaw torque coefficient, as it is).
 
 Frames: MuJoCo world x north, y west, z up, with its origin at the NED origin; body x forward,
 y left, z up.  Both conversions to NED / FRD are the rotation S = diag(1, -1, -1) (a half turn

@@ -137,7 +137,7 @@ CONTROL_RATE_HZ = 250.0  # Section III-B-2: the simulation and controller run at
 
 @dataclasses.dataclass(frozen=True)
 class RotorLimits:
-    """Rotor-speed limits [rad/s]; not in the paper (see DESIGN.md), so chosen and justified here.
+    """Rotor-speed limits [rad/s]; not in the paper, so chosen and justified here.
 
     The maximum decides the loss-of-control study: with no limit INDI never lost control in
     exploration.  It is set by thrust, not by motor speed: the paper's kappa is the real craft's
@@ -173,7 +173,7 @@ class RotorLimits:
 
         In closed form: with rotor 3 weak, roll and pitch balance give u1 = u4 and u2 = lambda u3
         (u = omega^2); yaw balance (equal nu) adds u1 = (1 + lambda) u3 / 2, so the thrust is
-        kappa u3 (1 + 3 lambda), at most T/W (1 + 3 lambda) / 4 of the weight (DESIGN.md); without
+        kappa u3 (1 + 3 lambda), at most T/W (1 + 3 lambda) / 4 of the weight; without
         yaw balance u1 = u3 = u_max and it is T/W (1 + lambda) / 2.  The same for any weak rotor.
         """
         if not (math.isfinite(effectiveness) and 0.0 < effectiveness <= 1.0):
