@@ -55,22 +55,25 @@ def ac1_against_loe_figure(table, *, damaged_rotor: int, title: str = "") -> Fig
 
 
 def spectra_figure(panels, *, title: str = "") -> Figure:
-    """One panel per (label, [(curve label, frequencies, psd)], rate_hz, [(harmonic, frequency)]):
-    Welch spectra of the damaged rotor's measured speed on a log scale, with dotted lines where
-    the rotor's 1P/2P/3P land at that sample rate (aliased when above its Nyquist rate)."""
+    """One panel per (label, curves, rate_hz); each curve is (name, frequencies, psd, lines) with
+    `lines` the (harmonic, frequency) pairs where that flight's rotor 1P/2P/3P land at the sample
+    rate (aliased when above its Nyquist rate).  Welch spectra of the damaged rotor's measured
+    speed on a log scale; each curve's lines are dotted in its own colour, so a flight whose rotor
+    trims at another speed shows its own lines."""
     panels = list(panels)
     if not panels:
         raise ValueError("no spectra to plot")
     figure = Figure(figsize=(10, 2.8 * len(panels) + 0.6), layout="constrained")
     axes = np.atleast_1d(figure.subplots(len(panels), 1, squeeze=False)[:, 0])
-    for axis, (label, curves, rate, lines) in zip(axes, panels):
-        for name, frequencies, power in curves:
-            if len(frequencies):
-                axis.semilogy(frequencies, power, label=name, linewidth=0.9)
-        for harmonic, frequency in lines:
-            axis.axvline(frequency, color="grey", linestyle=":", linewidth=0.8)
-            axis.annotate(f"{harmonic}P", (frequency, 1.0), xycoords=("data", "axes fraction"),
-                          ha="center", va="top", fontsize=7, color="grey")
+    for axis, (label, curves, rate) in zip(axes, panels):
+        for name, frequencies, power, lines in curves:
+            if not len(frequencies):
+                continue
+            (curve,) = axis.semilogy(frequencies, power, label=name, linewidth=0.9)
+            for harmonic, frequency in lines:
+                axis.axvline(frequency, color=curve.get_color(), linestyle=":", linewidth=0.8)
+                axis.annotate(f"{harmonic}P", (frequency, 1.0), xycoords=("data", "axes fraction"),
+                              ha="center", va="top", fontsize=7, color=curve.get_color())
         axis.set_xlim(0, rate / 2)
         axis.set_title(f"{label} (sampled at {rate:g} Hz)", fontsize=9)
         axis.set_ylabel("PSD [(rad/s)$^2$/Hz]")

@@ -110,18 +110,18 @@ def _spectra_panels(runs: pd.DataFrame, store: Path):
         rows = rows[rows["seed"] == rows["seed"].min()] if not rows.empty else rows
         rates = [250.0] if chain == "paper" else [500.0, 1000.0]
         for rate in rates:
-            curves, frequency = [], None
+            curves = []
             for _, row in rows.iterrows():
                 series = load_timeseries(store, row["key"])
                 column = f"measured_{rate:g}hz"
                 if series is None or column not in series:
                     continue
                 f, power = analysis.spectrum(series[column].to_numpy(float), rate)
-                curves.append((f"damage {row['damage']}", f, power))
-            frequency = float(rows["damaged_rotor_frequency_hz"].median()) if len(rows) else None
-            if curves and frequency is not None and math.isfinite(frequency):
-                panels.append((f"{chain} chain, hover, LOE {top:g} %, rotor {int(rows['rotor'].iloc[0])}",
-                               curves, rate, analysis.line_positions(frequency, rate)))
+                frequency = float(row["damaged_rotor_frequency_hz"])
+                lines = analysis.line_positions(frequency, rate) if math.isfinite(frequency) else []
+                curves.append((f"damage {row['damage']} (rotor at {frequency:.0f} Hz)", f, power, lines))
+            if curves:
+                panels.append((f"{chain} chain, hover, LOE {top:g} %, rotor {int(rows['rotor'].iloc[0])}", curves, rate))
     return panels
 
 
