@@ -346,7 +346,8 @@ def add_common_arguments(
 def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> argparse.Namespace:
     """`parser.parse_args(argv)`, then the checks that involve several common flags.
 
-    Refuses ``--dask-address`` with ``--backend`` other than dask, more process-backend jobs
+    Refuses ``--backend dask`` where Dask is not installed (one line, exit 2: it is the extra
+    ``mjcsd[dask]``), ``--dask-address`` with ``--backend`` other than dask, more process-backend jobs
     than `MAX_JOBS_PER_CORE` per core, seeds past `MAX_SEED`, and an ``--out`` that cannot
     be a folder (a file, a path under a file, a folder that cannot be written); resolves the
     default backend (dask when an address is given, else process).  ``--out`` is *not*
@@ -362,6 +363,11 @@ def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None 
         if args.backend == "process" and args.jobs > MAX_JOBS_PER_CORE * default_jobs():
             parser.error(f"--jobs {args.jobs} is more than {MAX_JOBS_PER_CORE} worker processes per core of the "
                          f"{default_jobs()} available; use --backend dask for a cluster")
+        if args.backend == "dask":
+            from mjcsd.sweep import DASK_MISSING, dask_available
+
+            if not dask_available():
+                _fail(parser, DASK_MISSING, 2)
         if args.backend == "dask" and args.dask_address is not None:
             from mjcsd.sweep import SweepBackendError, check_scheduler_reachable
 

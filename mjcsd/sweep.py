@@ -40,6 +40,7 @@ import datetime as _datetime
 import functools
 import hashlib
 import importlib.metadata
+import importlib.util
 import io as _bytes_io
 import json
 import multiprocessing
@@ -1053,6 +1054,18 @@ def check_scheduler_reachable(address: str, timeout_s: float = DASK_CONNECT_TIME
         raise SweepBackendError(f"no Dask scheduler reachable at {address}: {reason}", exit_code=2) from None
 
 
+DASK_MISSING = "backend 'dask' needs dask[distributed], which is not installed: pip install 'mjcsd[dask]'"
+
+
+def dask_available() -> bool:
+    """Whether dask and distributed are installed: looked up, not imported.
+
+    Dask is an extra (``pip install 'mjcsd[dask]'``); the process and serial backends never
+    import it, and only `_run_dask` does, when the dask backend runs.
+    """
+    return all(importlib.util.find_spec(name) is not None for name in ("dask", "distributed"))
+
+
 def _connect_dask(address: str):
     from dask.distributed import Client
 
@@ -1069,7 +1082,7 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
     try:
         from dask.distributed import Client, LocalCluster, wait
     except ImportError:
-        raise ValueError("backend 'dask' needs dask[distributed]: pip install 'mjcsd[dask]'") from None
+        raise ValueError(DASK_MISSING) from None
     with contextlib.ExitStack() as stack:
         stack.enter_context(_one_thread_per_worker())
         if client is None:

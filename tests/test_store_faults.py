@@ -280,7 +280,7 @@ def _free_port() -> int:
 
 
 def test_a_dask_address_where_nothing_listens_is_refused_at_once(tmp_path):
-    pytest.importorskip("dask.distributed")
+    from dask import distributed  # noqa: F401 - the test extra installs it; never skipped
     address = f"tcp://127.0.0.1:{_free_port()}"
     with pytest.raises(sweep.SweepBackendError, match=f"no Dask scheduler reachable at {address}") as error:
         run_sweep(fixtures.noisy_mean, SPECS, tmp_path / "store", backend="dask", dask_address=address,
@@ -303,7 +303,7 @@ def test_scheduler_addresses_are_read_for_the_reachability_check(address, expect
 
 
 def test_a_scheduler_that_dies_mid_sweep_ends_it_with_a_clear_error_and_nothing_lost(tmp_path, monkeypatch):
-    distributed = pytest.importorskip("dask.distributed")
+    from dask import distributed  # from the test extra: pip install -e ".[test]"; never skipped
     monkeypatch.setattr(sweep, "DASK_CONNECT_TIMEOUT_S", 1.0)
     monkeypatch.setattr(sweep, "DASK_POLL_S", 0.2)
     specs = grid({"slow": {"scale": 1.0, "sleep_s": 0.2}}, 30)

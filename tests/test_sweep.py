@@ -370,7 +370,7 @@ def test_process_workers_run_single_threaded_blas_and_the_parent_is_left_alone(t
 
 
 def test_dask_backend_on_a_local_in_process_cluster(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    from dask import distributed  # from the test extra: pip install -e ".[test]"; never skipped
     specs = grid(CONDITIONS, 2)
     serial = run_sweep(fixtures.fails_on_odd_seeds, specs, tmp_path / "serial", backend="serial", progress=False)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
@@ -388,11 +388,56 @@ def test_dask_backend_on_a_local_in_process_cluster(tmp_path):
 
 @pytest.mark.slow
 def test_dask_backend_with_its_own_local_cluster_of_processes(tmp_path):
-    pytest.importorskip("dask.distributed")
+    from dask import distributed  # noqa: F401 - the test extra installs it; never skipped
     specs = grid(CONDITIONS, 2)
     serial = run_sweep(fixtures.noisy_mean, specs, tmp_path / "serial", backend="serial", progress=False)
     dask = run_sweep(fixtures.noisy_mean, specs, tmp_path / "dask", backend="dask", jobs=2, progress=False)
     pd.testing.assert_frame_equal(serial, dask)
+
+
+# Dask is the extra mjcsd[dask]: a Python where it is not installed (sys.modules entries of None
+# make `import dask` fail and `importlib.util.find_spec` find nothing, as on such a machine).
+_WITHOUT_DASK = "import sys; sys.modules['dask'] = None; sys.modules['distributed'] = None; "
+
+
+def test_without_dask_the_process_backend_runs_and_never_imports_it(tmp_path):
+    code = _WITHOUT_DASK + (
+        "import sys; from mjcsd import sweep; import _sweep_fixtures as fixtures; "
+        "assert not sweep.dask_available(); "
+        f"frame = sweep.run_sweep(fixtures.noisy_mean, sweep.grid({{'a': {{'scale': 1.0}}}}, 2), {str(tmp_path)!r}, "
+        "backend='process', jobs=2, progress=False); print(len(frame), frame['outcome'].tolist())")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "2 ['stable', 'stable']"
+    # And in this (test) environment, where Dask is installed, a process sweep leaves it unimported.
+    code = ("import sys; from mjcsd import sweep; import _sweep_fixtures as fixtures; "
+            f"sweep.run_sweep(fixtures.noisy_mean, sweep.grid({{'a': {{'scale': 1.0}}}}, 2), {str(tmp_path / 'b')!r}, "
+            "backend='process', jobs=2, progress=False); print(sweep.dask_available(), 'dask' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "True False"
+
+
+def test_without_dask_the_dask_backend_is_refused_in_one_line(tmp_path):
+    """The library raises a ValueError naming the extra; a command line ends with that one line, exit 2."""
+    code = _WITHOUT_DASK + (
+        "from mjcsd import sweep; import _sweep_fixtures as fixtures; "
+        f"sweep.run_sweep(fixtures.noisy_mean, sweep.grid({{'a': {{'scale': 1.0}}}}, 1), {str(tmp_path / 'lib')!r}, "
+        "backend='dask', progress=False)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines()[-1] == f"ValueError: {sweep.DASK_MISSING}"
+    assert "pip install 'mjcsd[dask]'" in sweep.DASK_MISSING
+    script = Path(__file__).resolve().parents[1] / "experiments" / "cartpole_destabilize.py"
+    out = tmp_path / "study"
+    code = _WITHOUT_DASK + (f"import runpy; sys.argv = [{str(script)!r}, '--seeds', '1', '--backend', 'dask', "
+                            f"'--out', {str(out)!r}]; runpy.run_path(sys.argv[0], run_name='__main__')")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stdout == ""
+    assert done.stderr == ("cartpole_destabilize.py: error: backend 'dask' needs dask[distributed], which is not "
+                           "installed: pip install 'mjcsd[dask]'\n")
+    assert not out.exists()
 
 
 # --- time series and run-function results --------------------------------------------------------
