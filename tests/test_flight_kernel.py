@@ -32,7 +32,7 @@ from mjcsd.systems.quadrotor_parameters import QuadrotorParameters
 from mjcsd.trajectories import (AscendingSpiral, Hover, LemniscateOfGerono, sample_table)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_flight_regression import FLIGHTS, VIBRATION_FLIGHTS  # noqa: E402
+from regression_flights import FLIGHT_IDS, FLIGHTS, VIBRATION_FLIGHTS, VIBRATION_IDS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 POSITION_TOLERANCE_M = 1e-9
@@ -70,18 +70,17 @@ def python_flight(config: FlightConfig, seed: int, parameters=None):
     return fly_built(build_flight(config, parameters), seed)
 
 
-@pytest.mark.parametrize("options, seed, duration, outcome, failure_time, expected", FLIGHTS,
-                         ids=[f"{o['trajectory']}-{s}-{i}" for i, (o, s, *_) in enumerate(FLIGHTS)])
-def test_regression_flights_equal_the_python_path(options, seed, duration, outcome, failure_time, expected):
+@pytest.mark.parametrize("options, seed, duration, outcome", FLIGHTS, ids=FLIGHT_IDS)
+def test_regression_flights_equal_the_python_path(options, seed, duration, outcome):
     config = FlightConfig(duration_s=duration, **options)
     python = python_flight(config, seed)
     compiled = fly_compiled(config, seed)
-    assert python.outcome == outcome  # the case still is the one the regression table pins
+    assert python.outcome == outcome  # the case still is the one tests/regression_flights.py describes
     assert_same_flight(python, compiled)
 
 
-@pytest.mark.parametrize("options, seed, duration, expected", VIBRATION_FLIGHTS, ids=["filtered", "unfiltered"])
-def test_vibration_flights_equal_the_python_path(options, seed, duration, expected):
+@pytest.mark.parametrize("options, seed, duration", VIBRATION_FLIGHTS, ids=VIBRATION_IDS)
+def test_vibration_flights_equal_the_python_path(options, seed, duration):
     condition = VibrationCondition(duration_s=duration, **options)
     python, _ = fly_vibration(condition, seed)
     compiled = fly_compiled(condition.flight_config(), seed, damage=condition.blade_imbalance(),

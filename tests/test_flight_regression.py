@@ -1,129 +1,184 @@
-"""Same seed, same flight: regression values for the quadrotor closed loop, and the fast paths
-of the loop checked against the straightforward numpy formulations they replace.
+"""Same seed, same flight: properties of short quadrotor flights by default, and (``-m slow``)
+their numbers against a golden file; plus the fast paths of the loop against the straightforward
+numpy formulations they replace.
 
-The REGRESSION VALUES below were recorded from flights of the code as it was *before* the
-speed-ups of the flight loop (plant step, INDI controller, trajectory, episode loop were moved
-onto Python floats), on x86-64 with numpy 2.4 and MuJoCo 4.0.  They are not physics: they pin the
-behaviour, so that a change meant only to make the loop faster cannot change a flight unnoticed.
-A flight is causal, so each short flight here is the first part of the 20 s flight it was cut
-from.  Every number must agree to 1e-9 relative (on the recording platform they agree to the
-bit); a change that is meant to change behaviour re-records them and says so.
+The flights are listed in tests/regression_flights.py.  The default suite checks what holds
+without any recorded number: the same seed gives the identical record and another seed another
+one; rotor commands and speeds stay within the rotor limits; the outcome is the one the paper's
+criteria give on the logged state (position error over 30 m or |roll| or |pitch| over 90 deg;
+the flight that tumbles is caught at the first step that breaks a limit and ends there); AC1 is
+NaN for its warm-up and in [-1, 1] after.  That the compiled loop flies these flights as the
+Python path does is tests/test_flight_kernel.py (`test_regression_flights_equal_the_python_path`,
+`test_vibration_flights_equal_the_python_path`).
+
+The golden file, tests/golden/flight_regression.json, holds numbers recorded from flights of the
+code as it was *before* the speed-ups of the flight loop, on x86-64 with numpy 2.4 and MuJoCo 4.0.
+They are not physics: they pin the behaviour, so that a change meant only to make the loop
+faster cannot change a flight unnoticed.  `test_flight_matches_the_golden_file` (marked slow:
+``pytest -m slow tests/test_flight_regression.py``) requires agreement to 1e-9 relative.  A change
+that is meant to change behaviour regenerates the file and says so:
+
+    .venv/bin/python tests/regenerate_golden.py
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from mjcsd import indicators
 from mjcsd.control.indi import _Biquad, butterworth_lowpass
 from mjcsd.episode import _all_finite, _as_signal_row
-from mjcsd.studies.quadrotor import FlightConfig, fly
-from mjcsd.studies.vibration import VibrationCondition, fly_vibration
+from mjcsd.studies.quadrotor import (ATTITUDE_LIMIT_DEG, POSITION_ERROR_LIMIT_M, FlightConfig,
+                                     position_error)
+from mjcsd.studies.vibration import VibrationCondition
 from mjcsd.trajectories import AscendingSpiral, LemniscateOfGerono
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import regression_flights as flights  # noqa: E402
 
 RTOL = 1e-9
 
-# (FlightConfig options, seed, duration [s]) -> outcome, failure time [s] and numbers of the record.
-FLIGHTS = [
-    (dict(trajectory="hover"), 0, 2.0, "tracked", None, {
-        "rows": 500,
-        "final_position": [-0.002741374400781276, 0.0009072137037617282, -1.9992379770021413],
-        "final_rotor_commands": [1127.214698061199, 1082.9487157885699, 1075.6493600216077, 1123.1101236367192],
-        "sum_rotor_speeds_measured": 2207077.487653313, "sum_body_rates": -0.28513505470469724,
-        "sum_position_error": 0.9515558382035063, "median_ac1_rotor3": 0.6004573290835361}),
-    (dict(trajectory="lemniscate", loss_of_effectiveness=0.2), 1, 2.0, "tracked", None, {
-        "rows": 500,
-        "final_position": [1.9326413534937241, 1.7844686332620576, -1.9937293702770702],
-        "final_rotor_commands": [1136.3025073089389, 1076.5447161654054, 1206.8364115792585, 1141.864758829296],
-        "sum_rotor_speeds_measured": 2291392.584227488, "sum_body_rates": -50.823656754119256,
-        "sum_position_error": 6.422491586718924, "median_ac1_rotor3": 0.5965062202328524}),
-    # Loses control: the limit pins the weak rotor, the craft spins up and tumbles.
-    (dict(trajectory="spiral", loss_of_effectiveness=0.9, omega_max=1800.0), 1, 8.0, "loss_of_control", 7.26, {
-        "rows": 1815,
-        "final_position": [3.8252730308471268, 1.3550910989249045, -4.642630445583508],
-        "final_rotor_commands": [1674.968645218854, 300.0000000000008, 1800.0, 1698.3739703196247],
-        "sum_rotor_speeds_measured": 9848642.316462822, "sum_body_rates": 21268.316175062173,
-        "sum_position_error": 495.8118158645211, "median_ac1_rotor3": -0.15874318671798582}),
-    (dict(trajectory="lemniscate", loss_of_effectiveness=0.5, esc_telemetry=False), 0, 2.0, "tracked", None, {
-        "rows": 500,
-        "final_position": [1.9291480550426754, 1.785424916393157, -1.9876795303335157],
-        "final_rotor_commands": [1228.0598669611009, 974.4730358642254, 1401.3069857691878, 1221.831495110172],
-        "sum_rotor_speeds_measured": 2424461.3321636366, "sum_body_rates": -52.13885886756732,
-        "sum_position_error": 17.30958818281264, "median_ac1_rotor3": 0.620449797175961}),
-    (dict(trajectory="spiral", loss_of_effectiveness=0.8, allocation="least-squares"), 0, 2.0, "tracked", None, {
-        "rows": 500,
-        "final_position": [2.0281975689127316, 0.7789852661735872, -2.247859638212396],
-        "final_rotor_commands": [1434.637152118688, 787.686573669645, 1788.8116640588596, 1426.3522189824216],
-        "sum_rotor_speeds_measured": 2674441.6858989354, "sum_body_rates": 99.27335464505475,
-        "sum_position_error": 45.90038068105022, "median_ac1_rotor3": 0.30178294755987617}),
-    # The fault strikes mid-flight, at 5 s.
-    (dict(trajectory="lemniscate", loss_of_effectiveness=0.9, fault_start_s=5.0), 0, 6.0, "tracked", None, {
-        "rows": 1500,
-        "final_position": [-0.3301431154421997, -0.037897872911878835, -1.8900061256810126],
-        "final_rotor_commands": [1461.009176793721, 593.7807067212527, 1947.1093771935994, 1450.1071119514365],
-        "sum_rotor_speeds_measured": 7075311.041698048, "sum_body_rates": 47.31006843178894,
-        "sum_position_error": 68.20514078158813, "median_ac1_rotor3": 0.5758284780916986}),
-]
-
-# Blade imbalance at 4 kHz physics, with and without the gyro filter (VibrationCondition options).
-VIBRATION_FLIGHTS = [
-    (dict(trajectory="hover", loss_of_effectiveness=0.2, imbalance_scale=1.0, gyro_filter=True), 0, 0.4, {
-        "rows": 100,
-        "final_position": [-0.005959312632573979, -0.006804296155649336, -1.9907256327618883],
-        "final_rotor_commands": [1115.64586792385, 1115.6158610361283, 1232.3858324372948, 1100.0255264494692],
-        "sum_rotor_speeds_measured": 452869.04380236723, "sum_body_rates": -0.4533918490657691,
-        "sum_position_error": 0.607130343428292, "median_ac1_rotor3": 0.507868344591513}),
-    (dict(trajectory="lemniscate", loss_of_effectiveness=0.5, imbalance_scale=2.0, gyro_filter=False), 1, 0.4, {
-        "rows": 100,
-        "final_position": [-0.008081522680214375, -0.008855467185954615, -1.9456057149792727],
-        "final_rotor_commands": [1491.5056930687892, 641.8815332042649, 1172.5229541565611, 1486.569512970657],
-        "sum_rotor_speeds_measured": 467828.51112497225, "sum_body_rates": 2.784062001413627,
-        "sum_position_error": 2.5032219665334674, "median_ac1_rotor3": 0.7483527592903105}),
-]
+# Every flight once: (kind, options, seed, duration [s], the outcome the case is built to show).
+CASES = ([("flight", options, seed, duration, outcome) for options, seed, duration, outcome in flights.FLIGHTS]
+         + [("vibration", options, seed, duration, "tracked")
+            for options, seed, duration in flights.VIBRATION_FLIGHTS])
+CASE_IDS = flights.FLIGHT_IDS + flights.VIBRATION_IDS
 
 
-def _numbers(record) -> dict:
-    """The regression numbers of a flight record (see the tables above)."""
+def _fly(kind: str, options: dict, seed: int, duration: float):
+    fly = flights.fly_flight if kind == "flight" else flights.fly_vibration_flight
+    return fly(options, seed, duration)
+
+
+@functools.cache
+def _record(index: int, seed: int):
+    """The record of CASES[index] at `seed`, flown once per test session (tests must not change it)."""
+    kind, options, _, duration, _ = CASES[index]
+    return _fly(kind, options, seed, duration)
+
+
+def _config(kind: str, options: dict, duration: float) -> FlightConfig:
+    if kind == "flight":
+        return FlightConfig(duration_s=duration, **options)
+    return VibrationCondition(duration_s=duration, **options).flight_config()
+
+
+def _assert_same_record(a, b) -> None:
+    assert (a.outcome, a.failure_time_s, a.failure_reason) == (b.outcome, b.failure_time_s, b.failure_reason)
+    assert list(a.log) == list(b.log)
+    for name in a.log:
+        np.testing.assert_array_equal(a.log[name], b.log[name], err_msg=name)
+    np.testing.assert_array_equal(a.time, b.time)
+    np.testing.assert_array_equal(a.ac1, b.ac1)
+    np.testing.assert_array_equal(a.monitored, b.monitored)
+    assert a.metadata == b.metadata
+
+
+@pytest.mark.parametrize("index", range(len(CASES)), ids=CASE_IDS)
+def test_the_same_seed_gives_the_identical_record(index):
+    kind, options, seed, duration, _ = CASES[index]
+    _assert_same_record(_record(index, seed), _fly(kind, options, seed, duration))
+
+
+@pytest.mark.parametrize("index", range(len(CASES)), ids=CASE_IDS)
+def test_another_seed_gives_another_record(index):
+    seed = CASES[index][2]
+    one, other = _record(index, seed), _record(index, seed + 1)
+    for name in ("position_ned", "rotor_speeds_measured", "rotor_commands"):
+        rows = min(len(one.log[name]), len(other.log[name]))
+        assert not np.array_equal(one.log[name][:rows], other.log[name][:rows]), name
+
+
+@pytest.mark.parametrize("index", range(len(CASES)), ids=CASE_IDS)
+def test_rotor_commands_and_speeds_stay_within_the_rotor_limits(index):
+    kind, options, seed, duration, _ = CASES[index]
+    limits = _config(kind, options, duration).rotor_limits()
+    record = _record(index, seed)
+    slack = 1e-9 * limits.omega_max  # round-off of the first-order motor's closed form
+    for name in ("rotor_commands", "rotor_speeds"):
+        values = record.log[name]
+        assert np.isfinite(values).all(), name
+        assert values.min() >= limits.omega_min - slack, name
+        assert values.max() <= limits.omega_max + slack, name
+
+
+@pytest.mark.parametrize("index", range(len(CASES)), ids=CASE_IDS)
+def test_the_outcome_is_the_papers_criteria_on_the_logged_state(index):
+    """Loss of control at the first logged step past 30 m of position error or 90 deg of roll or pitch."""
+    kind, options, seed, duration, outcome = CASES[index]
+    record = _record(index, seed)
     log = record.log
-    ac1 = record.ac1[:, 2]
-    return {
-        "rows": len(record.time),
-        "final_position": log["position_ned"][-1].tolist(),
-        "final_rotor_commands": log["rotor_commands"][-1].tolist(),
-        "sum_rotor_speeds_measured": float(log["rotor_speeds_measured"].sum()),
-        "sum_body_rates": float(log["body_rates"].sum()),
-        "sum_position_error": float(log["position_error_m"].sum()),
-        "median_ac1_rotor3": float(indicators.median_ac1(ac1)) if np.isfinite(ac1).any() else None,
-    }
-
-
-def _assert_numbers(got: dict, expected: dict) -> None:
-    assert got["rows"] == expected["rows"]
-    for key in expected:
-        if key != "rows":
-            assert got[key] == pytest.approx(expected[key], rel=RTOL, abs=0.0), key
-
-
-@pytest.mark.parametrize("options, seed, duration, outcome, failure_time, expected", FLIGHTS,
-                         ids=[f"{o['trajectory']}-{s}-{i}" for i, (o, s, *_) in enumerate(FLIGHTS)])
-def test_flight_matches_its_regression_values(options, seed, duration, outcome, failure_time, expected):
-    record = fly(FlightConfig(duration_s=duration, **options), seed)
+    error = position_error(log["position_ned"], log["reference_position_ned"])
+    np.testing.assert_allclose(log["position_error_m"], error, rtol=1e-12, atol=1e-12)
+    attitude = np.abs(log["euler"][:, :2]).max(axis=1)
+    broken = (~(error <= POSITION_ERROR_LIMIT_M)) | (attitude > math.radians(ATTITUDE_LIMIT_DEG))
+    control_dt = record.metadata["controller"]["control_dt"]  # the record is logged every controller step
+    rows = round(duration / control_dt)
+    np.testing.assert_allclose(record.time, control_dt * np.arange(1, len(record.time) + 1), rtol=1e-12)
     assert record.outcome == outcome
-    if failure_time is None:
-        assert record.failure_time_s is None
+    if outcome == "tracked":
+        assert not broken.any()
+        assert record.failure_time_s is None and len(record.time) == rows
+        assert record.metadata.get("loc_criterion") is None
+    else:  # caught at the first step that breaks a limit, and the record ends there
+        assert broken[-1] and not broken[:-1].any()
+        assert len(record.time) < rows
+        assert record.failure_time_s == record.time[-1]
+        criterion = "position_error" if not error[-1] <= POSITION_ERROR_LIMIT_M else "attitude"
+        assert record.metadata["loc_criterion"] == criterion
+        for name, values in log.items():
+            assert np.isfinite(values).all(), name  # a loss of control, not a numerical divergence
+
+
+@pytest.mark.parametrize("index", range(len(CASES)), ids=CASE_IDS)
+def test_ac1_is_nan_for_its_warm_up_and_a_correlation_after(index):
+    """After the warm-up, AC1 is in [-1, 1]; NaN only in a window where that rotor was commanded to
+    a rotor limit (pinned at idle, its telemetry repeats one value: a window without variance)."""
+    kind, options, seed, duration, outcome = CASES[index]
+    limits = _config(kind, options, duration).rotor_limits()
+    record = _record(index, seed)
+    settings = record.indicator
+    warm_up = settings.detrend_window - 1 + settings.window - 1
+    assert np.isnan(record.ac1[:warm_up]).all()
+    after = record.ac1[warm_up:]
+    assert (np.abs(after[np.isfinite(after)]) <= 1.0 + 1e-12).all()
+    for k, channel in zip(*np.nonzero(np.isnan(record.ac1))):
+        if k >= warm_up:
+            commands = record.log["rotor_commands"][k - warm_up:k + 1, channel]
+            slack = 1e-9 * limits.omega_max
+            at_limit = (commands <= limits.omega_min + slack) | (commands >= limits.omega_max - slack)
+            assert at_limit.any(), (k, channel)
+    if outcome == "tracked":
+        assert np.isfinite(after).all()
+
+
+def test_the_golden_file_lists_the_regression_flights():
+    """Flights added or changed in regression_flights.py need the golden file regenerated."""
+    listed = [{key: case[key] for key in ("kind", "id", "options", "seed", "duration_s")}
+              for case in flights.load_golden()]
+    assert listed == flights.golden_cases(), f"regenerate it: {flights.REGENERATE_COMMAND}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", flights.load_golden(), ids=lambda case: case["id"])
+def test_flight_matches_the_golden_file(case):
+    expected = case["numbers"]
+    got = flights.numbers(flights.fly_case(case))
+    assert list(got) == list(expected)
+    assert got["outcome"] == expected["outcome"]
+    assert got["rows"] == expected["rows"]
+    if expected["failure_time_s"] is None:
+        assert got["failure_time_s"] is None
     else:
-        assert record.failure_time_s == pytest.approx(failure_time, abs=1e-9)
-    _assert_numbers(_numbers(record), expected)
-
-
-@pytest.mark.parametrize("options, seed, duration, expected", VIBRATION_FLIGHTS, ids=["filtered", "unfiltered"])
-def test_vibration_flight_matches_its_regression_values(options, seed, duration, expected):
-    record, _ = fly_vibration(VibrationCondition(duration_s=duration, **options), seed)
-    assert record.outcome == "tracked"
-    _assert_numbers(_numbers(record), expected)
+        assert got["failure_time_s"] == pytest.approx(expected["failure_time_s"], abs=1e-9)
+    for key in expected:
+        if key not in ("outcome", "rows", "failure_time_s"):
+            assert got[key] == pytest.approx(expected[key], rel=RTOL, abs=0.0), key
 
 
 # --- fast paths against the straightforward formulations --------------------------------------
