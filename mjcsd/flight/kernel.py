@@ -43,20 +43,53 @@ advance ratio |v_inplane| / (omega R) and the body-frame azimuth of the flight d
 body velocity at the substep's start), applied to the rotor's thrust (and, through the same
 actuators, its yaw torque).  A `BladeImbalance` is F_1 = m_u r_u with everything else 0: the
 plant's `_imbalance_forces` exactly.
+
+Shared with the real craft's loop (`mjcsd.flight.real_craft`), which runs the same plant step and
+the same recorder columns through these kernels: `new_plant_state` (the working arrays),
+`controller_outcome` (INDI's status), `start_plant_step` (clipping, the fault, the rotor
+offsets, the FILTER-mode writes), `rotor_mean_square` and `_apply_damage` (a substep's MEAN_SQUARE
+thrust and damage loads), `end_plant_step` (the closed-form rotor speeds and angles), `_plant_ok` (the
+numerics check), `true_state_of` and `noisy_pose` (the true state and the noisy point samples),
+`log_plant` and `log_tracking` (a log row's plant and task columns, the loss-of-control check)
+and `stop`.  `mjcsd.flight.loop` holds the Python builders both share (model ids, gears, reset,
+settings, outcome).
+
+Caching.  numba keys a cached function on its own file only (`mjcsd.control.indi_kernel`,
+"Caching"): a cached loop keeps its old copy of a kernel from another file when that file
+changes.  Each loop is therefore built by a function that closes over the `source_digest` of
+the modules whose kernels it calls (numba's cache key includes a closure's values), so that a
+change there recompiles it; `KERNEL_SOURCE_DIGEST` is this file's, for the loops in other files.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 
+from mjcsd.control import indi_kernel
 from mjcsd.control.indi_kernel import fused_multiply_add, indi_step
+from mjcsd.flight import paper_sensing
 from mjcsd.flight._jit import njit
 from mjcsd.flight._mujoco import mj_step
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
+from mjcsd.systems import blade_damage
 from mjcsd.systems.blade_damage import hub_loads_in_wind
+
+
+def source_digest(*modules) -> str:
+    """SHA-256 over the source files of `modules`, in order (the "Caching" note above)."""
+    hasher = hashlib.sha256()
+    for module in modules:
+        hasher.update(Path(module.__file__).read_bytes())
+    return hasher.hexdigest()
+
+
+# This file's digest, for the cached loops in other files that call its kernels (real_craft.py).
+KERNEL_SOURCE_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
 
 # Rotor-thrust modes.
 FILTER = 0
@@ -197,60 +230,67 @@ def _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, 
 
 
 @njit
+def true_state_of(qpos, qvel, scratch, out):
+    """The plant's true state into out[0:12]: NED position, NED velocity, Euler angles, FRD rates
+    (`scratch` (>= 7) holds the NED quaternion and the angles on the way)."""
+    out[0] = qpos[0]
+    out[1] = -qpos[1]
+    out[2] = -qpos[2]
+    out[3] = qvel[0]
+    out[4] = -qvel[1]
+    out[5] = -qvel[2]
+    ned_quaternion(qpos, scratch)
+    euler_from_quaternion(scratch, scratch[4:7])
+    out[6] = scratch[4]
+    out[7] = scratch[5]
+    out[8] = scratch[6]
+    out[9] = qvel[3]
+    out[10] = -qvel[4]
+    out[11] = -qvel[5]
+
+
+@njit
+def noisy_pose(true_state, velocity, noise, settings, measurement):
+    """INDI's position, velocity and attitude: point samples with the paper's noise.
+
+    measurement[0:3] the true position plus sigma_position noise[0:3], measurement[3:6]
+    `velocity` (the true NED velocity, or the gyro filter's) plus sigma_velocity noise[3:6], and
+    measurement[6:15] the rotation of the true Euler angles plus sigma_attitude noise[6:9], the
+    yaw wrapped to [-pi, pi) as the plant does.
+    """
+    sp = settings[S_SIGMA_POSITION]
+    sv = settings[S_SIGMA_VELOCITY]
+    sa = settings[S_SIGMA_ATTITUDE]
+    for i in range(3):
+        measurement[i] = true_state[i] + sp * noise[i]
+        measurement[3 + i] = velocity[i] + sv * noise[3 + i]
+    roll = true_state[6] + sa * noise[6]
+    pitch = true_state[7] + sa * noise[7]
+    yaw = (true_state[8] + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
+    rotation_from_euler(roll, pitch, yaw, measurement, 6)
+
+
+@njit
 def _measure(qpos, qvel, rotor_speeds, filtered, noise, settings, flags, scratch, measurement, true_state):
     """The paper chain's measurement (the plant's `_measure`): noisy state for INDI, true state.
 
     `measurement` (M_SIZE) gets position, velocity, rotation, rates and rotor speeds;
-    `true_state` (16): NED position, velocity, Euler angles, FRD rates and the noisy rotor speeds
-    at 12..15 (the monitored signal).
+    `true_state` (16): NED position, velocity, Euler angles, FRD rates (`true_state_of`) and the
+    noisy rotor speeds at 12..15 (the monitored signal).
     """
-    north, west, up = qpos[0], qpos[1], qpos[2]
-    vn, vw, vu = qvel[0], qvel[1], qvel[2]
-    p, q, r = qvel[3], -qvel[4], -qvel[5]
-    ned_quaternion(qpos, scratch)
-    euler_from_quaternion(scratch, scratch[4:7])
-    roll, pitch, yaw = scratch[4], scratch[5], scratch[6]
-    true_state[0] = north
-    true_state[1] = -west
-    true_state[2] = -up
-    true_state[3] = vn
-    true_state[4] = -vw
-    true_state[5] = -vu
-    true_state[6] = roll
-    true_state[7] = pitch
-    true_state[8] = yaw
-    true_state[9] = p
-    true_state[10] = q
-    true_state[11] = r
-    mvn, mve, mvd = vn, -vw, -vu
+    true_state_of(qpos, qvel, scratch, true_state)
     gyro = flags[F_GYRO_FILTER]
-    if gyro >= 3:
-        p, q, r = filtered[0], filtered[1], filtered[2]
-    if gyro == 6:
-        mvn, mve, mvd = filtered[3], filtered[4], filtered[5]
-    sp = settings[S_SIGMA_POSITION]
-    sv = settings[S_SIGMA_VELOCITY]
-    sa = settings[S_SIGMA_ATTITUDE]
+    noisy_pose(true_state, filtered[3:6] if gyro == 6 else true_state[3:6], noise, settings, measurement)
+    rates = filtered if gyro >= 3 else true_state[9:12]
     sr = settings[S_SIGMA_RATE]
-    roll = roll + sa * noise[6]
-    pitch = pitch + sa * noise[7]
-    yaw = (yaw + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
+    for i in range(3):
+        measurement[15 + i] = rates[i] + sr * noise[9 + i]
     if settings[S_ESC_SCALE] > 0.0:
         esc_reported_speeds(rotor_speeds, noise[12:16], settings[S_ESC_SCALE], settings[S_ESC_JITTER],
                             flags[F_ESC_QUANTISE] != 0, measurement[18:22])
     else:
         for i in range(4):
             measurement[18 + i] = rotor_speeds[i]
-    measurement[0] = north + sp * noise[0]
-    measurement[1] = -west + sp * noise[1]
-    measurement[2] = -up + sp * noise[2]
-    measurement[3] = mvn + sv * noise[3]
-    measurement[4] = mve + sv * noise[4]
-    measurement[5] = mvd + sv * noise[5]
-    rotation_from_euler(roll, pitch, yaw, measurement, 6)
-    measurement[15] = p + sr * noise[9]
-    measurement[16] = q + sr * noise[10]
-    measurement[17] = r + sr * noise[11]
     for i in range(4):
         true_state[12 + i] = measurement[18 + i]
 
@@ -267,20 +307,19 @@ def _gyro_input(qvel, x):
 
 
 @njit
+def _all_finite(values):
+    """Whether every number of a 1-D array is finite."""
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@njit
 def _plant_ok(qpos, qvel, act, rotor_speeds, warnings):
     """The plant's `numerics_ok`: every state number finite and no MuJoCo warning raised."""
-    for v in qpos:
-        if not math.isfinite(v):
-            return False
-    for v in qvel:
-        if not math.isfinite(v):
-            return False
-    for v in act:
-        if not math.isfinite(v):
-            return False
-    for v in rotor_speeds:
-        if not math.isfinite(v):
-            return False
+    if not (_all_finite(qpos) and _all_finite(qvel) and _all_finite(act) and _all_finite(rotor_speeds)):
+        return False
     for w in warnings:
         if w != 0:
             return False
@@ -288,179 +327,232 @@ def _plant_ok(qpos, qvel, act, rotor_speeds, warnings):
 
 
 @njit
-def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
-               rotor_actuators, lag_adr, damage_ids, rotor_gear_healthy, rotor_gear_fault,
-               damage_coefficients, spin, substep_times, settings, flags,
-               references, noise, indi_params, indi_state, log, monitored, info):
-    """Fly one flight (module docstring).  Returns (outcome code, logged rows).
+def new_plant_state(settings, flags):
+    """A loop's plant state and working arrays: rotor speeds, angles, commands and offsets (the
+    speeds and commands at the hover speed, the rest 0), INDI's raw command and measurement, the
+    scratch of `_apply_damage` (loads (5), body velocity (3)) and of `true_state_of` (8); and the
+    switches: the fault on at the start, damage loads, a thrust ripple."""
+    hover = settings[S_HOVER]
+    return (np.full(4, hover), np.zeros(4), np.full(4, hover), np.zeros(4), np.zeros(4), np.zeros(M_SIZE),
+            np.zeros(5), np.zeros(3), np.zeros(8),
+            flags[F_FAULT_ACTIVE] != 0, flags[F_DAMAGE] != 0, flags[F_RIPPLE] != 0)
 
-    `model`, `data`: the `_address` of the MjModel / MjData; `qpos` ... `gear` views of their
-    arrays.  `rotor_actuators` (4, 3) each rotor's thrust, cross and square actuator ids (-1
-    where absent), `lag_adr` (4, 2) the activation addresses of the cross and square
-    actuators; `damage_ids` (4, 4) ctrl ids of each rotor's hub force
-    x, y and moment x, y (-1: none).  `rotor_gear_*` (4, 6) the rotors' gears before / after the
-    fault.  `damage_coefficients` (4, 3, 6) per rotor.  `spin` (4,) rotor spin signs about
-    z-up.  `substep_times` (3, substeps): midpoint times, e^(-t/tau), 1 - e^(-t/tau) there.
-    `references` (steps + 1, 14) the reference at t = k dt; `noise` (steps + 1, noise size) the
-    standard normals of reset (row 0) and of each step.  `log` (rows, LOG_WIDTH), `monitored`
-    (rows, 4) are filled up to the returned row count; `info` gets [time of the plant clock at
-    the failure, controller step of the failure].
+
+@njit
+def controller_outcome(status, command):
+    """What `indi_step`'s status and its command mean for the flight: NOMINAL (go on),
+    DIVERGED_MEASUREMENT, BAD_REFERENCE or DIVERGED_COMMAND (a non-finite command)."""
+    if status == 1:
+        return DIVERGED_MEASUREMENT
+    if status != 0:
+        return BAD_REFERENCE
+    for i in range(4):
+        if not math.isfinite(command[i]):
+            return DIVERGED_COMMAND
+    return NOMINAL
+
+
+@njit
+def start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl, act, gear,
+                     rotor_actuators, lag_adr, rotor_gear_fault):
+    """The start of a plant step (`QuadrotorPlant.step`); returns whether the fault is on.
+
+    The command `raw` clipped to [omega_min, omega_max] into `command` (NaN limits: none); the
+    fault switched on (the faulty rotor gears) when the plant's clock reaches its start; the
+    rotor offsets d = omega - c of the closed-form response; in mode FILTER the plain actuator's
+    ctrl c^2 and the two filter actuators' activations 2 c d and d^2 (module docstring).
     """
-    steps = flags[F_STEPS]
-    substeps = flags[F_SUBSTEPS]
-    log_every = flags[F_LOG_EVERY]
-    mode = flags[F_ROTOR_MODE]
-    gyro = flags[F_GYRO_FILTER]
-    dt = settings[S_CONTROL_DT]
-    h = settings[S_SUBSTEP_DT]
-    tau = settings[S_TAU]
-    decay = settings[S_DECAY]
-    rise = settings[S_ONE_MINUS_DECAY]
     low = settings[S_OMEGA_MIN]
     high = settings[S_OMEGA_MAX]
     limited = not math.isnan(low)
-    position_limit = settings[S_POSITION_LIMIT]
-    attitude_limit = settings[S_ATTITUDE_LIMIT]
-    b0 = settings[S_GYRO_B0]
-    b1 = settings[S_GYRO_B0 + 1]
-    b2 = settings[S_GYRO_B0 + 2]
-    a1 = settings[S_GYRO_B0 + 3]
-    a2 = settings[S_GYRO_B0 + 4]
-    turn = 2.0 * math.pi
-
-    omega = np.full(4, settings[S_HOVER])
-    angles = np.zeros(4)
-    command = np.full(4, settings[S_HOVER])
-    offset = np.zeros(4)
-    measurement = np.zeros(M_SIZE)
-    true_state = np.zeros(16)
-    scratch = np.zeros(8)
-    loads = np.zeros(5)
-    velocity = np.zeros(3)
-    x = np.zeros(6)
-    state1 = np.zeros(6)
-    state2 = np.zeros(6)
-    filtered = np.zeros(6)
-    raw = np.zeros(4)
-    fault_active = flags[F_FAULT_ACTIVE] != 0
-    damage = flags[F_DAMAGE] != 0
-    ripple_on = flags[F_RIPPLE] != 0
-    clock = 0.0  # the plant's time, a running sum of control_dt as the plant keeps it
-
-    if gyro > 0:  # steady state at the present rates (the plant's `_reset_filter`)
-        _gyro_input(qvel, x)
-        for i in range(gyro):
-            state1[i] = (b1 - a1 + b2 - a2) * x[i]
-            state2[i] = (b2 - a2) * x[i]
-            filtered[i] = x[i]
-    _measure(qpos, qvel, omega, filtered, noise[0], settings, flags, scratch, measurement, true_state)
-
-    row = 0
-    for k in range(steps):
-        # ---- controller
-        status = indi_step(indi_params, indi_state, measurement, references[k], raw)
-        if status == 1:
-            info[0] = clock
-            info[1] = k
-            return DIVERGED_MEASUREMENT, row
-        if status != 0:
-            info[0] = clock
-            info[1] = k
-            return BAD_REFERENCE, row
-        for i in range(4):
-            if not math.isfinite(raw[i]):
-                info[0] = clock
-                info[1] = k
-                return DIVERGED_COMMAND, row
-
-        # ---- plant step (`QuadrotorPlant.step`)
-        for i in range(4):
-            c = raw[i]
-            if limited:  # NaN kept: both comparisons fail
-                c = low if c < low else (high if c > high else c)
-            command[i] = c
-        if not fault_active and clock >= settings[S_FAULT_START] - 1e-9:
-            _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
-            fault_active = True
-        for i in range(4):
-            offset[i] = omega[i] - command[i]
-        if mode == FILTER:
-            for i in range(4):
-                c = command[i]
-                d = offset[i]
-                ctrl[rotor_actuators[i, 0]] = c * c
-                cd = c * d
-                act[lag_adr[i, 0]] = cd + cd
-                act[lag_adr[i, 1]] = d * d
-        vibrating = damage and fault_active
-        for j in range(substeps):
-            if mode == MEAN_SQUARE:
-                for i in range(4):
-                    ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
-            if vibrating:
-                _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
-                              ripple_on, settings[S_PROPELLER_RADIUS], rotor_gear_fault, command, offset, angles,
-                              spin, substep_times, tau, h, loads, velocity)
-            mj_step(model, data)
-            # ---- [the real-craft chain samples its gyro here, every physics step (real_craft.py)]
-            if gyro > 0:  # `GyroFilter`: direct form II transposed, per channel
-                _gyro_input(qvel, x)
-                for i in range(gyro):
-                    y = b0 * x[i] + state1[i]
-                    state1[i] = b1 * x[i] - a1 * y + state2[i]
-                    state2[i] = b2 * x[i] - a2 * y
-                    filtered[i] = y
+    for i in range(4):
+        c = raw[i]
+        if limited:  # NaN kept: both comparisons fail
+            c = low if c < low else (high if c > high else c)
+        command[i] = c
+    if not fault_active and clock >= settings[S_FAULT_START] - 1e-9:
+        _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
+        fault_active = True
+    for i in range(4):
+        offset[i] = omega[i] - command[i]
+    if mode == FILTER:
         for i in range(4):
             c = command[i]
             d = offset[i]
-            omega[i] = c + d * decay
-            # phi-dot = spin omega in closed form over the step
-            angles[i] = (angles[i] + spin[i] * (c * dt + d * tau * rise)) % turn
-        clock += dt
+            ctrl[rotor_actuators[i, 0]] = c * c
+            cd = c * d
+            act[lag_adr[i, 0]] = cd + cd
+            act[lag_adr[i, 1]] = d * d
+    return fault_active
 
-        if not _plant_ok(qpos, qvel, act, omega, warnings):
-            info[0] = clock
-            info[1] = k
-            return DIVERGED_PLANT, row
-        _measure(qpos, qvel, omega, filtered, noise[k + 1], settings, flags, scratch, measurement, true_state)
 
-        # ---- recorder and loss-of-control check (`QuadrotorTask.failure` at t = (k + 1) dt)
-        if (k + 1) % log_every != 0:
-            continue
-        out = log[row]
-        for i in range(12):
-            out[L_POSITION + i] = true_state[i]
-        for i in range(4):
-            out[L_ROTOR_SPEEDS + i] = omega[i]
-            out[L_ROTOR_MEASURED + i] = true_state[12 + i]
-            out[L_COMMANDS + i] = command[i]
-            out[L_ANGLES + i] = angles[i]
-            monitored[row, i] = true_state[12 + i]
-        for i in range(7):
-            out[L_QPOS + i] = qpos[i]
-        for i in range(6):
-            out[L_RATES_FILTERED + i] = filtered[i]
-        reference = references[k + 1]
-        # the true NED position is S qpos[0:3]: (qpos0, -qpos1, -qpos2)
-        e0 = qpos[0] - reference[0]
-        e1 = -qpos[1] - reference[1]
-        e2 = -qpos[2] - reference[2]
-        # numpy's `difference @ difference` (the task's) is OpenBLAS's ddot, a fused multiply-add
-        # chain on x86-64 with FMA (measured: bit-equal; plain sums differ in ~20 % of cases)
-        error = math.sqrt(fused_multiply_add(e2, e2, fused_multiply_add(e1, e1, e0 * e0)))
-        out[L_REFERENCE] = reference[0]
-        out[L_REFERENCE + 1] = reference[1]
-        out[L_REFERENCE + 2] = reference[2]
-        out[L_ERROR] = error
-        row += 1
-        if not error <= position_limit:  # a NaN position counts as lost too
-            info[0] = clock
-            info[1] = k
-            return LOC_POSITION, row
-        if abs(true_state[6]) > attitude_limit or abs(true_state[7]) > attitude_limit:
-            info[0] = clock
-            info[1] = k
-            return LOC_ATTITUDE, row
+@njit
+def end_plant_step(settings, command, offset, spin, omega, angles):
+    """The rotor speeds and angles at the end of a controller step, in closed form:
+    omega = c + d e^(-dt/tau), and phi-dot = spin omega integrated over the step (mod 2 pi)."""
+    dt = settings[S_CONTROL_DT]
+    tau = settings[S_TAU]
+    decay = settings[S_DECAY]
+    rise = settings[S_ONE_MINUS_DECAY]
+    turn = 2.0 * math.pi
+    for i in range(4):
+        c = command[i]
+        d = offset[i]
+        omega[i] = c + d * decay
+        angles[i] = (angles[i] + spin[i] * (c * dt + d * tau * rise)) % turn
+
+
+@njit
+def log_plant(out, true_state, omega, command, angles, qpos):
+    """A log row's plant columns: the true state (`true_state_of`), rotor speeds, commands and
+    angles, qpos (`L_*`; the measured rotor speeds are the chain's own)."""
+    for i in range(12):
+        out[L_POSITION + i] = true_state[i]
+    for i in range(4):
+        out[L_ROTOR_SPEEDS + i] = omega[i]
+        out[L_COMMANDS + i] = command[i]
+        out[L_ANGLES + i] = angles[i]
+    for i in range(7):
+        out[L_QPOS + i] = qpos[i]
+
+
+@njit
+def log_tracking(out, true_state, reference, settings):
+    """The task's columns (reference position, position error) of a log row and its
+    loss-of-control check (`QuadrotorTask.failure`): LOC_POSITION, LOC_ATTITUDE or NOMINAL."""
+    e0 = true_state[0] - reference[0]
+    e1 = true_state[1] - reference[1]
+    e2 = true_state[2] - reference[2]
+    # numpy's `difference @ difference` (the task's) is OpenBLAS's ddot, a fused multiply-add
+    # chain on x86-64 with FMA (measured: bit-equal; plain sums differ in ~20 % of cases)
+    error = math.sqrt(fused_multiply_add(e2, e2, fused_multiply_add(e1, e1, e0 * e0)))
+    out[L_REFERENCE] = reference[0]
+    out[L_REFERENCE + 1] = reference[1]
+    out[L_REFERENCE + 2] = reference[2]
+    out[L_ERROR] = error
+    if not error <= settings[S_POSITION_LIMIT]:  # a NaN position counts as lost too
+        return LOC_POSITION
+    attitude_limit = settings[S_ATTITUDE_LIMIT]
+    if abs(true_state[6]) > attitude_limit or abs(true_state[7]) > attitude_limit:
+        return LOC_ATTITUDE
+    return NOMINAL
+
+
+@njit
+def stop(info, clock, step, code, row):
+    """A loop's return: `info` gets [the plant clock, the controller step]; (code, row)."""
     info[0] = clock
-    info[1] = steps
-    return NOMINAL, row
+    info[1] = step
+    return code, row
+
+
+def _build_run_flight(callee_digest):
+    """`run_flight`, closing over the digest of the modules whose kernels it calls."""
+
+    @njit
+    def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
+                   rotor_actuators, lag_adr, damage_ids, rotor_gear_healthy, rotor_gear_fault,
+                   damage_coefficients, spin, substep_times, settings, flags,
+                   references, noise, indi_params, indi_state, log, monitored, info):
+        """Fly one flight (module docstring).  Returns (outcome code, logged rows).
+
+        `model`, `data`: the `_address` of the MjModel / MjData; `qpos` ... `gear` views of their
+        arrays.  `rotor_actuators` (4, 3) each rotor's thrust, cross and square actuator ids (-1
+        where absent), `lag_adr` (4, 2) the activation addresses of the cross and square
+        actuators; `damage_ids` (4, 4) ctrl ids of each rotor's hub force
+        x, y and moment x, y (-1: none).  `rotor_gear_*` (4, 6) the rotors' gears before / after the
+        fault.  `damage_coefficients` (4, 3, 6) per rotor.  `spin` (4,) rotor spin signs about
+        z-up.  `substep_times` (3, substeps): midpoint times, e^(-t/tau), 1 - e^(-t/tau) there.
+        `references` (steps + 1, 14) the reference at t = k dt; `noise` (steps + 1, noise size) the
+        standard normals of reset (row 0) and of each step.  `log` (rows, LOG_WIDTH), `monitored`
+        (rows, 4) are filled up to the returned row count; `info` gets [time of the plant clock at
+        the failure, controller step of the failure].
+        """
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        steps = flags[F_STEPS]
+        substeps = flags[F_SUBSTEPS]
+        log_every = flags[F_LOG_EVERY]
+        mode = flags[F_ROTOR_MODE]
+        gyro = flags[F_GYRO_FILTER]
+        h = settings[S_SUBSTEP_DT]
+        tau = settings[S_TAU]
+        propeller_radius = settings[S_PROPELLER_RADIUS]
+        b0 = settings[S_GYRO_B0]
+        b1 = settings[S_GYRO_B0 + 1]
+        b2 = settings[S_GYRO_B0 + 2]
+        a1 = settings[S_GYRO_B0 + 3]
+        a2 = settings[S_GYRO_B0 + 4]
+
+        (omega, angles, command, offset, raw, measurement, loads, velocity, scratch,
+         fault_active, damage, ripple_on) = new_plant_state(settings, flags)
+        true_state = np.zeros(16)
+        x = np.zeros(6)
+        state1 = np.zeros(6)
+        state2 = np.zeros(6)
+        filtered = np.zeros(6)
+        clock = 0.0  # the plant's time, a running sum of control_dt as the plant keeps it
+
+        if gyro > 0:  # steady state at the present rates (the plant's `_reset_filter`)
+            _gyro_input(qvel, x)
+            for i in range(gyro):
+                state1[i] = (b1 - a1 + b2 - a2) * x[i]
+                state2[i] = (b2 - a2) * x[i]
+                filtered[i] = x[i]
+        _measure(qpos, qvel, omega, filtered, noise[0], settings, flags, scratch, measurement, true_state)
+
+        row = 0
+        for k in range(steps):
+            # ---- controller
+            status = indi_step(indi_params, indi_state, measurement, references[k], raw)
+            code = controller_outcome(status, raw)
+            if code != NOMINAL:
+                return stop(info, clock, k, code, row)
+
+            # ---- plant step (`QuadrotorPlant.step`)
+            fault_active = start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl, act,
+                                            gear, rotor_actuators, lag_adr, rotor_gear_fault)
+            vibrating = damage and fault_active
+            for j in range(substeps):
+                if mode == MEAN_SQUARE:  # (written out: the loop runs every substep)
+                    for i in range(4):
+                        ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
+                if vibrating:
+                    _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
+                                  ripple_on, propeller_radius, rotor_gear_fault, command, offset, angles, spin,
+                                  substep_times, tau, h, loads, velocity)
+                mj_step(model, data)
+                # ---- [the real-craft chain samples its gyro here, every physics step (real_craft.py)]
+                if gyro > 0:  # `GyroFilter`: direct form II transposed, per channel
+                    _gyro_input(qvel, x)
+                    for i in range(gyro):
+                        y = b0 * x[i] + state1[i]
+                        state1[i] = b1 * x[i] - a1 * y + state2[i]
+                        state2[i] = b2 * x[i] - a2 * y
+                        filtered[i] = y
+            end_plant_step(settings, command, offset, spin, omega, angles)
+            clock += settings[S_CONTROL_DT]
+
+            if not _plant_ok(qpos, qvel, act, omega, warnings):
+                return stop(info, clock, k, DIVERGED_PLANT, row)
+            _measure(qpos, qvel, omega, filtered, noise[k + 1], settings, flags, scratch, measurement, true_state)
+
+            # ---- recorder and loss-of-control check (`QuadrotorTask.failure` at t = (k + 1) dt)
+            if (k + 1) % log_every != 0:
+                continue
+            out = log[row]
+            log_plant(out, true_state, omega, command, angles, qpos)
+            for i in range(4):
+                out[L_ROTOR_MEASURED + i] = true_state[12 + i]
+                monitored[row, i] = true_state[12 + i]
+            for i in range(6):
+                out[L_RATES_FILTERED + i] = filtered[i]
+            code = log_tracking(out, true_state, references[k + 1], settings)
+            row += 1
+            if code != NOMINAL:
+                return stop(info, clock, k, code, row)
+        return stop(info, clock, steps, NOMINAL, row)
+
+    return run_flight
+
+
+run_flight = _build_run_flight(source_digest(indi_kernel, paper_sensing, blade_damage))

@@ -10,6 +10,9 @@ The noise: the plant draws, from `np.random.default_rng(seed)`, 12 standard norm
 per control step (position, velocity, Euler angles, body rates), or 16 with the ESC telemetry
 (one period jitter per rotor).  A Generator's normals do not depend on how they are batched, so
 drawing (steps + 1) x 12 (or 16) at once gives the same numbers in the same order.
+
+The builders (`_substep_count`, `_rotor_ids`, `_rotor_gears`, `_reset`, `_plant_settings`,
+`_outcome`) serve the real craft's chain too (`mjcsd.flight.real_craft.fly_real_craft`).
 """
 
 from __future__ import annotations
@@ -158,6 +161,135 @@ def damage_metadata(damage, parameters: QuadrotorParameters) -> dict:
     return {f"damage_{key}": value for key, value in damage.describe(parameters).items()}
 
 
+def _substep_count(physics_rate_hz: float, rate_hz: float, rate_name: str) -> int:
+    """Physics substeps per controller step; a rate that is no multiple of `rate_hz` is refused."""
+    substeps = physics_rate_hz / rate_hz
+    if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
+        raise ValueError(
+            f"physics_rate_hz must be a multiple of the {rate_hz:g} Hz {rate_name}, got {physics_rate_hz!r}")
+    return int(round(substeps))
+
+
+def _damaged_rotors(coefficients: np.ndarray) -> tuple:
+    """The rotors (1-based) whose hub-load coefficients are not all 0: those with hub actuators."""
+    return tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:3] != 0.0))
+
+
+def _rotor_ids(model: mujoco.MjModel, damaged: tuple):
+    """The kernels' actuator ids: `rotor_actuators` (4, 3) each rotor's thrust, cross and square
+    actuators (-1 where the model has none), `lag_adr` (4, 2) the activation addresses of the
+    cross and square ones (-1 without them), `damage_ids` (4, 4) the hub force x, y and moment
+    x, y actuators of each damaged rotor (-1: none)."""
+    actuator = functools.partial(mujoco.mj_name2id, model, mujoco.mjtObj.mjOBJ_ACTUATOR)
+    rotor_actuators = np.array([[actuator(THRUST_ACTUATORS[i]), actuator(THRUST_CROSS_ACTUATORS[i]),
+                                 actuator(THRUST_SQUARE_ACTUATORS[i])] for i in range(4)], dtype=np.int64)
+    if np.all(rotor_actuators[:, 1:] >= 0):
+        lag_adr = model.actuator_actadr[rotor_actuators[:, 1:]].astype(np.int64)
+    else:
+        lag_adr = np.full((4, 2), -1, dtype=np.int64)
+    damage_ids = np.full((4, 4), -1, dtype=np.int64)
+    for rotor in damaged:
+        names = IMBALANCE_ACTUATORS[rotor - 1] + MOMENT_ACTUATORS[rotor - 1]
+        damage_ids[rotor - 1] = [actuator(name) for name in names]
+    return rotor_actuators, lag_adr, damage_ids
+
+
+def _rotor_gears(config, parameters: QuadrotorParameters):
+    """The rotors' (4, 6) gears healthy and with the config's fault, and whether the fault is on
+    from the start."""
+    lambdas = config.effectiveness_per_rotor()
+    gear_healthy = np.array([_rotor_gear(parameters, i, 1.0) for i in range(4)])
+    gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
+    return gear_healthy, gear_fault, config.fault_start_s <= 0.0
+
+
+def _reset(model, data, references, rotor_actuators, gear_healthy, gear_fault, fault_active, hover_ctrl=None):
+    """Reset as `QuadrotorPlant.reset` does: the hover keyframe at the reference's first position
+    and yaw, at rest, the thrust actuators' gears of the start, (`hover_ctrl`: each plain thrust
+    actuator's ctrl), then `mj_forward`."""
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
+    data.qpos[0:3] = ned_to_world(references[0, 0:3])
+    yaw = float(references[0, 12])
+    data.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2))
+    data.qvel[:] = 0.0
+    for i in range(4):
+        for actuator_id in rotor_actuators[i]:
+            if actuator_id >= 0:
+                model.actuator_gear[actuator_id] = gear_fault[i] if fault_active else gear_healthy[i]
+    if hover_ctrl is not None:
+        data.ctrl[rotor_actuators[:, 0]] = hover_ctrl
+    mujoco.mj_forward(model, data)
+
+
+def _plant_settings(config, parameters: QuadrotorParameters, limits, damage, coefficients, *, control_dt: float,
+                    substeps: int, steps: int, log_every: int, mode: int, fault_active: bool, damaged: tuple,
+                    flag_count: int):
+    """The kernels' float `settings` and integer `flags` (`mjcsd.flight.kernel.S_*`, `F_*`) both
+    chains share, and the substep midpoints' `substep_times` (the plant's `_substep_times`); the
+    chain sets its own entries after."""
+    from mjcsd.flight import kernel
+    from mjcsd.studies.quadrotor import ATTITUDE_LIMIT_DEG, POSITION_ERROR_LIMIT_M
+
+    sensing = QuadrotorSensing()
+    settings = np.zeros(kernel.N_SETTINGS)
+    settings[kernel.S_CONTROL_DT] = control_dt
+    settings[kernel.S_TAU] = parameters.motor_tau
+    decay = math.exp(-control_dt / parameters.motor_tau)
+    settings[kernel.S_DECAY] = decay
+    settings[kernel.S_ONE_MINUS_DECAY] = 1.0 - decay
+    settings[kernel.S_OMEGA_MIN] = limits.omega_min
+    settings[kernel.S_OMEGA_MAX] = limits.omega_max
+    settings[kernel.S_FAULT_START] = config.fault_start_s
+    settings[kernel.S_SIGMA_POSITION] = sensing.sigma_position
+    settings[kernel.S_SIGMA_VELOCITY] = sensing.sigma_velocity
+    settings[kernel.S_SIGMA_ATTITUDE] = sensing.sigma_attitude
+    settings[kernel.S_SIGMA_RATE] = sensing.sigma_rate
+    settings[kernel.S_POSITION_LIMIT] = float(POSITION_ERROR_LIMIT_M)
+    settings[kernel.S_ATTITUDE_LIMIT] = math.radians(ATTITUDE_LIMIT_DEG)
+    settings[kernel.S_HOVER] = parameters.hover_rotor_speed()
+    h = control_dt / substeps
+    settings[kernel.S_SUBSTEP_DT] = h
+    flags = np.zeros(flag_count, dtype=np.int64)
+    flags[kernel.F_STEPS] = steps
+    flags[kernel.F_SUBSTEPS] = substeps
+    flags[kernel.F_LOG_EVERY] = log_every
+    flags[kernel.F_ROTOR_MODE] = mode
+    flags[kernel.F_FAULT_ACTIVE] = 1 if fault_active else 0
+    flags[kernel.F_DAMAGE] = 1 if damaged else 0
+    flags[kernel.F_RIPPLE] = 1 if np.any(coefficients[:, :, 2] != 0.0) else 0
+    settings[kernel.S_PROPELLER_RADIUS] = damage.propeller.radius_m if flags[kernel.F_RIPPLE] else 0.0
+    t_mid = (np.arange(substeps) + 0.5) * h
+    decay_mid = np.exp(-t_mid / parameters.motor_tau)
+    substep_times = np.vstack([t_mid, decay_mid, 1.0 - decay_mid])
+    return settings, flags, substep_times
+
+
+def _outcome(code: int, info: np.ndarray, control_dt: float):
+    """A kernel's outcome code as the record's (outcome, failure time, failure reason, loss-of-control
+    criterion), as `run_episode` words them; a bad reference raises ValueError."""
+    from mjcsd.flight import kernel
+    from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, TRACKED
+
+    outcome, failure_time, failure_reason, criterion = TRACKED, None, None, None
+    step = int(info[1])
+    t_next = (step + 1) * control_dt
+    if code == kernel.LOC_POSITION or code == kernel.LOC_ATTITUDE:
+        criterion = "position_error" if code == kernel.LOC_POSITION else "attitude"
+        outcome, failure_time, failure_reason = LOSS_OF_CONTROL, t_next, LOSS_OF_CONTROL
+    elif code == kernel.DIVERGED_MEASUREMENT:
+        outcome, failure_time = DIVERGED, t_next
+        failure_reason = f"measurement at t={float(info[0])!r} holds NaN or inf"
+    elif code == kernel.DIVERGED_COMMAND:
+        outcome, failure_time = DIVERGED, t_next
+        failure_reason = f"controller returned a non-finite command at t={step * control_dt:.3f} s"
+    elif code == kernel.DIVERGED_PLANT:
+        outcome, failure_time = DIVERGED, t_next
+        failure_reason = "plant numerics failed (NaN or simulator warning)"
+    elif code == kernel.BAD_REFERENCE:
+        raise ValueError("reference holds NaN or inf")
+    return outcome, failure_time, failure_reason, criterion
+
+
 def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: QuadrotorParameters | None = None,
                  physics_rate_hz: float | None = None, trajectory=None) -> EpisodeRecord:
     """Fly `config` (a `mjcsd.studies.quadrotor.FlightConfig`) with `seed` through the compiled loop.
@@ -191,8 +323,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
             f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.fly_built")
     from mjcsd.flight import kernel
     from mjcsd.control.indi_kernel import new_indi_state
-    from mjcsd.studies.quadrotor import (LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M, ATTITUDE_LIMIT_DEG,
-                                         ROTOR_INDICATOR, TRACKED, FlightConfig)
+    from mjcsd.studies.quadrotor import ROTOR_INDICATOR, TRACKED, FlightConfig
 
     if not isinstance(config, FlightConfig):
         raise ValueError(f"config must be a FlightConfig, got {type(config).__name__}")
@@ -221,11 +352,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     control_dt = 1.0 / CONTROL_RATE_HZ
     if physics_rate_hz is None:
         physics_rate_hz = PHYSICS_RATE_HZ if damage is None and gyro_filter is None else PHYSICS_RATE_WITH_VIBRATION_HZ
-    substeps = physics_rate_hz / CONTROL_RATE_HZ
-    if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
-        raise ValueError(
-            f"physics_rate_hz must be a multiple of the {CONTROL_RATE_HZ:g} Hz control rate, got {physics_rate_hz!r}")
-    substeps = int(round(substeps))
+    substeps = _substep_count(physics_rate_hz, CONTROL_RATE_HZ, "control rate")
     physics_rate_hz = float(physics_rate_hz)
     gyro_coefficients = (0.0,) * 5 if gyro_filter is None else gyro_filter.coefficients(physics_rate_hz)
     steps = int(round(config.duration_s / control_dt))
@@ -233,79 +360,31 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         raise ValueError(f"duration_s={config.duration_s} is shorter than one control step")
 
     # ---- the model, with only the actuators this flight uses, reset as `QuadrotorPlant.reset` does
-    damaged = tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:3] != 0.0))
+    damaged = _damaged_rotors(coefficients)
     model, data = _flight_model(parameters, physics_rate_hz, damaged)
-    actuator = functools.partial(mujoco.mj_name2id, model, mujoco.mjtObj.mjOBJ_ACTUATOR)
-    rotor_actuators = np.array([[actuator(THRUST_ACTUATORS[i]), actuator(THRUST_CROSS_ACTUATORS[i]),
-                                 actuator(THRUST_SQUARE_ACTUATORS[i])] for i in range(4)], dtype=np.int64)
-    lag_adr = model.actuator_actadr[rotor_actuators[:, 1:]].astype(np.int64)
-    damage_ids = np.full((4, 4), -1, dtype=np.int64)
-    for rotor in damaged:
-        names = IMBALANCE_ACTUATORS[rotor - 1] + MOMENT_ACTUATORS[rotor - 1]
-        damage_ids[rotor - 1] = [actuator(name) for name in names]
-    lambdas = config.effectiveness_per_rotor()
-    gear_healthy = np.array([_rotor_gear(parameters, i, 1.0) for i in range(4)])
-    gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
-    fault_active = config.fault_start_s <= 0.0
-
+    rotor_actuators, lag_adr, damage_ids = _rotor_ids(model, damaged)
+    gear_healthy, gear_fault, fault_active = _rotor_gears(config, parameters)
     references = _references(trajectory, steps, control_dt)
-    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
-    data.qpos[0:3] = ned_to_world(references[0, 0:3])
-    yaw = float(references[0, 12])
-    data.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2))
-    data.qvel[:] = 0.0
-    for i in range(4):
-        for actuator_id in rotor_actuators[i]:
-            model.actuator_gear[actuator_id] = gear_fault[i] if fault_active else gear_healthy[i]
-    mujoco.mj_forward(model, data)
+    _reset(model, data, references, rotor_actuators, gear_healthy, gear_fault, fault_active)
 
     # ---- sensing, controller, settings
     telemetry = EscTelemetry() if config.esc_telemetry else None
-    sensing = QuadrotorSensing()
     noise_size = 12 if telemetry is None else 16
     rng = np.random.default_rng(seed)
     noise = rng.standard_normal((steps + 1) * noise_size).reshape(steps + 1, noise_size)
     indi_params = _packed_indi(parameters, limits, indi_config, control_dt).copy()
     indi_state = new_indi_state(indi_params)
 
-    settings = np.zeros(kernel.N_SETTINGS)
-    settings[kernel.S_CONTROL_DT] = control_dt
-    settings[kernel.S_TAU] = parameters.motor_tau
-    decay = math.exp(-control_dt / parameters.motor_tau)
-    settings[kernel.S_DECAY] = decay
-    settings[kernel.S_ONE_MINUS_DECAY] = 1.0 - decay
-    settings[kernel.S_OMEGA_MIN] = limits.omega_min
-    settings[kernel.S_OMEGA_MAX] = limits.omega_max
-    settings[kernel.S_FAULT_START] = config.fault_start_s
-    settings[kernel.S_SIGMA_POSITION] = sensing.sigma_position
-    settings[kernel.S_SIGMA_VELOCITY] = sensing.sigma_velocity
-    settings[kernel.S_SIGMA_ATTITUDE] = sensing.sigma_attitude
-    settings[kernel.S_SIGMA_RATE] = sensing.sigma_rate
+    settings, flags, substep_times = _plant_settings(
+        config, parameters, limits, damage, coefficients, control_dt=control_dt, substeps=substeps, steps=steps,
+        log_every=1, mode=kernel.FILTER, fault_active=fault_active, damaged=damaged, flag_count=kernel.N_FLAGS)
     if telemetry is not None:
         settings[kernel.S_ESC_SCALE] = 2.0 * math.pi * 1e6 / telemetry.pole_pairs
         settings[kernel.S_ESC_JITTER] = telemetry.period_jitter_us
-    settings[kernel.S_POSITION_LIMIT] = float(POSITION_ERROR_LIMIT_M)
-    settings[kernel.S_ATTITUDE_LIMIT] = math.radians(ATTITUDE_LIMIT_DEG)
-    settings[kernel.S_HOVER] = parameters.hover_rotor_speed()
-    h = control_dt / substeps
-    settings[kernel.S_SUBSTEP_DT] = h
     settings[kernel.S_GYRO_B0:kernel.S_GYRO_B0 + 5] = gyro_coefficients
-    flags = np.zeros(kernel.N_FLAGS, dtype=np.int64)
-    flags[kernel.F_STEPS] = steps
-    flags[kernel.F_SUBSTEPS] = substeps
-    flags[kernel.F_LOG_EVERY] = 1
-    flags[kernel.F_ROTOR_MODE] = kernel.FILTER
     flags[kernel.F_ESC_QUANTISE] = 1 if telemetry is not None and telemetry.quantise else 0
     flags[kernel.F_GYRO_FILTER] = 0 if gyro_filter is None else (6 if gyro_filter.filter_velocity else 3)
-    flags[kernel.F_FAULT_ACTIVE] = 1 if fault_active else 0
-    flags[kernel.F_DAMAGE] = 1 if np.any(damage_ids >= 0) else 0
     flags[kernel.F_NOISE_SIZE] = noise_size
-    flags[kernel.F_RIPPLE] = 1 if np.any(coefficients[:, :, 2] != 0.0) else 0
-    settings[kernel.S_PROPELLER_RADIUS] = damage.propeller.radius_m if flags[kernel.F_RIPPLE] else 0.0
-    # Substep midpoints and the rotor response there (the plant's `_substep_times`).
-    t_mid = (np.arange(substeps) + 0.5) * (control_dt / substeps)
-    decay_mid = np.exp(-t_mid / parameters.motor_tau)
-    substep_times = np.vstack([t_mid, decay_mid, 1.0 - decay_mid])
 
     log = np.empty((steps, kernel.LOG_WIDTH))
     log[:, kernel.L_RATES_FILTERED:] = 0.0  # (kept 0 without a gyro filter)
@@ -318,24 +397,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         log, monitored, info)
 
     # ---- the record, as `run_episode` and `fly_built` make it
-    outcome, failure_time, failure_reason, criterion = TRACKED, None, None, None
-    step = int(info[1])
-    t_next = (step + 1) * control_dt
-    if code == kernel.LOC_POSITION or code == kernel.LOC_ATTITUDE:
-        criterion = "position_error" if code == kernel.LOC_POSITION else "attitude"
-        outcome, failure_time, failure_reason = LOSS_OF_CONTROL, t_next, LOSS_OF_CONTROL
-    elif code == kernel.DIVERGED_MEASUREMENT:
-        outcome, failure_time = DIVERGED, t_next
-        failure_reason = f"measurement at t={float(info[0])!r} holds NaN or inf"
-    elif code == kernel.DIVERGED_COMMAND:
-        outcome, failure_time = DIVERGED, t_next
-        failure_reason = f"controller returned a non-finite command at t={step * control_dt:.3f} s"
-    elif code == kernel.DIVERGED_PLANT:
-        outcome, failure_time = DIVERGED, t_next
-        failure_reason = "plant numerics failed (NaN or simulator warning)"
-    elif code == kernel.BAD_REFERENCE:
-        raise ValueError("reference holds NaN or inf")
-
+    outcome, failure_time, failure_reason, criterion = _outcome(code, info, control_dt)
     fields = dict(LOG_FIELDS)
     if gyro_filter is not None:
         fields["body_rates_filtered"] = FILTER_FIELDS["body_rates_filtered"]
@@ -365,8 +427,7 @@ def flight_model(config, *, chain=None, damage=None, parameters: QuadrotorParame
     from mjcsd.systems.indiflight import IndiflightProfile
 
     parameters = parameters or QuadrotorParameters()
-    coefficients = _damage_coefficients(damage, parameters)
-    damaged = tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:3] != 0.0))
+    damaged = _damaged_rotors(_damage_coefficients(damage, parameters))
     if isinstance(chain, IndiflightProfile):
         rate = float(chain.gyro_rate_hz if physics_rate_hz is None else physics_rate_hz)
         return copy.copy(_base_model(parameters, rate, damaged, False, "Euler"))

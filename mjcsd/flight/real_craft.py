@@ -41,6 +41,12 @@ measured rotor speeds instead); the profile's WLS allocation weights and actuato
 (this INDI allocates with its own `INDIConfig.allocation`); the position and velocity come from
 the paper's noisy point samples, not an EKF.
 
+The plant step (clipping, the fault, the substep thrust and damage loads, the closed-form rotor
+speeds), the true state, the noisy point samples and the log's plant and task columns are the
+paper chain's kernels (`mjcsd.flight.kernel`), and `fly_real_craft` builds its inputs with the
+paper chain's builders (`mjcsd.flight.loop`): what is written here is only what the real chain
+does differently.
+
 The noise, from `np.random.default_rng(seed)`, in this order: (steps) x 13 standard normals
 (position, velocity, Euler angles, telemetry period jitter per rotor), (preroll + steps x
 substeps) x 3 standard normals (the gyro samples), and, with dropouts, (steps) x 4 uniforms.
@@ -52,18 +58,18 @@ import math
 
 import numpy as np
 
+from mjcsd.control import indi_kernel
 from mjcsd.control.indi_kernel import indi_step
+from mjcsd.flight import kernel, paper_sensing
 from mjcsd.flight._jit import njit
 from mjcsd.flight._mujoco import mj_step
-from mjcsd.flight.kernel import (BAD_REFERENCE, DIVERGED_COMMAND, DIVERGED_MEASUREMENT, DIVERGED_PLANT,
-                                 F_DAMAGE, F_FAULT_ACTIVE, F_LOG_EVERY, F_RIPPLE, F_ROTOR_MODE, F_STEPS,
-                                 F_SUBSTEPS, FILTER, LOC_ATTITUDE, LOC_POSITION, M_SIZE, MEAN_SQUARE, NOMINAL,
-                                 S_ATTITUDE_LIMIT, S_CONTROL_DT, S_DECAY, S_FAULT_START, S_HOVER,
-                                 S_ONE_MINUS_DECAY, S_OMEGA_MAX, S_OMEGA_MIN, S_POSITION_LIMIT,
-                                 S_PROPELLER_RADIUS, S_SIGMA_ATTITUDE, S_SIGMA_POSITION, S_SIGMA_RATE,
-                                 S_SIGMA_VELOCITY, S_SUBSTEP_DT, S_TAU, _apply_damage, _plant_ok,
-                                 _set_rotor_gear, fused_multiply_add, rotor_mean_square)
-from mjcsd.flight.paper_sensing import euler_from_quaternion, ned_quaternion, rotation_from_euler
+from mjcsd.flight.kernel import (DIVERGED_PLANT, F_LOG_EVERY, F_ROTOR_MODE, F_STEPS, F_SUBSTEPS, L_ROTOR_MEASURED,
+                                 MEAN_SQUARE, NOMINAL, S_CONTROL_DT, S_PROPELLER_RADIUS, S_SIGMA_RATE, S_SUBSTEP_DT,
+                                 S_TAU, _apply_damage, _plant_ok, controller_outcome, end_plant_step, log_plant,
+                                 log_tracking, new_plant_state, noisy_pose, rotor_mean_square, source_digest,
+                                 start_plant_step, stop, true_state_of)
+from mjcsd.maths import filters
+from mjcsd.systems import blade_damage, sensing
 from mjcsd.systems.sensing import gyro_chain_step, telemetry_step
 
 F_PREROLL = 10  # gyro samples fed at rest before the flight
@@ -78,226 +84,136 @@ REAL_LOG_WIDTH = 60
 
 
 @njit
-def _true_state(qpos, qvel, scratch, out):
-    """NED position, NED velocity, Euler angles, FRD rates (the plant's true state)."""
-    out[0] = qpos[0]
-    out[1] = -qpos[1]
-    out[2] = -qpos[2]
-    out[3] = qvel[0]
-    out[4] = -qvel[1]
-    out[5] = -qvel[2]
-    ned_quaternion(qpos, scratch)
-    euler_from_quaternion(scratch, scratch[4:7])
-    out[6] = scratch[4]
-    out[7] = scratch[5]
-    out[8] = scratch[6]
-    out[9] = qvel[3]
-    out[10] = -qvel[4]
-    out[11] = -qvel[5]
-
-
-@njit
 def _measure_real(true_state, noise, gyro_out, telemetry_out, settings, measurement):
     """INDI's measurement: noisy point samples of position, velocity and attitude, the gyro after
     the RPM notches, the decoded telemetry."""
-    sp = settings[S_SIGMA_POSITION]
-    sv = settings[S_SIGMA_VELOCITY]
-    sa = settings[S_SIGMA_ATTITUDE]
-    for i in range(3):
-        measurement[i] = true_state[i] + sp * noise[i]
-        measurement[3 + i] = true_state[3 + i] + sv * noise[3 + i]
-    roll = true_state[6] + sa * noise[6]
-    pitch = true_state[7] + sa * noise[7]
-    yaw = (true_state[8] + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
-    rotation_from_euler(roll, pitch, yaw, measurement, 6)
+    noisy_pose(true_state, true_state[3:6], noise, settings, measurement)
     for i in range(3):
         measurement[15 + i] = gyro_out[3 + i]
     for i in range(4):
         measurement[18 + i] = telemetry_out[i]
 
 
-@njit
-def run_real_craft_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
-                          rotor_actuators, lag_adr, damage_ids, rotor_gear_fault, damage_coefficients, spin,
-                          substep_times, settings, flags, references, noise, gyro_noise, uniforms,
-                          indi_params, indi_state, gyro_params, gyro_state, telemetry_params, telemetry_state,
-                          log, info):
-    """Fly one real-craft flight (module docstring); returns (outcome code, logged rows).
+def _build_real_craft_flight(callee_digest):
+    """`run_real_craft_flight`, closing over the digest of the modules whose kernels it calls
+    (`mjcsd.flight.kernel`, "Caching")."""
 
-    Arguments as `mjcsd.flight.kernel.run_flight`'s, plus `gyro_noise` (preroll + steps x
-    substeps, 3) standard normals, `uniforms` (steps, 4), the gyro chain's and the telemetry's
-    params and states (`mjcsd.systems.sensing`); `references` (steps + 1, 14) at the INDI steps.
-    """
-    steps = flags[F_STEPS]
-    substeps = flags[F_SUBSTEPS]
-    log_every = flags[F_LOG_EVERY]
-    mode = flags[F_ROTOR_MODE]
-    dt = settings[S_CONTROL_DT]
-    h = settings[S_SUBSTEP_DT]
-    tau = settings[S_TAU]
-    decay = settings[S_DECAY]
-    rise = settings[S_ONE_MINUS_DECAY]
-    low = settings[S_OMEGA_MIN]
-    high = settings[S_OMEGA_MAX]
-    sr = settings[S_SIGMA_RATE]
-    position_limit = settings[S_POSITION_LIMIT]
-    attitude_limit = settings[S_ATTITUDE_LIMIT]
-    turn = 2.0 * math.pi
+    @njit
+    def run_real_craft_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
+                              rotor_actuators, lag_adr, damage_ids, rotor_gear_fault, damage_coefficients, spin,
+                              substep_times, settings, flags, references, noise, gyro_noise, uniforms,
+                              indi_params, indi_state, gyro_params, gyro_state, telemetry_params, telemetry_state,
+                              log, info):
+        """Fly one real-craft flight (module docstring); returns (outcome code, logged rows).
 
-    omega = np.full(4, settings[S_HOVER])
-    angles = np.zeros(4)
-    command = np.full(4, settings[S_HOVER])
-    offset = np.zeros(4)
-    measurement = np.zeros(M_SIZE)
-    true_state = np.zeros(12)
-    scratch = np.zeros(8)
-    loads = np.zeros(5)
-    velocity = np.zeros(3)
-    rates = np.zeros(3)
-    gyro_out = np.zeros(9)
-    telemetry_out = np.zeros(8)
-    motor_hz = np.zeros(4)
-    raw = np.zeros(4)
-    fault_active = flags[F_FAULT_ACTIVE] != 0
-    damage = flags[F_DAMAGE] != 0
-    ripple_on = flags[F_RIPPLE] != 0
-    clock = 0.0
+        Arguments as `mjcsd.flight.kernel.run_flight`'s, plus `gyro_noise` (preroll + steps x
+        substeps, 3) standard normals, `uniforms` (steps, 4), the gyro chain's and the telemetry's
+        params and states (`mjcsd.systems.sensing`); `references` (steps + 1, 14) at the INDI steps.
+        """
+        callee_digest  # part of numba's cache key (`mjcsd.flight.kernel`, "Caching")
+        steps = flags[F_STEPS]
+        substeps = flags[F_SUBSTEPS]
+        log_every = flags[F_LOG_EVERY]
+        mode = flags[F_ROTOR_MODE]
+        sr = settings[S_SIGMA_RATE]
+        h = settings[S_SUBSTEP_DT]
+        tau = settings[S_TAU]
+        propeller_radius = settings[S_PROPELLER_RADIUS]
 
-    # the gyro chain's samples before the start (at rest), so its filter iterations fall half an
-    # INDI period before each INDI step
-    sample = 0
-    for j in range(flags[F_PREROLL]):
-        for i in range(3):
-            rates[i] = sr * gyro_noise[sample, i]
-        rates[0] += qvel[3]
-        rates[1] += -qvel[4]
-        rates[2] += -qvel[5]
-        gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
-        sample += 1
+        (omega, angles, command, offset, raw, measurement, loads, velocity, scratch,
+         fault_active, damage, ripple_on) = new_plant_state(settings, flags)
+        true_state = np.zeros(12)
+        rates = np.zeros(3)
+        gyro_out = np.zeros(9)
+        telemetry_out = np.zeros(8)
+        motor_hz = np.zeros(4)
+        clock = 0.0  # the plant's time, as in `run_flight`
 
-    row = 0
-    for k in range(steps):
-        # ---- telemetry frame, measurement, INDI
-        telemetry_step(telemetry_params, telemetry_state, omega, noise[k, 9:13], uniforms[k],
-                       telemetry_out, motor_hz)
-        _true_state(qpos, qvel, scratch, true_state)
-        _measure_real(true_state, noise[k], gyro_out, telemetry_out, settings, measurement)
-        status = indi_step(indi_params, indi_state, measurement, references[k], raw)
-        if status != 0:
-            info[0] = clock
-            info[1] = k
-            return (DIVERGED_MEASUREMENT if status == 1 else BAD_REFERENCE), row
-        for i in range(4):
-            if not math.isfinite(raw[i]):
-                info[0] = clock
-                info[1] = k
-                return DIVERGED_COMMAND, row
-
-        # ---- plant: substeps with the gyro chain sampling every one
-        for i in range(4):
-            c = raw[i]
-            command[i] = low if c < low else (high if c > high else c)
-        if not fault_active and clock >= settings[S_FAULT_START] - 1e-9:
-            _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
-            fault_active = True
-        for i in range(4):
-            offset[i] = omega[i] - command[i]
-        if mode == FILTER:
-            for i in range(4):
-                c = command[i]
-                d = offset[i]
-                ctrl[rotor_actuators[i, 0]] = c * c
-                cd = c * d
-                act[lag_adr[i, 0]] = cd + cd
-                act[lag_adr[i, 1]] = d * d
-        vibrating = damage and fault_active
-        for j in range(substeps):
-            if mode == MEAN_SQUARE:
-                for i in range(4):
-                    ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
-            if vibrating:
-                _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
-                              ripple_on, settings[S_PROPELLER_RADIUS], rotor_gear_fault, command, offset, angles,
-                              spin, substep_times, tau, h, loads, velocity)
-            mj_step(model, data)
-            # ---- the real craft's gyro: sampled every physics step
-            rates[0] = qvel[3] + sr * gyro_noise[sample, 0]
-            rates[1] = -qvel[4] + sr * gyro_noise[sample, 1]
-            rates[2] = -qvel[5] + sr * gyro_noise[sample, 2]
-            sample += 1
+        # the gyro chain's samples before the start (at rest), so its filter iterations fall half an
+        # INDI period before each INDI step
+        sample = 0
+        for j in range(flags[F_PREROLL]):
+            for i in range(3):
+                rates[i] = sr * gyro_noise[sample, i]
+            rates[0] += qvel[3]
+            rates[1] += -qvel[4]
+            rates[2] += -qvel[5]
             gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
-        for i in range(4):
-            c = command[i]
-            d = offset[i]
-            omega[i] = c + d * decay
-            angles[i] = (angles[i] + spin[i] * (c * dt + d * tau * rise)) % turn
-        clock += dt
-        if not _plant_ok(qpos, qvel, act, omega, warnings):
-            info[0] = clock
-            info[1] = k
-            return DIVERGED_PLANT, row
+            sample += 1
 
-        # ---- log (1 kHz) and loss-of-control check
-        if (k + 1) % log_every != 0:
-            continue
-        _true_state(qpos, qvel, scratch, true_state)
-        out = log[row]
-        for i in range(12):
-            out[i] = true_state[i]
-        for i in range(4):
-            out[12 + i] = omega[i]
-            out[16 + i] = 0.0  # (the blackbox's rotor speeds, filled in from the telemetry afterwards)
-            out[20 + i] = command[i]
-            out[24 + i] = angles[i]
-            out[R_MOTOR_HZ + i] = motor_hz[i]
-        for i in range(7):
-            out[28 + i] = qpos[i]
-        for i in range(9):
-            out[R_GYRO + i] = gyro_out[i]
-        for i in range(8):
-            out[R_TELEMETRY + i] = telemetry_out[i]
-        reference = references[k + 1]
-        e0 = true_state[0] - reference[0]
-        e1 = true_state[1] - reference[1]
-        e2 = true_state[2] - reference[2]
-        error = math.sqrt(fused_multiply_add(e2, e2, fused_multiply_add(e1, e1, e0 * e0)))
-        out[35] = reference[0]
-        out[36] = reference[1]
-        out[37] = reference[2]
-        out[38] = error
-        row += 1
-        if not error <= position_limit:
-            info[0] = clock
-            info[1] = k
-            return LOC_POSITION, row
-        if abs(true_state[6]) > attitude_limit or abs(true_state[7]) > attitude_limit:
-            info[0] = clock
-            info[1] = k
-            return LOC_ATTITUDE, row
-    info[0] = clock
-    info[1] = steps
-    return NOMINAL, row
+        row = 0
+        for k in range(steps):
+            # ---- telemetry frame, measurement, INDI
+            telemetry_step(telemetry_params, telemetry_state, omega, noise[k, 9:13], uniforms[k],
+                           telemetry_out, motor_hz)
+            true_state_of(qpos, qvel, scratch, true_state)
+            _measure_real(true_state, noise[k], gyro_out, telemetry_out, settings, measurement)
+            status = indi_step(indi_params, indi_state, measurement, references[k], raw)
+            code = controller_outcome(status, raw)
+            if code != NOMINAL:
+                return stop(info, clock, k, code, row)
+
+            # ---- plant: substeps with the gyro chain sampling every one
+            fault_active = start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl,
+                                            act, gear, rotor_actuators, lag_adr, rotor_gear_fault)
+            vibrating = damage and fault_active
+            for j in range(substeps):
+                if mode == MEAN_SQUARE:  # (written out: the loop runs every substep)
+                    for i in range(4):
+                        ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
+                if vibrating:
+                    _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
+                                  ripple_on, propeller_radius, rotor_gear_fault, command, offset, angles, spin,
+                                  substep_times, tau, h, loads, velocity)
+                mj_step(model, data)
+                # ---- the real craft's gyro: sampled every physics step
+                rates[0] = qvel[3] + sr * gyro_noise[sample, 0]
+                rates[1] = -qvel[4] + sr * gyro_noise[sample, 1]
+                rates[2] = -qvel[5] + sr * gyro_noise[sample, 2]
+                sample += 1
+                gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
+            end_plant_step(settings, command, offset, spin, omega, angles)
+            clock += settings[S_CONTROL_DT]
+            if not _plant_ok(qpos, qvel, act, omega, warnings):
+                return stop(info, clock, k, DIVERGED_PLANT, row)
+
+            # ---- log (1 kHz) and loss-of-control check
+            if (k + 1) % log_every != 0:
+                continue
+            true_state_of(qpos, qvel, scratch, true_state)
+            out = log[row]
+            log_plant(out, true_state, omega, command, angles, qpos)
+            for i in range(4):
+                out[L_ROTOR_MEASURED + i] = 0.0  # (the blackbox's, filled in from the telemetry afterwards)
+                out[R_MOTOR_HZ + i] = motor_hz[i]
+            for i in range(9):
+                out[R_GYRO + i] = gyro_out[i]
+            for i in range(8):
+                out[R_TELEMETRY + i] = telemetry_out[i]
+            code = log_tracking(out, true_state, references[k + 1], settings)
+            row += 1
+            if code != NOMINAL:
+                return stop(info, clock, k, code, row)
+        return stop(info, clock, steps, NOMINAL, row)
+
+    return run_real_craft_flight
+
+
+run_real_craft_flight = _build_real_craft_flight(
+    source_digest(kernel, indi_kernel, paper_sensing, blade_damage, sensing, filters))
 
 
 def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, physics_rate_hz=None,
                    trajectory=None, started: float):
     """`mjcsd.flight.fly_compiled` for an `IndiflightProfile` chain (module docstring)."""
     import dataclasses
-    import functools
     import time as _time
 
-    import mujoco
-
     from mjcsd.control.indi_kernel import new_indi_state, pack_indi
-    from mjcsd.episode import DIVERGED, EpisodeRecord, IndicatorSettings, _indicator
+    from mjcsd.episode import EpisodeRecord, IndicatorSettings, _indicator
     from mjcsd.flight import loop
-    from mjcsd.studies.quadrotor import (ATTITUDE_LIMIT_DEG, LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M,
-                                         ROTOR_CHANNELS, TRACKED)
-    from mjcsd.systems import sensing
-    from mjcsd.systems.quadrotor import (HOVER_KEY, IMBALANCE_ACTUATORS, MOMENT_ACTUATORS, THRUST_ACTUATORS,
-                                         THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS, _rotor_gear,
-                                         _spin_sign, ned_to_world)
-    from mjcsd.systems.quadrotor_parameters import QuadrotorSensing
+    from mjcsd.studies.quadrotor import ROTOR_CHANNELS, TRACKED
+    from mjcsd.systems.quadrotor import _spin_sign
 
     coefficients = loop._damage_coefficients(damage, parameters)
     limits = config.rotor_limits()
@@ -308,10 +224,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     indi_rate = profile.indi_rate_hz
     control_dt = 1.0 / indi_rate
     physics_rate_hz = float(profile.gyro_rate_hz if physics_rate_hz is None else physics_rate_hz)
-    substeps = physics_rate_hz / indi_rate
-    if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
-        raise ValueError(f"physics_rate_hz must be a multiple of the {indi_rate:g} Hz INDI rate, got {physics_rate_hz!r}")
-    substeps = int(round(substeps))
+    substeps = loop._substep_count(physics_rate_hz, indi_rate, "INDI rate")
     gyro_params = sensing.pack_gyro_chain(profile, physics_rate_hz)  # checks the rates fit the gyro chain
     log_every = int(round(indi_rate / profile.log_rate_hz))
     steps = int(round(config.duration_s / control_dt))
@@ -319,34 +232,14 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     if steps < log_every:
         raise ValueError(f"duration_s={config.duration_s} is shorter than one log period")
 
-    damaged = tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:3] != 0.0))
+    damaged = loop._damaged_rotors(coefficients)
     model, data = loop._flight_model(parameters, physics_rate_hz, damaged, False, "Euler")
-    actuator = functools.partial(mujoco.mj_name2id, model, mujoco.mjtObj.mjOBJ_ACTUATOR)
-    rotor_actuators = np.array([[actuator(THRUST_ACTUATORS[i]), actuator(THRUST_CROSS_ACTUATORS[i]),
-                                 actuator(THRUST_SQUARE_ACTUATORS[i])] for i in range(4)], dtype=np.int64)
-    lag_adr = np.full((4, 2), -1, dtype=np.int64)
-    damage_ids = np.full((4, 4), -1, dtype=np.int64)
-    for rotor in damaged:
-        damage_ids[rotor - 1] = [actuator(name) for name in IMBALANCE_ACTUATORS[rotor - 1] + MOMENT_ACTUATORS[rotor - 1]]
-    lambdas = config.effectiveness_per_rotor()
-    gear_healthy = np.array([_rotor_gear(parameters, i, 1.0) for i in range(4)])
-    gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
-    fault_active = config.fault_start_s <= 0.0
-
+    rotor_actuators, lag_adr, damage_ids = loop._rotor_ids(model, damaged)
+    gear_healthy, gear_fault, fault_active = loop._rotor_gears(config, parameters)
     references = loop._references(trajectory, steps, control_dt)
-    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
-    data.qpos[0:3] = ned_to_world(references[0, 0:3])
-    yaw = float(references[0, 12])
-    data.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2))
-    data.qvel[:] = 0.0
-    for i in range(4):
-        for actuator_id in rotor_actuators[i]:
-            if actuator_id >= 0:
-                model.actuator_gear[actuator_id] = gear_fault[i] if fault_active else gear_healthy[i]
-    data.ctrl[rotor_actuators[:, 0]] = parameters.hover_rotor_speed() ** 2
-    mujoco.mj_forward(model, data)
+    loop._reset(model, data, references, rotor_actuators, gear_healthy, gear_fault, fault_active,
+                hover_ctrl=parameters.hover_rotor_speed() ** 2)
 
-    sensing_noise = QuadrotorSensing()
     preroll = substeps // 2
     rng = np.random.default_rng(seed)
     noise = rng.standard_normal(steps * NOISE_PER_STEP).reshape(steps, NOISE_PER_STEP)
@@ -358,39 +251,10 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     indi_state = new_indi_state(indi_params)
     telemetry_params = sensing.pack_telemetry(profile)
 
-    from mjcsd.flight import kernel
-
-    settings = np.zeros(kernel.N_SETTINGS)
-    settings[S_CONTROL_DT] = control_dt
-    settings[S_TAU] = parameters.motor_tau
-    decay = math.exp(-control_dt / parameters.motor_tau)
-    settings[S_DECAY] = decay
-    settings[S_ONE_MINUS_DECAY] = 1.0 - decay
-    settings[S_OMEGA_MIN] = limits.omega_min
-    settings[S_OMEGA_MAX] = limits.omega_max
-    settings[S_FAULT_START] = config.fault_start_s
-    settings[S_SIGMA_POSITION] = sensing_noise.sigma_position
-    settings[S_SIGMA_VELOCITY] = sensing_noise.sigma_velocity
-    settings[S_SIGMA_ATTITUDE] = sensing_noise.sigma_attitude
-    settings[S_SIGMA_RATE] = sensing_noise.sigma_rate
-    settings[S_POSITION_LIMIT] = float(POSITION_ERROR_LIMIT_M)
-    settings[S_ATTITUDE_LIMIT] = math.radians(ATTITUDE_LIMIT_DEG)
-    settings[S_HOVER] = parameters.hover_rotor_speed()
-    h = control_dt / substeps
-    settings[S_SUBSTEP_DT] = h
-    flags = np.zeros(N_REAL_FLAGS, dtype=np.int64)
-    flags[F_STEPS] = steps
-    flags[F_SUBSTEPS] = substeps
-    flags[F_LOG_EVERY] = log_every
-    flags[F_ROTOR_MODE] = MEAN_SQUARE
-    flags[F_FAULT_ACTIVE] = 1 if fault_active else 0
-    flags[F_DAMAGE] = 1 if damaged else 0
-    flags[F_RIPPLE] = 1 if np.any(coefficients[:, :, 2] != 0.0) else 0
+    settings, flags, substep_times = loop._plant_settings(
+        config, parameters, limits, damage, coefficients, control_dt=control_dt, substeps=substeps, steps=steps,
+        log_every=log_every, mode=MEAN_SQUARE, fault_active=fault_active, damaged=damaged, flag_count=N_REAL_FLAGS)
     flags[F_PREROLL] = preroll
-    settings[S_PROPELLER_RADIUS] = damage.propeller.radius_m if flags[F_RIPPLE] else 0.0
-    t_mid = (np.arange(substeps) + 0.5) * h
-    decay_mid = np.exp(-t_mid / parameters.motor_tau)
-    substep_times = np.vstack([t_mid, decay_mid, 1.0 - decay_mid])
 
     rows_max = steps // log_every
     log = np.empty((rows_max, REAL_LOG_WIDTH))
@@ -401,24 +265,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
         substep_times, settings, flags, references, noise, gyro_noise, uniforms, indi_params, indi_state,
         gyro_params, sensing.new_gyro_chain_state(gyro_params), telemetry_params,
         sensing.new_telemetry_state(telemetry_params), log, info)
-
-    outcome, failure_time, failure_reason, criterion = TRACKED, None, None, None
-    step = int(info[1])
-    t_next = (step + 1) * control_dt
-    if code in (LOC_POSITION, LOC_ATTITUDE):
-        criterion = "position_error" if code == LOC_POSITION else "attitude"
-        outcome, failure_time, failure_reason = LOSS_OF_CONTROL, t_next, LOSS_OF_CONTROL
-    elif code == DIVERGED_MEASUREMENT:
-        outcome, failure_time = DIVERGED, t_next
-        failure_reason = f"measurement at t={float(info[0])!r} holds NaN or inf"
-    elif code == DIVERGED_COMMAND:
-        outcome, failure_time = DIVERGED, t_next
-        failure_reason = f"controller returned a non-finite command at t={step * control_dt:.3f} s"
-    elif code == DIVERGED_PLANT:
-        outcome, failure_time = DIVERGED, t_next
-        failure_reason = "plant numerics failed (NaN or simulator warning)"
-    elif code == BAD_REFERENCE:
-        raise ValueError("reference holds NaN or inf")
+    outcome, failure_time, failure_reason, criterion = loop._outcome(code, info, control_dt)
 
     log = log[:rows]
     log[:, 16:20] = sensing.log_rotor_speeds(log[:, R_TELEMETRY:R_TELEMETRY + 8], profile)
