@@ -250,20 +250,23 @@ def true_state_of(qpos, qvel, scratch, out):
 
 
 @njit
-def noisy_pose(true_state, velocity, noise, settings, measurement):
+def noisy_pose(true_state, vn, ve, vd, noise, settings, measurement):
     """INDI's position, velocity and attitude: point samples with the paper's noise.
 
-    measurement[0:3] the true position plus sigma_position noise[0:3], measurement[3:6]
-    `velocity` (the true NED velocity, or the gyro filter's) plus sigma_velocity noise[3:6], and
-    measurement[6:15] the rotation of the true Euler angles plus sigma_attitude noise[6:9], the
-    yaw wrapped to [-pi, pi) as the plant does.
+    measurement[0:3] the true position plus sigma_position noise[0:3], measurement[3:6] the
+    velocity (vn, ve, vd) (the true NED velocity, or the gyro filter's) plus sigma_velocity
+    noise[3:6], and measurement[6:15] the rotation of the true Euler angles plus sigma_attitude
+    noise[6:9], the yaw wrapped to [-pi, pi) as the plant does.
     """
     sp = settings[S_SIGMA_POSITION]
     sv = settings[S_SIGMA_VELOCITY]
     sa = settings[S_SIGMA_ATTITUDE]
-    for i in range(3):
-        measurement[i] = true_state[i] + sp * noise[i]
-        measurement[3 + i] = velocity[i] + sv * noise[3 + i]
+    measurement[0] = true_state[0] + sp * noise[0]
+    measurement[1] = true_state[1] + sp * noise[1]
+    measurement[2] = true_state[2] + sp * noise[2]
+    measurement[3] = vn + sv * noise[3]
+    measurement[4] = ve + sv * noise[4]
+    measurement[5] = vd + sv * noise[5]
     roll = true_state[6] + sa * noise[6]
     pitch = true_state[7] + sa * noise[7]
     yaw = (true_state[8] + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
@@ -279,12 +282,18 @@ def _measure(qpos, qvel, rotor_speeds, filtered, noise, settings, flags, scratch
     noisy rotor speeds at 12..15 (the monitored signal).
     """
     true_state_of(qpos, qvel, scratch, true_state)
+    vn, ve, vd = true_state[3], true_state[4], true_state[5]
+    p, q, r = true_state[9], true_state[10], true_state[11]
     gyro = flags[F_GYRO_FILTER]
-    noisy_pose(true_state, filtered[3:6] if gyro == 6 else true_state[3:6], noise, settings, measurement)
-    rates = filtered if gyro >= 3 else true_state[9:12]
+    if gyro >= 3:
+        p, q, r = filtered[0], filtered[1], filtered[2]
+    if gyro == 6:
+        vn, ve, vd = filtered[3], filtered[4], filtered[5]
+    noisy_pose(true_state, vn, ve, vd, noise, settings, measurement)
     sr = settings[S_SIGMA_RATE]
-    for i in range(3):
-        measurement[15 + i] = rates[i] + sr * noise[9 + i]
+    measurement[15] = p + sr * noise[9]
+    measurement[16] = q + sr * noise[10]
+    measurement[17] = r + sr * noise[11]
     if settings[S_ESC_SCALE] > 0.0:
         esc_reported_speeds(rotor_speeds, noise[12:16], settings[S_ESC_SCALE], settings[S_ESC_JITTER],
                             flags[F_ESC_QUANTISE] != 0, measurement[18:22])
@@ -307,19 +316,20 @@ def _gyro_input(qvel, x):
 
 
 @njit
-def _all_finite(values):
-    """Whether every number of a 1-D array is finite."""
-    for v in values:
-        if not math.isfinite(v):
-            return False
-    return True
-
-
-@njit
 def _plant_ok(qpos, qvel, act, rotor_speeds, warnings):
     """The plant's `numerics_ok`: every state number finite and no MuJoCo warning raised."""
-    if not (_all_finite(qpos) and _all_finite(qvel) and _all_finite(act) and _all_finite(rotor_speeds)):
-        return False
+    for v in qpos:
+        if not math.isfinite(v):
+            return False
+    for v in qvel:
+        if not math.isfinite(v):
+            return False
+    for v in act:
+        if not math.isfinite(v):
+            return False
+    for v in rotor_speeds:
+        if not math.isfinite(v):
+            return False
     for w in warnings:
         if w != 0:
             return False

@@ -87,7 +87,7 @@ REAL_LOG_WIDTH = 60
 def _measure_real(true_state, noise, gyro_out, telemetry_out, settings, measurement):
     """INDI's measurement: noisy point samples of position, velocity and attitude, the gyro after
     the RPM notches, the decoded telemetry."""
-    noisy_pose(true_state, true_state[3:6], noise, settings, measurement)
+    noisy_pose(true_state, true_state[3], true_state[4], true_state[5], noise, settings, measurement)
     for i in range(3):
         measurement[15 + i] = gyro_out[3 + i]
     for i in range(4):
