@@ -24,6 +24,9 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 import numpy as np
 
 from mjcsd import indicators
+# Re-exported: the settings live with the indicators (plants import them from there without
+# importing this runner); `from mjcsd.episode import IndicatorSettings` keeps working.
+from mjcsd.indicators import IndicatorSettings  # noqa: F401
 
 DIVERGED = "diverged"
 
@@ -67,37 +70,6 @@ class Task(Protocol):
     def reference(self, t: float) -> Any: ...
 
     def failure(self, plant: Plant, t: float) -> str | None: ...
-
-
-@dataclasses.dataclass(frozen=True)
-class IndicatorSettings:
-    """How the resilience indicator is computed on the plant's monitored signal.
-
-    `detrend_window` is the paper's D and `window` its W, both in samples of the control loop.
-    `channels` names the monitored signal's columns (e.g. ``("u_act",)`` or
-    ``("omega1", "omega2", "omega3", "omega4")``).
-    """
-
-    detrend_window: int
-    window: int
-    channels: tuple[str, ...]
-    estimator: str = "pearson"
-
-    def __post_init__(self) -> None:
-        if self.detrend_window < 1:
-            raise ValueError(f"detrend_window must be >= 1, got {self.detrend_window}")
-        if self.window < 3:
-            raise ValueError(f"window must be >= 3, got {self.window}")
-        if not self.channels:
-            raise ValueError("at least one monitored channel is needed")
-
-    def describe(self) -> dict[str, Any]:
-        return {
-            "detrend_window": self.detrend_window,
-            "ac1_window": self.window,
-            "ac1_estimator": self.estimator,
-            "monitored": ",".join(self.channels),
-        }
 
 
 @dataclasses.dataclass

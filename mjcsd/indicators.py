@@ -30,8 +30,9 @@ within about 1e-12, and within 1e-15 on noise-like (e.g. detrended) signals.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -40,6 +41,7 @@ __all__ = [
     "AC1Monitor",
     "AR1Detrend",
     "ESTIMATORS",
+    "IndicatorSettings",
     "IndicatorWindows",
     "KendallTrend",
     "ar1_detrend_window",
@@ -60,6 +62,38 @@ __all__ = [
 ]
 
 ESTIMATORS = ("pearson", "acf")
+
+
+@dataclasses.dataclass(frozen=True)
+class IndicatorSettings:
+    """How the resilience indicator is computed on the plant's monitored signal.
+
+    `detrend_window` is the paper's D and `window` its W, both in samples of the control loop.
+    `channels` names the monitored signal's columns (e.g. ``("u_act",)`` or
+    ``("omega1", "omega2", "omega3", "omega4")``).
+    """
+
+    detrend_window: int
+    window: int
+    channels: tuple[str, ...]
+    estimator: str = "pearson"
+
+    def __post_init__(self) -> None:
+        if self.detrend_window < 1:
+            raise ValueError(f"detrend_window must be >= 1, got {self.detrend_window}")
+        if self.window < 3:
+            raise ValueError(f"window must be >= 3, got {self.window}")
+        if not self.channels:
+            raise ValueError("at least one monitored channel is needed")
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "detrend_window": self.detrend_window,
+            "ac1_window": self.window,
+            "ac1_estimator": self.estimator,
+            "monitored": ",".join(self.channels),
+        }
+
 
 # Round-off target for a window's AC1 or relative variance; windows whose estimated error
 # exceeds it are recomputed exactly (see _roundoff_factor).

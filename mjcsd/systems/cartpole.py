@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 from mjcsd.assets import model_path
-from mjcsd.episode import IndicatorSettings
+from mjcsd.indicators import IndicatorSettings
 from mjcsd.systems.cartpole_parameters import (
     SIMULATION_RATE_HZ,
     CartPoleParameters,
