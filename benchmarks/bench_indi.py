@@ -36,7 +36,7 @@ import rotor_local_model as plant  # noqa: E402
 from mjcsd import cli  # noqa: E402
 from mjcsd.control import indi_kernel  # noqa: E402
 from mjcsd.control.indi import CascadedINDI, INDIConfig  # noqa: E402
-from mjcsd.systems.quadrotor_parameters import (QuadrotorMeasurement, QuadrotorParameters,  # noqa: E402
+from mjcsd.parameters.quadrotor import (QuadrotorMeasurement, QuadrotorParameters,  # noqa: E402
                                                 QuadrotorSensing, RotorLimits)
 from mjcsd.trajectories import make_trajectory  # noqa: E402
 

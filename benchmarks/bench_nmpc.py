@@ -26,7 +26,7 @@ from mjcsd.control import _nmpc_build
 from mjcsd.control._nmpc_reference import ipopt_solve
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
 from mjcsd.systems.cartpole import CartPolePlant
-from mjcsd.systems.cartpole_parameters import CONTROL_HOLD_STEPS, SIMULATION_RATE_HZ, CartPoleParameters
+from mjcsd.parameters.cartpole import CONTROL_HOLD_STEPS, SIMULATION_RATE_HZ, CartPoleParameters
 
 NOMINAL = CartPoleParameters()
 CONDITIONS = [  # (name, parameters, z_0): Table I rows (Section III-A-3 and III-A-4)

@@ -43,7 +43,7 @@ from mjcsd.flight import fly_compiled
 from mjcsd.flight.loop import _base_model
 from mjcsd.studies import quadrotor as study
 from mjcsd.systems.quadrotor import PHYSICS_RATE_HZ, PHYSICS_RATE_WITH_VIBRATION_HZ, BladeImbalance
-from mjcsd.systems.quadrotor_parameters import QuadrotorParameters
+from mjcsd.parameters.quadrotor import QuadrotorParameters
 
 ROOT = Path(__file__).resolve().parents[1]
 FLIGHT_S = 20.0

@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import rotor_local_model as reference  # noqa: E402
 from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter, QuadrotorPlant  # noqa: E402
-from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, QuadrotorSensing  # noqa: E402
+from mjcsd.parameters.quadrotor import QuadrotorParameters, QuadrotorSensing  # noqa: E402
 
 PARAMETERS = QuadrotorParameters()
 HOVER = PARAMETERS.hover_rotor_speed()

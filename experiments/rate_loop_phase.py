@@ -23,7 +23,7 @@ import numpy as np
 from mjcsd.cli import comma_list, exit_on_interrupt, positive_float, write_figure_atomic
 from mjcsd.systems import sensing
 from mjcsd.systems.indiflight import IndiflightProfile, SoftMount
-from mjcsd.systems.quadrotor_parameters import QuadrotorParameters
+from mjcsd.parameters.quadrotor import QuadrotorParameters
 
 DEFAULT_FREQUENCIES = "1,2,5,10,20,30,50,80,100,150"
 STAGE_LABELS = {

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from mjcsd.systems.cartpole_parameters import CartPoleParameters
+from mjcsd.parameters.cartpole import CartPoleParameters
 
 
 def paper_accelerations(p: CartPoleParameters, z, u_act):

@@ -22,7 +22,7 @@ from mjcsd.systems.blade_damage import (
     hub_loads_in_wind,
     mass_imbalance_coefficients,
 )
-from mjcsd.systems.quadrotor_parameters import ROTOR_YAW_SIGN, QuadrotorParameters
+from mjcsd.parameters.quadrotor import ROTOR_YAW_SIGN, QuadrotorParameters
 
 PROPELLER = PropellerModel()
 PARAMETERS = QuadrotorParameters()
@@ -192,7 +192,7 @@ def test_even_cut_on_all_blades_gives_only_the_loss_of_effectiveness():
 def test_mass_only_equals_the_plant_imbalance_forces():
     """hub_loads with only the mass term is the plant's `_imbalance_forces` for the same m_u r_u."""
     from mjcsd.systems.quadrotor import BladeImbalance, QuadrotorPlant
-    from mjcsd.systems.quadrotor_parameters import QuadrotorSensing
+    from mjcsd.parameters.quadrotor import QuadrotorSensing
 
     damage = BladeDamage(0.25, aerodynamic=False, ripple=False, rotor=3)
     coefficients = damage.load_coefficients()

@@ -18,7 +18,7 @@ from mjcsd.systems.cartpole import (
     CartPolePlant,
     CartPoleTask,
 )
-from mjcsd.systems.cartpole_parameters import CONTROL_HOLD_STEPS, CartPoleParameters
+from mjcsd.parameters.cartpole import CONTROL_HOLD_STEPS, CartPoleParameters
 
 
 def linearised(p: CartPoleParameters):

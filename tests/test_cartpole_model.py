@@ -18,7 +18,7 @@ from mjcsd.systems.cartpole import (
     CartPolePlant,
     build_model,
 )
-from mjcsd.systems.cartpole_parameters import CartPoleParameters, CartPoleSensing
+from mjcsd.parameters.cartpole import CartPoleParameters, CartPoleSensing
 from cartpole_reference import paper_accelerations
 
 D_GRID = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)

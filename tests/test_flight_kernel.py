@@ -28,7 +28,7 @@ from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
 from mjcsd.studies.vibration import VibrationCondition, fly_vibration
 from mjcsd.systems.quadrotor import (IMBALANCE_ACTUATORS, MOMENT_ACTUATORS, BladeImbalance, GyroFilter,
                                      load_model)
-from mjcsd.systems.quadrotor_parameters import QuadrotorParameters
+from mjcsd.parameters.quadrotor import QuadrotorParameters
 from mjcsd.trajectories import (AscendingSpiral, Hover, LemniscateOfGerono, sample_table)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -300,7 +300,7 @@ def test_without_numba_the_package_flies_the_python_path_and_fly_compiled_says_w
         "import sys; sys.modules['numba'] = None\n"
         "from mjcsd.flight import NUMBA_AVAILABLE, fly_compiled, CompiledLoopUnavailable\n"
         "from mjcsd.studies.quadrotor import FlightConfig, fly, build_flight, fly_built\n"
-        "from mjcsd.systems.quadrotor_parameters import EscTelemetry\n"
+        "from mjcsd.parameters.quadrotor import EscTelemetry\n"
         "assert not NUMBA_AVAILABLE\n"
         "config = FlightConfig(duration_s=0.2)\n"
         "record = fly(config, 0)\n"

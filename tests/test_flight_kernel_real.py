@@ -28,7 +28,7 @@ from mjcsd.studies.quadrotor import FlightConfig
 from mjcsd.systems.indiflight import IndiflightProfile
 from mjcsd.systems.quadrotor import (THRUST_ACTUATORS, THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS,
                                      BladeImbalance)
-from mjcsd.systems.quadrotor_parameters import QuadrotorParameters
+from mjcsd.parameters.quadrotor import QuadrotorParameters
 from mjcsd.systems.sensing import resample_log
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -1,5 +1,5 @@
-"""The import graph runs one way: plants never import the episode runner, and the indicators
-stand on numpy alone.
+"""The import graph runs one way: controllers never import a plant module, plants never import
+the episode runner, and the indicators stand on numpy alone.
 
 Two checks per rule: an AST walk of every import statement in the modules' source (function-level
 imports included, so a lazy import cannot hide a dependency), and a fresh interpreter that
@@ -50,7 +50,21 @@ def _within(name: str, package: str) -> bool:
     return name == package or name.startswith(package + ".")
 
 
+CONTROL_MODULES = sorted(path for path in (PACKAGE / "control").glob("*.py"))
 SYSTEM_MODULES = sorted(path for path in (PACKAGE / "systems").glob("*.py"))
+
+
+@pytest.mark.parametrize("path", CONTROL_MODULES, ids=lambda path: path.name)
+def test_controllers_name_no_plant_module(path):
+    offending = sorted(name for name in _imported_names(path) if _within(name, "mjcsd.systems"))
+    assert not offending, f"mjcsd/control/{path.name} imports {offending}"
+
+
+def test_importing_the_controllers_loads_no_plant_module():
+    names = ["mjcsd.control." + path.stem for path in CONTROL_MODULES if path.stem != "__init__"]
+    loaded = _modules_after_import("\n".join(f"import {name}" for name in names))
+    assert set(names) <= set(loaded)
+    assert not [name for name in loaded if _within(name, "mjcsd.systems")]
 
 
 @pytest.mark.parametrize("path", SYSTEM_MODULES, ids=lambda path: path.name)

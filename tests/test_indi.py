@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 import rotor_local_model as plant
 from mjcsd.control.indi import (CascadedINDI, INDIConfig, NonFiniteMeasurement,
                                 butterworth_lowpass, tilt_prioritised_error)
-from mjcsd.systems.quadrotor_parameters import (QuadrotorMeasurement, QuadrotorParameters,
+from mjcsd.parameters.quadrotor import (QuadrotorMeasurement, QuadrotorParameters,
                                                 QuadrotorSensing, RotorLimits)
 from mjcsd.trajectories import Hover, make_trajectory
 

@@ -23,7 +23,7 @@ from mjcsd.control.indi_kernel import (MEASUREMENT_SIZE, REFERENCE_SIZE, STATUS_
                                        STATUS_NONFINITE_MEASUREMENT, STATUS_NONFINITE_REFERENCE,
                                        STATUS_OK, CompiledINDI, indi_step, new_indi_state, pack_indi)
 from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
-from mjcsd.systems.quadrotor_parameters import (QuadrotorMeasurement, QuadrotorParameters,
+from mjcsd.parameters.quadrotor import (QuadrotorMeasurement, QuadrotorParameters,
                                                 RotorLimits)
 from mjcsd.trajectories import TrajectorySample
 
@@ -325,7 +325,7 @@ def test_second_process_loads_the_kernel_from_the_cache():
         import numpy as np
         from mjcsd.control.indi_kernel import (MEASUREMENT_SIZE, REFERENCE_SIZE, indi_step,
                                                new_indi_state, pack_indi)
-        from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
+        from mjcsd.parameters.quadrotor import QuadrotorParameters, RotorLimits
         params = pack_indi(QuadrotorParameters(), RotorLimits())
         measurement = np.ones(MEASUREMENT_SIZE)
         status = indi_step(params, new_indi_state(params), measurement, np.zeros(REFERENCE_SIZE),
@@ -353,7 +353,7 @@ def test_without_numba_the_import_error_says_so_and_the_python_controller_works(
         import sys
         sys.modules["numba"] = None  # as if numba were not installed
         from mjcsd.control.indi import CascadedINDI
-        from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
+        from mjcsd.parameters.quadrotor import QuadrotorParameters, RotorLimits
         CascadedINDI(QuadrotorParameters(), RotorLimits())
         try:
             import mjcsd.control.indi_kernel

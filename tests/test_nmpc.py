@@ -20,7 +20,7 @@ import pytest
 from mjcsd.control import _nmpc_build
 from mjcsd.control._nmpc_reference import ipopt_solve
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
-from mjcsd.systems.cartpole_parameters import CartPoleParameters, CartPoleSensing
+from mjcsd.parameters.cartpole import CartPoleParameters, CartPoleSensing
 from cartpole_reference import paper_derivative
 
 NOMINAL = CartPoleParameters()

@@ -21,7 +21,7 @@ from mjcsd.systems.quadrotor import (
     QuadrotorPlant,
     loss_of_effectiveness_vector,
 )
-from mjcsd.systems.quadrotor_parameters import (
+from mjcsd.parameters.quadrotor import (
     ROTOR_LAYOUT,
     ROTOR_YAW_SIGN,
     EscTelemetry,

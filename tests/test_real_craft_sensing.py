@@ -15,7 +15,7 @@ from scipy import interpolate, signal
 from mjcsd.maths import filters
 from mjcsd.systems import sensing
 from mjcsd.systems.indiflight import PAPER_CHAIN, IndiflightProfile, SoftMount, profile
-from mjcsd.systems.quadrotor_parameters import EscTelemetry
+from mjcsd.parameters.quadrotor import EscTelemetry
 
 PHYSICS_HZ = 8000.0
 MOTOR_HZ = np.array([168.0, 171.0, 181.0, 186.0])  # four rotors near the paper's 176 Hz hover

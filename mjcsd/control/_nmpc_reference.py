@@ -16,7 +16,7 @@ import casadi
 import numpy as np
 
 from mjcsd.control.nmpc import NMPCConfig
-from mjcsd.systems.cartpole_parameters import CartPoleParameters
+from mjcsd.parameters.cartpole import CartPoleParameters
 
 
 def _acceleration(state, force, parameters: CartPoleParameters):

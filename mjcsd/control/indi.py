@@ -9,7 +9,7 @@ rotor-speed limits and gives up yaw before roll, pitch and thrust.  It runs at 2
 (`CONTROL_RATE_HZ`).  Its model knowledge is the *nominal* airframe (kappa, nu, b, I_v, m) and it
 knows nothing of a fault: a weakened rotor is compensated only through the incremental feedback.
 Numpy only (never MuJoCo).  Frames: inertial NED, body FRD; rotor order as in
-`mjcsd.systems.quadrotor_parameters`.
+`mjcsd.parameters.quadrotor`.
 
 The loops, outermost first (symbols: p position, v velocity, R body->NED rotation, b3 = R e_z the
 body z axis in NED, Omega body rates, omega rotor speeds, u = omega^2):
@@ -64,7 +64,7 @@ import operator
 
 import numpy as np
 
-from mjcsd.systems.quadrotor_parameters import (CONTROL_RATE_HZ, QuadrotorMeasurement,
+from mjcsd.parameters.quadrotor import (CONTROL_RATE_HZ, QuadrotorMeasurement,
                                                 QuadrotorParameters, RotorLimits)
 
 ALLOCATIONS = ("yaw-last", "least-squares")

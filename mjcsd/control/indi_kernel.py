@@ -98,7 +98,7 @@ except ImportError as error:  # pragma: no cover - numba is a dependency of the 
         "mjcsd.control.indi.CascadedINDI works without it") from error
 
 from mjcsd.control.indi import INDIConfig, NonFiniteMeasurement, butterworth_lowpass
-from mjcsd.systems.quadrotor_parameters import (CONTROL_RATE_HZ, QuadrotorParameters,
+from mjcsd.parameters.quadrotor import (CONTROL_RATE_HZ, QuadrotorParameters,
                                                 RotorLimits)
 
 

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from mjcsd.control import _nmpc_build
-from mjcsd.systems.cartpole_parameters import (
+from mjcsd.parameters.cartpole import (
     CONTROL_HOLD_STEPS,
     SIMULATION_RATE_HZ,
     CartPoleParameters,

@@ -48,7 +48,7 @@ from mjcsd.systems.cartpole import (
     CartPoleTask,
     build_model,
 )
-from mjcsd.systems.cartpole_parameters import (
+from mjcsd.parameters.cartpole import (
     CONTROL_HOLD_STEPS,
     SIMULATION_RATE_HZ,
     CartPoleParameters,

@@ -55,8 +55,8 @@ from mjcsd.sweep import RunResult, RunSpec, grid, load_timeseries, run_sweep
 from mjcsd.sweep import StoreConflict, raise_for_errors  # noqa: F401 - StoreConflict: the one class, re-exported
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, ROTOR_PROPS, WIDE_CAMERA, QuadrotorPlant,
                                      loss_of_effectiveness_vector)
-from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, QuadrotorSensing, RotorLimits
-from mjcsd.systems.quadrotor_parameters import CONTROL_RATE_HZ
+from mjcsd.parameters.quadrotor import QuadrotorParameters, QuadrotorSensing, RotorLimits
+from mjcsd.parameters.quadrotor import CONTROL_RATE_HZ
 from mjcsd.trajectories import TRAJECTORY_NAMES, Trajectory, make_trajectory
 
 # Section III-B-4 ("Instabilities from system faults"): the loss-of-control criteria, the

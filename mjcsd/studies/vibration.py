@@ -53,7 +53,7 @@ from mjcsd.studies.quadrotor import (AC1_WINDOW, DAMAGED_ROTOR, DETREND_WINDOW, 
 from mjcsd.sweep import RunSpec, grid, raise_for_errors, run_sweep
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, PHYSICS_RATE_WITH_VIBRATION_HZ, WIDE_CAMERA,
                                      BladeImbalance, GyroFilter, QuadrotorPlant)
-from mjcsd.systems.quadrotor_parameters import CONTROL_RATE_HZ, QuadrotorParameters
+from mjcsd.parameters.quadrotor import CONTROL_RATE_HZ, QuadrotorParameters
 from mjcsd.trajectories import LemniscateOfGerono
 
 # Section IV: the LOE of the real flights' aft-left rotor (14.5 % in the text's later lines;

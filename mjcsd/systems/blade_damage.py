@@ -62,7 +62,7 @@ import numbers
 import numba
 import numpy as np
 
-from mjcsd.systems.quadrotor_parameters import ROTOR_YAW_SIGN, QuadrotorParameters
+from mjcsd.parameters.quadrotor import ROTOR_YAW_SIGN, QuadrotorParameters
 
 # Columns of the load-coefficient array (one row per harmonic, 1P, 2P, 3P).
 FORCE, MOMENT, RIPPLE, FORCE_PHASE, MOMENT_PHASE, RIPPLE_PHASE = range(6)

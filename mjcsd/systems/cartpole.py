@@ -28,7 +28,7 @@ import numpy as np
 
 from mjcsd.assets import model_path
 from mjcsd.indicators import IndicatorSettings
-from mjcsd.systems.cartpole_parameters import (
+from mjcsd.parameters.cartpole import (
     SIMULATION_RATE_HZ,
     CartPoleParameters,
     CartPoleSensing,

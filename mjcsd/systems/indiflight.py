@@ -164,7 +164,7 @@ class IndiflightProfile:
     DShot telemetry ([P] ``dshot_bidir = ON``, ``motor_pwm_protocol = DSHOT600``; [D])
     - `motor_poles` 12 -> 6 pole pairs ([P]; Betaflight's default is 14).  The ESC reports the
       electrical period (9-bit mantissa, 3-bit exponent, the model of
-      `mjcsd.systems.quadrotor_parameters.EscTelemetry`); the firmware turns it into
+      `mjcsd.parameters.quadrotor.EscTelemetry`); the firmware turns it into
       eRPM / 100 with integer rounding, (600000 + p/2) / p ([D] ``dshot.c``); an invalid frame
       leaves the last value in place (held).  One reply per motor frame, i.e. at the INDI rate.
     - `telemetry_period_jitter_us` 0.5 us (the existing model's choice, not measured).

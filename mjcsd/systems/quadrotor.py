@@ -50,7 +50,7 @@ import mujoco
 import numpy as np
 
 from mjcsd.assets import model_path
-from mjcsd.systems.quadrotor_parameters import (
+from mjcsd.parameters.quadrotor import (
     CONTROL_RATE_HZ,
     ROTOR_YAW_SIGN,
     EscTelemetry,

@@ -25,7 +25,7 @@ from mjcsd.studies.real_craft.config import (FLYAWAY_CLIMB_M, INDICATOR_250HZ, I
 from mjcsd.studies.vibration import VIBRATION_BAND_HZ, aliased_frequency, band_rms
 from mjcsd.sweep import RunResult, RunSpec
 from mjcsd.systems.quadrotor import PHYSICS_RATE_WITH_VIBRATION_HZ as PAPER_CHAIN_PHYSICS_RATE_HZ
-from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
+from mjcsd.parameters.quadrotor import QuadrotorParameters, RotorLimits
 
 # Which damage terms each variant switches on (keyword arguments of `BladeDamage`).  The 2P/3P
 # lines scale the 1P terms they ride on, so they cannot fly alone: "harmonics" is the

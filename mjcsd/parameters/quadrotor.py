@@ -1,0 +1,207 @@
+"""Physical parameters of the 3-inch quadrotor (paper Section III-B-2).
+
+Plain data with no MuJoCo import, so that the MuJoCo plant (`mjcsd.systems.quadrotor`) and the
+INDI controller's model knowledge (`mjcsd.control.indi`) read the same numbers.  Every number
+from the paper is written here once, with its unit.
+
+Frames: body x forward, y right, z down (the paper's convention); inertial north-east-down.
+Rotor order follows the signs of the paper's M_c (the Betaflight order):
+1 rear-right, 2 front-right, 3 rear-left, 4 front-left, at (+-b, +-b) in the body frame;
+yaw-torque signs +, -, -, +.  The paper's flights damage the aft-left rotor, rotor 3.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+# Body-frame rotor positions (x forward, y right) in units of b, in rotor order 1..4.
+ROTOR_LAYOUT = ((-1.0, +1.0), (+1.0, +1.0), (-1.0, -1.0), (+1.0, -1.0))
+# Sign of each rotor's yaw reaction torque about body z (down), row 3 of M_c.
+ROTOR_YAW_SIGN = (+1.0, -1.0, -1.0, +1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadrotorParameters:
+    """Quadrotor parameters; defaults are the paper's values (Section III-B-2)."""
+
+    mass: float = 0.433  # m [kg]
+    inertia: tuple[float, float, float] = (8.65e-4, 1.07e-3, 1.71e-3)  # I_v diagonal [kg m^2]
+    arm: float = 0.077  # b [m], roll/pitch lever of each rotor
+    thrust_coefficient: float = 8.72e-7  # kappa [N s^2]
+    yaw_coefficient: float = 4.29e-9  # nu [N m s^2]
+    motor_tau: float = 0.017  # tau_i [s], first-order rotor-speed lag
+    gravity: float = 9.81  # g [m / s^2]
+
+    def __post_init__(self) -> None:
+        scalars = ("mass", "arm", "thrust_coefficient", "yaw_coefficient", "motor_tau", "gravity")
+        for name in scalars:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if len(self.inertia) != 3 or not all(math.isfinite(v) and v > 0 for v in self.inertia):
+            raise ValueError(f"inertia must be three positive numbers, got {self.inertia!r}")
+
+    def replace(self, **changes) -> "QuadrotorParameters":
+        return dataclasses.replace(self, **changes)
+
+    def torque_effectiveness(self, loss_of_effectiveness: np.ndarray | None = None) -> np.ndarray:
+        """The paper's M_c (3 x 4): body torques [N m] per squared rotor speed [rad^2/s^2].
+
+        `loss_of_effectiveness` holds lambda_i in (0, 1] per rotor (eq. loe); it scales
+        kappa_i only, never nu_i.
+        """
+        lam = np.ones(4) if loss_of_effectiveness is None else np.asarray(loss_of_effectiveness, float)
+        kappa = self.thrust_coefficient * lam
+        layout = np.asarray(ROTOR_LAYOUT)
+        roll = -layout[:, 1] * self.arm * kappa  # row 1: -b k1, -b k2, +b k3, +b k4
+        pitch = layout[:, 0] * self.arm * kappa  # row 2: -b k1, +b k2, -b k3, +b k4
+        yaw = np.asarray(ROTOR_YAW_SIGN) * self.yaw_coefficient
+        return np.vstack([roll, pitch, yaw])
+
+    def hover_rotor_speed(self) -> float:
+        """Rotor speed [rad/s] at which four healthy rotors carry the weight."""
+        return math.sqrt(self.mass * self.gravity / (4.0 * self.thrust_coefficient))
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadrotorSensing:
+    """White measurement noise on the state fed to the controller (Section III-B-2)."""
+
+    sigma_attitude: float = 0.01  # [rad], on each ZYX Euler angle
+    sigma_velocity: float = 0.01  # [m / s], on each NED velocity component
+    sigma_rate: float = 0.009  # [rad / s], on each FRD body rate
+    # The paper states no position noise; 0 keeps its setting (motion capture is precise).
+    sigma_position: float = 0.0  # [m], on each NED position component
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{field.name} must be a non-negative finite number, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EscTelemetry:
+    """Rotor-speed measurement as reported by an ESC over bidirectional DShot (not in the paper).
+
+    The real craft's rotor speeds come from the ESCs through bidirectional DShot (Section IV-A).
+    The ESC times one electrical revolution and sends its period in microseconds as a 9-bit
+    mantissa and a 3-bit exponent (period = mantissa << exponent), so the reported speed is
+    quantised to 1/256..1/512 of its value (at hover, 1104 rad/s with 7 pole pairs: an 813 us
+    period sent in 2 us steps, about 2.7 rad/s).  Timing jitter of the zero-crossing detection is
+    modelled as white Gaussian noise on the period, `period_jitter_us` (0.5 us: half the
+    protocol's 1 us resolution; a stated choice, not a measured value).
+    `pole_pairs` = 7 is the 12N14P stator/magnet layout of common 3-inch motors (1404..2004).
+    """
+
+    pole_pairs: int = 7
+    period_jitter_us: float = 0.5  # [us] standard deviation
+    quantise: bool = True
+
+    def __post_init__(self) -> None:
+        if int(self.pole_pairs) != self.pole_pairs or self.pole_pairs < 1:
+            raise ValueError(f"pole_pairs must be a positive integer, got {self.pole_pairs!r}")
+        if not (math.isfinite(self.period_jitter_us) and self.period_jitter_us >= 0):
+            raise ValueError(f"period_jitter_us must be >= 0, got {self.period_jitter_us!r}")
+
+    def measure(self, rotor_speeds: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """ESC-reported rotor speeds [rad/s] for true speeds `rotor_speeds` [rad/s].
+
+        A rotor at or below zero speed reports 0 (an ESC reports no period when stopped); the
+        longest period the encoding holds, 511 << 7 us, is the slowest speed it reports.
+        """
+        omega = np.asarray(rotor_speeds, dtype=float)
+        reported = self.reported_speeds(omega.ravel().tolist(), rng.standard_normal(omega.size).tolist())
+        return np.array(reported).reshape(omega.shape)
+
+    def reported_speeds(self, rotor_speeds: list[float], unit_noise: list[float]) -> list[float]:
+        """`measure` on plain lists, with the jitter's standard-normal draws given (one per speed).
+
+        The plant draws all of a step's noise in one call and hands the ESC its share; `measure`
+        draws the same numbers from `rng` (a Generator's normals do not depend on how they are
+        batched), so both give identical results for the same stream.
+        """
+        # The encoding is `mjcsd.flight.paper_sensing.esc_reported_speeds`, the one implementation
+        # the compiled flight loop calls too (a plain loop; numba-compiled where numba is present).
+        # Imported here: this module stays free of numba (and the scipy numba imports) until used.
+        from mjcsd.flight.paper_sensing import reported_speeds
+
+        return reported_speeds(rotor_speeds, unit_noise, self.pole_pairs, self.period_jitter_us,
+                               self.quantise).tolist()
+
+CONTROL_RATE_HZ = 250.0  # Section III-B-2: the simulation and controller run at 250 Hz
+
+
+@dataclasses.dataclass(frozen=True)
+class RotorLimits:
+    """Rotor-speed limits [rad/s]; not in the paper, so chosen and justified here.
+
+    The maximum decides the loss-of-control study: with no limit INDI never lost control in
+    exploration.  It is set by thrust, not by motor speed: the paper's kappa is the real craft's
+    effective coefficient, and what a 3-inch motor and prop can deliver is best known as static
+    thrust.  Manufacturers' thrust tables for 3-inch props on 1404..1507 motors at 4S list about
+    350..500 g per motor at full throttle; with four motors on this 433 g craft that is a
+    thrust-to-weight ratio of 3.2..4.6.  `omega_max` = 2200 rad/s (21 krpm) gives
+    T/W = (omega_max / omega_hover)^2 = (2200 / 1104)^2 = 3.97, i.e. 430 g per motor, the
+    middle of that range.  (A motor-speed argument, KV x battery voltage x ~0.7 loaded, would
+    allow 25..35 krpm, which with the paper's kappa would mean T/W 5..10: not a 3-inch craft.)
+    `omega_min` = 300 rad/s (2.9 krpm) is Betaflight's dynamic idle range for small quads
+    (2.5..4 krpm), which keeps the ESC synchronised; it is 7 % of the hover thrust per rotor.
+    """
+
+    omega_min: float = 300.0  # [rad/s] idle speed that keeps the ESC spinning
+    omega_max: float = 2200.0  # [rad/s] full-throttle speed of a 3-inch motor and prop
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.omega_min) and math.isfinite(self.omega_max)):
+            raise ValueError("rotor-speed limits must be finite")
+        if not (0.0 <= self.omega_min < self.omega_max):
+            raise ValueError(
+                f"need 0 <= omega_min < omega_max, got {self.omega_min!r} and {self.omega_max!r}")
+
+    def thrust_to_weight(self, parameters: QuadrotorParameters = QuadrotorParameters()) -> float:
+        """Thrust-to-weight ratio of four healthy rotors at `omega_max`: (omega_max / omega_hover)^2."""
+        return (self.omega_max / parameters.hover_rotor_speed()) ** 2
+
+    def thrust_capacity(self, effectiveness: float,
+                        parameters: QuadrotorParameters = QuadrotorParameters(),
+                        yaw_balanced: bool = True) -> float:
+        """Most thrust, over the weight, with one rotor at lambda = `effectiveness` and no net torque.
+
+        In closed form: with rotor 3 weak, roll and pitch balance give u1 = u4 and u2 = lambda u3
+        (u = omega^2); yaw balance (equal nu) adds u1 = (1 + lambda) u3 / 2, so the thrust is
+        kappa u3 (1 + 3 lambda), at most T/W (1 + 3 lambda) / 4 of the weight; without
+        yaw balance u1 = u3 = u_max and it is T/W (1 + lambda) / 2.  The same for any weak rotor.
+        """
+        if not (math.isfinite(effectiveness) and 0.0 < effectiveness <= 1.0):
+            raise ValueError(f"effectiveness must be in (0, 1], got {effectiveness!r}")
+        share = (1.0 + 3.0 * effectiveness) / 4.0 if yaw_balanced else (1.0 + effectiveness) / 2.0
+        return self.thrust_to_weight(parameters) * share
+
+    @classmethod
+    def from_thrust_to_weight(cls, thrust_to_weight: float, omega_min: float = 300.0,
+                              parameters: QuadrotorParameters = QuadrotorParameters()) -> "RotorLimits":
+        """Limits whose `omega_max` gives the thrust-to-weight ratio `thrust_to_weight`."""
+        if not (math.isfinite(thrust_to_weight) and thrust_to_weight > 0):
+            raise ValueError(f"thrust_to_weight must be positive, got {thrust_to_weight!r}")
+        return cls(omega_min=omega_min,
+                   omega_max=parameters.hover_rotor_speed() * math.sqrt(thrust_to_weight))
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadrotorMeasurement:
+    """What the flight controller sees at one control step (noisy where the paper adds noise).
+
+    Frames: inertial north-east-down (NED), body forward-right-down (FRD).
+    """
+
+    time: float  # [s]
+    position: np.ndarray  # (3,) NED [m]
+    velocity: np.ndarray  # (3,) NED [m/s]
+    rotation: np.ndarray  # (3, 3) body FRD -> NED rotation matrix (the paper's R is its transpose)
+    euler: np.ndarray  # (3,) roll, pitch, yaw (ZYX convention) [rad]
+    body_rates: np.ndarray  # (3,) Omega = p, q, r in FRD [rad/s]
+    rotor_speeds: np.ndarray  # (4,) omega_i as reported by the ESCs [rad/s]
