@@ -15,18 +15,23 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from mjcsd.cli import positive_float, positive_int
 from mjcsd.control import _nmpc_build
-from mjcsd.control._nmpc_reference import ipopt_solve
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
 from mjcsd.systems.cartpole import CartPolePlant
 from mjcsd.parameters.cartpole import CONTROL_HOLD_STEPS, SIMULATION_RATE_HZ, CartPoleParameters
+
+# The IPOPT reference solve lives with the tests (it verifies; the package does not ship it).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from nmpc_reference import ipopt_solve  # noqa: E402
 
 NOMINAL = CartPoleParameters()
 CONDITIONS = [  # (name, parameters, z_0): Table I rows (Section III-A-3 and III-A-4)

@@ -1,6 +1,6 @@
 """Tests of the cart-pole NMPC (`mjcsd.control.nmpc`) against independent references.
 
-References: IPOPT on the same problem (`_nmpc_reference`, its own formulation), and a numpy
+References: IPOPT on the same problem (`tests/nmpc_reference.py`, its own formulation), and a numpy
 implementation of the paper's equations written here (mass matrix solved numerically, RK4 at
 the 100 Hz simulation rate, optional first-order actuator) that serves as the cost evaluator and
 as a MuJoCo-free plant for closed-loop checks.
@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 from mjcsd.control import _nmpc_build
-from mjcsd.control._nmpc_reference import ipopt_solve
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
 from mjcsd.parameters.cartpole import CartPoleParameters, CartPoleSensing
 from cartpole_reference import paper_derivative
+from nmpc_reference import ipopt_solve
 
 NOMINAL = CartPoleParameters()
 

@@ -4,7 +4,7 @@ Written independently of `_nmpc_build`: the paper's equations are kept as the 2x
 system and solved by CasADi's linear solver (not the closed-form inverse), the horizon is built
 as one symbolic expression, and the cost is summed term by term as the paper writes it (with
 the first move's effort, see `NMPCConfig`).  IPOPT from Python takes milliseconds per solve,
-so this is for tests and benchmarks only.
+so this is for tests and benchmarks only (it lives in tests/, outside the installed package).
 """
 
 from __future__ import annotations
