@@ -9,10 +9,12 @@ as a MuJoCo-free plant for closed-loop checks.
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import os
 import pathlib
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
@@ -446,6 +448,42 @@ def test_cache_builds_when_missing_rebuilds_when_stale_or_corrupt(tmp_path, monk
     library = _nmpc_build.load_solver()
     assert corrupt_path.stat().st_size > 1000 and hasattr(library, "mjcsd_nmpc_solve")
     assert not [name for name in os.listdir(tmp_path / "nmpc") if ".tmp" in name]
+
+
+def test_the_driver_is_a_c_file_shipped_as_package_data():
+    driver = importlib.resources.files("mjcsd.control") / "nmpc_driver.c"
+    assert driver.read_text(encoding="utf-8") == _nmpc_build.DRIVER_SOURCE
+    assert "int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)" in _nmpc_build.DRIVER_SOURCE
+    table = tomllib.loads((pathlib.Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    patterns = table["tool"]["setuptools"]["package-data"]["mjcsd.control"]
+    source_folder = pathlib.Path(_nmpc_build.__file__).parent
+    assert source_folder / "nmpc_driver.c" in {path for pattern in patterns
+                                               for path in source_folder.glob(pattern)}
+
+
+def test_the_solver_struct_matches_the_compiled_one_and_takes_every_field_by_name():
+    # The ctypes Structure is read from the driver's field list; the compiled library's own
+    # offsets and size (offsetof/sizeof as the C compiler laid the struct out) agree with it.
+    library = _nmpc_build.load_solver()
+    assert len(_nmpc_build.ARGUMENT_FIELDS) == 26
+    assert library.mjcsd_nmpc_argument_layout().decode() == _nmpc_build._layout()
+    assert [name for name, _ in _nmpc_build.SolveArguments._fields_] == [
+        name for name, _ in _nmpc_build.ARGUMENT_FIELDS]
+    # A call that forgets a field or names one the struct lacks is refused before C runs.
+    with pytest.raises(TypeError, match=r"missing \['info'\], unknown \['infos'\]"):
+        fields = {name: 0 for name, _ in _nmpc_build.ARGUMENT_FIELDS if name != "info"}
+        _nmpc_build.solve(library, **fields, infos=0)
+
+
+def test_a_library_whose_struct_differs_is_refused(tmp_path, monkeypatch):
+    # The C struct changed (np a double) but the Structure was kept: the layouts disagree.
+    monkeypatch.setenv("MJCSD_CACHE", str(tmp_path))
+    widened = _nmpc_build.DRIVER_SOURCE.replace("X(int, np) ", "X(double, np) ", 1)
+    assert widened != _nmpc_build.DRIVER_SOURCE
+    monkeypatch.setattr(_nmpc_build, "DRIVER_SOURCE", widened)
+    monkeypatch.setattr(_nmpc_build, "_loaded", {})
+    with pytest.raises(RuntimeError, match="does not match SolveArguments"):
+        _nmpc_build.load_solver()
 
 
 def test_escape_mechanism_of_the_shifted_single_shooting_start():

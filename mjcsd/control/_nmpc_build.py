@@ -2,22 +2,29 @@
 
 CasADi generates C for one RK4 step of the paper's cart-pole equations (eq. cartpole with the
 destabilising amplifier d, Section III-A) together with its Jacobians by automatic
-differentiation; the hand-written Gauss-Newton driver in `_nmpc_solver_source` is appended and
-the whole file is compiled once with the system C compiler into a shared library.  The library
+differentiation; the hand-written Gauss-Newton driver, the C file `nmpc_driver.c` shipped beside
+this module as package data, is appended and the whole file is compiled once with the system C compiler into a shared library.  The library
 lives in a cache folder outside git (``$MJCSD_CACHE`` or ``~/.cache/mjcsd``), named by a hash of
 everything that goes into it (generated code, driver, compiler and flags), so it is rebuilt
 automatically when missing or stale; builds go to a temporary file that is moved into place
 with `os.replace`, so concurrent processes never see a half-written library.  Without a C
 compiler it raises `RuntimeError` (no slow fallback: sweeps would silently take 20x longer).
+
+A solve is one foreign call, `mjcsd_nmpc_solve(const MjcsdNmpcArguments *)`.  The struct's fields
+are written once, in the driver's `MJCSD_NMPC_ARGUMENTS` list; `SolveArguments` (a
+`ctypes.Structure`) is built from that list as read from the C file, and a loaded library's
+own account of the layout (`mjcsd_nmpc_argument_layout`) must match it before it is used.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
+import importlib.resources
 import os
 import pathlib
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -26,7 +33,7 @@ import threading
 import casadi
 import numpy as np
 
-from mjcsd.control._nmpc_solver_source import DRIVER_SOURCE
+DRIVER_SOURCE = (importlib.resources.files("mjcsd.control") / "nmpc_driver.c").read_text(encoding="utf-8")
 
 STATE_SIZE = 4  # z = [x, xdot, theta, thetadot]
 PARAMETER_NAMES = (
@@ -184,39 +191,77 @@ def compile_library(source: str, target: pathlib.Path) -> None:
                 os.remove(leftover)
 
 
+_C_TYPES = {
+    "int": ctypes.c_int,
+    "double": ctypes.c_double,
+    "const double *": ctypes.POINTER(ctypes.c_double),
+    "double *": ctypes.POINTER(ctypes.c_double),
+}
+
+
+def argument_fields(source: str) -> tuple[tuple[str, str], ...]:
+    """The (name, C type) of each `MjcsdNmpcArguments` field, in order, from the driver's source
+    (its `MJCSD_NMPC_ARGUMENTS` list: one ``X(type, name)`` per field)."""
+    match = re.search(r"^#define MJCSD_NMPC_ARGUMENTS\(X\)((?:.*\\\n)*.*)$", source, re.MULTILINE)
+    if match is None:
+        raise RuntimeError("the NMPC driver source has no MJCSD_NMPC_ARGUMENTS list")
+    body = re.sub(r"/\*.*?\*/", " ", match.group(1))
+    fields = tuple((name, " ".join(kind.split()))
+                   for kind, name in re.findall(r"X\(\s*([^,()]+?)\s*,\s*(\w+)\s*\)", body))
+    unknown = sorted({kind for _, kind in fields} - set(_C_TYPES))
+    if not fields or unknown:
+        raise RuntimeError(f"the NMPC driver's argument list is empty or has unknown types {unknown}")
+    return fields
+
+
+ARGUMENT_FIELDS = argument_fields(DRIVER_SOURCE)
+_ARRAY_FIELDS = frozenset(name for name, kind in ARGUMENT_FIELDS if kind.endswith("*"))
+
+
+class SolveArguments(ctypes.Structure):
+    """The C struct `MjcsdNmpcArguments` (fields and order from the driver's source)."""
+
+    _fields_ = [(name, _C_TYPES[kind]) for name, kind in ARGUMENT_FIELDS]
+
+
+def _layout() -> str:
+    """`SolveArguments`' layout in the format of the C `mjcsd_nmpc_argument_layout`."""
+    lines = [f"{name} {getattr(SolveArguments, name).offset}" for name, _ in ARGUMENT_FIELDS]
+    return "\n".join([*lines, f"size {ctypes.sizeof(SolveArguments)}", ""])
+
+
 def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
-    pointer = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+    layout = library.mjcsd_nmpc_argument_layout
+    layout.restype = ctypes.c_char_p
+    layout.argtypes = []
+    compiled = layout().decode()
+    if compiled != _layout():
+        raise RuntimeError("the compiled NMPC solver's argument struct does not match SolveArguments:\n"
+                           f"library:\n{compiled}python:\n{_layout()}")
     solve = library.mjcsd_nmpc_solve
     solve.restype = ctypes.c_int
-    solve.argtypes = [
-        ctypes.c_int,
-        ctypes.c_int,
-        ctypes.c_int,
-        ctypes.c_double,
-        ctypes.c_int,
-        pointer,
-        pointer,
-        pointer,
-        ctypes.c_double,
-        ctypes.c_double,
-        pointer,
-        ctypes.c_double,
-        pointer,
-        pointer,
-        ctypes.c_int,
-        ctypes.c_int,
-        ctypes.c_int,
-        pointer,
-        ctypes.c_int,
-        ctypes.c_int,
-        ctypes.c_double,
-        ctypes.c_double,
-        pointer,
-        pointer,
-        pointer,
-        pointer,
-    ]
+    solve.argtypes = [ctypes.POINTER(SolveArguments)]
     return library
+
+
+def _array_pointer(name: str, array: np.ndarray):
+    if not (isinstance(array, np.ndarray) and array.dtype == np.float64
+            and array.flags["C_CONTIGUOUS"]):
+        raise TypeError(f"NMPC solver argument {name} must be a C-contiguous float64 array")
+    return array.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def solve(library: ctypes.CDLL, **arguments) -> int:
+    """One call of `mjcsd_nmpc_solve` with the struct's fields by name (arrays: C-contiguous
+    float64 numpy arrays, written in place for the outputs); returns the status code."""
+    names = {name for name, _ in ARGUMENT_FIELDS}
+    if set(arguments) != names:
+        missing, extra = sorted(names - set(arguments)), sorted(set(arguments) - names)
+        raise TypeError(f"NMPC solver arguments: missing {missing}, unknown {extra}")
+    # The pointers keep their arrays alive (numpy's data_as holds a reference) for the call.
+    values = {name: _array_pointer(name, value) if name in _ARRAY_FIELDS else value
+              for name, value in arguments.items()}
+    return library.mjcsd_nmpc_solve(ctypes.byref(SolveArguments(**values)))
 
 
 def load_solver(rebuild: bool = False) -> ctypes.CDLL:

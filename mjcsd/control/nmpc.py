@@ -4,7 +4,7 @@
 prediction horizon of N_p = 40 samples with N_c = 10 free moves (the last one held to the end of
 the horizon), on an internal model that is the paper's equations of motion integrated with RK4
 (matching the plant's M and d, blind to the actuator lag and the noise).  The problem is solved
-to convergence by a compiled Gauss-Newton method (`_nmpc_build`, `_nmpc_solver_source`); a
+to convergence by a compiled Gauss-Newton method (`_nmpc_build`, `nmpc_driver.c`); a
 reference IPOPT formulation lives in the tests (`tests/nmpc_reference.py`) for verification.  The choices the paper
 leaves open (initial guess, single or multiple shooting, the state order of the Q and P
 diagonals, whether u_0 is penalised) are options of `NMPCConfig`, and `describe()` returns all
@@ -290,33 +290,34 @@ class CartPoleNMPC:
         states = np.empty((config.prediction_horizon + 1, 4))
         nodes = np.empty((config.prediction_horizon + 1, 4))
         info = np.empty(len(_nmpc_build.INFO_FIELDS))
-        self._library.mjcsd_nmpc_solve(
-            config.prediction_horizon,
-            config.control_horizon,
-            config.integration_substeps,
-            config.control_dt,
-            int(config.first_move_penalised),
-            self._parameter_vector,
-            self._q,
-            self._p,
-            config.effort_weight,
-            config.rate_weight,
-            state,
-            float(previous_command),
-            reference_array,
-            initial_moves,
-            int(config.initial_guess == "robust"),
-            int(config.transcription == "multiple_shooting"),
-            config.secant_from_iteration if config.hessian == "structured_secant" else 0,
-            initial_nodes,
-            int(have_nodes),
-            config.max_iterations,
-            config.step_tolerance,
-            config.decrease_tolerance,
-            moves,
-            states,
-            nodes,
-            info,
+        _nmpc_build.solve(
+            self._library,
+            np=config.prediction_horizon,
+            nc=config.control_horizon,
+            substeps=config.integration_substeps,
+            dt=config.control_dt,
+            first_move_penalised=int(config.first_move_penalised),
+            params=self._parameter_vector,
+            q=self._q,
+            p=self._p,
+            r=config.effort_weight,
+            s=config.rate_weight,
+            z0=state,
+            u_prev=float(previous_command),
+            ref=reference_array,
+            u_init=initial_moves,
+            robust=int(config.initial_guess == "robust"),
+            multiple_shooting=int(config.transcription == "multiple_shooting"),
+            secant_from=config.secant_from_iteration if config.hessian == "structured_secant" else 0,
+            nodes_init=initial_nodes,
+            have_nodes=int(have_nodes),
+            max_iterations=config.max_iterations,
+            step_tol=config.step_tolerance,
+            decrease_tol=config.decrease_tolerance,
+            u_out=moves,
+            states_out=states,
+            nodes_out=nodes,
+            info=info,
         )
         held = np.minimum(np.arange(config.prediction_horizon), config.control_horizon - 1)
         fields = dict(zip(_nmpc_build.INFO_FIELDS, info))
