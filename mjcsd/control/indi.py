@@ -64,6 +64,8 @@ import operator
 
 import numpy as np
 
+from mjcsd.maths.biquad import BiquadBank, butterworth_bilinear
+from mjcsd.maths.rotations import quaternion_from_rotation
 from mjcsd.parameters.quadrotor import (CONTROL_RATE_HZ, QuadrotorMeasurement,
                                                 QuadrotorParameters, RotorLimits)
 
@@ -118,73 +120,20 @@ class INDIConfig:
 def butterworth_lowpass(cutoff_hz: float, sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     """Second-order Butterworth low-pass (b, a), bilinear transform with pre-warping.
 
-    The same design as `scipy.signal.butter(2, cutoff_hz, fs=sample_rate_hz)`; written out so the
-    controller needs no scipy.
+    The same design as `scipy.signal.butter(2, cutoff_hz, fs=sample_rate_hz)`, computed by
+    `mjcsd.maths.biquad.butterworth_bilinear` (so the controller needs no scipy).
     """
     if not (0.0 < cutoff_hz < 0.5 * sample_rate_hz):
         raise ValueError(f"filter cutoff {cutoff_hz!r} Hz must lie in (0, Nyquist = "
                          f"{0.5 * sample_rate_hz} Hz)")
-    k = math.tan(math.pi * cutoff_hz / sample_rate_hz)
-    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
-    b0 = k * k * norm
-    return (np.array([b0, 2.0 * b0, b0]),
-            np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm]))
+    b0, b1, b2, a1, a2 = butterworth_bilinear(cutoff_hz, sample_rate_hz)
+    return np.array([b0, b1, b2]), np.array([1.0, a1, a2])
 
 
-class _Biquad:
-    """Second-order IIR filters (transposed direct form II) on `channels` channels of Python floats,
-    all with the same coefficients (b, a) of unit DC gain.
-
-    The controller filters 14 numbers per step: as plain floats in a loop this is faster than
-    numpy's elementwise calls on arrays that small, and each operation is the one numpy did per
-    element, so the results are the same to the bit.
-    """
-
-    def __init__(self, b, a, channels: int) -> None:
-        self.b0, self.b1, self.b2 = (float(v) for v in b)
-        self.a1, self.a2 = float(a[1]), float(a[2])
-        self.s1 = [0.0] * channels
-        self.s2 = [0.0] * channels
-
-    def settle(self, x: list[float]) -> None:
-        """Put the filter in steady state at a constant input x (output x)."""
-        b1, b2, a1, a2 = self.b1, self.b2, self.a1, self.a2
-        self.s2 = [(b2 - a2) * v for v in x]
-        self.s1 = [(b1 - a1) * v + s2 for v, s2 in zip(x, self.s2)]
-
-    def __call__(self, x: list[float]) -> list[float]:
-        b0, b1, b2, a1, a2 = self.b0, self.b1, self.b2, self.a1, self.a2
-        s1, s2 = self.s1, self.s2
-        out = []
-        for i, v in enumerate(x):
-            y = b0 * v + s1[i]
-            s1[i] = b1 * v - a1 * y + s2[i]
-            s2[i] = b2 * v - a2 * y
-            out.append(y)
-        return out
-
-
-def _quaternion_of_rotation(m: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method), w >= 0."""
-    m00, m01, m02 = m[0]
-    m10, m11, m12 = m[1]
-    m20, m21, m22 = m[2]
-    trace = m00 + m11 + m22
-    if trace > 0.0:
-        s = 2.0 * math.sqrt(1.0 + trace)
-        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
-    elif m00 > m11 and m00 > m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
-    elif m11 > m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    return w, x, y, z
+def _Biquad(b, a, channels: int) -> BiquadBank:
+    """The controller's filter bank from (b, a) arrays: a `mjcsd.maths.biquad.BiquadBank`.
+    (Kept under this name for tests/test_flight_regression.py, which imports it.)"""
+    return BiquadBank((b[0], b[1], b[2], a[1], a[2]), channels)
 
 
 def tilt_prioritised_error(rotation: np.ndarray, desired_rotation: np.ndarray
@@ -195,7 +144,7 @@ def tilt_prioritised_error(rotation: np.ndarray, desired_rotation: np.ndarray
     body z axis onto the desired one, and e_z = 2 sin(yaw error / 2) of the remaining rotation
     about the (then aligned) body z axis.  For small errors these are the error angles [rad].
     """
-    w, x, y, z = _quaternion_of_rotation((rotation.T @ desired_rotation).tolist())
+    w, x, y, z = quaternion_from_rotation((rotation.T @ desired_rotation).tolist())
     norm = math.sqrt(w * w + z * z)
     if norm < 1e-9:  # tilt error of 180 deg: any axis in the body plane will do
         return 2.0, 0.0, 0.0

@@ -45,6 +45,16 @@ the stored Betaflight version predates PT2/PT3, which are read from Indiflight's
   transform pre-warped at the natural frequency, so the digital response equals the analogue
   one exactly at wn (tested against ``scipy.signal.bilinear`` of the pre-warped prototype).
 
+- `butterworth_bilinear`: the 2nd-order Butterworth low-pass by the bilinear transform with
+  the cut-off pre-warped, k = tan(pi f / fs) (the textbook form, the same filter as
+  `biquad_lowpass` at Q = 1/sqrt(2) and ``scipy.signal.butter(2, f, fs=fs)``, in other
+  floating-point operations).  It is the paper chain's filter: the INDI controller's angular
+  acceleration and specific force filters and the quadrotor plant's `GyroFilter`.
+  `BiquadBank` runs one such section on a few channels of Python floats (the Python reference
+  plant and controller); the compiled kernels carry the same operations in the same order.
+  Both live in `mjcsd.maths.biquad` (no numba, which imports scipy: the controller imports
+  them) and are re-exported here.
+
 Betaflight computes sin/cos with polynomial approximations (``sin_approx``) in float32; here they
 are exact float64, a relative difference of about 1e-6 in the coefficients.
 """
@@ -55,6 +65,8 @@ import math
 
 import numba
 import numpy as np
+
+from mjcsd.maths.biquad import BiquadBank, butterworth_bilinear  # noqa: F401  (re-exported)
 
 BUTTERWORTH_Q = 1.0 / math.sqrt(2.0)  # Q of a 2nd-order Butterworth section (filter.c BIQUAD_Q)
 

@@ -50,6 +50,13 @@ import mujoco
 import numpy as np
 
 from mjcsd.assets import model_path
+from mjcsd.maths.biquad import BiquadBank, butterworth_bilinear
+# Rotations and the frame flip S live in mjcsd.maths.rotations (the controller uses them too);
+# euler_from_rotation and rotation_from_euler are re-exported here, where they have always been.
+from mjcsd.maths.rotations import FLIP as _FLIP  # S = diag(1, -1, -1): MuJoCo (z-up) <-> NED / FRD
+from mjcsd.maths.rotations import (euler_from_quaternion, euler_from_rotation, flip_frame,  # noqa: F401
+                                   flipped_quaternion, rotation_entries, rotation_from_euler,
+                                   rotation_from_quaternion)
 from mjcsd.parameters.quadrotor import (
     CONTROL_RATE_HZ,
     ROTOR_YAW_SIGN,
@@ -86,8 +93,6 @@ WIDE_CAMERA = "wide"
 # revolution: 4 kHz.
 PHYSICS_RATE_HZ = 250.0
 PHYSICS_RATE_WITH_VIBRATION_HZ = 4000.0
-
-_FLIP = np.array([1.0, -1.0, -1.0])  # S = diag(1, -1, -1): MuJoCo (z-up) <-> NED / FRD
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,10 +166,7 @@ class GyroFilter:
         if not (math.isfinite(sample_rate_hz) and self.cutoff_hz < sample_rate_hz / 2.0):
             raise ValueError(
                 f"cutoff_hz {self.cutoff_hz!r} must be below the Nyquist rate of {sample_rate_hz!r} Hz sampling")
-        k = math.tan(math.pi * self.cutoff_hz / sample_rate_hz)  # pre-warped analogue cut-off
-        norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
-        b0 = k * k * norm
-        return b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm
+        return butterworth_bilinear(self.cutoff_hz, sample_rate_hz)
 
     def gain(self, frequency_hz, sample_rate_hz: float) -> np.ndarray:
         """|H| of the discrete filter at `frequency_hz` (array-like) when run at `sample_rate_hz`."""
@@ -179,19 +181,12 @@ def ned_to_world(points) -> np.ndarray:
     The map is S = diag(1, -1, -1) (a half turn about north); both frames share the origin, so
     it holds for positions, velocities and forces alike.  Returns a new float array.
     """
-    return _flip_points(points, "points")
+    return flip_frame(points, "points")
 
 
 def world_to_ned(points) -> np.ndarray:
     """MuJoCo world coordinates (x north, y west, z up) (shape (..., 3)) -> NED; the inverse of `ned_to_world`."""
-    return _flip_points(points, "points")
-
-
-def _flip_points(points, name: str) -> np.ndarray:
-    array = np.asarray(points, dtype=float)
-    if array.ndim == 0 or array.shape[-1] != 3:
-        raise ValueError(f"{name} must have a last axis of length 3, got shape {array.shape}")
-    return array * _FLIP
+    return flip_frame(points, "points")
 
 
 def loss_of_effectiveness_vector(loss: float, rotor: int) -> tuple[float, float, float, float]:
@@ -203,47 +198,6 @@ def loss_of_effectiveness_vector(loss: float, rotor: int) -> tuple[float, float,
     lambdas = [1.0, 1.0, 1.0, 1.0]
     lambdas[rotor - 1] = 1.0 - loss
     return tuple(lambdas)
-
-
-def euler_from_rotation(rotation: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (roll, pitch, yaw) [rad] of a body -> inertial rotation matrix."""
-    roll = math.atan2(rotation[2, 1], rotation[2, 2])
-    pitch = -math.asin(min(1.0, max(-1.0, rotation[2, 0])))
-    yaw = math.atan2(rotation[1, 0], rotation[0, 0])
-    return np.array([roll, pitch, yaw])
-
-
-def rotation_from_euler(euler: np.ndarray) -> np.ndarray:
-    """Body -> inertial rotation matrix of ZYX Euler angles (roll, pitch, yaw) [rad]."""
-    roll, pitch, yaw = euler
-    return np.array(_rotation_entries(float(roll), float(pitch), float(yaw))).reshape(3, 3)
-
-
-def _rotation_entries(roll: float, pitch: float, yaw: float) -> list[float]:
-    """`rotation_from_euler` row by row as a list of nine Python floats."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return [  # the ZYX product Rz(yaw) Ry(pitch) Rx(roll)
-        cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
-        sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
-        -sp, cp * sr, cp * cr,
-    ]
-
-
-def _ned_quaternion(qpos: list[float]) -> tuple[float, float, float, float]:
-    """Unit quaternion (w, x, y, z) body FRD -> NED from MuJoCo's free-joint qpos (a list)."""
-    w, x, y, z = qpos[3], qpos[4], -qpos[5], -qpos[6]  # S q S: y and z flip
-    norm = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-    return w * norm, x * norm, y * norm, z * norm
-
-
-def _euler_from_quaternion(w: float, x: float, y: float, z: float) -> list[float]:
-    """ZYX Euler angles (roll, pitch, yaw) [rad] of a unit quaternion, on Python floats."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return [roll, pitch, yaw]
 
 
 def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
@@ -371,6 +325,8 @@ class QuadrotorPlant:
         self._gyro_filter = gyro_filter
         # (b0, b1, b2, a1, a2) at the physics rate; raises if the cut-off is past its Nyquist rate.
         self._filter_coefficients = None if gyro_filter is None else gyro_filter.coefficients(self.physics_rate_hz)
+        self._filter_bank = None if gyro_filter is None else BiquadBank(
+            self._filter_coefficients, channels=6 if gyro_filter.filter_velocity else 3)
 
         self.model = load_model(parameters, self.physics_rate_hz,
                                 damage_actuators=() if vibration is None else (vibration.rotor,))
@@ -549,12 +505,7 @@ class QuadrotorPlant:
     @property
     def rotation(self) -> np.ndarray:
         """Rotation matrix body FRD -> NED (the paper's R is its transpose)."""
-        w, x, y, z = _ned_quaternion(self._qpos.tolist())
-        return np.array([  # the rotation matrix of a unit quaternion
-            1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
-            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
-            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
-        ]).reshape(3, 3)
+        return rotation_from_quaternion(*flipped_quaternion(*self._qpos.tolist()[3:7]))
 
     @property
     def quaternion(self) -> np.ndarray:
@@ -565,7 +516,7 @@ class QuadrotorPlant:
     @property
     def euler(self) -> np.ndarray:
         """Roll, pitch, yaw (ZYX) [rad] of the FRD body in NED."""
-        return np.array(_euler_from_quaternion(*_ned_quaternion(self._qpos.tolist())))
+        return np.array(euler_from_quaternion(*flipped_quaternion(*self._qpos.tolist()[3:7])))
 
     @property
     def body_rates(self) -> np.ndarray:
@@ -635,29 +586,19 @@ class QuadrotorPlant:
 
     def _reset_filter(self) -> None:
         """Start the filter in its steady state for the present rates (no start-up transient)."""
-        _, b1, b2, a1, a2 = self._filter_coefficients
         x = self._filter_input()
         # Direct form II transposed at rest with input = output = x (unit DC gain).
-        self._filter_state = [[(b1 - a1 + b2 - a2) * v for v in x], [(b2 - a2) * v for v in x]]
+        self._filter_bank.settle_summed(x)
         self._filter_output = x
 
     def _step_filtered(self, forces: np.ndarray | None) -> None:
         """One period substep by substep, filtering the sampled rates after each substep."""
-        model, data = self.model, self.data
-        b0, b1, b2, a1, a2 = self._filter_coefficients
-        state1, state2 = self._filter_state
-        output = self._filter_output
-        channels = range(len(output))
+        model, data, bank = self.model, self.data, self._filter_bank
         for k in range(self.substeps):
             if forces is not None:
                 self._imbalance_ctrl[0], self._imbalance_ctrl[1] = forces[k]
             mujoco.mj_step(model, data)
-            x = self._filter_input()
-            for i in channels:  # direct form II transposed, per channel
-                y = b0 * x[i] + state1[i]
-                state1[i] = b1 * x[i] - a1 * y + state2[i]
-                state2[i] = b2 * x[i] - a2 * y
-                output[i] = y
+            self._filter_output = bank(self._filter_input())  # direct form II transposed, per channel
 
     def _measure(self) -> None:
         """Draw this step's measurement and cache the true state for `log_row`.
@@ -671,7 +612,7 @@ class QuadrotorPlant:
         north, west, up = qpos[0:3]
         vn, vw, vu = qvel[0:3]
         p, q, r = qvel[3], -qvel[4], -qvel[5]
-        roll, pitch, yaw = _euler_from_quaternion(*_ned_quaternion(qpos))
+        roll, pitch, yaw = euler_from_quaternion(*flipped_quaternion(*qpos[3:7]))
         self._true_state = (north, -west, -up, vn, -vw, -vu, roll, pitch, yaw, p, q, r)
         # What the controller's sensors give before the noise: point samples, or filtered ones.
         measured_velocity = (vn, -vw, -vu)
@@ -697,7 +638,7 @@ class QuadrotorPlant:
                            vn + sv * noise[3], ve + sv * noise[4], vd + sv * noise[5],
                            roll, pitch, yaw,
                            p + sr * noise[9], q + sr * noise[10], r + sr * noise[11],
-                           *rotor_speeds, *_rotation_entries(roll, pitch, yaw)])
+                           *rotor_speeds, *rotation_entries(roll, pitch, yaw)])
         self._measurement = QuadrotorMeasurement(
             time=self.time, position=values[0:3], velocity=values[3:6], euler=values[6:9],
             body_rates=values[9:12], rotor_speeds=values[12:16], rotation=values[16:25].reshape(3, 3))
