@@ -38,7 +38,10 @@ jitter, quantised to the protocol's 9-bit mantissa / 3-bit exponent (about 2.7 r
 hover).  The true state is never noisy; `log_row` records both.  Optionally (`GyroFilter`, not
 in the paper) the body rates are sampled at the physics rate and low-pass filtered before the
 control-rate sample, as a flight controller's gyro path does, so that blade vibration above
-125 Hz is attenuated instead of aliasing into the controller.
+125 Hz is attenuated instead of aliasing into the controller.  Sensing is not physics: these
+are stages of a measurement chain (`mjcsd.systems.quadrotor_sensing`) the plant is given (or
+builds from its `sensing`, `rotor_speed_noise` and `gyro_filter` options) and runs in order,
+without knowing any of them by name.
 """
 
 from __future__ import annotations
@@ -50,7 +53,6 @@ import mujoco
 import numpy as np
 
 from mjcsd.assets import model_path
-from mjcsd.maths.biquad import BiquadBank, butterworth_bilinear
 # Rotations and the frame flip S live in mjcsd.maths.rotations (the controller uses them too);
 # euler_from_rotation and rotation_from_euler are re-exported here, where they have always been.
 from mjcsd.maths.rotations import FLIP as _FLIP  # S = diag(1, -1, -1): MuJoCo (z-up) <-> NED / FRD
@@ -66,6 +68,9 @@ from mjcsd.parameters.quadrotor import (
     QuadrotorSensing,
     RotorLimits,
 )
+# The measurement chain's stages; GyroFilter is re-exported here, where it has always been.
+from mjcsd.systems.quadrotor_sensing import (EscTelemetryStage, GyroFilter, MeasurementStage,  # noqa: F401
+                                             paper_chain)
 
 SCENE_PATH = model_path("quadrotor")
 
@@ -129,50 +134,6 @@ class BladeImbalance:
     def force_amplitude(self, rotor_speed: float) -> float:
         """|F| = m_u r_u omega^2 [N] at rotor speed `rotor_speed` [rad/s]."""
         return self.imbalance * rotor_speed ** 2
-
-
-@dataclasses.dataclass(frozen=True)
-class GyroFilter:
-    """Low-pass filter on the body rates, run at the physics rate before the control-rate sample.
-
-    Not in the paper (its model point-samples the state at 250 Hz).  A real flight controller
-    samples its gyro at kHz rates and low-pass filters it before the control loop uses it
-    (Betaflight and Indiflight: a gyro low-pass plus RPM-tracking notch filters), so that a
-    propeller's vibration above the control loop's Nyquist rate (a 3-inch rotor turns at
-    ~176 Hz at hover; the loop's Nyquist rate is 125 Hz) is attenuated instead of aliasing
-    into the controller (176 Hz shows up at 250 - 176 = 74 Hz).  This is a second-order
-    Butterworth low-pass with cut-off `cutoff_hz` (default 100 Hz: Betaflight's default gyro
-    low-pass 1 is a first-order 250 Hz filter on 5-inch craft; 100 Hz is a choice for a loop
-    that samples at 250 Hz, not a measured value), discretised with the bilinear transform
-    with the cut-off pre-warped (what `scipy.signal.butter(2, cutoff_hz, fs=rate)` gives).
-    At 175.7 Hz, sampled at 4 kHz, it passes 31 % of the amplitude (-10 dB); at low frequency
-    it delays the signal by its group delay sqrt(2) / (2 pi cutoff_hz) (2.25 ms at 100 Hz).
-    No notch filter is modelled.
-
-    `filter_velocity` also filters the NED velocity handed to the controller (in Indiflight the
-    velocity comes from an estimator fed by the same filtered IMU); attitude and position stay
-    point samples.  The paper's white noise is added after the filter, at the control rate.
-    """
-
-    cutoff_hz: float = 100.0  # f_c [Hz], the -3 dB frequency
-    filter_velocity: bool = False
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.cutoff_hz) and self.cutoff_hz > 0):
-            raise ValueError(f"cutoff_hz must be a positive number of Hz, got {self.cutoff_hz!r}")
-
-    def coefficients(self, sample_rate_hz: float) -> tuple[float, float, float, float, float]:
-        """(b0, b1, b2, a1, a2) of H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2)."""
-        if not (math.isfinite(sample_rate_hz) and self.cutoff_hz < sample_rate_hz / 2.0):
-            raise ValueError(
-                f"cutoff_hz {self.cutoff_hz!r} must be below the Nyquist rate of {sample_rate_hz!r} Hz sampling")
-        return butterworth_bilinear(self.cutoff_hz, sample_rate_hz)
-
-    def gain(self, frequency_hz, sample_rate_hz: float) -> np.ndarray:
-        """|H| of the discrete filter at `frequency_hz` (array-like) when run at `sample_rate_hz`."""
-        b0, b1, b2, a1, a2 = self.coefficients(sample_rate_hz)
-        z = np.exp(-2j * np.pi * np.asarray(frequency_hz, dtype=float) / sample_rate_hz)  # z^-1
-        return np.abs((b0 + b1 * z + b2 * z * z) / (1.0 + a1 * z + a2 * z * z))
 
 
 def ned_to_world(points) -> np.ndarray:
@@ -288,6 +249,14 @@ class QuadrotorPlant:
         with or without vibration.  The true state (and `log_row`'s) is never filtered;
         `log_row` adds the filter's outputs as ``body_rates_filtered`` (and
         ``velocity_filtered_ned``).  It does not change the physics.
+    measurement : the measurement chain as stages (`mjcsd.systems.quadrotor_sensing`), in
+        place of `sensing`, `rotor_speed_noise` and `gyro_filter` (which then must be left at
+        their defaults or None); None (default): `paper_chain` of those three.  A stage that
+        samples at the physics rate sets the default physics rate as `gyro_filter` does, and
+        must have been built for the plant's physics rate.
+
+    The plant knows no stage by name: it builds the true state's reading, draws the step's
+    noise once and hands both to its stages in order (`mjcsd.systems.quadrotor_sensing`).
     """
 
     control_dt: float = 1.0 / CONTROL_RATE_HZ
@@ -300,33 +269,44 @@ class QuadrotorPlant:
                  vibration: BladeImbalance | None = None,
                  physics_rate_hz: float | None = None,
                  rotor_speed_noise: EscTelemetry | None = EscTelemetry(),
-                 gyro_filter: GyroFilter | None = None) -> None:
+                 gyro_filter: GyroFilter | None = None,
+                 measurement=None) -> None:
         lambdas = np.asarray(loss_of_effectiveness, dtype=float)
         if lambdas.shape != (4,) or not np.all((lambdas > 0) & (lambdas <= 1)):
             raise ValueError(f"loss_of_effectiveness must be four numbers in (0, 1], got {loss_of_effectiveness!r}")
         if not (math.isfinite(fault_start_s) and fault_start_s >= 0):
             raise ValueError(f"fault_start_s must be >= 0, got {fault_start_s!r}")
+        if measurement is not None:
+            measurement = tuple(measurement)
+            if not all(isinstance(stage, MeasurementStage) for stage in measurement):
+                raise ValueError("measurement must be a sequence of measurement stages")
+            if gyro_filter is not None or sensing != QuadrotorSensing() or rotor_speed_noise not in (None, EscTelemetry()):
+                raise ValueError("give either measurement stages or sensing/rotor_speed_noise/gyro_filter, not both")
+        samples_substeps = (gyro_filter is not None if measurement is None
+                            else any(stage.substep_sampling for stage in measurement))
         if physics_rate_hz is None:
-            physics_rate_hz = (PHYSICS_RATE_HZ if vibration is None and gyro_filter is None
+            physics_rate_hz = (PHYSICS_RATE_HZ if vibration is None and not samples_substeps
                                else PHYSICS_RATE_WITH_VIBRATION_HZ)
         substeps = physics_rate_hz / CONTROL_RATE_HZ
         if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
             raise ValueError(
                 f"physics_rate_hz must be a multiple of the {CONTROL_RATE_HZ:g} Hz control rate, got {physics_rate_hz!r}")
         self.parameters = parameters
-        self.sensing = sensing
         self.rotor_limits = rotor_limits
         self.loss_of_effectiveness = lambdas
         self.fault_start_s = float(fault_start_s)
         self.vibration = vibration
-        self.rotor_speed_noise = rotor_speed_noise
         self.physics_rate_hz = float(physics_rate_hz)
         self.substeps = int(round(substeps))
-        self._gyro_filter = gyro_filter
-        # (b0, b1, b2, a1, a2) at the physics rate; raises if the cut-off is past its Nyquist rate.
-        self._filter_coefficients = None if gyro_filter is None else gyro_filter.coefficients(self.physics_rate_hz)
-        self._filter_bank = None if gyro_filter is None else BiquadBank(
-            self._filter_coefficients, channels=6 if gyro_filter.filter_velocity else 3)
+        if measurement is None:
+            # Raises if a gyro filter's cut-off is past the physics rate's Nyquist rate.
+            measurement = paper_chain(sensing, rotor_speed_noise, gyro_filter, self.physics_rate_hz)
+        for stage in measurement:
+            rate = getattr(stage, "physics_rate_hz", None)
+            if stage.substep_sampling and rate is not None and rate != self.physics_rate_hz:
+                raise ValueError(f"a measurement stage built for {rate!r} Hz cannot sample a "
+                                 f"{self.physics_rate_hz!r} Hz physics")
+        self.measurement = measurement
 
         self.model = load_model(parameters, self.physics_rate_hz,
                                 damage_actuators=() if vibration is None else (vibration.rotor,))
@@ -372,9 +352,30 @@ class QuadrotorPlant:
         self.reset(self._rng)
 
     @property
+    def measurement(self) -> tuple[MeasurementStage, ...]:
+        """The measurement chain's stages, in order (`mjcsd.systems.quadrotor_sensing`)."""
+        return self._stages
+
+    @measurement.setter
+    def measurement(self, stages) -> None:
+        self._stages = tuple(stages)
+        self._substep_stages = tuple(stage for stage in self._stages if stage.substep_sampling)
+        # One standard-normal draw per step for the whole chain (each stage's share in order).
+        self._noise_size = sum(stage.noise_size for stage in self._stages)
+
+    def _stage_attribute(self, name: str):
+        """`name` of the first stage that has it (e.g. a WhiteNoiseStage's `sensing`), else None."""
+        return next((getattr(stage, name) for stage in self._stages if hasattr(stage, name)), None)
+
+    @property
+    def sensing(self) -> QuadrotorSensing | None:
+        """The white-noise stage's `QuadrotorSensing` (None: no such stage)."""
+        return self._stage_attribute("sensing")
+
+    @property
     def gyro_filter(self) -> GyroFilter | None:
-        """The gyro low-pass filter, fixed at construction (it sets the physics rate); None: off."""
-        return self._gyro_filter
+        """The gyro low-pass stage's filter, fixed at construction (it sets the physics rate); None: off."""
+        return self._stage_attribute("gyro_filter")
 
     @property
     def rotor_limits(self) -> RotorLimits | None:
@@ -387,15 +388,16 @@ class QuadrotorPlant:
 
     @property
     def rotor_speed_noise(self) -> EscTelemetry | None:
-        """The ESC telemetry model of the rotor-speed measurement; None: exact speeds."""
-        return self._rotor_speed_noise
+        """The ESC telemetry stage's model of the rotor-speed measurement; None: exact speeds."""
+        return self._stage_attribute("telemetry")
 
     @rotor_speed_noise.setter
     def rotor_speed_noise(self, telemetry: EscTelemetry | None) -> None:
-        self._rotor_speed_noise = telemetry
-        # One standard-normal draw per step: position, velocity, Euler angles, body rates
-        # (3 each), then the ESC's period jitter (one per rotor).
-        self._noise_size = 12 if telemetry is None else 16
+        """Replace (or, with None, remove) the ESC telemetry stage; a new one goes last."""
+        stages = [stage for stage in self._stages if not isinstance(stage, EscTelemetryStage)]
+        if telemetry is not None:
+            stages.append(EscTelemetryStage(telemetry))
+        self.measurement = stages
 
     # ----------------------------------------------------------------- episode interface
 
@@ -415,8 +417,9 @@ class QuadrotorPlant:
         self._fault_active = None
         self._apply_fault(self.fault_start_s <= 0.0)
         mujoco.mj_forward(self.model, self.data)
-        if self.gyro_filter is not None:
-            self._reset_filter()
+        qvel = self._qvel.tolist()
+        for stage in self._stages:
+            stage.reset(qvel)
         self._measure()
 
     def observe(self) -> QuadrotorMeasurement:
@@ -444,8 +447,8 @@ class QuadrotorPlant:
         self._act_cross[:] = 2.0 * command * offset
         self._act_square[:] = offset * offset
         vibrating = self.vibration is not None and self._fault_active
-        if self.gyro_filter is not None:
-            self._step_filtered(self._imbalance_forces(command, offset) if vibrating else None)
+        if self._substep_stages:
+            self._step_sampled(self._imbalance_forces(command, offset) if vibrating else None)
         elif vibrating:
             self._step_with_imbalance(command, offset)
         else:
@@ -474,11 +477,8 @@ class QuadrotorPlant:
             "rotor_angles": self._rotor_angles.copy(),
             "qpos": self._qpos.copy(),
         }
-        if self.gyro_filter is not None:
-            filtered = np.array(self._filter_output)
-            row["body_rates_filtered"] = filtered[0:3]
-            if self.gyro_filter.filter_velocity:
-                row["velocity_filtered_ned"] = filtered[3:6]
+        for stage in self._stages:
+            row.update(stage.log_row())
         return row
 
     def monitored(self) -> np.ndarray:
@@ -577,68 +577,42 @@ class QuadrotorPlant:
         amplitude = self.vibration.imbalance * omega_mid ** 2 * np.sinc(half_turn / np.pi)
         return list(zip((amplitude * np.cos(phi_mid)).tolist(), (amplitude * np.sin(phi_mid)).tolist()))
 
-    def _filter_input(self) -> list[float]:
-        """What the filter sees: FRD body rates, then (if filtered) the NED velocity."""
-        qvel = self._qvel.tolist()
-        if self.gyro_filter.filter_velocity:
-            return [qvel[3], -qvel[4], -qvel[5], qvel[0], -qvel[1], -qvel[2]]
-        return [qvel[3], -qvel[4], -qvel[5]]
-
-    def _reset_filter(self) -> None:
-        """Start the filter in its steady state for the present rates (no start-up transient)."""
-        x = self._filter_input()
-        # Direct form II transposed at rest with input = output = x (unit DC gain).
-        self._filter_bank.settle_summed(x)
-        self._filter_output = x
-
-    def _step_filtered(self, forces: np.ndarray | None) -> None:
-        """One period substep by substep, filtering the sampled rates after each substep."""
-        model, data, bank = self.model, self.data, self._filter_bank
+    def _step_sampled(self, forces: np.ndarray | None) -> None:
+        """One period substep by substep, feeding the physics-rate stages after each substep."""
+        model, data, stages = self.model, self.data, self._substep_stages
         for k in range(self.substeps):
             if forces is not None:
                 self._imbalance_ctrl[0], self._imbalance_ctrl[1] = forces[k]
             mujoco.mj_step(model, data)
-            self._filter_output = bank(self._filter_input())  # direct form II transposed, per channel
+            qvel = self._qvel.tolist()
+            for stage in stages:
+                stage.sample(qvel)
 
     def _measure(self) -> None:
-        """Draw this step's measurement and cache the true state for `log_row`.
+        """Run the measurement chain on this step's true state; cache the true state for `log_row`.
 
         Written on Python floats: the ~30 tiny numpy operations it replaces cost more than the
         physics step itself.
         """
-        sensing = self.sensing
         qpos = self._qpos.tolist()
         qvel = self._qvel.tolist()
         north, west, up = qpos[0:3]
         vn, vw, vu = qvel[0:3]
-        p, q, r = qvel[3], -qvel[4], -qvel[5]
         roll, pitch, yaw = euler_from_quaternion(*flipped_quaternion(*qpos[3:7]))
-        self._true_state = (north, -west, -up, vn, -vw, -vu, roll, pitch, yaw, p, q, r)
-        # What the controller's sensors give before the noise: point samples, or filtered ones.
-        measured_velocity = (vn, -vw, -vu)
-        if self.gyro_filter is not None:
-            filtered = self._filter_output
-            p, q, r = filtered[0:3]
-            if self.gyro_filter.filter_velocity:
-                measured_velocity = filtered[3:6]
-
-        # The whole step's noise in one draw (see `_noise_size`); a Generator's normals do not
+        # The reading (`quadrotor_sensing.READING_FIELDS`): true state, then the true rotor speeds.
+        reading = [north, -west, -up, vn, -vw, -vu, roll, pitch, yaw, qvel[3], -qvel[4], -qvel[5],
+                   *self._rotor_speeds.tolist()]
+        self._true_state = tuple(reading[0:12])
+        # The whole step's noise in one draw (see `measurement`); a Generator's normals do not
         # depend on how they are batched, so this is the stream of separate draws.
         noise = self._rng.standard_normal(self._noise_size).tolist()
-        sp, sv, sa, sr = (sensing.sigma_position, sensing.sigma_velocity,
-                          sensing.sigma_attitude, sensing.sigma_rate)
-        roll, pitch = roll + sa * noise[6], pitch + sa * noise[7]
-        yaw = (yaw + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
-        rotor_speeds = self._rotor_speeds
-        if self._rotor_speed_noise is not None:
-            rotor_speeds = self._rotor_speed_noise.reported_speeds(rotor_speeds, noise[12:16])
-        # One fresh array per step, handed out as views: cheaper than six small arrays.
-        vn, ve, vd = measured_velocity
-        values = np.array([north + sp * noise[0], -west + sp * noise[1], -up + sp * noise[2],
-                           vn + sv * noise[3], ve + sv * noise[4], vd + sv * noise[5],
-                           roll, pitch, yaw,
-                           p + sr * noise[9], q + sr * noise[10], r + sr * noise[11],
-                           *rotor_speeds, *rotation_entries(roll, pitch, yaw)])
+        start = 0
+        for stage in self._stages:
+            stage.apply(reading, noise[start:start + stage.noise_size])
+            start += stage.noise_size
+        # One fresh array per step, handed out as views: cheaper than six small arrays.  The
+        # rotation matrix is rebuilt from the measured angles, so the two agree.
+        values = np.array([*reading, *rotation_entries(reading[6], reading[7], reading[8])])
         self._measurement = QuadrotorMeasurement(
             time=self.time, position=values[0:3], velocity=values[3:6], euler=values[6:9],
             body_rates=values[9:12], rotor_speeds=values[12:16], rotation=values[16:25].reshape(3, 3))
