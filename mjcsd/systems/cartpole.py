@@ -27,8 +27,8 @@ import mujoco
 import numpy as np
 
 from mjcsd.assets import model_path
-from mjcsd.episode import IndicatorSettings
-from mjcsd.systems.cartpole_parameters import (
+from mjcsd.indicators import IndicatorSettings
+from mjcsd.parameters.cartpole import (
     SIMULATION_RATE_HZ,
     CartPoleParameters,
     CartPoleSensing,
