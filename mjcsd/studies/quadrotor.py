@@ -51,6 +51,7 @@ from mjcsd.control.indi import ALLOCATIONS, CascadedINDI, INDIConfig
 from mjcsd.episode import DIVERGED, EpisodeRecord, IndicatorSettings, run_episode
 from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic
 from mjcsd.plots import quadrotor as quadrotor_plots
+from mjcsd.report import finite_median, format_number, markdown_table
 from mjcsd.sweep import RunResult, RunSpec, grid, load_timeseries, run_sweep
 from mjcsd.sweep import StoreConflict, raise_for_errors  # noqa: F401 - StoreConflict: the one class, re-exported
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, ROTOR_PROPS, WIDE_CAMERA, QuadrotorPlant,
@@ -585,12 +586,6 @@ def run_flight_spec(spec: RunSpec) -> RunResult:
     return RunResult(summary, pd.DataFrame(columns))
 
 
-def _median(values) -> float:
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    return float(np.median(values)) if len(values) else math.nan
-
-
 def loe_table(runs: pd.DataFrame, keys: Sequence[str] = ("trajectory", "lambda")) -> pd.DataFrame:
     """One row per condition: counts, loss-of-control rate and median AC1 (module docstring).
 
@@ -616,16 +611,16 @@ def loe_table(runs: pd.DataFrame, keys: Sequence[str] = ("trajectory", "lambda")
             "n_diverged": int(diverged.sum()),
             "n_loc": int(lost.sum()),
             "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan,
-            "median_ac1": _median(group.loc[tracked, f"median_ac1_rotor{rotor}"]),
-            "median_ac1_with_loc": _median(group.loc[~diverged, f"median_ac1_rotor{rotor}"]),
+            "median_ac1": finite_median(group.loc[tracked, f"median_ac1_rotor{rotor}"]),
+            "median_ac1_with_loc": finite_median(group.loc[~diverged, f"median_ac1_rotor{rotor}"]),
         })
         for j in (1, 2, 3, 4):
-            row[f"median_ac1_rotor{j}"] = _median(group.loc[tracked, f"median_ac1_rotor{j}"])
+            row[f"median_ac1_rotor{j}"] = finite_median(group.loc[tracked, f"median_ac1_rotor{j}"])
         row["mean_loc_time_s"] = float(group.loc[lost, "loc_time_s"].mean()) if lost.any() else math.nan
-        row["median_rms_position_error_m"] = _median(group.loc[tracked, "rms_position_error_m"])
-        row["median_max_yaw_rate_rad_s"] = _median(group.loc[~diverged, "max_yaw_rate_rad_s"])
+        row["median_rms_position_error_m"] = finite_median(group.loc[tracked, "rms_position_error_m"])
+        row["median_max_yaw_rate_rad_s"] = finite_median(group.loc[~diverged, "max_yaw_rate_rad_s"])
         if "damaged_rotor_saturated_fraction" in group:
-            row["median_damaged_rotor_saturated_pct"] = 100.0 * _median(
+            row["median_damaged_rotor_saturated_pct"] = 100.0 * finite_median(
                 group.loc[~diverged, "damaged_rotor_saturated_fraction"])
         row["n_errors"] = int(errors.get(values if len(values) > 1 else values[0], 0))
         row.update({"rotor": rotor, "omega_max": group["omega_max"].iloc[0],
@@ -656,18 +651,7 @@ def hover_ac1_trend(runs: pd.DataFrame, rotor: int | None = None) -> dict[str, A
 
 
 def _fmt(value, digits: int = 3) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "n/a"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}" if abs(value) < 1000 else f"{value:.0f}"
-    return str(value)
-
-
-def markdown_table(table: pd.DataFrame, columns: Sequence[str]) -> str:
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    for _, row in table.iterrows():
-        lines.append("| " + " | ".join(_fmt(row[c]) for c in columns) + " |")
-    return "\n".join(lines)
+    return format_number(value, digits, whole_from=1000)
 
 
 def _loc_at(table: pd.DataFrame, trajectory: str, lam: float) -> float | None:

@@ -46,9 +46,10 @@ import pandas as pd
 from mjcsd import cli, render
 from mjcsd.episode import DIVERGED, EpisodeRecord
 from mjcsd.plots import vibration as vibration_plots
+from mjcsd.report import finite_median, format_number, markdown_table
 from mjcsd.studies.quadrotor import (AC1_WINDOW, DAMAGED_ROTOR, DETREND_WINDOW, LOSS_OF_CONTROL,
                                      ROTOR_INDICATOR, TRACKED, Flight, FlightConfig, QuadrotorTask,
-                                     build_flight, flight_summary, fly_built, markdown_table,
+                                     build_flight, flight_summary, fly_built,
                                      render_flights)
 from mjcsd.sweep import RunSpec, grid, raise_for_errors, run_sweep
 from mjcsd.systems.quadrotor import (CHASE_CAMERA, PHYSICS_RATE_WITH_VIBRATION_HZ, WIDE_CAMERA,
@@ -268,12 +269,6 @@ def vibration_specs(trajectories: Sequence[str], losses: Sequence[float], scales
     return grid(conditions, list(seeds))
 
 
-def _median(values) -> float:
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    return float(np.median(values)) if len(values) else math.nan
-
-
 CONDITION_KEYS = ("study_trajectory", "gyro_filter", "loe_pct", "imbalance_scale")
 
 
@@ -297,20 +292,20 @@ def vibration_table(runs: pd.DataFrame) -> pd.DataFrame:
             "n_diverged": int(diverged.sum()),
             "n_loc": int(lost.sum()),
             "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan,
-            "median_ac1_damaged": _median(group.loc[tracked, f"median_ac1_rotor{rotor}"]),
+            "median_ac1_damaged": finite_median(group.loc[tracked, f"median_ac1_rotor{rotor}"]),
         })
         per_run = group.loc[tracked, f"median_ac1_rotor{rotor}"].to_numpy(float)
         per_run = per_run[np.isfinite(per_run)]
         row["min_ac1_damaged"] = float(per_run.min()) if len(per_run) else math.nan
         row["max_ac1_damaged"] = float(per_run.max()) if len(per_run) else math.nan
         for j in (1, 2, 3, 4):
-            row[f"median_ac1_rotor{j}"] = _median(group.loc[tracked, f"median_ac1_rotor{j}"])
-        row["median_rms_position_error_m"] = _median(group.loc[tracked, "rms_position_error_m"])
-        row["median_max_yaw_rate_rad_s"] = _median(group.loc[~diverged, "max_yaw_rate_rad_s"])
-        row["median_rotor_speed_std_damaged"] = _median(group.loc[tracked, f"rotor_speed_std_rotor{rotor}"])
-        row["median_rotor_speed_rms_above_band_damaged"] = _median(
+            row[f"median_ac1_rotor{j}"] = finite_median(group.loc[tracked, f"median_ac1_rotor{j}"])
+        row["median_rms_position_error_m"] = finite_median(group.loc[tracked, "rms_position_error_m"])
+        row["median_max_yaw_rate_rad_s"] = finite_median(group.loc[~diverged, "max_yaw_rate_rad_s"])
+        row["median_rotor_speed_std_damaged"] = finite_median(group.loc[tracked, f"rotor_speed_std_rotor{rotor}"])
+        row["median_rotor_speed_rms_above_band_damaged"] = finite_median(
             group.loc[tracked, f"rotor_speed_rms_above_band_rotor{rotor}"])
-        row["median_body_rate_rms_above_band"] = _median(group.loc[tracked, "body_rate_rms_above_band"])
+        row["median_body_rate_rms_above_band"] = finite_median(group.loc[tracked, "body_rate_rms_above_band"])
         row["mean_loc_time_s"] = float(group.loc[lost, "loc_time_s"].mean()) if lost.any() else math.nan
         matching = errors
         for key, value in zip(CONDITION_KEYS, values):
@@ -325,12 +320,6 @@ def vibration_table(runs: pd.DataFrame) -> pd.DataFrame:
             "median_ac1_damaged"]
     table = pd.DataFrame(rows)
     return table[lead + [c for c in table.columns if c not in lead]]
-
-
-def _fmt(value, digits: int = 3) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "n/a"
-    return f"{value:.{digits}g}" if isinstance(value, float) else str(value)
 
 
 def _baseline(rows: pd.DataFrame) -> pd.Series | None:
@@ -373,9 +362,9 @@ def vibration_report(table: pd.DataFrame) -> str:
                 separated = (row["max_ac1_damaged"] < base["min_ac1_damaged"]
                              or row["min_ac1_damaged"] > base["max_ac1_damaged"])
                 separations.append(bool(separated))
-                changes.append(f"x{row['imbalance_scale']:g}: {_fmt(row['median_ac1_damaged'])} "
-                               f"({'+' if delta >= 0 else ''}{_fmt(delta, 2)}), LOC {_fmt(row['loc_pct'])} %")
-            parts.append(f"LOE {loe:g} %: AC1 {_fmt(base['median_ac1_damaged'])} and LOC {_fmt(base['loc_pct'])} % "
+                changes.append(f"x{row['imbalance_scale']:g}: {format_number(row['median_ac1_damaged'])} "
+                               f"({'+' if delta >= 0 else ''}{format_number(delta, 2)}), LOC {format_number(row['loc_pct'])} %")
+            parts.append(f"LOE {loe:g} %: AC1 {format_number(base['median_ac1_damaged'])} and LOC {format_number(base['loc_pct'])} % "
                          f"without vibration; " + "; ".join(changes))
         answers.append(f"- {label}: " + ". ".join(parts) + ".")
     answers.append("")
@@ -386,7 +375,7 @@ def vibration_report(table: pd.DataFrame) -> str:
         direction = ("lowers" if all(v < 0 for v in finite) else "raises" if all(v > 0 for v in finite)
                      else "both raises and lowers")
         answers.append(f"- {trajectory}, filter {'on' if filtered else 'off'}: vibration {direction} the damaged "
-                       f"rotor's median AC1 ({sum(v < 0 for v in finite)} of {len(finite)} conditions lower; change {_fmt(min(finite), 2)} .. {_fmt(max(finite), 2)} over the "
+                       f"rotor's median AC1 ({sum(v < 0 for v in finite)} of {len(finite)} conditions lower; change {format_number(min(finite), 2)} .. {format_number(max(finite), 2)} over the "
                        "LOE x imbalance grid).")
     if separations:
         answers.append(f"- In {sum(separations)} of {len(separations)} shaken conditions the per-run median AC1s "

@@ -30,7 +30,8 @@ import numpy as np
 import pandas as pd
 
 from mjcsd.episode import DIVERGED
-from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, TRACKED, markdown_table
+from mjcsd.report import finite_median, format_number, markdown_table
+from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, TRACKED
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
                                              PAPER_CHAIN, REAL_CHAIN)
 from mjcsd.studies.vibration import VIBRATION_BAND_HZ
@@ -38,12 +39,6 @@ from mjcsd.studies.vibration import VIBRATION_BAND_HZ
 CONDITION_KEYS = ("task", "chain", "loe_pct", "damage")
 SIGNIFICANCE = 0.05
 RATES = (INDICATOR_250HZ[0], INDICATOR_500HZ[0])
-
-
-def _median(values) -> float:
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    return float(np.median(values)) if len(values) else math.nan
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -78,32 +73,32 @@ def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
         for rate in RATES:
             damaged = group.loc[tracked, f"ac1_{rate:g}hz_rotor{rotor}"].to_numpy(float)
             damaged = damaged[np.isfinite(damaged)]
-            row[f"ac1_{rate:g}hz_damaged"] = _median(damaged)
+            row[f"ac1_{rate:g}hz_damaged"] = finite_median(damaged)
             row[f"ac1_{rate:g}hz_damaged_min"] = float(damaged.min()) if len(damaged) else math.nan
             row[f"ac1_{rate:g}hz_damaged_max"] = float(damaged.max()) if len(damaged) else math.nan
-            row[f"ac1_{rate:g}hz_max_rotor"] = _median(group.loc[tracked, f"ac1_{rate:g}hz_max_rotor"])
+            row[f"ac1_{rate:g}hz_max_rotor"] = finite_median(group.loc[tracked, f"ac1_{rate:g}hz_max_rotor"])
             for j in (1, 2, 3, 4):
-                row[f"ac1_{rate:g}hz_rotor{j}"] = _median(group.loc[tracked, f"ac1_{rate:g}hz_rotor{j}"])
-            row[f"rms_above_band_{rate:g}hz_damaged"] = _median(group.loc[tracked, f"rms_above_band_{rate:g}hz_damaged"])
+                row[f"ac1_{rate:g}hz_rotor{j}"] = finite_median(group.loc[tracked, f"ac1_{rate:g}hz_rotor{j}"])
+            row[f"rms_above_band_{rate:g}hz_damaged"] = finite_median(group.loc[tracked, f"rms_above_band_{rate:g}hz_damaged"])
         for column in [c for c in group.columns if c.startswith("ac1_500hz_omega")]:
-            row[column] = _median(group.loc[tracked, column])
+            row[column] = finite_median(group.loc[tracked, column])
         for column in ("logged_rotor_speed", "other_rotor_speed"):
             if column in group:
                 row[column] = group[column].iloc[0]
-        row["any_rotor_saturated_pct"] = _median(group.loc[~diverged, "any_rotor_saturated_pct"])
-        row["damaged_rotor_saturated_pct"] = _median(group.loc[~diverged, "damaged_rotor_saturated_pct"])
-        row["median_max_climb_m"] = _median(group.loc[~diverged, "max_climb_above_reference_m"])
-        row["median_rms_position_error_m"] = _median(group.loc[tracked, "rms_position_error_m"])
-        row["median_real_time_factor"] = _median(group["real_time_factor"])
+        row["any_rotor_saturated_pct"] = finite_median(group.loc[~diverged, "any_rotor_saturated_pct"])
+        row["damaged_rotor_saturated_pct"] = finite_median(group.loc[~diverged, "damaged_rotor_saturated_pct"])
+        row["median_max_climb_m"] = finite_median(group.loc[~diverged, "max_climb_above_reference_m"])
+        row["median_rms_position_error_m"] = finite_median(group.loc[tracked, "rms_position_error_m"])
+        row["median_real_time_factor"] = finite_median(group["real_time_factor"])
         matching = errors
         for key, value in zip(CONDITION_KEYS, values):
             if key in matching:
                 matching = matching[matching[key] == value]
         row["n_errors"] = len(matching)
         row["rotor"] = rotor
-        row["damaged_rotor_frequency_hz"] = _median(group["damaged_rotor_frequency_hz"])
+        row["damaged_rotor_frequency_hz"] = finite_median(group["damaged_rotor_frequency_hz"])
         for rate in RATES:
-            row[f"aliased_1p_at_{rate:g}hz"] = _median(group[f"aliased_1p_at_{rate:g}hz"])
+            row[f"aliased_1p_at_{rate:g}hz"] = finite_median(group[f"aliased_1p_at_{rate:g}hz"])
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -124,12 +119,6 @@ def compare(first: np.ndarray, second: np.ndarray, alternative: str) -> float:
     from scipy import stats  # here: scipy.stats alone costs a second of start-up
 
     return float(stats.mannwhitneyu(first, second, alternative=alternative).pvalue)
-
-
-def _fmt(value, digits: int = 3) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "n/a"
-    return f"{value:.{digits}g}" if isinstance(value, float) else str(value)
 
 
 def _signed(value: float) -> str:
@@ -166,10 +155,10 @@ def _question_1(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
                     "greater")
         other = real["other_rotor_speed"].iloc[0] if "other_rotor_speed" in real else None
         column = f"ac1_500hz_{other}_rotor{rotor}"
-        other_text = f"{_fmt(float(real[column].iloc[0]))} (`{other}`)" if column in real else "n/a"
-        lines.append(f"| {task} | {loe:g} | {_fmt(sim_250)} | {_fmt(real_250)} | {_fmt(real_500)} | "
+        other_text = f"{format_number(float(real[column].iloc[0]))} (`{other}`)" if column in real else "n/a"
+        lines.append(f"| {task} | {loe:g} | {format_number(sim_250)} | {format_number(real_250)} | {format_number(real_500)} | "
                      f"{_signed(real_500 - sim_250)} | {_signed(real_250 - sim_250)} | {_signed(real_500 - real_250)} | "
-                     f"{_fmt(p, 2)} | {other_text} |")
+                     f"{format_number(p, 2)} | {other_text} |")
     return lines + [""]
 
 
@@ -198,10 +187,10 @@ def _question_2(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
             tests += math.isfinite(p)
             if math.isfinite(p) and p < SIGNIFICANCE:
                 raising.append(f"`{damage}` ({task}, {loe:g} %)")
-            parts.append(f"`{damage}` {_signed(float(row[f'ac1_500hz_rotor{rotor}']) - base_ac1)} (p {_fmt(p, 2)}), "
+            parts.append(f"`{damage}` {_signed(float(row[f'ac1_500hz_rotor{rotor}']) - base_ac1)} (p {format_number(p, 2)}), "
                          f"LOC {int(row['n_loc'])}/{int(row['n_runs'] - row['n_diverged'])}, "
                          f"flyaways {int(row['n_flyaway'])}")
-        lines.append(f"- **{task}, LOE {loe:g} %** (no vibration: AC1 {_fmt(base_ac1)}, LOC "
+        lines.append(f"- **{task}, LOE {loe:g} %** (no vibration: AC1 {format_number(base_ac1)}, LOC "
                      f"{int(base['n_loc'].iloc[0])}/{int(base['n_runs'].iloc[0] - base['n_diverged'].iloc[0])}): "
                      + "; ".join(parts) + ".")
     lines += ["", "Raises AC1 significantly: " + (", ".join(raising) if raising else "no damage term, in any condition flown")
@@ -257,9 +246,9 @@ def _question_3(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
                 holds = (math.isfinite(p_same) and p_same >= SIGNIFICANCE and math.isfinite(p_higher)
                          and p_higher < SIGNIFICANCE)
                 verdicts.append((chain, damage, signal, holds))
-                lines.append(f"| {chain} | {rate:g} Hz | {damage} | {signal} | {_fmt(_median(samples[zero]))} | "
-                             f"{_fmt(_median(samples[middle]))} | {_fmt(_median(samples[top]))} | {_fmt(p_same, 2)} | "
-                             f"{_fmt(p_higher, 2)} | {'yes' if holds else 'no'} |")
+                lines.append(f"| {chain} | {rate:g} Hz | {damage} | {signal} | {format_number(finite_median(samples[zero]))} | "
+                             f"{format_number(finite_median(samples[middle]))} | {format_number(finite_median(samples[top]))} | {format_number(p_same, 2)} | "
+                             f"{format_number(p_higher, 2)} | {'yes' if holds else 'no'} |")
     holding = [f"{c} / {d} / {s}" for c, d, s, ok in verdicts if ok]
     lines += ["", "The finding holds for: " + ("; ".join(holding) if holding else "no chain, damage variant and signal flown")
               + f" ({len(holding)} of {len(verdicts)} readings; each needs one test to pass and one to fail, so an "

@@ -11,7 +11,8 @@ from typing import Sequence
 import pandas as pd
 
 from mjcsd import cli, render
-from mjcsd.studies.quadrotor import CHASE_CAMERA, markdown_table, render_flight
+from mjcsd.report import markdown_table
+from mjcsd.studies.quadrotor import CHASE_CAMERA, render_flight
 from mjcsd.studies.real_craft import analysis
 from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, DEFAULT_DURATION_S,
                                              FLIGHT_LOSS_OF_EFFECTIVENESS, FLIGHTS_PER_CONDITION,
