@@ -58,7 +58,6 @@ from collections import deque
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
-from mjcsd.cli import default_jobs
 from mjcsd.io import json_default, to_json_text, write_bytes_atomic, write_json_atomic
 
 __all__ = [
@@ -73,6 +72,7 @@ __all__ = [
     "SweepBackendError",
     "SweepInterrupted",
     "conditions_product",
+    "default_jobs",
     "grid",
     "load_results",
     "load_timeseries",
@@ -96,6 +96,13 @@ WORKER_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_T
 
 _RESERVED_COLUMNS = ("key", "condition", "seed", "outcome", "error")
 _KEY_SLUG = re.compile(r"[^A-Za-z0-9._=+-]+")
+
+
+def default_jobs() -> int:
+    """The number of CPU cores this process may use (its affinity set where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -639,7 +646,7 @@ def run_sweep(
         but missing is run again.
     keep_timeseries: store each run's time series (True), none (False), or those of the specs
         for which this predicate (called here, in the parent) is true, e.g. the first few seeds.
-    jobs: parallel runs (default: every core available, `mjcsd.cli.default_jobs`).
+    jobs: parallel runs (default: every core available, `default_jobs`).
     backend: "process" (a local `ProcessPoolExecutor`), "dask" (the cluster at `dask_address`,
         the given `dask_client`, or a local cluster of `jobs` single-threaded worker processes),
         or "serial" (in this process, for debugging).

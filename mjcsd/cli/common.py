@@ -1,4 +1,4 @@
-"""Shared command-line pieces for the experiment scripts, so that every script validates the same way.
+"""The flags every script shares, so that every script validates the same way.
 
 Bad input on a command line ends with exit code 2 and a one-line message naming the problem
 (argparse's ``parser.error``), never a traceback.  The type functions here raise
@@ -28,6 +28,7 @@ from mjcsd.io import (  # re-exported: scripts write their outputs with these
     write_parquet_atomic,
     write_text_atomic,
 )
+from mjcsd.sweep import BACKENDS, default_jobs  # re-exported: the sweep's backends, the cores available
 
 __all__ = [
     "BACKENDS",
@@ -62,7 +63,6 @@ __all__ = [
 
 T = TypeVar("T")
 
-BACKENDS = ("process", "dask", "serial")  # the `mjcsd.sweep.run_sweep` backends
 
 # Range checks of the common flags: what the code can actually do, not what a type allows.
 # Seeds per condition: the sweep holds every run's spec (~1 KB) in memory and a store file per
@@ -266,13 +266,6 @@ def dask_address(text: str) -> str:
     if not re.fullmatch(r"[a-z][a-z0-9+.-]*://\S+", value) and not re.fullmatch(r"[^\s:/]+:\d+", value):
         raise argparse.ArgumentTypeError(f"must be a scheduler address like tcp://HOST:8786, got {text!r}")
     return value
-
-
-def default_jobs() -> int:
-    """The number of CPU cores this process may use (its affinity set where the OS has one)."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
 
 
 def prepare_out_dir(path: str | os.PathLike[str]) -> Path:

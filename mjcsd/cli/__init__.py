@@ -1,0 +1,21 @@
+"""The command line: the only part of mjcsd that imports argparse.
+
+`mjcsd.cli.common` holds the flags and checks every script shares (``from mjcsd import cli``
+gives its names, e.g. ``cli.positive_int``, ``cli.add_common_arguments``); the library below
+the command line takes typed options, never an ``args`` namespace or a parser.
+"""
+
+from mjcsd.cli.common import *  # noqa: F401,F403 - the shared flags, as `cli.<name>`
+from mjcsd.cli.common import __all__ as _common_names
+from mjcsd.cli.common import (  # noqa: F401 - type functions and limits the scripts use as cli.<name>
+    MAX_DURATION_S,
+    MAX_JOBS,
+    MAX_JOBS_PER_CORE,
+    MAX_SEED,
+    MAX_SEEDS,
+    loss_percent,
+    rotor_number,
+)
+
+__all__ = [*_common_names, "MAX_DURATION_S", "MAX_JOBS", "MAX_JOBS_PER_CORE", "MAX_SEED", "MAX_SEEDS",
+           "loss_percent", "rotor_number"]
