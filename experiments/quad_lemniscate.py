@@ -6,7 +6,7 @@ Example: `python experiments/quad_lemniscate.py --loe 0.2 --seed 1 --out results
 """
 
 from mjcsd.cli import exit_on_interrupt
-from mjcsd.studies.quadrotor import single_flight_main
+from mjcsd.cli.quadrotor import single_flight_main
 
 if __name__ == "__main__":
     exit_on_interrupt(single_flight_main)("lemniscate")

@@ -7,7 +7,7 @@ Example: `python experiments/quad_loe_sweep.py --jobs 2 --out results/quad_loe_s
 """
 
 from mjcsd.cli import exit_on_interrupt
-from mjcsd.studies.quadrotor import sweep_main
+from mjcsd.cli.quadrotor import sweep_main
 
 if __name__ == "__main__":
     exit_on_interrupt(sweep_main)()

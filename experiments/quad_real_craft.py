@@ -9,7 +9,7 @@ Example: `python experiments/quad_real_craft.py --jobs 2 --out results/quad_real
 """
 
 from mjcsd.cli import exit_on_interrupt
-from mjcsd.studies.real_craft.command import main
+from mjcsd.cli.real_craft import main
 
 if __name__ == "__main__":
     exit_on_interrupt(main)()

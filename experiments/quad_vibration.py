@@ -8,7 +8,7 @@ Example: `python experiments/quad_vibration.py --jobs 2 --out results/quad_vibra
 """
 
 from mjcsd.cli import exit_on_interrupt
-from mjcsd.studies.vibration import main
+from mjcsd.cli.vibration import main
 
 if __name__ == "__main__":
     exit_on_interrupt(main)()

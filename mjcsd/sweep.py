@@ -72,12 +72,14 @@ __all__ = [
     "SweepBackendError",
     "SweepInterrupted",
     "conditions_product",
+    "from_spec_params",
     "default_jobs",
     "grid",
     "load_results",
     "load_timeseries",
     "raise_for_errors",
     "run_sweep",
+    "spec_params",
 ]
 
 BACKENDS = ("process", "dask", "serial")
@@ -232,6 +234,49 @@ class RunSpec:
 
     def __hash__(self) -> int:
         return hash(self.canonical)
+
+
+def spec_params(config: Any, *, omit_defaults: Iterable[str] = ()) -> dict[str, Any]:
+    """The fields of the dataclass `config` as a run's parameters (the one codec of the studies).
+
+    Nested dataclasses become dicts (`dataclasses.asdict`), in field order; the fields named in
+    `omit_defaults` are left out while they hold their default, so a store made before such a
+    field was added still resumes.  `from_spec_params` reads them back.
+    """
+    if not dataclasses.is_dataclass(config) or isinstance(config, type):
+        raise ValueError(f"spec_params needs a dataclass instance, got {type(config).__name__}")
+    params = dataclasses.asdict(config)
+    defaults = {field.name: field.default for field in dataclasses.fields(config)}
+    for name in omit_defaults:
+        if name not in params:
+            raise ValueError(f"{type(config).__name__} has no field {name!r}")
+        if getattr(config, name) == defaults[name]:
+            del params[name]
+    return params
+
+
+def from_spec_params(cls: type, params: Mapping[str, Any]) -> Any:
+    """The dataclass `cls` from `spec_params`' parameters (absent fields take their defaults).
+
+    A field whose declared type is a dataclass (or one of a union, e.g. ``Imbalance | None``)
+    and whose value is a mapping is rebuilt from it.  Unknown names raise `ValueError`.
+    """
+    import typing
+
+    names = {field.name for field in dataclasses.fields(cls)}
+    unknown = sorted(set(params) - names)
+    if unknown:
+        raise ValueError(f"{cls.__name__} has no field {', '.join(map(repr, unknown))}")
+    fields: dict[str, Any] = {}
+    for name, value in params.items():
+        if isinstance(value, Mapping):
+            hint = typing.get_type_hints(cls)[name]
+            kinds = typing.get_args(hint) or (hint,)
+            nested = [kind for kind in kinds if dataclasses.is_dataclass(kind)]
+            if len(nested) == 1:
+                value = from_spec_params(nested[0], value)
+        fields[name] = value
+    return cls(**fields)
 
 
 def grid(conditions: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mapping[str, Any]]],

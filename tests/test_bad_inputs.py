@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from mjcsd import indicators, sweep
-from mjcsd.studies import quadrotor, vibration
-from mjcsd.studies.real_craft import command as real_craft
+from mjcsd.cli import quadrotor, vibration
+from mjcsd.cli import real_craft
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("cartpole_destabilize", "cartpole_mass", "cartpole_variants", "quad_hover", "quad_lemniscate",

@@ -11,7 +11,7 @@ import pytest
 from scipy import stats
 
 from mjcsd.studies.real_craft import analysis
-from mjcsd.studies.real_craft.command import main
+from mjcsd.cli.real_craft import main
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, PAPER_CHAIN, REAL_CHAIN, RealCraftCondition,
                                              study_conditions, study_specs)
 

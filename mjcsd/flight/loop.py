@@ -178,7 +178,9 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     nominal model, as `build_flight` does.  `physics_rate_hz`: paper chain, default 250 Hz, or
     4 kHz with damage or a gyro filter (the plant's defaults), a multiple of the 250 Hz control
     rate; real chain, default the profile's gyro rate.  `trajectory` replaces
-    `config.make_trajectory()` (e.g. the Section IV lemniscate).
+    `config.make_trajectory()` (e.g. the Section IV lemniscate).  `chain`, `damage` and
+    `physics_rate_hz` left None take the config's plant options (`FlightConfig.gyro_filter`,
+    `vibration`, `physics_rate_hz`).
 
     For the paper chain, returns the `EpisodeRecord` that `mjcsd.studies.quadrotor.fly_built`
     gives for the same flight (tests/test_flight_kernel.py).  Raises `CompiledLoopUnavailable`
@@ -200,6 +202,11 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     seed = int(seed)
     from mjcsd.systems.indiflight import IndiflightProfile
+
+    # The flight's plant options, where the call does not name its own.
+    chain = config.gyro_filter if chain is None else chain
+    damage = config.vibration if damage is None else damage
+    physics_rate_hz = config.physics_rate_hz if physics_rate_hz is None else physics_rate_hz
 
     parameters = parameters or QuadrotorParameters()
     if not isinstance(parameters, QuadrotorParameters):

@@ -10,7 +10,8 @@ with numbers, how much the chain alone explains, which damage term raises AC1 or
 control, and whether the paper's hover finding holds.
 
 Layout: `config` (conditions and the grid), `run` (one flight -> its summary; what a sweep
-worker imports), `analysis` (table, report), `command` (the command line).
+worker imports: no pandas, no matplotlib), `analysis` (table, report), `study` (the whole study as one
+call with typed options, `RealCraftStudy`); the command line is `mjcsd.cli.real_craft`.
 """
 
 from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, PAPER_CHAIN, REAL_CHAIN, TASKS,

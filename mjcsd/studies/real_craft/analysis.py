@@ -31,10 +31,10 @@ import pandas as pd
 
 from mjcsd.episode import DIVERGED
 from mjcsd.report import finite_median, format_number, markdown_table
-from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, TRACKED
+from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL, TRACKED
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
                                              PAPER_CHAIN, REAL_CHAIN)
-from mjcsd.studies.vibration import VIBRATION_BAND_HZ
+from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ
 
 CONDITION_KEYS = ("task", "chain", "loe_pct", "damage")
 SIGNIFICANCE = 0.05
@@ -329,6 +329,6 @@ def spectrum(signal: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray
 
 def line_positions(rotor_frequency_hz: float, rate_hz: float, harmonics: Sequence[int] = (1, 2, 3)) -> list[tuple[int, float]]:
     """Where the hP lines of a rotor at `rotor_frequency_hz` appear when sampled at `rate_hz`."""
-    from mjcsd.studies.vibration import aliased_frequency
+    from mjcsd.studies.vibration.config import aliased_frequency
 
     return [(h, aliased_frequency(h * rotor_frequency_hz, rate_hz)) for h in harmonics]

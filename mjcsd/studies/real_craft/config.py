@@ -31,8 +31,8 @@ import dataclasses
 import math
 from typing import Any, Sequence
 
-from mjcsd.studies.quadrotor import DAMAGED_ROTOR, FlightConfig
-from mjcsd.sweep import RunSpec, grid
+from mjcsd.studies.quadrotor.config import DAMAGED_ROTOR, FlightConfig
+from mjcsd.sweep import RunSpec, from_spec_params, grid, spec_params
 from mjcsd.trajectories import LemniscateOfGerono, Trajectory, hover
 
 # Section IV: LOE of the real flights' aft-left rotor (14.6 % in its first statement and figure,
@@ -166,12 +166,12 @@ def study_conditions(tasks: Sequence[str] = TASKS, losses: Sequence[float] = FLI
 
 def study_specs(conditions: Sequence[RealCraftCondition], seeds: Sequence[int]) -> list[RunSpec]:
     """One `RunSpec` per condition x seed; every field of the condition sits in its parameters."""
-    named = [(condition.name, {"real_craft_flight": dataclasses.asdict(condition)}) for condition in conditions]
+    named = [(condition.name, {"real_craft_flight": spec_params(condition)}) for condition in conditions]
     return grid(named, list(seeds))
 
 
 def condition_from_spec(spec: RunSpec) -> RealCraftCondition:
-    return RealCraftCondition(**spec.params["real_craft_flight"])
+    return from_spec_params(RealCraftCondition, spec.params["real_craft_flight"])
 
 
 def rotor_frequency_hz(omega_rad_s: float) -> float:

@@ -12,20 +12,24 @@ above the reference (flyaways) and the rotor-speed power where the damaged rotor
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from mjcsd import indicators
 from mjcsd.episode import EpisodeRecord
-from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, flight_summary
+from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL
+from mjcsd.studies.quadrotor.run import flight_summary
 from mjcsd.studies.real_craft.config import (FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ, PAPER_CHAIN,
                                              RealCraftCondition, condition_from_spec)
-from mjcsd.studies.vibration import VIBRATION_BAND_HZ, aliased_frequency, band_rms
+from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ, aliased_frequency
+from mjcsd.studies.vibration.run import band_rms
 from mjcsd.sweep import RunResult, RunSpec
 from mjcsd.systems.quadrotor import PHYSICS_RATE_WITH_VIBRATION_HZ as PAPER_CHAIN_PHYSICS_RATE_HZ
 from mjcsd.systems.quadrotor_parameters import QuadrotorParameters, RotorLimits
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 # Which damage terms each variant switches on (keyword arguments of `BladeDamage`).  The 2P/3P
 # lines scale the 1P terms they ride on, so they cannot fly alone: "harmonics" is the
@@ -185,6 +189,8 @@ def flight_timeseries(record: EpisodeRecord, condition: RealCraftCondition) -> p
     if condition.chain != PAPER_CHAIN:
         columns[f"measured_{_rate(record, 'log_rate_hz', 1000.0):g}hz"] = record.log["rotor_speeds_measured"][:, rotor]
     length = max((len(v) for v in columns.values()), default=0)
+    import pandas as pd  # here: a worker that keeps no time series never needs it
+
     # Columns of different rates share one frame: shorter ones are padded with NaN at the end.
     return pd.DataFrame({name: np.concatenate([values, np.full(length - len(values), np.nan)])
                          for name, values in columns.items()})

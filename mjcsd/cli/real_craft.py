@@ -1,10 +1,9 @@
-"""Command line of the real-craft study (`experiments/quad_real_craft.py`): the only part of the
-study that knows argparse; everything below it takes a `RealCraftCondition`."""
+"""The real-craft study's command line (`experiments/quad_real_craft.py`): it parses and checks
+the flags, then calls `mjcsd.studies.real_craft.study.run_study` with a `RealCraftStudy`."""
 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import Sequence
 
@@ -12,22 +11,17 @@ import pandas as pd
 
 from mjcsd import cli, render
 from mjcsd.report import markdown_table
-from mjcsd.studies.quadrotor import CHASE_CAMERA, render_flight
-from mjcsd.studies.real_craft import analysis
+from mjcsd.studies.quadrotor.outputs import VideoOptions
 from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, DEFAULT_DURATION_S,
                                              FLIGHT_LOSS_OF_EFFECTIVENESS, FLIGHTS_PER_CONDITION,
-                                             HARMONIC_FRACTIONS, RESAMPLINGS,
-                                             TASKS, RealCraftCondition, condition_from_spec, study_conditions,
-                                             study_specs)
-from mjcsd.studies.real_craft.run import blade_damage, fly_condition, run_spec, signal_chain
-from mjcsd.sweep import load_timeseries, raise_for_errors, run_sweep
+                                             HARMONIC_FRACTIONS, RESAMPLINGS, TASKS, RealCraftCondition,
+                                             study_conditions)
+from mjcsd.studies.real_craft.run import blade_damage, run_spec, signal_chain
+from mjcsd.studies.real_craft.study import RealCraftStudy, run_study
+from mjcsd.sweep import run_sweep
 
 DEFAULT_WORST_VIDEOS = 2
 MAX_WORST_VIDEOS = 100  # each is a flight flown again and a minute of rendering
-
-
-
-
 
 
 def parser() -> argparse.ArgumentParser:
@@ -99,96 +93,27 @@ def _conditions(args: argparse.Namespace) -> list[RealCraftCondition]:
     return study_conditions(args.tasks, [v / 100.0 for v in args.loe], args.chains, args.damage, base=base)
 
 
-def _spectra_panels(runs: pd.DataFrame, store: Path):
-    """Hover at the highest LOE: per chain and indicator rate, the spectra of variants none and all."""
-    hover = runs[(runs["task"] == "hover") & (runs["outcome"] != "error")]
-    if hover.empty:
-        return []
-    top = hover["loe_pct"].max()
-    panels = []
-    for chain in CHAINS:
-        rows = hover[(hover["chain"] == chain) & (hover["loe_pct"] == top)]
-        rows = rows[rows["seed"] == rows["seed"].min()] if not rows.empty else rows
-        rates = [250.0] if chain == "paper" else [500.0, 1000.0]
-        for rate in rates:
-            curves = []
-            for _, row in rows.iterrows():
-                series = load_timeseries(store, row["key"])
-                column = f"measured_{rate:g}hz"
-                if series is None or column not in series:
-                    continue
-                f, power = analysis.spectrum(series[column].to_numpy(float), rate)
-                frequency = float(row["damaged_rotor_frequency_hz"])
-                lines = analysis.line_positions(frequency, rate) if math.isfinite(frequency) else []
-                curves.append((f"damage {row['damage']} (rotor at {frequency:.0f} Hz)", f, power, lines))
-            if curves:
-                panels.append((f"{chain} chain, hover, LOE {top:g} %, rotor {int(rows['rotor'].iloc[0])}", curves, rate))
-    return panels
-
-
-def _videos(runs: pd.DataFrame, args: argparse.Namespace, specs) -> dict[str, Path]:
-    from mjcsd.flight import flight_model
-
-    by_key = {spec.key: spec for spec in specs}
-    paths: dict[str, Path] = {}
-    for _, row in analysis.worst_flights(runs, args.worst_videos).iterrows():
-        spec = by_key[row["key"]]
-        condition = condition_from_spec(spec)
-        record = fly_condition(condition, spec.seed)
-        model = flight_model(condition.flight_config(), chain=signal_chain(condition), damage=blade_damage(condition))
-        target = render.video_path(f"quad_real_craft_{condition.task}",
-                                   {"loe": condition.loss_of_effectiveness, "chain": condition.chain,
-                                    "damage": condition.damage}, spec.seed)
-        try:
-            paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
-                record, model, target, camera=CHASE_CAMERA, fps=args.fps, size=args.size, progress=not args.quiet)
-        except render.RenderUnavailable as error:
-            print(f"no videos: {error}")
-            break
-    return paths
-
-
-def run_study(args: argparse.Namespace) -> tuple[dict[str, Path], pd.DataFrame]:
-    """Fly the grid into the store `args.out`; write the table, runs, report, figures and videos."""
-    from mjcsd.plots import real_craft as plots
-
-    out = Path(args.out)
-    seeds = cli.seeds_from_arguments(args)
-    specs = study_specs(_conditions(args), seeds)
-    first_seed = min(seeds)
-    runs = run_sweep(run_spec, specs, out, keep_timeseries=lambda spec: spec.seed == first_seed,
-                     **{**cli.sweep_options(args), "name": "quad_real_craft"})
-    raise_for_errors(runs)  # a table over runs that raised would count them as missing
-    table = analysis.condition_table(runs)
-    paths = {"table": cli.write_csv_atomic(out / "table.csv", table),
-             "runs": cli.write_csv_atomic(out / "runs.csv", runs),
-             "report": cli.write_text_atomic(out / "report.md", analysis.report(
-                 table, runs, seeds=len(seeds), duration_s=args.duration))}
-    if not table.empty:
-        paths["ac1_figure"] = cli.write_figure_atomic(out / "ac1_vs_loe.png", plots.ac1_against_loe_figure(
-            table, damaged_rotor=args.rotor, title=f"Median AC1 of the damaged rotor's measured speed "
-                                                   f"({len(seeds)} flights per point, {args.duration:g} s)"), dpi=120)
-    panels = _spectra_panels(runs, out)
-    if panels:
-        paths["spectra"] = cli.write_figure_atomic(out / "spectra.png", plots.spectra_figure(
-            panels, title="Damaged rotor's measured speed: Welch spectra, rotor lines marked where sampling puts them"),
-            dpi=120)
-    if args.worst_videos:
-        paths.update(_videos(runs, args, specs))
-    return paths, table
+def study_from_arguments(args: argparse.Namespace, conditions: Sequence[RealCraftCondition]) -> RealCraftStudy:
+    """The study the flags of `parser` ask for, over `conditions` (`_conditions(args)`)."""
+    return RealCraftStudy(out=Path(args.out), seeds=cli.seeds_from_arguments(args), conditions=list(conditions),
+                          damaged_rotor=args.rotor, duration_s=args.duration, worst_videos=args.worst_videos,
+                          sweep=cli.sweep_options(args),
+                          video=VideoOptions(fps=args.fps, size=args.size, progress=not args.quiet))
 
 
 def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     arguments = parser()
     args = cli.parse_arguments(arguments, argv)
     try:
-        for condition in _conditions(args):
+        conditions = _conditions(args)
+        for condition in conditions:
             signal_chain(condition)
             blade_damage(condition)
     except ValueError as error:
         arguments.error(str(error))
     with cli.sweep_errors(arguments):
-        paths, table = run_study(args)
+        paths, table = run_study(study_from_arguments(args, conditions), run_spec=run_spec,
+                                 sweep_runner=run_sweep)
     columns = ["task", "chain", "loe_pct", "damage", "n_runs", "n_loc", "n_flyaway", "ac1_250hz_damaged",
                "ac1_500hz_damaged"]
     print(markdown_table(table, columns))

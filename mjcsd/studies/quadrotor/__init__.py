@@ -1,0 +1,70 @@
+"""The quadrotor loss-of-control studies (paper Section III-B): task, flights, LOE sweep, table.
+
+A package in the shape every study has: `config` (the conditions, `FlightConfig`, and their
+codec to the sweep's `RunSpec`), `run` (one flight, and `run_flight_spec`, what a sweep worker
+runs: no pandas, no matplotlib), `analysis` (tables and Markdown), `outputs` (files, figures,
+videos) and `sweep` (the LOE sweep as one call with typed options, `LoeSweep`).  The command
+lines are `mjcsd.cli.quadrotor`.  The names of all of them are reachable here,
+``mjcsd.studies.quadrotor.<name>``, each imported on first use, so importing the package
+imports none of its modules.
+
+This module is the glue between the MuJoCo quadrotor (`mjcsd.systems.quadrotor`), the cascaded
+INDI flight controller (`mjcsd.control.indi`), the reference trajectories (`mjcsd.trajectories`)
+and the shared closed-loop loop (`mjcsd.episode.run_episode`); the scripts in `experiments/`
+only parse flags (`mjcsd.cli.quadrotor`) and call it.  A flight ends in one of three outcomes: ``"tracked"`` (the
+nominal outcome), ``"loss_of_control"`` (the paper's criteria, `QuadrotorTask`) or
+``"diverged"`` (the simulation's numerics failed; counted apart, never as a loss of control).
+
+Choices the paper leaves open, stated here once:
+
+- LOE is given as the fraction of thrust lost, ``loss_of_effectiveness`` = 1 - lambda (so
+  ``--loe 0.2`` is lambda = 0.8, eq. loe); it scales one rotor's kappa only (eq. loe; nu is left alone), from
+  `fault_start_s` on (default 0: the paper's LOE is a fixed condition of the flight).
+- Flights are `DEFAULT_DURATION_S` = 20 s long: the paper gives no length; 20 s holds the 3 s
+  ramp-in and two periods of the lemniscate (8.9 s with the peak-speed reading) and three turns
+  of the spiral (4.7 s each).  Outcomes depend on it, because a weakened rotor's yaw-torque
+  deficit spins the craft up over time (the yaw torque the weak rotor can no longer balance
+  accumulates into yaw rate), so it is a flag everywhere.
+- "Position error" is the distance between the true position and the reference position at the
+  same instant.  The attitude criterion uses the ZYX Euler angles: with pitch in [-90, 90] deg,
+  "|roll| > 90 or |pitch| > 90 deg" is the same as the body z axis pointing above the horizon
+  (tilt > 90 deg), since the body z axis' down component is cos(pitch) cos(roll).
+- Median AC1 of a flight is per rotor, over the finite part of its AC1 trace (after the warm-up
+  of D - 1 + W - 1 samples, up to the end of the flight or its loss of control).  The sweep
+  table's ``median_ac1`` is the damaged rotor's: the median, over the runs that kept control,
+  of the per-run medians (as the cart-pole table counts only runs that did not escape);
+  ``median_ac1_rotor1..4`` are the same for every rotor and ``median_ac1_with_loc`` takes in
+  every run that did not diverge.
+- The monitored rotor speeds are the plant's ESC telemetry by default (DShot period
+  quantisation and jitter, `mjcsd.systems.quadrotor_parameters.EscTelemetry`); the paper's
+  simulation adds noise to attitude, velocity and rates only, which `esc_telemetry=False`
+  (``--exact-rotor-speeds``) reproduces.  The telemetry's noise grows as omega^2, so it lowers
+  the AC1 of a fast-spinning (damaged) rotor most.
+"""
+
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_MODULES = ("config", "run", "analysis", "outputs", "sweep")
+# Where the command lines moved (`mjcsd.cli.quadrotor`); reachable here for the callers of before.
+_COMMAND_LINE = ("single_flight_main", "single_flight_parser", "sweep_main", "sweep_parser",
+                 "add_flight_arguments", "config_from_arguments")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _MODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    if name in _COMMAND_LINE:
+        return getattr(importlib.import_module("mjcsd.cli.quadrotor"), name)
+    for module in _MODULES:
+        namespace = vars(importlib.import_module(f"{__name__}.{module}"))
+        if name in namespace and not name.startswith("__"):
+            return namespace[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULES) | set(_COMMAND_LINE))

@@ -1,0 +1,39 @@
+"""What a sweep worker imports to run one spec stays light: no pandas, no matplotlib, no argparse.
+
+A worker process imports the run function's module (pickled by reference); the tables,
+figures and command lines belong to the parent.  Checked in a fresh interpreter each, through
+`sys.modules`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("pandas", "matplotlib", "argparse")
+RUN_FUNCTIONS = [
+    ("mjcsd.studies.quadrotor.run", "run_flight_spec"),
+    ("mjcsd.studies.quadrotor", "run_flight_spec"),
+    ("mjcsd.studies.cartpole", "run_spec"),
+    ("mjcsd.studies.vibration.run", "run_vibration_spec"),
+    ("mjcsd.studies.vibration", "run_vibration_spec"),
+    ("mjcsd.studies.real_craft.run", "run_spec"),
+]
+
+
+@pytest.mark.parametrize(("module", "name"), RUN_FUNCTIONS)
+def test_run_function_imports_no_tables_figures_or_command_line(module, name):
+    code = (f"import importlib, json, sys; getattr(importlib.import_module({module!r}), {name!r}); "
+            f"print(json.dumps(sorted(m for m in {HEAVY!r} if m in sys.modules)))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert json.loads(result.stdout.strip().splitlines()[-1]) == []
+
+
+@pytest.mark.parametrize("package", ["mjcsd.studies.quadrotor", "mjcsd.studies.vibration"])
+def test_package_import_alone_imports_no_study_module(package):
+    code = (f"import json, sys; import {package}; "
+            f"print(json.dumps(sorted(m for m in sys.modules if m.startswith({package + '.'!r}))))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert json.loads(result.stdout.strip().splitlines()[-1]) == []
