@@ -14,21 +14,22 @@ from __future__ import annotations
 import argparse
 
 from mjcsd import cli
+from mjcsd.cli import cartpole as cartpole_cli
 from mjcsd.studies import cartpole as study
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--amplifiers", type=cli.comma_list(study.amplifier_value),
+    parser.add_argument("--amplifiers", type=cli.comma_list(cartpole_cli.amplifier_value),
                         default=list(study.DESTABILIZE_AMPLIFIERS), metavar="D,..",
                         help="destabilising amplifiers d, each in (0, 1e4] (default: 0.5,1,1.5,2,2.5,3)")
-    study.add_experiment_arguments(parser)
+    cartpole_cli.add_experiment_arguments(parser)
     cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
                              duration_default=study.DEFAULT_DURATION_S,
                              out_default="results/cartpole_destabilize")
     args = cli.parse_arguments(parser, argv)
     conditions = study.destabilize_conditions(args.amplifiers)
-    study.run_experiment(parser, conditions, args, title="Table I, Section III-A-3 (destabilising amplifier d)",
+    cartpole_cli.run_experiment(parser, conditions, args, title="Table I, Section III-A-3 (destabilising amplifier d)",
                          experiment="cartpole_destabilize")
 
 

@@ -31,15 +31,13 @@ import dataclasses
 import math
 from typing import Any, Sequence
 
-from mjcsd.studies.quadrotor.config import DAMAGED_ROTOR, FlightConfig
+from mjcsd.studies.quadrotor.config import DAMAGED_ROTOR, DEFAULT_DURATION_S, FlightConfig
+# Section IV's real flights (LOE of the aft-left rotor, their 2 m / 2.5 m/s lemniscate): one copy, the vibration study's.
+from mjcsd.studies.vibration.config import (FLIGHT_LEMNISCATE_AMPLITUDE_M, FLIGHT_LEMNISCATE_SPEED_M_S,
+                                            FLIGHT_LOSS_OF_EFFECTIVENESS)
 from mjcsd.sweep import RunSpec, from_spec_params, grid, spec_params
 from mjcsd.trajectories import LemniscateOfGerono, Trajectory, hover
 
-# Section IV: LOE of the real flights' aft-left rotor (14.6 % in its first statement and figure,
-# 14.5 % later in the text) and their lemniscate of Gerono, 2 m at 2.5 m/s.
-FLIGHT_LOSS_OF_EFFECTIVENESS = (0.0, 0.146, 0.215)
-FLIGHT_LEMNISCATE_AMPLITUDE_M = 2.0
-FLIGHT_LEMNISCATE_SPEED_M_S = 2.5
 FLIGHTS_PER_CONDITION = 5  # Section IV: five flights per LOE and task
 
 TASKS = ("hover", "lemniscate_flight")
@@ -50,7 +48,6 @@ DAMAGE_VARIANTS = ("none", "mass", "aero", "harmonics", "ripple", "all")
 # How the real chain's 1 kHz log becomes its 500 Hz indicator signal (the paper: "recorded at
 # 1000 Hz and resampled to a constant 500 Hz", method not given).
 RESAMPLINGS = ("decimate", "average", "interpolate")
-DEFAULT_DURATION_S = 20.0  # the quadrotor studies' flight length
 # 2P and 3P amplitudes as fractions of the 1P line.  No source read fixes them for a cut 3-inch
 # propeller (docs/blade-damage.md); 0.3 is the top of the range offered there, so the variants
 # that carry them show the most these lines can do within it.

@@ -10,7 +10,7 @@ import dataclasses
 import math
 from typing import Any, Sequence
 
-from mjcsd.studies.quadrotor.config import DAMAGED_ROTOR, FlightConfig
+from mjcsd.studies.quadrotor.config import DAMAGED_ROTOR, DEFAULT_DURATION_S, FlightConfig
 from mjcsd.sweep import RunSpec, from_spec_params, grid, spec_params
 from mjcsd.systems.quadrotor import PHYSICS_RATE_WITH_VIBRATION_HZ, BladeImbalance, GyroFilter
 from mjcsd.systems.quadrotor_parameters import CONTROL_RATE_HZ, QuadrotorParameters
@@ -26,7 +26,6 @@ STUDY_TRAJECTORIES = ("hover", "lemniscate_flight", "lemniscate", "spiral")
 DEFAULT_TRAJECTORIES = ("hover", "lemniscate_flight")
 GYRO_FILTER_MODES = {"off": (False,), "on": (True,), "both": (False, True)}
 PHYSICS_RATE_HZ = PHYSICS_RATE_WITH_VIBRATION_HZ  # every study flight, see the module docstring
-DEFAULT_DURATION_S = 20.0  # the quadrotor study's flight length
 # 48 conditions (3 LOE x 4 scales x 2 trajectories x 2 filter settings) of 20 s flights at
 # ~1.5-2.5 s each (4 kHz physics): 3 seeds take ~3-4 minutes on 2 free cores (see README).
 DEFAULT_SEEDS = 3

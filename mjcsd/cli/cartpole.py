@@ -1,0 +1,110 @@
+"""The cart-pole scripts' command-line pieces (`experiments/cartpole_destabilize.py`,
+``cartpole_mass.py``): the flag types, the variant and condition flags, and `run_experiment`,
+which checks the flags against each other and calls `mjcsd.studies.cartpole.run_study`."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from mjcsd import cli, indicators, render
+from mjcsd.control.nmpc import INITIAL_GUESSES, WEIGHT_ORDERS
+from mjcsd.studies.cartpole import (CART_MASS_RANGE_KG, CARTPOLE_CONTROL_DT_S, MAX_AMPLIFIER,
+                                    MAX_MEASUREMENT_DELAY, SHORTEST_DURATION_S, Condition, StudyError, Variant,
+                                    markdown_table, render_video, run_study)
+from mjcsd.systems.cartpole import CAMERAS
+
+
+def cart_mass_value(text: str) -> float:
+    """A cart mass M [kg] in `CART_MASS_RANGE_KG` (the type of ``--masses``)."""
+    low, high = CART_MASS_RANGE_KG
+    return cli.float_in(low, high, why="cart masses a run was tested at")(text)
+
+
+def amplifier_value(text: str) -> float:
+    """A destabilising amplifier d in (0, `MAX_AMPLIFIER`] (the type of ``--amplifiers``)."""
+    return cli.float_in(0.0, MAX_AMPLIFIER, open_minimum=True, why="d scales gravity")(text)
+
+
+def add_variant_arguments(parser) -> None:
+    """``--initial-guess``, ``--measurement-delay``, ``--weight-order``, ``--estimator`` (see `Variant`)."""
+    group = parser.add_argument_group("variants (choices the paper leaves open)")
+    group.add_argument("--initial-guess", choices=INITIAL_GUESSES, default=Variant.initial_guess,
+                       help="NMPC start: the shifted previous solution, or the cheaper of that and the "
+                            "linear-MPC solution (default: %(default)s)")
+    group.add_argument("--measurement-delay", type=cli.int_in(0, MAX_MEASUREMENT_DELAY), default=Variant.measurement_delay,
+                       metavar="SAMPLES", help="the controller sees the measurement this many 100 Hz samples "
+                                               f"old, at most {MAX_MEASUREMENT_DELAY} and fewer than the run's "
+                                               "samples (default: %(default)s)")
+    group.add_argument("--weight-order", choices=WEIGHT_ORDERS, default=Variant.weight_order,
+                       help="state order of the Q and P diagonals: the paper's z = [x, xdot, theta, thetadot] "
+                            "or [x, theta, xdot, thetadot] (default: %(default)s)")
+    group.add_argument("--estimator", choices=indicators.ESTIMATORS, default=Variant.estimator,
+                       help="AC1 estimator (default: %(default)s)")
+
+
+def variant_from_arguments(args) -> Variant:
+    return Variant(initial_guess=args.initial_guess, measurement_delay=args.measurement_delay,
+                   weight_order=args.weight_order, estimator=args.estimator)
+
+
+def add_condition_selection(parser) -> None:
+    parser.add_argument("--conditions", default=None, metavar="NAMES",
+                        help="comma-separated condition names to run (default: all); see --list-conditions")
+    parser.add_argument("--list-conditions", action="store_true", help="print the condition names and exit")
+
+
+def select_conditions(parser, conditions: Sequence[Condition], args) -> list[Condition]:
+    """The conditions named by ``--conditions`` (all by default); unknown names: ``parser.error``."""
+    if args.list_conditions:
+        print("\n".join(c.name for c in conditions))
+        raise SystemExit(0)
+    if args.conditions is None:
+        return list(conditions)
+    by_name = {c.name: c for c in conditions}
+    names = [name.strip() for name in args.conditions.split(",")]
+    unknown = [name for name in names if name not in by_name]
+    if unknown or not names or "" in names:
+        parser.error(f"--conditions: unknown condition name(s) {', '.join(map(repr, unknown)) or repr('')} "
+                     f"(choose from {', '.join(by_name)})")
+    return [by_name[name] for name in dict.fromkeys(names)]
+
+
+def add_experiment_arguments(parser) -> None:
+    """Condition selection, the variants and the video flags (``--video-seeds K``, ``--camera``, ..)."""
+    add_condition_selection(parser)
+    add_variant_arguments(parser)
+    render.add_video_arguments(parser, default_on=False, cameras=CAMERAS, default_camera=CAMERAS[0])
+
+
+def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str, experiment: str):
+    """What every experiment script does after parsing: run, write, print the table, render videos."""
+    conditions = select_conditions(parser, conditions, args)
+    variant = variant_from_arguments(args)
+    samples = int(round(args.duration / CARTPOLE_CONTROL_DT_S))
+    if args.duration < SHORTEST_DURATION_S:
+        parser.error(f"argument --duration: must be at least one NMPC step, {SHORTEST_DURATION_S:g} s, "
+                     f"got {args.duration:g}")
+    if variant.measurement_delay >= samples:
+        parser.error(f"argument --measurement-delay: {variant.measurement_delay} samples is not shorter than the "
+                     f"{samples} samples of a {args.duration:g} s run")
+    seeds = cli.seeds_from_arguments(args)
+    try:
+        with cli.sweep_errors(parser):
+            table, _ = run_study(conditions, seeds, out=args.out, duration_s=args.duration,
+                                 variant=variant, sweep_options=cli.sweep_options(args), title=title)
+    except StudyError as error:
+        raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
+    print(markdown_table(table, conditions, title=title), end="")
+    print(f"wrote {args.out / 'table.csv'}, table.md, runs.csv, state_evolution.png, ac1.png")
+    video_seeds = render.video_seeds(args, seeds)
+    for condition in conditions if video_seeds else ():
+        for seed in video_seeds if condition.noise else video_seeds[:1]:
+            try:
+                path = render_video(condition, seed, duration_s=args.duration, variant=variant,
+                                    experiment=experiment, camera=args.camera, fps=args.fps, size=args.size,
+                                    progress=not args.quiet)
+            except render.RenderUnavailable as error:
+                print(f"no videos: {error}")
+                return table
+            print(f"wrote {path}")
+    return table
