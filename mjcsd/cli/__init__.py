@@ -1,8 +1,11 @@
-"""The command line: the only part of mjcsd that imports argparse.
+"""The command line of the experiment scripts.
 
 `mjcsd.cli.common` holds the flags and checks every script shares (``from mjcsd import cli``
-gives its names, e.g. ``cli.positive_int``, ``cli.add_common_arguments``); the library below
-the command line takes typed options, never an ``args`` namespace or a parser.
+gives its names, e.g. ``cli.positive_int``, ``cli.add_common_arguments``); one module per
+script family turns its flags into the typed options of its study: `cartpole`, `quadrotor`
+(single flights and the LOE sweep), `vibration`, `real_craft`.  The studies below take those
+options, never an ``args`` namespace or a parser.  (`mjcsd.indicator_command` and
+`mjcsd.render` still hold their own argparse code.)
 """
 
 from mjcsd.cli.common import *  # noqa: F401,F403 - the shared flags, as `cli.<name>`

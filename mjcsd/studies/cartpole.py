@@ -488,6 +488,32 @@ def study_specs(conditions: Sequence[Condition], seeds: Sequence[int], *, durati
     return specs
 
 
+@dataclasses.dataclass(frozen=True)
+class CartPoleStudy:
+    """A cart-pole study in the study protocol's shape (`mjcsd.studies.protocol.Study`): the
+    `conditions` x `seeds` of `duration_s` s episodes under `variant`, reported under `title`."""
+
+    conditions: Sequence[Condition]
+    seeds: Sequence[int]
+    duration_s: float = DEFAULT_DURATION_S
+    variant: Variant = Variant()
+    title: str = "Table I"
+
+    def specs(self) -> list:
+        return study_specs(self.conditions, self.seeds, duration_s=self.duration_s, variant=self.variant)
+
+    def run_function(self):
+        return run_spec
+
+    def table(self, runs):
+        return summarize(runs, self.conditions, self.variant.estimator)
+
+    def report(self, table, runs) -> str:
+        return markdown_table(table, self.conditions, title=self.title,
+                              notes=[f"Variant: {self.variant.label}; {len(self.seeds)} seeds; "
+                                     f"{self.duration_s:g} s episodes."])
+
+
 def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Path,
               duration_s: float = DEFAULT_DURATION_S, variant: Variant = Variant(),
               sweep_options: Mapping[str, Any] | None = None, title: str = "Table I",
@@ -502,18 +528,16 @@ def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Pat
     from mjcsd.io import write_csv_atomic, write_figure_atomic, write_text_atomic
 
     out = Path(out)
-    specs = study_specs(conditions, seeds, duration_s=duration_s, variant=variant)
-    results = sweep.run_sweep(run_spec, specs, out / "runs" if store is None else Path(store),
+    study = CartPoleStudy(conditions, seeds, duration_s=duration_s, variant=variant, title=title)
+    results = sweep.run_sweep(run_spec, study.specs(), out / "runs" if store is None else Path(store),
                               **dict(sweep_options or {}))
     if "error" in results.columns and results["error"].notna().any():
         failed = results[results["error"].notna()]
         raise StudyError(f"{len(failed)} of {len(results)} runs raised (kept as errors in the store and run "
                          f"again next time); the first, {failed['key'].iloc[0]}: {failed['error'].iloc[0]}")
-    table = summarize(results, conditions, variant.estimator)
+    table = study.table(results)
     write_csv_atomic(out / "table.csv", table)
-    write_text_atomic(out / "table.md", markdown_table(table, conditions, title=title,
-                                                      notes=[f"Variant: {variant.label}; {len(seeds)} seeds; "
-                                                             f"{duration_s:g} s episodes."]))
+    write_text_atomic(out / "table.md", study.report(table, results))
     flat = results.drop(columns=[c for c in results.columns if c.startswith("trace.") or c == "solve_times_us"])
     write_csv_atomic(out / "runs.csv", flat)
     if figures:

@@ -46,6 +46,19 @@ class LoeSweep:
     sweep: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     video: VideoOptions = VideoOptions()
 
+    # The study protocol (`mjcsd.studies.protocol.Study`).
+    def specs(self) -> list[RunSpec]:
+        return loe_specs(self.trajectories, self.lambdas, list(self.seeds), base=self.base)
+
+    def run_function(self) -> Callable[[RunSpec], Any]:
+        return run_flight_spec
+
+    def table(self, runs: pd.DataFrame) -> pd.DataFrame:
+        return loe_table(runs)
+
+    def report(self, table: pd.DataFrame, runs: pd.DataFrame) -> str:
+        return paper_comparison(table, runs)
+
 
 def _sweep(specs: Sequence[RunSpec], store: Path, sweep_options: Mapping[str, Any], timeseries_seeds: int,
            run_spec: Callable[[RunSpec], Any], sweep_runner: Callable[..., Any] = run_sweep) -> pd.DataFrame:
@@ -84,12 +97,11 @@ def run_loe_sweep(options: LoeSweep, *, run_spec: Callable[[RunSpec], Any] = run
     out = Path(options.out)
     seeds = list(options.seeds)
     base = options.base
-    runs = _sweep(loe_specs(options.trajectories, options.lambdas, seeds, base=base), out, options.sweep,
-                  options.timeseries_seeds, run_spec, sweep_runner)
-    table = loe_table(runs)
+    runs = _sweep(options.specs(), out, options.sweep, options.timeseries_seeds, run_spec, sweep_runner)
+    table = options.table(runs)
     paths = {"table": write_csv_atomic(out / "table.csv", table),
              "runs": write_csv_atomic(out / "runs.csv", runs),
-             "comparison": write_text_atomic(out / "comparison.md", paper_comparison(table, runs))}
+             "comparison": write_text_atomic(out / "comparison.md", options.report(table, runs))}
     figure = spiral_figure(runs, lambda row: _stored_timeseries(out, row))
     if figure is not None:
         paths["figure 5"] = write_figure_atomic(out / "fig5_spiral_trajectories.png", figure, dpi=120)

@@ -39,6 +39,19 @@ class RealCraftStudy:
     sweep: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     video: VideoOptions = VideoOptions()
 
+    # The study protocol (`mjcsd.studies.protocol.Study`).
+    def specs(self) -> list[RunSpec]:
+        return study_specs(self.conditions, list(self.seeds))
+
+    def run_function(self) -> Callable[[RunSpec], Any]:
+        return run_spec
+
+    def table(self, runs: pd.DataFrame) -> pd.DataFrame:
+        return analysis.condition_table(runs)
+
+    def report(self, table: pd.DataFrame, runs: pd.DataFrame) -> str:
+        return analysis.report(table, runs, seeds=len(self.seeds), duration_s=self.duration_s)
+
 
 def run_study(study: RealCraftStudy, *, run_spec: Callable[[RunSpec], Any] = run_spec,
               sweep_runner: Callable[..., Any] = run_sweep) -> tuple[dict[str, Path], pd.DataFrame]:
@@ -50,16 +63,15 @@ def run_study(study: RealCraftStudy, *, run_spec: Callable[[RunSpec], Any] = run
 
     out = Path(study.out)
     seeds = list(study.seeds)
-    specs = study_specs(study.conditions, seeds)
+    specs = study.specs()
     first_seed = min(seeds)
     runs = sweep_runner(run_spec, specs, out, keep_timeseries=lambda spec: spec.seed == first_seed,
                      **{**study.sweep, "name": "quad_real_craft"})
     raise_for_errors(runs)  # a table over runs that raised would count them as missing
-    table = analysis.condition_table(runs)
+    table = study.table(runs)
     paths = {"table": write_csv_atomic(out / "table.csv", table),
              "runs": write_csv_atomic(out / "runs.csv", runs),
-             "report": write_text_atomic(out / "report.md", analysis.report(
-                 table, runs, seeds=len(seeds), duration_s=study.duration_s))}
+             "report": write_text_atomic(out / "report.md", study.report(table, runs))}
     if not table.empty:
         paths["ac1_figure"] = write_figure_atomic(out / "ac1_vs_loe.png", plots.ac1_against_loe_figure(
             table, damaged_rotor=study.damaged_rotor, title=f"Median AC1 of the damaged rotor's measured speed "

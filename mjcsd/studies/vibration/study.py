@@ -42,9 +42,20 @@ class VibrationStudy:
     video: VideoOptions = VideoOptions()
 
     def specs(self, seeds: Sequence[int] | None = None) -> list[RunSpec]:
-        """The study's runs (of `seeds`, default the study's own)."""
+        """The study's runs (of `seeds`, default the study's own; the study protocol,
+        `mjcsd.studies.protocol.Study`)."""
         return vibration_specs(self.trajectories, self.losses, self.scales, self.gyro_filters,
                                self.seeds if seeds is None else seeds, base=self.base)
+
+    # The rest of the study protocol (`mjcsd.studies.protocol.Study`).
+    def run_function(self) -> Callable[[RunSpec], Any]:
+        return run_vibration_spec
+
+    def table(self, runs: pd.DataFrame) -> pd.DataFrame:
+        return vibration_table(runs)
+
+    def report(self, table: pd.DataFrame, runs: pd.DataFrame) -> str:
+        return vibration_report(table)
 
 
 def run_study(study: VibrationStudy, *, run_spec: Callable[[RunSpec], Any] = run_vibration_spec,
@@ -58,10 +69,10 @@ def run_study(study: VibrationStudy, *, run_spec: Callable[[RunSpec], Any] = run
     runs = sweep_runner(run_spec, study.specs(), out, keep_timeseries=False,
                      **{**study.sweep, "name": "quad_vibration"})
     raise_for_errors(runs)  # a table over runs that raised would count them as missing
-    table = vibration_table(runs)
+    table = study.table(runs)
     paths = {"table": write_csv_atomic(out / "table.csv", table),
              "runs": write_csv_atomic(out / "runs.csv", runs),
-             "summary": write_text_atomic(out / "summary.md", vibration_report(table))}
+             "summary": write_text_atomic(out / "summary.md", study.report(table, runs))}
     rotor = study.base.damaged_rotor
     figure = vibration_plots.ac1_against_imbalance_figure(
         table, damaged_rotor=rotor, healthy_rotor=diagonal_rotor(rotor),
