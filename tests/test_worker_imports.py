@@ -37,3 +37,30 @@ def test_package_import_alone_imports_no_study_module(package):
             f"print(json.dumps(sorted(m for m in sys.modules if m.startswith({package + '.'!r}))))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert json.loads(result.stdout.strip().splitlines()[-1]) == []
+
+
+def test_sweep_imports_no_command_line():
+    code = ("import json, sys; import mjcsd.sweep; "
+            "print(json.dumps(sorted(m for m in ('argparse', 'mjcsd.cli', 'pandas', 'matplotlib') if m in sys.modules)))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert json.loads(result.stdout.strip().splitlines()[-1]) == []
+
+
+def test_argparse_is_imported_by_the_command_line_only():
+    """Only mjcsd/cli/ imports argparse, apart from the two modules not moved yet (README)."""
+    import ast
+    from pathlib import Path
+
+    import mjcsd
+
+    root = Path(mjcsd.__file__).parent
+    not_moved = {"indicator_command.py", "render.py"}
+    importers = set()
+    for path in root.rglob("*.py"):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = ([alias.name for alias in node.names] if isinstance(node, ast.Import)
+                     else [node.module] if isinstance(node, ast.ImportFrom) else [])
+            if "argparse" in names:
+                importers.add(path.relative_to(root).as_posix())
+    assert {name for name in importers if not name.startswith("cli/")} == not_moved
