@@ -2,7 +2,7 @@
 
 Plain loops on float64 arrays, compiled by numba (`mjcsd.flight._jit.njit`; plain Python without
 it).  `esc_reported_speeds` is *the* implementation of
-`mjcsd.systems.quadrotor_parameters.EscTelemetry.reported_speeds` (the method calls it), so the
+`mjcsd.parameters.quadrotor.EscTelemetry.reported_speeds` (the method calls it), so the
 Python plant and the compiled flight loop cannot drift apart.  The attitude helpers are the
 plant's float formulas (`mjcsd.systems.quadrotor`), operation for operation, so that the compiled
 loop's measurement equals the plant's to the bit.

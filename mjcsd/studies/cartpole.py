@@ -488,6 +488,32 @@ def study_specs(conditions: Sequence[Condition], seeds: Sequence[int], *, durati
     return specs
 
 
+@dataclasses.dataclass(frozen=True)
+class CartPoleStudy:
+    """A cart-pole study in the study protocol's shape (`mjcsd.studies.protocol.Study`): the
+    `conditions` x `seeds` of `duration_s` s episodes under `variant`, reported under `title`."""
+
+    conditions: Sequence[Condition]
+    seeds: Sequence[int]
+    duration_s: float = DEFAULT_DURATION_S
+    variant: Variant = Variant()
+    title: str = "Table I"
+
+    def specs(self) -> list:
+        return study_specs(self.conditions, self.seeds, duration_s=self.duration_s, variant=self.variant)
+
+    def run_function(self):
+        return run_spec
+
+    def table(self, runs):
+        return summarize(runs, self.conditions, self.variant.estimator)
+
+    def report(self, table, runs) -> str:
+        return markdown_table(table, self.conditions, title=self.title,
+                              notes=[f"Variant: {self.variant.label}; {len(self.seeds)} seeds; "
+                                     f"{self.duration_s:g} s episodes."])
+
+
 def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Path,
               duration_s: float = DEFAULT_DURATION_S, variant: Variant = Variant(),
               sweep_options: Mapping[str, Any] | None = None, title: str = "Table I",
@@ -502,18 +528,16 @@ def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Pat
     from mjcsd.io import write_csv_atomic, write_figure_atomic, write_text_atomic
 
     out = Path(out)
-    specs = study_specs(conditions, seeds, duration_s=duration_s, variant=variant)
-    results = sweep.run_sweep(run_spec, specs, out / "runs" if store is None else Path(store),
+    study = CartPoleStudy(conditions, seeds, duration_s=duration_s, variant=variant, title=title)
+    results = sweep.run_sweep(run_spec, study.specs(), out / "runs" if store is None else Path(store),
                               **dict(sweep_options or {}))
     if "error" in results.columns and results["error"].notna().any():
         failed = results[results["error"].notna()]
         raise StudyError(f"{len(failed)} of {len(results)} runs raised (kept as errors in the store and run "
                          f"again next time); the first, {failed['key'].iloc[0]}: {failed['error'].iloc[0]}")
-    table = summarize(results, conditions, variant.estimator)
+    table = study.table(results)
     write_csv_atomic(out / "table.csv", table)
-    write_text_atomic(out / "table.md", markdown_table(table, conditions, title=title,
-                                                      notes=[f"Variant: {variant.label}; {len(seeds)} seeds; "
-                                                             f"{duration_s:g} s episodes."]))
+    write_text_atomic(out / "table.md", study.report(table, results))
     flat = results.drop(columns=[c for c in results.columns if c.startswith("trace.") or c == "solve_times_us"])
     write_csv_atomic(out / "runs.csv", flat)
     if figures:
@@ -561,113 +585,6 @@ MAX_MEASUREMENT_DELAY = 1000
 CART_MASS_RANGE_KG = (1e-3, 1e4)
 MAX_AMPLIFIER = 1e4
 SHORTEST_DURATION_S = CONTROL_HOLD_STEPS * CARTPOLE_CONTROL_DT_S  # one NMPC step [s]
-
-
-def cart_mass_value(text: str) -> float:
-    """A cart mass M [kg] in `CART_MASS_RANGE_KG` (the type of ``--masses``)."""
-    from mjcsd import cli
-
-    low, high = CART_MASS_RANGE_KG
-    return cli.float_in(low, high, why="cart masses a run was tested at")(text)
-
-
-def amplifier_value(text: str) -> float:
-    """A destabilising amplifier d in (0, `MAX_AMPLIFIER`] (the type of ``--amplifiers``)."""
-    from mjcsd import cli
-
-    return cli.float_in(0.0, MAX_AMPLIFIER, open_minimum=True, why="d scales gravity")(text)
-
-
-def add_variant_arguments(parser) -> None:
-    """``--initial-guess``, ``--measurement-delay``, ``--weight-order``, ``--estimator`` (see `Variant`)."""
-    from mjcsd import cli
-    from mjcsd.control.nmpc import INITIAL_GUESSES, WEIGHT_ORDERS
-
-    group = parser.add_argument_group("variants (choices the paper leaves open)")
-    group.add_argument("--initial-guess", choices=INITIAL_GUESSES, default=Variant.initial_guess,
-                       help="NMPC start: the shifted previous solution, or the cheaper of that and the "
-                            "linear-MPC solution (default: %(default)s)")
-    group.add_argument("--measurement-delay", type=cli.int_in(0, MAX_MEASUREMENT_DELAY), default=Variant.measurement_delay,
-                       metavar="SAMPLES", help="the controller sees the measurement this many 100 Hz samples "
-                                               f"old, at most {MAX_MEASUREMENT_DELAY} and fewer than the run's "
-                                               "samples (default: %(default)s)")
-    group.add_argument("--weight-order", choices=WEIGHT_ORDERS, default=Variant.weight_order,
-                       help="state order of the Q and P diagonals: the paper's z = [x, xdot, theta, thetadot] "
-                            "or [x, theta, xdot, thetadot] (default: %(default)s)")
-    group.add_argument("--estimator", choices=indicators.ESTIMATORS, default=Variant.estimator,
-                       help="AC1 estimator (default: %(default)s)")
-
-
-def variant_from_arguments(args) -> Variant:
-    return Variant(initial_guess=args.initial_guess, measurement_delay=args.measurement_delay,
-                   weight_order=args.weight_order, estimator=args.estimator)
-
-
-def add_condition_selection(parser) -> None:
-    parser.add_argument("--conditions", default=None, metavar="NAMES",
-                        help="comma-separated condition names to run (default: all); see --list-conditions")
-    parser.add_argument("--list-conditions", action="store_true", help="print the condition names and exit")
-
-
-def select_conditions(parser, conditions: Sequence[Condition], args) -> list[Condition]:
-    """The conditions named by ``--conditions`` (all by default); unknown names: ``parser.error``."""
-    if args.list_conditions:
-        print("\n".join(c.name for c in conditions))
-        raise SystemExit(0)
-    if args.conditions is None:
-        return list(conditions)
-    by_name = {c.name: c for c in conditions}
-    names = [name.strip() for name in args.conditions.split(",")]
-    unknown = [name for name in names if name not in by_name]
-    if unknown or not names or "" in names:
-        parser.error(f"--conditions: unknown condition name(s) {', '.join(map(repr, unknown)) or repr('')} "
-                     f"(choose from {', '.join(by_name)})")
-    return [by_name[name] for name in dict.fromkeys(names)]
-
-
-def add_experiment_arguments(parser) -> None:
-    """Condition selection, the variants and the video flags (``--video-seeds K``, ``--camera``, ..)."""
-    from mjcsd import render
-
-    add_condition_selection(parser)
-    add_variant_arguments(parser)
-    render.add_video_arguments(parser, default_on=False, cameras=CAMERAS, default_camera=CAMERAS[0])
-
-
-def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str, experiment: str):
-    """What every experiment script does after parsing: run, write, print the table, render videos."""
-    from mjcsd import cli, render
-
-    conditions = select_conditions(parser, conditions, args)
-    variant = variant_from_arguments(args)
-    samples = int(round(args.duration / CARTPOLE_CONTROL_DT_S))
-    if args.duration < SHORTEST_DURATION_S:
-        parser.error(f"argument --duration: must be at least one NMPC step, {SHORTEST_DURATION_S:g} s, "
-                     f"got {args.duration:g}")
-    if variant.measurement_delay >= samples:
-        parser.error(f"argument --measurement-delay: {variant.measurement_delay} samples is not shorter than the "
-                     f"{samples} samples of a {args.duration:g} s run")
-    seeds = cli.seeds_from_arguments(args)
-    try:
-        with cli.sweep_errors(parser):
-            table, _ = run_study(conditions, seeds, out=args.out, duration_s=args.duration,
-                                 variant=variant, sweep_options=cli.sweep_options(args), title=title)
-    except StudyError as error:
-        raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
-    print(markdown_table(table, conditions, title=title), end="")
-    print(f"wrote {args.out / 'table.csv'}, table.md, runs.csv, state_evolution.png, ac1.png")
-    video_seeds = render.video_seeds(args, seeds)
-    for condition in conditions if video_seeds else ():
-        for seed in video_seeds if condition.noise else video_seeds[:1]:
-            try:
-                path = render_video(condition, seed, duration_s=args.duration, variant=variant,
-                                    experiment=experiment, camera=args.camera, fps=args.fps, size=args.size,
-                                    progress=not args.quiet)
-            except render.RenderUnavailable as error:
-                print(f"no videos: {error}")
-                return table
-            print(f"wrote {path}")
-    return table
 
 
 def render_video(condition: Condition, seed: int, *, duration_s: float, variant: Variant, experiment: str,
