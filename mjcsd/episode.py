@@ -179,6 +179,8 @@ def run_episode(
     is held in between (the cart-pole's NMPC updates every second 100 Hz step).  `seed` fixes
     the run exactly: the plant draws all its noise from the generator made from it.
     """
+    # Long on purpose: the one closed loop of the package, with its failure handling, kept in one
+    # place so every plant runs the same loop.
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be positive, got {duration_s!r}")
     if hold_steps < 1:

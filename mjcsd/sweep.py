@@ -29,6 +29,9 @@ Within one store a condition name stands for one set of parameters: asking for a
 condition and seed are stored with other parameters is an error, so results of two different
 experiments are never mixed silently.  Put every setting that changes a run (duration, noise,
 controller options) into the condition's parameters.
+
+Length: over 600 lines because the store (records, checksums, healing), the specs and the backends
+share one set of invariants; the store's behaviour is described in docs/sweep-store.md.
 """
 
 from __future__ import annotations
@@ -716,6 +719,8 @@ def run_sweep(
     repeats a spec column with another value is kept as ``result_<name>``.  ``frame.attrs``
     ``["sweep"]`` holds the counts: requested, skipped, ran, errors, store.
     """
+    # Long on purpose: the sweep's one session from lock to summary (resume, validation, backend,
+    # interrupt handling) reads as one sequence; each step is a helper below.
     specs = list(specs)
     for spec in specs:
         if not isinstance(spec, RunSpec):

@@ -274,6 +274,9 @@ class CascadedINDI:
         ValueError for wrongly shaped input and `NonFiniteMeasurement` (a ValueError) if the
         measurement holds NaN or inf.
         """
+        # Long on purpose: the Python reference of the compiled kernel (`indi_kernel.indi_step`),
+        # one cascade pass in the kernel's order, so the two can be read side by side and compared
+        # to the bit.
         # All the arithmetic is on Python floats (cheaper than numpy on 3-vectors); only the
         # rotation stays an array, for the matrix product in `tilt_prioritised_error`.
         arrays = self._checked((measurement.position, measurement.velocity, measurement.rotation,

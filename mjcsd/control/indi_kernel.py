@@ -75,6 +75,9 @@ as a closure that references the digest is recompiled whenever the kernel change
 
 Without numba installed this module raises ImportError saying so; `mjcsd.control.indi` (the
 Python reference) does not need it.
+
+Length: over 600 lines because it holds the compiled cascade, its two allocations and the packing of
+their flat layouts together; splitting them would spread one layout over several files.
 """
 
 from __future__ import annotations
@@ -227,6 +230,8 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     replacing the second-order Butterworth at `config.angular_acceleration_cutoff_hz` /
     `config.specific_force_cutoff_hz`; they must be stable and of unit DC gain.
     """
+    # Long on purpose: one flat layout written field by field in offset order, so the layout reads
+    # as one list beside its named offsets.
     if not isinstance(parameters, QuadrotorParameters):
         raise ValueError("parameters must be a QuadrotorParameters")
     if not isinstance(rotor_limits, RotorLimits):
@@ -508,6 +513,8 @@ def allocate_yaw_last_kernel(params, demand, u):
 def allocate_least_squares_kernel(params, demand, u):
     """`CascadedINDI.allocate_least_squares` into `u` (4) [rad^2/s^2]: the authority-weighted
     bounded least-squares fit of all four channels (active set, Stark and Parker 1995)."""
+    # Long on purpose: one active-set iteration kept in one numba function (a split costs calls
+    # inside the loop) that mirrors `CascadedINDI._allocate_least_squares` line for line.
     u_min, u_max = params[P_U_MIN], params[P_U_MAX]
     inverse = params[P_INVERSE:P_INVERSE + 16]
     normal = params[P_LS_NORMAL:P_LS_NORMAL + 16]
@@ -607,6 +614,8 @@ def indi_step(params, state, measurement, reference, command):
     neither `state` nor `command`, STATUS_NONFINITE_MEASUREMENT / STATUS_NONFINITE_REFERENCE
     (NaN or inf, the measurement checked first) or STATUS_BAD_LENGTH.
     """
+    # Long on purpose: the whole cascade of `CascadedINDI.act` in one compiled function, in the same
+    # order, so it can be checked against it to the bit; its stages are marked.
     if (params.size != PARAMS_SIZE or state.size != STATE_SIZE
             or measurement.size != MEASUREMENT_SIZE or reference.size != REFERENCE_SIZE
             or command.size != 4):

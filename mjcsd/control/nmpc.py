@@ -256,6 +256,8 @@ class CartPoleNMPC:
         used instead when it is cheaper.  initial_nodes: multiple shooting's (N_p + 1, 4) start
         for the states (row 0 is replaced by `state`); None: a simulation of the start moves.
         """
+        # Long on purpose: one solve from its inputs' checks through the compiled driver to its
+        # diagnostics, in the order the driver needs them.
         start_time = time.perf_counter()
         config = self.config
         state = np.ascontiguousarray(state, dtype=float)

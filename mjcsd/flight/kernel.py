@@ -458,6 +458,8 @@ def stop(info, clock, step, code, row):
 
 def _build_run_flight(callee_digest):
     """`run_flight`, closing over the digest of the modules whose kernels it calls."""
+    # Long on purpose: it builds the compiled paper-chain loop as one closure (numba inlines its
+    # helpers; the closure carries the cache digest of the modules it calls).
 
     @njit
     def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
@@ -478,6 +480,8 @@ def _build_run_flight(callee_digest):
         (rows, 4) are filled up to the returned row count; `info` gets [time of the plant clock at
         the failure, controller step of the failure].
         """
+        # Long on purpose: the whole flight in one compiled loop (a split would cost calls per
+        # physics step); the stages are the shared helpers above, marked in order.
         callee_digest  # part of numba's cache key (module docstring, "Caching")
         steps = flags[F_STEPS]
         substeps = flags[F_SUBSTEPS]

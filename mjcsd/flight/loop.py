@@ -318,6 +318,8 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     gives for the same flight (tests/test_flight_kernel.py).  Raises `CompiledLoopUnavailable`
     where numba is missing (use `fly_built`, the Python path).
     """
+    # Long on purpose: it checks every input once, packs every array the kernel reads and turns the
+    # kernel's outputs into the record, in that order; the shared pieces are the builders above.
     started = _time.perf_counter()
     reason = compiled_loop_unavailable()
     if reason:

@@ -97,6 +97,8 @@ def _measure_real(true_state, noise, gyro_out, telemetry_out, settings, measurem
 def _build_real_craft_flight(callee_digest):
     """`run_real_craft_flight`, closing over the digest of the modules whose kernels it calls
     (`mjcsd.flight.kernel`, "Caching")."""
+    # Long on purpose: it builds the compiled real-chain loop as one closure (see
+    # `kernel._build_run_flight`).
 
     @njit
     def run_real_craft_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
@@ -110,6 +112,8 @@ def _build_real_craft_flight(callee_digest):
         substeps, 3) standard normals, `uniforms` (steps, 4), the gyro chain's and the telemetry's
         params and states (`mjcsd.systems.sensing`); `references` (steps + 1, 14) at the INDI steps.
         """
+        # Long on purpose: the whole multi-rate flight in one compiled loop (physics, gyro chain,
+        # telemetry, INDI, log); its stages are the shared helpers, marked in order.
         callee_digest  # part of numba's cache key (`mjcsd.flight.kernel`, "Caching")
         steps = flags[F_STEPS]
         substeps = flags[F_SUBSTEPS]
@@ -206,6 +210,8 @@ run_real_craft_flight = _build_real_craft_flight(
 def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, physics_rate_hz=None,
                    trajectory=None, started: float):
     """`mjcsd.flight.fly_compiled` for an `IndiflightProfile` chain (module docstring)."""
+    # Long on purpose: inputs checked and packed, outputs turned into the record, in the kernel's
+    # order (as `loop.fly_compiled`).
     import dataclasses
     import time as _time
 

@@ -50,6 +50,9 @@ blade leaves a net in-plane force along the cut blade's direction of motion,
 psi_c + spin pi / 2 = phi + pi + spin pi / 2.  In forward flight the cut blade's lost lift
 grows as it advances, so the thrust dips when it advances: for flight along body +x the ripple
 is cos(phi + spin pi / 2) in phase.  See docs/blade-damage.md for the derivations.
+
+Length: over 600 lines because the propeller model, the damage description and the load kernels
+derive from one blade-element integral; docs/blade-damage.md has the equations.
 """
 
 from __future__ import annotations

@@ -42,6 +42,9 @@ control-rate sample, as a flight controller's gyro path does, so that blade vibr
 are stages of a measurement chain (`mjcsd.systems.quadrotor_sensing`) the plant is given (or
 builds from its `sensing`, `rotor_speed_noise` and `gyro_filter` options) and runs in order,
 without knowing any of them by name.
+
+Length: over 600 lines because the plant, its MJCF names, frames and rotor-thrust realisation belong
+together; its measurement stages are in `quadrotor_sensing`.
 """
 
 from __future__ import annotations
@@ -271,6 +274,8 @@ class QuadrotorPlant:
                  rotor_speed_noise: EscTelemetry | None = EscTelemetry(),
                  gyro_filter: GyroFilter | None = None,
                  measurement=None) -> None:
+        # Long on purpose: every MuJoCo id and MjData view is looked up once here, so a step does no
+        # lookups.
         lambdas = np.asarray(loss_of_effectiveness, dtype=float)
         if lambdas.shape != (4,) or not np.all((lambdas > 0) & (lambdas <= 1)):
             raise ValueError(f"loss_of_effectiveness must be four numbers in (0, 1], got {loss_of_effectiveness!r}")

@@ -71,6 +71,9 @@ from the motor frequencies (until then the notches are off: weight 0, as the fir
 initialises them, and the round robin runs as usual), and the first telemetry call takes every
 frame and settles both telemetry low-passes at the decoded value (steady state, as the INDI
 kernel settles its own filters).
+
+Length: just over 600 lines: the gyro chain, the telemetry and the log resampling kernels share the
+profile's packed layout.
 """
 
 from __future__ import annotations
