@@ -210,7 +210,7 @@ def _broken_run(spec):
 
 
 def test_runs_that_raise_stop_the_study_with_one_message(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(study, "run_spec", _broken_run)
+    monkeypatch.setattr(study.study, "run_spec", _broken_run)  # the name `run_study` calls
     conditions = [c for c in study.destabilize_conditions() if c.name == "d=1"]
     with pytest.raises(study.StudyError, match="2 of 2 runs raised.*solver library missing"):
         study.run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3,

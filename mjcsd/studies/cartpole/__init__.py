@@ -1,0 +1,58 @@
+"""The cart-pole studies of the paper's Section III-A: the conditions of Table I, one run, the table.
+
+A package in the shape every study has: `config` (the paper's constants and Table I,
+`Condition`, `Variant`, the flags' ranges, and their codec to the sweep's `RunSpec`), `run` (one
+episode, and `run_spec`, what a sweep worker runs: no pandas, no matplotlib), `analysis` (tables
+and Markdown, the paper's conclusions) and `study` (`CartPoleStudy`, `run_study`,
+`run_variants`, `render_video`).  The command-line pieces are `mjcsd.cli.cartpole`.  The names
+of all of them are reachable here, ``mjcsd.studies.cartpole.<name>``, each imported on first
+use, so importing the package imports none of its modules.
+
+This is the glue between the MuJoCo cart-pole (`mjcsd.systems.cartpole`), the NMPC
+(`mjcsd.control.nmpc`) and the shared loop (`mjcsd.episode.run_episode`); the scripts in
+`experiments/` only parse flags and call `run_study`.  Two experiments make Table I:
+Section III-A-3 raises the destabilising amplifier d at M = 2 kg from z0 = [0.1, 0, 0, 0];
+Section III-A-4 lightens the cart at d = 1 from the upright (z0 = 0), once without the actuator
+lag, and adds the noise-free M = 0.1 kg stabilisation baseline of the paper's figure 3.
+A run ends "stable", "escaped" (|theta| >= 90 deg, Table I footnote) or "diverged" (numerics).
+
+Choices the paper leaves open, stated once here:
+
+- Episodes last `DEFAULT_DURATION_S` = 10 s (the paper gives no length; a flag); the NMPC acts
+  every second 100 Hz step.
+- MAE in theta of a run is the mean of |theta| (true, not measured) over the run's samples, up to
+  the end or up to the escape: our episodes stop at |theta| = 90 deg, so an escaped run's MAE is
+  at most pi/2 and is not comparable with the paper's escaped rows (0.5-2.8 rad), which evidently
+  kept averaging while the pole lay fallen.  The table's MAE is the mean over the runs that did
+  not diverge.
+- Median AC1 of a run is the median over the finite part of its AC1 trace (after the warm-up of
+  D - 1 + W - 1 samples); the table's median AC1 is the median of those per-run medians over the
+  runs that neither escaped nor diverged (an escaped pole's AC1 reads the fall, not the
+  resilience), NaN when every run escaped.
+- The noise-free baseline (the paper's "states initialized outside the upright equilibrium")
+  starts from each of `NOISE_FREE_INITIAL_STATES`, our choice; one run each (no noise, no seed).
+- The variants the paper leaves open (`Variant`): the NMPC's initial guess and Q/P state order
+  (`mjcsd.control.nmpc.NMPCConfig`), a measurement delay in 100 Hz samples (the plant's sensing)
+  and the AC1 estimator (recomputed from the same runs, so it needs no new simulations).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_MODULES = ("config", "run", "analysis", "study")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _MODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    for module in _MODULES:
+        namespace = vars(importlib.import_module(f"{__name__}.{module}"))
+        if name in namespace and not name.startswith("__"):
+            return namespace[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULES))

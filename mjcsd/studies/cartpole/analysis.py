@@ -1,0 +1,242 @@
+"""The cart-pole studies' tables and Markdown: Table I from the runs (`summarize`), beside the
+paper's (`markdown_table`), the kept time series per condition, and which of the paper's
+Section III-A conclusions hold (`conclusions`, `conclusions_markdown`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mjcsd import indicators
+from mjcsd.episode import DIVERGED
+from mjcsd.studies.cartpole.config import (
+    CHATTER_AC1,
+    CHATTER_WINDOW_S,
+    DESTABILIZE,
+    DESTABILIZE_AMPLIFIERS,
+    DESTABILIZE_CART_MASS,
+    EXTRA_COLUMNS,
+    MASS,
+    MASS_AMPLIFIER,
+    TABLE_COLUMNS,
+    Condition,
+)
+from mjcsd.systems.cartpole import CARTPOLE_INDICATOR, ESCAPED, STABLE
+
+
+def summarize(results, conditions: Sequence[Condition], estimator: str = "pearson"):
+    """Table I from per-run results (a DataFrame with a ``condition`` column and `run_metrics`' keys).
+
+    One row per condition in the order given; columns `TABLE_COLUMNS` then `EXTRA_COLUMNS`.
+    ``actuator_tau`` is in ms (as the paper's table), NaN without an actuator.
+    """
+    import pandas as pd
+
+    if estimator not in indicators.ESTIMATORS:
+        raise ValueError(f"estimator must be one of {indicators.ESTIMATORS}, got {estimator!r}")
+    rows = []
+    for condition in conditions:
+        runs = results[results["condition"] == condition.name]
+        outcome = runs["outcome"] if len(runs) else pd.Series([], dtype=object)
+        escaped = runs[outcome == ESCAPED]
+        not_diverged = runs[outcome != DIVERGED]
+        stable = runs[outcome == STABLE]
+        n = len(runs)
+        ac1 = pd.to_numeric(stable[f"median_ac1_{estimator}"], errors="coerce").dropna() if n else []
+        rows.append({
+            "condition": condition.name,
+            "M": condition.cart_mass,
+            "d": condition.destabilizing_amplifier,
+            "actuator_tau": condition.actuator_tau_ms,
+            "n_runs": n,
+            "escaped_pct": 100.0 * len(escaped) / n if n else math.nan,
+            "mean_escape_time_s": float(escaped["escape_time_s"].astype(float).mean()) if len(escaped) else math.nan,
+            "mae_theta_rad": float(not_diverged["mae_theta_rad"].astype(float).mean()) if len(not_diverged) else math.nan,
+            "median_ac1": float(np.median(ac1)) if len(ac1) else math.nan,
+            "experiment": condition.experiment,
+            "noise": condition.noise,
+            "diverged_pct": 100.0 * float((outcome == DIVERGED).sum()) / n if n else math.nan,
+            "chattering_pct": _chattering_pct(stable),
+            "ac1_estimator": estimator,
+        })
+    return pd.DataFrame(rows, columns=list(TABLE_COLUMNS + EXTRA_COLUMNS))
+
+
+def _chattering_pct(stable) -> float:
+    """Per cent of the runs that did not escape whose command chattered at the end (NaN: none)."""
+    if not len(stable) or "command_ac1_end" not in stable.columns:
+        return math.nan
+    values = stable["command_ac1_end"].astype(float)
+    return 100.0 * float((values < CHATTER_AC1).sum()) / len(stable)
+
+
+def _fmt(value, style: str) -> str:
+    """'pct': whole percent; 'f2': two decimals; 'e': scientific below 0.1, else three decimals."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if style == "pct":
+        return f"{value:.0f}"
+    if style == "e":
+        return f"{value:.2e}" if abs(value) < 0.1 else f"{value:.3f}"
+    return f"{value:.2f}"
+
+
+def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Table I",
+                   notes: Sequence[str] = ()) -> str:
+    """The table as Markdown, each of our numbers beside the paper's ("not reported" where it has none)."""
+    by_name = {c.name: c for c in conditions}
+    header = ("| condition | M (kg) | d | tau (ms) | runs | escaped % (ours / paper) | mean escape time s "
+              "(ours / paper) | MAE theta rad (ours / paper) | median AC1 (ours / paper) |")
+    lines = [f"## {title}", "", header, "|" + "---|" * 9]
+    for _, row in table.iterrows():
+        paper = by_name[row["condition"]].paper_row() if row["condition"] in by_name else None
+
+        def pair(ours, theirs, style):
+            if paper is None:
+                return f"{_fmt(ours, style=style)} / not reported"
+            return f"{_fmt(ours, style=style)} / {_fmt(theirs, style=style)}"
+
+        tau = row["actuator_tau"]
+        lines.append(
+            f"| {row['condition']} | {row['M']:g} | {row['d']:g} | {'none' if not math.isfinite(tau) else f'{tau:g}'}"
+            f" | {row['n_runs']} | {pair(row['escaped_pct'], paper and paper.escaped_pct, 'pct')}"
+            f" | {pair(row['mean_escape_time_s'], paper and paper.mean_escape_time_s, 'f2')}"
+            f" | {pair(row['mae_theta_rad'], paper and paper.mae_theta_rad, 'e')}"
+            f" | {pair(row['median_ac1'], paper and paper.median_ac1, 'f2')} |")
+    lines.append("")
+    estimator = table["ac1_estimator"].iloc[0] if len(table) else "pearson"
+    lines += [
+        f"AC1 of u_act with D = {CARTPOLE_INDICATOR.detrend_window}, W = {CARTPOLE_INDICATOR.window} "
+        f"({estimator} estimator); median over the runs that did not escape.  MAE in theta is the mean "
+        "|theta| up to the end of the run or the escape (our runs stop at |theta| = 90 deg, so escaped "
+        "rows are not comparable with the paper's, which averaged over the fallen pole too).",
+    ]
+    if (~table["noise"].astype(bool)).any():
+        lines.append("Noise-free rows: once such a run has settled, u_act is at round-off level and its AC1 "
+                     "says nothing about resilience; they show whether the pole is held at all.")
+    chattering = table[table["chattering_pct"] > 0]
+    if len(chattering):
+        lines.append(f"Runs that stayed up but ended in a 25 Hz command chatter (lag-1 autocorrelation of the "
+                     f"50 Hz command < {CHATTER_AC1:g} over the last {CHATTER_WINDOW_S:g} s; their AC1 of u_act is "
+                     "near 0, and they count in the median): " + ", ".join(
+                         f"{r['condition']} {r['chattering_pct']:.0f} %" for _, r in chattering.iterrows()) + ".")
+    diverged = table[table["diverged_pct"] > 0]
+    if len(diverged):
+        lines.append("Diverged runs (numerics, counted apart): " + ", ".join(
+            f"{r['condition']} {r['diverged_pct']:.0f} %" for _, r in diverged.iterrows()) + ".")
+    lines += [f"{note}" for note in notes]
+    return "\n".join(lines) + "\n"
+
+
+def traces_by_condition(results, conditions: Sequence[Condition]) -> dict[str, list[dict[str, np.ndarray]]]:
+    """The kept time series per condition name, in seed order (arrays; NaN where JSON held null)."""
+    columns = [c for c in results.columns if c.startswith("trace.")]
+    traces: dict[str, list[dict[str, np.ndarray]]] = {}
+    for condition in conditions:
+        rows = results[results["condition"] == condition.name].sort_values("seed")
+        kept = []
+        for _, row in rows.iterrows():
+            if not columns or not isinstance(row[columns[0]], list):
+                continue
+            kept.append({c[len("trace."):]: np.array([np.nan if v is None else v for v in row[c]], dtype=float)
+                         for c in columns})
+        traces[condition.name] = kept
+    return traces
+
+
+# ---------------------------------------------------------------------------------------------
+# Which of the paper's conclusions hold under which choice
+
+
+def _row(table, experiment: str, cart_mass: float, d: float, actuator: bool = True, noise: bool = True):
+    tau = table["actuator_tau"].astype(float)
+    match = table[(table["experiment"] == experiment) & np.isclose(table["M"].astype(float), cart_mass)
+                  & np.isclose(table["d"].astype(float), d) & (tau.notna() == actuator)
+                  & (table["noise"].astype(bool) == noise)]
+    return None if match.empty else match.iloc[0]
+
+
+def _rises(values: Sequence[tuple[str, float]]) -> tuple[bool | None, str]:
+    finite = [(label, v) for label, v in values if v is not None and math.isfinite(v)]
+    evidence = ", ".join(f"{label}: {v:.3f}" for label, v in finite) or "no stable rows"
+    if len(finite) < 3:
+        return None, evidence + " (fewer than 3 rows without escapes)"
+    return all(b > a for (_, a), (_, b) in zip(finite, finite[1:])), evidence
+
+
+def _escape_check(rows, predicate, what: str) -> tuple[bool | None, str]:
+    rows = [(label, row) for label, row in rows if row is not None]
+    if not rows:
+        return None, f"no {what} rows run"
+    evidence = ", ".join(f"{label}: {row['escaped_pct']:.0f} %" for label, row in rows)
+    return all(predicate(row["escaped_pct"]) for _, row in rows), evidence
+
+
+def conclusions(table) -> list[dict[str, Any]]:
+    """The paper's Section III-A conclusions, each checked on `table` (a `summarize` table of Table I).
+
+    Each entry: ``id``, ``statement`` (with the paper's figures and our exact criterion),
+    ``holds`` (True, False, or None where the rows needed were not run) and ``evidence``.
+    """
+    d_rows = [(f"d={d:g}", _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, d)) for d in DESTABILIZE_AMPLIFIERS]
+    out = []
+
+    def add(ident, statement, result):
+        out.append({"id": ident, "statement": statement, "holds": result[0], "evidence": result[1]})
+
+    add("no_escape_below_d3", "III-A-3: no run escapes for d <= 2.5 (paper: 0 %)",
+        _escape_check([r for r in d_rows if r[0] != "d=3"], lambda p: p == 0, "d <= 2.5"))
+    add("d3_escapes", "III-A-3: at d = 3 most runs escape, >= 50 % (paper: 98 %, after 4.42 s on average)",
+        _escape_check([r for r in d_rows if r[0] == "d=3"], lambda p: p >= 50, "d = 3"))
+    stable_d = [(label, None if row is None or row["escaped_pct"] > 50 else row["median_ac1"])
+                for label, row in d_rows if row is not None]
+    add("ac1_rises_with_d", "III-A-3: median AC1 rises at every step of d over the rows where most runs "
+        "stayed up (paper: 0.73, 0.74, 0.79, 0.83 for d = 0.5, 1, 2, 2.5)", _rises(stable_d))
+    low, high = _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, 0.5), _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, 2.0)
+    if low is None or high is None or not (math.isfinite(low["mae_theta_rad"]) and math.isfinite(high["mae_theta_rad"])):
+        add("mae_flat", "III-A-3: MAE in theta hides the approach: it changes by < 50 % from d = 0.5 to 2 "
+            "(paper: 2.90e-3 -> 2.81e-3)", (None, "d = 0.5 or d = 2 not run"))
+    else:
+        ratio = high["mae_theta_rad"] / low["mae_theta_rad"]
+        add("mae_flat", "III-A-3: MAE in theta hides the approach: it changes by < 50 % from d = 0.5 to 2 "
+            "(paper: 2.90e-3 -> 2.81e-3)", (bool(0.5 < ratio < 1.5),
+                                              f"{low['mae_theta_rad']:.2e} -> {high['mae_theta_rad']:.2e} (x{ratio:.2f})"))
+    add("light_cart_escapes", "III-A-4: at M = 0.1 kg >= 90 % of the runs escape, with and without the "
+        "actuator (paper: 100 %, after 0.59 s and 0.77 s)",
+        _escape_check([("no actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER, actuator=False)),
+                       ("actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER))], lambda p: p >= 90, "M = 0.1"))
+    add("heavy_cart_holds", "III-A-4: no run escapes for M >= 1 kg (paper: 0 %)",
+        _escape_check([(f"M={m:g}", _row(table, MASS, m, MASS_AMPLIFIER)) for m in (1.0, 2.0, 3.0)],
+                      lambda p: p == 0, "M >= 1"))
+    mass_rows = [(f"M={m:g}", _row(table, MASS, m, MASS_AMPLIFIER)) for m in (3.0, 2.0, 1.0, 0.2)]
+    add("ac1_rises_as_cart_lightens", "III-A-4: median AC1 rises at every step as M falls 3 -> 2 -> 1 -> 0.2 kg "
+        "over the rows where most runs stayed up (paper: 0.70, 0.71, 0.75, 0.79)",
+        _rises([(label, None if row is None or row["escaped_pct"] > 50 else row["median_ac1"])
+                for label, row in mass_rows if row is not None]))
+    add("noise_free_light_cart_holds", "III-A-4: without noise, M = 0.1 kg is stabilised from every initial "
+        "state tried (paper's figure 3, right)",
+        _escape_check([(r["condition"], r) for _, r in table[~table["noise"].astype(bool)].iterrows()],
+                      lambda p: p == 0, "noise-free"))
+    return out
+
+
+def conclusions_markdown(results_by_variant: Mapping[str, list[dict[str, Any]]]) -> str:
+    """One table: the paper's conclusions (rows) under each variant (columns)."""
+    labels = list(results_by_variant)
+    lines = ["## Which of the paper's Section III-A conclusions hold under which choice", "",
+             "| conclusion | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    first = results_by_variant[labels[0]]
+    for index, entry in enumerate(first):
+        cells = []
+        for label in labels:
+            item = results_by_variant[label][index]
+            verdict = {True: "**yes**", False: "no", None: "n/a"}[item["holds"]]
+            cells.append(f"{verdict} ({item['evidence']})")
+        lines.append(f"| {entry['statement']} | " + " | ".join(cells) + " |")
+    lines += ["", "Variants: `paper` = shifted initial guess, no measurement delay, Q/P in the paper's state "
+              "order, Pearson AC1; each other column changes the choices it names.  `estimator=acf` "
+              "recomputes AC1 from the `paper` runs (no new simulations)."]
+    return "\n".join(lines) + "\n"
