@@ -28,6 +28,7 @@ import numpy as np
 
 import mjcsd  # noqa: F401  (chooses the GL backend before mujoco is imported)
 from mjcsd import render
+from mjcsd.cli import render as video_flags
 from mjcsd.assets import model_path
 from mjcsd.episode import EpisodeRecord, IndicatorSettings
 
@@ -78,7 +79,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=positive_int, default=90, help="frames per timed run (default 90)")
     parser.add_argument("--repeats", type=positive_int, default=3, help="timed runs per figure (default 3)")
-    parser.add_argument("--size", type=render.video_size, default=render.DEFAULT_SIZE, metavar="WxH")
+    parser.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH")
     args = parser.parse_args()
     available, reason = render.render_available()
     if not available:

@@ -1,5 +1,6 @@
-"""The indicator command (``mjcsd-indicators``, ``python -m mjcsd.indicators``): resilience
-indicators of a logged signal, read, computed and written chunk by chunk.
+"""What the indicator command (``mjcsd-indicators``, ``python -m mjcsd.indicators``) computes:
+resilience indicators of a logged signal, read, computed and written chunk by chunk.  `run`
+takes an `IndicatorOptions`; the flags that fill it are in `mjcsd.cli.indicators`.
 
 Logs of any length: the log is read in chunks of `CHUNK_ROWS` rows or more (pyarrow's
 streaming CSV reader, or a Parquet file's row batches), each chunk's indicators are computed
@@ -28,14 +29,12 @@ only when everything has been computed, so a refused or failed run leaves nothin
 
 from __future__ import annotations
 
-import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import os
-import re
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any, Iterator
@@ -58,103 +57,33 @@ PARQUET_SUFFIXES = (".parquet", ".pq")
 
 
 class Refused(Exception):
-    """Bad input: the command ends with ``<prog>: error: <message>`` and exit code 2."""
+    """Bad input: the command (`mjcsd.cli.indicators`) ends with ``<prog>: error: <message>`` and exit code 2."""
 
 
-def _prog() -> str:
-    name = os.path.basename(sys.argv[0] or "")
-    return "mjcsd-indicators" if name.startswith("mjcsd-indicators") else "python -m mjcsd.indicators"
+# --- options -----------------------------------------------------------------------------------
 
+@dataclasses.dataclass(frozen=True)
+class IndicatorOptions:
+    """What to compute: the flags of ``mjcsd-indicators`` (`mjcsd.cli.indicators`), typed.
 
-# --- flags -------------------------------------------------------------------------------------
+    `detrend_window` (D) or `cutoff` (Fm, the paper's rule D = floor(Fs / (4 Fm)), W = 8 D) is
+    needed; `max_gap` exactly when `gaps` is ``"interpolate"``.  `run` checks the rest.
+    """
 
-def _number(text: str) -> float:
-    try:
-        value = float(str(text).strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    return value
-
-
-def _positive(text: str) -> float:
-    value = _number(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
-    return value
-
-
-def _samples(minimum: int, what: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(str(text).strip(), 10)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{what} must be >= {minimum}, got {text!r}")
-        if value > MAX_WINDOW:
-            raise argparse.ArgumentTypeError(f"{what} must be at most {MAX_WINDOW} samples, got {text!r}")
-        return value
-
-    return parse
-
-
-def _column_list(text: str) -> list[str]:
-    names = [name.strip() for name in str(text).split(",")]
-    if not any(names):
-        raise argparse.ArgumentTypeError(f"must name at least one column, got {text!r}")
-    if "" in names:
-        raise argparse.ArgumentTypeError(f"has an empty name in {text!r}")
-    repeated = sorted({name for name in names if names.count(name) > 1})
-    if repeated:
-        raise argparse.ArgumentTypeError(f"names {', '.join(repeated)} twice")
-    return names
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog=_prog(),
-        description=(
-            "Resilience indicators of a logged signal (the paper's Section II): trailing "
-            "moving-average detrending over D samples, then rolling lag-1 autocorrelation "
-            "(AC1) and variance over W samples, per column, causal, NaN during warm-up. "
-            "Writes the input rows' time plus ac1_<column> and var_<column> (variance of the "
-            "detrended signal, ddof 1) per column (CSV, or Parquet for an OUT ending in .parquet), "
-            "and OUT.json beside it with the settings and the gaps found; prints the median AC1 "
-            "per column.  Reads CSV or Parquet, in chunks: logs of any length."
-        ),
-    )
-    parser.add_argument("signals", metavar="SIGNALS", help="log with a header row: CSV, or Parquet (.parquet)")
-    parser.add_argument("--columns", type=_column_list,
-                        help="comma-separated signal columns (default: every numeric column but the time)")
-    parser.add_argument("--fs", type=_positive, help="sampling rate Fs [Hz]; may be omitted when a time column gives it")
-    parser.add_argument("--time-column",
-                        help=f"name of the time column (default: the first of {', '.join(TIME_COLUMNS)})")
-    parser.add_argument("--time-unit", choices=tuple(TIME_UNITS), default="s",
-                        help="unit of the time column (default: s)")
-    parser.add_argument("--detrend-window", type=_samples(1, "detrend window D"),
-                        help="D, samples of the trailing moving average (default: from --cutoff)")
-    parser.add_argument("--cutoff", type=_positive,
-                        help="Fm [Hz]: choose D = floor(Fs / (4 Fm)) and W = 8 D (the paper's rules)")
-    parser.add_argument("--window", type=_samples(3, "AC1 window W"), help="W, samples of the AC1 window (default: 8 D)")
-    parser.add_argument("--estimator", choices=ind.ESTIMATORS, default="pearson",
-                        help="AC1 convention: pearson (W-1 lagged pairs, each with its own mean, as pandas "
-                             "autocorr and ewstools; default) or acf (one window mean, as R's acf)")
-    parser.add_argument("--resample", type=float, metavar="HZ",
-                        help="first resample to a constant HZ (at most 10x the log's rate) by linear "
-                             "interpolation onto a uniform grid starting at the first sample (the paper turns "
-                             "1000 Hz logs into 500 Hz)")
-    parser.add_argument("--gaps", choices=GAP_POLICIES, default="error",
-                        help="empty or NaN cells: refuse them (error, default), NaN for every window holding one "
-                             "and a fresh start after it (break), or fill gaps of at most --max-gap rows "
-                             "linearly (interpolate; longer ones break)")
-    parser.add_argument("--max-gap", type=_samples(1, "--max-gap"), metavar="ROWS",
-                        help="longest gap --gaps interpolate fills, in rows")
-    parser.add_argument("--output", required=True, metavar="OUT.csv",
-                        help="output table: CSV, or Parquet when it ends in .parquet")
-    parser.add_argument("--plot", metavar="FILE.png", help="also draw the signals and their AC1")
-    return parser
+    signals: str
+    output: str
+    columns: list[str] | None = None
+    fs: float | None = None
+    time_column: str | None = None
+    time_unit: str = "s"
+    detrend_window: int | None = None
+    cutoff: float | None = None
+    window: int | None = None
+    estimator: str = "pearson"
+    resample: float | None = None
+    gaps: str = "error"
+    max_gap: int | None = None
+    plot: str | None = None
 
 
 def _check_path_for_writing(path: str, flag: str) -> Path:
@@ -166,30 +95,30 @@ def _check_path_for_writing(path: str, flag: str) -> Path:
         raise Refused(f"{flag}: {error}") from None
 
 
-def _check_flags(args: argparse.Namespace) -> None:
-    if args.resample is not None and not (math.isfinite(args.resample) and args.resample > 0):
-        raise Refused(f"--resample must be positive, got {args.resample}")
-    if args.max_gap is not None and args.gaps != "interpolate":
+def _check_options(options: IndicatorOptions) -> None:
+    if options.resample is not None and not (math.isfinite(options.resample) and options.resample > 0):
+        raise Refused(f"--resample must be positive, got {options.resample}")
+    if options.max_gap is not None and options.gaps != "interpolate":
         raise Refused("--max-gap needs --gaps interpolate")
-    if args.gaps == "interpolate" and args.max_gap is None:
+    if options.gaps == "interpolate" and options.max_gap is None:
         raise Refused("--gaps interpolate needs --max-gap ROWS, the longest gap to fill")
-    if args.detrend_window is None and args.cutoff is None:
+    if options.detrend_window is None and options.cutoff is None:
         raise Refused("pass --detrend-window D (or --cutoff Fm to apply the paper's rule)")
-    source = Path(args.signals)
+    source = Path(options.signals)
     if source.is_dir():
-        raise Refused(f"{args.signals} is a folder, not a log file")
+        raise Refused(f"{options.signals} is a folder, not a log file")
     if not source.exists():
-        raise Refused(f"{args.signals}: no such file")
-    output = _check_path_for_writing(args.output, "--output")
+        raise Refused(f"{options.signals}: no such file")
+    output = _check_path_for_writing(options.output, "--output")
     if output.exists() and output.resolve() == source.resolve():
         raise Refused("--output would overwrite the input log")
-    if args.plot:
+    if options.plot:
         from mjcsd.plots.indicators import figure_format, supported_figure_formats
 
-        if figure_format(args.plot) not in supported_figure_formats():
-            raise Refused(f"--plot: cannot draw a {figure_format(args.plot)!r} file; use one of "
+        if figure_format(options.plot) not in supported_figure_formats():
+            raise Refused(f"--plot: cannot draw a {figure_format(options.plot)!r} file; use one of "
                           f"{', '.join(sorted(supported_figure_formats()))}")
-        plot = _check_path_for_writing(args.plot, "--plot")
+        plot = _check_path_for_writing(options.plot, "--plot")
         if plot.resolve() == output.resolve() or plot.resolve() == source.resolve():
             raise Refused("--plot must be a file of its own, not the input or the output")
 
@@ -372,29 +301,29 @@ def _first_line(error: BaseException) -> str:
     return text[0] if text else type(error).__name__
 
 
-def _choose_columns(log: _Log, args: argparse.Namespace) -> tuple[str | None, list[str]]:
-    time_column = args.time_column
+def _choose_columns(log: _Log, options: IndicatorOptions) -> tuple[str | None, list[str]]:
+    time_column = options.time_column
     if time_column is not None and time_column not in log.names:
-        raise Refused(f"time column {time_column!r} is not in {args.signals}")
+        raise Refused(f"time column {time_column!r} is not in {options.signals}")
     if time_column is None:
         lowered = {name.lower(): name for name in log.names}
         time_column = next((lowered[c] for c in TIME_COLUMNS if c in lowered), None)
     log.time_column = time_column
-    if args.columns:
-        missing = [name for name in args.columns if name not in log.names]
+    if options.columns:
+        missing = [name for name in options.columns if name not in log.names]
         if missing:
-            raise Refused(f"column(s) {', '.join(missing)} not in {args.signals} (it has: {', '.join(log.names)})")
-        if time_column in args.columns:
+            raise Refused(f"column(s) {', '.join(missing)} not in {options.signals} (it has: {', '.join(log.names)})")
+        if time_column in options.columns:
             raise Refused(f"--columns: {time_column!r} is the time column (its AC1 says nothing); name the "
                           "signals, or pass --time-column for another time column")
-        for name in args.columns:
+        for name in options.columns:
             if not log.is_numeric(name):
                 problem = log.text_column_problem(name)
                 if problem is None and not log.parquet and log._first is not None:
                     values = log._first.column(log._raw[name]).to_pandas()
                     problem = f"column {name!r} row 1: value is not a finite number ({values.iloc[0]!r})"
                 raise Refused(problem or f"column {name!r} is not numeric")
-        return time_column, list(args.columns)
+        return time_column, list(options.columns)
     columns = []
     for name in log.names:
         if name == time_column:
@@ -407,7 +336,7 @@ def _choose_columns(log: _Log, args: argparse.Namespace) -> tuple[str | None, li
             raise Refused(problem)
         log.notes.append(f"column {name!r} is not numeric, left out")
     if not columns:
-        raise Refused(f"{args.signals} has no numeric signal column")
+        raise Refused(f"{options.signals} has no numeric signal column")
     return time_column, columns
 
 
@@ -651,16 +580,16 @@ class _Stride:
         return _concatenate(self.parts)
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Compute and write everything `args` asks for; returns the settings written to the sidecar."""
-    _check_flags(args)
-    log = _Log(args.signals)
-    time_column, columns = _choose_columns(log, args)
+def run(options: IndicatorOptions) -> dict[str, Any]:
+    """Compute and write everything `options` asks for; returns the settings written to the sidecar."""
+    _check_options(options)
+    log = _Log(options.signals)
+    time_column, columns = _choose_columns(log, options)
     read_columns = ([time_column] if time_column else []) + columns
-    unit = TIME_UNITS[args.time_unit]
-    output = Path(args.output)
+    unit = TIME_UNITS[options.time_unit]
+    output = Path(options.output)
     parquet_out = output.suffix.lower() in PARQUET_SUFFIXES
-    settings_path = Path(_settings_path(args.output))
+    settings_path = Path(_settings_path(options.output))
 
     with contextlib.ExitStack() as stack:
         # Scratch files live in the nearest existing folder of the output (one file system, so the
@@ -677,7 +606,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         finite_counts = dict.fromkeys(columns, 0)
         bounds = {name: [math.inf, -math.inf] for name in columns}
         writer = None
-        plot = _Stride() if args.plot else None
+        plot = _Stride() if options.plot else None
         state: dict[str, Any] = {"rows_in": 0, "rows_out": 0, "fs": None, "step": None, "last_time": None,
                                  "t0": None, "next_k": 0, "previous": None}
         column_state: dict[str, _Column] = {}
@@ -686,12 +615,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         fs = resampled_from = None
 
         chunk_rows = CHUNK_ROWS
-        if args.detrend_window and args.window:
-            chunk_rows = max(CHUNK_ROWS, 4 * (args.detrend_window + args.window))
+        if options.detrend_window and options.window:
+            chunk_rows = max(CHUNK_ROWS, 4 * (options.detrend_window + options.window))
         chunks = log.chunks(read_columns, chunk_rows)
         upcoming = next(chunks, None)
         if upcoming is None:
-            raise Refused(f"{args.signals} has no data rows")
+            raise Refused(f"{options.signals} has no data rows")
         while upcoming is not None:
             chunk = upcoming
             upcoming = next(chunks, None)
@@ -723,10 +652,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                         raise Refused("the log needs at least 2 rows")
                     step = float(np.median(np.diff(seconds)))
                     state["step"], state["fs"] = step, float(f"{1.0 / step:.9g}")
-                    if args.fs is not None and abs(args.fs - state["fs"]) > UNIFORM_TOLERANCE * args.fs:
-                        raise Refused(f"--fs {args.fs} Hz disagrees with time column {time_column!r} "
+                    if options.fs is not None and abs(options.fs - state["fs"]) > UNIFORM_TOLERANCE * options.fs:
+                        raise Refused(f"--fs {options.fs} Hz disagrees with time column {time_column!r} "
                                       f"({state['fs']:.6g} Hz); check --time-unit")
-                if args.resample is None:
+                if options.resample is None:
                     all_steps = np.diff(seconds) if state["previous"] is None else np.diff(
                         np.concatenate(([state["previous"][0]], seconds)))
                     spread = float(np.max(np.abs(all_steps - state["step"]))) / state["step"] if all_steps.size else 0.0
@@ -734,31 +663,31 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                         raise Refused(f"time column {time_column!r} is not uniformly sampled (steps vary by "
                                       f"{100 * spread:.3g} % of {state['step']:.6g} s): pass --resample HZ")
             else:
-                if args.fs is None:
+                if options.fs is None:
                     raise Refused("no time column found: pass --fs (or --time-column)")
-                state["fs"] = args.fs
-                seconds = (first_row + np.arange(n)) / args.fs
+                state["fs"] = options.fs
+                seconds = (first_row + np.arange(n)) / options.fs
             signals = {name: chunk[name] for name in columns}
             if fs is None:
-                fs = args.fs if args.fs is not None else state["fs"]
-                if args.resample is not None:
-                    if args.resample > MAX_UPSAMPLING * fs:
-                        raise Refused(f"--resample {args.resample:g} Hz is more than {MAX_UPSAMPLING:g} times the "
+                fs = options.fs if options.fs is not None else state["fs"]
+                if options.resample is not None:
+                    if options.resample > MAX_UPSAMPLING * fs:
+                        raise Refused(f"--resample {options.resample:g} Hz is more than {MAX_UPSAMPLING:g} times the "
                                       f"log's {fs:g} Hz (upsampling adds no information)")
-                    resampled_from, fs = fs, args.resample
-                detrend_window, window = _windows(args, fs)
-                column_state = {name: _Column(name, detrend_window, window, args.estimator, args.gaps, args.max_gap)
+                    resampled_from, fs = fs, options.resample
+                detrend_window, window = _windows(options, fs)
+                column_state = {name: _Column(name, detrend_window, window, options.estimator, options.gaps, options.max_gap)
                                 for name in columns}
-            if args.resample is not None:
-                seconds, signals = _resample(state, seconds, signals, args.resample, final)
+            if options.resample is not None:
+                seconds, signals = _resample(state, seconds, signals, options.resample, final)
             # the gap policy (rows whose short gap the next chunk may close are held back), then the indicator
             block = {"__time": seconds, **signals}
             if held is not None:
                 block = _concatenate([held, block])
             size = len(block["__time"])
             usable = size
-            if args.gaps == "interpolate" and not final:
-                usable = max(0, size - (args.max_gap + 1))
+            if options.gaps == "interpolate" and not final:
+                usable = max(0, size - (options.max_gap + 1))
                 moved = True
                 while moved:
                     moved = False
@@ -800,11 +729,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                               + (" or shorter than D + W - 1 between gaps" if column_state[name].gaps.count else ""))
             medians[name] = _file_median(scratch / f"ac1_{index}.f64", finite_counts[name], *bounds[name])
         settings = {
-            "source": os.path.abspath(args.signals),
+            "source": os.path.abspath(options.signals),
             "input_format": "parquet" if log.parquet else "csv",
             "output_format": "parquet" if parquet_out else "csv",
             "columns": columns,
-            "ac1_estimator": args.estimator,
+            "ac1_estimator": options.estimator,
             "detrend_window": detrend_window,
             "ac1_window": window,
             "variance_ddof": 1,
@@ -814,12 +743,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "resampled_from_hz": resampled_from,
             "resampling": None if resampled_from is None else "linear interpolation onto a uniform grid",
             "time_column": time_column if time_column is not None else "time",
-            "time_unit": args.time_unit if time_column is not None else "s",
+            "time_unit": options.time_unit if time_column is not None else "s",
             "rows_in": state["rows_in"],
             "rows_out": state["rows_out"],
-            "gap_policy": args.gaps,
-            "max_gap_rows": args.max_gap,
-            "gaps": {name: column_state[name].gaps.report(args.gaps) for name in columns},
+            "gap_policy": options.gaps,
+            "max_gap_rows": options.max_gap,
+            "gaps": {name: column_state[name].gaps.report(options.gaps) for name in columns},
             "notes": log.notes,
             "median_ac1": medians,
         }
@@ -830,15 +759,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             from mjcsd.plots.indicators import figure_format, plot_signals_and_ac1
 
             kept = plot.table()
-            plot_temp = scratch / f"figure.{figure_format(args.plot)}"
+            plot_temp = scratch / f"figure.{figure_format(options.plot)}"
             plot_signals_and_ac1(kept["__time"], {n: kept[f"s_{n}"] for n in columns},
                                  {n: kept[f"a_{n}"] for n in columns}, path=plot_temp,
-                                 title=f"AC1 ({args.estimator}), D = {detrend_window}, W = {window}, Fs = {fs:g} Hz")
+                                 title=f"AC1 ({options.estimator}), D = {detrend_window}, W = {window}, Fs = {fs:g} Hz")
         # everything is computed: put the files in place
-        for target in (output, settings_path, Path(args.plot) if args.plot else None):
+        for target in (output, settings_path, Path(options.plot) if options.plot else None):
             if target is not None:
                 target.parent.mkdir(parents=True, exist_ok=True)
-        for temp, target in ((table_temp, output), (settings_temp, settings_path), (plot_temp, args.plot)):
+        for temp, target in ((table_temp, output), (settings_temp, settings_path), (plot_temp, options.plot)):
             if temp is not None:
                 os.chmod(temp, 0o644)
                 os.replace(temp, target)
@@ -850,16 +779,16 @@ def _last_finite(values: np.ndarray, previous: float | None) -> float | None:
     return float(values[finite[-1]]) if finite.size else previous
 
 
-def _windows(args: argparse.Namespace, fs: float) -> tuple[int, int]:
-    detrend_window, window = args.detrend_window, args.window
+def _windows(options: IndicatorOptions, fs: float) -> tuple[int, int]:
+    detrend_window, window = options.detrend_window, options.window
     if detrend_window is None:
         try:
-            detrend_window, rule_window = ind.indicator_windows(fs, args.cutoff)
+            detrend_window, rule_window = ind.indicator_windows(fs, options.cutoff)
         except ValueError as error:
             raise Refused(str(error)) from None
         window = rule_window if window is None else window
         if detrend_window > MAX_WINDOW or window > MAX_WINDOW:
-            raise Refused(f"--cutoff {args.cutoff:g} Hz gives windows longer than {MAX_WINDOW} samples")
+            raise Refused(f"--cutoff {options.cutoff:g} Hz gives windows longer than {MAX_WINDOW} samples")
     elif window is None:
         window = 8 * detrend_window
         if window > MAX_WINDOW:
@@ -910,29 +839,3 @@ def _write_rows(writer, path: Path, columns: dict[str, np.ndarray], parquet: boo
                 writer = pacsv.CSVWriter(path, table.schema)
     writer.write_table(table)
     return writer
-
-
-def main(argv=None) -> int:
-    """Command-line entry point (``mjcsd-indicators``, ``python -m mjcsd.indicators``)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        settings = run(args)
-    except Refused as refusal:
-        parser.error(" ".join(str(refusal).split()))
-    except KeyboardInterrupt:
-        print("interrupted: nothing was written", file=sys.stderr)
-        raise SystemExit(130) from None
-    columns, medians = settings["columns"], settings["median_ac1"]
-    print(f"median AC1 ({args.estimator} estimator, D = {settings['detrend_window']}, W = {settings['ac1_window']}, "
-          f"Fs = {settings['sampling_rate_hz']:g} Hz) over the valid part:")
-    width = max(len(name) for name in columns)
-    for name in columns:
-        print(f"  {name:<{width}}  {medians[name]:+.4f}")
-    for note in settings["notes"]:
-        print(f"note: {note}")
-    gapped = {name: report for name, report in settings["gaps"].items() if report["gaps"]}
-    for name, report in gapped.items():
-        print(f"gaps in {name}: {report['gaps']} ({report['missing_rows']} rows, longest {report['longest_gap_rows']})")
-    print(f"wrote {args.output}")
-    return 0

@@ -1131,12 +1131,13 @@ def kendall_trend(
 
 
 # ---------------------------------------------------------------------------------------------
-# Command line: indicators of a logged signal (chunked, any length; see mjcsd.indicator_command)
+# Command line: indicators of a logged signal (chunked, any length): the flags in mjcsd.cli.indicators,
+# the computation in mjcsd.indicator_command; imported only when called, so this module needs numpy only
 
 
 def main(argv=None) -> int:
     """Command-line entry point (``mjcsd-indicators``, ``python -m mjcsd.indicators``)."""
-    from mjcsd.indicator_command import main as command_main
+    from mjcsd.cli.indicators import main as command_main
 
     return command_main(argv)
 

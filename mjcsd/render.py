@@ -19,7 +19,6 @@ looks like on camera; nothing spins them, so there is no stroboscopic aliasing a
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
 import math
@@ -629,7 +628,7 @@ def _child_main(job: str) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# Command-line helpers for the experiment scripts
+# Where videos go, and the command ``python -m mjcsd.render`` (its flags: mjcsd.cli.render)
 
 
 def renders_dir() -> Path:
@@ -668,97 +667,44 @@ def video_path(experiment: str, parameters: Mapping[str, Any], seed: int, overri
 MAX_VIDEO_SIDE = 4096  # [px] a frame of 4096x4096 RGB is 48 MiB; larger ones exhaust memory at any length
 MAX_FPS = 240.0  # [frames/s] each frame is a render of its own; more is a typing mistake
 
-
-def video_size(text: str) -> tuple[int, int]:
-    """``WIDTHxHEIGHT`` for a video: both even (H.264 4:2:0), at least 64x64 and at most 4096x4096 px."""
-    from mjcsd.cli import size_wh
-
-    width, height = size_wh(text)
-    if width < 64 or height < 64:
-        raise argparse.ArgumentTypeError(f"video size must be at least 64x64, got {text!r}")
-    if width > MAX_VIDEO_SIDE or height > MAX_VIDEO_SIDE:
-        raise argparse.ArgumentTypeError(f"video size must be at most {MAX_VIDEO_SIDE}x{MAX_VIDEO_SIDE}, got {text!r}")
-    if width % 2 or height % 2:
-        raise argparse.ArgumentTypeError(f"video width and height must be even (H.264), got {text!r}")
-    return width, height
+# The video flags moved to `mjcsd.cli.render`; these names are looked up there on first use (not
+# at import: this module imports no argparse), for code not yet updated (mjcsd/cli/cartpole.py).
+_MOVED_TO_CLI = ("add_video_arguments", "video_file", "video_request", "video_seeds", "video_size")
 
 
-def video_file(text: str) -> str:
-    """A path a video file can be written to (not a folder, not under a file, writable); kept as given."""
-    from mjcsd.cli import check_output_file
+def __getattr__(name: str):
+    if name in _MOVED_TO_CLI:
+        from mjcsd.cli import render as video_flags
 
-    try:
-        check_output_file(text)
-        return text
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
+        return getattr(video_flags, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def add_video_arguments(parser: argparse.ArgumentParser, *, default_on: bool,
-                        cameras: Sequence[str] = (), default_camera: str | None = None) -> None:
-    """Add the video flags: ``--video PATH --fps --size WxH --camera`` and ``--no-video`` or ``--video-seeds``.
+def write_test_clip(path) -> Path:
+    """A 2-second test video of the quadrotor scene (a 1 m circle, a made-up AC1 trace) at `path`."""
+    import mujoco
 
-    Single-run scripts (`default_on`) render unless ``--no-video``; sweeps render nothing unless
-    ``--video-seeds K`` (the first K seeds of each condition).  `cameras` limits ``--camera``.
-    """
-    from mjcsd.cli import float_in, int_in
+    from mjcsd.assets import model_path
+    from mjcsd.episode import EpisodeRecord, IndicatorSettings
 
-    group = parser.add_argument_group("video")
-    if default_on:
-        group.add_argument("--no-video", action="store_true", help="do not render a video")
-        group.add_argument("--video", metavar="PATH", default=None, type=video_file,
-                           help="video file (default: renders/<experiment>_<parameters>_seed<k>.mp4)")
-    else:
-        group.add_argument("--video-seeds", metavar="K", type=int_in(0, 10_000), default=0,
-                           help="render videos of the first K seeds of each condition (default 0: none)")
-    group.add_argument("--fps", type=float_in(0.0, MAX_FPS, open_minimum=True), default=DEFAULT_FPS,
-                       help=f"video frames per second; real time at any fps (default {DEFAULT_FPS:g})")
-    group.add_argument("--size", type=video_size, default=DEFAULT_SIZE, metavar="WxH",
-                       help=f"video frame size in pixels, panel included (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
-    group.add_argument("--camera", choices=list(cameras) or None, default=default_camera,
-                       help="camera to render from" + (f" (default {default_camera})" if default_camera else ""))
-
-
-def video_request(args: argparse.Namespace) -> bool:
-    """Whether a single-run script should render (after `add_video_arguments(default_on=True)`)."""
-    return not getattr(args, "no_video", False)
-
-
-def video_seeds(args: argparse.Namespace, seeds: Sequence[int]) -> list[int]:
-    """The seeds of a condition to render (after `add_video_arguments(default_on=False)`)."""
-    return list(seeds)[: getattr(args, "video_seeds", 0)]
+    scene = model_path("quadrotor")
+    model = mujoco.MjModel.from_xml_path(str(scene))
+    t = np.arange(1, 501) / 250.0
+    qpos = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    qpos[:, 0], qpos[:, 1] = np.cos(np.pi * t) - 1.0, np.sin(np.pi * t)  # a 1 m circle in 2 s
+    ac1 = np.full((len(t), 1), np.nan)
+    ac1[26:, 0] = np.linspace(0.2, 0.9, len(t) - 26)
+    record = EpisodeRecord("tracked", "tracked", None, None, t, {"qpos": qpos}, np.zeros((len(t), 1)), ac1,
+                           IndicatorSettings(3, 24, ("test",)), 0, 2.0, 0.0)
+    return render_episode(record, model, path, camera="chase", fault="test clip (not a flight)",
+                          decorations=SceneDecorations(trail=qpos[:, :3]), hold_s=0.0)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m mjcsd.render``: say how this machine renders; ``--clip PATH`` also writes a test video."""
-    parser = argparse.ArgumentParser(prog="python -m mjcsd.render", description=main.__doc__.split(":", 1)[1].strip())
-    parser.add_argument("--clip", metavar="PATH", type=video_file,
-                        help="write a 2-second test video of the quadrotor scene here")
-    args = parser.parse_args(argv)
-    available, reason = render_available()
-    print(("renders: " if available else "cannot render: ") + reason)
-    if not available:
-        return 1
-    if args.clip:
-        import mujoco
+    """``python -m mjcsd.render``: the flags and messages are in `mjcsd.cli.render`."""
+    from mjcsd.cli.render import main as command_main
 
-        from mjcsd.episode import EpisodeRecord, IndicatorSettings
-
-        from mjcsd.assets import model_path
-
-        scene = model_path("quadrotor")
-        model = mujoco.MjModel.from_xml_path(str(scene))
-        t = np.arange(1, 501) / 250.0
-        qpos = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (len(t), 1))
-        qpos[:, 0], qpos[:, 1] = np.cos(np.pi * t) - 1.0, np.sin(np.pi * t)  # a 1 m circle in 2 s
-        ac1 = np.full((len(t), 1), np.nan)
-        ac1[26:, 0] = np.linspace(0.2, 0.9, len(t) - 26)
-        record = EpisodeRecord("tracked", "tracked", None, None, t, {"qpos": qpos}, np.zeros((len(t), 1)), ac1,
-                               IndicatorSettings(3, 24, ("test",)), 0, 2.0, 0.0)
-        path = render_episode(record, model, args.clip, camera="chase", fault="test clip (not a flight)",
-                              decorations=SceneDecorations(trail=qpos[:, :3]), hold_s=0.0)
-        print(f"wrote {path}")
-    return 0
+    return command_main(argv)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from mjcsd import indicator_command as command
+from mjcsd.cli import indicators as command_line
 from mjcsd import indicators as ind
 
 
@@ -46,7 +47,7 @@ def _reference(values, detrend_window, window):
 def test_chunked_output_equals_the_whole_log_computation(tmp_path, small_chunks, capsys):
     path, table = _log(tmp_path)
     out = tmp_path / "out.csv"
-    assert command.main([str(path), "--detrend-window", "4", "--window", "16", "--output", str(out)]) == 0
+    assert command_line.main([str(path), "--detrend-window", "4", "--window", "16", "--output", str(out)]) == 0
     result = pd.read_csv(out)
     assert len(result) == len(table)
     np.testing.assert_array_equal(result["time"], table["time"])
@@ -69,7 +70,7 @@ def test_chunked_output_equals_the_whole_log_computation(tmp_path, small_chunks,
 def test_chunked_resampling_equals_one_interpolation_over_the_whole_log(tmp_path, small_chunks):
     path, table = _log(tmp_path, n=2001)
     out = tmp_path / "out.csv"
-    assert command.main([str(path), "--resample", "500", "--detrend-window", "3", "--output", str(out)]) == 0
+    assert command_line.main([str(path), "--resample", "500", "--detrend-window", "3", "--output", str(out)]) == 0
     result = pd.read_csv(out)
     np.testing.assert_allclose(result["time"], np.arange(1001) / 500.0, atol=1e-12)
     resampled = np.interp(result["time"], table["time"], table["a"])
@@ -80,8 +81,8 @@ def test_chunked_resampling_equals_one_interpolation_over_the_whole_log(tmp_path
 def test_parquet_in_and_out_give_the_csv_results(tmp_path, small_chunks):
     csv_path, _ = _log(tmp_path)
     parquet_path, _ = _log(tmp_path, name="log.parquet")
-    assert command.main([str(csv_path), "--detrend-window", "5", "--output", str(tmp_path / "c.csv")]) == 0
-    assert command.main([str(parquet_path), "--detrend-window", "5", "--output", str(tmp_path / "p.parquet")]) == 0
+    assert command_line.main([str(csv_path), "--detrend-window", "5", "--output", str(tmp_path / "c.csv")]) == 0
+    assert command_line.main([str(parquet_path), "--detrend-window", "5", "--output", str(tmp_path / "p.parquet")]) == 0
     from_csv = pd.read_csv(tmp_path / "c.csv")
     from_parquet = pd.read_parquet(tmp_path / "p.parquet")
     pd.testing.assert_frame_equal(from_csv, from_parquet, check_exact=False, rtol=1e-12)
@@ -130,7 +131,7 @@ def test_gaps_break_restarts_the_indicator_as_pandas_rolling_windows_do(tmp_path
     path = tmp_path / "gapped.csv"
     gapped.to_csv(path, index=False)
     out = tmp_path / "out.csv"
-    assert command.main([str(path), "--gaps", "break", "--detrend-window", "3", "--window", "10",
+    assert command_line.main([str(path), "--gaps", "break", "--detrend-window", "3", "--window", "10",
                          "--output", str(out)]) == 0
     result = pd.read_csv(out)
     for column in ("a", "b"):
@@ -170,7 +171,7 @@ def test_gaps_interpolate_fills_short_gaps_and_breaks_at_long_ones(tmp_path, mon
     path = tmp_path / "gapped.csv"
     gapped.to_csv(path, index=False)
     out = tmp_path / "out.csv"
-    assert command.main([str(path), "--gaps", "interpolate", "--max-gap", "3", "--detrend-window", "3",
+    assert command_line.main([str(path), "--gaps", "interpolate", "--max-gap", "3", "--detrend-window", "3",
                          "--window", "10", "--output", str(out)]) == 0
     result = pd.read_csv(out)
     for column in ("a", "b"):
@@ -189,7 +190,7 @@ def test_gaps_are_refused_by_default_with_the_row(tmp_path, capsys):
     path = tmp_path / "gapped.csv"
     _with_gaps(table, [("b", 321, 2)]).to_csv(path, index=False)
     with pytest.raises(SystemExit) as stop:
-        command.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "o.csv")])
+        command_line.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "o.csv")])
     assert stop.value.code == 2
     assert "column 'b' row 322: value is missing (NaN); pass --gaps break" in capsys.readouterr().err
     assert not list(tmp_path.glob("o.*")) and not list(tmp_path.glob(".mjcsd-*"))
@@ -200,27 +201,27 @@ def test_a_text_column_is_left_out_with_a_note_and_a_text_cell_among_numbers_is_
     table["mode"] = "hover"
     path = tmp_path / "log.csv"
     table.to_csv(path, index=False)
-    assert command.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "o.csv")]) == 0
+    assert command_line.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "o.csv")]) == 0
     assert "note: column 'mode' is not numeric, left out" in capsys.readouterr().out
     assert json.loads((tmp_path / "o.json").read_text())["columns"] == ["a", "b"]
     table["b"] = table["b"].astype(object)
     table.loc[250, "b"] = "oops"
     table.to_csv(path, index=False)
     with pytest.raises(SystemExit):
-        command.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "p.csv")])
+        command_line.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "p.csv")])
     assert "column 'b' row 251: value is not a number ('oops')" in capsys.readouterr().err
 
 
 def test_the_program_names_itself_as_it_was_called(monkeypatch):
     monkeypatch.setattr("sys.argv", ["/usr/local/bin/mjcsd-indicators"])
-    assert command.build_parser().prog == "mjcsd-indicators"
+    assert command_line.build_parser().prog == "mjcsd-indicators"
     monkeypatch.setattr("sys.argv", ["/x/mjcsd/indicators.py"])
-    assert command.build_parser().prog == "python -m mjcsd.indicators"
+    assert command_line.build_parser().prog == "python -m mjcsd.indicators"
 
 
 def _refusal(argv, capsys) -> str:
     with pytest.raises(SystemExit) as stop:
-        command.main([str(item) for item in argv])
+        command_line.main([str(item) for item in argv])
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "Traceback" not in "\n".join(err)
@@ -268,7 +269,7 @@ def test_an_interrupt_half_way_leaves_nothing_behind(tmp_path, small_chunks, mon
     monkeypatch.setattr(command, "_write_rows", write_then_interrupt)
     before = sorted(tmp_path.iterdir())
     with pytest.raises(SystemExit) as stop:
-        command.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "new" / "o.csv"),
+        command_line.main([str(path), "--detrend-window", "3", "--output", str(tmp_path / "new" / "o.csv"),
                       "--plot", str(tmp_path / "p.png")])
     assert stop.value.code == 130
     assert capsys.readouterr().err == "interrupted: nothing was written\n"

@@ -47,14 +47,13 @@ def test_sweep_imports_no_command_line():
 
 
 def test_argparse_is_imported_by_the_command_line_only():
-    """Only mjcsd/cli/ imports argparse, apart from the two modules not moved yet (README)."""
+    """Only mjcsd/cli/ imports argparse (not the indicator computation, not mjcsd.render)."""
     import ast
     from pathlib import Path
 
     import mjcsd
 
     root = Path(mjcsd.__file__).parent
-    not_moved = {"indicator_command.py", "render.py"}
     importers = set()
     for path in root.rglob("*.py"):
         tree = ast.parse(path.read_text(encoding="utf-8"))
@@ -63,4 +62,15 @@ def test_argparse_is_imported_by_the_command_line_only():
                      else [node.module] if isinstance(node, ast.ImportFrom) else [])
             if "argparse" in names:
                 importers.add(path.relative_to(root).as_posix())
-    assert {name for name in importers if not name.startswith("cli/")} == not_moved
+    assert {name for name in importers if not name.startswith("cli/")} == set()
+    assert {"cli/indicators.py", "cli/render.py"} <= importers
+
+
+def test_render_and_the_indicator_computation_import_no_command_line():
+    """The video flags' old names on mjcsd.render are looked up in mjcsd.cli.render on first use."""
+    code = ("import json, sys; import mjcsd.render as r, mjcsd.indicator_command; "
+            "before = sorted(m for m in ('argparse', 'mjcsd.cli') if m in sys.modules); "
+            "from mjcsd.cli import render as c; "
+            "print(json.dumps([before, r.add_video_arguments is c.add_video_arguments, r.video_seeds is c.video_seeds]))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert json.loads(result.stdout.strip().splitlines()[-1]) == [[], True, True]

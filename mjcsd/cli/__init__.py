@@ -3,9 +3,10 @@
 `mjcsd.cli.common` holds the flags and checks every script shares (``from mjcsd import cli``
 gives its names, e.g. ``cli.positive_int``, ``cli.add_common_arguments``); one module per
 script family turns its flags into the typed options of its study: `cartpole`, `quadrotor`
-(single flights and the LOE sweep), `vibration`, `real_craft`.  The studies below take those
-options, never an ``args`` namespace or a parser.  (`mjcsd.indicator_command` and
-`mjcsd.render` still hold their own argparse code.)
+(single flights and the LOE sweep), `vibration`, `real_craft`; `indicators` is the
+``mjcsd-indicators`` command and `render` the video flags and ``python -m mjcsd.render``.  The
+code below takes those options, never an ``args`` namespace or a parser.  This package is the
+only one that imports argparse.
 """
 
 from mjcsd.cli.common import *  # noqa: F401,F403 - the shared flags, as `cli.<name>`

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from mjcsd import cli, render
+from mjcsd.cli import render as video_flags
 from mjcsd.control.indi import ALLOCATIONS, INDIConfig
 from mjcsd.report import markdown_table
 from mjcsd.studies.quadrotor.config import (DAMAGED_ROTOR, DEFAULT_DURATION_S, EFFECTIVENESS_GRID,
@@ -93,7 +94,7 @@ def single_flight_parser(trajectory: str) -> argparse.ArgumentParser:
     cli.add_common_arguments(parser, sweep=False, duration_default=DEFAULT_DURATION_S,
                              out_default=Path("results") / f"quad_{trajectory}",
                              duration_minimum_s=1.0 / CONTROL_RATE_HZ)
-    render.add_video_arguments(parser, default_on=True, cameras=(CHASE_CAMERA, WIDE_CAMERA),
+    video_flags.add_video_arguments(parser, default_on=True, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser
 
@@ -111,7 +112,7 @@ def single_flight_main(trajectory: str, argv: Sequence[str] | None = None) -> di
     paths = write_flight_outputs(record, args.out)
     summary = json_summary(record)
     print(format_flight_report(summary))
-    if render.video_request(args) and len(record.time):
+    if video_flags.video_request(args) and len(record.time):
         target = render.video_path(f"quad_{trajectory}", _video_parameters(config), args.seed, args.video)
         try:
             paths["video"] = render_flight(record, flight.plant.model, target, camera=args.camera, fps=args.fps,
@@ -157,7 +158,7 @@ def sweep_parser() -> argparse.ArgumentParser:
     cli.add_common_arguments(parser, sweep=True, seeds_default=SEEDS_PER_CONDITION,
                              duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_loe_sweep",
                              duration_minimum_s=1.0 / CONTROL_RATE_HZ)
-    render.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
+    video_flags.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser
 
@@ -167,7 +168,7 @@ def _base_config(args: argparse.Namespace) -> FlightConfig:
 
 
 def video_from_arguments(args: argparse.Namespace) -> VideoOptions:
-    """The sweep's video flags (`render.add_video_arguments(default_on=False)`) as `VideoOptions`."""
+    """The sweep's video flags (`video_flags.add_video_arguments(default_on=False)`) as `VideoOptions`."""
     return VideoOptions(seeds=getattr(args, "video_seeds", 0), camera=args.camera, fps=args.fps, size=args.size,
                         progress=not args.quiet)
 

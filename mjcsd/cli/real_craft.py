@@ -10,6 +10,7 @@ from typing import Sequence
 import pandas as pd
 
 from mjcsd import cli, render
+from mjcsd.cli import render as video_flags
 from mjcsd.report import markdown_table
 from mjcsd.studies.quadrotor.outputs import VideoOptions
 from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, DEFAULT_DURATION_S,
@@ -71,7 +72,7 @@ def parser() -> argparse.ArgumentParser:
                             "0: none)")
     group.add_argument("--fps", type=cli.float_in(0.0, render.MAX_FPS, open_minimum=True), default=render.DEFAULT_FPS,
                        help=f"video frames per second (default {render.DEFAULT_FPS:g})")
-    group.add_argument("--size", type=render.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
+    group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
                        help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
     return parser
 

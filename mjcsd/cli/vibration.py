@@ -9,7 +9,8 @@ from typing import Sequence
 
 import pandas as pd
 
-from mjcsd import cli, render
+from mjcsd import cli
+from mjcsd.cli import render as video_flags
 from mjcsd.report import markdown_table
 from mjcsd.studies.quadrotor.config import DAMAGED_ROTOR
 from mjcsd.studies.quadrotor.outputs import VideoOptions
@@ -68,7 +69,7 @@ def parser() -> argparse.ArgumentParser:
     cli.add_common_arguments(parser, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=DEFAULT_DURATION_S,
                              out_default=Path("results") / "quad_vibration",
                              duration_minimum_s=1.0 / CONTROL_RATE_HZ)
-    render.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
+    video_flags.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser
 
