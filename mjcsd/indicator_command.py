@@ -42,6 +42,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from mjcsd import indicators as ind
+from mjcsd.io import check_output_file
 
 CHUNK_ROWS = 1 << 18  # rows per computed chunk (at least; more for long windows)
 CSV_BLOCK_BYTES = 1 << 20  # pyarrow's CSV reader block: it reads ~35 blocks ahead, so this bounds its memory
@@ -87,8 +88,6 @@ class IndicatorOptions:
 
 
 def _check_path_for_writing(path: str, flag: str) -> Path:
-    from mjcsd.cli import check_output_file
-
     try:
         return check_output_file(path)
     except ValueError as error:

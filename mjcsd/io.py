@@ -19,6 +19,8 @@ from typing import Any, Callable, Iterator
 
 __all__ = [
     "atomic_path",
+    "check_out_dir",
+    "check_output_file",
     "json_default",
     "to_json_text",
     "write_bytes_atomic",
@@ -136,3 +138,49 @@ def write_figure_atomic(path: str | os.PathLike[str], figure: Any, **savefig_opt
         options["format"] = suffix
     return _write_with(target, lambda temp: figure.savefig(temp, **options))
 
+
+def check_out_dir(path: str | os.PathLike[str]) -> Path:
+    """`path` (user-expanded) if it is, or can be made, a writable folder; nothing is created.
+
+    Raises `ValueError` when `path` is a file, lies under a file, or its nearest existing
+    folder cannot be written.
+    """
+    folder = Path(path).expanduser()
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"output path {folder} exists and is not a folder")
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"output path {folder} is under {existing}, which is not a folder")
+    if not _writable(existing):
+        raise ValueError(f"output path {folder}: {existing} is not writable")
+    return folder
+
+
+def _writable(folder: Path) -> bool:
+    """Whether a file can be created in `folder`: tried with a temp file, removed at once
+    (permission bits alone say nothing for root or on a read-only file system)."""
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return False
+    try:
+        handle, name = tempfile.mkstemp(dir=folder, prefix=".mjcsd-write-test.", suffix=".tmp")
+    except OSError:
+        return False
+    os.close(handle)
+    os.unlink(name)
+    return True
+
+
+def check_output_file(path: str | os.PathLike[str]) -> Path:
+    """`path` if a file can be written there (atomically, beside it); nothing is created.
+
+    Raises `ValueError` for a folder, a path under a file, or a folder that cannot be written.
+    """
+    target = Path(path).expanduser()
+    if target.is_dir():
+        raise ValueError(f"{target} is a folder, not a file")
+    if target.name in ("", ".", ".."):
+        raise ValueError(f"{target} names no file")
+    check_out_dir(target.parent if str(target.parent) else Path("."))
+    return target

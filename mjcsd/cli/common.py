@@ -21,7 +21,9 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
 
-from mjcsd.io import (  # re-exported: scripts write their outputs with these
+from mjcsd.io import (  # re-exported: scripts check and write their outputs with these
+    check_out_dir,
+    check_output_file,
     write_csv_atomic,
     write_figure_atomic,
     write_json_atomic,
@@ -376,55 +378,6 @@ def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None 
         except ValueError as error:
             parser.error(f"--out: {error}")
     return args
-
-
-def check_out_dir(path: str | os.PathLike[str]) -> Path:
-    """`path` (user-expanded) if it is, or can be made, a writable folder; nothing is created.
-
-    Raises `ValueError` when `path` is a file, lies under a file, or its nearest existing
-    folder cannot be written.
-    """
-    folder = Path(path).expanduser()
-    if folder.exists() and not folder.is_dir():
-        raise ValueError(f"output path {folder} exists and is not a folder")
-    existing = folder
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise ValueError(f"output path {folder} is under {existing}, which is not a folder")
-    if not _writable(existing):
-        raise ValueError(f"output path {folder}: {existing} is not writable")
-    return folder
-
-
-def _writable(folder: Path) -> bool:
-    """Whether a file can be created in `folder`: tried with a temp file, removed at once
-    (permission bits alone say nothing for root or on a read-only file system)."""
-    import tempfile
-
-    if not os.access(folder, os.W_OK | os.X_OK):
-        return False
-    try:
-        handle, name = tempfile.mkstemp(dir=folder, prefix=".mjcsd-write-test.", suffix=".tmp")
-    except OSError:
-        return False
-    os.close(handle)
-    os.unlink(name)
-    return True
-
-
-def check_output_file(path: str | os.PathLike[str]) -> Path:
-    """`path` if a file can be written there (atomically, beside it); nothing is created.
-
-    Raises `ValueError` for a folder, a path under a file, or a folder that cannot be written.
-    """
-    target = Path(path).expanduser()
-    if target.is_dir():
-        raise ValueError(f"{target} is a folder, not a file")
-    if target.name in ("", ".", ".."):
-        raise ValueError(f"{target} names no file")
-    check_out_dir(target.parent if str(target.parent) else Path("."))
-    return target
 
 
 def seeds_from_arguments(args: argparse.Namespace) -> list[int]:
