@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from mjcsd import _gl, render
+from mjcsd.cli import render as video_flags
 from mjcsd.episode import EpisodeRecord, IndicatorSettings
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -209,19 +210,19 @@ def test_video_path_names_experiment_parameters_and_seed():
 
 def test_video_arguments_for_single_runs_and_sweeps():
     single = argparse.ArgumentParser()
-    render.add_video_arguments(single, default_on=True, cameras=("chase", "wide"), default_camera="chase")
+    video_flags.add_video_arguments(single, default_on=True, cameras=("chase", "wide"), default_camera="chase")
     args = single.parse_args([])
-    assert render.video_request(args) and args.size == (640, 480) and args.fps == 30 and args.camera == "chase"
+    assert video_flags.video_request(args) and args.size == (640, 480) and args.fps == 30 and args.camera == "chase"
     args = single.parse_args(["--no-video", "--size", "320x240", "--fps", "24", "--video", "a.mp4"])
-    assert not render.video_request(args) and args.size == (320, 240) and args.video == "a.mp4"
+    assert not video_flags.video_request(args) and args.size == (320, 240) and args.video == "a.mp4"
     for bad in (["--size", "641x480"], ["--size", "big"], ["--fps", "0"], ["--camera", "nope"]):
         with pytest.raises(SystemExit) as exit_info:
             single.parse_args(bad)
         assert exit_info.value.code == 2
     sweep = argparse.ArgumentParser()
-    render.add_video_arguments(sweep, default_on=False)
-    assert render.video_seeds(sweep.parse_args([]), [4, 5, 6]) == []
-    assert render.video_seeds(sweep.parse_args(["--video-seeds", "2"]), [4, 5, 6]) == [4, 5]
+    video_flags.add_video_arguments(sweep, default_on=False)
+    assert video_flags.video_seeds(sweep.parse_args([]), [4, 5, 6]) == []
+    assert video_flags.video_seeds(sweep.parse_args(["--video-seeds", "2"]), [4, 5, 6]) == [4, 5]
 
 
 def test_backend_fallback_logic(monkeypatch):

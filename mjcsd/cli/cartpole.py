@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from mjcsd import cli, indicators, render
+from mjcsd.cli import render as video_flags
 from mjcsd.control.nmpc import INITIAL_GUESSES, WEIGHT_ORDERS
 from mjcsd.studies.cartpole import (CART_MASS_RANGE_KG, CARTPOLE_CONTROL_DT_S, MAX_AMPLIFIER,
                                     MAX_MEASUREMENT_DELAY, SHORTEST_DURATION_S, Condition, StudyError, Variant,
@@ -73,7 +74,7 @@ def add_experiment_arguments(parser) -> None:
     """Condition selection, the variants and the video flags (``--video-seeds K``, ``--camera``, ..)."""
     add_condition_selection(parser)
     add_variant_arguments(parser)
-    render.add_video_arguments(parser, default_on=False, cameras=CAMERAS, default_camera=CAMERAS[0])
+    video_flags.add_video_arguments(parser, default_on=False, cameras=CAMERAS, default_camera=CAMERAS[0])
 
 
 def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str, experiment: str):
@@ -96,7 +97,7 @@ def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str,
         raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
     print(markdown_table(table, conditions, title=title), end="")
     print(f"wrote {args.out / 'table.csv'}, table.md, runs.csv, state_evolution.png, ac1.png")
-    video_seeds = render.video_seeds(args, seeds)
+    video_seeds = video_flags.video_seeds(args, seeds)
     for condition in conditions if video_seeds else ():
         for seed in video_seeds if condition.noise else video_seeds[:1]:
             try:
