@@ -25,6 +25,10 @@ of the resampled series (a missing sample makes its neighbouring grid points mis
 
 Every output (the table, its JSON sidecar, the figure) is written to a temp file and renamed
 only when everything has been computed, so a refused or failed run leaves nothing behind.
+
+Length: over 600 lines because reading a log of any length in chunks, its gaps, the exact bounded-
+memory median and the atomic outputs share the chunk bookkeeping; docs/indicator-command.md
+describes it.
 """
 
 from __future__ import annotations
@@ -581,6 +585,8 @@ class _Stride:
 
 def run(options: IndicatorOptions) -> dict[str, Any]:
     """Compute and write everything `options` asks for; returns the settings written to the sidecar."""
+    # Long on purpose: one pass over the log from the options' checks through the chunks to the
+    # atomic outputs; it reads as one sequence, and each step is a helper above.
     _check_options(options)
     log = _Log(options.signals)
     time_column, columns = _choose_columns(log, options)

@@ -15,6 +15,9 @@ from `fast_visual`; see `benchmarks/bench_render.py`.
 
 The quadrotor's propellers are translucent discs in its MJCF, which is what a spinning propeller
 looks like on camera; nothing spins them, so there is no stroboscopic aliasing at 30 frames/s.
+
+Length: over 600 lines because the replay, the scene decorations and the live indicator panel draw
+one frame together; the command line is in mjcsd/cli/render.py.
 """
 
 from __future__ import annotations
