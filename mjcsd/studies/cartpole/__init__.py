@@ -38,21 +38,8 @@ Choices the paper leaves open, stated once here:
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from mjcsd.studies._package import lazy_namespace
 
 _MODULES = ("config", "run", "analysis", "study")
 
-
-def __getattr__(name: str) -> Any:
-    if name in _MODULES:
-        return importlib.import_module(f"{__name__}.{name}")
-    for module in _MODULES:
-        namespace = vars(importlib.import_module(f"{__name__}.{module}"))
-        if name in namespace and not name.startswith("__"):
-            return namespace[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_MODULES))
+__getattr__, __dir__ = lazy_namespace(__name__, _MODULES)

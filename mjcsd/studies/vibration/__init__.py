@@ -40,25 +40,10 @@ the damaged rotor), the gyro filter and the physics rate; `build_flight` builds 
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from mjcsd.studies._package import lazy_namespace
 
 _MODULES = ("config", "run", "analysis", "study")
 # Where the command line moved (`mjcsd.cli.vibration`); reachable here for the callers of before.
 _COMMAND_LINE = ("main", "parser")
 
-
-def __getattr__(name: str) -> Any:
-    if name in _MODULES:
-        return importlib.import_module(f"{__name__}.{name}")
-    if name in _COMMAND_LINE:
-        return getattr(importlib.import_module("mjcsd.cli.vibration"), name)
-    for module in _MODULES:
-        namespace = vars(importlib.import_module(f"{__name__}.{module}"))
-        if name in namespace and not name.startswith("__"):
-            return namespace[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_MODULES) | set(_COMMAND_LINE))
+__getattr__, __dir__ = lazy_namespace(__name__, _MODULES, dict.fromkeys(_COMMAND_LINE, "mjcsd.cli.vibration"))
