@@ -15,6 +15,19 @@ from mjcsd.studies.quadrotor.config import (AC1_WINDOW, DETREND_WINDOW, LOSS_OF_
                                             TRACKED)
 from mjcsd.parameters.quadrotor import QuadrotorParameters
 
+def flight_outcomes(group: pd.DataFrame) -> tuple[pd.Series, pd.Series, pd.Series, dict[str, Any]]:
+    """The runs of one condition by outcome: masks (diverged, lost control, tracked) and the counts
+    every quadrotor table reports, ``n_runs``, ``n_diverged``, ``n_loc`` and ``loc_pct`` (the share of
+    the runs that did not diverge, the paper's N, that lost control; NaN when every run diverged)."""
+    diverged = group["outcome"] == DIVERGED
+    lost = group["outcome"] == LOSS_OF_CONTROL
+    tracked = group["outcome"] == TRACKED
+    completed = int((~diverged).sum())
+    counts = {"n_runs": len(group), "n_diverged": int(diverged.sum()), "n_loc": int(lost.sum()),
+              "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan}
+    return diverged, lost, tracked, counts
+
+
 def loe_table(runs: pd.DataFrame, keys: Sequence[str] = ("trajectory", "lambda")) -> pd.DataFrame:
     """One row per condition: counts, loss-of-control rate and median AC1 (module docstring).
 
@@ -30,16 +43,10 @@ def loe_table(runs: pd.DataFrame, keys: Sequence[str] = ("trajectory", "lambda")
         row: dict[str, Any] = dict(zip(keys, values))
         lam = float(row.get("lambda", group["lambda"].iloc[0]))
         rotor = int(group["rotor"].iloc[0])
-        diverged = group["outcome"] == DIVERGED
-        lost = group["outcome"] == LOSS_OF_CONTROL
-        tracked = group["outcome"] == TRACKED
-        completed = int((~diverged).sum())
+        diverged, lost, tracked, counts = flight_outcomes(group)
+        row["loe_pct"] = round(100.0 * (1.0 - lam), 6)
+        row.update(counts)
         row.update({
-            "loe_pct": round(100.0 * (1.0 - lam), 6),
-            "n_runs": len(group),
-            "n_diverged": int(diverged.sum()),
-            "n_loc": int(lost.sum()),
-            "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan,
             "median_ac1": finite_median(group.loc[tracked, f"median_ac1_rotor{rotor}"]),
             "median_ac1_with_loc": finite_median(group.loc[~diverged, f"median_ac1_rotor{rotor}"]),
         })

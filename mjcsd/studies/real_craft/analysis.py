@@ -29,8 +29,8 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from mjcsd.episode import DIVERGED
 from mjcsd.report import finite_median, format_number, markdown_table
+from mjcsd.studies.quadrotor.analysis import flight_outcomes
 from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL, TRACKED
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
                                              PAPER_CHAIN, REAL_CHAIN)
@@ -61,14 +61,10 @@ def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
     for values, group in runs.groupby(list(CONDITION_KEYS), sort=False):
         row: dict[str, Any] = dict(zip(CONDITION_KEYS, values))
         rotor = int(group["rotor"].iloc[0])
-        diverged = group["outcome"] == DIVERGED
-        lost = group["outcome"] == LOSS_OF_CONTROL
-        tracked = group["outcome"] == TRACKED
-        completed = int((~diverged).sum())
-        low, high = wilson_interval(int(lost.sum()), completed)
-        row.update({"n_runs": len(group), "n_diverged": int(diverged.sum()), "n_loc": int(lost.sum()),
-                    "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan,
-                    "loc_pct_low": low, "loc_pct_high": high,
+        diverged, lost, tracked, counts = flight_outcomes(group)
+        low, high = wilson_interval(counts["n_loc"], counts["n_runs"] - counts["n_diverged"])
+        row.update(counts)
+        row.update({"loc_pct_low": low, "loc_pct_high": high,
                     "n_flyaway": int(group.loc[~diverged, "flyaway"].astype(bool).sum())})
         for rate in RATES:
             damaged = group.loc[tracked, f"ac1_{rate:g}hz_rotor{rotor}"].to_numpy(float)

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mjcsd.episode import DIVERGED
 from mjcsd.report import finite_median, format_number, markdown_table
-from mjcsd.studies.quadrotor.config import AC1_WINDOW, DETREND_WINDOW, LOSS_OF_CONTROL, ROTOR_INDICATOR, TRACKED
+from mjcsd.studies.quadrotor.analysis import flight_outcomes
+from mjcsd.studies.quadrotor.config import AC1_WINDOW, DETREND_WINDOW, ROTOR_INDICATOR
 from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ, diagonal_rotor
 from mjcsd.systems.quadrotor import BladeImbalance
 from mjcsd.parameters.quadrotor import CONTROL_RATE_HZ
@@ -29,17 +29,9 @@ def vibration_table(runs: pd.DataFrame) -> pd.DataFrame:
         row: dict[str, Any] = dict(zip(CONDITION_KEYS, values))
         row["trajectory"] = row.pop("study_trajectory")
         rotor = int(group["rotor"].iloc[0])
-        diverged = group["outcome"] == DIVERGED
-        lost = group["outcome"] == LOSS_OF_CONTROL
-        tracked = group["outcome"] == TRACKED
-        completed = int((~diverged).sum())
-        row.update({
-            "n_runs": len(group),
-            "n_diverged": int(diverged.sum()),
-            "n_loc": int(lost.sum()),
-            "loc_pct": 100.0 * lost.sum() / completed if completed else math.nan,
-            "median_ac1_damaged": finite_median(group.loc[tracked, f"median_ac1_rotor{rotor}"]),
-        })
+        diverged, lost, tracked, counts = flight_outcomes(group)
+        row.update(counts)
+        row["median_ac1_damaged"] = finite_median(group.loc[tracked, f"median_ac1_rotor{rotor}"])
         per_run = group.loc[tracked, f"median_ac1_rotor{rotor}"].to_numpy(float)
         per_run = per_run[np.isfinite(per_run)]
         row["min_ac1_damaged"] = float(per_run.min()) if len(per_run) else math.nan
