@@ -84,7 +84,7 @@ def main() -> None:
     print(f"pandas rolling(W-1).corr(shift) x4      : {rate(seconds, 4)}")
     ours = indicators.rolling_ac1(one, window)
     theirs = series.rolling(window - 1).corr(series.shift(1)).to_numpy()
-    exact = indicators._ac1_exact_windows(one, window, "pearson", np.arange(window - 1, 20_000))
+    exact = indicators.rolling._ac1_exact_windows(one, window, "pearson", np.arange(window - 1, 20_000))
     ours_error = np.max(np.abs(ours[window - 1 : 20_000] - exact))
     pandas_error = np.nanmax(np.abs(theirs[window - 1 : 20_000] - exact))
     print(

@@ -81,23 +81,34 @@ def test_importing_the_plants_loads_not_the_episode_runner():
     assert not [name for name in loaded if _within(name, "mjcsd.studies")]
 
 
-def test_the_indicators_import_nothing_but_numpy():
-    # Module level: the standard library and numpy.  (`main` imports the command line lazily;
-    # the command line is not part of what a user of the statistics needs.)
-    top_level = {name.split(".")[0] for name in _imported_names(PACKAGE / "indicators.py",
-                                                                 module_level_only=True)}
-    outside = sorted(name for name in top_level
-                     if name not in sys.stdlib_module_names and name != "numpy")
-    assert not outside, f"mjcsd/indicators.py imports {outside}"
-    # Loaded as a lone file, outside the package (as a user copying it elsewhere would), it
-    # pulls in nothing beyond the standard library and numpy.
+INDICATOR_MODULES = sorted((PACKAGE / "indicators").glob("*.py"))
+
+
+@pytest.mark.parametrize("path", INDICATOR_MODULES, ids=lambda path: path.name)
+def test_the_indicators_import_nothing_but_numpy(path):
+    # Module level: the standard library, numpy and the package's own modules.  (`main` imports
+    # the command line lazily; the command line is not part of what a user of the statistics needs.)
+    names = _imported_names(path, module_level_only=True)
+    outside = sorted(name for name in names
+                     if name.split(".")[0] not in sys.stdlib_module_names and name != "numpy"
+                     and not name.startswith("numpy.") and not _within(name, "mjcsd.indicators"))
+    assert not outside, f"mjcsd/indicators/{path.name} imports {outside}"
+
+
+def test_a_copy_of_the_indicator_folder_pulls_in_nothing_but_numpy(tmp_path):
+    # Copied elsewhere (as a user copying it beside a log would: the folder, under an empty
+    # mjcsd/__init__.py), it loads nothing beyond the standard library and numpy.
+    import shutil
+
+    shutil.copytree(PACKAGE / "indicators", tmp_path / "mjcsd" / "indicators",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / "mjcsd" / "__init__.py").write_text("")
     loaded = _modules_after_import(
-        "import importlib.util\n"
-        f"spec = importlib.util.spec_from_file_location('lone_indicators', {str(PACKAGE / 'indicators.py')!r})\n"
-        "module = importlib.util.module_from_spec(spec)\n"
-        "sys.modules['lone_indicators'] = module\n"
-        "spec.loader.exec_module(module)\n"
-        "module.IndicatorSettings(3, 24, ('x',))\n")
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "import mjcsd.indicators as module\n"
+        f"assert module.__file__.startswith({str(tmp_path)!r}), module.__file__\n"
+        "module.IndicatorSettings(3, 24, ('x',))\n"
+        "module.AlarmRule(0.5).first_alarm(module.rolling_ac1(list(range(30)) * 2, 10))\n")
     foreign = sorted({name.split(".")[0] for name in loaded} - set(sys.stdlib_module_names)
-                     - {"numpy", "lone_indicators"})
+                     - {"numpy", "mjcsd"})
     assert not foreign, f"mjcsd.indicators pulls in {foreign}"
