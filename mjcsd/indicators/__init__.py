@@ -46,18 +46,21 @@ from mjcsd.indicators.alarm import (
     calibrate_alarm,
     calibrate_threshold,
 )
-from mjcsd.indicators.monitor import AC1Monitor
+from mjcsd.indicators.monitor import AC1Monitor, IndicatorMonitor
 from mjcsd.indicators.rolling import (
     IndicatorSettings,
     median_ac1,
     moving_average_detrend,
     resilience_indicator,
     rolling_ac1,
+    rolling_kurtosis,
+    rolling_low_frequency_fraction,
+    rolling_skewness,
     rolling_std,
     rolling_variance,
 )
 from mjcsd.indicators.skill import RocCurve, WarningSkill, roc_curve, warning_skill
-from mjcsd.indicators.trend import KendallTrend, kendall_tau, kendall_trend
+from mjcsd.indicators.trend import KendallTrend, kendall_tau, kendall_trend, rolling_kendall_tau
 from mjcsd.indicators.windows import (
     AR1Detrend,
     IndicatorWindows,
@@ -75,6 +78,7 @@ __all__ = [
     "AlarmMonitor",
     "AlarmRule",
     "ESTIMATORS",
+    "IndicatorMonitor",
     "IndicatorSettings",
     "IndicatorWindows",
     "KendallTrend",
@@ -98,6 +102,10 @@ __all__ = [
     "resilience_indicator",
     "roc_curve",
     "rolling_ac1",
+    "rolling_kendall_tau",
+    "rolling_kurtosis",
+    "rolling_low_frequency_fraction",
+    "rolling_skewness",
     "rolling_std",
     "rolling_variance",
     "warning_skill",

@@ -7,7 +7,16 @@ import math
 import numpy as np
 
 from mjcsd.indicators._checks import _as_channels, _check_estimator, _check_int
-from mjcsd.indicators.rolling import _EPS, _ROUNDOFF_TOLERANCE
+from mjcsd.indicators.rolling import (
+    _EPS,
+    _ROUNDOFF_TOLERANCE,
+    _check_bias,
+    _check_cutoff_fraction,
+    _kurtosis_windows,
+    _low_frequency_windows,
+    _skewness_windows,
+)
+from mjcsd.indicators.trend import _kendall_first, _kendall_tau_b
 
 
 
@@ -263,3 +272,180 @@ def _one_value(sample) -> float:
 
 # ---------------------------------------------------------------------------------------------
 # The paper's parameter rules (Section II)
+
+
+# ---------------------------------------------------------------------------------------------
+# Streaming versions of the other rolling indicators
+
+MONITORED_INDICATORS = (
+    "ac1",
+    "variance",
+    "std",
+    "skewness",
+    "kurtosis",
+    "low_frequency_fraction",
+    "kendall_tau",
+)
+
+
+class IndicatorMonitor:
+    """Streaming form of a rolling indicator: push one row, get the indicator of the newest window.
+
+    ``indicator`` names the batch function it equals (to round-off, ~1e-12 relative; the
+    Kendall counts exactly): ``"ac1"`` (``rolling_ac1``, via ``AC1Monitor`` without detrending,
+    O(1) per sample), ``"variance"`` / ``"std"`` (``rolling_variance`` / ``rolling_std``, with
+    ``ddof``), ``"skewness"`` / ``"kurtosis"`` (with ``bias``), ``"low_frequency_fraction"``
+    (with ``cutoff_fraction``), ``"kendall_tau"`` (``rolling_kendall_tau``, O(W) per sample).
+    The moment and spectral monitors keep the last ``window`` samples in a ring buffer and apply
+    the batch functions' own per-window code to it: O(W) (O(W log W)) per sample, meant as the
+    reference a compiled loop is checked against, and for logged signals.
+
+    ``push(row)``: a number (one channel) or ``channels`` values; returns a float for one
+    channel, else an array ``(channels,)``; NaN during the warm-up.  Raw-signal indicators
+    accept NaN before a channel's first finite sample (its warm-up, as the batch functions) and
+    raise ``ValueError`` for a non-finite value after it (the state is left as it was);
+    ``"kendall_tau"`` accepts NaN anywhere (a window containing one is NaN, as in batch).
+    ``reset()`` starts over.
+    """
+
+    def __init__(
+        self,
+        indicator: str,
+        window: int,
+        channels: int = 1,
+        *,
+        ddof: int = 1,
+        bias: bool = True,
+        cutoff_fraction: float | None = None,
+        estimator: str = "pearson",
+    ):
+        if indicator not in MONITORED_INDICATORS:
+            raise ValueError(f"indicator must be one of {MONITORED_INDICATORS}, got {indicator!r}")
+        self.indicator = indicator
+        self.channels = _check_int(channels, "channels", 1)
+        self._ac1 = None
+        self._statistic = None
+        if indicator == "ac1":
+            self.window = _check_int(window, "AC1 window W", 3)
+            self._ac1 = AC1Monitor(None, self.window, self.channels, _check_estimator(estimator))
+        elif indicator in ("variance", "std"):
+            ddof = _check_int(ddof, "ddof", 0)
+            self.window = _check_int(window, "variance window W", max(2, ddof + 1))
+            root = indicator == "std"
+
+            def statistic(samples):
+                deviations = samples - samples[:, :1]
+                deviations = deviations - deviations.mean(axis=1, keepdims=True)
+                variance = (deviations * deviations).sum(axis=1) / (samples.shape[1] - ddof)
+                return np.sqrt(variance) if root else variance
+
+            self._statistic = statistic
+        elif indicator == "skewness":
+            self.window = _check_int(window, "skewness window W", 3)
+            bias = _check_bias(bias)
+            self._statistic = lambda samples: _skewness_windows(samples, bias)
+        elif indicator == "kurtosis":
+            self.window = _check_int(window, "kurtosis window W", 4)
+            bias = _check_bias(bias)
+            self._statistic = lambda samples: _kurtosis_windows(samples, bias)
+        elif indicator == "low_frequency_fraction":
+            self.window = _check_int(window, "spectral window W", 4)
+            if cutoff_fraction is None:
+                raise ValueError("the low_frequency_fraction monitor needs cutoff_fraction")
+            low_bins = _check_cutoff_fraction(cutoff_fraction, self.window)
+            self._statistic = lambda samples: _low_frequency_windows(samples, low_bins)
+        else:
+            self.window = _check_int(window, "Kendall window W", 3)
+        self.reset()
+
+    def reset(self) -> None:
+        if self._ac1 is not None:
+            self._ac1.reset()
+            self._started = np.zeros(self.channels, dtype=bool)
+        self._buffer = np.full((self.channels, self.window), np.nan)
+        self._position = 0  # column of the buffer the next row goes to (the oldest sample)
+        self._count = np.zeros(self.channels, dtype=np.int64)  # samples since the channel's start
+        self._score = [0] * self.channels  # Kendall: concordant - discordant of the window
+        self._tied = [0] * self.channels  # Kendall: tied pairs of the window
+
+    def _row(self, row) -> np.ndarray:
+        expected = f"monitor expects {self.channels} channel values per sample"
+        try:
+            values = np.asarray(row, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"{expected}, got {row!r}") from None
+        if values.size != self.channels:
+            raise ValueError(f"{expected}, got {values.size}")
+        return values
+
+    def push(self, row):
+        values = self._row(row)
+        if self.indicator == "kendall_tau":
+            out = self._push_kendall(values)
+        else:
+            finite = np.isfinite(values)
+            started = self._count > 0 if self._ac1 is None else self._started
+            bad = started & ~finite
+            if bad.any():
+                channel = int(np.argmax(bad))
+                raise ValueError(
+                    f"monitor sample of channel {channel} is not finite ({values[channel]}) after "
+                    "its first finite sample"
+                )
+            out = self._push_ac1(values, finite) if self._ac1 is not None else self._push_window(values, finite)
+        return float(out[0]) if self.channels == 1 else out
+
+    def _push_ac1(self, values: np.ndarray, finite: np.ndarray) -> np.ndarray:
+        self._started |= finite
+        out = np.full(self.channels, np.nan)
+        for channel in np.flatnonzero(finite):
+            out[channel] = self._ac1._pushes[channel](float(values[channel]))
+        return out
+
+    def _push_window(self, values: np.ndarray, finite: np.ndarray) -> np.ndarray:
+        self._buffer[:, self._position] = values
+        self._position = (self._position + 1) % self.window
+        self._count += finite
+        out = np.full(self.channels, np.nan)
+        ready = self._count >= self.window
+        if ready.any():
+            ordered = np.concatenate(
+                [self._buffer[ready, self._position :], self._buffer[ready, : self._position]], axis=1
+            )
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out[ready] = self._statistic(ordered)
+        return out
+
+    def _push_kendall(self, values: np.ndarray) -> np.ndarray:
+        window = self.window
+        out = np.full(self.channels, np.nan)
+        position = self._position
+        for channel in range(self.channels):
+            value = float(values[channel])
+            buffer = self._buffer[channel]
+            if not math.isfinite(value):
+                self._count[channel] = 0
+                buffer[position] = np.nan
+                continue
+            count = int(self._count[channel]) + 1
+            self._count[channel] = count
+            if count > window:
+                oldest = buffer[position]
+                # Pairs of the leaving value with the other W - 1 (sign(old - old) = 0 adds none),
+                # pairs of the entering value with them (its pair with the leaving one removed).
+                leaving = np.sign(buffer - oldest)
+                entering = np.sign(value - buffer)
+                self._score[channel] += int(entering.sum() - np.sign(value - oldest) - leaving.sum())
+                self._tied[channel] += (
+                    int(np.count_nonzero(entering == 0)) - (value == oldest)
+                ) - (int(np.count_nonzero(leaving == 0)) - 1)
+                buffer[position] = value
+            else:
+                buffer[position] = value
+                if count < window:
+                    continue
+                ordered = np.concatenate([buffer[position + 1 :], buffer[: position + 1]])
+                self._score[channel], self._tied[channel] = _kendall_first(ordered)
+            out[channel] = _kendall_tau_b(self._score[channel], self._tied[channel], window)
+        self._position = (position + 1) % window
+        return out

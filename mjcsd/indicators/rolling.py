@@ -8,6 +8,7 @@ propagate and refuses a NaN after the first finite sample.  Numerics: see the pa
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -428,3 +429,187 @@ def median_ac1(ac1) -> float | np.ndarray:
             raise ValueError(f"ac1 channel {channel} has no finite values")
         medians[channel] = np.median(finite)
     return float(medians[0]) if one_d else medians
+
+
+# ---------------------------------------------------------------------------------------------
+# Higher moments and spectral reddening (the other classic critical-slowing-down indicators)
+#
+# These are computed window by window from the window's own samples (O(n W) vectorised work in
+# chunks of ~1M values), shifted by the window's first sample and centred on its own mean (two
+# passes), so an offset or a trend costs no accuracy and the streaming monitor, which applies
+# the same functions to its ring buffer, agrees with them to round-off.
+
+_CHUNK_VALUES = 2**20
+
+
+def _check_bias(bias) -> bool:
+    if not isinstance(bias, (bool, np.bool_)):
+        raise ValueError(f"bias must be True or False, got {bias!r}")
+    return bool(bias)
+
+
+def _centred_windows(samples: np.ndarray):
+    """``(deviations from each row's mean, m2, no_variation)`` of a ``(windows, W)`` array.
+
+    ``no_variation`` marks rows whose variance is at the round-off level of their mean,
+    ``m2 <= (eps * mean)^2`` (scipy.stats.skew's rule): such data carry no shape information."""
+    shifted = samples - samples[:, :1]
+    mean_shifted = shifted.mean(axis=1, keepdims=True)
+    deviations = shifted - mean_shifted
+    m2 = (deviations * deviations).mean(axis=1)
+    mean = mean_shifted[:, 0] + samples[:, 0]
+    return deviations, m2, m2 <= (_EPS * mean) ** 2
+
+
+def _skewness_windows(samples: np.ndarray, bias: bool) -> np.ndarray:
+    deviations, m2, flat = _centred_windows(samples)
+    m3 = (deviations * deviations * deviations).mean(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = m3 / m2**1.5
+    if not bias:
+        n = samples.shape[1]
+        value *= math.sqrt((n - 1.0) * n) / (n - 2.0)
+    value[flat] = np.nan
+    return value
+
+
+def _kurtosis_windows(samples: np.ndarray, bias: bool) -> np.ndarray:
+    deviations, m2, flat = _centred_windows(samples)
+    squares = deviations * deviations
+    m4 = (squares * squares).mean(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = m4 / (m2 * m2)
+    if bias:
+        value = ratio - 3.0
+    else:
+        n = samples.shape[1]
+        value = ((n * n - 1.0) * ratio - 3.0 * (n - 1.0) ** 2) / ((n - 2.0) * (n - 3.0))
+    value[flat] = np.nan
+    return value
+
+
+def _low_band_bins(window: int, cutoff_fraction: float) -> int:
+    """Number ``K`` of periodogram bins ``k = 1..K`` with ``f_k = k / W <= cutoff / 2`` (cycles
+    per sample); a product within 1e-9 of an integer counts as that integer."""
+    return math.floor(cutoff_fraction * window / 2.0 * (1.0 + 1e-9))
+
+
+def _low_frequency_windows(samples: np.ndarray, low_bins: int) -> np.ndarray:
+    deviations, _, flat = _centred_windows(samples)
+    power = np.abs(np.fft.rfft(deviations, axis=1)[:, 1:]) ** 2
+    if samples.shape[1] % 2 == 0:
+        power[:, -1] *= 0.5  # the one-sided periodogram doubles every bin but the Nyquist one
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = power[:, :low_bins].sum(axis=1) / power.sum(axis=1)
+    value[flat] = np.nan
+    return value
+
+
+def _by_windows(x: np.ndarray, window: int, statistic, out: np.ndarray) -> np.ndarray:
+    """``statistic((windows, W))`` of every trailing window of a finite 1-D signal into ``out``."""
+    out[: window - 1] = np.nan
+    windows = sliding_window_view(x, window)
+    chunk = max(1, _CHUNK_VALUES // window)
+    for first in range(0, windows.shape[0], chunk):
+        block = windows[first : first + chunk]
+        out[window - 1 + first : window - 1 + first + block.shape[0]] = statistic(block)
+    return out
+
+
+def rolling_skewness(x, window: int, bias: bool = True) -> np.ndarray:
+    """Skewness over a trailing window of ``window`` samples, stamped at the window's last.
+
+    ``bias=True`` (default): the Fisher-Pearson coefficient ``g1 = m3 / m2^1.5`` with the
+    window's central moments ``m_k = mean((x - mean)^k)``, as ``scipy.stats.skew(bias=True)``.
+    ``bias=False``: the adjusted ``G1 = sqrt(W (W - 1)) / (W - 2) g1``, as
+    ``scipy.stats.skew(bias=False)`` and pandas' ``rolling(W).skew()``, which is what ewstools
+    computes (ewstools/core.py, ``TimeSeries.compute_skew``).  NaN where the window's variance is
+    at the round-off level of its mean (``m2 <= (eps * mean)^2``, scipy's rule; constant windows
+    included).  ``W >= 3``; shapes, warm-up and errors as ``rolling_ac1``.  O(n W) work.
+    """
+    window = _check_int(window, "skewness window W", 3)
+    bias = _check_bias(bias)
+    return _per_channel(
+        x,
+        window,
+        "x",
+        "skewness window W =",
+        lambda column, out: _by_windows(
+            column, window, lambda block: _skewness_windows(block, bias), out
+        ),
+    )
+
+
+def rolling_kurtosis(x, window: int, bias: bool = True) -> np.ndarray:
+    """Excess (Fisher) kurtosis over a trailing window of ``window`` samples.
+
+    ``bias=True`` (default): ``g2 = m4 / m2^2 - 3`` with the window's central moments, as
+    ``scipy.stats.kurtosis(fisher=True, bias=True)`` (0 for a normal distribution).
+    ``bias=False``: ``G2 = ((W^2 - 1) m4 / m2^2 - 3 (W - 1)^2) / ((W - 2)(W - 3))``, as
+    ``scipy.stats.kurtosis(fisher=True, bias=False)`` and pandas' ``rolling(W).kurt()``, which
+    is what ewstools computes (ewstools/core.py, ``TimeSeries.compute_kurt``).  NaN windows,
+    shapes, warm-up and errors as ``rolling_skewness``; ``W >= 4``.
+    """
+    window = _check_int(window, "kurtosis window W", 4)
+    bias = _check_bias(bias)
+    return _per_channel(
+        x,
+        window,
+        "x",
+        "kurtosis window W =",
+        lambda column, out: _by_windows(
+            column, window, lambda block: _kurtosis_windows(block, bias), out
+        ),
+    )
+
+
+def _check_cutoff_fraction(cutoff_fraction, window: int) -> int:
+    try:
+        fraction = float(cutoff_fraction)
+    except (TypeError, ValueError):
+        raise ValueError(f"cutoff_fraction must be a number, got {cutoff_fraction!r}") from None
+    if not (0.0 < fraction < 1.0):
+        raise ValueError(
+            f"cutoff_fraction must lie in (0, 1) (of the Nyquist frequency), got {cutoff_fraction!r}"
+        )
+    low_bins = _low_band_bins(window, fraction)
+    if low_bins < 1:
+        raise ValueError(
+            f"cutoff_fraction {fraction} leaves no periodogram bin of a {window}-sample window below "
+            f"the cut-off (the lowest is 2 / W = {2.0 / window:.4g} of Nyquist)"
+        )
+    if low_bins >= window // 2:
+        raise ValueError(
+            f"cutoff_fraction {fraction} puts every periodogram bin of a {window}-sample window "
+            "below the cut-off: the fraction would be 1"
+        )
+    return low_bins
+
+
+def rolling_low_frequency_fraction(x, window: int, cutoff_fraction: float) -> np.ndarray:
+    """Spectral reddening: the fraction of a trailing window's power below a cut-off frequency.
+
+    For the window ``x[t-W+1 .. t]`` minus its mean, the one-sided periodogram
+    ``P_k = c_k |sum_j (x_j - mean) e^{-2 pi i j k / W}|^2`` at ``f_k = k / W`` cycles per
+    sample, ``k = 1 .. floor(W / 2)`` (``c_k = 2``, except ``c = 1`` at the Nyquist bin of an
+    even ``W``: ``scipy.signal.periodogram(window, detrend="constant")`` up to a constant
+    factor), gives ``fraction = sum_{k <= K} P_k / sum_k P_k`` with the low band
+    ``0 < f_k <= f_c``, ``f_c = cutoff_fraction * Nyquist``, i.e.
+    ``K = floor(cutoff_fraction * W / 2)``.  The DC bin (zero after removing the mean) is in
+    neither sum.  Critical slowing down shifts power to low frequencies, so the fraction
+    rises; for white noise it is about ``K / floor(W / 2)`` for odd ``W`` and
+    ``K / (W / 2 - 1 / 2)`` for even ``W`` (the ratio of the expected powers).  ``cutoff_fraction`` in (0, 1) must leave at least one bin on each side.  NaN for
+    windows without variation (as ``rolling_skewness``); ``W >= 4``; shapes, warm-up and errors
+    as ``rolling_ac1``.  O(n W log W) work (one FFT per window).
+    """
+    window = _check_int(window, "spectral window W", 4)
+    low_bins = _check_cutoff_fraction(cutoff_fraction, window)
+    return _per_channel(
+        x,
+        window,
+        "x",
+        "spectral window W =",
+        lambda column, out: _by_windows(
+            column, window, lambda block: _low_frequency_windows(block, low_bins), out
+        ),
+    )

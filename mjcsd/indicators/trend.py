@@ -6,6 +6,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from mjcsd.indicators._checks import _as_channels, _check_int, _finite_start
 from mjcsd.indicators.windows import fit_ar1
@@ -155,3 +156,84 @@ def kendall_trend(
         else:
             extreme += int(np.sum(taus <= tau + 1e-12))
     return KendallTrend(tau, (1 + extreme) / (1 + n_surrogates), n_surrogates, method, alternative)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rolling trend: Kendall's tau of an indicator over a trailing window
+
+
+def _kendall_first(values: np.ndarray) -> tuple[int, int]:
+    """``(concordant - discordant, tied pairs)`` of a 1-D window against its index, O(W^2)."""
+    signs = np.sign(values[None, :] - values[:, None])  # [i, j] = sign(v_j - v_i)
+    upper = np.triu(np.ones(signs.shape, dtype=bool), 1)
+    score = int(signs[upper].sum())
+    tied = int(np.count_nonzero((signs == 0) & upper))
+    return score, tied
+
+
+def _kendall_steps(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """Changes of ``(score, tied pairs)`` from the window ending at ``t - 1`` to the one ending at
+    ``t``, for ``t = window .. len - 1``: the newest sample's pairs enter, the oldest's leave."""
+    spans = sliding_window_view(values, window + 1)  # row: v[t-W], shared middle, v[t]
+    score = np.empty(spans.shape[0], dtype=np.int64)
+    tied = np.empty(spans.shape[0], dtype=np.int64)
+    chunk = max(1, 2**20 // window)
+    for first in range(0, spans.shape[0], chunk):
+        rows = spans[first : first + chunk]
+        middle = rows[:, 1:window]
+        newest, oldest = rows[:, window : window + 1], rows[:, :1]
+        entering = np.sign(newest - middle)
+        leaving = np.sign(middle - oldest)
+        score[first : first + rows.shape[0]] = (entering.sum(axis=1) - leaving.sum(axis=1)).astype(np.int64)
+        tied[first : first + rows.shape[0]] = np.count_nonzero(entering == 0, axis=1) - np.count_nonzero(
+            leaving == 0, axis=1
+        )
+    return score, tied
+
+
+def _kendall_tau_b(score, tied, window: int):
+    pairs = window * (window - 1) // 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return score / np.sqrt(pairs * (pairs - np.asarray(tied, dtype=np.float64)))
+
+
+def _rolling_kendall_column(column: np.ndarray, window: int, out: np.ndarray) -> None:
+    out[:] = np.nan
+    finite = np.isfinite(column)
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], finite, [False]]).astype(np.int8)))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        if stop - start < window:
+            continue
+        values = column[start:stop]
+        score, tied = _kendall_first(values[:window])
+        step_score, step_tied = _kendall_steps(values, window)
+        scores = np.concatenate([[score], score + np.cumsum(step_score)])
+        ties = np.concatenate([[tied], tied + np.cumsum(step_tied)])
+        out[start + window - 1 : stop] = _kendall_tau_b(scores, ties, window)
+
+
+def rolling_kendall_tau(indicator, window: int) -> np.ndarray:
+    """Kendall's tau-b of an indicator against time over a trailing window of ``window`` values.
+
+    The value at ``t`` is the tau-b of ``indicator[t-W+1 .. t]`` against ``0 .. W-1``:
+    ``(C - D) / sqrt(n0 (n0 - T))`` with ``n0 = W (W - 1) / 2`` pairs, ``C``/``D`` the pairs
+    ordered the same/opposite way in value and time and ``T`` the pairs of equal values (time
+    has none), as ``scipy.stats.kendalltau`` (variant ``"b"``); NaN when every value of the
+    window is equal.  A rising indicator gives tau near +1 (1 exactly for a strictly increasing
+    window).  Unlike the raw-signal indicators, NaN may appear anywhere in ``indicator`` (an AC1
+    series is NaN where a window had no variation): every window that contains a non-finite
+    value is NaN, so the output is NaN for ``W - 1`` values after each gap.  The counts are
+    integers updated as the window slides (the pairs of the entering and the leaving value), so
+    the result is exact up to the final division; O(n W) work.  ``W >= 3``; ``indicator`` 1-D or
+    ``(samples, channels)``, per channel.  This is a descriptive rolling statistic: its
+    significance needs the surrogate test of ``kendall_trend``, not the i.i.d. p-value.
+    """
+    window = _check_int(window, "Kendall window W", 3)
+    channels, one_d = _as_channels(indicator, "indicator")
+    if window > channels.shape[0]:
+        raise ValueError(f"Kendall window W = {window} is longer than the indicator ({channels.shape[0]} samples)")
+    out = np.empty(channels.shape[::-1])
+    by_channel = np.ascontiguousarray(channels.T)
+    for channel in range(channels.shape[1]):
+        _rolling_kendall_column(by_channel[channel], window, out[channel])
+    return out[0] if one_d else out.T
