@@ -174,6 +174,8 @@ def _kendall_first(values: np.ndarray) -> tuple[int, int]:
 def _kendall_steps(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
     """Changes of ``(score, tied pairs)`` from the window ending at ``t - 1`` to the one ending at
     ``t``, for ``t = window .. len - 1``: the newest sample's pairs enter, the oldest's leave."""
+    if values.size <= window:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     spans = sliding_window_view(values, window + 1)  # row: v[t-W], shared middle, v[t]
     score = np.empty(spans.shape[0], dtype=np.int64)
     tied = np.empty(spans.shape[0], dtype=np.int64)
