@@ -19,6 +19,14 @@ def _per_window(x, window, function):
     return out
 
 
+def _by_rows(x, window, function):
+    """``function(windows, axis=1)`` of all windows at once (scipy's vectorised form of the
+    per-window call), stamped at each window's last sample."""
+    out = np.full(x.size, np.nan)
+    out[window - 1 :] = function(np.lib.stride_tricks.sliding_window_view(x, window))
+    return out
+
+
 def _skewed_signal(rng, n):
     return np.concatenate([rng.normal(size=n // 2), rng.exponential(size=n - n // 2)]) * 2.0 + 3.0
 
@@ -44,6 +52,8 @@ def test_skewness_and_kurtosis_equal_scipy_per_window(window, bias):
     skew = ind.rolling_skewness(x, window, bias=bias)
     np.testing.assert_allclose(
         skew, _per_window(x, window, lambda w: stats.skew(w, bias=bias)), rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(
+        skew, _by_rows(x, window, lambda w: stats.skew(w, axis=1, bias=bias)), rtol=1e-9, atol=1e-11)
     if window >= 4:
         kurt = ind.rolling_kurtosis(x, window, bias=bias)
         np.testing.assert_allclose(
@@ -73,6 +83,29 @@ def test_moments_stay_exact_on_a_large_offset_and_nearly_constant_windows():
     np.testing.assert_allclose(ind.rolling_kurtosis(x, window),
                                _per_window(x, window, lambda w: stats.kurtosis(w - w[0])),
                                rtol=1e-7, atol=1e-8)
+
+
+@pytest.mark.parametrize("case", ["trend", "steps", "spikes", "quantized"])
+def test_moments_on_signals_hard_for_running_sums_equal_scipy(case):
+    # Cases where sums of powers cancel badly (a steep trend under tiny noise, level steps, rare
+    # huge spikes, coarse quantisation with exact ties): the blocked sums must fall back to the
+    # window's own samples.  Reference: scipy on each window minus its first sample.
+    rng = np.random.default_rng(5)
+    n = 3000
+    x = {
+        "trend": 5e4 * np.arange(n) / n + 1e-6 * rng.standard_normal(n),
+        "steps": np.repeat(rng.normal(size=n // 50) * 100, 50) + 1e-8 * rng.standard_normal(n),
+        "spikes": np.where(rng.random(n) < 0.002, 1e6, 0.0) + rng.standard_normal(n),
+        "quantized": np.round(rng.standard_normal(n), 1),
+    }[case]
+    for window in (5, 40, 700):
+        for bias in (True, False):
+            expected = _by_rows(x, window, lambda w: stats.skew(w - w[:, :1], axis=1, bias=bias))
+            np.testing.assert_allclose(ind.rolling_skewness(x, window, bias), expected,
+                                       rtol=1e-9, atol=1e-10)
+            expected = _by_rows(x, window, lambda w: stats.kurtosis(w - w[:, :1], axis=1, bias=bias))
+            np.testing.assert_allclose(ind.rolling_kurtosis(x, window, bias), expected,
+                                       rtol=1e-9, atol=1e-10)
 
 
 def test_constant_windows_give_nan_as_scipy():

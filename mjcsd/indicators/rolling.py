@@ -516,6 +516,92 @@ def _by_windows(x: np.ndarray, window: int, statistic, out: np.ndarray) -> np.nd
     return out
 
 
+def _exact_windows(x: np.ndarray, window: int, statistic):
+    """``ends -> statistic(windows ending at ends)``: the exact path of ``_robust``."""
+
+    def exact(ends):
+        windows = sliding_window_view(x, window)
+        result = np.empty(ends.size)
+        chunk = max(1, _CHUNK_VALUES // window)
+        for first in range(0, ends.size, chunk):
+            result[first : first + chunk] = statistic(windows[ends[first : first + chunk] - window + 1])
+        return result
+
+    return exact
+
+
+def _shape_blocked(x: np.ndarray, window: int, kurtosis: bool, bias: bool, block: int | None):
+    """Skewness (or excess kurtosis) of every window from blocked power sums, O(n), and whether
+    each is within the tolerance.
+
+    With ``y`` the row-centred samples and ``S_k`` a window's sum of ``y^k``, ``mu = S_1 / W``:
+    ``M2 = S2 - mu S1``, ``M3 = S3 - 3 mu S2 + 2 mu^2 S1``,
+    ``M4 = S4 - 4 mu S3 + 6 mu^2 S2 - 3 mu^3 S1`` (the window's centred sums).  Each ``S_k`` is a
+    difference of prefix sums and carries up to ``~ eps * row_length * Q_k`` of error, ``Q_k``
+    the prefix sum of ``|y|^k`` at the window's end; propagated to the statistic (to first
+    order), a window whose error estimate exceeds ``_ROUNDOFF_TOLERANCE`` (times
+    ``max(1, |value|)``) is recomputed from its own samples.
+    """
+    rows = _rows(x, window, block)
+    block = rows.block
+    values = np.empty((rows.segments.shape[0], block))
+    accurate = np.empty((rows.segments.shape[0], block), dtype=bool)
+    n = float(window)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for first, last in _row_chunks(rows):
+            segments = rows.segments[first:last]
+            row_mean = segments.mean(axis=1, keepdims=True)
+            y = segments - row_mean
+            y2 = y * y
+            at_end = slice(window, window + block)
+            sum1 = _window_sum(_prefix_sums(y), 0, window, block)
+            prefix2 = _prefix_sums(y2)
+            sum2 = _window_sum(prefix2, 0, window, block)
+            absolute1 = _prefix_sums(np.abs(y))[:, at_end]
+            absolute2 = prefix2[:, at_end]
+            y3 = y2 * y
+            prefix3 = _prefix_sums(y3)
+            sum3 = _window_sum(prefix3, 0, window, block)
+            absolute3 = _prefix_sums(np.abs(y3))[:, at_end]
+            mu = sum1 * (1.0 / n)
+            size = np.abs(mu)
+            centred2 = sum2 - mu * sum1
+            scale = _EPS * segments.shape[1]
+            error2 = scale * (absolute2 + size * absolute1)
+            if kurtosis:
+                prefix4 = _prefix_sums(y2 * y2)
+                sum4 = _window_sum(prefix4, 0, window, block)
+                centred4 = sum4 - mu * (4.0 * sum3 - mu * (6.0 * sum2 - 3.0 * mu * sum1))
+                error4 = scale * (
+                    prefix4[:, at_end] + size * (4.0 * absolute3 + size * (6.0 * absolute2 + 3.0 * size * absolute1))
+                )
+                ratio = n * centred4 / (centred2 * centred2)
+                error = n * error4 / (centred2 * centred2) + 2.0 * ratio * error2 / centred2
+                if bias:
+                    value = ratio - 3.0
+                else:
+                    factor = (n * n - 1.0) / ((n - 2.0) * (n - 3.0))
+                    value = factor * ratio - 3.0 * (n - 1.0) ** 2 / ((n - 2.0) * (n - 3.0))
+                    error *= factor
+            else:
+                centred3 = sum3 - mu * (3.0 * sum2 - 2.0 * mu * sum1)
+                error3 = scale * (absolute3 + size * (3.0 * absolute2 + 2.0 * size * absolute1))
+                spread = centred2**1.5
+                value = centred3 * math.sqrt(n) / spread
+                error = error3 * math.sqrt(n) / spread + 1.5 * np.abs(value) * error2 / centred2
+                if not bias:
+                    factor = math.sqrt((n - 1.0) * n) / (n - 2.0)
+                    value *= factor
+                    error *= factor
+            check = accurate[first:last]
+            np.less(error, _ROUNDOFF_TOLERANCE * np.maximum(1.0, np.abs(value)), out=check)
+            check &= centred2 > error2  # a variance lost in round-off: recompute
+            flat = centred2 * (1.0 / n) <= (_EPS * (row_mean + mu)) ** 2
+            value[flat] = np.nan
+            values[first:last] = value
+    return values.ravel()[: rows.outputs], accurate.ravel()[: rows.outputs]
+
+
 def rolling_skewness(x, window: int, bias: bool = True) -> np.ndarray:
     """Skewness over a trailing window of ``window`` samples, stamped at the window's last.
 
@@ -525,7 +611,8 @@ def rolling_skewness(x, window: int, bias: bool = True) -> np.ndarray:
     ``scipy.stats.skew(bias=False)`` and pandas' ``rolling(W).skew()``, which is what ewstools
     computes (ewstools/core.py, ``TimeSeries.compute_skew``).  NaN where the window's variance is
     at the round-off level of its mean (``m2 <= (eps * mean)^2``, scipy's rule; constant windows
-    included).  ``W >= 3``; shapes, warm-up and errors as ``rolling_ac1``.  O(n W) work.
+    included).  ``W >= 3``; shapes, warm-up and errors as ``rolling_ac1``.  O(n) work: blocked
+    power sums, windows they cannot resolve to 1e-11 recomputed from their own samples.
     """
     window = _check_int(window, "skewness window W", 3)
     bias = _check_bias(bias)
@@ -534,8 +621,12 @@ def rolling_skewness(x, window: int, bias: bool = True) -> np.ndarray:
         window,
         "x",
         "skewness window W =",
-        lambda column, out: _by_windows(
-            column, window, lambda block: _skewness_windows(block, bias), out
+        lambda column, out: _robust(
+            column,
+            window,
+            lambda block: _shape_blocked(column, window, False, bias, block),
+            _exact_windows(column, window, lambda samples: _skewness_windows(samples, bias)),
+            out,
         ),
     )
 
@@ -557,8 +648,12 @@ def rolling_kurtosis(x, window: int, bias: bool = True) -> np.ndarray:
         window,
         "x",
         "kurtosis window W =",
-        lambda column, out: _by_windows(
-            column, window, lambda block: _kurtosis_windows(block, bias), out
+        lambda column, out: _robust(
+            column,
+            window,
+            lambda block: _shape_blocked(column, window, True, bias, block),
+            _exact_windows(column, window, lambda samples: _kurtosis_windows(samples, bias)),
+            out,
         ),
     )
 
