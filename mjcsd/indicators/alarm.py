@@ -194,22 +194,29 @@ class AlarmMonitor:
 
     def _selected(self, row) -> float:
         if isinstance(row, (float, int, np.floating, np.integer)) and not isinstance(row, bool):
-            values = None
-            width = 1
-            value = float(row)
+            values = [float(row)]
+        elif isinstance(row, np.ndarray):
+            values = row.reshape(-1).tolist()
         else:
-            values = np.asarray(row, dtype=np.float64).reshape(-1)
-            width = values.size
-            value = float(values[0]) if width == 1 else math.nan
+            try:
+                values = [float(v) for v in row]
+            except (TypeError, ValueError):
+                raise ValueError(f"alarm monitor rows must be numbers, got {row!r}") from None
+        width = len(values)
         if self.channels is None:
-            self.channels = width
             if isinstance(self.rule.channel, int) and self.rule.channel >= width:
                 raise ValueError(f"alarm channel {self.rule.channel} does not exist ({width} channels)")
+            self.channels = width
         elif width != self.channels:
             raise ValueError(f"alarm monitor expects {self.channels} values per row, got {width}")
-        if width == 1:
+        channel = self.rule.channel
+        if width == 1 or isinstance(channel, int):
+            value = float(values[0 if width == 1 else channel])
             return value if math.isfinite(value) else math.nan
-        return float(_select(values[None, :], self.rule.channel)[0])
+        if channel == "max":
+            finite = [v for v in values if math.isfinite(v)]
+            return max(finite) if finite else math.nan
+        return float(_select(np.array([values], dtype=np.float64), channel)[0])
 
     def push(self, row) -> bool:
         selected = self._selected(row)
