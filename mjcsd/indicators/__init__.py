@@ -3,13 +3,17 @@
 Critical slowing down is read from a controller's actuator signals in two causal steps: a
 trailing moving-average detrend over ``D`` samples removes the nominal, low-frequency control
 behaviour, then the lag-1 autocorrelation (AC1) over a trailing window of ``W`` samples tracks
-how slowly the remaining high-frequency activity decays.  This module offers both steps as
-batch functions on 1-D signals or ``(samples, channels)`` arrays (per channel), rolling
-variance, a streaming monitor for use inside a control loop, the paper's rules for choosing
-``D`` and ``W``, a surrogate-data Kendall trend test, and a command line for logged signals
-(``python -m mjcsd.indicators --help``).  Everything is causal: a window's value is stamped at
-its last sample; warm-up samples are NaN.  It imports nothing but numpy, so it can be used far
-from this simulator.
+how slowly the remaining high-frequency activity decays.  This package offers both steps as
+batch functions on 1-D signals or ``(samples, channels)`` arrays (per channel); the other
+classic critical-slowing-down indicators as baselines (rolling variance, standard deviation,
+skewness, kurtosis, the low-frequency power fraction, the rolling Kendall tau of an
+indicator); streaming monitors for use inside a control loop (``AC1Monitor``,
+``IndicatorMonitor``); the paper's rules for choosing ``D`` and ``W``; a surrogate-data Kendall
+trend test; an alarm rule with its streaming form and a threshold calibrated on healthy data for
+a target false-alarm rate; the ROC curve and early-warning skill of an alarm; and a command
+line for logged signals (``python -m mjcsd.indicators --help``).  Everything is causal: a
+window's value is stamped at its last sample; warm-up samples are NaN.  It imports nothing but
+numpy, so it can be used far from this simulator.
 
 Estimator conventions for AC1 (they differ by about 0.03 at the paper's window sizes, so every
 output names the one used):
