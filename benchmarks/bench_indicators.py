@@ -132,7 +132,7 @@ def per_update(make, data, repeats):
 
 
 def baselines(one, four, window, repeats, rate, pushes):
-    from mjcsd.indicators.rolling import _kurtosis_windows, _skewness_windows
+    from mjcsd.indicators.baselines import _kurtosis_windows, _skewness_windows
 
     series = pd.Series(one)
     for name, ours, theirs, exact_windows in (

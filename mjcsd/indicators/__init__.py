@@ -31,7 +31,8 @@ steep trend under tiny noise) is retried with short rows and, if still needed, r
 its own samples, shifted and centred.  Measured against extended precision the results stay
 within about 1e-12, and within 1e-15 on noise-like (e.g. detrended) signals.
 
-Layout: ``rolling`` (batch estimators with their exact-window fallbacks), ``monitor`` (the
+Layout: ``rolling`` (detrending, AC1, variance: batch estimators with their exact-window
+fallbacks), ``baselines`` (skewness, kurtosis, low-frequency power fraction), ``monitor`` (the
 streaming monitors that must equal them), ``windows`` (the paper's rules for ``D`` and ``W`` and the
 AR(1) fallback), ``trend`` (Kendall's tau and its surrogate test), ``alarm`` (the alarm rule, its
 streaming form and the threshold calibration on healthy data), ``skill`` (ROC curve and
@@ -50,6 +51,11 @@ from mjcsd.indicators.alarm import (
     calibrate_alarm,
     calibrate_threshold,
 )
+from mjcsd.indicators.baselines import (
+    rolling_kurtosis,
+    rolling_low_frequency_fraction,
+    rolling_skewness,
+)
 from mjcsd.indicators.monitor import AC1Monitor, IndicatorMonitor
 from mjcsd.indicators.rolling import (
     IndicatorSettings,
@@ -57,9 +63,6 @@ from mjcsd.indicators.rolling import (
     moving_average_detrend,
     resilience_indicator,
     rolling_ac1,
-    rolling_kurtosis,
-    rolling_low_frequency_fraction,
-    rolling_skewness,
     rolling_std,
     rolling_variance,
 )

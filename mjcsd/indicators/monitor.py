@@ -7,15 +7,14 @@ import math
 import numpy as np
 
 from mjcsd.indicators._checks import _as_channels, _check_estimator, _check_int
-from mjcsd.indicators.rolling import (
-    _EPS,
-    _ROUNDOFF_TOLERANCE,
+from mjcsd.indicators.baselines import (
     _check_bias,
     _check_cutoff_fraction,
     _kurtosis_windows,
     _low_frequency_windows,
     _skewness_windows,
 )
+from mjcsd.indicators.rolling import _EPS, _ROUNDOFF_TOLERANCE
 from mjcsd.indicators.trend import _kendall_first, _kendall_tau_b
 
 
@@ -392,7 +391,10 @@ class IndicatorMonitor:
                     f"monitor sample of channel {channel} is not finite ({values[channel]}) after "
                     "its first finite sample"
                 )
-            out = self._push_ac1(values, finite) if self._ac1 is not None else self._push_window(values, finite)
+            if self._ac1 is not None:
+                out = self._push_ac1(values, finite)
+            else:
+                out = self._push_window(values, finite)
         return float(out[0]) if self.channels == 1 else out
 
     def _push_ac1(self, values: np.ndarray, finite: np.ndarray) -> np.ndarray:

@@ -233,7 +233,9 @@ def rolling_kendall_tau(indicator, window: int) -> np.ndarray:
     window = _check_int(window, "Kendall window W", 3)
     channels, one_d = _as_channels(indicator, "indicator")
     if window > channels.shape[0]:
-        raise ValueError(f"Kendall window W = {window} is longer than the indicator ({channels.shape[0]} samples)")
+        raise ValueError(
+            f"Kendall window W = {window} is longer than the indicator ({channels.shape[0]} samples)"
+        )
     out = np.empty(channels.shape[::-1])
     by_channel = np.ascontiguousarray(channels.T)
     for channel in range(channels.shape[1]):
