@@ -49,6 +49,11 @@ class FlightConfig:
     measures the rotor speeds exactly instead of through the plant's DShot ESC model
     (quantised periods with timing jitter), to see what that measurement does to AC1.
 
+    `fault_ramp_s` [s] makes the fault grow: the damaged rotor's LOE rises linearly from 0 at
+    `fault_start_s` to `loss_of_effectiveness` at `fault_start_s + fault_ramp_s` (a ramp that
+    ends after the flight is cut off with it); 0 (default) is the step of the paper, the whole
+    LOE at `fault_start_s`.
+
     The plant's options: `vibration` a `BladeImbalance` (the cut blade's rotating mass
     imbalance, from `fault_start_s` on; None: none), `gyro_filter` a `GyroFilter` (the
     anti-alias low-pass of the measured body rates at the physics rate; None: none) and
@@ -61,6 +66,7 @@ class FlightConfig:
     damaged_rotor: int = DAMAGED_ROTOR
     duration_s: float = DEFAULT_DURATION_S
     fault_start_s: float = 0.0
+    fault_ramp_s: float = 0.0
     omega_max: float | None = None
     allocation: str | None = None
     speed_reading: str = "peak"
@@ -82,6 +88,8 @@ class FlightConfig:
         if not (math.isfinite(self.fault_start_s) and 0 <= self.fault_start_s < self.duration_s):
             raise ValueError(f"fault_start_s (--fault-start) must be >= 0 and before the end of the "
                              f"{self.duration_s:g} s flight, got {self.fault_start_s!r}")
+        if not (math.isfinite(self.fault_ramp_s) and self.fault_ramp_s >= 0):
+            raise ValueError(f"fault_ramp_s must be a finite number of seconds >= 0, got {self.fault_ramp_s!r}")
         if self.omega_max is not None and not (math.isfinite(self.omega_max) and self.omega_max > 0):
             raise ValueError(f"omega_max must be a positive number of rad/s, got {self.omega_max!r}")
         if self.vibration is not None and not isinstance(self.vibration, BladeImbalance):
@@ -130,6 +138,7 @@ class FlightConfig:
             "loe_pct": round(100.0 * self.loss_of_effectiveness, 6),
             "rotor": self.damaged_rotor,
             "fault_start_s": self.fault_start_s,
+            "fault_ramp_s": self.fault_ramp_s,
             "omega_max": self.rotor_limits().omega_max,
             "allocation": self.indi_config().allocation,
             "speed_reading": self.speed_reading if self.trajectory == "lemniscate" else None,
@@ -143,7 +152,7 @@ def _flight_params(config: FlightConfig) -> dict[str, Any]:
     """A condition's JSON-ready parameters: the `FlightConfig` fields (`mjcsd.sweep.spec_params`),
     with lambda (the grid's value) in place of the LOE; the defaults of the options added later
     are left out, so stores made before them still resume."""
-    params = spec_params(config, omit_defaults=("esc_telemetry", *_PLANT_OPTIONS))
+    params = spec_params(config, omit_defaults=("esc_telemetry", "fault_ramp_s", *_PLANT_OPTIONS))
     params["effectiveness"] = round(config.effectiveness, 12)
     del params["loss_of_effectiveness"]
     return params
