@@ -20,7 +20,10 @@ for step and, where the arithmetic is the same, operation for operation:
         rotor speeds and angles in closed form at the end of the step
         numerics: state finite and no MuJoCo warning, else diverged
         measurement (noise row k + 1, ESC telemetry)
-        every `log_every` steps: log row, monitored signal, loss-of-control check
+        the reference at t = (k + 1) dt (the table's row, or the safe mode's warped one)
+        every `log_every` steps: log row, monitored signal, loss-of-control check,
+            [the monitor: streaming AC1 of the monitored signal, the alarm rule; on the alarm,
+             the safe mode's reference from here on (`mjcsd.flight.monitor`)]
 
 Rates: the physics rate is `substeps` times the controller rate; the controller (and the
 paper chain's sensing) run every controller step; the log and the loss-of-control check every
@@ -71,9 +74,12 @@ import numpy as np
 
 from mjcsd.control import indi_kernel
 from mjcsd.control.indi_kernel import fused_multiply_add, indi_step
+from mjcsd.flight import monitor as flight_monitor
 from mjcsd.flight import paper_sensing
 from mjcsd.flight._jit import njit
 from mjcsd.flight._mujoco import mj_step
+from mjcsd.flight.monitor import (A_SPEED_FRACTION, A_TRANSITION, AF_ON, AF_SAFE_MODE, alarm_step, monitor_push,
+                                  new_monitor_state, warped_reference)
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
 from mjcsd.systems import blade_damage
@@ -124,7 +130,10 @@ S_HOVER = 15  # initial rotor speed [rad/s]
 S_SUBSTEP_DT = 16
 S_GYRO_B0 = 17  # GyroFilter coefficients b0, b1, b2, a1, a2 (S_GYRO_B0 .. + 4)
 S_PROPELLER_RADIUS = 22  # [m], for the advance ratio of the thrust ripple
-N_SETTINGS = 23
+S_FAULT_RAMP = 23  # [s] the LOE's linear growth from S_FAULT_START (0: a step)
+S_THRUST_COEFFICIENT = 24  # kappa, the thrust gear per unit lambda (`_rotor_gear`)
+S_EFFECTIVENESS = 25  # lambda of each rotor with the whole fault (S_EFFECTIVENESS .. + 3)
+N_SETTINGS = 29
 
 # Integer settings, `flags[...]`.
 F_STEPS = 0  # controller steps
@@ -167,6 +176,34 @@ def _set_rotor_gear(gear, rotor_actuators, rotor_gear):
             if rotor_actuators[i, a] >= 0:
                 for j in range(6):
                     gear[rotor_actuators[i, a], j] = rotor_gear[i, j]
+
+
+@njit
+def ramped_effectiveness(effectiveness, fault_start, fault_ramp, t):
+    """lambda(t) of a growing fault: `mjcsd.systems.quadrotor.ramped_effectiveness`, the same
+    operations (the plant's and the loop's gears agree to the bit)."""
+    if fault_ramp <= 0.0:
+        return effectiveness
+    s = (t - fault_start) / fault_ramp
+    if s >= 1.0:
+        return effectiveness
+    if s <= 0.0:
+        return 1.0
+    return 1.0 + s * (effectiveness - 1.0)
+
+
+@njit
+def ramp_gears(settings, clock, rotor_gear_fault, gear_now):
+    """The rotors' gears at lambda(clock) into `gear_now` (4, 6): `_rotor_gear` is linear in
+    lambda, [0, 0, lambda kappa, 0, 0, yaw], so only the thrust entry changes (the same product
+    as `_rotor_gear`'s); the yaw entries are the fault's (they do not depend on lambda)."""
+    kappa = settings[S_THRUST_COEFFICIENT]
+    for i in range(4):
+        for j in range(6):
+            gear_now[i, j] = rotor_gear_fault[i, j]
+        lam = ramped_effectiveness(settings[S_EFFECTIVENESS + i], settings[S_FAULT_START], settings[S_FAULT_RAMP],
+                                   clock)
+        gear_now[i, 2] = lam * kappa
 
 
 @njit
@@ -364,13 +401,16 @@ def controller_outcome(status, command):
 
 @njit
 def start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl, act, gear,
-                     rotor_actuators, lag_adr, rotor_gear_fault):
+                     rotor_actuators, lag_adr, rotor_gear_fault, gear_now):
     """The start of a plant step (`QuadrotorPlant.step`); returns whether the fault is on.
 
     The command `raw` clipped to [omega_min, omega_max] into `command` (NaN limits: none); the
-    fault switched on (the faulty rotor gears) when the plant's clock reaches its start; the
-    rotor offsets d = omega - c of the closed-form response; in mode FILTER the plain actuator's
-    ctrl c^2 and the two filter actuators' activations 2 c d and d^2 (module docstring).
+    fault switched on (the faulty rotor gears) when the plant's clock reaches its start, and
+    on a ramp (S_FAULT_RAMP > 0) the gears of lambda(clock) set at every step from then on
+    (`ramp_gears` into `gear_now`, the gears in force, which the damage kernel's ripple
+    scales; without a ramp `gear_now` stays the fault's); the rotor offsets d = omega - c of
+    the closed-form response; in mode FILTER the plain actuator's ctrl c^2 and the two filter
+    actuators' activations 2 c d and d^2 (module docstring).
     """
     low = settings[S_OMEGA_MIN]
     high = settings[S_OMEGA_MAX]
@@ -381,8 +421,12 @@ def start_plant_step(raw, settings, mode, clock, fault_active, omega, command, o
             c = low if c < low else (high if c > high else c)
         command[i] = c
     if not fault_active and clock >= settings[S_FAULT_START] - 1e-9:
-        _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
         fault_active = True
+        if settings[S_FAULT_RAMP] <= 0.0:
+            _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
+    if fault_active and settings[S_FAULT_RAMP] > 0.0:
+        ramp_gears(settings, clock, rotor_gear_fault, gear_now)
+        _set_rotor_gear(gear, rotor_actuators, gear_now)
     for i in range(4):
         offset[i] = omega[i] - command[i]
     if mode == FILTER:
@@ -465,7 +509,8 @@ def _build_run_flight(callee_digest):
     def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
                    rotor_actuators, lag_adr, damage_ids, rotor_gear_healthy, rotor_gear_fault,
                    damage_coefficients, spin, substep_times, settings, flags,
-                   references, noise, indi_params, indi_state, log, monitored, info):
+                   references, noise, indi_params, indi_state, log, monitored, info,
+                   alarm_settings, alarm_flags, monitor_log, alarm_info):
         """Fly one flight (module docstring).  Returns (outcome code, logged rows).
 
         `model`, `data`: the `_address` of the MjModel / MjData; `qpos` ... `gear` views of their
@@ -478,7 +523,10 @@ def _build_run_flight(callee_digest):
         `references` (steps + 1, 14) the reference at t = k dt; `noise` (steps + 1, noise size) the
         standard normals of reset (row 0) and of each step.  `log` (rows, LOG_WIDTH), `monitored`
         (rows, 4) are filled up to the returned row count; `info` gets [time of the plant clock at
-        the failure, controller step of the failure].
+        the failure, controller step of the failure].  The monitor (`mjcsd.flight.monitor`, off
+        where alarm_flags[AF_ON] is 0): `alarm_settings`, `alarm_flags` its settings,
+        `monitor_log` (rows, MONITOR_LOG_WIDTH) gets each logged row's four AC1 and the rule's
+        watched value, `alarm_info` (2,) [the alarm's log row, its controller step] (-1: none).
         """
         # Long on purpose: the whole flight in one compiled loop (a split would cost calls per
         # physics step); the stages are the shared helpers above, marked in order.
@@ -499,12 +547,21 @@ def _build_run_flight(callee_digest):
 
         (omega, angles, command, offset, raw, measurement, loads, velocity, scratch,
          fault_active, damage, ripple_on) = new_plant_state(settings, flags)
+        gear_now = rotor_gear_fault.copy()  # the gears in force once the fault is on (a ramp changes them)
         true_state = np.zeros(16)
         x = np.zeros(6)
         state1 = np.zeros(6)
         state2 = np.zeros(6)
         filtered = np.zeros(6)
         clock = 0.0  # the plant's time, a running sum of control_dt as the plant keeps it
+        dt = settings[S_CONTROL_DT]
+        reference = references[0].copy()  # the reference at the present controller step's time
+        monitoring = alarm_flags[AF_ON] != 0
+        safe_mode = alarm_flags[AF_SAFE_MODE] != 0
+        raw_samples, monitor_values, monitor_sums, counters = new_monitor_state(alarm_flags)
+        ac1 = np.zeros(4)
+        warping = False  # the safe mode's reference, from the step after the alarm on
+        alarm_step_row = 0  # t_a / dt
 
         if gyro > 0:  # steady state at the present rates (the plant's `_reset_filter`)
             _gyro_input(qvel, x)
@@ -517,14 +574,14 @@ def _build_run_flight(callee_digest):
         row = 0
         for k in range(steps):
             # ---- controller
-            status = indi_step(indi_params, indi_state, measurement, references[k], raw)
+            status = indi_step(indi_params, indi_state, measurement, reference, raw)
             code = controller_outcome(status, raw)
             if code != NOMINAL:
                 return stop(info, clock, k, code, row)
 
             # ---- plant step (`QuadrotorPlant.step`)
             fault_active = start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl, act,
-                                            gear, rotor_actuators, lag_adr, rotor_gear_fault)
+                                            gear, rotor_actuators, lag_adr, rotor_gear_fault, gear_now)
             vibrating = damage and fault_active
             for j in range(substeps):
                 if mode == MEAN_SQUARE:  # (written out: the loop runs every substep)
@@ -532,7 +589,7 @@ def _build_run_flight(callee_digest):
                         ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
                 if vibrating:
                     _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
-                                  ripple_on, propeller_radius, rotor_gear_fault, command, offset, angles, spin,
+                                  ripple_on, propeller_radius, gear_now, command, offset, angles, spin,
                                   substep_times, tau, h, loads, velocity)
                 mj_step(model, data)
                 # ---- [the real-craft chain samples its gyro here, every physics step (real_craft.py)]
@@ -549,6 +606,12 @@ def _build_run_flight(callee_digest):
             if not _plant_ok(qpos, qvel, act, omega, warnings):
                 return stop(info, clock, k, DIVERGED_PLANT, row)
             _measure(qpos, qvel, omega, filtered, noise[k + 1], settings, flags, scratch, measurement, true_state)
+            if warping:
+                warped_reference(references, dt, alarm_step_row, k + 1, alarm_settings[A_SPEED_FRACTION],
+                                 alarm_settings[A_TRANSITION], reference)
+            else:
+                for i in range(14):
+                    reference[i] = references[k + 1, i]
 
             # ---- recorder and loss-of-control check (`QuadrotorTask.failure` at t = (k + 1) dt)
             if (k + 1) % log_every != 0:
@@ -560,7 +623,23 @@ def _build_run_flight(callee_digest):
                 monitored[row, i] = true_state[12 + i]
             for i in range(6):
                 out[L_RATES_FILTERED + i] = filtered[i]
-            code = log_tracking(out, true_state, references[k + 1], settings)
+            code = log_tracking(out, true_state, reference, settings)
+            # ---- the monitor: streaming AC1, the alarm rule, the safe mode from the next step on
+            if monitoring:
+                monitor_push(true_state[12:16], raw_samples, monitor_values, monitor_sums, counters, alarm_settings,
+                             alarm_flags, ac1)
+                value, alarm = alarm_step(ac1, counters, alarm_settings, alarm_flags)
+                for i in range(4):
+                    monitor_log[row, i] = ac1[i]
+                monitor_log[row, 4] = value
+                if alarm:
+                    alarm_info[0] = row
+                    alarm_info[1] = k
+                    if safe_mode:
+                        warping = True
+                        alarm_step_row = k + 1
+                        warped_reference(references, dt, alarm_step_row, k + 1, alarm_settings[A_SPEED_FRACTION],
+                                         alarm_settings[A_TRANSITION], reference)
             row += 1
             if code != NOMINAL:
                 return stop(info, clock, k, code, row)
@@ -569,4 +648,4 @@ def _build_run_flight(callee_digest):
     return run_flight
 
 
-run_flight = _build_run_flight(source_digest(indi_kernel, paper_sensing, blade_damage))
+run_flight = _build_run_flight(source_digest(indi_kernel, paper_sensing, blade_damage, flight_monitor))

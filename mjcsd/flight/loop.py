@@ -203,6 +203,23 @@ def _rotor_gears(config, parameters: QuadrotorParameters):
     return gear_healthy, gear_fault, config.fault_start_s <= 0.0
 
 
+def _reset_gear(config, gear_healthy: np.ndarray, gear_fault: np.ndarray) -> np.ndarray:
+    """The gears of a fault on at the start, at the reset: the whole fault's, or on a ramp
+    (`FlightConfig.fault_ramp_s` > 0) those of lambda(0) = 1, the healthy ones (as the plant's
+    reset sets them)."""
+    return gear_fault if config.fault_ramp_s <= 0.0 else gear_healthy
+
+
+def _fault_settings(settings: np.ndarray, config, parameters: QuadrotorParameters) -> None:
+    """The fault's ramp entries of the kernels' `settings` (`mjcsd.flight.kernel.S_FAULT_RAMP`,
+    `S_THRUST_COEFFICIENT`, `S_EFFECTIVENESS`)."""
+    from mjcsd.flight import kernel
+
+    settings[kernel.S_FAULT_RAMP] = config.fault_ramp_s
+    settings[kernel.S_THRUST_COEFFICIENT] = parameters.thrust_coefficient
+    settings[kernel.S_EFFECTIVENESS:kernel.S_EFFECTIVENESS + 4] = config.effectiveness_per_rotor()
+
+
 def _reset(model, data, references, rotor_actuators, gear_healthy, gear_fault, fault_active, hover_ctrl=None):
     """Reset as `QuadrotorPlant.reset` does: the hover keyframe at the reference's first position
     and yaw, at rest, the thrust actuators' gears of the start, (`hover_ctrl`: each plain thrust
@@ -240,6 +257,7 @@ def _plant_settings(config, parameters: QuadrotorParameters, limits, damage, coe
     settings[kernel.S_OMEGA_MIN] = limits.omega_min
     settings[kernel.S_OMEGA_MAX] = limits.omega_max
     settings[kernel.S_FAULT_START] = config.fault_start_s
+    _fault_settings(settings, config, parameters)
     settings[kernel.S_SIGMA_POSITION] = sensing.sigma_position
     settings[kernel.S_SIGMA_VELOCITY] = sensing.sigma_velocity
     settings[kernel.S_SIGMA_ATTITUDE] = sensing.sigma_attitude
@@ -291,7 +309,8 @@ def _outcome(code: int, info: np.ndarray, control_dt: float):
 
 
 def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: QuadrotorParameters | None = None,
-                 physics_rate_hz: float | None = None, trajectory=None) -> EpisodeRecord:
+                 physics_rate_hz: float | None = None, trajectory=None, monitor=None,
+                 safe_mode=None) -> EpisodeRecord:
     """Fly `config` (a `mjcsd.studies.quadrotor.FlightConfig`) with `seed` through the compiled loop.
 
     `chain`: None for the paper's simulation chain (today's plant: 250 Hz point samples with the
@@ -313,6 +332,17 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     `config.make_trajectory()` (e.g. the Section IV lemniscate).  `chain`, `damage` and
     `physics_rate_hz` left None take the config's plant options (`FlightConfig.gyro_filter`,
     `vibration`, `physics_rate_hz`).
+
+    `monitor`: a `mjcsd.flight.monitor.FlightMonitor` (paper chain only): the streaming AC1 of
+    the four monitored rotor speeds and its alarm rule at every log step, in the loop; the
+    record gains ``metadata["monitor"]`` (its settings), ``["alarm_index"]`` (the log row of the
+    alarm, None if none), ``["alarm_time_s"]`` (its `record.time`, None if none) and the logs
+    ``monitor_ac1`` (n, 4) (the streaming AC1 the monitor saw, equal to `record.ac1` to
+    round-off) and ``monitor_value`` (n,) (the value the rule watched).  `safe_mode`: a
+    `mjcsd.flight.monitor.SafeMode` (needs `monitor`): from the controller step after the
+    alarm on, the reference slows down along the path (``reference_position_ned`` shows it);
+    ``metadata["safe_mode"]`` its settings.  With neither the flight is the one without them,
+    to the bit.
 
     For the paper chain, returns the `EpisodeRecord` that `mjcsd.studies.quadrotor.fly_built`
     gives for the same flight (tests/test_flight_kernel.py).  Raises `CompiledLoopUnavailable`
@@ -344,7 +374,13 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     parameters = parameters or QuadrotorParameters()
     if not isinstance(parameters, QuadrotorParameters):
         raise ValueError("parameters must be a QuadrotorParameters")
+    from mjcsd.flight import monitor as flight_monitor
+
+    alarm_settings, alarm_flags = flight_monitor.alarm_arrays(monitor, safe_mode)  # (checks both)
     if isinstance(chain, IndiflightProfile):
+        if monitor is not None:
+            raise ValueError("the monitor and the safe mode run in the paper chain's loop only, not with an "
+                             "IndiflightProfile chain")
         from mjcsd.flight.real_craft import fly_real_craft
 
         return fly_real_craft(config, seed, chain, damage=damage, parameters=parameters,
@@ -374,7 +410,8 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     rotor_actuators, lag_adr, damage_ids = _rotor_ids(model, damaged)
     gear_healthy, gear_fault, fault_active = _rotor_gears(config, parameters)
     references = _references(trajectory, steps, control_dt)
-    _reset(model, data, references, rotor_actuators, gear_healthy, gear_fault, fault_active)
+    _reset(model, data, references, rotor_actuators, gear_healthy, _reset_gear(config, gear_healthy, gear_fault),
+           fault_active)
 
     # ---- sensing, controller, settings
     telemetry = EscTelemetry() if config.esc_telemetry else None
@@ -399,11 +436,13 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     log[:, kernel.L_RATES_FILTERED:] = 0.0  # (kept 0 without a gyro filter)
     monitored = np.empty((steps, 4))
     info = np.zeros(2)
+    monitor_log = np.empty((steps if monitor is not None else 0, flight_monitor.MONITOR_LOG_WIDTH))
+    alarm_info = np.full(2, -1, dtype=np.int64)
     code, rows = kernel.run_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
         model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_healthy, gear_fault, coefficients,
         _spin_sign(), substep_times, settings, flags, references, noise, indi_params, indi_state,
-        log, monitored, info)
+        log, monitored, info, alarm_settings, alarm_flags, monitor_log, alarm_info)
 
     # ---- the record, as `run_episode` and `fly_built` make it
     outcome, failure_time, failure_reason, criterion = _outcome(code, info, control_dt)
@@ -422,9 +461,18 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     metadata["controller"] = controller_description(parameters, limits, indi_config, control_dt)
     if not isinstance(damage, BladeImbalance):  # (the Python path's metadata has none for it)
         metadata.update(damage_metadata(damage, parameters))
+    time = control_dt * np.arange(1, rows + 1)
+    if monitor is not None:
+        record_log["monitor_ac1"] = monitor_log[:rows, 0:4]
+        record_log["monitor_value"] = monitor_log[:rows, 4]
+        alarm_row = int(alarm_info[0])
+        metadata["monitor"] = monitor.describe()
+        metadata["safe_mode"] = None if safe_mode is None else safe_mode.describe()
+        metadata["alarm_index"] = alarm_row if alarm_row >= 0 else None
+        metadata["alarm_time_s"] = float(time[alarm_row]) if alarm_row >= 0 else None
     return EpisodeRecord(
         outcome=outcome, nominal_outcome=TRACKED, failure_time_s=failure_time, failure_reason=failure_reason,
-        time=control_dt * np.arange(1, rows + 1), log=record_log, monitored=signal,
+        time=time, log=record_log, monitored=signal,
         ac1=_indicator(signal, ROTOR_INDICATOR), indicator=ROTOR_INDICATOR, seed=seed,
         duration_s=float(config.duration_s), wall_time_s=_time.perf_counter() - started, metadata=metadata)
 

@@ -131,6 +131,7 @@ def _build_real_craft_flight(callee_digest):
         gyro_out = np.zeros(9)
         telemetry_out = np.zeros(8)
         motor_hz = np.zeros(4)
+        gear_now = rotor_gear_fault.copy()  # the gears in force once the fault is on (as in `run_flight`)
         clock = 0.0  # the plant's time, as in `run_flight`
 
         # the gyro chain's samples before the start (at rest), so its filter iterations fall half an
@@ -159,7 +160,7 @@ def _build_real_craft_flight(callee_digest):
 
             # ---- plant: substeps with the gyro chain sampling every one
             fault_active = start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl,
-                                            act, gear, rotor_actuators, lag_adr, rotor_gear_fault)
+                                            act, gear, rotor_actuators, lag_adr, rotor_gear_fault, gear_now)
             vibrating = damage and fault_active
             for j in range(substeps):
                 if mode == MEAN_SQUARE:  # (written out: the loop runs every substep)
@@ -167,7 +168,7 @@ def _build_real_craft_flight(callee_digest):
                         ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
                 if vibrating:
                     _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
-                                  ripple_on, propeller_radius, rotor_gear_fault, command, offset, angles, spin,
+                                  ripple_on, propeller_radius, gear_now, command, offset, angles, spin,
                                   substep_times, tau, h, loads, velocity)
                 mj_step(model, data)
                 # ---- the real craft's gyro: sampled every physics step
@@ -243,8 +244,8 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     rotor_actuators, lag_adr, damage_ids = loop._rotor_ids(model, damaged)
     gear_healthy, gear_fault, fault_active = loop._rotor_gears(config, parameters)
     references = loop._references(trajectory, steps, control_dt)
-    loop._reset(model, data, references, rotor_actuators, gear_healthy, gear_fault, fault_active,
-                hover_ctrl=parameters.hover_rotor_speed() ** 2)
+    loop._reset(model, data, references, rotor_actuators, gear_healthy, loop._reset_gear(config, gear_healthy, gear_fault),
+                fault_active, hover_ctrl=parameters.hover_rotor_speed() ** 2)
 
     preroll = substeps // 2
     rng = np.random.default_rng(seed)

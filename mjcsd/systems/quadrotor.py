@@ -164,6 +164,25 @@ def loss_of_effectiveness_vector(loss: float, rotor: int) -> tuple[float, float,
     return tuple(lambdas)
 
 
+def ramped_effectiveness(effectiveness: float, fault_start_s: float, fault_ramp_s: float, t: float) -> float:
+    """lambda(t) of a rotor whose fault grows linearly: 1 up to `fault_start_s`, `effectiveness`
+    (its lambda in (0, 1]) from `fault_start_s + fault_ramp_s` on, and in between
+    1 + s (lambda - 1) with s = (t - fault_start_s) / fault_ramp_s; `fault_ramp_s` 0 is the step.
+
+    The thrust gear `_rotor_gear` is linear in lambda, so the gears follow the same ramp.  The
+    compiled loop (`mjcsd.flight.kernel.ramped_effectiveness`) does the same operations, so the two
+    agree to the bit; at and after the ramp's end lambda is `effectiveness` itself (no round-off).
+    """
+    if fault_ramp_s <= 0.0:
+        return effectiveness
+    s = (t - fault_start_s) / fault_ramp_s
+    if s >= 1.0:
+        return effectiveness
+    if s <= 0.0:
+        return 1.0
+    return 1.0 + s * (effectiveness - 1.0)
+
+
 def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
                physics_rate_hz: float = PHYSICS_RATE_HZ, *, damage_actuators=True,
                lag_actuators: bool = True, integrator: str = "RK4") -> mujoco.MjModel:
@@ -240,6 +259,9 @@ class QuadrotorPlant:
     fault_start_s : time [s] the blade damage happens (loss of effectiveness and imbalance
         together); it takes effect at the first control period that starts at or after it
         (0: from the start).
+    fault_ramp_s : the loss of effectiveness grows linearly over this time [s] from
+        `fault_start_s` on (`ramped_effectiveness`, evaluated at the start of each control
+        period and held over it); 0 (default): a step at `fault_start_s`.
     vibration : a `BladeImbalance`, or None (default: no imbalance, as in the paper).
     physics_rate_hz : MuJoCo RK4 rate, an integer multiple of the control rate; default
         `PHYSICS_RATE_HZ` (250 Hz, one RK4 step per period) without vibration, `PHYSICS_RATE_WITH_VIBRATION_HZ` (4 kHz) with.
@@ -269,6 +291,7 @@ class QuadrotorPlant:
                  rotor_limits: RotorLimits | None = RotorLimits(),
                  loss_of_effectiveness=(1.0, 1.0, 1.0, 1.0),
                  fault_start_s: float = 0.0,
+                 fault_ramp_s: float = 0.0,
                  vibration: BladeImbalance | None = None,
                  physics_rate_hz: float | None = None,
                  rotor_speed_noise: EscTelemetry | None = EscTelemetry(),
@@ -281,6 +304,8 @@ class QuadrotorPlant:
             raise ValueError(f"loss_of_effectiveness must be four numbers in (0, 1], got {loss_of_effectiveness!r}")
         if not (math.isfinite(fault_start_s) and fault_start_s >= 0):
             raise ValueError(f"fault_start_s must be >= 0, got {fault_start_s!r}")
+        if not (math.isfinite(fault_ramp_s) and fault_ramp_s >= 0):
+            raise ValueError(f"fault_ramp_s must be >= 0, got {fault_ramp_s!r}")
         if measurement is not None:
             measurement = tuple(measurement)
             if not all(isinstance(stage, MeasurementStage) for stage in measurement):
@@ -300,6 +325,7 @@ class QuadrotorPlant:
         self.rotor_limits = rotor_limits
         self.loss_of_effectiveness = lambdas
         self.fault_start_s = float(fault_start_s)
+        self.fault_ramp_s = float(fault_ramp_s)
         self.vibration = vibration
         self.physics_rate_hz = float(physics_rate_hz)
         self.substeps = int(round(substeps))
@@ -447,6 +473,8 @@ class QuadrotorPlant:
         self._command = command
         if not self._fault_active and self.time >= self.fault_start_s - 1e-9:
             self._apply_fault(True)
+        elif self._fault_active and self.fault_ramp_s > 0.0:
+            self._set_gears(self._effectiveness_now())
         offset = self._rotor_speeds - command  # d = omega(0) - c
         self._ctrl_thrust[:] = command * command
         self._act_cross[:] = 2.0 * command * offset
@@ -545,20 +573,30 @@ class QuadrotorPlant:
 
     @property
     def active_loss_of_effectiveness(self) -> np.ndarray:
-        """lambda_i in force now (ones before `fault_start_s`)."""
-        return self.loss_of_effectiveness.copy() if self._fault_active else np.ones(4)
+        """lambda_i in force over the current control period (ones before `fault_start_s`; on a
+        ramp, the value set at the period's start)."""
+        return np.array(self._lambdas_now)
 
     # ----------------------------------------------------------------- internals
+
+    def _effectiveness_now(self) -> list[float]:
+        """lambda_i of the fault at the plant's clock (`ramped_effectiveness`)."""
+        return [ramped_effectiveness(float(value), self.fault_start_s, self.fault_ramp_s, self.time)
+                for value in self.loss_of_effectiveness]
 
     def _apply_fault(self, active: bool) -> None:
         if active == self._fault_active:
             return
-        lambdas = self.loss_of_effectiveness if active else np.ones(4)
+        self._set_gears(self._effectiveness_now() if active else [1.0] * 4)
+        self._fault_active = active
+
+    def _set_gears(self, lambdas) -> None:
+        """The thrust actuators' gears of the effectiveness `lambdas` (all three per rotor)."""
+        self._lambdas_now = tuple(lambdas)
         for i in range(4):
             gear = _rotor_gear(self.parameters, i, lambdas[i])
             for ids in (self._thrust_ids, self._cross_ids, self._square_ids):
                 self.model.actuator_gear[ids[i]] = gear
-        self._fault_active = active
 
     def _step_with_imbalance(self, command: np.ndarray, offset: np.ndarray) -> None:
         """Substep loop with the imbalance force set per substep (its mean over the substep)."""

@@ -112,6 +112,7 @@ def build_flight(config: FlightConfig, parameters: QuadrotorParameters | None = 
         rotor_limits=limits,
         loss_of_effectiveness=config.effectiveness_per_rotor(),
         fault_start_s=config.fault_start_s,
+        fault_ramp_s=config.fault_ramp_s,
         vibration=config.vibration,
         gyro_filter=config.gyro_filter,
         physics_rate_hz=config.physics_rate_hz,
