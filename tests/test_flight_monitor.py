@@ -30,33 +30,19 @@ EXACT_SPEEDS = FlightConfig(trajectory="spiral", loss_of_effectiveness=0.8, faul
 
 
 def rule(threshold: float, consecutive: int = 1, channel="max"):
-    if not hasattr(indicators, "AlarmRule"):  # TEMPORARY until the indicators branch is merged
-        import dataclasses
-
-        @dataclasses.dataclass(frozen=True)
-        class _Rule:
-            threshold: float
-            consecutive: int = 1
-            channel: object = "max"
-
-            def selected(self, values):
-                return np.fmax.reduce(values, axis=1) if self.channel == "max" else values[:, self.channel]
-
-            def first_alarm(self, values):
-                return naive_first_alarm(values, self.threshold, self.consecutive, self.channel)
-
-        return _Rule(threshold, consecutive, channel)
     return indicators.AlarmRule(threshold=threshold, consecutive=consecutive, channel=channel)
 
 
 def naive_first_alarm(values: np.ndarray, threshold: float, consecutive: int, channel) -> int | None:
     """The rule in its own words: the first row ending `consecutive` rows whose watched value (a
-    channel's, or the largest finite one) is finite and above the threshold."""
+    channel's, or the largest or the mean finite one) is finite and above the threshold."""
     run = 0
     for i, row in enumerate(values):
         finite = row[np.isfinite(row)]
         if channel == "max":
             watched = float(finite.max()) if finite.size else math.nan
+        elif channel == "mean":
+            watched = float(finite.mean()) if finite.size else math.nan
         else:
             watched = float(row[channel])
         run = run + 1 if (math.isfinite(watched) and watched > threshold) else 0
@@ -127,12 +113,15 @@ def test_other_windows_and_the_acf_estimator_stream_the_batch_values(detrend, wi
 
 def _rules_for(batch: np.ndarray):
     """Rules that alarm never, at once and in between, on one channel and on the maximum."""
-    finite = batch[np.isfinite(batch)]
-    middle = [float(np.quantile(finite, q)) for q in (0.5, 0.9, 0.99)]
+    # thresholds half-way between neighbouring values of the batch AC1 (never on one of them,
+    # where round-off between the batch and the stream could decide the comparison)
+    distinct = np.unique(batch[np.isfinite(batch)])
+    middle = [float(0.5 * (distinct[i] + distinct[i + 1])) for i in
+              (int(q * (distinct.size - 2)) for q in (0.5, 0.9, 0.99))]
     rules = [(1.0, 1, "max"), (-1.0, 1, "max"), (-1.0, 7, 2)]  # never (AC1 <= 1), immediately
     for threshold in middle:
         for consecutive in (1, 4, 25):
-            for channel in ("max", 2, 0):
+            for channel in ("max", "mean", 2, 0):
                 rules.append((threshold, consecutive, channel))
     return rules
 
@@ -143,6 +132,8 @@ def test_the_alarm_row_is_the_batch_rule_on_the_batch_ac1(config, plain_flights)
     outcomes = set()
     for threshold, consecutive, channel in _rules_for(batch):
         alarm_rule = rule(threshold, consecutive, channel)
+        watched = alarm_rule.selected(batch)
+        assert not np.any(np.abs(watched - threshold) < 1e-9)  # the rule decides no row by round-off
         record = fly_compiled(config, 2, monitor=FlightMonitor(alarm_rule))
         expected = alarm_rule.first_alarm(batch)
         assert expected == naive_first_alarm(batch, threshold, consecutive, channel)

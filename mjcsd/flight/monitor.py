@@ -9,9 +9,9 @@ with its default estimator) of each of the four monitored rotor-speed channels, 
 trailing moving-average detrend over D samples, then the Pearson lag-1 autocorrelation of the
 W - 1 lagged pairs of the last W detrended values, stamped at the newest sample (NaN during the
 D + W - 2 samples of warm-up and for windows without variation).  Then the alarm rule
-(`mjcsd.indicators.AlarmRule`): the watched series is one channel's AC1, or the maximum over the
-channels that are finite (NaN if none is); the alarm is raised at the first sample that ends k
-consecutive finite values above the threshold, and latched.  The record's AC1 is computed
+(`mjcsd.indicators.AlarmRule`): the watched series is one channel's AC1, or the maximum or the
+mean over the channels that are finite (NaN if none is); the alarm is raised at the first sample
+that ends k consecutive finite values above the threshold, and latched.  The record's AC1 is computed
 afterwards by the batch function on the same samples; the tests hold the two to 1e-9 and the
 alarm row to `AlarmRule.first_alarm` of the batch AC1.
 
@@ -63,7 +63,8 @@ from mjcsd.flight._jit import njit
 DETREND_WINDOW = 3
 AC1_WINDOW = 24
 CHANNELS = 4
-CHANNEL_MAX = -1  # the kernel's code for the rule's channel "max"
+CHANNEL_MAX = -1  # the kernel's codes for the rule's channels "max" and "mean"
+CHANNEL_MEAN = -2
 
 _EPS = float(np.finfo(np.float64).eps)
 _ROUNDOFF_TOLERANCE = 1e-11  # the batch's (`mjcsd.indicators`)
@@ -111,7 +112,7 @@ class FlightMonitor:
     """The streaming resilience indicator of the four monitored rotor speeds and its alarm rule.
 
     `rule`: a `mjcsd.indicators.AlarmRule` (threshold, consecutive samples k, channel: a rotor
-    index 0..3 or "max"); `detrend_window` D and `window` W in log samples (the paper's 3 and 24
+    index 0..3 (rotor number - 1), "max" or "mean"); `detrend_window` D and `window` W in log samples (the paper's 3 and 24
     at 250 Hz); `estimator` "pearson" (the paper's, default) or "acf" (`mjcsd.indicators.rolling_ac1`).
     """
 
@@ -121,23 +122,13 @@ class FlightMonitor:
     estimator: str = "pearson"
 
     def __post_init__(self) -> None:
-        from mjcsd import indicators
+        from mjcsd.indicators import AlarmRule
 
-        alarm_rule = getattr(indicators, "AlarmRule", None)
-        if alarm_rule is not None and not isinstance(self.rule, alarm_rule):
+        if not isinstance(self.rule, AlarmRule):  # (it checks its threshold, k and channel)
             raise ValueError(f"rule must be a mjcsd.indicators.AlarmRule, got {type(self.rule).__name__}")
-        if not all(hasattr(self.rule, name) for name in ("threshold", "consecutive", "channel")):
-            raise ValueError(f"rule must be a mjcsd.indicators.AlarmRule, got {type(self.rule).__name__}")
-        threshold = getattr(self.rule, "threshold", None)
-        consecutive = getattr(self.rule, "consecutive", None)
-        channel = getattr(self.rule, "channel", None)
-        if not (isinstance(threshold, (int, float)) and math.isfinite(threshold)):
-            raise ValueError(f"the alarm threshold must be a finite number, got {threshold!r}")
-        if isinstance(consecutive, bool) or not isinstance(consecutive, (int, np.integer)) or consecutive < 1:
-            raise ValueError(f"the alarm's consecutive samples k must be an integer >= 1, got {consecutive!r}")
-        if channel != "max" and (isinstance(channel, bool) or not isinstance(channel, (int, np.integer))
-                                 or not 0 <= channel < CHANNELS):
-            raise ValueError(f"the monitored channel must be a rotor index 0..3 or 'max', got {channel!r}")
+        channel = self.rule.channel
+        if not isinstance(channel, str) and not 0 <= channel < CHANNELS:
+            raise ValueError(f"the alarm channel must be a rotor index 0..3, 'max' or 'mean', got {channel!r}")
         for name, minimum in (("detrend_window", 1), ("window", 3)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
@@ -147,13 +138,14 @@ class FlightMonitor:
 
     @property
     def channel_code(self) -> int:
-        """The rule's channel as the kernel takes it: 0..3, or `CHANNEL_MAX`."""
-        return CHANNEL_MAX if self.rule.channel == "max" else int(self.rule.channel)
+        """The rule's channel as the kernel takes it: 0..3, `CHANNEL_MAX` or `CHANNEL_MEAN`."""
+        codes = {"max": CHANNEL_MAX, "mean": CHANNEL_MEAN}
+        return codes[self.rule.channel] if isinstance(self.rule.channel, str) else int(self.rule.channel)
 
     def describe(self) -> dict[str, Any]:
         """Flat, JSON-ready settings (the record's ``metadata["monitor"]``)."""
         return {"threshold": float(self.rule.threshold), "consecutive": int(self.rule.consecutive),
-                "channel": self.rule.channel if self.rule.channel == "max" else int(self.rule.channel),
+                "channel": self.rule.channel if isinstance(self.rule.channel, str) else int(self.rule.channel),
                 "detrend_window": int(self.detrend_window), "window": int(self.window),
                 "estimator": self.estimator}
 
@@ -414,7 +406,7 @@ def monitor_push(samples, raw, values, sums, counters, alarm_settings, alarm_fla
 @njit
 def alarm_step(ac1, counters, alarm_settings, alarm_flags):
     """The alarm rule on this sample's AC1 (`ac1` (4,), after `monitor_push`): returns the
-    watched value (one channel's, or the maximum of the finite ones, NaN if none) and whether
+    watched value (one channel's, or the maximum or the mean of the finite ones, NaN if none) and whether
     the alarm is raised at this sample (the k-th consecutive finite value above the threshold;
     once: the alarm is latched, `counters[C_ALARM]` its sample index)."""
     channel = alarm_flags[AF_CHANNEL]
@@ -424,6 +416,14 @@ def alarm_step(ac1, counters, alarm_settings, alarm_flags):
             v = ac1[c]
             if v == v and not (v <= value):  # finite and larger, or the first finite (value NaN)
                 value = v
+    elif channel == CHANNEL_MEAN:
+        total = 0.0
+        count = 0
+        for c in range(CHANNELS):
+            if math.isfinite(ac1[c]):
+                total += ac1[c]
+                count += 1
+        value = total / count if count > 0 else math.nan
     else:
         value = ac1[channel]
     if math.isfinite(value) and value > alarm_settings[A_THRESHOLD]:
