@@ -129,3 +129,23 @@ def test_the_ramp_changes_the_flight_after_its_start_only():
     # (thrust lambda omega^2 kappa: less lost thrust needs less speed)
     late = a.time > 1.8
     assert np.mean(b.log["rotor_speeds"][late, 2]) < np.mean(a.log["rotor_speeds"][late, 2])
+
+
+def test_the_real_chain_ramps_the_fault_too():
+    from mjcsd.systems.indiflight import IndiflightProfile
+
+    step = FlightConfig(trajectory="hover", loss_of_effectiveness=0.5, fault_start_s=0.3, duration_s=1.2)
+    ramp = FlightConfig(trajectory="hover", loss_of_effectiveness=0.5, fault_start_s=0.3, fault_ramp_s=0.6,
+                        duration_s=1.2)
+    a, b = (fly_compiled(config, 0, chain=IndiflightProfile()) for config in (step, ramp))
+    before = a.time <= 0.3
+    np.testing.assert_array_equal(a.log["rotor_commands"][before], b.log["rotor_commands"][before])
+
+    def extra(record, low, high):  # rotor 3's command over rotor 1's, in a time span [rad/s]
+        span = (record.time > low) & (record.time <= high)
+        return float(np.mean(record.log["rotor_commands"][span, 2] - record.log["rotor_commands"][span, 0]))
+
+    # rotor 3 takes up its loss as the ramp goes on, and ends where the step's flight is
+    assert extra(b, 0.4, 0.5) < extra(b, 0.6, 0.7) < extra(b, 0.8, 0.9) < extra(b, 1.0, 1.2)
+    assert extra(b, 0.4, 0.5) < 0.5 * extra(a, 0.4, 0.5)
+    assert extra(b, 1.0, 1.2) == pytest.approx(extra(a, 1.0, 1.2), rel=0.1)

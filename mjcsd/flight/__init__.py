@@ -5,11 +5,15 @@ numba kernel that calls MuJoCo's `mj_step`).
 the same `mjcsd.episode.EpisodeRecord` as the Python path (`mjcsd.studies.quadrotor.fly_built`),
 which stays the reference the tests compare it with; with ``chain=IndiflightProfile(...)`` it
 flies the real craft's signal chain instead (`mjcsd.flight.real_craft`).  `flight_model` gives
-the MuJoCo model a flight flies, for rendering its record.
+the MuJoCo model a flight flies, for rendering its record.  With ``monitor=FlightMonitor(...)``
+the loop streams the resilience indicator of the rotor speeds and an alarm rule at every log
+step, and with ``safe_mode=SafeMode(...)`` the reference slows down along its path after the
+alarm (`mjcsd.flight.monitor`).
 
 Modules: `_jit` (numba or its absence, `mj_step` for compiled code), `paper_sensing` (the ESC
-telemetry and attitude kernels), `kernel` (the paper chain's loop), `real_craft` (the real
-chain's loop), `loop` (`fly_compiled`: inputs in, record out).  The package imports lazily: the kernels'
+telemetry and attitude kernels), `monitor` (the in-flight monitor, the alarm and the safe mode's
+reference), `kernel` (the paper chain's loop), `real_craft` (the real chain's loop), `loop`
+(`fly_compiled`: inputs in, record out).  The package imports lazily: the kernels'
 modules (`paper_sensing`) are light, and importing `mjcsd.flight` does not compile anything.
 """
 
@@ -17,7 +21,8 @@ from __future__ import annotations
 
 from mjcsd.flight._jit import NUMBA_AVAILABLE, compiled_loop_unavailable
 
-__all__ = ["NUMBA_AVAILABLE", "compiled_loop_unavailable", "fly_compiled", "flight_model", "CompiledLoopUnavailable"]
+__all__ = ["NUMBA_AVAILABLE", "compiled_loop_unavailable", "fly_compiled", "flight_model", "CompiledLoopUnavailable",
+           "FlightMonitor", "SafeMode"]
 
 
 def __getattr__(name):
@@ -25,4 +30,8 @@ def __getattr__(name):
         from mjcsd.flight import loop
 
         return getattr(loop, name)
+    if name in ("FlightMonitor", "SafeMode"):
+        from mjcsd.flight import monitor
+
+        return getattr(monitor, name)
     raise AttributeError(f"module 'mjcsd.flight' has no attribute {name!r}")
