@@ -340,7 +340,8 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     ``monitor_ac1`` (n, 4) (the streaming AC1 the monitor saw, equal to `record.ac1` to
     round-off) and ``monitor_value`` (n,) (the value the rule watched).  `safe_mode`: a
     `mjcsd.flight.monitor.SafeMode` (needs `monitor`): from the controller step after the
-    alarm on, the reference slows down along the path (``reference_position_ned`` shows it);
+    alarm on, the reference slows down along the path (``reference_position_ned`` shows it,
+    and the loss-of-control check measures the position error from it);
     ``metadata["safe_mode"]`` its settings.  With neither the flight is the one without them,
     to the bit.
 

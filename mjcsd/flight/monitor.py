@@ -45,8 +45,11 @@ are interpolated there by cubic Hermite interpolation with the table's own deriv
 with velocity, velocity with acceleration, acceleration with jerk, yaw with yaw rate), whose
 error is at most dt^4 / 384 max |f''''| (de Boor, "A Practical Guide to Splines", 2001, ch. II),
 ~1e-12 m on the paper's trajectories at dt = 4 ms; jerk and yaw rate, which have no derivative in
-the table, linearly (error <= dt^2 / 8 max |f''|, ~1e-4 m/s^3).  The tests check these bounds
-against the trajectories' analytic samples at tau and the chain rule against finite differences.
+the table, linearly (error <= dt^2 / 8 max |f''|, ~1e-4 m/s^3); measured on the lemniscate and the
+spiral: 1e-11 m, 2e-11 m/s, 6e-11 m/s^2, 3e-5 m/s^3.  The yaw is interpolated as a continuous
+angle (the trajectories hold it constant; a table whose yaw wraps at +-pi would need unwrapping
+first).  The tests check these bounds against the trajectories' analytic samples at tau and the
+chain rule against finite differences.
 """
 
 from __future__ import annotations
