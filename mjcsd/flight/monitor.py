@@ -115,8 +115,9 @@ class FlightMonitor:
     """The streaming resilience indicator of the four monitored rotor speeds and its alarm rule.
 
     `rule`: a `mjcsd.indicators.AlarmRule` (threshold, consecutive samples k, channel: a rotor
-    index 0..3 (rotor number - 1), "max" or "mean"); `detrend_window` D and `window` W in log samples (the paper's 3 and 24
-    at 250 Hz); `estimator` "pearson" (the paper's, default) or "acf" (`mjcsd.indicators.rolling_ac1`).
+    index 0..3 (rotor number - 1), "max" or "mean"); `detrend_window` D and `window` W in log
+    samples (the paper's 3 and 24 at 250 Hz); `estimator` "pearson" (the paper's, default) or
+    "acf" (`mjcsd.indicators.rolling_ac1`).
     """
 
     rule: Any

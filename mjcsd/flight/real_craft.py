@@ -244,8 +244,9 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     rotor_actuators, lag_adr, damage_ids = loop._rotor_ids(model, damaged)
     gear_healthy, gear_fault, fault_active = loop._rotor_gears(config, parameters)
     references = loop._references(trajectory, steps, control_dt)
-    loop._reset(model, data, references, rotor_actuators, gear_healthy, loop._reset_gear(config, gear_healthy, gear_fault),
-                fault_active, hover_ctrl=parameters.hover_rotor_speed() ** 2)
+    loop._reset(model, data, references, rotor_actuators, gear_healthy,
+                loop._reset_gear(config, gear_healthy, gear_fault), fault_active,
+                hover_ctrl=parameters.hover_rotor_speed() ** 2)
 
     preroll = substeps // 2
     rng = np.random.default_rng(seed)
