@@ -172,12 +172,21 @@ def run_episode(
     hold_steps: int = 1,
     reset_options: Mapping[str, Any] | None = None,
     metadata: Mapping[str, Any] | None = None,
+    stop_on_failure: bool = True,
 ) -> EpisodeRecord:
     """Run one closed-loop episode and return its record.
 
     The controller is asked for a new command every `hold_steps` control steps and its command
     is held in between (the cart-pole's NMPC updates every second 100 Hz step).  `seed` fixes
     the run exactly: the plant draws all its noise from the generator made from it.
+
+    `stop_on_failure` False keeps simulating after the task's first failure to the end of
+    `duration_s` (the task's failure check still runs every step, its later verdicts ignored):
+    the record's outcome, `failure_time_s` and `failure_reason` are those of the first failure,
+    exactly as with the default stop, and everything before it is the same run.  A numerical
+    divergence still ends the run; after a failure it leaves the outcome as it was and is noted
+    in ``metadata["diverged_after_failure_s"]`` / ``["divergence_after_failure"]``.  The
+    metadata of such a run carries ``continued_after_failure`` = True.
     """
     # Long on purpose: the one closed loop of the package, with its failure handling, kept in one
     # place so every plant runs the same loop.
@@ -187,6 +196,8 @@ def run_episode(
         raise ValueError(f"hold_steps must be >= 1, got {hold_steps}")
     if int(seed) < 0:
         raise ValueError(f"seed must be non-negative, got {seed}")
+    if not isinstance(stop_on_failure, (bool, np.bool_)):
+        raise ValueError(f"stop_on_failure must be True or False, got {stop_on_failure!r}")
     n_steps = int(round(duration_s / plant.control_dt))
     if n_steps < 1:
         raise ValueError(f"duration_s={duration_s} is shorter than one control step")
@@ -199,6 +210,7 @@ def run_episode(
     rows: list[Mapping[str, Any]] = []
     monitored: list[np.ndarray] = []
     outcome, failure_time, reason = task.nominal_outcome, None, None
+    extra: dict[str, Any] = {} if stop_on_failure else {"continued_after_failure": True}
     command = None
     # The loop runs thousands of times for a few tens of microseconds of work each: the bound
     # methods and the step are looked up once, here.
@@ -216,17 +228,22 @@ def run_episode(
                     raise NumericalDivergence(f"controller returned a non-finite command at t={t:.3f} s")
             step(command)
         except (NumericalDivergence, FloatingPointError) as error:
-            outcome, failure_time, reason = DIVERGED, t_next, str(error) or type(error).__name__
-            break
-        if not numerics_ok():
-            outcome, failure_time, reason = DIVERGED, t_next, "plant numerics failed (NaN or simulator warning)"
+            divergence = str(error) or type(error).__name__
+        else:
+            divergence = None if numerics_ok() else "plant numerics failed (NaN or simulator warning)"
+        if divergence is not None:
+            if failure_time is None:
+                outcome, failure_time, reason = DIVERGED, t_next, divergence
+            else:  # after a failure the run went on (stop_on_failure False): the outcome stands
+                extra.update(diverged_after_failure_s=t_next, divergence_after_failure=divergence)
             break
         rows.append(log_row())
         monitored.append(_as_signal_row(plant_monitored()))
         failure = check_failure(plant, t_next)
-        if failure is not None:
+        if failure is not None and failure_time is None:
             outcome, failure_time, reason = failure, t_next, failure
-            break
+            if stop_on_failure:
+                break
 
     n = len(rows)
     time = plant.control_dt * np.arange(1, n + 1)
@@ -249,7 +266,7 @@ def run_episode(
         seed=int(seed),
         duration_s=float(duration_s),
         wall_time_s=_time.perf_counter() - started,
-        metadata=dict(metadata or {}),
+        metadata={**dict(metadata or {}), **extra},
     )
 
 

@@ -16,24 +16,32 @@ import numpy as np
 GOLDEN_FILE = Path(__file__).resolve().parent / "golden" / "flight_regression.json"
 REGENERATE_COMMAND = ".venv/bin/python tests/regenerate_golden.py"
 
-# (FlightConfig options, seed, duration [s], the outcome the case is built to show).
+# (FlightConfig options, seed, duration [s], the outcome the case is built to show).  Every
+# case names its rotor-speed measurement (`esc_telemetry`), so that a change of FlightConfig's
+# default cannot move the flights: the golden numbers were recorded with the ESC telemetry model
+# on (the default of the time) for all but one.
 FLIGHTS = [
-    (dict(trajectory="hover"), 0, 2.0, "tracked"),
-    (dict(trajectory="lemniscate", loss_of_effectiveness=0.2), 1, 2.0, "tracked"),
+    (dict(trajectory="hover", esc_telemetry=True), 0, 2.0, "tracked"),
+    (dict(trajectory="lemniscate", loss_of_effectiveness=0.2, esc_telemetry=True), 1, 2.0, "tracked"),
     # Loses control: the limit pins the weak rotor, the craft spins up and tumbles.
-    (dict(trajectory="spiral", loss_of_effectiveness=0.9, omega_max=1800.0), 1, 8.0, "loss_of_control"),
+    (dict(trajectory="spiral", loss_of_effectiveness=0.9, omega_max=1800.0, esc_telemetry=True), 1, 8.0,
+     "loss_of_control"),
     (dict(trajectory="lemniscate", loss_of_effectiveness=0.5, esc_telemetry=False), 0, 2.0, "tracked"),
-    (dict(trajectory="spiral", loss_of_effectiveness=0.8, allocation="least-squares"), 0, 2.0, "tracked"),
+    (dict(trajectory="spiral", loss_of_effectiveness=0.8, allocation="least-squares", esc_telemetry=True), 0, 2.0,
+     "tracked"),
     # The fault strikes mid-flight, at 5 s.
-    (dict(trajectory="lemniscate", loss_of_effectiveness=0.9, fault_start_s=5.0), 0, 6.0, "tracked"),
+    (dict(trajectory="lemniscate", loss_of_effectiveness=0.9, fault_start_s=5.0, esc_telemetry=True), 0, 6.0,
+     "tracked"),
 ]
 FLIGHT_IDS = [f"{options['trajectory']}-{seed}-{i}" for i, (options, seed, *_) in enumerate(FLIGHTS)]
 
 # Blade imbalance at 4 kHz physics, with and without the gyro filter (VibrationCondition options,
 # seed, duration [s]); both track.
 VIBRATION_FLIGHTS = [
-    (dict(trajectory="hover", loss_of_effectiveness=0.2, imbalance_scale=1.0, gyro_filter=True), 0, 0.4),
-    (dict(trajectory="lemniscate", loss_of_effectiveness=0.5, imbalance_scale=2.0, gyro_filter=False), 1, 0.4),
+    (dict(trajectory="hover", loss_of_effectiveness=0.2, imbalance_scale=1.0, gyro_filter=True, esc_telemetry=True),
+     0, 0.4),
+    (dict(trajectory="lemniscate", loss_of_effectiveness=0.5, imbalance_scale=2.0, gyro_filter=False,
+          esc_telemetry=True), 1, 0.4),
 ]
 VIBRATION_IDS = ["filtered", "unfiltered"]
 

@@ -35,6 +35,7 @@ from mjcsd.sweep import BACKENDS, default_jobs  # re-exported: the sweep's backe
 __all__ = [
     "BACKENDS",
     "add_common_arguments",
+    "add_rotor_speed_arguments",
     "check_out_dir",
     "check_output_file",
     "choice_list",
@@ -378,6 +379,19 @@ def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None 
         except ValueError as error:
             parser.error(f"--out: {error}")
     return args
+
+
+def add_rotor_speed_arguments(group) -> None:
+    """``--esc-telemetry`` (rotor speeds through the plant's DShot ESC telemetry model) and
+    ``--exact-rotor-speeds`` (the default, kept so the command lines of before still run),
+    exclusive; both set ``args.esc_telemetry``."""
+    speeds = group.add_mutually_exclusive_group()
+    speeds.add_argument("--esc-telemetry", dest="esc_telemetry", action="store_const", const=True, default=False,
+                        help="measure the rotor speeds through the plant's DShot ESC telemetry model (quantised "
+                             "periods with jitter, the real craft's reading); default: exactly, as the paper's "
+                             "simulation does (Section III-B-2 adds noise to attitude, velocity and rates only)")
+    speeds.add_argument("--exact-rotor-speeds", dest="esc_telemetry", action="store_const", const=False,
+                        help="measure the rotor speeds exactly: the default (kept for the command lines of before)")
 
 
 def seeds_from_arguments(args: argparse.Namespace) -> list[int]:

@@ -52,9 +52,7 @@ def add_flight_arguments(parser: argparse.ArgumentParser, *, trajectories: Seque
     group.add_argument("--omega-max", type=_omega_max_value, default=None, metavar="RAD_S",
                        help=f"top rotor speed in rad/s (default: {RotorLimits().omega_max:g}, "
                             f"RotorLimits' thrust-to-weight {RotorLimits().thrust_to_weight():.2f})")
-    group.add_argument("--exact-rotor-speeds", action="store_true",
-                       help="measure the rotor speeds exactly, as the paper's simulation does (it adds noise to "
-                            "attitude, velocity and rates only); default: the plant's DShot ESC telemetry model")
+    cli.add_rotor_speed_arguments(group)
     group.add_argument("--allocation", choices=ALLOCATIONS, default=None,
                        help=f"INDI control allocation (default: {INDIConfig().allocation})")
     if "lemniscate" in trajectories:
@@ -77,7 +75,7 @@ def config_from_arguments(args: argparse.Namespace, trajectory: str, loss_of_eff
         allocation=args.allocation,
         speed_reading=getattr(args, "speed_reading", "peak"),
         climb_rate_m_s=getattr(args, "climb_rate", None),
-        esc_telemetry=not args.exact_rotor_speeds,
+        esc_telemetry=args.esc_telemetry,
     )
 
 

@@ -64,8 +64,7 @@ def parser() -> argparse.ArgumentParser:
                         help=f"gyro filter cut-off in Hz (default: {GyroFilter().cutoff_hz:g})")
     parser.add_argument("--rotor", type=cli.rotor_number, default=DAMAGED_ROTOR, metavar="I",
                         help=f"damaged rotor 1-4 (default: {DAMAGED_ROTOR}, the paper's aft-left rotor)")
-    parser.add_argument("--exact-rotor-speeds", action="store_true",
-                        help="measure rotor speeds exactly instead of through the DShot ESC telemetry model")
+    cli.add_rotor_speed_arguments(parser)
     cli.add_common_arguments(parser, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=DEFAULT_DURATION_S,
                              out_default=Path("results") / "quad_vibration",
                              duration_minimum_s=1.0 / CONTROL_RATE_HZ)
@@ -76,7 +75,7 @@ def parser() -> argparse.ArgumentParser:
 
 def _base_condition(args: argparse.Namespace) -> VibrationCondition:
     return VibrationCondition(damaged_rotor=args.rotor, duration_s=args.duration, gyro_cutoff_hz=args.gyro_cutoff,
-                              esc_telemetry=not args.exact_rotor_speeds, gyro_filter=args.gyro_filter != "off")
+                              esc_telemetry=args.esc_telemetry, gyro_filter=args.gyro_filter != "off")
 
 
 def study_from_arguments(args: argparse.Namespace) -> VibrationStudy:

@@ -35,11 +35,15 @@ Choices the paper leaves open, stated here once:
   of the per-run medians (as the cart-pole table counts only runs that did not escape);
   ``median_ac1_rotor1..4`` are the same for every rotor and ``median_ac1_with_loc`` takes in
   every run that did not diverge.
-- The monitored rotor speeds are the plant's ESC telemetry by default (DShot period
-  quantisation and jitter, `mjcsd.parameters.quadrotor.EscTelemetry`); the paper's
-  simulation adds noise to attitude, velocity and rates only, which `esc_telemetry=False`
-  (``--exact-rotor-speeds``) reproduces.  The telemetry's noise grows as omega^2, so it lowers
-  the AC1 of a fast-spinning (damaged) rotor most.
+- Not a choice but the paper's setting: the monitored rotor speeds are measured exactly by
+  default, as in the paper's simulation (Section III-B-2 adds noise to attitude, velocity and
+  body rates only).  `esc_telemetry=True` (``--esc-telemetry``) measures them through the
+  plant's ESC telemetry model instead (DShot period quantisation and jitter,
+  `mjcsd.parameters.quadrotor.EscTelemetry`), the reading a real craft has; its noise grows
+  as omega^2, so it lowers the AC1 of a fast-spinning (damaged) rotor most.  Every summary and
+  table records the setting (``esc_telemetry``).  Sweep stores keep the encoding of before
+  the default changed (`config._flight_params`), so their runs resume, and the condition
+  names of exact runs still end in ``_exact``.
 """
 
 

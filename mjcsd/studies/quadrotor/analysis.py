@@ -12,7 +12,7 @@ import pandas as pd
 from mjcsd.episode import DIVERGED
 from mjcsd.report import finite_median, format_number, markdown_table
 from mjcsd.studies.quadrotor.config import (AC1_WINDOW, DETREND_WINDOW, LOSS_OF_CONTROL, ROTOR_INDICATOR,
-                                            TRACKED)
+                                            TRACKED, rotor_speed_reading)
 from mjcsd.parameters.quadrotor import QuadrotorParameters
 
 def flight_outcomes(group: pd.DataFrame) -> tuple[pd.Series, pd.Series, pd.Series, dict[str, Any]]:
@@ -60,11 +60,21 @@ def loe_table(runs: pd.DataFrame, keys: Sequence[str] = ("trajectory", "lambda")
                 group.loc[~diverged, "damaged_rotor_saturated_fraction"])
         row["n_errors"] = int(errors.get(values if len(values) > 1 else values[0], 0))
         row.update({"rotor": rotor, "omega_max": group["omega_max"].iloc[0],
-                    "allocation": group["allocation"].iloc[0], "duration_s": group["duration_s"].iloc[0]})
+                    "allocation": group["allocation"].iloc[0], "duration_s": group["duration_s"].iloc[0],
+                    "esc_telemetry": _telemetry(group)})
         rows.append(row)
     table = pd.DataFrame(rows)
     lead = ["trajectory", "lambda", "loe_pct", "n_runs", "n_diverged", "loc_pct", "median_ac1"]
     return table[lead + [c for c in table.columns if c not in lead]]
+
+
+def _telemetry(group: pd.DataFrame) -> bool | None:
+    """The runs' rotor-speed measurement: True through the ESC telemetry model, False exact
+    (Section III-B-2), None where the runs do not say or disagree."""
+    if "esc_telemetry" not in group:
+        return None
+    values = {bool(v) for v in group["esc_telemetry"] if v is not None and v == v}
+    return values.pop() if len(values) == 1 else None
 
 
 def hover_ac1_trend(runs: pd.DataFrame, rotor: int | None = None) -> dict[str, Any]:
@@ -133,6 +143,7 @@ def paper_comparison(table: pd.DataFrame, runs: pd.DataFrame) -> str:
     if first is not None:
         lines += ["", f"Conditions: damaged rotor {first['rotor']}, top rotor speed {first['omega_max']:g} rad/s, "
                       f"allocation {first['allocation']}, {first['duration_s']:g} s flights, "
+                      f"{rotor_speed_reading(first.get('esc_telemetry'))}, "
                       f"D = {DETREND_WINDOW}, W = {AC1_WINDOW} ({ROTOR_INDICATOR.estimator} AC1). "
                       "LOC % is over the runs that did not diverge; median AC1 over the runs that kept control."]
     columns = ["trajectory", "lambda", "loe_pct", "n_runs", "n_diverged", "loc_pct", "median_ac1",
@@ -169,4 +180,6 @@ def omega_max_comparison(study_table: pd.DataFrame) -> str:
                      + f" | {every} |")
     columns = ["trajectory", "lambda", "loe_pct", "omega_max", "n_runs", "n_diverged", "loc_pct",
                "mean_loc_time_s", "median_max_yaw_rate_rad_s"]
+    readings = {rotor_speed_reading(v) for v in study_table.get("esc_telemetry", pd.Series([None]))}
+    lines += ["", "Measurement: " + "; ".join(sorted(readings)) + "."]
     return "\n".join(lines + ["", "## All conditions", "", markdown_table(study_table, columns), ""])

@@ -45,9 +45,11 @@ class FlightConfig:
     `omega_max` [rad/s] overrides the plant's top rotor speed (None: `RotorLimits`' default);
     `allocation` the INDI control allocation (None: `INDIConfig`'s default).  `speed_reading`
     (lemniscate: "peak" or "mean" speed, see `mjcsd.trajectories`) and `climb_rate_m_s`
-    (spiral; None: the trajectory's default) shape the reference.  `esc_telemetry` False
-    measures the rotor speeds exactly instead of through the plant's DShot ESC model
-    (quantised periods with timing jitter), to see what that measurement does to AC1.
+    (spiral; None: the trajectory's default) shape the reference.  `esc_telemetry` True
+    measures the rotor speeds through the plant's DShot ESC model (quantised periods with
+    timing jitter), to see what that measurement does to AC1; the default, False, measures
+    them exactly, as the paper's simulation does (Section III-B-2 adds noise to attitude,
+    velocity and body rates only).
 
     The plant's options: `vibration` a `BladeImbalance` (the cut blade's rotating mass
     imbalance, from `fault_start_s` on; None: none), `gyro_filter` a `GyroFilter` (the
@@ -65,7 +67,7 @@ class FlightConfig:
     allocation: str | None = None
     speed_reading: str = "peak"
     climb_rate_m_s: float | None = None
-    esc_telemetry: bool = True
+    esc_telemetry: bool = False  # Section III-B-2: rotor speeds measured exactly
     vibration: BladeImbalance | None = None
     gyro_filter: GyroFilter | None = None
     physics_rate_hz: float | None = None
@@ -84,6 +86,8 @@ class FlightConfig:
                              f"{self.duration_s:g} s flight, got {self.fault_start_s!r}")
         if self.omega_max is not None and not (math.isfinite(self.omega_max) and self.omega_max > 0):
             raise ValueError(f"omega_max must be a positive number of rad/s, got {self.omega_max!r}")
+        if not isinstance(self.esc_telemetry, bool):
+            raise ValueError(f"esc_telemetry must be True or False, got {self.esc_telemetry!r}")
         if self.vibration is not None and not isinstance(self.vibration, BladeImbalance):
             raise ValueError(f"vibration must be a BladeImbalance or None, got {type(self.vibration).__name__}")
         if self.gyro_filter is not None and not isinstance(self.gyro_filter, GyroFilter):
@@ -139,17 +143,35 @@ class FlightConfig:
         }
 
 
+def rotor_speed_reading(esc_telemetry: Any) -> str:
+    """`FlightConfig.esc_telemetry` in words, for the reports (anything but a bool: not recorded)."""
+    if isinstance(esc_telemetry, str) or esc_telemetry not in (True, False):  # None, or NaN from a table
+        return "rotor-speed measurement not recorded"
+    return ("rotor speeds through the DShot ESC telemetry model (not the paper's setting)" if esc_telemetry
+            else "rotor speeds measured exactly (the paper's Section III-B-2)")
+
+
 def _flight_params(config: FlightConfig) -> dict[str, Any]:
     """A condition's JSON-ready parameters: the `FlightConfig` fields (`mjcsd.sweep.spec_params`),
     with lambda (the grid's value) in place of the LOE; the defaults of the options added later
-    are left out, so stores made before them still resume."""
-    params = spec_params(config, omit_defaults=("esc_telemetry", *_PLANT_OPTIONS))
+    are left out, so stores made before them still resume.
+
+    ``esc_telemetry`` keeps the encoding it had before its default became False: it is left
+    out when True (the old default) and written when False, and `_config_from_params` reads
+    its absence as True.  So a store's keys mean what they meant when it was made (a flight
+    with telemetry never resumes as an exact one, nor the reverse), and old stores of either
+    setting still resume.
+    """
+    params = spec_params(config, omit_defaults=_PLANT_OPTIONS)
+    if config.esc_telemetry == _TELEMETRY_WHEN_OMITTED:
+        del params["esc_telemetry"]
     params["effectiveness"] = round(config.effectiveness, 12)
     del params["loss_of_effectiveness"]
     return params
 
 
 _PLANT_OPTIONS = ("vibration", "gyro_filter", "physics_rate_hz")
+_TELEMETRY_WHEN_OMITTED = True  # what a store's parameters without "esc_telemetry" meant (the old default)
 
 
 def _config_from_params(params: Mapping[str, Any]) -> FlightConfig:
@@ -158,6 +180,7 @@ def _config_from_params(params: Mapping[str, Any]) -> FlightConfig:
     if not (0.0 < effectiveness <= 1.0):
         raise ValueError(f"effectiveness (lambda) must be in (0, 1], got {effectiveness!r}")
     fields = {name: value for name, value in params.items() if name != "effectiveness"}
+    fields.setdefault("esc_telemetry", _TELEMETRY_WHEN_OMITTED)
     return dataclasses.replace(from_spec_params(FlightConfig, fields), loss_of_effectiveness=1.0 - effectiveness)
 
 
@@ -214,4 +237,6 @@ def _video_parameters(config: FlightConfig) -> dict[str, Any]:
         parameters["alloc"] = config.allocation
     if config.trajectory == "lemniscate" and config.speed_reading != "peak":
         parameters["speed"] = config.speed_reading
+    if config.esc_telemetry:
+        parameters["esc"] = 1
     return parameters

@@ -16,7 +16,8 @@ from mjcsd.episode import DIVERGED, EpisodeRecord
 from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic
 from mjcsd.plots import quadrotor as quadrotor_plots
 from mjcsd.report import format_number
-from mjcsd.studies.quadrotor.config import AC1_WINDOW, DETREND_WINDOW, LOSS_OF_CONTROL, ROTOR_INDICATOR, TRACKED
+from mjcsd.studies.quadrotor.config import (AC1_WINDOW, DETREND_WINDOW, LOSS_OF_CONTROL, ROTOR_INDICATOR, TRACKED,
+                                            rotor_speed_reading)
 from mjcsd.studies.quadrotor.run import json_summary
 from mjcsd.systems.quadrotor import CHASE_CAMERA, ROTOR_PROPS
 from mjcsd.parameters.quadrotor import RotorLimits
@@ -67,7 +68,8 @@ def format_flight_report(summary: Mapping[str, Any]) -> str:
                  f"max {summary['max_position_error_m']:.3f} m; max |yaw rate| "
                  f"{summary['max_yaw_rate_rad_s']:.2f} rad/s")
     medians = ", ".join(f"rotor {j}: {summary.get(f'median_ac1_rotor{j}', math.nan):.3f}" for j in (1, 2, 3, 4))
-    lines.append(f"  median AC1 (D = {DETREND_WINDOW}, W = {AC1_WINDOW}): {medians}")
+    lines.append(f"  median AC1 (D = {DETREND_WINDOW}, W = {AC1_WINDOW}): {medians}; "
+                 f"{rotor_speed_reading(summary.get('esc_telemetry'))}")
     lines.append(f"  {summary['simulated_s']:.2f} s simulated in {summary['wall_time_s']:.2f} s "
                  f"({summary['real_time_factor']:.0f}x real time)")
     return "\n".join(lines)

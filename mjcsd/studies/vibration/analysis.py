@@ -10,7 +10,7 @@ import pandas as pd
 
 from mjcsd.report import finite_median, format_number, markdown_table
 from mjcsd.studies.quadrotor.analysis import flight_outcomes
-from mjcsd.studies.quadrotor.config import AC1_WINDOW, DETREND_WINDOW, ROTOR_INDICATOR
+from mjcsd.studies.quadrotor.config import AC1_WINDOW, DETREND_WINDOW, ROTOR_INDICATOR, rotor_speed_reading
 from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ, diagonal_rotor
 from mjcsd.systems.quadrotor import BladeImbalance
 from mjcsd.parameters.quadrotor import CONTROL_RATE_HZ
@@ -53,6 +53,7 @@ def vibration_table(runs: pd.DataFrame) -> pd.DataFrame:
         for name in ("rotor", "imbalance_kg_m", "imbalance_force_at_hover_n", "aliased_frequency_at_hover_hz",
                      "aliased_line_ac1_at_hover", "gyro_cutoff_hz", "physics_rate_hz", "duration_s"):
             row[name] = group[name].iloc[0]
+        row["esc_telemetry"] = group["esc_telemetry"].iloc[0] if "esc_telemetry" in group else None
         rows.append(row)
     lead = ["trajectory", "gyro_filter", "loe_pct", "imbalance_scale", "n_runs", "n_diverged", "loc_pct",
             "median_ac1_damaged"]
@@ -110,8 +111,8 @@ def vibration_report(table: pd.DataFrame) -> str:
              f"opposite).  Imbalance scale 1 = m_u r_u {BladeImbalance().imbalance:.2g} kg m (the plant's default: "
              f"20 mg at 35 mm).  Physics at {first['physics_rate_hz']:g} Hz for every flight, control and AC1 at "
              f"{CONTROL_RATE_HZ:g} Hz (D = {DETREND_WINDOW}, W = {AC1_WINDOW}, {ROTOR_INDICATOR.estimator}), "
-             f"{first['duration_s']:g} s flights.  Median AC1 is over the runs that kept control; LOC % over "
-             "those that did not diverge."), ""]
+             f"{first['duration_s']:g} s flights, {rotor_speed_reading(first.get('esc_telemetry'))}.  "
+             "Median AC1 is over the runs that kept control; LOC % over those that did not diverge."), ""]
     answers = ["## Answers", ""]
     per_condition, deltas, separations = _answers_per_condition(table)
     answers += per_condition

@@ -53,7 +53,9 @@ class VibrationCondition:
     `loss_of_effectiveness` is 1 - lambda of `damaged_rotor`, in [0, 1); `imbalance_scale`
     (>= 0) multiplies the default blade imbalance mass m_u of `BladeImbalance` on the same
     rotor (0: none); `gyro_filter` turns on the plant's `GyroFilter` with cut-off
-    `gyro_cutoff_hz` [Hz]; `esc_telemetry` False measures rotor speeds exactly.
+    `gyro_cutoff_hz` [Hz]; `esc_telemetry` True measures the rotor speeds through the
+    plant's DShot ESC telemetry model, the default False exactly (the paper's simulation
+    setting, Section III-B-2, as `FlightConfig`).
     """
 
     trajectory: str = "hover"
@@ -64,7 +66,7 @@ class VibrationCondition:
     duration_s: float = DEFAULT_DURATION_S
     gyro_cutoff_hz: float = GyroFilter().cutoff_hz
     physics_rate_hz: float = PHYSICS_RATE_HZ
-    esc_telemetry: bool = True
+    esc_telemetry: bool = False  # Section III-B-2, as FlightConfig
 
     def __post_init__(self) -> None:
         if self.trajectory not in STUDY_TRAJECTORIES:
