@@ -130,7 +130,8 @@ def test_a_diverging_flight_is_caught_as_diverged_at_the_same_time():
     """A 0.1 ms motor lag under 4 ms RK4 steps: MuJoCo's integration of the lag blows up, warns and
     resets the state; both paths must call it diverged at the same step."""
     parameters = QuadrotorParameters(motor_tau=1e-4)
-    config = FlightConfig(trajectory="hover", duration_s=1.0)
+    # Through the ESC telemetry model, as when the case was made (with exact speeds it loses control instead).
+    config = FlightConfig(trajectory="hover", duration_s=1.0, esc_telemetry=True)
     python = python_flight(config, 0, parameters)
     compiled = fly_compiled(config, 0, parameters=parameters)
     assert python.outcome == "diverged" and python.diverged

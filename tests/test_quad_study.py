@@ -238,8 +238,9 @@ def test_paper_comparison_reports_agreement_and_disagreement():
 def test_sweep_specs_cover_the_grid_and_run_function_rebuilds_the_flight():
     specs = study.loe_specs(["hover", "spiral"], [1.0, 0.2], [0, 1], base=study.FlightConfig(duration_s=0.2))
     assert len(specs) == 8
-    assert {spec.condition for spec in specs} == {"hover_lambda1", "hover_lambda0.2", "spiral_lambda1",
-                                                  "spiral_lambda0.2"}
+    # Exact rotor speeds (the default) keep the "_exact" the condition names had before the default changed.
+    assert {spec.condition for spec in specs} == {"hover_lambda1_exact", "hover_lambda0.2_exact",
+                                                  "spiral_lambda1_exact", "spiral_lambda0.2_exact"}
     result = study.run_flight_spec(specs[-1])
     assert result.summary["trajectory"] == "spiral" and result.summary["lambda"] == 0.2
     assert result.summary["seed"] == 1 and result.summary["duration_s"] == 0.2
@@ -259,7 +260,7 @@ def test_a_saturated_weak_rotor_spins_the_craft_up_until_it_loses_control():
 def test_exact_rotor_speeds_are_the_true_ones_and_esc_telemetry_is_not():
     exact = study.fly(study.FlightConfig(duration_s=0.2, esc_telemetry=False), seed=0)
     np.testing.assert_array_equal(exact.monitored, exact.log["rotor_speeds"])
-    telemetry = study.fly(study.FlightConfig(duration_s=0.2), seed=0)
+    telemetry = study.fly(study.FlightConfig(duration_s=0.2, esc_telemetry=True), seed=0)
     difference = telemetry.monitored - telemetry.log["rotor_speeds"]
     assert 0.0 < np.abs(difference).max() < 20.0  # DShot quantisation and jitter, a few rad/s
     assert study.loe_specs(["hover"], [0.5], [0], base=study.FlightConfig(esc_telemetry=False))[0].condition == \

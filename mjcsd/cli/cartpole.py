@@ -48,6 +48,15 @@ def variant_from_arguments(args) -> Variant:
                    weight_order=args.weight_order, estimator=args.estimator)
 
 
+def add_escape_argument(parser) -> None:
+    """``--continue-after-escape``: simulate an escaped pole on to the end of the episode."""
+    parser.add_argument("--continue-after-escape", action="store_true",
+                        help="keep simulating a run whose pole escaped (|theta| >= 90 deg) to the end of the "
+                             "episode, the pole swinging freely, for the MAE over the whole episode as the "
+                             "paper's escaped rows evidently have it; the escape and its time are unchanged "
+                             "(default: stop at the escape; its runs are other specs, so use another --out)")
+
+
 def add_condition_selection(parser) -> None:
     parser.add_argument("--conditions", default=None, metavar="NAMES",
                         help="comma-separated condition names to run (default: all); see --list-conditions")
@@ -73,6 +82,7 @@ def select_conditions(parser, conditions: Sequence[Condition], args) -> list[Con
 def add_experiment_arguments(parser) -> None:
     """Condition selection, the variants and the video flags (``--video-seeds K``, ``--camera``, ..)."""
     add_condition_selection(parser)
+    add_escape_argument(parser)
     add_variant_arguments(parser)
     video_flags.add_video_arguments(parser, default_on=False, cameras=CAMERAS, default_camera=CAMERAS[0])
 
@@ -92,7 +102,8 @@ def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str,
     try:
         with cli.sweep_errors(parser):
             table, _ = run_study(conditions, seeds, out=args.out, duration_s=args.duration,
-                                 variant=variant, sweep_options=cli.sweep_options(args), title=title)
+                                 variant=variant, sweep_options=cli.sweep_options(args), title=title,
+                                 continue_after_escape=args.continue_after_escape)
     except StudyError as error:
         raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
     print(markdown_table(table, conditions, title=title), end="")
@@ -103,7 +114,7 @@ def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str,
             try:
                 path = render_video(condition, seed, duration_s=args.duration, variant=variant,
                                     experiment=experiment, camera=args.camera, fps=args.fps, size=args.size,
-                                    progress=not args.quiet)
+                                    progress=not args.quiet, continue_after_escape=args.continue_after_escape)
             except render.RenderUnavailable as error:
                 print(f"no videos: {error}")
                 return table

@@ -21,10 +21,16 @@ Choices the paper leaves open, stated once here:
 - Episodes last `DEFAULT_DURATION_S` = 10 s (the paper gives no length; a flag); the NMPC acts
   every second 100 Hz step.
 - MAE in theta of a run is the mean of |theta| (true, not measured) over the run's samples, up to
-  the end or up to the escape: our episodes stop at |theta| = 90 deg, so an escaped run's MAE is
-  at most pi/2 and is not comparable with the paper's escaped rows (0.5-2.8 rad), which evidently
-  kept averaging while the pole lay fallen.  The table's MAE is the mean over the runs that did
-  not diverge.
+  the end or up to the escape (``mae_theta_rad``): by default our episodes stop at |theta| =
+  90 deg, so an escaped run's MAE is at most pi/2 and is not comparable with the paper's escaped
+  rows (0.5-2.8 rad), which evidently kept averaging while the pole lay fallen.
+  ``continue_after_escape`` (``--continue-after-escape``) simulates an escaped pole on to the end
+  of the episode (free to swing: no contacts, unlimited hinge; the NMPC keeps acting) and gives
+  ``mae_theta_episode_rad``, the mean |theta| over the whole episode, the paper's reading; the
+  escape and its time, and every number taken to the escape, are unchanged by it.  theta is the
+  hinge angle, not wrapped (a pole that goes round adds 2 pi a turn; the paper does not say);
+  ``mae_theta_episode_wrapped_rad`` wraps it to [-pi, pi).  The table's MAEs are means over the
+  runs that did not diverge (the whole-episode one NaN unless each of them reached the end).
 - Median AC1 of a run is the median over the finite part of its AC1 trace (after the warm-up of
   D - 1 + W - 1 samples); the table's median AC1 is the median of those per-run medians over the
   runs that neither escaped nor diverged (an escaped pole's AC1 reads the fall, not the

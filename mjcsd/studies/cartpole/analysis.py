@@ -55,14 +55,49 @@ def summarize(results, conditions: Sequence[Condition], estimator: str = "pearso
             "escaped_pct": 100.0 * len(escaped) / n if n else math.nan,
             "mean_escape_time_s": float(escaped["escape_time_s"].astype(float).mean()) if len(escaped) else math.nan,
             "mae_theta_rad": float(not_diverged["mae_theta_rad"].astype(float).mean()) if len(not_diverged) else math.nan,
+            "mae_theta_episode_rad": _episode_mean(not_diverged, "mae_theta_episode_rad"),
             "median_ac1": float(np.median(ac1)) if len(ac1) else math.nan,
             "experiment": condition.experiment,
             "noise": condition.noise,
             "diverged_pct": 100.0 * float((outcome == DIVERGED).sum()) / n if n else math.nan,
             "chattering_pct": _chattering_pct(stable),
             "ac1_estimator": estimator,
+            "continue_after_escape": _continued(runs),
+            "mae_theta_episode_wrapped_rad": _episode_mean(not_diverged, "mae_theta_episode_wrapped_rad"),
+            "diverged_after_escape_pct": (100.0 * float(_column(runs, "diverged_after_escape_s").notna().sum()) / n
+                                          if n else math.nan),
         })
     return pd.DataFrame(rows, columns=list(TABLE_COLUMNS + EXTRA_COLUMNS))
+
+
+def _column(runs, name: str):
+    """`runs[name]` as floats (NaN where a run has none; all NaN for a store made before the column)."""
+    import pandas as pd
+
+    if name not in runs.columns:
+        return pd.Series(math.nan, index=runs.index, dtype=float)
+    return pd.to_numeric(runs[name], errors="coerce")
+
+
+def _episode_mean(not_diverged, name: str) -> float:
+    """The mean of a whole-episode MAE (`run_metrics`) over the runs that did not diverge, NaN
+    unless every one of them reached the end of its episode (an average over the runs that did
+    would leave out the escaped ones).  A stable run's whole-episode MAE is its MAE: filled in
+    from ``mae_theta_rad`` for runs stored before the column existed."""
+    if not len(not_diverged):
+        return math.nan
+    values = _column(not_diverged, name)
+    stable = (not_diverged["outcome"] == STABLE).to_numpy()
+    if name == "mae_theta_episode_rad":
+        values = values.where(values.notna() | ~stable, _column(not_diverged, "mae_theta_rad"))
+    return float(values.mean()) if values.notna().all() else math.nan
+
+
+def _continued(runs) -> bool:
+    """Did the condition's runs go on after an escape (spec parameter ``continue_after_escape``)?"""
+    if "continue_after_escape" not in runs.columns or not len(runs):
+        return False
+    return bool((runs["continue_after_escape"] == True).all())  # noqa: E712 - NaN where absent
 
 
 def _chattering_pct(stable) -> float:
@@ -87,10 +122,13 @@ def _fmt(value, style: str) -> str:
 def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Table I",
                    notes: Sequence[str] = ()) -> str:
     """The table as Markdown, each of our numbers beside the paper's ("not reported" where it has none)."""
+    import pandas as pd
+
     by_name = {c.name: c for c in conditions}
     header = ("| condition | M (kg) | d | tau (ms) | runs | escaped % (ours / paper) | mean escape time s "
-              "(ours / paper) | MAE theta rad (ours / paper) | median AC1 (ours / paper) |")
-    lines = [f"## {title}", "", header, "|" + "---|" * 9]
+              "(ours / paper) | MAE theta rad to the escape (ours / paper) | MAE theta rad over the episode "
+              "(ours / paper) | median AC1 (ours / paper) |")
+    lines = [f"## {title}", "", header, "|" + "---|" * 10]
     for _, row in table.iterrows():
         paper = by_name[row["condition"]].paper_row() if row["condition"] in by_name else None
 
@@ -105,15 +143,36 @@ def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Tabl
             f" | {row['n_runs']} | {pair(row['escaped_pct'], paper and paper.escaped_pct, 'pct')}"
             f" | {pair(row['mean_escape_time_s'], paper and paper.mean_escape_time_s, 'f2')}"
             f" | {pair(row['mae_theta_rad'], paper and paper.mae_theta_rad, 'e')}"
+            f" | {pair(row.get('mae_theta_episode_rad', math.nan), paper and paper.mae_theta_rad, 'e')}"
             f" | {pair(row['median_ac1'], paper and paper.median_ac1, 'f2')} |")
     lines.append("")
     estimator = table["ac1_estimator"].iloc[0] if len(table) else "pearson"
+    continued = "continue_after_escape" in table and bool(len(table)) and bool(
+        table["continue_after_escape"].astype(bool).all())
     lines += [
         f"AC1 of u_act with D = {CARTPOLE_INDICATOR.detrend_window}, W = {CARTPOLE_INDICATOR.window} "
         f"({estimator} estimator); median over the runs that did not escape.  MAE in theta is the mean "
-        "|theta| up to the end of the run or the escape (our runs stop at |theta| = 90 deg, so escaped "
-        "rows are not comparable with the paper's, which averaged over the fallen pole too).",
+        "|theta| of the runs that did not diverge, \"to the escape\" over each run up to its end or its "
+        "escape (|theta| = 90 deg), \"over the episode\" over the whole episode, the fallen pole included, "
+        "as the paper's escaped rows evidently were (the paper's one MAE column is shown beside both).  "
+        + ("Runs went on after an escape to the end of the episode (--continue-after-escape); the pole swings "
+           "freely (no contacts, unlimited hinge) and theta is not wrapped, so a pole that goes round adds 2 pi "
+           "a turn." if continued else
+           "Runs stopped at the escape, so \"over the episode\" is shown only for rows without escapes "
+           "(run with --continue-after-escape for the rest)."),
     ]
+    if continued:
+        wrapped = [f"{r['condition']} {_fmt(r.get('mae_theta_episode_wrapped_rad', math.nan), style='e')}"
+                   for _, r in table.iterrows() if r["escaped_pct"] > 0]
+        if wrapped:
+            lines.append("MAE over the episode with theta wrapped to [-pi, pi) (the angle from upright, at most pi): "
+                         + ", ".join(wrapped) + ".")
+        after = table[table.get("diverged_after_escape_pct", pd.Series(0.0, index=table.index)) > 0]
+        if len(after):
+            lines.append("Runs whose numerics failed after the escape (outcome stays escaped; no whole-episode "
+                         "MAE, so the row shows none): " + ", ".join(
+                             f"{r['condition']} {r['diverged_after_escape_pct']:.0f} %" for _, r in after.iterrows())
+                         + ".")
     if (~table["noise"].astype(bool)).any():
         lines.append("Noise-free rows: once such a run has settled, u_act is at round-off level and its AC1 "
                      "says nothing about resilience; they show whether the pole is held at all.")

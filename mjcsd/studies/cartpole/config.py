@@ -46,8 +46,9 @@ DEFAULT_DURATION_S = 10.0  # [s] the paper gives no length; 10 s is a stated cho
 TRACED_SEEDS = 3  # runs per condition whose time series are kept for the figures
 
 TABLE_COLUMNS = ("condition", "M", "d", "actuator_tau", "n_runs", "escaped_pct",
-                 "mean_escape_time_s", "mae_theta_rad", "median_ac1")
-EXTRA_COLUMNS = ("experiment", "noise", "diverged_pct", "chattering_pct", "ac1_estimator")
+                 "mean_escape_time_s", "mae_theta_rad", "mae_theta_episode_rad", "median_ac1")
+EXTRA_COLUMNS = ("experiment", "noise", "diverged_pct", "chattering_pct", "ac1_estimator",
+                 "continue_after_escape", "mae_theta_episode_wrapped_rad", "diverged_after_escape_pct")
 # A run "chatters" when, over its last CHATTER_WINDOW_S before the end or the escape, the NMPC's
 # 50 Hz command sequence has a lag-1 autocorrelation below CHATTER_AC1: the command flips sign
 # every sample, a limit cycle at the controller's Nyquist frequency (25 Hz).  Our criterion; the
@@ -214,9 +215,14 @@ _VARIANT_FIELDS = ("initial_guess", "measurement_delay", "weight_order")
 
 
 def study_specs(conditions: Sequence[Condition], seeds: Sequence[int], *, duration_s: float,
-                variant: Variant, traced_seeds: int = TRACED_SEEDS) -> list:
-    """The sweep's run specs: every noisy condition x seed; a noise-free condition runs once."""
+                variant: Variant, traced_seeds: int = TRACED_SEEDS, continue_after_escape: bool = False) -> list:
+    """The sweep's run specs: every noisy condition x seed; a noise-free condition runs once.
 
+    `continue_after_escape` True keeps simulating an escaped pole to the end of the episode
+    (`mjcsd.studies.cartpole.run.run_cartpole_episode`); the parameter is written only when
+    True, so the specs (and the stores) of the default stop are those of before it existed.
+    """
+    _check_flag("continue_after_escape", continue_after_escape)
     specs = []
     for condition in conditions:
         for index, seed in enumerate(seeds if condition.noise else list(seeds)[:1]):
@@ -226,8 +232,17 @@ def study_specs(conditions: Sequence[Condition], seeds: Sequence[int], *, durati
             # The variant's simulation choices, not the whole `Variant`: its estimator changes no
             # run, and the specs (so the stores) stay as they were before the shared codec.
             params.update(variant.simulation(), duration_s=float(duration_s), trace=index < traced_seeds)
+            if continue_after_escape:
+                params["continue_after_escape"] = True
             specs.append(RunSpec(condition.name, params, int(seed)))
     return specs
+
+
+def _check_flag(name: str, value: Any) -> bool:
+    """`value` if it is True or False; else a one-line ValueError naming `name`."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return value
 
 
 # Ranges of the cart-pole flags.  A delay buffer holds one state per delayed sample, and a delay

@@ -32,16 +32,20 @@ from mjcsd.systems.cartpole import CAMERAS, STABLE, build_model
 @dataclasses.dataclass(frozen=True)
 class CartPoleStudy:
     """A cart-pole study in the study protocol's shape (`mjcsd.studies.protocol.Study`): the
-    `conditions` x `seeds` of `duration_s` s episodes under `variant`, reported under `title`."""
+    `conditions` x `seeds` of `duration_s` s episodes under `variant`, reported under `title`;
+    `continue_after_escape` True simulates an escaped pole on to the end of the episode (for the
+    whole-episode MAE, `run_cartpole_episode`)."""
 
     conditions: Sequence[Condition]
     seeds: Sequence[int]
     duration_s: float = DEFAULT_DURATION_S
     variant: Variant = Variant()
     title: str = "Table I"
+    continue_after_escape: bool = False
 
     def specs(self) -> list:
-        return study_specs(self.conditions, self.seeds, duration_s=self.duration_s, variant=self.variant)
+        return study_specs(self.conditions, self.seeds, duration_s=self.duration_s, variant=self.variant,
+                           continue_after_escape=self.continue_after_escape)
 
     def run_function(self):
         return run_spec
@@ -52,14 +56,20 @@ class CartPoleStudy:
     def report(self, table, runs) -> str:
         return markdown_table(table, self.conditions, title=self.title,
                               notes=[f"Variant: {self.variant.label}; {len(self.seeds)} seeds; "
-                                     f"{self.duration_s:g} s episodes."])
+                                     f"{self.duration_s:g} s episodes; "
+                                     + ("escaped runs simulated to the end of the episode."
+                                        if self.continue_after_escape else "runs stop at the escape.")])
 
 
 def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Path,
               duration_s: float = DEFAULT_DURATION_S, variant: Variant = Variant(),
               sweep_options: Mapping[str, Any] | None = None, title: str = "Table I",
-              figures: bool = True, store: Path | None = None):
+              figures: bool = True, store: Path | None = None, continue_after_escape: bool = False):
     """Run the conditions (resumable store, by default ``out/runs``), write the table and figures.
+
+    `continue_after_escape` (`CartPoleStudy`) changes the runs' specs, so a store of runs
+    stopped at their escape does not resume with it: the sweep refuses the same condition and
+    seed with other parameters (use another ``out``).
 
     Writes ``out/table.csv``, ``out/table.md``, ``out/runs.csv`` (one row per run, no time
     series) and, with `figures`, ``out/state_evolution.png`` and ``out/ac1.png``.
@@ -69,7 +79,8 @@ def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Pat
     from mjcsd.io import write_csv_atomic, write_figure_atomic, write_text_atomic
 
     out = Path(out)
-    study = CartPoleStudy(conditions, seeds, duration_s=duration_s, variant=variant, title=title)
+    study = CartPoleStudy(conditions, seeds, duration_s=duration_s, variant=variant, title=title,
+                          continue_after_escape=continue_after_escape)
     results = sweep.run_sweep(run_spec, study.specs(), out / "runs" if store is None else Path(store),
                               **dict(sweep_options or {}))
     if "error" in results.columns and results["error"].notna().any():
@@ -97,12 +108,15 @@ def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Pat
 
 
 def render_video(condition: Condition, seed: int, *, duration_s: float, variant: Variant, experiment: str,
-                 camera: str = CAMERAS[0], **options) -> Path:
+                 camera: str = CAMERAS[0], continue_after_escape: bool = False, **options) -> Path:
     """Re-run one episode (a seed fixes it) and write its MP4 under ``renders/`` with the AC1 panel."""
     from mjcsd import render
 
-    record, _ = run_cartpole_episode(condition, seed, duration_s=duration_s, variant=variant)
+    record, _ = run_cartpole_episode(condition, seed, duration_s=duration_s, variant=variant,
+                                     continue_after_escape=continue_after_escape)
     parameters = {} if variant.label == "paper" else {"variant": variant.label}
+    if continue_after_escape:
+        parameters["continued"] = 1
     target = render.video_path(f"{experiment}_{condition.name}", parameters, seed)
     model = build_model(condition.parameters())
     return render.render_episode(record, model, target, camera=camera, fault=condition.name,
@@ -110,7 +124,8 @@ def render_video(condition: Condition, seed: int, *, duration_s: float, variant:
 
 
 def run_variants(variant_labels: Sequence[str], seeds: Sequence[int], *, out: Path,
-                 duration_s: float = DEFAULT_DURATION_S, sweep_options: Mapping[str, Any] | None = None):
+                 duration_s: float = DEFAULT_DURATION_S, sweep_options: Mapping[str, Any] | None = None,
+                 continue_after_escape: bool = False):
     """Table I under each variant (``out/<label>/``), then ``out/variants.md``/``.csv`` and ``out/tables.csv``.
 
     Estimator-only variants reuse the runs of the variant with the same simulation choices
@@ -130,7 +145,7 @@ def run_variants(variant_labels: Sequence[str], seeds: Sequence[int], *, out: Pa
         store = store_of.setdefault(simulation_key, out / label / "runs")
         table, _ = run_study(conditions, seeds, out=out / label, duration_s=duration_s, variant=variant,
                              sweep_options=sweep_options, title=f"Table I, variant {label}",
-                             store=store)
+                             store=store, continue_after_escape=continue_after_escape)
         tables.append(table.assign(variant=label))
         verdicts[label] = conclusions(table)
     combined = pd.concat(tables, ignore_index=True)
