@@ -7,6 +7,12 @@ OUT/runs/, so an interrupted study resumes where it stopped.  ``--video-seeds K`
 first K seeds of each condition to renders/ (replayed, with the live AC1 panel).
 
     python experiments/cartpole_destabilize.py --seeds 100 --jobs 2 --out results/cartpole_destabilize
+    python experiments/cartpole_destabilize.py --continue-after-escape --out results/cartpole_destabilize_continued
+
+``--continue-after-escape`` simulates an escaped pole on to the end of the episode, for the MAE
+over the whole episode (Table I's, whose escaped rows averaged over the fallen pole too); the
+escapes and every number taken to the escape are unchanged.  Its runs are other specs than the
+default's, so it needs its own OUT (the store refuses to mix them).
 """
 
 from __future__ import annotations

@@ -9,6 +9,12 @@ and 4); the runs are kept in OUT/runs/, so an interrupted study resumes where it
 live AC1 panel).
 
     python experiments/cartpole_mass.py --seeds 100 --jobs 2 --out results/cartpole_mass
+    python experiments/cartpole_mass.py --continue-after-escape --out results/cartpole_mass_continued
+
+``--continue-after-escape`` simulates an escaped pole on to the end of the episode, for the MAE
+over the whole episode (Table I's, whose escaped rows averaged over the fallen pole too); the
+escapes and every number taken to the escape are unchanged.  Its runs are other specs than the
+default's, so it needs its own OUT (the store refuses to mix them).
 """
 
 from __future__ import annotations

@@ -275,3 +275,51 @@ def test_a_table_from_runs_stored_before_the_column_fills_it_for_stable_runs():
     table = summarize(runs, conditions)
     assert table["mae_theta_episode_rad"].item() == table["mae_theta_rad"].item()
     assert table["diverged_after_escape_pct"].item() == 0.0
+
+
+def _script(name):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_script_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("name, selection", [("cartpole_destabilize", "d=3"), ("cartpole_mass", "M=0.1-no-actuator")])
+def test_the_scripts_continue_on_request_and_refuse_to_mix_it_into_a_store(tmp_path, capsys, name, selection):
+    import pandas as pd
+
+    script = _script(name)
+    common = ["--seeds", "1", "--duration", "1.5", "--jobs", "1", "--backend", "serial", "--quiet",
+              "--conditions", selection]
+    script.main([*common, "--continue-after-escape", "--out", str(tmp_path / "continued")])
+    table = pd.read_csv(tmp_path / "continued" / "table.csv")
+    assert table["continue_after_escape"].item() and table["escaped_pct"].item() == 100.0
+    assert table["mae_theta_episode_rad"].item() > table["mae_theta_rad"].item()
+    runs = pd.read_csv(tmp_path / "continued" / "runs.csv")
+    assert runs["simulated_s"].item() == pytest.approx(1.5)
+    assert "over the episode" in (tmp_path / "continued" / "table.md").read_text()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stopped:  # the same out without the flag: other specs, refused
+        script.main([*common, "--out", str(tmp_path / "continued")])
+    assert stopped.value.code != 0
+    assert "a different experiment" in capsys.readouterr().err
+
+
+def test_the_variants_script_takes_the_flag(tmp_path):
+    import pandas as pd
+
+    _script("cartpole_variants").main(["--variants", "paper", "--seeds", "1", "--duration", "0.3", "--jobs", "1",
+                                       "--backend", "serial", "--quiet", "--continue-after-escape",
+                                       "--out", str(tmp_path)])
+    tables = pd.read_csv(tmp_path / "tables.csv")
+    assert tables["continue_after_escape"].all() and "mae_theta_episode_rad" in tables
+
+
+def test_the_flag_takes_no_value(capsys):
+    with pytest.raises(SystemExit) as stopped:
+        _script("cartpole_destabilize").main(["--continue-after-escape=yes"])
+    assert stopped.value.code == 2 and "ignored explicit argument" in capsys.readouterr().err
