@@ -143,20 +143,26 @@ class Variant:
     initial_guess, weight_order: `NMPCConfig`'s ("shifted" | "robust", "paper" | "swapped").
     measurement_delay: the controller sees the measurement taken this many 100 Hz samples ago.
     estimator: the AC1 convention, "pearson" | "acf" (`mjcsd.indicators`).
+    transcription: `NMPCConfig.transcription`, "single_shooting" | "multiple_shooting" (the paper
+        does not say); added after the others, so it enters a run's parameters only when it is
+        not the default (stores made before it still resume).
     """
 
     initial_guess: str = "shifted"
     measurement_delay: int = 0
     weight_order: str = "paper"
     estimator: str = "pearson"
+    transcription: str = "single_shooting"
 
     def __post_init__(self) -> None:
-        from mjcsd.control.nmpc import INITIAL_GUESSES, WEIGHT_ORDERS
+        from mjcsd.control.nmpc import INITIAL_GUESSES, TRANSCRIPTIONS, WEIGHT_ORDERS
 
         if self.initial_guess not in INITIAL_GUESSES:
             raise ValueError(f"initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}")
         if self.weight_order not in WEIGHT_ORDERS:
             raise ValueError(f"weight_order must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}")
+        if self.transcription not in TRANSCRIPTIONS:
+            raise ValueError(f"transcription must be one of {TRANSCRIPTIONS}, got {self.transcription!r}")
         if self.estimator not in indicators.ESTIMATORS:
             raise ValueError(f"estimator must be one of {indicators.ESTIMATORS}, got {self.estimator!r}")
         if isinstance(self.measurement_delay, bool) or int(self.measurement_delay) != self.measurement_delay \
@@ -165,8 +171,11 @@ class Variant:
 
     def simulation(self) -> dict[str, Any]:
         """The choices that change the simulation (the estimator only changes the statistics)."""
-        return {"initial_guess": self.initial_guess, "measurement_delay": int(self.measurement_delay),
-                "weight_order": self.weight_order}
+        choices = {"initial_guess": self.initial_guess, "measurement_delay": int(self.measurement_delay),
+                   "weight_order": self.weight_order}
+        if self.transcription != "single_shooting":  # absent at its default: old stores resume
+            choices["transcription"] = self.transcription
+        return choices
 
     @property
     def label(self) -> str:
@@ -210,7 +219,7 @@ def table_i_conditions() -> list[Condition]:
 # The `Condition` fields a spec's params hold (its name is the spec's condition) and the
 # `Variant` fields that change the simulation (the estimator only changes the statistics).
 _CONDITION_FIELDS = ("experiment", "cart_mass", "destabilizing_amplifier", "actuator", "initial_state", "noise")
-_VARIANT_FIELDS = ("initial_guess", "measurement_delay", "weight_order")
+_VARIANT_FIELDS = ("initial_guess", "measurement_delay", "weight_order", "transcription")
 
 
 def study_specs(conditions: Sequence[Condition], seeds: Sequence[int], *, duration_s: float,

@@ -60,7 +60,8 @@ def run_cartpole_episode(condition: Condition, seed: int, *, duration_s: float =
     plant = CartPolePlant(parameters, CartPoleSensing() if condition.noise else None,
                           measurement_delay=variant.measurement_delay, initial_state=condition.initial_state)
     controller = _SolveLog(CartPoleNMPC(parameters, NMPCConfig(initial_guess=variant.initial_guess,
-                                                               weight_order=variant.weight_order)))
+                                                               weight_order=variant.weight_order,
+                                                               transcription=variant.transcription)))
     metadata = {"condition": condition.name, **variant.simulation()}
     record = run_episode(plant, controller, CartPoleTask(), duration_s=duration_s, seed=seed,
                          indicator=CARTPOLE_INDICATOR, hold_steps=CONTROL_HOLD_STEPS, metadata=metadata)
@@ -136,7 +137,7 @@ def run_spec(spec) -> dict[str, Any]:
     """
     params = dict(spec.params)
     condition = from_spec_params(Condition, {"name": spec.condition, **{f: params[f] for f in _CONDITION_FIELDS}})
-    variant = from_spec_params(Variant, {f: params[f] for f in _VARIANT_FIELDS})
+    variant = from_spec_params(Variant, {f: params[f] for f in _VARIANT_FIELDS if f in params})
     record, solves = run_cartpole_episode(condition, int(spec.seed), duration_s=float(params["duration_s"]),
                                           variant=variant)
     return run_metrics(record, solves, trace=bool(params.get("trace", False)))
