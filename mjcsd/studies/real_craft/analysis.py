@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from mjcsd.report import finite_median, format_number, markdown_table
+from mjcsd.report.stats import wilson_interval  # re-exported: it lived here before
 from mjcsd.studies.quadrotor.analysis import flight_outcomes
 from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL, TRACKED
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
@@ -39,18 +40,6 @@ from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ
 CONDITION_KEYS = ("task", "chain", "loe_pct", "damage")
 SIGNIFICANCE = 0.05
 RATES = (INDICATOR_250HZ[0], INDICATOR_500HZ[0])
-
-
-def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval (95 % by default) of a binomial proportion, in percent; NaNs for 0 trials."""
-    if trials < 0 or not 0 <= successes <= trials:
-        raise ValueError(f"need 0 <= successes <= trials, got {successes} of {trials}")
-    if trials == 0:
-        return math.nan, math.nan
-    p = successes / trials
-    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
-    return 100.0 * max(0.0, centre - half), 100.0 * min(1.0, centre + half)
 
 
 def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
