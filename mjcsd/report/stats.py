@@ -14,17 +14,18 @@ it (it alone doubles a script's start-up time).
   against a reference's), reported beside that rule because the reference's own percentage is a
   sample too.
 - `spearman_increasing`: Spearman's rank correlation of y with x and its one-sided p-value for
-  an increasing trend, the rule for the paper's "AC1 rises with ..." claims.
+  an increasing trend (exact for few pairs), the rule for the paper's "AC1 rises with ..." claims.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["Z_95", "fisher_exact_p", "percent_in_wilson_interval", "spearman_increasing", "wilson_interval"]
+__all__ = ["EXACT_SPEARMAN_BELOW", "Z_95", "fisher_exact_p", "percent_in_wilson_interval", "spearman_increasing", "wilson_interval"]
 
 Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile: a two-sided 95 % interval
 
@@ -88,12 +89,19 @@ def fisher_exact_p(successes: int, trials: int, reference_successes: int, refere
     return float(stats.fisher_exact(table, alternative="two-sided").pvalue)
 
 
-def spearman_increasing(x: Sequence[float], y: Sequence[float]) -> dict[str, Any]:
-    """Spearman's rho of `y` against `x` and its one-sided p-value for rho > 0 (scipy.stats.spearmanr,
-    ``alternative="greater"``), over the pairs where both are finite.
+EXACT_SPEARMAN_BELOW = 9  # fewer pairs: the p-value is exact, over all n! pairings
 
-    Returns ``{"rho", "p_value", "n"}``; rho and p are NaN with fewer than 3 pairs or when x or y
-    is constant over them (no rank order to test).
+
+def spearman_increasing(x: Sequence[float], y: Sequence[float]) -> dict[str, Any]:
+    """Spearman's rho of `y` against `x` and its one-sided p-value for rho > 0, over the pairs where
+    both are finite.
+
+    Below `EXACT_SPEARMAN_BELOW` pairs the p-value is exact: the share of all n! pairings of the
+    values whose rho is at least the observed one (ties take average ranks), since the t
+    approximation scipy uses gives p = 0 for a perfect rank order of any length (three points
+    in order have p = 1/6, not 0).  From there on it is `scipy.stats.spearmanr`'s
+    (``alternative="greater"``).  Returns ``{"rho", "p_value", "n"}``; rho and p are NaN with
+    fewer than 3 pairs or when x or y is constant over them (no rank order to test).
     """
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -106,5 +114,18 @@ def spearman_increasing(x: Sequence[float], y: Sequence[float]) -> dict[str, Any
         return {"rho": math.nan, "p_value": math.nan, "n": n}
     from scipy import stats
 
-    result = stats.spearmanr(x, y, alternative="greater")
-    return {"rho": float(result.statistic), "p_value": float(result.pvalue), "n": n}
+    if n >= EXACT_SPEARMAN_BELOW:
+        result = stats.spearmanr(x, y, alternative="greater")
+        return {"rho": float(result.statistic), "p_value": float(result.pvalue), "n": n}
+    rank_x, rank_y = stats.rankdata(x), stats.rankdata(y)
+    rho = _pearson(rank_x, rank_y[None, :])[0]
+    pairings = rank_y[np.array(list(itertools.permutations(range(n))))]
+    p_value = float(np.mean(_pearson(rank_x, pairings) >= rho - 1e-12))
+    return {"rho": float(rho), "p_value": p_value, "n": n}
+
+
+def _pearson(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Pearson's r of the vector `a` with each row of `rows`."""
+    a = a - a.mean()
+    rows = rows - rows.mean(axis=1, keepdims=True)
+    return rows @ a / np.sqrt((rows * rows).sum(axis=1) * (a @ a))

@@ -284,6 +284,9 @@ class CartPoleCombinationStudy:
         own = self.runs_of(runs)
         return CombinationResult(self.combination, self.cartpole_study().table(own), own)
 
+    def _result_from_own(self, own, table=None) -> CombinationResult:
+        return CombinationResult(self.combination, self.cartpole_study().table(own), own)
+
 
 # ---------------------------------------------------------------------------------------------
 # Quadrotor
@@ -373,10 +376,12 @@ class QuadrotorCombinationStudy:
         return paper_comparison(table, self.runs_of(runs))
 
     def result(self, runs) -> CombinationResult:
+        return self._result_from_own(self.runs_of(runs))
+
+    def _result_from_own(self, own, table=None) -> CombinationResult:
         from mjcsd.studies.quadrotor.analysis import loe_table
 
-        own = self.runs_of(runs)
-        return CombinationResult(self.combination, loe_table(own), own)
+        return CombinationResult(self.combination, loe_table(own) if table is None else table, own)
 
 
 def _runs_of(runs, specs: Sequence[RunSpec], *, strip: int, what: str):
@@ -398,6 +403,23 @@ def _runs_of(runs, specs: Sequence[RunSpec], *, strip: int, what: str):
 
 # ---------------------------------------------------------------------------------------------
 # The factorials
+
+
+def _results(studies: Sequence[Any], runs, *, table_shared: bool) -> dict[str, CombinationResult]:
+    """Each study's `CombinationResult`; studies with the same specs pick their runs out once, and
+    (`table_shared`: the statistic does not enter the table) share one table."""
+    own_of: dict[tuple[str, ...], Any] = {}
+    table_of: dict[tuple[str, ...], Any] = {}
+    out = {}
+    for study in studies:
+        keys = tuple(spec.key for spec in study.specs())
+        if keys not in own_of:
+            own_of[keys] = study.runs_of(runs)
+        result = study._result_from_own(own_of[keys], table_of.get(keys) if table_shared else None)
+        if table_shared:
+            table_of.setdefault(keys, result.table)
+        out[study.combination.label] = result
+    return out
 
 
 def _unique_specs(studies: Iterable[Any]) -> list[RunSpec]:
@@ -439,7 +461,7 @@ class CartPoleFactorial:
 
     def results(self, runs) -> dict[str, CombinationResult]:
         """Each combination's `CombinationResult` from a sweep's runs (which may hold other runs too)."""
-        return {study.combination.label: study.result(runs) for study in self.studies()}
+        return _results(self.studies(), runs, table_shared=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -467,7 +489,9 @@ class QuadrotorFactorial:
         return _unique_specs(self.studies())
 
     def results(self, runs) -> dict[str, CombinationResult]:
-        return {study.combination.label: study.result(runs) for study in self.studies()}
+        """Each combination's `CombinationResult`; the AC1 signal does not enter `loe_table`, so the
+        combinations that differ only in it share one table."""
+        return _results(self.studies(), runs, table_shared=True)
 
 
 def run_factorial_spec(spec: RunSpec):

@@ -1,0 +1,312 @@
+"""The conclusions factorial (mjcsd.studies.paper.factorial): its combinations, their specs (unique
+names, shared runs once, the existing studies' parameters), the runs mapped back to each
+combination's table, and its refusals."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mjcsd import sweep
+from mjcsd.parameters.quadrotor import QuadrotorParameters, RotorLimits
+from mjcsd.studies.cartpole.config import Variant, study_specs, table_i_conditions
+from mjcsd.studies.paper import factorial as f
+from mjcsd.studies.quadrotor.config import EFFECTIVENESS_GRID, _config_from_params, loe_specs
+from mjcsd.trajectories import make_trajectory, peak_thrust_to_weight
+
+SEEDS = 2
+
+
+@pytest.fixture(scope="module")
+def paper_factorial():
+    return f.PaperFactorial(f.CartPoleFactorial(seeds=SEEDS), f.QuadrotorFactorial(seeds=SEEDS))
+
+
+def _one_line_value_error(call, *args, **kwargs) -> str:
+    with pytest.raises(ValueError) as error:
+        call(*args, **kwargs)
+    message = str(error.value)
+    assert message and "\n" not in message
+    return message
+
+
+# --- the combinations --------------------------------------------------------------------------
+
+
+def test_the_factorial_walks_every_combination_of_the_levels(paper_factorial):
+    cart = paper_factorial.cartpole.combinations()
+    quad = paper_factorial.quadrotor.combinations()
+    assert len(cart) == math.prod(len(v) for v in f.CARTPOLE_FACTORS.values()) == 32
+    assert len(quad) == math.prod(len(v) for v in f.QUADROTOR_FACTORS.values()) == 120
+    assert len({c.label for c in cart}) == len(cart) and len({c.label for c in quad}) == len(quad)
+    expected = set(itertools.product(*f.CARTPOLE_FACTORS.values()))
+    assert {tuple(getattr(c, name) for name in f.CARTPOLE_FACTORS) for c in cart} == expected
+
+
+def test_the_default_combinations_are_the_testbeds_readings():
+    assert f.CartPoleCombination().variant() == Variant()
+    assert f.CartPoleCombination().label == "guess=shifted,delay=0,weights=paper,shooting=single,ac1=pearson"
+    flight = f.QuadrotorCombination().flight("hover")
+    assert flight.rotor_limits() == RotorLimits() and flight.indi_config().allocation == "yaw-last"
+    assert flight.esc_telemetry is False  # Section III-B-2 measures rotor speeds exactly
+
+
+def test_the_rotor_speed_levels_fall_one_in_each_interval_between_the_capacity_bounds():
+    """Each level saturates a different set of tasks: between consecutive top speeds at which a
+    task's peak thrust demand meets the yaw-balanced capacity (found here by bisection on
+    `RotorLimits.thrust_capacity`, not from the module's numbers) lies exactly one level, and one
+    lies above them all."""
+    def bound(demand, effectiveness):
+        low, high = 1000.0, 4000.0
+        for _ in range(60):
+            middle = 0.5 * (low + high)
+            if RotorLimits(omega_max=middle).thrust_capacity(effectiveness) >= demand:
+                high = middle
+            else:
+                low = middle
+        return high
+
+    cases = [("hover", {}, 0.1), ("lemniscate", {"speed_reading": "peak"}, 0.2),
+             ("lemniscate", {"speed_reading": "peak"}, 0.1), ("spiral", {}, 0.1),
+             ("lemniscate", {"speed_reading": "mean"}, 0.2)]
+    bounds = sorted(bound(peak_thrust_to_weight(make_trajectory(name, **options), 20.0), lam)
+                    for name, options, lam in cases)
+    merged = [bounds[0]] + [b for a, b in zip(bounds, bounds[1:]) if b - a > 10.0]  # spiral = lemniscate at 90 %
+    edges = [0.0] + merged + [math.inf]
+    counts = [sum(low < level < high for level in f.OMEGA_MAX_LEVELS) for low, high in zip(edges, edges[1:])]
+    assert counts == [1] * len(counts), (bounds, counts)
+    assert QuadrotorParameters().hover_rotor_speed() < min(f.OMEGA_MAX_LEVELS)
+
+
+# --- specs ---------------------------------------------------------------------------------------
+
+
+def test_condition_names_are_unique_across_combinations(paper_factorial):
+    specs = paper_factorial.specs()
+    assert len({spec.key for spec in specs}) == len(specs)
+    named: dict[tuple[str, int], str] = {}
+    for study in paper_factorial.cartpole.studies() + paper_factorial.quadrotor.studies():
+        for spec in study.specs():
+            assert named.setdefault((spec.condition, spec.seed), spec.key) == spec.key
+    assert {spec.key for spec in specs} == set(named.values())
+
+
+def test_shared_runs_are_run_once(paper_factorial):
+    simulated = math.prod(len(v) for k, v in f.CARTPOLE_FACTORS.items() if k != "estimator")
+    conditions = table_i_conditions()
+    per_combination = sum(SEEDS if c.noise else 1 for c in conditions)
+    assert len(paper_factorial.cartpole.specs()) == simulated * per_combination
+    flights = len(f.OMEGA_MAX_LEVELS) * len(f.QUADROTOR_FACTORS["allocation"]) * len(f.ROTOR_SPEED_MEASUREMENTS)
+    per_flight_levels = (2 + 2) * len(EFFECTIVENESS_GRID) * SEEDS  # hover, spiral once; lemniscate per reading
+    assert len(paper_factorial.quadrotor.specs()) == flights * per_flight_levels
+    assert paper_factorial.estimated_runs() == {"cartpole": simulated * per_combination,
+                                                "quadrotor": flights * per_flight_levels}
+
+
+def test_combinations_that_differ_only_in_a_statistic_have_the_same_specs():
+    pearson = f.CartPoleCombinationStudy(f.CartPoleCombination(estimator="pearson"), SEEDS)
+    acf = f.CartPoleCombinationStudy(f.CartPoleCombination(estimator="acf"), SEEDS)
+    assert pearson.specs() == acf.specs()
+    studies = [f.QuadrotorCombinationStudy(f.QuadrotorCombination(ac1_signal=s), SEEDS) for s in f.AC1_SIGNALS]
+    assert studies[0].specs() == studies[1].specs() == studies[2].specs()
+
+
+def test_the_speed_reading_shares_the_hover_and_spiral_flights_only():
+    peak = f.QuadrotorCombinationStudy(f.QuadrotorCombination(speed_reading="peak"), SEEDS).specs()
+    mean = f.QuadrotorCombinationStudy(f.QuadrotorCombination(speed_reading="mean"), SEEDS).specs()
+    for a, b in zip(peak, mean):
+        same = a.params["flight"]["trajectory"] != "lemniscate"
+        assert (a == b) is same
+        assert (a.condition == b.condition) is same
+
+
+def test_cartpole_specs_are_the_cartpole_studys_renamed():
+    combination = f.CartPoleCombination(initial_guess="robust", measurement_delay=1, transcription="multiple_shooting")
+    study = f.CartPoleCombinationStudy(combination, 3, duration_s=4.0)
+    ours = study.specs()
+    theirs = study_specs(table_i_conditions(), [0, 1, 2], duration_s=4.0, variant=combination.variant())
+    assert len(ours) == len(theirs)
+    for a, b in zip(ours, theirs):
+        assert a.condition == study.prefix() + b.condition and a.seed == b.seed
+        assert dict(a.params) == {**b.params, "trace": False}
+    assert all(spec.params["transcription"] == "multiple_shooting" for spec in ours)
+    cartpole_study = study.cartpole_study()
+    assert cartpole_study.variant == combination.variant() and list(cartpole_study.seeds) == [0, 1, 2]
+
+
+def test_quadrotor_specs_are_loe_specs_of_each_trajectorys_flight():
+    combination = f.QuadrotorCombination(omega_max=1900, speed_reading="mean", allocation="least-squares",
+                                         rotor_speeds="esc")
+    study = f.QuadrotorCombinationStudy(combination, SEEDS, duration_s=12.0)
+    ours = study.specs()
+    theirs = [spec for trajectory in f.QUADROTOR_TRAJECTORIES
+              for spec in loe_specs([trajectory], EFFECTIVENESS_GRID, range(SEEDS),
+                                    base=combination.flight(trajectory, 12.0))]
+    assert [(a.params, a.seed) for a in ours] == [(b.params, b.seed) for b in theirs]
+    for spec in ours:
+        config = _config_from_params(spec.params["flight"])
+        assert config.omega_max == 1900.0 and config.allocation == "least-squares" and config.esc_telemetry
+        assert config.duration_s == 12.0
+        assert config.speed_reading == ("mean" if config.trajectory == "lemniscate" else "peak")
+        assert spec.condition.startswith("quadrotor/omega_max=1900,")
+
+
+def test_levels_narrow_a_factorial():
+    narrow = f.CartPoleFactorial(seeds=1, levels={"transcription": ("single_shooting",), "estimator": ("acf",)})
+    assert len(narrow.combinations()) == 8
+    assert all(c.transcription == "single_shooting" and c.estimator == "acf" for c in narrow.combinations())
+
+
+# --- runs back to tables --------------------------------------------------------------------------
+
+
+def _fake_cartpole_runs(specs, rng) -> pd.DataFrame:
+    rows = []
+    for spec in specs:
+        escaped = bool(rng.random() < 0.3)
+        rows.append({"key": spec.key, "condition": spec.condition, "seed": spec.seed,
+                     "outcome": "escaped" if escaped else "stable",
+                     "escape_time_s": float(rng.uniform(0.5, 5)) if escaped else None,
+                     "mae_theta_rad": float(rng.uniform(1e-3, 1e-2)),
+                     "median_ac1_pearson": None if escaped else float(rng.uniform(0.6, 0.9)),
+                     "median_ac1_acf": None if escaped else float(rng.uniform(0.6, 0.9)),
+                     "command_ac1_end": float(rng.uniform(-1, 1))})
+    return pd.DataFrame(rows)
+
+
+def _fake_flights(specs, rng) -> pd.DataFrame:
+    rows = []
+    for spec in specs:
+        flight = spec.params["flight"]
+        lost = bool(rng.random() < 0.3)
+        rows.append({"key": spec.key, "condition": spec.condition, "seed": spec.seed,
+                     "trajectory": flight["trajectory"], "lambda": flight["effectiveness"], "rotor": 3,
+                     "outcome": "loss_of_control" if lost else "tracked", "loc_time_s": 5.0 if lost else None,
+                     **{f"median_ac1_rotor{j}": float(rng.uniform(0.5, 0.7)) for j in (1, 2, 3, 4)},
+                     "rms_position_error_m": 0.01, "max_yaw_rate_rad_s": 1.0, "omega_max": flight["omega_max"],
+                     "allocation": flight["allocation"], "duration_s": flight["duration_s"]})
+    return pd.DataFrame(rows)
+
+
+def test_each_combination_gets_its_own_runs_with_table_i_names_back():
+    factorial = f.CartPoleFactorial(seeds=SEEDS, levels={"weight_order": ("swapped",),
+                                                         "transcription": ("single_shooting",)})
+    rng = np.random.default_rng(7)
+    runs = _fake_cartpole_runs(factorial.specs(), rng)
+    other = _fake_cartpole_runs(f.CartPoleCombinationStudy(f.CartPoleCombination(), SEEDS).specs(), rng)
+    results = factorial.results(pd.concat([runs, other]).sample(frac=1.0, random_state=3))  # any order, others
+    assert len(results) == 8
+    for study in factorial.studies():
+        result = results[study.combination.label]
+        keys = [spec.key for spec in study.specs()]
+        assert list(result.runs["key"]) == keys
+        assert set(result.runs["condition"]) == {c.name for c in table_i_conditions()}
+        assert list(result.table["condition"]) == [c.name for c in table_i_conditions()]
+        assert result.system == "cartpole" and result.label == study.combination.label
+
+
+def test_combinations_sharing_runs_give_identical_tables():
+    rng = np.random.default_rng(11)
+    cartpole = f.CartPoleFactorial(seeds=SEEDS, levels={"initial_guess": ("robust",), "measurement_delay": (1,),
+                                                        "transcription": ("multiple_shooting",)})
+    quadrotor = f.QuadrotorFactorial(seeds=SEEDS, levels={"omega_max": (2000.0,), "allocation": ("yaw-last",),
+                                                          "rotor_speeds": ("exact",)})
+    cart = cartpole.results(_fake_cartpole_runs(cartpole.specs(), rng))
+    a = cart["guess=robust,delay=1,weights=paper,shooting=multiple,ac1=pearson"].table
+    b = cart["guess=robust,delay=1,weights=paper,shooting=multiple,ac1=acf"].table
+    shared = [c for c in a.columns if c not in ("median_ac1", "ac1_estimator")]
+    pd.testing.assert_frame_equal(a[shared], b[shared])
+    assert not np.allclose(a["median_ac1"].fillna(0), b["median_ac1"].fillna(0))  # the estimator's own column
+    quad = quadrotor.results(_fake_flights(quadrotor.specs(), rng))
+    assert len(quad) == 6
+    tables = [quad[f"omega_max=2000,speed=peak,alloc=yaw-last,rotor_speeds=exact,ac1={s}"].table for s in f.AC1_SIGNALS]
+    pd.testing.assert_frame_equal(tables[0], tables[1])
+    pd.testing.assert_frame_equal(tables[0], tables[2])
+    peak = quad["omega_max=2000,speed=peak,alloc=yaw-last,rotor_speeds=exact,ac1=max"].table
+    mean = quad["omega_max=2000,speed=mean,alloc=yaw-last,rotor_speeds=exact,ac1=max"].table
+    others = peak["trajectory"] != "lemniscate"
+    pd.testing.assert_frame_equal(peak[others], mean[others])
+
+
+def test_missing_or_raised_runs_are_refused():
+    study = f.CartPoleCombinationStudy(f.CartPoleCombination(), 1)
+    runs = _fake_cartpole_runs(study.specs(), np.random.default_rng(0))
+    message = _one_line_value_error(study.result, runs.iloc[1:])
+    assert "1 of the 15 runs" in message
+    errored = runs.assign(error=None)
+    errored.loc[0, "error"] = "boom"
+    errored.loc[0, "outcome"] = "error"
+    with pytest.raises(sweep.RunsRaised):
+        study.result(errored)
+    _one_line_value_error(study.result, runs.drop(columns="key"))
+
+
+def test_the_factorial_runs_and_maps_back_end_to_end(tmp_path):
+    """A one-level factorial of short runs through `run_sweep` and `run_factorial_spec`."""
+    one = {"initial_guess": ("shifted",), "measurement_delay": (0,), "weight_order": ("paper",),
+           "transcription": ("multiple_shooting",)}
+    factorial = f.PaperFactorial(
+        f.CartPoleFactorial(seeds=1, duration_s=0.5, levels=one),
+        f.QuadrotorFactorial(seeds=1, duration_s=1.0, levels={"omega_max": (2000.0,), "speed_reading": ("peak",),
+                                                                "allocation": ("yaw-last",), "rotor_speeds": ("exact",)}))
+    runs = sweep.run_sweep(factorial.run_function(), factorial.specs(), tmp_path / "store", backend="serial",
+                           progress=False)
+    results = factorial.results(runs)
+    assert set(results["cartpole"]) == {f"guess=shifted,delay=0,weights=paper,shooting=multiple,ac1={e}"
+                                        for e in ("pearson", "acf")}
+    assert len(results["quadrotor"]) == 3
+    for result in results["cartpole"].values():
+        assert list(result.table["n_runs"]) == [1] * 15
+    for result in results["quadrotor"].values():
+        assert len(result.table) == 15 and (result.table["n_runs"] == 1).all()
+        assert (result.runs["omega_max"] == 2000.0).all()
+
+
+# --- refusals ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("call, args, kwargs", [
+    (f.CartPoleCombination, (), {"initial_guess": "clever"}),
+    (f.CartPoleCombination, (), {"measurement_delay": 2}),
+    (f.CartPoleCombination, (), {"measurement_delay": True}),
+    (f.CartPoleCombination, (), {"weight_order": "reversed"}),
+    (f.CartPoleCombination, (), {"transcription": "collocation"}),
+    (f.CartPoleCombination, (), {"estimator": "kendall"}),
+    (f.QuadrotorCombination, (), {"omega_max": 1234.0}),
+    (f.QuadrotorCombination, (), {"omega_max": "2200"}),
+    (f.QuadrotorCombination, (), {"speed_reading": "max"}),
+    (f.QuadrotorCombination, (), {"allocation": "pseudo-inverse"}),
+    (f.QuadrotorCombination, (), {"rotor_speeds": "telemetry"}),
+    (f.QuadrotorCombination, (), {"ac1_signal": "mean"}),
+    (f.CartPoleFactorial, (), {"seeds": 0}),
+    (f.CartPoleFactorial, (), {"seeds": -3}),
+    (f.CartPoleFactorial, (), {"seeds": 2.5}),
+    (f.CartPoleFactorial, (), {"seeds": True}),
+    (f.QuadrotorFactorial, (), {"seeds": 0}),
+    (f.CartPoleFactorial, (), {"duration_s": 0.0}),
+    (f.QuadrotorFactorial, (), {"duration_s": math.nan}),
+    (f.CartPoleFactorial, (), {"levels": {"colour": ("red",)}}),
+    (f.CartPoleFactorial, (), {"levels": {"estimator": ()}}),
+    (f.CartPoleFactorial, (), {"levels": {"estimator": ("acf", "acf")}}),
+    (f.QuadrotorFactorial, (), {"levels": {"omega_max": (1950.0,)}}),
+    (f.QuadrotorFactorial, (), {"levels": ["omega_max"]}),
+    (f.CartPoleCombinationStudy, (f.QuadrotorCombination(),), {}),
+    (f.QuadrotorCombinationStudy, (f.QuadrotorCombination(),), {"seeds": 0}),
+    (f.PaperFactorial, (), {"cartpole": f.QuadrotorFactorial()}),
+])
+def test_bad_input_is_refused_in_one_line(call, args, kwargs):
+    _one_line_value_error(call, *args, **kwargs)
+
+
+def test_an_unknown_trajectory_is_refused():
+    _one_line_value_error(f.QuadrotorCombination().flight, "loop")
+
+
+def test_combinations_are_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        f.CartPoleCombination().estimator = "acf"
