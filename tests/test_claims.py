@@ -326,6 +326,18 @@ def test_the_hover_ac1_claim_reads_the_combinations_signal():
     assert verdicts["pooled"].details["signal"] == "pooled"
 
 
+def test_the_hover_ac1_verdict_names_a_pinned_damaged_rotor():
+    def pinned(runs):
+        at = (runs["trajectory"] == "hover") & np.isclose(runs["lambda"], 0.1)
+        return runs.assign(damaged_rotor_saturated_fraction=np.where(at, 0.97, 0.0))
+
+    claim = next(c for c in claims.QUADROTOR_CLAIMS if c.id == "hover AC1 rises with LOE")
+    verdict = claim.evaluate(_paper_flights(change=pinned))
+    assert verdict.details["saturated"] == [(90.0, pytest.approx(97.0))]
+    assert "top speed for 97 % of the flight at 90 % LOE" in verdict.numbers
+    assert "top speed" not in claim.evaluate(_paper_flights()).numbers
+
+
 def test_hover_signals_are_the_damaged_the_largest_and_the_median_rotor():
     runs = pd.DataFrame({"rotor": [3, 1], "median_ac1_rotor1": [0.1, 0.9], "median_ac1_rotor2": [0.4, 0.2],
                          "median_ac1_rotor3": [0.3, math.nan], "median_ac1_rotor4": [0.2, 0.5]})

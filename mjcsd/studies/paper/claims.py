@@ -30,7 +30,10 @@ The rules (stated once; each claim's ``rule`` repeats its own):
 
 The hover AC1 claim reads the signal the combination names (``ac1_signal``): the damaged rotor's
 median AC1, the largest of the four rotors' medians, or the median of the four (``pooled``); the
-paper's figure 6 does not say which.
+paper's figure 6 does not say which.  Its numbers name the LOEs at which the damaged rotor sits
+at its top speed for a tenth of the flight or more: there its measured speed is constant most of
+the time, the windows that stay finite straddle its entries to and exits from the limit, and its
+AC1 (near 1 with exact speeds) reads the saturation, not a slower recovery.
 """
 
 from __future__ import annotations
@@ -340,8 +343,28 @@ def _hover_ac1_rises(result: CombinationResult) -> Verdict:
         if len(at):
             levels.append((f"{level:g} %", float(np.median(at))))
     verdict = _trend_verdict(loe, values, levels, [], "LOE")
-    return dataclasses.replace(verdict, numbers=f"{signal} rotor AC1, " + verdict.numbers,
-                               details={**verdict.details, "signal": signal})
+    numbers = f"{signal} rotor AC1, " + verdict.numbers
+    saturated = _hover_saturation(result.table)
+    if saturated:
+        numbers += ("; the damaged rotor sits at its top speed for " + ", ".join(
+            f"{pct:.0f} % of the flight at {loe_pct:g} % LOE" for loe_pct, pct in saturated)
+            + " (a pinned rotor's AC1 reads its entries to and exits from the limit)")
+    return dataclasses.replace(verdict, numbers=numbers,
+                               details={**verdict.details, "signal": signal, "saturated": saturated})
+
+
+SATURATION_NOTE_PCT = 10.0  # the hover AC1 verdict names LOEs where the damaged rotor is pinned this long
+
+
+def _hover_saturation(table) -> list[tuple[float, float]]:
+    """(LOE %, median % of the flight the damaged rotor is at its limit) of the hover rows where that
+    is at least `SATURATION_NOTE_PCT` (`loe_table`'s ``median_damaged_rotor_saturated_pct``)."""
+    column = "median_damaged_rotor_saturated_pct"
+    rows = _loe_rows(table, "hover")
+    if column not in rows:
+        return []
+    return [(float(row["loe_pct"]), float(row[column])) for _, row in rows.iterrows()
+            if math.isfinite(float(row[column])) and float(row[column]) >= SATURATION_NOTE_PCT]
 
 
 def _quadrotor_claims() -> tuple[Claim, ...]:

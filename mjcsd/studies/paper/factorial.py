@@ -14,9 +14,10 @@ them all (`mjcsd.sweep.run_sweep`), and maps the sweep's runs back to each combi
 
 Cart-pole factors (Section III-A; `mjcsd.studies.cartpole.Variant`): the NMPC's initial guess
 {shifted, robust}, a measurement delay of {0, 1} 100 Hz samples, the order of Q/P's diagonal
-{paper, swapped}, the NMPC's transcription {single, multiple shooting} (`NMPCConfig`; cheap:
-0.12 s per 10 s episode with either here, and on a two-seed look it decided whether d = 2
-escapes), and the AC1 estimator {pearson, acf}.  The estimator changes no run: the two
+{paper, swapped}, the NMPC's transcription {single, multiple shooting} (`NMPCConfig`; as cheap as
+single shooting, 0.12 s per 10 s episode, and it decides whether d = 2 escapes: 5 of 5 runs with
+the shifted guess and single shooting, 0 of 5 with multiple shooting), and the AC1 estimator
+{pearson, acf}.  The estimator changes no run: the two
 combinations that differ only in it have the same specs (the factorial runs them once) and the
 same escape columns.
 
@@ -43,8 +44,13 @@ saturate.  (The bounds are a steady-state argument: the README's rotor-limit stu
 holding at 90 % LOE for 20 s from 1850 rad/s, below its bound, because the yaw deficit takes time
 to spin the craft up.)  The set is argued from the capacity, not chosen to make any claim hold.
 
-Seeds: `DEFAULT_CARTPOLE_SEEDS` and `DEFAULT_QUADROTOR_SEEDS` size the factorial to about six
-minutes on two cores (see `estimated_runs`); the paper ran 100 per condition.
+Seeds: `DEFAULT_CARTPOLE_SEEDS` = `DEFAULT_QUADROTOR_SEEDS` = 5 (the paper ran 100 per condition).
+At 5 the factorial is 1008 cart-pole episodes and 2000 flights (`PaperFactorial.estimated_runs`;
+shared runs once).  Measured on the 2-core development machine (process time of a random sample
+of 80 runs each, run one after another): 0.12 CPU s per 10 s episode and 0.05 CPU s per 20 s
+flight, so about 225 CPU s, under two minutes on two free cores; the whole sweep under load
+from other jobs (load average ~10) took 13 min of wall time there.  Each further seed adds a
+fifth.
 
 Condition names: ``cartpole/<levels that change a run>/<Table I condition>`` and
 ``quadrotor/<levels that change the flight>/<trajectory> lambda=<lambda>``.
