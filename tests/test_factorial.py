@@ -159,6 +159,9 @@ def test_quadrotor_specs_are_loe_specs_of_each_trajectorys_flight():
 def test_levels_narrow_a_factorial():
     narrow = f.CartPoleFactorial(seeds=1, levels={"transcription": ("single_shooting",), "estimator": ("acf",)})
     assert len(narrow.combinations()) == 8
+    assert hash(narrow) == hash(f.CartPoleFactorial(seeds=1, levels={"estimator": ["acf"],
+                                                                      "transcription": ["single_shooting"]}))
+    assert dict(narrow.levels)["initial_guess"] == f.CARTPOLE_FACTORS["initial_guess"]
     assert all(c.transcription == "single_shooting" and c.estimator == "acf" for c in narrow.combinations())
 
 

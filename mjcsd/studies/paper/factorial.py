@@ -150,8 +150,10 @@ def _check_duration(duration_s: Any) -> float:
     return float(duration_s)
 
 
-def _check_levels(levels: Mapping[str, Sequence[Any]], factors: Mapping[str, Sequence[Any]]) -> dict[str, tuple]:
-    """`levels` (a subset of each factor's levels; factors left out keep all of theirs), checked."""
+def _check_levels(levels: Mapping[str, Sequence[Any]],
+                  factors: Mapping[str, Sequence[Any]]) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+    """`levels` (a subset of each factor's levels; factors left out keep all of theirs), checked, as
+    ``((factor, levels), ...)`` in the factors' order (hashable, so the factorial is)."""
     if not isinstance(levels, Mapping):
         raise ValueError(f"levels must map factor names to their levels, got {type(levels).__name__}")
     unknown = sorted(set(levels) - set(factors))
@@ -167,7 +169,7 @@ def _check_levels(levels: Mapping[str, Sequence[Any]], factors: Mapping[str, Seq
         if len(set(values)) != len(values):
             raise ValueError(f"factor {factor!r} repeats a level: {values}")
         chosen[factor] = values
-    return chosen
+    return tuple(chosen.items())
 
 
 def _label(combination: Any, factors: Iterable[str]) -> str:
@@ -444,7 +446,8 @@ def _unique_specs(studies: Iterable[Any]) -> list[RunSpec]:
 @dataclasses.dataclass(frozen=True)
 class CartPoleFactorial:
     """Every combination of the cart-pole `levels` (default `CARTPOLE_FACTORS`; a mapping may narrow
-    any factor, e.g. ``{"transcription": ("single_shooting",)}``), `seeds` per condition."""
+    any factor, e.g. ``{"transcription": ("single_shooting",)}``; kept as ``((factor, levels), ...)``
+    over every factor), `seeds` per condition."""
 
     seeds: int = DEFAULT_CARTPOLE_SEEDS
     duration_s: float = CARTPOLE_DURATION_S
@@ -456,8 +459,9 @@ class CartPoleFactorial:
         object.__setattr__(self, "levels", _check_levels(self.levels, CARTPOLE_FACTORS))
 
     def combinations(self) -> list[CartPoleCombination]:
-        return [CartPoleCombination(**dict(zip(self.levels, values)))
-                for values in itertools.product(*self.levels.values())]
+        factors = [factor for factor, _ in self.levels]
+        return [CartPoleCombination(**dict(zip(factors, values)))
+                for values in itertools.product(*(levels for _, levels in self.levels))]
 
     def studies(self) -> list[CartPoleCombinationStudy]:
         return [CartPoleCombinationStudy(c, self.seeds, self.duration_s) for c in self.combinations()]
@@ -473,7 +477,7 @@ class CartPoleFactorial:
 @dataclasses.dataclass(frozen=True)
 class QuadrotorFactorial:
     """Every combination of the quadrotor `levels` (default `QUADROTOR_FACTORS`; a mapping may narrow
-    any factor), `seeds` per condition."""
+    any factor; kept as ``((factor, levels), ...)`` over every factor), `seeds` per condition."""
 
     seeds: int = DEFAULT_QUADROTOR_SEEDS
     duration_s: float = QUADROTOR_DURATION_S
@@ -485,8 +489,9 @@ class QuadrotorFactorial:
         object.__setattr__(self, "levels", _check_levels(self.levels, QUADROTOR_FACTORS))
 
     def combinations(self) -> list[QuadrotorCombination]:
-        return [QuadrotorCombination(**dict(zip(self.levels, values)))
-                for values in itertools.product(*self.levels.values())]
+        factors = [factor for factor, _ in self.levels]
+        return [QuadrotorCombination(**dict(zip(factors, values)))
+                for values in itertools.product(*(levels for _, levels in self.levels))]
 
     def studies(self) -> list[QuadrotorCombinationStudy]:
         return [QuadrotorCombinationStudy(c, self.seeds, self.duration_s) for c in self.combinations()]
