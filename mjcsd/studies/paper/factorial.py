@@ -55,7 +55,8 @@ fifth.
 Condition names: ``cartpole/<levels that change a run>/<Table I condition>`` and
 ``quadrotor/<levels that change the flight>/<trajectory> lambda=<lambda>``.
 
-MuJoCo-free at import; pandas only inside the table functions.
+No pandas or matplotlib at import (a sweep worker imports `run_factorial_spec` from here); pandas only
+inside the table functions.
 """
 
 from __future__ import annotations
