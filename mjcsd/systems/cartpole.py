@@ -33,6 +33,7 @@ from mjcsd.parameters.cartpole import (
     CartPoleParameters,
     CartPoleSensing,
 )
+from mjcsd.systems.cartpole_drift import DriftApplier, ParameterDrift
 
 MODEL_XML = model_path("cartpole", "cartpole.xml")
 SCENE_XML = model_path("cartpole")
@@ -109,6 +110,9 @@ class CartPolePlant:
     has that many samples, the first measurement stands in for the older ones.  The noise is
     drawn in sample order from the generator handed to `reset`, so a seed fixes it, whatever the
     delay.  Commands are forces on the cart in N (u_cmd); there are no input bounds.
+    `drift` (a `ParameterDrift`, default None) makes d or M change linearly during the episode
+    (`mjcsd.systems.cartpole_drift`): step k runs at the value at t = k dt, the log gains a
+    ``drift_value`` column and `describe` the drift's fields; the controller is not told.
     """
 
     control_dt = 1.0 / SIMULATION_RATE_HZ  # [s]; the NMPC's command is held for two steps
@@ -120,6 +124,7 @@ class CartPolePlant:
         *,
         measurement_delay: int = 0,
         initial_state=(0.0, 0.0, 0.0, 0.0),
+        drift: ParameterDrift | None = None,
     ) -> None:
         if not isinstance(parameters, CartPoleParameters):
             raise ValueError(f"parameters must be CartPoleParameters, got {type(parameters).__name__}")
@@ -144,6 +149,10 @@ class CartPolePlant:
         self._rng: np.random.Generator | None = None
         self._measurements: collections.deque[np.ndarray] = collections.deque()
         self._u_cmd = 0.0
+        self.drift = drift
+        self._drift = None if drift is None else DriftApplier(drift, parameters, self.model,
+                                                              self.model.body(CART_BODY).id)
+        self._steps = 0  # steps taken since reset: the time of the next one is _steps * control_dt
 
     @property
     def has_actuator_dynamics(self) -> bool:
@@ -159,6 +168,9 @@ class CartPolePlant:
         self.data.qpos[self._slider_q], self.data.qvel[self._slider_v] = z0[0], z0[1]
         self.data.qpos[self._hinge_q], self.data.qvel[self._hinge_v] = z0[2], z0[3]
         self._u_cmd = 0.0
+        self._steps = 0
+        if self._drift is not None:
+            self._drift.apply(0.0)
         mujoco.mj_forward(self.model, self.data)
         first = self._measure()
         self._measurements = collections.deque([first] * (self.measurement_delay + 1),
@@ -190,7 +202,10 @@ class CartPolePlant:
         """Apply u_cmd = `command` [N] for one 100 Hz RK4 step, then take the next measurement."""
         self._u_cmd = float(np.asarray(command, dtype=float).reshape(-1)[0])
         self.data.ctrl[self._actuator] = self._u_cmd
+        if self._drift is not None:
+            self._drift.apply(self._steps * self.control_dt)
         mujoco.mj_step(self.model, self.data)
+        self._steps += 1
         self._measurements.append(self._measure())
 
     def _measure(self) -> np.ndarray:
@@ -199,8 +214,9 @@ class CartPolePlant:
         return self.true_state() + self._sigmas * self._rng.standard_normal(4)
 
     def log_row(self) -> dict[str, Any]:
-        """After a step: true and measured state, commanded and actual force, MuJoCo qpos."""
-        return {
+        """After a step: true and measured state, commanded and actual force, MuJoCo qpos (and with a
+        drift, ``drift_value``: the drifting parameter during that step)."""
+        row = {
             "z_true": self.true_state(),
             "z_measured": self._measurements[-1].copy(),  # taken now
             "z_observed": self._measurements[0].copy(),  # what the controller sees (delayed)
@@ -208,6 +224,9 @@ class CartPolePlant:
             "u_act": self.u_act,
             "qpos": self.data.qpos.copy(),
         }
+        if self._drift is not None:
+            row["drift_value"] = self._drift.current
+        return row
 
     def monitored(self) -> np.ndarray:
         """The indicator's signal (`CARTPOLE_INDICATOR`): the actual cart force u_act [N]."""
@@ -229,6 +248,7 @@ class CartPolePlant:
             "actuator_tau_s": p.actuator_tau,
             "measurement_noise": self.sensing is not None and bool(np.any(self._sigmas > 0)),
             "measurement_delay": self.measurement_delay,
+            **({} if self.drift is None else self.drift.describe()),
         }
 
 
