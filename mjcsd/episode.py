@@ -72,6 +72,25 @@ class Task(Protocol):
     def failure(self, plant: Plant, t: float) -> str | None: ...
 
 
+@runtime_checkable
+class EpisodeMonitor(Protocol):
+    """A monitor that runs inside the loop (`run_episode(monitor=...)`, e.g.
+    `mjcsd.monitoring.EpisodeAlarm`).
+
+    `push(row, t)` takes the plant's monitored row after each control step (the row the record's
+    batch indicator is computed from) and the time t [s] at the end of that step, and returns True
+    from its first alarm on (latched); `alarm_time_s` is that alarm's t, None before.  An optional
+    ``on_alarm(controller, task, plant, t)`` runs once, right after the first alarm, before the
+    next control step: the safe mode's action.
+    """
+
+    alarm_time_s: float | None
+
+    def reset(self) -> None: ...
+
+    def push(self, row: np.ndarray, t: float) -> bool: ...
+
+
 @dataclasses.dataclass
 class EpisodeRecord:
     """Everything one run produced.
@@ -172,12 +191,16 @@ def run_episode(
     hold_steps: int = 1,
     reset_options: Mapping[str, Any] | None = None,
     metadata: Mapping[str, Any] | None = None,
+    monitor: EpisodeMonitor | None = None,
 ) -> EpisodeRecord:
     """Run one closed-loop episode and return its record.
 
     The controller is asked for a new command every `hold_steps` control steps and its command
     is held in between (the cart-pole's NMPC updates every second 100 Hz step).  `seed` fixes
     the run exactly: the plant draws all its noise from the generator made from it.
+    `monitor` (an `EpisodeMonitor`, default None) is reset with the plant and pushed every
+    control step; the record's metadata gains ``alarm_time_s`` (None: no alarm).  With
+    monitor=None the record is what it was without the option.
     """
     # Long on purpose: the one closed loop of the package, with its failure handling, kept in one
     # place so every plant runs the same loop.
@@ -195,6 +218,14 @@ def run_episode(
     rng = np.random.default_rng(int(seed))
     plant.reset(rng, **dict(reset_options or {}))
     controller.reset()
+    push_monitor, on_alarm, alarmed = None, None, False
+    if monitor is not None:
+        if not (callable(getattr(monitor, "reset", None)) and callable(getattr(monitor, "push", None))):
+            raise ValueError(f"monitor needs reset(), push(row, t) and alarm_time_s, got {type(monitor).__name__}")
+        monitor.reset()
+        if not hasattr(monitor, "alarm_time_s"):
+            raise ValueError(f"monitor needs reset(), push(row, t) and alarm_time_s, got {type(monitor).__name__}")
+        push_monitor, on_alarm = monitor.push, getattr(monitor, "on_alarm", None)
 
     rows: list[Mapping[str, Any]] = []
     monitored: list[np.ndarray] = []
@@ -222,7 +253,11 @@ def run_episode(
             outcome, failure_time, reason = DIVERGED, t_next, "plant numerics failed (NaN or simulator warning)"
             break
         rows.append(log_row())
-        monitored.append(_as_signal_row(plant_monitored()))
+        monitored.append(signal_row := _as_signal_row(plant_monitored()))
+        if push_monitor is not None and push_monitor(signal_row, t_next) and not alarmed:
+            alarmed = True
+            if on_alarm is not None:
+                on_alarm(controller, task, plant, t_next)
         failure = check_failure(plant, t_next)
         if failure is not None:
             outcome, failure_time, reason = failure, t_next, failure
@@ -249,8 +284,16 @@ def run_episode(
         seed=int(seed),
         duration_s=float(duration_s),
         wall_time_s=_time.perf_counter() - started,
-        metadata=dict(metadata or {}),
+        metadata=_metadata(metadata, monitor),
     )
+
+
+def _metadata(metadata: Mapping[str, Any] | None, monitor: EpisodeMonitor | None) -> dict[str, Any]:
+    """The record's metadata: the caller's, and with a monitor its ``alarm_time_s``."""
+    out = dict(metadata or {})
+    if monitor is not None:
+        out["alarm_time_s"] = monitor.alarm_time_s
+    return out
 
 
 def _all_finite(command: Any) -> bool:

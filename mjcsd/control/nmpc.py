@@ -210,12 +210,9 @@ class CartPoleNMPC:
             raise ValueError(f"parameters must be CartPoleParameters, got {kind}")  # noqa: TRY004
         if not isinstance(config, NMPCConfig):
             raise ValueError(f"config must be NMPCConfig, got {type(config).__name__}")  # noqa: TRY004
-        self.parameters = parameters
         self.config = config
         self._library = _nmpc_build.load_solver()
-        self._parameter_vector = np.array(
-            [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES], dtype=float
-        )
+        self.use_model(parameters)
         self._q, self._p = config.weights_in_state_order()
         self._zero_reference = np.zeros((config.prediction_horizon, 4))
         self._no_nodes = np.zeros((config.prediction_horizon + 1, 4))
@@ -227,6 +224,30 @@ class CartPoleNMPC:
         self._previous_moves: np.ndarray | None = None
         self._previous_nodes: np.ndarray | None = None
         self.last_solve: NMPCSolve | None = None
+
+    def use_config(self, config: NMPCConfig) -> None:
+        """Solve with `config` from the next call on, keeping the memory (u_{-1}, the warm start).
+
+        A safe mode's switch to another set of weights mid-run.  The horizons and the sample
+        time must be this controller's, so that the warm start still fits.
+        """
+        if not isinstance(config, NMPCConfig):
+            raise ValueError(f"config must be NMPCConfig, got {type(config).__name__}")  # noqa: TRY004
+        kept = ("prediction_horizon", "control_horizon", "control_dt", "integration_substeps")
+        changed = [name for name in kept if getattr(config, name) != getattr(self.config, name)]
+        if changed:
+            raise ValueError(f"use_config keeps the horizons and the sample time; the new config changes {', '.join(changed)}")
+        self.config = config
+        self._q, self._p = config.weights_in_state_order()
+
+    def use_model(self, parameters: CartPoleParameters) -> None:
+        """Predict with the internal model `parameters` from the next call on (memory kept)."""
+        if not isinstance(parameters, CartPoleParameters):
+            raise ValueError(f"parameters must be CartPoleParameters, got {type(parameters).__name__}")  # noqa: TRY004
+        self.parameters = parameters
+        self._parameter_vector = np.array(
+            [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES], dtype=float
+        )
 
     def shifted_guess(self) -> np.ndarray:
         """The previous solution shifted one sample, its last move repeated (zeros at first)."""

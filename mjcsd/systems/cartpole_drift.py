@@ -1,16 +1,9 @@
-"""A cart-pole parameter that drifts during an episode: the growing fault of the early-warning study.
+"""A drifting d or M written into the MuJoCo cart-pole (`mjcsd.systems.cartpole.CartPolePlant(drift=...)`).
 
-The paper (Sections III-A-3 and III-A-4) holds the destabilising amplifier d and the cart mass M
-fixed over each run and compares runs; the question of whether AC1 *warns* needs a run that
-approaches instability and may cross it, so here one of them changes linearly in time:
-
-    p(t) = p0                                                     t <= start_s
-    p(t) = p0 + (final_value - p0) * (t - start_s) / duration_s    start_s < t < start_s + duration_s
-    p(t) = final_value                                            t >= start_s + duration_s
-
-with p0 the plant's nominal value (its `CartPoleParameters`).  ``duration_s = 0`` is a step to
-``final_value`` at ``start_s``.  The plant holds p constant over each 10 ms RK4 step at its value at the start of that
-step, p(k dt) for step k (a zero-order hold, the same as the command's).
+The drift itself (`ParameterDrift`, the linear law) is plain data in
+`mjcsd.parameters.cartpole_drift`, re-exported here.  The plant holds the parameter constant over
+each 10 ms RK4 step at its value at the start of that step, p(k dt) for step k (a zero-order
+hold, the same as the command's).
 
 How each maps onto the compiled MuJoCo model (`mjcsd.systems.cartpole.build_model`):
 
@@ -27,77 +20,24 @@ How each maps onto the compiled MuJoCo model (`mjcsd.systems.cartpole.build_mode
   microsecond, so that the drifted model is the one MuJoCo would have compiled at that mass
   (a test checks this to the bit, and the accelerations against the paper's equations).
 
-The drift is a fault of the plant: the NMPC's internal model keeps the nominal d and M it was
-built with (`mjcsd.control.nmpc.CartPoleNMPC`), so the controller does not know about it.
-`ParameterDrift` is a frozen dataclass of plain numbers, so a study's condition codec
-(`mjcsd.sweep.spec_params`) encodes it as it stands.
+The drift is a fault of the plant, unmodelled by the controller: the NMPC's internal model keeps
+the nominal d and M it was built with (`mjcsd.control.nmpc.CartPoleNMPC`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import numbers
 
 import mujoco
-import numpy as np
 
 from mjcsd.parameters.cartpole import CartPoleParameters
-
-DESTABILIZING_AMPLIFIER = "destabilizing_amplifier"
-CART_MASS = "cart_mass"
-DRIFT_PARAMETERS = (DESTABILIZING_AMPLIFIER, CART_MASS)
-
-
-@dataclasses.dataclass(frozen=True)
-class ParameterDrift:
-    """A linear drift of d (``"destabilizing_amplifier"``) or M (``"cart_mass"``, in kg).
-
-    The parameter goes from the plant's nominal value at ``start_s`` [s] to ``final_value`` at
-    ``start_s + duration_s`` [s] and stays there (see the module docstring for the law).
-    """
-
-    parameter: str
-    final_value: float
-    start_s: float = 0.0
-    duration_s: float = 10.0
-
-    def __post_init__(self) -> None:
-        if self.parameter not in DRIFT_PARAMETERS:
-            raise ValueError(f"drift parameter must be one of {DRIFT_PARAMETERS}, got {self.parameter!r}")
-        for name in ("final_value", "start_s", "duration_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise ValueError(f"drift {name} must be a number, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        if not (math.isfinite(self.final_value) and self.final_value > 0):
-            raise ValueError(f"drift final_value must be a positive finite number, got {self.final_value!r}")
-        for name in ("start_s", "duration_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"drift {name} must be a non-negative finite number of seconds, got {value!r}")
-
-    @property
-    def end_s(self) -> float:
-        """When the parameter reaches ``final_value`` [s]."""
-        return self.start_s + self.duration_s
-
-    def initial_value(self, parameters: CartPoleParameters) -> float:
-        """p0: the drifting parameter's value in `parameters` (the plant's nominal one)."""
-        return float(getattr(parameters, self.parameter))
-
-    def value(self, initial: float, t: float) -> float:
-        """p(t) for p(0) = `initial` at time `t` [s] (the linear law of the module docstring)."""
-        if t >= self.end_s:  # first: a step (duration_s = 0) takes effect at start_s itself
-            return self.final_value
-        if t <= self.start_s:
-            return initial
-        return initial + (self.final_value - initial) * ((t - self.start_s) / self.duration_s)
-
-    def describe(self) -> dict[str, float | str]:
-        """The drift as flat, JSON-ready fields for recording beside results."""
-        return {"drift_parameter": self.parameter, "drift_final_value": self.final_value,
-                "drift_start_s": self.start_s, "drift_duration_s": self.duration_s}
+from mjcsd.parameters.cartpole_drift import (  # noqa: F401  (re-exported)
+    CART_MASS,
+    DESTABILIZING_AMPLIFIER,
+    DRIFT_PARAMETERS,
+    ParameterDrift,
+    drift_values,
+)
 
 
 class DriftApplier:
@@ -127,8 +67,3 @@ class DriftApplier:
                 mujoco.mj_setConst(self._model, self._scratch)
             self.current = value
         return value
-
-
-def drift_values(drift: ParameterDrift, initial: float, times) -> np.ndarray:
-    """p(t) at each of `times` [s] (for plots and tables)."""
-    return np.array([drift.value(initial, float(t)) for t in np.asarray(times, dtype=float).ravel()])
