@@ -115,6 +115,42 @@ class EpisodeAlarm:
         return out
 
 
+class FirstOfAlarms:
+    """Several `EpisodeAlarm`s watching the same run; the first to alarm decides the action.
+
+    An `mjcsd.episode.EpisodeMonitor`.  Each member keeps its own rule (e.g. a short spike above
+    a high threshold, and a sustained rise above a lower one) and its own action; the run's alarm
+    is the earliest member's (`alarm_time_s`, `fired`: its index), and only that member's action
+    runs (members that alarm later at most record their own time).  Ties go to the first listed.
+    On healthy runs the false alarms of the members add up: calibrate each for its share.
+    """
+
+    def __init__(self, *alarms: EpisodeAlarm) -> None:
+        if not alarms or not all(isinstance(alarm, EpisodeAlarm) for alarm in alarms):
+            raise ValueError("FirstOfAlarms needs one or more EpisodeAlarm monitors")
+        self.alarms = alarms
+        self.reset()
+
+    def reset(self) -> None:
+        for alarm in self.alarms:
+            alarm.reset()
+        self.alarm_time_s: float | None = None
+        self.fired: int | None = None
+
+    def push(self, row: np.ndarray, t: float) -> bool:
+        for index, alarm in enumerate(self.alarms):
+            if alarm.push(row, t) and self.fired is None:
+                self.fired, self.alarm_time_s = index, float(t)
+        return self.fired is not None
+
+    def on_alarm(self, controller: Any, task: Any, plant: Any, t: float) -> None:
+        if self.fired is not None:
+            self.alarms[self.fired].on_alarm(controller, task, plant, t)
+
+    def describe(self) -> dict[str, Any]:
+        return {f"alarm{i}_{key}": value for i, alarm in enumerate(self.alarms) for key, value in alarm.describe().items()}
+
+
 def _name(action: Any) -> str:
     name = getattr(action, "name", None)
     if isinstance(name, str):

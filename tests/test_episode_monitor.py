@@ -23,7 +23,7 @@ from mjcsd.control.cartpole_safe_mode import (
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
 from mjcsd.episode import run_episode
 from mjcsd.indicators import IndicatorSettings
-from mjcsd.monitoring import EpisodeAlarm, lead_time_s
+from mjcsd.monitoring import EpisodeAlarm, FirstOfAlarms, lead_time_s
 from mjcsd.parameters.cartpole import CONTROL_HOLD_STEPS, CartPoleParameters, CartPoleSensing
 from mjcsd.systems.cartpole import CARTPOLE_INDICATOR, CartPolePlant, CartPoleTask
 from mjcsd.systems.cartpole_drift import ParameterDrift
@@ -138,6 +138,20 @@ def test_watching_the_maximum_alarms_no_later_than_watching_any_one_channel():
     assert times["max"] <= min(times[c] for c in (0, 1, 2))
 
 
+def test_the_first_of_several_alarms_decides_and_only_its_action_runs():
+    spies = [_Spy(), _Spy(), _Spy()]
+    rules = [indicators.AlarmRule(0.6, 20, channel=0), indicators.AlarmRule(0.6, 20, channel=1),
+             indicators.AlarmRule(0.99, 3)]
+    monitor = FirstOfAlarms(*[EpisodeAlarm(rule, THREE, action=spy) for rule, spy in zip(rules, spies)])
+    record = run_episode(_ReddeningPlant(), _Zero(), _Never(), duration_s=4.0, seed=9, indicator=THREE,
+                         monitor=monitor)
+    batch = [_alarm_time(rule, record) for rule in rules]
+    assert batch[2] is None and batch[1] < batch[0]  # channel 1 reddens fastest
+    assert record.metadata["alarm_time_s"] == monitor.alarm_time_s == batch[1] and monitor.fired == 1
+    assert [len(spy.calls) for spy in spies] == [0, 1, 0]
+    assert [alarm.alarm_time_s for alarm in monitor.alarms] == batch  # the others still watch
+
+
 def test_a_run_with_no_alarm_records_none():
     monitor = EpisodeAlarm(indicators.AlarmRule(threshold=0.999, consecutive=50), CARTPOLE_INDICATOR)
     record = _cartpole(monitor, drift=None, duration_s=4.0)
@@ -164,7 +178,7 @@ class _Spy:
         self.calls = []
 
     def __call__(self, controller, task, plant, t):
-        self.calls.append((controller, task, plant, t, plant.theta))
+        self.calls.append((controller, task, plant, t, getattr(plant, "theta", None)))
 
 
 def test_the_action_runs_once_at_the_alarm_with_the_loops_objects():
@@ -257,6 +271,8 @@ def test_bad_monitors_and_actions_raise_one_line_value_errors():
         (lambda: EpisodeAlarm(rule, CARTPOLE_INDICATOR, action=3), "action must be callable"),
         (lambda: _cartpole(_NoPush(), duration_s=0.1), "monitor needs reset"),
         (lambda: SwitchNMPCConfig({"effort_weight": 1.0}), "config must be NMPCConfig"),
+        (lambda: FirstOfAlarms(), "needs one or more EpisodeAlarm"),
+        (lambda: FirstOfAlarms(_NoPush()), "needs one or more EpisodeAlarm"),
         (lambda: SwitchNMPCModel(None), "parameters must be CartPoleParameters"),
         (lambda: find_nmpc(_Zero()), "needs a CartPoleNMPC controller, got _Zero"),
         (lambda: CartPoleNMPC().use_config(NMPCConfig(prediction_horizon=30)), "changes prediction_horizon"),
