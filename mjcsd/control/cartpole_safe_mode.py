@@ -13,21 +13,30 @@ the actions available to the controller are changes of how it weighs its goals:
 * `SwitchNMPCConfig(config)`: the NMPC solves with another `NMPCConfig` from the next sample on
   (its warm start and u_{-1} kept; `CartPoleNMPC.use_config`).  `GENTLE_WEIGHTS` is the
   conservative set a designer reaches for first (R and S ten times the paper's: smaller, smoother
-  moves); `FIRM_WEIGHTS` the opposite (R and S a tenth: larger, quicker moves).  Which of the two
-  helps depends on the fault, and in opposite directions: a growing d makes the nominal model
-  under-predict how fast the pole falls, and the firmer set makes up for it; a lighter cart makes
-  each newton move the cart further than the model predicts, and the gentler set makes up for
-  that (docs/early-warning.md and the study's table give the measured escape rates).
-* `SwitchNMPCModel(parameters)`: the NMPC predicts with other model parameters, e.g. a pessimistic
-  d, from the alarm on (`CartPoleNMPC.use_model`).  This needs the designer to have guessed which
-  way the plant degrades; it is a candidate, not a given.
+  moves); `FIRM_WEIGHTS` the opposite (R and S a tenth: larger, quicker moves).
+* `SwitchNMPCModel(parameters)`: the NMPC predicts with other model parameters from the alarm on
+  (`CartPoleNMPC.use_model`), e.g. a lighter cart.  This needs the designer to have guessed
+  which way the plant degrades.
+
+Which action helps depends on the fault, in opposite directions (measured with the paper's
+noise, 20 s runs, 20 seeds, the drift over 2-17 s).  Under a growing d, which the nominal model
+under-predicts, the firmer set on alarm kept all 20 runs of d 1 -> 6 upright (no action: 20/20
+escaped), the gentler set made them escape sooner.  Under a lighter cart, which each newton moves
+further than the model predicts, the gentler set only delayed the escape (M 2 -> 0.3: 20/20
+escaped, 2.6 s later), a model switch to M = 0.5 kg kept 15/20 upright, and nothing kept
+M 2 -> 0.1 upright (the paper's Table I: M = 0.1 escapes even with a matched model).  The alarm's shape
+tells the two apart in these runs (a short spike of AC1 for d, a sustained moderate rise for M),
+so `mjcsd.monitoring.FirstOfAlarms` can pick the action by which rule fires first.
 
 The drift itself is the plant's fault: no action may stop it.
 
 `DriftTrackingNMPC` is not a safe mode but the informed reference a study can put beside them: an
 NMPC whose internal model follows the drift exactly (it is told p(t) each sample), so that a
 study can tell an escape the controller could have avoided with a right model from one it could
-not.
+not.  It is not always the better controller: with d drifting 1 -> 3 the nominal NMPC held all 20
+runs and the tracking one lost all 20 near d = 2.2 (as the Table I rows of this testbed, whose
+NMPC knows d, lose 99-100 % from d = 2 on, to the shifted warm start's predicted swing-over);
+with M 2 -> 0.3 the tracking one held all 20 and the nominal one lost them.
 """
 
 from __future__ import annotations
