@@ -23,10 +23,11 @@ noise, 20 s runs, 20 seeds, the drift over 2-17 s).  Under a growing d, which th
 under-predicts, the firmer set on alarm kept all 20 runs of d 1 -> 6 upright (no action: 20/20
 escaped), the gentler set made them escape sooner.  Under a lighter cart, which each newton moves
 further than the model predicts, the gentler set only delayed the escape (M 2 -> 0.3: 20/20
-escaped, 2.6 s later), a model switch to M = 0.5 kg kept 15/20 upright, and nothing kept
-M 2 -> 0.1 upright (the paper's Table I: M = 0.1 escapes even with a matched model).  The alarm's shape
-tells the two apart in these runs (a short spike of AC1 for d, a sustained moderate rise for M),
-so `mjcsd.monitoring.FirstOfAlarms` can pick the action by which rule fires first.
+escaped, 2.6 s later), a model switch to M = 0.5 kg kept 15/20 upright (13/20 on 20 other
+seeds), and nothing kept M 2 -> 0.1 upright (the paper's Table I: M = 0.1 escapes even with a
+matched model).  The alarm's shape told the two apart in these runs (a short spike of AC1 for d,
+a sustained moderate rise for M), so `mjcsd.monitoring.FirstOfAlarms` can pick the action by
+which rule fires first; whether that holds for other faults is untested.
 
 The drift itself is the plant's fault: no action may stop it.
 
