@@ -134,8 +134,10 @@ def test_the_chain_rule_matches_finite_differences_of_the_warped_position(speed_
         np.testing.assert_allclose(kernel[i, 9:12], jerk, rtol=0.0, atol=2e-2)
 
 
+# Through the ESC telemetry model: with exact speeds the saturated rotor 3 reads a constant (AC1 NaN),
+# and the rule below wants a rotor-3 AC1 that keeps setting records mid-flight.
 RAMPED = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.9, fault_start_s=1.0, fault_ramp_s=4.0,
-                      duration_s=6.0)
+                      duration_s=6.0, esc_telemetry=True)
 
 
 def _mid_flight_rule(record):
