@@ -1,0 +1,458 @@
+"""The early-warning study's numbers: thresholds from healthy runs, alarms, detection, lead times,
+false alarms per hour, ROC curves, and the safe-mode comparison.
+
+Definitions (docs/early-warning.md gives them with the reasons):
+
+- **Alarm rule.** A score series s (one of `scores.derived_scores`) alarms at sample i when
+  s[i-k+1 .. i] are all finite and above the threshold h (`mjcsd.indicators.AlarmRule` with
+  ``consecutive=k``).  Equivalently, the k-run minimum m[i] = min(s[i-k+1 .. i]) (-inf where
+  any of them is NaN or i < k-1, `alarm_margin`) exceeds h, so one pass gives the alarm at every
+  threshold.
+- **Threshold.** The smallest h at and above which the alarm onsets (rising edges) per hour of
+  the *calibration* runs' healthy flights stay at or below the target rate
+  (`mjcsd.indicators.calibrate_threshold`), one per score and system (pooled over tasks:
+  one monitor for the vehicle) or per task.  Calibration runs use seeds disjoint from every
+  evaluated run's.
+- **Detection.** A faulty run that loses control is *detected* when the alarm first sounds at
+  or after the fault's start and at or before the loss (the flight stops at the loss); its
+  **lead time** is t_loss - t_alarm (0 for an alarm at the loss sample).  "Useful" detections
+  leave at least `min_lead_s`.  An alarm before the fault's start is a false alarm of that run
+  (counted in ``pre_fault_alarm_pct``), and the detection clock starts again at the fault.
+- **False alarms per flight-hour**: alarm onsets on the *evaluation* healthy runs of the task,
+  divided by their flown hours; ``healthy_alarm_pct`` is the share of those runs with any alarm.
+- **ROC.** Each run is one case: a loss-of-control run's score is the largest m over
+  [fault start, t_loss - lead] (positive), a healthy evaluation run's the largest m over the
+  whole flight (negative); an alarm at threshold h fires in a run exactly when its score
+  exceeds h, so the ROC of these scores is the flight-level detection against false-alarm
+  trade-off as h moves.  AUC = P(positive > negative) + P(tie) / 2 (Mann-Whitney).  Runs with
+  no finite m in the window (a loss before the indicator warmed up) rank below every other.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from mjcsd import indicators
+from mjcsd.report import finite_median, format_number, markdown_table
+from mjcsd.studies.early_warning import scores as score_module
+
+try:  # the shared statistics module (branch claims); the real-craft analysis re-exports it
+    from mjcsd.report.stats import wilson_interval
+except ImportError:  # pragma: no cover - before the merge
+    from mjcsd.studies.real_craft.analysis import wilson_interval
+
+HOUR_S = 3600.0
+
+
+# ---------------------------------------------------------------------------------------------
+# The alarm at every threshold at once
+
+def alarm_margin(series, consecutive: int) -> np.ndarray:
+    """m[i] = min(series[i-k+1 .. i]), -inf where any of them is not finite or i < k - 1.
+
+    The rule "k samples in a row above h" alarms at i exactly when m[i] > h."""
+    s = np.asarray(series, dtype=float)
+    if s.ndim != 1:
+        raise ValueError(f"series must be 1-D, got shape {s.shape}")
+    k = int(consecutive)
+    if k < 1:
+        raise ValueError(f"consecutive must be >= 1, got {consecutive!r}")
+    values = np.where(np.isfinite(s), s, -np.inf)
+    out = np.full(s.shape, -np.inf)
+    if len(s) >= k:
+        out[k - 1:] = np.lib.stride_tricks.sliding_window_view(values, k).min(axis=1)
+    return out
+
+
+def staircase(margin: np.ndarray, start: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The records of m from `start` on: the indices where m exceeds every earlier m[start..],
+    and those values.  The first alarm at or after `start` at threshold h is the first record
+    above h; the largest m over [start, j] is the last record at or before j."""
+    tail = np.asarray(margin, dtype=float)[start:]
+    if tail.size == 0:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    running = np.maximum.accumulate(tail)
+    new = np.empty(tail.size, dtype=bool)
+    new[0] = np.isfinite(tail[0])
+    new[1:] = running[1:] > running[:-1]
+    index = np.flatnonzero(new)
+    return index + start, tail[index]
+
+
+def first_record_above(index: np.ndarray, values: np.ndarray, threshold: float) -> int | None:
+    above = np.flatnonzero(values > threshold)
+    return int(index[above[0]]) if above.size else None
+
+
+def largest_until(index: np.ndarray, values: np.ndarray, end: int) -> float:
+    """Largest m over [start, end] from the staircase (-inf if none)."""
+    position = np.searchsorted(index, end, side="right")
+    return float(values[position - 1]) if position else -math.inf
+
+
+def onset_count(margin: np.ndarray, threshold: float) -> int:
+    """Rising edges of m > h (an alarm condition that starts; the first sample counts if above)."""
+    above = np.asarray(margin) > threshold
+    if above.size == 0:
+        return 0
+    return int(above[0]) + int(np.count_nonzero(above[1:] & ~above[:-1]))
+
+
+# ---------------------------------------------------------------------------------------------
+# One run, reduced to what the analysis needs
+
+@dataclasses.dataclass
+class RunTrace:
+    """One run's scores as the analysis needs them.
+
+    Healthy runs keep every score's full k-run minimum (`margins`, for calibration and onset
+    counts); faulty runs keep, per score, the staircase from the fault's start (`stairs`) and
+    the largest m before it (`pre_fault`).  `times` are the run's sample times [s]."""
+
+    key: str
+    system: str
+    task: str
+    fault: str
+    level: float
+    role: str
+    seed: int
+    loc: bool
+    loss_time_s: float | None
+    fault_start_s: float | None
+    fault_index: int
+    times: np.ndarray
+    rate_hz: float
+    margins: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    stairs: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    pre_fault: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    @property
+    def healthy(self) -> bool:
+        return self.fault == "none"
+
+    @property
+    def hours(self) -> float:
+        return len(self.times) / self.rate_hz / HOUR_S
+
+    def alarm_after_fault(self, score: str, threshold: float) -> int | None:
+        index, values = self.stairs[score]
+        return first_record_above(index, values, threshold)
+
+    def score_before(self, score: str, lead_s: float) -> float:
+        """Largest m over [fault start, t_loss - lead_s] (a loss run's ROC score)."""
+        index, values = self.stairs[score]
+        end_time = (self.loss_time_s if self.loss_time_s is not None else self.times[-1]) - lead_s
+        end = int(np.searchsorted(self.times, end_time + 1e-9, side="right")) - 1
+        if end < self.fault_index:
+            return -math.inf
+        return largest_until(index, values, end)
+
+
+def make_trace(row: Mapping[str, Any], frame: pd.DataFrame, *, consecutive: int, channels: int,
+               damaged: int | None, rate_hz: float) -> RunTrace:
+    """A run's `RunTrace` from its summary row and its stored score frame."""
+    times = frame["time"].to_numpy(float)
+    derived = score_module.derived_scores(frame, channels, damaged)
+    start = row.get("fault_start_s")
+    start = None if start is None or (isinstance(start, float) and math.isnan(start)) else float(start)
+    loc = bool(row.get("loc", False))
+    loss = row.get("failure_time_s") if loc else None
+    fault_index = 0 if start is None else int(np.searchsorted(times, start - 1e-9, side="left"))
+    trace = RunTrace(key=str(row["key"]), system=str(row["system"]), task=str(row["task"]), fault=str(row["fault"]),
+                     level=float(row["fault_level"]), role=str(row["role"]), seed=int(row["seed"]), loc=loc,
+                     loss_time_s=None if loss is None else float(loss), fault_start_s=start,
+                     fault_index=fault_index, times=times, rate_hz=float(rate_hz))
+    for name, series in derived.items():
+        margin = alarm_margin(series, consecutive)
+        if trace.healthy:
+            trace.margins[name] = margin.astype(np.float32)
+        else:
+            trace.stairs[name] = staircase(margin, min(fault_index, len(margin)))
+            trace.pre_fault[name] = float(np.max(margin[:fault_index])) if fault_index > 0 else -math.inf
+    return trace
+
+
+# ---------------------------------------------------------------------------------------------
+# Thresholds and skill
+
+def calibrate(traces: Sequence[RunTrace], score: str, false_alarms_per_hour: float) -> float:
+    """The score's threshold from healthy runs' k-run minima (module docstring): the rule on m
+    with k = 1 is the rule on the score with k, so `indicators.calibrate_threshold` sees m."""
+    series = [np.where(np.isfinite(t.margins[score]), t.margins[score], np.nan).astype(float) for t in traces]
+    if not series:
+        raise ValueError("no healthy calibration runs to set a threshold from")
+    return float(indicators.calibrate_threshold(series, sample_rate_hz=traces[0].rate_hz,
+                                                false_alarms_per_hour=false_alarms_per_hour, consecutive=1))
+
+
+def _sentinel(values: Iterable[float]) -> np.ndarray:
+    values = np.asarray(list(values), dtype=float)
+    finite = values[np.isfinite(values)]
+    floor = (finite.min() - 1.0) if finite.size else 0.0
+    return np.where(np.isfinite(values), values, floor)
+
+
+def roc(positive: Sequence[float], negative: Sequence[float]):
+    """(fpr, tpr, thresholds, auc) of flight-level scores; -inf ranks below everything."""
+    if not len(positive) or not len(negative):
+        return None
+    both = _sentinel(list(positive) + list(negative))
+    return indicators.roc_curve(both[:len(positive)], both[len(positive):])
+
+
+@dataclasses.dataclass(frozen=True)
+class SkillOptions:
+    """How skill is measured: k, the false-alarm target [1/h], the useful lead [s], and whether
+    thresholds are set per system pooled over tasks ("pooled") or per task ("per_task")."""
+
+    consecutive: int
+    false_alarms_per_hour: float
+    min_lead_s: float
+    calibration: str = "pooled"
+
+    def __post_init__(self) -> None:
+        if self.calibration not in ("pooled", "per_task"):
+            raise ValueError(f"calibration must be 'pooled' or 'per_task', got {self.calibration!r}")
+
+
+def thresholds(traces: Sequence[RunTrace], score_names: Sequence[str], options: SkillOptions
+               ) -> dict[tuple[str, str, str], float]:
+    """{(system, task or "all", score): threshold} from the calibration runs."""
+    out: dict[tuple[str, str, str], float] = {}
+    calibration = [t for t in traces if t.role == "calibration"]
+    for system in sorted({t.system for t in calibration}):
+        runs = [t for t in calibration if t.system == system]
+        groups = ({"all": runs} if options.calibration == "pooled"
+                  else {task: [t for t in runs if t.task == task] for task in sorted({t.task for t in runs})})
+        for task, group in groups.items():
+            for score in score_names:
+                if score in group[0].margins:
+                    out[(system, task, score)] = calibrate(group, score, options.false_alarms_per_hour)
+    return out
+
+
+def threshold_for(table: Mapping[tuple[str, str, str], float], system: str, task: str, score: str) -> float:
+    return table.get((system, "all", score), table.get((system, task, score), math.nan))
+
+
+def _percentile(values: Sequence[float], q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else math.nan
+
+
+def skill_row(faulty: Sequence[RunTrace], healthy: Sequence[RunTrace], score: str, threshold: float,
+              options: SkillOptions) -> dict[str, Any]:
+    """The skill of one score at one threshold over a group of faulty and healthy evaluation runs."""
+    losses = [t for t in faulty if t.loc]
+    leads, useful = [], 0
+    for trace in losses:
+        index = trace.alarm_after_fault(score, threshold)
+        if index is not None:
+            lead = max(0.0, float(trace.loss_time_s) - float(trace.times[index]))
+            leads.append(lead)
+            useful += lead >= options.min_lead_s - 1e-9
+    kept = [t for t in faulty if not t.loc]
+    kept_alarms = sum(t.alarm_after_fault(score, threshold) is not None for t in kept)
+    pre_fault = sum(t.pre_fault[score] > threshold for t in faulty)
+    onsets = sum(onset_count(t.margins[score], threshold) for t in healthy)
+    hours = sum(t.hours for t in healthy)
+    alarmed = sum(bool(np.any(t.margins[score] > threshold)) for t in healthy)
+    low, high = wilson_interval(len(leads), len(losses))
+    row: dict[str, Any] = {
+        "threshold": threshold, "n_faulty": len(faulty), "n_loss": len(losses),
+        "loss_pct": 100.0 * len(losses) / len(faulty) if faulty else math.nan,
+        "detected_pct": 100.0 * len(leads) / len(losses) if losses else math.nan,
+        "detected_pct_low": low, "detected_pct_high": high,
+        "useful_pct": 100.0 * useful / len(losses) if losses else math.nan,
+        "lead_median_s": finite_median(leads) if leads else math.nan,
+        "lead_q25_s": _percentile(leads, 25), "lead_q75_s": _percentile(leads, 75),
+        "alarm_kept_control_pct": 100.0 * kept_alarms / len(kept) if kept else math.nan,
+        "pre_fault_alarm_pct": 100.0 * pre_fault / len(faulty) if faulty else math.nan,
+        "n_healthy": len(healthy), "healthy_hours": hours,
+        "false_alarms_per_hour": onsets / hours if hours > 0 else math.nan,
+        "healthy_alarm_pct": 100.0 * alarmed / len(healthy) if healthy else math.nan,
+    }
+    for name, lead in (("auc", 0.0), ("auc_useful", options.min_lead_s)):
+        curve = roc([t.score_before(score, lead) for t in losses],
+                    [float(np.max(t.margins[score])) if len(t.margins[score]) else -math.inf for t in healthy])
+        row[name] = math.nan if curve is None else float(curve[3])
+    return row
+
+
+GROUP_KEYS = ("system", "task", "fault", "fault_level")
+
+
+def _groups(traces: Sequence[RunTrace]):
+    """(system, task, fault, level) groups of faulty evaluation runs, then their pooled rows:
+    per system and fault over tasks and levels ("all"), and per system over everything."""
+    faulty = [t for t in traces if not t.healthy and t.role == "evaluation"]
+    keys = sorted({(t.system, t.task, t.fault, t.level) for t in faulty}, key=lambda k: (k[0], k[1], k[2], -k[3]))
+    for key in keys:
+        yield key, [t for t in faulty if (t.system, t.task, t.fault, t.level) == key]
+    for system in sorted({t.system for t in faulty}):
+        for fault in sorted({t.fault for t in faulty if t.system == system}):
+            yield (system, "all", fault, math.nan), [t for t in faulty if t.system == system and t.fault == fault]
+        yield (system, "all", "all", math.nan), [t for t in faulty if t.system == system]
+
+
+def skill_table(traces: Sequence[RunTrace], score_names: Sequence[str], options: SkillOptions,
+                threshold_table: Mapping[tuple[str, str, str], float] | None = None) -> pd.DataFrame:
+    """One row per (system, task, fault, level) group and score (`skill_row`), pooled rows with
+    task "all"; the healthy runs a row's false alarms come from are the evaluation healthy runs
+    of its task (of every task for "all")."""
+    threshold_table = thresholds(traces, score_names, options) if threshold_table is None else threshold_table
+    healthy = [t for t in traces if t.healthy and t.role == "evaluation"]
+    rows = []
+    for (system, task, fault, level), group in _groups(traces):
+        negatives = [t for t in healthy if t.system == system and (task == "all" or t.task == task)]
+        for score in score_names:
+            if score not in group[0].stairs:
+                continue
+            threshold = threshold_for(threshold_table, system, task, score)
+            if task == "all" and options.calibration == "per_task":
+                threshold = math.nan  # one threshold per task: pooled rows are not one monitor
+            if not math.isfinite(threshold):
+                continue
+            row = {"system": system, "task": task, "fault": fault, "fault_level": level, "score": score}
+            row.update(skill_row(group, negatives, score, threshold, options))
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def roc_curves(traces: Sequence[RunTrace], system: str, score_names: Sequence[str], lead_s: float = 0.0
+               ) -> dict[str, tuple[np.ndarray, np.ndarray, float]]:
+    """{score: (fpr, tpr, auc)} over every faulty evaluation run of `system` against its healthy ones."""
+    losses = [t for t in traces if t.system == system and t.loc and not t.healthy and t.role == "evaluation"]
+    healthy = [t for t in traces if t.system == system and t.healthy and t.role == "evaluation"]
+    out = {}
+    for score in score_names:
+        if not losses or score not in losses[0].stairs:
+            continue
+        curve = roc([t.score_before(score, lead_s) for t in losses], [float(np.max(t.margins[score])) for t in healthy])
+        if curve is not None:
+            out[score] = (np.asarray(curve[0]), np.asarray(curve[1]), float(curve[3]))
+    return out
+
+
+def lead_times(traces: Sequence[RunTrace], system: str, score: str, threshold: float) -> pd.DataFrame:
+    """Every detected loss run's lead time [s] for one score at one threshold (task, fault, level)."""
+    rows = []
+    for trace in traces:
+        if trace.system != system or trace.healthy or not trace.loc or trace.role != "evaluation":
+            continue
+        index = trace.alarm_after_fault(score, threshold)
+        rows.append({"task": trace.task, "fault": trace.fault, "fault_level": trace.level, "seed": trace.seed,
+                     "key": trace.key, "loss_time_s": trace.loss_time_s,
+                     "alarm_time_s": None if index is None else float(trace.times[index]),
+                     "lead_s": None if index is None else max(0.0, trace.loss_time_s - float(trace.times[index]))})
+    return pd.DataFrame(rows, columns=["task", "fault", "fault_level", "seed", "key", "loss_time_s",
+                                       "alarm_time_s", "lead_s"])
+
+
+# ---------------------------------------------------------------------------------------------
+# Safe mode
+
+def safe_mode_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """Loss of control with and without the safe mode, per system, task and level: counts,
+    Wilson 95 % intervals, how many runs alarmed, and how many in-loop alarms differ from the
+    same rule run offline on the record's batch AC1 (0 by the kernel's contract)."""
+    if runs.empty:
+        return pd.DataFrame()
+    rows = []
+    runs = runs[runs["outcome"] != "error"]
+    for (system, task, level, safe), group in runs.groupby(["system", "task", "fault_level", "safe_mode"], sort=False):
+        losses = int(group["loc"].astype(bool).sum())
+        n = len(group)
+        low, high = wilson_interval(losses, n)
+        alarms = group["alarm_time_s"].notna()
+        starts = group["fault_start_s"].astype(float)
+        if "offline_alarm_index" in group:
+            inloop = group["alarm_index"].fillna(-1).astype(int)
+            offline = group["offline_alarm_index"].fillna(-1).astype(int)
+            # With the safe mode on, the flight changes after the alarm: compare the alarm only.
+            mismatched = int((inloop != offline).sum())
+        else:
+            mismatched = 0
+        rows.append({"system": system, "task": task, "fault_level": level, "safe_mode": bool(safe), "n_runs": n,
+                     "n_loss": losses, "loss_pct": 100.0 * losses / n if n else math.nan,
+                     "loss_pct_low": low, "loss_pct_high": high, "alarm_pct": 100.0 * alarms.mean(),
+                     "alarm_after_fault_median_s": finite_median((group.loc[alarms, "alarm_time_s"].astype(float)
+                                                                  - starts[alarms]).tolist()) if alarms.any() else math.nan,
+                     "alarm_mismatch_offline": mismatched})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------------------------------
+# The report
+
+SCORE_LABELS = {
+    "ac1_max": "AC1, max over channels", "ac1_ch1": "AC1, channel 1", "ac1_ch2": "AC1, channel 2",
+    "ac1_ch3": "AC1, channel 3", "ac1_ch4": "AC1, channel 4",
+    "variance_max": "variance (max)", "variance_damaged": "variance (damaged)",
+    "std_max": "std (max)", "std_damaged": "std (damaged)",
+    "skewness_max": "|skewness| (max)", "skewness_damaged": "|skewness| (damaged)",
+    "kurtosis_max": "kurtosis (max)", "kurtosis_damaged": "kurtosis (damaged)",
+    "lowfreq_max": "low-frequency power fraction (max)", "lowfreq_damaged": "low-frequency power fraction (damaged)",
+    "tau_max": "Kendall tau of AC1 (max)", "tau_damaged": "Kendall tau of AC1 (damaged)",
+    "saturation": "saturated fraction", "error": "tracking error",
+}
+
+
+def score_label(score: str, system: str) -> str:
+    label = SCORE_LABELS.get(score, score)
+    if system == "quadrotor":
+        label = label.replace("channel 3", "rotor 3 (damaged)").replace("channel", "rotor")
+        label = label.replace("tracking error", "position error")
+    elif system == "cartpole":
+        label = label.replace("AC1, channel 1", "AC1 of u").replace("tracking error", "|pole angle|")
+    return label
+
+
+REPORT_COLUMNS = ("score", "threshold", "n_loss", "detected_pct", "useful_pct", "lead_median_s", "lead_q25_s",
+                  "lead_q75_s", "false_alarms_per_hour", "healthy_alarm_pct", "auc", "auc_useful")
+
+
+def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, Any]) -> str:
+    """The study's Markdown: the settings, per system the pooled skill of every score, the
+    per-task rows of the paper's indicator, and the safe-mode comparison."""
+    lines = ["# Early-warning skill of AC1", ""]
+    lines.append("Settings: " + "; ".join(f"{name} {value}" for name, value in settings.items()) + ".")
+    lines.append("")
+    lines.append("Detection: the alarm first sounds at or after the fault's start and at or before the loss of "
+                 "control; lead = t_loss - t_alarm; useful: lead >= the minimum lead. False alarms per hour: alarm "
+                 "onsets on healthy evaluation runs (seeds disjoint from the calibration runs that set the "
+                 "threshold). AUC: flight-level ROC of each run's largest k-run minimum of the score (loss runs "
+                 "before the loss, or before the loss minus the minimum lead for auc_useful, against healthy runs).")
+    if table.empty:
+        lines += ["", "No faulty runs were evaluated."]
+    for system in table["system"].unique() if not table.empty else []:
+        rows = table[(table["system"] == system) & (table["task"] == "all") & (table["fault"] == "all")].copy()
+        rows = rows.sort_values("auc", ascending=False)
+        rows["score"] = [score_label(s, system) for s in rows["score"]]
+        lines += ["", f"## {system}: every faulty run, each score at its calibrated threshold", "",
+                  markdown_table(rows, list(REPORT_COLUMNS))]
+        ac1 = table[(table["system"] == system) & (table["score"].isin(["ac1_max", _damaged_ac1(system)]))
+                    & (table["task"] != "all")].copy()
+        if not ac1.empty:
+            ac1["score"] = [score_label(s, system) for s in ac1["score"]]
+            lines += ["", f"### {system}: the paper's indicator per task, fault and level", "",
+                      markdown_table(ac1, ["task", "fault", "fault_level", *REPORT_COLUMNS])]
+    if not safe.empty:
+        lines += ["", "## Safe mode: loss of control with and without it (ramping fault, in-loop monitor)", "",
+                  markdown_table(safe, ["system", "task", "fault_level", "safe_mode", "n_runs", "n_loss", "loss_pct",
+                                        "loss_pct_low", "loss_pct_high", "alarm_pct", "alarm_after_fault_median_s",
+                                        "alarm_mismatch_offline"])]
+    return "\n".join(lines) + "\n"
+
+
+def _damaged_ac1(system: str) -> str:
+    return "ac1_ch3" if system == "quadrotor" else "ac1_ch1"
+
+
+def format_settings(settings: Mapping[str, Any]) -> dict[str, str]:
+    return {name: format_number(value) if isinstance(value, float) else str(value) for name, value in settings.items()}

@@ -1,0 +1,322 @@
+"""The early-warning study's runs: what one quadrotor flight or cart-pole episode of the study is
+(fault, task, in-loop monitor, safe mode), the study's stated defaults, and the codec between a
+run and the sweep's `RunSpec` (`mjcsd.sweep.spec_params` / `from_spec_params`).
+
+MuJoCo-free, and free of pandas and matplotlib (a sweep worker imports this).
+
+The choices, with their reasons (docs/early-warning.md says the same at more length):
+
+- **Airframe limit.** With the project's default top rotor speed (2200 rad/s) no flight loses
+  control even at 90 % LOE: INDI re-allocates around a weak rotor as long as it does not
+  saturate.  A warning study needs losses, so its default airframe is the regime in which the
+  paper's loss-of-control statements hold (hover keeps control, the lemniscate loses it at high
+  LOE): `DEFAULT_OMEGA_MAX` = 1950 rad/s with the lemniscate's "5 m/s" read as the mean path
+  speed (README, "Quadrotor under INDI with loss of effectiveness").  Both are flags and every
+  run records them.
+- **Rotor speeds measured exactly** (`exact_rotor_speeds`), as the paper's simulation does
+  (Section III-B-2 puts noise on attitude, velocity and rates only); a flag.
+- **Faults that grow**, on the paper's damaged rotor 3: a *ramp* of lambda from 1 at
+  `ramp_start_s` down to `floor` at ``ramp_start_s + ramp_s`` (then held), and a *step* to
+  `floor` at a time drawn uniformly from `step_window_s` by the run's seed (a stream of its own,
+  `step_time`, so the draw never touches the flight's noise).  Floors 0.2 and 0.1 are the
+  paper's 80 and 90 % LOE.
+- **Healthy runs** of every task, in two disjoint seed sets: `CALIBRATION` runs set the alarm
+  threshold, `EVALUATION` runs measure the false-alarm rate; the faulty runs use the evaluation
+  seeds.
+- **Window rules** from the paper: quadrotor D 3 / W 24 at 250 Hz (Section III-B-3), cart-pole
+  D 4 / W 32 at 50 Hz (Section III-A).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mjcsd.studies.quadrotor.config import (AC1_WINDOW, DAMAGED_ROTOR, DETREND_WINDOW, FlightConfig)
+from mjcsd.sweep import RunSpec, from_spec_params, grid, spec_params
+from mjcsd.trajectories import TRAJECTORY_NAMES
+
+QUAD_TASKS = ("hover", "lemniscate", "spiral")
+SAFE_MODE_TASKS = ("lemniscate", "spiral")  # the issue's: where the ramping fault loses control
+FAULTS = ("none", "ramp", "step")
+CALIBRATION, EVALUATION = "calibration", "evaluation"
+ROLES = (CALIBRATION, EVALUATION)
+
+# The regime in which losses occur at all (module docstring); [rad/s] and the lemniscate's reading.
+DEFAULT_OMEGA_MAX = 1950.0
+DEFAULT_SPEED_READING = "mean"
+DEFAULT_FLOORS = (0.2, 0.1)  # lambda after the fault: the paper's 80 and 90 % LOE
+DEFAULT_DURATION_S = 20.0  # the quadrotor studies' flight length
+DEFAULT_RAMP_START_S = 2.0  # past the 3 s ramp-in's first part; AC1's warm-up is 0.1 s
+DEFAULT_RAMP_S = 10.0  # lambda 1 -> floor over 10 s, then held for the rest of the flight
+DEFAULT_STEP_WINDOW_S = (2.0, 12.0)  # the step's time, uniform in this window, drawn by the seed
+STEP_TIME_STREAM = 0x57E9  # spawn key of the step-time draw (a stream apart from the flight's noise)
+
+QUAD_RATE_HZ = 250.0  # the monitored rotor speeds' rate (the control rate)
+QUAD_DETREND, QUAD_WINDOW = DETREND_WINDOW, AC1_WINDOW  # D 3 / W 24 (Section III-B-3)
+
+# The alarm rule and its calibration (docs/early-warning.md).
+DEFAULT_CONSECUTIVE = 5  # k: samples in a row above the threshold (20 ms at 250 Hz, 0.1 s at 50 Hz)
+DEFAULT_FALSE_ALARMS_PER_HOUR = 1.0
+DEFAULT_MIN_LEAD_S = 1.0  # a warning that leaves less time than this is counted apart
+# Seeds: evaluation runs per faulty / healthy condition, calibration runs per task.
+DEFAULT_SEEDS = 25
+DEFAULT_CALIBRATION_SEEDS = 60  # 60 x 3 tasks x 20 s = 1 h of healthy flight: the target's unit
+
+# Safe mode (warnkernel's `SafeMode`): on alarm the reference's time runs at this fraction.
+DEFAULT_SAFE_SPEED_FRACTION = 0.3
+DEFAULT_SAFE_TRANSITION_S = 0.5
+# Which score the in-loop monitor watches in the safe-mode runs (a name of `run.MONITOR_CHANNELS`).
+DEFAULT_SAFE_MONITOR = "ac1_max"
+
+
+def _finite(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def check_floor(floor: float, name: str = "floor") -> float:
+    """lambda after a fault: in (0, 1] (1 is no fault; 0, a rotor that gives nothing, is excluded)."""
+    value = _finite(floor, name)
+    if not 0.0 < value <= 1.0:
+        raise ValueError(f"{name} (lambda after the fault) must be in (0, 1], got {floor!r}")
+    return value
+
+
+def check_consecutive(consecutive: int) -> int:
+    if isinstance(consecutive, bool) or int(consecutive) != consecutive or consecutive < 1:
+        raise ValueError(f"consecutive (k) must be an integer >= 1, got {consecutive!r}")
+    return int(consecutive)
+
+
+def check_false_alarm_rate(rate: float) -> float:
+    value = _finite(rate, "false_alarms_per_hour")
+    if value <= 0:
+        raise ValueError(f"false_alarms_per_hour must be > 0, got {rate!r}")
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class MonitorSpec:
+    """The in-loop alarm: ``channel`` ("max" or a rotor index 0..3) of the streaming AC1 (D, W)
+    above `threshold` for `consecutive` samples in a row (`mjcsd.indicators.AlarmRule`)."""
+
+    threshold: float
+    consecutive: int = DEFAULT_CONSECUTIVE
+    channel: str | int = "max"
+    detrend_window: int = QUAD_DETREND
+    window: int = QUAD_WINDOW
+
+    def __post_init__(self) -> None:
+        _finite(self.threshold, "threshold")
+        check_consecutive(self.consecutive)
+        if not (self.channel == "max" or (isinstance(self.channel, int) and not isinstance(self.channel, bool)
+                                          and self.channel >= 0)):
+            raise ValueError(f"channel must be 'max' or a channel index >= 0, got {self.channel!r}")
+        for name in ("detrend_window", "window"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadWarningFlight:
+    """One flight of the study, but its seed.
+
+    task: "hover", "lemniscate" or "spiral".  fault: "none", "ramp" or "step" (module docstring);
+    `floor` is lambda after the fault (1 for "none").  `role`: "calibration" or "evaluation" (which
+    seed set; a calibration run is healthy).  `monitor`: the in-loop alarm (None: none; the offline
+    analysis recomputes every score from the log either way); `safe_speed_fraction`: on alarm the
+    reference's time runs at this fraction of real time (None: no safe mode; needs a monitor).
+    """
+
+    task: str = "lemniscate"
+    fault: str = "none"
+    floor: float = 1.0
+    role: str = EVALUATION
+    damaged_rotor: int = DAMAGED_ROTOR
+    ramp_start_s: float = DEFAULT_RAMP_START_S
+    ramp_s: float = DEFAULT_RAMP_S
+    step_window_s: tuple[float, float] = DEFAULT_STEP_WINDOW_S
+    omega_max: float = DEFAULT_OMEGA_MAX
+    speed_reading: str = DEFAULT_SPEED_READING
+    exact_rotor_speeds: bool = True
+    duration_s: float = DEFAULT_DURATION_S
+    monitor: MonitorSpec | None = None
+    safe_speed_fraction: float | None = None
+    safe_transition_s: float = DEFAULT_SAFE_TRANSITION_S
+
+    def __post_init__(self) -> None:
+        if self.task not in TRAJECTORY_NAMES:
+            raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(QUAD_TASKS)}")
+        if self.fault not in FAULTS:
+            raise ValueError(f"unknown fault {self.fault!r}; choose one of {', '.join(FAULTS)}")
+        if self.role not in ROLES:
+            raise ValueError(f"role must be one of {', '.join(ROLES)}, got {self.role!r}")
+        object.__setattr__(self, "floor", check_floor(self.floor))
+        if self.fault == "none" and self.floor != 1.0:
+            raise ValueError(f"a healthy flight has floor 1, got {self.floor!r}")
+        if self.role == CALIBRATION and self.fault != "none":
+            raise ValueError("calibration flights are healthy (fault 'none')")
+        duration = _finite(self.duration_s, "duration_s")
+        if duration <= 0:
+            raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
+        start, ramp = _finite(self.ramp_start_s, "ramp_start_s"), _finite(self.ramp_s, "ramp_s")
+        if not 0 <= start < duration:
+            raise ValueError(f"ramp_start_s must be in [0, {duration:g}) s, got {self.ramp_start_s!r}")
+        if ramp < 0:
+            raise ValueError(f"ramp_s must be >= 0, got {self.ramp_s!r}")
+        window = tuple(_finite(v, "step_window_s") for v in self.step_window_s)
+        if len(window) != 2 or not 0 <= window[0] <= window[1] < duration:
+            raise ValueError(f"step_window_s must be two times 0 <= a <= b < {duration:g} s, got {self.step_window_s!r}")
+        object.__setattr__(self, "step_window_s", window)
+        if _finite(self.omega_max, "omega_max") <= 0:
+            raise ValueError(f"omega_max must be a positive number of rad/s, got {self.omega_max!r}")
+        if self.monitor is not None and not isinstance(self.monitor, MonitorSpec):
+            raise ValueError(f"monitor must be a MonitorSpec or None, got {type(self.monitor).__name__}")
+        if self.safe_speed_fraction is not None:
+            fraction = _finite(self.safe_speed_fraction, "safe_speed_fraction")
+            if not 0.0 <= fraction < 1.0:
+                raise ValueError(f"safe_speed_fraction must be in [0, 1), got {self.safe_speed_fraction!r}")
+            if self.monitor is None:
+                raise ValueError("a safe mode needs a monitor (it acts on the monitor's alarm)")
+        if _finite(self.safe_transition_s, "safe_transition_s") < 0:
+            raise ValueError(f"safe_transition_s must be >= 0, got {self.safe_transition_s!r}")
+
+    # ---- the fault
+    def fault_start_s(self, seed: int) -> float | None:
+        """When the fault starts [s]: the ramp's start, the seed's step time, or None (healthy)."""
+        if self.fault == "none":
+            return None
+        if self.fault == "ramp":
+            return float(self.ramp_start_s)
+        return step_time(seed, self.step_window_s)
+
+    def flight_config(self, seed: int) -> FlightConfig:
+        """The `FlightConfig` this run flies with `seed` (the step's time depends on the seed)."""
+        loss = 1.0 - self.floor
+        start = self.fault_start_s(seed)
+        options: dict[str, Any] = {}
+        if self.fault == "ramp" and self.ramp_s > 0:
+            options["fault_ramp_s"] = float(self.ramp_s)
+        return FlightConfig(trajectory=self.task, loss_of_effectiveness=loss, damaged_rotor=self.damaged_rotor,
+                            duration_s=self.duration_s, fault_start_s=0.0 if start is None else start,
+                            omega_max=self.omega_max, speed_reading=self.speed_reading,
+                            esc_telemetry=not self.exact_rotor_speeds, **options)
+
+    def effectiveness_at(self, t: np.ndarray, seed: int) -> np.ndarray:
+        """lambda of the damaged rotor at times `t` [s] (the fault as flown)."""
+        t = np.asarray(t, dtype=float)
+        start = self.fault_start_s(seed)
+        if start is None:
+            return np.ones_like(t)
+        if self.fault == "ramp" and self.ramp_s > 0:
+            progress = np.clip((t - start) / self.ramp_s, 0.0, 1.0)
+        else:
+            progress = (t >= start).astype(float)
+        return 1.0 - (1.0 - self.floor) * progress
+
+    @property
+    def name(self) -> str:
+        name = f"quad_{self.task}_{self.fault}"
+        if self.fault != "none":
+            name += f"_lambda{self.floor:g}"
+        if self.role == CALIBRATION:
+            name += "_calibration"
+        if self.safe_speed_fraction is not None:
+            name += f"_safe{self.safe_speed_fraction:g}"
+        elif self.monitor is not None:
+            name += "_monitored"
+        return name
+
+    def describe(self) -> dict[str, Any]:
+        """Flat, JSON-ready conditions (added to every run's summary)."""
+        return {"system": "quadrotor", "task": self.task, "fault": self.fault, "floor": self.floor,
+                "fault_level": self.floor,
+                "loe_pct": round(100.0 * (1.0 - self.floor), 6), "role": self.role, "rotor": self.damaged_rotor,
+                "omega_max": self.omega_max, "speed_reading": self.speed_reading if self.task == "lemniscate" else None,
+                "exact_rotor_speeds": self.exact_rotor_speeds, "duration_s": self.duration_s,
+                "ramp_s": self.ramp_s if self.fault == "ramp" else None,
+                "monitored": self.monitor is not None,
+                "safe_mode": self.safe_speed_fraction is not None,
+                "safe_speed_fraction": self.safe_speed_fraction}
+
+
+def step_time(seed: int, window: tuple[float, float]) -> float:
+    """The step fault's time [s] for `seed`: uniform in `window`, from a stream of its own (spawn
+    key `STEP_TIME_STREAM` of the seed's `SeedSequence`), so it never shifts the flight's noise."""
+    low, high = float(window[0]), float(window[1])
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(STEP_TIME_STREAM,)))
+    return low if high == low else float(rng.uniform(low, high))
+
+
+def seed_sets(seeds: int, calibration_seeds: int, first_seed: int = 0) -> tuple[list[int], list[int]]:
+    """(calibration seeds, evaluation seeds): disjoint ranges, calibration first."""
+    for value, name in ((seeds, "seeds"), (calibration_seeds, "calibration_seeds"), (first_seed, "first_seed")):
+        if isinstance(value, bool) or int(value) != value or value < (0 if name == "first_seed" else 1):
+            raise ValueError(f"{name} must be an integer >= {0 if name == 'first_seed' else 1}, got {value!r}")
+    calibration = list(range(first_seed, first_seed + calibration_seeds))
+    evaluation = list(range(first_seed + calibration_seeds, first_seed + calibration_seeds + seeds))
+    return calibration, evaluation
+
+
+SPEC_KEY_QUAD = "early_warning_flight"
+
+
+def quad_specs(flights: Sequence[QuadWarningFlight], calibration_seeds: Sequence[int],
+               evaluation_seeds: Sequence[int]) -> list[RunSpec]:
+    """One `RunSpec` per flight x seed of its role, condition-major."""
+    specs: list[RunSpec] = []
+    for flight in flights:
+        seeds = calibration_seeds if flight.role == CALIBRATION else evaluation_seeds
+        specs += grid([(flight.name, {SPEC_KEY_QUAD: spec_params(flight)})], list(seeds))
+    names = [spec.condition for spec in specs]
+    if len(set(zip(names, (s.seed for s in specs)))) != len(specs):
+        raise ValueError("two flights of the study share a name")
+    return specs
+
+
+def quad_flight_from_spec(spec: RunSpec) -> QuadWarningFlight:
+    params = dict(spec.params[SPEC_KEY_QUAD])
+    if isinstance(params.get("step_window_s"), list):
+        params["step_window_s"] = tuple(params["step_window_s"])
+    return from_spec_params(QuadWarningFlight, params)
+
+
+def quad_flights(tasks: Sequence[str] = QUAD_TASKS, floors: Sequence[float] = DEFAULT_FLOORS,
+                 faults: Sequence[str] = ("ramp", "step"), *, base: QuadWarningFlight = QuadWarningFlight()
+                 ) -> list[QuadWarningFlight]:
+    """The detection grid: per task, the healthy calibration and evaluation flights and every
+    fault x floor (no monitor in the loop: the analysis computes every score from the log)."""
+    flights = []
+    for task in tasks:
+        flights.append(dataclasses.replace(base, task=task, fault="none", floor=1.0, role=CALIBRATION))
+        flights.append(dataclasses.replace(base, task=task, fault="none", floor=1.0, role=EVALUATION))
+        for fault in faults:
+            for floor in floors:
+                flights.append(dataclasses.replace(base, task=task, fault=fault, floor=check_floor(floor),
+                                                   role=EVALUATION))
+    return flights
+
+
+def safe_mode_flights(monitor: MonitorSpec, tasks: Sequence[str] = SAFE_MODE_TASKS,
+                      floors: Sequence[float] = DEFAULT_FLOORS, *, speed_fraction: float = DEFAULT_SAFE_SPEED_FRACTION,
+                      transition_s: float = DEFAULT_SAFE_TRANSITION_S,
+                      base: QuadWarningFlight = QuadWarningFlight()) -> list[QuadWarningFlight]:
+    """The safe-mode comparison: per task and floor, the ramping fault flown with the in-loop
+    monitor and without (``safe_speed_fraction`` None) or with the safe mode."""
+    flights = []
+    for task in tasks:
+        for floor in floors:
+            flown = dataclasses.replace(base, task=task, fault="ramp", floor=check_floor(floor), role=EVALUATION,
+                                        monitor=monitor, safe_transition_s=transition_s)
+            flights.append(flown)
+            flights.append(dataclasses.replace(flown, safe_speed_fraction=speed_fraction))
+    return flights

@@ -1,0 +1,116 @@
+"""Fly one run of the early-warning study and reduce it to its summary and its score series.
+
+`fly_quad` flies a `QuadWarningFlight` through the compiled loop (`mjcsd.flight.fly_compiled`),
+with the in-loop monitor and safe mode where the run has them; `quad_scores` computes every score
+series of the flight from its log (`mjcsd.studies.early_warning.scores`); `run_quad_spec` is the
+picklable sweep entry.  The stored time series (float32, one row per control step) is what the
+analysis reads: thresholds, alarms, lead times and ROC curves all come from it, so that the
+threshold can move without flying again.
+
+Imports no pandas at module level and no matplotlib (tests/test_worker_imports.py).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mjcsd.episode import EpisodeRecord
+from mjcsd.studies.early_warning import scores
+from mjcsd.studies.early_warning.config import (QUAD_DETREND, QUAD_RATE_HZ, QUAD_WINDOW, MonitorSpec,
+                                                SPEC_KEY_QUAD, QuadWarningFlight, quad_flight_from_spec)
+from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL
+from mjcsd.sweep import RunResult, RunSpec
+from mjcsd.parameters.quadrotor import RotorLimits
+
+
+def alarm_rule(monitor: MonitorSpec):
+    from mjcsd import indicators
+
+    return indicators.AlarmRule(threshold=float(monitor.threshold), consecutive=int(monitor.consecutive),
+                                channel=monitor.channel)
+
+
+def fly_quad(flight: QuadWarningFlight, seed: int) -> EpisodeRecord:
+    """Fly one flight; the record's metadata carries the run's conditions (`describe`), the
+    fault's start and, for a monitored flight, the in-loop alarm (``alarm_time_s``, ``alarm_index``)."""
+    from mjcsd.flight import fly_compiled
+
+    options: dict[str, Any] = {}
+    if flight.monitor is not None:
+        from mjcsd.flight.monitor import FlightMonitor, SafeMode
+
+        options["monitor"] = FlightMonitor(rule=alarm_rule(flight.monitor),
+                                           detrend_window=flight.monitor.detrend_window, window=flight.monitor.window)
+        if flight.safe_speed_fraction is not None:
+            options["safe_mode"] = SafeMode(speed_fraction=float(flight.safe_speed_fraction),
+                                            transition_s=float(flight.safe_transition_s))
+    record = fly_compiled(flight.flight_config(seed), seed, **options)
+    record.metadata.update(flight.describe())
+    record.metadata["fault_start_s"] = flight.fault_start_s(seed)
+    return record
+
+
+def quad_scores(record: EpisodeRecord, flight: QuadWarningFlight) -> dict[str, np.ndarray]:
+    """Every score series of the flight (`scores.score_columns`) plus ``time`` and the damaged
+    rotor's lambda as flown (``effectiveness``)."""
+    n = len(record.time)
+    commands = record.log.get("rotor_commands", np.empty((n, 4)))
+    limits = RotorLimits()
+    saturation = scores.saturation_fraction(commands, limits.omega_min, float(flight.omega_max),
+                                            max(1, int(round(scores.SATURATION_WINDOW_S * QUAD_RATE_HZ))))
+    error = np.asarray(record.log.get("position_error_m", np.full(n, np.nan)), dtype=float)
+    columns = scores.score_columns(record.monitored, record.ac1, detrend_window=QUAD_DETREND, window=QUAD_WINDOW,
+                                   rate_hz=QUAD_RATE_HZ, damaged=flight.damaged_rotor - 1,
+                                   saturation=saturation, error=error)
+    return {"time": np.asarray(record.time, dtype=float),
+            "effectiveness": flight.effectiveness_at(record.time, record.seed), **columns}
+
+
+def quad_summary(record: EpisodeRecord, flight: QuadWarningFlight) -> dict[str, Any]:
+    """The run's flat summary: outcome, loss time, fault start, the in-loop alarm and, for a
+    monitored flight, the alarm the same rule gives offline on the record's batch AC1 (equal by
+    the kernel's contract; the analysis counts any difference)."""
+    from mjcsd.studies.quadrotor.run import flight_summary
+
+    summary = flight_summary(record)
+    for name in ("reference", "controller"):
+        summary.pop(name, None)
+    summary["loc"] = record.outcome == LOSS_OF_CONTROL
+    summary["loc_time_s"] = record.failure_time_s if summary["loc"] else None
+    summary["alarm_time_s"] = record.metadata.get("alarm_time_s")
+    summary["alarm_index"] = record.metadata.get("alarm_index")
+    if flight.monitor is not None:
+        index = alarm_rule(flight.monitor).first_alarm(record.ac1) if len(record.time) else None
+        summary["offline_alarm_index"] = None if index is None else int(index)
+        summary["threshold"] = float(flight.monitor.threshold)
+        summary["consecutive"] = int(flight.monitor.consecutive)
+        summary["monitor_channel"] = str(flight.monitor.channel)
+    return summary
+
+
+def _frame(columns: dict[str, np.ndarray]):
+    import pandas as pd  # here: a worker that keeps no time series never needs it
+
+    return pd.DataFrame({name: (values if name == "time" else np.asarray(values, dtype=np.float32))
+                         for name, values in columns.items()})
+
+
+def run_quad_spec(spec: RunSpec) -> RunResult:
+    """Fly one sweep run (module level, so process pools and Dask can pickle it)."""
+    flight = quad_flight_from_spec(spec)
+    record = fly_quad(flight, spec.seed)
+    summary = quad_summary(record, flight)
+    if flight.monitor is not None:  # the safe-mode comparison needs outcomes and alarms only
+        return RunResult(summary=summary)
+    return RunResult(summary=summary, timeseries=_frame(quad_scores(record, flight)))
+
+
+
+def run_spec(spec: RunSpec) -> RunResult:
+    """The study's sweep entry: a quadrotor flight or a cart-pole episode, by the spec's parameters."""
+    if SPEC_KEY_QUAD in spec.params:
+        return run_quad_spec(spec)
+    raise ValueError(f"spec {spec.condition!r} is not a run of the early-warning study")

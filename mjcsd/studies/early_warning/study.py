@@ -1,0 +1,277 @@
+"""The early-warning study as one library call: `EarlyWarningStudy` (typed options) -> the runs in
+a resumable store -> thresholds, skill table, safe-mode table, report, figures (and videos).
+
+The study has two stages, because the safe-mode runs need a threshold before they fly:
+
+1. `EarlyWarningStudy.specs()`: the detection runs (healthy calibration and evaluation runs of
+   every task, and the faulty runs), flown without a monitor in the loop; the analysis computes
+   every score from their logs and sets each score's threshold from the calibration runs.
+2. `EarlyWarningStudy.safe_mode_specs(thresholds)`: the ramping-fault runs flown with the
+   in-loop monitor at the calibrated threshold, with and without the safe mode.
+
+Both go through `mjcsd.sweep.run_sweep` into one store (``out/runs``), so rerunning the same
+command resumes; the thresholds are a deterministic function of the stage-1 runs, so the
+stage-2 specs are the same on a rerun.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic, write_text_atomic
+from mjcsd.studies.early_warning import analysis
+from mjcsd.studies.early_warning.config import (CALIBRATION, DEFAULT_CALIBRATION_SEEDS, DEFAULT_FLOORS,
+                                                DEFAULT_SAFE_MONITOR, DEFAULT_SAFE_SPEED_FRACTION,
+                                                DEFAULT_SAFE_TRANSITION_S, DEFAULT_SEEDS, QUAD_RATE_HZ, QUAD_TASKS,
+                                                SAFE_MODE_TASKS, MonitorSpec, QuadWarningFlight, quad_flight_from_spec,
+                                                quad_flights, quad_specs, safe_mode_flights, seed_sets)
+from mjcsd.studies.early_warning.run import run_spec
+from mjcsd.sweep import RunSpec, load_timeseries, raise_for_errors, run_sweep
+
+STORE = "runs"  # the sweep store's folder under the study's output folder
+
+
+def monitor_channel(score: str) -> str | int:
+    """The in-loop rule's channel for an AC1 score: "ac1_max" -> "max", "ac1_ch<j>" -> j - 1."""
+    if score == "ac1_max":
+        return "max"
+    if score.startswith("ac1_ch") and score[6:].isdigit() and int(score[6:]) >= 1:
+        return int(score[6:]) - 1
+    raise ValueError(f"the in-loop monitor watches AC1: 'ac1_max' or 'ac1_ch<j>', got {score!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EarlyWarningStudy:
+    """What one early-warning study runs and where it writes.
+
+    `out`: the output folder (the store is ``out/runs``).  `seeds` evaluation runs per condition,
+    `calibration_seeds` healthy calibration runs per task, from `first_seed` (calibration first,
+    then evaluation: disjoint).  Quadrotor: `quad_tasks`, `floors` (lambda after the fault),
+    `faults`, `quad_base` (every other flight setting: airframe limit, ramp, step window, ...).
+    `skill`: k, the false-alarm target, the useful lead, pooled or per-task thresholds.  Safe
+    mode: `safe_tasks` (empty: none), `safe_speed_fraction`, `safe_transition_s`, the score its
+    in-loop monitor watches (`safe_monitor`) and its threshold (`safe_threshold`; None: the
+    calibrated one).  `videos`: how many flights to render (the first
+    safe-mode pair: without and with), with `video`'s settings; `sweep`: keyword arguments of
+    `mjcsd.sweep.run_sweep`.
+    """
+
+    out: Path
+    seeds: int = DEFAULT_SEEDS
+    calibration_seeds: int = DEFAULT_CALIBRATION_SEEDS
+    first_seed: int = 0
+    quad_tasks: Sequence[str] = QUAD_TASKS
+    floors: Sequence[float] = DEFAULT_FLOORS
+    faults: Sequence[str] = ("ramp", "step")
+    quad_base: QuadWarningFlight = QuadWarningFlight()
+    skill: analysis.SkillOptions = analysis.SkillOptions(consecutive=5, false_alarms_per_hour=1.0, min_lead_s=1.0)
+    safe_tasks: Sequence[str] = SAFE_MODE_TASKS
+    safe_speed_fraction: float = DEFAULT_SAFE_SPEED_FRACTION
+    safe_transition_s: float = DEFAULT_SAFE_TRANSITION_S
+    safe_monitor: str = DEFAULT_SAFE_MONITOR
+    safe_threshold: float | None = None
+    videos: int = 0
+    video: Any = None
+    sweep: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        seed_sets(self.seeds, self.calibration_seeds, self.first_seed)
+        monitor_channel(self.safe_monitor)
+        if self.safe_threshold is not None and not math.isfinite(self.safe_threshold):
+            raise ValueError(f"safe_threshold must be finite, got {self.safe_threshold!r}")
+        unknown = sorted(set(self.safe_tasks) - set(self.quad_tasks))
+        if unknown:
+            raise ValueError(f"safe-mode tasks {', '.join(unknown)} are not among the study's tasks")
+
+    @property
+    def store(self) -> Path:
+        return Path(self.out) / STORE
+
+    def seed_sets(self) -> tuple[list[int], list[int]]:
+        return seed_sets(self.seeds, self.calibration_seeds, self.first_seed)
+
+    # The study protocol (`mjcsd.studies.protocol.Study`); stage 1 (module docstring).
+    def specs(self) -> list[RunSpec]:
+        calibration, evaluation = self.seed_sets()
+        flights = quad_flights(self.quad_tasks, self.floors, self.faults, base=self.quad_base)
+        return quad_specs(flights, calibration, evaluation)
+
+    def run_function(self) -> Callable[[RunSpec], Any]:
+        return run_spec
+
+    def table(self, runs: pd.DataFrame) -> pd.DataFrame:
+        return analysis.skill_table(self.traces(runs), self.score_names(), self.skill)
+
+    def report(self, table: pd.DataFrame, runs: pd.DataFrame) -> str:
+        return analysis.report(table, pd.DataFrame(), settings=self.settings())
+
+    # Stage 2.
+    def safe_mode_monitor(self, thresholds: Mapping[tuple[str, str, str], float]) -> MonitorSpec:
+        threshold = (analysis.threshold_for(thresholds, "quadrotor", self.safe_tasks[0], self.safe_monitor)
+                     if self.safe_threshold is None else self.safe_threshold)
+        return MonitorSpec(threshold=float(threshold), consecutive=self.skill.consecutive,
+                           channel=monitor_channel(self.safe_monitor))
+
+    def safe_mode_specs(self, thresholds: Mapping[tuple[str, str, str], float]) -> list[RunSpec]:
+        if not self.safe_tasks:
+            return []
+        _, evaluation = self.seed_sets()
+        monitor = self.safe_mode_monitor(thresholds)
+        flights = safe_mode_flights(monitor, self.safe_tasks, self.floors, speed_fraction=self.safe_speed_fraction,
+                                    transition_s=self.safe_transition_s, base=self.quad_base)
+        return quad_specs(flights, [], evaluation)
+
+    # The analysis' inputs.
+    def score_names(self) -> list[str]:
+        from mjcsd.studies.early_warning.scores import STATISTICS
+
+        names = ["ac1_max", "ac1_ch1", "ac1_ch2", "ac1_ch3", "ac1_ch4"]
+        for name in (*STATISTICS[:1], "std", *STATISTICS[1:]):
+            names += [f"{name}_max", f"{name}_damaged"]
+        return names + ["tau_max", "tau_damaged", "saturation", "error"]
+
+    def traces(self, runs: pd.DataFrame) -> list[analysis.RunTrace]:
+        """Every stage-1 run with a stored score series, reduced (`analysis.make_trace`)."""
+        traces = []
+        for row in runs[runs["outcome"] != "error"].to_dict("records"):
+            frame = load_timeseries(self.store, row["key"])
+            traces.append(analysis.make_trace(row, frame, consecutive=self.skill.consecutive, channels=4,
+                                              damaged=int(row["rotor"]) - 1, rate_hz=QUAD_RATE_HZ))
+        return traces
+
+    def settings(self) -> dict[str, Any]:
+        base = self.quad_base
+        return {"evaluation seeds per condition": self.seeds,
+                "healthy calibration runs per task": self.calibration_seeds,
+                "first seed": self.first_seed,
+                "quadrotor airframe limit omega_max [rad/s]": f"{base.omega_max:g}",
+                "lemniscate speed reading": base.speed_reading,
+                "rotor speeds": "exact" if base.exact_rotor_speeds else "ESC telemetry",
+                "flight [s]": f"{base.duration_s:g}",
+                "ramp": f"lambda 1 -> floor from {base.ramp_start_s:g} s over {base.ramp_s:g} s",
+                "step time window [s]": f"{base.step_window_s[0]:g}-{base.step_window_s[1]:g}",
+                "floors (lambda)": ", ".join(f"{v:g}" for v in self.floors),
+                "AC1": "D 3 / W 24 at 250 Hz (quadrotor)",
+                "k (samples in a row)": self.skill.consecutive,
+                "false-alarm target [1/h]": f"{self.skill.false_alarms_per_hour:g}",
+                "thresholds": self.skill.calibration,
+                "useful lead [s]": f"{self.skill.min_lead_s:g}",
+                "safe mode": (f"reference at {self.safe_speed_fraction:g} of its speed after the alarm "
+                              f"({self.safe_transition_s:g} s transition), monitor {self.safe_monitor}"
+                              if self.safe_tasks else "not flown")}
+
+
+def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = run_sweep
+              ) -> tuple[dict[str, Path], pd.DataFrame]:
+    """Run both stages into the store, then write ``table.csv``, ``thresholds.csv``,
+    ``safe_mode.csv``, ``lead_times.csv``, ``runs.csv``, ``report.md``, ``settings.json`` and the
+    figures (ROC, lead-time histogram, AC1 traces) under `study.out`; videos if asked."""
+    from mjcsd.plots import early_warning as plots
+
+    out = Path(study.out)
+    specs = study.specs()
+    options = {**study.sweep}
+    runs = sweep_runner(study.run_function(), specs, study.store, keep_timeseries=True,
+                        **{**options, "name": "early_warning"})
+    raise_for_errors(runs)
+    traces = study.traces(runs)
+    names = study.score_names()
+    threshold_table = analysis.thresholds(traces, names, study.skill)
+    table = analysis.skill_table(traces, names, study.skill, threshold_table)
+    safe_specs = study.safe_mode_specs(threshold_table)
+    safe_runs = pd.DataFrame()
+    if safe_specs:
+        safe_runs = sweep_runner(study.run_function(), safe_specs, study.store, keep_timeseries=False,
+                                 **{**options, "name": "early_warning_safe_mode"})
+        raise_for_errors(safe_runs)
+    safe = analysis.safe_mode_table(safe_runs)
+    threshold_frame = pd.DataFrame([{"system": system, "task": task, "score": score, "threshold": value}
+                                    for (system, task, score), value in threshold_table.items()])
+    primary = study.safe_monitor
+    leads = analysis.lead_times(traces, "quadrotor", primary,
+                                analysis.threshold_for(threshold_table, "quadrotor", "all", primary))
+    settings = study.settings()
+    paths = {"table": write_csv_atomic(out / "table.csv", table),
+             "thresholds": write_csv_atomic(out / "thresholds.csv", threshold_frame),
+             "safe_mode": write_csv_atomic(out / "safe_mode.csv", safe),
+             "lead_times": write_csv_atomic(out / "lead_times.csv", leads),
+             "runs": write_csv_atomic(out / "runs.csv", pd.concat([runs, safe_runs], ignore_index=True)),
+             "settings": write_json_atomic(out / "settings.json", settings),
+             "report": write_text_atomic(out / "report.md", analysis.report(table, safe, settings=settings))}
+    curves = {system: analysis.roc_curves(traces, system, names) for system in sorted({t.system for t in traces})}
+    if any(curves.values()):
+        paths["roc_figure"] = write_figure_atomic(out / "roc.png", plots.roc_figure(curves), dpi=120)
+    if not leads.empty:
+        paths["lead_figure"] = write_figure_atomic(out / "lead_times.png", plots.lead_time_figure(
+            leads, score=analysis.score_label(primary, "quadrotor"), min_lead_s=study.skill.min_lead_s), dpi=120)
+    examples = _trace_examples(traces, runs, study, primary, threshold_table)
+    if examples:
+        paths["traces_figure"] = write_figure_atomic(out / "ac1_traces.png", plots.traces_figure(examples), dpi=120)
+    if study.videos and safe_specs:
+        paths.update(_videos(study, safe_specs, safe_runs))
+    return paths, table
+
+
+def _trace_examples(traces, runs: pd.DataFrame, study: EarlyWarningStudy, score: str, threshold_table):
+    """Per task, the lowest-seed loss run at the lowest floor (else a healthy run): its AC1 (max
+    over rotors and the damaged rotor's), the threshold, the alarm and the loss."""
+    examples = []
+    for task in study.quad_tasks:
+        candidates = [t for t in traces if t.task == task and t.role != CALIBRATION and t.loc and not t.healthy]
+        candidates.sort(key=lambda t: (t.fault != "ramp", t.level, t.seed))
+        if not candidates:
+            continue
+        trace = candidates[0]
+        frame = load_timeseries(study.store, trace.key)
+        threshold = analysis.threshold_for(threshold_table, "quadrotor", task, score)
+        index = trace.alarm_after_fault(score, threshold)
+        from mjcsd.studies.early_warning.scores import derived_scores
+
+        derived = derived_scores(frame, 4, 2)
+        examples.append({"title": f"{task}, {trace.fault} to lambda {trace.level:g}, seed {trace.seed}",
+                         "time": trace.times, "series": {analysis.score_label(score, "quadrotor"): derived[score],
+                                                          "AC1, rotor 3 (damaged)": derived["ac1_ch3"]},
+                         "effectiveness": frame["effectiveness"].to_numpy(float), "threshold": threshold,
+                         "alarm_time_s": None if index is None else float(trace.times[index]),
+                         "fault_start_s": trace.fault_start_s, "loss_time_s": trace.loss_time_s})
+    return examples
+
+
+def _videos(study: EarlyWarningStudy, safe_specs: Sequence[RunSpec], safe_runs: pd.DataFrame) -> dict[str, Path]:
+    """The first lemniscate/spiral seed that loses control without the safe mode, flown again
+    without and with it, rendered with the alarm on the AC1 panel."""
+    from mjcsd import render
+    from mjcsd.flight import flight_model
+    from mjcsd.studies.early_warning.run import fly_quad
+    from mjcsd.studies.quadrotor.outputs import render_flight
+
+    lost = safe_runs[(~safe_runs["safe_mode"].astype(bool)) & safe_runs["loc"].astype(bool)]
+    if lost.empty:
+        lost = safe_runs[~safe_runs["safe_mode"].astype(bool)]
+    by_condition_seed = {(spec.condition, spec.seed): spec for spec in safe_specs}
+    chosen = lost.sort_values(["fault_level", "seed"]).iloc[0]
+    pair = [spec for spec in safe_specs if spec.seed == int(chosen["seed"])
+            and quad_flight_from_spec(spec).task == chosen["task"]
+            and quad_flight_from_spec(spec).floor == float(chosen["fault_level"])]
+    paths: dict[str, Path] = {}
+    video = study.video
+    for spec in pair[: max(1, study.videos)]:
+        flight = quad_flight_from_spec(spec)
+        record = fly_quad(flight, spec.seed)
+        model = flight_model(flight.flight_config(spec.seed))
+        parameters = {"loe": 1 - flight.floor, "safe": flight.safe_speed_fraction if flight.safe_speed_fraction is not None else "off"}
+        target = render.video_path(f"early_warning_{flight.task}", parameters, spec.seed)
+        try:
+            paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
+                record, model, target, fps=video.fps, size=video.size, progress=video.progress)
+        except render.RenderUnavailable as error:
+            print(f"no videos: {error}")
+            break
+    del by_condition_seed
+    return paths
