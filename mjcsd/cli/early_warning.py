@@ -23,8 +23,11 @@ from mjcsd.studies.early_warning.config import (DEFAULT_CALIBRATION_SEEDS, DEFAU
                                                 DEFAULT_OMEGA_MAX, DEFAULT_RAMP_S, DEFAULT_RAMP_START_S,
                                                 DEFAULT_SAFE_MONITOR, DEFAULT_SAFE_SPEED_FRACTION,
                                                 DEFAULT_SAFE_TRANSITION_S, DEFAULT_SEEDS, DEFAULT_SPEED_READING,
-                                                DEFAULT_STEP_WINDOW_S, QUAD_TASKS, SAFE_MODE_TASKS, QuadWarningFlight)
-from mjcsd.studies.early_warning.study import EarlyWarningStudy, monitor_channel, run_study
+                                                DEFAULT_STEP_WINDOW_S, QUAD_TASKS, SAFE_MODE_TASKS, QuadWarningFlight,
+                                                CARTPOLE_ACTIONS, DEFAULT_CARTPOLE_ACTION, DEFAULT_CARTPOLE_DRIFT_S,
+                                                DEFAULT_CARTPOLE_DRIFT_START_S, DEFAULT_CARTPOLE_DURATION_S,
+                                                DEFAULT_CARTPOLE_FINAL, CartPoleWarningEpisode)
+from mjcsd.studies.early_warning.study import SYSTEMS, EarlyWarningStudy, monitor_channel, run_study
 from mjcsd.studies.quadrotor.outputs import VideoOptions
 from mjcsd.sweep import run_sweep
 
@@ -62,6 +65,8 @@ def parser() -> argparse.ArgumentParser:
                     "ROC/AUC of AC1 against the classic baselines; loss of control with and without a safe mode "
                     "that slows the reference on alarm.  Writes DIR/table.csv, DIR/report.md, DIR/roc.png, "
                     "DIR/lead_times.png, DIR/ac1_traces.png, videos, and the resumable store DIR/runs.")
+    parser.add_argument("--systems", type=cli.choice_list(SYSTEMS), default=list(SYSTEMS), metavar="NAMES",
+                        help=f"comma-separated of {','.join(SYSTEMS)} (default: both)")
     quad = parser.add_argument_group("quadrotor")
     quad.add_argument("--tasks", type=cli.choice_list(QUAD_TASKS), default=list(QUAD_TASKS), metavar="NAMES",
                       help=f"comma-separated of {','.join(QUAD_TASKS)} (default: all)")
@@ -88,6 +93,23 @@ def parser() -> argparse.ArgumentParser:
     quad.add_argument("--esc-telemetry", action="store_true",
                       help="measure rotor speeds through the DShot ESC telemetry model (default: exactly, as the "
                            "paper's simulation)")
+    cart = parser.add_argument_group("cart-pole")
+    cart.add_argument("--cartpole-d", type=_optional_positive, default=DEFAULT_CARTPOLE_FINAL["destabilizing_amplifier"],
+                      metavar="D", help="d drifts from 1 to D (default "
+                      f"{DEFAULT_CARTPOLE_FINAL['destabilizing_amplifier']:g}: the pole escapes past ~5.3; 'none': no d drift)")
+    cart.add_argument("--cartpole-mass", type=_optional_positive, default=DEFAULT_CARTPOLE_FINAL["cart_mass"],
+                      metavar="KG", help="the cart's mass drifts from 2 kg to KG (default "
+                      f"{DEFAULT_CARTPOLE_FINAL['cart_mass']:g}; 'none': no mass drift)")
+    cart.add_argument("--cartpole-drift", type=cli.comma_list(cli.non_negative_float, allow_duplicates=True),
+                      default=[DEFAULT_CARTPOLE_DRIFT_START_S, DEFAULT_CARTPOLE_DRIFT_S], metavar="START,LENGTH",
+                      help="the drift's start and length [s] (default "
+                           f"{DEFAULT_CARTPOLE_DRIFT_START_S:g},{DEFAULT_CARTPOLE_DRIFT_S:g})")
+    cart.add_argument("--cartpole-duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True),
+                      default=DEFAULT_CARTPOLE_DURATION_S, metavar="S",
+                      help=f"episode length [s] (default {DEFAULT_CARTPOLE_DURATION_S:g})")
+    cart.add_argument("--cartpole-action", choices=(*CARTPOLE_ACTIONS, "none"), default=DEFAULT_CARTPOLE_ACTION,
+                      help="what the NMPC does on alarm: firm (R, S a tenth), gentle (R, S ten times), none: no "
+                           f"safe-mode episodes (default {DEFAULT_CARTPOLE_ACTION})")
     alarm = parser.add_argument_group("alarm and skill")
     alarm.add_argument("--consecutive", type=cli.int_in(1, MAX_CONSECUTIVE), default=DEFAULT_CONSECUTIVE, metavar="K",
                        help=f"samples in a row above the threshold for an alarm (default {DEFAULT_CONSECUTIVE})")
@@ -127,6 +149,12 @@ def parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _optional_positive(text: str) -> float | None:
+    if str(text).strip() == "none":
+        return None
+    return cli.positive_float(text)
+
+
 def _safe_tasks(text: str) -> list[str]:
     if str(text).strip() == "none":
         return []
@@ -146,13 +174,26 @@ def study_from_arguments(args: argparse.Namespace) -> EarlyWarningStudy:
                              omega_max=args.omega_max, speed_reading=args.speed_reading,
                              exact_rotor_speeds=not args.esc_telemetry, duration_s=args.duration)
     monitor_channel(args.safe_monitor)
+    if len(args.cartpole_drift) != 2:
+        raise ValueError(f"--cartpole-drift takes START,LENGTH, got {len(args.cartpole_drift)} numbers")
+    if args.cartpole_drift[0] >= args.cartpole_duration:
+        raise ValueError(f"--cartpole-drift starts at {args.cartpole_drift[0]:g} s, after the "
+                         f"{args.cartpole_duration:g} s episode")
+    drifts = {name: value for name, value in (("destabilizing_amplifier", args.cartpole_d),
+                                               ("cart_mass", args.cartpole_mass)) if value is not None}
+    if "cartpole" in args.systems and not drifts:
+        raise ValueError("the cart-pole needs a drift: give --cartpole-d or --cartpole-mass a value")
+    cart_base = CartPoleWarningEpisode(drift_start_s=args.cartpole_drift[0], drift_s=args.cartpole_drift[1],
+                                       duration_s=args.cartpole_duration)
     return EarlyWarningStudy(
-        out=Path(args.out), seeds=args.seeds, calibration_seeds=args.calibration_seeds, first_seed=args.first_seed,
+        out=Path(args.out), systems=tuple(args.systems), seeds=args.seeds, calibration_seeds=args.calibration_seeds, first_seed=args.first_seed,
         quad_tasks=tuple(args.tasks), floors=tuple(args.floors), faults=tuple(args.faults), quad_base=base,
         skill=SkillOptions(consecutive=args.consecutive, false_alarms_per_hour=args.false_alarms_per_hour,
                            min_lead_s=args.min_lead, calibration=args.calibration),
         safe_tasks=tuple(args.safe_tasks), safe_speed_fraction=args.safe_speed,
         safe_transition_s=args.safe_transition, safe_monitor=args.safe_monitor, safe_threshold=args.threshold,
+        cartpole_drifts=drifts, cartpole_base=cart_base,
+        cartpole_action=None if args.cartpole_action == "none" else args.cartpole_action,
         videos=0 if args.no_video else 2,
         video=VideoOptions(fps=args.fps, size=args.size, progress=not args.quiet),
         sweep=cli.sweep_options(args))

@@ -99,7 +99,10 @@ def traces_figure(examples: Sequence[Mapping[str, Any]]) -> Figure:
         axis.legend(fontsize=6, loc="lower left", ncol=3)
         if example.get("effectiveness") is not None:
             twin = axis.twinx()
-            twin.plot(time, example["effectiveness"], color="tab:green", lw=1, alpha=0.6)
-            twin.set(ylabel="lambda", ylim=(0, 1.05))
+            level = np.asarray(example["effectiveness"], dtype=float)
+            twin.plot(time, level, color="tab:green", lw=1, alpha=0.6)
+            label = example.get("level_label", "lambda")
+            top = float(np.nanmax(level)) if np.isfinite(level).any() else 1.0
+            twin.set(ylabel=label, ylim=(0, 1.05) if label == "lambda" else (0, 1.05 * max(top, 1e-9)))
     axes[-1].set_xlabel("time [s]")
     return figure

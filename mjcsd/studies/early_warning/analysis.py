@@ -365,7 +365,8 @@ def safe_mode_table(runs: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     rows = []
     runs = runs[runs["outcome"] != "error"]
-    for (system, task, level, safe), group in runs.groupby(["system", "task", "fault_level", "safe_mode"], sort=False):
+    for (system, task, fault, level, safe), group in runs.groupby(["system", "task", "fault", "fault_level", "safe_mode"],
+                                                                   sort=False, dropna=False):
         losses = int(group["loc"].astype(bool).sum())
         n = len(group)
         low, high = wilson_interval(losses, n)
@@ -378,7 +379,10 @@ def safe_mode_table(runs: pd.DataFrame) -> pd.DataFrame:
             mismatched = int((inloop != offline).sum())
         else:
             mismatched = 0
-        rows.append({"system": system, "task": task, "fault_level": level, "safe_mode": bool(safe), "n_runs": n,
+        action = group["safe_action"].iloc[0] if "safe_action" in group and bool(safe) else None
+        rows.append({"system": system, "task": task, "fault": fault, "fault_level": level, "safe_mode": bool(safe),
+                     "action": action if isinstance(action, str) else ("slow reference" if bool(safe) else None),
+                     "n_runs": n,
                      "n_loss": losses, "loss_pct": 100.0 * losses / n if n else math.nan,
                      "loss_pct_low": low, "loss_pct_high": high, "alarm_pct": 100.0 * alarms.mean(),
                      "alarm_after_fault_median_s": finite_median((group.loc[alarms, "alarm_time_s"].astype(float)
@@ -444,7 +448,7 @@ def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, An
                       markdown_table(ac1, ["task", "fault", "fault_level", *REPORT_COLUMNS])]
     if not safe.empty:
         lines += ["", "## Safe mode: loss of control with and without it (ramping fault, in-loop monitor)", "",
-                  markdown_table(safe, ["system", "task", "fault_level", "safe_mode", "n_runs", "n_loss", "loss_pct",
+                  markdown_table(safe, ["system", "task", "fault", "fault_level", "safe_mode", "action", "n_runs", "n_loss", "loss_pct",
                                         "loss_pct_low", "loss_pct_high", "alarm_pct", "alarm_after_fault_median_s",
                                         "alarm_mismatch_offline"])]
     return "\n".join(lines) + "\n"

@@ -234,6 +234,8 @@ class QuadWarningFlight:
             name += f"_safe{self.safe_speed_fraction:g}"
         elif self.monitor is not None:
             name += "_monitored"
+        if self.monitor is not None:
+            name += f"_{self.monitor.channel}_k{self.monitor.consecutive}_h{self.monitor.threshold!r}"
         return name
 
     def describe(self) -> dict[str, Any]:
@@ -320,3 +322,150 @@ def safe_mode_flights(monitor: MonitorSpec, tasks: Sequence[str] = SAFE_MODE_TAS
             flights.append(flown)
             flights.append(dataclasses.replace(flown, safe_speed_fraction=speed_fraction))
     return flights
+
+
+# ---------------------------------------------------------------------------------------------
+# Cart-pole: d or M drifting during the episode (mjcsd.parameters.cartpole_drift.ParameterDrift)
+
+CARTPOLE_RATE_HZ = 100.0  # u_act is logged at the 100 Hz simulation rate (Section III-A-1)
+CARTPOLE_DETREND, CARTPOLE_WINDOW = 4, 32  # the paper's cart-pole windows (mjcsd.systems.cartpole.CARTPOLE_INDICATOR)
+CARTPOLE_TASK = "balance"
+CARTPOLE_DRIFTS = ("destabilizing_amplifier", "cart_mass")
+CARTPOLE_FAULT_NAMES = {"none": "none", "destabilizing_amplifier": "drift_d", "cart_mass": "drift_M"}
+# Which drifts cross instability (measured on 20 seeds of 20 s with the nominal NMPC model): d
+# must reach ~5.3 before the pole escapes (d 1 -> 3 or 4 never escapes), and a cart lightened
+# from 2 kg towards 0.3 or 0.1 kg escapes.  So the defaults drift d 1 -> 6 and M 2 -> 0.1 kg,
+# from 2 s over 15 s, in 20 s episodes.
+DEFAULT_CARTPOLE_FINAL = {"destabilizing_amplifier": 6.0, "cart_mass": 0.1}
+DEFAULT_CARTPOLE_DRIFT_START_S = 2.0
+DEFAULT_CARTPOLE_DRIFT_S = 15.0
+DEFAULT_CARTPOLE_DURATION_S = 20.0
+# Safe-mode actions on alarm (mjcsd.control.cartpole_safe_mode): the NMPC switches to a weight set.
+# "firm": R and S a tenth of the paper's (larger, quicker moves); "gentle": ten times the paper's.
+CARTPOLE_ACTIONS = ("firm", "gentle")
+DEFAULT_CARTPOLE_ACTION = "firm"
+SPEC_KEY_CARTPOLE = "early_warning_episode"
+
+
+@dataclasses.dataclass(frozen=True)
+class CartPoleWarningEpisode:
+    """One cart-pole episode of the study, but its seed.
+
+    drift: "none", "destabilizing_amplifier" (d) or "cart_mass" (M [kg]); the parameter moves
+    linearly from its nominal value (d 1, M 2 kg) at `drift_start_s` to `final_value` over
+    `drift_s`, then stays (the NMPC's model stays nominal: the drift is a fault).  `role`, `monitor`
+    as `QuadWarningFlight` (the monitor's windows are the cart-pole's D 4 / W 32); `safe_action`:
+    what the controller does on alarm (None: nothing; one of `CARTPOLE_ACTIONS`).
+    """
+
+    drift: str = "none"
+    final_value: float | None = None
+    role: str = EVALUATION
+    drift_start_s: float = DEFAULT_CARTPOLE_DRIFT_START_S
+    drift_s: float = DEFAULT_CARTPOLE_DRIFT_S
+    duration_s: float = DEFAULT_CARTPOLE_DURATION_S
+    monitor: MonitorSpec | None = None
+    safe_action: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.drift not in ("none", *CARTPOLE_DRIFTS):
+            raise ValueError(f"unknown drift {self.drift!r}; choose none or one of {', '.join(CARTPOLE_DRIFTS)}")
+        if self.role not in ROLES:
+            raise ValueError(f"role must be one of {', '.join(ROLES)}, got {self.role!r}")
+        if self.drift == "none":
+            if self.final_value is not None:
+                raise ValueError("a healthy episode has no final_value")
+        else:
+            value = _finite(self.final_value, "final_value") if self.final_value is not None else math.nan
+            if not value > 0:
+                raise ValueError(f"the drift's final_value must be a positive number, got {self.final_value!r}")
+            object.__setattr__(self, "final_value", value)
+        if self.role == CALIBRATION and self.drift != "none":
+            raise ValueError("calibration episodes are healthy (drift 'none')")
+        duration = _finite(self.duration_s, "duration_s")
+        if duration <= 0:
+            raise ValueError(f"duration_s must be positive, got {self.duration_s!r}")
+        if not 0 <= _finite(self.drift_start_s, "drift_start_s") < duration:
+            raise ValueError(f"drift_start_s must be in [0, {duration:g}) s, got {self.drift_start_s!r}")
+        if _finite(self.drift_s, "drift_s") < 0:
+            raise ValueError(f"drift_s must be >= 0, got {self.drift_s!r}")
+        if self.monitor is not None and not isinstance(self.monitor, MonitorSpec):
+            raise ValueError(f"monitor must be a MonitorSpec or None, got {type(self.monitor).__name__}")
+        if self.safe_action is not None:
+            if self.safe_action not in CARTPOLE_ACTIONS:
+                raise ValueError(f"unknown safe action {self.safe_action!r}; choose one of {', '.join(CARTPOLE_ACTIONS)}")
+            if self.monitor is None:
+                raise ValueError("a safe action needs a monitor (it acts on the monitor's alarm)")
+
+    @property
+    def fault(self) -> str:
+        return CARTPOLE_FAULT_NAMES[self.drift]
+
+    def parameter_drift(self):
+        """The plant's `ParameterDrift`, or None for a healthy episode."""
+        if self.drift == "none":
+            return None
+        from mjcsd.parameters.cartpole_drift import ParameterDrift
+
+        return ParameterDrift(self.drift, float(self.final_value), start_s=float(self.drift_start_s),
+                              duration_s=float(self.drift_s))
+
+    def fault_start_s(self) -> float | None:
+        return None if self.drift == "none" else float(self.drift_start_s)
+
+    @property
+    def name(self) -> str:
+        name = f"cartpole_{self.fault}"
+        if self.drift != "none":
+            name += f"_to{self.final_value:g}"
+        if self.role == CALIBRATION:
+            name += "_calibration"
+        if self.safe_action is not None:
+            name += f"_safe_{self.safe_action}"
+        elif self.monitor is not None:
+            name += "_monitored"
+        if self.monitor is not None:
+            name += f"_k{self.monitor.consecutive}_h{self.monitor.threshold!r}"
+        return name
+
+    def describe(self) -> dict[str, Any]:
+        return {"system": "cartpole", "task": CARTPOLE_TASK, "fault": self.fault,
+                "fault_level": math.nan if self.final_value is None else self.final_value, "role": self.role,
+                "drift_parameter": None if self.drift == "none" else self.drift,
+                "drift_start_s": self.drift_start_s, "drift_s": self.drift_s, "duration_s": self.duration_s,
+                "monitored": self.monitor is not None, "safe_mode": self.safe_action is not None,
+                "safe_action": self.safe_action}
+
+
+def cartpole_specs(episodes: Sequence[CartPoleWarningEpisode], calibration_seeds: Sequence[int],
+                   evaluation_seeds: Sequence[int]) -> list[RunSpec]:
+    specs: list[RunSpec] = []
+    for episode in episodes:
+        seeds = calibration_seeds if episode.role == CALIBRATION else evaluation_seeds
+        specs += grid([(episode.name, {SPEC_KEY_CARTPOLE: spec_params(episode)})], list(seeds))
+    return specs
+
+
+def cartpole_episode_from_spec(spec: RunSpec) -> CartPoleWarningEpisode:
+    return from_spec_params(CartPoleWarningEpisode, spec.params[SPEC_KEY_CARTPOLE])
+
+
+def cartpole_episodes(drifts: Mapping[str, float] = DEFAULT_CARTPOLE_FINAL, *,
+                      base: CartPoleWarningEpisode = CartPoleWarningEpisode()) -> list[CartPoleWarningEpisode]:
+    """The cart-pole detection grid: healthy calibration and evaluation episodes, one per drift."""
+    episodes = [dataclasses.replace(base, drift="none", final_value=None, role=CALIBRATION),
+                dataclasses.replace(base, drift="none", final_value=None, role=EVALUATION)]
+    for drift, final in drifts.items():
+        episodes.append(dataclasses.replace(base, drift=drift, final_value=float(final), role=EVALUATION))
+    return episodes
+
+
+def cartpole_safe_episodes(monitor: MonitorSpec, drifts: Mapping[str, float] = DEFAULT_CARTPOLE_FINAL, *,
+                           action: str = DEFAULT_CARTPOLE_ACTION,
+                           base: CartPoleWarningEpisode = CartPoleWarningEpisode()) -> list[CartPoleWarningEpisode]:
+    """Per drift: the episode with the in-loop monitor and no action, and with the action."""
+    episodes = []
+    for drift, final in drifts.items():
+        monitored = dataclasses.replace(base, drift=drift, final_value=float(final), role=EVALUATION, monitor=monitor)
+        episodes += [monitored, dataclasses.replace(monitored, safe_action=action)]
+    return episodes

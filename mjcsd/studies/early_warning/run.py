@@ -19,8 +19,10 @@ import numpy as np
 
 from mjcsd.episode import EpisodeRecord
 from mjcsd.studies.early_warning import scores
-from mjcsd.studies.early_warning.config import (QUAD_DETREND, QUAD_RATE_HZ, QUAD_WINDOW, MonitorSpec,
-                                                SPEC_KEY_QUAD, QuadWarningFlight, quad_flight_from_spec)
+from mjcsd.studies.early_warning.config import (CARTPOLE_DETREND, CARTPOLE_RATE_HZ, CARTPOLE_WINDOW, QUAD_DETREND,
+                                                QUAD_RATE_HZ, QUAD_WINDOW, SPEC_KEY_CARTPOLE, SPEC_KEY_QUAD,
+                                                CartPoleWarningEpisode, MonitorSpec, QuadWarningFlight,
+                                                cartpole_episode_from_spec, quad_flight_from_spec)
 from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL
 from mjcsd.sweep import RunResult, RunSpec
 from mjcsd.parameters.quadrotor import RotorLimits
@@ -109,8 +111,86 @@ def run_quad_spec(spec: RunSpec) -> RunResult:
 
 
 
+# ---------------------------------------------------------------------------------------------
+# Cart-pole
+
+def _cartpole_action(name: str | None):
+    if name is None:
+        return None
+    from mjcsd.control.cartpole_safe_mode import FIRM_WEIGHTS, GENTLE_WEIGHTS, SwitchNMPCConfig
+
+    return SwitchNMPCConfig({"firm": FIRM_WEIGHTS, "gentle": GENTLE_WEIGHTS}[name], name=name)
+
+
+def run_cartpole(episode: CartPoleWarningEpisode, seed: int) -> EpisodeRecord:
+    """One episode under the NMPC (nominal model) with the episode's drift, and, where it has one,
+    the in-loop monitor (`mjcsd.monitoring.EpisodeAlarm`) with its action."""
+    from mjcsd.control.nmpc import CartPoleNMPC
+    from mjcsd.episode import run_episode
+    from mjcsd.parameters.cartpole import CONTROL_HOLD_STEPS, CartPoleParameters, CartPoleSensing
+    from mjcsd.systems.cartpole import CARTPOLE_INDICATOR, CartPolePlant, CartPoleTask
+
+    monitor = None
+    if episode.monitor is not None:
+        from mjcsd.monitoring import EpisodeAlarm
+
+        monitor = EpisodeAlarm(alarm_rule(episode.monitor), CARTPOLE_INDICATOR,
+                               action=_cartpole_action(episode.safe_action), keep_trace=False)
+    plant = CartPolePlant(CartPoleParameters(), CartPoleSensing(), drift=episode.parameter_drift())
+    record = run_episode(plant, CartPoleNMPC(), CartPoleTask(), duration_s=episode.duration_s, seed=seed,
+                         indicator=CARTPOLE_INDICATOR, hold_steps=CONTROL_HOLD_STEPS, monitor=monitor)
+    record.metadata.update(episode.describe())
+    record.metadata["fault_start_s"] = episode.fault_start_s()
+    if monitor is not None:
+        record.metadata["alarm_index"] = monitor.alarm_index
+    return record
+
+
+def cartpole_scores(record: EpisodeRecord, episode: CartPoleWarningEpisode) -> dict[str, np.ndarray]:
+    """Every score series of the episode (`scores.score_columns`, one channel: u_act; the error
+    is |theta| [rad]; no saturation: the paper's NMPC has no force bound), ``time`` and the
+    drifting parameter's value (``effectiveness`` column: the fault as it happened)."""
+    n = len(record.time)
+    theta = np.abs(record.log["z_true"][:, 2]) if n else np.empty(0)
+    columns = scores.score_columns(record.monitored, record.ac1, detrend_window=CARTPOLE_DETREND,
+                                   window=CARTPOLE_WINDOW, rate_hz=CARTPOLE_RATE_HZ, damaged=None,
+                                   saturation=np.full(n, np.nan), error=theta)
+    drift = record.log.get("drift_value")
+    level = np.asarray(drift, dtype=float) if drift is not None else np.full(n, np.nan)
+    return {"time": np.asarray(record.time, dtype=float), "effectiveness": level, **columns}
+
+
+def cartpole_summary(record: EpisodeRecord, episode: CartPoleWarningEpisode) -> dict[str, Any]:
+    from mjcsd.systems.cartpole import ESCAPED
+
+    summary = record.summary()
+    summary["loc"] = record.outcome == ESCAPED
+    summary["loc_time_s"] = record.failure_time_s if summary["loc"] else None
+    summary["alarm_time_s"] = record.metadata.get("alarm_time_s")
+    summary["alarm_index"] = record.metadata.get("alarm_index")
+    summary["rotor"] = None
+    if episode.monitor is not None:
+        index = alarm_rule(episode.monitor).first_alarm(record.ac1) if len(record.time) else None
+        summary["offline_alarm_index"] = None if index is None else int(index)
+        summary["threshold"] = float(episode.monitor.threshold)
+        summary["consecutive"] = int(episode.monitor.consecutive)
+        summary["monitor_channel"] = str(episode.monitor.channel)
+    return summary
+
+
+def run_cartpole_spec(spec: RunSpec) -> RunResult:
+    episode = cartpole_episode_from_spec(spec)
+    record = run_cartpole(episode, spec.seed)
+    summary = cartpole_summary(record, episode)
+    if episode.monitor is not None:
+        return RunResult(summary=summary)
+    return RunResult(summary=summary, timeseries=_frame(cartpole_scores(record, episode)))
+
+
 def run_spec(spec: RunSpec) -> RunResult:
     """The study's sweep entry: a quadrotor flight or a cart-pole episode, by the spec's parameters."""
     if SPEC_KEY_QUAD in spec.params:
         return run_quad_spec(spec)
+    if SPEC_KEY_CARTPOLE in spec.params:
+        return run_cartpole_spec(spec)
     raise ValueError(f"spec {spec.condition!r} is not a run of the early-warning study")

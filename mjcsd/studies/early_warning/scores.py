@@ -134,6 +134,8 @@ def derived_scores(columns, channels: int, damaged: int | None) -> dict[str, np.
                     out[f"std_{reduction}"] = np.sqrt(out[f"variance_{reduction}"])
     for reduction in reductions:
         out[f"tau_{reduction}"] = np.asarray(columns[f"tau_{reduction}"], dtype=float)
-    out["saturation"] = np.asarray(columns["saturation"], dtype=float)
+    saturation = np.asarray(columns["saturation"], dtype=float)
+    if np.isfinite(saturation).any():  # the cart-pole has no actuator bound: no saturation score
+        out["saturation"] = saturation
     out["error"] = np.asarray(columns["error"], dtype=float)
     return out

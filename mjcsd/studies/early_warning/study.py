@@ -26,15 +26,22 @@ import pandas as pd
 
 from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic, write_text_atomic
 from mjcsd.studies.early_warning import analysis
-from mjcsd.studies.early_warning.config import (CALIBRATION, DEFAULT_CALIBRATION_SEEDS, DEFAULT_FLOORS,
+from mjcsd.studies.early_warning.config import (CALIBRATION, CARTPOLE_DETREND, CARTPOLE_RATE_HZ, CARTPOLE_WINDOW,
+                                                DEFAULT_CARTPOLE_ACTION, DEFAULT_CARTPOLE_FINAL,
+                                                CartPoleWarningEpisode, cartpole_episodes, cartpole_safe_episodes,
+                                                cartpole_specs, DEFAULT_CALIBRATION_SEEDS, DEFAULT_FLOORS,
                                                 DEFAULT_SAFE_MONITOR, DEFAULT_SAFE_SPEED_FRACTION,
                                                 DEFAULT_SAFE_TRANSITION_S, DEFAULT_SEEDS, QUAD_RATE_HZ, QUAD_TASKS,
-                                                SAFE_MODE_TASKS, MonitorSpec, QuadWarningFlight, quad_flight_from_spec,
+                                                SAFE_MODE_TASKS, CARTPOLE_TASK, MonitorSpec, QuadWarningFlight, quad_flight_from_spec,
                                                 quad_flights, quad_specs, safe_mode_flights, seed_sets)
 from mjcsd.studies.early_warning.run import run_spec
 from mjcsd.sweep import RunSpec, load_timeseries, raise_for_errors, run_sweep
 
-STORE = "runs"  # the sweep store's folder under the study's output folder
+STORE = "runs"
+SYSTEMS = ("quadrotor", "cartpole")
+# Per system: monitored channels, the damaged channel (None: not known / one channel), rate [Hz].
+CHANNELS = {"quadrotor": 4, "cartpole": 1}
+RATES_HZ = {"quadrotor": QUAD_RATE_HZ, "cartpole": CARTPOLE_RATE_HZ}  # the sweep store's folder under the study's output folder
 
 
 def monitor_channel(score: str) -> str | int:
@@ -63,6 +70,7 @@ class EarlyWarningStudy:
     """
 
     out: Path
+    systems: Sequence[str] = SYSTEMS
     seeds: int = DEFAULT_SEEDS
     calibration_seeds: int = DEFAULT_CALIBRATION_SEEDS
     first_seed: int = 0
@@ -76,12 +84,18 @@ class EarlyWarningStudy:
     safe_transition_s: float = DEFAULT_SAFE_TRANSITION_S
     safe_monitor: str = DEFAULT_SAFE_MONITOR
     safe_threshold: float | None = None
+    cartpole_drifts: Mapping[str, float] = dataclasses.field(default_factory=lambda: dict(DEFAULT_CARTPOLE_FINAL))
+    cartpole_base: CartPoleWarningEpisode = CartPoleWarningEpisode()
+    cartpole_action: str | None = DEFAULT_CARTPOLE_ACTION
     videos: int = 0
     video: Any = None
     sweep: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         seed_sets(self.seeds, self.calibration_seeds, self.first_seed)
+        unknown_systems = sorted(set(self.systems) - set(SYSTEMS))
+        if unknown_systems or not self.systems:
+            raise ValueError(f"systems must be some of {', '.join(SYSTEMS)}, got {', '.join(self.systems) or 'none'}")
         monitor_channel(self.safe_monitor)
         if self.safe_threshold is not None and not math.isfinite(self.safe_threshold):
             raise ValueError(f"safe_threshold must be finite, got {self.safe_threshold!r}")
@@ -99,8 +113,14 @@ class EarlyWarningStudy:
     # The study protocol (`mjcsd.studies.protocol.Study`); stage 1 (module docstring).
     def specs(self) -> list[RunSpec]:
         calibration, evaluation = self.seed_sets()
-        flights = quad_flights(self.quad_tasks, self.floors, self.faults, base=self.quad_base)
-        return quad_specs(flights, calibration, evaluation)
+        specs: list[RunSpec] = []
+        if "quadrotor" in self.systems:
+            flights = quad_flights(self.quad_tasks, self.floors, self.faults, base=self.quad_base)
+            specs += quad_specs(flights, calibration, evaluation)
+        if "cartpole" in self.systems:
+            specs += cartpole_specs(cartpole_episodes(self.cartpole_drifts, base=self.cartpole_base),
+                                    calibration, evaluation)
+        return specs
 
     def run_function(self) -> Callable[[RunSpec], Any]:
         return run_spec
@@ -119,13 +139,20 @@ class EarlyWarningStudy:
                            channel=monitor_channel(self.safe_monitor))
 
     def safe_mode_specs(self, thresholds: Mapping[tuple[str, str, str], float]) -> list[RunSpec]:
-        if not self.safe_tasks:
-            return []
         _, evaluation = self.seed_sets()
-        monitor = self.safe_mode_monitor(thresholds)
-        flights = safe_mode_flights(monitor, self.safe_tasks, self.floors, speed_fraction=self.safe_speed_fraction,
-                                    transition_s=self.safe_transition_s, base=self.quad_base)
-        return quad_specs(flights, [], evaluation)
+        specs: list[RunSpec] = []
+        if "quadrotor" in self.systems and self.safe_tasks:
+            monitor = self.safe_mode_monitor(thresholds)
+            flights = safe_mode_flights(monitor, self.safe_tasks, self.floors, speed_fraction=self.safe_speed_fraction,
+                                        transition_s=self.safe_transition_s, base=self.quad_base)
+            specs += quad_specs(flights, [], evaluation)
+        if "cartpole" in self.systems and self.cartpole_action is not None and self.cartpole_drifts:
+            threshold = analysis.threshold_for(thresholds, "cartpole", CARTPOLE_TASK, "ac1_max")
+            monitor = MonitorSpec(threshold=float(threshold), consecutive=self.skill.consecutive, channel="max",
+                                  detrend_window=CARTPOLE_DETREND, window=CARTPOLE_WINDOW)
+            specs += cartpole_specs(cartpole_safe_episodes(monitor, self.cartpole_drifts, action=self.cartpole_action,
+                                                           base=self.cartpole_base), [], evaluation)
+        return specs
 
     # The analysis' inputs.
     def score_names(self) -> list[str]:
@@ -141,8 +168,10 @@ class EarlyWarningStudy:
         traces = []
         for row in runs[runs["outcome"] != "error"].to_dict("records"):
             frame = load_timeseries(self.store, row["key"])
-            traces.append(analysis.make_trace(row, frame, consecutive=self.skill.consecutive, channels=4,
-                                              damaged=int(row["rotor"]) - 1, rate_hz=QUAD_RATE_HZ))
+            system = str(row["system"])
+            damaged = int(row["rotor"]) - 1 if system == "quadrotor" else None
+            traces.append(analysis.make_trace(row, frame, consecutive=self.skill.consecutive, channels=CHANNELS[system],
+                                              damaged=damaged, rate_hz=RATES_HZ[system]))
         return traces
 
     def settings(self) -> dict[str, Any]:
@@ -162,6 +191,12 @@ class EarlyWarningStudy:
                 "false-alarm target [1/h]": f"{self.skill.false_alarms_per_hour:g}",
                 "thresholds": self.skill.calibration,
                 "useful lead [s]": f"{self.skill.min_lead_s:g}",
+                "cart-pole drifts": (", ".join(f"{'d' if p == 'destabilizing_amplifier' else 'M'} -> {v:g}"
+                                               for p, v in self.cartpole_drifts.items())
+                                     + f" from {self.cartpole_base.drift_start_s:g} s over {self.cartpole_base.drift_s:g} s"
+                                     f" in {self.cartpole_base.duration_s:g} s episodes, AC1 D 4 / W 32 at 100 Hz"
+                                     if "cartpole" in self.systems else "not run"),
+                "cart-pole safe action": self.cartpole_action or "none",
                 "safe mode": (f"reference at {self.safe_speed_fraction:g} of its speed after the alarm "
                               f"({self.safe_transition_s:g} s transition), monitor {self.safe_monitor}"
                               if self.safe_tasks else "not flown")}
@@ -219,25 +254,38 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
 
 
 def _trace_examples(traces, runs: pd.DataFrame, study: EarlyWarningStudy, score: str, threshold_table):
-    """Per task, the lowest-seed loss run at the lowest floor (else a healthy run): its AC1 (max
-    over rotors and the damaged rotor's), the threshold, the alarm and the loss."""
+    """Per quadrotor task (and the cart-pole's d drift), the lowest-seed loss run (ramps and the
+    lowest floor first): its AC1 (max over rotors and the damaged rotor's), the threshold, the
+    alarm and the loss."""
+    from mjcsd.studies.early_warning.scores import derived_scores
+
     examples = []
-    for task in study.quad_tasks:
-        candidates = [t for t in traces if t.task == task and t.role != CALIBRATION and t.loc and not t.healthy]
-        candidates.sort(key=lambda t: (t.fault != "ramp", t.level, t.seed))
+    groups = [("quadrotor", task) for task in study.quad_tasks] if "quadrotor" in study.systems else []
+    if "cartpole" in study.systems:
+        groups.append(("cartpole", CARTPOLE_TASK))
+    for system, task in groups:
+        candidates = [t for t in traces if t.system == system and t.task == task and t.role != CALIBRATION
+                      and t.loc and not t.healthy]
+        candidates.sort(key=lambda t: (t.fault not in ("ramp", "drift_d"), t.level, t.seed))
         if not candidates:
             continue
         trace = candidates[0]
         frame = load_timeseries(study.store, trace.key)
-        threshold = analysis.threshold_for(threshold_table, "quadrotor", task, score)
-        index = trace.alarm_after_fault(score, threshold)
-        from mjcsd.studies.early_warning.scores import derived_scores
-
-        derived = derived_scores(frame, 4, 2)
-        examples.append({"title": f"{task}, {trace.fault} to lambda {trace.level:g}, seed {trace.seed}",
-                         "time": trace.times, "series": {analysis.score_label(score, "quadrotor"): derived[score],
-                                                          "AC1, rotor 3 (damaged)": derived["ac1_ch3"]},
-                         "effectiveness": frame["effectiveness"].to_numpy(float), "threshold": threshold,
+        watched = score if system == "quadrotor" else "ac1_max"
+        threshold = analysis.threshold_for(threshold_table, system, task, watched)
+        index = trace.alarm_after_fault(watched, threshold)
+        if system == "quadrotor":
+            derived = derived_scores(frame, 4, 2)
+            series = {analysis.score_label(watched, system): derived[watched], "AC1, rotor 3 (damaged)": derived["ac1_ch3"]}
+            title = f"quadrotor {task}, {trace.fault} to lambda {trace.level:g}, seed {trace.seed}"
+            level, level_label = frame["effectiveness"].to_numpy(float), "lambda"
+        else:
+            derived = derived_scores(frame, 1, None)
+            series = {"AC1 of u": derived["ac1_max"]}
+            title = f"cart-pole, {trace.fault} to {trace.level:g}, seed {trace.seed}"
+            level, level_label = frame["effectiveness"].to_numpy(float), "drifting parameter"
+        examples.append({"title": title, "time": trace.times, "series": series, "effectiveness": level,
+                         "level_label": level_label, "threshold": threshold,
                          "alarm_time_s": None if index is None else float(trace.times[index]),
                          "fault_start_s": trace.fault_start_s, "loss_time_s": trace.loss_time_s})
     return examples
