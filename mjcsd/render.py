@@ -6,7 +6,8 @@ latest step at or before t (`EpisodeRecord.log["qpos"]`), `mj_forward` places bo
 tracking cameras, and MuJoCo's renderer draws the scene offscreen through the backend chosen by
 `mjcsd._gl` (EGL, else OSMesa, never a window).  Beneath the scene a panel drawn with Pillow
 shows the AC1 trace of each monitored channel up to t (the warm-up left blank), the time, the
-fault and, once it happens, the outcome, so a viewer sees the indicator rise as resilience drains
+fault, an early-warning monitor's threshold and alarm (a marker and a banner once it sounds,
+where the record's metadata has ``alarm_time_s``) and, once it happens, the outcome, so a viewer sees the indicator rise as resilience drains
 away.  Scene decorations (a reference path, the path flown so far, geom colours such as a damaged
 rotor's) are user geoms and colour overrides on a copy of the model.  Frames stream to an H.264
 MP4 through mediapy (ffmpeg from imageio-ffmpeg where the system has none), written under a temp
@@ -79,6 +80,7 @@ _TEXT = (225, 228, 235)
 _DIM = (140, 144, 152)
 _FAILURE = (235, 64, 52)
 _SUCCESS = (80, 200, 120)
+_ALARM = (250, 176, 40)  # the early-warning monitor's alarm: marker, banner and threshold line
 
 
 # --------------------------------------------------------------------------------------------
@@ -122,7 +124,7 @@ def _font(size: int):
 
 
 class IndicatorPanel:
-    """The live panel under the scene: AC1 so far, time, fault and outcome.
+    """The live panel under the scene: AC1 so far, time, fault, the monitor's alarm and outcome.
 
     Built once per video (axes, labels and pixel coordinates of every AC1 sample are
     precomputed); `draw(t)` then costs a few line draws.  The time axis spans the episode's
@@ -190,6 +192,12 @@ class IndicatorPanel:
         if self._heading:
             draw.text((4, line + 2), heading, font=self._font, fill=_DIM)
             self._legend_x = 4 + draw.textlength(heading, font=self._font)
+        self._alarm_time, self._alarm_threshold = _alarm_of(record)
+        if self._alarm_threshold is not None and low <= self._alarm_threshold <= high:
+            # The monitor's threshold as a dashed line, so a viewer sees the trace cross it.
+            y = y1 - (self._alarm_threshold - low) / (high - low) * (y1 - y0)
+            for xa in range(int(x0), int(x1), 8):
+                draw.line([(xa, y), (min(xa + 4, x1), y)], fill=_ALARM, width=1)
         self._background = image
         # Traces are drawn in fixed blocks of samples: whole blocks accumulate on a cached canvas,
         # so a frame late in a long run costs no more than an early one, and the image depends
@@ -229,6 +237,11 @@ class IndicatorPanel:
         if failure is not None and t >= failure - 1e-9:
             xf = x0 + failure / self._t_end * (x1 - x0)
             draw.line([(xf, y0), (xf, y1)], fill=_FAILURE, width=2)
+        alarm = self._alarm_time
+        if alarm is not None and t >= alarm - 1e-9:
+            xa = x0 + min(alarm, self._t_end) / self._t_end * (x1 - x0)
+            draw.line([(xa, y0), (xa, y1)], fill=_ALARM, width=2)
+            draw.polygon([(xa - 5, y0), (xa + 5, y0), (xa, y0 + 8)], fill=_ALARM)
         xt = x0 + min(t, self._t_end) / self._t_end * (x1 - x0)
         draw.line([(xt, y0), (xt, y1)], fill=(200, 200, 200), width=1)
 
@@ -244,6 +257,11 @@ class IndicatorPanel:
         for j, (name, value) in enumerate(zip(self._channels, values)):
             shown = "--" if not math.isfinite(value) else f"{value:+.2f}"
             x = self._text(draw, x + 8, y, f"{name} {shown}", _COLOURS[j % len(_COLOURS)])
+        if alarm is not None and t >= alarm - 1e-9:
+            text = f"ALARM at {alarm:.2f} s"
+            w = draw.textlength(text, font=self._font)
+            draw.rectangle([x0 + 4, y0 + 2, x0 + w + 12, y0 + self._line + 4], fill=_ALARM)
+            draw.text((x0 + 8, y0 + 3), text, font=self._font, fill=(20, 20, 20))
         banner = _outcome_banner(record, t)
         if banner is not None:
             text, colour = banner
@@ -276,6 +294,19 @@ def _nice_ticks(end: float) -> list[float]:
             step *= factor
             break
     return [k * step for k in range(int(math.floor(end / step + 1e-9)) + 1)]
+
+
+def _alarm_of(record) -> tuple[float | None, float | None]:
+    """The early-warning monitor's alarm time [s] and threshold from the record's metadata
+    (``alarm_time_s``, ``alarm_threshold``; `mjcsd.flight.fly_compiled` and `run_episode` with a
+    monitor record the first), or None where the run had no monitor or no alarm."""
+    metadata = getattr(record, "metadata", None) or {}
+    values = []
+    for name in ("alarm_time_s", "alarm_threshold"):
+        value = metadata.get(name)
+        values.append(float(value) if isinstance(value, (int, float)) and not isinstance(value, bool)
+                      and math.isfinite(value) else None)
+    return values[0], values[1]
 
 
 def _outcome_banner(record, t: float) -> tuple[str, tuple[int, int, int]] | None:

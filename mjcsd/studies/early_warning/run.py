@@ -52,6 +52,8 @@ def fly_quad(flight: QuadWarningFlight, seed: int) -> EpisodeRecord:
     record = fly_compiled(flight.flight_config(seed), seed, **options)
     record.metadata.update(flight.describe())
     record.metadata["fault_start_s"] = flight.fault_start_s(seed)
+    if flight.monitor is not None:  # the video panel draws it (mjcsd.render)
+        record.metadata["alarm_threshold"] = float(flight.monitor.threshold)
     return record
 
 
@@ -143,6 +145,7 @@ def run_cartpole(episode: CartPoleWarningEpisode, seed: int) -> EpisodeRecord:
     record.metadata["fault_start_s"] = episode.fault_start_s()
     if monitor is not None:
         record.metadata["alarm_index"] = monitor.alarm_index
+        record.metadata["alarm_threshold"] = float(episode.monitor.threshold)
     return record
 
 
