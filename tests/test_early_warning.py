@@ -322,3 +322,13 @@ def test_the_panel_marks_the_alarm_once_it_has_sounded():
     assert 0 < amber(before) < amber(after)  # the threshold line, then the marker and the banner
     no_line = render.panel_frame(_panel_record(0.6), 0.5, (320, 120))
     assert amber(no_line) == 0
+
+
+def test_a_sweep_worker_imports_no_pandas_and_no_matplotlib():
+    import subprocess
+    import sys
+
+    code = ("import sys; from mjcsd.studies.early_warning.run import run_spec; "
+            "print(sorted(m for m in ('pandas', 'matplotlib', 'argparse') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert result.stdout.strip() == "[]", result.stdout

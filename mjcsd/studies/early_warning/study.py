@@ -299,12 +299,14 @@ def _videos(study: EarlyWarningStudy, safe_specs: Sequence[RunSpec], safe_runs: 
     from mjcsd.studies.early_warning.run import fly_quad
     from mjcsd.studies.quadrotor.outputs import render_flight
 
-    lost = safe_runs[(~safe_runs["safe_mode"].astype(bool)) & safe_runs["loc"].astype(bool)]
+    quad = safe_runs[safe_runs["system"] == "quadrotor"]
+    lost = quad[(~quad["safe_mode"].astype(bool)) & quad["loc"].astype(bool)]
     if lost.empty:
-        lost = safe_runs[~safe_runs["safe_mode"].astype(bool)]
-    by_condition_seed = {(spec.condition, spec.seed): spec for spec in safe_specs}
+        lost = quad[~quad["safe_mode"].astype(bool)]
+    if lost.empty:
+        return {}
     chosen = lost.sort_values(["fault_level", "seed"]).iloc[0]
-    pair = [spec for spec in safe_specs if spec.seed == int(chosen["seed"])
+    pair = [spec for spec in safe_specs if "early_warning_flight" in spec.params and spec.seed == int(chosen["seed"])
             and quad_flight_from_spec(spec).task == chosen["task"]
             and quad_flight_from_spec(spec).floor == float(chosen["fault_level"])]
     paths: dict[str, Path] = {}
@@ -313,7 +315,8 @@ def _videos(study: EarlyWarningStudy, safe_specs: Sequence[RunSpec], safe_runs: 
         flight = quad_flight_from_spec(spec)
         record = fly_quad(flight, spec.seed)
         model = flight_model(flight.flight_config(spec.seed))
-        parameters = {"loe": 1 - flight.floor, "safe": flight.safe_speed_fraction if flight.safe_speed_fraction is not None else "off"}
+        safe = "off" if flight.safe_speed_fraction is None else flight.safe_speed_fraction
+        parameters = {"loe": round(1 - flight.floor, 6), "safe": safe}
         target = render.video_path(f"early_warning_{flight.task}", parameters, spec.seed)
         try:
             paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
@@ -321,5 +324,4 @@ def _videos(study: EarlyWarningStudy, safe_specs: Sequence[RunSpec], safe_runs: 
         except render.RenderUnavailable as error:
             print(f"no videos: {error}")
             break
-    del by_condition_seed
     return paths
