@@ -20,6 +20,9 @@ Definitions (docs/early-warning.md gives them with the reasons):
   (counted in ``pre_fault_alarm_pct``), and the detection clock starts again at the fault.
 - **False alarms per flight-hour**: alarm onsets on the *evaluation* healthy runs of the task,
   divided by their flown hours; ``healthy_alarm_pct`` is the share of those runs with any alarm.
+- **Loss against survived damage** (``auc_loss_vs_kept``): the same AUC with the faulty runs that
+  kept control as the negatives: does the score tell the damage that will be lost from the damage
+  that is survived, or only that there is damage?
 - **ROC.** Each run is one case: a loss-of-control run's score is the largest m over
   [fault start, t_loss - lead] (positive), a healthy evaluation run's the largest m over the
   whole flight (negative); an alarm at threshold h fires in a run exactly when its score
@@ -181,29 +184,21 @@ def make_trace(row: Mapping[str, Any], frame: pd.DataFrame, *, consecutive: int,
 # ---------------------------------------------------------------------------------------------
 # Thresholds and skill
 
-def calibrate(traces: Sequence[RunTrace], score: str, false_alarms_per_hour: float) -> float:
-    """The score's threshold from healthy runs' k-run minima (module docstring): the rule on m
-    with k = 1 is the rule on the score with k, so `indicators.calibrate_threshold` sees m."""
+def calibration(traces: Sequence[RunTrace], score: str, false_alarms_per_hour: float):
+    """`indicators.calibrate_alarm` of the score on the healthy runs' k-run minima (its threshold,
+    healthy hours, allowed onsets, resolution)."""
     series = [np.where(np.isfinite(t.margins[score]), t.margins[score], np.nan).astype(float) for t in traces]
     if not series:
         raise ValueError("no healthy calibration runs to set a threshold from")
-    return float(indicators.calibrate_threshold(series, sample_rate_hz=traces[0].rate_hz,
-                                                false_alarms_per_hour=false_alarms_per_hour, consecutive=1))
-
-
-def _sentinel(values: Iterable[float]) -> np.ndarray:
-    values = np.asarray(list(values), dtype=float)
-    finite = values[np.isfinite(values)]
-    floor = (finite.min() - 1.0) if finite.size else 0.0
-    return np.where(np.isfinite(values), values, floor)
+    return indicators.calibrate_alarm(series, sample_rate_hz=traces[0].rate_hz,
+                                      false_alarms_per_hour=false_alarms_per_hour, consecutive=1)
 
 
 def roc(positive: Sequence[float], negative: Sequence[float]):
     """(fpr, tpr, thresholds, auc) of flight-level scores; -inf ranks below everything."""
     if not len(positive) or not len(negative):
         return None
-    both = _sentinel(list(positive) + list(negative))
-    return indicators.roc_curve(both[:len(positive)], both[len(positive):])
+    return indicators.roc_curve(np.asarray(positive, dtype=float), np.asarray(negative, dtype=float))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -221,20 +216,33 @@ class SkillOptions:
             raise ValueError(f"calibration must be 'pooled' or 'per_task', got {self.calibration!r}")
 
 
-def thresholds(traces: Sequence[RunTrace], score_names: Sequence[str], options: SkillOptions
-               ) -> dict[tuple[str, str, str], float]:
-    """{(system, task or "all", score): threshold} from the calibration runs."""
-    out: dict[tuple[str, str, str], float] = {}
-    calibration = [t for t in traces if t.role == "calibration"]
-    for system in sorted({t.system for t in calibration}):
-        runs = [t for t in calibration if t.system == system]
+def calibration_frame(traces: Sequence[RunTrace], score_names: Sequence[str], options: SkillOptions) -> pd.DataFrame:
+    """One row per (system, task or "all", score): the calibrated threshold, the calibration runs'
+    healthy hours, the onsets the target allows there and the rate the data resolve (1 / hours)."""
+    rows = []
+    calibration_runs = [t for t in traces if t.role == "calibration"]
+    for system in sorted({t.system for t in calibration_runs}):
+        runs = [t for t in calibration_runs if t.system == system]
         groups = ({"all": runs} if options.calibration == "pooled"
                   else {task: [t for t in runs if t.task == task] for task in sorted({t.task for t in runs})})
         for task, group in groups.items():
             for score in score_names:
-                if score in group[0].margins:
-                    out[(system, task, score)] = calibrate(group, score, options.false_alarms_per_hour)
-    return out
+                if score not in group[0].margins:
+                    continue
+                result = calibration(group, score, options.false_alarms_per_hour)
+                rows.append({"system": system, "task": task, "score": score, "threshold": float(result.threshold),
+                             "calibration_runs": len(group), "healthy_hours": result.healthy_hours,
+                             "allowed_onsets": result.allowed_onsets, "onsets": result.onsets,
+                             "resolution_per_hour": result.resolution_per_hour})
+    return pd.DataFrame(rows, columns=["system", "task", "score", "threshold", "calibration_runs", "healthy_hours",
+                                       "allowed_onsets", "onsets", "resolution_per_hour"])
+
+
+def thresholds(traces: Sequence[RunTrace], score_names: Sequence[str], options: SkillOptions,
+               frame: pd.DataFrame | None = None) -> dict[tuple[str, str, str], float]:
+    """{(system, task or "all", score): threshold} from the calibration runs (`calibration_frame`)."""
+    frame = calibration_frame(traces, score_names, options) if frame is None else frame
+    return {(row.system, row.task, row.score): float(row.threshold) for row in frame.itertuples()}
 
 
 def threshold_for(table: Mapping[tuple[str, str, str], float], system: str, task: str, score: str) -> float:
@@ -281,6 +289,11 @@ def skill_row(faulty: Sequence[RunTrace], healthy: Sequence[RunTrace], score: st
         curve = roc([t.score_before(score, lead) for t in losses],
                     [float(np.max(t.margins[score])) if len(t.margins[score]) else -math.inf for t in healthy])
         row[name] = math.nan if curve is None else float(curve[3])
+    # The harder question: does the score tell the damage that will be lost from the damage that
+    # is survived?  Loss runs against the faulty runs of the group that kept control (each kept
+    # run's largest m after its fault's start).
+    curve = roc([t.score_before(score, 0.0) for t in losses], [t.score_before(score, 0.0) for t in kept])
+    row["auc_loss_vs_kept"] = math.nan if curve is None else float(curve[3])
     return row
 
 
@@ -418,7 +431,8 @@ def score_label(score: str, system: str) -> str:
 
 
 REPORT_COLUMNS = ("score", "threshold", "n_loss", "detected_pct", "useful_pct", "lead_median_s", "lead_q25_s",
-                  "lead_q75_s", "false_alarms_per_hour", "healthy_alarm_pct", "auc", "auc_useful")
+                  "lead_q75_s", "false_alarms_per_hour", "healthy_alarm_pct", "alarm_kept_control_pct", "auc",
+                  "auc_useful", "auc_loss_vs_kept")
 
 
 def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, Any]) -> str:

@@ -16,7 +16,7 @@ The choices, with their reasons (docs/early-warning.md says the same at more len
 - **Rotor speeds measured exactly** (`exact_rotor_speeds`), as the paper's simulation does
   (Section III-B-2 puts noise on attitude, velocity and rates only); a flag.
 - **Faults that grow**, on the paper's damaged rotor 3: a *ramp* of lambda from 1 at
-  `ramp_start_s` down to `floor` at ``ramp_start_s + ramp_s`` (then held), and a *step* to
+  `ramp_start_s` down to `floor` at ``ramp_start_s + ramp_s`` (then held; 2 s and 5 s), and a *step* to
   `floor` at a time drawn uniformly from `step_window_s` by the run's seed (a stream of its own,
   `step_time`, so the draw never touches the flight's noise).  Floors 0.2 and 0.1 are the
   paper's 80 and 90 % LOE.
@@ -49,9 +49,12 @@ ROLES = (CALIBRATION, EVALUATION)
 DEFAULT_OMEGA_MAX = 1950.0
 DEFAULT_SPEED_READING = "mean"
 DEFAULT_FLOORS = (0.2, 0.1)  # lambda after the fault: the paper's 80 and 90 % LOE
-DEFAULT_DURATION_S = 20.0  # the quadrotor studies' flight length
-DEFAULT_RAMP_START_S = 2.0  # past the 3 s ramp-in's first part; AC1's warm-up is 0.1 s
-DEFAULT_RAMP_S = 10.0  # lambda 1 -> floor over 10 s, then held for the rest of the flight
+# [s] Longer than the other quadrotor studies' 20 s: a weak rotor's yaw-torque deficit spins the
+# craft up over time, and in 20 s flights the ramp to 80 % LOE never loses control (measured: the
+# lemniscate loses it at ~21 s with the 5 s ramp, the spiral at 90 % LOE at ~17 s).
+DEFAULT_DURATION_S = 30.0
+DEFAULT_RAMP_START_S = 2.0  # inside the trajectories' 3 s ramp-in; AC1's warm-up is 0.1 s
+DEFAULT_RAMP_S = 5.0  # lambda 1 -> floor over 5 s, then held for the rest of the flight
 DEFAULT_STEP_WINDOW_S = (2.0, 12.0)  # the step's time, uniform in this window, drawn by the seed
 STEP_TIME_STREAM = 0x57E9  # spawn key of the step-time draw (a stream apart from the flight's noise)
 
@@ -64,7 +67,7 @@ DEFAULT_FALSE_ALARMS_PER_HOUR = 1.0
 DEFAULT_MIN_LEAD_S = 1.0  # a warning that leaves less time than this is counted apart
 # Seeds: evaluation runs per faulty / healthy condition, calibration runs per task.
 DEFAULT_SEEDS = 25
-DEFAULT_CALIBRATION_SEEDS = 60  # 60 x 3 tasks x 20 s = 1 h of healthy flight: the target's unit
+DEFAULT_CALIBRATION_SEEDS = 60  # quadrotor: 60 x 3 tasks x 30 s = 1.5 h of healthy flight (cart-pole: 20 min)
 
 # Safe mode (warnkernel's `SafeMode`): on alarm the reference's time runs at this fraction.
 DEFAULT_SAFE_SPEED_FRACTION = 0.3

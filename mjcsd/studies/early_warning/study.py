@@ -217,7 +217,8 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
     raise_for_errors(runs)
     traces = study.traces(runs)
     names = study.score_names()
-    threshold_table = analysis.thresholds(traces, names, study.skill)
+    threshold_frame = analysis.calibration_frame(traces, names, study.skill)
+    threshold_table = analysis.thresholds(traces, names, study.skill, threshold_frame)
     table = analysis.skill_table(traces, names, study.skill, threshold_table)
     safe_specs = study.safe_mode_specs(threshold_table)
     safe_runs = pd.DataFrame()
@@ -226,8 +227,6 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
                                  **{**options, "name": "early_warning_safe_mode"})
         raise_for_errors(safe_runs)
     safe = analysis.safe_mode_table(safe_runs)
-    threshold_frame = pd.DataFrame([{"system": system, "task": task, "score": score, "threshold": value}
-                                    for (system, task, score), value in threshold_table.items()])
     primary = study.safe_monitor
     leads = analysis.lead_times(traces, "quadrotor", primary,
                                 analysis.threshold_for(threshold_table, "quadrotor", "all", primary))
