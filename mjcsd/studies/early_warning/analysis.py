@@ -412,7 +412,7 @@ SCORE_LABELS = {
     "ac1_ch3": "AC1, channel 3", "ac1_ch4": "AC1, channel 4",
     "variance_max": "variance (max)", "variance_damaged": "variance (damaged)",
     "std_max": "std (max)", "std_damaged": "std (damaged)",
-    "skewness_max": "|skewness| (max)", "skewness_damaged": "|skewness| (damaged)",
+    "skewness_max": "abs. skewness (max)", "skewness_damaged": "abs. skewness (damaged)",
     "kurtosis_max": "kurtosis (max)", "kurtosis_damaged": "kurtosis (damaged)",
     "lowfreq_max": "low-frequency power fraction (max)", "lowfreq_damaged": "low-frequency power fraction (damaged)",
     "tau_max": "Kendall tau of AC1 (max)", "tau_damaged": "Kendall tau of AC1 (damaged)",
@@ -425,8 +425,9 @@ def score_label(score: str, system: str) -> str:
     if system == "quadrotor":
         label = label.replace("channel 3", "rotor 3 (damaged)").replace("channel", "rotor")
         label = label.replace("tracking error", "position error")
-    elif system == "cartpole":
-        label = label.replace("AC1, channel 1", "AC1 of u").replace("tracking error", "|pole angle|")
+    elif system == "cartpole":  # one channel, u_act: max over channels is that channel
+        label = label.replace("AC1, max over channels", "AC1 of u").replace("AC1, channel 1", "AC1 of u")
+        label = label.replace(" (max)", "").replace("tracking error", "pole angle (abs.)")
     return label
 
 
@@ -435,9 +436,46 @@ REPORT_COLUMNS = ("score", "threshold", "n_loss", "detected_pct", "useful_pct", 
                   "auc_useful", "auc_loss_vs_kept")
 
 
-def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, Any]) -> str:
-    """The study's Markdown: the settings, per system the pooled skill of every score, the
-    per-task rows of the paper's indicator, and the safe-mode comparison."""
+def summary_lines(table: pd.DataFrame, calibration: pd.DataFrame | None = None) -> list[str]:
+    """One sentence per system with the numbers of the answer: the channel-max AC1's detection,
+    lead, false alarms and AUCs beside the best baseline's and the controller's own error."""
+    lines = []
+    for system in table["system"].unique() if not table.empty else []:
+        pooled = table[(table["system"] == system) & (table["task"] == "all") & (table["fault"] == "all")]
+        if pooled.empty or "ac1_max" not in set(pooled["score"]):
+            continue
+        by_score = pooled.set_index("score")
+
+        def describe(score: str) -> str:
+            row = by_score.loc[score]
+            return (f"{score_label(score, system)}: {format_number(row['detected_pct'])} % of {int(row['n_loss'])} "
+                    f"losses warned ({format_number(row['useful_pct'])} % with the useful lead), median lead "
+                    f"{format_number(row['lead_median_s'])} s (IQR {format_number(row['lead_q25_s'])}-"
+                    f"{format_number(row['lead_q75_s'])}), {format_number(row['false_alarms_per_hour'])} false alarms "
+                    f"per hour of healthy evaluation runs, AUC {format_number(row['auc'])} (loss against survived "
+                    f"damage {format_number(row['auc_loss_vs_kept'])})")
+
+        others = pooled[~pooled["score"].str.startswith("ac1_")].sort_values(["auc", "useful_pct"], ascending=False)
+        text = f"- **{system}** - " + describe("ac1_max")
+        if not others.empty:
+            text += "; best other score by AUC, " + describe(str(others.iloc[0]["score"]))
+        if "error" in by_score.index and (others.empty or others.iloc[0]["score"] != "error"):
+            text += "; " + describe("error")
+        if calibration is not None and not calibration.empty:
+            rows = calibration[(calibration["system"] == system) & (calibration["score"] == "ac1_max")]
+            if not rows.empty:
+                row = rows.iloc[0]
+                text += (f". Thresholds from {int(row['calibration_runs'])} healthy runs, "
+                         f"{format_number(row['healthy_hours'])} h (resolution {format_number(row['resolution_per_hour'])} "
+                         f"per hour)")
+        lines.append(text + ".")
+    return lines
+
+
+def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, Any],
+           calibration: pd.DataFrame | None = None) -> str:
+    """The study's Markdown: the settings, the answer in numbers, per system the pooled skill of
+    every score, the per-task rows of the paper's indicator, and the safe-mode comparison."""
     lines = ["# Early-warning skill of AC1", ""]
     lines.append("Settings: " + "; ".join(f"{name} {value}" for name, value in settings.items()) + ".")
     lines.append("")
@@ -448,13 +486,18 @@ def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, An
                  "before the loss, or before the loss minus the minimum lead for auc_useful, against healthy runs).")
     if table.empty:
         lines += ["", "No faulty runs were evaluated."]
+    else:
+        lines += ["", "## The answer in numbers", "", *summary_lines(table, calibration)]
     for system in table["system"].unique() if not table.empty else []:
         rows = table[(table["system"] == system) & (table["task"] == "all") & (table["fault"] == "all")].copy()
+        if system == "cartpole":
+            rows = rows[rows["score"] != "ac1_ch1"]  # the one channel: the same as ac1_max
         rows = rows.sort_values("auc", ascending=False)
         rows["score"] = [score_label(s, system) for s in rows["score"]]
         lines += ["", f"## {system}: every faulty run, each score at its calibrated threshold", "",
                   markdown_table(rows, list(REPORT_COLUMNS))]
-        ac1 = table[(table["system"] == system) & (table["score"].isin(["ac1_max", _damaged_ac1(system)]))
+        watched = ["ac1_max", "ac1_ch3"] if system == "quadrotor" else ["ac1_max"]
+        ac1 = table[(table["system"] == system) & (table["score"].isin(watched))
                     & (table["task"] != "all")].copy()
         if not ac1.empty:
             ac1["score"] = [score_label(s, system) for s in ac1["score"]]
@@ -466,10 +509,6 @@ def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, An
                                         "loss_pct_low", "loss_pct_high", "alarm_pct", "alarm_after_fault_median_s",
                                         "alarm_mismatch_offline"])]
     return "\n".join(lines) + "\n"
-
-
-def _damaged_ac1(system: str) -> str:
-    return "ac1_ch3" if system == "quadrotor" else "ac1_ch1"
 
 
 def format_settings(settings: Mapping[str, Any]) -> dict[str, str]:

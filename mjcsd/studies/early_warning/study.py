@@ -237,7 +237,8 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
              "lead_times": write_csv_atomic(out / "lead_times.csv", leads),
              "runs": write_csv_atomic(out / "runs.csv", pd.concat([runs, safe_runs], ignore_index=True)),
              "settings": write_json_atomic(out / "settings.json", settings),
-             "report": write_text_atomic(out / "report.md", analysis.report(table, safe, settings=settings))}
+             "report": write_text_atomic(out / "report.md", analysis.report(table, safe, settings=settings,
+                                                                                   calibration=threshold_frame))}
     curves = {system: analysis.roc_curves(traces, system, names) for system in sorted({t.system for t in traces})}
     if any(curves.values()):
         paths["roc_figure"] = write_figure_atomic(out / "roc.png", plots.roc_figure(curves), dpi=120)
