@@ -290,7 +290,8 @@ def test_the_safe_mode_table_counts_losses_with_wilson_intervals():
     off, on = table.iloc[0], table.iloc[1]
     assert (off["n_loss"], on["n_loss"]) == (3, 0) and off["alarm_mismatch_offline"] == 0
     low, high = analysis.wilson_interval(3, 4)
-    assert (off["loss_pct_low"], off["loss_pct_high"]) == (low, high) and off["alarm_pct"] == 75.0
+    assert off["loss_pct_low"] == pytest.approx(low) and off["loss_pct_high"] == pytest.approx(high)
+    assert on["loss_pct_low"] == 0.0 and off["alarm_pct"] == 75.0
 
 
 # ---------------------------------------------------------------------------------------------

@@ -382,7 +382,7 @@ def safe_mode_table(runs: pd.DataFrame) -> pd.DataFrame:
                                                                    sort=False, dropna=False):
         losses = int(group["loc"].astype(bool).sum())
         n = len(group)
-        low, high = wilson_interval(losses, n)
+        low, high = (round(bound, 9) for bound in wilson_interval(losses, n))  # no 1e-15 of round-off
         alarms = group["alarm_time_s"].notna()
         starts = group["fault_start_s"].astype(float)
         if "offline_alarm_index" in group:
