@@ -3,13 +3,17 @@
 Critical slowing down is read from a controller's actuator signals in two causal steps: a
 trailing moving-average detrend over ``D`` samples removes the nominal, low-frequency control
 behaviour, then the lag-1 autocorrelation (AC1) over a trailing window of ``W`` samples tracks
-how slowly the remaining high-frequency activity decays.  This module offers both steps as
-batch functions on 1-D signals or ``(samples, channels)`` arrays (per channel), rolling
-variance, a streaming monitor for use inside a control loop, the paper's rules for choosing
-``D`` and ``W``, a surrogate-data Kendall trend test, and a command line for logged signals
-(``python -m mjcsd.indicators --help``).  Everything is causal: a window's value is stamped at
-its last sample; warm-up samples are NaN.  It imports nothing but numpy, so it can be used far
-from this simulator.
+how slowly the remaining high-frequency activity decays.  This package offers both steps as
+batch functions on 1-D signals or ``(samples, channels)`` arrays (per channel); the other
+classic critical-slowing-down indicators as baselines (rolling variance, standard deviation,
+skewness, kurtosis, the low-frequency power fraction, the rolling Kendall tau of an
+indicator); streaming monitors for use inside a control loop (``AC1Monitor``,
+``IndicatorMonitor``); the paper's rules for choosing ``D`` and ``W``; a surrogate-data Kendall
+trend test; an alarm rule with its streaming form and a threshold calibrated on healthy data for
+a target false-alarm rate; the ROC curve and early-warning skill of an alarm; and a command
+line for logged signals (``python -m mjcsd.indicators --help``).  Everything is causal: a
+window's value is stamped at its last sample; warm-up samples are NaN.  It imports nothing but
+numpy, so it can be used far from this simulator.
 
 Estimator conventions for AC1 (they differ by about 0.03 at the paper's window sizes, so every
 output names the one used):
@@ -27,7 +31,8 @@ steep trend under tiny noise) is retried with short rows and, if still needed, r
 its own samples, shifted and centred.  Measured against extended precision the results stay
 within about 1e-12, and within 1e-15 on noise-like (e.g. detrended) signals.
 
-Layout: ``rolling`` (batch estimators with their exact-window fallbacks), ``monitor`` (the
+Layout: ``rolling`` (detrending, AC1, variance: batch estimators with their exact-window
+fallbacks), ``baselines`` (skewness, kurtosis, low-frequency power fraction), ``monitor`` (the
 streaming monitors that must equal them), ``windows`` (the paper's rules for ``D`` and ``W`` and the
 AR(1) fallback), ``trend`` (Kendall's tau and its surrogate test), ``alarm`` (the alarm rule, its
 streaming form and the threshold calibration on healthy data), ``skill`` (ROC curve and
@@ -46,6 +51,11 @@ from mjcsd.indicators.alarm import (
     calibrate_alarm,
     calibrate_threshold,
 )
+from mjcsd.indicators.baselines import (
+    rolling_kurtosis,
+    rolling_low_frequency_fraction,
+    rolling_skewness,
+)
 from mjcsd.indicators.monitor import AC1Monitor, IndicatorMonitor
 from mjcsd.indicators.rolling import (
     IndicatorSettings,
@@ -53,9 +63,6 @@ from mjcsd.indicators.rolling import (
     moving_average_detrend,
     resilience_indicator,
     rolling_ac1,
-    rolling_kurtosis,
-    rolling_low_frequency_fraction,
-    rolling_skewness,
     rolling_std,
     rolling_variance,
 )
