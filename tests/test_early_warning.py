@@ -333,3 +333,24 @@ def test_a_sweep_worker_imports_no_pandas_and_no_matplotlib():
             "print(sorted(m for m in ('pandas', 'matplotlib', 'argparse') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert result.stdout.strip() == "[]", result.stdout
+
+
+def test_the_paired_lead_against_the_controllers_own_error():
+    healthy_cal = [_trace(np.full(400, 0.3), fault="none", seed=s, role=CALIBRATION) for s in range(2)]
+    healthy = [_trace(np.full(400, 0.3), fault="none", seed=10 + s) for s in range(2)]
+    faulty = []
+    for seed, (ac1_at, error_at) in enumerate(((200, 250), (220, 250), (300, 250))):
+        ac1 = np.full(400, 0.2)
+        ac1[ac1_at:] = 0.9
+        error = np.zeros(400)
+        error[error_at:] = 1.0
+        time = (np.arange(400) + 1) / 100.0
+        row = {"key": f"f{seed}", "system": "cartpole", "task": "balance", "fault": "drift_d", "fault_level": 6.0,
+               "role": EVALUATION, "seed": 20 + seed, "loc": True, "failure_time_s": time[399], "fault_start_s": 0.5}
+        faulty.append(analysis.make_trace(row, _frame(time, ac1, error=error), consecutive=1, channels=1, damaged=None,
+                                          rate_hz=100.0))
+    table = analysis.skill_table(healthy_cal + healthy + faulty, ["ac1_max", "error"], OPTIONS)
+    pooled = table[(table["task"] == "all") & (table["fault"] == "all")].set_index("score")
+    assert pooled.loc["ac1_max", "lead_minus_error_median_s"] == pytest.approx(0.3)  # median of +0.5, +0.3, -0.5
+    assert pooled.loc["error", "lead_minus_error_median_s"] == 0.0
+    assert math.isnan(pooled.loc["ac1_max", "lead_minus_saturation_median_s"])

@@ -23,6 +23,10 @@ Definitions (docs/early-warning.md gives them with the reasons):
 - **Loss against survived damage** (``auc_loss_vs_kept``): the same AUC with the faulty runs that
   kept control as the negatives: does the score tell the damage that will be lost from the damage
   that is survived, or only that there is damage?
+- **Against what the controller knows** (``lead_minus_saturation_median_s``,
+  ``lead_minus_error_median_s``): the median over the loss runs that both warn of of the score's
+  lead minus the saturated-fraction's (or the tracking error's) lead, each at its own calibrated
+  threshold: > 0 means the score warns earlier.
 - **ROC.** Each run is one case: a loss-of-control run's score is the largest m over
   [fault start, t_loss - lead] (positive), a healthy evaluation run's the largest m over the
   whole flight (negative); an alarm at threshold h fires in a run exactly when its score
@@ -323,6 +327,8 @@ def skill_table(traces: Sequence[RunTrace], score_names: Sequence[str], options:
     rows = []
     for (system, task, fault, level), group in _groups(traces):
         negatives = [t for t in healthy if t.system == system and (task == "all" or t.task == task)]
+        leads: dict[str, dict[str, float]] = {}
+        group_rows = []
         for score in score_names:
             if score not in group[0].stairs:
                 continue
@@ -333,8 +339,32 @@ def skill_table(traces: Sequence[RunTrace], score_names: Sequence[str], options:
                 continue
             row = {"system": system, "task": task, "fault": fault, "fault_level": level, "score": score}
             row.update(skill_row(group, negatives, score, threshold, options))
-            rows.append(row)
+            leads[score] = run_leads(group, score, threshold)
+            group_rows.append(row)
+        for row in group_rows:
+            # Does the score warn earlier than what the controller already knows?  The median of the
+            # paired differences of lead time over the loss runs both warn of (> 0: earlier).
+            for reference in PAIRED_REFERENCES:
+                paired = [leads[row["score"]][key] - leads[reference][key]
+                          for key in leads[row["score"]] if key in leads.get(reference, {})]
+                row[f"lead_minus_{reference}_median_s"] = finite_median(paired) if paired else math.nan
+        rows += group_rows
     return pd.DataFrame(rows)
+
+
+PAIRED_REFERENCES = ("saturation", "error")
+
+
+def run_leads(faulty: Sequence[RunTrace], score: str, threshold: float) -> dict[str, float]:
+    """{run key: lead time [s]} of the loss runs the score warns of at `threshold`."""
+    out = {}
+    for trace in faulty:
+        if not trace.loc:
+            continue
+        index = trace.alarm_after_fault(score, threshold)
+        if index is not None:
+            out[trace.key] = max(0.0, float(trace.loss_time_s) - float(trace.times[index]))
+    return out
 
 
 def roc_curves(traces: Sequence[RunTrace], system: str, score_names: Sequence[str], lead_s: float = 0.0
@@ -432,8 +462,9 @@ def score_label(score: str, system: str) -> str:
 
 
 REPORT_COLUMNS = ("score", "threshold", "n_loss", "detected_pct", "useful_pct", "lead_median_s", "lead_q25_s",
-                  "lead_q75_s", "false_alarms_per_hour", "healthy_alarm_pct", "alarm_kept_control_pct", "auc",
-                  "auc_useful", "auc_loss_vs_kept")
+                  "lead_q75_s", "lead_minus_saturation_median_s", "lead_minus_error_median_s",
+                  "false_alarms_per_hour", "healthy_alarm_pct", "alarm_kept_control_pct", "auc", "auc_useful",
+                  "auc_loss_vs_kept")
 
 
 def summary_lines(table: pd.DataFrame, calibration: pd.DataFrame | None = None) -> list[str]:
