@@ -354,3 +354,19 @@ def test_the_paired_lead_against_the_controllers_own_error():
     assert pooled.loc["ac1_max", "lead_minus_error_median_s"] == pytest.approx(0.3)  # median of +0.5, +0.3, -0.5
     assert pooled.loc["error", "lead_minus_error_median_s"] == 0.0
     assert math.isnan(pooled.loc["ac1_max", "lead_minus_saturation_median_s"])
+
+
+def test_the_study_has_the_protocols_shape(tmp_path):
+    from mjcsd.studies.early_warning.study import EarlyWarningStudy
+    from mjcsd.studies.protocol import Study
+
+    study = EarlyWarningStudy(out=tmp_path / "o", seeds=2, calibration_seeds=3)
+    assert isinstance(study, Study)
+    specs = study.specs()
+    assert len(specs) == len({spec.key for spec in specs})
+    # quadrotor: 3 tasks x (3 calibration + 2 healthy + 2 faults x 2 floors x 2); cart-pole: 3 + 2 + 2 drifts x 2
+    assert len(specs) == 3 * (3 + 2 + 8) + (3 + 2 + 4)
+    with pytest.raises(ValueError, match="systems"):
+        EarlyWarningStudy(out=tmp_path / "o", systems=("boat",))
+    with pytest.raises(ValueError, match="safe_threshold"):
+        EarlyWarningStudy(out=tmp_path / "o", safe_threshold=math.nan)
