@@ -7,7 +7,8 @@ tracking cameras, and MuJoCo's renderer draws the scene offscreen through the ba
 `mjcsd._gl` (EGL, else OSMesa, never a window).  Beneath the scene a panel drawn with Pillow
 shows the AC1 trace of each monitored channel up to t (the warm-up left blank), the time, the
 fault, an early-warning monitor's threshold and alarm (a marker and a banner once it sounds,
-where the record's metadata has ``alarm_time_s``) and, once it happens, the outcome, so a viewer sees the indicator rise as resilience drains
+where the record's metadata has ``alarm_time_s``) and, once it happens, the outcome, so a viewer
+sees the indicator rise as resilience drains
 away.  Scene decorations (a reference path, the path flown so far, geom colours such as a damaged
 rotor's) are user geoms and colour overrides on a copy of the model.  Frames stream to an H.264
 MP4 through mediapy (ffmpeg from imageio-ffmpeg where the system has none), written under a temp

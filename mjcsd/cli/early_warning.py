@@ -7,7 +7,6 @@ Bad input (a threshold that is not finite, k < 1, a floor outside (0, 1], a fals
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 from pathlib import Path
 from typing import Sequence
@@ -94,9 +93,10 @@ def parser() -> argparse.ArgumentParser:
                       help="measure rotor speeds through the DShot ESC telemetry model (default: exactly, as the "
                            "paper's simulation)")
     cart = parser.add_argument_group("cart-pole")
-    cart.add_argument("--cartpole-d", type=_optional_positive, default=DEFAULT_CARTPOLE_FINAL["destabilizing_amplifier"],
-                      metavar="D", help="d drifts from 1 to D (default "
-                      f"{DEFAULT_CARTPOLE_FINAL['destabilizing_amplifier']:g}: the pole escapes past ~5.3; 'none': no d drift)")
+    final_d = DEFAULT_CARTPOLE_FINAL["destabilizing_amplifier"]
+    cart.add_argument("--cartpole-d", type=_optional_positive, default=final_d, metavar="D",
+                      help=f"d drifts from 1 to D (default {final_d:g}: the pole escapes past ~5.3; "
+                           "'none': no d drift)")
     cart.add_argument("--cartpole-mass", type=_optional_positive, default=DEFAULT_CARTPOLE_FINAL["cart_mass"],
                       metavar="KG", help="the cart's mass drifts from 2 kg to KG (default "
                       f"{DEFAULT_CARTPOLE_FINAL['cart_mass']:g}; 'none': no mass drift)")
@@ -186,7 +186,8 @@ def study_from_arguments(args: argparse.Namespace) -> EarlyWarningStudy:
     cart_base = CartPoleWarningEpisode(drift_start_s=args.cartpole_drift[0], drift_s=args.cartpole_drift[1],
                                        duration_s=args.cartpole_duration)
     return EarlyWarningStudy(
-        out=Path(args.out), systems=tuple(args.systems), seeds=args.seeds, calibration_seeds=args.calibration_seeds, first_seed=args.first_seed,
+        out=Path(args.out), systems=tuple(args.systems), seeds=args.seeds, calibration_seeds=args.calibration_seeds,
+        first_seed=args.first_seed,
         quad_tasks=tuple(args.tasks), floors=tuple(args.floors), faults=tuple(args.faults), quad_base=base,
         skill=SkillOptions(consecutive=args.consecutive, false_alarms_per_hour=args.false_alarms_per_hour,
                            min_lead_s=args.min_lead, calibration=args.calibration),

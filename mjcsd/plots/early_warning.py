@@ -93,7 +93,8 @@ def traces_figure(examples: Sequence[Mapping[str, Any]]) -> Figure:
             axis.axvline(example["alarm_time_s"], color="tab:purple", lw=1.5,
                          label=f"alarm at {example['alarm_time_s']:.2f} s")
         if example.get("loss_time_s") is not None:
-            axis.axvline(example["loss_time_s"], color="red", lw=2, label=f"loss of control at {example['loss_time_s']:.2f} s")
+            axis.axvline(example["loss_time_s"], color="red", lw=2,
+                         label=f"loss of control at {example['loss_time_s']:.2f} s")
         axis.set(ylabel="score", title=example["title"], xlim=(0, max(float(time[-1]) if len(time) else 1.0, 1e-3)))
         axis.title.set_fontsize(9)
         axis.legend(fontsize=6, loc="lower left", ncol=3)

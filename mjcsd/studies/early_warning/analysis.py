@@ -39,8 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -408,8 +407,8 @@ def safe_mode_table(runs: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     rows = []
     runs = runs[runs["outcome"] != "error"]
-    for (system, task, fault, level, safe), group in runs.groupby(["system", "task", "fault", "fault_level", "safe_mode"],
-                                                                   sort=False, dropna=False):
+    keys = ["system", "task", "fault", "fault_level", "safe_mode"]
+    for (system, task, fault, level, safe), group in runs.groupby(keys, sort=False, dropna=False):
         losses = int(group["loc"].astype(bool).sum())
         n = len(group)
         low, high = (round(bound, 9) for bound in wilson_interval(losses, n))  # no 1e-15 of round-off
@@ -428,8 +427,9 @@ def safe_mode_table(runs: pd.DataFrame) -> pd.DataFrame:
                      "n_runs": n,
                      "n_loss": losses, "loss_pct": 100.0 * losses / n if n else math.nan,
                      "loss_pct_low": low, "loss_pct_high": high, "alarm_pct": 100.0 * alarms.mean(),
-                     "alarm_after_fault_median_s": finite_median((group.loc[alarms, "alarm_time_s"].astype(float)
-                                                                  - starts[alarms]).tolist()) if alarms.any() else math.nan,
+                     "alarm_after_fault_median_s": (finite_median((group.loc[alarms, "alarm_time_s"].astype(float)
+                                                                   - starts[alarms]).tolist())
+                                                    if alarms.any() else math.nan),
                      "alarm_mismatch_offline": mismatched})
     return pd.DataFrame(rows)
 
@@ -497,8 +497,8 @@ def summary_lines(table: pd.DataFrame, calibration: pd.DataFrame | None = None) 
             if not rows.empty:
                 row = rows.iloc[0]
                 text += (f". Thresholds from {int(row['calibration_runs'])} healthy runs, "
-                         f"{format_number(row['healthy_hours'])} h (resolution {format_number(row['resolution_per_hour'])} "
-                         f"per hour)")
+                         f"{format_number(row['healthy_hours'])} h (resolution "
+                         f"{format_number(row['resolution_per_hour'])} per hour)")
         lines.append(text + ".")
     return lines
 
@@ -536,11 +536,7 @@ def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, An
                       markdown_table(ac1, ["task", "fault", "fault_level", *REPORT_COLUMNS])]
     if not safe.empty:
         lines += ["", "## Safe mode: loss of control with and without it (ramping fault, in-loop monitor)", "",
-                  markdown_table(safe, ["system", "task", "fault", "fault_level", "safe_mode", "action", "n_runs", "n_loss", "loss_pct",
-                                        "loss_pct_low", "loss_pct_high", "alarm_pct", "alarm_after_fault_median_s",
-                                        "alarm_mismatch_offline"])]
+                  markdown_table(safe, ["system", "task", "fault", "fault_level", "safe_mode", "action", "n_runs",
+                                        "n_loss", "loss_pct", "loss_pct_low", "loss_pct_high", "alarm_pct",
+                                        "alarm_after_fault_median_s", "alarm_mismatch_offline"])]
     return "\n".join(lines) + "\n"
-
-
-def format_settings(settings: Mapping[str, Any]) -> dict[str, str]:
-    return {name: format_number(value) if isinstance(value, float) else str(value) for name, value in settings.items()}

@@ -178,7 +178,8 @@ class QuadWarningFlight:
             raise ValueError(f"ramp_s must be >= 0, got {self.ramp_s!r}")
         window = tuple(_finite(v, "step_window_s") for v in self.step_window_s)
         if len(window) != 2 or not 0 <= window[0] <= window[1] < duration:
-            raise ValueError(f"step_window_s must be two times 0 <= a <= b < {duration:g} s, got {self.step_window_s!r}")
+            raise ValueError(f"step_window_s must be two times 0 <= a <= b < {duration:g} s, "
+                             f"got {self.step_window_s!r}")
         object.__setattr__(self, "step_window_s", window)
         if _finite(self.omega_max, "omega_max") <= 0:
             raise ValueError(f"omega_max must be a positive number of rad/s, got {self.omega_max!r}")
@@ -396,7 +397,8 @@ class CartPoleWarningEpisode:
             raise ValueError(f"monitor must be a MonitorSpec or None, got {type(self.monitor).__name__}")
         if self.safe_action is not None:
             if self.safe_action not in CARTPOLE_ACTIONS:
-                raise ValueError(f"unknown safe action {self.safe_action!r}; choose one of {', '.join(CARTPOLE_ACTIONS)}")
+                raise ValueError(f"unknown safe action {self.safe_action!r}; "
+                                 f"choose one of {', '.join(CARTPOLE_ACTIONS)}")
             if self.monitor is None:
                 raise ValueError("a safe action needs a monitor (it acts on the monitor's alarm)")
 

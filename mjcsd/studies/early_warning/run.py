@@ -12,7 +12,6 @@ Imports no pandas at module level and no matplotlib (tests/test_worker_imports.p
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np

@@ -21,7 +21,6 @@ import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-import numpy as np
 import pandas as pd
 
 from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic, write_text_atomic
@@ -32,7 +31,8 @@ from mjcsd.studies.early_warning.config import (CALIBRATION, CARTPOLE_DETREND, C
                                                 cartpole_specs, DEFAULT_CALIBRATION_SEEDS, DEFAULT_FLOORS,
                                                 DEFAULT_SAFE_MONITOR, DEFAULT_SAFE_SPEED_FRACTION,
                                                 DEFAULT_SAFE_TRANSITION_S, DEFAULT_SEEDS, QUAD_RATE_HZ, QUAD_TASKS,
-                                                SAFE_MODE_TASKS, CARTPOLE_TASK, MonitorSpec, QuadWarningFlight, quad_flight_from_spec,
+                                                SAFE_MODE_TASKS, CARTPOLE_TASK, MonitorSpec, QuadWarningFlight,
+                                                quad_flight_from_spec,
                                                 quad_flights, quad_specs, safe_mode_flights, seed_sets)
 from mjcsd.studies.early_warning.run import run_spec
 from mjcsd.sweep import RunSpec, load_timeseries, raise_for_errors, run_sweep
@@ -41,7 +41,7 @@ STORE = "runs"
 SYSTEMS = ("quadrotor", "cartpole")
 # Per system: monitored channels, the damaged channel (None: not known / one channel), rate [Hz].
 CHANNELS = {"quadrotor": 4, "cartpole": 1}
-RATES_HZ = {"quadrotor": QUAD_RATE_HZ, "cartpole": CARTPOLE_RATE_HZ}  # the sweep store's folder under the study's output folder
+RATES_HZ = {"quadrotor": QUAD_RATE_HZ, "cartpole": CARTPOLE_RATE_HZ}
 
 
 def monitor_channel(score: str) -> str | int:
@@ -193,7 +193,8 @@ class EarlyWarningStudy:
                 "useful lead [s]": f"{self.skill.min_lead_s:g}",
                 "cart-pole drifts": (", ".join(f"{'d' if p == 'destabilizing_amplifier' else 'M'} -> {v:g}"
                                                for p, v in self.cartpole_drifts.items())
-                                     + f" from {self.cartpole_base.drift_start_s:g} s over {self.cartpole_base.drift_s:g} s"
+                                     + f" from {self.cartpole_base.drift_start_s:g} s"
+                                     f" over {self.cartpole_base.drift_s:g} s"
                                      f" in {self.cartpole_base.duration_s:g} s episodes, AC1 D 4 / W 32 at 100 Hz"
                                      if "cartpole" in self.systems else "not run"),
                 "cart-pole safe action": self.cartpole_action or "none",
@@ -276,7 +277,8 @@ def _trace_examples(traces, runs: pd.DataFrame, study: EarlyWarningStudy, score:
         index = trace.alarm_after_fault(watched, threshold)
         if system == "quadrotor":
             derived = derived_scores(frame, 4, 2)
-            series = {analysis.score_label(watched, system): derived[watched], "AC1, rotor 3 (damaged)": derived["ac1_ch3"]}
+            series = {analysis.score_label(watched, system): derived[watched],
+                      "AC1, rotor 3 (damaged)": derived["ac1_ch3"]}
             title = f"quadrotor {task}, {trace.fault} to lambda {trace.level:g}, seed {trace.seed}"
             level, level_label = frame["effectiveness"].to_numpy(float), "lambda"
         else:
