@@ -37,9 +37,10 @@ def roc_figure(curves: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray, f
         by_score = curves[system]
         axis.plot([0, 1], [0, 1], color="0.8", lw=1, zorder=0)
         for score, (colour, style, width) in ROC_STYLES.items():
-            if score not in by_score or (system == "quadrotor" and score == "ac1_ch1"):
+            # the quadrotor's damaged rotor is channel 3; a one-channel system's channel is its max
+            if score not in by_score or score == ("ac1_ch1" if system == "quadrotor" else "ac1_ch3"):
                 continue
-            if system != "quadrotor" and score == "ac1_ch3":
+            if system != "quadrotor" and score == "ac1_ch1":
                 continue
             fpr, tpr, auc = by_score[score]
             axis.step(fpr, tpr, where="post", color=colour, ls=style, lw=width,
