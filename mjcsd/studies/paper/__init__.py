@@ -1,2 +1,28 @@
-"""The paper's reproduction as one study: every experiment of the paper at once, and which of its
-conclusions hold under which of the choices it leaves open (`factorial`, `claims`)."""
+"""The paper reproduced in one sweep: every study of the paper (Table I, the LOE study, the rotor
+limit, the cart-pole variants, the vibration study) and the full factorial over the open choices,
+run as one resumable `mjcsd.sweep.run_sweep` call into one store, then one report.
+
+A package in the shape every study has: `config` (the parts, `PaperOptions`, and the codec that
+tags each part's run specs with the run function they need), `run` (`run_paper_spec`, the one
+dispatcher a sweep worker runs: no pandas, no matplotlib), `analysis` (each part's table from the
+studies' own table code, the scatter over seeds, the report's Markdown) and `study`
+(`run_paper`, the whole as one call).  `factorial` (the combinations of the open choices) and
+`claims` (the paper's claims evaluated on the tables) complete it.  The command line is
+`mjcsd.cli.paper`; the script `experiments/reproduce_paper.py`.
+
+Why one sweep and not five scripts: one progress bar with an ETA for the whole, one store that a
+kill and a rerun resume, and runs that two parts need (Table I is the variants' "paper" row and
+one column of the factorial) are run once.  A run's spec is the study's own spec with two
+parameters added, ``run_kind`` (which run function: cartpole, flight or vibration) and
+``run_condition`` (the study's condition name); the sweep's condition name is
+``<kind>/<condition>/<digest of the study's spec>``, so identical runs of two parts share one
+record and different ones never collide.
+"""
+
+from __future__ import annotations
+
+from mjcsd.studies._package import lazy_namespace
+
+_MODULES = ("config", "run", "analysis", "study")
+
+__getattr__, __dir__ = lazy_namespace(__name__, _MODULES)
