@@ -12,11 +12,10 @@ studies' own table code, the scatter over seeds, the report's Markdown) and `stu
 
 Why one sweep and not five scripts: one progress bar with an ETA for the whole, one store that a
 kill and a rerun resume, and runs that two parts need (Table I is the variants' "paper" row and
-one column of the factorial) are run once.  A run's spec is the study's own spec with two
-parameters added, ``run_kind`` (which run function: cartpole, flight or vibration) and
-``run_condition`` (the study's condition name); the sweep's condition name is
-``<kind>/<condition>/<digest of the study's spec>``, so identical runs of two parts share one
-record and different ones never collide.
+one column of the factorial) are run once.  A run's spec is the study's own spec with one
+parameter added, ``run_kind`` (which run function: cartpole, flight or vibration), under the
+condition name ``<kind>/<readable name>/<digest of the kind and parameters>``, so identical runs
+of two parts share one record and different ones never collide (`config.wrap_spec`).
 """
 
 from __future__ import annotations

@@ -162,35 +162,32 @@ def _notes(report: str) -> list[str]:
     return [line for line in report.splitlines() if line.strip() and not line.startswith(("#", "|"))]
 
 
-def conclusions_list(entries: Sequence[Mapping[str, Any]]) -> str:
-    """The cart-pole study's conclusions as a Markdown list: holds / fails / not run, with evidence."""
-    verdict = {True: "**holds**", False: "**fails**", None: "not run"}
-    return "\n".join(f"- {verdict[e['holds']]}: {e['statement']}. Ours: {e['evidence']}." for e in entries) + "\n"
-
-
 def analyse_parts(parts, runs: Mapping[tuple[str, str], pd.DataFrame], store: Path) -> dict[str, PartResult]:
     """Each part's tables and reports from its studies' own code, plus the scatter and figures."""
     results: dict[str, PartResult] = {}
     for part in parts:
-        tables = {label: study.table(runs[(part.name, label)]) for label, study in part.studies.items()}
         part_runs = {label: runs[(part.name, label)] for label in part.studies}
-        reports = {label: study.report(tables[label], part_runs[label]) for label, study in part.studies.items()}
-        result = PartResult(part.name, part.title, tables, part_runs, reports)
+        if part.name == "factorial":  # a table per combination; the matrix is its report
+            combinations = {label: study.result(part_runs[label]) for label, study in part.studies.items()}
+            result = PartResult(part.name, part.title, {label: r.table for label, r in combinations.items()},
+                                part_runs, {}, {"combination_results": combinations})
+        else:
+            tables = {label: study.table(part_runs[label]) for label, study in part.studies.items()}
+            reports = {label: study.report(tables[label], part_runs[label]) for label, study in part.studies.items()}
+            result = PartResult(part.name, part.title, tables, part_runs, reports)
         _EXTRAS[part.name](result, part, store)
         results[part.name] = result
-    if "factorial" in results:
-        _factorial_claims(results["factorial"], results)
     return results
 
 
 def _table1_extra(result: PartResult, part, store: Path) -> None:
-    from mjcsd.studies.cartpole.analysis import conclusions, traces_by_condition
+    from mjcsd.studies.cartpole.analysis import traces_by_condition
     from mjcsd.systems.cartpole import STABLE
 
     study = part.studies["paper"]
     table, runs = result.tables["paper"], result.runs["paper"]
     result.extra["scatter"] = cartpole_scatter(runs, study.conditions, study.variant.estimator)
-    result.extra["conclusions"] = conclusions(table)
+    result.extra["claims"] = paper_reading_claims("cartpole", table, runs)
     traces = traces_by_condition(runs, study.conditions)
     if any(traces.values()):
         from mjcsd.plots import cartpole as plots
@@ -249,10 +246,11 @@ def _loe_extra(result: PartResult, part, store: Path) -> None:
 
     table, runs = result.tables["paper"], result.runs["paper"]
     result.extra["scatter"] = flight_scatter(table, runs, ("trajectory", "lambda"))
+    result.extra["claims"] = paper_reading_claims("quadrotor", table, runs)
 
     def series(row):
         try:
-            return load_timeseries(store, row["key"])
+            return load_timeseries(store, row["store_key"])
         except ValueError:
             return None
 
@@ -293,18 +291,42 @@ def _vibration_extra(result: PartResult, part, store: Path) -> None:
 
 
 def _factorial_extra(result: PartResult, part, store: Path) -> None:
-    pass  # the claims need every part's tables: `_factorial_claims`
-
-
-def _factorial_claims(result: PartResult, results: Mapping[str, PartResult]) -> None:
+    """The conclusions matrix of each system (`mjcsd.studies.paper.claims`) over its combinations."""
     from mjcsd.studies.paper import claims
 
-    cartpole = {label.split(":", 1)[1]: table for label, table in result.tables.items() if label.startswith("cartpole:")}
-    quadrotor = {label.split(":", 1)[1]: (table, result.runs[label]) for label, table in result.tables.items()
-                 if label.startswith("quadrotor:")}
-    matrix = claims.claims_matrix(cartpole, quadrotor)
-    result.extra["matrix"] = matrix
-    result.extra["matrix_markdown"] = claims.matrix_markdown(matrix)
+    for system in ("cartpole", "quadrotor"):
+        studies = {label: study for label, study in part.studies.items() if label.startswith(f"{system}:")}
+        if not studies:
+            continue
+        combined = {study.combination.label: result.extra["combination_results"][label]
+                    for label, study in studies.items()}
+        matrix = claims.claims_matrix(combined)
+        result.extra[f"{system}_matrix"] = matrix
+        result.extra[f"{system}_claims_long"] = claims.claims_long(combined)
+        result.extra[f"{system}_combinations"] = {study.combination.label: study.combination
+                                                  for study in studies.values()}
+
+
+def paper_reading_claims(system: str, table: pd.DataFrame, runs: pd.DataFrame) -> dict[str, Any]:
+    """The paper's claims (`mjcsd.studies.paper.claims`) checked on a main part's table and runs,
+    under the combination that is the testbed's default reading of the open choices."""
+    from mjcsd.studies.paper import claims
+    from mjcsd.studies.paper.factorial import CartPoleCombination, CombinationResult, QuadrotorCombination
+
+    combination = CartPoleCombination() if system == "cartpole" else QuadrotorCombination()
+    verdicts = claims.evaluate({combination.label: CombinationResult(combination, table, runs)})[combination.label]
+    return {"combination": combination.label, "claims": claims.claims_for(system), "verdicts": verdicts}
+
+
+def claims_list(entry: Mapping[str, Any]) -> str:
+    """A part's claims as a Markdown list: holds / fails / n/a, the paper's words, our numbers."""
+    verdict = {"holds": "**holds**", "fails": "**fails**", "n/a": "n/a"}
+    lines = []
+    for claim in entry["claims"]:
+        found = entry["verdicts"][claim.id]
+        lines.append(f"- {verdict[found.status]}: *{claim.id}* ({claim.where}; the paper: {claim.paper}). "
+                     f"Ours: {found.numbers}.")
+    return "\n".join(lines) + "\n"
 
 
 _EXTRAS = {"table1": _table1_extra, "variants": _variants_extra, "loe": _loe_extra, "omega_max": _omega_max_extra,
@@ -345,8 +367,9 @@ def tables(results: Mapping[str, PartResult]) -> dict[str, pd.DataFrame]:
         elif isinstance(scatter, dict):
             out[f"{name}_scatter"] = pd.concat([s.assign(study=label) for label, s in scatter.items()],
                                                ignore_index=True)
-        if "matrix" in result.extra:
-            out["claims_matrix"] = result.extra["matrix"]
+        for system in ("cartpole", "quadrotor"):
+            if f"{system}_claims_long" in result.extra:
+                out[f"claims_{system}"] = result.extra[f"{system}_claims_long"]
     return out
 
 
@@ -386,7 +409,10 @@ def _table1_markdown(result: PartResult) -> str:
     lines += ["", "Both MAE readings come from the same runs: the episode goes on after an escape with the pole "
               "free to swing; \"to the escape\" averages |theta| up to it, \"whole episode\" over the whole run, "
               "as the paper's escaped rows (0.5-2.8 rad) evidently did.", "",
-              "### The paper's Section III-A conclusions", "", conclusions_list(result.extra["conclusions"])]
+              "### The paper's Section III-A claims on these runs", "",
+              f"The claims of the conclusions matrix (rules in its section), checked on this part's runs "
+              f"(the testbed's reading, `{result.extra['claims']['combination']}`):", "",
+              claims_list(result.extra["claims"])]
     return "\n".join(lines)
 
 
@@ -420,7 +446,10 @@ def _flight_scatter_markdown(scatter: pd.DataFrame, keys: Sequence[str]) -> str:
 def _loe_markdown(result: PartResult) -> str:
     report = demote(result.reports["paper"], 1)
     report = re.sub(r"^#+ Quadrotor LOE sweep against the paper.*\n", "", report, flags=re.MULTILINE)
-    return "\n".join([report, "### The scatter over seeds", "",
+    return "\n".join([report, "### The paper's Section III-B-4 claims on these runs", "",
+                      f"The claims of the conclusions matrix (rules in its section), checked on this part's runs "
+                      f"(the testbed's reading, `{result.extra['claims']['combination']}`):", "",
+                      claims_list(result.extra["claims"]), "### The scatter over seeds", "",
                       _flight_scatter_markdown(result.extra["scatter"], ("trajectory", "lambda"))])
 
 
@@ -437,7 +466,15 @@ def _vibration_markdown(result: PartResult) -> str:
 
 
 def _factorial_markdown(result: PartResult) -> str:
-    return result.extra["matrix_markdown"]
+    from mjcsd.studies.paper import claims
+
+    lines = ["Every combination of the open choices' levels (`mjcsd.studies.paper.factorial`) at the factorial's "
+             "seeds, and the paper's claims checked under each (`mjcsd.studies.paper.claims`).  Runs a combination "
+             "shares with Table I or the variants are the same runs.", ""]
+    for system in ("cartpole", "quadrotor"):
+        if f"{system}_matrix" in result.extra:
+            lines.append(demote(claims.matrix_markdown(result.extra[f"{system}_matrix"], max_rows=None), 1))
+    return "\n".join(lines)
 
 
 _PART_MARKDOWN = {"table1": _table1_markdown, "variants": _variants_markdown, "loe": _loe_markdown,
@@ -450,69 +487,119 @@ _PART_MARKDOWN = {"table1": _table1_markdown, "variants": _variants_markdown, "l
 
 
 def summary_markdown(results: Mapping[str, PartResult]) -> str:
-    """"What holds, what does not, why", generated from the claims evaluated on this run's
-    tables: the cart-pole conclusions of Table I, the LOE study's statements, the variants and
-    the factorial's matrix (whichever parts ran)."""
+    """"What holds, what does not, why", generated from the claims (`mjcsd.studies.paper.claims`)
+    checked on this run: on Table I and the LOE study (the testbed's reading of the open choices,
+    at the main seeds), then, from the factorial's matrices, under which combinations each claim
+    that fails there holds and which factor levels those combinations share (the why), and the
+    combinations under which every claim holds, or that none does and what the closest break."""
     lines = ["## What holds, what does not, why", ""]
-    held: list[str] = []
-    failed: list[str] = []
-    if "table1" in results:
-        for entry in results["table1"].extra["conclusions"]:
-            text = f"{entry['statement']} (ours: {entry['evidence']})"
-            (held if entry["holds"] else failed if entry["holds"] is False else []).append(text)
-    if "loe" in results:
-        for statement, paper, ours, agrees in _comparison_rows(results["loe"].reports["paper"]):
-            text = f"III-B-4: {statement} (paper: {paper}; ours: {ours})"
-            (held if agrees == "yes" else failed if agrees == "no" else []).append(text)
+    main = [results[name].extra["claims"] for name in ("table1", "loe") if name in results]
+    held = [(claim, entry["verdicts"][claim.id]) for entry in main for claim in entry["claims"]
+            if entry["verdicts"][claim.id].status == "holds"]
+    failed = [(claim, entry["verdicts"][claim.id]) for entry in main for claim in entry["claims"]
+              if entry["verdicts"][claim.id].status == "fails"]
+    undecided = [(claim, entry["verdicts"][claim.id]) for entry in main for claim in entry["claims"]
+                 if entry["verdicts"][claim.id].status == "n/a"]
+    if main:
+        seeds = ", ".join(f"{name} {len(next(iter(results[name].runs.values()))['seed'].unique())} seeds"
+                          for name in ("table1", "loe") if name in results)
+        lines += [f"Under the testbed's reading of the open choices ({seeds}), {len(held)} of the paper's "
+                  f"{len(held) + len(failed) + len(undecided)} claims hold and {len(failed)} do not"
+                  + (f" ({len(undecided)} cannot be decided on these runs)" if undecided else "") + ".", ""]
+    factorial = results.get("factorial")
     if held:
-        lines += [f"**Holds** under the paper's reading of the open choices ({len(held)}):", ""]
-        lines += [f"- {text}" for text in held] + [""]
+        lines += ["**Holds:**", ""] + [f"- *{claim.id}*: {verdict.numbers}." for claim, verdict in held] + [""]
     if failed:
-        lines += [f"**Does not hold** under the paper's reading ({len(failed)}):", ""]
-        lines += [f"- {text}" for text in failed] + [""]
-    why = _why(results)
-    if why:
-        lines += ["**Why**, from the other parts of this run:", ""] + [f"- {text}" for text in why] + [""]
+        lines += ["**Does not hold:**", ""]
+        for claim, verdict in failed:
+            lines.append(f"- *{claim.id}* (the paper: {claim.paper}): {verdict.numbers}."
+                         + (f" {_why_claim(factorial, claim)}" if factorial is not None else ""))
+        lines.append("")
+    if undecided:
+        lines += ["**Not decided:**", ""] + [f"- *{claim.id}*: {verdict.numbers}." for claim, verdict in undecided]
+        lines.append("")
+    if factorial is not None:
+        lines += ["**Under which combination of the open choices does every claim hold?**", ""]
+        lines += [f"- {text}" for text in _every_claim(factorial)] + [""]
+    other = _other_parts(results)
+    if other:
+        lines += ["**Beside the claims:**", ""] + [f"- {text}" for text in other] + [""]
     return "\n".join(lines)
 
 
-def _comparison_rows(report: str) -> list[tuple[str, str, str, str]]:
-    """The (statement, paper, ours, agrees) rows of the LOE study's comparison table."""
-    rows = []
-    for line in report.splitlines():
-        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
-        if len(cells) == 4 and cells[3] in ("yes", "no", "not run"):
-            rows.append(tuple(cells))
-    return rows
+def _levels(combination) -> dict[str, Any]:
+    return {field.name: getattr(combination, field.name) for field in dataclasses.fields(combination)}
 
 
-def _why(results: Mapping[str, PartResult]) -> list[str]:
-    """Sentences that explain the failures from the variants, the rotor-limit study and the
-    factorial: which choice makes which claim hold, or that none does."""
+def _why_claim(factorial: PartResult, claim) -> str:
+    """Why a claim fails, from the factorial: the combinations under which it holds, and the factor
+    levels every one of them shares (the choices the claim needs); or that it holds under none."""
+    matrix = factorial.extra.get(f"{claim.system}_matrix")
+    if matrix is None or claim.id not in matrix.index:
+        return ""
+    combinations = factorial.extra[f"{claim.system}_combinations"]
+    holding = [label for label in matrix.columns if str(matrix.loc[claim.id, label]).startswith("holds:")]
+    total = len(matrix.columns)
+    if not holding:
+        return (f"It holds under none of the {total} combinations of the open choices tried, so no reading of "
+                "those choices explains the difference: it lies in the model or in what the paper did not state.")
+    if len(holding) == total:
+        return f"It holds under every one of the {total} combinations (at the factorial's fewer seeds)."
+    shared = {}
+    for factor, value in _levels(combinations[holding[0]]).items():
+        values = {_levels(combinations[label])[factor] for label in holding}
+        every = {_levels(combination)[factor] for combination in combinations.values()}
+        if len(values) == 1 and len(every) > 1:
+            shared[factor] = value
+    needs = (" Every one of them has " + ", ".join(f"{factor} = {value}" for factor, value in shared.items())
+             + ": the claim needs that choice.") if shared else " No single level is common to all of them."
+    return f"It holds under {len(holding)} of the {total} combinations, e.g. `{holding[0]}`.{needs}"
+
+
+def _every_claim(factorial: PartResult) -> list[str]:
+    from mjcsd.studies.paper import claims
+
+    out = []
+    for system, name in (("cartpole", "Cart-pole"), ("quadrotor", "Quadrotor")):
+        matrix = factorial.extra.get(f"{system}_matrix")
+        if matrix is None:
+            continue
+        every = claims.combinations_where_all_hold(matrix)
+        if every:
+            out.append(f"{name}: every one of the {len(matrix.index)} claims holds under {len(every)} of the "
+                       f"{len(matrix.columns)} combinations: " + ", ".join(f"`{label}`" for label in every) + ".")
+            continue
+        ranked = claims.closest_combinations(matrix)
+        best = ranked[0]
+        ties = [entry for entry in ranked if entry["holds"] == best["holds"]]
+        text = (f"{name}: no combination of the {len(matrix.columns)} makes all {len(matrix.index)} claims hold. "
+                f"The closest hold {best['holds']}: ")
+        text += "; ".join(f"`{entry['combination']}` breaks {', '.join(f'*{i}*' for i in entry['broken'])}"
+                          for entry in ties[:5])
+        if len(ties) > 5:
+            text += f"; and {len(ties) - 5} more as close"
+        out.append(text + ".")
+    return out
+
+
+def _other_parts(results: Mapping[str, PartResult]) -> list[str]:
+    """One sentence each from the rotor-limit and vibration studies' own comparisons."""
     out: list[str] = []
-    if "variants" in results:
-        verdicts = results["variants"].extra["verdicts"]
-        labels = list(verdicts)
-        for index, entry in enumerate(verdicts[labels[0]]):
-            under = [label for label in labels if verdicts[label][index]["holds"]]
-            if entry["holds"] is False and under:
-                out.append(f"{entry['statement']}: fails with the paper's reading but holds under "
-                           f"{', '.join(f'`{label}`' for label in under)}.")
-            elif entry["holds"] is False:
-                out.append(f"{entry['statement']}: holds under none of the variants tried one at a time.")
     if "omega_max" in results:
         rows = _omega_rows(results["omega_max"].reports["paper"])
         all_four = [omega for omega, every in rows if every == "yes"]
         if rows:
-            out.append("Rotor limit: all four loss-of-control statements of Section III-B-4 hold at "
-                       + (", ".join(f"{omega} rad/s" for omega in all_four) if all_four else "no top rotor speed tried ("
-                          + ", ".join(omega for omega, _ in rows) + " rad/s)")
-                       + "; loss of control needs actuator saturation, so these statements hang on the rotor "
-                         "limit, which the paper does not give.")
-    if "factorial" in results:
-        from mjcsd.studies.paper import claims
-
-        out += claims.summary_sentences(results["factorial"].extra["matrix"])
+            out.append("Rotor limit: the four loss-of-control statements of Section III-B-4 all hold at "
+                       + (", ".join(f"{omega} rad/s" for omega in all_four) if all_four
+                          else "none of the top rotor speeds tried (" + ", ".join(omega for omega, _ in rows) + " rad/s)")
+                       + "; losing control needs a rotor at its limit, so these statements hang on a number the "
+                         "paper does not give.")
+    if "vibration" in results:
+        for line in results["vibration"].reports["paper"].splitlines():
+            if line.startswith("- Loss of control at the same LOE"):
+                out.append("Vibration: " + line[2:])
+            elif "vibration lowers" in line or "vibration raises" in line or "both raises and lowers" in line:
+                out.append("Vibration: " + line[2:].strip())
     return out
 
 

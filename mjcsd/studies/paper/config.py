@@ -9,7 +9,8 @@ Choices, stated once (each is also written to the report's settings section and 
   (default 20; the paper's count is 100, ``--seeds 100``); the rotor-limit study its own
   `omega_max_seeds` (10, as `quad_loe_sweep.py --omega-max-study`), the vibration study
   `vibration_seeds` (3, its script's default: a 4 kHz flight costs ~15x a 250 Hz one) and the
-  factorial `factorial_seeds` per combination (5).  Seeds are K .. K+n-1 (K = `first_seed`, 0); a part with fewer seeds
+  factorial `factorial_seeds` per combination (5; `cartpole_levels` / `quadrotor_levels` narrow
+  its factors' levels, `mjcsd.studies.paper.factorial`).  Seeds are K .. K+n-1 (K = `first_seed`, 0); a part with fewer seeds
   uses the first ones, so its runs are runs of the bigger parts too.
 - The cart-pole runs go on after an escape (``continue_after_escape``) to the end of the episode,
   so that one run gives both MAE readings: up to the escape, and over the whole episode as the
@@ -25,7 +26,7 @@ import dataclasses
 import hashlib
 import json
 import math
-from typing import Any
+from typing import Any, Mapping, Sequence
 
 from mjcsd.sweep import RunSpec
 
@@ -47,7 +48,6 @@ RUN_FUNCTIONS = {
     "vibration": ("mjcsd.studies.vibration.run", "run_vibration_spec"),
 }
 KIND_PARAM = "run_kind"
-CONDITION_PARAM = "run_condition"
 
 DEFAULT_SEEDS = 20
 PAPER_SEEDS = 100
@@ -72,6 +72,8 @@ class PaperOptions:
     cartpole_duration_s: float | None = None
     flight_duration_s: float | None = None
     parts: tuple[str, ...] = PARTS
+    cartpole_levels: Mapping[str, Sequence[Any]] = dataclasses.field(default_factory=dict)
+    quadrotor_levels: Mapping[str, Sequence[Any]] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("seeds", "factorial_seeds", "omega_max_seeds", "vibration_seeds"):
@@ -95,6 +97,12 @@ class PaperOptions:
         if len(set(parts)) != len(parts):
             raise ValueError(f"parts repeat: {', '.join(parts)}")
         object.__setattr__(self, "parts", tuple(part for part in PARTS if part in parts))
+        if "factorial" in self.parts and self.first_seed != 0:
+            raise ValueError(f"the factorial's studies use seeds 0 .. N-1, so a first seed of {self.first_seed} "
+                             "needs the factorial left out")
+        for name in ("cartpole_levels", "quadrotor_levels"):
+            if not isinstance(getattr(self, name), Mapping):
+                raise ValueError(f"{name} must map factor names to levels, got {type(getattr(self, name)).__name__}")
 
     def seed_list(self, count: int | None = None) -> list[int]:
         """Seeds first .. first+n-1 (n = `seeds` unless `count` is given)."""
@@ -105,29 +113,49 @@ def _canonical(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
 
 
+def _number(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
+
+
+def run_name(kind: str, params: Mapping[str, Any]) -> str:
+    """A readable name of a run from its parameters alone (the store's file names show it):
+    cart-pole ``M=2,d=0.5`` (``,no-actuator``, ``,noise-free``), a flight
+    ``hover,lambda=0.8``, a vibration flight ``hover,loe=0.146,imbalance=1,filter=off``."""
+    if kind == "cartpole":
+        name = f"M={_number(params.get('cart_mass'))},d={_number(params.get('destabilizing_amplifier'))}"
+        name += "" if params.get("actuator", True) else ",no-actuator"
+        return name + ("" if params.get("noise", True) else ",noise-free")
+    if kind == "flight":
+        flight = params.get("flight", {})
+        return f"{flight.get('trajectory')},lambda={_number(flight.get('effectiveness'))}"
+    flight = params.get("vibration_flight", {})
+    return (f"{flight.get('trajectory')},loe={_number(flight.get('loss_of_effectiveness'))},"
+            f"imbalance={_number(flight.get('imbalance_scale'))},filter={'on' if flight.get('gyro_filter') else 'off'}")
+
+
 def wrap_spec(kind: str, spec: RunSpec) -> RunSpec:
-    """A study's `spec` as a spec of the paper's sweep: its parameters with ``run_kind`` and
-    ``run_condition`` added, under the condition name ``<kind>/<condition>/<digest>``, the digest
-    (10 hex digits of SHA-256) covering kind, condition and parameters but not the seed.  Equal
-    study specs give equal sweep specs (one run shared by two parts); different ones never share
-    a condition name (the store refuses such a mix)."""
+    """A study's `spec` as a spec of the paper's sweep: its parameters with ``run_kind`` added,
+    under the condition name ``<kind>/<run_name>/<digest>``, the digest (12 hex digits of
+    SHA-256) covering the kind and the parameters (not the study's condition name, not the seed).
+
+    A run's outcome depends on its parameters and seed only (no run function reads the condition
+    name into its result), so two studies that ask for the same parameters, under whatever
+    names (Table I's ``d=0.5``, the factorial's ``cartpole/guess=shifted,.../d=0.5``), get the
+    same sweep spec and share one run; different parameters never share a condition name."""
     if kind not in RUN_FUNCTIONS:
         raise ValueError(f"unknown run kind {kind!r}; choose one of {', '.join(RUN_FUNCTIONS)}")
-    clash = sorted({KIND_PARAM, CONDITION_PARAM} & set(spec.params))
-    if clash:
-        raise ValueError(f"spec {spec.condition!r} already has the parameter(s) {', '.join(clash)}")
-    digest = hashlib.sha256(_canonical({"kind": kind, "condition": spec.condition,
-                                        "params": spec.params}).encode("ascii")).hexdigest()[:10]
-    params = {KIND_PARAM: kind, CONDITION_PARAM: spec.condition, **spec.params}
-    return RunSpec(f"{kind}/{spec.condition}/{digest}", params, spec.seed)
+    if KIND_PARAM in spec.params:
+        raise ValueError(f"spec {spec.condition!r} already has the parameter {KIND_PARAM!r}")
+    digest = hashlib.sha256(_canonical({"kind": kind, "params": spec.params}).encode("ascii")).hexdigest()[:12]
+    return RunSpec(f"{kind}/{run_name(kind, spec.params)}/{digest}", {KIND_PARAM: kind, **spec.params}, spec.seed)
 
 
 def unwrap_spec(spec: RunSpec) -> tuple[str, RunSpec]:
-    """The run kind and the study's own spec of a `wrap_spec` spec."""
+    """The run kind and a spec its run function runs (the study's parameters and seed; the
+    condition name is the sweep's, which no run function reads into its result)."""
     params = dict(spec.params)
     kind = params.pop(KIND_PARAM, None)
-    condition = params.pop(CONDITION_PARAM, None)
-    if kind not in RUN_FUNCTIONS or not isinstance(condition, str):
+    if kind not in RUN_FUNCTIONS:
         raise ValueError(f"spec {spec.condition!r} is not a spec of the paper's sweep "
-                         f"(no {KIND_PARAM!r} among {', '.join(RUN_FUNCTIONS)}, or no {CONDITION_PARAM!r})")
-    return kind, RunSpec(condition, params, spec.seed)
+                         f"(its {KIND_PARAM!r} is not one of {', '.join(RUN_FUNCTIONS)})")
+    return kind, RunSpec(spec.condition, params, spec.seed)

@@ -140,22 +140,82 @@ def build_parts(options: PaperOptions, store: Path) -> list[Part]:
         "loe": lambda: Part("loe", {"paper": _loe_study(options, store)}, timeseries_seeds=options.timeseries_seeds),
         "omega_max": lambda: Part("omega_max", {"paper": _rotor_limit_study(options)}),
         "vibration": lambda: Part("vibration", {"paper": _vibration_study(options, store)}),
-        "factorial": lambda: _factorial_part(options, store),
+        "factorial": lambda: _factorial_part(options),
     }
     return [builders[name]() for name in options.parts]
 
 
-def _factorial_part(options: PaperOptions, store: Path) -> Part:
-    from mjcsd.studies.paper import factorial
+@dataclasses.dataclass(frozen=True)
+class SharedCartPoleCombination:
+    """One cart-pole combination of the factorial (`factorial.CartPoleCombination`) whose runs are
+    those Table I and the variants run under the same choices: the `CartPoleStudy` specs of Table
+    I's conditions under the combination's variant, `seeds`, ``continue_after_escape`` and the
+    traces of the first seeds, under the factorial's condition names (its prefix), so the
+    factorial's own table code (``CartPoleCombinationStudy.cartpole_study().table``) and the
+    claims read them.  The factorial's own specs (no traces, stopping at the escape) would give
+    the same outcomes, escape times, MAE to the escape and AC1, as other runs."""
 
-    seeds = options.seed_list(options.factorial_seeds)
+    combination: Any
+    seeds: Sequence[int]
+    duration_s: float
+
+    def _inner(self):
+        from mjcsd.studies.paper.factorial import CartPoleCombinationStudy
+
+        return CartPoleCombinationStudy(self.combination, len(self.seeds), self.duration_s)
+
+    def _study(self):
+        from mjcsd.studies.cartpole.config import table_i_conditions
+        from mjcsd.studies.cartpole.study import CartPoleStudy
+
+        return CartPoleStudy(table_i_conditions(), list(self.seeds), duration_s=self.duration_s,
+                             variant=self.combination.variant(), title=f"Table I, {self.combination.label}",
+                             continue_after_escape=True)
+
+    @property
+    def conditions(self):
+        return self._study().conditions
+
+    def specs(self) -> list[RunSpec]:
+        prefix = self._inner().prefix()
+        return [RunSpec(prefix + spec.condition, spec.params, spec.seed) for spec in self._study().specs()]
+
+    def run_function(self):
+        return self._study().run_function()
+
+    def own_runs(self, runs):
+        """`runs` (this study's rows) with Table I's condition names."""
+        prefix = self._inner().prefix()
+        return runs.assign(condition=runs["condition"].str.slice(len(prefix)))
+
+    def table(self, runs):
+        return self._study().table(self.own_runs(runs))
+
+    def report(self, table, runs) -> str:
+        return self._study().report(table, self.own_runs(runs))
+
+    def result(self, runs):
+        from mjcsd.studies.paper.factorial import CombinationResult
+
+        own = self.own_runs(runs)
+        return CombinationResult(self.combination, self._study().table(own), own)
+
+
+def _factorial_part(options: PaperOptions) -> Part:
+    """Both systems' full factorials (`mjcsd.studies.paper.factorial`) at `factorial_seeds`."""
+    from mjcsd.studies.cartpole.config import DEFAULT_DURATION_S as CARTPOLE_DURATION_S
+    from mjcsd.studies.paper.factorial import CartPoleFactorial, QuadrotorFactorial
+    from mjcsd.studies.quadrotor.config import DEFAULT_DURATION_S as FLIGHT_DURATION_S
+
+    cartpole_duration = options.cartpole_duration_s or CARTPOLE_DURATION_S
     studies: dict[str, Any] = {}
-    for combination in factorial.cartpole_combinations():
-        studies[f"cartpole:{combination.label}"] = combination.study(
-            seeds, duration_s=options.cartpole_duration_s, continue_after_escape=True)
-    for combination in factorial.quadrotor_combinations():
-        studies[f"quadrotor:{combination.label}"] = combination.study(
-            seeds, duration_s=options.flight_duration_s, out=store)
+    for combination in CartPoleFactorial(options.factorial_seeds, cartpole_duration,
+                                         options.cartpole_levels).combinations():
+        studies[f"cartpole:{combination.label}"] = SharedCartPoleCombination(
+            combination, options.seed_list(options.factorial_seeds), cartpole_duration)
+    for study in QuadrotorFactorial(options.factorial_seeds, options.flight_duration_s or FLIGHT_DURATION_S,
+                                   options.quadrotor_levels).studies():
+        studies[f"quadrotor:{study.combination.label}"] = study
     return Part("factorial", studies)
 
 
@@ -170,45 +230,53 @@ class SweepPlan:
     ETA, mixes every kind of run from the start)."""
 
     specs: list[RunSpec]
-    by_study: dict[tuple[str, str], list[RunSpec]]
+    by_study: dict[tuple[str, str], list[tuple[RunSpec, RunSpec]]]  # (the study's spec, the sweep's)
     timeseries_keys: frozenset[str]
 
     @property
     def requested(self) -> int:
-        return sum(len(specs) for specs in self.by_study.values())
+        return sum(len(pairs) for pairs in self.by_study.values())
 
 
 def plan_sweep(parts: Sequence[Part]) -> SweepPlan:
     """Wrap each study's specs; runs two studies share (equal specs) appear once."""
     unique: dict[str, RunSpec] = {}
-    by_study: dict[tuple[str, str], list[RunSpec]] = {}
+    by_study: dict[tuple[str, str], list[tuple[RunSpec, RunSpec]]] = {}
     keep: set[str] = set()
     for part in parts:
         for label, study in part.studies.items():
             kind = kind_of(study.run_function())
-            wrapped = [wrap_spec(kind, spec) for spec in study.specs()]
-            by_study[(part.name, label)] = wrapped
-            seeds = sorted({spec.seed for spec in wrapped})[: part.timeseries_seeds]
-            keep.update(spec.key for spec in wrapped if spec.seed in seeds)
-            for spec in wrapped:
-                unique.setdefault(spec.key, spec)
+            pairs = [(spec, wrap_spec(kind, spec)) for spec in study.specs()]
+            by_study[(part.name, label)] = pairs
+            seeds = sorted({spec.seed for spec, _ in pairs})[: part.timeseries_seeds]
+            keep.update(wrapped.key for spec, wrapped in pairs if spec.seed in seeds)
+            for _, wrapped in pairs:
+                unique.setdefault(wrapped.key, wrapped)
     order = sorted(unique, key=lambda key: hashlib.sha256(key.encode("ascii")).hexdigest())
     return SweepPlan([unique[key] for key in order], by_study, frozenset(keep))
 
 
-def study_runs(frame, specs: Sequence[RunSpec]):
-    """The rows of the sweep's `frame` for one study's wrapped `specs`, in their order, as the
-    study's own sweep would give them: ``condition`` is the study's condition name again, and the
-    summary columns only the other run kinds fill are dropped (a cart-pole table never sees a
-    flight's columns)."""
-    kinds = frame["run_kind"]
-    kind = unwrap_spec(specs[0])[0] if specs else None
-    own = frame[kinds == kind].notna().any()
-    other = frame[kinds != kind].notna().any()
-    foreign = [column for column in frame.columns if other[column] and not own[column]]
-    rows = frame.set_index("key", drop=False).loc[[spec.key for spec in specs]].reset_index(drop=True)
-    rows = rows.drop(columns=foreign)
-    rows["condition"] = rows["run_condition"]
+def foreign_columns(frame) -> dict[str, list[str]]:
+    """Per run kind, the columns of the sweep's `frame` that only runs of other kinds fill."""
+    out = {}
+    filled = {kind: frame[frame["run_kind"] == kind].notna().any() for kind in frame["run_kind"].unique()}
+    for kind, own in filled.items():
+        other = frame[frame["run_kind"] != kind].notna().any()
+        out[kind] = [column for column in frame.columns if other[column] and not own[column]]
+    return out
+
+
+def study_runs(frame, pairs: Sequence[tuple[RunSpec, RunSpec]], foreign: Mapping[str, list[str]] | None = None):
+    """The rows of the sweep's `frame` for one study, in its specs' order, as the study's own sweep
+    would give them: ``key`` and ``condition`` are the study's spec's (``store_key`` is the
+    sweep's key, under which the store holds the run and its time series), and the summary
+    columns only other run kinds fill are dropped (a cart-pole table never sees a flight's)."""
+    kind = unwrap_spec(pairs[0][1])[0] if pairs else None
+    foreign = foreign_columns(frame) if foreign is None else foreign
+    rows = frame.set_index("key", drop=False).loc[[wrapped.key for _, wrapped in pairs]].reset_index(drop=True)
+    rows = rows.drop(columns=foreign.get(kind, [])).rename(columns={"key": "store_key"})
+    rows.insert(0, "key", [spec.key for spec, _ in pairs])
+    rows["condition"] = [spec.condition for spec, _ in pairs]
     return rows
 
 
@@ -261,8 +329,9 @@ def run_paper(options: PaperOptions, out: Path, *, sweep_options: Mapping[str, A
     sweep_wall = time.perf_counter() - sweep_started
     sweep.raise_for_errors(frame)
 
-    results = analysis.analyse_parts(parts, {key: study_runs(frame, specs) for key, specs in plan.by_study.items()},
-                                     store)
+    foreign = foreign_columns(frame)
+    results = analysis.analyse_parts(
+        parts, {key: study_runs(frame, pairs, foreign) for key, pairs in plan.by_study.items()}, store)
     settings = analysis.settings(options, parts, plan)
     markdown, figures = analysis.report_markdown(results, settings)
     paths: dict[str, Path] = {}
