@@ -2,7 +2,7 @@
 
 The reports use a small, fixed part of Markdown: ATX headings (``#`` .. ``######``), paragraphs,
 ``-`` lists, pipe tables (a header row, a ``|---|`` row, body rows), images alone on their line
-(``![caption](path)``) and, inline, ``**bold**`` and ```code```.  `render_page` turns exactly that
+(``![caption](path)``) and, inline, ``**bold**``, ``*emphasis*`` and ```code```.  `render_page` turns exactly that
 into one HTML file a browser opens with no network: figures embedded as base64 PNG
 (``data:`` URIs), the style and a few lines of sorting script inline, a contents list of the
 second-level headings.  Anything else passes through as text (HTML-escaped), never as markup.
@@ -77,7 +77,7 @@ document.querySelectorAll("table").forEach(function (table) {
 _IMAGE = re.compile(r"^!\[(?P<caption>[^\]]*)\]\((?P<src>[^)\s]+)\)\s*$")
 _HEADING = re.compile(r"^(?P<level>#{1,6})\s+(?P<text>.*?)\s*#*\s*$")
 _SEPARATOR = re.compile(r"^\|?\s*:?-{3,}:?\s*(\|\s*:?-{3,}:?\s*)*\|?\s*$")
-_INLINE = re.compile(r"`(?P<code>[^`]+)`|\*\*(?P<bold>.+?)\*\*")
+_INLINE = re.compile(r"`(?P<code>[^`]+)`|\*\*(?P<bold>.+?)\*\*|(?<![\w*])\*(?P<em>[^*\s](?:[^*]*[^*\s])?)\*(?![\w*])")
 
 
 def slug(text: str) -> str:
@@ -86,12 +86,14 @@ def slug(text: str) -> str:
 
 
 def _inline(text: str) -> str:
-    """Escape `text` and render ```code``` and ``**bold**`` (nothing else is markup)."""
+    """Escape `text` and render ```code```, ``**bold**`` and ``*emphasis*`` (nothing else is markup)."""
     out, position = [], 0
     for match in _INLINE.finditer(text):
         out.append(html.escape(text[position:match.start()], quote=False))
         if match.group("code") is not None:
             out.append(f"<code>{html.escape(match.group('code'), quote=False)}</code>")
+        elif match.group("em") is not None:
+            out.append(f"<em>{_inline(match.group('em'))}</em>")
         else:
             out.append(f"<strong>{_inline(match.group('bold'))}</strong>")
         position = match.end()
