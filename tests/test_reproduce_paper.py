@@ -267,3 +267,24 @@ def test_every_part_with_a_narrow_factorial_on_the_process_backend(tmp_path):
     report = (tmp_path / "paper" / "report.md").read_text()
     assert "which of the paper's claims hold under which combination" in report
     assert "**Under which combination of the open choices does every claim hold?**" in report
+
+
+def test_tiny_report_opens_in_a_browser_with_every_figure(tiny_run, tmp_path):
+    """The reproduction's own report.html in headless Chromium (tests/test_report_html.py's check)."""
+    from test_report_html import DevTools, _browser, page_problems
+
+    browser = _browser()
+    if browser is None:
+        pytest.skip("no Chromium installed (Debian: apt-get install chromium); the browser check needs it")
+    pytest.importorskip("websocket", reason="websocket-client (the test extra) drives Chromium's DevTools")
+    devtools = DevTools(browser, tmp_path / "profile")
+    try:
+        result = page_problems(devtools, tiny_run / "report.html")
+        tables = devtools.evaluate("document.querySelectorAll('table').length")
+    finally:
+        devtools.close()
+    figures = (tiny_run / "report.md").read_text().count("![")
+    assert len(result["images"]) == figures > 0
+    assert all(width > 0 for width, _ in result["images"]), result["images"]
+    assert result["errors"] == []
+    assert tables > 3
