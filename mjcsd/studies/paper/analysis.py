@@ -552,7 +552,8 @@ def _why_claim(factorial: PartResult, claim) -> str:
         if len(values) == 1 and len(every) > 1:
             shared[factor] = value
     needs = (" Every one of them has " + ", ".join(f"{factor} = {value}" for factor, value in shared.items())
-             + ": the claim needs that choice.") if shared else " No single level is common to all of them."
+             + (": the claim needs that choice." if len(shared) == 1 else ": the claim needs those choices.")
+             ) if shared else " No single level is common to all of them."
     return f"It holds under {len(holding)} of the {total} combinations, e.g. `{holding[0]}`.{needs}"
 
 
@@ -626,7 +627,7 @@ def settings(options, parts, plan) -> dict[str, Any]:
         "omega_max_seeds": options.omega_max_seeds, "vibration_seeds": options.vibration_seeds,
         "timeseries_seeds": options.timeseries_seeds, "parts": list(options.parts),
         "runs": {"requested": plan.requested, "distinct": len(plan.specs)},
-        "mjcsd_version": mjcsd_version,
+        "mjcsd_version": mjcsd_version, "versions": _versions(),
     }
     for part in parts:
         entry: dict[str, Any] = {}
@@ -636,6 +637,20 @@ def settings(options, parts, plan) -> dict[str, Any]:
             entry = {"combinations": list(part.studies), "first": entry}
         out[part.name] = entry
     return out
+
+
+def _versions() -> dict[str, str]:
+    """Python's and the simulation stack's versions (a run is reproducible on the same ones)."""
+    import importlib.metadata
+    import platform
+
+    versions = {"python": platform.python_version()}
+    for package in ("mujoco", "numpy", "scipy", "pandas", "casadi", "numba", "matplotlib"):
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return versions
 
 
 def _study_settings(study) -> dict[str, Any]:
