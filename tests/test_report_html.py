@@ -266,7 +266,7 @@ def test_the_check_catches_a_broken_figure_and_a_script_error(devtools, tmp_path
 
 def test_generated_reproduction_report_opens_cleanly(devtools, tmp_path):
     """A report.html written by the reproduction's own code (figures of a real matplotlib size)."""
-    from mjcsd.studies.paper.study import figure_png
+    from mjcsd.studies.paper.analysis import figure_png
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=(6, 3), layout="constrained")

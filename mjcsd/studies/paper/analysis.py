@@ -17,6 +17,7 @@ control nor diverged, and its IQR the 25th and 75th percentiles of the same per-
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 import re
 from pathlib import Path
@@ -28,7 +29,29 @@ import pandas as pd
 from mjcsd.report import format_number
 from mjcsd.report.stats import wilson_interval
 
-WILSON_Z = 1.959963984540054  # the 97.5th percentile of the standard normal: a 95 % interval
+FIGURE_DPI = 110
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures: PNG bytes without a timestamp or a version string, the same bytes on every run
+
+
+def figure_png(figure, dpi: int = FIGURE_DPI) -> bytes:
+    """A matplotlib figure as PNG bytes; no metadata (so no version string) in the file."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None})
+    return buffer.getvalue()
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportFigure:
+    """One figure of the report: its file name, PNG bytes and caption (Markdown)."""
+
+    name: str
+    png: bytes
+    caption: str
+
+
 
 
 @dataclasses.dataclass
@@ -333,10 +356,8 @@ _EXTRAS = {"table1": _table1_extra, "variants": _variants_extra, "loe": _loe_ext
            "vibration": _vibration_extra, "factorial": _factorial_extra}
 
 
-def _figure(name: str, figure, caption: str):
-    from mjcsd.studies.paper.study import Figure, figure_png
-
-    return Figure(name, figure_png(figure), caption)
+def _figure(name: str, figure, caption: str) -> ReportFigure:
+    return ReportFigure(name, figure_png(figure), caption)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -620,7 +641,6 @@ def _omega_rows(report: str) -> list[tuple[str, str]]:
 def settings(options, parts, plan) -> dict[str, Any]:
     """Every setting and open choice the runs used, JSON-ready (also the report's last section)."""
     from mjcsd import __version__ as mjcsd_version
-    from mjcsd.sweep import spec_params
 
     out: dict[str, Any] = {
         "seeds": options.seeds, "factorial_seeds": options.factorial_seeds,

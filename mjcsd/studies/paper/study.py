@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
 import json
 import time
 from pathlib import Path
@@ -26,9 +25,6 @@ from typing import Any, Callable, Mapping, Sequence
 from mjcsd.studies.paper.config import PART_TITLES, PaperOptions, unwrap_spec, wrap_spec
 from mjcsd.studies.paper.run import kind_of, run_paper_spec
 from mjcsd.sweep import RunSpec
-
-FIGURE_DPI = 110
-
 
 @dataclasses.dataclass(frozen=True)
 class Part:
@@ -278,26 +274,6 @@ def study_runs(frame, pairs: Sequence[tuple[RunSpec, RunSpec]], foreign: Mapping
     rows.insert(0, "key", [spec.key for spec, _ in pairs])
     rows["condition"] = [spec.condition for spec, _ in pairs]
     return rows
-
-
-# ---------------------------------------------------------------------------------------------
-# Figures: PNG bytes without a timestamp or a version string, the same bytes on every run
-
-
-def figure_png(figure, dpi: int = FIGURE_DPI) -> bytes:
-    """A matplotlib figure as PNG bytes; no metadata (so no version string) in the file."""
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi, metadata={"Software": None})
-    return buffer.getvalue()
-
-
-@dataclasses.dataclass(frozen=True)
-class Figure:
-    """One figure of the report: its file name, PNG bytes and caption (Markdown)."""
-
-    name: str
-    png: bytes
-    caption: str
 
 
 # ---------------------------------------------------------------------------------------------
