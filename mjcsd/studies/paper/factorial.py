@@ -14,9 +14,10 @@ them all (`mjcsd.sweep.run_sweep`), and maps the sweep's runs back to each combi
 
 Cart-pole factors (Section III-A; `mjcsd.studies.cartpole.Variant`): the NMPC's initial guess
 {shifted, robust}, a measurement delay of {0, 1} 100 Hz samples, the order of Q/P's diagonal
-{paper, swapped}, the NMPC's transcription {single, multiple shooting} (`NMPCConfig`; cheap:
-0.12 s per 10 s episode with either here, and on a two-seed look it decided whether d = 2
-escapes), and the AC1 estimator {pearson, acf}.  The estimator changes no run: the two
+{paper, swapped}, the NMPC's transcription {single, multiple shooting} (`NMPCConfig`; as cheap as
+single shooting, 0.12 s per 10 s episode, and it decides whether d = 2 escapes: 5 of 5 runs with
+the shifted guess and single shooting, 0 of 5 with multiple shooting), and the AC1 estimator
+{pearson, acf}.  The estimator changes no run: the two
 combinations that differ only in it have the same specs (the factorial runs them once) and the
 same escape columns.
 
@@ -43,13 +44,19 @@ saturate.  (The bounds are a steady-state argument: the README's rotor-limit stu
 holding at 90 % LOE for 20 s from 1850 rad/s, below its bound, because the yaw deficit takes time
 to spin the craft up.)  The set is argued from the capacity, not chosen to make any claim hold.
 
-Seeds: `DEFAULT_CARTPOLE_SEEDS` and `DEFAULT_QUADROTOR_SEEDS` size the factorial to about six
-minutes on two cores (see `estimated_runs`); the paper ran 100 per condition.
+Seeds: `DEFAULT_CARTPOLE_SEEDS` = `DEFAULT_QUADROTOR_SEEDS` = 5 (the paper ran 100 per condition).
+At 5 the factorial is 1008 cart-pole episodes and 2000 flights (`PaperFactorial.estimated_runs`;
+shared runs once).  Measured on the 2-core development machine (process time of a random sample
+of 80 runs each, run one after another): 0.12 CPU s per 10 s episode and 0.05 CPU s per 20 s
+flight, so about 225 CPU s, under two minutes on two free cores; the whole sweep under load
+from other jobs (load average ~10) took 13 min of wall time there.  Each further seed adds a
+fifth.
 
 Condition names: ``cartpole/<levels that change a run>/<Table I condition>`` and
 ``quadrotor/<levels that change the flight>/<trajectory> lambda=<lambda>``.
 
-MuJoCo-free at import; pandas only inside the table functions.
+No pandas or matplotlib at import (a sweep worker imports `run_factorial_spec` from here); pandas only
+inside the table functions.
 """
 
 from __future__ import annotations
@@ -144,8 +151,10 @@ def _check_duration(duration_s: Any) -> float:
     return float(duration_s)
 
 
-def _check_levels(levels: Mapping[str, Sequence[Any]], factors: Mapping[str, Sequence[Any]]) -> dict[str, tuple]:
-    """`levels` (a subset of each factor's levels; factors left out keep all of theirs), checked."""
+def _check_levels(levels: Mapping[str, Sequence[Any]],
+                  factors: Mapping[str, Sequence[Any]]) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+    """`levels` (a subset of each factor's levels; factors left out keep all of theirs), checked, as
+    ``((factor, levels), ...)`` in the factors' order (hashable, so the factorial is)."""
     if not isinstance(levels, Mapping):
         raise ValueError(f"levels must map factor names to their levels, got {type(levels).__name__}")
     unknown = sorted(set(levels) - set(factors))
@@ -161,7 +170,7 @@ def _check_levels(levels: Mapping[str, Sequence[Any]], factors: Mapping[str, Seq
         if len(set(values)) != len(values):
             raise ValueError(f"factor {factor!r} repeats a level: {values}")
         chosen[factor] = values
-    return chosen
+    return tuple(chosen.items())
 
 
 def _label(combination: Any, factors: Iterable[str]) -> str:
@@ -284,6 +293,9 @@ class CartPoleCombinationStudy:
         own = self.runs_of(runs)
         return CombinationResult(self.combination, self.cartpole_study().table(own), own)
 
+    def _result_from_own(self, own, table=None) -> CombinationResult:
+        return CombinationResult(self.combination, self.cartpole_study().table(own), own)
+
 
 # ---------------------------------------------------------------------------------------------
 # Quadrotor
@@ -373,10 +385,12 @@ class QuadrotorCombinationStudy:
         return paper_comparison(table, self.runs_of(runs))
 
     def result(self, runs) -> CombinationResult:
+        return self._result_from_own(self.runs_of(runs))
+
+    def _result_from_own(self, own, table=None) -> CombinationResult:
         from mjcsd.studies.quadrotor.analysis import loe_table
 
-        own = self.runs_of(runs)
-        return CombinationResult(self.combination, loe_table(own), own)
+        return CombinationResult(self.combination, loe_table(own) if table is None else table, own)
 
 
 def _runs_of(runs, specs: Sequence[RunSpec], *, strip: int, what: str):
@@ -400,6 +414,23 @@ def _runs_of(runs, specs: Sequence[RunSpec], *, strip: int, what: str):
 # The factorials
 
 
+def _results(studies: Sequence[Any], runs, *, table_shared: bool) -> dict[str, CombinationResult]:
+    """Each study's `CombinationResult`; studies with the same specs pick their runs out once, and
+    (`table_shared`: the statistic does not enter the table) share one table."""
+    own_of: dict[tuple[str, ...], Any] = {}
+    table_of: dict[tuple[str, ...], Any] = {}
+    out = {}
+    for study in studies:
+        keys = tuple(spec.key for spec in study.specs())
+        if keys not in own_of:
+            own_of[keys] = study.runs_of(runs)
+        result = study._result_from_own(own_of[keys], table_of.get(keys) if table_shared else None)
+        if table_shared:
+            table_of.setdefault(keys, result.table)
+        out[study.combination.label] = result
+    return out
+
+
 def _unique_specs(studies: Iterable[Any]) -> list[RunSpec]:
     """The specs of every study, each run once (shared runs are the same spec), first-seen order."""
     seen: dict[str, RunSpec] = {}
@@ -416,7 +447,8 @@ def _unique_specs(studies: Iterable[Any]) -> list[RunSpec]:
 @dataclasses.dataclass(frozen=True)
 class CartPoleFactorial:
     """Every combination of the cart-pole `levels` (default `CARTPOLE_FACTORS`; a mapping may narrow
-    any factor, e.g. ``{"transcription": ("single_shooting",)}``), `seeds` per condition."""
+    any factor, e.g. ``{"transcription": ("single_shooting",)}``; kept as ``((factor, levels), ...)``
+    over every factor), `seeds` per condition."""
 
     seeds: int = DEFAULT_CARTPOLE_SEEDS
     duration_s: float = CARTPOLE_DURATION_S
@@ -428,8 +460,9 @@ class CartPoleFactorial:
         object.__setattr__(self, "levels", _check_levels(self.levels, CARTPOLE_FACTORS))
 
     def combinations(self) -> list[CartPoleCombination]:
-        return [CartPoleCombination(**dict(zip(self.levels, values)))
-                for values in itertools.product(*self.levels.values())]
+        factors = [factor for factor, _ in self.levels]
+        return [CartPoleCombination(**dict(zip(factors, values)))
+                for values in itertools.product(*(levels for _, levels in self.levels))]
 
     def studies(self) -> list[CartPoleCombinationStudy]:
         return [CartPoleCombinationStudy(c, self.seeds, self.duration_s) for c in self.combinations()]
@@ -439,13 +472,13 @@ class CartPoleFactorial:
 
     def results(self, runs) -> dict[str, CombinationResult]:
         """Each combination's `CombinationResult` from a sweep's runs (which may hold other runs too)."""
-        return {study.combination.label: study.result(runs) for study in self.studies()}
+        return _results(self.studies(), runs, table_shared=False)
 
 
 @dataclasses.dataclass(frozen=True)
 class QuadrotorFactorial:
     """Every combination of the quadrotor `levels` (default `QUADROTOR_FACTORS`; a mapping may narrow
-    any factor), `seeds` per condition."""
+    any factor; kept as ``((factor, levels), ...)`` over every factor), `seeds` per condition."""
 
     seeds: int = DEFAULT_QUADROTOR_SEEDS
     duration_s: float = QUADROTOR_DURATION_S
@@ -457,8 +490,9 @@ class QuadrotorFactorial:
         object.__setattr__(self, "levels", _check_levels(self.levels, QUADROTOR_FACTORS))
 
     def combinations(self) -> list[QuadrotorCombination]:
-        return [QuadrotorCombination(**dict(zip(self.levels, values)))
-                for values in itertools.product(*self.levels.values())]
+        factors = [factor for factor, _ in self.levels]
+        return [QuadrotorCombination(**dict(zip(factors, values)))
+                for values in itertools.product(*(levels for _, levels in self.levels))]
 
     def studies(self) -> list[QuadrotorCombinationStudy]:
         return [QuadrotorCombinationStudy(c, self.seeds, self.duration_s) for c in self.combinations()]
@@ -467,7 +501,9 @@ class QuadrotorFactorial:
         return _unique_specs(self.studies())
 
     def results(self, runs) -> dict[str, CombinationResult]:
-        return {study.combination.label: study.result(runs) for study in self.studies()}
+        """Each combination's `CombinationResult`; the AC1 signal does not enter `loe_table`, so the
+        combinations that differ only in it share one table."""
+        return _results(self.studies(), runs, table_shared=True)
 
 
 def run_factorial_spec(spec: RunSpec):
