@@ -429,6 +429,35 @@ def _sigint_ignored() -> Iterator[None]:
 def _initialize_process_worker() -> None:
     # Ctrl-C reaches the whole process group; only the parent decides what it means.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent()
+
+
+# prctl(2) option: the signal the kernel sends this process when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+def _exit_with_parent() -> None:
+    """Make this worker end when the sweep's process dies, however it dies.
+
+    A parent that exits normally or on Ctrl-C shuts its pool down; one killed outright (SIGKILL,
+    the OOM killer) cannot, and its idle workers would sleep forever on their call queue (seen
+    after a ``kill -9`` of a long sweep).  On Linux the kernel can send a signal when the
+    parent dies (prctl PR_SET_PDEATHSIG); SIGTERM ends a worker at once, as `_Pool.kill` does.
+    The parent may already be gone by the time this runs: then the worker exits now.  Elsewhere
+    this does nothing (the pool's own shutdown still applies).
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):  # no prctl in this libc: keep the pool's own shutdown
+        return
+    parent = multiprocessing.parent_process()
+    if parent is not None and os.getppid() != parent.pid:
+        os._exit(1)
 
 
 @contextlib.contextmanager
@@ -930,8 +959,11 @@ class _Messages:
 def _progress_bar(total: int, name: str, enabled: bool):
     from tqdm import tqdm
 
+    # smoothing=0: the rate (and so the ETA) is the average since the start, not a moving one;
+    # a sweep mixes runs whose costs differ by 100x (a 10 s cart-pole episode, a 4 kHz flight),
+    # and a moving average makes the ETA jump with whichever kind just finished.
     return tqdm(total=total, desc=name, unit="run", disable=not enabled or total == 0, file=sys.stderr,
-                dynamic_ncols=True)
+                dynamic_ncols=True, smoothing=0)
 
 
 # --- backends ------------------------------------------------------------------------------------

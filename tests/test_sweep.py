@@ -332,6 +332,25 @@ def test_ctrl_c_on_a_process_sweep_exits_130_keeps_finished_runs_and_resumes(tmp
     assert resumed.attrs["sweep"]["skipped"] == stored
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal is Linux's prctl")
+def test_workers_of_a_killed_sweep_do_not_outlive_it(tmp_path):
+    # kill -9 of the sweep's own process: it cannot shut its pool down, so the workers must
+    # notice by themselves (mjcsd.sweep._exit_with_parent) instead of sleeping forever.
+    store = tmp_path / "store"
+    child = subprocess.Popen([sys.executable, str(Path(fixtures.__file__)), str(store), "40", "0.4"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while len(list((store / "runs").glob("*.json"))) < 2 and time.monotonic() < deadline and child.poll() is None:
+        time.sleep(0.05)
+    assert len(_live_processes_in_group(child.pid)) >= 3  # the sweep, its two workers (and the tracker)
+    child.kill()
+    child.wait(timeout=10)
+    deadline = time.monotonic() + 15
+    while _live_processes_in_group(child.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _live_processes_in_group(child.pid) == []
+
+
 def _live_processes_in_group(group: int) -> list[int]:
     """Processes of process group `group` that are not zombies (exited, waiting to be reaped by init)."""
     if not Path("/proc/self/stat").exists():
