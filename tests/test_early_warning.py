@@ -356,17 +356,135 @@ def test_the_paired_lead_against_the_controllers_own_error():
     assert math.isnan(pooled.loc["ac1_max", "lead_minus_saturation_median_s"])
 
 
+def test_the_default_healthy_data_resolve_the_default_target(tmp_path):
+    """3 / target hours of healthy runs in each set (the rule of three), per system."""
+    from mjcsd.studies.early_warning.study import EarlyWarningStudy
+
+    study = EarlyWarningStudy(out=tmp_path / "o")
+    target = study.skill.false_alarms_per_hour
+    durations = {"quadrotor": study.quad_base.duration_s * len(study.quad_tasks),
+                 "cartpole": study.cartpole_base.duration_s}
+    for system, seconds_per_run in durations.items():
+        for count in study.counts(system):
+            assert count * seconds_per_run / 3600.0 * target >= 3.0
+
+
 def test_the_study_has_the_protocols_shape(tmp_path):
     from mjcsd.studies.early_warning.study import EarlyWarningStudy
     from mjcsd.studies.protocol import Study
 
-    study = EarlyWarningStudy(out=tmp_path / "o", seeds=2, calibration_seeds=3)
+    study = EarlyWarningStudy(out=tmp_path / "o", seeds=2, calibration_seeds=3, healthy_seeds=2)
     assert isinstance(study, Study)
     specs = study.specs()
     assert len(specs) == len({spec.key for spec in specs})
     # quadrotor: 3 tasks x (3 calibration + 2 healthy + 2 faults x 2 floors x 2); cart-pole: 3 + 2 + 2 drifts x 2
     assert len(specs) == 3 * (3 + 2 + 8) + (3 + 2 + 4)
+    # Per-system healthy counts: the cart-pole's 7 calibration and 5 healthy evaluation episodes
+    per_system = EarlyWarningStudy(out=tmp_path / "o", seeds=2, calibration_seeds={"quadrotor": 3, "cartpole": 7},
+                                   healthy_seeds={"quadrotor": 2, "cartpole": 5})
+    cart = [s for s in per_system.specs() if "early_warning_episode" in s.params]
+    roles = [(s.params["early_warning_episode"]["role"], s.params["early_warning_episode"]["drift"], s.seed)
+             for s in cart]
+    assert sorted(seed for role, _, seed in roles if role == CALIBRATION) == list(range(7))
+    assert sorted(seed for role, drift, seed in roles if role == EVALUATION and drift == "none") == list(range(7, 12))
+    assert sorted(seed for role, drift, seed in roles if drift == "cart_mass") == [7, 8]
+    with pytest.raises(ValueError, match="name the system"):
+        per_system.seed_sets()
+    with pytest.raises(ValueError, match="cartpole"):
+        EarlyWarningStudy(out=tmp_path / "o", calibration_seeds={"quadrotor": 3})
+    with pytest.raises(ValueError, match="k_values"):
+        EarlyWarningStudy(out=tmp_path / "o", k_values=(5, 5))
     with pytest.raises(ValueError, match="systems"):
         EarlyWarningStudy(out=tmp_path / "o", systems=("boat",))
     with pytest.raises(ValueError, match="safe_threshold"):
         EarlyWarningStudy(out=tmp_path / "o", safe_threshold=math.nan)
+
+
+# ---------------------------------------------------------------------------------------------
+# False-alarm rates with exact intervals, and the sweep over k
+
+@pytest.mark.parametrize("count", [0, 1, 2, 3, 7, 28, 150])
+@pytest.mark.parametrize("hours", [0.14, 1.0, 3.0])
+def test_the_rate_interval_is_where_the_poisson_tails_are_two_and_a_half_percent(count, hours):
+    low, high = analysis.poisson_rate_interval(count, hours)
+    assert low <= count / hours <= high
+    # The exact (Garwood) bounds: P(X >= n | mu_low) = 0.025 and P(X <= n | mu_high) = 0.025,
+    # written as tail sums of the Poisson pmf (not through chi2, as the code computes them).
+    n = np.arange(0, count + 1)
+    assert float(np.sum(scipy.stats.poisson.pmf(n, high * hours))) == pytest.approx(0.025, abs=1e-9)
+    if count == 0:
+        assert low == 0.0
+    else:
+        below = float(np.sum(scipy.stats.poisson.pmf(n[:-1], low * hours)))
+        assert 1.0 - below == pytest.approx(0.025, abs=1e-9)
+    # Zero events: the 97.5 % one-sided bound -ln(0.025) / H.
+    assert analysis.poisson_rate_interval(0, hours)[1] == pytest.approx(-math.log(0.025) / hours)
+
+
+@pytest.mark.parametrize("args", [(-1, 1.0), (1.5, 1.0), (1, 0.0), (1, math.nan), (1, 1.0, 1.0)])
+def test_bad_rate_intervals_are_refused(args):
+    with pytest.raises(ValueError):
+        analysis.poisson_rate_interval(*args)
+
+
+def test_a_skill_row_carries_the_false_alarm_interval_and_whether_the_data_resolve_the_target():
+    ac1 = np.full(3600, 0.2)
+    ac1[[100, 500, 2000]] = 0.9  # three onsets in 36 s
+    row = analysis.skill_row([_trace(np.full(300, 0.2), loss=299, start=0.5)],
+                             [_trace(ac1, fault="none", seed=1)], "ac1_max", 0.5, OPTIONS)
+    low, high = analysis.poisson_rate_interval(3, 0.01)
+    assert row["false_alarm_onsets"] == 3 and row["healthy_hours"] == pytest.approx(0.01)
+    assert (row["false_alarms_per_hour_low"], row["false_alarms_per_hour_high"]) == (low, high)
+    assert row["false_alarm_verdict"] == "above target" and not row["healthy_resolves_target"]
+    assert analysis.rate_verdict(0.0, 0.9, 1.0) == "below target"
+    assert analysis.rate_verdict(0.2, 2.9, 1.0) == "consistent with target"
+
+
+def _k_runs(k_options):
+    """Healthy runs with one-sample spikes to 0.9 (and noise at 0.2); a "sustained" fault whose
+    score sits at 0.6 for 2 s before the loss; a "spike" fault whose only sign is one 0.95 sample."""
+    rng = np.random.default_rng(11)
+    runs = []
+    for seed in range(6):
+        healthy = 0.2 + 0.01 * rng.standard_normal(4000)
+        healthy[rng.choice(4000, 3, replace=False)] = 0.9
+        runs.append(("none", CALIBRATION, seed, healthy, None))
+        runs.append(("none", EVALUATION, 100 + seed, healthy[::-1].copy(), None))
+    for seed in range(4):
+        sustained = 0.1 + 0.01 * rng.standard_normal(600)  # below the healthy level until the rise
+        sustained[400:] = 0.6
+        runs.append(("drift_M", EVALUATION, 200 + seed, sustained, 599))
+        spike = 0.2 + 0.01 * rng.standard_normal(600)
+        spike[450] = 0.95
+        runs.append(("drift_d", EVALUATION, 300 + seed, spike, 599))
+    return runs
+
+
+def _k_traces(runs, k):
+    out = []
+    for fault, role, seed, values, loss in runs:
+        out.append(_trace(values, fault=fault, role=role, seed=seed, loss=loss,
+                          start=None if fault == "none" else 0.5, consecutive=k))
+    return out
+
+
+def test_the_k_sweep_sets_a_threshold_per_k_and_k_decides_which_fault_is_caught():
+    runs = _k_runs(OPTIONS)
+    options = dataclasses.replace(OPTIONS, false_alarms_per_hour=1.0)
+    table, calibration = analysis.k_sweep(lambda k: _k_traces(runs, k), (1, 25), ["ac1_max"], options)
+    # (the analysis keeps healthy k-run minima at float32, the store's precision)
+    healthy = [values.astype(np.float32) for fault, role, _, values, _ in runs if role == CALIBRATION]
+    for k in (1, 25):  # each k's threshold is indicators.calibrate_alarm's on the raw healthy series
+        expected = indicators.calibrate_alarm(healthy, sample_rate_hz=100.0, false_alarms_per_hour=1.0,
+                                              consecutive=k).threshold
+        got = calibration[(calibration["consecutive"] == k) & (calibration["score"] == "ac1_max")]["threshold"]
+        assert float(got.iloc[0]) == expected
+    pooled = table[(table["task"] == "all") & (table["score"] == "ac1_max")].set_index(["consecutive", "fault"])
+    # k = 1: the spikes of healthy runs push the threshold to 0.9: the sustained 0.6 is missed,
+    # the 0.95 spike caught.  k = 25: spikes no longer count, the threshold falls to the noise,
+    # the sustained rise is caught 2 s before the loss less k - 1 samples, the spike missed.
+    assert pooled.loc[(1, "drift_M"), "detected_pct"] == 0.0 and pooled.loc[(1, "drift_d"), "detected_pct"] == 100.0
+    assert pooled.loc[(25, "drift_M"), "detected_pct"] == 100.0 and pooled.loc[(25, "drift_d"), "detected_pct"] == 0.0
+    assert pooled.loc[(25, "drift_M"), "lead_median_s"] == pytest.approx((599 - 424) / 100.0)
+    assert (pooled["false_alarms_per_hour_high"] >= pooled["false_alarms_per_hour"]).all()
+    assert set(calibration["consecutive"]) == {1, 25}

@@ -43,6 +43,14 @@ CASES = [
     (["--faults", "slow"], "--faults"),
     (["--min-lead", "-1"], "--min-lead"),
     (["--calibration-seeds", "0"], "--calibration-seeds"),
+    (["--calibration-seeds", "boat=3"], "--calibration-seeds"),
+    (["--calibration-seeds", "quadrotor=3"], "--calibration-seeds has no count for cartpole"),
+    (["--calibration-seeds", "quadrotor=3,quadrotor=4"], "--calibration-seeds"),
+    (["--healthy-seeds", "cartpole=0,quadrotor=2"], "--healthy-seeds"),
+    (["--healthy-seeds", "-1"], "--healthy-seeds"),
+    (["--k-values", "0,5"], "--k-values"),
+    (["--k-values", "5,5"], "--k-values"),
+    (["--k-values", "1.5"], "--k-values"),
     (["--seeds", "0"], "--seeds"),
     (["--cartpole-d", "0"], "--cartpole-d"),
     (["--cartpole-mass", "-2"], "--cartpole-mass"),
@@ -98,7 +106,8 @@ def test_the_flags_make_the_study_they_name(tmp_path):
         ["--out", str(tmp_path / "o"), "--floors", "0.3", "--consecutive", "7", "--false-alarms-per-hour", "2",
          "--omega-max", "1900", "--esc-telemetry", "--safe-speed", "0", "--threshold", "0.8", "--systems",
          "quadrotor", "--tasks", "lemniscate", "--safe-tasks", "lemniscate", "--seeds", "3",
-         "--calibration-seeds", "4", "--first-seed", "10", "--calibration", "per_task"])
+         "--calibration-seeds", "4", "--healthy-seeds", "quadrotor=3", "--first-seed", "10", "--calibration",
+         "per_task", "--k-values", "100,1"])
     study = early_warning.study_from_arguments(args)
     assert study.floors == (0.3,) and study.skill.consecutive == 7 and study.skill.false_alarms_per_hour == 2
     assert study.skill.calibration == "per_task"
@@ -109,5 +118,6 @@ def test_the_flags_make_the_study_they_name(tmp_path):
     seeds = {(spec.params["early_warning_flight"]["role"], spec.seed) for spec in study.specs()}
     assert {seed for role, seed in seeds if role == "calibration"} == set(calibration)
     assert {seed for role, seed in seeds if role == "evaluation"} == set(evaluation)
+    assert study.k_values == (1, 100)
     monitor = study.safe_mode_monitor({})
     assert monitor.threshold == 0.8 and monitor.consecutive == 7 and monitor.channel == "max"

@@ -16,9 +16,9 @@ from mjcsd.cli import early_warning
 # 5 s cart-pole episodes with d drifting 1 -> 10 from 0.5 s over 2 s (the pole escapes at ~2.7 s).
 TINY = ["--systems", "quadrotor,cartpole", "--tasks", "lemniscate", "--faults", "step", "--floors", "0.1",
         "--step-window", "0.5,0.5", "--duration", "8", "--safe-tasks", "lemniscate", "--seeds", "2",
-        "--calibration-seeds", "2", "--cartpole-d", "10", "--cartpole-mass", "none", "--cartpole-drift", "0.5,2",
+        "--calibration-seeds", "2", "--healthy-seeds", "2", "--k-values", "1,5,25", "--cartpole-d", "10", "--cartpole-mass", "none", "--cartpole-drift", "0.5,2",
         "--cartpole-duration", "5", "--backend", "serial", "--quiet", "--no-video", "--min-lead", "0.2"]
-OUTPUTS = ("table.csv", "thresholds.csv", "safe_mode.csv", "lead_times.csv", "runs.csv", "settings.json",
+OUTPUTS = ("table.csv", "thresholds.csv", "k_sweep.csv", "k_thresholds.csv", "safe_mode.csv", "lead_times.csv", "runs.csv", "settings.json",
            "report.md", "roc.png", "lead_times.png", "ac1_traces.png")
 
 
@@ -42,6 +42,15 @@ def test_a_tiny_study_writes_every_output(tiny):
     assert (pooled["n_loss"] == 2).all()  # every faulty run of the tiny grid loses control
     report = (out / "report.md").read_text()
     assert "Safe mode" in report and "calibration" in report
+    assert "cannot resolve the target" in report  # 2 runs of seconds each: far below 3 h
+    k_table = pd.read_csv(out / "k_sweep.csv")
+    assert sorted(set(k_table["consecutive"])) == [1, 5, 25]
+    main = pooled.set_index("score")
+    at_five = k_table[(k_table["consecutive"] == 5) & (k_table["task"] == "all")
+                      & (k_table["fault"] == "all")].set_index("score")
+    for score in at_five.index:  # the sweep at the main k is the main table
+        for column in ("threshold", "detected_pct", "false_alarms_per_hour", "lead_median_s"):
+            np.testing.assert_allclose(at_five.loc[score, column], main.loc[score, column], equal_nan=True)
     settings = json.loads((out / "settings.json").read_text())
     assert settings["quadrotor airframe limit omega_max [rad/s]"] == "1950"
 

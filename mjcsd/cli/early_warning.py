@@ -25,7 +25,8 @@ from mjcsd.studies.early_warning.config import (DEFAULT_CALIBRATION_SEEDS, DEFAU
                                                 DEFAULT_STEP_WINDOW_S, QUAD_TASKS, SAFE_MODE_TASKS, QuadWarningFlight,
                                                 CARTPOLE_ACTIONS, DEFAULT_CARTPOLE_ACTION, DEFAULT_CARTPOLE_DRIFT_S,
                                                 DEFAULT_CARTPOLE_DRIFT_START_S, DEFAULT_CARTPOLE_DURATION_S,
-                                                DEFAULT_CARTPOLE_FINAL, CartPoleWarningEpisode)
+                                                DEFAULT_CARTPOLE_FINAL, DEFAULT_HEALTHY_SEEDS, DEFAULT_K_VALUES,
+                                                CartPoleWarningEpisode)
 from mjcsd.studies.early_warning.study import SYSTEMS, EarlyWarningStudy, monitor_channel, run_study
 from mjcsd.studies.quadrotor.outputs import VideoOptions
 from mjcsd.sweep import run_sweep
@@ -116,9 +117,19 @@ def parser() -> argparse.ArgumentParser:
     alarm.add_argument("--false-alarms-per-hour", type=cli.positive_float, default=DEFAULT_FALSE_ALARMS_PER_HOUR,
                        metavar="R", help="target false-alarm rate of the calibrated thresholds, > 0 (default "
                                          f"{DEFAULT_FALSE_ALARMS_PER_HOUR:g} per flight-hour)")
-    alarm.add_argument("--calibration-seeds", type=cli.int_in(1, cli.MAX_SEEDS), default=DEFAULT_CALIBRATION_SEEDS,
-                       metavar="N", help="healthy calibration runs per task, seeds before the evaluation ones "
-                                         f"(default {DEFAULT_CALIBRATION_SEEDS})")
+    alarm.add_argument("--calibration-seeds", type=per_system_count, default=dict(DEFAULT_CALIBRATION_SEEDS),
+                       metavar="N|SYSTEM=N,...", help="healthy calibration runs per task, seeds before the evaluation "
+                       "ones: one count for both systems or e.g. quadrotor=120,cartpole=540 (default "
+                       + _counts_text(DEFAULT_CALIBRATION_SEEDS) + ": 3 h of healthy operation per system, so that "
+                       "1 false alarm per hour is resolvable)")
+    alarm.add_argument("--healthy-seeds", type=per_system_count, default=dict(DEFAULT_HEALTHY_SEEDS),
+                       metavar="N|SYSTEM=N,...", help="healthy evaluation runs per task (they measure the false-alarm "
+                       "rate), as --calibration-seeds (default " + _counts_text(DEFAULT_HEALTHY_SEEDS) + ")")
+    alarm.add_argument("--k-values", type=cli.comma_list(cli.int_in(1, MAX_CONSECUTIVE)),
+                       default=list(DEFAULT_K_VALUES), metavar="K,...",
+                       help="the offline sweep over k: each k gets its own thresholds from the same healthy runs "
+                            "(default " + ",".join(map(str, DEFAULT_K_VALUES)) + "); the in-loop monitor keeps "
+                            "--consecutive")
     alarm.add_argument("--calibration", choices=("pooled", "per_task"), default="pooled",
                        help="one threshold per score for every task (pooled, default) or one per task")
     alarm.add_argument("--min-lead", type=cli.non_negative_float, default=DEFAULT_MIN_LEAD_S, metavar="S",
@@ -147,6 +158,27 @@ def parser() -> argparse.ArgumentParser:
     group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
                        help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
     return parser
+
+
+def _counts_text(counts) -> str:
+    return ",".join(f"{system}={count}" for system, count in counts.items())
+
+
+def per_system_count(text: str) -> int | dict[str, int]:
+    """One count for every system ("60") or one per system ("quadrotor=120,cartpole=540")."""
+    text = str(text).strip()
+    if "=" not in text:
+        return cli.int_in(1, cli.MAX_SEEDS)(text)
+    counts: dict[str, int] = {}
+    for item in text.split(","):
+        name, _, value = item.partition("=")
+        name = name.strip()
+        if name not in SYSTEMS:
+            raise argparse.ArgumentTypeError(f"unknown system {name!r}; choose of {', '.join(SYSTEMS)}")
+        if name in counts:
+            raise argparse.ArgumentTypeError(f"{name} is given twice")
+        counts[name] = cli.int_in(1, cli.MAX_SEEDS)(value)
+    return counts
 
 
 def _optional_positive(text: str) -> float | None:
@@ -183,10 +215,15 @@ def study_from_arguments(args: argparse.Namespace) -> EarlyWarningStudy:
                                                ("cart_mass", args.cartpole_mass)) if value is not None}
     if "cartpole" in args.systems and not drifts:
         raise ValueError("the cart-pole needs a drift: give --cartpole-d or --cartpole-mass a value")
+    for flag, counts in (("--calibration-seeds", args.calibration_seeds), ("--healthy-seeds", args.healthy_seeds)):
+        missing = [system for system in args.systems if isinstance(counts, dict) and system not in counts]
+        if missing:
+            raise ValueError(f"{flag} has no count for {', '.join(missing)}")
     cart_base = CartPoleWarningEpisode(drift_start_s=args.cartpole_drift[0], drift_s=args.cartpole_drift[1],
                                        duration_s=args.cartpole_duration)
     return EarlyWarningStudy(
         out=Path(args.out), systems=tuple(args.systems), seeds=args.seeds, calibration_seeds=args.calibration_seeds,
+        healthy_seeds=args.healthy_seeds, k_values=tuple(args.k_values),
         first_seed=args.first_seed,
         quad_tasks=tuple(args.tasks), floors=tuple(args.floors), faults=tuple(args.faults), quad_base=base,
         skill=SkillOptions(consecutive=args.consecutive, false_alarms_per_hour=args.false_alarms_per_hour,
@@ -214,7 +251,8 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         pooled = table[(table["task"] == "all") & (table["fault"] == "all")].sort_values(["system", "auc"],
                                                                                           ascending=[True, False])
         print(markdown_table(pooled, ["system", "score", "threshold", "n_loss", "detected_pct", "useful_pct",
-                                      "lead_median_s", "false_alarms_per_hour", "auc"]))
+                                      "lead_median_s", "false_alarms_per_hour", "false_alarms_per_hour_low",
+                                      "false_alarms_per_hour_high", "healthy_hours", "auc"]))
     for name, path in paths.items():
         print(f"{name}: {path}")
     return table

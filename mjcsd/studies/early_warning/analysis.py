@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -54,6 +54,44 @@ except ImportError:  # pragma: no cover - before the merge
     from mjcsd.studies.real_craft.analysis import wilson_interval
 
 HOUR_S = 3600.0
+CONFIDENCE = 0.95  # of every false-alarm rate's interval
+RESOLVING_EVENTS = 3.0  # healthy hours x target >= this: the data resolve the target (config.RESOLVING_EVENTS)
+
+
+# ---------------------------------------------------------------------------------------------
+# A rate of events and its exact interval
+
+def poisson_rate_interval(count: int, hours: float, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Exact (Garwood) two-sided interval [1/h] of a Poisson rate from `count` events in `hours`.
+
+    With a = 1 - confidence: lower = chi2.ppf(a/2, 2 n) / 2 / H (0 for n = 0), upper =
+    chi2.ppf(1 - a/2, 2 n + 2) / 2 / H.  These are the means at which the Poisson tail sums
+    P(X >= n) and P(X <= n) equal a/2 (Garwood 1936, Biometrika 28: 437-442; the chi-square
+    form is the identity between the Poisson and gamma distributions).  Zero events in H hours
+    give [0, 3.69 / H] at 95 %."""
+    from scipy.stats import chi2
+
+    if isinstance(count, bool) or int(count) != count or count < 0:
+        raise ValueError(f"count must be an integer >= 0, got {count!r}")
+    if not (isinstance(hours, (int, float, np.floating)) and math.isfinite(hours) and hours > 0):
+        raise ValueError(f"hours must be a positive finite number, got {hours!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    alpha = 1.0 - confidence
+    n = int(count)
+    low = 0.0 if n == 0 else float(chi2.ppf(alpha / 2.0, 2 * n)) / 2.0
+    high = float(chi2.ppf(1.0 - alpha / 2.0, 2 * n + 2)) / 2.0
+    return low / float(hours), high / float(hours)
+
+
+def rate_verdict(low: float, high: float, target: float) -> str:
+    """How a measured rate's interval stands to the target: "below target" (the whole interval at
+    or below it), "above target" (the whole interval above), else "consistent with target"."""
+    if high <= target:
+        return "below target"
+    if low > target:
+        return "above target"
+    return "consistent with target"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -160,11 +198,17 @@ class RunTrace:
         return largest_until(index, values, end)
 
 
-def make_trace(row: Mapping[str, Any], frame: pd.DataFrame, *, consecutive: int, channels: int,
-               damaged: int | None, rate_hz: float) -> RunTrace:
-    """A run's `RunTrace` from its summary row and its stored score frame."""
-    times = frame["time"].to_numpy(float)
-    derived = score_module.derived_scores(frame, channels, damaged)
+def make_trace(row: Mapping[str, Any], frame: pd.DataFrame | None, *, consecutive: int, channels: int,
+               damaged: int | None, rate_hz: float, derived: Mapping[str, np.ndarray] | None = None,
+               times: np.ndarray | None = None) -> RunTrace:
+    """A run's `RunTrace` from its summary row and its stored score frame; or, with `derived`
+    (some of `scores.derived_scores`) and `times`, from those (the k sweep reuses one read of
+    the store for every k)."""
+    if derived is None:
+        times = frame["time"].to_numpy(float)
+        derived = score_module.derived_scores(frame, channels, damaged)
+    elif times is None:
+        raise ValueError("make_trace with derived scores needs their times")
     start = row.get("fault_start_s")
     start = None if start is None or (isinstance(start, float) and math.isnan(start)) else float(start)
     loc = bool(row.get("loc", False))
@@ -233,12 +277,18 @@ def calibration_frame(traces: Sequence[RunTrace], score_names: Sequence[str], op
                 if score not in group[0].margins:
                     continue
                 result = calibration(group, score, options.false_alarms_per_hour)
-                rows.append({"system": system, "task": task, "score": score, "threshold": float(result.threshold),
+                rows.append({"system": system, "task": task, "score": score, "consecutive": options.consecutive,
+                             "threshold": float(result.threshold),
                              "calibration_runs": len(group), "healthy_hours": result.healthy_hours,
                              "allowed_onsets": result.allowed_onsets, "onsets": result.onsets,
-                             "resolution_per_hour": result.resolution_per_hour})
-    return pd.DataFrame(rows, columns=["system", "task", "score", "threshold", "calibration_runs", "healthy_hours",
-                                       "allowed_onsets", "onsets", "resolution_per_hour"])
+                             "resolution_per_hour": result.resolution_per_hour,
+                             "target_resolved": bool(result.healthy_hours * options.false_alarms_per_hour
+                                                     >= RESOLVING_EVENTS * (1 - 1e-12))})
+    return pd.DataFrame(rows, columns=CALIBRATION_COLUMNS)
+
+
+CALIBRATION_COLUMNS = ["system", "task", "score", "consecutive", "threshold", "calibration_runs", "healthy_hours",
+                       "allowed_onsets", "onsets", "resolution_per_hour", "target_resolved"]
 
 
 def thresholds(traces: Sequence[RunTrace], score_names: Sequence[str], options: SkillOptions,
@@ -272,6 +322,12 @@ def skill_row(faulty: Sequence[RunTrace], healthy: Sequence[RunTrace], score: st
     pre_fault = sum(t.pre_fault[score] > threshold for t in faulty)
     onsets = sum(onset_count(t.margins[score], threshold) for t in healthy)
     hours = sum(t.hours for t in healthy)
+    if hours > 0:
+        rate_low, rate_high = poisson_rate_interval(onsets, hours)
+        verdict = rate_verdict(rate_low, rate_high, options.false_alarms_per_hour)
+    else:
+        rate_low = rate_high = math.nan
+        verdict = "no healthy runs"
     alarmed = sum(bool(np.any(t.margins[score] > threshold)) for t in healthy)
     low, high = wilson_interval(len(leads), len(losses))
     row: dict[str, Any] = {
@@ -285,7 +341,11 @@ def skill_row(faulty: Sequence[RunTrace], healthy: Sequence[RunTrace], score: st
         "alarm_kept_control_pct": 100.0 * kept_alarms / len(kept) if kept else math.nan,
         "pre_fault_alarm_pct": 100.0 * pre_fault / len(faulty) if faulty else math.nan,
         "n_healthy": len(healthy), "healthy_hours": hours,
+        "false_alarm_onsets": onsets,
         "false_alarms_per_hour": onsets / hours if hours > 0 else math.nan,
+        "false_alarms_per_hour_low": rate_low, "false_alarms_per_hour_high": rate_high,
+        "false_alarm_verdict": verdict,
+        "healthy_resolves_target": bool(hours * options.false_alarms_per_hour >= RESOLVING_EVENTS * (1 - 1e-12)),
         "healthy_alarm_pct": 100.0 * alarmed / len(healthy) if healthy else math.nan,
     }
     for name, lead in (("auc", 0.0), ("auc_useful", options.min_lead_s)):
@@ -364,6 +424,37 @@ def run_leads(faulty: Sequence[RunTrace], score: str, threshold: float) -> dict[
         if index is not None:
             out[trace.key] = max(0.0, float(trace.loss_time_s) - float(trace.times[index]))
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The sweep over k
+
+K_SWEEP_SCORES = ("ac1_max", "variance_max", "lowfreq_max", "saturation", "error")
+K_SWEEP_COLUMNS = ("consecutive", "score", "threshold", "n_loss", "detected_pct", "useful_pct", "lead_median_s",
+                   "lead_q25_s", "lead_q75_s", "false_alarm_onsets", "healthy_hours", "false_alarms_per_hour",
+                   "false_alarms_per_hour_low", "false_alarms_per_hour_high", "alarm_kept_control_pct", "auc")
+
+
+def k_sweep(traces_for_k: Callable[[int], Sequence[RunTrace]], k_values: Sequence[int], score_names: Sequence[str],
+            options: SkillOptions) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The skill table at each k of `k_values` (the alarm: k samples in a row above the threshold),
+    each k with its own thresholds calibrated on the same calibration runs for the same target.
+
+    `traces_for_k(k)` gives every run's `RunTrace` built with k-run minima (`make_trace` with
+    ``consecutive=k``).  Returns (the `skill_table` rows of every k with a ``consecutive``
+    column, the `calibration_frame` rows of every k).  Offline analysis of stored score series:
+    nothing is flown again."""
+    tables, calibrations = [], []
+    for k in k_values:
+        k_options = dataclasses.replace(options, consecutive=int(k))
+        traces = traces_for_k(int(k))
+        frame = calibration_frame(traces, score_names, k_options)
+        table = skill_table(traces, score_names, k_options, thresholds(traces, score_names, k_options, frame))
+        table.insert(0, "consecutive", int(k))
+        tables.append(table)
+        calibrations.append(frame)
+    return (pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(),
+            pd.concat(calibrations, ignore_index=True) if calibrations else pd.DataFrame(columns=CALIBRATION_COLUMNS))
 
 
 def roc_curves(traces: Sequence[RunTrace], system: str, score_names: Sequence[str], lead_s: float = 0.0
@@ -463,8 +554,47 @@ def score_label(score: str, system: str) -> str:
 
 REPORT_COLUMNS = ("score", "threshold", "n_loss", "detected_pct", "useful_pct", "lead_median_s", "lead_q25_s",
                   "lead_q75_s", "lead_minus_saturation_median_s", "lead_minus_error_median_s",
-                  "false_alarms_per_hour", "healthy_alarm_pct", "alarm_kept_control_pct", "auc", "auc_useful",
-                  "auc_loss_vs_kept")
+                  "false_alarms_per_hour", "false_alarms_per_hour_low", "false_alarms_per_hour_high",
+                  "healthy_alarm_pct", "alarm_kept_control_pct", "auc", "auc_useful", "auc_loss_vs_kept")
+FALSE_ALARM_COLUMNS = ("score", "threshold", "n_healthy", "healthy_hours", "false_alarm_onsets",
+                       "false_alarms_per_hour", "false_alarms_per_hour_low", "false_alarms_per_hour_high",
+                       "false_alarm_verdict", "healthy_alarm_pct")
+
+
+def false_alarm_text(row: Mapping[str, Any]) -> str:
+    """"r false alarms per hour (95 % interval low-high; n onsets in H h of healthy runs)"."""
+    return (f"{format_number(row['false_alarms_per_hour'])} false alarms per hour (95 % interval "
+            f"{format_number(row['false_alarms_per_hour_low'])}-{format_number(row['false_alarms_per_hour_high'])}; "
+            f"{int(row['false_alarm_onsets'])} onsets in {format_number(row['healthy_hours'])} h of healthy "
+            f"evaluation runs)")
+
+
+def resolution_lines(table: pd.DataFrame, calibration: pd.DataFrame | None, system: str, target: float) -> list[str]:
+    """Whether the system's healthy data resolve the false-alarm target (calibration and evaluation)."""
+    lines = []
+    if calibration is not None and not calibration.empty:
+        rows = calibration[(calibration["system"] == system) & (calibration["score"] == "ac1_max")]
+        if not rows.empty:
+            row = rows.iloc[0]
+            text = (f"Calibration: {int(row['calibration_runs'])} healthy runs, {format_number(row['healthy_hours'])} h; "
+                    f"the target of {format_number(target)} per hour allows {int(row['allowed_onsets'])} onsets "
+                    f"there.")
+            if not bool(row["target_resolved"]):
+                text += (f" **These data cannot resolve the target**: fewer than {RESOLVING_EVENTS:g} / target = "
+                         f"{format_number(RESOLVING_EVENTS / target)} h, so the thresholds sit at the top of the "
+                         f"healthy runs' excursions and the rate they give on new runs is not pinned to the target.")
+            lines.append(text)
+    pooled = table[(table["system"] == system) & (table["task"] == "all") & (table["fault"] == "all")]
+    if not pooled.empty:
+        row = pooled.iloc[0]
+        text = (f"Evaluation: {int(row['n_healthy'])} healthy runs, {format_number(row['healthy_hours'])} h; "
+                f"zero onsets there would bound the rate at {format_number(poisson_rate_interval(0, row['healthy_hours'])[1])} "
+                f"per hour (95 %).")
+        if not bool(row["healthy_resolves_target"]):
+            text += (f" **These data cannot resolve the target** (fewer than {format_number(RESOLVING_EVENTS / target)} h): "
+                     f"read the intervals, not the rates.")
+        lines.append(text)
+    return lines
 
 
 def summary_lines(table: pd.DataFrame, calibration: pd.DataFrame | None = None) -> list[str]:
@@ -482,8 +612,8 @@ def summary_lines(table: pd.DataFrame, calibration: pd.DataFrame | None = None) 
             return (f"{score_label(score, system)}: {format_number(row['detected_pct'])} % of {int(row['n_loss'])} "
                     f"losses warned ({format_number(row['useful_pct'])} % with the useful lead), median lead "
                     f"{format_number(row['lead_median_s'])} s (IQR {format_number(row['lead_q25_s'])}-"
-                    f"{format_number(row['lead_q75_s'])}), {format_number(row['false_alarms_per_hour'])} false alarms "
-                    f"per hour of healthy evaluation runs, AUC {format_number(row['auc'])} (loss against survived "
+                    f"{format_number(row['lead_q75_s'])}), {false_alarm_text(row)}, AUC {format_number(row['auc'])} "
+                    f"(loss against survived "
                     f"damage {format_number(row['auc_loss_vs_kept'])})")
 
         others = pooled[~pooled["score"].str.startswith("ac1_")].sort_values(["auc", "useful_pct"], ascending=False)
@@ -504,9 +634,12 @@ def summary_lines(table: pd.DataFrame, calibration: pd.DataFrame | None = None) 
 
 
 def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, Any],
-           calibration: pd.DataFrame | None = None) -> str:
-    """The study's Markdown: the settings, the answer in numbers, per system the pooled skill of
-    every score, the per-task rows of the paper's indicator, and the safe-mode comparison."""
+           calibration: pd.DataFrame | None = None, k_table: pd.DataFrame | None = None,
+           target: float | None = None) -> str:
+    """The study's Markdown: the settings, the answer in numbers, per system the false alarms on
+    healthy runs with their exact intervals and whether the data resolve the target (`target`
+    [1/h]), the pooled skill of every score, the per-task rows of the paper's indicator, the
+    sweep over k (`k_table`, `k_sweep`), and the safe-mode comparison."""
     lines = ["# Early-warning skill of AC1", ""]
     lines.append("Settings: " + "; ".join(f"{name} {value}" for name, value in settings.items()) + ".")
     lines.append("")
@@ -525,6 +658,10 @@ def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, An
             rows = rows[rows["score"] != "ac1_ch1"]  # the one channel: the same as ac1_max
         rows = rows.sort_values("auc", ascending=False)
         rows["score"] = [score_label(s, system) for s in rows["score"]]
+        lines += ["", f"## {system}: false alarms on healthy evaluation runs (exact Poisson 95 % intervals)", ""]
+        if target is not None:
+            lines += [*resolution_lines(table, calibration, system, target), ""]
+        lines += [markdown_table(rows, list(FALSE_ALARM_COLUMNS))]
         lines += ["", f"## {system}: every faulty run, each score at its calibrated threshold", "",
                   markdown_table(rows, list(REPORT_COLUMNS))]
         watched = ["ac1_max", "ac1_ch3"] if system == "quadrotor" else ["ac1_max"]
@@ -534,6 +671,20 @@ def report(table: pd.DataFrame, safe: pd.DataFrame, *, settings: Mapping[str, An
             ac1["score"] = [score_label(s, system) for s in ac1["score"]]
             lines += ["", f"### {system}: the paper's indicator per task, fault and level", "",
                       markdown_table(ac1, ["task", "fault", "fault_level", *REPORT_COLUMNS])]
+    if k_table is not None and not k_table.empty:
+        lines += ["", "## The alarm's k: detection, lead and false alarms at each k", "",
+                  "Each k (samples in a row above the threshold) has its own threshold, calibrated on the same "
+                  "healthy runs for the same target; the in-loop monitor of the safe-mode runs keeps the main k. "
+                  "Rows pool the tasks and fault levels of each fault."]
+        for system in k_table["system"].unique():
+            for fault in k_table[k_table["system"] == system]["fault"].unique():
+                rows = k_table[(k_table["system"] == system) & (k_table["task"] == "all")
+                               & (k_table["fault"] == fault)].copy()
+                if rows.empty:
+                    continue
+                rows = rows.sort_values(["score", "consecutive"])
+                rows["score"] = [score_label(s, system) for s in rows["score"]]
+                lines += ["", f"### {system}, fault {fault}", "", markdown_table(rows, list(K_SWEEP_COLUMNS))]
     if not safe.empty:
         lines += ["", "## Safe mode: loss of control with and without it (ramping fault, in-loop monitor)", "",
                   markdown_table(safe, ["system", "task", "fault", "fault_level", "safe_mode", "action", "n_runs",

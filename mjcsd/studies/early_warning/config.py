@@ -67,7 +67,19 @@ DEFAULT_FALSE_ALARMS_PER_HOUR = 1.0
 DEFAULT_MIN_LEAD_S = 1.0  # a warning that leaves less time than this is counted apart
 # Seeds: evaluation runs per faulty / healthy condition, calibration runs per task.
 DEFAULT_SEEDS = 25
-DEFAULT_CALIBRATION_SEEDS = 60  # quadrotor: 60 x 3 tasks x 30 s = 1.5 h of healthy flight (cart-pole: 20 min)
+# Healthy runs per task and system, calibration (`DEFAULT_CALIBRATION_SEEDS`) and evaluation
+# (`DEFAULT_HEALTHY_SEEDS`).  Sized so that the default target of 1 false alarm per hour is
+# resolvable: at least 3 / target = 3 h of healthy operation in each set (`RESOLVING_EVENTS`).
+# With fewer hours the target allows no onset, the threshold is the largest excursion the
+# healthy data reached, and a rate of 1/h cannot be told from 0 or from 3/h (measured: with
+# 60 cart-pole episodes, 0.33 h, the threshold was the maximum of 60 and gave 28.8 false
+# alarms per hour on new seeds).  Quadrotor: 120 x 3 tasks x 30 s = 3 h; cart-pole: 540 x 20 s
+# = 3 h.  Cost: a 30 s compiled flight with its scores ~0.2 CPU-s, a 20 s episode ~0.3 CPU-s.
+DEFAULT_CALIBRATION_SEEDS = {"quadrotor": 120, "cartpole": 540}
+DEFAULT_HEALTHY_SEEDS = {"quadrotor": 120, "cartpole": 540}
+RESOLVING_EVENTS = 3.0  # healthy hours x target >= this: the target is resolvable (rule of three)
+# The offline sweep over k: each k gets its own threshold from the same calibration runs.
+DEFAULT_K_VALUES = (1, 5, 25, 100)
 
 # Safe mode (warnkernel's `SafeMode`): on alarm the reference's time runs at this fraction.
 DEFAULT_SAFE_SPEED_FRACTION = 0.3
@@ -273,15 +285,49 @@ def seed_sets(seeds: int, calibration_seeds: int, first_seed: int = 0) -> tuple[
     return calibration, evaluation
 
 
+def per_system_counts(value, systems: Sequence[str], name: str) -> dict[str, int]:
+    """{system: count} from one integer (every system) or a mapping with a count for each of
+    `systems` (each an integer >= 1); a one-line ValueError otherwise."""
+    if isinstance(value, Mapping):
+        missing = [system for system in systems if system not in value]
+        if missing:
+            raise ValueError(f"{name} has no count for {', '.join(missing)}")
+        counts = {system: value[system] for system in systems}
+    else:
+        counts = {system: value for system in systems}
+    for system, count in counts.items():
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+            raise ValueError(f"{name} for {system} must be an integer >= 1, got {count!r}")
+    return {system: int(count) for system, count in counts.items()}
+
+
+def check_k_values(values: Sequence[int]) -> tuple[int, ...]:
+    """The k of the offline sweep: distinct integers >= 1, sorted."""
+    values = tuple(values)
+    if not values:
+        raise ValueError("k_values must name at least one k")
+    checked = tuple(check_consecutive(value) for value in values)
+    if len(set(checked)) != len(checked):
+        raise ValueError(f"k_values must be distinct, got {', '.join(map(str, checked))}")
+    return tuple(sorted(checked))
+
+
 SPEC_KEY_QUAD = "early_warning_flight"
 
 
+def _role_seeds(role: str, healthy: bool, calibration_seeds, evaluation_seeds, healthy_seeds):
+    if role == CALIBRATION:
+        return calibration_seeds
+    return healthy_seeds if healthy and healthy_seeds is not None else evaluation_seeds
+
+
 def quad_specs(flights: Sequence[QuadWarningFlight], calibration_seeds: Sequence[int],
-               evaluation_seeds: Sequence[int]) -> list[RunSpec]:
-    """One `RunSpec` per flight x seed of its role, condition-major."""
+               evaluation_seeds: Sequence[int], healthy_seeds: Sequence[int] | None = None) -> list[RunSpec]:
+    """One `RunSpec` per flight x seed of its role, condition-major; healthy evaluation flights
+    take `healthy_seeds` (None: `evaluation_seeds`)."""
     specs: list[RunSpec] = []
     for flight in flights:
-        seeds = calibration_seeds if flight.role == CALIBRATION else evaluation_seeds
+        seeds = _role_seeds(flight.role, flight.fault == "none", calibration_seeds, evaluation_seeds, healthy_seeds)
         specs += grid([(flight.name, {SPEC_KEY_QUAD: spec_params(flight)})], list(seeds))
     names = [spec.condition for spec in specs]
     if len(set(zip(names, (s.seed for s in specs)))) != len(specs):
@@ -443,10 +489,12 @@ class CartPoleWarningEpisode:
 
 
 def cartpole_specs(episodes: Sequence[CartPoleWarningEpisode], calibration_seeds: Sequence[int],
-                   evaluation_seeds: Sequence[int]) -> list[RunSpec]:
+                   evaluation_seeds: Sequence[int], healthy_seeds: Sequence[int] | None = None) -> list[RunSpec]:
+    """As `quad_specs`, for cart-pole episodes."""
     specs: list[RunSpec] = []
     for episode in episodes:
-        seeds = calibration_seeds if episode.role == CALIBRATION else evaluation_seeds
+        seeds = _role_seeds(episode.role, episode.drift == "none", calibration_seeds, evaluation_seeds,
+                            healthy_seeds)
         specs += grid([(episode.name, {SPEC_KEY_CARTPOLE: spec_params(episode)})], list(seeds))
     return specs
 

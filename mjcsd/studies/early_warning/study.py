@@ -24,15 +24,19 @@ from typing import Any, Callable, Mapping, Sequence
 import pandas as pd
 
 from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic, write_text_atomic
+import numpy as np
+
 from mjcsd.studies.early_warning import analysis
+from mjcsd.studies.early_warning import scores as score_module
 from mjcsd.studies.early_warning.config import (CALIBRATION, CARTPOLE_DETREND, CARTPOLE_RATE_HZ, CARTPOLE_WINDOW,
                                                 DEFAULT_CARTPOLE_ACTION, DEFAULT_CARTPOLE_FINAL,
                                                 CartPoleWarningEpisode, cartpole_episodes, cartpole_safe_episodes,
                                                 cartpole_specs, DEFAULT_CALIBRATION_SEEDS, DEFAULT_FLOORS,
                                                 DEFAULT_SAFE_MONITOR, DEFAULT_SAFE_SPEED_FRACTION,
                                                 DEFAULT_SAFE_TRANSITION_S, DEFAULT_SEEDS, QUAD_RATE_HZ, QUAD_TASKS,
-                                                SAFE_MODE_TASKS, CARTPOLE_TASK, MonitorSpec, QuadWarningFlight,
-                                                quad_flight_from_spec,
+                                                SAFE_MODE_TASKS, CARTPOLE_TASK, DEFAULT_HEALTHY_SEEDS,
+                                                DEFAULT_K_VALUES, MonitorSpec, QuadWarningFlight, check_k_values,
+                                                per_system_counts, quad_flight_from_spec,
                                                 quad_flights, quad_specs, safe_mode_flights, seed_sets)
 from mjcsd.studies.early_warning.run import run_spec
 from mjcsd.sweep import RunSpec, load_timeseries, raise_for_errors, run_sweep
@@ -57,11 +61,17 @@ def monitor_channel(score: str) -> str | int:
 class EarlyWarningStudy:
     """What one early-warning study runs and where it writes.
 
-    `out`: the output folder (the store is ``out/runs``).  `seeds` evaluation runs per condition,
-    `calibration_seeds` healthy calibration runs per task, from `first_seed` (calibration first,
-    then evaluation: disjoint).  Quadrotor: `quad_tasks`, `floors` (lambda after the fault),
+    `out`: the output folder (the store is ``out/runs``).  `seeds` evaluation runs per faulty
+    condition; `calibration_seeds` healthy calibration runs per task and `healthy_seeds` healthy
+    evaluation runs per task, each one integer for every system or a {system: count} mapping
+    (defaults: 3 h of healthy operation per system in each set, `config.DEFAULT_CALIBRATION_SEEDS`;
+    `healthy_seeds` None: `seeds`).  Seeds per system from `first_seed`: calibration first, then
+    evaluation (faulty runs take the first `seeds` of those, healthy runs the first
+    `healthy_seeds`): calibration and evaluation seeds are disjoint.  Quadrotor: `quad_tasks`, `floors` (lambda after the fault),
     `faults`, `quad_base` (every other flight setting: airframe limit, ramp, step window, ...).
-    `skill`: k, the false-alarm target, the useful lead, pooled or per-task thresholds.  Safe
+    `skill`: k, the false-alarm target, the useful lead, pooled or per-task thresholds;
+    `k_values`: the offline sweep over k (each k with its own thresholds) of the scores
+    `k_scores` (those a system has).  Safe
     mode: `safe_tasks` (empty: none), `safe_speed_fraction`, `safe_transition_s`, the score its
     in-loop monitor watches (`safe_monitor`) and its threshold (`safe_threshold`; None: the
     calibrated one).  `videos`: how many flights to render (the first
@@ -72,13 +82,18 @@ class EarlyWarningStudy:
     out: Path
     systems: Sequence[str] = SYSTEMS
     seeds: int = DEFAULT_SEEDS
-    calibration_seeds: int = DEFAULT_CALIBRATION_SEEDS
+    calibration_seeds: int | Mapping[str, int] = dataclasses.field(
+        default_factory=lambda: dict(DEFAULT_CALIBRATION_SEEDS))
+    healthy_seeds: int | Mapping[str, int] | None = dataclasses.field(
+        default_factory=lambda: dict(DEFAULT_HEALTHY_SEEDS))
     first_seed: int = 0
     quad_tasks: Sequence[str] = QUAD_TASKS
     floors: Sequence[float] = DEFAULT_FLOORS
     faults: Sequence[str] = ("ramp", "step")
     quad_base: QuadWarningFlight = QuadWarningFlight()
     skill: analysis.SkillOptions = analysis.SkillOptions(consecutive=5, false_alarms_per_hour=1.0, min_lead_s=1.0)
+    k_values: Sequence[int] = DEFAULT_K_VALUES
+    k_scores: Sequence[str] = analysis.K_SWEEP_SCORES
     safe_tasks: Sequence[str] = SAFE_MODE_TASKS
     safe_speed_fraction: float = DEFAULT_SAFE_SPEED_FRACTION
     safe_transition_s: float = DEFAULT_SAFE_TRANSITION_S
@@ -92,10 +107,16 @@ class EarlyWarningStudy:
     sweep: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        seed_sets(self.seeds, self.calibration_seeds, self.first_seed)
         unknown_systems = sorted(set(self.systems) - set(SYSTEMS))
         if unknown_systems or not self.systems:
             raise ValueError(f"systems must be some of {', '.join(SYSTEMS)}, got {', '.join(self.systems) or 'none'}")
+        for system in self.systems:
+            calibration, healthy = self.counts(system)
+            seed_sets(max(self.seeds, healthy), calibration, self.first_seed)
+        object.__setattr__(self, "k_values", check_k_values(self.k_values))
+        unknown_scores = sorted(set(self.k_scores) - set(self.score_names()))
+        if unknown_scores:
+            raise ValueError(f"k_scores: unknown scores {', '.join(unknown_scores)}")
         monitor_channel(self.safe_monitor)
         if self.safe_threshold is not None and not math.isfinite(self.safe_threshold):
             raise ValueError(f"safe_threshold must be finite, got {self.safe_threshold!r}")
@@ -107,19 +128,40 @@ class EarlyWarningStudy:
     def store(self) -> Path:
         return Path(self.out) / STORE
 
-    def seed_sets(self) -> tuple[list[int], list[int]]:
-        return seed_sets(self.seeds, self.calibration_seeds, self.first_seed)
+    def counts(self, system: str) -> tuple[int, int]:
+        """(healthy calibration runs per task, healthy evaluation runs per task) of `system`."""
+        calibration = per_system_counts(self.calibration_seeds, (system,), "calibration_seeds")[system]
+        healthy = (self.seeds if self.healthy_seeds is None
+                   else per_system_counts(self.healthy_seeds, (system,), "healthy_seeds")[system])
+        return calibration, healthy
+
+    def seed_sets(self, system: str | None = None) -> tuple[list[int], list[int]]:
+        """(calibration seeds, faulty runs' evaluation seeds) of `system` (None: the study's only
+        system, or its systems when they share the counts)."""
+        if system is None:
+            counts = {self.counts(name)[0] for name in self.systems}
+            if len(counts) != 1:
+                raise ValueError("the systems have different calibration counts: name the system")
+            system = self.systems[0]
+        calibration, _ = self.counts(system)
+        return seed_sets(self.seeds, calibration, self.first_seed)
+
+    def healthy_seed_list(self, system: str) -> list[int]:
+        """The healthy evaluation runs' seeds of `system` (the first `healthy_seeds` evaluation seeds)."""
+        calibration, healthy = self.counts(system)
+        return seed_sets(healthy, calibration, self.first_seed)[1]
 
     # The study protocol (`mjcsd.studies.protocol.Study`); stage 1 (module docstring).
     def specs(self) -> list[RunSpec]:
-        calibration, evaluation = self.seed_sets()
         specs: list[RunSpec] = []
         if "quadrotor" in self.systems:
+            calibration, evaluation = self.seed_sets("quadrotor")
             flights = quad_flights(self.quad_tasks, self.floors, self.faults, base=self.quad_base)
-            specs += quad_specs(flights, calibration, evaluation)
+            specs += quad_specs(flights, calibration, evaluation, self.healthy_seed_list("quadrotor"))
         if "cartpole" in self.systems:
+            calibration, evaluation = self.seed_sets("cartpole")
             specs += cartpole_specs(cartpole_episodes(self.cartpole_drifts, base=self.cartpole_base),
-                                    calibration, evaluation)
+                                    calibration, evaluation, self.healthy_seed_list("cartpole"))
         return specs
 
     def run_function(self) -> Callable[[RunSpec], Any]:
@@ -139,14 +181,15 @@ class EarlyWarningStudy:
                            channel=monitor_channel(self.safe_monitor))
 
     def safe_mode_specs(self, thresholds: Mapping[tuple[str, str, str], float]) -> list[RunSpec]:
-        _, evaluation = self.seed_sets()
         specs: list[RunSpec] = []
         if "quadrotor" in self.systems and self.safe_tasks:
+            _, evaluation = self.seed_sets("quadrotor")
             monitor = self.safe_mode_monitor(thresholds)
             flights = safe_mode_flights(monitor, self.safe_tasks, self.floors, speed_fraction=self.safe_speed_fraction,
                                         transition_s=self.safe_transition_s, base=self.quad_base)
             specs += quad_specs(flights, [], evaluation)
         if "cartpole" in self.systems and self.cartpole_action is not None and self.cartpole_drifts:
+            _, evaluation = self.seed_sets("cartpole")
             threshold = analysis.threshold_for(thresholds, "cartpole", CARTPOLE_TASK, "ac1_max")
             monitor = MonitorSpec(threshold=float(threshold), consecutive=self.skill.consecutive, channel="max",
                                   detrend_window=CARTPOLE_DETREND, window=CARTPOLE_WINDOW)
@@ -165,19 +208,37 @@ class EarlyWarningStudy:
 
     def traces(self, runs: pd.DataFrame) -> list[analysis.RunTrace]:
         """Every stage-1 run with a stored score series, reduced (`analysis.make_trace`)."""
-        traces = []
+        return self.load_traces(runs, k_sweep=False)[0]
+
+    def load_traces(self, runs: pd.DataFrame, *, k_sweep: bool = True):
+        """(the runs' `RunTrace`s at the main k, a function k -> the runs' traces of the k-sweep
+        scores at that k), reading each run's stored scores once (the k sweep keeps the scores
+        it needs in memory as float32, the precision they are stored at)."""
+        traces, inputs = [], []
         for row in runs[runs["outcome"] != "error"].to_dict("records"):
             frame = load_timeseries(self.store, row["key"])
             system = str(row["system"])
             damaged = int(row["rotor"]) - 1 if system == "quadrotor" else None
-            traces.append(analysis.make_trace(row, frame, consecutive=self.skill.consecutive, channels=CHANNELS[system],
-                                              damaged=damaged, rate_hz=RATES_HZ[system]))
-        return traces
+            derived = score_module.derived_scores(frame, CHANNELS[system], damaged)
+            times = frame["time"].to_numpy(float)
+            options = {"channels": CHANNELS[system], "damaged": damaged, "rate_hz": RATES_HZ[system]}
+            traces.append(analysis.make_trace(row, None, consecutive=self.skill.consecutive, derived=derived,
+                                              times=times, **options))
+            if k_sweep:
+                kept = {name: np.asarray(derived[name], dtype=np.float32) for name in self.k_scores if name in derived}
+                inputs.append((row, kept, times, options))
+
+        def traces_for_k(k: int) -> list[analysis.RunTrace]:
+            return [analysis.make_trace(row, None, consecutive=k, derived=kept, times=times, **options)
+                    for row, kept, times, options in inputs]
+
+        return traces, traces_for_k
 
     def settings(self) -> dict[str, Any]:
         base = self.quad_base
         return {"evaluation seeds per condition": self.seeds,
-                "healthy calibration runs per task": self.calibration_seeds,
+                "healthy calibration runs per task": {system: self.counts(system)[0] for system in self.systems},
+                "healthy evaluation runs per task": {system: self.counts(system)[1] for system in self.systems},
                 "first seed": self.first_seed,
                 "quadrotor airframe limit omega_max [rad/s]": f"{base.omega_max:g}",
                 "lemniscate speed reading": base.speed_reading,
@@ -188,6 +249,7 @@ class EarlyWarningStudy:
                 "floors (lambda)": ", ".join(f"{v:g}" for v in self.floors),
                 "AC1": "D 3 / W 24 at 250 Hz (quadrotor)",
                 "k (samples in a row)": self.skill.consecutive,
+                "k sweep (offline)": ", ".join(map(str, self.k_values)) + " of " + ", ".join(self.k_scores),
                 "false-alarm target [1/h]": f"{self.skill.false_alarms_per_hour:g}",
                 "thresholds": self.skill.calibration,
                 "useful lead [s]": f"{self.skill.min_lead_s:g}",
@@ -216,11 +278,12 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
     runs = sweep_runner(study.run_function(), specs, study.store, keep_timeseries=True,
                         **{**options, "name": "early_warning"})
     raise_for_errors(runs)
-    traces = study.traces(runs)
+    traces, traces_for_k = study.load_traces(runs)
     names = study.score_names()
     threshold_frame = analysis.calibration_frame(traces, names, study.skill)
     threshold_table = analysis.thresholds(traces, names, study.skill, threshold_frame)
     table = analysis.skill_table(traces, names, study.skill, threshold_table)
+    k_table, k_thresholds = analysis.k_sweep(traces_for_k, study.k_values, list(study.k_scores), study.skill)
     safe_specs = study.safe_mode_specs(threshold_table)
     safe_runs = pd.DataFrame()
     if safe_specs:
@@ -234,12 +297,15 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
     settings = study.settings()
     paths = {"table": write_csv_atomic(out / "table.csv", table),
              "thresholds": write_csv_atomic(out / "thresholds.csv", threshold_frame),
+             "k_sweep": write_csv_atomic(out / "k_sweep.csv", k_table),
+             "k_thresholds": write_csv_atomic(out / "k_thresholds.csv", k_thresholds),
              "safe_mode": write_csv_atomic(out / "safe_mode.csv", safe),
              "lead_times": write_csv_atomic(out / "lead_times.csv", leads),
              "runs": write_csv_atomic(out / "runs.csv", pd.concat([runs, safe_runs], ignore_index=True)),
              "settings": write_json_atomic(out / "settings.json", settings),
-             "report": write_text_atomic(out / "report.md", analysis.report(table, safe, settings=settings,
-                                                                                   calibration=threshold_frame))}
+             "report": write_text_atomic(out / "report.md", analysis.report(
+                 table, safe, settings=settings, calibration=threshold_frame, k_table=k_table,
+                 target=study.skill.false_alarms_per_hour))}
     curves = {system: analysis.roc_curves(traces, system, names) for system in sorted({t.system for t in traces})}
     if any(curves.values()):
         paths["roc_figure"] = write_figure_atomic(out / "roc.png", plots.roc_figure(curves), dpi=120)
