@@ -21,6 +21,7 @@ RUN_FUNCTIONS = [
     ("mjcsd.studies.vibration.run", "run_vibration_spec"),
     ("mjcsd.studies.vibration", "run_vibration_spec"),
     ("mjcsd.studies.real_craft.run", "run_spec"),
+    ("mjcsd.studies.early_warning.run", "run_spec"),
 ]
 
 
