@@ -24,7 +24,7 @@ The choices, with their reasons (docs/early-warning.md says the same at more len
   threshold, `EVALUATION` runs measure the false-alarm rate; the faulty runs use the evaluation
   seeds.
 - **Window rules** from the paper: quadrotor D 3 / W 24 at 250 Hz (Section III-B-3), cart-pole
-  D 4 / W 32 at 50 Hz (Section III-A).
+  D 4 / W 32 on u_act logged at the 100 Hz simulation rate (Section III-A).
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ QUAD_RATE_HZ = 250.0  # the monitored rotor speeds' rate (the control rate)
 QUAD_DETREND, QUAD_WINDOW = DETREND_WINDOW, AC1_WINDOW  # D 3 / W 24 (Section III-B-3)
 
 # The alarm rule and its calibration (docs/early-warning.md).
-DEFAULT_CONSECUTIVE = 5  # k: samples in a row above the threshold (20 ms at 250 Hz, 0.1 s at 50 Hz)
+DEFAULT_CONSECUTIVE = 5  # k: samples in a row above the threshold (20 ms at 250 Hz, 50 ms at 100 Hz)
 DEFAULT_FALSE_ALARMS_PER_HOUR = 1.0
 DEFAULT_MIN_LEAD_S = 1.0  # a warning that leaves less time than this is counted apart
 # Seeds: evaluation runs per faulty / healthy condition, calibration runs per task.

@@ -237,8 +237,10 @@ class EarlyWarningStudy:
     def settings(self) -> dict[str, Any]:
         base = self.quad_base
         return {"evaluation seeds per condition": self.seeds,
-                "healthy calibration runs per task": {system: self.counts(system)[0] for system in self.systems},
-                "healthy evaluation runs per task": {system: self.counts(system)[1] for system in self.systems},
+                "healthy calibration runs per task": ", ".join(f"{system} {self.counts(system)[0]}"
+                                                               for system in self.systems),
+                "healthy evaluation runs per task": ", ".join(f"{system} {self.counts(system)[1]}"
+                                                              for system in self.systems),
                 "first seed": self.first_seed,
                 "quadrotor airframe limit omega_max [rad/s]": f"{base.omega_max:g}",
                 "lemniscate speed reading": base.speed_reading,
