@@ -16,10 +16,11 @@ from mjcsd.cli import early_warning
 # 5 s cart-pole episodes with d drifting 1 -> 10 from 0.5 s over 2 s (the pole escapes at ~2.7 s).
 TINY = ["--systems", "quadrotor,cartpole", "--tasks", "lemniscate", "--faults", "step", "--floors", "0.1",
         "--step-window", "0.5,0.5", "--duration", "8", "--safe-tasks", "lemniscate", "--seeds", "2",
-        "--calibration-seeds", "2", "--healthy-seeds", "2", "--k-values", "1,5,25", "--cartpole-d", "10", "--cartpole-mass", "none", "--cartpole-drift", "0.5,2",
+        "--calibration-seeds", "2", "--healthy-seeds", "2", "--k-values", "1,5,25", "--cartpole-d", "10",
+        "--cartpole-mass", "none", "--cartpole-drift", "0.5,2",
         "--cartpole-duration", "5", "--backend", "serial", "--quiet", "--no-video", "--min-lead", "0.2"]
-OUTPUTS = ("table.csv", "thresholds.csv", "k_sweep.csv", "k_thresholds.csv", "safe_mode.csv", "lead_times.csv", "runs.csv", "settings.json",
-           "report.md", "roc.png", "lead_times.png", "ac1_traces.png")
+OUTPUTS = ("table.csv", "thresholds.csv", "k_sweep.csv", "k_thresholds.csv", "safe_mode.csv", "lead_times.csv",
+           "runs.csv", "settings.json", "report.md", "roc.png", "lead_times.png", "ac1_traces.png")
 
 
 @pytest.fixture(scope="module")

@@ -576,7 +576,8 @@ def resolution_lines(table: pd.DataFrame, calibration: pd.DataFrame | None, syst
         rows = calibration[(calibration["system"] == system) & (calibration["score"] == "ac1_max")]
         if not rows.empty:
             row = rows.iloc[0]
-            text = (f"Calibration: {int(row['calibration_runs'])} healthy runs, {format_number(row['healthy_hours'])} h; "
+            text = (f"Calibration: {int(row['calibration_runs'])} healthy runs, "
+                    f"{format_number(row['healthy_hours'])} h; "
                     f"the target of {format_number(target)} per hour allows {int(row['allowed_onsets'])} onsets "
                     f"there.")
             if not bool(row["target_resolved"]):
@@ -587,12 +588,12 @@ def resolution_lines(table: pd.DataFrame, calibration: pd.DataFrame | None, syst
     pooled = table[(table["system"] == system) & (table["task"] == "all") & (table["fault"] == "all")]
     if not pooled.empty:
         row = pooled.iloc[0]
+        bound = poisson_rate_interval(0, row["healthy_hours"])[1]
         text = (f"Evaluation: {int(row['n_healthy'])} healthy runs, {format_number(row['healthy_hours'])} h; "
-                f"zero onsets there would bound the rate at {format_number(poisson_rate_interval(0, row['healthy_hours'])[1])} "
-                f"per hour (95 %).")
+                f"zero onsets there would bound the rate at {format_number(bound)} per hour (95 %).")
         if not bool(row["healthy_resolves_target"]):
-            text += (f" **These data cannot resolve the target** (fewer than {format_number(RESOLVING_EVENTS / target)} h): "
-                     f"read the intervals, not the rates.")
+            text += (f" **These data cannot resolve the target** (fewer than "
+                     f"{format_number(RESOLVING_EVENTS / target)} h): read the intervals, not the rates.")
         lines.append(text)
     return lines
 

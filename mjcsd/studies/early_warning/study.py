@@ -67,8 +67,9 @@ class EarlyWarningStudy:
     (defaults: 3 h of healthy operation per system in each set, `config.DEFAULT_CALIBRATION_SEEDS`;
     `healthy_seeds` None: `seeds`).  Seeds per system from `first_seed`: calibration first, then
     evaluation (faulty runs take the first `seeds` of those, healthy runs the first
-    `healthy_seeds`): calibration and evaluation seeds are disjoint.  Quadrotor: `quad_tasks`, `floors` (lambda after the fault),
-    `faults`, `quad_base` (every other flight setting: airframe limit, ramp, step window, ...).
+    `healthy_seeds`): calibration and evaluation seeds are disjoint.  Quadrotor: `quad_tasks`,
+    `floors` (lambda after the fault), `faults`, `quad_base` (every other flight setting: airframe
+    limit, ramp, step window, ...).
     `skill`: k, the false-alarm target, the useful lead, pooled or per-task thresholds;
     `k_values`: the offline sweep over k (each k with its own thresholds) of the scores
     `k_scores` (those a system has).  Safe
