@@ -522,8 +522,9 @@ def summary_markdown(results: Mapping[str, PartResult]) -> str:
     undecided = [(claim, entry["verdicts"][claim.id]) for entry in main for claim in entry["claims"]
                  if entry["verdicts"][claim.id].status == "n/a"]
     if main:
-        seeds = ", ".join(f"{name} {len(next(iter(results[name].runs.values()))['seed'].unique())} seeds"
-                          for name in ("table1", "loe") if name in results)
+        part_words = {"table1": "Table I", "loe": "the LOE study"}
+        seeds = ", ".join(f"{len(next(iter(results[name].runs.values()))['seed'].unique())} seeds per condition "
+                          f"in {part_words[name]}" for name in ("table1", "loe") if name in results)
         lines += [f"Under the testbed's reading of the open choices ({seeds}), {len(held)} of the paper's "
                   f"{len(held) + len(failed) + len(undecided)} claims hold and {len(failed)} do not"
                   + (f" ({len(undecided)} cannot be decided on these runs)" if undecided else "") + ".", ""]
