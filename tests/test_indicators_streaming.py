@@ -103,3 +103,32 @@ def test_bad_monitors_and_rows_are_refused_in_one_line(call, fragment):
     with pytest.raises(ValueError, match=fragment) as error:
         call()
     assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("estimator", ["pearson", "acf"])
+def test_ac1_monitor_stays_on_the_batch_value_after_a_spike_leaves_its_window(estimator):
+    # A burst 1e8 times the noise passes through the window: once it has left, the running sums
+    # still carry its round-off, which the monitor's exactness check must scale with (not with
+    # the now small window).  The reference is a naive per-window computation.
+    detrend, window = 4, 64
+    worst = 0.0
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        x = 1e-3 * rng.standard_normal(1200)
+        x[300:305] += 1e5
+        detrended = np.full(len(x), np.nan)
+        for i in range(detrend - 1, len(x)):
+            detrended[i] = x[i] - np.mean(x[i - detrend + 1:i + 1])
+        reference = np.full(len(x), np.nan)
+        for i in range(detrend + window - 2, len(x)):
+            w = detrended[i - window + 1:i + 1]
+            if estimator == "pearson":
+                reference[i] = np.corrcoef(w[:-1], w[1:])[0, 1]
+            else:
+                c = w - w.mean()
+                reference[i] = np.dot(c[:-1], c[1:]) / np.dot(c, c)
+        monitor = ind.AC1Monitor(detrend, window, estimator=estimator)
+        streamed = np.array([monitor.push(float(v)) for v in x])
+        assert np.array_equal(np.isfinite(streamed), np.isfinite(reference))
+        worst = max(worst, float(np.nanmax(np.abs(streamed - reference))))
+    assert worst < 1e-8

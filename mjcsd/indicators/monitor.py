@@ -46,6 +46,7 @@ class _ChannelMonitor:
         "reference",
         "total",
         "squares",
+        "peak",
         "products",
         "roundoff_factor",
     )
@@ -73,6 +74,7 @@ class _ChannelMonitor:
         self.reference = 0.0
         self.total = 0.0
         self.squares = 0.0
+        self.peak = 0.0
         self.products = 0.0
 
     def refresh(self) -> None:
@@ -91,6 +93,7 @@ class _ChannelMonitor:
             self.reference = reference
             self.total = math.fsum(values)
             self.squares = math.fsum(v * v for v in values)
+            self.peak = self.squares
             oldest = self.value_index  # ring order: oldest at value_index
             ordered = values[oldest:] + values[:oldest]
             self.products = math.fsum(a * b for a, b in zip(ordered[:-1], ordered[1:]))
@@ -143,6 +146,11 @@ class _ChannelMonitor:
             self.squares += y * y - oldest * oldest
             values[index] = y
             self.value_index = index = following
+        # The running sums carry the round-off of the largest values they have held since the
+        # last refresh, not only of the current window's (a spike that has left the window
+        # leaves its error behind): the round-off checks below scale with that peak.
+        if self.squares > self.peak:
+            self.peak = self.squares
         self.since_refresh += 1
         if self.since_refresh >= self.period:
             self.refresh()
@@ -150,6 +158,7 @@ class _ChannelMonitor:
         first = self.values[index]
         total = self.total
         squares = self.squares
+        peak = self.peak
         pairs = window - 1
         factor = self.roundoff_factor
         if self.pearson:
@@ -160,7 +169,7 @@ class _ChannelMonitor:
             centred_lagged = squares_lagged - lagged * lagged / pairs
             centred_current = squares_current - current * current / pairs
             # Compare with the whole window's sum: the pairs' sums are differences of it.
-            bound = squares * factor
+            bound = peak * factor
             if not (bound < centred_lagged and bound < centred_current):
                 return self.exact()
             return (self.products - lagged * current / pairs) / math.sqrt(
@@ -168,7 +177,7 @@ class _ChannelMonitor:
             )
         mean = total / window
         spread = squares - total * mean
-        if not squares * factor < spread:
+        if not peak * factor < spread:
             return self.exact()
         return (self.products - mean * (2.0 * total - y - first) + pairs * mean * mean) / spread
 
