@@ -661,8 +661,9 @@ def run(options: IndicatorOptions) -> dict[str, Any]:
                         raise Refused(f"--fs {options.fs} Hz disagrees with time column {time_column!r} "
                                       f"({state['fs']:.6g} Hz); check --time-unit")
                 if options.resample is None:
-                    all_steps = np.diff(seconds) if state["previous"] is None else np.diff(
-                        np.concatenate(([state["previous"][0]], seconds)))
+                    # time_steps holds the step from the previous chunk's last row too: a jump at
+                    # a chunk boundary is a jump like any other.
+                    all_steps = time_steps * unit
                     spread = float(np.max(np.abs(all_steps - state["step"]))) / state["step"] if all_steps.size else 0.0
                     if spread > UNIFORM_TOLERANCE:
                         raise Refused(f"time column {time_column!r} is not uniformly sampled (steps vary by "

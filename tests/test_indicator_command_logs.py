@@ -274,3 +274,18 @@ def test_an_interrupt_half_way_leaves_nothing_behind(tmp_path, small_chunks, mon
     assert stop.value.code == 130
     assert capsys.readouterr().err == "interrupted: nothing was written\n"
     assert sorted(tmp_path.iterdir()) == before  # no output, no sidecar, no figure, no scratch, no folder
+
+
+@pytest.mark.parametrize("jump_row", [20, 111, 222])
+def test_a_time_jump_is_refused_wherever_it_falls_even_on_a_chunk_boundary(tmp_path, small_chunks, capsys, jump_row):
+    # Rows 111 and 222 start a new chunk (whole 37-row batches, at least 4 (D + W) = 80 rows):
+    # the step between two chunks is checked too.
+    path, table = _log(tmp_path, n=400, name="log.parquet")
+    table.loc[jump_row:, "time"] += 0.5
+    table.to_parquet(path)
+    out = tmp_path / "out.csv"
+    with pytest.raises(SystemExit) as stop:
+        command_line.main([str(path), "--detrend-window", "4", "--window", "16", "--output", str(out)])
+    assert stop.value.code == 2
+    assert "not uniformly sampled" in capsys.readouterr().err
+    assert not out.exists()
