@@ -482,8 +482,9 @@ class _Column:
                 np.maximum.accumulate(index, out=index)
                 filled = x[index]
                 filled[: int(np.argmax(~missing))] = x[~missing][0]  # leading gap: the first value
-            ac1 = ind.resilience_indicator(filled, self.detrend_window, self.window, self.estimator)
-            variance = ind.rolling_variance(ind.moving_average_detrend(filled, self.detrend_window), self.window)
+            detrended = ind.moving_average_detrend(filled, self.detrend_window)  # once, for both
+            ac1 = ind.rolling_ac1(detrended, self.window, self.estimator)
+            variance = ind.rolling_variance(detrended, self.window)
             if missing.any():
                 counts = np.concatenate(([0], np.cumsum(missing)))
                 ends = np.arange(1, len(x) + 1)
@@ -493,8 +494,6 @@ class _Column:
         tail_start = int(np.flatnonzero(missing)[-1]) + 1 if missing.any() else 0
         tail = x[tail_start:]
         self.carry = tail[len(tail) - self.span:].copy() if len(tail) > self.span else tail.copy()
-        if not self.span:
-            self.carry = np.empty(0)
         return ac1[skip:], variance[skip:]
 
 
@@ -778,11 +777,6 @@ def run(options: IndicatorOptions) -> dict[str, Any]:
                 os.chmod(temp, 0o644)
                 os.replace(temp, target)
     return settings
-
-
-def _last_finite(values: np.ndarray, previous: float | None) -> float | None:
-    finite = np.flatnonzero(np.isfinite(values))
-    return float(values[finite[-1]]) if finite.size else previous
 
 
 def _windows(options: IndicatorOptions, fs: float) -> tuple[int, int]:
