@@ -378,3 +378,15 @@ def test_a_non_finite_reference_reaching_indi_is_an_error():
 
     with pytest.raises(ValueError, match="reference holds NaN or inf"):
         fly_compiled(FlightConfig(duration_s=0.3), 0, chain=IndiflightProfile(), trajectory=_BrokenTrajectory())
+
+
+def test_flight_model_is_the_model_the_flight_flew_when_the_config_names_the_plant_options():
+    # A vibration named in the config (not the call): 4 kHz physics and the damaged rotor's hub actuators.
+    from mjcsd.flight.loop import flight_model
+    from mjcsd.systems.quadrotor import BladeImbalance
+
+    config = FlightConfig(trajectory="hover", duration_s=0.1, vibration=BladeImbalance(rotor=3))
+    named = flight_model(config, damage=config.vibration)
+    from_config = flight_model(config)
+    assert from_config.opt.timestep == named.opt.timestep < 1.0 / 250
+    assert from_config.nu == named.nu > flight_model(FlightConfig()).nu

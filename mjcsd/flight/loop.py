@@ -367,10 +367,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     seed = int(seed)
     from mjcsd.systems.indiflight import IndiflightProfile
 
-    # The flight's plant options, where the call does not name its own.
-    chain = config.gyro_filter if chain is None else chain
-    damage = config.vibration if damage is None else damage
-    physics_rate_hz = config.physics_rate_hz if physics_rate_hz is None else physics_rate_hz
+    chain, damage, physics_rate_hz = _plant_options(config, chain, damage, physics_rate_hz)
 
     parameters = parameters or QuadrotorParameters()
     if not isinstance(parameters, QuadrotorParameters):
@@ -397,7 +394,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         trajectory = _configured_trajectory(config.trajectory, config.speed_reading, config.climb_rate_m_s)
     control_dt = 1.0 / CONTROL_RATE_HZ
     if physics_rate_hz is None:
-        physics_rate_hz = PHYSICS_RATE_HZ if damage is None and gyro_filter is None else PHYSICS_RATE_WITH_VIBRATION_HZ
+        physics_rate_hz = _default_physics_rate(damage, gyro_filter)
     substeps = _substep_count(physics_rate_hz, CONTROL_RATE_HZ, "control rate")
     physics_rate_hz = float(physics_rate_hz)
     gyro_coefficients = (0.0,) * 5 if gyro_filter is None else gyro_filter.coefficients(physics_rate_hz)
@@ -484,11 +481,26 @@ def flight_model(config, *, chain=None, damage=None, parameters: QuadrotorParame
     record: the same bodies, sites and actuators; its rotor gears are the healthy ones)."""
     from mjcsd.systems.indiflight import IndiflightProfile
 
+    chain, damage, physics_rate_hz = _plant_options(config, chain, damage, physics_rate_hz)
     parameters = parameters or QuadrotorParameters()
     damaged = _damaged_rotors(_damage_coefficients(damage, parameters))
     if isinstance(chain, IndiflightProfile):
         rate = float(chain.gyro_rate_hz if physics_rate_hz is None else physics_rate_hz)
         return copy.copy(_base_model(parameters, rate, damaged, False, "Euler"))
     if physics_rate_hz is None:
-        physics_rate_hz = PHYSICS_RATE_HZ if damage is None and chain is None else PHYSICS_RATE_WITH_VIBRATION_HZ
+        physics_rate_hz = _default_physics_rate(damage, chain)
     return copy.copy(_base_model(parameters, float(physics_rate_hz), damaged))
+
+
+def _plant_options(config, chain, damage, physics_rate_hz):
+    """The flight's plant options: the call's own, else the config's (`FlightConfig.gyro_filter`,
+    `vibration`, `physics_rate_hz`), so `fly_compiled` and `flight_model` build the same model."""
+    return (config.gyro_filter if chain is None else chain,
+            config.vibration if damage is None else damage,
+            config.physics_rate_hz if physics_rate_hz is None else physics_rate_hz)
+
+
+def _default_physics_rate(damage, gyro_filter) -> float:
+    """The paper chain's physics rate when none is named: the plant's 250 Hz, or its vibration rate
+    when a damage load or a gyro filter needs the physics faster than the controller."""
+    return PHYSICS_RATE_HZ if damage is None and gyro_filter is None else PHYSICS_RATE_WITH_VIBRATION_HZ
