@@ -61,7 +61,7 @@ Caching.  numba keys a cached function on its own file only (`mjcsd.control.indi
 "Caching"): a cached loop keeps its old copy of a kernel from another file when that file
 changes.  Each loop is therefore built by a function that closes over the `source_digest` of
 the modules whose kernels it calls (numba's cache key includes a closure's values), so that a
-change there recompiles it; `KERNEL_SOURCE_DIGEST` is this file's, for the loops in other files.
+change there recompiles it (the real craft's loop closes over this file's digest too).
 """
 
 from __future__ import annotations
@@ -94,8 +94,6 @@ def source_digest(*modules) -> str:
     return hasher.hexdigest()
 
 
-# This file's digest, for the cached loops in other files that call its kernels (real_craft.py).
-KERNEL_SOURCE_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
 
 # Rotor-thrust modes.
 FILTER = 0
@@ -507,7 +505,7 @@ def _build_run_flight(callee_digest):
 
     @njit
     def run_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
-                   rotor_actuators, lag_adr, damage_ids, rotor_gear_healthy, rotor_gear_fault,
+                   rotor_actuators, lag_adr, damage_ids, rotor_gear_fault,
                    damage_coefficients, spin, substep_times, settings, flags,
                    references, noise, indi_params, indi_state, log, monitored, info,
                    alarm_settings, alarm_flags, monitor_log, alarm_info):

@@ -438,7 +438,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     alarm_info = np.full(2, -1, dtype=np.int64)
     code, rows = kernel.run_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
-        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_healthy, gear_fault, coefficients,
+        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients,
         _spin_sign(), substep_times, settings, flags, references, noise, indi_params, indi_state,
         log, monitored, info, alarm_settings, alarm_flags, monitor_log, alarm_info)
 

@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from mjcsd.flight._jit import njit
+from mjcsd.indicators.rolling import _EPS, _ROUNDOFF_TOLERANCE  # the batch's round-off bound, shared
 
 # The paper's windows at the 250 Hz log rate (Section III-B-3; `mjcsd.studies.quadrotor.ROTOR_INDICATOR`).
 DETREND_WINDOW = 3
@@ -69,8 +70,6 @@ CHANNELS = 4
 CHANNEL_MAX = -1  # the kernel's codes for the rule's channels "max" and "mean"
 CHANNEL_MEAN = -2
 
-_EPS = float(np.finfo(np.float64).eps)
-_ROUNDOFF_TOLERANCE = 1e-11  # the batch's (`mjcsd.indicators`)
 _REFRESH_MIN = 32
 
 # Alarm settings, `alarm_settings[...]` (float) and `alarm_flags[...]` (int).
