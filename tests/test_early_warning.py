@@ -488,3 +488,18 @@ def test_the_k_sweep_sets_a_threshold_per_k_and_k_decides_which_fault_is_caught(
     assert pooled.loc[(25, "drift_M"), "lead_median_s"] == pytest.approx((599 - 424) / 100.0)
     assert (pooled["false_alarms_per_hour_high"] >= pooled["false_alarms_per_hour"]).all()
     assert set(calibration["consecutive"]) == {1, 25}
+
+
+@pytest.mark.parametrize("options, fragment", [
+    ({"consecutive": 0}, "consecutive"),
+    ({"consecutive": 2.5}, "consecutive"),
+    ({"false_alarms_per_hour": 0.0}, "false_alarms_per_hour"),
+    ({"false_alarms_per_hour": float("nan")}, "false_alarms_per_hour"),
+    ({"min_lead_s": -1.0}, "min_lead_s"),
+    ({"min_lead_s": float("nan")}, "min_lead_s"),
+    ({"calibration": "both"}, "calibration"),
+])
+def test_bad_skill_options_are_refused_in_one_line(options, fragment):
+    with pytest.raises(ValueError, match=fragment) as error:
+        analysis.SkillOptions(**options)
+    assert "\n" not in str(error.value)

@@ -46,16 +46,13 @@ import pandas as pd
 
 from mjcsd import indicators
 from mjcsd.report import finite_median, format_number, markdown_table
+from mjcsd.report.stats import wilson_interval
 from mjcsd.studies.early_warning import scores as score_module
-
-try:  # the shared statistics module (branch claims); the real-craft analysis re-exports it
-    from mjcsd.report.stats import wilson_interval
-except ImportError:  # pragma: no cover - before the merge
-    from mjcsd.studies.real_craft.analysis import wilson_interval
+from mjcsd.studies.early_warning.config import (DEFAULT_CONSECUTIVE, DEFAULT_FALSE_ALARMS_PER_HOUR, DEFAULT_MIN_LEAD_S,
+                                                RESOLVING_EVENTS, check_consecutive, check_false_alarm_rate)
 
 HOUR_S = 3600.0
 CONFIDENCE = 0.95  # of every false-alarm rate's interval
-RESOLVING_EVENTS = 3.0  # healthy hours x target >= this: the data resolve the target (config.RESOLVING_EVENTS)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -253,12 +250,16 @@ class SkillOptions:
     """How skill is measured: k, the false-alarm target [1/h], the useful lead [s], and whether
     thresholds are set per system pooled over tasks ("pooled") or per task ("per_task")."""
 
-    consecutive: int
-    false_alarms_per_hour: float
-    min_lead_s: float
+    consecutive: int = DEFAULT_CONSECUTIVE
+    false_alarms_per_hour: float = DEFAULT_FALSE_ALARMS_PER_HOUR
+    min_lead_s: float = DEFAULT_MIN_LEAD_S
     calibration: str = "pooled"
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "consecutive", check_consecutive(self.consecutive))
+        object.__setattr__(self, "false_alarms_per_hour", check_false_alarm_rate(self.false_alarms_per_hour))
+        if isinstance(self.min_lead_s, bool) or not (math.isfinite(float(self.min_lead_s)) and self.min_lead_s >= 0):
+            raise ValueError(f"min_lead_s must be a finite number of seconds >= 0, got {self.min_lead_s!r}")
         if self.calibration not in ("pooled", "per_task"):
             raise ValueError(f"calibration must be 'pooled' or 'per_task', got {self.calibration!r}")
 

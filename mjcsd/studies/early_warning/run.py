@@ -60,7 +60,7 @@ def quad_scores(record: EpisodeRecord, flight: QuadWarningFlight) -> dict[str, n
     """Every score series of the flight (`scores.score_columns`) plus ``time`` and the damaged
     rotor's lambda as flown (``effectiveness``)."""
     n = len(record.time)
-    commands = record.log.get("rotor_commands", np.empty((n, 4)))
+    commands = record.log["rotor_commands"]  # the compiled loop always logs them
     limits = RotorLimits()
     saturation = scores.saturation_fraction(commands, limits.omega_min, float(flight.omega_max),
                                             max(1, int(round(scores.SATURATION_WINDOW_S * QUAD_RATE_HZ))))

@@ -92,7 +92,7 @@ class EarlyWarningStudy:
     floors: Sequence[float] = DEFAULT_FLOORS
     faults: Sequence[str] = ("ramp", "step")
     quad_base: QuadWarningFlight = QuadWarningFlight()
-    skill: analysis.SkillOptions = analysis.SkillOptions(consecutive=5, false_alarms_per_hour=1.0, min_lead_s=1.0)
+    skill: analysis.SkillOptions = analysis.SkillOptions()
     k_values: Sequence[int] = DEFAULT_K_VALUES
     k_scores: Sequence[str] = analysis.K_SWEEP_SCORES
     safe_tasks: Sequence[str] = SAFE_MODE_TASKS
