@@ -323,9 +323,10 @@ def _factorial_extra(result: PartResult, part, store: Path) -> None:
             continue
         combined = {study.combination.label: result.extra["combination_results"][label]
                     for label, study in studies.items()}
-        matrix = claims.claims_matrix(combined)
+        verdicts = claims.evaluate(combined)  # once, for both forms
+        matrix = claims.claims_matrix(combined, verdicts)
         result.extra[f"{system}_matrix"] = matrix
-        result.extra[f"{system}_claims_long"] = claims.claims_long(combined)
+        result.extra[f"{system}_claims_long"] = claims.claims_long(combined, verdicts)
         result.extra[f"{system}_combinations"] = {study.combination.label: study.combination
                                                   for study in studies.values()}
 

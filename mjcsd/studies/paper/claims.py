@@ -424,15 +424,15 @@ def evaluate(results: Mapping[str, CombinationResult]) -> dict[str, dict[str, Ve
     return {label: {claim.id: claim.evaluate(result) for claim in claims} for label, result in results.items()}
 
 
-def claims_matrix(results: Mapping[str, CombinationResult]):
+def claims_matrix(results: Mapping[str, CombinationResult], verdicts=None):
     """Claims (rows, by id) against combinations (columns, by label); cells ``"<status>: <numbers>"``.
 
     One system's combinations (`mjcsd.studies.paper.factorial`'s ``results``); the frame's
-    ``attrs["system"]`` names it.
+    ``attrs["system"]`` names it.  `verdicts`: ``evaluate(results)`` when the caller has it already.
     """
     import pandas as pd
 
-    verdicts = evaluate(results)
+    verdicts = evaluate(results) if verdicts is None else verdicts
     system = _system_of(results)
     ids = [claim.id for claim in claims_for(system)]
     matrix = pd.DataFrame({label: [by_id[i].cell for i in ids] for label, by_id in verdicts.items()}, index=ids)
@@ -441,12 +441,12 @@ def claims_matrix(results: Mapping[str, CombinationResult]):
     return matrix
 
 
-def claims_long(results: Mapping[str, CombinationResult]):
+def claims_long(results: Mapping[str, CombinationResult], verdicts=None):
     """The matrix in long form, one row per claim x combination: the claim's words and rule, the
-    status, the numbers (for a CSV)."""
+    status, the numbers (for a CSV).  `verdicts` as `claims_matrix`'s."""
     import pandas as pd
 
-    verdicts = evaluate(results)
+    verdicts = evaluate(results) if verdicts is None else verdicts
     claims = claims_for(_system_of(results))
     rows = [{"claim": claim.id, "combination": label, "status": by_id[claim.id].status,
              "numbers": by_id[claim.id].numbers, "paper": claim.paper, "where": claim.where, "rule": claim.rule}
