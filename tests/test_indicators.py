@@ -529,3 +529,19 @@ def test_module_imports_nothing_but_numpy():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("call, fragment", [
+    (lambda: ind.ljung_box(np.random.default_rng(0).standard_normal(100), 5, fitted_parameters=-3),
+     "fitted parameters"),
+    (lambda: ind.ljung_box(np.random.default_rng(0).standard_normal(100), 5, fitted_parameters="a"),
+     "fitted parameters"),
+    (lambda: ind.ar1_detrend_window(np.random.default_rng(0).standard_normal(200), lags="a"), "lags"),
+    (lambda: ind.ar1_detrend_window(np.random.default_rng(0).standard_normal(200), lags=0), "lags"),
+    (lambda: ind.chi2_survival("a", 3), "statistic"),
+    (lambda: ind.chi2_survival(float("nan"), 3), "statistic"),
+])
+def test_the_ar1_fallback_helpers_refuse_nonsense_in_one_line(call, fragment):
+    with pytest.raises(ValueError, match=fragment) as error:
+        call()
+    assert "\n" not in str(error.value)

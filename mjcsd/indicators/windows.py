@@ -52,6 +52,12 @@ def detrend_cutoff_hz(sampling_rate_hz: float, detrend_window: int) -> float:
 def chi2_survival(statistic: float, dof: int) -> float:
     """``P(X >= statistic)`` for a chi-squared variable with integer ``dof`` (closed forms)."""
     dof = _check_int(dof, "degrees of freedom", 1)
+    try:
+        statistic = float(statistic)
+    except (TypeError, ValueError):
+        raise ValueError(f"chi-squared statistic must be a number, got {statistic!r}") from None
+    if math.isnan(statistic):
+        raise ValueError("chi-squared statistic is NaN")
     if statistic <= 0:
         return 1.0
     half = 0.5 * statistic
@@ -89,6 +95,7 @@ def ljung_box(residuals, lags: int = 10, fitted_parameters: int = 0) -> tuple[fl
     p-value against chi-squared with ``lags - fitted_parameters`` degrees of freedom."""
     series = _finite_series(residuals, "residuals", minimum=2)
     lags = _check_int(lags, "Ljung-Box lags", 1)
+    fitted_parameters = _check_int(fitted_parameters, "Ljung-Box fitted parameters", 0)
     n = series.size
     if lags >= n:
         raise ValueError(f"Ljung-Box lags {lags} must be shorter than the series ({n} samples)")
@@ -140,6 +147,7 @@ def ar1_detrend_window(
     if max_detrend_window is None:
         max_detrend_window = max(2, min(series.size // 10, 500))
     max_detrend_window = _check_int(max_detrend_window, "max detrend window", 2)
+    lags = _check_int(lags, "Ljung-Box lags", 1)
     if series.size - max_detrend_window + 1 < 5 * lags:
         raise ValueError(
             f"max detrend window {max_detrend_window} leaves fewer than 5 * lags = {5 * lags} "
