@@ -98,7 +98,8 @@ def _check_path_for_writing(path: str, flag: str) -> Path:
         raise Refused(f"{flag}: {error}") from None
 
 
-def _check_options(options: IndicatorOptions) -> None:
+def _check_options(options: IndicatorOptions) -> tuple[Path, Path | None]:
+    """Refuse bad options; returns the output and plot paths as checked (``~`` expanded)."""
     if options.resample is not None and not (math.isfinite(options.resample) and options.resample > 0):
         raise Refused(f"--resample must be positive, got {options.resample}")
     if options.max_gap is not None and options.gaps != "interpolate":
@@ -115,6 +116,7 @@ def _check_options(options: IndicatorOptions) -> None:
     output = _check_path_for_writing(options.output, "--output")
     if output.exists() and output.resolve() == source.resolve():
         raise Refused("--output would overwrite the input log")
+    plot = None
     if options.plot:
         from mjcsd.plots.indicators import figure_format, supported_figure_formats
 
@@ -124,6 +126,7 @@ def _check_options(options: IndicatorOptions) -> None:
         plot = _check_path_for_writing(options.plot, "--plot")
         if plot.resolve() == output.resolve() or plot.resolve() == source.resolve():
             raise Refused("--plot must be a file of its own, not the input or the output")
+    return output, plot
 
 
 def _settings_path(output: str) -> str:
@@ -586,14 +589,13 @@ def run(options: IndicatorOptions) -> dict[str, Any]:
     """Compute and write everything `options` asks for; returns the settings written to the sidecar."""
     # Long on purpose: one pass over the log from the options' checks through the chunks to the
     # atomic outputs; it reads as one sequence, and each step is a helper above.
-    _check_options(options)
+    output, plot_path = _check_options(options)
     log = _Log(options.signals)
     time_column, columns = _choose_columns(log, options)
     read_columns = ([time_column] if time_column else []) + columns
     unit = TIME_UNITS[options.time_unit]
-    output = Path(options.output)
     parquet_out = output.suffix.lower() in PARQUET_SUFFIXES
-    settings_path = Path(_settings_path(options.output))
+    settings_path = Path(_settings_path(str(output)))
 
     with contextlib.ExitStack() as stack:
         # Scratch files live in the nearest existing folder of the output (one file system, so the
@@ -769,10 +771,10 @@ def run(options: IndicatorOptions) -> dict[str, Any]:
                                  {n: kept[f"a_{n}"] for n in columns}, path=plot_temp,
                                  title=f"AC1 ({options.estimator}), D = {detrend_window}, W = {window}, Fs = {fs:g} Hz")
         # everything is computed: put the files in place
-        for target in (output, settings_path, Path(options.plot) if options.plot else None):
+        for target in (output, settings_path, plot_path):
             if target is not None:
                 target.parent.mkdir(parents=True, exist_ok=True)
-        for temp, target in ((table_temp, output), (settings_temp, settings_path), (plot_temp, options.plot)):
+        for temp, target in ((table_temp, output), (settings_temp, settings_path), (plot_temp, plot_path)):
             if temp is not None:
                 os.chmod(temp, 0o644)
                 os.replace(temp, target)

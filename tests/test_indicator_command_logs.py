@@ -289,3 +289,17 @@ def test_a_time_jump_is_refused_wherever_it_falls_even_on_a_chunk_boundary(tmp_p
     assert stop.value.code == 2
     assert "not uniformly sampled" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_output_and_plot_paths_with_a_tilde_go_to_the_home_folder(tmp_path, monkeypatch):
+    # A quoted '~' reaches the command unexpanded: the files go where the checks looked, under $HOME.
+    path, _ = _log(tmp_path, n=400)
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(tmp_path)
+    assert command_line.main([str(path), "--detrend-window", "4", "--window", "16", "--output", "~/sub/out.csv",
+                              "--plot", "~/sub/out.png"]) == 0
+    assert (home / "sub" / "out.csv").stat().st_size > 0
+    assert (home / "sub" / "out.json").exists() and (home / "sub" / "out.png").stat().st_size > 0
+    assert not (tmp_path / "~").exists()
