@@ -1,7 +1,7 @@
 """The compiled quadrotor flight loop (physics, sensing, INDI, failure checks and logging in one
 numba kernel that calls MuJoCo's `mj_step`).
 
-`fly_compiled(config, seed, ...)` flies one `mjcsd.studies.quadrotor.FlightConfig` and returns
+`fly_compiled(config, seed, ...)` flies one `mjcsd.tasks.quadrotor.FlightConfig` and returns
 the same `mjcsd.episode.EpisodeRecord` as the Python path (`mjcsd.studies.quadrotor.fly_built`),
 which stays the reference the tests compare it with; with ``chain=IndiflightProfile(...)`` it
 flies the real craft's signal chain instead (`mjcsd.flight.real_craft`).  `flight_model` gives

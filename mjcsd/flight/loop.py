@@ -34,6 +34,8 @@ from mjcsd.systems.quadrotor import (HOVER_KEY, IMBALANCE_ACTUATORS, MOMENT_ACTU
                                      GyroFilter, _rotor_gear, _spin_sign, load_model, ned_to_world)
 from mjcsd.parameters.quadrotor import (CONTROL_RATE_HZ, EscTelemetry, QuadrotorParameters,
                                                 QuadrotorSensing)
+from mjcsd.tasks.quadrotor import (ATTITUDE_LIMIT_DEG, LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M, ROTOR_INDICATOR,
+                                   TRACKED, FlightConfig)
 from mjcsd.trajectories import sample_table
 
 # The paper chain's log, in `QuadrotorPlant.log_row` order: name -> (first column, width) in the
@@ -127,8 +129,6 @@ def _references(trajectory, steps: int, control_dt: float) -> np.ndarray:
 
 @functools.lru_cache(maxsize=32)
 def _configured_trajectory(name: str, speed_reading: str, climb_rate_m_s):
-    from mjcsd.studies.quadrotor import FlightConfig
-
     return FlightConfig(trajectory=name, speed_reading=speed_reading, climb_rate_m_s=climb_rate_m_s).make_trajectory()
 
 
@@ -245,7 +245,6 @@ def _plant_settings(config, parameters: QuadrotorParameters, limits, damage, coe
     chains share, and the substep midpoints' `substep_times` (the plant's `_substep_times`); the
     chain sets its own entries after."""
     from mjcsd.flight import kernel
-    from mjcsd.studies.quadrotor import ATTITUDE_LIMIT_DEG, POSITION_ERROR_LIMIT_M
 
     sensing = QuadrotorSensing()
     settings = np.zeros(kernel.N_SETTINGS)
@@ -286,7 +285,6 @@ def _outcome(code: int, info: np.ndarray, control_dt: float):
     """A kernel's outcome code as the record's (outcome, failure time, failure reason, loss-of-control
     criterion), as `run_episode` words them; a bad reference raises ValueError."""
     from mjcsd.flight import kernel
-    from mjcsd.studies.quadrotor import LOSS_OF_CONTROL, TRACKED
 
     outcome, failure_time, failure_reason, criterion = TRACKED, None, None, None
     step = int(info[1])
@@ -311,7 +309,7 @@ def _outcome(code: int, info: np.ndarray, control_dt: float):
 def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: QuadrotorParameters | None = None,
                  physics_rate_hz: float | None = None, trajectory=None, monitor=None,
                  safe_mode=None) -> EpisodeRecord:
-    """Fly `config` (a `mjcsd.studies.quadrotor.FlightConfig`) with `seed` through the compiled loop.
+    """Fly `config` (a `mjcsd.tasks.quadrotor.FlightConfig`) with `seed` through the compiled loop.
 
     `chain`: None for the paper's simulation chain (today's plant: 250 Hz point samples with the
     paper's noise, ESC telemetry unless `config.esc_telemetry` is False); a
@@ -358,7 +356,6 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
             f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.fly_built")
     from mjcsd.flight import kernel
     from mjcsd.control.indi_kernel import new_indi_state
-    from mjcsd.studies.quadrotor import ROTOR_INDICATOR, TRACKED, FlightConfig
 
     if not isinstance(config, FlightConfig):
         raise ValueError(f"config must be a FlightConfig, got {type(config).__name__}")

@@ -63,7 +63,7 @@ import numpy as np
 from mjcsd.flight._jit import njit
 from mjcsd.indicators.rolling import _EPS, _ROUNDOFF_TOLERANCE  # the batch's round-off bound, shared
 
-# The paper's windows at the 250 Hz log rate (Section III-B-3; `mjcsd.studies.quadrotor.ROTOR_INDICATOR`).
+# The paper's windows at the 250 Hz log rate (Section III-B-3; `mjcsd.tasks.quadrotor.ROTOR_INDICATOR`).
 DETREND_WINDOW = 3
 AC1_WINDOW = 24
 CHANNELS = 4

@@ -71,6 +71,7 @@ from mjcsd.flight.kernel import (DIVERGED_PLANT, F_LOG_EVERY, F_ROTOR_MODE, F_ST
 from mjcsd.maths import filters
 from mjcsd.systems import blade_damage, sensing
 from mjcsd.systems.sensing import gyro_chain_step, telemetry_step
+from mjcsd.tasks.quadrotor import ROTOR_CHANNELS, TRACKED
 
 F_PREROLL = 10  # gyro samples fed at rest before the flight
 N_REAL_FLAGS = 11
@@ -219,7 +220,6 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     from mjcsd.control.indi_kernel import new_indi_state, pack_indi
     from mjcsd.episode import EpisodeRecord, IndicatorSettings, _indicator
     from mjcsd.flight import loop
-    from mjcsd.studies.quadrotor import ROTOR_CHANNELS, TRACKED
     from mjcsd.systems.quadrotor import _spin_sign
 
     coefficients = loop._damage_coefficients(damage, parameters)

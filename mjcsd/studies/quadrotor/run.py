@@ -14,78 +14,13 @@ import numpy as np
 
 from mjcsd.control.indi import CascadedINDI
 from mjcsd.episode import EpisodeRecord, run_episode
-from mjcsd.studies.quadrotor.config import (ATTITUDE_LIMIT_DEG, LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M,
-                                            ROTOR_CHANNELS, ROTOR_INDICATOR, TIMESERIES_COLUMNS, TRACKED, FlightConfig,
-                                            _config_from_params)
+from mjcsd.studies.quadrotor.config import TIMESERIES_COLUMNS, _config_from_params
 from mjcsd.sweep import RunResult, RunSpec
 from mjcsd.systems.quadrotor import QuadrotorPlant
 from mjcsd.parameters.quadrotor import QuadrotorParameters, QuadrotorSensing
-from mjcsd.trajectories import Trajectory
-
-def position_error(position: np.ndarray, reference_position: np.ndarray) -> np.ndarray:
-    """Euclidean distance [m] between true and reference positions (last axis of length 3)."""
-    difference = np.asarray(position, dtype=float) - np.asarray(reference_position, dtype=float)
-    return np.sqrt(np.sum(difference * difference, axis=-1))
-
-
-class QuadrotorTask:
-    """Follow a reference trajectory; lose control past the paper's limits (Section III-B-4).
-
-    Loss of control: the position error exceeds `position_error_limit_m` (the paper's 30 m) or
-    |roll| or |pitch| exceeds `attitude_limit_deg` (90 deg, where the controller's attitude
-    assumptions break).  `last_criterion` names which limit fired ("position_error" or
-    "attitude"; both are checked, position first).
-    """
-
-    nominal_outcome = TRACKED
-
-    def __init__(self, trajectory: Trajectory, position_error_limit_m: float = POSITION_ERROR_LIMIT_M,
-                 attitude_limit_deg: float = ATTITUDE_LIMIT_DEG) -> None:
-        if not (math.isfinite(position_error_limit_m) and position_error_limit_m > 0):
-            raise ValueError(f"position_error_limit_m must be positive, got {position_error_limit_m!r}")
-        if not (math.isfinite(attitude_limit_deg) and 0 < attitude_limit_deg <= 180):
-            raise ValueError(f"attitude_limit_deg must be in (0, 180], got {attitude_limit_deg!r}")
-        self.trajectory = trajectory
-        self.position_error_limit_m = float(position_error_limit_m)
-        self.attitude_limit_rad = math.radians(attitude_limit_deg)
-        self.last_criterion: str | None = None
-        # One-entry cache: the loop checks failure at t_{k+1} and asks for the reference at the
-        # same t_{k+1} on the next step, so each instant is sampled once.
-        self._cached_time: float | None = None
-        self._cached_sample = None
-        self.clear_log()
-
-    def clear_log(self) -> None:
-        """Forget the reference positions and errors logged by `failure` (one per checked step)."""
-        self.reference_log: list[np.ndarray] = []
-        self.error_log: list[float] = []
-
-    def reference(self, t: float):
-        if t != self._cached_time:
-            self._cached_time, self._cached_sample = t, self.trajectory.sample(t)
-        return self._cached_sample
-
-    def criterion(self, position: np.ndarray, euler: np.ndarray, t: float) -> str | None:
-        """Which loss-of-control limit a true state breaks at time t, or None."""
-        return self._check(position, euler, self.reference(t).position)[0]
-
-    def _check(self, position, euler, reference_position) -> tuple[str | None, float]:
-        difference = np.asarray(position, dtype=float) - reference_position
-        error = math.sqrt(float(difference @ difference))  # position_error, without its overhead
-        if not error <= self.position_error_limit_m:  # a NaN position counts as lost too
-            return "position_error", error
-        if abs(float(euler[0])) > self.attitude_limit_rad or abs(float(euler[1])) > self.attitude_limit_rad:
-            return "attitude", error
-        return None, error
-
-    def failure(self, plant, t: float) -> str | None:
-        """Check the true state after a step; logs the reference position and the error at t."""
-        reference_position = self.reference(t).position
-        self.last_criterion, error = self._check(plant.position_ned, plant.euler, reference_position)
-        self.reference_log.append(np.asarray(reference_position, dtype=float))
-        self.error_log.append(error)
-        return LOSS_OF_CONTROL if self.last_criterion else None
-
+# The task, re-exported for the study's callers (each name lives in mjcsd.tasks.quadrotor).
+from mjcsd.tasks.quadrotor import (LOSS_OF_CONTROL, ROTOR_CHANNELS, ROTOR_INDICATOR, FlightConfig,  # noqa: F401
+                                   QuadrotorTask, position_error)
 
 @dataclasses.dataclass
 class Flight:
