@@ -11,22 +11,9 @@ kernels only, so that this shim, which the sensing kernels import, does not load
 
 from __future__ import annotations
 
-try:  # numba is a dependency, but a broken or missing install must not break the package
-    import numba
-
-    NUMBA_AVAILABLE = True
-    NUMBA_ERROR = ""
-except Exception as error:  # pragma: no cover - exercised only without numba
-    numba = None
-    NUMBA_AVAILABLE = False
-    NUMBA_ERROR = f"{type(error).__name__}: {error}"
-
-
-def njit(function):
-    """``numba.njit(cache=True)`` (no fastmath), or the function itself without numba."""
-    if not NUMBA_AVAILABLE:
-        return function
-    return numba.njit(cache=True)(function)
+# numba or its absence, and `njit`, written once at the bottom layer (re-exported here for the
+# flight kernels).
+from mjcsd.maths._jit import NUMBA_AVAILABLE, NUMBA_ERROR, njit, numba  # noqa: F401
 
 
 def compiled_loop_unavailable() -> str:

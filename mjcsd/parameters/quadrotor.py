@@ -124,10 +124,10 @@ class EscTelemetry:
         draws the same numbers from `rng` (a Generator's normals do not depend on how they are
         batched), so both give identical results for the same stream.
         """
-        # The encoding is `mjcsd.flight.paper_sensing.esc_reported_speeds`, the one implementation
-        # the compiled flight loop calls too (a plain loop; numba-compiled where numba is present).
+        # The encoding is `mjcsd.maths.dshot.esc_reported_speeds`, the one implementation the
+        # compiled flight loop calls too (a plain loop; numba-compiled where numba is present).
         # Imported here: this module stays free of numba (and the scipy numba imports) until used.
-        from mjcsd.flight.paper_sensing import reported_speeds
+        from mjcsd.maths.dshot import reported_speeds
 
         return reported_speeds(rotor_speeds, unit_noise, self.pole_pairs, self.period_jitter_us,
                                self.quantise).tolist()

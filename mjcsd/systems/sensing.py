@@ -60,7 +60,7 @@ Firmware behaviour modelled (sources: ``tudelft/indiflight`` ``src/main/sensors/
   times the harmonic weight.  Filtering happens at 2 kHz, *after* averaging — not at 8 kHz.
 - the inner loop runs pid_process_denom / 2 gyro samples after the filter task (250 us at
   8 kHz; ``innerLoopReady``): the flight loop decides when INDI reads `out`.
-- telemetry: the period model of `mjcsd.flight.paper_sensing.esc_reported_speeds` (9-bit
+- telemetry: the period model of `mjcsd.maths.dshot.esc_reported_speeds` (9-bit
   mantissa, 3-bit exponent; the one implementation `EscTelemetry` also uses), then the
   firmware's decoding to eRPM / 100 with integer rounding, (600000 + p/2) / p, and
   x 100 / 60 / pole pairs to Hz (x 2 pi to rad/s); lost frames hold the last value.
@@ -83,8 +83,8 @@ import math
 import numba
 import numpy as np
 
-from mjcsd.flight.paper_sensing import esc_reported_speeds
 from mjcsd.maths import filters
+from mjcsd.maths.dshot import esc_reported_speeds
 from mjcsd.systems.indiflight import RESAMPLE_METHODS, IndiflightProfile
 
 MOTORS = 4
