@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjcsd import indicators, sweep
+from mjcsd import sweep
 from mjcsd.cli import quadrotor, vibration
-from mjcsd.cli import real_craft
+from mjcsd.cli import indicators, real_craft
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("cartpole_destabilize", "cartpole_mass", "cartpole_variants", "quad_hover", "quad_lemniscate",
@@ -44,7 +44,7 @@ def _entry_point(script: str):
     if script == "quad_real_craft":
         return real_craft.main
     if script == "render":
-        from mjcsd import render
+        from mjcsd.cli import render
 
         return render.main
     return indicators.main

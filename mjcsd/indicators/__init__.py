@@ -103,7 +103,6 @@ __all__ = [
     "kendall_tau",
     "kendall_trend",
     "ljung_box",
-    "main",
     "median_ac1",
     "moving_average_detrend",
     "resilience_indicator",
@@ -117,14 +116,3 @@ __all__ = [
     "rolling_variance",
     "warning_skill",
 ]
-
-
-# Command line: indicators of a logged signal (chunked, any length): the flags in mjcsd.cli.indicators,
-# the computation in mjcsd.indicator_command; imported only when called, so the package needs numpy only
-
-
-def main(argv=None) -> int:
-    """Command-line entry point (``mjcsd-indicators``, ``python -m mjcsd.indicators``)."""
-    from mjcsd.cli.indicators import main as command_main
-
-    return command_main(argv)
