@@ -8,7 +8,7 @@ Built without pyplot (no global state, no display needed); callers save the figu
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -23,11 +23,11 @@ ROC_STYLES = {
 }
 
 
-def roc_figure(curves: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray, float]]]) -> Figure:
+def roc_figure(curves: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray, float]]],
+               score_label: Callable[[str, str], str]) -> Figure:
     """One panel per system: ROC curves (false-positive rate of healthy runs against the share of
-    loss runs warned before the loss) of the styled scores, AUC in the legend."""
-    from mjcsd.studies.early_warning.analysis import score_label
-
+    loss runs warned before the loss) of the styled scores, AUC in the legend; `score_label(score,
+    system)` names a score in the legend (the study's words; plots import no study)."""
     systems = [system for system, by_score in curves.items() if by_score]
     if not systems:
         raise ValueError("no ROC curves to plot")

@@ -311,7 +311,7 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
                  target=study.skill.false_alarms_per_hour))}
     curves = {system: analysis.roc_curves(traces, system, names) for system in sorted({t.system for t in traces})}
     if any(curves.values()):
-        paths["roc_figure"] = write_figure_atomic(out / "roc.png", plots.roc_figure(curves), dpi=120)
+        paths["roc_figure"] = write_figure_atomic(out / "roc.png", plots.roc_figure(curves, analysis.score_label), dpi=120)
     if not leads.empty:
         paths["lead_figure"] = write_figure_atomic(out / "lead_times.png", plots.lead_time_figure(
             leads, score=analysis.score_label(primary, "quadrotor"), min_lead_s=study.skill.min_lead_s), dpi=120)
