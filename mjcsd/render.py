@@ -49,7 +49,6 @@ __all__ = [
     "OrbitCamera",
     "RenderUnavailable",
     "SceneDecorations",
-    "add_video_arguments",
     "effectiveness_rgba",
     "ensure_ffmpeg",
     "frame_times",
@@ -59,9 +58,6 @@ __all__ = [
     "render_frames",
     "renders_dir",
     "video_path",
-    "video_request",
-    "video_seeds",
-    "video_size",
 ]
 
 DEFAULT_FPS = 30.0  # video frames per second of video; real time when speed = 1
@@ -663,7 +659,7 @@ def _child_main(job: str) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# Where videos go, and the command ``python -m mjcsd.render`` (its flags: mjcsd.cli.render)
+# Where videos go (the command ``python -m mjcsd.cli.render`` reports what renders here)
 
 
 def renders_dir() -> Path:
@@ -720,14 +716,3 @@ def write_test_clip(path) -> Path:
                            IndicatorSettings(3, 24, ("test",)), 0, 2.0, 0.0)
     return render_episode(record, model, path, camera="chase", fault="test clip (not a flight)",
                           decorations=SceneDecorations(trail=qpos[:, :3]), hold_s=0.0)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m mjcsd.render``: the flags and messages are in `mjcsd.cli.render`."""
-    from mjcsd.cli.render import main as command_main
-
-    return command_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -277,7 +277,7 @@ def test_disabled_gl_still_imports_and_simulates_and_says_what_to_install():
 
 def test_backend_check_command_exits_1_with_the_reason_when_nothing_renders():
     env = dict(os.environ, MUJOCO_GL="disable")
-    done = subprocess.run([sys.executable, "-m", "mjcsd.render"], env=env, capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-m", "mjcsd.cli.render"], env=env, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 1
     assert done.stdout.startswith("cannot render: ") and "libosmesa6" in done.stdout and not done.stderr

@@ -1,4 +1,4 @@
-"""The video flags of the experiment scripts and the command ``python -m mjcsd.render``.
+"""The video flags of the experiment scripts and the command ``python -m mjcsd.cli.render``.
 
 `add_video_arguments` adds ``--video PATH --fps --size WxH --camera`` and ``--no-video`` or
 ``--video-seeds``; `video_request` and `video_seeds` read them back.  What they drive (replay,
@@ -70,8 +70,8 @@ def video_seeds(args: argparse.Namespace, seeds: Sequence[int]) -> list[int]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m mjcsd.render``: say how this machine renders; ``--clip PATH`` also writes a test video."""
-    parser = argparse.ArgumentParser(prog="python -m mjcsd.render", description=main.__doc__.split(":", 1)[1].strip())
+    """``python -m mjcsd.cli.render``: say how this machine renders; ``--clip PATH`` also writes a test video."""
+    parser = argparse.ArgumentParser(prog="python -m mjcsd.cli.render", description=main.__doc__.split(":", 1)[1].strip())
     parser.add_argument("--clip", metavar="PATH", type=video_file,
                         help="write a 2-second test video of the quadrotor scene here")
     args = parser.parse_args(argv)
@@ -83,3 +83,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = render.write_test_clip(args.clip)
         print(f"wrote {path}")
     return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
