@@ -1,5 +1,6 @@
-"""The import graph runs one way: controllers never import a plant module, plants never import
-the episode runner, and the indicators stand on numpy alone.
+"""The import graph runs one way: every import points down the layers (LAYERS), controllers never
+import a plant module, plants never import the episode runner, and the indicators stand on numpy
+alone.
 
 Two checks per rule: an AST walk of every import statement in the modules' source (function-level
 imports included, so a lazy import cannot hide a dependency), and a fresh interpreter that
@@ -50,6 +51,140 @@ def _within(name: str, package: str) -> bool:
     return name == package or name.startswith(package + ".")
 
 
+# The layers, bottom to top.  A module may import its own layer and the layers below it, never one
+# above; "import" means every import statement, in function bodies and under conditions too.
+# The README's "What is here" draws the same picture.
+LAYERS = (
+    ("base", ("mjcsd.indicators", "mjcsd.maths", "mjcsd.io", "mjcsd._gl", "mjcsd.assets")),
+    ("parameters", ("mjcsd.parameters",)),
+    ("models", ("mjcsd.systems", "mjcsd.control", "mjcsd.trajectories", "mjcsd.logs")),
+    ("loops", ("mjcsd.tasks", "mjcsd.episode", "mjcsd.monitoring", "mjcsd.flight", "mjcsd.identification")),
+    ("machinery", ("mjcsd.sweep", "mjcsd.report", "mjcsd.plots", "mjcsd.render", "mjcsd.indicator_command",
+                   "mjcsd.envs")),
+    ("studies", ("mjcsd.studies",)),
+    ("command lines", ("mjcsd.cli",)),
+)
+# Entry points sit on top of everything: `python -m <package>` modules.  (experiments/ has its
+# own rule: it imports the command lines only.)
+ENTRY_POINT_FILES = ("__main__.py",)
+
+
+def layer_of(module: str) -> int | None:
+    """The index in LAYERS of the package holding `module` (the longest matching prefix), or None
+    for a module outside mjcsd (``mjcsd`` itself, the package root, is the base layer)."""
+    if module == "mjcsd":
+        return 0
+    best, best_length = None, -1
+    for index, (_, packages) in enumerate(LAYERS):
+        for package in packages:
+            if _within(module, package) and len(package) > best_length:
+                best, best_length = index, len(package)
+    return best
+
+
+def _module_name(path: Path, root: Path) -> str:
+    parts = path.relative_to(root).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _is_module(path: Path, name: str) -> bool:
+    """Whether ``mjcsd.<name>`` is a module or package of the tree that holds `path`."""
+    root = next(parent for parent in path.parents if parent.name == "mjcsd")
+    return (root / f"{name}.py").exists() or (root / name / "__init__.py").exists()
+
+
+def upward_imports(path: Path, module: str) -> list[str]:
+    """Every import in `path` (module `module`) that names a module of a higher layer, as
+    ``"line N: name (layer)"``; an unplaced mjcsd module is reported too."""
+    own = layer_of(module)
+    assert own is not None, f"{module} is in no layer: add its package to LAYERS"
+    found = []
+    tree = ast.parse(path.read_text(), filename=str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                raise AssertionError(f"{path}: relative import (the project uses absolute ones)")
+            # ``from mjcsd import x`` names the module mjcsd.x where there is one (else an
+            # attribute of the package root, such as __version__).
+            names = [node.module] + [f"mjcsd.{alias.name}" for alias in node.names
+                                     if node.module == "mjcsd" and _is_module(path, alias.name)]
+        else:
+            continue
+        for name in names:
+            if not _within(name, "mjcsd"):
+                continue
+            target = layer_of(name)
+            if target is None or target > own:
+                where = "no layer" if target is None else LAYERS[target][0]
+                found.append(f"line {node.lineno}: {name} ({where})")
+    return found
+
+
+def _package_modules(root: Path):
+    for path in sorted((root / "mjcsd").rglob("*.py")):
+        if path.name in ENTRY_POINT_FILES:
+            continue
+        yield path, _module_name(path, root)
+
+
+PACKAGE_MODULES = list(_package_modules(PACKAGE.parent))
+
+
+@pytest.mark.parametrize("path,module", PACKAGE_MODULES, ids=[module for _, module in PACKAGE_MODULES])
+def test_every_import_points_down_the_layers(path, module):
+    offending = upward_imports(path, module)
+    assert not offending, (f"{module} ({LAYERS[layer_of(module)][0]}) imports a higher layer: "
+                           + "; ".join(offending))
+
+
+def test_a_planted_upward_import_in_a_function_body_is_caught(tmp_path):
+    # A fixture package: a flight-loop module that imports a study inside a function, under a
+    # condition, as the loops once did.  The checker must name it.
+    flight = tmp_path / "mjcsd" / "flight"
+    flight.mkdir(parents=True)
+    (tmp_path / "mjcsd" / "__init__.py").write_text("")
+    (flight / "__init__.py").write_text("")
+    (tmp_path / "mjcsd" / "cli").mkdir()
+    (tmp_path / "mjcsd" / "cli" / "__init__.py").write_text("")
+    planted = flight / "planted.py"
+    planted.write_text("import numpy as np\n\nfrom mjcsd.systems import quadrotor\n\n\n"
+                       "def fly(config):\n    if config:\n"
+                       "        from mjcsd.studies.quadrotor import FlightConfig\n"
+                       "        return FlightConfig\n    return quadrotor\n")
+    modules = dict((module, path) for path, module in _package_modules(tmp_path))
+    assert "mjcsd.flight.planted" in modules
+    found = upward_imports(modules["mjcsd.flight.planted"], "mjcsd.flight.planted")
+    assert found == ["line 8: mjcsd.studies.quadrotor (studies)"]
+    # ... and a downward import alone passes.
+    planted.write_text("from mjcsd.systems import quadrotor\n")
+    assert upward_imports(planted, "mjcsd.flight.planted") == []
+    # ... and so does `from mjcsd import cli` inside a function, which names the package root's
+    # child, not the root: it is caught.
+    planted.write_text("def main():\n    from mjcsd import cli\n    return cli\n")
+    assert upward_imports(planted, "mjcsd.flight.planted") == ["line 2: mjcsd.cli (command lines)"]
+
+
+def test_every_package_is_in_a_layer():
+    packages = {_module_name(path, PACKAGE.parent) for path in PACKAGE.rglob("__init__.py")}
+    packages |= {_module_name(path, PACKAGE.parent) for path in PACKAGE.glob("*.py")}
+    unplaced = sorted(package for package in packages if layer_of(package) is None)
+    assert not unplaced, f"packages in no layer of LAYERS: {unplaced}"
+
+
+EXPERIMENTS = sorted((PACKAGE.parent / "experiments").glob("*.py"))
+
+
+@pytest.mark.parametrize("path", EXPERIMENTS, ids=lambda path: path.name)
+def test_the_experiment_scripts_import_only_the_command_lines(path):
+    # A script is a thin door: its flags and what it runs come from mjcsd.cli.
+    names = _imported_names(path)
+    offending = sorted(name for name in names if _within(name, "mjcsd") and not _within(name, "mjcsd.cli")
+                       and name not in ("mjcsd", "mjcsd.cli"))
+    assert not offending, f"experiments/{path.name} imports {offending} (only mjcsd.cli is allowed)"
+
+
 CONTROL_MODULES = sorted(path for path in (PACKAGE / "control").glob("*.py"))
 SYSTEM_MODULES = sorted(path for path in (PACKAGE / "systems").glob("*.py"))
 
@@ -81,7 +216,7 @@ def test_importing_the_plants_loads_not_the_episode_runner():
     assert not [name for name in loaded if _within(name, "mjcsd.studies")]
 
 
-INDICATOR_MODULES = sorted((PACKAGE / "indicators").glob("*.py"))
+INDICATOR_MODULES = sorted(path for path in (PACKAGE / "indicators").glob("*.py") if path.name not in ENTRY_POINT_FILES)
 
 
 @pytest.mark.parametrize("path", INDICATOR_MODULES, ids=lambda path: path.name)
