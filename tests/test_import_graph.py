@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ast
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -247,3 +248,28 @@ def test_a_copy_of_the_indicator_folder_pulls_in_nothing_but_numpy(tmp_path):
     foreign = sorted({name.split(".")[0] for name in loaded} - set(sys.stdlib_module_names)
                      - {"numpy", "mjcsd"})
     assert not foreign, f"mjcsd.indicators pulls in {foreign}"
+
+
+def test_the_readmes_layer_picture_is_the_layer_table():
+    """The README's "What is here" names the layers in LAYERS' order (top first) and places every
+    public package and module of the tree in its layer."""
+    readme = (PACKAGE.parent / "README.md").read_text(encoding="utf-8")
+    picture = readme.split("## What is here", 1)[1].split("```", 2)[1]
+    rows = picture.splitlines()
+    starts = {}
+    for index, row in enumerate(rows):
+        for name, _ in LAYERS:
+            if row.startswith(f" {name} "):
+                starts[name] = index
+    assert list(starts) == [name for name, _ in reversed(LAYERS)], f"layers in the README: {list(starts)}"
+    bounds = sorted(starts.values()) + [len(rows)]
+    for name, packages in LAYERS:
+        begin = starts[name]
+        block = "\n".join(rows[begin:bounds[bounds.index(begin) + 1]])
+        for package in packages:
+            relative = package.replace(".", "/")
+            root = "assets" if package == "mjcsd.assets" else relative
+            present = (PACKAGE.parent / f"{root}.py").exists() or (PACKAGE.parent / root).is_dir()
+            leaf = package.split(".")[-1]
+            if present and not leaf.startswith("_"):
+                assert re.search(rf"\b{leaf}(/|\.py\b)", block), f"the README's {name!r} layer does not show {package}"

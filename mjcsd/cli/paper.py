@@ -51,9 +51,42 @@ def parser() -> argparse.ArgumentParser:
                        default=None, metavar="S", help="cart-pole episode length in s (default: the study's, 10)")
     group.add_argument("--flight-duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True),
                        default=None, metavar="S", help="quadrotor flight length in s (default: the studies', 20)")
+    result.add_argument("--publish", type=_docs_folder, default=None, metavar="DOCS",
+                        help="also write the report as DOCS/results.md with its figures in DOCS/results/, stamped "
+                             "with the commit, the machine and this command (the README's results: "
+                             "--publish docs)")
     cli.add_common_arguments(result, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=None,
                              out_default=Path("results") / "paper")
     return result
+
+
+def _docs_folder(text: str) -> Path:
+    """A folder the published page may be written into (``--publish``), checked before anything runs."""
+    try:
+        return cli.check_out_dir(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def publish(out: Path, docs: Path) -> Path:
+    """The report written to `out` (``report.md``, ``figures/*.png``, ``timing.json``) as
+    ``docs/results.md`` and ``docs/results/*.png``, stamped (`mjcsd.report.publish`), with this
+    run's times appended (the report itself leaves them out so that it is the same bytes on every
+    run)."""
+    import json
+
+    from mjcsd.report.publish import provenance, publish_page
+
+    markdown = (out / "report.md").read_text(encoding="utf-8")
+    figures = {path.stem: path.read_bytes() for path in sorted((out / "figures").glob("*.png"))}
+    timing = json.loads((out / "timing.json").read_text(encoding="utf-8"))
+    overhead = timing.get("sweep_overhead_fraction")
+    markdown += (f"\n## This run's time\n\n{timing['runs_distinct']} distinct runs ({timing['runs_ran']} run now, "
+                 f"{timing['runs_skipped']} already stored) in {timing['total_wall_s']:.0f} s of wall time with "
+                 f"{timing['jobs']} jobs; the runs themselves took {timing['sum_run_wall_s']:.0f} CPU-s"
+                 + (f", the sweep engine's overhead {100 * overhead:.2f} % of the workers' time" if overhead is not None
+                    else "") + ".\n")
+    return publish_page(markdown, figures, docs, "results.md", stamp=provenance())
 
 
 def options_from_arguments(args: argparse.Namespace) -> PaperOptions:
@@ -76,7 +109,11 @@ def main(argv: Sequence[str] | None = None) -> dict:
 
     with cli.sweep_errors(command):
         paths = run_paper(options, args.out, sweep_options=cli.sweep_options(args))
+    if args.publish is not None:
+        paths["published"] = publish(Path(args.out), args.publish)
     if not args.quiet:
+        if "published" in paths:
+            print(f"published {paths['published']} and its figures")
         print(f"wrote {paths['report.md']}, {paths['report.html'].name}, {paths['settings'].name}, "
               f"{sum(1 for name in paths if name.startswith('table '))} tables and "
               f"{sum(1 for name in paths if name.startswith('figure '))} figures")
