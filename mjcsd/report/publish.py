@@ -103,9 +103,10 @@ def publish_page(markdown: str, figures: Mapping[str, bytes], docs_dir: str | os
     if docs.exists() and not docs.is_dir():
         raise ValueError(f"{docs} is not a folder")
     stem = page[:-3]
-    for name, png in figures.items():
+    for name in figures:
         if not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name.startswith("."):
             raise ValueError(f"figure names are plain file names, got {name!r}")
+    for name, png in figures.items():
         write_bytes_atomic(docs / stem / f"{name}.png", png)
     body = markdown.replace(f"]({figure_folder}/", f"]({stem}/")
     lines = body.splitlines()
