@@ -82,6 +82,7 @@ from mjcsd.flight.monitor import (A_SPEED_FRACTION, A_TRANSITION, AF_ON, AF_SAFE
                                   new_monitor_state, warped_reference)
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
+from mjcsd.maths import dshot
 from mjcsd.systems import blade_damage
 from mjcsd.systems.blade_damage import hub_loads_in_wind
 
@@ -646,4 +647,4 @@ def _build_run_flight(callee_digest):
     return run_flight
 
 
-run_flight = _build_run_flight(source_digest(indi_kernel, paper_sensing, blade_damage, flight_monitor))
+run_flight = _build_run_flight(source_digest(indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor))

@@ -68,7 +68,7 @@ from mjcsd.flight.kernel import (DIVERGED_PLANT, F_LOG_EVERY, F_ROTOR_MODE, F_ST
                                  S_TAU, _apply_damage, _plant_ok, controller_outcome, end_plant_step, log_plant,
                                  log_tracking, new_plant_state, noisy_pose, rotor_mean_square, source_digest,
                                  start_plant_step, stop, true_state_of)
-from mjcsd.maths import filters
+from mjcsd.maths import dshot, filters
 from mjcsd.systems import blade_damage, sensing
 from mjcsd.systems.sensing import gyro_chain_step, telemetry_step
 from mjcsd.tasks.quadrotor import ROTOR_CHANNELS, TRACKED
@@ -206,7 +206,7 @@ def _build_real_craft_flight(callee_digest):
 
 
 run_real_craft_flight = _build_real_craft_flight(
-    source_digest(kernel, indi_kernel, paper_sensing, blade_damage, sensing, filters))
+    source_digest(kernel, indi_kernel, paper_sensing, dshot, blade_damage, sensing, filters))
 
 
 def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, physics_rate_hz=None,
