@@ -74,3 +74,24 @@ def test_plant_and_controller_use_the_one_implementation():
     assert quadrotor._FLIP is rotations.FLIP
     for name in ("_quaternion_of_rotation", "_ned_quaternion", "_euler_from_quaternion", "_rotation_entries"):
         assert not hasattr(indi, name) and not hasattr(quadrotor, name)
+
+
+def test_the_compiled_shepperd_is_the_references_twin_to_the_bit():
+    """`indi_kernel._quaternion_of_rotation` is the compiled twin of the Python reference
+    `rotations.quaternion_from_rotation` (kept as two texts on purpose: numba caches a kernel per
+    file, so a kernel compiled from another module's source could keep a stale copy).  Every branch
+    of Shepperd's method (trace > 0 and each largest diagonal) gives the same bits."""
+    from mjcsd.control import indi_kernel
+
+    quaternions = list(_random_quaternions(400, 9))
+    quaternions += [np.array([0.0, 1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]),
+                    np.array([0.1, 0.9, 0.3, 0.2]), np.array([0.1, 0.2, 0.9, 0.3]), np.array([0.1, 0.3, 0.2, 0.9])]
+    branches = set()
+    for q in quaternions:
+        matrix = rotations.rotation_from_quaternion(*(q / np.linalg.norm(q)))
+        reference = rotations.quaternion_from_rotation(matrix.tolist())
+        compiled = indi_kernel._quaternion_of_rotation(np.ascontiguousarray(matrix).ravel())
+        assert tuple(compiled) == reference
+        diagonal = np.diag(matrix)
+        branches.add("trace" if diagonal.sum() > 0 else int(np.argmax(diagonal)))
+    assert branches == {"trace", 0, 1, 2}

@@ -427,7 +427,12 @@ def _biquad_step(coefficients, bank, x, y):
 
 @numba.njit(cache=True)
 def _quaternion_of_rotation(m):
-    """Unit quaternion (w, x, y, z) of a row-major 3 x 3 rotation `m` (Shepperd's method), w >= 0."""
+    """Unit quaternion (w, x, y, z) of a row-major 3 x 3 rotation `m` (Shepperd's method), w >= 0.
+
+    The compiled twin of the Python reference `mjcsd.maths.rotations.quaternion_from_rotation`,
+    operation for operation (tests/test_rotations.py checks every branch to the bit).  Two texts on
+    purpose: numba caches a kernel per file, so compiling the reference's source here would leave a
+    cached caller with a stale copy when that file changed ("Caching")."""
     m00, m01, m02 = m[0], m[1], m[2]
     m10, m11, m12 = m[3], m[4], m[5]
     m20, m21, m22 = m[6], m[7], m[8]

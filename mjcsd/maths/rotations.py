@@ -60,7 +60,8 @@ def rotation_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarr
 def quaternion_from_rotation(m) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method: the largest of the
     four diagonal combinations under the square root), with w >= 0.  `m` is indexable as m[i][j]
-    (a nested list is fastest)."""
+    (a nested list is fastest).  The reference of its compiled twin in the INDI kernel
+    (`mjcsd.control.indi_kernel._quaternion_of_rotation`, checked to the bit)."""
     m00, m01, m02 = m[0]
     m10, m11, m12 = m[1]
     m20, m21, m22 = m[2]
