@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from mjcsd import indicators as ind
+from mjcsd.cli import indicators as indicators_command
 
 
 @pytest.fixture
@@ -30,7 +31,7 @@ def rotor_log(tmp_path):
 
 
 def run_cli(*args):
-    return ind.main([str(a) for a in args])
+    return indicators_command.main([str(a) for a in args])
 
 
 def test_cli_end_to_end_with_resampling(rotor_log, tmp_path, capsys):
