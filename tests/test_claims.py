@@ -19,6 +19,7 @@ from mjcsd.report import stats
 from mjcsd.studies.cartpole.analysis import summarize
 from mjcsd.studies.cartpole.config import PAPER_TABLE_I, table_i_conditions
 from mjcsd.studies.paper import claims, factorial
+from mjcsd.studies.quadrotor import analysis as quadrotor_analysis
 from mjcsd.studies.quadrotor.analysis import loe_table
 
 Z = stats.Z_95
@@ -341,9 +342,9 @@ def test_the_hover_ac1_verdict_names_a_pinned_damaged_rotor():
 def test_hover_signals_are_the_damaged_the_largest_and_the_median_rotor():
     runs = pd.DataFrame({"rotor": [3, 1], "median_ac1_rotor1": [0.1, 0.9], "median_ac1_rotor2": [0.4, 0.2],
                          "median_ac1_rotor3": [0.3, math.nan], "median_ac1_rotor4": [0.2, 0.5]})
-    np.testing.assert_allclose(claims._hover_signal(runs, "damaged"), [0.3, 0.9])
-    np.testing.assert_allclose(claims._hover_signal(runs, "max"), [0.4, 0.9])
-    np.testing.assert_allclose(claims._hover_signal(runs, "pooled"), [0.25, 0.5])
+    np.testing.assert_allclose(quadrotor_analysis.hover_signal(runs, "damaged"), [0.3, 0.9])
+    np.testing.assert_allclose(quadrotor_analysis.hover_signal(runs, "max"), [0.4, 0.9])
+    np.testing.assert_allclose(quadrotor_analysis.hover_signal(runs, "pooled"), [0.25, 0.5])
 
 
 # --- the matrix --------------------------------------------------------------------------------------

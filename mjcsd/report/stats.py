@@ -15,6 +15,11 @@ it (it alone doubles a script's start-up time).
   sample too.
 - `spearman_increasing`: Spearman's rank correlation of y with x and its one-sided p-value for
   an increasing trend (exact for few pairs), the rule for the paper's "AC1 rises with ..." claims.
+- `mann_whitney_p`: the Mann-Whitney U test's p-value of two samples (two groups compared).
+- `poisson_rate_interval`: the exact (Garwood) interval of a Poisson rate, for a false-alarm rate
+  per flight-hour against its target.
+
+The rules that turn these numbers into "holds" / "fails" are `mjcsd.report.verdicts`.
 """
 
 from __future__ import annotations
@@ -25,7 +30,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["EXACT_SPEARMAN_BELOW", "Z_95", "fisher_exact_p", "percent_in_wilson_interval", "spearman_increasing", "wilson_interval"]
+__all__ = ["EXACT_SPEARMAN_BELOW", "Z_95", "fisher_exact_p", "mann_whitney_p", "percent_in_wilson_interval",
+           "poisson_rate_interval", "spearman_increasing", "wilson_interval"]
 
 Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile: a two-sided 95 % interval
 
@@ -129,3 +135,44 @@ def _pearson(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     a = a - a.mean()
     rows = rows - rows.mean(axis=1, keepdims=True)
     return rows @ a / np.sqrt((rows * rows).sum(axis=1) * (a @ a))
+
+
+MANN_WHITNEY_ALTERNATIVES = ("two-sided", "greater", "less")
+
+
+def mann_whitney_p(first: Sequence[float], second: Sequence[float], alternative: str = "two-sided") -> float:
+    """The Mann-Whitney U test's p-value of `first` against `second` over their finite values
+    (`scipy.stats.mannwhitneyu`; ``alternative="greater"``: `first` tends to be larger); NaN when
+    either has fewer than 2 finite values."""
+    if alternative not in MANN_WHITNEY_ALTERNATIVES:
+        raise ValueError(f"alternative must be one of {MANN_WHITNEY_ALTERNATIVES}, got {alternative!r}")
+    first, second = np.asarray(first, float), np.asarray(second, float)
+    first, second = first[np.isfinite(first)], second[np.isfinite(second)]
+    if len(first) < 2 or len(second) < 2:
+        return math.nan
+    from scipy import stats  # here: scipy.stats alone costs a second of start-up
+
+    return float(stats.mannwhitneyu(first, second, alternative=alternative).pvalue)
+
+
+def poisson_rate_interval(count: int, hours: float, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Garwood) two-sided interval [1/h] of a Poisson rate from `count` events in `hours`.
+
+    With a = 1 - confidence: lower = chi2.ppf(a/2, 2 n) / 2 / H (0 for n = 0), upper =
+    chi2.ppf(1 - a/2, 2 n + 2) / 2 / H.  These are the means at which the Poisson tail sums
+    P(X >= n) and P(X <= n) equal a/2 (Garwood 1936, Biometrika 28: 437-442; the chi-square
+    form is the identity between the Poisson and gamma distributions).  Zero events in H hours
+    give [0, 3.69 / H] at 95 %."""
+    if isinstance(count, bool) or int(count) != count or count < 0:
+        raise ValueError(f"count must be an integer >= 0, got {count!r}")
+    if not (isinstance(hours, (int, float, np.floating)) and math.isfinite(hours) and hours > 0):
+        raise ValueError(f"hours must be a positive finite number, got {hours!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    from scipy.stats import chi2
+
+    alpha = 1.0 - confidence
+    n = int(count)
+    low = 0.0 if n == 0 else float(chi2.ppf(alpha / 2.0, 2 * n)) / 2.0
+    high = float(chi2.ppf(1.0 - alpha / 2.0, 2 * n + 2)) / 2.0
+    return low / float(hours), high / float(hours)

@@ -12,6 +12,8 @@ import numpy as np
 
 from mjcsd import indicators
 from mjcsd.episode import DIVERGED
+from mjcsd.report import verdicts
+from mjcsd.report.verdicts import Verdict
 from mjcsd.studies.cartpole.config import (
     CHATTER_AC1,
     CHATTER_WINDOW_S,
@@ -21,8 +23,10 @@ from mjcsd.studies.cartpole.config import (
     EXTRA_COLUMNS,
     MASS,
     MASS_AMPLIFIER,
+    PAPER_TABLE_I,
     TABLE_COLUMNS,
     Condition,
+    table_i_conditions,
 )
 from mjcsd.systems.cartpole import CARTPOLE_INDICATOR, ESCAPED, STABLE
 
@@ -218,67 +222,128 @@ def _row(table, experiment: str, cart_mass: float, d: float, actuator: bool = Tr
     return None if match.empty else match.iloc[0]
 
 
-def _rises(values: Sequence[tuple[str, float]]) -> tuple[bool | None, str]:
-    finite = [(label, v) for label, v in values if v is not None and math.isfinite(v)]
-    evidence = ", ".join(f"{label}: {v:.3f}" for label, v in finite) or "no stable rows"
-    if len(finite) < 3:
-        return None, evidence + " (fewer than 3 rows without escapes)"
-    return all(b > a for (_, a), (_, b) in zip(finite, finite[1:])), evidence
+MOSTLY_ESCAPED_PCT = 50.0  # rows above this escape % are left out of the AC1 trends
 
 
-def _escape_check(rows, predicate, what: str) -> tuple[bool | None, str]:
-    rows = [(label, row) for label, row in rows if row is not None]
+def d_trend_rows() -> list[tuple[str, float]]:
+    """The III-A-3 conditions Table I reports AC1 for (d <= 2.5; d = 3 escaped), with d."""
+    return [(c.name, c.destabilizing_amplifier) for c in table_i_conditions()
+            if c.experiment == DESTABILIZE and c.noise and c.destabilizing_amplifier <= 2.5
+            and math.isclose(c.cart_mass, DESTABILIZE_CART_MASS)]
+
+
+def mass_trend_rows() -> list[tuple[str, float]]:
+    """The III-A-4 conditions with the actuator Table I reports AC1 for (M >= 0.2 kg), with -M."""
+    return [(c.name, -c.cart_mass) for c in table_i_conditions()
+            if c.experiment == MASS and c.noise and c.actuator and c.cart_mass >= 0.2
+            and math.isclose(c.destabilizing_amplifier, MASS_AMPLIFIER)]
+
+
+def ac1_trend(table, runs, rows: Sequence[tuple[str, float]], what: str) -> Verdict:
+    """Does AC1 rise along `rows` ((condition name, x) pairs)?  The trend rule of
+    `mjcsd.report.verdicts` on each stable run's median AC1 (`runs`; the table's estimator)
+    against x; without `runs`, on the rows' medians (one point a row).  Rows not run, rows with
+    more than `MOSTLY_ESCAPED_PCT` % escaped (their survivors' AC1 is a selected few, and the
+    paper reports AC1 only for rows that stayed up) and rows without AC1 are left out."""
+    estimator = str(table["ac1_estimator"].iloc[0]) if "ac1_estimator" in table and len(table) else "pearson"
+    column = f"median_ac1_{estimator}"
+    xs, ys, levels, left_out = [], [], [], []
+    for name, x in rows:
+        match = table[table["condition"] == name]
+        if match.empty or not int(match.iloc[0]["n_runs"]):
+            left_out.append(f"{name} not run")
+            continue
+        row = match.iloc[0]
+        if float(row["escaped_pct"]) > MOSTLY_ESCAPED_PCT:
+            left_out.append(f"{name} ({float(row['escaped_pct']):.0f} % escaped)")
+            continue
+        if runs is None:
+            values = np.array([float(row["median_ac1"])])
+        else:
+            stable = runs[(runs["condition"] == name) & (runs["outcome"] == STABLE)]
+            values = np.asarray(stable[column].to_numpy(), dtype=float) if column in stable else np.empty(0)
+        values = values[np.isfinite(values)]
+        if not len(values):
+            left_out.append(f"{name} (no AC1)")
+            continue
+        xs += [x] * len(values)
+        ys += list(values)
+        levels.append((name, float(np.median(values))))
+    return verdicts.trend(xs, ys, what=what, levels=levels, left_out=left_out)
+
+
+def _escape_rates(rows, what: str, paper_pct=None) -> Verdict:
+    """The rate rule of `mjcsd.report.verdicts` on each of `rows` ((label, table row or None)):
+    its escapes against the paper's % (`paper_pct`, else the row's Table I value); holds when
+    every row holds."""
+    rows = [(label, row) for label, row in rows if row is not None and int(row["n_runs"])]
     if not rows:
-        return None, f"no {what} rows run"
-    evidence = ", ".join(f"{label}: {row['escaped_pct']:.0f} %" for label, row in rows)
-    return all(predicate(row["escaped_pct"]) for _, row in rows), evidence
+        return verdicts.undecided(f"no {what} rows run")
+    found = []
+    for label, row in rows:
+        n = int(row["n_runs"])
+        pct = paper_pct if paper_pct is not None else _paper_escaped_pct(row)
+        found.append((label, verdicts.rate_against(pct, int(round(float(row["escaped_pct"]) * n / 100)), n, "escaped")))
+    return verdicts.all_hold([v for _, v in found], "; ".join(f"{label}: {v.evidence}" for label, v in found))
 
 
-def conclusions(table) -> list[dict[str, Any]]:
-    """The paper's Section III-A conclusions, each checked on `table` (a `summarize` table of Table I).
+def _paper_escaped_pct(row) -> float:
+    for paper in PAPER_TABLE_I:
+        if (paper.experiment == row["experiment"] and math.isclose(paper.cart_mass, float(row["M"]))
+                and math.isclose(paper.destabilizing_amplifier, float(row["d"]))
+                and (paper.actuator_tau_ms is None) == (not math.isfinite(float(row["actuator_tau"])))):
+            return paper.escaped_pct
+    raise ValueError(f"Table I has no row for {row['condition']!r}")
+
+
+def conclusions(table, runs=None) -> list[dict[str, Any]]:
+    """The paper's Section III-A conclusions, each checked on `table` (a `summarize` table of Table I)
+    and its `runs` (for the AC1 trends over every run; without them, over the rows' medians).
 
     Each entry: ``id``, ``statement`` (with the paper's figures and our exact criterion),
-    ``holds`` (True, False, or None where the rows needed were not run) and ``evidence``.
+    ``holds`` (True, False, or None where the rows needed were not run), ``evidence`` and
+    ``verdict`` (the `mjcsd.report.verdicts.Verdict`).  Escape rates are decided by the rate rule
+    (the paper's % in the Wilson 95 % interval of ours), the AC1 rises by the trend rule.
     """
     d_rows = [(f"d={d:g}", _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, d)) for d in DESTABILIZE_AMPLIFIERS]
     out = []
+    wilson = "the paper's escape % lies in the Wilson 95 % interval of ours"
+    trend = "Spearman rho > 0, one-sided p < 0.05, of the stable runs' median AC1"
 
-    def add(ident, statement, result):
-        out.append({"id": ident, "statement": statement, "holds": result[0], "evidence": result[1]})
+    def add(ident, statement, verdict: Verdict):
+        out.append({"id": ident, "statement": statement, "holds": verdict.holds, "evidence": verdict.evidence,
+                    "verdict": verdict})
 
-    add("no_escape_below_d3", "III-A-3: no run escapes for d <= 2.5 (paper: 0 %)",
-        _escape_check([r for r in d_rows if r[0] != "d=3"], lambda p: p == 0, "d <= 2.5"))
-    add("d3_escapes", "III-A-3: at d = 3 most runs escape, >= 50 % (paper: 98 %, after 4.42 s on average)",
-        _escape_check([r for r in d_rows if r[0] == "d=3"], lambda p: p >= 50, "d = 3"))
-    stable_d = [(label, None if row is None or row["escaped_pct"] > 50 else row["median_ac1"])
-                for label, row in d_rows if row is not None]
-    add("ac1_rises_with_d", "III-A-3: median AC1 rises at every step of d over the rows where most runs "
-        "stayed up (paper: 0.73, 0.74, 0.79, 0.83 for d = 0.5, 1, 2, 2.5)", _rises(stable_d))
+    add("no_escape_below_d3", f"III-A-3: no run escapes for d <= 2.5 (paper: 0 %; {wilson}, so none of ours)",
+        _escape_rates([r for r in d_rows if r[0] != "d=3"], "d <= 2.5", paper_pct=0.0))
+    add("d3_escapes", f"III-A-3: at d = 3 most runs escape (paper: 98 %, after 4.42 s on average; {wilson})",
+        _escape_rates([r for r in d_rows if r[0] == "d=3"], "d = 3"))
+    add("ac1_rises_with_d", f"III-A-3: AC1 rises with d over the rows where most runs stayed up ({trend} against "
+        "d; paper: 0.73, 0.74, 0.79, 0.83 for d = 0.5, 1, 2, 2.5)", ac1_trend(table, runs, d_trend_rows(), "d"))
     low, high = _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, 0.5), _row(table, DESTABILIZE, DESTABILIZE_CART_MASS, 2.0)
+    mae = ("III-A-3: MAE in theta hides the approach: it changes by < 50 % from d = 0.5 to 2 "
+           "(paper: 2.90e-3 -> 2.81e-3)")
     if low is None or high is None or not (math.isfinite(low["mae_theta_rad"]) and math.isfinite(high["mae_theta_rad"])):
-        add("mae_flat", "III-A-3: MAE in theta hides the approach: it changes by < 50 % from d = 0.5 to 2 "
-            "(paper: 2.90e-3 -> 2.81e-3)", (None, "d = 0.5 or d = 2 not run"))
+        add("mae_flat", mae, verdicts.undecided("d = 0.5 or d = 2 not run"))
     else:
         ratio = high["mae_theta_rad"] / low["mae_theta_rad"]
-        add("mae_flat", "III-A-3: MAE in theta hides the approach: it changes by < 50 % from d = 0.5 to 2 "
-            "(paper: 2.90e-3 -> 2.81e-3)", (bool(0.5 < ratio < 1.5),
-                                              f"{low['mae_theta_rad']:.2e} -> {high['mae_theta_rad']:.2e} (x{ratio:.2f})"))
-    add("light_cart_escapes", "III-A-4: at M = 0.1 kg >= 90 % of the runs escape, with and without the "
-        "actuator (paper: 100 %, after 0.59 s and 0.77 s)",
-        _escape_check([("no actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER, actuator=False)),
-                       ("actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER))], lambda p: p >= 90, "M = 0.1"))
-    add("heavy_cart_holds", "III-A-4: no run escapes for M >= 1 kg (paper: 0 %)",
-        _escape_check([(f"M={m:g}", _row(table, MASS, m, MASS_AMPLIFIER)) for m in (1.0, 2.0, 3.0)],
-                      lambda p: p == 0, "M >= 1"))
-    mass_rows = [(f"M={m:g}", _row(table, MASS, m, MASS_AMPLIFIER)) for m in (3.0, 2.0, 1.0, 0.2)]
-    add("ac1_rises_as_cart_lightens", "III-A-4: median AC1 rises at every step as M falls 3 -> 2 -> 1 -> 0.2 kg "
-        "over the rows where most runs stayed up (paper: 0.70, 0.71, 0.75, 0.79)",
-        _rises([(label, None if row is None or row["escaped_pct"] > 50 else row["median_ac1"])
-                for label, row in mass_rows if row is not None]))
+        add("mae_flat", mae, Verdict(bool(0.5 < ratio < 1.5),
+                                     f"{low['mae_theta_rad']:.2e} -> {high['mae_theta_rad']:.2e} (x{ratio:.2f})",
+                                     float(ratio)))
+    add("light_cart_escapes", f"III-A-4: at M = 0.1 kg the runs escape, with and without the actuator (paper: "
+        f"100 %, after 0.59 s and 0.77 s; {wilson}, so all of ours)",
+        _escape_rates([("no actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER, actuator=False)),
+                       ("actuator", _row(table, MASS, 0.1, MASS_AMPLIFIER))], "M = 0.1"))
+    add("heavy_cart_holds", f"III-A-4: no run escapes for M >= 1 kg (paper: 0 %; {wilson}, so none of ours)",
+        _escape_rates([(f"M={m:g}", _row(table, MASS, m, MASS_AMPLIFIER)) for m in (1.0, 2.0, 3.0)], "M >= 1",
+                      paper_pct=0.0))
+    add("ac1_rises_as_cart_lightens", f"III-A-4: AC1 rises as M falls over the rows where most runs stayed up "
+        f"({trend} against -M; paper: 0.70, 0.71, 0.75, 0.79 for M = 3, 2, 1, 0.2 kg)",
+        ac1_trend(table, runs, mass_trend_rows(), "M"))
     add("noise_free_light_cart_holds", "III-A-4: without noise, M = 0.1 kg is stabilised from every initial "
-        "state tried (paper's figure 3, right)",
-        _escape_check([(r["condition"], r) for _, r in table[~table["noise"].astype(bool)].iterrows()],
-                      lambda p: p == 0, "noise-free"))
+        f"state tried (paper's figure 3, right; no noise-free run escapes: {wilson} at 0 %)",
+        _escape_rates([(r["condition"], r) for _, r in table[~table["noise"].astype(bool)].iterrows()],
+                      "noise-free", paper_pct=0.0))
     return out
 
 

@@ -143,14 +143,15 @@ def run_variants(variant_labels: Sequence[str], seeds: Sequence[int], *, out: Pa
         variant = VARIANTS[label]
         simulation_key = repr(sorted(variant.simulation().items()))
         store = store_of.setdefault(simulation_key, out / label / "runs")
-        table, _ = run_study(conditions, seeds, out=out / label, duration_s=duration_s, variant=variant,
-                             sweep_options=sweep_options, title=f"Table I, variant {label}",
-                             store=store, continue_after_escape=continue_after_escape)
+        table, runs = run_study(conditions, seeds, out=out / label, duration_s=duration_s, variant=variant,
+                                sweep_options=sweep_options, title=f"Table I, variant {label}",
+                                store=store, continue_after_escape=continue_after_escape)
         tables.append(table.assign(variant=label))
-        verdicts[label] = conclusions(table)
+        verdicts[label] = conclusions(table, runs)
     combined = pd.concat(tables, ignore_index=True)
     write_csv_atomic(out / "tables.csv", combined)
-    long = pd.DataFrame([{"variant": label, **entry} for label, entries in verdicts.items() for entry in entries])
+    long = pd.DataFrame([{"variant": label, **{k: v for k, v in entry.items() if k != "verdict"}}
+                         for label, entries in verdicts.items() for entry in entries])
     write_csv_atomic(out / "variants.csv", long)
     write_text_atomic(out / "variants.md", conclusions_markdown(verdicts))
     return combined, verdicts

@@ -258,7 +258,7 @@ def _escape_figure(table: pd.DataFrame, scatter: pd.DataFrame, conditions):
 def _variants_extra(result: PartResult, part, store: Path) -> None:
     from mjcsd.studies.cartpole.analysis import conclusions
 
-    result.extra["verdicts"] = {label: conclusions(table) for label, table in result.tables.items()}
+    result.extra["verdicts"] = {label: conclusions(table, result.runs[label]) for label, table in result.tables.items()}
     result.extra["scatter"] = {label: cartpole_scatter(result.runs[label], study.conditions, study.variant.estimator)
                                for label, study in part.studies.items()}
 

@@ -8,23 +8,19 @@ combinations (columns); `combinations_where_all_hold` names the columns where ev
 (n/a is not "holds"); `matrix_markdown` writes it for a reader.  Cart-pole and quadrotor have
 separate matrices: their factors differ.
 
-The rules (stated once; each claim's ``rule`` repeats its own):
+The rules are `mjcsd.report.verdicts`' (every study decides with them; each claim's ``rule``
+repeats its own), read here as follows:
 
-- A rate (Table I's escape column; Section III-B-4's loss of control): the claim holds when the
-  paper's percentage lies in the Wilson 95 % interval of our count (`mjcsd.report.stats`).  At
-  the edges that is exact: a paper's 0 % holds only if none of our runs escaped (lost control),
-  a paper's 100 % only if all did.  The paper's own percentage is from 100 runs, a sample too:
-  Fisher's exact p of our count against its count is given beside each verdict (not used).
-  Escape % is over all of a row's runs (as Table I), loss of control over the runs that did not
-  diverge (the paper's N).
-- A trend ("AC1 rises with d", "as M falls", "with LOE"): Spearman's rank correlation of the
-  per-run median AC1 with the driving parameter, over the runs that kept the pole up (the
-  quadrotor: kept control), holds when rho > 0 with a one-sided p < 0.05; fails otherwise (with
-  few seeds a real but small rise can fail: the p-value says so); n/a with fewer than three
-  levels left.  Cart-pole rows where more than half of the runs escaped are left out (their
-  survivors' AC1 is a selected few, and the paper reports AC1 only for rows that stayed up).
-  The paper's medians rise at every step (Table I), but at reduced seeds steps of 0.01 between
-  medians are decided by noise, so the rank test over every run is the rule.
+- A rate (Table I's escape column; Section III-B-4's loss of control): `verdicts.rate_against`,
+  the paper's percentage in the Wilson 95 % interval of our count.  Escape % is over all of a
+  row's runs (as Table I), loss of control over the runs that did not diverge (the paper's N).
+- A trend ("AC1 rises with d", "as M falls", "with LOE"): `verdicts.trend` on the per-run
+  median AC1 against the driving parameter, over the runs that kept the pole up (the
+  quadrotor: kept control); n/a with fewer than three levels left.  The cart-pole trends are
+  `mjcsd.studies.cartpole.analysis.conclusions`' own (`ac1_trend`: rows where more than half of
+  the runs escaped are left out).  The paper's medians rise at every step (Table I), but at
+  reduced seeds steps of 0.01 between medians are decided by noise, so the rank test over every
+  run is the rule.
 - The Section III-A-3 MAE statement and the noise-free baseline reuse the checks of
   `mjcsd.studies.cartpole.analysis.conclusions` (their criteria are given there).
 
@@ -39,21 +35,12 @@ AC1 (near 1 with exact speeds) reads the saturation, not a slower recovery.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Callable, Mapping, Sequence
 
-import numpy as np
-
-from mjcsd.report.stats import fisher_exact_p, percent_in_wilson_interval, spearman_increasing, wilson_interval
-from mjcsd.studies.cartpole.config import (
-    DESTABILIZE,
-    DESTABILIZE_CART_MASS,
-    MASS,
-    MASS_AMPLIFIER,
-    PAPER_TABLE_I,
-    PaperRow,
-    table_i_conditions,
-)
+from mjcsd.report import verdicts
+from mjcsd.report.verdicts import FAILS, HOLDS, NOT_APPLICABLE, SIGNIFICANCE, STATUSES, Verdict
+from mjcsd.studies.cartpole.analysis import MOSTLY_ESCAPED_PCT, d_trend_rows, mass_trend_rows
+from mjcsd.studies.cartpole.config import DESTABILIZE, MASS, PaperRow, table_i_conditions
 from mjcsd.studies.paper.factorial import CombinationResult
 
 __all__ = [
@@ -62,30 +49,7 @@ __all__ = [
     "combinations_where_all_hold", "evaluate", "matrix_markdown",
 ]
 
-HOLDS, FAILS, NOT_APPLICABLE = "holds", "fails", "n/a"
-STATUSES = (HOLDS, FAILS, NOT_APPLICABLE)
-SIGNIFICANCE = 0.05  # one-sided level of the trend tests
-PAPER_RUNS = 100  # runs per condition in the paper (Sections III-A-3, III-A-4, III-B-4)
-MOSTLY_ESCAPED_PCT = 50.0  # cart-pole rows above this escape % are left out of the AC1 trends
 _SYMBOL = {HOLDS: "✓", FAILS: "✗", NOT_APPLICABLE: "–"}
-
-
-@dataclasses.dataclass(frozen=True)
-class Verdict:
-    """A claim under one combination: `status` (holds / fails / n/a), the `numbers` behind it (one
-    line), and `details` (the same numbers, for machines)."""
-
-    status: str
-    numbers: str
-    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.status not in STATUSES:
-            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
-
-    @property
-    def cell(self) -> str:
-        return f"{self.status}: {self.numbers}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,39 +72,6 @@ class Claim:
         return self.check(result)
 
 
-def _pct(value: float) -> str:
-    return "n/a" if not math.isfinite(value) else f"{value:.0f}"
-
-
-def _rate_verdict(paper_pct: float, successes: int, trials: int, what: str) -> Verdict:
-    """The Wilson rule for one rate (module docstring)."""
-    if trials == 0:
-        return Verdict(NOT_APPLICABLE, f"no runs to count ({what})")
-    low, high = wilson_interval(successes, trials)
-    inside = percent_in_wilson_interval(paper_pct, successes, trials)
-    fisher = fisher_exact_p(successes, trials, int(round(paper_pct * PAPER_RUNS / 100)), PAPER_RUNS)
-    numbers = (f"{successes}/{trials} {what} ({100 * successes / trials:.0f} %, 95 % CI {low:.0f}-{high:.0f} %; "
-               f"paper {paper_pct:g} %)")
-    return Verdict(HOLDS if inside else FAILS, numbers,
-                   {"successes": successes, "trials": trials, "pct": 100 * successes / trials, "ci_low": low,
-                    "ci_high": high, "paper_pct": paper_pct, "fisher_p": fisher})
-
-
-def _trend_verdict(x: Sequence[float], y: Sequence[float], levels: Sequence[tuple[str, float]],
-                   left_out: Sequence[str], what: str) -> Verdict:
-    """The rank-trend rule (module docstring); `levels` the (label, median) shown, `left_out` why rows were dropped."""
-    shown = ", ".join(f"{label}: {value:.3f}" for label, value in levels) or "none"
-    dropped = f"; left out: {', '.join(left_out)}" if left_out else ""
-    if len(levels) < 3:
-        return Verdict(NOT_APPLICABLE, f"fewer than 3 {what} levels left (medians {shown}{dropped})",
-                       {"levels": len(levels)})
-    trend = spearman_increasing(x, y)
-    rho, p = trend["rho"], trend["p_value"]
-    holds = math.isfinite(rho) and rho > 0 and p < SIGNIFICANCE
-    numbers = f"medians {shown}; Spearman rho {rho:.2f}, one-sided p {p:.2g}, n {trend['n']}{dropped}"
-    return Verdict(HOLDS if holds else FAILS, numbers, {**trend, "levels": len(levels)})
-
-
 # ---------------------------------------------------------------------------------------------
 # Cart-pole (Section III-A, Table I)
 
@@ -154,10 +85,10 @@ def _escape_check(name: str, paper: PaperRow) -> Callable[[CombinationResult], V
     def check(result: CombinationResult) -> Verdict:
         row = _table_row(result.table, name)
         if row is None or not int(row["n_runs"]):
-            return Verdict(NOT_APPLICABLE, f"{name} not run")
+            return verdicts.undecided(f"{name} not run")
         n = int(row["n_runs"])
         escaped = int(round(float(row["escaped_pct"]) * n / 100))
-        return _rate_verdict(paper.escaped_pct, escaped, n, "escaped")
+        return verdicts.rate_against(paper.escaped_pct, escaped, n, "escaped")
 
     return check
 
@@ -184,64 +115,21 @@ def _escape_claims() -> list[Claim]:
     return claims
 
 
-def _cartpole_trend_check(names: Sequence[tuple[str, float]], what: str) -> Callable[[CombinationResult], Verdict]:
-    """AC1 of the stable runs against x over the conditions `names` ((name, x) pairs)."""
-    from mjcsd.systems.cartpole import STABLE
-
-    def check(result: CombinationResult) -> Verdict:
-        column = f"median_ac1_{result.combination.estimator}"
-        xs, ys, levels, left_out = [], [], [], []
-        for name, x in names:
-            row = _table_row(result.table, name)
-            if row is None or not int(row["n_runs"]):
-                left_out.append(f"{name} not run")
-                continue
-            if float(row["escaped_pct"]) > MOSTLY_ESCAPED_PCT:
-                left_out.append(f"{name} ({float(row['escaped_pct']):.0f} % escaped)")
-                continue
-            runs = result.runs[(result.runs["condition"] == name) & (result.runs["outcome"] == STABLE)]
-            values = np.asarray(runs[column].to_numpy(), dtype=float) if column in runs else np.empty(0)
-            values = values[np.isfinite(values)]
-            if not len(values):
-                left_out.append(f"{name} (no AC1)")
-                continue
-            xs += [x] * len(values)
-            ys += list(values)
-            levels.append((name, float(np.median(values))))
-        return _trend_verdict(xs, ys, levels, left_out, what)
-
-    return check
-
-
-def _d_rows() -> list[tuple[str, float]]:
-    """The III-A-3 conditions Table I reports AC1 for (d <= 2.5; d = 3 escaped), with d."""
-    return [(c.name, c.destabilizing_amplifier) for c in table_i_conditions()
-            if c.experiment == DESTABILIZE and c.noise and c.destabilizing_amplifier <= 2.5
-            and math.isclose(c.cart_mass, DESTABILIZE_CART_MASS)]
-
-
-def _mass_rows() -> list[tuple[str, float]]:
-    """The III-A-4 conditions with the actuator Table I reports AC1 for (M >= 0.2 kg), with -M."""
-    return [(c.name, -c.cart_mass) for c in table_i_conditions()
-            if c.experiment == MASS and c.noise and c.actuator and c.cart_mass >= 0.2
-            and math.isclose(c.destabilizing_amplifier, MASS_AMPLIFIER)]
-
-
 def _reused_check(conclusion_id: str) -> Callable[[CombinationResult], Verdict]:
     """A check of `mjcsd.studies.cartpole.analysis.conclusions`, as a `Verdict`."""
     def check(result: CombinationResult) -> Verdict:
         from mjcsd.studies.cartpole.analysis import conclusions
 
-        entry = next(e for e in conclusions(result.table) if e["id"] == conclusion_id)
-        status = {True: HOLDS, False: FAILS, None: NOT_APPLICABLE}[entry["holds"]]
-        return Verdict(status, entry["evidence"], {"statement": entry["statement"]})
+        entry = next(e for e in conclusions(result.table, result.runs) if e["id"] == conclusion_id)
+        return dataclasses.replace(entry["verdict"], details={**entry["verdict"].details,
+                                                              "statement": entry["statement"]})
 
     return check
 
 
 def _cartpole_claims() -> tuple[Claim, ...]:
-    d_names = ", ".join(f"{d:g}" for _, d in _d_rows())
-    m_names = ", ".join(f"{-m:g}" for _, m in _mass_rows())
+    d_names = ", ".join(f"{d:g}" for _, d in d_trend_rows())
+    m_names = ", ".join(f"{-m:g}" for _, m in mass_trend_rows())
     return tuple(_escape_claims() + [
         Claim("AC1 rises with d", "cartpole",
               "the degradation in stability as d grows is apparent early through AC1 "
@@ -249,14 +137,14 @@ def _cartpole_claims() -> tuple[Claim, ...]:
               "Section III-A-3, Table I, fig. 2",
               f"Spearman rho > 0, one-sided p < {SIGNIFICANCE:g}, of the runs' median AC1 against d over the "
               f"d = {d_names} rows with at most {MOSTLY_ESCAPED_PCT:g} % escaped",
-              _cartpole_trend_check(_d_rows(), "d")),
+              _reused_check("ac1_rises_with_d")),
         Claim("AC1 rises as M falls", "cartpole",
               "the decline in resilience as the cart mass decreases is evident through AC1 "
               "(0.70, 0.71, 0.75, 0.79 for M = 3, 2, 1, 0.2 kg)",
               "Section III-A-4, Table I, fig. 4",
               f"Spearman rho > 0, one-sided p < {SIGNIFICANCE:g}, of the runs' median AC1 against -M over the "
               f"M = {m_names} kg rows with at most {MOSTLY_ESCAPED_PCT:g} % escaped",
-              _cartpole_trend_check(_mass_rows(), "M")),
+              _reused_check("ac1_rises_as_cart_lightens")),
         Claim("MAE hides the approach", "cartpole",
               "the approach towards instability (d < 2.5) is not immediately evident from the error statistics",
               "Section III-A-3, Table I (MAE in theta: 2.90e-3 at d = 0.5, 2.81e-3 at d = 2)",
@@ -276,95 +164,25 @@ def _cartpole_claims() -> tuple[Claim, ...]:
 # Quadrotor (Section III-B-4)
 
 
-def _loc_count(row) -> tuple[int, int]:
-    """(runs that lost control, runs that did not diverge) of a `loe_table` row."""
-    return int(row["n_loc"]), int(row["n_runs"]) - int(row["n_diverged"])
-
-
-def _loe_rows(table, trajectory: str, lam: float | None = None):
-    rows = table[table["trajectory"] == trajectory]
-    if lam is not None:
-        rows = rows[np.isclose(rows["lambda"].astype(float), lam)]
-    return rows.sort_values("lambda", ascending=False)
-
-
 def _loc_check(trajectory: str, lam: float, paper_pct: float) -> Callable[[CombinationResult], Verdict]:
     def check(result: CombinationResult) -> Verdict:
-        rows = _loe_rows(result.table, trajectory, lam)
-        if rows.empty:
-            return Verdict(NOT_APPLICABLE, f"{trajectory} at {100 * (1 - lam):g} % LOE not run")
-        lost, flown = _loc_count(rows.iloc[0])
-        return _rate_verdict(paper_pct, lost, flown, "lost control")
+        from mjcsd.studies.quadrotor.analysis import loc_verdict
+
+        return loc_verdict(result.table, trajectory, lam, paper_pct)
 
     return check
 
 
 def _hover_holds(result: CombinationResult) -> Verdict:
-    rows = _loe_rows(result.table, "hover")
-    if rows.empty:
-        return Verdict(NOT_APPLICABLE, "hover not run")
-    verdicts = []
-    for _, row in rows.iterrows():
-        lost, flown = _loc_count(row)
-        verdicts.append((float(row["loe_pct"]), _rate_verdict(0.0, lost, flown, "lost control"), lost, flown))
-    counts = ", ".join(f"{loe:g} %: {lost}/{flown}" for loe, _, lost, flown in verdicts)
-    statuses = [verdict.status for _, verdict, _, _ in verdicts]
-    status = FAILS if FAILS in statuses else (HOLDS if all(s == HOLDS for s in statuses) else NOT_APPLICABLE)
-    return Verdict(status, f"lost control at LOE {counts}",
-                   {"per_loe": {loe: verdict.details for loe, verdict, _, _ in verdicts}})
+    from mjcsd.studies.quadrotor.analysis import hover_holds
 
-
-def _hover_signal(runs, signal: str) -> np.ndarray:
-    """Each run's hover AC1 as `signal` reads it (module docstring)."""
-    per_rotor = np.column_stack([runs[f"median_ac1_rotor{j}"].to_numpy(dtype=float) for j in (1, 2, 3, 4)])
-    if signal == "damaged":
-        rotors = runs["rotor"].to_numpy(dtype=int)
-        return per_rotor[np.arange(len(runs)), rotors - 1]
-    finite = np.isfinite(per_rotor).any(axis=1)
-    out = np.full(len(runs), math.nan)
-    if finite.any():
-        reduce = np.nanmax if signal == "max" else np.nanmedian
-        out[finite] = reduce(per_rotor[finite], axis=1)
-    return out
+    return hover_holds(result.table)
 
 
 def _hover_ac1_rises(result: CombinationResult) -> Verdict:
-    from mjcsd.studies.quadrotor.config import TRACKED
+    from mjcsd.studies.quadrotor.analysis import hover_ac1_rises
 
-    signal = result.combination.ac1_signal
-    runs = result.runs[(result.runs["trajectory"] == "hover") & (result.runs["outcome"] == TRACKED)]
-    if runs.empty:
-        return Verdict(NOT_APPLICABLE, "no hover run kept control")
-    values = _hover_signal(runs, signal)
-    loe = 100.0 * (1.0 - runs["lambda"].to_numpy(dtype=float))
-    levels = []
-    for level in sorted(set(np.round(loe, 6))):
-        at = values[np.isclose(loe, level) & np.isfinite(values)]
-        if len(at):
-            levels.append((f"{level:g} %", float(np.median(at))))
-    verdict = _trend_verdict(loe, values, levels, [], "LOE")
-    numbers = f"{signal} rotor AC1, " + verdict.numbers
-    saturated = _hover_saturation(result.table)
-    if saturated:
-        numbers += ("; the damaged rotor sits at its top speed for " + ", ".join(
-            f"{pct:.0f} % of the flight at {loe_pct:g} % LOE" for loe_pct, pct in saturated)
-            + " (a pinned rotor's AC1 reads its entries to and exits from the limit)")
-    return dataclasses.replace(verdict, numbers=numbers,
-                               details={**verdict.details, "signal": signal, "saturated": saturated})
-
-
-SATURATION_NOTE_PCT = 10.0  # the hover AC1 verdict names LOEs where the damaged rotor is pinned this long
-
-
-def _hover_saturation(table) -> list[tuple[float, float]]:
-    """(LOE %, median % of the flight the damaged rotor is at its limit) of the hover rows where that
-    is at least `SATURATION_NOTE_PCT` (`loe_table`'s ``median_damaged_rotor_saturated_pct``)."""
-    column = "median_damaged_rotor_saturated_pct"
-    rows = _loe_rows(table, "hover")
-    if column not in rows:
-        return []
-    return [(float(row["loe_pct"]), float(row[column])) for _, row in rows.iterrows()
-            if math.isfinite(float(row[column])) and float(row[column]) >= SATURATION_NOTE_PCT]
+    return hover_ac1_rises(result.table, result.runs, result.combination.ac1_signal)
 
 
 def _quadrotor_claims() -> tuple[Claim, ...]:

@@ -72,7 +72,7 @@ from mjcsd.control.nmpc import INITIAL_GUESSES, TRANSCRIPTIONS, WEIGHT_ORDERS
 from mjcsd.studies.cartpole.config import DEFAULT_DURATION_S as CARTPOLE_DURATION_S
 from mjcsd.studies.cartpole.config import Condition, Variant, study_specs, table_i_conditions
 from mjcsd.studies.quadrotor.config import DEFAULT_DURATION_S as QUADROTOR_DURATION_S
-from mjcsd.studies.quadrotor.config import EFFECTIVENESS_GRID, FlightConfig, loe_specs
+from mjcsd.studies.quadrotor.config import AC1_SIGNALS, EFFECTIVENESS_GRID, FlightConfig, loe_specs
 from mjcsd.sweep import RunSpec
 
 __all__ = [
@@ -88,7 +88,6 @@ DEFAULT_QUADROTOR_SEEDS = 5
 
 OMEGA_MAX_LEVELS = (1850.0, 1900.0, 2000.0, 2100.0, 2200.0)  # [rad/s], module docstring
 ROTOR_SPEED_MEASUREMENTS = ("exact", "esc")  # FlightConfig.esc_telemetry False / True
-AC1_SIGNALS = ("damaged", "max", "pooled")  # the damaged rotor's, the largest rotor's, the rotors' median
 QUADROTOR_TRAJECTORIES = ("hover", "lemniscate", "spiral")  # Section III-B-4
 
 # Factor -> its levels, in the order the factorial walks them (the first varies slowest).

@@ -16,6 +16,10 @@ from mjcsd.tasks.quadrotor import (AC1_WINDOW, ATTITUDE_LIMIT_DEG, DAMAGED_ROTOR
                                    DETREND_WINDOW, LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M, ROTOR_CHANNELS,
                                    ROTOR_INDICATOR, TRACKED, FlightConfig)
 
+# The hover AC1 claim's reading of the four rotors (the paper's figure 6 does not say which): the
+# damaged rotor's median AC1, the largest rotor's, or the four rotors' median.
+AC1_SIGNALS = ("damaged", "max", "pooled")
+
 # Section III-B-4 ("Instabilities from system faults"): the lambda grid (LOE 0, 20, 50, 80, 90 %)
 # and the number of noisy flights per condition.  The task itself (loss-of-control limits,
 # outcomes, the rotor indicator, `FlightConfig`) is `mjcsd.tasks.quadrotor`'s.
