@@ -287,3 +287,23 @@ def test_bad_healthy_series_are_refused():
         ind.calibrate_threshold([np.full(10, np.nan)], **arguments)
     with pytest.raises(ValueError, match="healthy series 1 must be numeric"):
         ind.calibrate_threshold([np.zeros(3), ["x"]], **arguments)
+
+
+@pytest.mark.parametrize("k", [1, 2, 5])
+def test_run_minimum_and_rising_edges_match_per_row_loops(k):
+    """The two pieces the rule and the early-warning study's one-pass margin share."""
+    rng = np.random.default_rng(k)
+    series = rng.normal(size=120)
+    series[rng.integers(0, 120, 8)] = np.nan
+    series[rng.integers(0, 120, 2)] = np.inf
+    expected = [min(series[i - k + 1 : i + 1]) if i >= k - 1 and np.isfinite(series[i - k + 1 : i + 1]).all()
+                else np.nan for i in range(series.size)]
+    np.testing.assert_array_equal(ind.run_minimum(series, k), expected)
+    condition = rng.random(50) < 0.4
+    rising = [i for i in range(condition.size) if condition[i] and (i == 0 or not condition[i - 1])]
+    np.testing.assert_array_equal(ind.rising_edges(condition), rising)
+    assert ind.rising_edges(np.zeros(0, dtype=bool)).size == 0
+    with pytest.raises(ValueError):
+        ind.run_minimum(np.ones((3, 2)), k)
+    with pytest.raises(ValueError):
+        ind.run_minimum(series, 0)

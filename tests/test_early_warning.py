@@ -14,6 +14,7 @@ import pytest
 import scipy.stats
 
 from mjcsd import indicators
+from mjcsd.report import stats, verdicts
 from mjcsd.studies.early_warning import analysis, scores
 from mjcsd.studies.early_warning.config import (CALIBRATION, EVALUATION, CartPoleWarningEpisode, MonitorSpec,
                                                 QuadWarningFlight, cartpole_episode_from_spec, cartpole_specs,
@@ -406,7 +407,7 @@ def test_the_study_has_the_protocols_shape(tmp_path):
 @pytest.mark.parametrize("count", [0, 1, 2, 3, 7, 28, 150])
 @pytest.mark.parametrize("hours", [0.14, 1.0, 3.0])
 def test_the_rate_interval_is_where_the_poisson_tails_are_two_and_a_half_percent(count, hours):
-    low, high = analysis.poisson_rate_interval(count, hours)
+    low, high = stats.poisson_rate_interval(count, hours)
     assert low <= count / hours <= high
     # The exact (Garwood) bounds: P(X >= n | mu_low) = 0.025 and P(X <= n | mu_high) = 0.025,
     # written as tail sums of the Poisson pmf (not through chi2, as the code computes them).
@@ -418,13 +419,13 @@ def test_the_rate_interval_is_where_the_poisson_tails_are_two_and_a_half_percent
         below = float(np.sum(scipy.stats.poisson.pmf(n[:-1], low * hours)))
         assert 1.0 - below == pytest.approx(0.025, abs=1e-9)
     # Zero events: the 97.5 % one-sided bound -ln(0.025) / H.
-    assert analysis.poisson_rate_interval(0, hours)[1] == pytest.approx(-math.log(0.025) / hours)
+    assert stats.poisson_rate_interval(0, hours)[1] == pytest.approx(-math.log(0.025) / hours)
 
 
 @pytest.mark.parametrize("args", [(-1, 1.0), (1.5, 1.0), (1, 0.0), (1, math.nan), (1, 1.0, 1.0)])
 def test_bad_rate_intervals_are_refused(args):
     with pytest.raises(ValueError):
-        analysis.poisson_rate_interval(*args)
+        stats.poisson_rate_interval(*args)
 
 
 def test_a_skill_row_carries_the_false_alarm_interval_and_whether_the_data_resolve_the_target():
@@ -432,12 +433,12 @@ def test_a_skill_row_carries_the_false_alarm_interval_and_whether_the_data_resol
     ac1[[100, 500, 2000]] = 0.9  # three onsets in 36 s
     row = analysis.skill_row([_trace(np.full(300, 0.2), loss=299, start=0.5)],
                              [_trace(ac1, fault="none", seed=1)], "ac1_max", 0.5, OPTIONS)
-    low, high = analysis.poisson_rate_interval(3, 0.01)
+    low, high = stats.poisson_rate_interval(3, 0.01)
     assert row["false_alarm_onsets"] == 3 and row["healthy_hours"] == pytest.approx(0.01)
     assert (row["false_alarms_per_hour_low"], row["false_alarms_per_hour_high"]) == (low, high)
     assert row["false_alarm_verdict"] == "above target" and not row["healthy_resolves_target"]
-    assert analysis.rate_verdict(0.0, 0.9, 1.0) == "below target"
-    assert analysis.rate_verdict(0.2, 2.9, 1.0) == "consistent with target"
+    assert verdicts.warning_rate(0, 10.0, 1.0).details["standing"] == "below target"  # [0, 0.37] per hour
+    assert verdicts.warning_rate(1, 1.0, 1.0).details["standing"] == "consistent with target"
 
 
 def _k_runs(k_options):

@@ -50,6 +50,8 @@ from mjcsd.indicators.alarm import (
     alarm_score,
     calibrate_alarm,
     calibrate_threshold,
+    rising_edges,
+    run_minimum,
 )
 from mjcsd.indicators.baselines import (
     rolling_kurtosis,
@@ -106,6 +108,7 @@ __all__ = [
     "median_ac1",
     "moving_average_detrend",
     "resilience_indicator",
+    "rising_edges",
     "roc_curve",
     "rolling_ac1",
     "rolling_kendall_tau",
@@ -114,5 +117,6 @@ __all__ = [
     "rolling_skewness",
     "rolling_std",
     "rolling_variance",
+    "run_minimum",
     "warning_skill",
 ]

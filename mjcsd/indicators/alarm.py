@@ -79,8 +79,18 @@ def _select(channels: np.ndarray, channel: int | str) -> np.ndarray:
     return reduced
 
 
+def run_minimum(series, consecutive: int) -> np.ndarray:
+    """``m[i] = min(series[i-k+1..i])`` of a 1-D series, NaN where a member is not finite or
+    ``i < k - 1`` (``k = consecutive``): the rule "k samples in a row above t" holds at ``i``
+    exactly when ``m[i] > t``, so one pass gives the condition at every threshold."""
+    selected = np.asarray(series, dtype=float)
+    if selected.ndim != 1:
+        raise ValueError(f"series must be 1-D, got shape {selected.shape}")
+    return _run_minimum(selected, _check_consecutive(consecutive))
+
+
 def _run_minimum(selected: np.ndarray, consecutive: int) -> np.ndarray:
-    """``m[i] = min(selected[i-k+1..i])``, NaN where a member is not finite or ``i < k - 1``."""
+    """`run_minimum` without the checks (the callers here have checked)."""
     values = np.where(np.isfinite(selected), selected, np.nan)
     if consecutive == 1:
         return values
@@ -88,6 +98,17 @@ def _run_minimum(selected: np.ndarray, consecutive: int) -> np.ndarray:
     if values.size >= consecutive:
         out[consecutive - 1 :] = sliding_window_view(values, consecutive).min(axis=1)
     return out
+
+
+def rising_edges(condition) -> np.ndarray:
+    """Rows (int64, increasing) where a boolean series starts to hold (the first row counts when
+    it holds): the alarm onsets of a condition, what a false-alarm rate counts."""
+    condition = np.asarray(condition, dtype=bool)
+    if condition.ndim != 1:
+        raise ValueError(f"condition must be 1-D, got shape {condition.shape}")
+    rising = condition.copy()
+    rising[1:] &= ~condition[:-1]
+    return np.flatnonzero(rising)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,10 +159,7 @@ class AlarmRule:
 
     def alarm_onsets(self, values) -> np.ndarray:
         """Rows (int64, increasing) where the condition starts to hold (rising edges)."""
-        condition = self.condition(values)
-        rising = condition.copy()
-        rising[1:] &= ~condition[:-1]
-        return np.flatnonzero(rising)
+        return rising_edges(self.condition(values))
 
 
 def alarm_score(values, *, consecutive: int = 1, channel: int | str = "max") -> float:

@@ -46,69 +46,24 @@ import pandas as pd
 
 from mjcsd import indicators
 from mjcsd.report import finite_median, format_number, markdown_table
-from mjcsd.report.stats import wilson_interval
+from mjcsd.report import verdicts
+from mjcsd.report.stats import poisson_rate_interval, wilson_interval
 from mjcsd.studies.early_warning import scores as score_module
 from mjcsd.studies.early_warning.config import (DEFAULT_CONSECUTIVE, DEFAULT_FALSE_ALARMS_PER_HOUR, DEFAULT_MIN_LEAD_S,
                                                 RESOLVING_EVENTS, check_consecutive, check_false_alarm_rate)
 
 HOUR_S = 3600.0
-CONFIDENCE = 0.95  # of every false-alarm rate's interval
-
-
-# ---------------------------------------------------------------------------------------------
-# A rate of events and its exact interval
-
-def poisson_rate_interval(count: int, hours: float, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """Exact (Garwood) two-sided interval [1/h] of a Poisson rate from `count` events in `hours`.
-
-    With a = 1 - confidence: lower = chi2.ppf(a/2, 2 n) / 2 / H (0 for n = 0), upper =
-    chi2.ppf(1 - a/2, 2 n + 2) / 2 / H.  These are the means at which the Poisson tail sums
-    P(X >= n) and P(X <= n) equal a/2 (Garwood 1936, Biometrika 28: 437-442; the chi-square
-    form is the identity between the Poisson and gamma distributions).  Zero events in H hours
-    give [0, 3.69 / H] at 95 %."""
-    from scipy.stats import chi2
-
-    if isinstance(count, bool) or int(count) != count or count < 0:
-        raise ValueError(f"count must be an integer >= 0, got {count!r}")
-    if not (isinstance(hours, (int, float, np.floating)) and math.isfinite(hours) and hours > 0):
-        raise ValueError(f"hours must be a positive finite number, got {hours!r}")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    alpha = 1.0 - confidence
-    n = int(count)
-    low = 0.0 if n == 0 else float(chi2.ppf(alpha / 2.0, 2 * n)) / 2.0
-    high = float(chi2.ppf(1.0 - alpha / 2.0, 2 * n + 2)) / 2.0
-    return low / float(hours), high / float(hours)
-
-
-def rate_verdict(low: float, high: float, target: float) -> str:
-    """How a measured rate's interval stands to the target: "below target" (the whole interval at
-    or below it), "above target" (the whole interval above), else "consistent with target"."""
-    if high <= target:
-        return "below target"
-    if low > target:
-        return "above target"
-    return "consistent with target"
 
 
 # ---------------------------------------------------------------------------------------------
 # The alarm at every threshold at once
 
 def alarm_margin(series, consecutive: int) -> np.ndarray:
-    """m[i] = min(series[i-k+1 .. i]), -inf where any of them is not finite or i < k - 1.
-
-    The rule "k samples in a row above h" alarms at i exactly when m[i] > h."""
-    s = np.asarray(series, dtype=float)
-    if s.ndim != 1:
-        raise ValueError(f"series must be 1-D, got shape {s.shape}")
-    k = int(consecutive)
-    if k < 1:
-        raise ValueError(f"consecutive must be >= 1, got {consecutive!r}")
-    values = np.where(np.isfinite(s), s, -np.inf)
-    out = np.full(s.shape, -np.inf)
-    if len(s) >= k:
-        out[k - 1:] = np.lib.stride_tricks.sliding_window_view(values, k).min(axis=1)
-    return out
+    """m[i] = min(series[i-k+1 .. i]) (`mjcsd.indicators.run_minimum`), with -inf where that is
+    NaN (a member not finite, or i < k - 1), so that the running maxima of the staircase need no
+    NaN handling.  The rule "k samples in a row above h" alarms at i exactly when m[i] > h."""
+    minimum = indicators.run_minimum(series, consecutive)
+    return np.where(np.isnan(minimum), -np.inf, minimum)
 
 
 def staircase(margin: np.ndarray, start: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -138,11 +93,8 @@ def largest_until(index: np.ndarray, values: np.ndarray, end: int) -> float:
 
 
 def onset_count(margin: np.ndarray, threshold: float) -> int:
-    """Rising edges of m > h (an alarm condition that starts; the first sample counts if above)."""
-    above = np.asarray(margin) > threshold
-    if above.size == 0:
-        return 0
-    return int(above[0]) + int(np.count_nonzero(above[1:] & ~above[:-1]))
+    """Alarm onsets at `threshold`: the rising edges of m > h (`mjcsd.indicators.rising_edges`)."""
+    return int(len(indicators.rising_edges(np.asarray(margin) > threshold)))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -324,8 +276,8 @@ def skill_row(faulty: Sequence[RunTrace], healthy: Sequence[RunTrace], score: st
     onsets = sum(onset_count(t.margins[score], threshold) for t in healthy)
     hours = sum(t.hours for t in healthy)
     if hours > 0:
-        rate_low, rate_high = poisson_rate_interval(onsets, hours)
-        verdict = rate_verdict(rate_low, rate_high, options.false_alarms_per_hour)
+        found = verdicts.warning_rate(onsets, hours, options.false_alarms_per_hour)
+        (rate_low, rate_high), verdict = found.interval, found.details["standing"]
     else:
         rate_low = rate_high = math.nan
         verdict = "no healthy runs"

@@ -16,7 +16,8 @@ LOC % over those that did not diverge.
 3. whether the paper's hover finding holds (no difference between 0 % and 14.6 %, higher AC1 at
    21.5 %).
 "Raises"/"differs" are judged per run, by a Mann-Whitney U test of the per-run median AC1s
-(scipy.stats; two-sided for a difference, one-sided for "higher"), at the 5 % level: with five
+(`mjcsd.report.verdicts.groups_differ`; two-sided for a difference, one-sided for "higher"), at
+the 5 % level: with five
 flights a side the smallest one-sided p-value such a test can give is 1/252, so it can call a
 clear separation significant and says "not detectable" otherwise.
 """
@@ -30,7 +31,9 @@ import numpy as np
 import pandas as pd
 
 from mjcsd.report import finite_median, format_number, markdown_table
+from mjcsd.report import verdicts
 from mjcsd.report.stats import wilson_interval  # re-exported: it lived here before
+from mjcsd.report.verdicts import groups_differ
 from mjcsd.studies.quadrotor.analysis import flight_outcomes
 from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL, TRACKED
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
@@ -38,7 +41,7 @@ from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, I
 from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ
 
 CONDITION_KEYS = ("task", "chain", "loe_pct", "damage")
-SIGNIFICANCE = 0.05
+SIGNIFICANCE = verdicts.SIGNIFICANCE
 RATES = (INDICATOR_250HZ[0], INDICATOR_500HZ[0])
 
 
@@ -95,17 +98,6 @@ def _runs_of(runs: pd.DataFrame, **where) -> pd.DataFrame:
     return runs[mask]
 
 
-def compare(first: np.ndarray, second: np.ndarray, alternative: str) -> float:
-    """Mann-Whitney U p-value of two samples of per-run AC1s (NaN if either has < 2 finite runs)."""
-    first, second = np.asarray(first, float), np.asarray(second, float)
-    first, second = first[np.isfinite(first)], second[np.isfinite(second)]
-    if len(first) < 2 or len(second) < 2:
-        return math.nan
-    from scipy import stats  # here: scipy.stats alone costs a second of start-up
-
-    return float(stats.mannwhitneyu(first, second, alternative=alternative).pvalue)
-
-
 def _signed(value: float) -> str:
     return "n/a" if not math.isfinite(value) else f"{value:+.3f}"
 
@@ -135,9 +127,9 @@ def _question_1(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
         sim_250 = float(sim[f"ac1_250hz_rotor{rotor}"].iloc[0])
         real_250 = float(real[f"ac1_250hz_rotor{rotor}"].iloc[0])
         real_500 = float(real[f"ac1_500hz_rotor{rotor}"].iloc[0])
-        p = compare(_runs_of(runs, task=task, chain=REAL_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"],
-                    _runs_of(runs, task=task, chain=PAPER_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_250hz_rotor{rotor}"],
-                    "greater")
+        p = groups_differ(_runs_of(runs, task=task, chain=REAL_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"],
+                          _runs_of(runs, task=task, chain=PAPER_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_250hz_rotor{rotor}"],
+                          "greater").p_value
         other = real["other_rotor_speed"].iloc[0] if "other_rotor_speed" in real else None
         column = f"ac1_500hz_{other}_rotor{rotor}"
         other_text = f"{format_number(float(real[column].iloc[0]))} (`{other}`)" if column in real else "n/a"
@@ -167,10 +159,11 @@ def _question_2(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
             if row.empty:
                 continue
             row = row.iloc[0]
-            p = compare(_runs_of(runs, task=task, chain=REAL_CHAIN, damage=damage, loe_pct=float(loe))[
+            raised = groups_differ(_runs_of(runs, task=task, chain=REAL_CHAIN, damage=damage, loe_pct=float(loe))[
                 f"ac1_500hz_rotor{rotor}"], base_runs[f"ac1_500hz_rotor{rotor}"], "greater")
-            tests += math.isfinite(p)
-            if math.isfinite(p) and p < SIGNIFICANCE:
+            p = raised.p_value
+            tests += raised.holds is not None
+            if raised.holds:
                 raising.append(f"`{damage}` ({task}, {loe:g} %)")
             parts.append(f"`{damage}` {_signed(float(row[f'ac1_500hz_rotor{rotor}']) - base_ac1)} (p {format_number(p, 2)}), "
                          f"LOC {int(row['n_loc'])}/{int(row['n_runs'] - row['n_diverged'])}, "
@@ -226,10 +219,10 @@ def _question_3(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> list[str
                                             damage=damage if loe > 0 else "none")[column].to_numpy(float)
                 if any(len(v) == 0 for v in samples.values()):
                     continue
-                p_same = compare(samples[middle], samples[zero], "two-sided")
-                p_higher = compare(samples[top], samples[zero], "greater")
-                holds = (math.isfinite(p_same) and p_same >= SIGNIFICANCE and math.isfinite(p_higher)
-                         and p_higher < SIGNIFICANCE)
+                same = groups_differ(samples[middle], samples[zero], "two-sided")
+                higher = groups_differ(samples[top], samples[zero], "greater")
+                p_same, p_higher = same.p_value, higher.p_value
+                holds = same.holds is False and higher.holds is True
                 verdicts.append((chain, damage, signal, holds))
                 lines.append(f"| {chain} | {rate:g} Hz | {damage} | {signal} | {format_number(finite_median(samples[zero]))} | "
                              f"{format_number(finite_median(samples[middle]))} | {format_number(finite_median(samples[top]))} | {format_number(p_same, 2)} | "
@@ -251,8 +244,7 @@ def _next_candidates(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> lis
         base = _runs_of(runs, task=task, chain=REAL_CHAIN, damage="none", loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"]
         for damage in rows["damage"]:
             shaken = _runs_of(runs, task=task, chain=REAL_CHAIN, damage=damage, loe_pct=float(loe))[f"ac1_500hz_rotor{rotor}"]
-            p = compare(shaken, base, "greater")
-            raised |= math.isfinite(p) and p < SIGNIFICANCE
+            raised |= groups_differ(shaken, base, "greater").holds is True
     lost = bool((real["n_loc"] > 0).any())
     if raised and lost:
         return []
