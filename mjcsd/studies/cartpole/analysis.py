@@ -123,37 +123,15 @@ def _fmt(value, style: str) -> str:
     return f"{value:.2f}"
 
 
-def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Table I",
-                   notes: Sequence[str] = ()) -> str:
-    """The table as Markdown, each of our numbers beside the paper's ("not reported" where it has none)."""
+def table_notes(table) -> list[str]:
+    """The prose under the table (one paragraph a line): how AC1 and MAE were read, and the rows
+    that chattered, diverged, or went on after an escape; data for a report beside the table."""
     import pandas as pd
 
-    by_name = {c.name: c for c in conditions}
-    header = ("| condition | M (kg) | d | tau (ms) | runs | escaped % (ours / paper) | mean escape time s "
-              "(ours / paper) | MAE theta rad to the escape (ours / paper) | MAE theta rad over the episode "
-              "(ours / paper) | median AC1 (ours / paper) |")
-    lines = [f"## {title}", "", header, "|" + "---|" * 10]
-    for _, row in table.iterrows():
-        paper = by_name[row["condition"]].paper_row() if row["condition"] in by_name else None
-
-        def pair(ours, theirs, style):
-            if paper is None:
-                return f"{_fmt(ours, style=style)} / not reported"
-            return f"{_fmt(ours, style=style)} / {_fmt(theirs, style=style)}"
-
-        tau = row["actuator_tau"]
-        lines.append(
-            f"| {row['condition']} | {row['M']:g} | {row['d']:g} | {'none' if not math.isfinite(tau) else f'{tau:g}'}"
-            f" | {row['n_runs']} | {pair(row['escaped_pct'], paper and paper.escaped_pct, 'pct')}"
-            f" | {pair(row['mean_escape_time_s'], paper and paper.mean_escape_time_s, 'f2')}"
-            f" | {pair(row['mae_theta_rad'], paper and paper.mae_theta_rad, 'e')}"
-            f" | {pair(row.get('mae_theta_episode_rad', math.nan), paper and paper.mae_theta_rad, 'e')}"
-            f" | {pair(row['median_ac1'], paper and paper.median_ac1, 'f2')} |")
-    lines.append("")
     estimator = table["ac1_estimator"].iloc[0] if len(table) else "pearson"
     continued = "continue_after_escape" in table and bool(len(table)) and bool(
         table["continue_after_escape"].astype(bool).all())
-    lines += [
+    lines = [
         f"AC1 of u_act with D = {CARTPOLE_INDICATOR.detrend_window}, W = {CARTPOLE_INDICATOR.window} "
         f"({estimator} estimator); median over the runs that did not escape.  MAE in theta is the mean "
         "|theta| of the runs that did not diverge, \"to the escape\" over each run up to its end or its "
@@ -190,7 +168,36 @@ def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Tabl
     if len(diverged):
         lines.append("Diverged runs (numerics, counted apart): " + ", ".join(
             f"{r['condition']} {r['diverged_pct']:.0f} %" for _, r in diverged.iterrows()) + ".")
-    lines += [f"{note}" for note in notes]
+    return lines
+
+
+def markdown_table(table, conditions: Sequence[Condition], *, title: str = "Table I",
+                   notes: Sequence[str] = ()) -> str:
+    """The table as Markdown, each of our numbers beside the paper's ("not reported" where it has none)."""
+
+    by_name = {c.name: c for c in conditions}
+    header = ("| condition | M (kg) | d | tau (ms) | runs | escaped % (ours / paper) | mean escape time s "
+              "(ours / paper) | MAE theta rad to the escape (ours / paper) | MAE theta rad over the episode "
+              "(ours / paper) | median AC1 (ours / paper) |")
+    lines = [f"## {title}", "", header, "|" + "---|" * 10]
+    for _, row in table.iterrows():
+        paper = by_name[row["condition"]].paper_row() if row["condition"] in by_name else None
+
+        def pair(ours, theirs, style):
+            if paper is None:
+                return f"{_fmt(ours, style=style)} / not reported"
+            return f"{_fmt(ours, style=style)} / {_fmt(theirs, style=style)}"
+
+        tau = row["actuator_tau"]
+        lines.append(
+            f"| {row['condition']} | {row['M']:g} | {row['d']:g} | {'none' if not math.isfinite(tau) else f'{tau:g}'}"
+            f" | {row['n_runs']} | {pair(row['escaped_pct'], paper and paper.escaped_pct, 'pct')}"
+            f" | {pair(row['mean_escape_time_s'], paper and paper.mean_escape_time_s, 'f2')}"
+            f" | {pair(row['mae_theta_rad'], paper and paper.mae_theta_rad, 'e')}"
+            f" | {pair(row.get('mae_theta_episode_rad', math.nan), paper and paper.mae_theta_rad, 'e')}"
+            f" | {pair(row['median_ac1'], paper and paper.median_ac1, 'f2')} |")
+    lines.append("")
+    lines += table_notes(table) + [f"{note}" for note in notes]
     return "\n".join(lines) + "\n"
 
 

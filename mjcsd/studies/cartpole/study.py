@@ -14,6 +14,7 @@ from mjcsd.studies.cartpole.analysis import (
     conclusions_markdown,
     markdown_table,
     summarize,
+    table_notes,
     traces_by_condition,
 )
 from mjcsd.studies.cartpole.config import (
@@ -53,12 +54,18 @@ class CartPoleStudy:
     def table(self, runs):
         return summarize(runs, self.conditions, self.variant.estimator)
 
+    def settings_note(self) -> str:
+        """The line the report adds under the table's notes: variant, seeds, episode length."""
+        return (f"Variant: {self.variant.label}; {len(self.seeds)} seeds; {self.duration_s:g} s episodes; "
+                + ("escaped runs simulated to the end of the episode."
+                   if self.continue_after_escape else "runs stop at the escape."))
+
+    def notes(self, table) -> list[str]:
+        """The report's prose under the table, as data (`table_notes` and `settings_note`)."""
+        return table_notes(table) + [self.settings_note()]
+
     def report(self, table, runs) -> str:
-        return markdown_table(table, self.conditions, title=self.title,
-                              notes=[f"Variant: {self.variant.label}; {len(self.seeds)} seeds; "
-                                     f"{self.duration_s:g} s episodes; "
-                                     + ("escaped runs simulated to the end of the episode."
-                                        if self.continue_after_escape else "runs stop at the escape.")])
+        return markdown_table(table, self.conditions, title=self.title, notes=[self.settings_note()])
 
 
 def run_study(conditions: Sequence[Condition], seeds: Sequence[int], *, out: Path,

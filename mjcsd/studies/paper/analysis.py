@@ -180,11 +180,6 @@ def table1_markdown(table: pd.DataFrame, scatter: pd.DataFrame, conditions) -> s
     return "\n".join(lines) + "\n"
 
 
-def _notes(report: str) -> list[str]:
-    """The prose lines of a study's Markdown report (no headings, no table rows)."""
-    return [line for line in report.splitlines() if line.strip() and not line.startswith(("#", "|"))]
-
-
 def analyse_parts(parts, runs: Mapping[tuple[str, str], pd.DataFrame], store: Path) -> dict[str, PartResult]:
     """Each part's tables and reports from its studies' own code, plus the scatter and figures."""
     results: dict[str, PartResult] = {}
@@ -211,6 +206,7 @@ def _table1_extra(result: PartResult, part, store: Path) -> None:
     table, runs = result.tables["paper"], result.runs["paper"]
     result.extra["scatter"] = cartpole_scatter(runs, study.conditions, study.variant.estimator)
     result.extra["claims"] = paper_reading_claims("cartpole", table, runs)
+    result.extra["notes"] = study.notes(table)
     traces = traces_by_condition(runs, study.conditions)
     if any(traces.values()):
         from mjcsd.plots import cartpole as plots
@@ -291,8 +287,11 @@ def _omega_max_extra(result: PartResult, part, store: Path) -> None:
     from mjcsd.parameters.quadrotor import QuadrotorParameters
     from mjcsd.plots import quadrotor as quadrotor_plots
 
+    from mjcsd.studies.quadrotor.analysis import omega_max_findings
+
     table, runs = result.tables["paper"], result.runs["paper"]
     result.extra["scatter"] = flight_scatter(table, runs, ("trajectory", "lambda", "omega_max"))
+    result.extra["findings"] = omega_max_findings(table)
     study = part.studies["paper"]
     result.figures.append(_figure("omega_max_loc", quadrotor_plots.loss_of_control_vs_rotor_limit_figure(
         table, hover_rotor_speed=QuadrotorParameters().hover_rotor_speed(),
@@ -302,10 +301,12 @@ def _omega_max_extra(result: PartResult, part, store: Path) -> None:
 
 def _vibration_extra(result: PartResult, part, store: Path) -> None:
     from mjcsd.plots import vibration as vibration_plots
+    from mjcsd.studies.vibration.analysis import vibration_findings
     from mjcsd.studies.vibration.config import diagonal_rotor
 
     study = part.studies["paper"]
     rotor = study.base.damaged_rotor
+    result.extra["findings"] = vibration_findings(result.tables["paper"])
     result.figures.append(_figure("vibration_ac1", vibration_plots.ac1_against_imbalance_figure(
         result.tables["paper"], damaged_rotor=rotor, healthy_rotor=diagonal_rotor(rotor),
         title=f"Median AC1 against blade imbalance ({len(study.seeds)} seeds per point)"),
@@ -427,7 +428,7 @@ def _table1_markdown(result: PartResult) -> str:
     from mjcsd.studies.cartpole.config import table_i_conditions
 
     lines = [table1_markdown(table, result.extra["scatter"], table_i_conditions()), ""]
-    lines += _notes(result.reports["paper"])
+    lines += result.extra["notes"]
     lines += ["", "Both MAE readings come from the same runs: the episode goes on after an escape with the pole "
               "free to swing; \"to the escape\" averages |theta| up to it, \"whole episode\" over the whole run, "
               "as the paper's escaped rows (0.5-2.8 rad) evidently did.", "",
@@ -607,33 +608,24 @@ def _every_claim(factorial: PartResult) -> list[str]:
 
 
 def _other_parts(results: Mapping[str, PartResult]) -> list[str]:
-    """One sentence each from the rotor-limit and vibration studies' own comparisons."""
+    """One sentence each from the rotor-limit and vibration studies' findings (data their own
+    analysis returns: `quadrotor.analysis.omega_max_findings`, `vibration.analysis.vibration_findings`)."""
     out: list[str] = []
     if "omega_max" in results:
-        rows = _omega_rows(results["omega_max"].reports["paper"])
-        all_four = [omega for omega, every in rows if every == "yes"]
+        rows = results["omega_max"].extra.get("findings", [])
+        all_four = [entry["omega_max"] for entry in rows if entry["all_four"].holds is True]
         if rows:
             out.append("Rotor limit: the four loss-of-control statements of Section III-B-4 all hold at "
-                       + (", ".join(f"{omega} rad/s" for omega in all_four) if all_four
-                          else "none of the top rotor speeds tried (" + ", ".join(omega for omega, _ in rows) + " rad/s)")
+                       + (", ".join(f"{omega:g} rad/s" for omega in all_four) if all_four
+                          else "none of the top rotor speeds tried ("
+                          + ", ".join(f"{entry['omega_max']:g}" for entry in rows) + " rad/s)")
                        + "; losing control needs a rotor at its limit, so these statements hang on a number the "
                          "paper does not give.")
     if "vibration" in results:
-        for line in results["vibration"].reports["paper"].splitlines():
-            if line.startswith("- Loss of control at the same LOE"):
-                out.append("Vibration: " + line[2:])
-            elif "vibration lowers" in line or "vibration raises" in line or "both raises and lowers" in line:
-                out.append("Vibration: " + line[2:].strip())
+        findings = results["vibration"].extra.get("findings", [])
+        out += ["Vibration: " + finding["text"] for finding in findings
+                if finding["id"] in ("ac1_direction", "loss_of_control")]
     return out
-
-
-def _omega_rows(report: str) -> list[tuple[str, str]]:
-    rows = []
-    for line in report.splitlines():
-        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
-        if len(cells) == 7 and re.fullmatch(r"[0-9.]+", cells[0]):
-            rows.append((cells[0], cells[6]))
-    return rows
 
 
 # ---------------------------------------------------------------------------------------------

@@ -98,6 +98,51 @@ def _answers_per_condition(table: pd.DataFrame) -> tuple[list[str], dict[tuple[s
     return answers, deltas, separations
 
 
+def vibration_findings(table: pd.DataFrame, deltas=None, separations=None) -> list[dict[str, Any]]:
+    """The study's answers as data, one dict each with its ``text`` (the report's sentence):
+
+    - ``id`` "ac1_direction", per trajectory and filter setting: ``direction`` ("lowers", "raises"
+      or "both raises and lowers": the sign of every change of the damaged rotor's median AC1
+      from the same LOE without vibration), ``lower`` of ``count`` conditions, ``smallest`` and
+      ``largest`` change;
+    - ``id`` "separated": in how many shaken conditions the per-run AC1s lie apart from the
+      unshaken ones (``separated`` of ``count``);
+    - ``id`` "loss_of_control": the conditions whose LOC % vibration changed (``changed``).
+    `deltas`, `separations`: `_answers_per_condition`'s, when the caller has them."""
+    if deltas is None or separations is None:
+        _, deltas, separations = _answers_per_condition(table)
+    out: list[dict[str, Any]] = []
+    for (trajectory, filtered), values in deltas.items():
+        finite = [v for v in values if math.isfinite(v)]
+        if not finite:
+            continue
+        direction = ("lowers" if all(v < 0 for v in finite) else "raises" if all(v > 0 for v in finite)
+                     else "both raises and lowers")
+        lower = sum(v < 0 for v in finite)
+        out.append({"id": "ac1_direction", "trajectory": trajectory, "gyro_filter": bool(filtered),
+                    "direction": direction, "lower": lower, "count": len(finite), "smallest": min(finite),
+                    "largest": max(finite),
+                    "text": f"{trajectory}, filter {'on' if filtered else 'off'}: vibration {direction} the damaged "
+                            f"rotor's median AC1 ({lower} of {len(finite)} conditions lower; change "
+                            f"{format_number(min(finite), 2)} .. {format_number(max(finite), 2)} over the "
+                            "LOE x imbalance grid)."})
+    if separations:
+        out.append({"id": "separated", "separated": sum(separations), "count": len(separations),
+                    "text": f"In {sum(separations)} of {len(separations)} shaken conditions the per-run median AC1s "
+                            "(columns `min_ac1_damaged`, `max_ac1_damaged`) do not overlap those of the same LOE "
+                            "without vibration: every shaken run lies on one side of every unshaken one."})
+    changed = []
+    for (trajectory, filtered, loe), rows in table.groupby(["trajectory", "gyro_filter", "loe_pct"], sort=False):
+        base = _baseline(rows)
+        if base is not None and (rows["loc_pct"] != base["loc_pct"]).any():
+            changed.append(f"{trajectory} filter {'on' if filtered else 'off'} LOE {loe:g} %")
+    out.append({"id": "loss_of_control", "changed": changed,
+                "text": "Loss of control at the same LOE: " + (
+                    "changed by vibration in " + ", ".join(changed) if changed
+                    else "unchanged by vibration in every condition flown") + "."})
+    return out
+
+
 def vibration_report(table: pd.DataFrame) -> str:
     """A Markdown summary: per trajectory and filter setting, how vibration moves the damaged
     rotor's median AC1 and the loss-of-control rate at the same LOE; then the full table."""
@@ -117,27 +162,7 @@ def vibration_report(table: pd.DataFrame) -> str:
     per_condition, deltas, separations = _answers_per_condition(table)
     answers += per_condition
     answers.append("")
-    for (trajectory, filtered), values in deltas.items():
-        finite = [v for v in values if math.isfinite(v)]
-        if not finite:
-            continue
-        direction = ("lowers" if all(v < 0 for v in finite) else "raises" if all(v > 0 for v in finite)
-                     else "both raises and lowers")
-        answers.append(f"- {trajectory}, filter {'on' if filtered else 'off'}: vibration {direction} the damaged "
-                       f"rotor's median AC1 ({sum(v < 0 for v in finite)} of {len(finite)} conditions lower; change {format_number(min(finite), 2)} .. {format_number(max(finite), 2)} over the "
-                       "LOE x imbalance grid).")
-    if separations:
-        answers.append(f"- In {sum(separations)} of {len(separations)} shaken conditions the per-run median AC1s "
-                       "(columns `min_ac1_damaged`, `max_ac1_damaged`) do not overlap those of the same LOE without "
-                       "vibration: every shaken run lies on one side of every unshaken one.")
-    loc_changes = []
-    for (trajectory, filtered, loe), rows in table.groupby(["trajectory", "gyro_filter", "loe_pct"], sort=False):
-        base = _baseline(rows)
-        if base is not None and (rows["loc_pct"] != base["loc_pct"]).any():
-            loc_changes.append(f"{trajectory} filter {'on' if filtered else 'off'} LOE {loe:g} %")
-    answers.append("- Loss of control at the same LOE: " + (
-        "changed by vibration in " + ", ".join(loc_changes) if loc_changes
-        else "unchanged by vibration in every condition flown") + ".")
+    answers += [f"- {finding['text']}" for finding in vibration_findings(table, deltas, separations)]
     aliased = table["aliased_frequency_at_hover_hz"].astype(float)
     line_ac1 = table["aliased_line_ac1_at_hover"].astype(float)
     answers += ["", ("Why vibration moves AC1: the imbalance force turns at the damaged rotor's frequency "
