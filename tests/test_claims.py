@@ -280,7 +280,7 @@ def _paper_flights(combination=factorial.QuadrotorCombination(), change=None, ac
     runs = pd.DataFrame(rows)
     if change is not None:
         runs = change(runs)
-    return study._result_from_own(study.runs_of(runs))
+    return study.result(runs)
 
 
 @pytest.mark.parametrize("signal", factorial.AC1_SIGNALS)

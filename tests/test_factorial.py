@@ -1,11 +1,13 @@
-"""The conclusions factorial (mjcsd.studies.paper.factorial): its combinations, their specs (unique
-names, shared runs once, the existing studies' parameters), the runs mapped back to each
-combination's table, and its refusals."""
+"""The conclusions factorial (mjcsd.studies.paper.factorial) on the path the reproduction runs
+(`build_parts` -> `plan_sweep` -> `run_paper_spec`): its combinations, their specs (unique names,
+shared runs once, the existing studies' parameters), the runs mapped back to each combination's
+table, and its refusals."""
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import math
 
 import numpy as np
@@ -16,6 +18,8 @@ from mjcsd import sweep
 from mjcsd.parameters.quadrotor import QuadrotorParameters, RotorLimits
 from mjcsd.studies.cartpole.config import Variant, study_specs, table_i_conditions
 from mjcsd.studies.paper import factorial as f
+from mjcsd.studies.paper.config import PaperOptions
+from mjcsd.studies.paper.study import build_parts, plan_sweep, run_paper
 from mjcsd.studies.quadrotor.config import EFFECTIVENESS_GRID, _config_from_params, loe_specs
 from mjcsd.trajectories import make_trajectory, peak_thrust_to_weight
 
@@ -23,8 +27,10 @@ SEEDS = 2
 
 
 @pytest.fixture(scope="module")
-def paper_factorial():
-    return f.PaperFactorial(f.CartPoleFactorial(seeds=SEEDS), f.QuadrotorFactorial(seeds=SEEDS))
+def factorial_part(tmp_path_factory):
+    """The factorial part the reproduction builds (every level), at `SEEDS`, and its sweep plan."""
+    parts = build_parts(PaperOptions(parts=("factorial",), factorial_seeds=SEEDS), tmp_path_factory.mktemp("store"))
+    return parts[0], plan_sweep(parts)
 
 
 def _one_line_value_error(call, *args, **kwargs) -> str:
@@ -38,9 +44,11 @@ def _one_line_value_error(call, *args, **kwargs) -> str:
 # --- the combinations --------------------------------------------------------------------------
 
 
-def test_the_factorial_walks_every_combination_of_the_levels(paper_factorial):
-    cart = paper_factorial.cartpole.combinations()
-    quad = paper_factorial.quadrotor.combinations()
+def test_the_factorial_walks_every_combination_of_the_levels(factorial_part):
+    cart = f.CartPoleFactorial(seeds=SEEDS).combinations()
+    quad = f.QuadrotorFactorial(seeds=SEEDS).combinations()
+    part, _ = factorial_part
+    assert list(part.studies) == [f"cartpole:{c.label}" for c in cart] + [f"quadrotor:{c.label}" for c in quad]
     assert len(cart) == math.prod(len(v) for v in f.CARTPOLE_FACTORS.values()) == 32
     assert len(quad) == math.prod(len(v) for v in f.QUADROTOR_FACTORS.values()) == 120
     assert len({c.label for c in cart}) == len(cart) and len({c.label for c in quad}) == len(quad)
@@ -86,31 +94,36 @@ def test_the_rotor_speed_levels_fall_one_in_each_interval_between_the_capacity_b
 # --- specs ---------------------------------------------------------------------------------------
 
 
-def test_condition_names_are_unique_across_combinations(paper_factorial):
-    specs = paper_factorial.specs()
-    assert len({spec.key for spec in specs}) == len(specs)
+def test_condition_names_are_unique_across_combinations(factorial_part):
+    part, plan = factorial_part
+    assert len({spec.key for spec in plan.specs}) == len(plan.specs)
     named: dict[tuple[str, int], str] = {}
-    for study in paper_factorial.cartpole.studies() + paper_factorial.quadrotor.studies():
+    for study in part.studies.values():
         for spec in study.specs():
             assert named.setdefault((spec.condition, spec.seed), spec.key) == spec.key
-    assert {spec.key for spec in specs} == set(named.values())
+    wrapped = {w.key for (name, _), pairs in plan.by_study.items() for _, w in pairs}
+    assert wrapped == {spec.key for spec in plan.specs}
+    # One sweep run per distinct study run: the plan's dedup is by the study's own spec.
+    assert len(plan.specs) == len(set(named.values()))
 
 
-def test_shared_runs_are_run_once(paper_factorial):
+def test_shared_runs_are_run_once(factorial_part):
+    _, plan = factorial_part
     simulated = math.prod(len(v) for k, v in f.CARTPOLE_FACTORS.items() if k != "estimator")
     conditions = table_i_conditions()
     per_combination = sum(SEEDS if c.noise else 1 for c in conditions)
-    assert len(paper_factorial.cartpole.specs()) == simulated * per_combination
     flights = len(f.OMEGA_MAX_LEVELS) * len(f.QUADROTOR_FACTORS["allocation"]) * len(f.ROTOR_SPEED_MEASUREMENTS)
     per_flight_levels = (2 + 2) * len(EFFECTIVENESS_GRID) * SEEDS  # hover, spiral once; lemniscate per reading
-    assert len(paper_factorial.quadrotor.specs()) == flights * per_flight_levels
-    assert paper_factorial.estimated_runs() == {"cartpole": simulated * per_combination,
-                                                "quadrotor": flights * per_flight_levels}
+    kinds = [spec.params["run_kind"] for spec in plan.specs]
+    assert kinds.count("cartpole") == simulated * per_combination
+    assert kinds.count("flight") == flights * per_flight_levels
+    assert len(plan.specs) == simulated * per_combination + flights * per_flight_levels < plan.requested
 
 
 def test_combinations_that_differ_only_in_a_statistic_have_the_same_specs():
-    pearson = f.CartPoleCombinationStudy(f.CartPoleCombination(estimator="pearson"), SEEDS)
-    acf = f.CartPoleCombinationStudy(f.CartPoleCombination(estimator="acf"), SEEDS)
+    seeds = tuple(range(SEEDS))
+    pearson = f.CartPoleCombinationStudy(f.CartPoleCombination(estimator="pearson"), seeds)
+    acf = f.CartPoleCombinationStudy(f.CartPoleCombination(estimator="acf"), seeds)
     assert pearson.specs() == acf.specs()
     studies = [f.QuadrotorCombinationStudy(f.QuadrotorCombination(ac1_signal=s), SEEDS) for s in f.AC1_SIGNALS]
     assert studies[0].specs() == studies[1].specs() == studies[2].specs()
@@ -125,18 +138,31 @@ def test_the_speed_reading_shares_the_hover_and_spiral_flights_only():
         assert (a.condition == b.condition) is same
 
 
-def test_cartpole_specs_are_the_cartpole_studys_renamed():
+def test_cartpole_specs_are_table_is_runs_renamed(tmp_path):
+    """A cart-pole combination's runs are the runs Table I makes under the same choices (escaped
+    poles simulated on, first seeds traced), under the factorial's names: the sweep shares them."""
     combination = f.CartPoleCombination(initial_guess="robust", measurement_delay=1, transcription="multiple_shooting")
-    study = f.CartPoleCombinationStudy(combination, 3, duration_s=4.0)
+    study = f.CartPoleCombinationStudy(combination, (0, 1, 2), duration_s=4.0)
     ours = study.specs()
-    theirs = study_specs(table_i_conditions(), [0, 1, 2], duration_s=4.0, variant=combination.variant())
+    theirs = study_specs(table_i_conditions(), [0, 1, 2], duration_s=4.0, variant=combination.variant(),
+                         continue_after_escape=True)
     assert len(ours) == len(theirs)
     for a, b in zip(ours, theirs):
         assert a.condition == study.prefix() + b.condition and a.seed == b.seed
-        assert dict(a.params) == {**b.params, "trace": False}
+        assert dict(a.params) == dict(b.params)
     assert all(spec.params["transcription"] == "multiple_shooting" for spec in ours)
     cartpole_study = study.cartpole_study()
     assert cartpole_study.variant == combination.variant() and list(cartpole_study.seeds) == [0, 1, 2]
+    # Table I's own runs under the default choices are the default combination's.
+    parts = build_parts(PaperOptions(seeds=SEEDS, factorial_seeds=SEEDS, parts=("table1", "factorial"),
+                                     cartpole_levels={k: (v,) for k, v in dataclasses.asdict(
+                                         f.CartPoleCombination()).items()},
+                                     quadrotor_levels={"omega_max": (2200.0,), "allocation": ("yaw-last",),
+                                                       "rotor_speeds": ("exact",), "speed_reading": ("peak",),
+                                                       "ac1_signal": ("damaged",)}), tmp_path)
+    plan = plan_sweep(parts)
+    table1 = {w.key for _, w in plan.by_study[("table1", "paper")]}
+    assert table1 == {w.key for _, w in plan.by_study[("factorial", f"cartpole:{f.CartPoleCombination().label}")]}
 
 
 def test_quadrotor_specs_are_loe_specs_of_each_trajectorys_flight():
@@ -200,12 +226,14 @@ def test_each_combination_gets_its_own_runs_with_table_i_names_back():
     factorial = f.CartPoleFactorial(seeds=SEEDS, levels={"weight_order": ("swapped",),
                                                          "transcription": ("single_shooting",)})
     rng = np.random.default_rng(7)
-    runs = _fake_cartpole_runs(factorial.specs(), rng)
-    other = _fake_cartpole_runs(f.CartPoleCombinationStudy(f.CartPoleCombination(), SEEDS).specs(), rng)
-    results = factorial.results(pd.concat([runs, other]).sample(frac=1.0, random_state=3))  # any order, others
-    assert len(results) == 8
-    for study in factorial.studies():
-        result = results[study.combination.label]
+    studies = factorial.studies()
+    specs = list({spec.key: spec for study in studies for spec in study.specs()}.values())
+    runs = _fake_cartpole_runs(specs, rng)
+    other = _fake_cartpole_runs(f.CartPoleCombinationStudy(f.CartPoleCombination(), tuple(range(SEEDS))).specs(), rng)
+    mixed = pd.concat([runs, other]).sample(frac=1.0, random_state=3)  # any order, other combinations' runs
+    assert len(studies) == 8
+    for study in studies:
+        result = study.result(mixed)
         keys = [spec.key for spec in study.specs()]
         assert list(result.runs["key"]) == keys
         assert set(result.runs["condition"]) == {c.name for c in table_i_conditions()}
@@ -219,13 +247,19 @@ def test_combinations_sharing_runs_give_identical_tables():
                                                         "transcription": ("multiple_shooting",)})
     quadrotor = f.QuadrotorFactorial(seeds=SEEDS, levels={"omega_max": (2000.0,), "allocation": ("yaw-last",),
                                                           "rotor_speeds": ("exact",)})
-    cart = cartpole.results(_fake_cartpole_runs(cartpole.specs(), rng))
+
+    def results(factorial, fake):
+        studies = factorial.studies()
+        runs = fake(list({spec.key: spec for study in studies for spec in study.specs()}.values()), rng)
+        return {study.combination.label: study.result(runs) for study in studies}
+
+    cart = results(cartpole, _fake_cartpole_runs)
     a = cart["guess=robust,delay=1,weights=paper,shooting=multiple,ac1=pearson"].table
     b = cart["guess=robust,delay=1,weights=paper,shooting=multiple,ac1=acf"].table
     shared = [c for c in a.columns if c not in ("median_ac1", "ac1_estimator")]
     pd.testing.assert_frame_equal(a[shared], b[shared])
     assert not np.allclose(a["median_ac1"].fillna(0), b["median_ac1"].fillna(0))  # the estimator's own column
-    quad = quadrotor.results(_fake_flights(quadrotor.specs(), rng))
+    quad = results(quadrotor, _fake_flights)
     assert len(quad) == 6
     tables = [quad[f"omega_max=2000,speed=peak,alloc=yaw-last,rotor_speeds=exact,ac1={s}"].table for s in f.AC1_SIGNALS]
     pd.testing.assert_frame_equal(tables[0], tables[1])
@@ -237,7 +271,7 @@ def test_combinations_sharing_runs_give_identical_tables():
 
 
 def test_missing_or_raised_runs_are_refused():
-    study = f.CartPoleCombinationStudy(f.CartPoleCombination(), 1)
+    study = f.CartPoleCombinationStudy(f.CartPoleCombination(), (0,))
     runs = _fake_cartpole_runs(study.specs(), np.random.default_rng(0))
     message = _one_line_value_error(study.result, runs.iloc[1:])
     assert "1 of the 15 runs" in message
@@ -250,24 +284,28 @@ def test_missing_or_raised_runs_are_refused():
 
 
 def test_the_factorial_runs_and_maps_back_end_to_end(tmp_path):
-    """A one-level factorial of short runs through `run_sweep` and `run_factorial_spec`."""
+    """A one-level factorial of short runs through the reproduction itself (`run_paper`: the plan,
+    `run_paper_spec`, each combination's result and the claims matrices)."""
     one = {"initial_guess": ("shifted",), "measurement_delay": (0,), "weight_order": ("paper",),
            "transcription": ("multiple_shooting",)}
-    factorial = f.PaperFactorial(
-        f.CartPoleFactorial(seeds=1, duration_s=0.5, levels=one),
-        f.QuadrotorFactorial(seeds=1, duration_s=1.0, levels={"omega_max": (2000.0,), "speed_reading": ("peak",),
-                                                                "allocation": ("yaw-last",), "rotor_speeds": ("exact",)}))
-    runs = sweep.run_sweep(factorial.run_function(), factorial.specs(), tmp_path / "store", backend="serial",
-                           progress=False)
-    results = factorial.results(runs)
-    assert set(results["cartpole"]) == {f"guess=shifted,delay=0,weights=paper,shooting=multiple,ac1={e}"
+    options = PaperOptions(parts=("factorial",), factorial_seeds=1, cartpole_duration_s=0.5, flight_duration_s=1.0,
+                           cartpole_levels=one, quadrotor_levels={"omega_max": (2000.0,), "speed_reading": ("peak",),
+                                                                  "allocation": ("yaw-last",),
+                                                                  "rotor_speeds": ("exact",)})
+    paths = run_paper(options, tmp_path / "paper", sweep_options={"backend": "serial", "progress": False})
+    settings = json.loads(paths["settings"].read_text())
+    assert settings["runs"] == {"requested": 2 * 15 + 3 * 15, "distinct": 15 + 15}  # shared runs once
+    cart = pd.read_csv(paths["table claims_cartpole"])
+    assert set(cart["combination"]) == {f"guess=shifted,delay=0,weights=paper,shooting=multiple,ac1={e}"
                                         for e in ("pearson", "acf")}
-    assert len(results["quadrotor"]) == 3
-    for result in results["cartpole"].values():
-        assert list(result.table["n_runs"]) == [1] * 15
-    for result in results["quadrotor"].values():
-        assert len(result.table) == 15 and (result.table["n_runs"] == 1).all()
-        assert (result.runs["omega_max"] == 2000.0).all()
+    quad = pd.read_csv(paths["table claims_quadrotor"])
+    assert len(set(quad["combination"])) == 3 and set(quad["status"]) <= {"holds", "fails", "n/a"}
+    tables = pd.read_csv(paths["table factorial"])
+    cartpole_rows = tables[tables["study"].str.startswith("cartpole:")]
+    assert len(cartpole_rows) == 2 * 15 and (cartpole_rows["n_runs"] == 1).all()
+    flight_rows = tables[tables["study"].str.startswith("quadrotor:")]
+    assert len(flight_rows) == 3 * 15 and (flight_rows["n_runs"] == 1).all()
+    assert (flight_rows["omega_max"] == 2000.0).all()
 
 
 # --- refusals ------------------------------------------------------------------------------------
@@ -299,8 +337,12 @@ def test_the_factorial_runs_and_maps_back_end_to_end(tmp_path):
     (f.QuadrotorFactorial, (), {"levels": {"omega_max": (1950.0,)}}),
     (f.QuadrotorFactorial, (), {"levels": ["omega_max"]}),
     (f.CartPoleCombinationStudy, (f.QuadrotorCombination(),), {}),
+    (f.CartPoleCombinationStudy, (f.CartPoleCombination(),), {"seeds": ()}),
+    (f.CartPoleCombinationStudy, (f.CartPoleCombination(),), {"seeds": (0, 0)}),
+    (f.CartPoleCombinationStudy, (f.CartPoleCombination(),), {"seeds": (-1,)}),
+    (f.CartPoleCombinationStudy, (f.CartPoleCombination(),), {"seeds": 3}),
+    (f.CartPoleCombinationStudy, (f.CartPoleCombination(),), {"duration_s": -1.0}),
     (f.QuadrotorCombinationStudy, (f.QuadrotorCombination(),), {"seeds": 0}),
-    (f.PaperFactorial, (), {"cartpole": f.QuadrotorFactorial()}),
 ])
 def test_bad_input_is_refused_in_one_line(call, args, kwargs):
     _one_line_value_error(call, *args, **kwargs)

@@ -4,13 +4,14 @@ Every combination of the open choices' levels is one column of the conclusions m
 (`mjcsd.studies.paper.claims`).  A combination is a record of levels (`CartPoleCombination`,
 `QuadrotorCombination`); bound to seeds and a run length it is a study in the study protocol's
 shape (`CartPoleCombinationStudy`, `QuadrotorCombinationStudy`: ``specs``, ``run_function``,
-``table``, ``report``, `mjcsd.studies.protocol`), built on the existing studies:
-`mjcsd.studies.cartpole.CartPoleStudy` over Table I's conditions, and the LOE sweep's specs
+``table``, ``report``, ``result``, `mjcsd.studies.protocol`), built on the existing studies:
+`mjcsd.studies.cartpole.CartPoleStudy` over Table I's conditions (the same runs Table I and the
+variants make under the same choices), and the LOE sweep's specs
 (`mjcsd.studies.quadrotor.config.loe_specs`) with its table (`quadrotor.analysis.loe_table`).
-A factorial (`CartPoleFactorial`, `QuadrotorFactorial`, both in `PaperFactorial`) gives every
-combination's specs with condition names unique across combinations, so that one store holds
-them all (`mjcsd.sweep.run_sweep`), and maps the sweep's runs back to each combination's table
-(`results`).
+A factorial (`CartPoleFactorial`, `QuadrotorFactorial`) walks the combinations of its levels and
+gives their studies, with condition names unique across combinations; the reproduction
+(`mjcsd.studies.paper.study`: `build_parts`, `plan_sweep`, `run_paper_spec`) runs them in its one
+sweep, each distinct run once, and maps the runs back to each combination's `result`.
 
 Cart-pole factors (Section III-A; `mjcsd.studies.cartpole.Variant`): the NMPC's initial guess
 {shifted, robust}, a measurement delay of {0, 1} 100 Hz samples, the order of Q/P's diagonal
@@ -45,8 +46,7 @@ holding at 90 % LOE for 20 s from 1850 rad/s, below its bound, because the yaw d
 to spin the craft up.)  The set is argued from the capacity, not chosen to make any claim hold.
 
 Seeds: `DEFAULT_CARTPOLE_SEEDS` = `DEFAULT_QUADROTOR_SEEDS` = 5 (the paper ran 100 per condition).
-At 5 the factorial is 1008 cart-pole episodes and 2000 flights (`PaperFactorial.estimated_runs`;
-shared runs once).  Measured on the 2-core development machine (process time of a random sample
+At 5 the factorial is 1008 cart-pole episodes and 2000 flights (shared runs once: `plan_sweep`).  Measured on the 2-core development machine (process time of a random sample
 of 80 runs each, run one after another): 0.12 CPU s per 10 s episode and 0.05 CPU s per 20 s
 flight, so about 225 CPU s, under two minutes on two free cores; the whole sweep under load
 from other jobs (load average ~10) took 13 min of wall time there.  Each further seed adds a
@@ -55,8 +55,7 @@ fifth.
 Condition names: ``cartpole/<levels that change a run>/<Table I condition>`` and
 ``quadrotor/<levels that change the flight>/<trajectory> lambda=<lambda>``.
 
-No pandas or matplotlib at import (a sweep worker imports `run_factorial_spec` from here); pandas only
-inside the table functions.
+No pandas or matplotlib at import; pandas only inside the table functions.
 """
 
 from __future__ import annotations
@@ -70,7 +69,7 @@ from mjcsd import indicators
 from mjcsd.control.indi import ALLOCATIONS
 from mjcsd.control.nmpc import INITIAL_GUESSES, TRANSCRIPTIONS, WEIGHT_ORDERS
 from mjcsd.studies.cartpole.config import DEFAULT_DURATION_S as CARTPOLE_DURATION_S
-from mjcsd.studies.cartpole.config import Condition, Variant, study_specs, table_i_conditions
+from mjcsd.studies.cartpole.config import Condition, Variant, table_i_conditions
 from mjcsd.studies.quadrotor.config import DEFAULT_DURATION_S as QUADROTOR_DURATION_S
 from mjcsd.studies.quadrotor.config import AC1_SIGNALS, EFFECTIVENESS_GRID, FlightConfig, loe_specs
 from mjcsd.sweep import RunSpec
@@ -79,8 +78,7 @@ __all__ = [
     "AC1_SIGNALS", "CARTPOLE_FACTORS", "DEFAULT_CARTPOLE_SEEDS", "DEFAULT_QUADROTOR_SEEDS",
     "OMEGA_MAX_LEVELS", "QUADROTOR_FACTORS", "QUADROTOR_TRAJECTORIES", "ROTOR_SPEED_MEASUREMENTS",
     "CartPoleCombination", "CartPoleCombinationStudy", "CartPoleFactorial", "CombinationResult",
-    "PaperFactorial", "QuadrotorCombination", "QuadrotorCombinationStudy", "QuadrotorFactorial",
-    "run_factorial_spec",
+    "QuadrotorCombination", "QuadrotorCombinationStudy", "QuadrotorFactorial",
 ]
 
 DEFAULT_CARTPOLE_SEEDS = 5
@@ -229,25 +227,48 @@ class CartPoleCombination:
         """The levels that change a run (every factor but the estimator)."""
         return _label(self, [f for f in CARTPOLE_FACTORS if f not in _CARTPOLE_STATISTICS])
 
+    @property
+    def prefix(self) -> str:
+        """``cartpole/<run_label>/``: what the factorial's condition names start with."""
+        return f"cartpole/{self.run_label}/"
+
     def variant(self) -> Variant:
         return Variant(initial_guess=self.initial_guess, measurement_delay=int(self.measurement_delay),
                        weight_order=self.weight_order, estimator=self.estimator,
                        transcription=self.transcription)
 
 
+def _check_seed_list(seeds: Any) -> tuple[int, ...]:
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__"):
+        raise ValueError(f"seeds must be a sequence of seeds, got {seeds!r}")
+    seeds = tuple(seeds)
+    if not seeds:
+        raise ValueError("seeds must name at least one seed")
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seeds must be whole numbers >= 0, got {seed!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds repeat a seed: {seeds}")
+    return seeds
+
+
 @dataclasses.dataclass(frozen=True)
 class CartPoleCombinationStudy:
-    """Table I (`table_i_conditions`) under one combination, `seeds` seeds (0 .. seeds - 1) per noisy
-    condition (a noise-free one runs once), `duration_s` s episodes; a study (`mjcsd.studies.protocol`)."""
+    """Table I (`table_i_conditions`) under one combination: the `CartPoleStudy` of Table I's
+    conditions under the combination's variant, `seeds` (each noisy condition; a noise-free one
+    runs once), `duration_s` s episodes, escaped runs simulated to the end of the episode and the
+    first seeds traced, i.e. the very runs Table I and the variants make under the same choices
+    (the sweep runs them once), under the factorial's condition names (`CartPoleCombination.prefix`).
+    A study (`mjcsd.studies.protocol`)."""
 
     combination: CartPoleCombination
-    seeds: int = DEFAULT_CARTPOLE_SEEDS
+    seeds: Sequence[int] = tuple(range(DEFAULT_CARTPOLE_SEEDS))
     duration_s: float = CARTPOLE_DURATION_S
 
     def __post_init__(self) -> None:
         if not isinstance(self.combination, CartPoleCombination):
             raise ValueError(f"combination must be a CartPoleCombination, got {type(self.combination).__name__}")
-        _check_seeds(self.seeds)
+        object.__setattr__(self, "seeds", _check_seed_list(self.seeds))
         object.__setattr__(self, "duration_s", _check_duration(self.duration_s))
 
     @property
@@ -255,25 +276,23 @@ class CartPoleCombinationStudy:
         return table_i_conditions()
 
     def cartpole_study(self):
-        """The `CartPoleStudy` this combination is (its table and report; its own specs keep traces)."""
+        """The `CartPoleStudy` this combination is (its specs, table and report)."""
         from mjcsd.studies.cartpole.study import CartPoleStudy
 
-        return CartPoleStudy(self.conditions, list(range(self.seeds)), duration_s=self.duration_s,
-                             variant=self.combination.variant(), title=f"Table I, {self.combination.label}")
+        return CartPoleStudy(self.conditions, list(self.seeds), duration_s=self.duration_s,
+                             variant=self.combination.variant(), title=f"Table I, {self.combination.label}",
+                             continue_after_escape=True)
 
     def prefix(self) -> str:
-        return f"cartpole/{self.combination.run_label}/"
+        return self.combination.prefix
 
     def specs(self) -> list[RunSpec]:
-        """`study_specs` of Table I (no time series kept), each condition name prefixed by `prefix`."""
-        specs = study_specs(self.conditions, list(range(self.seeds)), duration_s=self.duration_s,
-                            variant=self.combination.variant(), traced_seeds=0)
-        return [RunSpec(self.prefix() + spec.condition, spec.params, spec.seed) for spec in specs]
+        """The `CartPoleStudy`'s specs, each condition name prefixed by `prefix`."""
+        return [RunSpec(self.prefix() + spec.condition, spec.params, spec.seed)
+                for spec in self.cartpole_study().specs()]
 
     def run_function(self) -> Callable[[RunSpec], Any]:
-        from mjcsd.studies.cartpole.run import run_spec
-
-        return run_spec
+        return self.cartpole_study().run_function()
 
     def runs_of(self, runs):
         """This combination's rows of a sweep's runs, condition names back to Table I's.
@@ -286,13 +305,10 @@ class CartPoleCombinationStudy:
         return self.cartpole_study().table(self.runs_of(runs))
 
     def report(self, table, runs) -> str:
-        return self.cartpole_study().report(table, runs)
+        return self.cartpole_study().report(table, self.runs_of(runs))
 
     def result(self, runs) -> CombinationResult:
         own = self.runs_of(runs)
-        return CombinationResult(self.combination, self.cartpole_study().table(own), own)
-
-    def _result_from_own(self, own, table=None) -> CombinationResult:
         return CombinationResult(self.combination, self.cartpole_study().table(own), own)
 
 
@@ -384,12 +400,10 @@ class QuadrotorCombinationStudy:
         return paper_comparison(table, self.runs_of(runs))
 
     def result(self, runs) -> CombinationResult:
-        return self._result_from_own(self.runs_of(runs))
-
-    def _result_from_own(self, own, table=None) -> CombinationResult:
         from mjcsd.studies.quadrotor.analysis import loe_table
 
-        return CombinationResult(self.combination, loe_table(own) if table is None else table, own)
+        own = self.runs_of(runs)
+        return CombinationResult(self.combination, loe_table(own), own)
 
 
 def _runs_of(runs, specs: Sequence[RunSpec], *, strip: int, what: str):
@@ -413,41 +427,11 @@ def _runs_of(runs, specs: Sequence[RunSpec], *, strip: int, what: str):
 # The factorials
 
 
-def _results(studies: Sequence[Any], runs, *, table_shared: bool) -> dict[str, CombinationResult]:
-    """Each study's `CombinationResult`; studies with the same specs pick their runs out once, and
-    (`table_shared`: the statistic does not enter the table) share one table."""
-    own_of: dict[tuple[str, ...], Any] = {}
-    table_of: dict[tuple[str, ...], Any] = {}
-    out = {}
-    for study in studies:
-        keys = tuple(spec.key for spec in study.specs())
-        if keys not in own_of:
-            own_of[keys] = study.runs_of(runs)
-        result = study._result_from_own(own_of[keys], table_of.get(keys) if table_shared else None)
-        if table_shared:
-            table_of.setdefault(keys, result.table)
-        out[study.combination.label] = result
-    return out
-
-
-def _unique_specs(studies: Iterable[Any]) -> list[RunSpec]:
-    """The specs of every study, each run once (shared runs are the same spec), first-seen order."""
-    seen: dict[str, RunSpec] = {}
-    names: dict[tuple[str, int], str] = {}
-    for study in studies:
-        for spec in study.specs():
-            other = names.setdefault((spec.condition, spec.seed), spec.key)
-            if other != spec.key:  # a bug here, not a user error: names must be unique per parameters
-                raise AssertionError(f"condition {spec.condition!r} seed {spec.seed} names two different runs")
-            seen.setdefault(spec.key, spec)
-    return list(seen.values())
-
-
 @dataclasses.dataclass(frozen=True)
 class CartPoleFactorial:
     """Every combination of the cart-pole `levels` (default `CARTPOLE_FACTORS`; a mapping may narrow
     any factor, e.g. ``{"transcription": ("single_shooting",)}``; kept as ``((factor, levels), ...)``
-    over every factor), `seeds` per condition."""
+    over every factor), `seeds` per condition (0 .. seeds - 1)."""
 
     seeds: int = DEFAULT_CARTPOLE_SEEDS
     duration_s: float = CARTPOLE_DURATION_S
@@ -464,14 +448,7 @@ class CartPoleFactorial:
                 for values in itertools.product(*(levels for _, levels in self.levels))]
 
     def studies(self) -> list[CartPoleCombinationStudy]:
-        return [CartPoleCombinationStudy(c, self.seeds, self.duration_s) for c in self.combinations()]
-
-    def specs(self) -> list[RunSpec]:
-        return _unique_specs(self.studies())
-
-    def results(self, runs) -> dict[str, CombinationResult]:
-        """Each combination's `CombinationResult` from a sweep's runs (which may hold other runs too)."""
-        return _results(self.studies(), runs, table_shared=False)
+        return [CartPoleCombinationStudy(c, tuple(range(self.seeds)), self.duration_s) for c in self.combinations()]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -495,51 +472,3 @@ class QuadrotorFactorial:
 
     def studies(self) -> list[QuadrotorCombinationStudy]:
         return [QuadrotorCombinationStudy(c, self.seeds, self.duration_s) for c in self.combinations()]
-
-    def specs(self) -> list[RunSpec]:
-        return _unique_specs(self.studies())
-
-    def results(self, runs) -> dict[str, CombinationResult]:
-        """Each combination's `CombinationResult`; the AC1 signal does not enter `loe_table`, so the
-        combinations that differ only in it share one table."""
-        return _results(self.studies(), runs, table_shared=True)
-
-
-def run_factorial_spec(spec: RunSpec):
-    """Run one spec of either system (module level, so process pools can pickle it): a quadrotor
-    flight when its parameters hold ``flight``, else a cart-pole episode."""
-    if "flight" in spec.params:
-        from mjcsd.studies.quadrotor.run import run_flight_spec
-
-        return run_flight_spec(spec)
-    from mjcsd.studies.cartpole.run import run_spec
-
-    return run_spec(spec)
-
-
-@dataclasses.dataclass(frozen=True)
-class PaperFactorial:
-    """Both systems' factorials: one list of specs (`specs`) for one store, run by `run_factorial_spec`."""
-
-    cartpole: CartPoleFactorial = CartPoleFactorial()
-    quadrotor: QuadrotorFactorial = QuadrotorFactorial()
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.cartpole, CartPoleFactorial):
-            raise ValueError(f"cartpole must be a CartPoleFactorial, got {type(self.cartpole).__name__}")
-        if not isinstance(self.quadrotor, QuadrotorFactorial):
-            raise ValueError(f"quadrotor must be a QuadrotorFactorial, got {type(self.quadrotor).__name__}")
-
-    def specs(self) -> list[RunSpec]:
-        return self.cartpole.specs() + self.quadrotor.specs()
-
-    def run_function(self) -> Callable[[RunSpec], Any]:
-        return run_factorial_spec
-
-    def results(self, runs) -> dict[str, dict[str, CombinationResult]]:
-        """``{"cartpole": {label: result}, "quadrotor": {label: result}}`` from the sweep's runs."""
-        return {"cartpole": self.cartpole.results(runs), "quadrotor": self.quadrotor.results(runs)}
-
-    def estimated_runs(self) -> dict[str, int]:
-        """How many runs (episodes / flights) each system's factorial has, shared runs counted once."""
-        return {"cartpole": len(self.cartpole.specs()), "quadrotor": len(self.quadrotor.specs())}

@@ -141,74 +141,18 @@ def build_parts(options: PaperOptions, store: Path) -> list[Part]:
     return [builders[name]() for name in options.parts]
 
 
-@dataclasses.dataclass(frozen=True)
-class SharedCartPoleCombination:
-    """One cart-pole combination of the factorial (`factorial.CartPoleCombination`) whose runs are
-    those Table I and the variants run under the same choices: the `CartPoleStudy` specs of Table
-    I's conditions under the combination's variant, `seeds`, ``continue_after_escape`` and the
-    traces of the first seeds, under the factorial's condition names (its prefix), so the
-    factorial's own table code (``CartPoleCombinationStudy.cartpole_study().table``) and the
-    claims read them.  The factorial's own specs (no traces, stopping at the escape) would give
-    the same outcomes, escape times, MAE to the escape and AC1, as other runs."""
-
-    combination: Any
-    seeds: Sequence[int]
-    duration_s: float
-
-    def _inner(self):
-        from mjcsd.studies.paper.factorial import CartPoleCombinationStudy
-
-        return CartPoleCombinationStudy(self.combination, len(self.seeds), self.duration_s)
-
-    def _study(self):
-        from mjcsd.studies.cartpole.config import table_i_conditions
-        from mjcsd.studies.cartpole.study import CartPoleStudy
-
-        return CartPoleStudy(table_i_conditions(), list(self.seeds), duration_s=self.duration_s,
-                             variant=self.combination.variant(), title=f"Table I, {self.combination.label}",
-                             continue_after_escape=True)
-
-    @property
-    def conditions(self):
-        return self._study().conditions
-
-    def specs(self) -> list[RunSpec]:
-        prefix = self._inner().prefix()
-        return [RunSpec(prefix + spec.condition, spec.params, spec.seed) for spec in self._study().specs()]
-
-    def run_function(self):
-        return self._study().run_function()
-
-    def own_runs(self, runs):
-        """`runs` (this study's rows) with Table I's condition names."""
-        prefix = self._inner().prefix()
-        return runs.assign(condition=runs["condition"].str.slice(len(prefix)))
-
-    def table(self, runs):
-        return self._study().table(self.own_runs(runs))
-
-    def report(self, table, runs) -> str:
-        return self._study().report(table, self.own_runs(runs))
-
-    def result(self, runs):
-        from mjcsd.studies.paper.factorial import CombinationResult
-
-        own = self.own_runs(runs)
-        return CombinationResult(self.combination, self._study().table(own), own)
-
-
 def _factorial_part(options: PaperOptions) -> Part:
-    """Both systems' full factorials (`mjcsd.studies.paper.factorial`) at `factorial_seeds`."""
+    """Both systems' full factorials (`mjcsd.studies.paper.factorial`) at `factorial_seeds`: the
+    cart-pole combinations' runs are those Table I and the variants make under the same choices
+    (`CartPoleCombinationStudy`), so the one sweep runs each once."""
     from mjcsd.studies.cartpole.config import DEFAULT_DURATION_S as CARTPOLE_DURATION_S
     from mjcsd.studies.paper.factorial import CartPoleFactorial, QuadrotorFactorial
     from mjcsd.studies.quadrotor.config import DEFAULT_DURATION_S as FLIGHT_DURATION_S
 
-    cartpole_duration = options.cartpole_duration_s or CARTPOLE_DURATION_S
     studies: dict[str, Any] = {}
-    for combination in CartPoleFactorial(options.factorial_seeds, cartpole_duration,
-                                         options.cartpole_levels).combinations():
-        studies[f"cartpole:{combination.label}"] = SharedCartPoleCombination(
-            combination, options.seed_list(options.factorial_seeds), cartpole_duration)
+    for study in CartPoleFactorial(options.factorial_seeds, options.cartpole_duration_s or CARTPOLE_DURATION_S,
+                                   options.cartpole_levels).studies():
+        studies[f"cartpole:{study.combination.label}"] = study
     for study in QuadrotorFactorial(options.factorial_seeds, options.flight_duration_s or FLIGHT_DURATION_S,
                                    options.quadrotor_levels).studies():
         studies[f"quadrotor:{study.combination.label}"] = study
