@@ -409,3 +409,16 @@ def test_the_matrix_refuses_bad_input_in_one_line():
     _one_line_value_error(claims.Verdict, "maybe", "")
     matrix = claims.claims_matrix(results)
     _one_line_value_error(claims.combinations_where_all_hold, matrix.replace({r".*": "perhaps"}, regex=True))
+
+
+@pytest.mark.parametrize("change", [None, lambda runs: runs.assign(outcome="tracked")])
+def test_the_loe_comparison_and_the_claims_give_the_same_verdicts(change):
+    """The LOE section prints `paper_comparison`'s "agrees" above the claims on the same runs:
+    both are `quadrotor.analysis.paper_findings`, so they cannot disagree."""
+    result = _paper_flights(change=change)
+    claimed = _statuses(result)
+    found = {f["id"]: f["verdict"].status for f in quadrotor_analysis.paper_findings(result.table, result.runs)}
+    assert found == claimed
+    text = quadrotor_analysis.paper_comparison(result.table, result.runs)
+    agrees = [line.rsplit(" | ", 1)[1].strip(" |") for line in text.splitlines() if line.startswith("| ")][1:6]
+    assert agrees == [{"holds": "yes", "fails": "no"}[status] for status in claimed.values()]

@@ -288,3 +288,36 @@ def test_tiny_report_opens_in_a_browser_with_every_figure(tiny_run, tmp_path):
     assert all(width > 0 for width, _ in result["images"]), result["images"]
     assert result["errors"] == []
     assert tables > 3
+
+
+def test_the_summary_reads_the_studies_findings_not_their_markdown():
+    """The rotor-limit and vibration sentences of the summary come from the findings the studies'
+    analysis returns; a reworded (here: empty) report changes nothing."""
+    import pandas as pd
+
+    from mjcsd.studies.paper import analysis
+    from mjcsd.studies.quadrotor.analysis import omega_max_findings
+    from mjcsd.studies.vibration.analysis import vibration_findings
+
+    rows = []
+    for omega_max, lemniscate_loc in ((1850.0, 100.0), (2600.0, 0.0)):
+        for trajectory, lam, loc in (("hover", 0.1, 0.0), ("lemniscate", 0.2, lemniscate_loc),
+                                     ("lemniscate", 0.1, lemniscate_loc), ("spiral", 0.1, lemniscate_loc)):
+            rows.append({"trajectory": trajectory, "lambda": lam, "loe_pct": 100 * (1 - lam), "omega_max": omega_max,
+                         "loc_pct": loc, "n_runs": 4, "n_diverged": 0, "n_loc": int(loc / 25)})
+    omega = pd.DataFrame(rows)
+    vibration = pd.DataFrame([{"trajectory": "hover", "gyro_filter": False, "loe_pct": 50.0, "imbalance_scale": scale,
+                               "median_ac1_damaged": ac1, "min_ac1_damaged": ac1 - 0.01,
+                               "max_ac1_damaged": ac1 + 0.01, "loc_pct": 0.0}
+                              for scale, ac1 in ((0.0, 0.6), (1.0, 0.5), (2.0, 0.4))])
+    results = {
+        "omega_max": analysis.PartResult("omega_max", "", {}, {}, {"paper": ""}, {"findings": omega_max_findings(omega)}),
+        "vibration": analysis.PartResult("vibration", "", {}, {}, {"paper": ""},
+                                         {"findings": vibration_findings(vibration)}),
+    }
+    text = analysis._other_parts(results)
+    assert text[0].startswith("Rotor limit: the four loss-of-control statements of Section III-B-4 all hold at "
+                              "1850 rad/s;")
+    assert text[1] == ("Vibration: hover, filter off: vibration lowers the damaged rotor's median AC1 (2 of 2 "
+                       "conditions lower; change -0.2 .. -0.1 over the LOE x imbalance grid).")
+    assert text[2] == "Vibration: Loss of control at the same LOE: unchanged by vibration in every condition flown."
