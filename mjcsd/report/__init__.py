@@ -2,7 +2,9 @@
 
 MuJoCo-free and free of pandas and matplotlib (a sweep worker may import it): `finite_median`
 is the median every study table takes over its runs, `format_number` the way every report
-prints a number, `markdown_table` a table of selected columns.
+prints a number, `markdown_table` a table of selected columns.  `mjcsd.report.stats` holds the
+statistics (Wilson, Fisher, Spearman, Mann-Whitney, Poisson) and `mjcsd.report.verdicts` the one
+set of rules that turn them into "holds" / "fails" / "n/a" for every study and the paper report.
 """
 
 from __future__ import annotations

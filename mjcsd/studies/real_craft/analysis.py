@@ -16,8 +16,7 @@ LOC % over those that did not diverge.
 3. whether the paper's hover finding holds (no difference between 0 % and 14.6 %, higher AC1 at
    21.5 %).
 "Raises"/"differs" are judged per run, by a Mann-Whitney U test of the per-run median AC1s
-(`mjcsd.report.verdicts.groups_differ`; two-sided for a difference, one-sided for "higher"), at
-the 5 % level: with five
+(scipy.stats; two-sided for a difference, one-sided for "higher"), at the 5 % level: with five
 flights a side the smallest one-sided p-value such a test can give is 1/252, so it can call a
 clear separation significant and says "not detectable" otherwise.
 """
@@ -31,9 +30,8 @@ import numpy as np
 import pandas as pd
 
 from mjcsd.report import finite_median, format_number, markdown_table
-from mjcsd.report import verdicts
 from mjcsd.report.stats import wilson_interval  # re-exported: it lived here before
-from mjcsd.report.verdicts import groups_differ
+from mjcsd.report.verdicts import SIGNIFICANCE, groups_differ  # the one rule: mjcsd.report.verdicts
 from mjcsd.studies.quadrotor.analysis import flight_outcomes
 from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL, TRACKED
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
@@ -41,7 +39,6 @@ from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, I
 from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ
 
 CONDITION_KEYS = ("task", "chain", "loe_pct", "damage")
-SIGNIFICANCE = verdicts.SIGNIFICANCE
 RATES = (INDICATOR_250HZ[0], INDICATOR_500HZ[0])
 
 
