@@ -19,6 +19,7 @@ from mjcsd.report import stats
 from mjcsd.studies.cartpole.analysis import summarize
 from mjcsd.studies.cartpole.config import PAPER_TABLE_I, table_i_conditions
 from mjcsd.studies.paper import claims, factorial
+from mjcsd.studies.quadrotor import analysis as quadrotor_analysis
 from mjcsd.studies.quadrotor.analysis import loe_table
 
 Z = stats.Z_95
@@ -279,7 +280,7 @@ def _paper_flights(combination=factorial.QuadrotorCombination(), change=None, ac
     runs = pd.DataFrame(rows)
     if change is not None:
         runs = change(runs)
-    return study._result_from_own(study.runs_of(runs))
+    return study.result(runs)
 
 
 @pytest.mark.parametrize("signal", factorial.AC1_SIGNALS)
@@ -341,9 +342,9 @@ def test_the_hover_ac1_verdict_names_a_pinned_damaged_rotor():
 def test_hover_signals_are_the_damaged_the_largest_and_the_median_rotor():
     runs = pd.DataFrame({"rotor": [3, 1], "median_ac1_rotor1": [0.1, 0.9], "median_ac1_rotor2": [0.4, 0.2],
                          "median_ac1_rotor3": [0.3, math.nan], "median_ac1_rotor4": [0.2, 0.5]})
-    np.testing.assert_allclose(claims._hover_signal(runs, "damaged"), [0.3, 0.9])
-    np.testing.assert_allclose(claims._hover_signal(runs, "max"), [0.4, 0.9])
-    np.testing.assert_allclose(claims._hover_signal(runs, "pooled"), [0.25, 0.5])
+    np.testing.assert_allclose(quadrotor_analysis.hover_signal(runs, "damaged"), [0.3, 0.9])
+    np.testing.assert_allclose(quadrotor_analysis.hover_signal(runs, "max"), [0.4, 0.9])
+    np.testing.assert_allclose(quadrotor_analysis.hover_signal(runs, "pooled"), [0.25, 0.5])
 
 
 # --- the matrix --------------------------------------------------------------------------------------
@@ -408,3 +409,16 @@ def test_the_matrix_refuses_bad_input_in_one_line():
     _one_line_value_error(claims.Verdict, "maybe", "")
     matrix = claims.claims_matrix(results)
     _one_line_value_error(claims.combinations_where_all_hold, matrix.replace({r".*": "perhaps"}, regex=True))
+
+
+@pytest.mark.parametrize("change", [None, lambda runs: runs.assign(outcome="tracked")])
+def test_the_loe_comparison_and_the_claims_give_the_same_verdicts(change):
+    """The LOE section prints `paper_comparison`'s "agrees" above the claims on the same runs:
+    both are `quadrotor.analysis.paper_findings`, so they cannot disagree."""
+    result = _paper_flights(change=change)
+    claimed = _statuses(result)
+    found = {f["id"]: f["verdict"].status for f in quadrotor_analysis.paper_findings(result.table, result.runs)}
+    assert found == claimed
+    text = quadrotor_analysis.paper_comparison(result.table, result.runs)
+    agrees = [line.rsplit(" | ", 1)[1].strip(" |") for line in text.splitlines() if line.startswith("| ")][1:6]
+    assert agrees == [{"holds": "yes", "fails": "no"}[status] for status in claimed.values()]
