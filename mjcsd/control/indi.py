@@ -498,5 +498,5 @@ class CascadedINDI:
         """The controller's settings (for run metadata)."""
         return {"controller": "cascaded-indi", "control_dt": self.control_dt,
                 "rotor_limits": dataclasses.asdict(self.rotor_limits),
-                "nominal_parameters": dataclasses.asdict(self.parameters),
+                "nominal_parameters": self.parameters.describe(),
                 **dataclasses.asdict(self.config)}

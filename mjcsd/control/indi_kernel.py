@@ -871,5 +871,5 @@ class CompiledINDI:
         return {"controller": "cascaded-indi", "implementation": "compiled",
                 "control_dt": self.control_dt,
                 "rotor_limits": dataclasses.asdict(self.rotor_limits),
-                "nominal_parameters": dataclasses.asdict(self.parameters),
+                "nominal_parameters": self.parameters.describe(),
                 **dataclasses.asdict(self.config), **self._filter_overrides}

@@ -388,7 +388,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
                          f"got {type(chain).__name__}")
     gyro_filter = chain
     coefficients = _damage_coefficients(damage, parameters)
-    limits = config.rotor_limits()
+    limits = config.rotor_limits(parameters)
     indi_config = config.indi_config()
     if trajectory is None:
         trajectory = _configured_trajectory(config.trajectory, config.speed_reading, config.climb_rate_m_s)
@@ -439,7 +439,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     code, rows = kernel.run_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
         model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients,
-        _spin_sign(), substep_times, settings, flags, references, noise, indi_params, indi_state,
+        _spin_sign(parameters), substep_times, settings, flags, references, noise, indi_params, indi_state,
         log, monitored, info, alarm_settings, alarm_flags, monitor_log, alarm_info)
 
     # ---- the record, as `run_episode` and `fly_built` make it

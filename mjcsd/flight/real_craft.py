@@ -223,7 +223,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     from mjcsd.systems.quadrotor import _spin_sign
 
     coefficients = loop._damage_coefficients(damage, parameters)
-    limits = config.rotor_limits()
+    limits = config.rotor_limits(parameters)
     limits = dataclasses.replace(limits, omega_max=limits.omega_max * math.sqrt(profile.indi_output_limit))
     indi_config = config.indi_config()
     if trajectory is None:
@@ -269,7 +269,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     info = np.zeros(2)
     code, rows = run_real_craft_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
-        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients, _spin_sign(),
+        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients, _spin_sign(parameters),
         substep_times, settings, flags, references, noise, gyro_noise, uniforms, indi_params, indi_state,
         gyro_params, sensing.new_gyro_chain_state(gyro_params), telemetry_params,
         sensing.new_telemetry_state(telemetry_params), log, info)

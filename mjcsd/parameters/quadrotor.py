@@ -8,6 +8,12 @@ Frames: body x forward, y right, z down (the paper's convention); inertial north
 Rotor order follows the signs of the paper's M_c (the Betaflight order):
 1 rear-right, 2 front-right, 3 rear-left, 4 front-left, at (+-b, +-b) in the body frame;
 yaw-torque signs +, -, -, +.  The paper's flights damage the aft-left rotor, rotor 3.
+
+`QuadrotorParameters` describes any quad-X airframe in that rotor order: its defaults are the
+paper's craft, and the optional fields (rotor positions, yaw moment per thrust, per-rotor yaw
+signs, idle and top rotor speeds, the ESC's input nonlinearity) let another craft be written
+down without touching the paper's numbers (`mjcsd.parameters.airframes` holds TU Delft's 3-inch
+craft).  Left at their defaults, every derived quantity is computed exactly as before, to the bit.
 """
 
 from __future__ import annotations
@@ -25,45 +31,160 @@ ROTOR_YAW_SIGN = (+1.0, -1.0, -1.0, +1.0)
 
 @dataclasses.dataclass(frozen=True)
 class QuadrotorParameters:
-    """Quadrotor parameters; defaults are the paper's values (Section III-B-2)."""
+    """Quadrotor parameters; defaults are the paper's values (Section III-B-2).
+
+    The airframe fields after `gravity` are not in the paper and default to its craft:
+    `rotor_positions` ((x, y) per rotor in body FRD [m], rotor order 1..4; None: (+-arm, +-arm)
+    as `ROTOR_LAYOUT`), `yaw_moment_per_thrust` (CM [m]: yaw reaction torque = CM x thrust, the
+    model of Indiflight's tools, in place of the paper's nu; give exactly one of it and
+    `yaw_coefficient`), `rotor_yaw_signs` (sign of each rotor's yaw reaction about body z-down,
+    which fixes its spin: a rotor turns against its reaction), `idle_rotor_speed` and
+    `max_rotor_speed` [rad/s] (the craft's own limits; None: `RotorLimits`' chosen ones) and
+    `esc_nonlinearity` (k of T / T_max = k u^2 + (1 - k) u, u the normalised motor command in
+    [0, 1]; None: not modelled).  `name` labels the airframe in records and tables.
+    """
 
     mass: float = 0.433  # m [kg]
     inertia: tuple[float, float, float] = (8.65e-4, 1.07e-3, 1.71e-3)  # I_v diagonal [kg m^2]
     arm: float = 0.077  # b [m], roll/pitch lever of each rotor
     thrust_coefficient: float = 8.72e-7  # kappa [N s^2]
-    yaw_coefficient: float = 4.29e-9  # nu [N m s^2]
+    yaw_coefficient: float | None = 4.29e-9  # nu [N m s^2]
     motor_tau: float = 0.017  # tau_i [s], first-order rotor-speed lag
     gravity: float = 9.81  # g [m / s^2]
+    # --- not in the paper (see the class docstring); the defaults are its craft
+    rotor_positions: tuple[tuple[float, float], ...] | None = None  # (x, y) FRD [m] per rotor
+    yaw_moment_per_thrust: float | None = None  # CM [m]
+    rotor_yaw_signs: tuple[float, float, float, float] = ROTOR_YAW_SIGN
+    idle_rotor_speed: float | None = None  # [rad/s]
+    max_rotor_speed: float | None = None  # [rad/s]
+    esc_nonlinearity: float | None = None  # k_ESC [-]
+    name: str = "paper"
 
     def __post_init__(self) -> None:
-        scalars = ("mass", "arm", "thrust_coefficient", "yaw_coefficient", "motor_tau", "gravity")
+        scalars = ("mass", "arm", "thrust_coefficient", "motor_tau", "gravity")
         for name in scalars:
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if len(self.inertia) != 3 or not all(math.isfinite(v) and v > 0 for v in self.inertia):
             raise ValueError(f"inertia must be three positive numbers, got {self.inertia!r}")
+        if (self.yaw_coefficient is None) == (self.yaw_moment_per_thrust is None):
+            raise ValueError("give exactly one of yaw_coefficient (nu) and yaw_moment_per_thrust (CM), got "
+                             f"{self.yaw_coefficient!r} and {self.yaw_moment_per_thrust!r}")
+        for name in ("yaw_coefficient", "yaw_moment_per_thrust", "idle_rotor_speed", "max_rotor_speed"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number or None, got {value!r}")
+        if self.idle_rotor_speed is not None and self.max_rotor_speed is not None \
+                and not self.idle_rotor_speed < self.max_rotor_speed:
+            raise ValueError(f"idle_rotor_speed {self.idle_rotor_speed!r} must be below max_rotor_speed "
+                             f"{self.max_rotor_speed!r}")
+        if self.esc_nonlinearity is not None and not (
+                isinstance(self.esc_nonlinearity, (int, float)) and 0.0 <= self.esc_nonlinearity <= 1.0):
+            raise ValueError(f"esc_nonlinearity must be in [0, 1] or None, got {self.esc_nonlinearity!r}")
+        signs = tuple(self.rotor_yaw_signs)
+        if len(signs) != 4 or sorted(signs) != [-1.0, -1.0, 1.0, 1.0]:
+            raise ValueError(f"rotor_yaw_signs must be two +1 and two -1 in rotor order, got {self.rotor_yaw_signs!r}")
+        object.__setattr__(self, "rotor_yaw_signs", tuple(float(v) for v in signs))
+        if self.rotor_positions is not None:
+            positions = tuple(tuple(float(v) for v in p) for p in self.rotor_positions)
+            if len(positions) != 4 or any(len(p) != 2 or not all(math.isfinite(v) for v in p) for p in positions):
+                raise ValueError(f"rotor_positions must be four (x, y) pairs in metres, got {self.rotor_positions!r}")
+            # Rotor order is the Betaflight order: each rotor in its quadrant of the layout.
+            for (x, y), (sx, sy) in zip(positions, ROTOR_LAYOUT):
+                if not (x * sx > 0 and y * sy > 0):
+                    raise ValueError(f"rotor_positions must follow the rotor order 1 rear-right, 2 front-right, "
+                                     f"3 rear-left, 4 front-left (FRD), got {self.rotor_positions!r}")
+            object.__setattr__(self, "rotor_positions", positions)
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
 
     def replace(self, **changes) -> "QuadrotorParameters":
         return dataclasses.replace(self, **changes)
+
+    def describe(self) -> dict:
+        """The fields as a JSON-ready dict, leaving out the airframe fields not in the paper while
+        they hold their defaults (so the paper's craft is described as it always was)."""
+        described = dataclasses.asdict(self)
+        for name in _AIRFRAME_FIELDS:
+            if getattr(self, name) == _AIRFRAME_DEFAULTS[name]:
+                del described[name]
+        return described
+
+    def rotor_positions_frd(self) -> np.ndarray:
+        """(4, 2) rotor positions (x forward, y right) [m] in rotor order."""
+        if self.rotor_positions is None:
+            return np.asarray(ROTOR_LAYOUT) * self.arm
+        return np.asarray(self.rotor_positions, dtype=float)
+
+    def yaw_torque_coefficient(self) -> float:
+        """nu [N m s^2]: the yaw reaction torque per squared rotor speed of a healthy rotor
+        (the paper's nu, or CM kappa for an airframe given by its yaw moment per thrust)."""
+        if self.yaw_coefficient is not None:
+            return self.yaw_coefficient
+        return self.yaw_moment_per_thrust * self.thrust_coefficient
 
     def torque_effectiveness(self, loss_of_effectiveness: np.ndarray | None = None) -> np.ndarray:
         """The paper's M_c (3 x 4): body torques [N m] per squared rotor speed [rad^2/s^2].
 
         `loss_of_effectiveness` holds lambda_i in (0, 1] per rotor (eq. loe); it scales
-        kappa_i only, never nu_i.
+        kappa_i only, never nu_i (for a CM airframe too: the same fault model on every craft).
+        Row 1 is -y_i kappa_i, row 2 x_i kappa_i (FRD positions), row 3 s_i nu.
         """
         lam = np.ones(4) if loss_of_effectiveness is None else np.asarray(loss_of_effectiveness, float)
         kappa = self.thrust_coefficient * lam
-        layout = np.asarray(ROTOR_LAYOUT)
-        roll = -layout[:, 1] * self.arm * kappa  # row 1: -b k1, -b k2, +b k3, +b k4
-        pitch = layout[:, 0] * self.arm * kappa  # row 2: -b k1, +b k2, -b k3, +b k4
-        yaw = np.asarray(ROTOR_YAW_SIGN) * self.yaw_coefficient
+        if self.rotor_positions is None:  # the paper's square layout, computed as it always was
+            layout = np.asarray(ROTOR_LAYOUT)
+            roll = -layout[:, 1] * self.arm * kappa  # row 1: -b k1, -b k2, +b k3, +b k4
+            pitch = layout[:, 0] * self.arm * kappa  # row 2: -b k1, +b k2, -b k3, +b k4
+        else:
+            positions = self.rotor_positions_frd()
+            roll = -positions[:, 1] * kappa
+            pitch = positions[:, 0] * kappa
+        yaw = np.asarray(self.rotor_yaw_signs) * self.yaw_torque_coefficient()
         return np.vstack([roll, pitch, yaw])
 
     def hover_rotor_speed(self) -> float:
         """Rotor speed [rad/s] at which four healthy rotors carry the weight."""
         return math.sqrt(self.mass * self.gravity / (4.0 * self.thrust_coefficient))
+
+    def spin_signs(self) -> np.ndarray:
+        """Spin direction of each rotor about body z-up (+1 counter-clockwise seen from above).
+
+        The air's drag torque opposes a rotor's spin, so the reaction on the body (sign s_i
+        about z-down) points against it: the rotor turns at -s_i about z-down, +s_i about z-up.
+        """
+        return np.asarray(self.rotor_yaw_signs, dtype=float)
+
+    def motor_command(self, rotor_speed) -> np.ndarray:
+        """The normalised motor command u in [0, 1] that holds `rotor_speed` [rad/s] in steady state.
+
+        Steady thrust fraction T / T_max = (omega / omega_max)^2 = k u^2 + (1 - k) u (the ESC's
+        input nonlinearity, `esc_nonlinearity`), solved for u >= 0; speeds are clipped to
+        [0, max_rotor_speed].  Needs `max_rotor_speed` and `esc_nonlinearity`.
+        """
+        if self.max_rotor_speed is None or self.esc_nonlinearity is None:
+            raise ValueError(f"airframe {self.name!r} has no max_rotor_speed and esc_nonlinearity: "
+                             "no motor-command model")
+        k = self.esc_nonlinearity
+        fraction = np.clip(np.asarray(rotor_speed, dtype=float) / self.max_rotor_speed, 0.0, 1.0) ** 2
+        if k == 0.0:
+            return fraction
+        return (-(1.0 - k) + np.sqrt((1.0 - k) ** 2 + 4.0 * k * fraction)) / (2.0 * k)
+
+    def thrust_fraction(self, motor_command) -> np.ndarray:
+        """T / T_max = k u^2 + (1 - k) u of a normalised motor command u (the inverse of `motor_command`)."""
+        if self.esc_nonlinearity is None:
+            raise ValueError(f"airframe {self.name!r} has no esc_nonlinearity")
+        u = np.asarray(motor_command, dtype=float)
+        return self.esc_nonlinearity * u * u + (1.0 - self.esc_nonlinearity) * u
+
+
+# The fields added for airframes other than the paper's (`QuadrotorParameters.describe`).
+_AIRFRAME_FIELDS = ("rotor_positions", "yaw_moment_per_thrust", "rotor_yaw_signs", "idle_rotor_speed",
+                    "max_rotor_speed", "esc_nonlinearity", "name")
+_AIRFRAME_DEFAULTS = {field.name: field.default for field in dataclasses.fields(QuadrotorParameters)
+                      if field.name in _AIRFRAME_FIELDS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,6 +301,14 @@ class RotorLimits:
             raise ValueError(f"effectiveness must be in (0, 1], got {effectiveness!r}")
         share = (1.0 + 3.0 * effectiveness) / 4.0 if yaw_balanced else (1.0 + effectiveness) / 2.0
         return self.thrust_to_weight(parameters) * share
+
+    @classmethod
+    def of_airframe(cls, parameters: QuadrotorParameters = QuadrotorParameters()) -> "RotorLimits":
+        """The airframe's own idle and top speeds where it has them, else the chosen defaults above
+        (the paper's craft has none: `RotorLimits()`)."""
+        default = cls()
+        return cls(omega_min=default.omega_min if parameters.idle_rotor_speed is None else parameters.idle_rotor_speed,
+                   omega_max=default.omega_max if parameters.max_rotor_speed is None else parameters.max_rotor_speed)
 
     @classmethod
     def from_thrust_to_weight(cls, thrust_to_weight: float, omega_min: float = 300.0,

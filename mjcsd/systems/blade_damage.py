@@ -424,8 +424,13 @@ class BladeDamage:
 
     @property
     def spin(self) -> float:
-        """Spin of the damaged rotor about body z-up: +1 counter-clockwise seen from above."""
+        """Spin of the damaged rotor about body z-up on the paper's airframe: +1 counter-clockwise
+        seen from above (`spin_on` for another airframe)."""
         return float(ROTOR_YAW_SIGN[self.rotor - 1])
+
+    def spin_on(self, parameters: QuadrotorParameters) -> float:
+        """Spin of the damaged rotor about body z-up on the airframe `parameters`."""
+        return float(parameters.spin_signs()[self.rotor - 1])
 
     def _rotor_loads(self) -> _RotorLoads:
         return _damaged_rotor(self.propeller, self.cut_fraction, self.blades_cut)
@@ -522,12 +527,13 @@ class BladeDamage:
             return coefficients
         loads = self._rotor_loads()
         per_thrust = parameters.thrust_coefficient / loads.healthy_thrust  # N s^2 per unit C_T
+        spin = self.spin_on(parameters)
         force = complex(0.0, 0.0)
         if self.mass:
             force += self.imbalance_kg_m()  # phase 0: away from the removed tip
         if self.aerodynamic:
             # Missing drag: net force along the cut blade's motion, psi_c + spin pi/2 = phi + pi + spin pi/2.
-            force += loads.lost_drag * per_thrust * np.exp(1j * (math.pi + self.spin * math.pi / 2.0))
+            force += loads.lost_drag * per_thrust * np.exp(1j * (math.pi + spin * math.pi / 2.0))
             moment = loads.lost_lift_moment * per_thrust * self.propeller.radius_m
             coefficients[0, MOMENT] = moment
             coefficients[0, MOMENT_PHASE] = -math.pi / 2.0  # psi_c + pi/2 = phi + 3 pi / 2
@@ -536,7 +542,7 @@ class BladeDamage:
             coefficients[0, FORCE_PHASE] = math.atan2(force.imag, force.real)
         if self.ripple:
             coefficients[0, RIPPLE] = self.ripple_per_advance_ratio()
-            coefficients[0, RIPPLE_PHASE] = self.spin * math.pi / 2.0  # thrust dips as the cut blade advances
+            coefficients[0, RIPPLE_PHASE] = spin * math.pi / 2.0  # thrust dips as the cut blade advances
         for row, fraction in ((1, self.harmonics[0]), (2, self.harmonics[1])):
             harmonic = row + 1
             for amplitude, phase in ((FORCE, FORCE_PHASE), (MOMENT, MOMENT_PHASE), (RIPPLE, RIPPLE_PHASE)):

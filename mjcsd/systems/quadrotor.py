@@ -64,7 +64,6 @@ from mjcsd.maths.rotations import (euler_from_quaternion, euler_from_rotation, f
                                    rotation_from_quaternion)
 from mjcsd.parameters.quadrotor import (
     CONTROL_RATE_HZ,
-    ROTOR_YAW_SIGN,
     EscTelemetry,
     QuadrotorMeasurement,
     QuadrotorParameters,
@@ -84,6 +83,7 @@ IMU_SITE = "imu"
 ROTOR_SITES = ("rotor1", "rotor2", "rotor3", "rotor4")
 ROTOR_PROPS = tuple(f"{site}_prop" for site in ROTOR_SITES)
 ROTOR_HUBS = tuple(f"{site}_hub" for site in ROTOR_SITES)  # propeller plane, where the imbalance acts
+ROTOR_ARMS = ("arm_rear_right", "arm_front_right", "arm_rear_left", "arm_front_left")  # drawing only
 THRUST_ACTUATORS = tuple(f"{site}_thrust" for site in ROTOR_SITES)
 THRUST_CROSS_ACTUATORS = tuple(f"{site}_thrust_cross" for site in ROTOR_SITES)
 THRUST_SQUARE_ACTUATORS = tuple(f"{site}_thrust_square" for site in ROTOR_SITES)
@@ -231,9 +231,7 @@ def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
                 spec.actuator(names[i]).gear = gear
             spec.actuator(THRUST_CROSS_ACTUATORS[i]).dynprm[0] = parameters.motor_tau
             spec.actuator(THRUST_SQUARE_ACTUATORS[i]).dynprm[0] = parameters.motor_tau / 2.0
-        site = spec.site(ROTOR_SITES[i])
-        site.pos = [site.pos[0] / abs(site.pos[0]) * parameters.arm,
-                    site.pos[1] / abs(site.pos[1]) * parameters.arm, site.pos[2]]
+    _place_rotors(spec, parameters)
     key = spec.key(HOVER_KEY)
     ctrl = np.zeros(len(spec.actuators))
     ctrl[:4] = parameters.hover_rotor_speed() ** 2
@@ -241,10 +239,30 @@ def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
     return spec.compile()
 
 
+def _place_rotors(spec, parameters: QuadrotorParameters) -> None:
+    """Move each rotor's sites and drawn parts to the airframe's rotor positions.
+
+    The MJCF body frame is forward-left-up, so an FRD position (x, y) sits at (x, -y).  The
+    thrust site `rotorN` and the hub `rotorN_hub` (where a damaged blade's loads act) are
+    physics; the arm, motor and propeller geoms are drawing only (massless).  For the paper's
+    square layout this writes the positions the file already holds.
+    """
+    positions = parameters.rotor_positions_frd()
+    for i, site_name in enumerate(ROTOR_SITES):
+        x, y_left = float(positions[i, 0]), -float(positions[i, 1])
+        for site in (spec.site(site_name), spec.site(ROTOR_HUBS[i])):
+            site.pos = [x, y_left, site.pos[2]]
+        for geom_name in (f"{site_name}_motor", ROTOR_PROPS[i]):
+            geom = spec.geom(geom_name)
+            geom.pos = [x, y_left, geom.pos[2]]
+        arm = spec.geom(ROTOR_ARMS[i])
+        arm.fromto = [0.0, 0.0, 0.0, x, y_left, 0.0]
+
+
 def _rotor_gear(parameters: QuadrotorParameters, rotor_index: int, loss_of_effectiveness: float) -> list[float]:
     # Thrust lambda kappa along site z-up; yaw reaction s_i nu about z-down is -s_i nu about z-up.
     return [0.0, 0.0, loss_of_effectiveness * parameters.thrust_coefficient,
-            0.0, 0.0, -ROTOR_YAW_SIGN[rotor_index] * parameters.yaw_coefficient]
+            0.0, 0.0, -parameters.rotor_yaw_signs[rotor_index] * parameters.yaw_torque_coefficient()]
 
 
 class QuadrotorPlant:
@@ -366,7 +384,7 @@ class QuadrotorPlant:
         self._qpos, self._qvel, self._act = data.qpos, data.qvel, data.act
         self._qpos_position, self._qvel_linear, self._qvel_angular = data.qpos[0:3], data.qvel[0:3], data.qvel[3:6]
         self._warnings = data.warning.number
-        self._spin = _spin_sign()
+        self._spin = _spin_sign(parameters)
         if vibration is not None:
             self._imbalance_ids = np.array([actuator(n) for n in IMBALANCE_ACTUATORS[vibration.rotor - 1]])
             imbalance_ctrl = _as_slice(self._imbalance_ids)
@@ -669,11 +687,11 @@ def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
     return indices
 
 
-def _spin_sign() -> np.ndarray:
-    """Spin direction of each rotor about body z-up (FLU).
+def _spin_sign(parameters: QuadrotorParameters = QuadrotorParameters()) -> np.ndarray:
+    """Spin direction of each rotor about body z-up (FLU), `QuadrotorParameters.spin_signs`.
 
     The air's drag torque on a rotor opposes its spin, so the reaction on the body (row 3 of M_c,
     sign s_i about z-down) points against the spin: the rotor turns at -s_i about z-down, which is
     +s_i about z-up.
     """
-    return np.asarray(ROTOR_YAW_SIGN, dtype=float)
+    return parameters.spin_signs()

@@ -14,7 +14,7 @@ from mjcsd.control.indi import INDIConfig
 from mjcsd.episode import IndicatorSettings
 from mjcsd.sweep import RunSpec, from_spec_params, grid, spec_params
 from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter, loss_of_effectiveness_vector
-from mjcsd.parameters.quadrotor import RotorLimits
+from mjcsd.parameters.quadrotor import QuadrotorParameters, RotorLimits
 from mjcsd.trajectories import TRAJECTORY_NAMES, Trajectory, make_trajectory
 
 # Section III-B-4 ("Instabilities from system faults"): the loss-of-control criteria, the
@@ -118,8 +118,11 @@ class FlightConfig:
     def effectiveness_per_rotor(self) -> tuple[float, float, float, float]:
         return loss_of_effectiveness_vector(self.loss_of_effectiveness, self.damaged_rotor)
 
-    def rotor_limits(self) -> RotorLimits:
-        limits = RotorLimits()
+    def rotor_limits(self, parameters: QuadrotorParameters | None = None) -> RotorLimits:
+        """The limits the flight flies with: the airframe's own idle and top speeds where it has
+        them (`RotorLimits.of_airframe`; the paper's craft has none, so `RotorLimits()`), the top
+        one replaced by `omega_max` where set."""
+        limits = RotorLimits() if parameters is None else RotorLimits.of_airframe(parameters)
         return limits if self.omega_max is None else dataclasses.replace(limits, omega_max=self.omega_max)
 
     def make_trajectory(self) -> Trajectory:

@@ -104,7 +104,7 @@ def build_flight(config: FlightConfig, parameters: QuadrotorParameters | None = 
     fault, which it meets through its sensor-based increments (Section III-B-1).
     """
     parameters = parameters or QuadrotorParameters()
-    limits = config.rotor_limits()
+    limits = config.rotor_limits(parameters)
     telemetry = {} if config.esc_telemetry else {"rotor_speed_noise": None}
     plant = QuadrotorPlant(
         parameters,
