@@ -104,15 +104,19 @@ def test_the_papers_model_is_unchanged_by_the_airframe_fields():
 
 
 def test_the_motor_command_inverts_the_esc_nonlinearity():
-    omega = np.linspace(0.0, TUDELFT_3INCH.max_rotor_speed, 41)
-    u = TUDELFT_3INCH.motor_command(omega)
+    craft = TUDELFT_3INCH
+    omega = np.linspace(craft.idle_rotor_speed, craft.max_rotor_speed, 41)
+    u = craft.motor_command(omega)
     assert u[0] == 0.0 and u[-1] == pytest.approx(1.0, abs=1e-15)
     assert np.all(np.diff(u) > 0)
-    np.testing.assert_allclose(TUDELFT_3INCH.thrust_fraction(u), (omega / TUDELFT_3INCH.max_rotor_speed) ** 2,
+    np.testing.assert_allclose(craft.steady_rotor_speed(u), omega, rtol=1e-12)
+    # Thrust above idle: ((omega - omega_0) / (omega_max - omega_0))^2 = k u^2 + (1 - k) u.
+    k = craft.esc_nonlinearity
+    np.testing.assert_allclose(k * u * u + (1 - k) * u,
+                               ((omega - craft.idle_rotor_speed) / (craft.max_rotor_speed - craft.idle_rotor_speed)) ** 2,
                                rtol=1e-12, atol=1e-15)
-    # k = 0: thrust linear in u.
-    linear = TUDELFT_3INCH.replace(esc_nonlinearity=0.0)
-    np.testing.assert_allclose(linear.motor_command(omega), (omega / linear.max_rotor_speed) ** 2)
+    linear = craft.replace(esc_nonlinearity=0.0)
+    np.testing.assert_allclose(linear.steady_rotor_speed(linear.motor_command(omega)), omega, rtol=1e-12)
     with pytest.raises(ValueError, match="no motor-command model"):
         PAPER.motor_command(1000.0)
 

@@ -13,6 +13,7 @@ from scipy import stats
 from mjcsd.studies.real_craft import analysis
 from mjcsd.cli.real_craft import main
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, PAPER_CHAIN, REAL_CHAIN, RealCraftCondition,
+                                             condition_from_spec,
                                              study_conditions, study_specs)
 
 
@@ -169,6 +170,7 @@ def test_a_short_study_runs_end_to_end(tmp_path, capsys):
     """Two conditions on each chain, one short flight each: every output file, a report with the
     three answers, the rerun resumes (nothing flown twice)."""
     argv = ["--tasks", "hover", "--loe", "0,21.5", "--damage", "none,mass", "--seeds", "1", "--duration", "1",
+            "--airframes", "paper",
             "--jobs", "1", "--backend", "serial", "--worst-videos", "0", "--quiet", "--out", str(tmp_path / "study")]
     table = main(argv)
     assert len(table) == 2 * 3 and set(table["chain"]) == {PAPER_CHAIN, REAL_CHAIN}
@@ -183,3 +185,41 @@ def test_a_short_study_runs_end_to_end(tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / "study" / "runs").iterdir()) == runs_before
     pd.testing.assert_frame_equal(again.drop(columns=["median_real_time_factor"]),
                                   table.drop(columns=["median_real_time_factor"]))
+
+
+def test_the_paper_airframe_keeps_its_store_keys_and_the_other_gets_its_own():
+    """A paper-airframe condition's run parameters and key are those it had before the airframe
+    factor existed (the field is left out at its default), so old stores resume."""
+    import dataclasses as dc
+
+    from mjcsd.sweep import grid
+
+    condition = RealCraftCondition(task="lemniscate_flight", loss_of_effectiveness=0.146, chain=REAL_CHAIN,
+                                   damage="all")
+    before = {name: value for name, value in dc.asdict(condition).items() if name != "airframe"}
+    [old] = grid([(condition.name, {"real_craft_flight": before})], [3])
+    [spec] = study_specs([condition], [3])
+    assert spec.key == old.key and "airframe" not in spec.params["real_craft_flight"]
+    other = dc.replace(condition, airframe="tudelft-3inch")
+    [other_spec] = study_specs([other], [3])
+    assert other_spec.key != spec.key and other.name.endswith("_tudelft-3inch")
+    assert condition_from_spec(other_spec) == other and condition_from_spec(spec) == condition
+    with pytest.raises(ValueError, match="unknown airframe"):
+        RealCraftCondition(airframe="x")
+
+
+def test_the_study_flies_both_airframes_and_reports_what_changes(tmp_path):
+    argv = ["--tasks", "hover", "--loe", "0,21.5", "--damage", "none", "--chains", REAL_CHAIN, "--seeds", "1",
+            "--duration", "1", "--jobs", "1", "--backend", "serial", "--worst-videos", "0", "--quiet",
+            "--out", str(tmp_path / "study")]
+    table = main(argv)
+    assert set(table["airframe"]) == {"paper", "tudelft-3inch"} and len(table) == 4
+    speeds = table.set_index(["airframe", "loe_pct"])["median_rotor_speed_rad_s"]
+    assert 1940 < speeds[("tudelft-3inch", 0.0)] < 2009 and 1090 < speeds[("paper", 0.0)] < 1120
+    # The paper's reading of the LOE from the damaged rotor's hover speed: about 0 without a fault,
+    # and positive but below the true 21.5 % with it (yaw balance holds the damaged rotor back).
+    reading = table.set_index(["airframe", "loe_pct"])["loe_from_hover_speed_pct"]
+    for name in ("paper", "tudelft-3inch"):
+        assert abs(reading[(name, 0.0)]) < 1.0 and 0.0 < reading[(name, 21.5)] < 21.5
+    report = (tmp_path / "study" / "report.md").read_text()
+    assert "## What changes on the other airframe" in report and "# Airframe `tudelft-3inch`" in report

@@ -13,7 +13,7 @@ from mjcsd import cli, render
 from mjcsd.cli import render as video_flags
 from mjcsd.report import markdown_table
 from mjcsd.studies.quadrotor.outputs import VideoOptions
-from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, DEFAULT_DURATION_S,
+from mjcsd.studies.real_craft.config import (AIRFRAMES, CHAINS, DAMAGE_VARIANTS, DEFAULT_DURATION_S,
                                              FLIGHT_LOSS_OF_EFFECTIVENESS, FLIGHTS_PER_CONDITION,
                                              HARMONIC_FRACTIONS, RESAMPLINGS, TASKS, RealCraftCondition,
                                              study_conditions)
@@ -29,7 +29,8 @@ def parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         description="Real-craft study: the paper's Section IV flights (hover and the 2 m / 2.5 m/s lemniscate at "
                     "LOE 0 / 14.6 / 21.5 % on the aft-left rotor) on the paper's simulation chain and on the real "
-                    "flight controller's chain, with a cut blade's damage terms one at a time and together.  Writes "
+                    "flight controller's chain, on the paper's airframe and on TU Delft's 3-inch craft, with a cut "
+                    "blade's damage terms one at a time and together.  Writes "
                     "DIR/table.csv, DIR/runs.csv, DIR/report.md, DIR/ac1_vs_loe.png, DIR/spectra.png, videos of the "
                     "worst flights, and the resumable per-run store in DIR.")
     parser.add_argument("--tasks", type=cli.choice_list(TASKS), default=list(TASKS), metavar="NAMES",
@@ -39,6 +40,9 @@ def parser() -> argparse.ArgumentParser:
                         "real flights, " + ",".join(f"{100 * v:g}" for v in FLIGHT_LOSS_OF_EFFECTIVENESS) + ")")
     parser.add_argument("--chains", type=cli.choice_list(CHAINS), default=list(CHAINS), metavar="NAMES",
                         help=f"signal chains, comma-separated of {','.join(CHAINS)} (default: both)")
+    parser.add_argument("--airframes", type=cli.choice_list(AIRFRAMES), default=list(AIRFRAMES), metavar="NAMES",
+                        help=f"airframes, comma-separated of {','.join(AIRFRAMES)} (default: both; tudelft-3inch is "
+                             "TU Delft's 3-inch craft, mjcsd.parameters.airframes)")
     parser.add_argument("--damage", type=cli.choice_list(DAMAGE_VARIANTS), default=list(DAMAGE_VARIANTS),
                         metavar="NAMES", help=f"damage variants, comma-separated of {','.join(DAMAGE_VARIANTS)} "
                         "(default: all of them; at 0 %% LOE only 'none' is flown)")
@@ -91,7 +95,8 @@ def _conditions(args: argparse.Namespace) -> list[RealCraftCondition]:
         raise ValueError(f"--harmonics takes two fractions, H2,H3; got {len(args.harmonics)}")
     base = RealCraftCondition(damaged_rotor=args.rotor, duration_s=args.duration, resampling=args.resampling,
                               harmonic_fractions=tuple(args.harmonics), chain_options=_chain_options(args))
-    return study_conditions(args.tasks, [v / 100.0 for v in args.loe], args.chains, args.damage, base=base)
+    return study_conditions(args.tasks, [v / 100.0 for v in args.loe], args.chains, args.damage, base=base,
+                            airframes=args.airframes)
 
 
 def study_from_arguments(args: argparse.Namespace, conditions: Sequence[RealCraftCondition]) -> RealCraftStudy:
@@ -115,8 +120,8 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
     with cli.sweep_errors(arguments):
         paths, table = run_study(study_from_arguments(args, conditions), run_spec=run_spec,
                                  sweep_runner=run_sweep)
-    columns = ["task", "chain", "loe_pct", "damage", "n_runs", "n_loc", "n_flyaway", "ac1_250hz_damaged",
-               "ac1_500hz_damaged"]
+    columns = ["task", "airframe", "chain", "loe_pct", "damage", "n_runs", "n_loc", "n_flyaway",
+               "median_rotor_speed_rad_s", "ac1_250hz_damaged", "ac1_500hz_damaged"]
     print(markdown_table(table, columns))
     for name, path in paths.items():
         print(f"{name}: {path}")

@@ -59,7 +59,7 @@ import math
 import numpy as np
 
 from mjcsd.control import indi_kernel
-from mjcsd.control.indi_kernel import indi_step
+from mjcsd.control.indi_kernel import S_RATE_COMMAND, indi_step
 from mjcsd.flight import kernel, paper_sensing
 from mjcsd.flight._jit import njit
 from mjcsd.flight._mujoco import mj_step
@@ -80,7 +80,8 @@ NOISE_PER_STEP = 13
 R_GYRO = 39  # 9: gyro averaged (3), after the RPM notches (3), after the gyro low-pass (3) [rad/s]
 R_TELEMETRY = 48  # 8: decoded telemetry (4), INDI's synchronous low-pass of it (4) [rad/s]
 R_MOTOR_HZ = 56  # 4: the RPM filter's low-passed motor frequencies [Hz]
-REAL_LOG_WIDTH = 60
+R_RATE_COMMAND = 60  # 3: INDI's body-rate reference of the step that set the commands [rad/s] (FRD)
+REAL_LOG_WIDTH = 63
 
 
 @njit
@@ -195,6 +196,8 @@ def _build_real_craft_flight(callee_digest):
                 out[R_GYRO + i] = gyro_out[i]
             for i in range(8):
                 out[R_TELEMETRY + i] = telemetry_out[i]
+            for i in range(3):
+                out[R_RATE_COMMAND + i] = indi_state[S_RATE_COMMAND + i]
             code = log_tracking(out, true_state, references[k + 1], settings)
             row += 1
             if code != NOMINAL:
@@ -280,7 +283,8 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     fields = dict(loop.LOG_FIELDS)
     fields.update({"gyro_averaged": (R_GYRO, 3), "gyro_after_rpm": (R_GYRO + 3, 3),
                    "gyro_filtered": (R_GYRO + 6, 3), "rotor_speeds_telemetry": (R_TELEMETRY, 4),
-                   "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4)})
+                   "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4),
+                   "rate_command": (R_RATE_COMMAND, 3)})
     fields.update(loop.TASK_FIELDS)
     record_log = {}
     for name, (first, width) in fields.items():

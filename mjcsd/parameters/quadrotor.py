@@ -159,25 +159,30 @@ class QuadrotorParameters:
     def motor_command(self, rotor_speed) -> np.ndarray:
         """The normalised motor command u in [0, 1] that holds `rotor_speed` [rad/s] in steady state.
 
-        Steady thrust fraction T / T_max = (omega / omega_max)^2 = k u^2 + (1 - k) u (the ESC's
-        input nonlinearity, `esc_nonlinearity`), solved for u >= 0; speeds are clipped to
-        [0, max_rotor_speed].  Needs `max_rotor_speed` and `esc_nonlinearity`.
+        The ESC maps u to a steady speed omega_0 + (omega_max - omega_0) sqrt(k u^2 + (1 - k) u)
+        (omega_0 the idle speed at u = 0, k the input nonlinearity `esc_nonlinearity`: thrust
+        above idle, T / T_max = k u^2 + (1 - k) u, as TU Delft's genGMc.py and its motor RLS
+        write it); solved here for u >= 0, speeds clipped to [idle, max].  Needs the idle and
+        top speeds and the nonlinearity.
         """
-        if self.max_rotor_speed is None or self.esc_nonlinearity is None:
-            raise ValueError(f"airframe {self.name!r} has no max_rotor_speed and esc_nonlinearity: "
+        if self.max_rotor_speed is None or self.esc_nonlinearity is None or self.idle_rotor_speed is None:
+            raise ValueError(f"airframe {self.name!r} has no idle and top speed and esc_nonlinearity: "
                              "no motor-command model")
         k = self.esc_nonlinearity
-        fraction = np.clip(np.asarray(rotor_speed, dtype=float) / self.max_rotor_speed, 0.0, 1.0) ** 2
+        span = self.max_rotor_speed - self.idle_rotor_speed
+        fraction = np.clip((np.asarray(rotor_speed, dtype=float) - self.idle_rotor_speed) / span, 0.0, 1.0) ** 2
         if k == 0.0:
             return fraction
         return (-(1.0 - k) + np.sqrt((1.0 - k) ** 2 + 4.0 * k * fraction)) / (2.0 * k)
 
-    def thrust_fraction(self, motor_command) -> np.ndarray:
-        """T / T_max = k u^2 + (1 - k) u of a normalised motor command u (the inverse of `motor_command`)."""
-        if self.esc_nonlinearity is None:
-            raise ValueError(f"airframe {self.name!r} has no esc_nonlinearity")
+    def steady_rotor_speed(self, motor_command) -> np.ndarray:
+        """The steady rotor speed [rad/s] of a normalised motor command u (the inverse of `motor_command`)."""
+        if self.max_rotor_speed is None or self.esc_nonlinearity is None or self.idle_rotor_speed is None:
+            raise ValueError(f"airframe {self.name!r} has no motor-command model")
         u = np.asarray(motor_command, dtype=float)
-        return self.esc_nonlinearity * u * u + (1.0 - self.esc_nonlinearity) * u
+        k = self.esc_nonlinearity
+        return self.idle_rotor_speed + (self.max_rotor_speed - self.idle_rotor_speed) * np.sqrt(
+            k * u * u + (1.0 - k) * u)
 
 
 # The fields added for airframes other than the paper's (`QuadrotorParameters.describe`).

@@ -21,17 +21,21 @@ def ac1_against_loe_figure(table, *, damaged_rotor: int, title: str = "") -> Fig
     the paper's 250 Hz one for its chain, the real flights' 500 Hz one for the real chain) against
     LOE, one line per damage variant; the variants share the 0 % point (no cut, no damage)."""
     tasks = list(dict.fromkeys(table["task"]))
-    chains = [c for c in CHAIN_INDICATORS if c in set(table["chain"])]
-    if not tasks or not chains:
+    airframes = list(dict.fromkeys(table["airframe"].fillna("paper"))) if "airframe" in table else ["paper"]
+    if "airframe" not in table:
+        table = table.assign(airframe="paper")
+    panels = [(airframe, chain) for airframe in airframes for chain in CHAIN_INDICATORS
+              if not table[(table["airframe"] == airframe) & (table["chain"] == chain)].empty]
+    if not tasks or not panels:
         raise ValueError("the table has no conditions to plot")
-    figure = Figure(figsize=(5.0 * len(chains), 3.3 * len(tasks) + 0.6), layout="constrained")
-    axes = np.atleast_2d(figure.subplots(len(tasks), len(chains), sharey=True, squeeze=False))
+    figure = Figure(figsize=(5.0 * len(panels), 3.3 * len(tasks) + 0.6), layout="constrained")
+    axes = np.atleast_2d(figure.subplots(len(tasks), len(panels), sharey=True, squeeze=False))
     for i, task in enumerate(tasks):
-        for j, chain in enumerate(chains):
+        for j, (airframe, chain) in enumerate(panels):
             axis = axes[i, j]
             rate, label = CHAIN_INDICATORS[chain]
             column = f"ac1_{rate:g}hz_rotor{damaged_rotor}"
-            rows = table[(table["task"] == task) & (table["chain"] == chain)]
+            rows = table[(table["task"] == task) & (table["chain"] == chain) & (table["airframe"] == airframe)]
             baseline = rows[(rows["loe_pct"] == 0) & (rows["damage"] == "none")]
             for damage, (colour, marker) in DAMAGE_STYLES.items():
                 line = rows[rows["damage"] == damage].sort_values("loe_pct")
@@ -43,7 +47,8 @@ def ac1_against_loe_figure(table, *, damaged_rotor: int, title: str = "") -> Fig
                 if line.empty:
                     continue
                 axis.plot(line["loe_pct"], line[column], color=colour, marker=marker, label=damage)
-            axis.set_title(f"{task}, {chain} chain ({label})", fontsize=9)
+            axis.set_title(f"{task}, {chain} chain ({label})" + ("" if len(airframes) == 1 else f", {airframe} airframe"),
+                           fontsize=9)
             axis.set_xlabel("LOE of the damaged rotor [%]")
             axis.grid(alpha=0.3)
             if j == 0:

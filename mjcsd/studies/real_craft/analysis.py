@@ -34,10 +34,10 @@ from mjcsd.report.stats import wilson_interval  # re-exported: it lived here bef
 from mjcsd.studies.quadrotor.analysis import flight_outcomes
 from mjcsd.studies.quadrotor.config import LOSS_OF_CONTROL, TRACKED
 from mjcsd.studies.real_craft.config import (DAMAGE_VARIANTS, FLYAWAY_CLIMB_M, INDICATOR_250HZ, INDICATOR_500HZ,
-                                             PAPER_CHAIN, REAL_CHAIN)
+                                             PAPER_AIRFRAME, PAPER_CHAIN, REAL_CHAIN)
 from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ
 
-CONDITION_KEYS = ("task", "chain", "loe_pct", "damage")
+CONDITION_KEYS = ("task", "airframe", "chain", "loe_pct", "damage")
 SIGNIFICANCE = 0.05
 RATES = (INDICATOR_250HZ[0], INDICATOR_500HZ[0])
 
@@ -45,6 +45,7 @@ RATES = (INDICATOR_250HZ[0], INDICATOR_500HZ[0])
 def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per condition (module docstring); runs whose code raised are counted in ``n_errors``."""
     rows = []
+    runs = with_airframe(runs)
     errors = runs[runs["outcome"] == "error"]
     runs = runs[runs["outcome"] != "error"]
     for values, group in runs.groupby(list(CONDITION_KEYS), sort=False):
@@ -75,6 +76,8 @@ def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
         row["median_max_climb_m"] = finite_median(group.loc[~diverged, "max_climb_above_reference_m"])
         row["median_rms_position_error_m"] = finite_median(group.loc[tracked, "rms_position_error_m"])
         row["median_real_time_factor"] = finite_median(group["real_time_factor"])
+        for column in ("median_rotor_speed_rad_s", "damaged_rotor_median_speed_rad_s", "loe_from_hover_speed_pct"):
+            row[column] = finite_median(group.loc[tracked, column]) if column in group else math.nan
         matching = errors
         for key, value in zip(CONDITION_KEYS, values):
             if key in matching:
@@ -86,6 +89,13 @@ def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
             row[f"aliased_1p_at_{rate:g}hz"] = finite_median(group[f"aliased_1p_at_{rate:g}hz"])
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def with_airframe(frame: pd.DataFrame) -> pd.DataFrame:
+    """`frame` with an ``airframe`` column: runs stored before the airframe factor flew the paper's."""
+    if "airframe" in frame:
+        return frame.assign(airframe=frame["airframe"].fillna(PAPER_AIRFRAME))
+    return frame.assign(airframe=PAPER_AIRFRAME)
 
 
 def _runs_of(runs: pd.DataFrame, **where) -> pd.DataFrame:
@@ -270,21 +280,63 @@ def _next_candidates(table: pd.DataFrame, runs: pd.DataFrame, rotor: int) -> lis
              "measured speeds."), ""]
 
 
+def airframe_changes(table: pd.DataFrame) -> list[str]:
+    """What changes from the paper's airframe to the others, condition by condition (empty with one airframe)."""
+    table = with_airframe(table)
+    others = [a for a in dict.fromkeys(table["airframe"]) if a != PAPER_AIRFRAME]
+    if PAPER_AIRFRAME not in set(table["airframe"]) or not others:
+        return []
+    lines = ["## What changes on the other airframe", "",
+             ("Each condition on the paper's airframe beside the same condition on the other: the median rotor "
+              "speed, the damaged rotor's median AC1 at the chain's own indicator (paper chain 250 Hz, real chain "
+              "500 Hz), losses of control and flyaways, and the paper's reading of the LOE, from the change of the "
+              "damaged rotor's hover speed, 1 - (omega_healthy / omega_damaged)^2 (the true LOE is the row's)."), "",
+             "| airframe | task | chain | LOE % | damage | median omega [rad/s] | AC1 damaged rotor | LOC | flyaways "
+             "| LOE read from hover speed % |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for other in others:
+        for _, row in table[table["airframe"] == other].iterrows():
+            match = table[(table["airframe"] == PAPER_AIRFRAME) & (table["task"] == row["task"])
+                          & (table["chain"] == row["chain"]) & np.isclose(table["loe_pct"], row["loe_pct"])
+                          & (table["damage"] == row["damage"])]
+            rate = INDICATOR_250HZ[0] if row["chain"] == PAPER_CHAIN else INDICATOR_500HZ[0]
+            column = f"ac1_{rate:g}hz_damaged"
+            for label, entry in (("paper", match.iloc[0] if not match.empty else None), (other, row)):
+                if entry is None:
+                    continue
+                lines.append(
+                    f"| {label} | {row['task']} | {row['chain']} | {row['loe_pct']:g} | {row['damage']} | "
+                    f"{format_number(float(entry.get('median_rotor_speed_rad_s', math.nan)), 4)} | "
+                    f"{format_number(float(entry[column]))} | {int(entry['n_loc'])}/{int(entry['n_runs'])} | "
+                    f"{int(entry['n_flyaway'])} | {format_number(float(entry.get('loe_from_hover_speed_pct', math.nan)), 3)} |")
+    return lines + [""]
+
+
 def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: float) -> str:
-    """The study's Markdown report: the three answers, then every condition."""
+    """The study's Markdown report: the three answers (per airframe), what the airframe changes, then every
+    condition."""
     if table.empty:
         return "# Real-craft study\n\nNo runs.\n"
+    table, runs = with_airframe(table), with_airframe(runs)
     rotor = int(table["rotor"].iloc[0])
     lines = ["# Real-craft study: can a damaged blade's vibration explain the sim-to-real gap?", "",
              (f"{seeds} flight{'s' if seeds != 1 else ''} of {duration_s:g} s per condition, damaged rotor {rotor}; "
               f"median AC1 over the flights that kept control; flyaway: more than {FLYAWAY_CLIMB_M:g} m above the "
               "reference altitude.  Chains, damage terms and sources: `docs/real-craft-chain.md`, "
               "`docs/blade-damage.md`."), ""]
-    lines += _question_1(table, runs, rotor) + _question_2(table, runs, rotor) + _question_3(table, runs, rotor)
-    lines += _next_candidates(table, runs, rotor)
-    columns = ["task", "chain", "loe_pct", "damage", "n_runs", "n_diverged", "n_loc", "n_flyaway",
-               "ac1_250hz_damaged", "ac1_500hz_damaged", "ac1_500hz_max_rotor", "damaged_rotor_saturated_pct",
+    airframes = list(dict.fromkeys(table["airframe"]))
+    for airframe in airframes:
+        if len(airframes) > 1:
+            lines += [f"# Airframe `{airframe}`", ""]
+        part, part_runs = table[table["airframe"] == airframe], runs[runs["airframe"] == airframe]
+        lines += (_question_1(part, part_runs, rotor) + _question_2(part, part_runs, rotor)
+                  + _question_3(part, part_runs, rotor))
+        lines += _next_candidates(part, part_runs, rotor)
+    lines += airframe_changes(table)
+    columns = ["task", "airframe", "chain", "loe_pct", "damage", "n_runs", "n_diverged", "n_loc", "n_flyaway",
+               "median_rotor_speed_rad_s", "ac1_250hz_damaged", "ac1_500hz_damaged", "ac1_500hz_max_rotor",
+               "loe_from_hover_speed_pct", "damaged_rotor_saturated_pct",
                "median_max_climb_m", f"rms_above_band_500hz_damaged", "median_real_time_factor"]
+    columns = [c for c in columns if c in table]
     lines += ["## All conditions", "",
               (f"`rms_above_band_*`: the damaged rotor's measured speed RMS above {VIBRATION_BAND_HZ:g} Hz "
                "[rad/s]; `*_saturated_pct`: share of the flight a rotor command sat at a limit."), "",

@@ -45,6 +45,9 @@ PAPER_CHAIN = "paper"
 REAL_CHAIN = "indiflight-3inch"
 CHAINS = (PAPER_CHAIN, REAL_CHAIN)
 DAMAGE_VARIANTS = ("none", "mass", "aero", "harmonics", "ripple", "all")
+# The airframes (`mjcsd.parameters.airframes`): the paper's simulated craft and TU Delft's 3-inch craft.
+PAPER_AIRFRAME = "paper"
+AIRFRAMES = (PAPER_AIRFRAME, "tudelft-3inch")
 # How the real chain's 1 kHz log becomes its 500 Hz indicator signal (the paper: "recorded at
 # 1000 Hz and resampled to a constant 500 Hz", method not given).
 RESAMPLINGS = ("decimate", "average", "interpolate")
@@ -82,6 +85,9 @@ class RealCraftCondition:
     chain_options: overrides of the real chain's `IndiflightProfile` fields, as (name, value)
         pairs (e.g. ``(("rpm_filter_harmonics", 0),)`` turns the RPM notches off, ``soft_mount``
         takes (natural Hz, damping)); empty: the profile as published.  Ignored by the paper chain.
+    airframe: "paper" (the paper's craft, Section III-B-2) or "tudelft-3inch" (TU Delft's 3-inch
+        craft, `mjcsd.parameters.airframes`), flown by either chain.  Left out of the run's
+        parameters while "paper", so stores made before the factor existed still resume.
     """
 
     task: str = "hover"
@@ -93,8 +99,11 @@ class RealCraftCondition:
     resampling: str = "decimate"
     harmonic_fractions: tuple[float, float] = HARMONIC_FRACTIONS
     chain_options: tuple[tuple[str, Any], ...] = ()
+    airframe: str = PAPER_AIRFRAME
 
     def __post_init__(self) -> None:
+        if self.airframe not in AIRFRAMES:
+            raise ValueError(f"unknown airframe {self.airframe!r}; choose one of {', '.join(AIRFRAMES)}")
         if self.task not in TASKS:
             raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
         if self.chain not in CHAINS:
@@ -133,11 +142,18 @@ class RealCraftCondition:
     @property
     def name(self) -> str:
         return (f"{self.task}_loe{100 * self.loss_of_effectiveness:g}_{self.chain}_{self.damage}"
-                + ("" if self.chain == PAPER_CHAIN or self.resampling == "decimate" else f"_{self.resampling}"))
+                + ("" if self.chain == PAPER_CHAIN or self.resampling == "decimate" else f"_{self.resampling}")
+                + ("" if self.airframe == PAPER_AIRFRAME else f"_{self.airframe}"))
+
+    def parameters(self):
+        """The airframe's `QuadrotorParameters`."""
+        from mjcsd.parameters.airframes import airframe
+
+        return airframe(self.airframe)
 
     def describe(self) -> dict[str, Any]:
         """Flat, JSON-ready conditions (added to every flight's summary)."""
-        return {"task": self.task, "chain": self.chain, "damage": self.damage,
+        return {"task": self.task, "airframe": self.airframe, "chain": self.chain, "damage": self.damage,
                 "loe_pct": round(100.0 * self.loss_of_effectiveness, 6), "resampling": self.resampling,
                 "harmonic_2p": self.harmonic_fractions[0], "harmonic_3p": self.harmonic_fractions[1],
                 "chain_options": ",".join(f"{name}={value}" for name, value in self.chain_options) or None}
@@ -145,17 +161,19 @@ class RealCraftCondition:
 
 def study_conditions(tasks: Sequence[str] = TASKS, losses: Sequence[float] = FLIGHT_LOSS_OF_EFFECTIVENESS,
                      chains: Sequence[str] = CHAINS, damages: Sequence[str] = DAMAGE_VARIANTS, *,
-                     base: RealCraftCondition = RealCraftCondition()) -> list[RealCraftCondition]:
-    """Every task x chain x LOE x damage variant, condition-major; at 0 % LOE only "none"."""
+                     base: RealCraftCondition = RealCraftCondition(),
+                     airframes: Sequence[str] = (PAPER_AIRFRAME,)) -> list[RealCraftCondition]:
+    """Every task x airframe x chain x LOE x damage variant, condition-major; at 0 % LOE only "none"."""
     conditions = []
     for task in tasks:
-        for chain in chains:
-            for loss in losses:
-                for damage in damages:
-                    if float(loss) == 0.0 and damage != "none":
-                        continue
-                    conditions.append(dataclasses.replace(base, task=task, chain=chain, damage=damage,
-                                                          loss_of_effectiveness=float(loss)))
+        for airframe in airframes:
+            for chain in chains:
+                for loss in losses:
+                    for damage in damages:
+                        if float(loss) == 0.0 and damage != "none":
+                            continue
+                        conditions.append(dataclasses.replace(base, task=task, chain=chain, damage=damage,
+                                                              loss_of_effectiveness=float(loss), airframe=airframe))
     if not conditions:
         raise ValueError("the grid is empty: at 0 % LOE only the damage variant 'none' is flown")
     return conditions
@@ -163,7 +181,8 @@ def study_conditions(tasks: Sequence[str] = TASKS, losses: Sequence[float] = FLI
 
 def study_specs(conditions: Sequence[RealCraftCondition], seeds: Sequence[int]) -> list[RunSpec]:
     """One `RunSpec` per condition x seed; every field of the condition sits in its parameters."""
-    named = [(condition.name, {"real_craft_flight": spec_params(condition)}) for condition in conditions]
+    named = [(condition.name, {"real_craft_flight": spec_params(condition, omit_defaults=("airframe",))})
+             for condition in conditions]
     return grid(named, list(seeds))
 
 

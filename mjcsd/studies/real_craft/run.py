@@ -26,7 +26,6 @@ from mjcsd.studies.vibration.config import VIBRATION_BAND_HZ, aliased_frequency
 from mjcsd.studies.vibration.run import band_rms
 from mjcsd.sweep import RunResult, RunSpec
 from mjcsd.systems.quadrotor import PHYSICS_RATE_WITH_VIBRATION_HZ as PAPER_CHAIN_PHYSICS_RATE_HZ
-from mjcsd.parameters.quadrotor import QuadrotorParameters, RotorLimits
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -77,7 +76,7 @@ def fly_condition(condition: RealCraftCondition, seed: int) -> EpisodeRecord:
     physics = PAPER_CHAIN_PHYSICS_RATE_HZ if condition.chain == PAPER_CHAIN else None
     record = fly_compiled(condition.flight_config(), seed, chain=signal_chain(condition),
                           damage=blade_damage(condition), trajectory=condition.trajectory(),
-                          physics_rate_hz=physics)
+                          physics_rate_hz=physics, parameters=condition.parameters())
     record.metadata.update(condition.describe())
     return record
 
@@ -146,8 +145,10 @@ def flight_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dic
             for j, value in enumerate(_median_ac1(values, *INDICATOR_500HZ[1:]), start=1):
                 out[f"ac1_500hz_{field}_rotor{j}"] = value
     commands = record.log.get("rotor_commands")
-    omega_max = float(record.metadata.get("omega_max") or RotorLimits().omega_max)
-    omega_min = RotorLimits().omega_min
+    parameters = condition.parameters()
+    limits = condition.flight_config().rotor_limits(parameters)  # the airframe's own, or the chosen ones
+    omega_max = float(record.metadata.get("omega_max") or limits.omega_max)
+    omega_min = limits.omega_min
     if commands is not None and len(commands):
         rotor = condition.damaged_rotor - 1
         high, low = commands >= omega_max * (1 - 1e-12), commands <= omega_min * (1 + 1e-12)
@@ -167,9 +168,19 @@ def flight_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dic
     speeds = record.log.get("rotor_speeds")
     finite = speeds[np.all(np.isfinite(speeds), axis=1), condition.damaged_rotor - 1] if speeds is not None else []
     hover_speed = (float(np.median(finite)) if len(finite)
-                   else QuadrotorParameters().hover_rotor_speed() / math.sqrt(1.0 - condition.loss_of_effectiveness))
+                   else parameters.hover_rotor_speed() / math.sqrt(1.0 - condition.loss_of_effectiveness))
     frequency = hover_speed / (2.0 * math.pi)
     out["damaged_rotor_frequency_hz"] = frequency
+    # The paper's reading of the LOE (Section IV): from the change of the damaged rotor's hover speed,
+    # 1 - (omega_healthy / omega_damaged)^2, omega_healthy the airframe's healthy hover speed.  Yaw
+    # balance keeps the damaged rotor below omega_healthy / sqrt(lambda), so the reading is low.
+    out["median_rotor_speed_rad_s"] = (float(np.median(speeds[np.all(np.isfinite(speeds), axis=1)]))
+                                       if speeds is not None and len(finite) else math.nan)
+    if len(finite):
+        out["damaged_rotor_median_speed_rad_s"] = hover_speed
+        out["loe_from_hover_speed_pct"] = 100.0 * (1.0 - (parameters.hover_rotor_speed() / hover_speed) ** 2)
+    else:
+        out["damaged_rotor_median_speed_rad_s"] = out["loe_from_hover_speed_pct"] = math.nan
     for rate in (INDICATOR_250HZ[0], INDICATOR_500HZ[0]):
         out[f"aliased_1p_at_{rate:g}hz"] = aliased_frequency(frequency, rate)
         signal = signals.get(rate)

@@ -92,9 +92,11 @@ def _spectra_panels(runs: pd.DataFrame, store: Path):
     if hover.empty:
         return []
     top = hover["loe_pct"].max()
+    hover = analysis.with_airframe(hover)
+    airframes = list(dict.fromkeys(hover["airframe"]))
     panels = []
-    for chain in CHAINS:
-        rows = hover[(hover["chain"] == chain) & (hover["loe_pct"] == top)]
+    for airframe, chain in [(a, c) for a in airframes for c in CHAINS]:
+        rows = hover[(hover["chain"] == chain) & (hover["loe_pct"] == top) & (hover["airframe"] == airframe)]
         rows = rows[rows["seed"] == rows["seed"].min()] if not rows.empty else rows
         rates = [250.0] if chain == "paper" else [500.0, 1000.0]
         for rate in rates:
@@ -109,7 +111,8 @@ def _spectra_panels(runs: pd.DataFrame, store: Path):
                 lines = analysis.line_positions(frequency, rate) if math.isfinite(frequency) else []
                 curves.append((f"damage {row['damage']} (rotor at {frequency:.0f} Hz)", f, power, lines))
             if curves:
-                panels.append((f"{chain} chain, hover, LOE {top:g} %, rotor {int(rows['rotor'].iloc[0])}", curves, rate))
+                panels.append((f"{chain} chain, hover, LOE {top:g} %, rotor {int(rows['rotor'].iloc[0])}"
+                               + ("" if len(airframes) == 1 else f", {airframe} airframe"), curves, rate))
     return panels
 
 
@@ -122,7 +125,8 @@ def _videos(runs: pd.DataFrame, study: RealCraftStudy, specs) -> dict[str, Path]
         spec = by_key[row["key"]]
         condition = condition_from_spec(spec)
         record = fly_condition(condition, spec.seed)
-        model = flight_model(condition.flight_config(), chain=signal_chain(condition), damage=blade_damage(condition))
+        model = flight_model(condition.flight_config(), chain=signal_chain(condition), damage=blade_damage(condition),
+                             parameters=condition.parameters())
         target = render.video_path(f"quad_real_craft_{condition.task}",
                                    {"loe": condition.loss_of_effectiveness, "chain": condition.chain,
                                     "damage": condition.damage}, spec.seed)

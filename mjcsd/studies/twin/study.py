@@ -1,0 +1,237 @@
+"""The closed-loop twin: the real flight controller's chain flown on TU Delft's 3-inch airframe,
+written as the blackbox log the firmware writes, read back by the log reader and compared with
+the craft's public flights statistic by statistic.
+
+`fly_twin` flies one healthy flight (hover, i.e. position hold at a fixed setpoint, or the
+Section IV lemniscate) on an airframe (`mjcsd.parameters.airframes`) through the real chain
+(`mjcsd.flight.fly_compiled` with `TWIN_PROFILE`) and writes its `.BFL` (`mjcsd.flight.blackbox`).
+`twin_rows` reads those files and `real_rows` the real logs with the same reader
+(`mjcsd.logs.read_log`) and the same statistics (`mjcsd.studies.twin.analysis`);
+`compare` puts each twin statistic beside the spread of the real flights.
+
+`TWIN_PROFILE` is the published CineRat chain with its own log rate: ``blackbox_sample_rate =
+1/4`` of the 2 kHz loop, 500 Hz, the rate of the public logs (the chain's default, 1 kHz, is the
+paper's statement about its own craft).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from mjcsd.parameters.airframes import airframe
+from mjcsd.studies.twin import analysis
+from mjcsd.systems.indiflight import IndiflightProfile
+
+TWIN_PROFILE = IndiflightProfile(log_rate_hz=500.0)
+TASKS = ("hover", "lemniscate_flight")
+AIRFRAME_NAMES = ("tudelft-3inch", "paper")
+# The public logs' two campaigns (folders of ``tudelft/indiflightSupport`` Documentation/Papers/Data).
+CAMPAIGNS = {"LOG00472": "IMAV 2024"}
+DEFAULT_CAMPAIGN = "IROS 2024"
+# Statistics compared, with how they are summarised over rotors / axes.
+COMPARED = ("median_omega", "ac1_omega", "ac1_omega_unfiltered", "median_motor", "gyro_floor_psd",
+            "gyro_line_to_floor_db", "omega_unfiltered_floor_psd", "omega_unfiltered_line_to_floor_db",
+            "rate_error_rms_roll", "rate_error_rms_pitch", "rate_error_rms_yaw")
+
+
+def fly_twin(task: str, airframe_name: str, seed: int, duration_s: float, out: Path) -> Path:
+    """Fly one healthy twin flight and write its blackbox log; returns the log's path."""
+    from mjcsd.flight import fly_compiled
+    from mjcsd.flight.blackbox import blackbox_fields, write_blackbox
+    from mjcsd.studies.quadrotor.config import FlightConfig
+    from mjcsd.studies.real_craft.config import RealCraftCondition
+
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
+    parameters = airframe(airframe_name)
+    condition = RealCraftCondition(task=task, duration_s=duration_s, chain="indiflight-3inch")
+    record = fly_compiled(condition.flight_config(), seed, chain=TWIN_PROFILE, parameters=parameters,
+                          trajectory=condition.trajectory())
+    if record.outcome != "tracked":
+        raise RuntimeError(f"the twin's {task} flight on {airframe_name} (seed {seed}) did not track: {record.outcome}")
+    # An airframe without a motor-command model (the paper's) logs the command as a fraction of its top speed.
+    if parameters.esc_nonlinearity is None:
+        limits = condition.flight_config().rotor_limits(parameters)
+        parameters = parameters.replace(idle_rotor_speed=limits.omega_min, max_rotor_speed=limits.omega_max,
+                                        esc_nonlinearity=0.0)
+    fields = blackbox_fields(record, parameters, TWIN_PROFILE)
+    path = Path(out) / f"twin_{airframe_name}_{task}_seed{seed}.BFL"
+    write_blackbox(path, fields, header={"Craft name": f"mjcsd twin {airframe_name}", "twin_task": task,
+                                         "twin_seed": seed})
+    return path
+
+
+def _rows_of(path: Path, source: dict[str, Any]) -> list[dict[str, Any]]:
+    from mjcsd.logs import read_log
+
+    rows = []
+    for log in read_log(path):
+        for segment, mask in analysis.segments(log).items():
+            if mask.sum() < analysis.DETREND + analysis.WINDOW:
+                continue
+            stats = analysis.segment_statistics(log, mask)
+            stats.pop("_spectra")
+            rows.append({**source, "log": path.stem, "segment": segment, **stats})
+    return rows
+
+
+def real_rows(folder: os.PathLike) -> list[dict[str, Any]]:
+    """The statistics of every segment of every `.BFL` log in `folder`."""
+    paths = sorted(Path(folder).glob("*.BFL"))
+    if not paths:
+        raise ValueError(f"no .BFL logs in {folder}")
+    return [row for path in paths
+            for row in _rows_of(path, {"source": "real", "campaign": CAMPAIGNS.get(path.stem, DEFAULT_CAMPAIGN),
+                                       "airframe": "tudelft-3inch", "task": "flight"})]
+
+
+def twin_rows(paths: Sequence[Path], sources: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [row for path, source in zip(paths, sources) for row in _rows_of(path, {"source": "twin", **source})]
+
+
+def compare(rows: Sequence[dict[str, Any]], *, segment: str = "hold") -> list[dict[str, Any]]:
+    """Per twin (airframe, task) and statistic: the twin's median over seeds, the real flights'
+    range per campaign and over all of them (their `segment`), and whether the twin is inside."""
+    import pandas as pd
+
+    frame = pd.DataFrame(rows)
+    real = frame[(frame["source"] == "real") & (frame["segment"] == segment)]
+    twin = frame[(frame["source"] == "twin") & (frame["segment"] == ("hold" if segment == "hold" else "flight"))]
+    out = []
+    for (airframe_name, task), group in twin.groupby(["airframe", "task"], sort=False):
+        for statistic in COMPARED:
+            if statistic not in group or statistic not in real:
+                continue
+            value = float(np.nanmedian(group[statistic].to_numpy(float)))
+            entry = {"airframe": airframe_name, "task": task, "statistic": statistic, "twin": value,
+                     "twin_seeds": int(group[statistic].notna().sum())}
+            values = real[statistic].to_numpy(float)
+            entry["real_min"], entry["real_max"] = float(np.nanmin(values)), float(np.nanmax(values))
+            for campaign, part in real.groupby("campaign"):
+                part_values = part[statistic].to_numpy(float)
+                entry[f"{campaign} min"] = float(np.nanmin(part_values))
+                entry[f"{campaign} max"] = float(np.nanmax(part_values))
+            entry["inside"] = bool(entry["real_min"] <= value <= entry["real_max"]) if math.isfinite(value) else False
+            out.append(entry)
+    return out
+
+
+def spectra_panels(paths: Sequence[Path], labels: Sequence[str], *, segment: str = "hold"):
+    """Welch spectra of the gyro and of omegaUnfiltered, one curve per log (its `segment`, else its flight)."""
+    from mjcsd.logs import read_log
+
+    panels = {"gyro": [], "omega_unfiltered": []}
+    for path, label in zip(paths, labels):
+        log = read_log(path)[0]
+        found = analysis.segments(log)
+        mask = found.get(segment, found["flight"])
+        spectra = analysis.segment_statistics(log, mask)["_spectra"]
+        for name in panels:
+            panels[name].append((label, *spectra[name]))
+    return panels
+
+
+def spectra_figure(panels, *, title: str = ""):
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10, 6.2), layout="constrained")
+    axes = figure.subplots(2, 1)
+    names = {"gyro": ("gyroADCafterRpm (mean of 3 axes)", "PSD [(rad/s)$^2$/Hz]"),
+             "omega_unfiltered": ("omegaUnfiltered (mean of 4 rotors)", "PSD [(rad/s)$^2$/Hz]")}
+    for axis, (name, curves) in zip(axes, panels.items()):
+        for label, frequencies, density in curves:
+            style = dict(linewidth=1.4, color="tab:red") if label.startswith("twin") else dict(linewidth=0.7, alpha=0.7)
+            axis.semilogy(frequencies, density, label=label, **style)
+        axis.set_title(names[name][0], fontsize=9)
+        axis.set_ylabel(names[name][1])
+        axis.set_xlim(0, analysis.RATE_HZ / 2)
+        axis.grid(alpha=0.3)
+    axes[-1].set_xlabel("frequency [Hz] (500 Hz log)")
+    axes[0].legend(fontsize=7, ncol=3)
+    if title:
+        figure.suptitle(title, fontsize=10)
+    return figure
+
+
+def _number(value: Any, digits: int = 3) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "**no**"
+    if isinstance(value, (int, float)) and math.isfinite(float(value)):
+        value = float(value)
+        return f"{value:.{digits}g}" if abs(value) < 1e4 else f"{value:.0f}"
+    return "n/a" if not isinstance(value, str) else value
+
+
+def report(rows: Sequence[dict[str, Any]], comparison: Sequence[dict[str, Any]], *, commit: str, seeds: int,
+           duration_s: float, figure: str | None, section_iv: str = "") -> str:
+    """The twin page (docs/twin.md): per-flight table, the comparison and (if given) Section IV on both airframes."""
+    import pandas as pd
+
+    frame = pd.DataFrame(rows)
+    lines = ["# The closed-loop twin: the real chain on TU Delft's 3-inch airframe", "",
+             f"Generated by `experiments/twin.py` at commit `{commit}` (do not edit by hand).", "",
+             (f"The twin flies the real flight controller's chain (`docs/real-craft-chain.md`, logging at the CineRat "
+              f"profile's 500 Hz) on the airframe of `mjcsd.parameters.airframes.TUDELFT_3INCH`, {seeds} seed(s) of "
+              f"{duration_s:g} s per task, and writes each flight as an Indiflight blackbox log "
+              "(`mjcsd.flight.blackbox`); the public logs of the same craft (9 flights, IROS 2024 and IMAV 2024) and "
+              "the twin's logs are read by the same reader (`mjcsd.logs.read_log`) and reduced by the same "
+              "statistics (`mjcsd.studies.twin.analysis`: segments, AC1 D 6 / W 48 at 500 Hz, Welch spectra, "
+              "rate-tracking error).  The same chain on the paper's airframe is flown beside it, to measure how "
+              "much of the sim-to-real gap the airframe explains."), "",
+             "## Every flight and segment", "",
+             ("`hold`: the longest stretch of at least 2 s within 0.3 m of the position setpoint; `flight`: mean "
+              "omega above 800 rad/s (throw, learning and landing included for the real logs).  AC1 columns are "
+              "rotors 1-4 (Betaflight order: rear-right, front-right, rear-left, front-left)."), "",
+             "| source | log | segment | s | median omega [rad/s] | AC1 omega (1-4) | AC1 omegaUnfiltered (1-4) | "
+             "gyro floor [(rad/s)^2/Hz] | omegaUnf. floor | rate error RMS r/p/y [rad/s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for _, row in frame.iterrows():
+        name = row["log"] if row["source"] == "real" else f"{row['airframe']} {row['task']} s{row.get('seed', '')}"
+        label = row["campaign"] if row["source"] == "real" else "twin"
+        ac1 = " ".join(_number(row[f"ac1_omega_rotor{i}"], 3) for i in range(1, 5))
+        raw = " ".join(_number(row[f"ac1_omega_unfiltered_rotor{i}"], 2) for i in range(1, 5))
+        rates = "/".join(_number(row.get(f"rate_error_rms_{a}", math.nan), 2) for a in ("roll", "pitch", "yaw"))
+        lines.append(f"| {label} | {name} | {row['segment']} | {row['duration_s']:.1f} | {row['median_omega']:.0f} | "
+                     f"{ac1} | {raw} | {_number(row['gyro_floor_psd'], 2)} | "
+                     f"{_number(row['omega_unfiltered_floor_psd'], 2)} | {rates} |")
+    lines += ["", "## The twin against the real flights' spread (hold segments)", "",
+              "| airframe | task | statistic | twin | real min | real max | IROS 2024 | IMAV 2024 | inside |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for entry in comparison:
+        iros = f"{_number(entry.get('IROS 2024 min'))}-{_number(entry.get('IROS 2024 max'))}"
+        imav = f"{_number(entry.get('IMAV 2024 min'))}-{_number(entry.get('IMAV 2024 max'))}"
+        lines.append(f"| {entry['airframe']} | {entry['task']} | `{entry['statistic']}` | {_number(entry['twin'])} | "
+                     f"{_number(entry['real_min'])} | {_number(entry['real_max'])} | {iros} | {imav} | "
+                     f"{_number(entry['inside'])} |")
+    lines += ["", _gap_paragraph(comparison), ""]
+    if figure:
+        lines += [f"![Spectra of the twin and of the real flights]({figure})", ""]
+    if section_iv:
+        lines += [section_iv, ""]
+    return "\n".join(lines)
+
+
+def _gap_paragraph(comparison: Sequence[dict[str, Any]]) -> str:
+    """How much of the real-vs-simulated AC1 gap the airframe closes, per rotor-speed field (hover)."""
+    parts = []
+    by = {(e["airframe"], e["task"], e["statistic"]): e for e in comparison}
+    for statistic, field in (("ac1_omega", "`omega`"), ("ac1_omega_unfiltered", "`omegaUnfiltered`")):
+        paper, twin = by.get(("paper", "hover", statistic)), by.get(("tudelft-3inch", "hover", statistic))
+        if not paper or not twin:
+            continue
+
+        def distance(value, entry):
+            return 0.0 if entry["real_min"] <= value <= entry["real_max"] else min(
+                abs(value - entry["real_min"]), abs(value - entry["real_max"]))
+
+        parts.append(f"{field}: paper airframe {paper['twin']:.3f}, twin {twin['twin']:.3f} against the real hold "
+                     f"range {twin['real_min']:.3f}-{twin['real_max']:.3f} (distance to the range "
+                     f"{distance(paper['twin'], paper):.3f} -> {distance(twin['twin'], twin):.3f})")
+    return ("How much of the gap the airframe explains, at hover (real chain on both airframes, same seeds): "
+            + "; ".join(parts) + ".") if parts else ""
