@@ -151,3 +151,33 @@ def test_the_twin_hovers_where_the_real_craft_does_through_the_log_reader(tmp_pa
     stats = analysis.segment_statistics(log, analysis.segments(log)["hold"])
     assert 1940.0 < stats["median_omega"] < 2009.0  # the 27 public flights' medians
     assert 0.0 < stats["ac1_omega_unfiltered"] < stats["ac1_omega"] < 1.0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--real-logs", "/nonexistent/logs"], "no real .BFL logs"),
+    (["--docs", "twin.txt"], "--docs must name a .md file"),
+    (["--section-iv-damage", "dent"], "--section-iv-damage"),
+    (["--seeds", "0"], "--seeds"),
+])
+def test_the_twin_command_refuses_nonsense_with_one_line_and_writes_nothing(argv, message, tmp_path, capsys,
+                                                                             monkeypatch):
+    from mjcsd.cli.twin import main
+
+    monkeypatch.chdir(tmp_path)
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "x.BFL").write_bytes(b"")
+    base = ["--real-logs", str(real)] if "--real-logs" not in argv else []
+    with pytest.raises(SystemExit) as stop:
+        main(base + argv + ["--out", str(tmp_path / "out"), "--quiet"])
+    assert stop.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_real_craft_command_refuses_an_unknown_airframe(capsys):
+    from mjcsd.cli.real_craft import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--airframes", "cinewhoop", "--out", "/nonexistent/never"])
+    assert stop.value.code == 2 and "--airframes" in capsys.readouterr().err
