@@ -72,7 +72,7 @@ def test_real_log_header_units_and_time():
     assert log.unit("omega[0]") == "rad/s" and 1800 < np.median(omega[hover]) < 2100
     # motors: fraction of the output range (negative for the stop command 0 a disarmed craft sends)
     motor = log.column("motor[0]")[hover]
-    assert log.unit("motor[0]") == "1" and 0 < motor.min() and motor.max() <= 1.0
+    assert log.unit("motor[0]") == "1" and 0.2 < np.median(motor) < 0.9 and motor.max() <= 1.0
     # a field with no known scale is its raw value
     assert log.unit("loopIteration") == "raw"
     np.testing.assert_array_equal(log.column("loopIteration"), log.raw("loopIteration").astype(float))
