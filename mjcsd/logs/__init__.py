@@ -17,8 +17,9 @@ API (stable; other parts of mjcsd build on it):
   (pandas DataFrame with ``time_s``), ``.damage`` (`Damage`: counts of skipped frames and bytes,
   and whether the end marker was found), ``.events`` (blackbox events as dicts), ``.index``,
   ``.source``, ``.kind`` (``"blackbox"`` / ``"ulog"``).
-- ``select_log(path, index) -> FlightLog``: one log of a file, with a one-line `LogError` when
-  the index is out of range.
+- ``select_log(path, index) -> FlightLog``: one log of a file (0-based), with a one-line
+  `LogError` when the index is out of range; ``pick_log(read_log(path), index)`` the same for
+  logs already read.
 
 The blackbox format, its units and how damage is handled: ``docs/logs.md``.  The decoder is
 compiled with numba (``mjcsd.logs._blackbox_kernel``); without numba it runs as plain Python.
@@ -31,7 +32,7 @@ import os
 
 from mjcsd.logs._model import Damage, FlightLog, LogError
 
-__all__ = ["Damage", "FlightLog", "LogError", "read_log", "select_log", "BLACKBOX_SUFFIXES", "ULOG_SUFFIXES"]
+__all__ = ["Damage", "FlightLog", "LogError", "read_log", "select_log", "pick_log", "BLACKBOX_SUFFIXES", "ULOG_SUFFIXES"]
 
 BLACKBOX_SUFFIXES = (".bfl", ".bbl", ".txt")
 ULOG_SUFFIXES = (".ulg",)
@@ -63,8 +64,14 @@ def read_log(path: str | os.PathLike[str]) -> list[FlightLog]:
 
 def select_log(path: str | os.PathLike[str], index: int = 0) -> FlightLog:
     """Log number `index` (0-based) of the file at `path`."""
-    logs = read_log(path)
-    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(logs):
-        raise LogError(f"{os.fspath(path)}: log index {index!r} is out of range: the file holds "
-                       f"{len(logs)} log{'s' if len(logs) != 1 else ''} (0 to {len(logs) - 1})")
-    return logs[index]
+    return pick_log(read_log(path), index)
+
+
+def pick_log(file_logs: list[FlightLog], index: int) -> FlightLog:
+    """Log number `index` (0-based) of a file's logs (as `read_log` returns them)."""
+    count = len(file_logs)
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < count:
+        where = file_logs[0].source if file_logs else "the file"
+        raise LogError(f"{where}: log index {index!r} is out of range: the file holds {count} "
+                       f"log{'s' if count != 1 else ''} (index 0 to {count - 1})")
+    return file_logs[index]

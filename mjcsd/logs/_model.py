@@ -36,6 +36,8 @@ class Damage:
     gps_unanchored: G frames skipped because no GPS home or main frame preceded them.
     ended: the log's end marker was found (False: the recording stops without one, as when
         power is cut or the file is truncated; not itself damage).
+    dropouts, dropout_ms: a ULog's logged dropouts (messages its logger could not write) and
+        their total length [ms].
     """
 
     corrupt: int = 0
@@ -45,6 +47,8 @@ class Damage:
     unanchored: int = 0
     gps_unanchored: int = 0
     ended: bool = True
+    dropouts: int = 0
+    dropout_ms: int = 0
 
     @property
     def skipped_frames(self) -> int:
@@ -54,14 +58,14 @@ class Damage:
     @property
     def clean(self) -> bool:
         """Nothing skipped (the end marker may still be missing)."""
-        return self.skipped_frames == 0 and self.unknown_bytes == 0
+        return self.skipped_frames == 0 and self.unknown_bytes == 0 and self.dropouts == 0
 
     def summary(self) -> str:
         """One line for a user."""
         if self.clean:
             return "no damage" + ("" if self.ended else " (the log has no end marker)")
         parts = [f"{value} {name.replace('_', ' ')}" for name, value in dataclasses.asdict(self).items()
-                 if name != "ended" and value]
+                 if name not in ("ended", "dropout_ms") and value]
         return "skipped: " + ", ".join(parts) + ("" if self.ended else "; the log has no end marker")
 
 
