@@ -89,6 +89,7 @@ class IndicatorOptions:
     gaps: str = "error"
     max_gap: int | None = None
     plot: str | None = None
+    log_index: int | None = None  # which log of a blackbox file holding several (0-based)
 
 
 def _check_path_for_writing(path: str, flag: str) -> Path:
@@ -305,6 +306,67 @@ def _concatenate(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
 def _first_line(error: BaseException) -> str:
     text = str(error).strip().splitlines()
     return text[0] if text else type(error).__name__
+
+
+class _FlightLogTable:
+    """A blackbox or ULog flight log (`mjcsd.logs`) in `_Log`'s place: its fields in SI units,
+    ``time`` in seconds, in chunks."""
+
+    parquet = False
+    _first = None
+    rows_hint = None
+
+    def __init__(self, options: IndicatorOptions):
+        from mjcsd import logs
+
+        self.path = options.signals
+        try:
+            file_logs = logs.read_log(options.signals)
+            if options.log_index is None and len(file_logs) > 1:
+                raise Refused(f"{options.signals} holds {len(file_logs)} logs: pass --log-index 0 to "
+                              f"{len(file_logs) - 1}")
+            self.log = logs.pick_log(file_logs, options.log_index or 0)
+        except logs.LogError as error:
+            raise Refused(str(error)) from None
+        if options.time_unit != "s":
+            raise Refused(f"a flight log's time is in seconds; drop --time-unit {options.time_unit}")
+        self.input_format = self.log.kind
+        self.names = ["time"] + [name for name in self.log.fields if name != "time"]
+        self.raw_names = self.names
+        self._raw = dict(zip(self.names, self.names))
+        self.notes = [] if self.log.damage.clean else [f"{options.signals}: {self.log.damage.summary()}"]
+
+    def is_numeric(self, name: str) -> bool:
+        return True
+
+    def text_column_problem(self, name: str) -> str | None:
+        return None
+
+    def chunks(self, columns: list[str], rows: int) -> Iterator[dict[str, np.ndarray]]:
+        values = {name: self.log.time_s if name == "time" else self.log.column(name) for name in columns}
+        for start in range(0, len(self.log), max(rows, 1)):
+            yield {name: column[start:start + rows] for name, column in values.items()}
+
+
+def _is_flight_log(path: str) -> bool:
+    from mjcsd import logs
+
+    if path.lower().endswith(logs.BLACKBOX_SUFFIXES[:2] + logs.ULOG_SUFFIXES):
+        return True
+    with contextlib.suppress(OSError):
+        with open(path, "rb") as handle:
+            head = handle.read(1 << 16)
+        return head.startswith(logs.ULOG_MAGIC) or b"H Product:Blackbox flight data recorder" in head
+    return False
+
+
+def _open_log(options: IndicatorOptions):
+    if _is_flight_log(options.signals):
+        return _FlightLogTable(options)
+    if options.log_index is not None:
+        raise Refused("--log-index is for flight logs (.BFL/.BBL/.TXT blackbox, .ulg); "
+                      f"{options.signals} is a table")
+    return _Log(options.signals)
 
 
 def _choose_columns(log: _Log, options: IndicatorOptions) -> tuple[str | None, list[str]]:
@@ -590,7 +652,7 @@ def run(options: IndicatorOptions) -> dict[str, Any]:
     # Long on purpose: one pass over the log from the options' checks through the chunks to the
     # atomic outputs; it reads as one sequence, and each step is a helper above.
     output, plot_path = _check_options(options)
-    log = _Log(options.signals)
+    log = _open_log(options)
     time_column, columns = _choose_columns(log, options)
     read_columns = ([time_column] if time_column else []) + columns
     unit = TIME_UNITS[options.time_unit]
@@ -737,7 +799,7 @@ def run(options: IndicatorOptions) -> dict[str, Any]:
             medians[name] = _file_median(scratch / f"ac1_{index}.f64", finite_counts[name], *bounds[name])
         settings = {
             "source": os.path.abspath(options.signals),
-            "input_format": "parquet" if log.parquet else "csv",
+            "input_format": getattr(log, "input_format", "parquet" if log.parquet else "csv"),
             "output_format": "parquet" if parquet_out else "csv",
             "columns": columns,
             "ac1_estimator": options.estimator,

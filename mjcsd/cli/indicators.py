@@ -17,6 +17,7 @@ from mjcsd import indicator_command as command
 from mjcsd import indicators as ind
 from mjcsd.cli.common import _finite_float as _number  # "must be a number" / "must be a finite number"
 from mjcsd.cli.common import _integer  # "must be an integer"
+from mjcsd.cli.common import non_negative_int  # "must be a non-negative integer"
 from mjcsd.indicator_command import (
     GAP_POLICIES,
     MAX_WINDOW,
@@ -78,7 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
             "per column.  Reads CSV or Parquet, in chunks: logs of any length."
         ),
     )
-    parser.add_argument("signals", metavar="SIGNALS", help="log with a header row: CSV, or Parquet (.parquet)")
+    parser.add_argument("signals", metavar="SIGNALS",
+                        help="log with a header row: CSV, or Parquet (.parquet); or a flight log: a Betaflight/"
+                             "Indiflight blackbox log (.BFL/.BBL/.TXT) or a PX4 ULog (.ulg), read in SI units "
+                             "with its time in seconds (mjcsd-log --list names its fields)")
     parser.add_argument("--columns", type=_column_list,
                         help="comma-separated signal columns (default: every numeric column but the time)")
     parser.add_argument("--fs", type=_positive, help="sampling rate Fs [Hz]; may be omitted when a time column gives it")
@@ -107,6 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", required=True, metavar="OUT.csv",
                         help="output table: CSV, or Parquet when it ends in .parquet")
     parser.add_argument("--plot", metavar="FILE.png", help="also draw the signals and their AC1")
+    parser.add_argument("--log-index", type=non_negative_int, metavar="N",
+                        help="which log of a blackbox file holding several (0 = the first; needed then)")
     return parser
 
 
