@@ -10,9 +10,10 @@ The format, as Betaflight writes it (``src/main/blackbox/blackbox.c``, ``blackbo
 and as its reference readers read it (blackbox-log-viewer's ``flightlog_parser.js`` and
 ``decoders.js``; blackbox-tools' ``parser.c``): a frame is one marker byte (``I`` intra, ``P``
 inter, ``S`` slow, ``G`` GPS, ``H`` GPS home, ``E`` event) and its fields, each read with its
-field's encoding and then corrected by its predictor (``docs/logs.md`` lists both).  Values are
-computed in 64-bit integers: exact for every value a 32-bit firmware writes, without its
-wrap-around.
+field's encoding and then corrected by its predictor (``docs/logs.md`` lists both).  Each value
+is then wrapped to 32 bits, signed or unsigned as its field's ``signed`` header says, as the
+firmware's int32_t/uint32_t arithmetic does (a throttle below ``minthrottle`` is written as a
+wrapped unsigned residual; without the wrap it would read back as 2^32 too much).
 
 What counts as a good frame (the reference viewer's rules, plus two stricter ones, marked *):
 
@@ -378,14 +379,22 @@ def _predict(predictor, value, index, current, previous, previous2, has_previous
 
 
 @_njit
-def _read_fields(data, pos, end, count, encoding, predictor, current, previous, previous2, has_previous,
+def _wrap32(value, signed):
+    value &= 0xFFFFFFFF
+    if signed and value >= 0x80000000:
+        value -= 0x100000000
+    return value
+
+
+@_njit
+def _read_fields(data, pos, end, count, encoding, predictor, signed, current, previous, previous2, has_previous,
                  skipped, constants, home, last_time, values):
     """Decode one frame's `count` fields into `current`; the position after it, or a failure code."""
     data_version = constants[C_DATA_VERSION]
     i = 0
     while i < count:
         if predictor[i] == PRED_INC:  # not stored: one more than the previous frame's, plus skipped ones
-            current[i] = skipped + 1 + (previous[i] if has_previous else 0)
+            current[i] = _wrap32(skipped + 1 + (previous[i] if has_previous else 0), signed[i])
             i += 1
             continue
         kind = encoding[i]
@@ -430,8 +439,8 @@ def _read_fields(data, pos, end, count, encoding, predictor, current, previous, 
         if pos < 0:
             return pos
         for k in range(group):
-            current[i + k] = _predict(predictor[i + k], values[k], i + k, current, previous, previous2,
-                                      has_previous, constants, home, last_time)
+            current[i + k] = _wrap32(_predict(predictor[i + k], values[k], i + k, current, previous, previous2,
+                                              has_previous, constants, home, last_time), signed[i + k])
         i += group
     return pos
 
@@ -526,13 +535,13 @@ def _read_event(data, pos, end, out):
 
 
 @_njit
-def decode_frames(data, counts, encodings, predictors, constants, main_out, main_offset, main_kind,
+def decode_frames(data, counts, encodings, predictors, signed, constants, main_out, main_offset, main_kind,
                   main_slow, main_gps, slow_out, slow_offset, gps_out, gps_offset, home_out, home_offset,
                   event_out, event_offset, event_row, damage):
     """Decode the frame stream `data` (one log, after its header) into the preallocated tables.
 
-    `counts[k]`, `encodings[k]`, `predictors[k]`: the field count and per-field encoding and
-    predictor of frame kind k (I, P, S, G, H; count 0 = not defined).  Fills `main_out` (one row
+    `counts[k]`, `encodings[k]`, `predictors[k]`, `signed[k]`: the field count and per-field
+    encoding, predictor and signedness of frame kind k (I, P, S, G, H; count 0 = not defined).  Fills `main_out` (one row
     per good I/P frame, with its byte offset, kind 0/1, and the index of the latest good S and G
     frame before it, -1 for none), the S, G, H and event tables, and `damage`; returns the number
     of rows of each table: (main, slow, gps, home, events).  The tables must hold as many rows as
@@ -570,12 +579,12 @@ def decode_frames(data, counts, encodings, predictors, constants, main_out, main
             continue
         if kind == KIND_I or kind == KIND_P:
             skipped = _skipped_frames(last_iteration, constants) if kind == KIND_P else 0
-            pos = _read_fields(data, pos, end, counts[kind], encodings[kind], predictors[kind], current,
+            pos = _read_fields(data, pos, end, counts[kind], encodings[kind], predictors[kind], signed[kind], current,
                                previous, previous2, valid, skipped, constants, home, last_time, values)
         elif kind == KIND_E:
             pos = _read_event(data, pos, end, event)
         else:
-            pos = _read_fields(data, pos, end, counts[kind], encodings[kind], predictors[kind], scratch,
+            pos = _read_fields(data, pos, end, counts[kind], encodings[kind], predictors[kind], signed[kind], scratch,
                                scratch, scratch, False, 0, constants, home, last_time, values)
         complete = pos >= 0 and pos - start <= max_frame and (pos == end or _is_marker(data[pos]))
         if kind == KIND_E and pos >= 0 and event[0] == EVENT_LOG_END:

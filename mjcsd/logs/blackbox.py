@@ -112,6 +112,7 @@ class _Definitions:
         self.counts = np.zeros(5, np.int64)
         self.encodings = np.full((5, width), kernel.ENC_NULL, np.int64)
         self.predictors = np.zeros((5, width), np.int64)
+        self.signed = np.ones((5, width), np.int64)  # a field without a 'signed' line is read as signed
         for row, kind in enumerate(FRAME_KINDS):
             names = self.names[kind]
             if not names:
@@ -131,6 +132,9 @@ class _Definitions:
                                        f"which this reader does not know ({', '.join(map(str, sorted(known)))})")
                 table[row, :len(values)] = values
             self.counts[row] = len(names)
+            signed = header.get(f"Field {'I' if kind == 'P' else kind} signed")
+            if isinstance(signed, list) and len(signed) == len(names) and all(v in (0, 1) for v in signed):
+                self.signed[row, :len(names)] = signed
             i = 0
             while i < len(names):  # walk the fields as the decoder does: a fixed group must be whole
                 encoding = int(self.encodings[row, i])
@@ -250,7 +254,7 @@ def decode(frames: bytes, header: dict[str, Any], *, where: str = "log", compile
     damage = np.zeros(kernel.N_DAMAGE, np.int64)
     function = kernel.decode_frames if compiled or not kernel.NUMBA_AVAILABLE else kernel.decode_frames.py_func
     n_main, n_slow, n_gps, n_home, n_event = function(
-        data, defs.counts, defs.encodings, defs.predictors, constants, tables["main_out"], tables["main_offset"],
+        data, defs.counts, defs.encodings, defs.predictors, defs.signed, constants, tables["main_out"], tables["main_offset"],
         tables["main_kind"], tables["main_slow"], tables["main_gps"], tables["slow_out"], tables["slow_offset"],
         tables["gps_out"], tables["gps_offset"], tables["home_out"], tables["home_offset"], tables["event_out"],
         tables["event_offset"], tables["event_row"], damage)
