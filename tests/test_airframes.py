@@ -208,3 +208,34 @@ def test_a_blade_imbalance_on_the_real_airframe_flies_as_the_python_path():
                                        loss_of_effectiveness=tuple(plant.loss_of_effectiveness),
                                        rotor_speed_noise=plant.rotor_speed_noise, vibration=imbalance)
     assert_same_flight(fly_built(flight, 3), fly_compiled(config, 3, damage=imbalance, parameters=TUDELFT_3INCH))
+
+
+@pytest.mark.parametrize("allocation", ["yaw-last", "least-squares"])
+def test_the_compiled_controller_equals_the_python_one_on_the_real_airframe(allocation):
+    """The compiled INDI (`indi_kernel`) packs the non-square G1 as the Python class builds it:
+    random inputs, in and far past the envelope, give the same commands (to 1e-12)."""
+    from scipy.spatial.transform import Rotation
+
+    from mjcsd.control.indi import CascadedINDI, INDIConfig
+    from mjcsd.control.indi_kernel import CompiledINDI
+    from mjcsd.parameters.quadrotor import QuadrotorMeasurement
+    from mjcsd.trajectories import TrajectorySample
+
+    limits = RotorLimits.of_airframe(TUDELFT_3INCH)
+    config = INDIConfig(allocation=allocation)
+    python, compiled = CascadedINDI(TUDELFT_3INCH, limits, config), CompiledINDI(TUDELFT_3INCH, limits, config)
+    rng = np.random.default_rng(3)
+    saturated = 0
+    for k in range(300):
+        scale = 6.0 if k % 2 else 1.0
+        measurement = QuadrotorMeasurement(
+            time=k / 250.0, position=rng.normal(0, scale, 3), velocity=rng.normal(0, scale, 3),
+            rotation=Rotation.from_rotvec(rng.normal(0, 0.3 * scale, 3)).as_matrix(), euler=np.zeros(3),
+            body_rates=rng.normal(0, 2 * scale, 3), rotor_speeds=rng.uniform(limits.omega_min, limits.omega_max, 4))
+        reference = TrajectorySample(position=rng.normal(0, scale, 3), velocity=rng.normal(0, scale, 3),
+                                     acceleration=rng.normal(0, 3 * scale, 3), jerk=rng.normal(0, 10 * scale, 3),
+                                     yaw=float(rng.uniform(-3, 3)), yaw_rate=float(rng.normal(0, scale)))
+        expected = python.act(measurement, reference, measurement.time)
+        np.testing.assert_allclose(compiled.act(measurement, reference, measurement.time), expected, rtol=1e-12, atol=0)
+        saturated += int(np.any(np.isclose(expected, [limits.omega_min, limits.omega_max][k % 2], rtol=1e-12)))
+    assert saturated > 20  # the bounded branches were exercised

@@ -181,3 +181,9 @@ def test_the_real_craft_command_refuses_an_unknown_airframe(capsys):
     with pytest.raises(SystemExit) as stop:
         main(["--airframes", "cinewhoop", "--out", "/nonexistent/never"])
     assert stop.value.code == 2 and "--airframes" in capsys.readouterr().err
+
+
+def test_the_rpm_notches_follow_the_twins_rotors_at_316_hz(twin_record):
+    """On TU Delft's airframe the RPM filter's motor frequencies sit at its rotors' ~316 Hz at hover."""
+    motor_hz = np.median(twin_record.log["rpm_filter_motor_hz"][len(twin_record.time) // 2:], axis=0)
+    np.testing.assert_allclose(motor_hz, TUDELFT_3INCH.hover_rotor_speed() / (2 * math.pi), rtol=0.01)

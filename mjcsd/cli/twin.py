@@ -144,4 +144,6 @@ def _section_iv(args: argparse.Namespace, out: Path):
               f"{base.damaged_rotor}, damage variants {', '.join(args.section_iv_damage)}, {len(seeds)} flights of "
               f"{args.duration:g} s per condition.  Its full report is `section_iv/report.md` of the run.")]
     lines += [""] + analysis.airframe_changes(table)
+    runs = pd.read_csv(out / "runs.csv")
+    lines += ["## The paper's hover finding on both airframes", ""] + analysis.hover_finding(table, runs)
     return "\n".join(lines), table

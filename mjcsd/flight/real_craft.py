@@ -35,9 +35,13 @@ paper's chain (`mjcsd.flight.kernel.run_flight`), with the profile's numbers
   log's; `record.monitored` and `record.ac1` are on the 500 Hz grid (`metadata`
   ``monitored_rate_hz``), so `EpisodeRecord.frame` (one table) does not apply to this record.
 
-Not modelled from the profile: the plant keeps the paper's motor lag (`QuadrotorParameters.motor_tau`,
-17 ms; the profile's 25 ms is INDI's actuator model in the firmware, and this INDI feeds back the
-measured rotor speeds instead); the profile's WLS allocation weights and actuator nonlinearity
+The airframe is the one handed in (`parameters`: the paper's by default, or TU Delft's 3-inch craft,
+`mjcsd.parameters.airframes`), with its own motor lag, rotor positions, spin directions and
+rotor-speed limits; INDI's body-rate reference of each step is logged as ``rate_command`` (the
+blackbox's ``gyroSp``).
+
+Not modelled from the profile: the firmware's own actuator model (its 25 ms lag and
+nonlinearity: this INDI feeds back the measured rotor speeds instead); the profile's WLS allocation weights and actuator nonlinearity
 (this INDI allocates with its own `INDIConfig.allocation`); the position and velocity come from
 the paper's noisy point samples, not an EKF.
 

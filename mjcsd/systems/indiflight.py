@@ -4,8 +4,9 @@ The paper's real flights (Section IV) were flown by Indiflight, TU Delft's INDI 
 Betaflight, on a 3-inch quadrotor whose exact configuration is not published.  The closest public
 evidence is TU Delft's 3-inch "CineRat" profile and the firmware's own defaults; this module
 writes that chain down once, every number with its source, beside a description of the paper's
-*simulated* chain (`PAPER_CHAIN`).  The airframe stays the paper's (`QuadrotorParameters`: kappa,
-tau, inertia); only the sensing, filtering and rates come from the firmware.  See
+*simulated* chain (`PAPER_CHAIN`).  The profile is the chain only (sensing, filtering, rates);
+the airframe it flies is chosen apart (`mjcsd.parameters.airframes`: the paper's craft, or TU
+Delft's 3-inch craft, whose rotors the RPM notches then follow at ~316 Hz at hover).  See
 ``docs/real-craft-chain.md`` for the chain stage by stage.
 
 Sources (read with the search tools; no code taken):
@@ -34,7 +35,8 @@ Where the paper's craft may differ from the CineRat profile (open, documented, n
   and TU Delft's published logs of this craft hover at ~1950 rad/s (310 Hz; [L] and
   ``IROS2024_ExperimentData/LOG00262.BFL``, see ``docs/real-craft-chain.md``); the paper's
   simulated kappa gives 1104 rad/s (10.5 krpm, 176 Hz).  The RPM notches here are centred on
-  the *simulated* rotor speeds, so they sit at 176 / 351 / 527 Hz at hover.
+  the *simulated* rotor speeds: 176 / 351 / 527 Hz at hover on the paper's airframe,
+  316 / 632 / 949 Hz on TU Delft's 3-inch airframe (all below the 960 Hz ceiling, 0.48 x 2 kHz).
 - log rate: CineRat logs at ``blackbox_sample_rate = 1/4`` of 2 kHz = 500 Hz (the published
   logs: ~505 Hz, intervals 1.95-2.22 ms); the paper says 1000 Hz resampled to 500 Hz, so its
   craft was configured differently (1/2) or "1000 Hz" is loose; how it resampled is not said

@@ -311,6 +311,17 @@ def airframe_changes(table: pd.DataFrame) -> list[str]:
     return lines + [""]
 
 
+def hover_finding(table: pd.DataFrame, runs: pd.DataFrame) -> list[str]:
+    """Question 3 (does the paper's hover finding hold?) per airframe, as Markdown lines."""
+    table, runs = with_airframe(table), with_airframe(runs)
+    rotor = int(table["rotor"].iloc[0])
+    lines = []
+    for airframe in dict.fromkeys(table["airframe"]):
+        part = _question_3(table[table["airframe"] == airframe], runs[runs["airframe"] == airframe], rotor)
+        lines += [part[0].replace("## 3.", f"### Airframe `{airframe}`:"), *part[1:]]
+    return lines
+
+
 def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: float) -> str:
     """The study's Markdown report: the three answers (per airframe), what the airframe changes, then every
     condition."""

@@ -24,6 +24,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from mjcsd.io import write_json_atomic
 from mjcsd.parameters.airframes import airframe
 from mjcsd.studies.twin import analysis
 from mjcsd.systems.indiflight import IndiflightProfile
@@ -64,7 +65,26 @@ def fly_twin(task: str, airframe_name: str, seed: int, duration_s: float, out: P
     path = Path(out) / f"twin_{airframe_name}_{task}_seed{seed}.BFL"
     write_blackbox(path, fields, header={"Craft name": f"mjcsd twin {airframe_name}", "twin_task": task,
                                          "twin_seed": seed})
+    write_json_atomic(path.with_suffix(".json"), simulation_only_statistics(record))
     return path
+
+
+def simulation_only_statistics(record) -> dict[str, float]:
+    """What only a simulation can say, for finding the reasons of a difference: the AC1 (D 6, W 48,
+    500 Hz log) of INDI's filtered telemetry before the blackbox rounds it to whole rad/s, of the
+    raw telemetry before rounding, and of the true rotor speeds; the median over rotors."""
+    from mjcsd import indicators
+
+    def ac1(values):
+        values = np.asarray(values, dtype=float)
+        if len(values) < analysis.DETREND + analysis.WINDOW:
+            return math.nan
+        return float(np.median(indicators.median_ac1(indicators.resilience_indicator(
+            values, analysis.DETREND, analysis.WINDOW))))
+
+    return {"ac1_omega_unrounded": ac1(record.log["rotor_speeds_indi_filtered"]),
+            "ac1_omega_unfiltered_unrounded": ac1(record.log["rotor_speeds_telemetry"]),
+            "ac1_true_rotor_speed": ac1(record.log["rotor_speeds"])}
 
 
 def _rows_of(path: Path, source: dict[str, Any]) -> list[dict[str, Any]]:
@@ -92,7 +112,15 @@ def real_rows(folder: os.PathLike) -> list[dict[str, Any]]:
 
 
 def twin_rows(paths: Sequence[Path], sources: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    return [row for path, source in zip(paths, sources) for row in _rows_of(path, {"source": "twin", **source})]
+    """The statistics of the twin's logs, with `simulation_only_statistics` (its .json beside the log)."""
+    import json
+
+    rows = []
+    for path, source in zip(paths, sources):
+        extra = Path(path).with_suffix(".json")
+        more = json.loads(extra.read_text()) if extra.exists() else {}
+        rows += [{**row, **more} for row in _rows_of(path, {"source": "twin", **source})]
+    return rows
 
 
 def compare(rows: Sequence[dict[str, Any]], *, segment: str = "hold") -> list[dict[str, Any]]:
@@ -164,7 +192,7 @@ def _number(value: Any, digits: int = 3) -> str:
         return "yes" if value else "**no**"
     if isinstance(value, (int, float)) and math.isfinite(float(value)):
         value = float(value)
-        return f"{value:.{digits}g}" if abs(value) < 1e4 else f"{value:.0f}"
+        return f"{value:.{digits}g}" if abs(value) < 100 else f"{value:.0f}"
     return "n/a" if not isinstance(value, str) else value
 
 
@@ -186,13 +214,16 @@ def report(rows: Sequence[dict[str, Any]], comparison: Sequence[dict[str, Any]],
               "much of the sim-to-real gap the airframe explains."), "",
              "## Every flight and segment", "",
              ("`hold`: the longest stretch of at least 2 s within 0.3 m of the position setpoint; `flight`: mean "
-              "omega above 800 rad/s (throw, learning and landing included for the real logs).  AC1 columns are "
+              "omega above 800 rad/s (throw, learning and landing included for the real logs; the twin's whole "
+              "flight is its hold).  AC1 columns are "
               "rotors 1-4 (Betaflight order: rear-right, front-right, rear-left, front-left)."), "",
              "| source | log | segment | s | median omega [rad/s] | AC1 omega (1-4) | AC1 omegaUnfiltered (1-4) | "
              "gyro floor [(rad/s)^2/Hz] | omegaUnf. floor | rate error RMS r/p/y [rad/s] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for _, row in frame.iterrows():
-        name = row["log"] if row["source"] == "real" else f"{row['airframe']} {row['task']} s{row.get('seed', '')}"
+        if row["source"] == "twin" and row["segment"] == "flight":
+            continue  # the twin's whole flight is its hold
+        name = row["log"] if row["source"] == "real" else f"{row['airframe']} {row['task']} seed {int(row['seed'])}"
         label = row["campaign"] if row["source"] == "real" else "twin"
         ac1 = " ".join(_number(row[f"ac1_omega_rotor{i}"], 3) for i in range(1, 5))
         raw = " ".join(_number(row[f"ac1_omega_unfiltered_rotor{i}"], 2) for i in range(1, 5))
@@ -209,7 +240,7 @@ def report(rows: Sequence[dict[str, Any]], comparison: Sequence[dict[str, Any]],
         lines.append(f"| {entry['airframe']} | {entry['task']} | `{entry['statistic']}` | {_number(entry['twin'])} | "
                      f"{_number(entry['real_min'])} | {_number(entry['real_max'])} | {iros} | {imav} | "
                      f"{_number(entry['inside'])} |")
-    lines += ["", _gap_paragraph(comparison), ""]
+    lines += ["", _gap_paragraph(comparison), "", *_reasons(frame, comparison)]
     if figure:
         lines += [f"![Spectra of the twin and of the real flights]({figure})", ""]
     if section_iv:
@@ -235,3 +266,54 @@ def _gap_paragraph(comparison: Sequence[dict[str, Any]]) -> str:
                      f"{distance(paper['twin'], paper):.3f} -> {distance(twin['twin'], twin):.3f})")
     return ("How much of the gap the airframe explains, at hover (real chain on both airframes, same seeds): "
             + "; ".join(parts) + ".") if parts else ""
+
+
+def _reasons(frame, comparison: Sequence[dict[str, Any]]) -> list[str]:
+    """The measured reasons for the statistics of the twin outside the real spread (hover, TU Delft airframe)."""
+    outside = [e for e in comparison if e["airframe"] == "tudelft-3inch" and e["task"] == "hover" and not e["inside"]]
+    twin = frame[(frame["source"] == "twin") & (frame["airframe"] == "tudelft-3inch") & (frame["task"] == "hover")
+                 & (frame["segment"] == "hold")]
+    real = frame[(frame["source"] == "real") & (frame["segment"] == "hold")]
+    if twin.empty or real.empty:
+        return []
+    med = lambda rows, column: float(np.nanmedian(rows[column].to_numpy(float))) if column in rows else math.nan  # noqa: E731
+    iros = real[real["campaign"] == DEFAULT_CAMPAIGN]
+    lines = ["## Where the twin differs, and the measured reason", "",
+             ("Statistics of the twin's hover outside the real flights' spread: "
+              + (", ".join(f"`{e['statistic']}`" for e in outside) if outside else "none") + "."), ""]
+    gyro_ratio = med(real, "gyro_floor_psd") / med(twin, "gyro_floor_psd")
+    lines.append(
+        f"- **Gyro noise floor** ({med(twin, 'gyro_floor_psd'):.2g} against a real median "
+        f"{med(real, 'gyro_floor_psd'):.2g} (rad/s)^2/Hz, {gyro_ratio:.0f}x).  The twin's only broadband source "
+        "on the gyro is the white sensor noise of the paper's sigma_rate (0.009 rad/s per 8 kHz sample), after "
+        "the firmware's averaging, notches and low-pass; its airframe moves only as the controller moves it.  "
+        "The real craft's gyro sees a broadband disturbance that is missing here (turbulence and prop wash, "
+        "frame and propeller vibration); which one is not identified.  Missing stage, not a number to tune.")
+    raw_ratio = med(iros, "omega_unfiltered_floor_psd") / med(twin, "omega_unfiltered_floor_psd")
+    lines.append(
+        f"- **omegaUnfiltered noise floor** ({med(twin, 'omega_unfiltered_floor_psd'):.2g} against "
+        f"{med(iros, 'omega_unfiltered_floor_psd'):.2g} in the IROS 2024 holds, {raw_ratio:.1f}x, and "
+        f"{med(real[real['campaign'] != DEFAULT_CAMPAIGN], 'omega_unfiltered_floor_psd'):.2g} in the IMAV 2024 "
+        "one).  The twin's telemetry varies by the ESC's period quantisation (7 rad/s steps at 1986 rad/s), its "
+        "0.5 us jitter and the rotors' response to the commands; the real rotors also fluctuate at a steady "
+        "command (motor and ESC speed ripple, aerodynamic load), which the twin does not model.")
+    if "ac1_omega_unrounded" in twin:
+        lines.append(
+            f"- **AC1 of `omega`** (twin {med(twin, 'ac1_omega'):.3f}; IROS 2024 holds "
+            f"{iros['ac1_omega'].min():.3f}-{iros['ac1_omega'].max():.3f}).  The firmware logs `omega` rounded to "
+            f"whole rad/s; the same twin flights read before that rounding give {med(twin, 'ac1_omega_unrounded'):.3f}.  "
+            "The twin's 15 Hz-filtered telemetry varies so little that the rounding's white noise lowers its AC1; "
+            "the real craft's larger rotor-speed fluctuation (the floor above) keeps the rounding small beside it.  "
+            "So the same missing stage accounts for this gap.  It does not account for the IMAV 2024 flight, whose "
+            "noisier telemetry goes with a lower AC1 of `omega`: a different firmware build (June 2024), not "
+            "explained here.")
+    if "median_motor" in twin:
+        lines.append(
+            f"- **Motor command at hover** ({med(twin, 'median_motor'):.3f} of the output range against "
+            f"{real['median_motor'].min():.3f}-{real['median_motor'].max():.3f}).  It is the twin's ESC model "
+            "(TU Delft's idle speed, top speed and nonlinearity, `docs/airframes.md`) evaluated at the hover "
+            "speed; it is written to the log only and does not act on the flight.  The logs' in-flight estimates of "
+            "each motor's curve (`motor_i_rls_x`) are the evidence to identify it from.")
+    lines.append("- **The lemniscate rows** compare a manoeuvre with the real flights' position holds (the public "
+                 "logs hold no lemniscate): read them as the twin's own numbers, not as a match.")
+    return lines + [""]
