@@ -101,15 +101,15 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
                                              if s["task"] == "hover" and s["seed"] == seeds[0]]
     figures["spectra"] = write_figure_atomic(target / "twin_spectra.png", study.spectra_figure(
         study.spectra_panels(real_paths + twin_hover, labels),
-        title="Hold segments: real flights (thin) and the twin's hover (thick red: TU Delft airframe; the paper's "
-              "airframe too)"), dpi=110)
+        title="Hold segments: real flights (thin) and the twin's hover (red: TU Delft's airframe solid, the paper's "
+              "dashed)"), dpi=90)
     if table is not None and not table.empty:
         from mjcsd.plots import real_craft as plots
 
         figures["section_iv"] = write_figure_atomic(target / "twin_section_iv_ac1.png", plots.ac1_against_loe_figure(
             table, damaged_rotor=RealCraftCondition().damaged_rotor,
             title="Section IV on both airframes: median AC1 of the damaged rotor (real chain, 500 Hz, D 6, W 48)"),
-            dpi=110)
+            dpi=90)
     relative = (lambda p: os.path.relpath(p, args.docs.parent)) if args.docs is not None else (lambda p: Path(p).name)
     if "section_iv" in figures:
         section_iv += f"\n![Section IV on both airframes]({relative(figures['section_iv'])})\n"

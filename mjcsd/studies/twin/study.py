@@ -174,7 +174,10 @@ def spectra_figure(panels, *, title: str = ""):
              "omega_unfiltered": ("omegaUnfiltered (mean of 4 rotors)", "PSD [(rad/s)$^2$/Hz]")}
     for axis, (name, curves) in zip(axes, panels.items()):
         for label, frequencies, density in curves:
-            style = dict(linewidth=1.4, color="tab:red") if label.startswith("twin") else dict(linewidth=0.7, alpha=0.7)
+            if label.startswith("twin"):
+                style = dict(linewidth=1.4, color="tab:red", linestyle="-" if "tudelft" in label else "--")
+            else:
+                style = dict(linewidth=0.7, alpha=0.7)
             axis.semilogy(frequencies, density, label=label, **style)
         axis.set_title(names[name][0], fontsize=9)
         axis.set_ylabel(names[name][1])
