@@ -47,8 +47,8 @@ def ac1_against_loe_figure(table, *, damaged_rotor: int, title: str = "") -> Fig
                 if line.empty:
                     continue
                 axis.plot(line["loe_pct"], line[column], color=colour, marker=marker, label=damage)
-            axis.set_title(f"{task}, {chain} chain ({label})" + ("" if len(airframes) == 1 else f", {airframe} airframe"),
-                           fontsize=9)
+            axis.set_title(f"{task}, {chain} chain ({label})" if len(airframes) == 1
+                           else f"{task}: {airframe} airframe, {chain} ({label.split(',')[0]})", fontsize=9)
             axis.set_xlabel("LOE of the damaged rotor [%]")
             axis.grid(alpha=0.3)
             if j == 0:
