@@ -3,8 +3,9 @@
 Flies a healthy hover and the Section IV lemniscate through `mjcsd.flight.fly_compiled` with the
 twin's profile (`mjcsd.studies.twin.study.TWIN_PROFILE`) on TU Delft's 3-inch airframe and, in
 the same run, on the paper's airframe; prints the median over repeats of simulated seconds per
-wall second (the issue's goal for the twin: >= 40x), and the cost of writing the flight as a
-blackbox log.  The first flight (compile or cache load) is not timed.  Ratios are within this run.
+wall second (the issue's goal for the twin: >= 40x) and per second of this process's CPU time
+(what the loop reaches with a core to itself, on a shared machine), and the cost of writing the
+flight as a blackbox log.  The first flight (compile or cache load) is not timed.  Ratios are within this run.
 
     python benchmarks/bench_twin.py
     python benchmarks/bench_twin.py --seconds 20 --repeats 5
@@ -41,12 +42,14 @@ def main(argv=None) -> int:
             fly = lambda seed: fly_compiled(condition.flight_config(), seed, chain=TWIN_PROFILE,  # noqa: E731
                                             parameters=parameters, trajectory=condition.trajectory())
             fly(0)  # compile or load the cache
-            factors = []
+            factors, cpu_factors = [], []
             for seed in range(1, args.repeats + 1):
-                start = time.perf_counter()
+                start, cpu = time.perf_counter(), time.process_time()
                 record = fly(seed)
                 factors.append(args.seconds / (time.perf_counter() - start))
-            line = f"{task:18s} {name:14s} {np.median(factors):6.1f}x real time"
+                cpu_factors.append(args.seconds / (time.process_time() - cpu))
+            line = (f"{task:18s} {name:14s} {np.median(factors):6.1f}x real time (wall), "
+                    f"{np.median(cpu_factors):6.1f}x per CPU second")
             if parameters.esc_nonlinearity is not None:
                 with tempfile.TemporaryDirectory() as folder:
                     start = time.perf_counter()
