@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 
@@ -64,7 +65,7 @@ class QuadrotorParameters:
         scalars = ("mass", "arm", "thrust_coefficient", "motor_tau", "gravity")
         for name in scalars:
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if len(self.inertia) != 3 or not all(math.isfinite(v) and v > 0 for v in self.inertia):
             raise ValueError(f"inertia must be three positive numbers, got {self.inertia!r}")
@@ -73,14 +74,14 @@ class QuadrotorParameters:
                              f"{self.yaw_coefficient!r} and {self.yaw_moment_per_thrust!r}")
         for name in ("yaw_coefficient", "yaw_moment_per_thrust", "idle_rotor_speed", "max_rotor_speed"):
             value = getattr(self, name)
-            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if value is not None and not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number or None, got {value!r}")
         if self.idle_rotor_speed is not None and self.max_rotor_speed is not None \
                 and not self.idle_rotor_speed < self.max_rotor_speed:
             raise ValueError(f"idle_rotor_speed {self.idle_rotor_speed!r} must be below max_rotor_speed "
                              f"{self.max_rotor_speed!r}")
         if self.esc_nonlinearity is not None and not (
-                isinstance(self.esc_nonlinearity, (int, float)) and 0.0 <= self.esc_nonlinearity <= 1.0):
+                isinstance(self.esc_nonlinearity, numbers.Real) and 0.0 <= self.esc_nonlinearity <= 1.0):
             raise ValueError(f"esc_nonlinearity must be in [0, 1] or None, got {self.esc_nonlinearity!r}")
         signs = tuple(self.rotor_yaw_signs)
         if len(signs) != 4 or sorted(signs) != [-1.0, -1.0, 1.0, 1.0]:
