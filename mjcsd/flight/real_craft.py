@@ -35,9 +35,13 @@ paper's chain (`mjcsd.flight.kernel.run_flight`), with the profile's numbers
   log's; `record.monitored` and `record.ac1` are on the 500 Hz grid (`metadata`
   ``monitored_rate_hz``), so `EpisodeRecord.frame` (one table) does not apply to this record.
 
-Not modelled from the profile: the plant keeps the paper's motor lag (`QuadrotorParameters.motor_tau`,
-17 ms; the profile's 25 ms is INDI's actuator model in the firmware, and this INDI feeds back the
-measured rotor speeds instead); the profile's WLS allocation weights and actuator nonlinearity
+The airframe is the one handed in (`parameters`: the paper's by default, or TU Delft's 3-inch craft,
+`mjcsd.parameters.airframes`), with its own motor lag, rotor positions, spin directions and
+rotor-speed limits; INDI's body-rate reference of each step is logged as ``rate_command`` (the
+blackbox's ``gyroSp``).
+
+Not modelled from the profile: the firmware's own actuator model (its 25 ms lag and
+nonlinearity: this INDI feeds back the measured rotor speeds instead); the profile's WLS allocation weights and actuator nonlinearity
 (this INDI allocates with its own `INDIConfig.allocation`); the position and velocity come from
 the paper's noisy point samples, not an EKF.
 
@@ -59,7 +63,7 @@ import math
 import numpy as np
 
 from mjcsd.control import indi_kernel
-from mjcsd.control.indi_kernel import indi_step
+from mjcsd.control.indi_kernel import S_RATE_COMMAND, indi_step
 from mjcsd.flight import kernel, paper_sensing
 from mjcsd.flight._jit import njit
 from mjcsd.flight._mujoco import mj_step
@@ -81,7 +85,8 @@ NOISE_PER_STEP = 13
 R_GYRO = 39  # 9: gyro averaged (3), after the RPM notches (3), after the gyro low-pass (3) [rad/s]
 R_TELEMETRY = 48  # 8: decoded telemetry (4), INDI's synchronous low-pass of it (4) [rad/s]
 R_MOTOR_HZ = 56  # 4: the RPM filter's low-passed motor frequencies [Hz]
-REAL_LOG_WIDTH = 60
+R_RATE_COMMAND = 60  # 3: INDI's body-rate reference of the step that set the commands [rad/s] (FRD)
+REAL_LOG_WIDTH = 63
 
 
 @njit
@@ -196,6 +201,8 @@ def _build_real_craft_flight(callee_digest):
                 out[R_GYRO + i] = gyro_out[i]
             for i in range(8):
                 out[R_TELEMETRY + i] = telemetry_out[i]
+            for i in range(3):
+                out[R_RATE_COMMAND + i] = indi_state[S_RATE_COMMAND + i]
             code = log_tracking(out, true_state, references[k + 1], settings)
             row += 1
             if code != NOMINAL:
@@ -223,7 +230,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     from mjcsd.systems.quadrotor import _spin_sign
 
     coefficients = loop._damage_coefficients(damage, parameters)
-    limits = config.rotor_limits()
+    limits = config.rotor_limits(parameters)
     limits = dataclasses.replace(limits, omega_max=limits.omega_max * math.sqrt(profile.indi_output_limit))
     indi_config = config.indi_config()
     if trajectory is None:
@@ -269,7 +276,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     info = np.zeros(2)
     code, rows = run_real_craft_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
-        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients, _spin_sign(),
+        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients, _spin_sign(parameters),
         substep_times, settings, flags, references, noise, gyro_noise, uniforms, indi_params, indi_state,
         gyro_params, sensing.new_gyro_chain_state(gyro_params), telemetry_params,
         sensing.new_telemetry_state(telemetry_params), log, info)
@@ -280,7 +287,8 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     fields = dict(loop.LOG_FIELDS)
     fields.update({"gyro_averaged": (R_GYRO, 3), "gyro_after_rpm": (R_GYRO + 3, 3),
                    "gyro_filtered": (R_GYRO + 6, 3), "rotor_speeds_telemetry": (R_TELEMETRY, 4),
-                   "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4)})
+                   "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4),
+                   "rate_command": (R_RATE_COMMAND, 3)})
     fields.update(loop.TASK_FIELDS)
     record_log = {}
     for name, (first, width) in fields.items():
