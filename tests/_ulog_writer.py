@@ -65,6 +65,8 @@ class ULogWriter:
             items = values.get(field, [0] * count if count else 0)
             if count is None:
                 items = [items]
+            else:  # an array shorter than its type is padded with zeros (empty nested messages)
+                items = list(items) + [0 if base in _CODES else {}] * (count - len(items))
             for item in items:
                 if base in _CODES:
                     code = _CODES[base]
