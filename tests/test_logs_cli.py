@@ -62,6 +62,9 @@ def test_convert_raw_all_fields_and_log_index(tmp_path):
     second = logs.read_log(path)[1]
     assert list(table.columns) == ["time_s"] + list(second.fields)
     np.testing.assert_array_equal(table["motor[0]"], second.raw("motor[0]"))
+    defined = second.defined("flightModeFlags")
+    assert not defined.all() and table["flightModeFlags"].isna().to_numpy().tolist() == (~defined).tolist()
+    np.testing.assert_array_equal(table["flightModeFlags"][defined].astype(np.int64), second.raw("flightModeFlags")[defined])
 
 
 def test_list_prints_fields_and_units(bbl, capsys):

@@ -153,7 +153,8 @@ class FlightLog:
         return values
 
     def to_frame(self, fields=None, *, si: bool = True):
-        """A pandas DataFrame: ``time_s`` and the fields (all by default), SI or raw."""
+        """A pandas DataFrame: ``time_s`` and the fields (all by default), SI (NaN where not
+        `defined`) or raw (missing, as pandas' nullable integers, where not `defined`)."""
         import pandas as pd
 
         names = list(self.fields if fields is None else fields)
@@ -161,5 +162,13 @@ class FlightLog:
             self._check(name)
         data = {"time_s": self._time_s}
         for name in names:
-            data[name] = self.column(name) if si else self.raw(name)
+            if si:
+                data[name] = self.column(name)
+                continue
+            raw, mask = self.raw(name), self._defined.get(name)
+            if mask is not None and not mask.all():  # rows before a slow field's first frame: missing, not 0
+                dtype = "Float64" if raw.dtype.kind == "f" else "Int64"
+                raw = pd.array(raw, dtype=dtype)
+                raw[~mask] = pd.NA
+            data[name] = raw
         return pd.DataFrame(data)
