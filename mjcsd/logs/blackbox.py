@@ -82,12 +82,9 @@ def parse_header(data: bytes, start: int) -> tuple[dict[str, Any], int]:
         if end < 0:
             break
         line = data[position + 2:end]
-        try:
-            text = line.decode("ascii")
-        except UnicodeDecodeError:
-            break
-        if ":" not in text or not text.isprintable():
-            break
+        if b":" not in line or any(byte < 32 and byte != 9 for byte in line.rstrip(b"\r")):
+            break  # not a header line: a frame that happens to start with "H " (a GPS home frame)
+        text = line.rstrip(b"\r").decode("utf-8", errors="replace")  # a craft name may be UTF-8
         name, value = text.split(":", 1)
         header[name.strip()] = _header_value(name.strip(), value)
         position = end + 1
