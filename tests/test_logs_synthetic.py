@@ -159,20 +159,47 @@ def test_several_synthetic_logs_in_a_txt_file(tmp_path):
         _check_against_truth(log, names, truth)
 
 
+_PLAIN_DECODE = """
+import sys, numpy as np
+from mjcsd.logs import blackbox
+samples = np.load(sys.argv[1], allow_pickle=False)
+out = {}
+for key in samples.files:
+    data = samples[key].tobytes()
+    header, start = blackbox.parse_header(data, 0)
+    decoded = blackbox.decode(data[start:], header)
+    for name, value in decoded.items():
+        if name != "definitions":
+            out[f"{key}/{name}"] = value
+np.savez(sys.argv[2], **out)
+"""
+
+
 @pytest.mark.skipif(not kernel.NUMBA_AVAILABLE, reason="numba is not installed: only the Python decoder runs")
-def test_compiled_decoder_equals_its_python_source():
+def test_compiled_decoder_equals_its_python_source(tmp_path):
+    # The reference: the same source run as plain Python, every helper too (NUMBA_DISABLE_JIT in
+    # a fresh interpreter), on a clean, a damaged and a truncated log.
+    import os
+    import subprocess
+    import sys
+
     data, names, truth = write_log(7, frames=200)
     damaged = bytearray(data)
     rng = np.random.default_rng(7)
     for position in rng.integers(len(data) // 4, len(data), 12):
         damaged[position] ^= 1 << int(rng.integers(0, 8))
-    for sample in (data, bytes(damaged), data[: len(data) * 2 // 3]):
+    samples = {"clean": data, "damaged": bytes(damaged), "cut": data[: len(data) * 2 // 3]}
+    np.savez(tmp_path / "in.npz", **{k: np.frombuffer(v, np.uint8) for k, v in samples.items()})
+    subprocess.run([sys.executable, "-c", _PLAIN_DECODE, str(tmp_path / "in.npz"), str(tmp_path / "out.npz")],
+                   check=True, timeout=300, env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
+    plain = np.load(tmp_path / "out.npz")
+    for key, sample in samples.items():
         header, start = blackbox.parse_header(sample, 0)
-        compiled = blackbox.decode(sample[start:], header, compiled=True)
-        plain = blackbox.decode(sample[start:], header, compiled=False)
-        for key in compiled:
-            if key != "definitions":
-                np.testing.assert_array_equal(compiled[key], plain[key], err_msg=key)
+        compiled = blackbox.decode(sample[start:], header)
+        assert compiled["damage"].any() or key == "clean"
+        for name, value in compiled.items():
+            if name != "definitions":
+                np.testing.assert_array_equal(value, plain[f"{key}/{name}"], err_msg=f"{key}: {name}")
 
 
 def _read(function, *data):
