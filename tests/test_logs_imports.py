@@ -9,7 +9,34 @@ from pathlib import Path
 
 import pytest
 
-from test_import_graph import _imported_names, _modules_after_import, _within
+import ast
+import json
+import subprocess
+
+
+def _imported_names(path: Path, *, module_level_only: bool = False) -> set[str]:
+    """Every module an import statement in `path` names (function bodies too, unless told)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: set[str] = set()
+    for node in tree.body if module_level_only else ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            assert not node.level, f"{path.name}: relative import"
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def _modules_after_import(code: str) -> list[str]:
+    script = ("import json, sys\nbefore = set(sys.modules)\n" + code
+              + "\nprint(json.dumps(sorted(set(sys.modules) - before)))\n")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=300)
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def _within(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
 
 LOG_MODULES = sorted((Path(__file__).resolve().parents[1] / "mjcsd" / "logs").glob("*.py"))
 LAZY = {"pyulog", "pandas"}  # imported inside the functions that read a ULog / build a DataFrame

@@ -92,6 +92,7 @@ def test_ulog_rotor_speeds_rates_accelerations_outputs(tmp_path):
     np.testing.assert_allclose(out, _held(truth["out_t"], truth["out"][:, 1], truth["esc_t"]))
     assert "actuator_outputs_1.output[0]" in log.fields and log.unit("actuator_outputs.output[1]") == "raw"
     assert not any(name.startswith("vehicle_status") for name in log.fields)  # a topic not read
+    assert "omega[3]" in log.fields and "omega[4]" not in log.fields  # esc_count is 4 of 8 reports
     assert log.damage.dropouts == 1 and log.damage.dropout_ms == 7 and not log.damage.clean
     frame = log.to_frame(["omega[0]", "vehicle_angular_velocity.xyz[2]"])
     assert list(frame.columns) == ["time_s", "omega[0]", "vehicle_angular_velocity.xyz[2]"]

@@ -6,7 +6,7 @@ their latest sample at or before each row (zero-order hold; `FlightLog.defined` 
 topic's first sample).  Fields are named ``<topic>.<field>`` as pyulog flattens them
 (``esc_status.esc[0].esc_rpm``), with ``_<instance>`` after the topic for a second instance
 (``actuator_outputs_1.output[0]``); ``omega[i]`` is rotor i's speed in rad/s, from
-``esc_status.esc[i].esc_rpm`` (the name Indiflight's blackbox logs use for the same quantity).
+``esc_status.esc[i].esc_rpm``, for the ``esc_count`` ESCs logged (the name Indiflight's blackbox logs use for the same quantity).
 Units (`column`): PX4 logs SI already (rad/s, m/s^2) except the ESC's rpm, converted to rad/s;
 actuator outputs are raw (PWM microseconds, or the -1..1 / 0..1 normalised ``actuator_motors``).
 
@@ -121,7 +121,9 @@ def read_ulog(path: str | os.PathLike[str], *, time_base: str | None = None) -> 
             if unit is not None:
                 scales[name] = unit
     # omega[i]: the rotor speeds [rad/s] under the name the blackbox logs give them
-    for i in range(MAX_ROTORS):
+    counts = values.get("esc_status.esc_count")
+    rotors = int(counts.max()) if counts is not None and len(counts) else MAX_ROTORS
+    for i in range(min(rotors, MAX_ROTORS)):  # the ESCs the log says are there
         source = f"esc_status.esc[{i}].esc_rpm"
         if source in values:
             values[f"omega[{i}]"] = values[source]
