@@ -46,7 +46,7 @@ def _step(rng, scale_choices=(0, 1, 3, 7, 30, 120, 2000, 40000, 3_000_000)):
     return int(rng.choice(scale_choices) * rng.choice([-1, 1]) * rng.random())
 
 
-def write_log(seed: int = 0, *, full: bool = True, data_version: int = 2, frames: int = 600):
+def write_log(seed: int = 0, *, full: bool = True, data_version: int = 2, frames: int = 600, jump_at: int | None = None):
     """A log's bytes and what it holds: {"main": rows, "kind": 0/1 per row, "slow": per row, "gps": per row}."""
     rng = np.random.default_rng(seed)
     fields = _main_fields(full)
@@ -76,6 +76,9 @@ def write_log(seed: int = 0, *, full: bool = True, data_version: int = 2, frames
         if n == 300:
             out += writer.event_flight_mode(5, 1)
             out += writer.event_adjustment_float(3, 0.25)
+        if n == jump_at:  # a pause in the log without its resume event: iteration and time jump
+            iteration += 32 * 1000
+            values["time"] += 60_000_000
         values["loopIteration"] = iteration
         values["time"] += 1000 + int(rng.integers(-40, 40))
         for name in names[2:]:
@@ -147,6 +150,19 @@ def test_synthetic_log_equals_orangebox(tmp_path, seed):
     ours = np.stack([log.raw(n) for n in field_names], 1)
     np.testing.assert_array_equal(ours, expected.astype(np.int64))
     np.testing.assert_array_equal(log.frame_offsets, offsets)
+
+
+def test_a_jump_without_its_event_costs_one_i_interval(tmp_path):
+    # The I frame after the jump is rejected (it jumps too far from the last good frame) with its
+    # P frames; the next I frame agrees with it, and the log goes on from there.
+    data, names, truth = write_log(6, full=True, frames=200, jump_at=96)
+    path = tmp_path / "JUMP.BBL"
+    path.write_bytes(data)
+    (log,) = logs.read_log(path)
+    assert log.damage.intra_jumps == 1 and log.damage.unanchored == 15 and log.damage.corrupt == 0
+    expected = np.array(truth["main"], np.int64)
+    kept = np.r_[0:96, 112:200]
+    np.testing.assert_array_equal(np.stack([log.raw(n) for n in names], 1), expected[kept])
 
 
 def test_several_synthetic_logs_in_a_txt_file(tmp_path):

@@ -22,7 +22,8 @@ What counts as a good frame (the reference viewer's rules, plus two stricter one
 - * no variable-byte integer in it is longer than 32 bits (a writer never emits one) and no
   negative-14-bit value exceeds 14 bits;
 - an I frame's loop iteration and time do not go back and do not jump forward by more than
-  `MAX_ITERATION_JUMP` / `MAX_TIME_JUMP_US` from the last good main frame;
+  `MAX_ITERATION_JUMP` / `MAX_TIME_JUMP_US` from the last good main frame; * unless the I frame
+  before it was rejected so and the two agree (then the jump is real, or the old anchor wrong);
 - a P frame is only good in an unbroken chain of good frames back to a good I frame (its
   predictors need the two frames before it) and within the same jumps;
 - * a G frame whose fields are predicted from the GPS home needs a good H frame before it.
@@ -568,6 +569,8 @@ def decode_frames(data, counts, encodings, predictors, signed, constants, main_o
     have_home = False
     last_iteration = np.int64(-1)
     last_time = np.int64(-1)
+    candidate_iteration = np.int64(-1)  # a rejected I frame's iteration and time (-1: none)
+    candidate_time = np.int64(-1)
     pos = 0
     while pos < end:
         start = pos
@@ -599,10 +602,20 @@ def decode_frames(data, counts, encodings, predictors, signed, constants, main_o
             if last_iteration >= 0:
                 good = (current[it] >= last_iteration and current[it] < last_iteration + MAX_ITERATION_JUMP
                         and current[tm] >= last_time and current[tm] < last_time + MAX_TIME_JUMP_US)
+            if not good and candidate_iteration >= 0:
+                # Two I frames in a row that agree with each other but not with the last good main
+                # frame: the jump is the log's (a pause whose resume event was lost) or the last
+                # good frame's; take the later one as the new anchor rather than lose the log.
+                good = (current[it] >= candidate_iteration
+                        and current[it] < candidate_iteration + MAX_ITERATION_JUMP
+                        and current[tm] >= candidate_time and current[tm] < candidate_time + MAX_TIME_JUMP_US)
             if not good:
                 damage[D_INTRA_JUMP] += 1
                 valid = False
+                candidate_iteration = current[it]
+                candidate_time = current[tm]
                 continue
+            candidate_iteration = np.int64(-1)
             valid = True
             for k in range(counts[KIND_I]):
                 previous[k] = current[k]
