@@ -139,3 +139,17 @@ def test_indicators_on_a_real_log_match_the_decode(tmp_path):
     _, signal = _resampled(log, "omega[0]", 500)
     expected = ind.rolling_ac1(ind.moving_average_detrend(signal, 6), 48)
     np.testing.assert_allclose(pd.read_csv(out)["ac1_omega[0]"], expected, equal_nan=True, atol=1e-9)
+
+
+def test_the_command_as_a_process(tmp_path, bbl):
+    import subprocess
+    import sys
+
+    out = tmp_path / "out.csv"
+    done = subprocess.run([sys.executable, "-m", "mjcsd.cli.logs", str(bbl), "--output", str(out),
+                           "--fields", "nope"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and not out.exists()
+    assert done.stderr.strip().splitlines()[-1] == "mjcsd-log: error: the log has no field 'nope'"
+    done = subprocess.run([sys.executable, "-m", "mjcsd.cli.logs", str(bbl), "--output", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and out.exists() and not done.stderr
