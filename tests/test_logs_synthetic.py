@@ -255,3 +255,20 @@ def test_tag_encodings_by_hand():
     first = 0x40 | ((a & 0x1F) << 1) | ((b & 0x1F) >> 4)
     second = ((b & 0x0F) << 4) | (c & 0x0F)
     assert tag(kernel._read_tag2_3svariable, first, second)[0] == 2 and list(values[:3]) == [a, b, c]
+
+
+@pytest.mark.parametrize("line, message", [
+    ("H Field P encoding:", "uses encoding 4"),  # Cleanflight's Elias delta: not read
+    ("H Field I predictor:", "uses predictor 12"),
+])
+def test_a_header_this_reader_cannot_follow_is_refused_in_one_line(tmp_path, line, message):
+    data, names, _ = write_log(1, frames=20)
+    head, rest = data.split(line.encode(), 1)
+    values, tail = rest.split(b"\n", 1)
+    values = values.split(b",")
+    values[3] = b"4" if "encoding" in line else b"12"
+    path = tmp_path / "odd.BFL"
+    path.write_bytes(head + line.encode() + b",".join(values) + b"\n" + tail)
+    with pytest.raises(logs.LogError, match=message) as error:
+        logs.read_log(path)
+    assert "\n" not in str(error.value)
