@@ -46,7 +46,7 @@ def _step(rng, scale_choices=(0, 1, 3, 7, 30, 120, 2000, 40000, 3_000_000)):
     return int(rng.choice(scale_choices) * rng.choice([-1, 1]) * rng.random())
 
 
-def write_log(seed: int = 0, *, full: bool = True, data_version: int = 2, frames: int = 600):
+def write_log(seed: int = 0, *, full: bool = True, data_version: int = 2, frames: int = 600, jump_at: int | None = None):
     """A log's bytes and what it holds: {"main": rows, "kind": 0/1 per row, "slow": per row, "gps": per row}."""
     rng = np.random.default_rng(seed)
     fields = _main_fields(full)
@@ -76,6 +76,9 @@ def write_log(seed: int = 0, *, full: bool = True, data_version: int = 2, frames
         if n == 300:
             out += writer.event_flight_mode(5, 1)
             out += writer.event_adjustment_float(3, 0.25)
+        if n == jump_at:  # a pause in the log without its resume event: iteration and time jump
+            iteration += 32 * 1000
+            values["time"] += 60_000_000
         values["loopIteration"] = iteration
         values["time"] += 1000 + int(rng.integers(-40, 40))
         for name in names[2:]:
@@ -149,6 +152,19 @@ def test_synthetic_log_equals_orangebox(tmp_path, seed):
     np.testing.assert_array_equal(log.frame_offsets, offsets)
 
 
+def test_a_jump_without_its_event_costs_one_i_interval(tmp_path):
+    # The I frame after the jump is rejected (it jumps too far from the last good frame) with its
+    # P frames; the next I frame agrees with it, and the log goes on from there.
+    data, names, truth = write_log(6, full=True, frames=200, jump_at=96)
+    path = tmp_path / "JUMP.BBL"
+    path.write_bytes(data)
+    (log,) = logs.read_log(path)
+    assert log.damage.intra_jumps == 1 and log.damage.unanchored == 15 and log.damage.corrupt == 0
+    expected = np.array(truth["main"], np.int64)
+    kept = np.r_[0:96, 112:200]
+    np.testing.assert_array_equal(np.stack([log.raw(n) for n in names], 1), expected[kept])
+
+
 def test_several_synthetic_logs_in_a_txt_file(tmp_path):
     parts = [write_log(seed, frames=80) for seed in (3, 4, 5)]
     path = tmp_path / "LOG00001.TXT"
@@ -159,20 +175,47 @@ def test_several_synthetic_logs_in_a_txt_file(tmp_path):
         _check_against_truth(log, names, truth)
 
 
+_PLAIN_DECODE = """
+import sys, numpy as np
+from mjcsd.logs import blackbox
+samples = np.load(sys.argv[1], allow_pickle=False)
+out = {}
+for key in samples.files:
+    data = samples[key].tobytes()
+    header, start = blackbox.parse_header(data, 0)
+    decoded = blackbox.decode(data[start:], header)
+    for name, value in decoded.items():
+        if name != "definitions":
+            out[f"{key}/{name}"] = value
+np.savez(sys.argv[2], **out)
+"""
+
+
 @pytest.mark.skipif(not kernel.NUMBA_AVAILABLE, reason="numba is not installed: only the Python decoder runs")
-def test_compiled_decoder_equals_its_python_source():
+def test_compiled_decoder_equals_its_python_source(tmp_path):
+    # The reference: the same source run as plain Python, every helper too (NUMBA_DISABLE_JIT in
+    # a fresh interpreter), on a clean, a damaged and a truncated log.
+    import os
+    import subprocess
+    import sys
+
     data, names, truth = write_log(7, frames=200)
     damaged = bytearray(data)
     rng = np.random.default_rng(7)
     for position in rng.integers(len(data) // 4, len(data), 12):
         damaged[position] ^= 1 << int(rng.integers(0, 8))
-    for sample in (data, bytes(damaged), data[: len(data) * 2 // 3]):
+    samples = {"clean": data, "damaged": bytes(damaged), "cut": data[: len(data) * 2 // 3]}
+    np.savez(tmp_path / "in.npz", **{k: np.frombuffer(v, np.uint8) for k, v in samples.items()})
+    subprocess.run([sys.executable, "-c", _PLAIN_DECODE, str(tmp_path / "in.npz"), str(tmp_path / "out.npz")],
+                   check=True, timeout=300, env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
+    plain = np.load(tmp_path / "out.npz")
+    for key, sample in samples.items():
         header, start = blackbox.parse_header(sample, 0)
-        compiled = blackbox.decode(sample[start:], header, compiled=True)
-        plain = blackbox.decode(sample[start:], header, compiled=False)
-        for key in compiled:
-            if key != "definitions":
-                np.testing.assert_array_equal(compiled[key], plain[key], err_msg=key)
+        compiled = blackbox.decode(sample[start:], header)
+        assert compiled["damage"].any() or key == "clean"
+        for name, value in compiled.items():
+            if name != "definitions":
+                np.testing.assert_array_equal(value, plain[f"{key}/{name}"], err_msg=f"{key}: {name}")
 
 
 def _read(function, *data):
@@ -212,3 +255,20 @@ def test_tag_encodings_by_hand():
     first = 0x40 | ((a & 0x1F) << 1) | ((b & 0x1F) >> 4)
     second = ((b & 0x0F) << 4) | (c & 0x0F)
     assert tag(kernel._read_tag2_3svariable, first, second)[0] == 2 and list(values[:3]) == [a, b, c]
+
+
+@pytest.mark.parametrize("line, message", [
+    ("H Field P encoding:", "uses encoding 4"),  # Cleanflight's Elias delta: not read
+    ("H Field I predictor:", "uses predictor 12"),
+])
+def test_a_header_this_reader_cannot_follow_is_refused_in_one_line(tmp_path, line, message):
+    data, names, _ = write_log(1, frames=20)
+    head, rest = data.split(line.encode(), 1)
+    values, tail = rest.split(b"\n", 1)
+    values = values.split(b",")
+    values[3] = b"4" if "encoding" in line else b"12"
+    path = tmp_path / "odd.BFL"
+    path.write_bytes(head + line.encode() + b",".join(values) + b"\n" + tail)
+    with pytest.raises(logs.LogError, match=message) as error:
+        logs.read_log(path)
+    assert "\n" not in str(error.value)
