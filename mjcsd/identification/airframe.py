@@ -49,7 +49,7 @@ from mjcsd.identification.signals import DEFAULT_CUTOFF_HZ, FlightSignals, deriv
 
 __all__ = ["AirframeIdentification", "Estimate", "MotorEstimate", "ThrustEstimate", "EffectivenessEstimate",
            "frame_check", "identify", "identify_effectiveness", "identify_motors", "identify_thrust",
-           "simulate_rotor_speed", "validate", "GRAVITY", "AXES"]
+           "simulate_rotor_speed", "thrust_axis_tilt_deg", "validate", "ALIGNED_SENSOR_TILT_DEG", "GRAVITY", "AXES"]
 
 GRAVITY = 9.81  # [m/s^2], the value the project's models use
 AXES = ("p", "q", "r")
@@ -57,8 +57,10 @@ HOVER_RATE_LIMIT = 0.5  # [rad/s] every filtered body rate below this counts as 
 LEVEL_RATE_LIMIT = 1.0  # [rad/s] ... and below this as level flight (the with-intercept thrust fit)
 HOVER_THRUST_BAND = 0.15  # total omega^2 within this fraction of its in-flight median
 HOVER_TILT_LIMIT_DEG = 15.0
-MOTOR_DELAYS = tuple(range(0, 9))  # [samples] scanned command delay (0..16 ms at 500 Hz)
-ROTOR_DELAYS = tuple(range(-3, 6))  # [samples] scanned rotor-speed delay against the gyro
+# Delays are scanned in quarter samples (0.5 ms at 500 Hz): a whole-sample grid biases tau by up
+# to half a sample, since a delay and a lag trade against each other in the fit.
+MOTOR_DELAYS = tuple(0.25 * i for i in range(0, 33))  # [samples] command delay, 0..16 ms at 500 Hz
+ROTOR_DELAYS = tuple(0.25 * i for i in range(-12, 25))  # [samples] rotor-speed delay against the gyro, -6..12 ms
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +84,19 @@ def _tilt_deg(attitude: np.ndarray) -> np.ndarray:
     w, x, y, z = attitude.T
     r33 = 1.0 - 2.0 * (x * x + y * y)
     return np.degrees(np.arccos(np.clip(r33, -1.0, 1.0)))
+
+
+def thrust_axis_tilt_deg(flight: FlightSignals, cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> float:
+    """Angle [deg] between the flight's measured thrust axis (the mean in-flight specific-force
+    direction) and body -z: ~0 for an accelerometer aligned with the body, large for a rotated one."""
+    flying = in_flight_mask(flight)
+    if flying.sum() < 50:
+        raise ValueError(f"{flight.name}: fewer than 50 in-flight samples")
+    mean = lowpass(flight.specific_force, flight.sample_rate_hz, cutoff_hz)[flying].mean(axis=0)
+    return math.degrees(math.acos(max(-1.0, min(1.0, -mean[2] / np.linalg.norm(mean)))))
+
+
+ALIGNED_SENSOR_TILT_DEG = 20.0  # a thrust axis further than this from body -z: the sensor is not body-aligned
 
 
 def _as_signals(flights) -> list[FlightSignals]:
@@ -173,7 +188,7 @@ class MotorEstimate:
     b: Estimate  # [rad/s]
     top_speed: Estimate  # w0 + a + b [rad/s]
     nonlinearity: Estimate  # k_ESC = a / (a + b)
-    delay_samples: int
+    delay_samples: float
     delay_s: float
     fit: LeastSquaresFit
 
@@ -184,18 +199,13 @@ class MotorEstimate:
 MOTOR_NAMES = ("a", "b", "w0", "tau")
 
 
-def _shift(x: np.ndarray, delay: int) -> np.ndarray:
-    """x delayed by `delay` samples (x[t - delay]), the first values repeated (negative: advanced)."""
+def _shift(x: np.ndarray, delay: float) -> np.ndarray:
+    """x delayed by `delay` samples, x(t - delay), linearly interpolated between samples; the end
+    values are held where the shift runs off the record (negative `delay`: advanced)."""
     if delay == 0:
         return x
-    out = np.empty_like(x)
-    if delay > 0:
-        out[delay:] = x[:-delay]
-        out[:delay] = x[0]
-    else:
-        out[:delay] = x[-delay:]
-        out[delay:] = x[-1]
-    return out
+    index = np.arange(x.shape[0], dtype=float) - delay
+    return np.interp(index, np.arange(x.shape[0], dtype=float), x)
 
 
 def _motor_filtered(flight: FlightSignals, rotor: int, cutoff_hz: float):
@@ -247,11 +257,11 @@ def identify_motors(flights, *, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
             rotor=rotor + 1, tau_s=Estimate(tau, se[3]), idle=Estimate(w0, se[2]), a=Estimate(a, se[0]),
             b=Estimate(b, se[1]), top_speed=Estimate(top, _delta_method(fit, np.array([1.0, 1.0, 1.0, 0.0]))),
             nonlinearity=Estimate(lam, _delta_method(fit, np.array([b, -a, 0.0, 0.0]) / (a + b) ** 2)),
-            delay_samples=int(delay), delay_s=delay / rate, fit=fit))
+            delay_samples=float(delay), delay_s=delay / rate, fit=fit))
     return tuple(out)
 
 
-def simulate_rotor_speed(flight: FlightSignals, rotor: int, coefficients: dict[str, float], delay_samples: int) -> np.ndarray:
+def simulate_rotor_speed(flight: FlightSignals, rotor: int, coefficients: dict[str, float], delay_samples: float) -> np.ndarray:
     """Rotor speed [rad/s] of `rotor` (0..3) simulated from the flight's commands with the motor
     model `coefficients` (a, b, w0, tau), starting at the measured speed; the command is held
     between samples, so each step is the first-order lag's exact response to it."""
@@ -280,7 +290,7 @@ class EffectivenessEstimate:
     g2_se: np.ndarray
     offset: np.ndarray
     offset_se: np.ndarray
-    rotor_delay_samples: int
+    rotor_delay_samples: float
     fits: tuple[LeastSquaresFit, LeastSquaresFit, LeastSquaresFit]
 
 
@@ -326,7 +336,7 @@ def identify_effectiveness(flights, *, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
     errors = np.array([f.standard_errors for f in fits])
     return EffectivenessEstimate(g1=coefficients[:, :4], g1_se=errors[:, :4], g2=coefficients[:, 4:8],
                                  g2_se=errors[:, 4:8], offset=coefficients[:, 8], offset_se=errors[:, 8],
-                                 rotor_delay_samples=int(delay), fits=fits)
+                                 rotor_delay_samples=float(delay), fits=fits)
 
 
 # Betaflight / Indiflight motor order and positions in FRD: 1 rear-right, 2 front-right,
@@ -369,18 +379,29 @@ class AirframeIdentification:
     thrust: ThrustEstimate
     motors: tuple[MotorEstimate, ...]
     effectiveness: EffectivenessEstimate
-    flights: tuple[str, ...]
+    flights: tuple[str, ...]  # the flights identified on
+    effectiveness_flights: tuple[str, ...]  # those of them with a body-aligned gyro (G1, G2)
     cutoff_hz: float
 
 
 def identify(flights, mass_kg: float, mass_source: str, *, cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> AirframeIdentification:
-    """All three identifications on the same flights."""
+    """All three identifications on the same flights.
+
+    G1 and G2 are body-frame quantities, so they are identified only on the flights whose
+    thrust axis shows a body-aligned sensor (`thrust_axis_tilt_deg` below
+    `ALIGNED_SENSOR_TILT_DEG`); k and the motors need no frame and use every flight.
+    """
     flights = _as_signals(flights)
+    aligned = [f for f in flights if thrust_axis_tilt_deg(f, cutoff_hz) <= ALIGNED_SENSOR_TILT_DEG]
+    if not aligned:
+        raise ValueError("no flight has a body-aligned accelerometer (every thrust axis is tilted more than "
+                         f"{ALIGNED_SENSOR_TILT_DEG:g} deg): G1 and G2 cannot be identified in the body frame")
     return AirframeIdentification(
         thrust=identify_thrust(flights, mass_kg, mass_source, cutoff_hz=cutoff_hz),
         motors=identify_motors(flights, cutoff_hz=cutoff_hz),
-        effectiveness=identify_effectiveness(flights, cutoff_hz=cutoff_hz),
-        flights=tuple(f.name for f in flights), cutoff_hz=float(cutoff_hz))
+        effectiveness=identify_effectiveness(aligned, cutoff_hz=cutoff_hz),
+        flights=tuple(f.name for f in flights), effectiveness_flights=tuple(f.name for f in aligned),
+        cutoff_hz=float(cutoff_hz))
 
 
 def validate(identification: AirframeIdentification, flight: FlightSignals) -> dict:
@@ -389,7 +410,8 @@ def validate(identification: AirframeIdentification, flight: FlightSignals) -> d
     Thrust: (k / m) sum omega^2 against the specific force along that flight's own thrust axis,
     level flight.  Motors: the model simulated from the commands against the low-passed measured
     speed, in flight.  Effectiveness: G1 omega^2 + G2 omega-dot + c against the differentiated gyro,
-    in flight, per axis.
+    in flight, per axis, NaN where the flight's sensor is not body-aligned (its gyro axes are not
+    the body's).
     """
     cutoff = identification.cutoff_hz
     fs = flight.sample_rate_hz
@@ -409,6 +431,10 @@ def validate(identification: AirframeIdentification, flight: FlightSignals) -> d
                            "nrmse": nrmse(measured[flying], simulated[flying])}
     out["motors"] = motors
     eff = identification.effectiveness
+    out["sensor_aligned"] = thrust_axis_tilt_deg(flight, cutoff) <= ALIGNED_SENSOR_TILT_DEG
+    if not out["sensor_aligned"]:
+        out["effectiveness"] = {axis: {"r2": float("nan"), "nrmse": float("nan")} for axis in AXES}
+        return out
     X, Y = _effectiveness_design(_effectiveness_filtered(flight, cutoff), eff.rotor_delay_samples)
     beta = np.column_stack([eff.g1, eff.g2, eff.offset[:, None]])
     prediction = X @ beta.T

@@ -85,6 +85,7 @@ class FlightSignals:
     motor_estimates: np.ndarray | None = None  # (n, 4, 4) per rotor: a, b, w0 [rad/s], tau [s]
     rotor_speed_field: str = "omegaUnfiltered"  # the log field behind rotor_speed
     gyro_field: str = "gyroADC"  # the log field behind body_rates
+    sensor_frame: str = "FRD"  # the frame the log wrote its gyro and accelerometer in (converted to FRD here)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sample_rate_hz) and self.sample_rate_hz > 0):
