@@ -11,7 +11,10 @@ window L, when not given, is twice the first lag at which the residuals' autocor
 below 0.05 (at least 1, at most a quarter of the samples): the kernel must reach past the
 correlation the filter put there.  `block_bootstrap` is the independent check: a moving-block
 bootstrap (Kuensch 1989, Ann. Statist. 17(3)) whose blocks are longer than that correlation.
-Confidence intervals are normal: coefficient +- z SE.  Fit quality: R^2 = 1 - SS_res / SS_tot
+Confidence intervals are normal: coefficient +- z SE.  They are approximate: with ~100
+correlation lengths of data (a 10-20 s flight at 500 Hz after a 20 Hz low-pass) Newey-West
+intervals cover ~90 % at the nominal 95 % (measured in the tests; 81 % with a sixth of that),
+the known small-sample under-coverage of HAC errors under strong dependence.  Fit quality: R^2 = 1 - SS_res / SS_tot
 about the measured mean, and NRMSE = RMSE / standard deviation of the measured signal (so
 NRMSE^2 = 1 - R^2 for the same data; 1 means no better than the mean, 0 a perfect fit).
 numpy only.
