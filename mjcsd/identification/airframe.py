@@ -124,6 +124,7 @@ class ThrustEstimate:
     thrust_axis: tuple[tuple[str, tuple[float, float, float]], ...]  # per flight: u in the sensor frame
     hover_samples: int
     fit: LeastSquaresFit
+    hover_height_m: float = float("nan")  # median height above the motion-capture origin in hover [m]
 
     def axis_tilt_deg(self) -> dict[str, float]:
         """Angle [deg] between each flight's measured thrust axis and the body's -z."""
@@ -156,9 +157,11 @@ def identify_thrust(flights, mass_kg: float, mass_source: str, *, cutoff_hz: flo
     if not (math.isfinite(mass_kg) and mass_kg > 0):
         raise ValueError(f"mass_kg must be positive, got {mass_kg!r}")
     flights = _as_signals(flights)
-    s_h, w_h, s_l, w_l, axes = [], [], [], [], []
+    s_h, w_h, s_l, w_l, axes, heights = [], [], [], [], [], []
     for flight in flights:
         along, sum_w2, hover, level, axis = _thrust_design(flight, cutoff_hz)
+        if flight.position is not None:
+            heights.append(-flight.position[hover, 2])
         s_h.append(along[hover]); w_h.append(sum_w2[hover])
         s_l.append(along[level]); w_l.append(sum_w2[level])
         axes.append((flight.name, axis))
@@ -172,7 +175,8 @@ def identify_thrust(flights, mass_kg: float, mass_source: str, *, cutoff_hz: flo
         with_intercept=Estimate(mass_kg * biased.coefficient("k_over_m"), mass_kg * biased.standard_error("k_over_m")),
         bias=Estimate(biased.coefficient("bias"), biased.standard_error("bias")),
         gravity_balance=float(mass_kg * gravity / np.mean(w_h)), hover_specific_force=float(np.mean(s_h)),
-        hover_sum_omega2=float(np.mean(w_h)), thrust_axis=tuple(axes), hover_samples=int(s_h.size), fit=fit)
+        hover_sum_omega2=float(np.mean(w_h)), thrust_axis=tuple(axes), hover_samples=int(s_h.size), fit=fit,
+        hover_height_m=float(np.median(np.concatenate(heights))) if heights else float("nan"))
 
 
 # --------------------------------------------------------------------------- motors

@@ -9,7 +9,10 @@ ESC telemetry, rad/s; ``omega`` is the firmware's filtered copy, kept beside it)
 
 The RLS states are logged raw; Indiflight's learner (``src/main/flight/learner.c``) fits
 1e-3 omega = X0 d + X1 sqrt(d) + X2 - 1e-4 X3 omega-dot and logs 1000 X, so the logged a, b, w0
-are rad/s as they stand and tau = 0.1 X3 = raw / 1e4 seconds.
+are rad/s as they stand and tau = 0.1 X3 = raw / 1e4 seconds.  Its effectiveness learner fits the
+increment of the rate derivative on 1e-5 2 omega delta-omega (G1) and 1e-3 delta-omega-dot (G2)
+and logs 1000 X, in FRD: G1 = raw * 1e-8, G2 = raw * 1e-6 (``fx_{p,q,r}_rls_x[0..7]``, rotors 1..4
+then 1..4).  ``extPos`` is the motion-capture position (NED, m), where logged.
 
 Sensor frame, decided from the data, not the firmware's name: Betaflight logs its gyro and
 accelerometer in the sensor frame forward-left-up (a level craft at rest reads +1 g on z), while
@@ -35,6 +38,8 @@ GYRO_FIELDS = ("gyroADC", "gyroADCafterRpm")
 ACCELEROMETER_FIELDS = ("accUnfiltered", "accADCafterRpm", "accSmooth")
 ROTOR_SPEED_FIELDS = ("omegaUnfiltered", "omega")
 RLS_TAU_SCALE = 1e-4  # [s] per logged unit of motor_i_rls_x[3] (see the module docstring)
+RLS_G1_SCALE = 1e-8  # [rad/s^2 per rad^2/s^2] per logged unit of fx_{p,q,r}_rls_x[0..3]
+RLS_G2_SCALE = 1e-6  # [-] per logged unit of fx_{p,q,r}_rls_x[4..7]
 
 
 def _vector(log: FlightLog, base: str, count: int) -> np.ndarray:
@@ -75,13 +80,20 @@ def signals_from_log(log: FlightLog, *, name: str | None = None, gyro_field: str
         estimates = np.stack([np.column_stack([log.raw(f"motor_{m}_rls_x[{i}]").astype(float) for i in range(4)])
                               for m in range(4)], axis=1)
         estimates[:, :, 3] *= RLS_TAU_SCALE
+    effectiveness = None
+    if all(f"fx_{axis}_rls_x[{i}]" in log.fields for axis in "pqr" for i in range(8)):
+        effectiveness = np.stack([np.column_stack([log.raw(f"fx_{axis}_rls_x[{i}]").astype(float) for i in range(8)])
+                                  for axis in "pqr"], axis=1)
+        effectiveness[:, :, :4] *= RLS_G1_SCALE
+        effectiveness[:, :, 4:] *= RLS_G2_SCALE
+    position = _vector(log, "extPos", 3) if "extPos[0]" in log.fields else None
     # Quaternion sign: q and -q are the same rotation; a continuous sign keeps interpolation sane.
     attitude = attitude * np.where(attitude[:, :1] < 0, -1.0, 1.0)
     time = np.asarray(log.time_s, float)
     keep = np.concatenate([[True], np.diff(time) > 0])  # a repeated stamp (a damaged frame) is dropped
     signals = {"body_rates": gyro, "specific_force": accelerometer, "motor_command": motor,
                "rotor_speed": rotor_speed, "attitude": attitude, "rotor_speed_filtered": filtered_speed,
-               "motor_estimates": estimates}
+               "motor_estimates": estimates, "effectiveness_estimates": effectiveness, "position": position}
     signals = {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in signals.items()}
     if not np.all(np.isfinite(attitude[keep])) or np.any(np.linalg.norm(attitude[keep], axis=1) == 0):
         raise ValueError(f"{log.source}: the quaternion field is not finite or zero")

@@ -46,16 +46,18 @@ class IdentificationRun:
     validation: tuple[dict, ...]  # af.validate on each held-out flight
     replays: tuple[ReplayResult, ...]
     firmware_estimates: dict  # flight -> (4, 4) last in-flight RLS a, b, w0, tau per rotor
+    firmware_effectiveness: dict  # flight -> (3, 8) last in-flight RLS G1 | G2 rows p, q, r
     frame_checks: dict  # flight -> af.frame_check of that flight alone
     references: dict  # airframe name -> QuadrotorParameters
     seconds_per_flight: tuple[float, ...]  # identification time of each flight alone [s]
 
 
-def _firmware_estimates(flight: FlightSignals):
-    if flight.motor_estimates is None:
+def _last_in_flight(flight: FlightSignals, values):
+    """The firmware's estimate at the flight's last in-flight sample (its RLS has converged by then)."""
+    if values is None:
         return None
     flying = np.nonzero(in_flight_mask(flight))[0]
-    return flight.motor_estimates[flying[-1]] if flying.size else None
+    return values[flying[-1]] if flying.size else None
 
 
 def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_source: str, models: dict,
@@ -95,10 +97,12 @@ def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_
     validation = tuple(af.validate(identification, flights[name]) for name in held_out)
     replays = tuple(replay(model, flight, model_name=model_name, cutoff_hz=cutoff_hz)
                     for name, flight in flights.items() for model_name, model in models.items())
-    firmware = {name: _firmware_estimates(flight) for name, flight in flights.items()}
+    firmware = {name: _last_in_flight(flight, flight.motor_estimates) for name, flight in flights.items()}
+    firmware_g = {name: _last_in_flight(flight, flight.effectiveness_estimates) for name, flight in flights.items()}
     return IdentificationRun(identification=identification, identified_on=identify_on, held_out=held_out,
                              per_flight=tuple(per_flight), validation=validation, replays=replays,
                              firmware_estimates={k: v for k, v in firmware.items() if v is not None},
+                             firmware_effectiveness={k: v for k, v in firmware_g.items() if v is not None},
                              frame_checks=frames, references=dict(references), seconds_per_flight=tuple(seconds))
 
 
@@ -137,6 +141,8 @@ def results(result: IdentificationRun) -> dict:
         "references": {name: {"k": p.thrust_coefficient, "tau_s": p.motor_tau, "mass_kg": p.mass,
                               "g1": _reference_g1(p).tolist()} for name, p in result.references.items()},
         "reference_g2_yaw": REFERENCE_G2_YAW,
+        "firmware_effectiveness": {name: {"g1": v[:, :4].tolist(), "g2": v[:, 4:].tolist()}
+                                   for name, v in result.firmware_effectiveness.items()},
         "firmware_estimates": {name: {"a": v[:, 0].tolist(), "b": v[:, 1].tolist(), "w0": v[:, 2].tolist(),
                                       "tau_s": v[:, 3].tolist()} for name, v in result.firmware_estimates.items()},
         "frame_checks": result.frame_checks,
@@ -255,8 +261,17 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
         "",
         f"The accelerometer reads {_fmt(thrust.hover_specific_force, 4)} m/s^2 along the thrust axis in hover "
         f"(g = {af.GRAVITY:g}); the hover estimate exceeds the gravity balance by that ratio, "
-        f"{_fmt(thrust.hover_specific_force / af.GRAVITY, 4)}.  The accelerometer sees k / m only: k scales "
-        "with the mass given.",
+        f"{_fmt(thrust.hover_specific_force / af.GRAVITY, 4)}, so the accelerometer and gravity tell the same "
+        "story and the hover k is set by the mass: the accelerometer sees k / m only.  "
+        + (f"With the airframe's k = {_fmt(1e7 * real.thrust_coefficient, 4)}e-7 the same hover would need a mass of "
+           f"{_fmt(real.thrust_coefficient / thrust.k_over_m.value, 4)} kg instead of {thrust.mass_kg:g} kg "
+           f"({_fmt(100 * (real.thrust_coefficient / thrust.k_over_m.value / thrust.mass_kg - 1), 2)} %): either the "
+           "craft flew lighter than TU Delft's figure, or its rotors give that much more thrust per omega^2 than the "
+           "genGMc model (k = Tmax / omega_max^2 from a bench thrust; air density alone moves k by 0.35 % per kelvin).  "
+           if real else "")
+        + (f"Hover is at a median {_fmt(thrust.hover_height_m, 3)} m above the motion-capture origin (the floor, "
+           "where the craft lands), over 15 rotor diameters: no ground effect."
+           if math.isfinite(thrust.hover_height_m) else ""),
         "",
         "## Motors",
         "",
@@ -278,22 +293,30 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
         "",
         f"Identified on {', '.join(ident.effectiveness_flights)}; rotor-speed delay against the gyro "
         f"{eff.rotor_delay_samples:g} samples.  G1 in 1e-6 rad/s^2 per rad^2/s^2, "
-        "95 % interval in brackets, reference below each row:",
+        "95 % interval in brackets; below each row the firmware's own in-flight RLS estimate (`fx_p/q/r_rls_x`, median "
+        "over those flights of its value at the end of each flight) and the airframe the twin flies:",
         "",
     ]
     g1_rows = []
     z = normal_quantile(0.95)
     ref_g1 = _reference_g1(real) if real else None
+    firmware = [result.firmware_effectiveness[n] for n in ident.effectiveness_flights if n in result.firmware_effectiveness]
+    firmware = np.median(np.array(firmware), axis=0) if firmware else None
     for j, axis in enumerate(af.AXES):
         g1_rows.append([f"{axis} identified"] + [f"{1e6 * eff.g1[j, i]:.1f} [{1e6 * (eff.g1[j, i] - z * eff.g1_se[j, i]):.1f}, "
                                                   f"{1e6 * (eff.g1[j, i] + z * eff.g1_se[j, i]):.1f}]" for i in range(4)]
                        + [_fmt(eff.fits[j].r2, 3)])
+        if firmware is not None:
+            g1_rows.append([f"{axis} firmware RLS"] + [f"{1e6 * firmware[j, i]:.1f}" for i in range(4)] + [""])
         if ref_g1 is not None:
             g1_rows.append([f"{axis} `{real_name}`"] + [f"{1e6 * ref_g1[j, i]:.1f}" for i in range(4)] + [""])
     lines += [_table(["row", "rotor 1", "rotor 2", "rotor 3", "rotor 4", "R^2"], g1_rows), ""]
-    g2_rows = [[f"{axis}"] + [f"{1e3 * eff.g2[j, i]:.2f} [{1e3 * (eff.g2[j, i] - z * eff.g2_se[j, i]):.2f}, "
-                              f"{1e3 * (eff.g2[j, i] + z * eff.g2_se[j, i]):.2f}]" for i in range(4)]
-               for j, axis in enumerate(af.AXES)]
+    g2_rows = []
+    for j, axis in enumerate(af.AXES):
+        g2_rows.append([f"{axis} identified"] + [f"{1e3 * eff.g2[j, i]:.2f} [{1e3 * (eff.g2[j, i] - z * eff.g2_se[j, i]):.2f}, "
+                                                  f"{1e3 * (eff.g2[j, i] + z * eff.g2_se[j, i]):.2f}]" for i in range(4)])
+        if firmware is not None:
+            g2_rows.append([f"{axis} firmware RLS"] + [f"{1e3 * firmware[j, 4 + i]:.2f}" for i in range(4)])
     lines += ["G2 in 1e-3 (rad/s^2 per rad/s^2); TU Delft's model gives the yaw row "
               f"-, +, +, - {REFERENCE_G2_YAW * 1e3:.2f} and zero roll and pitch rows; neither MuJoCo airframe models it:",
               "", _table(["row", "rotor 1", "rotor 2", "rotor 3", "rotor 4"], g2_rows), ""]

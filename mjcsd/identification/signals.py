@@ -5,7 +5,8 @@ accelerometer as a specific force (FRD, m/s^2: what an ideal accelerometer reads
 level and at rest), motor commands normalised to the ESC's input range (0 = the bottom of the
 header's ``motorOutput`` range, 1 = its top), measured rotor speeds (rad/s), the attitude
 (quaternion w, x, y, z, body FRD -> NED) and, where the log has them, the flight controller's own
-in-flight estimates of each motor (a, b, w0, tau; see `mjcsd.identification.airframe`).  It is
+in-flight estimates of each motor (a, b, w0, tau; see `mjcsd.identification.airframe`) and of
+G1 / G2, and the motion-capture position.  It is
 built from any reader's columns (`from_arrays`) or from a blackbox log (`mjcsd.identification.logs`),
 so the identification never depends on a reader's internals.
 
@@ -83,6 +84,8 @@ class FlightSignals:
     attitude: np.ndarray  # (n, 4) w, x, y, z, body FRD -> NED
     rotor_speed_filtered: np.ndarray | None = None  # (n, 4) the firmware's filtered rotor speeds [rad/s]
     motor_estimates: np.ndarray | None = None  # (n, 4, 4) per rotor: a, b, w0 [rad/s], tau [s]
+    effectiveness_estimates: np.ndarray | None = None  # (n, 3, 8) the firmware's G1 (4) and G2 (4) rows p, q, r
+    position: np.ndarray | None = None  # (n, 3) NED [m] from motion capture, where logged
     rotor_speed_field: str = "omegaUnfiltered"  # the log field behind rotor_speed
     gyro_field: str = "gyroADC"  # the log field behind body_rates
     sensor_frame: str = "FRD"  # the frame the log wrote its gyro and accelerometer in (converted to FRD here)
@@ -103,6 +106,11 @@ class FlightSignals:
                                _array(self.rotor_speed_filtered, (4,), "rotor_speed_filtered", n))
         if self.motor_estimates is not None:
             object.__setattr__(self, "motor_estimates", _array(self.motor_estimates, (4, 4), "motor_estimates", n))
+        if self.effectiveness_estimates is not None:
+            object.__setattr__(self, "effectiveness_estimates",
+                               _array(self.effectiveness_estimates, (3, 8), "effectiveness_estimates", n))
+        if self.position is not None:
+            object.__setattr__(self, "position", _array(self.position, (3,), "position", n))
         for name in ("body_rates", "specific_force", "motor_command", "rotor_speed", "attitude"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"{name} must be finite")
