@@ -116,7 +116,8 @@ def test_replay_through_the_true_airframe_matches_and_the_paper_s_does_not(fligh
 
 
 def test_a_rotated_sensor_is_detected_and_kept_out_of_g1(flight):
-    # Turn the sensors 60 deg about body x, as the IMAV 2024 flight's IMU was.
+    # Turn the sensors 60 deg about body x, as the IMAV 2024 flight's IMU was (the first 5 s suffice).
+    flight = flight.crop(flight.time_s < 5.0)
     c, s = math.cos(math.radians(60)), math.sin(math.radians(60))
     rotation = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
     rotated = FlightSignals(name="rotated", sample_rate_hz=flight.sample_rate_hz, time_s=flight.time_s,

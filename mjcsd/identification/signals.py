@@ -35,10 +35,14 @@ FILTER_ORDER = 2  # Butterworth order of each pass (sosfiltfilt runs it twice)
 # A rotor counts as flying above this speed [rad/s]: the logs' idle is ~450-530 rad/s
 # (the bench test: 449.7) and hover ~1940-2010, so 800 sits between them (as the logs' README does).
 IN_FLIGHT_ROTOR_SPEED = 800.0
-# Free fall: four idling rotors (w0 ~ 500 rad/s, k ~ 2.7e-7, m ~ 0.43 kg) give ~0.7 m/s^2; a craft
-# at rest or held reads g (9.81).  3 m/s^2 separates them with room for accelerometer noise.
-FREE_FALL_SPECIFIC_FORCE = 3.0  # [m/s^2]
-GAP_CLOSE_S = 0.2  # [s] airborne gaps shorter than this are bridged
+# Unsupported flight: a craft on the ground or in a hand reads at least ~g (9.81 m/s^2); falling
+# after a throw or a catapult launch with idling rotors it reads 3.5-5 m/s^2 in the logs (idle
+# thrust ~0.7 m/s^2, plus drag and the IMU's offset from the centre of mass while tumbling), and
+# one rotor pulsed alone in the learning phase's excitation gives 5-15.  6 m/s^2 separates
+# "not held" from "held"; the rotor-speed test covers the rest.
+FREE_FALL_SPECIFIC_FORCE = 6.0  # [m/s^2]
+GAP_CLOSE_S = 0.5  # [s] airborne gaps shorter than this are bridged (the excitation's pulses)
+LAUNCH_SEARCH_S = 2.0  # [s] the release is looked for this long after the airborne stretch starts
 
 
 def lowpass(values, sample_rate_hz: float, cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> np.ndarray:
@@ -165,19 +169,19 @@ class FlightSignals:
 def in_flight_mask(signals: FlightSignals, *, margin_s: float = 0.5) -> np.ndarray:
     """Samples of the flight: the longest stretch in which the craft is airborne, less the landing.
 
-    Airborne: the mean rotor speed above `IN_FLIGHT_ROTOR_SPEED`, or free fall (the low-passed
-    specific force below `FREE_FALL_SPECIFIC_FORCE`: a craft thrown by hand, or cut loose after a
-    catapult launch, reads only its idling rotors' ~0.7 m/s^2), with gaps shorter than
-    `GAP_CLOSE_S` bridged (the logs' in-flight excitation runs one rotor at a time for ~0.1 s
-    while the others idle, which drops the mean speed below the threshold between pulses).  The
-    stretch starts at its first free-fall sample where it has one (a hand or a launcher holds the
-    craft before that), else `margin_s` after its start; it ends `margin_s` before its end
-    (touch-down, ground effect).  The mean speed, not every rotor: single rotors idle in flight.
+    Airborne: the mean rotor speed above `IN_FLIGHT_ROTOR_SPEED`, or unsupported (the low-passed
+    specific force below `FREE_FALL_SPECIFIC_FORCE`: thrown by hand, or falling after a catapult
+    launch), with gaps shorter than `GAP_CLOSE_S` bridged (the logs' in-flight excitation pulses
+    one rotor at a time while the others idle, which drops the mean speed below the threshold
+    between pulses).  The stretch starts at its first unsupported sample within
+    `LAUNCH_SEARCH_S` of its start (a hand or a launcher holds the craft before that), else
+    `margin_s` after its start; it ends `margin_s` before its end (touch-down, ground effect).
+    The mean speed, not every rotor: single rotors idle in flight.
     """
     fs = signals.sample_rate_hz
     force = np.linalg.norm(lowpass(signals.specific_force, fs, min(DEFAULT_CUTOFF_HZ, 0.4 * fs)), axis=1)
-    free_fall = force < FREE_FALL_SPECIFIC_FORCE
-    airborne = (signals.rotor_speed.mean(axis=1) > IN_FLIGHT_ROTOR_SPEED) | free_fall
+    unsupported = force < FREE_FALL_SPECIFIC_FORCE
+    airborne = (signals.rotor_speed.mean(axis=1) > IN_FLIGHT_ROTOR_SPEED) | unsupported
     mask = np.zeros(signals.n, bool)
     if not airborne.any():
         return mask
@@ -192,8 +196,9 @@ def in_flight_mask(signals: FlightSignals, *, margin_s: float = 0.5) -> np.ndarr
             merged.append([a, b])
     start, stop = max(merged, key=lambda span: span[1] - span[0])
     margin = int(round(margin_s * fs))
-    falling = np.nonzero(free_fall[start:stop])[0]
-    start = start + int(falling[0]) if falling.size else start + margin
+    search = min(stop, start + int(round(LAUNCH_SEARCH_S * fs)))
+    released = np.nonzero(unsupported[start:search])[0]
+    start = start + int(released[0]) if released.size else start + margin
     stop = stop - margin
     if stop > start:
         mask[start:stop] = True
