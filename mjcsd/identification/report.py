@@ -49,7 +49,7 @@ class IdentificationRun:
     firmware_effectiveness: dict  # flight -> (3, 8) last in-flight RLS G1 | G2 rows p, q, r
     frame_checks: dict  # flight -> af.frame_check of that flight alone
     references: dict  # airframe name -> QuadrotorParameters
-    seconds_per_flight: tuple[float, ...]  # identification time of each flight alone [s]
+    seconds_per_flight: tuple[float, ...]  # CPU time to identify each flight alone [s]
 
 
 def _last_in_flight(flight: FlightSignals, values):
@@ -75,7 +75,7 @@ def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_
     identification = af.identify([flights[n] for n in identify_on], mass_kg, mass_source, cutoff_hz=cutoff_hz)
     per_flight, seconds, frames = [], [], {}
     for name, flight in flights.items():
-        start = time.perf_counter()
+        start = time.process_time()
         alone = af.identify_thrust(flight, mass_kg, mass_source, cutoff_hz=cutoff_hz)
         motors = af.identify_motors(flight, cutoff_hz=cutoff_hz)
         tilt = af.thrust_axis_tilt_deg(flight, cutoff_hz)
@@ -92,7 +92,7 @@ def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_
             row.update({"g1_roll": float(np.mean(np.abs(g1[0]))), "g1_pitch": float(np.mean(np.abs(g1[1]))),
                         "g1_yaw": float(np.mean(np.abs(g1[2]))), "g2_yaw": float(np.mean(np.abs(effectiveness.g2[2]))),
                         "layout": " ".join(frames[name]["positions"])})
-        seconds.append(time.perf_counter() - start)
+        seconds.append(time.process_time() - start)
         per_flight.append(row)
     validation = tuple(af.validate(identification, flights[name]) for name in held_out)
     replays = tuple(replay(model, flight, model_name=model_name, cutoff_hz=cutoff_hz)
@@ -170,6 +170,24 @@ def replay_rows(result: IdentificationRun) -> list[dict]:
             for r in result.replays for row in r.rows()]
 
 
+def held_out_comparison(result: IdentificationRun) -> list[dict]:
+    """Per axis p, q, r: median NRMSE over the held-out aligned flights of the identified model and
+    of each replayed airframe."""
+    flights = [v["flight"] for v in result.validation if v["sensor_aligned"]]
+    if not flights:
+        return []
+    models = list(dict.fromkeys(r.model for r in result.replays))
+    out = []
+    for axis in af.AXES:
+        row = {"axis": axis, "identified": float(np.median([v["effectiveness"][axis]["nrmse"] for v in result.validation
+                                                             if v["flight"] in flights]))}
+        for model in models:
+            row[model] = float(np.median([r.angular_acceleration[axis]["nrmse"] for r in result.replays
+                                          if r.model == model and r.flight in flights]))
+        out.append(row)
+    return out
+
+
 def closeness(result: IdentificationRun) -> list[dict]:
     """Per quantity and axis: the median NRMSE over the flights for each model (aligned sensors only,
     but the thrust axis on every flight), and the ratio of the first model's to each other's."""
@@ -210,6 +228,79 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+def findings(result: IdentificationRun) -> list[str]:
+    """The report's summary, one bullet per identified quantity, computed from the numbers."""
+    ident = result.identification
+    real_name = next((n for n in result.references if n != "paper"), None)
+    real = result.references.get(real_name)
+    out = []
+    k = ident.thrust.thrust_coefficient
+    lo, hi = k.interval()
+    per_flight = [row["k"] for row in result.per_flight]
+    if real is not None:
+        verdict = "inside" if lo <= real.thrust_coefficient <= hi else "outside"
+        out.append(f"k = {_fmt(1e7 * k.value, 3)}e-7 N s^2 [{_fmt(1e7 * lo, 3)}, {_fmt(1e7 * hi, 3)}] with m = "
+                   f"{ident.thrust.mass_kg:g} kg, {_fmt(100 * (k.value / real.thrust_coefficient - 1), 2)} % from the "
+                   f"airframe's {_fmt(1e7 * real.thrust_coefficient, 3)}e-7 (which is {verdict} the interval); the flights "
+                   f"alone give {_fmt(1e7 * min(per_flight), 3)}-{_fmt(1e7 * max(per_flight), 3)}e-7.  The accelerometer "
+                   "agrees with gravity, so the gap is k / m: see the thrust section.")
+    taus = [1e3 * m.tau_s.value for m in ident.motors]
+    delays = [1e3 * m.delay_s for m in ident.motors]
+    line = (f"Motor time constant {_fmt(min(taus), 3)}-{_fmt(max(taus), 3)} ms over the rotors, after a command-to-"
+            f"telemetry delay of {_fmt(min(delays), 2)}-{_fmt(max(delays), 2)} ms (together "
+            f"{_fmt(min(t + d for t, d in zip(taus, delays)), 3)}-{_fmt(max(t + d for t, d in zip(taus, delays)), 3)} ms)")
+    if result.firmware_estimates:
+        rls = [1e3 * float(np.median([v[i, 3] for v in result.firmware_estimates.values()])) for i in range(4)]
+        line += (f"; the firmware's RLS, which has no delay term, gives {_fmt(min(rls), 3)}-{_fmt(max(rls), 3)} ms")
+    if real is not None:
+        line += f"; the airframe flies {_fmt(1e3 * real.motor_tau, 3)} ms, the bench test gave {_fmt(1e3 * BENCH_TAU_S, 3)} ms."
+    out.append(line)
+    if real is not None:
+        eff = ident.effectiveness
+        ref = _reference_g1(real)
+        parts = []
+        for j, axis in enumerate(("roll", "pitch", "yaw")):
+            measured, model = float(np.mean(np.abs(eff.g1[j]))), float(np.mean(np.abs(ref[j])))
+            parts.append(f"{axis} {_fmt(100 * (measured / model - 1), 2)} %")
+        line = "G1 against the airframe (mean |G1| per row): " + ", ".join(parts)
+        firmware = [result.firmware_effectiveness[n] for n in ident.effectiveness_flights if n in result.firmware_effectiveness]
+        if firmware:
+            firmware = np.median(np.array(firmware), axis=0)[:, :4]
+            sides = []
+            for j, axis in enumerate(("roll", "pitch", "yaw")):
+                fw = float(np.mean(np.abs(firmware[j])))
+                closer = abs(fw - np.mean(np.abs(eff.g1[j]))) < abs(fw - np.mean(np.abs(ref[j])))
+                sides.append(f"{axis} {'the identification' if closer else 'the airframe'}")
+            line += "; the firmware's own in-flight estimate is nearer to " + ", ".join(sides)
+        yaw = np.abs(eff.g1[2])
+        line += (f"; in the yaw row rotors 1 and 3 are {_fmt(float((yaw[0] + yaw[2]) / (yaw[1] + yaw[3])), 2)} times "
+                 "rotors 2 and 4 (the airframe's +-CM k / I_z makes them equal).")
+        out.append(line)
+        yaw_g2 = float(np.mean(np.abs(eff.g2[2])))
+        out.append(f"G2 (yaw) mean |G2| {_fmt(1e3 * yaw_g2, 3)}e-3 against TU Delft's "
+                   f"{_fmt(1e3 * REFERENCE_G2_YAW, 3)}e-3; the roll and pitch G2 (zero in TU Delft's model) are at most "
+                   f"{_fmt(100 * float(np.max(np.abs(eff.g2[:2]))) / yaw_g2, 2)} % of it.  Neither MuJoCo airframe has G2.")
+    matches = [name for name, check in result.frame_checks.items() if check["matches_betaflight_order"]]
+    contradicting = [name for name, check in result.frame_checks.items()
+                     if any(p not in ("undetermined", b) for p, b in zip(check["positions"], check["betaflight_order"]))]
+    out.append(f"Rotor order: G1's signs give the Betaflight layout on {len(matches)} of {len(result.frame_checks)} "
+               "body-aligned flights; " + (f"{', '.join(contradicting)} contradict it." if contradicting else
+                                           "the others leave a rotor undetermined (its interval spans zero), none contradicts it."))
+    summary = {(s["quantity"], s["axis"]): s for s in closeness(result)}
+    models = list(dict.fromkeys(r.model for r in result.replays))
+    if len(models) >= 2 and ("angular_acceleration", "p") in summary:
+        first, second = models[0], models[1]
+        ratios = []
+        for key, label in ((("angular_acceleration", "p"), "roll"), (("angular_acceleration", "q"), "pitch"),
+                           (("angular_acceleration", "r"), "yaw acceleration"), (("specific_force", "thrust"), "thrust")):
+            entry = summary.get(key)
+            if entry:
+                ratios.append(f"{label} {_fmt(entry[f'{first}_median_nrmse'] / entry[f'{second}_median_nrmse'], 2)}x")
+        out.append(f"Replay: `{second}` is closer to the logs than `{first}` by " + ", ".join(ratios)
+                   + " (median NRMSE ratio over the flights).")
+    return out
+
+
 def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) -> str:
     ident = result.identification
     thrust = ident.thrust
@@ -227,6 +318,10 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
         f"(module docstrings).  Every regression low-passes both of its sides with the same zero-phase "
         f"Butterworth filter ({ident.cutoff_hz:g} Hz); confidence intervals are 95 %, from Newey-West "
         "standard errors (the filtered residuals are autocorrelated).",
+        "",
+        "## Findings",
+        "",
+        *[f"- {line}" for line in findings(result)],
         "",
         "## Frames and rotor order",
         "",
@@ -335,7 +430,8 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
                        " / ".join(_fmt(1e6 * row[k], 3) for k in ("g1_roll", "g1_pitch", "g1_yaw")) if "g1_roll" in row else "n/a",
                        _fmt(1e3 * row["g2_yaw"], 3) if "g2_yaw" in row else "n/a", _fmt(sec, 2)]
                       for row, sec in zip(result.per_flight, result.seconds_per_flight)]), "",
-              "s: seconds to identify that flight alone (thrust, motors, G1 / G2; this machine, one core).", ""]
+              "s: CPU seconds to identify that flight alone (thrust, motors, G1 / G2; one core of the machine that "
+              "generated this page).", ""]
     lines += ["## Held-out validation", "",
               "The models identified above, predicting flights they were not fitted on: thrust (k / m sum omega^2 "
               "against the specific force along the thrust axis, level flight), each motor simulated from its commands "
@@ -371,6 +467,12 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
                          [[s["quantity"], s["axis"], _fmt(s[f"{first}_median_nrmse"]), _fmt(s[f"{second}_median_nrmse"]),
                            _fmt(s[f"{first}_median_nrmse"] / s[f"{second}_median_nrmse"])
                            if s[f"{second}_median_nrmse"] > 0 else "n/a"] for s in summary]), ""]
+    held = held_out_comparison(result)
+    if held:
+        lines += ["On the held-out flights with a body-aligned sensor, median NRMSE of the angular acceleration: the "
+                  "identified linear model (G1 omega^2 + G2 omega-dot + c) against each MuJoCo airframe:", "",
+                  _table(["axis", "identified"] + models,
+                         [[row["axis"], _fmt(row["identified"])] + [_fmt(row[m]) for m in models] for row in held]), ""]
     if "replay" in figures:
         lines += [f"![replay]({figures['replay']})", ""]
     lines += ["Neither airframe has drag, so f_x and f_y are predicted as zero and their NRMSE is about 1 for both; "
