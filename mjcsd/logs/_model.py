@@ -36,6 +36,8 @@ class Damage:
     gps_unanchored: G frames skipped because no GPS home or main frame preceded them.
     ended: the log's end marker was found (False: the recording stops without one, as when
         power is cut or the file is truncated; not itself damage).
+    dropouts, dropout_ms: a ULog's logged dropouts (messages its logger could not write) and
+        their total length [ms].
     """
 
     corrupt: int = 0
@@ -45,6 +47,8 @@ class Damage:
     unanchored: int = 0
     gps_unanchored: int = 0
     ended: bool = True
+    dropouts: int = 0
+    dropout_ms: int = 0
 
     @property
     def skipped_frames(self) -> int:
@@ -54,14 +58,14 @@ class Damage:
     @property
     def clean(self) -> bool:
         """Nothing skipped (the end marker may still be missing)."""
-        return self.skipped_frames == 0 and self.unknown_bytes == 0
+        return self.skipped_frames == 0 and self.unknown_bytes == 0 and self.dropouts == 0
 
     def summary(self) -> str:
         """One line for a user."""
         if self.clean:
             return "no damage" + ("" if self.ended else " (the log has no end marker)")
         parts = [f"{value} {name.replace('_', ' ')}" for name, value in dataclasses.asdict(self).items()
-                 if name != "ended" and value]
+                 if name not in ("ended", "dropout_ms") and value]
         return "skipped: " + ", ".join(parts) + ("" if self.ended else "; the log has no end marker")
 
 
@@ -149,7 +153,8 @@ class FlightLog:
         return values
 
     def to_frame(self, fields=None, *, si: bool = True):
-        """A pandas DataFrame: ``time_s`` and the fields (all by default), SI or raw."""
+        """A pandas DataFrame: ``time_s`` and the fields (all by default), SI (NaN where not
+        `defined`) or raw (missing, as pandas' nullable integers, where not `defined`)."""
         import pandas as pd
 
         names = list(self.fields if fields is None else fields)
@@ -157,5 +162,13 @@ class FlightLog:
             self._check(name)
         data = {"time_s": self._time_s}
         for name in names:
-            data[name] = self.column(name) if si else self.raw(name)
+            if si:
+                data[name] = self.column(name)
+                continue
+            raw, mask = self.raw(name), self._defined.get(name)
+            if mask is not None and not mask.all():  # rows before a slow field's first frame: missing, not 0
+                dtype = "Float64" if raw.dtype.kind == "f" else "Int64"
+                raw = pd.array(raw, dtype=dtype)
+                raw[~mask] = pd.NA
+            data[name] = raw
         return pd.DataFrame(data)
