@@ -104,15 +104,19 @@ def test_the_papers_model_is_unchanged_by_the_airframe_fields():
 
 
 def test_the_motor_command_inverts_the_esc_nonlinearity():
-    omega = np.linspace(0.0, TUDELFT_3INCH.max_rotor_speed, 41)
-    u = TUDELFT_3INCH.motor_command(omega)
+    craft = TUDELFT_3INCH
+    omega = np.linspace(craft.idle_rotor_speed, craft.max_rotor_speed, 41)
+    u = craft.motor_command(omega)
     assert u[0] == 0.0 and u[-1] == pytest.approx(1.0, abs=1e-15)
     assert np.all(np.diff(u) > 0)
-    np.testing.assert_allclose(TUDELFT_3INCH.thrust_fraction(u), (omega / TUDELFT_3INCH.max_rotor_speed) ** 2,
+    np.testing.assert_allclose(craft.steady_rotor_speed(u), omega, rtol=1e-12)
+    # Thrust above idle: ((omega - omega_0) / (omega_max - omega_0))^2 = k u^2 + (1 - k) u.
+    k = craft.esc_nonlinearity
+    np.testing.assert_allclose(k * u * u + (1 - k) * u,
+                               ((omega - craft.idle_rotor_speed) / (craft.max_rotor_speed - craft.idle_rotor_speed)) ** 2,
                                rtol=1e-12, atol=1e-15)
-    # k = 0: thrust linear in u.
-    linear = TUDELFT_3INCH.replace(esc_nonlinearity=0.0)
-    np.testing.assert_allclose(linear.motor_command(omega), (omega / linear.max_rotor_speed) ** 2)
+    linear = craft.replace(esc_nonlinearity=0.0)
+    np.testing.assert_allclose(linear.steady_rotor_speed(linear.motor_command(omega)), omega, rtol=1e-12)
     with pytest.raises(ValueError, match="no motor-command model"):
         PAPER.motor_command(1000.0)
 
@@ -204,3 +208,34 @@ def test_a_blade_imbalance_on_the_real_airframe_flies_as_the_python_path():
                                        loss_of_effectiveness=tuple(plant.loss_of_effectiveness),
                                        rotor_speed_noise=plant.rotor_speed_noise, vibration=imbalance)
     assert_same_flight(fly_built(flight, 3), fly_compiled(config, 3, damage=imbalance, parameters=TUDELFT_3INCH))
+
+
+@pytest.mark.parametrize("allocation", ["yaw-last", "least-squares"])
+def test_the_compiled_controller_equals_the_python_one_on_the_real_airframe(allocation):
+    """The compiled INDI (`indi_kernel`) packs the non-square G1 as the Python class builds it:
+    random inputs, in and far past the envelope, give the same commands (to 1e-12)."""
+    from scipy.spatial.transform import Rotation
+
+    from mjcsd.control.indi import CascadedINDI, INDIConfig
+    from mjcsd.control.indi_kernel import CompiledINDI
+    from mjcsd.parameters.quadrotor import QuadrotorMeasurement
+    from mjcsd.trajectories import TrajectorySample
+
+    limits = RotorLimits.of_airframe(TUDELFT_3INCH)
+    config = INDIConfig(allocation=allocation)
+    python, compiled = CascadedINDI(TUDELFT_3INCH, limits, config), CompiledINDI(TUDELFT_3INCH, limits, config)
+    rng = np.random.default_rng(3)
+    saturated = 0
+    for k in range(300):
+        scale = 6.0 if k % 2 else 1.0
+        measurement = QuadrotorMeasurement(
+            time=k / 250.0, position=rng.normal(0, scale, 3), velocity=rng.normal(0, scale, 3),
+            rotation=Rotation.from_rotvec(rng.normal(0, 0.3 * scale, 3)).as_matrix(), euler=np.zeros(3),
+            body_rates=rng.normal(0, 2 * scale, 3), rotor_speeds=rng.uniform(limits.omega_min, limits.omega_max, 4))
+        reference = TrajectorySample(position=rng.normal(0, scale, 3), velocity=rng.normal(0, scale, 3),
+                                     acceleration=rng.normal(0, 3 * scale, 3), jerk=rng.normal(0, 10 * scale, 3),
+                                     yaw=float(rng.uniform(-3, 3)), yaw_rate=float(rng.normal(0, scale)))
+        expected = python.act(measurement, reference, measurement.time)
+        np.testing.assert_allclose(compiled.act(measurement, reference, measurement.time), expected, rtol=1e-12, atol=0)
+        saturated += int(np.any(np.isclose(expected, [limits.omega_min, limits.omega_max][k % 2], rtol=1e-12)))
+    assert saturated > 20  # the bounded branches were exercised
