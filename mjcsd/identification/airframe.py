@@ -25,10 +25,14 @@ with the same zero-phase low-pass (`mjcsd.identification.signals.lowpass`, defau
    + c, 4 + 4 + 1 coefficients, on all in-flight samples (the learning phase's excitation and the
    position-held flight).  Omega-dot is the derivative of the low-passed gyro; omega^2 and
    omega-dot the low-passed squared rotor speeds and the derivative of the low-passed rotor
-   speeds.  The gyroscopic terms (I_y - I_z) q r / I_x etc. are left out (the parameters they need
-   are the ones being checked; at the logs' rates outside the throw they are below 1 % of the
-   rotor terms) and land in the residual.  A relative delay of the rotor speeds against the gyro
-   is scanned as for the motor.
+   speeds.  The gyroscopic terms (I_y - I_z) q r / I_x etc. are left out and land in the residual:
+   the inertia they need is among the numbers being checked, and with the three rate products as
+   free regressors (measured on LOG00230, LOG00259, LOG00269) pitch R^2 rose from 0.80-0.91 to
+   0.83-0.96 and the G1 entries moved by about their interval or less, while the products'
+   coefficients matched no rigid-body inertia ratio (the pitch row's largest was q r's, ~ -1,
+   where the rigid body has p r's (I_z - I_x) / I_y = +0.21): something unmodelled, not the
+   gyroscopic term, so no regressor is added for it.  A relative delay of the rotor speeds
+   against the gyro is scanned as for the motor.
 
 `frame_check` reads the rotor layout off G1's signs (FRD: a rotor at +y makes negative roll, a
 rotor at +x positive pitch), and `validate` predicts each of the three on a flight not used to
