@@ -325,9 +325,10 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
         "",
         "## Frames and rotor order",
         "",
-        "The IROS 2024 logs write their gyro and accelerometer in Betaflight's sensor frame, forward-left-up "
-        "(a level craft reads +1 g on z); the reader's signals are turned to FRD by negating y and z, decided per "
-        "log from the sign of the in-flight accelerometer z.  In FRD the signs of the identified G1 put the rotors at:",
+        "Betaflight and the Indiflight builds of the IROS 2024 logs write the gyro and accelerometer in the sensor "
+        "frame forward-left-up (a level craft reads +1 g on z), later builds forward-right-down; each log's frame is "
+        "decided from the sign of its in-flight accelerometer z (column 'sensor frame') and FLU signals are turned "
+        "to FRD by negating y and z.  In FRD the signs of each flight's identified G1 put the rotors at:",
         "",
         _table(["flight", "sensor frame", "thrust-axis tilt (deg)", "rotor positions from G1", "yaw-torque signs"],
                [[row["flight"], row["sensor_frame"], _fmt(row["thrust_axis_tilt_deg"], 3),
