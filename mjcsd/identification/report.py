@@ -50,6 +50,7 @@ class IdentificationRun:
     frame_checks: dict  # flight -> af.frame_check of that flight alone
     references: dict  # airframe name -> QuadrotorParameters
     seconds_per_flight: tuple[float, ...]  # CPU time to identify each flight alone [s]
+    sensitivity: tuple[dict, ...] = ()  # the pooled identification again at half and twice the cut-off
 
 
 def _last_in_flight(flight: FlightSignals, values):
@@ -95,6 +96,14 @@ def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_
         seconds.append(time.process_time() - start)
         per_flight.append(row)
     validation = tuple(af.validate(identification, flights[name]) for name in held_out)
+    sensitivity = []
+    for cutoff in (cutoff_hz / 2.0, cutoff_hz, 2.0 * cutoff_hz):
+        again = identification if cutoff == cutoff_hz else af.identify(
+            [flights[n] for n in identify_on], mass_kg, mass_source, cutoff_hz=cutoff)
+        g1, g2 = np.abs(again.effectiveness.g1), np.abs(again.effectiveness.g2)
+        sensitivity.append({"cutoff_hz": cutoff, "k": again.thrust.thrust_coefficient.value,
+                            "tau_ms": [1e3 * m.tau_s.value for m in again.motors],
+                            "g1_rows": g1.mean(axis=1).tolist(), "g2_yaw": float(g2[2].mean())})
     replays = tuple(replay(model, flight, model_name=model_name, cutoff_hz=cutoff_hz)
                     for name, flight in flights.items() for model_name, model in models.items())
     firmware = {name: _last_in_flight(flight, flight.motor_estimates) for name, flight in flights.items()}
@@ -103,7 +112,8 @@ def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_
                              per_flight=tuple(per_flight), validation=validation, replays=replays,
                              firmware_estimates={k: v for k, v in firmware.items() if v is not None},
                              firmware_effectiveness={k: v for k, v in firmware_g.items() if v is not None},
-                             frame_checks=frames, references=dict(references), seconds_per_flight=tuple(seconds))
+                             frame_checks=frames, references=dict(references), seconds_per_flight=tuple(seconds),
+                             sensitivity=tuple(sensitivity))
 
 
 # --------------------------------------------------------------------------- results as data
@@ -147,6 +157,7 @@ def results(result: IdentificationRun) -> dict:
                                       "tau_s": v[:, 3].tolist()} for name, v in result.firmware_estimates.items()},
         "frame_checks": result.frame_checks,
         "seconds_per_flight": list(result.seconds_per_flight),
+        "sensitivity_to_cutoff": list(result.sensitivity),
     }
 
 
@@ -422,6 +433,14 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
               f"airframe {_fmt(ratio_ref, 3)} ((l_y / I_x) / (l_x / I_y) of the 127 x 91 mm layout).", ""]
     if "effectiveness" in figures:
         lines += [f"![G1 per flight]({figures['effectiveness']})", ""]
+    if result.sensitivity:
+        lines += ["The same identification at half and twice the low-pass cut-off (the choice of filter should not "
+                  "decide the numbers):", "",
+                  _table(["cut-off [Hz]", "k [1e-7]", "tau 1..4 [ms]", "mean |G1| roll / pitch / yaw [1e-6]",
+                          "mean |G2| yaw [1e-3]"],
+                         [[_fmt(row["cutoff_hz"], 3), _fmt(1e7 * row["k"], 4), " ".join(_fmt(t, 3) for t in row["tau_ms"]),
+                           " / ".join(_fmt(1e6 * g, 3) for g in row["g1_rows"]), _fmt(1e3 * row["g2_yaw"], 3)]
+                          for row in result.sensitivity]), ""]
     lines += ["## Each flight alone", "",
               _table(["flight", "k [1e-7]", "k gravity balance [1e-7]", "hover omega [rad/s]", "tau 1..4 [ms]",
                       "|G1| roll / pitch / yaw [1e-6]", "|G2| yaw [1e-3]", "s"],
