@@ -436,14 +436,14 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
     if result.sensitivity:
         lines += ["The same identification at half and twice the low-pass cut-off (the choice of filter should not "
                   "decide the numbers):", "",
-                  _table(["cut-off [Hz]", "k [1e-7]", "tau 1..4 [ms]", "mean |G1| roll / pitch / yaw [1e-6]",
-                          "mean |G2| yaw [1e-3]"],
+                  _table(["cut-off [Hz]", "k [1e-7]", "tau 1..4 [ms]", "mean abs(G1) roll / pitch / yaw [1e-6]",
+                          "mean abs(G2) yaw [1e-3]"],
                          [[_fmt(row["cutoff_hz"], 3), _fmt(1e7 * row["k"], 4), " ".join(_fmt(t, 3) for t in row["tau_ms"]),
                            " / ".join(_fmt(1e6 * g, 3) for g in row["g1_rows"]), _fmt(1e3 * row["g2_yaw"], 3)]
                           for row in result.sensitivity]), ""]
     lines += ["## Each flight alone", "",
               _table(["flight", "k [1e-7]", "k gravity balance [1e-7]", "hover omega [rad/s]", "tau 1..4 [ms]",
-                      "|G1| roll / pitch / yaw [1e-6]", "|G2| yaw [1e-3]", "s"],
+                      "mean abs(G1) roll / pitch / yaw [1e-6]", "mean abs(G2) yaw [1e-3]", "s"],
                      [[row["flight"], _fmt(1e7 * row["k"], 4), _fmt(1e7 * row["k_gravity_balance"], 4),
                        _fmt(row["hover_rotor_speed"], 4),
                        " ".join(_fmt(row[f"tau_{i}_ms"], 3) for i in range(1, 5)),
