@@ -51,6 +51,7 @@ class IdentificationRun:
     references: dict  # airframe name -> QuadrotorParameters
     seconds_per_flight: tuple[float, ...]  # CPU time to identify each flight alone [s]
     sensitivity: tuple[dict, ...] = ()  # the pooled identification again at half and twice the cut-off
+    tau_without_delay_s: tuple[float, ...] = ()  # per rotor, the motor fit with the delay held at zero
 
 
 def _last_in_flight(flight: FlightSignals, values):
@@ -96,6 +97,7 @@ def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_
         seconds.append(time.process_time() - start)
         per_flight.append(row)
     validation = tuple(af.validate(identification, flights[name]) for name in held_out)
+    undelayed = af.identify_motors([flights[n] for n in identify_on], cutoff_hz=cutoff_hz, delays=(0.0,))
     sensitivity = []
     for cutoff in (cutoff_hz / 2.0, cutoff_hz, 2.0 * cutoff_hz):
         again = identification if cutoff == cutoff_hz else af.identify(
@@ -113,7 +115,8 @@ def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_
                              firmware_estimates={k: v for k, v in firmware.items() if v is not None},
                              firmware_effectiveness={k: v for k, v in firmware_g.items() if v is not None},
                              frame_checks=frames, references=dict(references), seconds_per_flight=tuple(seconds),
-                             sensitivity=tuple(sensitivity))
+                             sensitivity=tuple(sensitivity),
+                             tau_without_delay_s=tuple(m.tau_s.value for m in undelayed))
 
 
 # --------------------------------------------------------------------------- results as data
@@ -158,6 +161,7 @@ def results(result: IdentificationRun) -> dict:
         "frame_checks": result.frame_checks,
         "seconds_per_flight": list(result.seconds_per_flight),
         "sensitivity_to_cutoff": list(result.sensitivity),
+        "tau_without_delay_s": list(result.tau_without_delay_s),
     }
 
 
@@ -395,6 +399,11 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
          f"top {_fmt(real.max_rotor_speed, 4)} rad/s, k_ESC {_fmt(real.esc_nonlinearity, 3)} (a thrust-domain "
          "nonlinearity, T/Tmax = k u^2 + (1 - k) u, not the speed-domain one fitted here); the bench test gave "
          f"tau {_fmt(1e3 * BENCH_TAU_S, 3)} ms." if real else ""),
+        "",
+        (f"The same fit with the delay held at zero (the firmware's form, which has no delay term) gives tau = "
+         + ", ".join(_fmt(1e3 * t, 3) for t in result.tau_without_delay_s)
+         + " ms: a lag absorbs the delay, and the firmware's estimates above are of this kind."
+         if result.tau_without_delay_s else ""),
         "",
         "## Control effectiveness (INDI's G1 and G2)",
         "",
