@@ -1,0 +1,180 @@
+"""The resilience indicator inside an environment's step: streaming AC1, variance and an alarm.
+
+`StepIndicators` pushes the plant's monitored row (the paper's signal: the quadrotor's four
+measured rotor speeds, the cart-pole's actual force) once per control step into the package's
+`mjcsd.indicators.AC1Monitor` (trailing moving-average detrending with D samples, then AC1 over
+W detrended samples: the batch `resilience_indicator` at the newest sample, O(1) per step) and
+into an `mjcsd.indicators.AlarmMonitor` watching the AC1 row.  Beside AC1 it keeps the variance
+(ddof 1) of the same W detrended samples, the other classic critical-slowing-down indicator, as
+running sums over a ring buffer, recomputed exactly every `period` samples so round-off never
+builds up (O(1) amortised); a test checks it against `rolling_variance(moving_average_detrend(x))`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mjcsd.indicators import AC1Monitor, AlarmMonitor, AlarmRule, IndicatorSettings
+
+# The alarm rule of an env unless one is given: AC1 above 0.8 on any channel for 5 steps in a row.
+# A plain, stated default for the demo and for agents that read the alarm as a feature; the
+# package's calibration (`mjcsd.indicators.calibrate_alarm`) is how a study should pick one.
+DEFAULT_ALARM = AlarmRule(threshold=0.8, consecutive=5, channel="max")
+
+
+class _DetrendedVariance:
+    """Variance (ddof 1) of the last W samples of x - mean(last D samples of x), per channel.
+
+    Plain Python floats (a few channels: cheaper than numpy's per-call overhead).  The running
+    sums are taken about a reference (the window's mean at the last refresh) and recomputed from
+    the ring buffer every `period` samples; a window whose running value has lost too many
+    digits to cancellation is computed from the buffer instead.
+    """
+
+    def __init__(self, detrend_window: int | None, window: int, channels: int) -> None:
+        self.detrend_window = detrend_window or 1
+        self.window = window
+        self.channels = channels
+        self.period = max(4 * window, 64)
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.channels
+        self._raw = [[0.0] * n for _ in range(self.detrend_window)]
+        self._raw_count = 0
+        self._values = [[0.0] * n for _ in range(self.window)]
+        self._count = 0
+        self._reference = [0.0] * n
+        self._sum = [0.0] * n
+        self._squares = [0.0] * n
+        self._since_refresh = 0
+        self._nan = [math.nan] * n
+
+    def _refresh(self) -> None:
+        filled = self._values[:min(self._count, self.window)]
+        columns = list(zip(*filled))
+        self._reference = [sum(column) / len(column) for column in columns]
+        self._sum = [sum(v - r for v in column) for column, r in zip(columns, self._reference)]
+        self._squares = [sum((v - r) * (v - r) for v in column) for column, r in zip(columns, self._reference)]
+        self._since_refresh = 0
+
+    def _exact(self, channel: int) -> float:
+        column = [row[channel] for row in self._values]
+        mean = sum(column) / self.window
+        return sum((v - mean) * (v - mean) for v in column) / (self.window - 1)
+
+    def push(self, row: list[float]) -> list[float]:
+        d = self.detrend_window
+        self._raw[self._raw_count % d] = row
+        self._raw_count += 1
+        if self._raw_count < d:
+            return self._nan
+        if d > 1:
+            means = [sum(column) / d for column in zip(*self._raw)]
+            detrended = [v - m for v, m in zip(row, means)]
+        else:
+            detrended = list(row)
+        slot = self._count % self.window
+        old = self._values[slot]
+        self._values[slot] = detrended
+        self._count += 1
+        self._since_refresh += 1
+        if self._count <= self.window or self._since_refresh >= self.period:
+            self._refresh()
+        else:
+            reference = self._reference
+            for j in range(self.channels):
+                new_value, old_value = detrended[j] - reference[j], old[j] - reference[j]
+                self._sum[j] += new_value - old_value
+                self._squares[j] += new_value * new_value - old_value * old_value
+        if self._count < self.window:
+            return self._nan
+        n = self.window
+        out = []
+        for j in range(self.channels):
+            total, squares = self._sum[j], self._squares[j]
+            variance = (squares - total * total / n) / (n - 1)
+            # Cancellation: the running form keeps ~eps * period of `squares`; below 1e-6 of it,
+            # recompute.
+            if squares == 0.0:  # every value is the reference: a constant window
+                variance = 0.0
+            elif not variance > 1e-6 * squares:
+                variance = self._exact(j)
+            out.append(variance)
+        return out
+
+
+class StepIndicators:
+    """Streaming AC1 (and variance) per channel and an alarm rule's state, pushed once per step."""
+
+    def __init__(self, settings: IndicatorSettings, rule: AlarmRule | None = DEFAULT_ALARM) -> None:
+        if not isinstance(settings, IndicatorSettings):
+            raise ValueError(f"indicator settings must be an IndicatorSettings, got {type(settings).__name__}")
+        if rule is not None and not isinstance(rule, AlarmRule):
+            raise ValueError(f"alarm must be an AlarmRule or None, got {type(rule).__name__}")
+        self.settings = settings
+        self.rule = rule
+        self.channels = tuple(settings.channels)
+        n = len(self.channels)
+        self._ac1 = AC1Monitor(settings.detrend_window, settings.window, n, settings.estimator)
+        self._variance = _DetrendedVariance(settings.detrend_window, settings.window, n)
+        self._alarm = None if rule is None else AlarmMonitor(rule, n)
+        # Samples until the first AC1 value: D - 1 to fill the detrending mean, then W.
+        self.warmup = (settings.detrend_window or 1) - 1 + settings.window
+        self.reset()
+
+    def reset(self) -> None:
+        self._ac1.reset()
+        self._variance.reset()
+        if self._alarm is not None:
+            self._alarm.reset()
+        self.samples = 0
+        self.alarm_time_s: float | None = None
+        self.ac1 = np.full(len(self.channels), np.nan)
+        self._variance_row = [math.nan] * len(self.channels)
+
+    @property
+    def variance(self) -> np.ndarray:
+        return np.array(self._variance_row)
+
+    def push(self, row: np.ndarray, t: float) -> None:
+        """One monitored row (finite: a non-finite row leaves the indicator as it was)."""
+        row = np.asarray(row, dtype=np.float64).reshape(len(self.channels))
+        if not np.all(np.isfinite(row)):
+            return
+        ac1 = self._ac1.push(row if len(self.channels) > 1 else float(row[0]))
+        self.ac1 = np.atleast_1d(np.asarray(ac1, dtype=np.float64))
+        self._variance_row = self._variance.push(row.tolist())
+        self.samples += 1
+        if self._alarm is not None and self._alarm.push(self.ac1) and self.alarm_time_s is None:
+            self.alarm_time_s = float(t)
+
+    def info(self) -> dict[str, Any]:
+        """``info["indicators"]``: channel names, AC1 and variance per channel, whether the window
+        is full, and the alarm (latched), its current condition, onsets and first time."""
+        alarm = self._alarm
+        return {
+            "channels": self.channels,
+            "ac1": self.ac1.copy(),
+            "variance": self.variance,
+            "window_full": self.samples >= self.warmup,
+            "alarm": alarm is not None and alarm.alarm,
+            "alarm_active": alarm is not None and alarm.active,
+            "alarm_onsets": 0 if alarm is None else alarm.onsets,
+            "alarm_time_s": self.alarm_time_s,
+        }
+
+
+def ac1_or_zero(values: np.ndarray) -> np.ndarray:
+    """AC1 with the warm-up's NaN as 0, for an observation (which must be finite)."""
+    return np.where(np.isfinite(values), values, 0.0)
+
+
+def lead_time_s(alarm_time_s: float | None, failure_time_s: float | None) -> float:
+    """Failure time minus alarm time [s]; NaN when either is missing."""
+    if alarm_time_s is None or failure_time_s is None:
+        return math.nan
+    return float(failure_time_s) - float(alarm_time_s)
