@@ -33,7 +33,7 @@ def _fly_env(faults, seed: int, n: int, trajectory: str = "hover"):
     for _ in range(n):
         _, _, terminated, _, info = env.step(np.zeros(3, dtype=np.float32))
         rows.append(plant.log_row())
-        ac1.append(info["indicators"]["ac1"])
+        ac1.append(np.where(info["indicators"]["ac1_valid"], info["indicators"]["ac1"], np.nan))
         if terminated:
             break
     env.close()
@@ -83,7 +83,8 @@ def test_cartpole_zero_residual_is_run_episode():
         for _ in range(len(record.time)):
             _, _, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
             rows.append(env_plant.log_row())
-            ac1.append(info["indicators"]["ac1"][0])
+            indicators = info["indicators"]
+            ac1.append(indicators["ac1"][0] if indicators["ac1_valid"][0] else np.nan)
         for name in ("z_true", "z_observed", "u_cmd", "u_act", "qpos"):
             assert np.array_equal(np.array([row[name] for row in rows]), record.log[name]), name
         ac1 = np.array(ac1)

@@ -116,9 +116,9 @@ class _PlantEnv(gym.Env):
         if self._renderer is None or self._renderer_model is not plant.model:
             if self._renderer is not None:
                 self._renderer.close()
-            from mjcsd import _gl
+            from mjcsd._gl import require_rendering
 
-            _gl.require_rendering()
+            require_rendering()
             self._renderer = mujoco.Renderer(plant.model, self.height - panel_height, self.width)
             self._renderer_model = plant.model
         self._renderer.update_scene(plant.data, camera=self._camera)

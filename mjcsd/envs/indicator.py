@@ -153,13 +153,19 @@ class StepIndicators:
             self.alarm_time_s = float(t)
 
     def info(self) -> dict[str, Any]:
-        """``info["indicators"]``: channel names, AC1 and variance per channel, whether the window
-        is full, and the alarm (latched), its current condition, onsets and first time."""
+        """``info["indicators"]``: channel names; AC1 and variance per channel with masks of where
+        they are defined (``ac1_valid``, ``variance_valid``: False during the warm-up and, for AC1,
+        in a window with no variation; the value there is 0.0, so that ``info`` holds no NaN);
+        whether the window is full; the alarm (latched), its current condition, onsets, first time."""
         alarm = self._alarm
+        ac1, variance = self.ac1, self.variance
+        ac1_valid, variance_valid = np.isfinite(ac1), np.isfinite(variance)
         return {
             "channels": self.channels,
-            "ac1": self.ac1.copy(),
-            "variance": self.variance,
+            "ac1": np.where(ac1_valid, ac1, 0.0),
+            "ac1_valid": ac1_valid,
+            "variance": np.where(variance_valid, variance, 0.0),
+            "variance_valid": variance_valid,
             "window_full": self.samples >= self.warmup,
             "alarm": alarm is not None and alarm.alarm,
             "alarm_active": alarm is not None and alarm.active,
