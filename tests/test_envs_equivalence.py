@@ -2,8 +2,8 @@
 action is, step for step and to the bit, the package's own episode for the same seed and fault.
 
 - `Quadrotor-v0` in "position" mode with action 0 against `fly_built(build_flight(config), seed)`
-  (what `experiments/quad_hover.py` flies), with an LOE ramp, on hover and on the lemniscate
-  (to a loss of control at the same step);
+  (what `experiments/quad_hover.py` flies), with an LOE ramp, on hover and on the lemniscate, and
+  to a loss of control at the same step;
 - `CartPole-v0` in "nmpc_residual" mode with residual 0 against `run_episode` with the NMPC
   (hold 2), healthy and with a drift of d;
 - the dm_control task against the Gymnasium env for the same seed and fault;
@@ -25,8 +25,9 @@ from mjcsd.envs import LossOfEffectiveness, ParameterDrift, suite
 gym.register_envs(mjcsd.envs)
 
 
-def _fly_env(faults, seed: int, n: int, trajectory: str = "hover"):
-    env = gym.make("mjcsd/Quadrotor-v0", control_mode="position", trajectory=trajectory, faults=faults)
+def _fly_env(faults, seed: int, n: int, trajectory: str = "hover", omega_max=None):
+    env = gym.make("mjcsd/Quadrotor-v0", control_mode="position", trajectory=trajectory, faults=faults,
+                   omega_max=omega_max)
     env.reset(seed=seed)
     plant = env.unwrapped.simulation.plant
     rows, ac1, info, terminated = [], [], None, False
@@ -40,20 +41,23 @@ def _fly_env(faults, seed: int, n: int, trajectory: str = "hover"):
     return rows, np.array(ac1), info, terminated
 
 
-@pytest.mark.parametrize("trajectory, loss, duration", [("hover", 0.5, 1.2), ("lemniscate", 0.9, 3.0)])
-def test_position_mode_is_the_package_flight(trajectory, loss, duration):
+# The last case loses control (a 90 % LOE with a top speed of 1150 rad/s, 4 % over hover) at 4.292 s.
+@pytest.mark.parametrize("trajectory, loss, duration, omega_max", [("hover", 0.5, 1.2, None),
+                                                                   ("lemniscate", 0.9, 2.0, None),
+                                                                   ("hover", 0.9, 5.0, 1150.0)])
+def test_position_mode_is_the_package_flight(trajectory, loss, duration, omega_max):
     from mjcsd.studies.quadrotor import FlightConfig
     from mjcsd.studies.quadrotor.run import build_flight, fly_built
 
     config = FlightConfig(trajectory=trajectory, loss_of_effectiveness=loss, damaged_rotor=3, duration_s=duration,
-                          fault_start_s=0.3, fault_ramp_s=0.2)
+                          fault_start_s=0.3, fault_ramp_s=0.2, omega_max=omega_max)
     record = fly_built(build_flight(config), seed=7)
     fault = LossOfEffectiveness(rotor=3, target=loss, start_s=0.3, ramp_s=0.2)
-    rows, ac1, info, terminated = _fly_env([fault], 7, len(record.time), trajectory)
+    rows, ac1, info, terminated = _fly_env([fault], 7, len(record.time), trajectory, omega_max)
     assert len(rows) == len(record.time)
     for name in ("position_ned", "velocity_ned", "euler", "rotor_speeds", "rotor_commands", "qpos"):
         assert np.array_equal(np.array([row[name] for row in rows]), record.log[name]), name
-    assert terminated == record.failed
+    assert terminated == record.failed == (omega_max is not None)
     if record.failed:
         assert info["failure_time_s"] == record.failure_time_s
         assert info["cost"] == 1.0 and info["outcome"] == "loss_of_control"

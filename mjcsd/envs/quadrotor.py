@@ -105,7 +105,8 @@ class QuadrotorSimulation:
                  fault_sampler=None, privileged: bool = False, alarm=DEFAULT_ALARM,
                  esc_telemetry: bool = False, allocation: str | None = None,
                  reference_offset_m: float = REFERENCE_OFFSET_M, max_rates_rad_s=MAX_RATES_RAD_S,
-                 initial_position_noise_m: float = 0.0, trajectory_options: dict | None = None) -> None:
+                 initial_position_noise_m: float = 0.0, trajectory_options: dict | None = None,
+                 omega_max: float | None = None) -> None:
         if trajectory not in TRAJECTORY_NAMES:
             raise ValueError(f"unknown trajectory {trajectory!r}; known: {', '.join(TRAJECTORY_NAMES)}")
         if control_mode not in CONTROL_MODES:
@@ -128,7 +129,7 @@ class QuadrotorSimulation:
         self.fault_sampler = fault_sampler
         self.privileged = bool(privileged)
         self.parameters = QuadrotorParameters()
-        self.limits = RotorLimits()
+        self.limits = RotorLimits() if omega_max is None else dataclasses.replace(RotorLimits(), omega_max=omega_max)
         self.sensing = QuadrotorSensing()
         self.esc_telemetry = bool(esc_telemetry)
         self.indi_config = INDIConfig() if allocation is None else INDIConfig(allocation=allocation)
