@@ -31,6 +31,7 @@ as dicts, ``{"kind": "loe", "rotor": 3, "target": 0.5, "start_s": 2.0, "ramp_s":
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -126,9 +127,9 @@ class BladeCut:
 
         return BladeDamage(float(self.cut_fraction), blades_cut=self.blades_cut, rotor=self.rotor)
 
-    @property
+    @functools.cached_property
     def target(self) -> float:
-        """The thrust fraction the cut rotor loses (the blade-element model's)."""
+        """The thrust fraction the cut rotor loses (the blade-element model's; computed once)."""
         return float(self.damage().loss_of_effectiveness())
 
     def severity(self, t: float) -> float:

@@ -1,0 +1,120 @@
+"""Steps per second of the Gymnasium envs against Gymnasium's own `InvertedPendulum-v5`, in one run.
+
+Per env, `gym.make(...)` (with its default wrappers: time limit, order enforcing, passive checker)
+is stepped `--steps` times with a fixed list of actions (InvertedPendulum: uniform in its box;
+Quadrotor "motors": hover +- 2 % of the range; "rates": the hover specific force +- 2 %, rates
++- 2 %; "position": uniform +- 0.05 (reference offsets of +- 10 cm); CartPole: uniform +- 0.1),
+resetting when an episode ends.  Speed is steps per CPU second (`time.process_time`: other jobs on
+a shared machine do not count) and per wall-clock second; the median of `--repeats` is printed,
+and the ratios the issue asks for: Quadrotor "motors" / InvertedPendulum (goal >= 1),
+"position" / InvertedPendulum (goal >= 0.5).
+
+Vector envs: `gym.make_vec("mjcsd/Quadrotor-v0", num_envs=2, vectorization_mode="async")` (two
+worker processes) against one env, in env steps per wall-clock second (CPU time of the parent
+does not see the workers); goal >= 1.6x.  On a machine with fewer free cores than workers this
+cannot be reached, whatever the code: the figures are printed as measured.
+
+    .venv/bin/python benchmarks/bench_envs.py [--steps 3000] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import mjcsd.envs
+
+gym.register_envs(mjcsd.envs)
+
+
+def _actions(env, kind: str, steps: int, rng: np.random.Generator) -> list[np.ndarray]:
+    shape = env.action_space.shape
+    if kind == "motors":
+        simulation = env.unwrapped.simulation
+        limits = simulation.limits
+        hover = (simulation.parameters.hover_rotor_speed() - limits.omega_min) / (limits.omega_max - limits.omega_min)
+        values = (2 * hover - 1) + rng.uniform(-0.02, 0.02, (steps, *shape))
+    elif kind == "rates":
+        simulation = env.unwrapped.simulation
+        values = rng.uniform(-0.02, 0.02, (steps, *shape))
+        values[:, 0] += 2 * simulation.parameters.gravity / simulation.max_specific_force - 1
+    elif kind == "position":
+        values = rng.uniform(-0.05, 0.05, (steps, *shape))
+    elif kind == "cartpole":
+        values = rng.uniform(-0.1, 0.1, (steps, *shape))
+    else:
+        values = rng.uniform(env.action_space.low, env.action_space.high, (steps, *shape))
+    return [np.asarray(value, dtype=env.action_space.dtype) for value in values]
+
+
+def single(env_id: str, kind: str, steps: int, **kwargs) -> tuple[float, float]:
+    """(steps per CPU second, steps per wall-clock second) of one env."""
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    actions = _actions(env, kind, steps, np.random.default_rng(0))
+    cpu, wall = time.process_time(), time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    env.close()
+    return steps / cpu, steps / wall
+
+
+def vector(num_envs: int, mode: str, steps: int) -> float:
+    """Env steps per wall-clock second of a `make_vec` of `num_envs` Quadrotor-v0 "position" envs."""
+    envs = gym.make_vec("mjcsd/Quadrotor-v0", num_envs=num_envs, vectorization_mode=mode, control_mode="position")
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.05, 0.05, (steps, num_envs, 3)).astype(np.float32)
+    wall = time.perf_counter()
+    for action in actions:
+        envs.step(action)  # autoreset: an ended episode restarts on the next step
+    wall = time.perf_counter() - wall
+    envs.close()
+    return num_envs * steps / wall
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    cases = [("InvertedPendulum-v5", "InvertedPendulum-v5", "uniform", {}),
+             ("Quadrotor-v0 motors", "mjcsd/Quadrotor-v0", "motors", {"control_mode": "motors"}),
+             ("Quadrotor-v0 rates", "mjcsd/Quadrotor-v0", "rates", {"control_mode": "rates"}),
+             ("Quadrotor-v0 position", "mjcsd/Quadrotor-v0", "position", {"control_mode": "position"}),
+             ("CartPole-v0 force", "mjcsd/CartPole-v0", "cartpole", {"control_mode": "force"}),
+             ("CartPole-v0 nmpc_residual", "mjcsd/CartPole-v0", "cartpole", {"control_mode": "nmpc_residual"})]
+    results: dict[str, tuple[float, float]] = {}
+    runs: dict[str, list[tuple[float, float]]] = {name: [] for name, *_ in cases}
+    for _ in range(args.repeats):  # interleaved, so a change of load hits every case alike
+        for name, env_id, kind, kwargs in cases:
+            runs[name].append(single(env_id, kind, args.steps, **kwargs))
+    print(f"{'env':28s} {'steps/CPU s':>12s} {'steps/wall s':>13s}   (median of {args.repeats} x {args.steps} steps; "
+          f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f})")
+    for name, values in runs.items():
+        results[name] = (statistics.median(v[0] for v in values), statistics.median(v[1] for v in values))
+        print(f"{name:28s} {results[name][0]:12.0f} {results[name][1]:13.0f}")
+    pendulum = results["InvertedPendulum-v5"][0]
+    print(f"ratio motors / InvertedPendulum-v5:   {results['Quadrotor-v0 motors'][0] / pendulum:.2f} (goal >= 1)")
+    print(f"ratio position / InvertedPendulum-v5: {results['Quadrotor-v0 position'][0] / pendulum:.2f} (goal >= 0.5)")
+    vector_steps = max(200, args.steps // 3)
+    one, two = [], []
+    for _ in range(args.repeats):
+        one.append(single("mjcsd/Quadrotor-v0", "position", vector_steps, control_mode="position")[1])
+        two.append(vector(2, "async", vector_steps))
+    one_s, two_s = statistics.median(one), statistics.median(two)
+    sync = vector(2, "sync", vector_steps)
+    print(f"one env: {one_s:.0f} steps/wall s; sync x2: {sync:.0f}; async x2: {two_s:.0f} env steps/wall s "
+          f"-> async speed-up {two_s / one_s:.2f}x (goal >= 1.6)")
+
+
+if __name__ == "__main__":
+    main()
