@@ -304,3 +304,16 @@ def test_rgb_array_render_with_the_indicator_panel():
     assert frame.shape == (80, 96, 3) and frame.dtype == np.uint8
     assert frame[-20:].std() > 0  # the AC1 traces are drawn in the panel
     env.close()
+
+
+def test_the_demo_runs_and_refuses_bad_flags(capsys):
+    from mjcsd.cli import envs_demo
+
+    results = envs_demo.main(["--duration", "0.4", "--fault-start", "0.1", "--ramp", "0.1", "--no-video"])
+    assert [result["policy"] for result in results] == ["builtin", "random"]
+    assert "alarm: AC1 above" in capsys.readouterr().out
+    for argv in (["--loe", "1.5"], ["--duration", "0"], ["--repeat", "0"], ["--seed", "-1"]):
+        with pytest.raises(SystemExit) as exited:
+            envs_demo.main(argv + ["--no-video"])
+        assert exited.value.code == 2
+        assert "error: argument" in capsys.readouterr().err.strip().splitlines()[-1]  # argparse's usage, then one line

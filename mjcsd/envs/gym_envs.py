@@ -128,13 +128,19 @@ class _PlantEnv(gym.Env):
         return np.concatenate([frame, self._panel(panel_height)], axis=0)
 
     def _panel(self, height: int) -> np.ndarray:
-        """AC1 of each channel over the last `width` steps, y from -0.5 (bottom) to 1 (top)."""
+        """AC1 of each channel over the last `width` steps, y from -0.5 (bottom) to 1 (top); the
+        alarm threshold as a grey line, a red bar on top once the alarm has fired."""
         panel = np.full((height, self.width, 3), 24, dtype=np.uint8)
+        low, high = -0.5, 1.0
+        indicators = self.simulation.indicators
+        if indicators.rule is not None and low <= indicators.rule.threshold <= high:
+            panel[int(round((high - indicators.rule.threshold) / (high - low) * (height - 1)))] = 90
+        if indicators.alarm_time_s is not None:
+            panel[:max(2, height // 20)] = (220, 40, 40)
         history = self._panel_history[-self.width:]
         if not history:
             return panel
         values = np.array(history)
-        low, high = -0.5, 1.0
         rows = np.round((high - np.clip(values, low, high)) / (high - low) * (height - 1))
         columns = np.arange(len(history)) + (self.width - len(history))
         for channel in range(values.shape[1]):
