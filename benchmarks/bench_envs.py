@@ -7,7 +7,8 @@ Quadrotor "motors": hover +- 2 % of the range; "rates": the hover specific force
 resetting when an episode ends.  Speed is steps per CPU second (`time.process_time`: other jobs on
 a shared machine do not count) and per wall-clock second; the median of `--repeats` is printed,
 and the ratios the issue asks for: Quadrotor "motors" / InvertedPendulum (goal >= 1),
-"position" / InvertedPendulum (goal >= 0.5).
+"position" / InvertedPendulum (goal >= 0.5), and the package's `QuadrotorPlant` stepped alone,
+the ceiling of the "motors" mode.
 
 Vector envs: `gym.make_vec("mjcsd/Quadrotor-v0", num_envs=2, vectorization_mode="async")` (two
 worker processes) against one env, in env steps per wall-clock second (CPU time of the parent
@@ -67,6 +68,25 @@ def single(env_id: str, kind: str, steps: int, **kwargs) -> tuple[float, float]:
     return steps / cpu, steps / wall
 
 
+def plant_alone(steps: int) -> tuple[float, float]:
+    """The ceiling: `QuadrotorPlant` stepped alone (step, observe, monitored, numerics_ok, the true
+    state the loss-of-control check reads), under the "motors" benchmark's commands."""
+    from mjcsd.systems.quadrotor import QuadrotorPlant
+
+    plant = QuadrotorPlant(rotor_speed_noise=None)
+    plant.reset(np.random.default_rng(0))
+    hover = plant.parameters.hover_rotor_speed()
+    commands = hover + np.random.default_rng(0).uniform(-38.0, 38.0, (steps, 4))  # +-2 % of the range
+    cpu, wall = time.process_time(), time.perf_counter()
+    for command in commands:
+        plant.step(command)
+        plant.observe()
+        plant.monitored()
+        plant.numerics_ok()
+        _ = plant.position_ned, plant.euler
+    return steps / (time.process_time() - cpu), steps / (time.perf_counter() - wall)
+
+
 def vector(num_envs: int, mode: str, steps: int) -> float:
     """Env steps per wall-clock second of a `make_vec` of `num_envs` Quadrotor-v0 "position" envs."""
     envs = gym.make_vec("mjcsd/Quadrotor-v0", num_envs=num_envs, vectorization_mode=mode, control_mode="position")
@@ -94,9 +114,11 @@ def main() -> None:
              ("CartPole-v0 nmpc_residual", "mjcsd/CartPole-v0", "cartpole", {"control_mode": "nmpc_residual"})]
     results: dict[str, tuple[float, float]] = {}
     runs: dict[str, list[tuple[float, float]]] = {name: [] for name, *_ in cases}
+    runs["QuadrotorPlant alone"] = []
     for _ in range(args.repeats):  # interleaved, so a change of load hits every case alike
         for name, env_id, kind, kwargs in cases:
             runs[name].append(single(env_id, kind, args.steps, **kwargs))
+        runs["QuadrotorPlant alone"].append(plant_alone(args.steps))
     print(f"{'env':28s} {'steps/CPU s':>12s} {'steps/wall s':>13s}   (median of {args.repeats} x {args.steps} steps; "
           f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f})")
     for name, values in runs.items():
@@ -105,6 +127,8 @@ def main() -> None:
     pendulum = results["InvertedPendulum-v5"][0]
     print(f"ratio motors / InvertedPendulum-v5:   {results['Quadrotor-v0 motors'][0] / pendulum:.2f} (goal >= 1)")
     print(f"ratio position / InvertedPendulum-v5: {results['Quadrotor-v0 position'][0] / pendulum:.2f} (goal >= 0.5)")
+    print(f"ratio QuadrotorPlant alone / InvertedPendulum-v5: {results['QuadrotorPlant alone'][0] / pendulum:.2f} "
+          "(the ceiling of the motors mode)")
     vector_steps = max(200, args.steps // 3)
     one, two = [], []
     for _ in range(args.repeats):

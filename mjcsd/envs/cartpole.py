@@ -185,7 +185,7 @@ class CartPoleSimulation:
         """float32: the seen z = [x, xdot, theta, thetadot], AC1 (0 in warm-up), with the NMPC's
         command / max_force in "nmpc_residual" mode; with `privileged`, d and M now and whether a
         fault is active."""
-        parts = [self._seen, ac1_or_zero(self.indicators.ac1)]
+        parts = [self._seen, ac1_or_zero(self.indicators._ac1_row)]
         if self.control_mode == "nmpc_residual":
             parts.append([self.nmpc_command / self.max_force])
         if self.privileged:

@@ -24,6 +24,7 @@ the input, handles seeds and options, and renders.  Conventions:
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -86,19 +87,24 @@ class _PlantEnv(gym.Env):
         return self.simulation.observation(), self.simulation.info()
 
     def step(self, action):
-        try:
-            values = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be {self.action_space.shape[0]} numbers, got {action!r}") from None
-        if values.size != self.action_space.shape[0]:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {values.shape}")
-        values = values.reshape(self.action_space.shape)
-        if not np.all(np.isfinite(values)):
+        shape = self.action_space.shape
+        if type(action) is np.ndarray and action.shape == shape and action.dtype in (np.float32, np.float64):
+            values = action.astype(np.float64)  # (a copy: the caller's array is never touched)
+        else:
+            try:
+                values = np.asarray(action, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"action must be {shape[0]} numbers, got {action!r}") from None
+            if values.size != shape[0]:
+                raise ValueError(f"action must have shape {shape}, got {values.shape}")
+            values = values.reshape(shape)
+        total = float(values.sum())
+        if not math.isfinite(total) and not np.all(np.isfinite(values)):
             raise ValueError(f"action holds NaN or inf: {values.tolist()}")
         simulation = self.simulation
-        simulation.step(np.clip(values, -1.0, 1.0))
+        simulation.step(np.minimum(np.maximum(values, -1.0), 1.0))
         if self.render_mode is not None and self.indicator_panel:
-            self._panel_history.append(simulation.indicators.ac1.copy())
+            self._panel_history.append(simulation.indicators.ac1)
         return simulation.observation(), simulation.reward(), simulation.terminated, False, simulation.info()
 
     # ------------------------------------------------------------------ rendering

@@ -133,23 +133,34 @@ class StepIndicators:
             self._alarm.reset()
         self.samples = 0
         self.alarm_time_s: float | None = None
-        self.ac1 = np.full(len(self.channels), np.nan)
+        self._ac1_row = [math.nan] * len(self.channels)
         self._variance_row = [math.nan] * len(self.channels)
 
     @property
+    def ac1(self) -> np.ndarray:
+        """The latest AC1 per channel (NaN during the warm-up and in a window with no variation)."""
+        return np.array(self._ac1_row)
+
+    @property
     def variance(self) -> np.ndarray:
+        """The latest variance of the detrended window per channel (NaN during the warm-up)."""
         return np.array(self._variance_row)
 
-    def push(self, row: np.ndarray, t: float) -> None:
+    def push(self, row, t: float) -> None:
         """One monitored row (finite: a non-finite row leaves the indicator as it was)."""
-        row = np.asarray(row, dtype=np.float64).reshape(len(self.channels))
-        if not np.all(np.isfinite(row)):
+        values = row.tolist() if type(row) is np.ndarray else [float(v) for v in np.ravel(row)]
+        if len(values) != len(self.channels):
+            raise ValueError(f"the indicator monitors {len(self.channels)} channels, got a row of {len(values)}")
+        # (A finite sum has finite terms; only a non-finite one needs the terms checked.)
+        if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
             return
-        ac1 = self._ac1.push(row if len(self.channels) > 1 else float(row[0]))
-        self.ac1 = np.atleast_1d(np.asarray(ac1, dtype=np.float64))
-        self._variance_row = self._variance.push(row.tolist())
+        if len(values) == 1:
+            self._ac1_row = [self._ac1.push(values[0])]
+        else:
+            self._ac1_row = self._ac1.push(np.array(values)).tolist()
+        self._variance_row = self._variance.push(values)
         self.samples += 1
-        if self._alarm is not None and self._alarm.push(self.ac1) and self.alarm_time_s is None:
+        if self._alarm is not None and self._alarm.push(self._ac1_row) and self.alarm_time_s is None:
             self.alarm_time_s = float(t)
 
     def info(self) -> dict[str, Any]:
@@ -174,9 +185,9 @@ class StepIndicators:
         }
 
 
-def ac1_or_zero(values: np.ndarray) -> np.ndarray:
+def ac1_or_zero(values) -> list[float]:
     """AC1 with the warm-up's NaN as 0, for an observation (which must be finite)."""
-    return np.where(np.isfinite(values), values, 0.0)
+    return [value if math.isfinite(value) else 0.0 for value in values]
 
 
 def lead_time_s(alarm_time_s: float | None, failure_time_s: float | None) -> float:

@@ -261,7 +261,7 @@ class QuadrotorSimulation:
         t_next = (self.steps + 1) * self.control_dt
         try:
             command = self.command(action)
-            if not np.all(np.isfinite(command)):
+            if not (math.isfinite(sum(command.tolist())) or np.all(np.isfinite(command))):
                 raise NumericalDivergence(f"controller returned a non-finite command at t={self.time:.3f} s")
             plant.step(command)
         except (NumericalDivergence, FloatingPointError) as error:
@@ -289,7 +289,9 @@ class QuadrotorSimulation:
 
     @staticmethod
     def _error(position: np.ndarray, reference_position: np.ndarray) -> float:
-        difference = np.asarray(position, dtype=float) - reference_position
+        """|position - reference| [m] (NaN for a NaN position), in the operations of the package's
+        quadrotor task (`QuadrotorTask._check`), so the loss-of-control step is the same to the bit."""
+        difference = position - reference_position
         return math.sqrt(float(difference @ difference))
 
     # ------------------------------------------------------------------ what the agent gets
@@ -310,14 +312,17 @@ class QuadrotorSimulation:
         m = self._seen
         reference = self.reference(self.time)
         low, high = self.limits.omega_min, self.limits.omega_max
-        parts = [m.position - reference.position, m.velocity - reference.velocity, m.euler, m.body_rates,
-                 (m.rotor_speeds - low) * (2.0 / (high - low)) - 1.0, ac1_or_zero(self.indicators.ac1)]
+        scale = 2.0 / (high - low)
+        rp, rv = reference.position.tolist(), reference.velocity.tolist()
+        values = ([a - b for a, b in zip(m.position.tolist(), rp)] + [a - b for a, b in zip(m.velocity.tolist(), rv)]
+                  + m.euler.tolist() + m.body_rates.tolist() + [(w - low) * scale - 1.0 for w in m.rotor_speeds.tolist()]
+                  + ac1_or_zero(self.indicators._ac1_row))
         if self.privileged:
-            parts += [self.plant.active_loss_of_effectiveness,
-                      [1.0 if fault_info(self.episode_faults, self.time)["active"] else 0.0]]
-        out = np.concatenate(parts).astype(np.float32)
-        # A diverged state (the episode's last observation) is reported finite.
-        return np.nan_to_num(out, nan=0.0, posinf=1e6, neginf=-1e6) if not np.isfinite(out).all() else out
+            values += list(self.plant.active_loss_of_effectiveness.tolist())
+            values.append(1.0 if fault_info(self.episode_faults, self.time)["active"] else 0.0)
+        if not math.isfinite(sum(values)):  # a diverged state (the episode's last observation) is reported finite
+            return np.nan_to_num(np.array(values, dtype=np.float32), nan=0.0, posinf=1e6, neginf=-1e6)
+        return np.array(values, dtype=np.float32)
 
     def info(self) -> dict[str, Any]:
         return {
