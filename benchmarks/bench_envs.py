@@ -87,12 +87,14 @@ def plant_alone(steps: int) -> tuple[float, float]:
     return steps / (time.process_time() - cpu), steps / (time.perf_counter() - wall)
 
 
-def vector(num_envs: int, mode: str, steps: int) -> float:
-    """Env steps per wall-clock second of a `make_vec` of `num_envs` Quadrotor-v0 "position" envs."""
-    envs = gym.make_vec("mjcsd/Quadrotor-v0", num_envs=num_envs, vectorization_mode=mode, control_mode="position")
+def vector(num_envs: int, mode: str, steps: int, env_id: str = "mjcsd/Quadrotor-v0") -> float:
+    """Env steps per wall-clock second of a `make_vec` of `num_envs` envs (Quadrotor-v0: "position")."""
+    kwargs = {"control_mode": "position"} if env_id == "mjcsd/Quadrotor-v0" else {}
+    envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode, **kwargs)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-0.05, 0.05, (steps, num_envs, 3)).astype(np.float32)
+    size = envs.single_action_space.shape[0]
+    actions = rng.uniform(-0.05, 0.05, (steps, num_envs, size)).astype(np.float32)
     wall = time.perf_counter()
     for action in actions:
         envs.step(action)  # autoreset: an ended episode restarts on the next step
@@ -136,8 +138,13 @@ def main() -> None:
         two.append(vector(2, "async", vector_steps))
     one_s, two_s = statistics.median(one), statistics.median(two)
     sync = vector(2, "sync", vector_steps)
-    print(f"one env: {one_s:.0f} steps/wall s; sync x2: {sync:.0f}; async x2: {two_s:.0f} env steps/wall s "
-          f"-> async speed-up {two_s / one_s:.2f}x (goal >= 1.6)")
+    print(f"Quadrotor-v0 position: one env {one_s:.0f} steps/wall s; sync x2 {sync:.0f}; async x2 {two_s:.0f} "
+          f"env steps/wall s -> async speed-up {two_s / one_s:.2f}x (goal >= 1.6)")
+    # The same measurement of Gymnasium's own env: what two worker processes gain on this machine now.
+    pendulum_one = single("InvertedPendulum-v5", "uniform", 5 * vector_steps)[1]
+    pendulum_two = vector(2, "async", 5 * vector_steps, "InvertedPendulum-v5")
+    print(f"InvertedPendulum-v5 (reference): one env {pendulum_one:.0f} steps/wall s; async x2 {pendulum_two:.0f} "
+          f"-> {pendulum_two / pendulum_one:.2f}x")
 
 
 if __name__ == "__main__":
