@@ -252,7 +252,12 @@ def fault_record(fault, t: float) -> dict[str, Any]:
 
 def fault_info(faults: Sequence[Any], t: float) -> dict[str, Any]:
     """``info["fault"]``: whether any fault is active at t, and the first fault's kind, rotor,
-    severity and onset (the one an early warning is scored against), with every fault's record."""
+    severity and onset (the one an early warning is scored against), with every fault's record.
+
+    Read at the time t an observation is taken (the end of a control step), a record describes
+    the fault as it acts over the coming control period: the plants hold a fault's value over each
+    period at its value at the period's start (`QuadrotorPlant`'s ramp, `CartPolePlant`'s drift),
+    which is t."""
     records = [fault_record(fault, t) for fault in faults]
     first = min(records, key=lambda record: record["onset_s"]) if records else None
     return {"active": any(record["active"] for record in records),
