@@ -317,3 +317,15 @@ def test_the_demo_runs_and_refuses_bad_flags(capsys):
             envs_demo.main(argv + ["--no-video"])
         assert exited.value.code == 2
         assert "error: argument" in capsys.readouterr().err.strip().splitlines()[-1]  # argparse's usage, then one line
+
+
+def test_privileged_lambda_is_what_the_plant_applies_next():
+    """On a ramp, the privileged lambda at t is the plant's lambda over the period that starts at t."""
+    env = gym.make("mjcsd/Quadrotor-v0", faults=[LossOfEffectiveness(4, 0.6, start_s=0.02, ramp_s=0.1)],
+                   privileged=True)
+    observation, _ = env.reset(seed=0)
+    plant = env.unwrapped.simulation.plant
+    for _ in range(40):
+        seen = observation[-5:-1].astype(np.float64)
+        observation, *_ = env.step(np.zeros(3, dtype=np.float32))
+        assert np.allclose(seen, plant.active_loss_of_effectiveness, rtol=0, atol=1e-6)

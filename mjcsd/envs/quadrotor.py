@@ -308,7 +308,8 @@ class QuadrotorSimulation:
 
     def observation(self) -> np.ndarray:
         """float32: the seen measurement against the reference, rotor speeds in [-1, 1], AC1
-        (0 in warm-up); with `privileged`, each rotor's lambda now and whether a fault is active."""
+        (0 in warm-up); with `privileged`, each rotor's lambda over the coming control period and
+        whether a fault is active."""
         m = self._seen
         reference = self.reference(self.time)
         low, high = self.limits.omega_min, self.limits.omega_max
@@ -318,7 +319,12 @@ class QuadrotorSimulation:
                   + m.euler.tolist() + m.body_rates.tolist() + [(w - low) * scale - 1.0 for w in m.rotor_speeds.tolist()]
                   + ac1_or_zero(self.indicators._ac1_row))
         if self.privileged:
-            values += list(self.plant.active_loss_of_effectiveness.tolist())
+            # lambda per rotor over the coming control period (as ``info["fault"]`` describes it).
+            lambdas = [1.0, 1.0, 1.0, 1.0]
+            for fault in self.episode_faults:
+                if isinstance(fault, (LossOfEffectiveness, BladeCut)):
+                    lambdas[fault.rotor - 1] = 1.0 - fault.severity(self.time)
+            values += lambdas
             values.append(1.0 if fault_info(self.episode_faults, self.time)["active"] else 0.0)
         if not math.isfinite(sum(values)):  # a diverged state (the episode's last observation) is reported finite
             return np.nan_to_num(np.array(values, dtype=np.float32), nan=0.0, posinf=1e6, neginf=-1e6)
