@@ -169,14 +169,14 @@ class StepIndicators:
         in a window with no variation; the value there is 0.0, so that ``info`` holds no NaN);
         whether the window is full; the alarm (latched), its current condition, onsets, first time."""
         alarm = self._alarm
-        ac1, variance = self.ac1, self.variance
-        ac1_valid, variance_valid = np.isfinite(ac1), np.isfinite(variance)
+        ac1_valid = [math.isfinite(v) for v in self._ac1_row]
+        variance_valid = [math.isfinite(v) for v in self._variance_row]
         return {
             "channels": self.channels,
-            "ac1": np.where(ac1_valid, ac1, 0.0),
-            "ac1_valid": ac1_valid,
-            "variance": np.where(variance_valid, variance, 0.0),
-            "variance_valid": variance_valid,
+            "ac1": np.array([v if ok else 0.0 for v, ok in zip(self._ac1_row, ac1_valid)]),
+            "ac1_valid": np.array(ac1_valid),
+            "variance": np.array([v if ok else 0.0 for v, ok in zip(self._variance_row, variance_valid)]),
+            "variance_valid": np.array(variance_valid),
             "window_full": self.samples >= self.warmup,
             "alarm": alarm is not None and alarm.alarm,
             "alarm_active": alarm is not None and alarm.active,
