@@ -329,3 +329,18 @@ def test_privileged_lambda_is_what_the_plant_applies_next():
         seen = observation[-5:-1].astype(np.float64)
         observation, *_ = env.step(np.zeros(3, dtype=np.float32))
         assert np.allclose(seen, plant.active_loss_of_effectiveness, rtol=0, atol=1e-6)
+
+
+@pytest.mark.render
+def test_dm_control_physics_renders_the_plants_scene():
+    from mjcsd import _gl
+
+    available, reason = _gl.render_available()
+    if not available:
+        pytest.skip(reason)
+    for domain, task, camera in (("quadrotor", "hover", "chase"), ("cartpole", "balance", "fixed")):
+        env = suite.load(domain, task, task_kwargs={"random": 0})
+        env.reset()
+        env.step(np.zeros(env.action_spec().shape))
+        image = env.physics.render(48, 64, camera_id=camera)
+        assert image.shape == (48, 64, 3) and image.std() > 0
