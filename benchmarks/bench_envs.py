@@ -112,6 +112,8 @@ def main() -> None:
              ("Quadrotor-v0 motors", "mjcsd/Quadrotor-v0", "motors", {"control_mode": "motors"}),
              ("Quadrotor-v0 rates", "mjcsd/Quadrotor-v0", "rates", {"control_mode": "rates"}),
              ("Quadrotor-v0 position", "mjcsd/Quadrotor-v0", "position", {"control_mode": "position"}),
+             ("Quadrotor-v0 position/numba", "mjcsd/Quadrotor-v0", "position",
+              {"control_mode": "position", "controller": "compiled"}),
              ("CartPole-v0 force", "mjcsd/CartPole-v0", "cartpole", {"control_mode": "force"}),
              ("CartPole-v0 nmpc_residual", "mjcsd/CartPole-v0", "cartpole", {"control_mode": "nmpc_residual"})]
     results: dict[str, tuple[float, float]] = {}
@@ -128,7 +130,8 @@ def main() -> None:
         print(f"{name:28s} {results[name][0]:12.0f} {results[name][1]:13.0f}")
     pendulum = results["InvertedPendulum-v5"][0]
     print(f"ratio motors / InvertedPendulum-v5:   {results['Quadrotor-v0 motors'][0] / pendulum:.2f} (goal >= 1)")
-    print(f"ratio position / InvertedPendulum-v5: {results['Quadrotor-v0 position'][0] / pendulum:.2f} (goal >= 0.5)")
+    print(f"ratio position / InvertedPendulum-v5: {results['Quadrotor-v0 position'][0] / pendulum:.2f} (goal >= 0.5); "
+          f"with the compiled INDI: {results['Quadrotor-v0 position/numba'][0] / pendulum:.2f}")
     print(f"ratio QuadrotorPlant alone / InvertedPendulum-v5: {results['QuadrotorPlant alone'][0] / pendulum:.2f} "
           "(the ceiling of the motors mode)")
     vector_steps = max(200, args.steps // 3)

@@ -67,6 +67,29 @@ def test_position_mode_is_the_package_flight(trajectory, loss, duration, omega_m
     assert np.max(np.abs(ac1[finite] - record.ac1[finite])) < 1e-9
 
 
+def test_position_mode_on_the_compiled_cascade_is_the_package_flight():
+    """``controller="compiled"`` (the numba INDI kernel) against the Python flight: to 1e-9."""
+    from mjcsd.studies.quadrotor import FlightConfig
+    from mjcsd.studies.quadrotor.run import build_flight, fly_built
+
+    config = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.5, duration_s=1.0, fault_start_s=0.3,
+                          fault_ramp_s=0.2)
+    record = fly_built(build_flight(config), seed=5)
+    env = gym.make("mjcsd/Quadrotor-v0", control_mode="position", trajectory="lemniscate", controller="compiled",
+                   faults=[LossOfEffectiveness(3, 0.5, 0.3, 0.2)])
+    env.reset(seed=5)
+    plant = env.unwrapped.simulation.plant
+    commands, positions = [], []
+    for _ in range(len(record.time)):
+        env.step(np.zeros(3, dtype=np.float32))
+        commands.append(plant.rotor_commands)
+        positions.append(plant.position_ned)
+    assert np.max(np.abs(np.array(commands) - record.log["rotor_commands"])) < 1e-9 * 2200
+    assert np.max(np.abs(np.array(positions) - record.log["position_ned"])) < 1e-9
+    with pytest.raises(ValueError, match="position mode"):
+        gym.make("mjcsd/Quadrotor-v0", control_mode="motors", controller="compiled")
+
+
 def test_cartpole_zero_residual_is_run_episode():
     from mjcsd.control.nmpc import CartPoleNMPC
     from mjcsd.episode import run_episode

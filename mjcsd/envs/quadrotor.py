@@ -14,7 +14,8 @@ The control modes (normalised actions in [-1, 1]):
   package's INDI rate and thrust loops.
 - ``"position"``: the whole INDI cascade (`CascadedINDI`) tracks the trajectory's reference
   shifted by the action times `reference_offset_m` in NED; action 0 flies the package's flight
-  (`mjcsd.studies.quadrotor.fly_built`), step for step, to the bit.
+  (`mjcsd.studies.quadrotor.fly_built`), step for step, to the bit; ``controller="compiled"`` runs
+  the same cascade as the package's compiled kernel (`mjcsd.control.indi_kernel.CompiledINDI`).
 
 The noise stream of an episode is the root of its seed (`numpy.random.default_rng(seed)`, the
 package's run), the initial state, the faults and the sensor-fault noise each draw from a stream
@@ -44,6 +45,11 @@ from mjcsd.systems.quadrotor import BladeImbalance, QuadrotorPlant
 from mjcsd.trajectories import TRAJECTORY_NAMES, TrajectorySample, make_trajectory
 
 CONTROL_MODES = ("motors", "rates", "position")
+# The position mode's cascade: the Python `CascadedINDI` (default: bit-equal to the package's
+# Python flight, and no compile or cache load at construction) or `CompiledINDI`, the same
+# controller as one numba kernel (tests/test_indi_kernel.py; ~4x faster per call, ~3 s to load
+# its cache in a fresh process, longer to compile the first time).
+CONTROLLERS = ("python", "compiled")
 # Section III-B-3: the indicator on the four measured rotor speeds, D = 3, W = 8 D = 24 at 250 Hz.
 ROTOR_CHANNELS = ("rotor1", "rotor2", "rotor3", "rotor4")
 ROTOR_INDICATOR = IndicatorSettings(detrend_window=3, window=24, channels=ROTOR_CHANNELS)
@@ -106,13 +112,17 @@ class QuadrotorSimulation:
                  esc_telemetry: bool = False, allocation: str | None = None,
                  reference_offset_m: float = REFERENCE_OFFSET_M, max_rates_rad_s=MAX_RATES_RAD_S,
                  initial_position_noise_m: float = 0.0, trajectory_options: dict | None = None,
-                 omega_max: float | None = None) -> None:
+                 omega_max: float | None = None, controller: str = "python") -> None:
         if trajectory not in TRAJECTORY_NAMES:
             raise ValueError(f"unknown trajectory {trajectory!r}; known: {', '.join(TRAJECTORY_NAMES)}")
         if control_mode not in CONTROL_MODES:
             raise ValueError(f"unknown quadrotor control_mode {control_mode!r}; known: {', '.join(CONTROL_MODES)}")
         if not isinstance(privileged, (bool, np.bool_)):
             raise ValueError(f"privileged must be True or False, got {privileged!r}")
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+        if controller == "compiled" and control_mode != "position":
+            raise ValueError(f"controller='compiled' is the position mode's INDI cascade, not the {control_mode} mode's")
         if not (math.isfinite(reference_offset_m) and reference_offset_m > 0):
             raise ValueError(f"reference_offset_m must be positive, got {reference_offset_m!r}")
         rates = np.asarray(max_rates_rad_s, dtype=float)
@@ -125,6 +135,7 @@ class QuadrotorSimulation:
         self.trajectory_name = trajectory
         self.trajectory = make_trajectory(trajectory, **dict(trajectory_options or {}))
         self.control_mode = control_mode
+        self.controller_kind = controller
         self.faults = as_faults(faults, QUADROTOR_KINDS)
         self.fault_sampler = fault_sampler
         self.privileged = bool(privileged)
@@ -179,7 +190,12 @@ class QuadrotorSimulation:
         plant = self._plant_for(schedule.vibration)
         if plant is not self.plant:
             self.plant = plant
-            controller_class = RateINDI if self.control_mode == "rates" else CascadedINDI
+            if self.controller_kind == "compiled":
+                from mjcsd.control.indi_kernel import CompiledINDI
+
+                controller_class = CompiledINDI
+            else:
+                controller_class = RateINDI if self.control_mode == "rates" else CascadedINDI
             self.controller = controller_class(self.parameters, self.limits, self.indi_config, plant.control_dt)
         plant.loss_of_effectiveness = np.asarray(schedule.effectiveness, dtype=float)
         plant.fault_start_s = schedule.start_s
