@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from mjcsd import indicators, sweep
+from mjcsd.sweep import store as sweep_store
 from mjcsd.cli import quadrotor, vibration
 from mjcsd.cli import real_craft
 
@@ -321,7 +322,7 @@ def test_a_changed_condition_under_the_same_out_is_refused_in_one_line(script, t
 def test_a_store_in_use_by_another_sweep_is_refused_in_one_line(tmp_path, capsys):
     out = tmp_path / "out"
     (out / "runs").mkdir(parents=True)
-    with sweep._store_lock(out / "runs"):
+    with sweep_store._store_lock(out / "runs"):
         with pytest.raises(SystemExit) as exit_info:
             _entry_point("cartpole_destabilize")(["--seeds", "1", "--duration", "0.04", "--backend", "serial",
                                                   "--quiet", "--conditions", "d=1", "--out", str(out)])

@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import socket
 import threading
 import time
 from pathlib import Path
@@ -22,6 +23,8 @@ import pandas as pd
 import pytest
 
 from mjcsd import sweep
+from mjcsd.sweep import dask_backend, store as sweep_store
+from mjcsd.sweep import run as sweep_run
 from mjcsd.sweep import grid, load_results, load_timeseries, run_sweep
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -50,7 +53,7 @@ def _rewrite(path: Path, change) -> None:
     """Edit a record and give it a valid checksum again: a record whose schema is wrong, not its bytes."""
     record = json.loads(path.read_text())
     change(record)
-    record["checksum"] = sweep._record_checksum(record)
+    record["checksum"] = sweep_store._record_checksum(record)
     path.write_text(json.dumps(record))
 
 
@@ -244,12 +247,12 @@ def test_a_session_killed_at_a_random_point_is_marked_stale_and_resumes_to_the_s
 
 
 def test_a_running_session_of_a_live_process_is_not_called_stale_without_a_lock(tmp_path):
-    entry = {"host": sweep.socket.gethostname(), "pid": os.getppid()}
-    assert not sweep._process_gone(entry)
+    entry = {"host": socket.gethostname(), "pid": os.getppid()}
+    assert not sweep_store._process_gone(entry)
     gone = subprocess.Popen([sys.executable, "-c", "pass"])
     gone.wait()
-    assert sweep._process_gone({"host": sweep.socket.gethostname(), "pid": gone.pid})
-    assert not sweep._process_gone({"host": "another-host", "pid": gone.pid})
+    assert sweep_store._process_gone({"host": socket.gethostname(), "pid": gone.pid})
+    assert not sweep_store._process_gone({"host": "another-host", "pid": gone.pid})
 
 
 @pytest.mark.parametrize("delay_s", [0.0, 0.1, 0.3])
@@ -299,13 +302,13 @@ def test_a_dask_address_where_nothing_listens_is_refused_at_once(tmp_path):
     ("ucx://10.0.0.1:8786", None),
 ])
 def test_scheduler_addresses_are_read_for_the_reachability_check(address, expected):
-    assert sweep._scheduler_host_port(address) == expected
+    assert dask_backend._scheduler_host_port(address) == expected
 
 
 def test_a_scheduler_that_dies_mid_sweep_ends_it_with_a_clear_error_and_nothing_lost(tmp_path, monkeypatch):
     from dask import distributed  # from the test extra: pip install -e ".[test]"; never skipped
-    monkeypatch.setattr(sweep, "DASK_CONNECT_TIMEOUT_S", 1.0)
-    monkeypatch.setattr(sweep, "DASK_POLL_S", 0.2)
+    monkeypatch.setattr(dask_backend, "DASK_CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(dask_backend, "DASK_POLL_S", 0.2)
     specs = grid({"slow": {"scale": 1.0, "sleep_s": 0.2}}, 30)
     store = tmp_path / "store"
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
@@ -384,7 +387,7 @@ def test_a_full_disk_ends_the_sweep_with_one_clear_error_and_keeps_what_was_stor
     from mjcsd import cli
 
     store = tmp_path / "store"
-    real_write = sweep.write_json_atomic
+    real_write = sweep_run.write_json_atomic
     written = {"runs": 0}
 
     def write_until_full(path, obj, **options):
@@ -396,7 +399,8 @@ def test_a_full_disk_ends_the_sweep_with_one_clear_error_and_keeps_what_was_stor
             raise OSError(errno.ENOSPC, "No space left on device")  # sweep.json cannot be closed either
         return real_write(path, obj, **options)
 
-    monkeypatch.setattr(sweep, "write_json_atomic", write_until_full)
+    for module in (sweep_run, sweep_store):  # the run records; sweep.json
+        monkeypatch.setattr(module, "write_json_atomic", write_until_full)
     with pytest.raises(SystemExit) as exit_info:
         with cli.sweep_errors(argparse.ArgumentParser(prog="study")):
             run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
@@ -404,7 +408,8 @@ def test_a_full_disk_ends_the_sweep_with_one_clear_error_and_keeps_what_was_stor
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert last.startswith("study: error: cannot write run") and "No space left on device" in last
     assert "the 2 runs stored before it are kept" in last
-    monkeypatch.setattr(sweep, "write_json_atomic", real_write)
+    for module in (sweep_run, sweep_store):
+        monkeypatch.setattr(module, "write_json_atomic", real_write)
     resumed = run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
     assert resumed.attrs["sweep"]["skipped"] == 2
     pd.testing.assert_frame_equal(resumed, _fresh(tmp_path))

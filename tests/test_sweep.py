@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from mjcsd import sweep
+from mjcsd.sweep import store as sweep_store
 from mjcsd.sweep import RunResult, RunSpec, grid, load_results, load_timeseries, run_sweep
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -217,7 +218,7 @@ def test_a_record_whose_spec_differs_from_its_key_is_an_error(tmp_path):
     path = store / "runs" / f"{specs[0].key}.json"
     record = json.loads(path.read_text())
     record["spec"]["params"]["scale"] = 1.5  # a foreign record (intact: its checksum holds) under the same key
-    record["checksum"] = sweep._record_checksum(record)
+    record["checksum"] = sweep_store._record_checksum(record)
     path.write_text(json.dumps(record))
     with pytest.raises(sweep.StoreConflict, match=f"holds the spec of key .* not {specs[0].key}"):
         run_sweep(fixtures.noisy_mean, specs, store, backend="serial", progress=False)
@@ -259,7 +260,7 @@ def test_bad_arguments_are_refused(tmp_path):
 def test_a_second_writer_is_refused(tmp_path):
     store = tmp_path / "store"
     store.mkdir()
-    with sweep._store_lock(store):
+    with sweep_store._store_lock(store):
         with pytest.raises(sweep.StoreBusy):
             run_sweep(fixtures.noisy_mean, grid({"a": {"scale": 1.0}}, 1), store, backend="serial", progress=False)
 
