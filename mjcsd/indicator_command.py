@@ -161,11 +161,19 @@ class _Log:
                 raise Refused(f"{path}: not a readable Parquet file ({_first_line(error)})") from None
             schema = self._file.schema_arrow
             self.raw_names = list(schema.names)
-            self._types = {name: schema.field(name).type for name in schema.names}
+            self._types = {name: schema.field(index).type for index, name in enumerate(schema.names)}
             self.rows_hint = self._file.metadata.num_rows
         else:
             self._open_csv_schema()
         self.names = [str(name).strip() for name in self.raw_names]
+        # One check for both formats (a Parquet schema may repeat a name too): the names are looked
+        # up by name from here on, so a repeated one (also one that differs only in surrounding
+        # spaces) would pick one of its columns silently, or fail deep inside.
+        repeated = sorted({name for name in self.names if self.names.count(name) > 1})
+        if repeated:
+            listed = ", ".join(repr(name) for name in repeated[:5]) + (", ..." if len(repeated) > 5 else "")
+            raise Refused(f"{path}: repeated column names in the header ({listed}; names are compared without "
+                          "surrounding spaces): rename them")
         self._raw = dict(zip(self.names, self.raw_names))
 
     def _open_csv_schema(self) -> None:
@@ -178,13 +186,13 @@ class _Log:
                 self._first = reader.read_next_batch()
             except StopIteration:
                 self._first = None
-        except (pa.ArrowInvalid, UnicodeDecodeError, OSError) as error:
+            self.raw_names = list(reader.schema.names)  # decoded here: a header that is not UTF-8 fails here
+        except UnicodeDecodeError as error:
+            raise Refused(f"{self.path}: not a UTF-8 CSV ({_first_line(error)}); save it as UTF-8") from None
+        except (pa.ArrowInvalid, OSError) as error:
             raise Refused(f"{self.path}: not a readable CSV ({_first_line(error)})") from None
-        self.raw_names = list(reader.schema.names)
-        self._types = {name: reader.schema.field(name).type for name in reader.schema.names}
+        self._types = {name: reader.schema.field(index).type for index, name in enumerate(self.raw_names)}
         self.rows_hint = None
-        if len(set(self.raw_names)) != len(self.raw_names):
-            raise Refused(f"{self.path}: repeated column names in the header")
 
     def is_numeric(self, name: str) -> bool:
         import pyarrow as pa
