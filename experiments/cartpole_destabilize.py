@@ -15,29 +15,18 @@ escapes and every number taken to the escape are unchanged.  Its runs are other 
 default's, so it needs its own OUT (the store refuses to mix them).
 """
 
-from __future__ import annotations
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
 
-import argparse
+    _interrupt.install()
 
-from mjcsd import cli
-from mjcsd.cli import cartpole as cartpole_cli
-from mjcsd.studies import cartpole as study
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.cartpole import destabilize_main  # noqa: E402
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--amplifiers", type=cli.comma_list(cartpole_cli.amplifier_value),
-                        default=list(study.DESTABILIZE_AMPLIFIERS), metavar="D,..",
-                        help="destabilising amplifiers d, each in (0, 1e4] (default: 0.5,1,1.5,2,2.5,3)")
-    cartpole_cli.add_experiment_arguments(parser)
-    cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
-                             duration_default=study.DEFAULT_DURATION_S,
-                             out_default="results/cartpole_destabilize")
-    args = cli.parse_arguments(parser, argv)
-    conditions = study.destabilize_conditions(args.amplifiers)
-    cartpole_cli.run_experiment(parser, conditions, args, title="Table I, Section III-A-3 (destabilising amplifier d)",
-                         experiment="cartpole_destabilize")
+    return destabilize_main(argv, description=__doc__)
 
 
 if __name__ == "__main__":
-    cli.exit_on_interrupt(main)()
+    exit_on_interrupt(main)()

@@ -17,34 +17,18 @@ escapes and every number taken to the escape are unchanged.  Its runs are other 
 default's, so it needs its own OUT (the store refuses to mix them).
 """
 
-from __future__ import annotations
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
 
-import argparse
+    _interrupt.install()
 
-from mjcsd import cli
-from mjcsd.cli import cartpole as cartpole_cli
-from mjcsd.studies import cartpole as study
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.cartpole import mass_main  # noqa: E402
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--masses", type=cli.comma_list(cartpole_cli.cart_mass_value), default=list(study.MASS_VALUES),
-                        metavar="KG,..", help="cart masses M with the actuator lag, each in [1e-3, 1e4] kg "
-                                              "(default: 0.1,0.2,1,2,3)")
-    parser.add_argument("--masses-without-actuator", type=cli.comma_list(cartpole_cli.cart_mass_value),
-                        default=list(study.MASS_VALUES_WITHOUT_ACTUATOR), metavar="KG,..",
-                        help="cart masses M without the actuator lag (default: 0.1)")
-    parser.add_argument("--no-baseline", action="store_true",
-                        help="leave out the noise-free M = 0.1 kg stabilisation baseline")
-    cartpole_cli.add_experiment_arguments(parser)
-    cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
-                             duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_mass")
-    args = cli.parse_arguments(parser, argv)
-    conditions = study.mass_conditions(args.masses, args.masses_without_actuator,
-                                       noise_free_baseline=not args.no_baseline)
-    cartpole_cli.run_experiment(parser, conditions, args, title="Table I, Section III-A-4 (cart mass M)",
-                         experiment="cartpole_mass")
+    return mass_main(argv, description=__doc__)
 
 
 if __name__ == "__main__":
-    cli.exit_on_interrupt(main)()
+    exit_on_interrupt(main)()

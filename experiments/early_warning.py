@@ -10,8 +10,13 @@ DIR/lead_times.png, DIR/ac1_traces.png, videos under renders/ and the resumable 
 Example: `python experiments/early_warning.py --jobs 2 --out results/early_warning`.
 """
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.early_warning import main
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.early_warning import main  # noqa: E402
 
 if __name__ == "__main__":
     exit_on_interrupt(main)()

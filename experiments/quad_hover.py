@@ -5,8 +5,13 @@ DIR/summary.json, DIR/timeseries.csv, figures and (unless --no-video) a video in
 Example: `python experiments/quad_hover.py --loe 0.2 --seed 1 --out results/quad_hover`.
 """
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.quadrotor import single_flight_main
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.quadrotor import single_flight_main  # noqa: E402
 
 if __name__ == "__main__":
     exit_on_interrupt(single_flight_main)("hover")

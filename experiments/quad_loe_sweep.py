@@ -6,8 +6,13 @@ Example: `python experiments/quad_loe_sweep.py --jobs 2 --out results/quad_loe_s
 `--omega-max-study` adds the loss-of-control rate against the rotor limit.
 """
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.quadrotor import sweep_main
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.quadrotor import sweep_main  # noqa: E402
 
 if __name__ == "__main__":
     exit_on_interrupt(sweep_main)()

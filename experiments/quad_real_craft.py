@@ -8,8 +8,13 @@ DIR/spectra.png, videos of the worst flights under renders/, and the resumable s
 Example: `python experiments/quad_real_craft.py --jobs 2 --out results/quad_real_craft`.
 """
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.real_craft import main
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.real_craft import main  # noqa: E402
 
 if __name__ == "__main__":
     exit_on_interrupt(main)()

@@ -7,8 +7,13 @@ resumable per-run store in DIR.
 Example: `python experiments/quad_vibration.py --jobs 2 --out results/quad_vibration`.
 """
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.vibration import main
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.vibration import main  # noqa: E402
 
 if __name__ == "__main__":
     exit_on_interrupt(main)()

@@ -14,16 +14,21 @@ Example: `python experiments/rate_loop_phase.py --check --figure rate_loop_phase
 
 from __future__ import annotations
 
-import argparse
-import math
-import sys
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
 
-import numpy as np
+    _interrupt.install()
 
-from mjcsd.cli import comma_list, exit_on_interrupt, positive_float, write_figure_atomic
-from mjcsd.systems import sensing
-from mjcsd.systems.indiflight import IndiflightProfile, SoftMount
-from mjcsd.parameters.quadrotor import QuadrotorParameters
+import argparse  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from mjcsd.cli import comma_list, exit_on_interrupt, positive_float, write_figure_atomic  # noqa: E402
+from mjcsd.systems import sensing  # noqa: E402
+from mjcsd.systems.indiflight import IndiflightProfile, SoftMount  # noqa: E402
+from mjcsd.parameters.quadrotor import QuadrotorParameters  # noqa: E402
 
 DEFAULT_FREQUENCIES = "1,2,5,10,20,30,50,80,100,150"
 STAGE_LABELS = {

@@ -9,8 +9,13 @@ Flags: `mjcsd.cli.paper` (``--help``).
 
 from __future__ import annotations
 
-from mjcsd import cli
-from mjcsd.cli import paper
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd import cli  # noqa: E402
+from mjcsd.cli import paper  # noqa: E402
 
 
 def main(argv=None):

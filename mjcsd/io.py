@@ -2,18 +2,24 @@
 
 A reader (or a resumed sweep) therefore sees either the old file or the complete new one, never
 a half-written one, whatever happens to the writer (Ctrl-C, a crash, a full disk).  Temp files
-are named ``.<name>.<random>.tmp`` in the target's folder (a rename is only atomic within one
-file system) and are removed when the write fails; only a killed process (SIGKILL, power loss)
-can leave one behind, and nothing in mjcsd reads ``*.tmp`` files.  The parent folders are
-created; nothing is ever deleted except the writer's own temp file.
+are named ``.<name>.<random>.<pid>-<host>.tmp`` in the target's folder (a rename is only atomic
+within one file system; `host` is 8 hex digits of a hash of the host name) and are removed when
+the write fails.  Only a killed process (SIGKILL, power loss) can leave one behind, and nothing
+in mjcsd reads ``*.tmp`` files; `remove_abandoned_temp_files` deletes those whose writer is
+known to be gone (this host, its process no longer exists), whatever wrote them (a run record, a
+table, a figure).  The parent folders are created; nothing else is ever deleted.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
+import re
+import socket
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -22,6 +28,7 @@ __all__ = [
     "check_out_dir",
     "check_output_file",
     "json_default",
+    "remove_abandoned_temp_files",
     "to_json_text",
     "write_bytes_atomic",
     "write_csv_atomic",
@@ -41,6 +48,28 @@ def _current_umask() -> int:
 
 _FILE_MODE = 0o666 & ~_current_umask()  # what open() would have given; mkstemp gives 0o600
 
+# The longest file name (one path component, in bytes) and path the common Linux and macOS file
+# systems allow (NAME_MAX, PATH_MAX of <limits.h>); `check_out_dir` refuses longer ones up front,
+# where a write would fail deep inside a library with ENAMETOOLONG.
+NAME_MAX = 255
+PATH_MAX = 4096
+# The target's name in a temp file's is cut to this many characters, so that the temp name stays
+# within NAME_MAX: 1 + 100 + 1 + 8 (mkstemp) + 1 + 10 (pid) + 1 + 8 (host) + 4 (.tmp) bytes at most
+# for an ASCII name.
+_TEMP_NAME_CHARS = 100
+# A temp file of another host (a shared file system) cannot be asked whether its writer lives:
+# it is taken as abandoned once unmodified this long (a writer writes a file in seconds).
+FOREIGN_TEMP_AGE_S = 24 * 3600.0
+# Entries `remove_abandoned_temp_files` looks at, at most (a store of 10^5 runs is listed in ~0.1 s).
+TEMP_SCAN_ENTRIES = 1_000_000
+
+
+def _host_tag(host: str | None = None) -> str:
+    return hashlib.sha256((host or socket.gethostname()).encode("utf-8", "replace")).hexdigest()[:8]
+
+
+_TEMP_FILE = re.compile(r"^\..+\.[A-Za-z0-9_]+(?:\.(?P<pid>\d+)-(?P<host>[0-9a-f]{8}))?\.tmp$")
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
@@ -51,7 +80,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    handle, temp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name[:_TEMP_NAME_CHARS]}.",
+                                         suffix=f".{os.getpid()}-{_host_tag()}.tmp")
     os.close(handle)
     temp = Path(temp_name)
     try:
@@ -142,20 +172,112 @@ def write_figure_atomic(path: str | os.PathLike[str], figure: Any, **savefig_opt
 def check_out_dir(path: str | os.PathLike[str]) -> Path:
     """`path` (user-expanded) if it is, or can be made, a writable folder; nothing is created.
 
-    Raises `ValueError` when `path` is a file, lies under a file, or its nearest existing
-    folder cannot be written.
+    Raises `ValueError` (one line) for an empty path, a name or path longer than the file
+    system allows (`NAME_MAX`, `PATH_MAX`), a symbolic link (itself or a folder above it) to
+    something that does not exist, a path that exists and is not a folder, a path under a
+    file, and a path whose nearest existing folder cannot be written.
     """
-    folder = Path(path).expanduser()
-    if folder.exists() and not folder.is_dir():
-        raise ValueError(f"output path {folder} exists and is not a folder")
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if not text.strip():
+        raise ValueError("output path is empty (give a folder, e.g. results/run1)")
+    if "\0" in text:
+        raise ValueError(f"output path {text!r} contains a NUL character")
+    folder = Path(text).expanduser()
+    _check_length(folder)
+    try:
+        return _check_folder(folder)
+    except OSError as error:  # e.g. a folder above it that cannot be searched
+        raise ValueError(f"output path {folder}: {error.strerror or error}") from None
+
+
+def _check_folder(folder: Path) -> Path:
     existing = folder
-    while not existing.exists() and existing != existing.parent:
+    while not existing.exists():
+        if existing.is_symlink():
+            where = "" if existing == folder else f" (a folder above {folder})"
+            raise ValueError(f"output path {folder}: {existing}{where} is a symbolic link to "
+                             f"{os.readlink(existing)}, which does not exist")
+        if existing == existing.parent:
+            break
         existing = existing.parent
+    if existing == folder and not folder.is_dir():
+        raise ValueError(f"output path {folder} exists and is not a folder")
     if not existing.is_dir():
         raise ValueError(f"output path {folder} is under {existing}, which is not a folder")
     if not _writable(existing):
         raise ValueError(f"output path {folder}: {existing} is not writable")
     return folder
+
+
+def _check_length(path: Path) -> None:
+    for part in path.parts:
+        size = len(os.fsencode(part))
+        if size > NAME_MAX:
+            raise ValueError(f"output path {str(path)[:60]}...: the name {part[:40]}... is {size} bytes, longer "
+                             f"than the {NAME_MAX} a file system allows")
+    size = len(os.fsencode(str(path.absolute())))
+    if size >= PATH_MAX:
+        raise ValueError(f"output path {str(path)[:60]}... is {size} bytes long, longer than the {PATH_MAX - 1} "
+                         "a file system allows")
+
+
+def remove_abandoned_temp_files(folder: str | os.PathLike[str], *, depth: int = 0,
+                                writers_gone: bool = False, budget: list[int] | None = None) -> int:
+    """Delete the temp files of atomic writes whose writer is gone, in `folder` (and `depth` levels
+    of folders below it); returns how many.
+
+    A temp file (``.<name>.<random>.<pid>-<host>.tmp``) is abandoned when its host is this one
+    and its process no longer exists, or, from another host, when it has not been modified for
+    `FOREIGN_TEMP_AGE_S`; one without a writer's tag (written before the tag existed) by its age
+    too.  `writers_gone`: the caller knows no writer can be alive in `folder` (a sweep holding its
+    store's lock): every temp file goes.  A folder that cannot be listed is skipped, and at most
+    `TEMP_SCAN_ENTRIES` entries are looked at (an ``--out`` of ``.`` or ``~`` stays quick).
+    """
+    budget = [TEMP_SCAN_ENTRIES] if budget is None else budget
+    removed = 0
+    here = _host_tag()
+    now = time.time()
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return 0
+    for entry in entries:
+        budget[0] -= 1
+        if budget[0] < 0:
+            break
+        try:
+            if entry.is_dir(follow_symlinks=False):
+                if depth > 0:
+                    removed += remove_abandoned_temp_files(entry.path, depth=depth - 1, writers_gone=writers_gone,
+                                                           budget=budget)
+                continue
+            match = _TEMP_FILE.match(entry.name)
+            if match is None or not entry.is_file(follow_symlinks=False):
+                continue
+            if not writers_gone and not _writer_gone(match, here, now - entry.stat(follow_symlinks=False).st_mtime):
+                continue
+            os.unlink(entry.path)
+            removed += 1
+        except OSError:  # gone meanwhile (its writer renamed it), or not ours to delete
+            continue
+    return removed
+
+
+def _writer_gone(match: re.Match, host: str, age_s: float) -> bool:
+    if match.group("pid") is None or match.group("host") != host:
+        return age_s > FOREIGN_TEMP_AGE_S
+    pid = int(match.group("pid"))
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # alive, another user's
+        return False
+    return False
 
 
 def _writable(folder: Path) -> bool:

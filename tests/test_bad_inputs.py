@@ -104,6 +104,16 @@ CASES = [
     ("quad_hover", ["--out", "{file}"], "not a folder"),
     ("quad_hover", ["--out", "{file}/sub"], "not a folder"),
     ("cartpole_mass", ["--out", "{ro}/out"], "not writable"),
+    # --- issue 22: every --out is validated before anything is written ---
+    ("cartpole_destabilize", ["--out", ""], "empty"),
+    ("quad_hover", ["--out", "   "], "empty"),
+    ("quad_loe_sweep", ["--out", "{tmp}/" + "n" * 300], "longer than the 255"),
+    ("cartpole_variants", ["--out", "{tmp}/" + "/".join(["d" * 200] * 21)], "longer than the 4095"),
+    ("quad_vibration", ["--out", "{dangling}"], "which does not exist"),
+    ("quad_real_craft", ["--out", "{dangling}/sub"], "which does not exist"),
+    ("cartpole_mass", ["--dask-timeout", "0"], "--dask-timeout"),
+    ("cartpole_mass", ["--dask-wait-workers", "1e9"], "--dask-wait-workers"),
+    ("quad_loe_sweep", ["--dask-wait-workers", "nan"], "--dask-wait-workers"),
     # --- video flags ---
     ("quad_hover", ["--fps", "0"], "--fps"),
     ("quad_hover", ["--fps", "1e9"], "--fps"),
@@ -248,8 +258,10 @@ def places(tmp_path):
     binary.write_bytes(rng.integers(0, 256, 2048, dtype=np.uint8).tobytes())
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "missing")
     common = {"tmp": scratch, "log": log, "text_log": text_log, "tiny_log": tiny, "binary": binary, "file": a_file,
-              "port": _unused_port()}
+              "port": _unused_port(), "dangling": dangling}
     if os.geteuid() == 0:  # root writes into any folder; a pseudo file system refuses even root
         read_only = Path("/proc")
         yield {**common, "ro": read_only}

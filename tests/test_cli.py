@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import socket
 import json
 import math
 import os
@@ -113,7 +112,7 @@ def test_type_functions_raise_argument_type_error_directly():
         cli.choice_list([])
 
 
-def test_sweep_arguments_defaults_and_overrides(tmp_path):
+def test_sweep_arguments_defaults_and_overrides(tmp_path, monkeypatch):
     parser = cli.add_common_arguments(argparse.ArgumentParser(prog="tool"), sweep=True,
                                       seeds_default=7, duration_default=4.0, out_default=tmp_path / "out")
     args = cli.parse_arguments(parser, [])
@@ -123,15 +122,19 @@ def test_sweep_arguments_defaults_and_overrides(tmp_path):
     assert args.out == tmp_path / "out" and not args.out.exists()  # created by the first file written
     assert cli.seeds_from_arguments(args) == list(range(7))
 
-    with socket.socket() as listening:  # the address is checked for a listener at parse time
-        listening.bind(("127.0.0.1", 0))
-        listening.listen()
-        address = f"tcp://127.0.0.1:{listening.getsockname()[1]}"
-        args = cli.parse_arguments(parser, ["--seeds", "3", "--first-seed", "10", "--jobs", "2", "--duration", "1.5",
-                                            "--quiet", "--dask-address", address])
+    from mjcsd import sweep
+
+    probed = []  # the address is asked at parse time whether it is an answering scheduler (tests/test_commands.py)
+    monkeypatch.setattr(sweep, "check_scheduler_reachable", lambda address, timeout_s: probed.append((address, timeout_s)))
+    address = "tcp://127.0.0.1:8786"
+    args = cli.parse_arguments(parser, ["--seeds", "3", "--first-seed", "10", "--jobs", "2", "--duration", "1.5",
+                                        "--quiet", "--dask-address", address, "--dask-timeout", "3"])
+    assert probed == [(address, 3.0)]
     assert cli.seeds_from_arguments(args) == [10, 11, 12]
     assert args.backend == "dask"  # implied by the address
-    assert cli.sweep_options(args) == {"jobs": 2, "backend": "dask", "dask_address": address, "progress": False}
+    assert cli.sweep_options(args) == {"jobs": 2, "backend": "dask", "dask_address": address, "progress": False,
+                                       "dask_timeout_s": 3.0, "dask_wait_workers_s": sweep.DASK_WAIT_WORKERS_S,
+                                       "experiment": "tool"}
 
 
 def test_single_run_arguments(tmp_path):

@@ -137,17 +137,29 @@ def test_load_results_leaves_a_damaged_record_out_with_a_warning_and_moves_nothi
     assert victim.is_file() and not (store / "damaged").exists()  # a reader changes nothing
 
 
-def test_records_written_before_checksums_are_still_read(tmp_path):
+@pytest.mark.parametrize("edit", ["format 1, no checksum", "format 1, checksum kept"])
+def test_a_record_claiming_format_1_never_skips_the_checksum(tmp_path, capsys, edit):
+    """Format 1 (before checksums) cannot be told from an edited record: such a record is set aside
+    (kept in damaged/) and its run redone, so an edited value is never used."""
     store = _store(tmp_path)
-    for path in (store / "runs").glob("*.json"):
-        record = json.loads(path.read_text())
+    victim = store / "runs" / f"{SPECS[0].key}.json"
+    record = json.loads(victim.read_text())
+    record["format"] = 1
+    record["summary"]["mean"] = 1e9  # the edit that must not be used
+    if edit == "format 1, no checksum":
         for name in ("checksum", "timeseries_sha256"):
             record.pop(name)
-        record["format"] = 1
-        path.write_text(json.dumps(record))
+    victim.write_text(json.dumps(record))
+    capsys.readouterr()
     frame = run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
-    assert frame.attrs["sweep"]["ran"] == 0
+    assert frame.attrs["sweep"]["ran"] == 1
     pd.testing.assert_frame_equal(frame, _fresh(tmp_path))
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "format 1" in warnings[0] and "checksum" in warnings[0]
+    assert len(list((store / "damaged").iterdir())) == 1
+    # a reader leaves it out too
+    victim.write_text(json.dumps(record))
+    assert SPECS[0].key not in set(load_results(store)["key"])
 
 
 SWEEP_FILE_DAMAGE = {
@@ -425,3 +437,82 @@ def test_temp_files_a_killed_writer_left_are_removed_by_the_next_sweep(tmp_path)
     run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
     assert not any(path.exists() for path in leftovers)
     assert json.loads((store / "sweep.json").read_text())["sessions"][-1]["removed_temp_files"] == 2
+
+
+# --- entries of the wrong kind; the store's owner (issue 22) ----------------------------------------
+
+def _folder_instead(path: Path) -> None:
+    path.unlink()
+    path.mkdir()
+    (path / "inside").write_text("kept")
+
+
+def _file_instead(path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(path)
+    path.write_text("a file")
+
+
+def _link_to_nothing(path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(path) if path.is_dir() else path.unlink()
+    path.symlink_to(path.parent / "missing")
+
+
+WRONG_KINDS = {
+    "sweep.json a folder": ("sweep.json", _folder_instead, 0),
+    ".lock a folder": (".lock", _folder_instead, 0),
+    "runs a file": ("runs", _file_instead, len(SPECS)),
+    "runs a link to nothing": ("runs", _link_to_nothing, len(SPECS)),
+    "damaged a file": ("damaged", lambda path: path.write_text("a file"), 0),
+    "timeseries a file": ("timeseries", _file_instead, 2),
+}
+
+
+@pytest.mark.parametrize("kind", list(WRONG_KINDS))
+def test_an_entry_of_the_wrong_kind_is_moved_aside_in_one_line_and_the_store_heals(tmp_path, capsys, kind):
+    name, damage, redone = WRONG_KINDS[kind]
+    keep = lambda spec: spec.seed == 0  # noqa: E731 - three runs keep a time series
+    store = _store(tmp_path, fixtures.with_timeseries, keep_timeseries=keep)
+    damage(store / name)
+    capsys.readouterr()
+    frame = run_sweep(fixtures.with_timeseries, SPECS, store, backend="serial", progress=False, keep_timeseries=keep)
+    assert frame.attrs["sweep"]["ran"] == redone
+    pd.testing.assert_frame_equal(frame, _fresh(tmp_path, fixtures.with_timeseries, keep_timeseries=keep))
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    moved = [line for line in warnings if "belongs" in line or "was not a folder" in line]
+    assert len(moved) == 1 and f"warning: {name} in" in moved[0], warnings
+    assert (store / name).is_dir() == (name in ("runs", "timeseries", "damaged"))
+    assert len(list((store / "damaged").iterdir())) >= 1  # kept, never deleted
+    capsys.readouterr()
+    run_sweep(fixtures.with_timeseries, SPECS, store, backend="serial", progress=False, keep_timeseries=keep)
+    assert "warning" not in capsys.readouterr().err  # healed
+
+
+def test_a_store_path_that_is_a_file_is_refused_in_one_line(tmp_path):
+    path = tmp_path / "store"
+    path.write_text("x")
+    with pytest.raises(sweep.StoreUnusable, match="is not a folder"):
+        run_sweep(fixtures.noisy_mean, SPECS, path, backend="serial", progress=False)
+    assert path.read_text() == "x"
+
+
+def test_a_store_belongs_to_one_experiment_and_refuses_another_before_touching_anything(tmp_path):
+    store = tmp_path / "store"
+    run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False, experiment="first")
+    assert json.loads((store / "sweep.json").read_text())["experiment"] == "first"
+    (store / "runs" / f".{SPECS[0].key}.json.k3j2.tmp").write_text('{"half": ')  # would be cleaned by its owner
+    before = {str(path): path.read_bytes() for path in store.rglob("*") if path.is_file()}
+    with pytest.raises(sweep.StoreConflict, match="experiment 'first', not 'second'"):
+        run_sweep(fixtures.noisy_mean, SPECS[:2], store, backend="serial", progress=False, experiment="second")
+    assert {str(path): path.read_bytes() for path in store.rglob("*") if path.is_file()} == before
+    # the owner, and a caller that names none, go on; a store without an owner takes the first one named
+    run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False, experiment="first")
+    run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
+    unowned = tmp_path / "unowned"
+    run_sweep(fixtures.noisy_mean, SPECS, unowned, backend="serial", progress=False)
+    assert "experiment" not in json.loads((unowned / "sweep.json").read_text())
+    run_sweep(fixtures.noisy_mean, SPECS, unowned, backend="serial", progress=False, experiment="later")
+    assert json.loads((unowned / "sweep.json").read_text())["experiment"] == "later"

@@ -450,8 +450,10 @@ def test_without_dask_the_dask_backend_is_refused_in_one_line(tmp_path):
     assert "pip install 'mjcsd[dask]'" in sweep.DASK_MISSING
     script = Path(__file__).resolve().parents[1] / "experiments" / "cartpole_destabilize.py"
     out = tmp_path / "study"
+    # As `python script.py` does: the script's folder first on sys.path.
     code = _WITHOUT_DASK + (f"import runpy; sys.argv = [{str(script)!r}, '--seeds', '1', '--backend', 'dask', "
-                            f"'--out', {str(out)!r}]; runpy.run_path(sys.argv[0], run_name='__main__')")
+                            f"'--out', {str(out)!r}]; sys.path.insert(0, {str(script.parent)!r}); "
+                            "runpy.run_path(sys.argv[0], run_name='__main__')")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert done.stdout == ""

@@ -15,11 +15,13 @@ from mjcsd.cli.common import (  # noqa: F401 - type functions and limits the scr
     MAX_DURATION_S,
     MAX_JOBS,
     MAX_JOBS_PER_CORE,
+    MAX_REPEATS,
+    MAX_SAMPLES,
     MAX_SEED,
     MAX_SEEDS,
     loss_percent,
     rotor_number,
 )
 
-__all__ = [*_common_names, "MAX_DURATION_S", "MAX_JOBS", "MAX_JOBS_PER_CORE", "MAX_SEED", "MAX_SEEDS",
+__all__ = [*_common_names, "MAX_DURATION_S", "MAX_JOBS", "MAX_JOBS_PER_CORE", "MAX_REPEATS", "MAX_SAMPLES", "MAX_SEED", "MAX_SEEDS",
            "loss_percent", "rotor_number"]

@@ -17,6 +17,7 @@ import contextlib
 import math
 import os
 import re
+import signal
 import sys
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
@@ -24,6 +25,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
 from mjcsd.io import (  # re-exported: scripts check and write their outputs with these
     check_out_dir,
     check_output_file,
+    remove_abandoned_temp_files,
     write_csv_atomic,
     write_figure_atomic,
     write_json_atomic,
@@ -31,6 +33,7 @@ from mjcsd.io import (  # re-exported: scripts check and write their outputs wit
     write_text_atomic,
 )
 from mjcsd.sweep import BACKENDS, default_jobs  # re-exported: the sweep's backends, the cores available
+from mjcsd.sweep import DASK_CONNECT_TIMEOUT_S, DASK_WAIT_WORKERS_S
 
 __all__ = [
     "BACKENDS",
@@ -49,6 +52,7 @@ __all__ = [
     "int_in",
     "non_negative_float",
     "non_negative_int",
+    "out_folder",
     "parse_arguments",
     "positive_float",
     "positive_int",
@@ -80,6 +84,17 @@ MAX_DURATION_S = 3600.0
 # whole interpreter with MuJoCo, ~150 MB); a Dask cluster's size is its own.
 MAX_JOBS_PER_CORE = 4
 MAX_JOBS = 4096
+# Dask: how long to wait for a scheduler to connect and to answer (the sweep's default, 10 s), and
+# for a first worker to join (default 2 min); a day at most, so that a typing mistake cannot make
+# an unattended sweep wait for ever.
+MAX_DASK_WAIT_S = 86_400.0
+# Benchmarks (benchmarks/*.py): repeats of one measurement (medians settle within tens; a typing
+# mistake of 10^9 would run for days) and samples held in memory at once (10^9 float64: 8 GB).
+MAX_REPEATS = 1000
+MAX_SAMPLES = 10**9
+# How many folder levels below --out the start of a command cleans of abandoned temp files
+# (OUT/runs/timeseries of a cart-pole study, OUT/<variant>/runs of the variants).
+TEMP_FILE_DEPTH = 3
 
 
 def _integer(text: str) -> int:
@@ -271,6 +286,19 @@ def dask_address(text: str) -> str:
     return value
 
 
+def out_folder(text: str) -> Path:
+    """The type of every ``--out``: a folder that is, or can be made, writable (`mjcsd.io.check_out_dir`).
+
+    Refused, one line: an empty path, a name or path too long for a file system, a symbolic link
+    to nothing (itself or a folder above it), a file, a path under a file, a folder that cannot
+    be written.  Nothing is created.
+    """
+    try:
+        return check_out_dir(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def prepare_out_dir(path: str | os.PathLike[str]) -> Path:
     """Create the output folder `path` (with its parents) and return it; nothing is ever deleted.
 
@@ -293,6 +321,7 @@ def add_common_arguments(
     out_default: str | os.PathLike[str] | None = None,
     jobs_default: int | None = None,
     duration_minimum_s: float = 0.0,
+    experiment: str | None = None,
 ) -> argparse.ArgumentParser:
     """Add the flags every study shares to `parser` and return it.
 
@@ -301,7 +330,9 @@ def add_common_arguments(
     Both: ``--duration S`` (omitted when `duration_default` is None), ``--out DIR`` (required
     when `out_default` is None), ``--quiet``.  ``--jobs`` defaults to every core this process
     may use (`default_jobs`).  `duration_minimum_s`: the shortest ``--duration`` accepted (a
-    study's control step; default: any positive time).
+    study's control step; default: any positive time).  `experiment` (sweeps): the name that owns
+    the store in ``--out`` (`mjcsd.sweep.run_sweep`'s ``experiment``; default: the script's name),
+    so that another experiment's ``--out`` is refused before anything in it is overwritten.
     """
     group = parser.add_argument_group("common options")
     if sweep:
@@ -320,6 +351,14 @@ def add_common_arguments(
         group.add_argument("--dask-address", type=dask_address, default=None, metavar="ADDR",
                            help="scheduler of a running Dask cluster, e.g. tcp://HOST:8786 "
                                 "(default with --backend dask: a local cluster of --jobs workers)")
+        wait_type = float_in(0.0, MAX_DASK_WAIT_S, open_minimum=True)
+        group.add_argument("--dask-timeout", type=wait_type, default=DASK_CONNECT_TIMEOUT_S, metavar="S",
+                           help="give up on a Dask scheduler that does not connect or answer within S seconds "
+                                f"(not a scheduler, or hung) (default: {DASK_CONNECT_TIMEOUT_S:g})")
+        group.add_argument("--dask-wait-workers", type=wait_type, default=DASK_WAIT_WORKERS_S, metavar="S",
+                           help="give up when the Dask scheduler has had no worker for S seconds; the runs "
+                                f"finished are kept (default: {DASK_WAIT_WORKERS_S:g})")
+        parser.set_defaults(experiment=experiment or Path(parser.prog).stem)
     else:
         group.add_argument("--seed", type=int_in(0, MAX_SEED, why="seeds are int64"), default=seed_default,
                            metavar="K",
@@ -331,9 +370,9 @@ def add_common_arguments(
                            default=float(duration_default), metavar="S",
                            help=f"simulated time per run in s, at most {MAX_DURATION_S:g} (default: {duration_default:g})")
     if out_default is None:
-        group.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    else:
-        group.add_argument("--out", type=Path, default=Path(out_default), metavar="DIR",
+        group.add_argument("--out", type=out_folder, required=True, metavar="DIR", help="output folder")
+    else:  # a string default: argparse checks it with the type, as a given --out
+        group.add_argument("--out", type=out_folder, default=str(out_default), metavar="DIR",
                            help=f"output folder (default: {out_default})")
     group.add_argument("--quiet", action="store_true", help="no progress bars or progress messages")
     return parser
@@ -368,7 +407,7 @@ def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None 
             from mjcsd.sweep import SweepBackendError, check_scheduler_reachable
 
             try:
-                check_scheduler_reachable(args.dask_address)
+                check_scheduler_reachable(args.dask_address, args.dask_timeout)
             except SweepBackendError as error:
                 parser.error(f"--dask-address: {error}")
     if hasattr(args, "first_seed") and args.first_seed + args.seeds - 1 > MAX_SEED:
@@ -377,7 +416,9 @@ def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None 
         try:
             args.out = check_out_dir(args.out)
         except ValueError as error:
-            parser.error(f"--out: {error}")
+            parser.error(f"argument --out: {error}")
+        if args.out.is_dir():  # every check passed: the temp files of a killed earlier command go
+            remove_abandoned_temp_files(args.out, depth=TEMP_FILE_DEPTH)
     return args
 
 
@@ -405,6 +446,9 @@ def sweep_options(args: argparse.Namespace) -> dict[str, Any]:
         "jobs": args.jobs,
         "backend": args.backend or ("dask" if args.dask_address else "process"),
         "dask_address": args.dask_address,
+        "dask_timeout_s": getattr(args, "dask_timeout", None),
+        "dask_wait_workers_s": getattr(args, "dask_wait_workers", None),
+        "experiment": getattr(args, "experiment", None),
         "progress": not args.quiet,
     }
 
@@ -419,13 +463,13 @@ def sweep_errors(parser: argparse.ArgumentParser) -> Iterator[None]:
     (`StoreWriteError`, e.g. a full disk), or runs that raised (`RunsRaised`): exit 1.  Every finished run stays in
     the store.
     """
-    from mjcsd.sweep import RunsRaised, StoreBusy, StoreConflict, StoreWriteError, SweepBackendError
+    from mjcsd.sweep import RunsRaised, StoreBusy, StoreConflict, StoreUnusable, StoreWriteError, SweepBackendError
 
     try:
         yield
     except (StoreWriteError, RunsRaised) as error:
         _fail(parser, str(error)[:2000], 1)
-    except StoreConflict as error:
+    except (StoreConflict, StoreUnusable) as error:
         _fail(parser, f"{error}; use another --out", 2)
     except StoreBusy as error:
         _fail(parser, f"{error}; wait for it or use another --out", 2)
@@ -442,18 +486,40 @@ def exit_on_interrupt(main: Callable[..., T]) -> Callable[..., T]:
     """Decorate a script's ``main`` so that Ctrl-C ends it with one line and exit code 130.
 
     A sweep keeps every finished run in its store; the message says so.  The traceback of an
-    interrupt is noise to the person who pressed Ctrl-C.
+    interrupt is noise to the person who pressed Ctrl-C.  While ``main`` runs, Ctrl-C is Python's
+    KeyboardInterrupt (the sweep's own handling stores what finishes); before (the script's
+    imports, ``experiments/_interrupt.py``) and after, the handler found is kept.  A second
+    Ctrl-C while the line is printed is ignored.  A process that ignores SIGINT keeps ignoring it.
     """
 
     def wrapped(*args: Any, **kwargs: Any) -> T:
+        previous = _sigint_handler(signal.default_int_handler)
         try:
             return main(*args, **kwargs)
         except KeyboardInterrupt as interrupt:
-            detail = str(interrupt)
+            _sigint_handler(signal.SIG_IGN)
+            detail = " ".join(str(interrupt).split())
             print(f"interrupted{': ' + detail if detail else ''}", file=sys.stderr)
             raise SystemExit(130) from None
+        finally:
+            if previous is not None:
+                _sigint_handler(previous)
 
     wrapped.__name__ = getattr(main, "__name__", "main")
     wrapped.__doc__ = getattr(main, "__doc__", None)
     wrapped.__wrapped__ = main  # type: ignore[attr-defined]
     return wrapped
+
+
+def _sigint_handler(handler: Any) -> Any:
+    """Install `handler` for SIGINT and return the one it replaced; None (nothing changed) outside
+    the main thread, and where SIGINT is ignored (a background job, a worker)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    current = signal.getsignal(signal.SIGINT)
+    if current is signal.SIG_IGN and handler is not signal.SIG_IGN:
+        return None
+    signal.signal(signal.SIGINT, handler)
+    return current

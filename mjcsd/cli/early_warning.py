@@ -149,7 +149,8 @@ def parser() -> argparse.ArgumentParser:
     safe.add_argument("--threshold", type=threshold_value, default=None, metavar="H",
                       help="the in-loop monitor's threshold instead of the calibrated one (a finite number)")
     cli.add_common_arguments(parser, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=DEFAULT_DURATION_S,
-                             out_default=Path("results") / "early_warning", duration_minimum_s=0.1)
+                             out_default=Path("results") / "early_warning", duration_minimum_s=0.1,
+                             experiment="early_warning")
     group = parser.add_argument_group("video")
     group.add_argument("--no-video", action="store_true",
                        help="no videos (default: the first safe-mode pair, without and with the safe mode)")

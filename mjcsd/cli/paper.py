@@ -52,7 +52,8 @@ def parser() -> argparse.ArgumentParser:
     group.add_argument("--flight-duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True),
                        default=None, metavar="S", help="quadrotor flight length in s (default: the studies', 20)")
     cli.add_common_arguments(result, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=None,
-                             out_default=Path("results") / "paper")
+                             out_default=Path("results") / "paper",
+                             experiment="reproduce_paper")
     return result
 
 

@@ -155,7 +155,7 @@ def sweep_parser() -> argparse.ArgumentParser:
                              f"{','.join(f'{v:g}' for v in OMEGA_MAX_STUDY_LAMBDAS)}, where the limit matters)")
     cli.add_common_arguments(parser, sweep=True, seeds_default=SEEDS_PER_CONDITION,
                              duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_loe_sweep",
-                             duration_minimum_s=1.0 / CONTROL_RATE_HZ)
+                             duration_minimum_s=1.0 / CONTROL_RATE_HZ, experiment="quad_loe_sweep")
     video_flags.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser

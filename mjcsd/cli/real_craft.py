@@ -65,7 +65,8 @@ def parser() -> argparse.ArgumentParser:
     parser.add_argument("--rotor", type=cli.rotor_number, default=RealCraftCondition().damaged_rotor, metavar="I",
                         help="damaged rotor 1-4 (default: 3, the paper's aft-left rotor)")
     cli.add_common_arguments(parser, sweep=True, seeds_default=FLIGHTS_PER_CONDITION,
-                             duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_real_craft")
+                             duration_default=DEFAULT_DURATION_S, out_default=Path("results") / "quad_real_craft",
+                             experiment="quad_real_craft")
     group = parser.add_argument_group("video")
     group.add_argument("--worst-videos", type=cli.int_in(0, MAX_WORST_VIDEOS), default=DEFAULT_WORST_VIDEOS, metavar="K",
                        help=f"render the K worst flights (losses of control first; default {DEFAULT_WORST_VIDEOS}, "

@@ -67,7 +67,7 @@ def parser() -> argparse.ArgumentParser:
     cli.add_rotor_speed_arguments(parser)
     cli.add_common_arguments(parser, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=DEFAULT_DURATION_S,
                              out_default=Path("results") / "quad_vibration",
-                             duration_minimum_s=1.0 / CONTROL_RATE_HZ)
+                             duration_minimum_s=1.0 / CONTROL_RATE_HZ, experiment="quad_vibration")
     video_flags.add_video_arguments(parser, default_on=False, cameras=(CHASE_CAMERA, WIDE_CAMERA),
                                default_camera=CHASE_CAMERA)
     return parser

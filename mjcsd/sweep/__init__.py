@@ -40,9 +40,11 @@ behaviour is described in docs/sweep-store.md.
 
 from mjcsd.sweep.dask_backend import (
     DASK_CONNECT_TIMEOUT_S,
+    DASK_HEARTBEAT_S,
     DASK_LOST_TIMEOUT_S,
     DASK_MISSING,
     DASK_POLL_S,
+    DASK_WAIT_WORKERS_S,
     check_scheduler_reachable,
     dask_available,
 )
@@ -50,6 +52,7 @@ from mjcsd.sweep.errors import (
     RunsRaised,
     StoreBusy,
     StoreConflict,
+    StoreUnusable,
     StoreWriteError,
     SweepBackendError,
     SweepInterrupted,
@@ -64,9 +67,11 @@ from mjcsd.sweep.worker import WORKER_THREAD_VARIABLES
 __all__ = [
     "BACKENDS",
     "DASK_CONNECT_TIMEOUT_S",
+    "DASK_HEARTBEAT_S",
     "DASK_LOST_TIMEOUT_S",
     "DASK_MISSING",
     "DASK_POLL_S",
+    "DASK_WAIT_WORKERS_S",
     "RECORD_FORMAT",
     "WORKER_THREAD_VARIABLES",
     "RunResult",
@@ -74,6 +79,7 @@ __all__ = [
     "RunsRaised",
     "StoreBusy",
     "StoreConflict",
+    "StoreUnusable",
     "StoreWriteError",
     "SweepBackendError",
     "SweepInterrupted",

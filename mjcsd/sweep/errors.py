@@ -20,6 +20,10 @@ class StoreBusy(RuntimeError):
     """Another sweep holds the store's lock (two writers would race on the same runs)."""
 
 
+class StoreUnusable(ValueError):
+    """The store's folder cannot be used as one (it is a file; its lock cannot be opened): use another."""
+
+
 class StoreWriteError(RuntimeError):
     """A finished run could not be written to the store (a full disk, a quota); the runs stored before it are kept."""
 

@@ -12,7 +12,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from mjcsd.sweep.specs import RunSpec
 from mjcsd.sweep.worker import (_execute, _initialize_process_worker, _one_line, _one_thread_per_worker,
-                                _sigint_ignored, _worker_alive)
+                                _sigint_held, _worker_alive)
 
 def default_jobs() -> int:
     """The number of CPU cores this process may use (its affinity set where the OS has one)."""
@@ -45,7 +45,7 @@ class _Pool:
     def check_workers_start(self) -> None:
         """Raise if a worker dies before it runs anything (then every run would, for the same reason)."""
         try:
-            with _sigint_ignored():
+            with _sigint_held():
                 future = self.executor.submit(_worker_alive)
             future.result()
         except concurrent.futures.process.BrokenProcessPool:
@@ -55,11 +55,10 @@ class _Pool:
                 "that starts a sweep must guard its entry point with `if __name__ == \"__main__\":`") from None
 
     def submit(self, run_fn, spec: RunSpec, keep_timeseries: bool) -> concurrent.futures.Future:
-        # A submit may start a worker (spawn: fork + exec).  A worker that inherits SIGINT
-        # ignored never installs Python's KeyboardInterrupt handler, so a Ctrl-C while it is
-        # still importing cannot print its traceback; the parent ignores Ctrl-C only for the
-        # few milliseconds of the start (a Ctrl-C exactly then is lost: press it again).
-        with _sigint_ignored():
+        # A submit may start a worker (spawn: fork + exec).  The worker inherits SIGINT blocked
+        # (`_sigint_held`), so a Ctrl-C while it is still importing cannot print its traceback;
+        # one pressed during the start is raised here once the submit is done.
+        with _sigint_held():
             return self.executor.submit(_execute, run_fn, spec, keep_timeseries)
 
     def close(self) -> None:

@@ -18,12 +18,12 @@ from typing import Any, Callable, Mapping, Sequence
 
 from mjcsd.io import write_bytes_atomic, write_json_atomic
 from mjcsd.sweep.dask_backend import _run_dask
-from mjcsd.sweep.errors import StoreWriteError, SweepInterrupted
+from mjcsd.sweep.errors import StoreUnusable, StoreWriteError, SweepInterrupted
 from mjcsd.sweep.process import Keep, _run_processes, _run_serial, default_jobs
 from mjcsd.sweep.specs import RunSpec
-from mjcsd.sweep.store import (RUNS_DIR, TIMESERIES_DIR, _check_consistent, _end_session, _finished, _now,
-                               _read_records, _record, _remove_abandoned_temp_files, _start_session,
-                               _store_lock, _versions)
+from mjcsd.sweep.store import (_FOLDERS, RUNS_DIR, TIMESERIES_DIR, _check_consistent, _end_session, _finished, _now,
+                               _read_description, _read_records, _record, _remove_abandoned_temp_files, _start_session,
+                               _store_lock, _versions, heal_layout)
 from mjcsd.sweep.table import _frame
 
 BACKENDS = ("process", "dask", "serial")
@@ -43,6 +43,9 @@ def run_sweep(
     retry_errors: bool = True,
     name: str | None = None,
     start_method: str = "spawn",
+    experiment: str | None = None,
+    dask_timeout_s: float | None = None,
+    dask_wait_workers_s: float | None = None,
 ):
     """Run every spec not yet in `store` and return one row per requested spec, in `specs` order.
 
@@ -78,17 +81,32 @@ def run_sweep(
     message, only where some run failed) and one per summary field; a summary field that
     repeats a spec column with another value is kept as ``result_<name>``.  ``frame.attrs``
     ``["sweep"]`` holds the counts: requested, skipped, ran, errors, store.
+
+    experiment: the experiment that owns the store (e.g. the script's name), recorded in
+        ``sweep.json``; a store owned by another experiment is refused (`StoreConflict`) before
+        anything in it is read, healed or written.  A store without an owner (older, or written
+        with None) takes this one.
+    dask_timeout_s: how long the Dask backend waits for a scheduler to connect and, during the
+        sweep, to answer (default `DASK_CONNECT_TIMEOUT_S`); a scheduler that does not answer in
+        time ends the sweep (`SweepBackendError`).
+    dask_wait_workers_s: how long a Dask scheduler may have no worker at all before the sweep
+        gives up (`SweepBackendError`, default `DASK_WAIT_WORKERS_S`); it says that it waits.
     """
     specs = list(specs)
     jobs = _checked_arguments(run_fn, specs, jobs=jobs, backend=backend, dask_address=dask_address,
                               dask_client=dask_client, start_method=start_method)
+    for label, value in (("dask_timeout_s", dask_timeout_s), ("dask_wait_workers_s", dask_wait_workers_s)):
+        if value is not None and not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                                      and 0 < value < float("inf")):
+            raise ValueError(f"{label} must be a positive number of seconds, got {value!r}")
+    if experiment is not None and (not isinstance(experiment, str) or not experiment.strip()):
+        raise ValueError(f"experiment must be a non-empty string, got {experiment!r}")
     keep = _keep_predicate(keep_timeseries)
-    store = Path(store)
-    store.mkdir(parents=True, exist_ok=True)
+    store = _store_folder(store)
     name = name or store.resolve().name
     say = _Messages(progress)
     with _store_lock(store) as locked:
-        session = _open_session(store, specs, keep, name=name, backend=backend, jobs=jobs,
+        session = _open_session(store, specs, keep, name=name, experiment=experiment, backend=backend, jobs=jobs,
                                 retry_errors=retry_errors, locked=locked, say=say)
         recorder = _Recorder(store, specs, session, _progress_bar(len(session.todo), name, progress))
         try:
@@ -98,7 +116,8 @@ def run_sweep(
                 elif backend == "process":
                     _run_processes(run_fn, session.todo, keep, recorder.finish, jobs, start_method, say)
                 else:
-                    _run_dask(run_fn, session.todo, keep, recorder.finish, jobs, dask_address, dask_client, say)
+                    _run_dask(run_fn, session.todo, keep, recorder.finish, jobs, dask_address, dask_client, say,
+                              timeout_s=dask_timeout_s, wait_workers_s=dask_wait_workers_s)
         except KeyboardInterrupt:
             recorder.bar.close()
             session.end("interrupted")
@@ -147,6 +166,19 @@ def _checked_arguments(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec
     return jobs
 
 
+def _store_folder(store: str | os.PathLike[str]) -> Path:
+    """The store's folder, created; `StoreUnusable` (one line) where it cannot be one."""
+    folder = Path(store)
+    if (folder.exists() or folder.is_symlink()) and not folder.is_dir():
+        kind = "a link to nothing" if not folder.exists() else "not a folder"
+        raise StoreUnusable(f"the store {folder} is {kind}")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise StoreUnusable(f"cannot make the store {folder}: {error.strerror or error}") from None
+    return folder
+
+
 def _keep_predicate(keep_timeseries: bool | Callable[[RunSpec], bool]) -> Keep:
     if callable(keep_timeseries):
         return lambda spec: bool(keep_timeseries(spec))
@@ -166,10 +198,12 @@ class _Session:
         _end_session(self.store, self.description, self.entry, status)
 
 
-def _open_session(store: Path, specs: Sequence[RunSpec], keep: Keep, *, name: str, backend: str, jobs: int,
-                  retry_errors: bool, locked: bool, say: Callable[[str], None]) -> _Session:
-    """With the store's lock held: heal and read the store, refuse a conflicting one, plan the runs,
-    and append this session to ``sweep.json``."""
+def _open_session(store: Path, specs: Sequence[RunSpec], keep: Keep, *, name: str, experiment: str | None,
+                  backend: str, jobs: int, retry_errors: bool, locked: bool, say: Callable[[str], None]) -> _Session:
+    """With the store's lock held: refuse another experiment's store, heal and read the store, refuse a
+    conflicting one, plan the runs, and append this session to ``sweep.json``."""
+    description = _read_description(store, name, experiment)
+    heal_layout(store, _FOLDERS)
     abandoned = _remove_abandoned_temp_files(store) if locked else 0
     records = _read_records(store, heal=True)
     _check_consistent(specs, records, store)
@@ -179,7 +213,7 @@ def _open_session(store: Path, specs: Sequence[RunSpec], keep: Keep, *, name: st
              "pid": os.getpid(), "removed_temp_files": abandoned, "backend": backend, "jobs": jobs,
              "requested": len(specs), "skipped": skipped, "ran": 0, "errors": 0,
              "kept_timeseries": sum(map(keep, todo)), "versions": _versions()}
-    description = _start_session(store, name, entry, locked=locked)
+    _start_session(store, description, entry, locked=locked)
     say(f"sweep {name}: {len(specs)} runs, {skipped} already in {store} (skipped), {len(todo)} to run"
         + (f" on {backend} with {jobs} jobs" if todo else ""))
     (store / RUNS_DIR).mkdir(exist_ok=True)

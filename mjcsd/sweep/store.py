@@ -21,8 +21,8 @@ import sys
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
-from mjcsd.io import json_default, write_json_atomic
-from mjcsd.sweep.errors import StoreBusy, StoreConflict
+from mjcsd.io import json_default, remove_abandoned_temp_files, write_json_atomic
+from mjcsd.sweep.errors import StoreBusy, StoreConflict, StoreUnusable
 from mjcsd.sweep.specs import RunSpec, _canonical_json
 from mjcsd.sweep.table import _frame
 
@@ -35,18 +35,14 @@ STATUSES = ("done", "error")
 DAMAGED_DIR = "damaged"
 
 def _remove_abandoned_temp_files(store: Path) -> int:
-    """Delete the temp files a killed writer left (``.<name>.<random>.tmp``, `mjcsd.io`); returns how many.
+    """Delete the temp files a killed writer left in the store (`mjcsd.io.remove_abandoned_temp_files`);
+    returns how many.
 
     Only the holder of the store's lock writes to it, so with the lock held every such file is
     a dead writer's half-written copy that nothing will ever read.
     """
-    removed = 0
-    for folder in (store, store / RUNS_DIR, store / TIMESERIES_DIR):
-        for path in folder.glob(".*.tmp") if folder.is_dir() else ():
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
-                removed += 1
-    return removed
+    return sum(remove_abandoned_temp_files(folder, writers_gone=True)
+               for folder in (store, store / RUNS_DIR, store / TIMESERIES_DIR) if folder.is_dir())
 
 
 def _record_checksum(record: Mapping[str, Any]) -> str:
@@ -66,13 +62,16 @@ def _record_problem(record: Any, stem: str) -> str | None:
     if not isinstance(record, dict):
         return f"not a JSON object but {type(record).__name__}"
     form = record.get("format")
-    if form not in (1, RECORD_FORMAT) or isinstance(form, bool):
+    if form == 1 and not isinstance(form, bool):
+        # Format 1 (before checksums) cannot be told from an edited record, or from a format-2
+        # record whose format was changed: its format must not switch the checksum off.
+        return "format 1, written without a checksum, so it cannot be checked"
+    if form != RECORD_FORMAT or isinstance(form, bool):
         return f"unknown record format {form!r}"
-    if form >= 2:  # format 1 (before checksums) is read on its schema alone
-        if not isinstance(record.get("checksum"), str):
-            return "no checksum"
-        if record["checksum"] != _record_checksum(record):
-            return "checksum mismatch: changed or damaged after it was written"
+    if not isinstance(record.get("checksum"), str):
+        return "no checksum"
+    if record["checksum"] != _record_checksum(record):
+        return "checksum mismatch: changed or damaged after it was written"
     if record.get("key") != stem:
         return f"key {record.get('key')!r} is not its file name"
     if not isinstance(record.get("spec"), dict):
@@ -89,7 +88,7 @@ def _record_problem(record: Any, stem: str) -> str | None:
     if timeseries is not None:
         if timeseries != f"{TIMESERIES_DIR}/{stem}.parquet":
             return f"time-series path {timeseries!r} is not this run's"
-        if form >= 2 and not isinstance(record.get("timeseries_sha256"), str):
+        if not isinstance(record.get("timeseries_sha256"), str):
             return "a time series without its checksum"
     return None
 
@@ -103,13 +102,61 @@ def _warn(text: str) -> None:
 
 def _set_aside(store: Path, path: Path, reason: str, what: str) -> Path:
     """Move a damaged file of the store to ``store/damaged/`` (never deleted) and say so in one line."""
-    stamp = _datetime.datetime.now(_datetime.timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
-    target = store / DAMAGED_DIR / f"{path.name}.{stamp}"
-    target.parent.mkdir(exist_ok=True)
+    target = _damaged_folder(store) / f"{path.name}.{_stamp()}"
     os.replace(path, target)
     _warn(f"{path.relative_to(store)} in {store} is damaged ({reason}); moved to "
           f"{target.relative_to(store)}, {what}")
     return target
+
+
+def _stamp() -> str:
+    return _datetime.datetime.now(_datetime.timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
+
+
+def _damaged_folder(store: Path) -> Path:
+    """``store/damaged/``, made a folder: a file (or a dangling link) of that name is moved into it."""
+    folder = store / DAMAGED_DIR
+    if folder.is_dir():
+        return folder
+    if folder.exists() or folder.is_symlink():
+        aside = store / f".{DAMAGED_DIR}.{_stamp()}.aside"
+        os.replace(folder, aside)
+        folder.mkdir()
+        os.replace(aside, folder / f"{DAMAGED_DIR}.{_stamp()}")
+        _warn(f"{DAMAGED_DIR} in {store} was not a folder; moved into the folder {DAMAGED_DIR}/")
+    else:
+        folder.mkdir()
+    return folder
+
+
+# What each entry of a store must be; anything else there (a folder where a file belongs, a file
+# where a folder belongs, a link to nothing) is moved to damaged/ before the store is used.
+_FILES = (LOCK_FILE, SWEEP_FILE)
+_FOLDERS = (RUNS_DIR, TIMESERIES_DIR, DAMAGED_DIR)
+
+
+def _heal_entry(store: Path, name: str) -> bool:
+    """Move ``store/name`` to ``damaged/`` (one warning) if it is of the wrong kind; True if it was."""
+    path = store / name
+    if not (path.exists() or path.is_symlink()):
+        return False
+    want_folder = name in _FOLDERS
+    if (path.is_dir() if want_folder else path.is_file()):
+        return False
+    if name == DAMAGED_DIR:
+        _damaged_folder(store)
+        return True
+    found = "a folder" if path.is_dir() else "a link to nothing" if not path.exists() else "not a regular file"
+    if want_folder:
+        found = "a file" if path.is_file() else "a link to nothing" if not path.exists() else "not a folder"
+    _set_aside(store, path, f"{found} where {'a folder' if want_folder else 'a file'} belongs",
+               "a new one is made" if name != SWEEP_FILE else "a new one is started (the runs are unaffected)")
+    return True
+
+
+def heal_layout(store: Path, names: Sequence[str] = (*_FOLDERS, SWEEP_FILE)) -> int:
+    """Move every entry of `store` named in `names` that is of the wrong kind to ``damaged/``; how many."""
+    return sum(_heal_entry(store, name) for name in names)
 
 
 def _read_record(path: Path) -> tuple[dict[str, Any] | None, str | None]:
@@ -172,7 +219,7 @@ def _check_timeseries(store: Path, record: dict[str, Any]) -> bool:
     if problem is None:
         return True
     parquet = store / record["timeseries"]
-    if parquet.is_file():
+    if parquet.exists() or parquet.is_symlink():
         _set_aside(store, parquet, problem, "its run will be redone")
     else:
         _warn(f"{parquet} is missing; its run will be redone")
@@ -191,7 +238,7 @@ def _timeseries_problem(store: Path, record: Mapping[str, Any]) -> str | None:
     expected = record.get("timeseries_sha256")
     if expected is not None:
         return None if hashlib.sha256(data).hexdigest() == expected else "checksum mismatch"
-    try:  # a format-1 record: no checksum; at least the file must be a whole Parquet file
+    try:  # no record to hold a checksum (`load_timeseries` of a run whose record is gone): a whole Parquet file
         import pyarrow.parquet as pq
 
         pq.read_metadata(_bytes_io.BytesIO(data))
@@ -240,7 +287,12 @@ def _store_lock(store: Path) -> Iterator[bool]:
     except ImportError:  # no advisory locks on this platform; one writer is then the user's job
         yield False
         return
-    with open(store / LOCK_FILE, "a+") as handle:
+    _heal_entry(store, LOCK_FILE)
+    try:
+        handle = open(store / LOCK_FILE, "a+")
+    except OSError as error:
+        raise StoreUnusable(f"cannot open the lock file {store / LOCK_FILE}: {error.strerror or error}") from None
+    with handle:
         try:
             fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -275,14 +327,16 @@ def _finished(record: Mapping[str, Any] | None, store: Path, keep_timeseries: bo
     return True
 
 
-def _start_session(store: Path, name: str, session: dict[str, Any], *, locked: bool = True) -> dict[str, Any]:
-    """Append `session` to ``sweep.json`` (a damaged one is set aside and started afresh).
+def _read_description(store: Path, name: str, experiment: str | None) -> dict[str, Any]:
+    """``sweep.json`` (a damaged one, or one of the wrong kind, set aside and started afresh), its owner checked.
 
-    Sessions still marked "running" were ended without closing (SIGKILL, power loss): with the
-    store's lock held by this session (`locked`) none of them can be alive, so each is marked
-    "stale"; without a lock (no `fcntl`), only those of this host whose process is gone.
+    The description records the experiment that owns the store (``"experiment"``); a store
+    owned by another `experiment` is refused with `StoreConflict` before anything in it is
+    healed, read or written: two experiments in one store would mix their runs and overwrite
+    each other's tables and figures.  A store without an owner takes `experiment`.
     """
     path = store / SWEEP_FILE
+    heal_layout(store, (SWEEP_FILE,))
     description: dict[str, Any] = {"name": name, "sessions": []}
     if path.is_file():
         problem = None
@@ -298,14 +352,29 @@ def _start_session(store: Path, name: str, session: dict[str, Any], *, locked: b
                 description = loaded
         if problem:
             _set_aside(store, path, problem, "a new one is started (the runs are unaffected)")
+    owner = description.get("experiment")
+    if experiment is not None and owner is not None and owner != experiment:
+        raise StoreConflict(f"{store} holds the store of the experiment {owner!r}, not {experiment!r}: its runs, "
+                            "tables and figures would be mixed with this one's or overwritten")
+    if experiment is not None and owner is None:
+        description["experiment"] = experiment
+    return description
+
+
+def _start_session(store: Path, description: dict[str, Any], session: dict[str, Any], *, locked: bool = True) -> None:
+    """Append `session` to the store's description (`_read_description`) and write ``sweep.json``.
+
+    Sessions still marked "running" were ended without closing (SIGKILL, power loss): with the
+    store's lock held by this session (`locked`) none of them can be alive, so each is marked
+    "stale"; without a lock (no `fcntl`), only those of this host whose process is gone.
+    """
     for entry in description["sessions"]:
         if entry.get("status") == "running" and (locked or _process_gone(entry)):
             entry["status"] = "stale"
             entry["stale_note"] = (f"found still marked running at {_now()}: its process ended without "
                                    "closing the session (killed, or the machine went down)")
     description["sessions"].append(session)
-    write_json_atomic(path, description)
-    return description
+    write_json_atomic(store / SWEEP_FILE, description)
 
 
 def _process_gone(session: Mapping[str, Any]) -> bool:

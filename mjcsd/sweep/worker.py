@@ -70,22 +70,39 @@ def _worker_alive() -> int:
 
 
 @contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """Ignore SIGINT in this process for the body (only in the main thread; elsewhere a no-op)."""
+def _sigint_held() -> Iterator[None]:
+    """Hold Ctrl-C back in this process while the body starts worker processes; raise it after.
+
+    A worker inherits the signal mask of the thread that starts it: with SIGINT blocked there, a
+    Ctrl-C never reaches the worker, not even while it is still importing (no traceback of
+    its), and its initializer then ignores SIGINT for good.  In this process a Ctrl-C pressed
+    meanwhile is only noted (other threads may take the signal; Python's handler then runs here,
+    in the main thread, and must not raise inside the executor's start-up) and raised as
+    KeyboardInterrupt once the body is done: not lost (seen lost under load when the body ignored
+    SIGINT instead: spawning took long enough for a Ctrl-C to land in it).  Only in the main
+    thread, where SIGINT is not ignored already; elsewhere a no-op.
+    """
     import threading
 
-    if threading.current_thread() is not threading.main_thread():
+    if (threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask")
+            or signal.getsignal(signal.SIGINT) is signal.SIG_IGN):
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    pressed: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # a pending Ctrl-C arrives now, and is noted
         signal.signal(signal.SIGINT, previous)
+    if pressed:
+        raise KeyboardInterrupt
 
 
 def _initialize_process_worker() -> None:
-    # Ctrl-C reaches the whole process group; only the parent decides what it means.
+    # Ctrl-C reaches the whole process group; only the parent decides what it means.  (SIGINT is
+    # blocked in a worker from its start, `_sigint_held`; ignoring it also drops one pending.)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _exit_with_parent()
 
