@@ -26,8 +26,8 @@ import time
 
 import numpy as np
 
+from mjcsd import cli
 from mjcsd import indicators
-from mjcsd.cli import positive_int
 from mjcsd.flight import fly_compiled
 from mjcsd.flight import monitor as flight_monitor
 from mjcsd.flight._jit import njit
@@ -67,7 +67,7 @@ def _timed(function) -> float:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=positive_int, default=30)
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=30)
     args = parser.parse_args(argv)
 
     quiet = FlightMonitor(indicators.AlarmRule(threshold=2.0, consecutive=1, channel="max"))  # never fires

@@ -27,10 +27,10 @@ from mjcsd.studies import cartpole as study
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=cli.positive_int, default=study.SEEDS_PER_CONDITION, metavar="N")
-    parser.add_argument("--duration", type=cli.positive_float, default=study.DEFAULT_DURATION_S, metavar="S")
-    parser.add_argument("--jobs", type=cli.positive_int, default=2, metavar="K")
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+    parser.add_argument("--seeds", type=cli.int_in(1, cli.MAX_SEEDS, why="seeds per condition"), default=study.SEEDS_PER_CONDITION, metavar="N")
+    parser.add_argument("--duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=study.DEFAULT_DURATION_S, metavar="S")
+    parser.add_argument("--jobs", type=cli.int_in(1, cli.MAX_JOBS), default=2, metavar="K")
+    parser.add_argument("--out", type=cli.out_folder, default=None, metavar="DIR",
                         help="where to write (must not hold earlier runs; default: a new temp folder)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)

@@ -53,8 +53,8 @@ def median_us_per_push(push, rows, repeats: int, reset=None) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=cli.positive_int, default=5, help="repeats per figure (default: 5)")
-    parser.add_argument("--duration", type=cli.positive_float, default=10.0,
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=5, help="repeats per figure (default: 5)")
+    parser.add_argument("--duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=10.0,
                         help="simulated seconds per episode (default: 10)")
     args = parser.parse_args()
     print(f"python {platform.python_version()}, load average {os.getloadavg()[0]:.2f} (shared machine); "

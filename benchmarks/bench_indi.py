@@ -153,9 +153,9 @@ def largest_relative_difference(a, b) -> float:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--calls", type=cli.positive_int, default=1500, metavar="N",
+    parser.add_argument("--calls", type=cli.int_in(1, 10**8, why="controller calls per timing"), default=1500, metavar="N",
                         help="control steps recorded per case (default: 1500 = 6 s)")
-    parser.add_argument("--repeats", type=cli.positive_int, default=3, metavar="K")
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3, metavar="K")
     args = parser.parse_args(argv)
     print(f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
           f"{platform.machine()}, {platform.processor() or 'unknown cpu'}; "

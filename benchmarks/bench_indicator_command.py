@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjcsd import cli
+
 
 def write_log(folder: Path, rows: int, seed: int = 0) -> tuple[Path, Path, Path]:
     """The CSV, the same log as Parquet, and a CSV with 1 % of the signal cells empty."""
@@ -71,8 +73,8 @@ def run_once(arguments: list[str]) -> tuple[float, float]:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rows", type=int, default=10_000_000)
-    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--rows", type=cli.int_in(1, cli.MAX_SAMPLES, why="samples held in memory"), default=10_000_000)
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=1)
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-indicators-") as scratch:
         folder = Path(scratch)

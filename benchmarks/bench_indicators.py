@@ -23,6 +23,7 @@ import time
 import numpy as np
 import pandas as pd
 
+from mjcsd import cli
 from mjcsd import indicators
 
 
@@ -39,9 +40,9 @@ def median_seconds(function, repeats):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=1_000_000)
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--pushes", type=int, default=200_000)
+    parser.add_argument("--samples", type=cli.int_in(1, cli.MAX_SAMPLES, why="samples held in memory"), default=1_000_000)
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=7)
+    parser.add_argument("--pushes", type=cli.int_in(1, cli.MAX_SAMPLES, why="samples held in memory"), default=200_000)
     args = parser.parse_args()
     n, repeats, window, detrend_window = args.samples, args.repeats, 24, 3
     rng = np.random.default_rng(0)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from mjcsd.cli import positive_float, positive_int
+from mjcsd import cli
 from mjcsd.control import _nmpc_build
 from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
 from mjcsd.systems.cartpole import CartPolePlant
@@ -84,9 +84,9 @@ def time_compile() -> tuple[float, float]:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=positive_float, default=10.0, help="episode length [s]")
+    parser.add_argument("--seconds", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=10.0, help="episode length [s]")
     parser.add_argument(
-        "--seeds", type=positive_int, default=2, help="noisy episodes per condition"
+        "--seeds", type=cli.int_in(1, cli.MAX_SEEDS, why="seeds per condition"), default=2, help="noisy episodes per condition"
     )
     args = parser.parse_args(argv)
 

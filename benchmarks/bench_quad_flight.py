@@ -38,7 +38,7 @@ from pathlib import Path
 
 import mujoco
 
-from mjcsd.cli import non_negative_int, positive_int
+from mjcsd import cli
 from mjcsd.flight import fly_compiled
 from mjcsd.flight.loop import _base_model
 from mjcsd.studies import quadrotor as study
@@ -171,12 +171,12 @@ def bench_sweep(seeds: int, jobs: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=positive_int, default=5, help="compiled flights and bare loops (default 5)")
-    parser.add_argument("--python-repeats", type=non_negative_int, default=2,
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=5, help="compiled flights and bare loops (default 5)")
+    parser.add_argument("--python-repeats", type=cli.int_in(0, cli.MAX_REPEATS, why="repeats of a measurement"), default=2,
                         help="Python-path flights per trajectory (default 2)")
-    parser.add_argument("--sweep-seeds", type=non_negative_int, default=4,
+    parser.add_argument("--sweep-seeds", type=cli.int_in(0, cli.MAX_SEEDS, why="seeds per condition"), default=4,
                         help="seeds per condition of the timed sweep (default 4: 60 flights; 0 skips it)")
-    parser.add_argument("--jobs", type=positive_int, default=2, help="sweep jobs (default 2)")
+    parser.add_argument("--jobs", type=cli.int_in(1, cli.MAX_JOBS), default=2, help="sweep jobs (default 2)")
     parser.add_argument("--no-compile-cost", action="store_true", help="skip the fresh-cache compile measurement")
     args = parser.parse_args()
     if not args.no_compile_cost:

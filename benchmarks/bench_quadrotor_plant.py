@@ -30,6 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import rotor_local_model as reference  # noqa: E402
+from mjcsd import cli
 from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter, QuadrotorPlant  # noqa: E402
 from mjcsd.parameters.quadrotor import QuadrotorParameters, QuadrotorSensing  # noqa: E402
 
@@ -73,9 +74,9 @@ def accuracy(physics_rate_hz: float) -> tuple[float, float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=5000, help="control steps per timing (5000 = 20 s)")
-    parser.add_argument("--repeats", type=int, default=5, help="timings per configuration (median printed)")
-    parser.add_argument("--flights", type=int, default=0, help="also time this many closed-loop flights (0: none)")
+    parser.add_argument("--steps", type=cli.int_in(1, 10**8, why="control steps per timing"), default=5000, help="control steps per timing (5000 = 20 s)")
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=5, help="timings per configuration (median printed)")
+    parser.add_argument("--flights", type=cli.int_in(0, 10**4, why="closed-loop flights"), default=0, help="also time this many closed-loop flights (0: none)")
     args = parser.parse_args()
     if args.steps < 1 or args.repeats < 1 or args.flights < 0:
         parser.error("--steps and --repeats must be positive, --flights non-negative")

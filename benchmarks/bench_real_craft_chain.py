@@ -71,8 +71,8 @@ def time_chain(profile, rates, motor_hz, repeats: int) -> float:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=cli.positive_float, default=1.0, help="simulated seconds per repeat")
-    parser.add_argument("--repeats", type=cli.positive_int, default=7)
+    parser.add_argument("--seconds", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=1.0, help="simulated seconds per repeat")
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=7)
     args = parser.parse_args(argv)
 
     rates, motor_hz = inputs(args.seconds)

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import mjcsd  # noqa: F401  (chooses the GL backend before mujoco is imported)
+from mjcsd import cli
 from mjcsd import render
 from mjcsd.cli import render as video_flags
 from mjcsd.assets import model_path
@@ -74,11 +75,9 @@ def timed(function, repeats: int) -> tuple[float, float, float]:
 
 
 def main() -> None:
-    from mjcsd.cli import positive_int
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=positive_int, default=90, help="frames per timed run (default 90)")
-    parser.add_argument("--repeats", type=positive_int, default=3, help="timed runs per figure (default 3)")
+    parser.add_argument("--frames", type=cli.int_in(1, 10**5, why="frames per timed run"), default=90, help="frames per timed run (default 90)")
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3, help="timed runs per figure (default 3)")
     parser.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH")
     args = parser.parse_args()
     available, reason = render.render_available()

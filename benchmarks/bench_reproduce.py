@@ -30,10 +30,10 @@ from mjcsd.studies.paper.study import run_paper
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=cli.positive_int, default=5, metavar="N")
+    parser.add_argument("--seeds", type=cli.int_in(1, cli.MAX_SEEDS, why="seeds per condition"), default=5, metavar="N")
     parser.add_argument("--parts", type=cli.choice_list(PARTS), default=["table1", "loe", "omega_max"], metavar="NAMES")
-    parser.add_argument("--jobs", type=cli.positive_int, default=2, metavar="K")
-    parser.add_argument("--repeats", type=cli.positive_int, default=3, metavar="R")
+    parser.add_argument("--jobs", type=cli.int_in(1, cli.MAX_JOBS), default=2, metavar="K")
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3, metavar="R")
     args = parser.parse_args(argv)
     options = PaperOptions(seeds=args.seeds, omega_max_seeds=min(args.seeds, 10), vibration_seeds=1,
                            factorial_seeds=1, parts=tuple(args.parts))

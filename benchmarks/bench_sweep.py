@@ -60,11 +60,11 @@ def report(label: str, runs: int, seconds: float) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=cli.positive_int, default=400, help="runs per sweep (default: 400)")
-    parser.add_argument("--repeats", type=cli.positive_int, default=3, help="sweeps per figure (default: 3)")
-    parser.add_argument("--sleep-runs", type=cli.positive_int, default=40,
+    parser.add_argument("--runs", type=cli.int_in(1, 10**6, why="runs per sweep"), default=400, help="runs per sweep (default: 400)")
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3, help="sweeps per figure (default: 3)")
+    parser.add_argument("--sleep-runs", type=cli.int_in(1, 10**5, why="runs per sweep"), default=40,
                         help="runs in the sleeping pass (default: 40)")
-    parser.add_argument("--sleep-ms", type=cli.positive_float, default=50.0,
+    parser.add_argument("--sleep-ms", type=cli.float_in(0.0, 60_000.0, open_minimum=True, why="a minute at most"), default=50.0,
                         help="how long each run of the sleeping pass sleeps (default: 50 ms)")
     parser.add_argument("--dask", action="store_true", help="also time a local Dask cluster (processes)")
     args = parser.parse_args()

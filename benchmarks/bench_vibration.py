@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mjcsd.cli import positive_float, positive_int
+from mjcsd import cli
 from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
 from mjcsd.studies.vibration import VibrationCondition, fly_vibration
 
@@ -41,11 +41,11 @@ def _time(fly, repeats: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=positive_int, default=3)
-    parser.add_argument("--duration", type=positive_float, default=20.0)
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3)
+    parser.add_argument("--duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=20.0)
     parser.add_argument("--study", action="store_true", help="also time the default study")
-    parser.add_argument("--seeds", type=positive_int, default=1, help="seeds of the timed study (default: 1)")
-    parser.add_argument("--jobs", type=positive_int, default=2)
+    parser.add_argument("--seeds", type=cli.int_in(1, cli.MAX_SEEDS, why="seeds per condition"), default=1, help="seeds of the timed study (default: 1)")
+    parser.add_argument("--jobs", type=cli.int_in(1, cli.MAX_JOBS), default=2)
     args = parser.parse_args()
     print(f"load average before: {os.getloadavg()[0]:.2f}")
     kinds = {
