@@ -282,3 +282,21 @@ def test_csv_parquet_and_figure_writers(tmp_path):
     with pytest.raises(ValueError, match="no suffix"):
         cli.write_figure_atomic(tmp_path / "figure", figure)
     assert _leftovers(tmp_path) == []
+
+
+def test_an_out_holding_another_experiments_store_is_refused_when_the_flags_are_parsed(tmp_path, capsys):
+    import json
+
+    for place in (tmp_path / "quad", tmp_path / "cart" / "runs"):  # the two layouts: OUT and OUT/runs
+        place.mkdir(parents=True)
+        (place / "sweep.json").write_text(json.dumps({"name": "x", "experiment": "other", "sessions": []}))
+    for out in (tmp_path / "quad", tmp_path / "cart"):
+        for sweep in (True, False):
+            parser = cli.add_common_arguments(argparse.ArgumentParser(prog="mine.py"), sweep=sweep, out_default="x")
+            with pytest.raises(SystemExit) as exit_info:
+                cli.parse_arguments(parser, ["--out", str(out)])
+            assert exit_info.value.code == 2
+            last = capsys.readouterr().err.strip().splitlines()[-1]
+            assert "holds the store of the experiment 'other', not 'mine'" in last
+    parser = cli.add_common_arguments(argparse.ArgumentParser(prog="other.py"), sweep=True, out_default="x")
+    assert cli.parse_arguments(parser, ["--out", str(tmp_path / "cart")]).experiment == "other"  # its owner

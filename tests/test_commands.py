@@ -150,11 +150,14 @@ def test_a_cartpole_out_refuses_another_experiment_removes_dead_temp_files_and_h
     assert owner["experiment"] == "cartpole_destabilize"
     first = _tree(out)
 
-    # Another experiment on the same --out: refused before anything is touched.
-    code, _, err = _run([_script("cartpole_mass"), "--seeds", "1", "--masses", "1", "--no-baseline", "--duration",
-                         "0.1", "--backend", "serial", "--quiet", "--out", str(out)])
-    assert code == 2
-    _one_line_error(err, code, "holds the store of the experiment 'cartpole_destabilize', not 'cartpole_mass'")
+    # Another experiment on the same --out, with a sweep or without: refused before anything is touched.
+    mass = _start([_script("cartpole_mass"), "--seeds", "1", "--masses", "1", "--no-baseline", "--duration",
+                   "0.1", "--backend", "serial", "--quiet", "--out", str(out)])
+    flight = _start([_script("quad_hover"), "--duration", "0.1", "--no-video", "--quiet", "--out", str(out)])
+    for process, name in ((mass, "cartpole_mass"), (flight, "quad_hover")):
+        code, _, err = _finish(process)
+        assert code == 2
+        _one_line_error(err, code, f"holds the store of the experiment 'cartpole_destabilize', not '{name}'")
     assert _tree(out) == first
 
     # The same experiment again, on a store with every kind of wrong entry, dead writers' temp

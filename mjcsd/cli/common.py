@@ -358,7 +358,6 @@ def add_common_arguments(
         group.add_argument("--dask-wait-workers", type=wait_type, default=DASK_WAIT_WORKERS_S, metavar="S",
                            help="give up when the Dask scheduler has had no worker for S seconds; the runs "
                                 f"finished are kept (default: {DASK_WAIT_WORKERS_S:g})")
-        parser.set_defaults(experiment=experiment or Path(parser.prog).stem)
     else:
         group.add_argument("--seed", type=int_in(0, MAX_SEED, why="seeds are int64"), default=seed_default,
                            metavar="K",
@@ -375,6 +374,7 @@ def add_common_arguments(
         group.add_argument("--out", type=out_folder, default=str(out_default), metavar="DIR",
                            help=f"output folder (default: {out_default})")
     group.add_argument("--quiet", action="store_true", help="no progress bars or progress messages")
+    parser.set_defaults(experiment=experiment or Path(parser.prog).stem)
     return parser
 
 
@@ -417,9 +417,32 @@ def parse_arguments(parser: argparse.ArgumentParser, argv: Sequence[str] | None 
             args.out = check_out_dir(args.out)
         except ValueError as error:
             parser.error(f"argument --out: {error}")
+        _refuse_another_experiments_out(parser, args)
         if args.out.is_dir():  # every check passed: the temp files of a killed earlier command go
             remove_abandoned_temp_files(args.out, depth=TEMP_FILE_DEPTH)
     return args
+
+
+# Where the studies keep their store in --out: the quadrotor studies in OUT itself, the others in OUT/runs.
+STORE_PLACES = (".", "runs")
+
+
+def _refuse_another_experiments_out(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Exit 2 (one line) when --out holds the store of another experiment than this script's.
+
+    The sweep refuses such a store itself (`mjcsd.sweep.run_sweep`'s ``experiment``), before it
+    touches anything; asked here too, so that a script without a sweep (a single flight) never
+    writes its files into another experiment's folder either, and nothing is cleaned there.
+    """
+    from mjcsd.sweep import store_owner
+
+    mine = getattr(args, "experiment", None)
+    for place in STORE_PLACES:
+        owner = store_owner(args.out / place)
+        if mine is not None and owner is not None and owner != mine:
+            _fail(parser, f"argument --out: {args.out} holds the store of the experiment {owner!r}, not {mine!r}: "
+                          "its runs, tables and figures would be mixed with this one's or overwritten; use another "
+                          "--out", 2)
 
 
 def add_rotor_speed_arguments(group) -> None:

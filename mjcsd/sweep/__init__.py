@@ -61,7 +61,7 @@ from mjcsd.sweep.errors import (
 from mjcsd.sweep.process import default_jobs
 from mjcsd.sweep.run import BACKENDS, run_sweep
 from mjcsd.sweep.specs import RunResult, RunSpec, conditions_product, from_spec_params, grid, spec_params
-from mjcsd.sweep.store import RECORD_FORMAT, load_results, load_timeseries
+from mjcsd.sweep.store import RECORD_FORMAT, load_results, load_timeseries, store_owner
 from mjcsd.sweep.worker import WORKER_THREAD_VARIABLES
 
 __all__ = [
@@ -94,4 +94,5 @@ __all__ = [
     "raise_for_errors",
     "run_sweep",
     "spec_params",
+    "store_owner",
 ]

@@ -4,6 +4,21 @@ The steps, each a function below: check the arguments (`_checked_arguments`), op
 (`_open_session`: heal and read the store, refuse a conflicting one, plan what to run), run what is
 left on the chosen backend, storing each run the moment it finishes (`_Recorder`), close the session
 (completed, interrupted or failed) and build the table (`_result_table`).
+
+What a sweep does when runs fail: a run that raises is stored with status "error" (its exception
+and traceback in its JSON) and appears as a row with ``outcome == "error"`` and the message in
+column ``error``; the sweep goes on.  A worker process that dies (a segfault, the out-of-memory
+killer) breaks the pool: the runs then in flight are rerun one at a time in a fresh worker, and
+the one that kills it again is stored as an error.  Ctrl-C stops submitting, keeps what has
+finished, waits for the runs in flight (process backend; a second Ctrl-C abandons them; Dask
+cancels them at once) and raises `SweepInterrupted`.
+
+Why workers are spawned by default (`run_sweep`'s ``start_method``): fork is unsafe once this
+process has threads (a tqdm monitor, a Dask client, BLAS pools) or a GL context: with a live
+MuJoCo EGL renderer in the parent, a fork pool whose runs render hung here (no run finished in
+90 s; spawn did all four in 6 s).  Workers get ``OMP_NUM_THREADS=1`` etc.
+(`WORKER_THREAD_VARIABLES`) unless those are set already (with "forkserver", only if a sweep
+started the fork server).
 """
 
 from __future__ import annotations
@@ -61,20 +76,10 @@ def run_sweep(
     backend: "process" (a local `ProcessPoolExecutor`), "dask" (the cluster at `dask_address`,
         the given `dask_client`, or a local cluster of `jobs` single-threaded worker processes),
         or "serial" (in this process, for debugging).
-    start_method: how the process backend starts workers.  "spawn" (default): fresh
-        interpreters; fork is unsafe once this process has threads (a tqdm monitor, a Dask
-        client, BLAS pools) or a GL context: with a live MuJoCo EGL renderer in the parent, a
-        fork pool whose runs render hung here (no run finished in 90 s; spawn did all four in
-        6 s).  Workers get ``OMP_NUM_THREADS=1`` etc. (`WORKER_THREAD_VARIABLES`) unless those
-        are set already (with "forkserver", only if a sweep started the fork server).
-
-    A run that raises is stored with status "error" (its exception and traceback in its JSON)
-    and appears as a row with ``outcome == "error"`` and the message in column ``error``; the
-    sweep goes on.  A worker process that dies (a segfault, the out-of-memory killer) breaks
-    the pool: the runs then in flight are rerun one at a time in a fresh worker, and the one
-    that kills it again is stored as an error.  Ctrl-C stops submitting, keeps what has
-    finished, waits for the runs in flight (process backend; a second Ctrl-C abandons them;
-    Dask cancels them at once) and raises `SweepInterrupted`.
+    start_method: how the process backend starts workers: "spawn" (default; fresh interpreters,
+        see the module's docstring for why), "forkserver" or "fork".
+    A run that raises is a row with ``outcome == "error"``; Ctrl-C raises `SweepInterrupted`
+    (the module's docstring says what happens to the runs).
 
     The returned DataFrame has columns key, condition, seed, one per parameter (nested
     parameters flattened with dots), outcome (from the summary, or "error"), error (the one-line
@@ -94,49 +99,60 @@ def run_sweep(
     """
     specs = list(specs)
     jobs = _checked_arguments(run_fn, specs, jobs=jobs, backend=backend, dask_address=dask_address,
-                              dask_client=dask_client, start_method=start_method)
+                              dask_client=dask_client, start_method=start_method, experiment=experiment,
+                              dask_timeout_s=dask_timeout_s, dask_wait_workers_s=dask_wait_workers_s)
+    keep = _keep_predicate(keep_timeseries)
+    store = _store_folder(store)
+    name = name or store.resolve().name
+    say = _Messages(progress)
+
+    def run_backend(todo: Sequence[RunSpec], finish: Callable[[RunSpec, Mapping[str, Any]], None]) -> None:
+        if backend == "serial":
+            _run_serial(run_fn, todo, keep, finish)
+        elif backend == "process":
+            _run_processes(run_fn, todo, keep, finish, jobs, start_method, say)
+        else:
+            _run_dask(run_fn, todo, keep, finish, jobs, dask_address, dask_client, say,
+                      timeout_s=dask_timeout_s, wait_workers_s=dask_wait_workers_s)
+
+    with _store_lock(store) as locked:
+        session = _open_session(store, specs, keep, name=name, experiment=experiment, backend=backend, jobs=jobs,
+                                retry_errors=retry_errors, locked=locked, say=say)
+        _run_session(session, _Recorder(store, specs, session, _progress_bar(len(session.todo), name, progress)),
+                     run_backend)
+    return _result_table(specs, session, name, say)
+
+
+def _run_session(session: "_Session", recorder: "_Recorder", run_backend: Callable[..., None]) -> None:
+    """Run what is left, each run stored as it finishes, and close the session: completed, or
+    interrupted (`SweepInterrupted`, saying how many are stored), or failed (re-raised)."""
+    try:
+        if session.todo:
+            run_backend(session.todo, recorder.finish)
+    except KeyboardInterrupt:
+        recorder.bar.close()
+        session.end("interrupted")
+        stored, requested = recorder.stored(), len(session.specs)
+        message = f"{stored} of {requested} runs are stored in {session.store}; run the same sweep again to resume"
+        raise SweepInterrupted(message, stored=stored, requested=requested, store=session.store) from None
+    except BaseException:
+        recorder.bar.close()
+        session.end("failed")
+        raise
+    recorder.bar.close()
+    session.end("completed")
+
+
+def _checked_arguments(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *, jobs: int | None,
+                       backend: str, dask_address: str | None, dask_client: Any, start_method: str,
+                       experiment: str | None, dask_timeout_s: float | None, dask_wait_workers_s: float | None) -> int:
+    """Refuse what `run_sweep` cannot do (one-line `ValueError`s); return the number of jobs."""
     for label, value in (("dask_timeout_s", dask_timeout_s), ("dask_wait_workers_s", dask_wait_workers_s)):
         if value is not None and not (isinstance(value, (int, float)) and not isinstance(value, bool)
                                       and 0 < value < float("inf")):
             raise ValueError(f"{label} must be a positive number of seconds, got {value!r}")
     if experiment is not None and (not isinstance(experiment, str) or not experiment.strip()):
         raise ValueError(f"experiment must be a non-empty string, got {experiment!r}")
-    keep = _keep_predicate(keep_timeseries)
-    store = _store_folder(store)
-    name = name or store.resolve().name
-    say = _Messages(progress)
-    with _store_lock(store) as locked:
-        session = _open_session(store, specs, keep, name=name, experiment=experiment, backend=backend, jobs=jobs,
-                                retry_errors=retry_errors, locked=locked, say=say)
-        recorder = _Recorder(store, specs, session, _progress_bar(len(session.todo), name, progress))
-        try:
-            if session.todo:
-                if backend == "serial":
-                    _run_serial(run_fn, session.todo, keep, recorder.finish)
-                elif backend == "process":
-                    _run_processes(run_fn, session.todo, keep, recorder.finish, jobs, start_method, say)
-                else:
-                    _run_dask(run_fn, session.todo, keep, recorder.finish, jobs, dask_address, dask_client, say,
-                              timeout_s=dask_timeout_s, wait_workers_s=dask_wait_workers_s)
-        except KeyboardInterrupt:
-            recorder.bar.close()
-            session.end("interrupted")
-            stored = recorder.stored()
-            message = (f"{stored} of {len(specs)} runs are stored in {store}; "
-                       "run the same sweep again to resume")
-            raise SweepInterrupted(message, stored=stored, requested=len(specs), store=store) from None
-        except BaseException:
-            recorder.bar.close()
-            session.end("failed")
-            raise
-        recorder.bar.close()
-        session.end("completed")
-    return _result_table(specs, session, name, say)
-
-
-def _checked_arguments(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *, jobs: int | None,
-                       backend: str, dask_address: str | None, dask_client: Any, start_method: str) -> int:
-    """Refuse what `run_sweep` cannot do (one-line `ValueError`s); return the number of jobs."""
     for spec in specs:
         if not isinstance(spec, RunSpec):
             raise ValueError(f"specs must be RunSpec objects, got {type(spec).__name__}")

@@ -361,6 +361,17 @@ def _read_description(store: Path, name: str, experiment: str | None) -> dict[st
     return description
 
 
+def store_owner(store: str | os.PathLike[str]) -> str | None:
+    """The experiment that owns `store` as its ``sweep.json`` says; None where it says none (or there is
+    none, or it cannot be read).  Only reads."""
+    try:
+        loaded = json.loads((Path(store) / SWEEP_FILE).read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    owner = loaded.get("experiment") if isinstance(loaded, dict) else None
+    return owner if isinstance(owner, str) else None
+
+
 def _start_session(store: Path, description: dict[str, Any], session: dict[str, Any], *, locked: bool = True) -> None:
     """Append `session` to the store's description (`_read_description`) and write ``sweep.json``.
 
