@@ -15,8 +15,13 @@ escapes and every number taken to the escape are unchanged.  Its runs are other 
 default's, so it needs its own OUT (the store refuses to mix them).
 """
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.cartpole import destabilize_main
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.cartpole import destabilize_main  # noqa: E402
 
 
 def main(argv=None):

@@ -11,8 +11,13 @@ variant, with the evidence).
     python experiments/cartpole_variants.py --seeds 100 --jobs 2 --out results/cartpole_variants
 """
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.cartpole import variants_main
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
+
+    _interrupt.install()
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.cartpole import variants_main  # noqa: E402
 
 
 def main(argv=None):

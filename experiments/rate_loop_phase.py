@@ -12,10 +12,15 @@ the measured phase of both gyro paths beside the sum of the designs' phases.
 Example: `python experiments/rate_loop_phase.py --check --figure rate_loop_phase.png`.
 """
 
-import sys
+if __name__ == "__main__":  # first, before the heavy imports: a Ctrl-C while importing is one line, exit 130
+    import _interrupt
 
-from mjcsd.cli import exit_on_interrupt
-from mjcsd.cli.rate_loop_phase import main
+    _interrupt.install()
+
+import sys  # noqa: E402
+
+from mjcsd.cli import exit_on_interrupt  # noqa: E402
+from mjcsd.cli.rate_loop_phase import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(exit_on_interrupt(main)())

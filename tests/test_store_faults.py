@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import socket
 import threading
 import time
 from pathlib import Path
@@ -22,6 +23,8 @@ import pandas as pd
 import pytest
 
 from mjcsd import sweep
+from mjcsd.sweep import dask_backend, store as sweep_store
+from mjcsd.sweep import run as sweep_run
 from mjcsd.sweep import grid, load_results, load_timeseries, run_sweep
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -50,7 +53,7 @@ def _rewrite(path: Path, change) -> None:
     """Edit a record and give it a valid checksum again: a record whose schema is wrong, not its bytes."""
     record = json.loads(path.read_text())
     change(record)
-    record["checksum"] = sweep._record_checksum(record)
+    record["checksum"] = sweep_store._record_checksum(record)
     path.write_text(json.dumps(record))
 
 
@@ -134,17 +137,29 @@ def test_load_results_leaves_a_damaged_record_out_with_a_warning_and_moves_nothi
     assert victim.is_file() and not (store / "damaged").exists()  # a reader changes nothing
 
 
-def test_records_written_before_checksums_are_still_read(tmp_path):
+@pytest.mark.parametrize("edit", ["format 1, no checksum", "format 1, checksum kept"])
+def test_a_record_claiming_format_1_never_skips_the_checksum(tmp_path, capsys, edit):
+    """Format 1 (before checksums) cannot be told from an edited record: such a record is set aside
+    (kept in damaged/) and its run redone, so an edited value is never used."""
     store = _store(tmp_path)
-    for path in (store / "runs").glob("*.json"):
-        record = json.loads(path.read_text())
+    victim = store / "runs" / f"{SPECS[0].key}.json"
+    record = json.loads(victim.read_text())
+    record["format"] = 1
+    record["summary"]["mean"] = 1e9  # the edit that must not be used
+    if edit == "format 1, no checksum":
         for name in ("checksum", "timeseries_sha256"):
             record.pop(name)
-        record["format"] = 1
-        path.write_text(json.dumps(record))
+    victim.write_text(json.dumps(record))
+    capsys.readouterr()
     frame = run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
-    assert frame.attrs["sweep"]["ran"] == 0
+    assert frame.attrs["sweep"]["ran"] == 1
     pd.testing.assert_frame_equal(frame, _fresh(tmp_path))
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "format 1" in warnings[0] and "checksum" in warnings[0]
+    assert len(list((store / "damaged").iterdir())) == 1
+    # a reader leaves it out too
+    victim.write_text(json.dumps(record))
+    assert SPECS[0].key not in set(load_results(store)["key"])
 
 
 SWEEP_FILE_DAMAGE = {
@@ -244,12 +259,12 @@ def test_a_session_killed_at_a_random_point_is_marked_stale_and_resumes_to_the_s
 
 
 def test_a_running_session_of_a_live_process_is_not_called_stale_without_a_lock(tmp_path):
-    entry = {"host": sweep.socket.gethostname(), "pid": os.getppid()}
-    assert not sweep._process_gone(entry)
+    entry = {"host": socket.gethostname(), "pid": os.getppid()}
+    assert not sweep_store._process_gone(entry)
     gone = subprocess.Popen([sys.executable, "-c", "pass"])
     gone.wait()
-    assert sweep._process_gone({"host": sweep.socket.gethostname(), "pid": gone.pid})
-    assert not sweep._process_gone({"host": "another-host", "pid": gone.pid})
+    assert sweep_store._process_gone({"host": socket.gethostname(), "pid": gone.pid})
+    assert not sweep_store._process_gone({"host": "another-host", "pid": gone.pid})
 
 
 @pytest.mark.parametrize("delay_s", [0.0, 0.1, 0.3])
@@ -299,13 +314,13 @@ def test_a_dask_address_where_nothing_listens_is_refused_at_once(tmp_path):
     ("ucx://10.0.0.1:8786", None),
 ])
 def test_scheduler_addresses_are_read_for_the_reachability_check(address, expected):
-    assert sweep._scheduler_host_port(address) == expected
+    assert dask_backend._scheduler_host_port(address) == expected
 
 
 def test_a_scheduler_that_dies_mid_sweep_ends_it_with_a_clear_error_and_nothing_lost(tmp_path, monkeypatch):
     from dask import distributed  # from the test extra: pip install -e ".[test]"; never skipped
-    monkeypatch.setattr(sweep, "DASK_CONNECT_TIMEOUT_S", 1.0)
-    monkeypatch.setattr(sweep, "DASK_POLL_S", 0.2)
+    monkeypatch.setattr(dask_backend, "DASK_CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(dask_backend, "DASK_POLL_S", 0.2)
     specs = grid({"slow": {"scale": 1.0, "sleep_s": 0.2}}, 30)
     store = tmp_path / "store"
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
@@ -384,7 +399,7 @@ def test_a_full_disk_ends_the_sweep_with_one_clear_error_and_keeps_what_was_stor
     from mjcsd import cli
 
     store = tmp_path / "store"
-    real_write = sweep.write_json_atomic
+    real_write = sweep_run.write_json_atomic
     written = {"runs": 0}
 
     def write_until_full(path, obj, **options):
@@ -396,7 +411,8 @@ def test_a_full_disk_ends_the_sweep_with_one_clear_error_and_keeps_what_was_stor
             raise OSError(errno.ENOSPC, "No space left on device")  # sweep.json cannot be closed either
         return real_write(path, obj, **options)
 
-    monkeypatch.setattr(sweep, "write_json_atomic", write_until_full)
+    for module in (sweep_run, sweep_store):  # the run records; sweep.json
+        monkeypatch.setattr(module, "write_json_atomic", write_until_full)
     with pytest.raises(SystemExit) as exit_info:
         with cli.sweep_errors(argparse.ArgumentParser(prog="study")):
             run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
@@ -404,7 +420,8 @@ def test_a_full_disk_ends_the_sweep_with_one_clear_error_and_keeps_what_was_stor
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert last.startswith("study: error: cannot write run") and "No space left on device" in last
     assert "the 2 runs stored before it are kept" in last
-    monkeypatch.setattr(sweep, "write_json_atomic", real_write)
+    for module in (sweep_run, sweep_store):
+        monkeypatch.setattr(module, "write_json_atomic", real_write)
     resumed = run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
     assert resumed.attrs["sweep"]["skipped"] == 2
     pd.testing.assert_frame_equal(resumed, _fresh(tmp_path))
@@ -420,3 +437,82 @@ def test_temp_files_a_killed_writer_left_are_removed_by_the_next_sweep(tmp_path)
     run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
     assert not any(path.exists() for path in leftovers)
     assert json.loads((store / "sweep.json").read_text())["sessions"][-1]["removed_temp_files"] == 2
+
+
+# --- entries of the wrong kind; the store's owner (issue 22) ----------------------------------------
+
+def _folder_instead(path: Path) -> None:
+    path.unlink()
+    path.mkdir()
+    (path / "inside").write_text("kept")
+
+
+def _file_instead(path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(path)
+    path.write_text("a file")
+
+
+def _link_to_nothing(path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(path) if path.is_dir() else path.unlink()
+    path.symlink_to(path.parent / "missing")
+
+
+WRONG_KINDS = {
+    "sweep.json a folder": ("sweep.json", _folder_instead, 0),
+    ".lock a folder": (".lock", _folder_instead, 0),
+    "runs a file": ("runs", _file_instead, len(SPECS)),
+    "runs a link to nothing": ("runs", _link_to_nothing, len(SPECS)),
+    "damaged a file": ("damaged", lambda path: path.write_text("a file"), 0),
+    "timeseries a file": ("timeseries", _file_instead, 2),
+}
+
+
+@pytest.mark.parametrize("kind", list(WRONG_KINDS))
+def test_an_entry_of_the_wrong_kind_is_moved_aside_in_one_line_and_the_store_heals(tmp_path, capsys, kind):
+    name, damage, redone = WRONG_KINDS[kind]
+    keep = lambda spec: spec.seed == 0  # noqa: E731 - three runs keep a time series
+    store = _store(tmp_path, fixtures.with_timeseries, keep_timeseries=keep)
+    damage(store / name)
+    capsys.readouterr()
+    frame = run_sweep(fixtures.with_timeseries, SPECS, store, backend="serial", progress=False, keep_timeseries=keep)
+    assert frame.attrs["sweep"]["ran"] == redone
+    pd.testing.assert_frame_equal(frame, _fresh(tmp_path, fixtures.with_timeseries, keep_timeseries=keep))
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    moved = [line for line in warnings if "belongs" in line or "was not a folder" in line]
+    assert len(moved) == 1 and f"warning: {name} in" in moved[0], warnings
+    assert (store / name).is_dir() == (name in ("runs", "timeseries", "damaged"))
+    assert len(list((store / "damaged").iterdir())) >= 1  # kept, never deleted
+    capsys.readouterr()
+    run_sweep(fixtures.with_timeseries, SPECS, store, backend="serial", progress=False, keep_timeseries=keep)
+    assert "warning" not in capsys.readouterr().err  # healed
+
+
+def test_a_store_path_that_is_a_file_is_refused_in_one_line(tmp_path):
+    path = tmp_path / "store"
+    path.write_text("x")
+    with pytest.raises(sweep.StoreUnusable, match="is not a folder"):
+        run_sweep(fixtures.noisy_mean, SPECS, path, backend="serial", progress=False)
+    assert path.read_text() == "x"
+
+
+def test_a_store_belongs_to_one_experiment_and_refuses_another_before_touching_anything(tmp_path):
+    store = tmp_path / "store"
+    run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False, experiment="first")
+    assert json.loads((store / "sweep.json").read_text())["experiment"] == "first"
+    (store / "runs" / f".{SPECS[0].key}.json.k3j2.tmp").write_text('{"half": ')  # would be cleaned by its owner
+    before = {str(path): path.read_bytes() for path in store.rglob("*") if path.is_file()}
+    with pytest.raises(sweep.StoreConflict, match="experiment 'first', not 'second'"):
+        run_sweep(fixtures.noisy_mean, SPECS[:2], store, backend="serial", progress=False, experiment="second")
+    assert {str(path): path.read_bytes() for path in store.rglob("*") if path.is_file()} == before
+    # the owner, and a caller that names none, go on; a store without an owner takes the first one named
+    run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False, experiment="first")
+    run_sweep(fixtures.noisy_mean, SPECS, store, backend="serial", progress=False)
+    unowned = tmp_path / "unowned"
+    run_sweep(fixtures.noisy_mean, SPECS, unowned, backend="serial", progress=False)
+    assert "experiment" not in json.loads((unowned / "sweep.json").read_text())
+    run_sweep(fixtures.noisy_mean, SPECS, unowned, backend="serial", progress=False, experiment="later")
+    assert json.loads((unowned / "sweep.json").read_text())["experiment"] == "later"

@@ -56,7 +56,8 @@ def parser() -> argparse.ArgumentParser:
                              "with the commit, the machine and this command (the README's results: "
                              "--publish docs)")
     cli.add_common_arguments(result, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=None,
-                             out_default=Path("results") / "paper")
+                             out_default=Path("results") / "paper",
+                             experiment="reproduce_paper")
     return result
 
 
