@@ -72,14 +72,24 @@ def test_ctrl_c_at_a_random_moment_of_the_start_up_ends_with_one_line_and_130(tm
     in a shell); from the script's first line on, one line and exit status 130."""
     rng = random.Random(seed)
     started = []
-    for name, argv in (("cartpole_destabilize", CARTPOLE), ("quad_loe_sweep", ["--seeds", "1", "--quiet"])):
+    # The cart-pole run is made long enough (3 s episodes) that it is still running when the signal
+    # comes; a process that has already ended when it would be sent is not signalled, and must
+    # have ended cleanly.
+    cartpole = [*CARTPOLE[:CARTPOLE.index("--duration")], "--duration", "3", *CARTPOLE[CARTPOLE.index("--duration") + 2:]]
+    for name, argv in (("cartpole_destabilize", cartpole), ("quad_loe_sweep", ["--seeds", "1", "--quiet"])):
         process = _start([_script(name), *argv, "--out", str(tmp_path / name)])
         started.append((process, time.monotonic() + rng.uniform(0.0, 2.0)))
+    signalled = set()
     for process, at in sorted(started, key=lambda pair: pair[1]):
         time.sleep(max(0.0, at - time.monotonic()))
-        os.killpg(process.pid, signal.SIGINT)
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGINT)
+            signalled.add(process.pid)
     for process, _ in started:
         code, _, err = _finish(process, 60)
+        if process.pid not in signalled:
+            assert code == 0 and "Traceback" not in err, (code, err)
+            continue
         assert code in (130, -signal.SIGINT), (code, err)
         assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
         if code == 130:
