@@ -430,10 +430,17 @@ def test_rendering_in_a_child_process(tmp_path, monkeypatch):
     assert len(frames) == 6 and meta["size"] == (64, 48)
     broken = make_record(n_steps=50)
     broken.log["qpos"] = broken.log["qpos"][:, :3]
+    with pytest.raises(ValueError, match="record qpos has shape"):  # checked here, before any child starts
+        render.render_episode(broken, box_model(), tmp_path / "broken.mp4", camera="side", size=(64, 48),
+                              overlay=False, progress=False)
+    # An error only the child meets comes back as one line naming the backend.
+    from mjcsd.render import video
+
+    monkeypatch.setattr(video, "check_scene", lambda *args, **kwargs: None)
     with pytest.raises(RuntimeError, match="child process failed: ValueError: record qpos has shape"):
         render.render_episode(broken, box_model(), tmp_path / "broken.mp4", camera="side", size=(64, 48),
                               overlay=False, progress=False)
-    assert not (tmp_path / "broken.mp4").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["child.mp4"]
 
 
 SCENES = {"assets/quadrotor/scene.xml": ("chase", "wide"), "assets/cartpole/scene.xml": ("fixed", "track")}

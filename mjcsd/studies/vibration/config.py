@@ -11,6 +11,7 @@ import math
 from typing import Any, Sequence
 
 from mjcsd.studies.quadrotor.config import DAMAGED_ROTOR, DEFAULT_DURATION_S, FlightConfig
+from mjcsd.maths.sampling import aliased_frequency  # noqa: F401  (also imported from here by the studies)
 from mjcsd.sweep import RunSpec, from_spec_params, grid, spec_params
 from mjcsd.systems.quadrotor import PHYSICS_RATE_WITH_VIBRATION_HZ, BladeImbalance, GyroFilter
 from mjcsd.parameters.quadrotor import CONTROL_RATE_HZ, QuadrotorParameters
@@ -41,9 +42,6 @@ def diagonal_rotor(rotor: int) -> int:
     return 5 - rotor
 
 
-def aliased_frequency(frequency_hz: float, sample_rate_hz: float) -> float:
-    """Where a line at `frequency_hz` appears when sampled at `sample_rate_hz`: |f - k f_s|, in [0, f_s / 2]."""
-    return abs(frequency_hz - sample_rate_hz * round(frequency_hz / sample_rate_hz))
 
 
 @dataclasses.dataclass(frozen=True)
