@@ -114,7 +114,8 @@ def run_experiment(parser, conditions: Sequence[Condition], args, *, title: str,
             try:
                 path = render_video(condition, seed, duration_s=args.duration, variant=variant,
                                     experiment=experiment, camera=args.camera, fps=args.fps, size=args.size,
-                                    progress=not args.quiet, continue_after_escape=args.continue_after_escape)
+                                    progress=not args.quiet, continue_after_escape=args.continue_after_escape,
+                                    workers=args.render_workers)
             except render.RenderUnavailable as error:
                 print(f"no videos: {error}")
                 return table

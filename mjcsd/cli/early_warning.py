@@ -157,6 +157,7 @@ def parser() -> argparse.ArgumentParser:
                        help=f"video frames per second (default {render.DEFAULT_FPS:g})")
     group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
                        help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
+    video_flags.add_render_workers_argument(group)
     return parser
 
 
@@ -233,7 +234,7 @@ def study_from_arguments(args: argparse.Namespace) -> EarlyWarningStudy:
         cartpole_drifts=drifts, cartpole_base=cart_base,
         cartpole_action=None if args.cartpole_action == "none" else args.cartpole_action,
         videos=0 if args.no_video else 2,
-        video=VideoOptions(fps=args.fps, size=args.size, progress=not args.quiet),
+        video=VideoOptions(fps=args.fps, size=args.size, progress=not args.quiet, workers=args.render_workers),
         sweep=cli.sweep_options(args))
 
 

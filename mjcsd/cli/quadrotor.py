@@ -114,7 +114,8 @@ def single_flight_main(trajectory: str, argv: Sequence[str] | None = None) -> di
         target = render.video_path(f"quad_{trajectory}", _video_parameters(config), args.seed, args.video)
         try:
             paths["video"] = render_flight(record, flight.plant.model, target, camera=args.camera, fps=args.fps,
-                                           size=args.size, progress=not args.quiet)
+                                           size=args.size, progress=not args.quiet,
+                                           workers=args.render_workers, spectrum=video_flags.spectrum_signal(args))
         except render.RenderUnavailable as error:
             print(f"  no video: {error}")
     for name, path in paths.items():
@@ -168,7 +169,8 @@ def _base_config(args: argparse.Namespace) -> FlightConfig:
 def video_from_arguments(args: argparse.Namespace) -> VideoOptions:
     """The sweep's video flags (`video_flags.add_video_arguments(default_on=False)`) as `VideoOptions`."""
     return VideoOptions(seeds=getattr(args, "video_seeds", 0), camera=args.camera, fps=args.fps, size=args.size,
-                        progress=not args.quiet)
+                        progress=not args.quiet, workers=args.render_workers,
+                        spectrum=video_flags.spectrum_signal(args))
 
 
 def sweep_from_arguments(args: argparse.Namespace) -> LoeSweep:

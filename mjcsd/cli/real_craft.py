@@ -74,6 +74,7 @@ def parser() -> argparse.ArgumentParser:
                        help=f"video frames per second (default {render.DEFAULT_FPS:g})")
     group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
                        help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
+    video_flags.add_render_workers_argument(group)
     return parser
 
 
@@ -99,7 +100,8 @@ def study_from_arguments(args: argparse.Namespace, conditions: Sequence[RealCraf
     return RealCraftStudy(out=Path(args.out), seeds=cli.seeds_from_arguments(args), conditions=list(conditions),
                           damaged_rotor=args.rotor, duration_s=args.duration, worst_videos=args.worst_videos,
                           sweep=cli.sweep_options(args),
-                          video=VideoOptions(fps=args.fps, size=args.size, progress=not args.quiet))
+                          video=VideoOptions(fps=args.fps, size=args.size, progress=not args.quiet,
+                                             workers=args.render_workers))
 
 
 def main(argv: Sequence[str] | None = None) -> pd.DataFrame:

@@ -1,7 +1,7 @@
 """The video flags of the experiment scripts and the command ``python -m mjcsd.render``.
 
-`add_video_arguments` adds ``--video PATH --fps --size WxH --camera`` and ``--no-video`` or
-``--video-seeds``; `video_request` and `video_seeds` read them back.  What they drive (replay,
+`add_video_arguments` adds ``--video PATH --fps --size WxH --camera --render-workers N`` and
+``--no-video`` or ``--video-seeds``; `video_request` and `video_seeds` read them back.  What they drive (replay,
 the panel, where a video goes, the frame-size and frame-rate limits) is `mjcsd.render`.
 """
 
@@ -13,6 +13,9 @@ from typing import Sequence
 from mjcsd import render
 from mjcsd.cli.common import check_output_file, float_in, int_in, size_wh
 from mjcsd.render import DEFAULT_FPS, DEFAULT_SIZE, MAX_FPS, MAX_VIDEO_SIDE
+
+MAX_RENDER_WORKERS = 256  # more processes than any machine's cores is a typing mistake
+SPECTRUM_SIGNALS = {"gyro": "body_rates", "rotor-speed": "rotor_speeds_measured"}  # --spectrum: log names
 
 
 def video_size(text: str) -> tuple[int, int]:
@@ -57,6 +60,24 @@ def add_video_arguments(parser: argparse.ArgumentParser, *, default_on: bool,
                        help=f"video frame size in pixels, panel included (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
     group.add_argument("--camera", choices=list(cameras) or None, default=default_camera,
                        help="camera to render from" + (f" (default {default_camera})" if default_camera else ""))
+    add_render_workers_argument(group)
+    group.add_argument("--spectrum", choices=tuple(SPECTRUM_SIGNALS), default=None,
+                       help="add a spectrogram panel of this signal with the damaged rotor's 1P lines "
+                            "(gyro: the body rates; rotor-speed: the measured rotor speeds; default: none)")
+
+
+def spectrum_signal(args: argparse.Namespace) -> str | None:
+    """The log name ``--spectrum`` asks for (None: no spectrogram)."""
+    choice = getattr(args, "spectrum", None)
+    return None if choice is None else SPECTRUM_SIGNALS[choice]
+
+
+def add_render_workers_argument(group) -> None:
+    """``--render-workers N``: processes rendering the frames (default: the usable cores)."""
+    cores = render.usable_cores()
+    group.add_argument("--render-workers", metavar="N", type=int_in(1, MAX_RENDER_WORKERS), default=cores,
+                       help=f"processes rendering the video's frames, each with its own GL context; the file is "
+                            f"the same for any N (default: the usable cores, {cores} here)")
 
 
 def video_request(args: argparse.Namespace) -> bool:

@@ -81,7 +81,8 @@ def _base_condition(args: argparse.Namespace) -> VibrationCondition:
 def study_from_arguments(args: argparse.Namespace) -> VibrationStudy:
     """The study the flags of `parser` ask for."""
     video = VideoOptions(seeds=getattr(args, "video_seeds", 0), camera=args.camera, fps=args.fps, size=args.size,
-                         progress=not args.quiet)
+                         progress=not args.quiet, workers=args.render_workers,
+                         spectrum=video_flags.spectrum_signal(args))
     return VibrationStudy(out=Path(args.out), seeds=cli.seeds_from_arguments(args), trajectories=args.trajectories,
                           losses=[v / 100.0 for v in args.loe], scales=args.imbalance_scale,
                           gyro_filters=GYRO_FILTER_MODES[args.gyro_filter], base=_base_condition(args),

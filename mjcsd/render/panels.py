@@ -296,6 +296,8 @@ class IndicatorPanel:
         colour = _COLOURS[j % len(_COLOURS)]
         if self._emphasis is None:
             return colour, 2 if self._lanes > 1 or self._ac1.shape[1] < 3 else 1
+        if self._lanes > 1:  # each trace has its lane: the others stay readable
+            return (colour, 2) if j == self._emphasis else (_dim(colour, 0.8), 1)
         return (colour, 3) if j == self._emphasis else (_dim(colour), 1)
 
     def _draw_traces(self, draw, start: int, stop: int) -> None:
@@ -351,7 +353,7 @@ class IndicatorPanel:
         x = self._legend_x if self._heading else x + 4
         for j, (name, value) in enumerate(zip(self._channels, values)):
             shown = "--" if not math.isfinite(value) else f"{value:+.2f}"
-            colour = _COLOURS[j % len(_COLOURS)] if self._emphasis in (None, j) else _dim(_COLOURS[j % len(_COLOURS)], 0.7)
+            colour = _COLOURS[j % len(_COLOURS)] if self._emphasis in (None, j) else _dim(_COLOURS[j % len(_COLOURS)], 0.8)
             x = self._text(draw, x + 8, y, f"{name} {shown}", colour)
         if self._lanes > 1:  # each lane names its channel at its right end
             for j, (top_j, _) in enumerate(self._lane_box):

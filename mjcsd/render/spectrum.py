@@ -56,6 +56,19 @@ def _magma():
     return (np.asarray(colormaps["magma"](np.linspace(0, 1, 256)))[:, :3] * 255).round().astype(np.uint8)
 
 
+def _broken_line(draw, points, colour, *, dotted: bool) -> None:
+    """A polyline drawn broken, so the spectrum's own line shows through: 4 px dashes every 8 px
+    where the line is where it is, 1 px dots every 4 px where it is folded from above f_s / 2."""
+    xy = np.asarray(points, dtype=float)
+    length = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    on, period = (1.0, 4.0) if dotted else (4.0, 8.0)
+    for start in np.arange(0.0, length[-1], period):
+        stop = min(start + on, length[-1])
+        a = (np.interp(start, length, xy[:, 0]), np.interp(start, length, xy[:, 1]))
+        b = (np.interp(stop, length, xy[:, 0]), np.interp(stop, length, xy[:, 1]))
+        draw.line([a, b], fill=colour, width=1)
+
+
 class SpectrogramPanel:
     """Live spectrogram of `record.log[signal]` with `rotor`'s 1P lines (see the module docstring).
 
@@ -193,11 +206,7 @@ class SpectrogramPanel:
                 brk = (k == n or (points and (folded[k] != folded[k - 1]
                                              or self._column_time[k] - self._column_time[k - 1] > 1.5 * self._hop_s)))
                 if brk and len(points) > 1:
-                    # Broken lines, so the spectrum's own line shows through: dashes where the
-                    # line is where it is, dots where it is folded from above f_s / 2.
-                    on, period = (1, 4) if folded[k - 1] else (2, 4)
-                    for a in range(0, len(points) - 1, period):
-                        draw.line(points[a:a + on + 1], fill=colour, width=1)
+                    _broken_line(draw, points, colour, dotted=bool(folded[k - 1]))
                 if brk:
                     points = []
                 if k < n:

@@ -391,7 +391,8 @@ def _videos(study: EarlyWarningStudy, safe_specs: Sequence[RunSpec], safe_runs: 
         target = render.video_path(f"early_warning_{flight.task}", parameters, spec.seed)
         try:
             paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
-                record, model, target, fps=video.fps, size=video.size, progress=video.progress)
+                record, model, target, fps=video.fps, size=video.size, progress=video.progress,
+                workers=video.workers, spectrum=video.spectrum)
         except render.RenderUnavailable as error:
             print(f"no videos: {error}")
             break

@@ -120,33 +120,60 @@ def _ned_to_world(points: np.ndarray) -> np.ndarray:
     return np.asarray(points, dtype=float) * np.array([1.0, -1.0, -1.0])
 
 
-def render_flight(record: EpisodeRecord, model, path, *, camera: str = CHASE_CAMERA, **options) -> Path:
-    """An MP4 of the flight: the reference path, the path flown so far, the damaged rotor's disc
-    coloured by its loss, and the live AC1 panel."""
+def flight_decorations(record: EpisodeRecord) -> "render.SceneDecorations":
+    """The scene of a flight's video: the reference path, the path flown so far, the damaged
+    rotor's disc coloured by its loss, every disc as dense as its rotor is fast."""
     rotor = int(record.metadata["rotor"])
-    decorations = render.SceneDecorations(
+    return render.SceneDecorations(
         reference_path=_ned_to_world(record.log["reference_position_ned"]),
         trail=_ned_to_world(record.log["position_ned"]),
-        geom_rgba={ROTOR_PROPS[rotor - 1]: render.effectiveness_rgba(float(record.metadata["lambda"]))})
-    fault = f"LOE {record.metadata['loe_pct']:g} % on rotor {rotor}"
+        geom_rgba={ROTOR_PROPS[rotor - 1]: render.effectiveness_rgba(float(record.metadata["lambda"]))},
+        rotor_geoms=ROTOR_PROPS, rotor_speeds=record.log["rotor_speeds"],
+        rotor_speed_range=(0.0, float(record.metadata.get("omega_max") or RotorLimits().omega_max)))
+
+
+def flight_fault(record: EpisodeRecord) -> str:
+    fault = f"LOE {record.metadata['loe_pct']:g} % on rotor {int(record.metadata['rotor'])}"
     if record.metadata.get("fault_start_s"):
         fault += f" from {record.metadata['fault_start_s']:g} s"
-    return render.render_episode(record, model, path, camera=camera, fault=fault,
-                                 title=f"{record.metadata['trajectory']}, seed {record.seed}",
-                                 decorations=decorations, **options)
+    return fault
+
+
+def flight_view(record: EpisodeRecord, model, *, camera: str = CHASE_CAMERA, spectrum: str | None = None,
+                label: str | None = None) -> "render.View":
+    """A flight as one view of a video: its scene (`flight_decorations`), the AC1 panel with a
+    lane per rotor and the damaged one bold, and with `spectrum` (a log name, e.g. ``body_rates``
+    for the gyro) the spectrogram with the damaged rotor's 1P lines."""
+    rotor = int(record.metadata["rotor"])
+    panels = [render.AC1Panel(layout="lanes", emphasis=rotor - 1, fault=flight_fault(record),
+                              title=f"{record.metadata['trajectory']}, seed {record.seed}")]
+    if spectrum is not None:
+        panels.append(render.SpectrumPanel(signal=spectrum, rotor=rotor))
+    return render.View(record, model, camera, flight_decorations(record), tuple(panels), label)
+
+
+def render_flight(record: EpisodeRecord, model, path, *, camera: str = CHASE_CAMERA, spectrum: str | None = None,
+                  **options) -> Path:
+    """An MP4 of the flight (`flight_view`); `options` as `mjcsd.render.render_views` (fps, size,
+    workers, ...)."""
+    return render.render_views([flight_view(record, model, camera=camera, spectrum=spectrum)], path, **options)
 
 
 @dataclasses.dataclass(frozen=True)
 class VideoOptions:
     """Videos of a sweep's flights: the first `seeds` seeds of each condition (0: none), from
     `camera` (None: the chase camera) at `fps` frames per second and `size` (width, height)
-    pixels; `progress` shows a progress bar."""
+    pixels; `progress` shows a progress bar; `workers` processes render each video's frames;
+    `spectrum` a log name (e.g. ``body_rates``, the gyro) whose spectrogram is drawn under the
+    AC1 panel (None: none)."""
 
     seeds: int = 0
     camera: str | None = None
     fps: float = render.DEFAULT_FPS
     size: tuple[int, int] = render.DEFAULT_SIZE
     progress: bool = True
+    workers: int = 1
+    spectrum: str | None = None
 
 
 def render_flights(flights, video: VideoOptions) -> dict[str, Path]:
@@ -157,7 +184,8 @@ def render_flights(flights, video: VideoOptions) -> dict[str, Path]:
     for label, record, model, target in flights:
         try:
             paths[label] = render_flight(record, model, target, camera=video.camera or CHASE_CAMERA,
-                                         fps=video.fps, size=video.size, progress=video.progress)
+                                         fps=video.fps, size=video.size, progress=video.progress,
+                                         workers=video.workers, spectrum=video.spectrum)
         except render.RenderUnavailable as error:
             print(f"no videos: {error}")
             break

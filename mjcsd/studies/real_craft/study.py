@@ -129,7 +129,9 @@ def _videos(runs: pd.DataFrame, study: RealCraftStudy, specs) -> dict[str, Path]
         try:
             paths[f"video {spec.condition} seed {spec.seed}"] = render_flight(
                 record, model, target, camera=CHASE_CAMERA, fps=study.video.fps, size=study.video.size,
-                progress=study.video.progress)
+                progress=study.video.progress, workers=study.video.workers,
+                # what the firmware's gyro sees before its RPM notches (the paper chain: the rates)
+                spectrum=study.video.spectrum or ("gyro_averaged" if "gyro_averaged" in record.log else "body_rates"))
         except render.RenderUnavailable as error:
             print(f"no videos: {error}")
             break
