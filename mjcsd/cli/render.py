@@ -40,7 +40,7 @@ def video_file(text: str) -> str:
 
 
 def add_video_arguments(parser: argparse.ArgumentParser, *, default_on: bool,
-                        cameras: Sequence[str] = (), default_camera: str | None = None) -> None:
+                        cameras: Sequence[str] = (), default_camera: str | None = None, spectrum: bool = True) -> None:
     """Add the video flags: ``--video PATH --fps --size WxH --camera`` and ``--no-video`` or ``--video-seeds``.
 
     Single-run scripts (`default_on`) render unless ``--no-video``; sweeps render nothing unless
@@ -61,6 +61,8 @@ def add_video_arguments(parser: argparse.ArgumentParser, *, default_on: bool,
     group.add_argument("--camera", choices=list(cameras) or None, default=default_camera,
                        help="camera to render from" + (f" (default {default_camera})" if default_camera else ""))
     add_render_workers_argument(group)
+    if not spectrum:
+        return
     group.add_argument("--spectrum", choices=tuple(SPECTRUM_SIGNALS), default=None,
                        help="add a spectrogram panel of this signal with the damaged rotor's 1P lines "
                             "(gyro: the body rates; rotor-speed: the measured rotor speeds; default: none)")

@@ -112,7 +112,7 @@ class SpectrogramPanel:
         self._small = _font(max(8, self.height // 13))
         line = self._font.getbbox("Ag")[3] + 2
         top, bottom = line + 2, self.height - (self._small.getbbox("0")[3] + 3)
-        if bottom - top < 16:
+        if bottom - top < 10:
             raise ValueError(f"panel height {height} px leaves no room for the spectrogram")
         left, right = 34, 8
         self._box = (left, top, self.width - right, bottom)
