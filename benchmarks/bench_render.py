@@ -11,7 +11,11 @@ second is the wall-clock rate.  Mesa's llvmpipe renders in one thread (``LP_NUM_
 set by `mjcsd._gl` unless already set).  The flight is replayed, not
 simulated: a lemniscate of Gerono path with a level attitude.
 
-    python benchmarks/bench_render.py [--frames 90] [--repeats 3] [--size 640x480]
+With ``--workers-only`` it times just the whole video, serial (1 worker) against ``--workers`` processes, on
+the same flight in the same run (alternating, median of ``--repeats``): wall-clock time and CPU time of
+this process and its children (the workers and the encoder), and checks the two files are the same bytes.
+
+    python benchmarks/bench_render.py [--frames 90] [--repeats 3] [--size 640x480] [--workers-only] [--workers N]
 """
 
 from __future__ import annotations
@@ -80,10 +84,16 @@ def main() -> None:
     parser.add_argument("--frames", type=positive_int, default=90, help="frames per timed run (default 90)")
     parser.add_argument("--repeats", type=positive_int, default=3, help="timed runs per figure (default 3)")
     parser.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH")
+    parser.add_argument("--workers", type=positive_int, default=render.usable_cores(),
+                        help="processes of the parallel render (default: the usable cores)")
+    parser.add_argument("--workers-only", action="store_true", help="time only serial against parallel video")
     args = parser.parse_args()
     available, reason = render.render_available()
     if not available:
         parser.exit(1, f"cannot benchmark rendering: {reason}\n")
+    if args.workers_only:
+        serial_against_parallel(args)
+        return
 
     import mujoco
 
@@ -149,6 +159,44 @@ def main() -> None:
         if encoder > 0:
             line += f" (the encoder process: {frames / encoder:6.1f} per CPU s)"
         print(line)
+
+
+def serial_against_parallel(args) -> None:
+    """Wall and CPU time of the whole video (scene, AC1 and spectrogram panels, encoding) with one
+    worker and with `args.workers`, alternating, on the same flight."""
+    import hashlib
+
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(SCENE))
+    record = lemniscate_record(duration_s=args.frames / render.DEFAULT_FPS)
+    world_path = record.log["qpos"][:, :3]
+    decorations = render.SceneDecorations(reference_path=world_path, trail=world_path)
+    print(f"{render.render_available()[1]}; {render.usable_cores()} usable cores, load average "
+          f"{os.getloadavg()[0]:.2f} (shared machine); {args.frames} frames of {args.size[0]}x{args.size[1]}, "
+          f"median of {args.repeats}")
+    results: dict[int, list[tuple[float, float]]] = {1: [], args.workers: []}
+    digests = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for repeat in range(args.repeats + 1):  # the first round warms caches and is not counted
+            for workers in (1, args.workers):
+                target = Path(folder) / f"bench{workers}.mp4"
+                wall, cpu, children = time.perf_counter(), time.process_time(), _children_cpu()
+                render.render_episode(record, model, target, camera="chase", size=args.size, hold_s=0.0,
+                                      progress=False, decorations=decorations, workers=workers,
+                                      fault="LOE 80 % on rotor 3")
+                if repeat:
+                    results[workers].append((time.perf_counter() - wall,
+                                             time.process_time() - cpu + _children_cpu() - children))
+                digests[workers] = hashlib.sha256(target.read_bytes()).hexdigest()
+    (serial_wall, serial_cpu), (parallel_wall, parallel_cpu) = (
+        tuple(statistics.median(v) for v in zip(*results[w])) for w in (1, args.workers))
+    print(f"  serial:     {serial_wall:6.2f} s wall, {serial_cpu:6.2f} s CPU ({args.frames / serial_wall:5.1f} frames/s)")
+    print(f"  {args.workers} workers: {parallel_wall:6.2f} s wall, {parallel_cpu:6.2f} s CPU "
+          f"({args.frames / parallel_wall:5.1f} frames/s)")
+    print(f"  parallel / serial: {parallel_wall / serial_wall:.2f}x wall, {parallel_cpu / serial_cpu:.2f}x CPU; "
+          f"files {'identical' if digests[1] == digests[args.workers] else 'DIFFERENT'}; "
+          f"load average now {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

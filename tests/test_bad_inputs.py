@@ -44,9 +44,17 @@ def _entry_point(script: str):
     if script == "quad_real_craft":
         return real_craft.main
     if script == "render":
-        from mjcsd import render
+        from mjcsd.cli import render as render_command
 
-        return render.main
+        return render_command.main
+    if script == "replay_log":
+        from mjcsd.cli import replay
+
+        return replay.main
+    if script == "quad_side_by_side":
+        from mjcsd.cli import side_by_side
+
+        return side_by_side.main
     return indicators.main
 
 
@@ -188,6 +196,14 @@ CASES = [
      "--resample"),
     ("render", ["--clip", "{tmp}"], "--clip"),
     ("render", ["--clip", "{file}/clip.mp4"], "--clip"),
+    ("quad_lemniscate", ["--render-workers", "0"], "--render-workers"),
+    ("quad_lemniscate", ["--spectrum", "sound"], "--spectrum"),
+    ("replay_log", ["{tmp}/none.BFL"], "no log file"),
+    ("replay_log", ["{binary}"], "not a"),
+    ("replay_log", ["{binary}", "--render-workers", "x"], "--render-workers"),
+    ("replay_log", ["{binary}", "--alarm-threshold", "2"], "--alarm-threshold"),
+    ("quad_side_by_side", ["--loe", "1.5"], "--loe"),
+    ("quad_side_by_side", ["--duration", "0"], "--duration"),
     # --- flags with fixed choices ---
     ("quad_hover", ["--camera", "nope"], "--camera"),
     ("quad_hover", ["--fps", "nan"], "--fps"),
@@ -283,7 +299,7 @@ def test_bad_input_is_refused_cleanly(script, argv, fragment, places, tmp_path, 
         monkeypatch.setattr(module, name, _accepted)  # a bad input that got past the checks fails here, at once
     argv = [item.format(**places) for item in argv]
     out = tmp_path / "out"
-    if script not in ("indicators", "render") and "--out" not in argv:
+    if script not in ("indicators", "render", "replay_log", "quad_side_by_side") and "--out" not in argv:
         argv += ["--out", str(out)]
     before = _tree(tmp_path)
     with pytest.raises(SystemExit) as exit_info:

@@ -209,10 +209,25 @@ def render_frames(record, model, *, camera, times: Sequence[float], size: tuple[
         flags = renderer.scene.flags
         for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
             flags[flag] = 0
+        # A frame must depend on its time alone, never on the frames drawn before it, so that a
+        # worker drawing every n-th frame draws the serial render's frames: the first image a
+        # fresh GL context draws can differ from later draws of the same scene by a least
+        # significant bit here and there (seen on Mesa's llvmpipe), so one is drawn and dropped;
+        # and mjv_updateScene starts the GL camera from the previous frame's (a bit of round-off
+        # differs), so it starts from the new scene's every time.
+        fresh_camera = [_gl_camera(renderer.scene.camera[j]) for j in range(2)]
+        if len(times):
+            data.qpos[:] = qpos[int(step_at(record, times[0]))]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera)
+            renderer.render()
         for t in times:
             k = int(step_at(record, t))
             data.qpos[:] = qpos[k]
             mujoco.mj_forward(model, data)
+            for j, fields in enumerate(fresh_camera):
+                for name, value in fields.items():
+                    setattr(renderer.scene.camera[j], name, value)
             if rotor_alpha is not None:
                 model.geom_rgba[rotor_geoms, 3] = rotor_alpha[k]
             renderer.update_scene(data, camera)
@@ -230,6 +245,14 @@ def render_frames(record, model, *, camera, times: Sequence[float], size: tuple[
             yield renderer.render()
 
 
+
+
+_GL_CAMERA_FIELDS = ("pos", "forward", "up", "frustum_center", "frustum_width", "frustum_bottom", "frustum_top",
+                     "frustum_near", "frustum_far", "orthographic")
+
+
+def _gl_camera(camera) -> dict:
+    return {name: copy.copy(getattr(camera, name)) for name in _GL_CAMERA_FIELDS}
 
 
 def check_scene(record, model, *, camera, decorations: SceneDecorations | None = None) -> np.ndarray:
