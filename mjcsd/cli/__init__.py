@@ -4,7 +4,9 @@
 gives its names, e.g. ``cli.positive_int``, ``cli.add_common_arguments``); one module per
 script family turns its flags into the typed options of its study: `cartpole`, `quadrotor`
 (single flights and the LOE sweep), `vibration`, `real_craft`; `indicators` is the
-``mjcsd-indicators`` command and `render` the video flags and ``python -m mjcsd.render``.  The
+``mjcsd-indicators`` command, `render` the video flags and ``python -m mjcsd.render``, `replay` a
+real log's video (``experiments/replay_log.py``) and `side_by_side` two flights in one video
+(``experiments/quad_side_by_side.py``).  The
 code below takes those options, never an ``args`` namespace or a parser.  This package is the
 only one that imports argparse.
 """

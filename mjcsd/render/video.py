@@ -7,10 +7,10 @@ and cut blade, paper chain and real chain, a log and its twin).  A frame at time
 view's scene at its record's latest step at or before t (a record that ended holds its last
 step) over its panels drawn at t, the views placed left to right.
 
-Every core: frames are pure functions of their time, so `workers` > 1 processes each render
-every n-th frame (each its own Python, MuJoCo and GL context: EGL or OSMesa as `mjcsd._gl`
-chose) and stream the raw frames through a pipe; this process reads them back in order and is
-the only encoder.  Encoding once, in order, makes the file the serial render's byte for byte
+Every core: frames are pure functions of their time, so with `workers` = n > 1 this process
+renders every n-th frame and n - 1 worker processes the others (each its own Python, MuJoCo and
+GL context: EGL or OSMesa as `mjcsd._gl` chose), streaming their raw frames through a pipe; this
+process takes them in order and is the only encoder.  Encoding once, in order, makes the file the serial render's byte for byte
 (x264 in one thread is deterministic), which a chunked encode joined afterwards could not be
 (each chunk would restart the rate control and the group of pictures).  The same worker runs
 alone when this process has no GL but a fresh one with the other backend does.  The file is
@@ -289,16 +289,24 @@ def _worker_main(job_file: str, first: int, step: int) -> None:
 
 
 def _worker_frames(job: dict[str, Any], workers: int, backend: str, in_process: bool) -> Iterator[np.ndarray]:
-    """All frames of `job` in order, rendered by `workers` processes using `backend`."""
+    """All frames of `job` in order, rendered by `workers` renderers using `backend`: where this
+    process can render, it is one of them (frames 0, n, 2n, ...: one process fewer to start, one
+    stream of frames fewer through a pipe) and `workers` - 1 processes draw the rest; else
+    `workers` child processes draw them all."""
     width, height = job["size"]
     environment = dict(os.environ, MUJOCO_GL=backend)
     environment.pop("PYOPENGL_PLATFORM", None)  # mujoco sets it to match the backend
+    here = _frames(job, range(0, len(job["times"]), workers)) if in_process else None
     with tempfile.TemporaryDirectory(prefix="mjcsd-render-") as folder:
         job_file = Path(folder) / "job.pickle"
         job_file.write_bytes(pickle.dumps(job))
-        pool = [_Worker(job_file, w, workers, width * height * 3, environment) for w in range(workers)]
+        pool = {w: _Worker(job_file, w, workers, width * height * 3, environment)
+                for w in range(1 if in_process else 0, workers)}
         try:
             for k in range(len(job["times"])):
+                if k % workers == 0 and here is not None:
+                    yield next(here)
+                    continue
                 try:
                     chunk = pool[k % workers].next_frame()
                 except RuntimeError as error:
@@ -306,7 +314,9 @@ def _worker_frames(job: dict[str, Any], workers: int, backend: str, in_process: 
                     raise RuntimeError(f"rendering with {backend} in {where} failed: {error}") from None
                 yield np.frombuffer(chunk, dtype=np.uint8).reshape(height, width, 3)
         finally:
-            for worker in pool:
+            if here is not None:
+                here.close()
+            for worker in pool.values():
                 worker.stop()
 
 
