@@ -80,6 +80,19 @@ def test_spectrogram_panel_shows_the_tone_where_it_is_and_the_rotor_line_folded(
     np.testing.assert_array_equal(panel.draw(2.0), image)  # a function of t alone
 
 
+def test_side_by_side_spectrograms_share_one_colour_scale():
+    from mjcsd.render import video
+
+    quiet, loud = vibrating_record(), vibrating_record()
+    loud.log["body_rates"] = 100 * loud.log["body_rates"]
+    views = [render.View(record, None, "side", panels=(render.SpectrumPanel(),)) for record in (quiet, loud)]
+    shared = video._shared_colour_scale(views)
+    tops = [view.panels[0].top_db for view in shared]
+    assert tops[0] == tops[1] == pytest.approx(render.SpectrogramPanel(loud, 64, 40).top_db)
+    assert render.SpectrogramPanel(quiet, 64, 40).top_db == pytest.approx(tops[0] - 40, abs=0.5)  # 100x: 40 dB
+    assert video._shared_colour_scale(views[:1]) == views[:1]  # alone: its own scale
+
+
 def test_spectrogram_panel_refuses_a_missing_signal():
     with pytest.raises(ValueError, match="no 'nope' log"):
         render.SpectrogramPanel(vibrating_record(), 320, 120, signal="nope")

@@ -76,13 +76,16 @@ class SpectrogramPanel:
     gyro, ``body_rates``); `rotor_speeds`: the log name of the rotor speeds [rad/s] whose column
     `rotor` (1-based; None: no lines) gives 1P; `harmonics` which multiples to draw;
     `segment_s` [s] the FFT window (rounded to a power of two of samples, at least 16);
-    `dynamic_range_db` the colour scale's range; `span` the shared time axis.
+    `dynamic_range_db` the colour scale's range below `top_db` (None: this record's 99.5th
+    percentile; side by side, the views share one, so equal colours are equal power); `span` the
+    shared time axis.
     """
 
     def __init__(self, record, width: int, height: int, *, signal: str = "body_rates",
                  rotor_speeds: str | None = "rotor_speeds", rotor: int | None = None,
                  harmonics: Sequence[int] = (1, 2, 3), segment_s: float = 0.25, dynamic_range_db: float = 50.0,
-                 span: tuple[float, float] | None = None, label: str | None = None) -> None:
+                 span: tuple[float, float] | None = None, label: str | None = None,
+                 top_db: float | None = None) -> None:
         from PIL import Image, ImageDraw
 
         if width < 64 or height < 40:
@@ -133,9 +136,11 @@ class SpectrogramPanel:
             chunks = chunks - chunks.mean(axis=1, keepdims=True)
             power = (np.abs(np.fft.rfft(chunks * window[None, :, None], axis=1)) ** 2).sum(axis=2)
             decibels = 10 * np.log10(power + 1e-30)
-            top_db = float(np.percentile(decibels, 99.5))
+            self.top_db = float(np.percentile(decibels, 99.5))
+            top_db = self.top_db if top_db is None else float(top_db)
             scaled = np.clip((decibels - (top_db - dynamic_range_db)) / dynamic_range_db, 0, 1)
         else:
+            self.top_db = -math.inf
             scaled = np.zeros((0, length // 2 + 1))
         self._column_time = time[starts + length - 1] if starts.size else np.empty(0)
 
@@ -192,7 +197,7 @@ class SpectrogramPanel:
         heading = f"{name} spectrum, fs {self.rate_hz:.0f} Hz"
         if rotor is not None:
             heading += f"; rotor {rotor} " + " ".join(f"{h}P" for h in harmonics) + " (~ folded: dotted)"
-        self._heading = heading
+        self._headings = (heading, f"{name}, fs {self.rate_hz:.0f} Hz" + ("; ~ folded" if rotor is not None else ""))
         self._background = image
 
     def _draw_lines(self, draw, t: float) -> None:
@@ -239,5 +244,8 @@ class SpectrogramPanel:
             n = int(np.searchsorted(self._column_time, t + 1e-9, side="right"))
             if n:
                 x = _text(draw, self._font, self.width, x + 10, 1, f"1P {self._lines[0][4][n - 1]:.0f} Hz", _FAULT)
-        _text(draw, self._font, self.width, x + 10, 1, self._heading, _DIM)
+        for heading in self._headings:  # the long one where it fits, else the short one
+            if x + 10 + draw.textlength(heading, font=self._font) <= self.width:
+                draw.text((x + 10, 1), heading, font=self._font, fill=_DIM)
+                break
         return np.asarray(picture, dtype=np.uint8)

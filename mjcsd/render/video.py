@@ -90,11 +90,31 @@ class SpectrumPanel:
     harmonics: tuple[int, ...] = (1, 2, 3)
     segment_s: float = 0.25  # [s]
     label: str | None = None
+    top_db: float | None = None  # [dB] top of the colour scale (None: the record's own; see render_views)
 
     def build(self, record, width: int, height: int, span: tuple[float, float]) -> SpectrogramPanel:
         return SpectrogramPanel(record, width, height, signal=self.signal, rotor_speeds=self.rotor_speeds,
                                 rotor=self.rotor, harmonics=self.harmonics, segment_s=self.segment_s, span=span,
-                                label=self.label)
+                                label=self.label, top_db=self.top_db)
+
+
+def _shared_colour_scale(views: Sequence["View"]) -> list["View"]:
+    """Views whose spectrograms share one colour scale (the loudest view's top), so that side by
+    side the same colour is the same power; a scale given explicitly is kept."""
+    if len(views) < 2:
+        return list(views)
+    tops = {}
+    for view in views:
+        for spec in view.panels:
+            if isinstance(spec, SpectrumPanel) and spec.top_db is None:
+                probe = spec.build(view.record, 64, 40, record_span(view.record))
+                tops[spec.signal] = max(tops.get(spec.signal, -math.inf), probe.top_db)
+    if not tops:
+        return list(views)
+    return [dataclasses.replace(view, panels=tuple(
+        dataclasses.replace(spec, top_db=tops[spec.signal])
+        if isinstance(spec, SpectrumPanel) and spec.top_db is None and math.isfinite(tops[spec.signal]) else spec
+        for spec in view.panels)) for view in views]
 
 
 @dataclasses.dataclass
@@ -362,6 +382,7 @@ def render_views(views: Sequence[View], path, *, fps: float = DEFAULT_FPS, size:
     if width < 64 * len(views) and any(view.panels for view in views):
         raise ValueError(f"a {width} px wide frame is too narrow for {len(views)} views with panels (64 px each)")
     frame_times(views[0].record, fps, speed=speed)  # validates fps and speed before any work
+    views = _shared_colour_scale(views)
     times, counts = _job_times(views, fps, speed, hold_s)
     job = {"views": views, "times": times, "size": (width, height), "span": _shared_span(views)}
     status = _gl.require_rendering()
