@@ -1,5 +1,5 @@
 """The command ``python experiments/replay_log.py LOG``: a blackbox log's flight replayed in the
-quadrotor's MuJoCo scene with the AC1 and spectrogram panels computed from the log
+MuJoCo scene of the logs' craft (TU Delft's 3-inch airframe, `mjcsd.parameters.airframes`) with the AC1 and spectrogram panels computed from the log
 (`mjcsd.render.replay`), optionally beside a second log (``--beside``) on one time axis."""
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from typing import Sequence
 
 from mjcsd import cli, render
 from mjcsd.cli import render as video_flags
+from mjcsd.parameters.airframes import AIRFRAMES, TUDELFT_3INCH
 from mjcsd.render.replay import ReplaySettings, log_record, replay_view
 
 MAX_LOG_INDEX = 1000  # a blackbox file holds one log per arming; more is a typing mistake
@@ -44,6 +45,9 @@ def parser() -> argparse.ArgumentParser:
                         help=f"position field: extPos (motion capture) or pos (estimate); default {settings.position}")
     parser.add_argument("--spectrum", default=settings.spectrum, metavar="FIELD",
                         help=f"field of the spectrogram panel (default {settings.spectrum}; 'none': no panel)")
+    parser.add_argument("--airframe", choices=tuple(AIRFRAMES), default=TUDELFT_3INCH.name,
+                        help=f"the craft drawn in the scene (default {TUDELFT_3INCH.name}, the logs' craft; "
+                             "only the picture: every panel comes from the log)")
     parser.add_argument("--rotor", type=cli.rotor_number, default=3, metavar="I",
                         help="rotor drawn bold and whose 1P lines the spectrogram shows (default 3, the paper's aft-left)")
     parser.add_argument("--alarm-threshold", type=cli.float_in(-1.0, 1.0), default=None, metavar="AC1",
@@ -82,11 +86,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                   alarm_threshold=args.alarm_threshold, start_s=args.start_s, end_s=args.end_s)
     except ValueError as error:
         arguments.error(str(error))
-    import mujoco
+    from mjcsd.systems.quadrotor import load_model
 
-    from mjcsd.assets import model_path
-
-    model = mujoco.MjModel.from_xml_path(str(model_path("quadrotor")))
+    model = load_model(AIRFRAMES[args.airframe], damage_actuators=False)
     try:
         records = [_record(path, args.index, settings) for path in [args.log] + ([args.beside] if args.beside else [])]
     except ValueError as error:  # includes mjcsd.logs.LogError

@@ -50,6 +50,8 @@ from mjcsd.indicators.alarm import (
     alarm_score,
     calibrate_alarm,
     calibrate_threshold,
+    rising_edges,
+    run_minimum,
 )
 from mjcsd.indicators.baselines import (
     rolling_kurtosis,
@@ -103,10 +105,10 @@ __all__ = [
     "kendall_tau",
     "kendall_trend",
     "ljung_box",
-    "main",
     "median_ac1",
     "moving_average_detrend",
     "resilience_indicator",
+    "rising_edges",
     "roc_curve",
     "rolling_ac1",
     "rolling_kendall_tau",
@@ -115,16 +117,6 @@ __all__ = [
     "rolling_skewness",
     "rolling_std",
     "rolling_variance",
+    "run_minimum",
     "warning_skill",
 ]
-
-
-# Command line: indicators of a logged signal (chunked, any length): the flags in mjcsd.cli.indicators,
-# the computation in mjcsd.indicator_command; imported only when called, so the package needs numpy only
-
-
-def main(argv=None) -> int:
-    """Command-line entry point (``mjcsd-indicators``, ``python -m mjcsd.indicators``)."""
-    from mjcsd.cli.indicators import main as command_main
-
-    return command_main(argv)

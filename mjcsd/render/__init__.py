@@ -13,7 +13,7 @@ Layout: `mjcsd.render.panels` (the time axis and the AC1 panel, no GL), `.spectr
 spectrogram panel), `.scene` (the MuJoCo scene and its decorations), `.video` (views side by
 side, the worker processes that render on every core, the encoder, the atomic write),
 `.replay` (a blackbox log as a record the same videos replay).  The command line is in
-`mjcsd.cli.render` (``python -m mjcsd.render``) and `mjcsd.cli.replay`.
+`mjcsd.cli.render` (``python -m mjcsd.cli.render``), `mjcsd.cli.replay` and `mjcsd.cli.side_by_side`.
 """
 
 from __future__ import annotations
