@@ -1,10 +1,11 @@
-"""Speed of the blade-vibration study: wall time of one 20 s flight per kind of plant, and of the
-default study on the cores given.
+"""Speed of the blade-vibration study: wall time of one 20 s flight per kind of plant, through the
+compiled loop the study flies (`fly_condition`) and the Python path (`fly_vibration`), alternated
+flight by flight so that both see the same load, and of the default study on the cores given.
 
 Kinds: the quadrotor study's plain plant (250 Hz physics), the study's scale-0 plant (4 kHz
 physics, no imbalance), with the default imbalance, and with the imbalance and the gyro filter
 (the filter steps MuJoCo one substep per call).  Each figure is the median of `--repeats`
-flights (hover, LOE 21.5 %).  `--study` also times `experiments/quad_vibration.py` with its
+flights (hover, LOE 21.5 %) after one warm-up flight of each.  `--study` also times `experiments/quad_vibration.py` with its
 default grid and `--seeds N` into a fresh temp folder.  The machine is shared: the load average
 is printed beside the figures.
 
@@ -23,20 +24,23 @@ import time
 from pathlib import Path
 
 from mjcsd.cli import positive_float, positive_int
-from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
-from mjcsd.studies.vibration import VibrationCondition, fly_vibration
+from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly, fly_built
+from mjcsd.studies.vibration import VibrationCondition, fly_condition, fly_vibration
 
 ROOT = Path(__file__).resolve().parents[1]
 LOSS = 0.215
 
 
-def _time(fly, repeats: int) -> float:
-    times = []
+def _time_pair(python, compiled, repeats: int) -> tuple[float, float]:
+    """Median wall time [s] of each, flown alternately with the same seeds (one warm-up each)."""
+    python(0), compiled(0)
+    times = {python: [], compiled: []}
     for seed in range(repeats):
-        started = time.perf_counter()
-        fly(seed)
-        times.append(time.perf_counter() - started)
-    return statistics.median(times)
+        for fly_one in (python, compiled):
+            started = time.perf_counter()
+            fly_one(seed)
+            times[fly_one].append(time.perf_counter() - started)
+    return statistics.median(times[python]), statistics.median(times[compiled])
 
 
 def main() -> None:
@@ -48,18 +52,21 @@ def main() -> None:
     parser.add_argument("--jobs", type=positive_int, default=2)
     args = parser.parse_args()
     print(f"load average before: {os.getloadavg()[0]:.2f}")
+    plain = FlightConfig(loss_of_effectiveness=LOSS, duration_s=args.duration)
     kinds = {
-        "plain plant, 250 Hz (quadrotor study)": lambda seed: fly_built(
-            build_flight(FlightConfig(loss_of_effectiveness=LOSS, duration_s=args.duration)), seed),
+        "plain plant, 250 Hz (quadrotor study)": (lambda seed: fly_built(build_flight(plain), seed),
+                                                  lambda seed: fly(plain, seed)),
     }
     for label, scale, filtered in (("scale 0, 4 kHz", 0.0, False), ("imbalance x1, 4 kHz", 1.0, False),
                                    ("imbalance x1 + gyro filter, 4 kHz", 1.0, True)):
         condition = VibrationCondition(loss_of_effectiveness=LOSS, imbalance_scale=scale, gyro_filter=filtered,
                                        duration_s=args.duration)
-        kinds[label] = lambda seed, condition=condition: fly_vibration(condition, seed)
-    for label, fly in kinds.items():
-        seconds = _time(fly, args.repeats)
-        print(f"{label:40s} {seconds:6.2f} s per {args.duration:g} s flight ({args.duration / seconds:5.1f}x real time)")
+        kinds[label] = (lambda seed, condition=condition: fly_vibration(condition, seed),
+                        lambda seed, condition=condition: fly_condition(condition, seed))
+    for label, (python, compiled) in kinds.items():
+        python_s, compiled_s = _time_pair(python, compiled, args.repeats)
+        print(f"{label:36s} per {args.duration:g} s flight: Python {python_s:6.2f} s, compiled {compiled_s:6.3f} s "
+              f"({python_s / compiled_s:5.1f}x faster; {args.duration / compiled_s:5.0f}x real time)")
     if args.study:
         with tempfile.TemporaryDirectory() as folder:
             started = time.perf_counter()

@@ -25,7 +25,7 @@ from scipy import integrate
 
 from mjcsd.flight import fly_compiled
 from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
-from mjcsd.studies.vibration import VibrationCondition, fly_vibration
+from mjcsd.studies.vibration import VibrationCondition, fly_condition, fly_vibration
 from mjcsd.systems.quadrotor import (IMBALANCE_ACTUATORS, MOMENT_ACTUATORS, BladeImbalance, GyroFilter,
                                      load_model)
 from mjcsd.parameters.quadrotor import QuadrotorParameters
@@ -86,6 +86,25 @@ def test_vibration_flights_equal_the_python_path(options, seed, duration):
     compiled = fly_compiled(condition.flight_config(), seed, damage=condition.blade_imbalance(),
                             chain=condition.gyro_filter_setting(), physics_rate_hz=condition.physics_rate_hz)
     compiled.metadata.update(condition.describe())
+    assert_same_flight(python, compiled)
+
+
+# The vibration study's own grid points (its defaults: exact rotor speeds, 4 kHz physics even at
+# scale 0, the Section IV lemniscate) as the study flies them, `fly_condition`.
+STUDY_CONDITIONS = [
+    dict(trajectory="lemniscate_flight", loss_of_effectiveness=0.146, imbalance_scale=1.0, gyro_filter=True),
+    dict(trajectory="lemniscate_flight", loss_of_effectiveness=0.215, imbalance_scale=2.0, gyro_filter=False),
+    dict(trajectory="hover", loss_of_effectiveness=0.0, imbalance_scale=0.0, gyro_filter=False),
+    dict(trajectory="hover", loss_of_effectiveness=0.215, imbalance_scale=0.5, gyro_filter=True),
+]
+
+
+@pytest.mark.parametrize("options", STUDY_CONDITIONS, ids=range(len(STUDY_CONDITIONS)))
+def test_the_vibration_study_flies_the_python_paths_record(options):
+    condition = VibrationCondition(duration_s=0.4, **options)
+    python, _ = fly_vibration(condition, 2)
+    compiled = fly_condition(condition, 2)
+    assert compiled.metadata.get("reference") == python.metadata.get("reference")
     assert_same_flight(python, compiled)
 
 

@@ -16,7 +16,7 @@ from mjcsd.studies.quadrotor.config import (DAMAGED_ROTOR, DEFAULT_DURATION_S, E
                                             OMEGA_MAX_STUDY_DEFAULT, OMEGA_MAX_STUDY_LAMBDAS, SEEDS_PER_CONDITION,
                                             FlightConfig, _video_parameters)
 from mjcsd.studies.quadrotor.outputs import VideoOptions, format_flight_report, render_flight, write_flight_outputs
-from mjcsd.studies.quadrotor.run import build_flight, fly_built, json_summary, run_flight_spec
+from mjcsd.studies.quadrotor.run import fly, json_summary, run_flight_spec
 from mjcsd.studies.quadrotor.sweep import LoeSweep, run_loe_sweep
 from mjcsd.sweep import run_sweep
 from mjcsd.systems.quadrotor import CHASE_CAMERA, WIDE_CAMERA
@@ -105,15 +105,18 @@ def single_flight_main(trajectory: str, argv: Sequence[str] | None = None) -> di
         config = config_from_arguments(args, trajectory, args.loe)
     except ValueError as error:
         parser.error(str(error))
-    flight = build_flight(config)
-    record = fly_built(flight, args.seed)
+    # The compiled loop (`fly`): once numba has cached its kernels (a one-time ~20 s compile that
+    # every quadrotor study shares), a 20 s flight takes less than through the Python path.
+    record = fly(config, args.seed)
     paths = write_flight_outputs(record, args.out)
     summary = json_summary(record)
     print(format_flight_report(summary))
     if video_flags.video_request(args) and len(record.time):
         target = render.video_path(f"quad_{trajectory}", _video_parameters(config), args.seed, args.video)
         try:
-            paths["video"] = render_flight(record, flight.plant.model, target, camera=args.camera, fps=args.fps,
+            from mjcsd.flight import flight_model
+
+            paths["video"] = render_flight(record, flight_model(config), target, camera=args.camera, fps=args.fps,
                                            size=args.size, progress=not args.quiet)
         except render.RenderUnavailable as error:
             print(f"  no video: {error}")

@@ -18,7 +18,9 @@ every rotor's measured speed (D = 3, W = 24, the paper's Section III-B-3 indicat
 It composes the quadrotor study's pieces rather than forking them: a `VibrationCondition`
 fills in a `FlightConfig` whose plant options are the blade imbalance (a `BladeImbalance` on
 the damaged rotor), the gyro filter and the physics rate; `build_flight` builds the flight
-(plant, INDI controller, task) and `fly_built` flies it.  Choices, stated once:
+(plant, INDI controller, task) and `fly_built` flies it through the Python path (`fly_vibration`);
+the study itself flies every condition through the compiled loop (`fly_condition`,
+`mjcsd.flight.fly_compiled`), which gives the same record.  Choices, stated once:
 
 - The imbalance scale multiplies the plant's documented default imbalance mass m_u (20 mg at
   r_u = 35 mm, `BladeImbalance`); scale 0 is no imbalance at all (``vibration=None``).

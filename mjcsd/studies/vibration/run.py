@@ -1,5 +1,11 @@
 """One flight of the vibration study and what a sweep worker runs (`run_vibration_spec`):
-no pandas, no matplotlib."""
+no pandas, no matplotlib.
+
+`fly_condition` flies a condition through the compiled loop (`mjcsd.flight.fly_compiled`, the
+blade imbalance, the gyro filter and the 4 kHz physics in one numba kernel); `fly_vibration`
+flies it through the Python path (plant, INDI class, task and `run_episode`), the reference the
+compiled loop is checked against (tests/test_flight_kernel.py, tests/test_vibration_study.py)
+and the fallback where numba is missing."""
 
 from __future__ import annotations
 
@@ -21,21 +27,43 @@ def build_vibration_flight(condition: VibrationCondition) -> Flight:
     gyro filter and the physics rate), with, for "lemniscate_flight", the Section IV task."""
     flight = build_flight(condition.flight_config())
     if condition.trajectory == "lemniscate_flight":
-        flight.task = QuadrotorTask(LemniscateOfGerono(
-            amplitude_m=FLIGHT_LEMNISCATE_AMPLITUDE_M, speed_m_s=FLIGHT_LEMNISCATE_SPEED_M_S,
-            speed_reading=flight.config.speed_reading))
+        flight.task = QuadrotorTask(_section_iv_lemniscate(flight.config.speed_reading))
     return flight
 
 
 def fly_vibration(condition: VibrationCondition, seed: int) -> tuple[EpisodeRecord, Flight]:
-    """Fly one flight of the study; its record's metadata carries the vibration conditions."""
+    """Fly one flight of the study through the Python path; its record's metadata carries the
+    vibration conditions."""
     flight = build_vibration_flight(condition)
     record = fly_built(flight, seed)
+    _add_condition(record, condition, flight.task.trajectory)
+    return record, flight
+
+
+def fly_condition(condition: VibrationCondition, seed: int) -> EpisodeRecord:
+    """`fly_vibration`'s record, flown by the compiled loop (equal to it: tests/test_flight_kernel.py
+    and tests/test_vibration_study.py); by the Python path where numba is missing."""
+    from mjcsd.flight import compiled_loop_unavailable, fly_compiled
+
+    if compiled_loop_unavailable():
+        return fly_vibration(condition, seed)[0]
+    config = condition.flight_config()  # carries the imbalance, the gyro filter and the physics rate
+    trajectory = _section_iv_lemniscate(config.speed_reading) if condition.trajectory == "lemniscate_flight" else None
+    record = fly_compiled(config, seed, trajectory=trajectory)
+    _add_condition(record, condition, trajectory)
+    return record
+
+
+def _section_iv_lemniscate(speed_reading: str) -> LemniscateOfGerono:
+    return LemniscateOfGerono(amplitude_m=FLIGHT_LEMNISCATE_AMPLITUDE_M, speed_m_s=FLIGHT_LEMNISCATE_SPEED_M_S,
+                              speed_reading=speed_reading)
+
+
+def _add_condition(record: EpisodeRecord, condition: VibrationCondition, trajectory) -> None:
     record.metadata.update(condition.describe())
     if condition.trajectory == "lemniscate_flight":
         record.metadata["trajectory"] = condition.trajectory
-        record.metadata["reference"] = flight.task.trajectory.describe()
-    return record, flight
+        record.metadata["reference"] = trajectory.describe()
 
 
 def band_rms(signal: np.ndarray, sample_rate_hz: float, low_hz: float) -> float:
@@ -79,6 +107,4 @@ def vibration_summary(record: EpisodeRecord) -> dict[str, Any]:
 
 def run_vibration_spec(spec: RunSpec) -> dict[str, Any]:
     """Fly one sweep run (module level, so process pools and Dask can pickle it)."""
-    condition = condition_from_spec(spec)
-    record, _ = fly_vibration(condition, spec.seed)
-    return vibration_summary(record)
+    return vibration_summary(fly_condition(condition_from_spec(spec), spec.seed))

@@ -16,7 +16,7 @@ from mjcsd.studies.quadrotor.config import AC1_WINDOW, DETREND_WINDOW
 from mjcsd.studies.quadrotor.outputs import VideoOptions, render_flights
 from mjcsd.studies.vibration.analysis import vibration_report, vibration_table
 from mjcsd.studies.vibration.config import VibrationCondition, condition_from_spec, diagonal_rotor, vibration_specs
-from mjcsd.studies.vibration.run import fly_vibration, run_vibration_spec
+from mjcsd.studies.vibration.run import fly_condition, run_vibration_spec
 from mjcsd.sweep import RunSpec, raise_for_errors, run_sweep
 
 
@@ -87,11 +87,15 @@ def run_study(study: VibrationStudy, *, run_spec: Callable[[RunSpec], Any] = run
 
 
 def _video_flights(specs):
+    """Each spec flown (compiled, `fly_condition`) with the MuJoCo model it flew, for its video."""
+    from mjcsd.flight import flight_model
+
     for spec in specs:
         condition = condition_from_spec(spec)
-        record, flight = fly_vibration(condition, spec.seed)
+        record = fly_condition(condition, spec.seed)
+        model = flight_model(condition.flight_config())
         target = render.video_path(
             f"quad_vibration_{condition.trajectory}",
             {"loe": condition.loss_of_effectiveness, "rotor": condition.damaged_rotor,
              "imbalance": condition.imbalance_scale, "filter": "on" if condition.gyro_filter else "off"}, spec.seed)
-        yield f"video {spec.condition} seed {spec.seed}", record, flight.plant.model, target
+        yield f"video {spec.condition} seed {spec.seed}", record, model, target
