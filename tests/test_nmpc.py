@@ -8,6 +8,7 @@ as a MuJoCo-free plant for closed-loop checks.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import importlib.resources
 import os
@@ -532,3 +533,38 @@ def test_concurrent_processes_build_one_valid_library(tmp_path):
     commands = [float(out.strip()) for out, _ in outputs]
     assert commands[0] == commands[1] == CartPoleNMPC().act(np.array([0.1, 0.0, 0.0, 0.0]))
     assert [p.suffix for p in (tmp_path / "nmpc").iterdir()].count(".so") == 1
+
+
+def _generated(library, name: str, outputs: int):
+    """A CasADi-generated function of the compiled solver, called as CasADi's C API has it."""
+    function = getattr(library, name)
+    function.restype = ctypes.c_int
+
+    def call(z, u, parameters, h):
+        inputs = [np.ascontiguousarray(v, dtype=float) for v in (z, [u], parameters, [h])]
+        results = [np.full(size, np.nan) for size in (4, 16, 4)[:outputs]]
+        arguments = (ctypes.c_void_p * 16)(*[v.ctypes.data for v in inputs])
+        returned = (ctypes.c_void_p * 16)(*[v.ctypes.data for v in results])
+        work = np.zeros(4096)
+        integers = np.zeros(256, dtype=np.int64)
+        assert function(arguments, returned, integers.ctypes.data_as(ctypes.c_void_p),
+                        work.ctypes.data_as(ctypes.c_void_p), 0) == 0
+        return results
+    return call
+
+
+def test_the_line_searchs_step_without_jacobians_is_the_step_with_them_to_the_bit():
+    # The cost evaluations use the RK4 step generated without its Jacobians; the iterations are
+    # those of the step with them only if both give the same z_next, bit for bit.
+    library = _nmpc_build.load_solver()
+    with_jacobians = _generated(library, _nmpc_build.STEP_FUNCTION_NAME, 3)
+    forward = _generated(library, _nmpc_build.FORWARD_FUNCTION_NAME, 1)
+    rng = np.random.default_rng(5)
+    parameters = [getattr(NOMINAL, name) for name in _nmpc_build.PARAMETER_NAMES]
+    for _ in range(2000):
+        z = rng.normal(0.0, [1.0, 3.0, 1.5, 10.0])
+        u = float(rng.normal(0.0, 20.0))
+        h = float(rng.choice([0.01, 0.005, 0.02]))
+        full = with_jacobians(z, u, parameters, h)
+        assert np.array_equal(forward(z, u, parameters, h)[0], full[0])
+        np.testing.assert_allclose(full[0], rk4(z, u, NOMINAL, h), rtol=1e-12, atol=1e-12)  # the paper's RK4

@@ -19,6 +19,7 @@ own account of the layout (`mjcsd_nmpc_argument_layout`) must match it before it
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import importlib.resources
 import os
@@ -69,6 +70,7 @@ STATUS_MESSAGES = {
 }
 COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
 STEP_FUNCTION_NAME = "mjcsd_cartpole_rk4"
+FORWARD_FUNCTION_NAME = "mjcsd_cartpole_rk4_forward"
 
 _load_lock = threading.Lock()
 _loaded: dict[str, ctypes.CDLL] = {}
@@ -99,11 +101,8 @@ def cartpole_dynamics(state, force, parameters):
     return casadi.vertcat(xdot, xddot, thetadot, thetaddot)
 
 
-def rk4_step_function() -> casadi.Function:
-    """One classical RK4 step of `cartpole_dynamics` with the force held, and its Jacobians.
-
-    (z, u, parameters, h) -> (z_next, d z_next / d z (4x4), d z_next / d u (4x1)), dense.
-    """
+def _rk4_expressions():
+    """The symbols (z, u, parameters, h) and the expression of one RK4 step of the dynamics."""
     state = casadi.SX.sym("z", STATE_SIZE)
     force = casadi.SX.sym("u")
     parameters = casadi.SX.sym("parameters", len(PARAMETER_NAMES))
@@ -113,31 +112,57 @@ def rk4_step_function() -> casadi.Function:
     k3 = cartpole_dynamics(state + step / 2 * k2, force, parameters)
     k4 = cartpole_dynamics(state + step * k3, force, parameters)
     next_state = state + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return casadi.Function(
-        STEP_FUNCTION_NAME,
-        [state, force, parameters, step],
-        [
-            next_state,
-            casadi.densify(casadi.jacobian(next_state, state)),
-            casadi.densify(casadi.jacobian(next_state, force)),
-        ],
-        ["z", "u", "parameters", "h"],
-        ["z_next", "a", "b"],
-    )
+    return (state, force, parameters, step), next_state
+
+
+def rk4_step_function() -> casadi.Function:
+    """One classical RK4 step of `cartpole_dynamics` with the force held, and its Jacobians.
+
+    (z, u, parameters, h) -> (z_next, d z_next / d z (4x4), d z_next / d u (4x1)), dense.
+    """
+    inputs, next_state = _rk4_expressions()
+    state, force = inputs[0], inputs[1]
+    outputs = [
+        next_state,
+        casadi.densify(casadi.jacobian(next_state, state)),
+        casadi.densify(casadi.jacobian(next_state, force)),
+    ]
+    return casadi.Function(STEP_FUNCTION_NAME, list(inputs), outputs, ["z", "u", "parameters", "h"],
+                           ["z_next", "a", "b"])
+
+
+def rk4_forward_function() -> casadi.Function:
+    """The same RK4 step without its Jacobians, (z, u, parameters, h) -> z_next: the same
+    expression graph as `rk4_step_function`'s first output, so the same numbers to the bit, at a
+    quarter of the operations (the cost evaluations of the line search need no derivatives:
+    they were a third of a solve's instructions)."""
+    inputs, next_state = _rk4_expressions()
+    return casadi.Function(FORWARD_FUNCTION_NAME, list(inputs), [next_state], ["z", "u", "parameters", "h"],
+                           ["z_next"])
 
 
 def solver_source() -> str:
-    """The complete C translation unit: CasADi's generated RK4 step, then the driver."""
+    """The complete C translation unit: CasADi's generated RK4 step (with and without its
+    Jacobians), then the driver."""
+    return _generated_source() + DRIVER_SOURCE
+
+
+@functools.lru_cache(maxsize=1)
+def _generated_source() -> str:
+    """CasADi's part of `solver_source` (generated once per process: ~15 ms a controller before)."""
     step = rk4_step_function()
+    forward = rk4_forward_function()
     generator = casadi.CodeGenerator(
         "mjcsd_nmpc_generated", {"with_header": False, "casadi_real": "double"}
     )
     generator.add(step)
+    generator.add(forward)
     sizes = "".join(
-        f"#define MJCSD_STEP_SZ_{name.upper()} {int(getattr(step, 'sz_' + name)())}\n"
+        f"#define MJCSD_{label}_SZ_{name.upper()} {int(getattr(function, 'sz_' + name)())}\n"
+        for label, function in (("STEP", step), ("FORWARD", forward))
         for name in ("arg", "res", "iw", "w")
     )
-    return generator.dump() + "\n" + sizes + DRIVER_SOURCE
+    return generator.dump() + "\n" + sizes
 
 
 def cache_directory() -> pathlib.Path:
@@ -262,6 +287,37 @@ def solve(library: ctypes.CDLL, **arguments) -> int:
     values = {name: _array_pointer(name, value) if name in _ARRAY_FIELDS else value
               for name, value in arguments.items()}
     return library.mjcsd_nmpc_solve(ctypes.byref(SolveArguments(**values)))
+
+
+class PreparedSolve:
+    """One controller's `SolveArguments`, its array fields pointed once at numpy arrays it keeps.
+
+    `arrays[name]` are the C-contiguous float64 arrays given (inputs are written in place before a
+    call, outputs read after it); the scalar fields are set as attributes of `arguments`;
+    calling it is one foreign call of `mjcsd_nmpc_solve` with no argument conversion (the keyword
+    `solve` converts ~26 fields a call: most of the time Python added to a solve).
+    """
+
+    def __init__(self, library: ctypes.CDLL, **arguments) -> None:
+        names = {name for name, _ in ARGUMENT_FIELDS}
+        if set(arguments) != names:
+            missing, extra = sorted(names - set(arguments)), sorted(set(arguments) - names)
+            raise TypeError(f"NMPC solver arguments: missing {missing}, unknown {extra}")
+        self.arrays = {name: arguments[name] for name in _ARRAY_FIELDS}
+        values = {name: _array_pointer(name, value) if name in _ARRAY_FIELDS else value
+                  for name, value in arguments.items()}
+        self.arguments = SolveArguments(**values)
+        self._reference = ctypes.byref(self.arguments)
+        self._function = library.mjcsd_nmpc_solve
+        self.library = library
+
+    def __call__(self) -> int:
+        return self._function(self._reference)
+
+    @property
+    def address(self) -> int:
+        """The struct's address (for compiled callers of `mjcsd_nmpc_solve`)."""
+        return ctypes.addressof(self.arguments)
 
 
 def load_solver(rebuild: bool = False) -> ctypes.CDLL:

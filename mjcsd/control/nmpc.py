@@ -212,10 +212,23 @@ class CartPoleNMPC:
             raise ValueError(f"config must be NMPCConfig, got {type(config).__name__}")  # noqa: TRY004
         self.config = config
         self._library = _nmpc_build.load_solver()
+        horizon = config.prediction_horizon
+        # The solver's arrays, kept for the controller's life and pointed at once by its call.
+        self._parameter_vector = np.zeros(len(_nmpc_build.PARAMETER_NAMES))
+        self._q, self._p = np.zeros(4), np.zeros(4)
+        self._zero_reference = np.zeros((horizon, 4))
+        self._buffers = {
+            "params": self._parameter_vector, "q": self._q, "p": self._p, "z0": np.zeros(4),
+            "ref": np.zeros((horizon, 4)), "u_init": np.zeros(config.control_horizon),
+            "nodes_init": np.zeros((horizon + 1, 4)), "u_out": np.zeros(config.control_horizon),
+            "states_out": np.zeros((horizon + 1, 4)), "nodes_out": np.zeros((horizon + 1, 4)),
+            "info": np.zeros(len(_nmpc_build.INFO_FIELDS)),
+        }
+        scalars = {name: 0 for name, kind in _nmpc_build.ARGUMENT_FIELDS if not kind.endswith("*")}
+        self._call = _nmpc_build.PreparedSolve(self._library, **scalars, **self._buffers)
+        self._held = np.minimum(np.arange(horizon), config.control_horizon - 1)
         self.use_model(parameters)
-        self._q, self._p = config.weights_in_state_order()
-        self._zero_reference = np.zeros((config.prediction_horizon, 4))
-        self._no_nodes = np.zeros((config.prediction_horizon + 1, 4))
+        self.use_config(config)
         self.reset()
 
     def reset(self) -> None:
@@ -238,16 +251,24 @@ class CartPoleNMPC:
         if changed:
             raise ValueError(f"use_config keeps the horizons and the sample time; the new config changes {', '.join(changed)}")
         self.config = config
-        self._q, self._p = config.weights_in_state_order()
+        self._q[:], self._p[:] = config.weights_in_state_order()
+        arguments = self._call.arguments
+        arguments.np, arguments.nc = config.prediction_horizon, config.control_horizon
+        arguments.substeps, arguments.dt = config.integration_substeps, config.control_dt
+        arguments.first_move_penalised = int(config.first_move_penalised)
+        arguments.r, arguments.s = config.effort_weight, config.rate_weight
+        arguments.robust = int(config.initial_guess == "robust")
+        arguments.multiple_shooting = int(config.transcription == "multiple_shooting")
+        arguments.secant_from = config.secant_from_iteration if config.hessian == "structured_secant" else 0
+        arguments.max_iterations = config.max_iterations
+        arguments.step_tol, arguments.decrease_tol = config.step_tolerance, config.decrease_tolerance
 
     def use_model(self, parameters: CartPoleParameters) -> None:
         """Predict with the internal model `parameters` from the next call on (memory kept)."""
         if not isinstance(parameters, CartPoleParameters):
             raise ValueError(f"parameters must be CartPoleParameters, got {type(parameters).__name__}")  # noqa: TRY004
         self.parameters = parameters
-        self._parameter_vector = np.array(
-            [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES], dtype=float
-        )
+        self._parameter_vector[:] = [getattr(parameters, name) for name in _nmpc_build.PARAMETER_NAMES]
 
     def shifted_guess(self) -> np.ndarray:
         """The previous solution shifted one sample, its last move repeated (zeros at first)."""
@@ -281,8 +302,8 @@ class CartPoleNMPC:
         # diagnostics, in the order the driver needs them.
         start_time = time.perf_counter()
         config = self.config
-        state = np.ascontiguousarray(state, dtype=float)
-        if state.shape != (4,) or not np.all(np.isfinite(state)):
+        state = np.asarray(state, dtype=float)
+        if state.shape != (4,) or not np.isfinite(state).all():
             raise ValueError(
                 f"state must be 4 finite numbers [x, xdot, theta, thetadot], got {state!r}"
             )
@@ -291,73 +312,46 @@ class CartPoleNMPC:
         reference_array = self._reference_array(reference)
         if initial_moves is None:
             initial_moves = np.zeros(config.control_horizon)
-        initial_moves = np.ascontiguousarray(initial_moves, dtype=float)
-        if initial_moves.shape != (config.control_horizon,) or not np.all(
-            np.isfinite(initial_moves)
-        ):
+        initial_moves = np.asarray(initial_moves, dtype=float)
+        if initial_moves.shape != (config.control_horizon,) or not np.isfinite(initial_moves).all():
             raise ValueError(
                 f"initial_moves must be {config.control_horizon} finite numbers, got shape "
                 f"{initial_moves.shape}"
             )
         have_nodes = initial_nodes is not None
+        buffers = self._buffers
         if have_nodes:
-            initial_nodes = np.ascontiguousarray(initial_nodes, dtype=float)
+            initial_nodes = np.asarray(initial_nodes, dtype=float)
             if initial_nodes.shape != (config.prediction_horizon + 1, 4):
                 raise ValueError(
                     f"initial_nodes must have shape ({config.prediction_horizon + 1}, 4), got "
                     f"{initial_nodes.shape}"
                 )
-        else:
-            initial_nodes = self._no_nodes
-        moves = np.empty(config.control_horizon)
-        states = np.empty((config.prediction_horizon + 1, 4))
-        nodes = np.empty((config.prediction_horizon + 1, 4))
-        info = np.empty(len(_nmpc_build.INFO_FIELDS))
-        _nmpc_build.solve(
-            self._library,
-            np=config.prediction_horizon,
-            nc=config.control_horizon,
-            substeps=config.integration_substeps,
-            dt=config.control_dt,
-            first_move_penalised=int(config.first_move_penalised),
-            params=self._parameter_vector,
-            q=self._q,
-            p=self._p,
-            r=config.effort_weight,
-            s=config.rate_weight,
-            z0=state,
-            u_prev=float(previous_command),
-            ref=reference_array,
-            u_init=initial_moves,
-            robust=int(config.initial_guess == "robust"),
-            multiple_shooting=int(config.transcription == "multiple_shooting"),
-            secant_from=config.secant_from_iteration if config.hessian == "structured_secant" else 0,
-            nodes_init=initial_nodes,
-            have_nodes=int(have_nodes),
-            max_iterations=config.max_iterations,
-            step_tol=config.step_tolerance,
-            decrease_tol=config.decrease_tolerance,
-            u_out=moves,
-            states_out=states,
-            nodes_out=nodes,
-            info=info,
-        )
-        held = np.minimum(np.arange(config.prediction_horizon), config.control_horizon - 1)
-        fields = dict(zip(_nmpc_build.INFO_FIELDS, info))
+            buffers["nodes_init"][:] = initial_nodes
+        buffers["z0"][:] = state
+        buffers["ref"][:] = reference_array
+        buffers["u_init"][:] = initial_moves
+        arguments = self._call.arguments
+        arguments.u_prev = float(previous_command)
+        arguments.have_nodes = int(have_nodes)
+        self._call()
+        info = buffers["info"]
+        moves = buffers["u_out"].copy()
+        fields = dict(zip(_nmpc_build.INFO_FIELDS, info.tolist()))
         return NMPCSolve(
             moves=moves,
-            predicted_inputs=moves[held],
-            predicted_states=states,
-            nodes=nodes,
+            predicted_inputs=moves[self._held],
+            predicted_states=buffers["states_out"].copy(),
+            nodes=buffers["nodes_out"].copy(),
             iterations=int(fields["iterations"]),
             converged=bool(fields["converged"]),
             status=_nmpc_build.STATUS_MESSAGES[int(fields["status"])],
-            cost=float(fields["cost"]),
+            cost=fields["cost"],
             start="linear" if fields["start_linear"] else "shifted",
-            cost_shifted_start=float(fields["cost_shifted_start"]),
-            cost_linear_start=float(fields["cost_linear_start"]),
-            gradient_norm=float(fields["gradient_norm"]),
-            defect_max=float(fields["defect_max"]),
+            cost_shifted_start=fields["cost_shifted_start"],
+            cost_linear_start=fields["cost_linear_start"],
+            gradient_norm=fields["gradient_norm"],
+            defect_max=fields["defect_max"],
             solve_time_s=time.perf_counter() - start_time,
         )
 
@@ -403,9 +397,9 @@ class CartPoleNMPC:
         reference = np.asarray(reference, dtype=float)
         if reference.shape == (4,):
             reference = np.broadcast_to(reference, (horizon, 4))
-        if reference.shape != (horizon, 4) or not np.all(np.isfinite(reference)):
+        if reference.shape != (horizon, 4) or not np.isfinite(reference).all():
             raise ValueError(
                 f"reference must be 4 finite numbers or a ({horizon}, 4) array, got shape "
                 f"{reference.shape}"
             )
-        return np.ascontiguousarray(reference)
+        return reference

@@ -113,8 +113,10 @@ typedef struct {
     double u_prev;
     const double *ref;       /* np x NX, row k is the reference for z_{k+1} */
     double step_work[MJCSD_STEP_SZ_W > 0 ? MJCSD_STEP_SZ_W : 1];
+    double forward_work[MJCSD_FORWARD_SZ_W > 0 ? MJCSD_FORWARD_SZ_W : 1];
     double lin_a[NX * NX], lin_b[NX], lin_c[NX];  /* discrete model linearised at the upright */
     double *sens, *sens_next;                      /* NX x nc sensitivities dz_k / dU */
+    double *weighted_sens;                         /* NX x nc: w_i times the sensitivities */
     double *a_all, *b_all, *d_all;                 /* multiple shooting: A_k, B_k, defects */
     double free_response[NX];                      /* multiple shooting: defects propagated */
     double defect_l1, defect_max;
@@ -123,7 +125,8 @@ typedef struct {
 } Problem;
 
 /* One controller sample: `substeps` RK4 steps of the generated model, with Jacobians composed
-   by the chain rule.  a is row-major NX x NX, b is NX. */
+   by the chain rule.  a is row-major NX x NX, b is NX.  Without a (a == 0), the generated step
+   without Jacobians (the same expression for z_next, a quarter of the operations). */
 static int model_step(Problem *pb, const double *z, double u, double *z_next, double *a, double *b)
 {
     const double h = pb->dt / pb->substeps;
@@ -140,9 +143,17 @@ static int model_step(Problem *pb, const double *z, double u, double *z_next, do
     }
     for (sub = 0; sub < pb->substeps; ++sub) {
         arg[0] = zs; arg[1] = &u; arg[2] = pb->params; arg[3] = &h;
-        res[0] = zn; res[1] = a ? as : 0; res[2] = a ? bs : 0;
-        if (mjcsd_cartpole_rk4(arg, res, iw, pb->step_work, 0)) return 1;
-        if (a) {
+        res[0] = zn;
+        if (!a) {
+            const casadi_real *forward_arg[MJCSD_FORWARD_SZ_ARG];
+            casadi_real *forward_res[MJCSD_FORWARD_SZ_RES];
+            casadi_int forward_iw[MJCSD_FORWARD_SZ_IW > 0 ? MJCSD_FORWARD_SZ_IW : 1];
+            memcpy(forward_arg, arg, 4 * sizeof arg[0]);
+            forward_res[0] = zn;
+            if (mjcsd_cartpole_rk4_forward(forward_arg, forward_res, forward_iw, pb->forward_work, 0)) return 1;
+        } else {
+            res[1] = as; res[2] = bs;
+            if (mjcsd_cartpole_rk4(arg, res, iw, pb->step_work, 0)) return 1;
             /* CasADi writes dense matrices column-major: as[i + NX*j] = d zn_i / d zs_j. */
             for (i = 0; i < NX; ++i) {
                 double acc_b = bs[i];
@@ -186,6 +197,7 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, const doubl
         memset(hess, 0, (size_t)nc * nc * sizeof(double));
         memset(grad, 0, (size_t)nc * sizeof(double));
         memset(pb->sens, 0, (size_t)NX * nc * sizeof(double));
+        memset(pb->sens_next, 0, (size_t)NX * nc * sizeof(double));
         memset(pb->free_response, 0, NX * sizeof(double));
     }
     for (k = 0; k < np; ++k) {
@@ -249,22 +261,28 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, const doubl
             e_lin[i] = e[i] + ((nodes && hess) ? pb->free_response[i] : 0.0);
         }
         if (hess) {
-            double *s_old = pb->sens, *s_new = pb->sens_next;
+            /* Only the moves applied so far move z_{k+1}: the sensitivities to moves after `move`
+               are exactly +0, and so are their terms in grad and hess (which hold no -0: sums
+               that start at +0 and round to nearest never give -0), so they are skipped, with
+               the same numbers.  ws = w * s is the product the sums began with, formed once. */
+            const int active = move + 1;
+            double *s_old = pb->sens, *s_new = pb->sens_next, *ws = pb->weighted_sens;
             for (i = 0; i < NX; ++i) {
-                for (c1 = 0; c1 < nc; ++c1) {
+                for (c1 = 0; c1 < active; ++c1) {
                     double acc = (c1 == move) ? b[i] : 0.0;
                     for (l = 0; l < NX; ++l) acc += a[i * NX + l] * s_old[l * nc + c1];
                     s_new[i * nc + c1] = acc;
+                    ws[i * nc + c1] = w[i] * acc;
                 }
             }
             pb->sens = s_new; pb->sens_next = s_old;
-            for (c1 = 0; c1 < nc; ++c1) {
+            for (c1 = 0; c1 < active; ++c1) {
                 double g_acc = 0.0;
-                for (i = 0; i < NX; ++i) g_acc += w[i] * s_new[i * nc + c1] * e_lin[i];
+                for (i = 0; i < NX; ++i) g_acc += ws[i * nc + c1] * e_lin[i];
                 grad[c1] += g_acc;
                 for (c2 = 0; c2 <= c1; ++c2) {
                     double h_acc = 0.0;
-                    for (i = 0; i < NX; ++i) h_acc += w[i] * s_new[i * nc + c1] * s_new[i * nc + c2];
+                    for (i = 0; i < NX; ++i) h_acc += ws[i * nc + c1] * s_new[i * nc + c2];
                     hess[c1 * nc + c2] += h_acc;
                     if (c2 != c1) hess[c2 * nc + c1] += h_acc;
                 }
@@ -525,13 +543,14 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
 
     block = (double *)malloc(sizeof(double) * ((size_t)nc * nc + 5 * (size_t)nc + 2 * (size_t)NX * nc
                                                + (size_t)np * (NX * NX + 2 * NX) + 2 * node_size
-                                               + 2 * (size_t)nc * nc + 5 * (size_t)nc));
+                                               + 2 * (size_t)nc * nc + 5 * (size_t)nc + (size_t)NX * nc));
     if (!block) { info[INFO_STATUS] = STATUS_OUT_OF_MEMORY; return STATUS_OUT_OF_MEMORY; }
     work = block; u_lin = work + (size_t)nc * nc + 3 * (size_t)nc;
     pb.sens = u_lin + nc; pb.sens_next = pb.sens + (size_t)NX * nc;
     pb.a_all = pb.sens_next + (size_t)NX * nc; pb.b_all = pb.a_all + (size_t)np * NX * NX;
     pb.d_all = pb.b_all + (size_t)np * NX; pb.node_work = pb.d_all + (size_t)np * NX;
     pb.secant_work = pb.node_work + 2 * node_size;
+    pb.weighted_sens = pb.secant_work + 2 * (size_t)nc * nc + 5 * (size_t)nc;
 
     memcpy(u_out, u_init, (size_t)nc * sizeof(double));
     cost = evaluate(&pb, u_out, 0, 0, 0, 0, 0);
