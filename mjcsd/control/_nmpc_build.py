@@ -58,6 +58,7 @@ INFO_FIELDS = (
     "last_step_norm",
     "status",
     "defect_max",
+    "solve_time_s",  # [s] the C call's own wall time (what a compiled loop records)
 )
 STATUS_MESSAGES = {
     0: "converged",

@@ -20,6 +20,14 @@
 #include <math.h>
 #include <float.h>
 #include <stddef.h>
+#include <time.h>
+
+static double monotonic_seconds(void)
+{
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+}
 
 /* The arguments of one solve, in one struct: mjcsd_nmpc_solve takes a pointer to it.  The list
    below is the only place the fields are written down: it declares the struct, and
@@ -89,7 +97,8 @@ const char *mjcsd_nmpc_argument_layout(void)
 #define INFO_LAST_STEP_NORM 7
 #define INFO_STATUS 8
 #define INFO_DEFECT_MAX 9
-#define INFO_SIZE 10
+#define INFO_SOLVE_TIME 10  /* [s] wall time of this call, monotonic clock */
+#define INFO_SIZE 11
 
 /* Status codes. */
 #define STATUS_CONVERGED 0
@@ -532,6 +541,7 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
     double cost, zero_state[NX] = {0.0, 0.0, 0.0, 0.0};
     const size_t node_size = (size_t)(np + 1) * NX;
     int status, iterations = 0, i;
+    const double started = monotonic_seconds();
 
     memset(&pb, 0, sizeof pb);
     pb.np = np; pb.nc = nc; pb.substeps = substeps; pb.dt = dt;
@@ -591,5 +601,6 @@ done:
     info[INFO_CONVERGED] = (status == STATUS_CONVERGED || status == STATUS_STALLED) ? 1.0 : 0.0;
     info[INFO_STATUS] = status;
     free(block);
+    info[INFO_SOLVE_TIME] = monotonic_seconds() - started;
     return status;
 }

@@ -57,7 +57,7 @@ class _SolveLog:
 
 def run_cartpole_episode(condition: Condition, seed: int, *, duration_s: float = DEFAULT_DURATION_S,
                          variant: Variant = Variant(),
-                         continue_after_escape: bool = False) -> tuple[EpisodeRecord, _SolveLog]:
+                         continue_after_escape: bool = False, compiled: bool = True) -> tuple[EpisodeRecord, _SolveLog]:
     """One closed-loop episode of `condition` under the NMPC; returns the record and its solve log.
 
     By default the episode ends when the pole escapes (|theta| >= 90 deg, Table I's footnote).
@@ -70,10 +70,17 @@ def run_cartpole_episode(condition: Condition, seed: int, *, duration_s: float =
     The NMPC keeps acting on the measured state; a solve that does not converge is counted
     (``solves_not_converged``), and a numerical divergence ends the run without changing its
     outcome (``diverged_after_escape_s``).
+
+    `compiled` True (the default) runs the episode through the compiled loop
+    (`mjcsd.cartpole_loop.run_compiled_episode`, the record of `run_episode` to the bit, its
+    solve log's times those of the C calls), False (or numba missing) through `run_episode`.
     """
+    from mjcsd.cartpole_loop import run_compiled_episode
     from mjcsd.control.nmpc import CartPoleNMPC, NMPCConfig
+    from mjcsd.flight import compiled_loop_unavailable
 
     _check_flag("continue_after_escape", continue_after_escape)
+    _check_flag("compiled", compiled)
 
     parameters = condition.parameters()
     plant = CartPolePlant(parameters, CartPoleSensing() if condition.noise else None,
@@ -82,6 +89,12 @@ def run_cartpole_episode(condition: Condition, seed: int, *, duration_s: float =
                                                                weight_order=variant.weight_order,
                                                                transcription=variant.transcription)))
     metadata = {"condition": condition.name, **variant.simulation()}
+    if compiled and compiled_loop_unavailable() == "":
+        # The same record, to the bit (tests/test_cartpole_loop.py), without Python in the loop;
+        # the solve times are then the C calls' own.
+        return run_compiled_episode(plant, controller.controller, CartPoleTask(), duration_s=duration_s, seed=seed,
+                                    hold_steps=CONTROL_HOLD_STEPS, metadata=metadata,
+                                    stop_on_failure=not continue_after_escape)
     record = run_episode(plant, controller, CartPoleTask(), duration_s=duration_s, seed=seed,
                          indicator=CARTPOLE_INDICATOR, hold_steps=CONTROL_HOLD_STEPS, metadata=metadata,
                          stop_on_failure=not continue_after_escape)
