@@ -5,10 +5,15 @@ tau = 33.3 ms, RK4 at 100 Hz, white measurement noise of the paper's scales, Sec
 on the Table I conditions (nominal, d = 2.5, 3, M = 0.2, 0.1).
 For each solver variant (initial guess, transcription, Hessian) it prints the median, p95 and
 maximum solve time (the whole `solve` call from Python), iterations, unconverged solves and
-escapes; then a few IPOPT solves of the same problem for comparison, and the time to build the
-solver from an empty cache.
+escapes, and where a solve's time goes: the C call's own time (`NMPCSolve` info
+``solve_time_s``), the Python around it, the C time per iteration, and the tail (the solves
+over 1 ms: their iterations and how they ended).  Then IPOPT on the same problem, timed in the
+same run (the ratio of the medians is the figure to quote), and the time to build the solver
+from an empty cache.  ``--cap K`` also runs the default variant with at most K iterations a
+solve on the same episodes and says which runs' escapes change (a safeguard against the
+shifted start's long solves must not change which runs escape).
 
-    .venv/bin/python benchmarks/bench_nmpc.py [--seconds 10] [--seeds 2]
+    .venv/bin/python benchmarks/bench_nmpc.py [--seconds 10] [--seeds 2] [--cap 30]
 """
 
 from __future__ import annotations
@@ -44,22 +49,57 @@ CONDITIONS = [  # (name, parameters, z_0): Table I rows (Section III-A-3 and III
 
 
 def episode(controller, parameters, z0, seconds, rng):
-    """Solve times [s], iterations, converged flags, and the escape time (None if none)."""
+    """Per solve (time [s], C time [s], iterations, converged, status), and the escape time (None if none)."""
     plant = CartPolePlant(parameters)
     plant.reset(rng, initial_state=z0)
     controller.reset()
-    times, iterations, converged = [], [], []
+    solves = []
     for sample in range(round(seconds * SIMULATION_RATE_HZ / CONTROL_HOLD_STEPS)):
         command = controller.act(plant.observe())
         solve = controller.last_solve
-        times.append(solve.solve_time_s)
-        iterations.append(solve.iterations)
-        converged.append(solve.converged)
+        c_time = float(controller._buffers["info"][_nmpc_build.INFO_FIELDS.index("solve_time_s")])
+        solves.append((solve.solve_time_s, c_time, solve.iterations, solve.converged, solve.status))
         for _ in range(CONTROL_HOLD_STEPS):
             plant.step(command)
         if abs(plant.theta) >= np.pi / 2:
-            return times, iterations, converged, (sample + 1) * CONTROL_HOLD_STEPS / SIMULATION_RATE_HZ
-    return times, iterations, converged, None
+            return solves, (sample + 1) * CONTROL_HOLD_STEPS / SIMULATION_RATE_HZ
+    return solves, None
+
+
+def run_variant(config, seeds, seconds):
+    """Every solve of the variant over the conditions x seeds, and each run's escape time."""
+    solves, escapes = [], {}
+    runs = [(c, seed) for c in CONDITIONS for seed in range(seeds)]
+    for (name, parameters, z0), seed in tqdm(runs, desc=_label(config), leave=False):
+        run_solves, escape = episode(CartPoleNMPC(parameters, config), parameters, z0, seconds,
+                                     np.random.default_rng(seed))
+        solves += run_solves
+        escapes[(name, seed)] = escape
+    return solves, escapes
+
+
+def _label(config) -> str:
+    return f"{config.initial_guess}/{config.transcription}" + (
+        f"/{config.hessian}" if config.transcription == "single_shooting" else "") + (
+        f"/max {config.max_iterations} iterations" if config.max_iterations != NMPCConfig().max_iterations else "")
+
+
+def profile(solves) -> str:
+    """Where the variant's solve time goes (medians; the tail: the solves over 1 ms)."""
+    total = np.array([s[0] for s in solves]) * 1e6
+    c_time = np.array([s[1] for s in solves]) * 1e6
+    iterations = np.array([s[2] for s in solves])
+    tail = total > 1000.0
+    statuses = {}
+    for solve in (s for s, slow in zip(solves, tail) if slow):
+        statuses[solve[4]] = statuses.get(solve[4], 0) + 1
+    return (f"    profile: C call median {np.median(c_time):.0f} us (p95 {np.percentile(c_time, 95):.0f}), Python "
+            f"around it median {np.median(total - c_time):.0f} us, C per iteration median "
+            f"{np.median(c_time / np.maximum(iterations, 1)):.1f} us; iterations p50/p95/p99/max "
+            f"{np.percentile(iterations, 50):.0f}/{np.percentile(iterations, 95):.0f}/"
+            f"{np.percentile(iterations, 99):.0f}/{iterations.max()}; solves over 1 ms: {tail.sum()} "
+            f"({100 * tail.mean():.1f} %), their iterations median {np.median(iterations[tail]) if tail.any() else 0:.0f}"
+            f", {statuses or 'none'}")
 
 
 def time_compile() -> tuple[float, float]:
@@ -88,6 +128,8 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--seeds", type=positive_int, default=2, help="noisy episodes per condition"
     )
+    parser.add_argument("--cap", type=positive_int, default=None,
+                        help="also run the default variant with at most this many iterations a solve")
     args = parser.parse_args(argv)
 
     codegen_s, compile_s = time_compile()
@@ -102,29 +144,32 @@ def main(argv=None) -> None:
         NMPCConfig(initial_guess="robust"),
         NMPCConfig(transcription="multiple_shooting"),
     ]
+    if args.cap:
+        variants.append(NMPCConfig(max_iterations=args.cap))
+    escapes_of = {}
+    medians = {}
     for config in variants:
-        label = f"{config.initial_guess}/{config.transcription}" + (
-            f"/{config.hessian}" if config.transcription == "single_shooting" else ""
-        )
-        times, iterations, converged, escapes = [], [], [], []
-        runs = [(c, seed) for c in CONDITIONS for seed in range(args.seeds)]
-        for (name, parameters, z0), seed in tqdm(runs, desc=label, leave=False):
-            controller = CartPoleNMPC(parameters, config)
-            t, it, ok, escape = episode(
-                controller, parameters, z0, args.seconds, np.random.default_rng(seed)
-            )
-            times += t
-            iterations += it
-            converged += ok
-            if escape is not None:
-                escapes.append(f"{name} seed {seed} at {escape:.2f} s")
-        micro = np.array(times) * 1e6
+        solves, escapes = run_variant(config, args.seeds, args.seconds)
+        escapes_of[_label(config)] = escapes
+        micro = np.array([s[0] for s in solves]) * 1e6
+        iterations = [s[2] for s in solves]
+        medians[_label(config)] = np.median(micro)
+        escaped = [f"{name} seed {seed} at {t:.2f} s" for (name, seed), t in escapes.items() if t is not None]
         print(
-            f"{label}: {len(micro)} solves, median {np.median(micro):.0f} us, "
+            f"{_label(config)}: {len(micro)} solves, median {np.median(micro):.0f} us, "
             f"p95 {np.percentile(micro, 95):.0f} us, max {micro.max():.0f} us; iterations "
             f"mean {np.mean(iterations):.2f}, max {max(iterations)}; not converged "
-            f"{len(converged) - sum(converged)}; escaped: {', '.join(escapes) or 'none'}"
+            f"{sum(not s[3] for s in solves)}; escaped: {', '.join(escaped) or 'none'}"
         )
+        print(profile(solves))
+    if args.cap:
+        default, capped = escapes_of[_label(NMPCConfig())], escapes_of[_label(NMPCConfig(max_iterations=args.cap))]
+        changed = [f"{name} seed {seed}: {default[(name, seed)]} -> {capped[(name, seed)]}" for name, seed in default
+                   if (default[(name, seed)] is None) != (capped[(name, seed)] is None)]
+        moved = [abs(default[key] - capped[key]) for key in default
+                 if default[key] is not None and capped[key] is not None]
+        print(f"at most {args.cap} iterations a solve: runs whose escape changed (of {len(default)}): "
+              f"{', '.join(changed) or 'none'}; escape times moved by at most {max(moved, default=0.0):.2f} s")
 
     z0 = np.array([0.1, 0.0, 0.0, 0.0])
     ipopt_solve(NOMINAL, NMPCConfig(), z0)  # builds the NLP once
@@ -133,9 +178,17 @@ def main(argv=None) -> None:
         start = time.perf_counter()
         ipopt_solve(NOMINAL, NMPCConfig(), z0 + np.random.default_rng(0).normal(0, 0.01, 4))
         durations.append(time.perf_counter() - start)
+    ours = []
+    controller = CartPoleNMPC(NOMINAL, NMPCConfig())
+    for _ in range(20):
+        start = time.perf_counter()
+        controller.solve(z0 + np.random.default_rng(0).normal(0, 0.01, 4))
+        ours.append(time.perf_counter() - start)
     print(
         f"IPOPT (exact Hessian, from Python, NLP built once) on the same problem: median "
-        f"{np.median(durations) * 1e3:.1f} ms over {len(durations)} solves"
+        f"{np.median(durations) * 1e3:.1f} ms over {len(durations)} solves; this solver from zeros on the "
+        f"same problem {np.median(ours) * 1e6:.0f} us: {np.median(durations) / np.median(ours):.0f}x faster; "
+        f"IPOPT / the default variant's closed-loop median: {np.median(durations) * 1e6 / medians[_label(NMPCConfig())]:.0f}x"
     )
     print(f"(machine shared with other jobs; load average {os.getloadavg()[0]:.1f})")
 
