@@ -6,8 +6,8 @@ evenly spaced sample of ``--sample`` of its specs (after one warm-up run, so num
 NMPC's one-time loads are not counted) and times each with the process's CPU clock; the part's
 CPU-seconds at ``--seeds`` are its number of runs there times the sample's mean.  ``--before
 DIR`` also runs the same sample from another source tree (e.g. ``git archive <commit> | tar -x
--C DIR``; that tree's ``mjcsd`` is put first on the path), part by part alternately with this
-one, so both see the same load.  The machine is shared: the ratios within one run are the
+-C DIR``; that tree's ``mjcsd`` is put first on the path) in a second worker, spec by spec
+alternately with this one, so each pair sees the same load.  The machine is shared: the ratios within one run are the
 figures to quote.
 
     python benchmarks/bench_paper_parts.py [--sample 8] [--seeds 2,20,100] [--parts table1,vibration] [--before DIR]
@@ -16,7 +16,6 @@ figures to quote.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -36,32 +35,54 @@ def _plan(part: str, seeds: int):
         return plan_sweep(build_parts(options, Path(folder) / "store"))
 
 
-def measure(part: str, sample: int, seed_counts: list[int]) -> dict:
-    """The part's run counts at each seed count, and its sample's CPU seconds per run."""
+def _worker() -> None:
+    """Serve ``PART INDEX SEEDS`` lines on stdin: run that spec of the part's plan at that seed
+    count, print its CPU seconds (and, for ``PART -1 SEEDS``, the plan's size) on stdout."""
     from mjcsd.studies.paper.run import run_paper_spec
 
-    counts = {str(n): len(_plan(part, n).specs) for n in seed_counts}
-    specs = _plan(part, min(seed_counts)).specs
-    step = max(1, len(specs) // sample)
-    chosen = specs[::step][:sample]
-    run_paper_spec(chosen[0])  # warm-up: numba's cached kernels, the NMPC library, the models
-    cpu = []
-    for spec in chosen:
+    import mjcsd
+
+    print(Path(mjcsd.__file__).resolve().parent.parent, flush=True)  # the tree this worker imports
+    plans = {}
+    for line in sys.stdin:
+        part, index, seeds = line.split()
+        key = (part, int(seeds))
+        if key not in plans:
+            plans[key] = _plan(part, int(seeds)).specs
+        if int(index) < 0:
+            print(len(plans[key]), flush=True)
+            continue
         started = time.process_time()
-        run_paper_spec(spec)
-        cpu.append(time.process_time() - started)
-    return {"part": part, "runs": counts, "sampled": len(cpu), "cpu_s_per_run": sum(cpu) / len(cpu)}
+        run_paper_spec(plans[key][int(index)])
+        print(time.process_time() - started, flush=True)
 
 
-def _in_tree(tree: str | None, part: str, sample: int, seed_counts: list[int]) -> dict:
-    """`measure` in a fresh interpreter whose `mjcsd` comes from `tree` (None: this checkout)."""
-    environment = dict(os.environ)
-    if tree:
-        environment["PYTHONPATH"] = str(Path(tree).resolve()) + os.pathsep + environment.get("PYTHONPATH", "")
-    code = ("import json, sys; sys.path.insert(0, %r); from bench_paper_parts import measure; "
-            "print(json.dumps(measure(%r, %d, %r)))" % (str(Path(__file__).parent), part, sample, seed_counts))
-    result = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, check=True)
-    return json.loads(result.stdout.strip().splitlines()[-1])
+class _Tree:
+    """A worker process whose `mjcsd` comes from `tree` (None: this checkout)."""
+
+    def __init__(self, tree: str | None) -> None:
+        environment = dict(os.environ)
+        if tree:
+            environment["PYTHONPATH"] = str(Path(tree).resolve()) + os.pathsep + environment.get("PYTHONPATH", "")
+        code = ("import sys; sys.path.insert(0, %r); import bench_paper_parts; bench_paper_parts._worker()"
+                % str(Path(__file__).parent))
+        # Run from the tree itself: `python -c` puts the working folder first on the path.
+        folder = Path(tree).resolve() if tree else Path(__file__).resolve().parents[1]
+        self.process = subprocess.Popen([sys.executable, "-c", code], env=environment, stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, text=True, cwd=folder)
+        imported = Path(self.process.stdout.readline().strip())
+        if imported != folder:
+            self.close()
+            raise SystemExit(f"the worker for {folder} imports mjcsd from {imported}")
+
+    def ask(self, part: str, index: int, seeds: int) -> float:
+        self.process.stdin.write(f"{part} {index} {seeds}\n")
+        self.process.stdin.flush()
+        return float(self.process.stdout.readline())
+
+    def close(self) -> None:
+        self.process.stdin.close()
+        self.process.wait()
 
 
 def main(argv=None) -> None:
@@ -76,21 +97,36 @@ def main(argv=None) -> None:
     if args.sample < 1 or any(n < 1 for n in seed_counts) or any(p not in PARTS for p in parts):
         parser.error("--sample and --seeds take positive integers, --parts names from " + ",".join(PARTS))
     print(f"load average before: {os.getloadavg()[0]:.1f}")
-    totals = {"now": {str(n): 0.0 for n in seed_counts}, "before": {str(n): 0.0 for n in seed_counts}}
-    for part in parts:
-        trees = [("before", args.before), ("now", None)] if args.before else [("now", None)]
-        results = {label: _in_tree(tree, part, args.sample, seed_counts) for label, tree in trees}
-        for label, result in results.items():
-            estimate = {n: result["runs"][n] * result["cpu_s_per_run"] for n in result["runs"]}
-            for n, value in estimate.items():
-                totals[label][n] += value
-            print(f"{part:10s} {label:6s} {result['cpu_s_per_run']:7.3f} CPU s a run ({result['sampled']} sampled); "
-                  + "; ".join(f"--seeds {n}: {result['runs'][n]} runs, {estimate[n]:8.0f} CPU s" for n in result["runs"]))
-        if args.before:
-            print(f"{part:10s} before / now per run: {results['before']['cpu_s_per_run'] / results['now']['cpu_s_per_run']:.2f}x")
+    trees = {"now": _Tree(None)}
+    if args.before:
+        trees = {"before": _Tree(args.before), **trees}
+    totals = {label: {n: 0.0 for n in seed_counts} for label in trees}
+    try:
+        for part in parts:
+            tree = next(iter(trees.values()))
+            counts = {n: int(tree.ask(part, -1, n)) for n in seed_counts}
+            runs = counts[min(seed_counts)]
+            chosen = list(range(0, runs, max(1, runs // args.sample)))[: args.sample]
+            for worker in trees.values():
+                worker.ask(part, chosen[0], min(seed_counts))  # warm-up: numba's cache, the NMPC library, models
+            cpu = {label: [] for label in trees}
+            for index in chosen:  # each spec in every tree in turn: the pairs see the same load
+                for label, worker in trees.items():
+                    cpu[label].append(worker.ask(part, index, min(seed_counts)))
+            for label in trees:
+                per_run = sum(cpu[label]) / len(cpu[label])
+                for n in seed_counts:
+                    totals[label][n] += counts[n] * per_run
+                print(f"{part:10s} {label:6s} {per_run:7.3f} CPU s a run ({len(chosen)} sampled); "
+                      + "; ".join(f"--seeds {n}: {counts[n]} runs, {counts[n] * per_run:7.0f} CPU s" for n in seed_counts))
+            if args.before:
+                ratios = sorted(b / a for b, a in zip(cpu["before"], cpu["now"]) if a > 0)
+                print(f"{part:10s} before / now: {sum(cpu['before']) / sum(cpu['now']):.2f}x (sum), median pair "
+                      f"{ratios[len(ratios) // 2]:.2f}x")
+    finally:
+        for worker in trees.values():
+            worker.close()
     for label, by_seeds in totals.items():
-        if label == "before" and not args.before:
-            continue
         print(f"all parts ({label}), CPU s: " + ", ".join(f"--seeds {n}: {v:.0f} (~{v / 2 / 60:.0f} min on 2 free cores)"
                                                           for n, v in by_seeds.items()))
     print(f"load average after: {os.getloadavg()[0]:.1f}")
