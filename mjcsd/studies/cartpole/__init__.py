@@ -9,7 +9,8 @@ of all of them are reachable here, ``mjcsd.studies.cartpole.<name>``, each impor
 use, so importing the package imports none of its modules.
 
 This is the glue between the MuJoCo cart-pole (`mjcsd.systems.cartpole`), the NMPC
-(`mjcsd.control.nmpc`) and the shared loop (`mjcsd.episode.run_episode`); the scripts in
+(`mjcsd.control.nmpc`) and the shared loop (`mjcsd.episode.run_episode`, which the runs take
+through its compiled equal, `mjcsd.cartpole_loop.run_compiled_episode`); the scripts in
 `experiments/` only parse flags and call `run_study`.  Two experiments make Table I:
 Section III-A-3 raises the destabilising amplifier d at M = 2 kg from z0 = [0.1, 0, 0, 0];
 Section III-A-4 lightens the cart at d = 1 from the upright (z0 = 0), once without the actuator
