@@ -126,6 +126,7 @@ typedef struct {
     double lin_a[NX * NX], lin_b[NX], lin_c[NX];  /* discrete model linearised at the upright */
     double *sens, *sens_next;                      /* NX x nc sensitivities dz_k / dU */
     double *weighted_sens;                         /* NX x nc: w_i times the sensitivities */
+    double *next_system;                           /* single shooting: nc^2 + nc, the next J^T J, J^T r */
     double *a_all, *b_all, *d_all;                 /* multiple shooting: A_k, B_k, defects */
     double free_response[NX];                      /* multiple shooting: defects propagated */
     double defect_l1, defect_max;
@@ -389,7 +390,7 @@ static void secant_update(int n, double *second, const double *step, const doubl
    upright), with Gauss-Newton as the fallback whenever the sum is not positive definite.
    Near the upright Gauss-Newton converges in a few iterations and the estimate would only add
    noise, hence the late switch.  Returns the status; u_out holds the start on entry. */
-static int solve_single_shooting(Problem *pb, double *u_out, int secant_from, int max_iterations,
+static int solve_single_shooting(Problem *pb, double *u_out, double cost, int secant_from, int max_iterations,
                                  double step_tol, double decrease_tol, double *work, double *info,
                                  int *iterations)
 {
@@ -398,14 +399,19 @@ static int solve_single_shooting(Problem *pb, double *u_out, int secant_from, in
     double *hess = work, *grad = hess + nn, *dir = grad + nc, *trial = dir + nc;
     double *second = pb->secant_work, *matrix = second + nn, *grad_old = matrix + nn;
     double *step = grad_old + nc, *y = step + nc, *y_second = y + nc, *scratch = y_second + nc;
-    double cost = evaluate(pb, u_out, 0, 0, 0, 0, 0);
-    int it, i, j, have_step = 0;
+    double *hess_next = pb->next_system, *grad_next = hess_next + nn, *swap;
+    int it, i, j, have_step = 0, have_system = 0;
     if (!isfinite(cost)) return STATUS_NONFINITE;
     memset(second, 0, nn * sizeof(double));
     for (it = 1; it <= max_iterations; ++it) {
         double step_norm, slope = 0.0, alpha = 1.0, trial_cost;
         int use_second = 0;
-        evaluate(pb, u_out, 0, 0, hess, grad, 0);
+        if (have_system) {  /* formed at this point by the line search's full step */
+            swap = hess; hess = hess_next; hess_next = swap;
+            swap = grad; grad = grad_next; grad_next = swap;
+        } else {
+            evaluate(pb, u_out, 0, 0, hess, grad, 0);
+        }
         info[INFO_GRADIENT_NORM] = 2.0 * max_abs(nc, grad);
         if (secant_from > 0 && have_step) {
             for (i = 0; i < nc; ++i) {
@@ -436,11 +442,17 @@ static int solve_single_shooting(Problem *pb, double *u_out, int secant_from, in
             info[INFO_LAST_STEP_NORM] = step_norm;
             return STATUS_CONVERGED;
         }
-        for (;;) {  /* backtracking (Armijo) line search on the true cost */
+        /* Backtracking (Armijo) line search on the true cost.  The full step, which is almost
+           always taken, is evaluated with the Gauss-Newton system (the same cost: the same
+           z_k to the bit), so that the next iteration need not simulate that point again. */
+        have_system = 1;
+        for (;;) {
             for (i = 0; i < nc; ++i) trial[i] = u_out[i] + alpha * dir[i];
-            trial_cost = evaluate(pb, trial, 0, 0, 0, 0, 0);
+            trial_cost = alpha == 1.0 ? evaluate(pb, trial, 0, 0, hess_next, grad_next, 0)
+                                      : evaluate(pb, trial, 0, 0, 0, 0, 0);
             if (isfinite(trial_cost) && trial_cost <= cost + 1e-4 * alpha * slope) break;
             alpha *= 0.5;
+            have_system = 0;
             if (alpha < 1e-12) return STATUS_LINE_SEARCH_FAILED;
         }
         for (i = 0; i < nc; ++i) step[i] = trial[i] - u_out[i];
@@ -553,7 +565,8 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
 
     block = (double *)malloc(sizeof(double) * ((size_t)nc * nc + 5 * (size_t)nc + 2 * (size_t)NX * nc
                                                + (size_t)np * (NX * NX + 2 * NX) + 2 * node_size
-                                               + 2 * (size_t)nc * nc + 5 * (size_t)nc + (size_t)NX * nc));
+                                               + 2 * (size_t)nc * nc + 5 * (size_t)nc + (size_t)NX * nc
+                                               + (size_t)nc * nc + (size_t)nc));
     if (!block) { info[INFO_STATUS] = STATUS_OUT_OF_MEMORY; return STATUS_OUT_OF_MEMORY; }
     work = block; u_lin = work + (size_t)nc * nc + 3 * (size_t)nc;
     pb.sens = u_lin + nc; pb.sens_next = pb.sens + (size_t)NX * nc;
@@ -561,6 +574,7 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
     pb.d_all = pb.b_all + (size_t)np * NX; pb.node_work = pb.d_all + (size_t)np * NX;
     pb.secant_work = pb.node_work + 2 * node_size;
     pb.weighted_sens = pb.secant_work + 2 * (size_t)nc * nc + 5 * (size_t)nc;
+    pb.next_system = pb.weighted_sens + (size_t)NX * nc;
 
     memcpy(u_out, u_init, (size_t)nc * sizeof(double));
     cost = evaluate(&pb, u_out, 0, 0, 0, 0, 0);
@@ -589,8 +603,10 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
         status = solve_multiple_shooting(&pb, u_out, nodes_out, max_iterations, step_tol,
                                          decrease_tol, work, info, &iterations);
     } else {
-        status = solve_single_shooting(&pb, u_out, secant_from, max_iterations, step_tol, decrease_tol,
-                                       work, info, &iterations);
+        /* The start's cost, as evaluated above (the shifted start's or the linear one's). */
+        const double start_cost = info[INFO_START_LINEAR] != 0.0 ? info[INFO_COST_LINEAR_START] : cost;
+        status = solve_single_shooting(&pb, u_out, start_cost, secant_from, max_iterations, step_tol,
+                                       decrease_tol, work, info, &iterations);
     }
 
 done:
