@@ -124,8 +124,8 @@ typedef struct {
     double step_work[MJCSD_STEP_SZ_W > 0 ? MJCSD_STEP_SZ_W : 1];
     double forward_work[MJCSD_FORWARD_SZ_W > 0 ? MJCSD_FORWARD_SZ_W : 1];
     double lin_a[NX * NX], lin_b[NX], lin_c[NX];  /* discrete model linearised at the upright */
-    double *sens, *sens_next;                      /* NX x nc sensitivities dz_k / dU */
-    double *weighted_sens;                         /* NX x nc: w_i times the sensitivities */
+    double *sens, *sens_next;                      /* nc x NX sensitivities dz_k / dU, move-major */
+    double *weighted_sens;                         /* nc x NX: w_i times the sensitivities */
     double *next_system;                           /* single shooting: nc^2 + nc, the next J^T J, J^T r */
     double *a_all, *b_all, *d_all;                 /* multiple shooting: A_k, B_k, defects */
     double free_response[NX];                      /* multiple shooting: defects propagated */
@@ -274,30 +274,38 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, const doubl
             /* Only the moves applied so far move z_{k+1}: the sensitivities to moves after `move`
                are exactly +0, and so are their terms in grad and hess (which hold no -0: sums
                that start at +0 and round to nearest never give -0), so they are skipped, with
-               the same numbers.  ws = w * s is the product the sums began with, formed once. */
+               the same numbers.  ws = w * s is the product the sums began with, formed once.
+               The sensitivities are stored move-major (s[c * NX + i]), so each move's column is
+               contiguous; only hess's lower triangle is summed here (its upper one received
+               the same terms in the same order) and it is mirrored after the horizon. */
             const int active = move + 1;
             double *s_old = pb->sens, *s_new = pb->sens_next, *ws = pb->weighted_sens;
             for (i = 0; i < NX; ++i) {
                 for (c1 = 0; c1 < active; ++c1) {
                     double acc = (c1 == move) ? b[i] : 0.0;
-                    for (l = 0; l < NX; ++l) acc += a[i * NX + l] * s_old[l * nc + c1];
-                    s_new[i * nc + c1] = acc;
-                    ws[i * nc + c1] = w[i] * acc;
+                    for (l = 0; l < NX; ++l) acc += a[i * NX + l] * s_old[c1 * NX + l];
+                    s_new[c1 * NX + i] = acc;
+                    ws[c1 * NX + i] = w[i] * acc;
                 }
             }
             pb->sens = s_new; pb->sens_next = s_old;
             for (c1 = 0; c1 < active; ++c1) {
+                const double *ws_c1 = ws + (size_t)c1 * NX;
                 double g_acc = 0.0;
-                for (i = 0; i < NX; ++i) g_acc += ws[i * nc + c1] * e_lin[i];
+                for (i = 0; i < NX; ++i) g_acc += ws_c1[i] * e_lin[i];
                 grad[c1] += g_acc;
                 for (c2 = 0; c2 <= c1; ++c2) {
+                    const double *s_c2 = s_new + (size_t)c2 * NX;
                     double h_acc = 0.0;
-                    for (i = 0; i < NX; ++i) h_acc += ws[i * nc + c1] * s_new[i * nc + c2];
+                    for (i = 0; i < NX; ++i) h_acc += ws_c1[i] * s_c2[i];
                     hess[c1 * nc + c2] += h_acc;
-                    if (c2 != c1) hess[c2 * nc + c1] += h_acc;
                 }
             }
         }
+    }
+    if (hess) {
+        for (c1 = 0; c1 < nc; ++c1)
+            for (c2 = 0; c2 < c1; ++c2) hess[c2 * nc + c1] = hess[c1 * nc + c2];
     }
     return cost;
 }
