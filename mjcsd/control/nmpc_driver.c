@@ -20,6 +20,14 @@
 #include <math.h>
 #include <float.h>
 #include <stddef.h>
+#include <time.h>
+
+static double monotonic_seconds(void)
+{
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+}
 
 /* The arguments of one solve, in one struct: mjcsd_nmpc_solve takes a pointer to it.  The list
    below is the only place the fields are written down: it declares the struct, and
@@ -89,7 +97,8 @@ const char *mjcsd_nmpc_argument_layout(void)
 #define INFO_LAST_STEP_NORM 7
 #define INFO_STATUS 8
 #define INFO_DEFECT_MAX 9
-#define INFO_SIZE 10
+#define INFO_SOLVE_TIME 10  /* [s] wall time of this call, monotonic clock */
+#define INFO_SIZE 11
 
 /* Status codes. */
 #define STATUS_CONVERGED 0
@@ -113,8 +122,11 @@ typedef struct {
     double u_prev;
     const double *ref;       /* np x NX, row k is the reference for z_{k+1} */
     double step_work[MJCSD_STEP_SZ_W > 0 ? MJCSD_STEP_SZ_W : 1];
+    double forward_work[MJCSD_FORWARD_SZ_W > 0 ? MJCSD_FORWARD_SZ_W : 1];
     double lin_a[NX * NX], lin_b[NX], lin_c[NX];  /* discrete model linearised at the upright */
-    double *sens, *sens_next;                      /* NX x nc sensitivities dz_k / dU */
+    double *sens, *sens_next;                      /* nc x NX sensitivities dz_k / dU, move-major */
+    double *weighted_sens;                         /* nc x NX: w_i times the sensitivities */
+    double *next_system;                           /* single shooting: nc^2 + nc, the next J^T J, J^T r */
     double *a_all, *b_all, *d_all;                 /* multiple shooting: A_k, B_k, defects */
     double free_response[NX];                      /* multiple shooting: defects propagated */
     double defect_l1, defect_max;
@@ -123,7 +135,8 @@ typedef struct {
 } Problem;
 
 /* One controller sample: `substeps` RK4 steps of the generated model, with Jacobians composed
-   by the chain rule.  a is row-major NX x NX, b is NX. */
+   by the chain rule.  a is row-major NX x NX, b is NX.  Without a (a == 0), the generated step
+   without Jacobians (the same expression for z_next, a quarter of the operations). */
 static int model_step(Problem *pb, const double *z, double u, double *z_next, double *a, double *b)
 {
     const double h = pb->dt / pb->substeps;
@@ -140,9 +153,17 @@ static int model_step(Problem *pb, const double *z, double u, double *z_next, do
     }
     for (sub = 0; sub < pb->substeps; ++sub) {
         arg[0] = zs; arg[1] = &u; arg[2] = pb->params; arg[3] = &h;
-        res[0] = zn; res[1] = a ? as : 0; res[2] = a ? bs : 0;
-        if (mjcsd_cartpole_rk4(arg, res, iw, pb->step_work, 0)) return 1;
-        if (a) {
+        res[0] = zn;
+        if (!a) {
+            const casadi_real *forward_arg[MJCSD_FORWARD_SZ_ARG];
+            casadi_real *forward_res[MJCSD_FORWARD_SZ_RES];
+            casadi_int forward_iw[MJCSD_FORWARD_SZ_IW > 0 ? MJCSD_FORWARD_SZ_IW : 1];
+            memcpy(forward_arg, arg, 4 * sizeof arg[0]);
+            forward_res[0] = zn;
+            if (mjcsd_cartpole_rk4_forward(forward_arg, forward_res, forward_iw, pb->forward_work, 0)) return 1;
+        } else {
+            res[1] = as; res[2] = bs;
+            if (mjcsd_cartpole_rk4(arg, res, iw, pb->step_work, 0)) return 1;
             /* CasADi writes dense matrices column-major: as[i + NX*j] = d zn_i / d zs_j. */
             for (i = 0; i < NX; ++i) {
                 double acc_b = bs[i];
@@ -186,6 +207,7 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, const doubl
         memset(hess, 0, (size_t)nc * nc * sizeof(double));
         memset(grad, 0, (size_t)nc * sizeof(double));
         memset(pb->sens, 0, (size_t)NX * nc * sizeof(double));
+        memset(pb->sens_next, 0, (size_t)NX * nc * sizeof(double));
         memset(pb->free_response, 0, NX * sizeof(double));
     }
     for (k = 0; k < np; ++k) {
@@ -249,27 +271,41 @@ static double evaluate(Problem *pb, const double *u_seq, int linear, const doubl
             e_lin[i] = e[i] + ((nodes && hess) ? pb->free_response[i] : 0.0);
         }
         if (hess) {
-            double *s_old = pb->sens, *s_new = pb->sens_next;
+            /* Only the moves applied so far move z_{k+1}: the sensitivities to moves after `move`
+               are exactly +0, and so are their terms in grad and hess (which hold no -0: sums
+               that start at +0 and round to nearest never give -0), so they are skipped, with
+               the same numbers.  ws = w * s is the product the sums began with, formed once.
+               The sensitivities are stored move-major (s[c * NX + i]), so each move's column is
+               contiguous; only hess's lower triangle is summed here (its upper one received
+               the same terms in the same order) and it is mirrored after the horizon. */
+            const int active = move + 1;
+            double *s_old = pb->sens, *s_new = pb->sens_next, *ws = pb->weighted_sens;
             for (i = 0; i < NX; ++i) {
-                for (c1 = 0; c1 < nc; ++c1) {
+                for (c1 = 0; c1 < active; ++c1) {
                     double acc = (c1 == move) ? b[i] : 0.0;
-                    for (l = 0; l < NX; ++l) acc += a[i * NX + l] * s_old[l * nc + c1];
-                    s_new[i * nc + c1] = acc;
+                    for (l = 0; l < NX; ++l) acc += a[i * NX + l] * s_old[c1 * NX + l];
+                    s_new[c1 * NX + i] = acc;
+                    ws[c1 * NX + i] = w[i] * acc;
                 }
             }
             pb->sens = s_new; pb->sens_next = s_old;
-            for (c1 = 0; c1 < nc; ++c1) {
+            for (c1 = 0; c1 < active; ++c1) {
+                const double *ws_c1 = ws + (size_t)c1 * NX;
                 double g_acc = 0.0;
-                for (i = 0; i < NX; ++i) g_acc += w[i] * s_new[i * nc + c1] * e_lin[i];
+                for (i = 0; i < NX; ++i) g_acc += ws_c1[i] * e_lin[i];
                 grad[c1] += g_acc;
                 for (c2 = 0; c2 <= c1; ++c2) {
+                    const double *s_c2 = s_new + (size_t)c2 * NX;
                     double h_acc = 0.0;
-                    for (i = 0; i < NX; ++i) h_acc += w[i] * s_new[i * nc + c1] * s_new[i * nc + c2];
+                    for (i = 0; i < NX; ++i) h_acc += ws_c1[i] * s_c2[i];
                     hess[c1 * nc + c2] += h_acc;
-                    if (c2 != c1) hess[c2 * nc + c1] += h_acc;
                 }
             }
         }
+    }
+    if (hess) {
+        for (c1 = 0; c1 < nc; ++c1)
+            for (c2 = 0; c2 < c1; ++c2) hess[c2 * nc + c1] = hess[c1 * nc + c2];
     }
     return cost;
 }
@@ -362,7 +398,7 @@ static void secant_update(int n, double *second, const double *step, const doubl
    upright), with Gauss-Newton as the fallback whenever the sum is not positive definite.
    Near the upright Gauss-Newton converges in a few iterations and the estimate would only add
    noise, hence the late switch.  Returns the status; u_out holds the start on entry. */
-static int solve_single_shooting(Problem *pb, double *u_out, int secant_from, int max_iterations,
+static int solve_single_shooting(Problem *pb, double *u_out, double cost, int secant_from, int max_iterations,
                                  double step_tol, double decrease_tol, double *work, double *info,
                                  int *iterations)
 {
@@ -371,14 +407,19 @@ static int solve_single_shooting(Problem *pb, double *u_out, int secant_from, in
     double *hess = work, *grad = hess + nn, *dir = grad + nc, *trial = dir + nc;
     double *second = pb->secant_work, *matrix = second + nn, *grad_old = matrix + nn;
     double *step = grad_old + nc, *y = step + nc, *y_second = y + nc, *scratch = y_second + nc;
-    double cost = evaluate(pb, u_out, 0, 0, 0, 0, 0);
-    int it, i, j, have_step = 0;
+    double *hess_next = pb->next_system, *grad_next = hess_next + nn, *swap;
+    int it, i, j, have_step = 0, have_system = 0;
     if (!isfinite(cost)) return STATUS_NONFINITE;
     memset(second, 0, nn * sizeof(double));
     for (it = 1; it <= max_iterations; ++it) {
         double step_norm, slope = 0.0, alpha = 1.0, trial_cost;
         int use_second = 0;
-        evaluate(pb, u_out, 0, 0, hess, grad, 0);
+        if (have_system) {  /* formed at this point by the line search's full step */
+            swap = hess; hess = hess_next; hess_next = swap;
+            swap = grad; grad = grad_next; grad_next = swap;
+        } else {
+            evaluate(pb, u_out, 0, 0, hess, grad, 0);
+        }
         info[INFO_GRADIENT_NORM] = 2.0 * max_abs(nc, grad);
         if (secant_from > 0 && have_step) {
             for (i = 0; i < nc; ++i) {
@@ -409,11 +450,17 @@ static int solve_single_shooting(Problem *pb, double *u_out, int secant_from, in
             info[INFO_LAST_STEP_NORM] = step_norm;
             return STATUS_CONVERGED;
         }
-        for (;;) {  /* backtracking (Armijo) line search on the true cost */
+        /* Backtracking (Armijo) line search on the true cost.  The full step, which is almost
+           always taken, is evaluated with the Gauss-Newton system (the same cost: the same
+           z_k to the bit), so that the next iteration need not simulate that point again. */
+        have_system = 1;
+        for (;;) {
             for (i = 0; i < nc; ++i) trial[i] = u_out[i] + alpha * dir[i];
-            trial_cost = evaluate(pb, trial, 0, 0, 0, 0, 0);
+            trial_cost = alpha == 1.0 ? evaluate(pb, trial, 0, 0, hess_next, grad_next, 0)
+                                      : evaluate(pb, trial, 0, 0, 0, 0, 0);
             if (isfinite(trial_cost) && trial_cost <= cost + 1e-4 * alpha * slope) break;
             alpha *= 0.5;
+            have_system = 0;
             if (alpha < 1e-12) return STATUS_LINE_SEARCH_FAILED;
         }
         for (i = 0; i < nc; ++i) step[i] = trial[i] - u_out[i];
@@ -514,6 +561,7 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
     double cost, zero_state[NX] = {0.0, 0.0, 0.0, 0.0};
     const size_t node_size = (size_t)(np + 1) * NX;
     int status, iterations = 0, i;
+    const double started = monotonic_seconds();
 
     memset(&pb, 0, sizeof pb);
     pb.np = np; pb.nc = nc; pb.substeps = substeps; pb.dt = dt;
@@ -525,13 +573,16 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
 
     block = (double *)malloc(sizeof(double) * ((size_t)nc * nc + 5 * (size_t)nc + 2 * (size_t)NX * nc
                                                + (size_t)np * (NX * NX + 2 * NX) + 2 * node_size
-                                               + 2 * (size_t)nc * nc + 5 * (size_t)nc));
+                                               + 2 * (size_t)nc * nc + 5 * (size_t)nc + (size_t)NX * nc
+                                               + (size_t)nc * nc + (size_t)nc));
     if (!block) { info[INFO_STATUS] = STATUS_OUT_OF_MEMORY; return STATUS_OUT_OF_MEMORY; }
     work = block; u_lin = work + (size_t)nc * nc + 3 * (size_t)nc;
     pb.sens = u_lin + nc; pb.sens_next = pb.sens + (size_t)NX * nc;
     pb.a_all = pb.sens_next + (size_t)NX * nc; pb.b_all = pb.a_all + (size_t)np * NX * NX;
     pb.d_all = pb.b_all + (size_t)np * NX; pb.node_work = pb.d_all + (size_t)np * NX;
     pb.secant_work = pb.node_work + 2 * node_size;
+    pb.weighted_sens = pb.secant_work + 2 * (size_t)nc * nc + 5 * (size_t)nc;
+    pb.next_system = pb.weighted_sens + (size_t)NX * nc;
 
     memcpy(u_out, u_init, (size_t)nc * sizeof(double));
     cost = evaluate(&pb, u_out, 0, 0, 0, 0, 0);
@@ -560,8 +611,10 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
         status = solve_multiple_shooting(&pb, u_out, nodes_out, max_iterations, step_tol,
                                          decrease_tol, work, info, &iterations);
     } else {
-        status = solve_single_shooting(&pb, u_out, secant_from, max_iterations, step_tol, decrease_tol,
-                                       work, info, &iterations);
+        /* The start's cost, as evaluated above (the shifted start's or the linear one's). */
+        const double start_cost = info[INFO_START_LINEAR] != 0.0 ? info[INFO_COST_LINEAR_START] : cost;
+        status = solve_single_shooting(&pb, u_out, start_cost, secant_from, max_iterations, step_tol,
+                                       decrease_tol, work, info, &iterations);
     }
 
 done:
@@ -572,5 +625,6 @@ done:
     info[INFO_CONVERGED] = (status == STATUS_CONVERGED || status == STATUS_STALLED) ? 1.0 : 0.0;
     info[INFO_STATUS] = status;
     free(block);
+    info[INFO_SOLVE_TIME] = monotonic_seconds() - started;
     return status;
 }
