@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import mjcsd.envs
+from mjcsd import cli
 
 gym.register_envs(mjcsd.envs)
 
@@ -105,8 +106,8 @@ def vector(num_envs: int, mode: str, steps: int, env_id: str = "mjcsd/Quadrotor-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=3000)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--steps", type=cli.int_in(1, 10**7, why="env steps per timed run"), default=3000)
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3)
     args = parser.parse_args()
     cases = [("InvertedPendulum-v5", "InvertedPendulum-v5", "uniform", {}),
              ("Quadrotor-v0 motors", "mjcsd/Quadrotor-v0", "motors", {"control_mode": "motors"}),

@@ -19,7 +19,7 @@ import statistics
 import time
 from pathlib import Path
 
-from mjcsd.cli import positive_int
+from mjcsd import cli
 
 
 def _cpu(function):
@@ -31,7 +31,7 @@ def _cpu(function):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", type=Path, default=Path(os.environ.get("MJCSD_REAL_LOGS", "../shared/real-logs")))
-    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3)
     args = parser.parse_args()
     import scipy.signal  # noqa: F401 - paid once, before any timing
 

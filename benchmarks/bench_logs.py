@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 import _log_oracle as oracle  # noqa: E402 - the tests' oracle loader (downloads the wheel once)
 
-from mjcsd import logs  # noqa: E402
+from mjcsd import cli, logs  # noqa: E402
 
 
 def _cpu(function) -> float:
@@ -41,7 +41,7 @@ def _cpu(function) -> float:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--log", type=Path, help="the blackbox log to decode")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=5)
     args = parser.parse_args(argv)
     path = args.log
     if path is None:

@@ -83,7 +83,7 @@ def main() -> None:
     parser.add_argument("--frames", type=cli.int_in(1, 10**5, why="frames per timed run"), default=90, help="frames per timed run (default 90)")
     parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3, help="timed runs per figure (default 3)")
     parser.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH")
-    parser.add_argument("--workers", type=positive_int, default=render.usable_cores(),
+    parser.add_argument("--workers", type=cli.int_in(1, cli.MAX_JOBS, why="render processes"), default=render.usable_cores(),
                         help="processes of the parallel render (default: the usable cores)")
     parser.add_argument("--workers-only", action="store_true", help="time only serial against parallel video")
     args = parser.parse_args()

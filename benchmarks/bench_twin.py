@@ -31,8 +31,8 @@ from mjcsd.studies.twin.study import TWIN_PROFILE
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=cli.positive_float, default=10.0, help="simulated seconds per flight")
-    parser.add_argument("--repeats", type=cli.positive_int, default=3)
+    parser.add_argument("--seconds", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=10.0, help="simulated seconds per flight")
+    parser.add_argument("--repeats", type=cli.int_in(1, cli.MAX_REPEATS, why="repeats of a measurement"), default=3)
     args = parser.parse_args(argv)
     print(f"{platform.processor() or platform.machine()}, {args.seconds:g} s flights, median of {args.repeats}")
     for task in ("hover", "lemniscate_flight"):
