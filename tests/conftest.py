@@ -1,6 +1,16 @@
 """Fixtures shared by the test modules."""
 
+import signal
+
 import pytest
+
+# The tests that press Ctrl-C on a command send SIGINT to a child process, which must take it as
+# a user's shell would deliver it.  A shell without job control that starts pytest in the
+# background (``pytest &`` in a script, some CI runners, nohup) sets SIGINT to "ignore", and an
+# ignored signal stays ignored across fork and exec: every child would then finish its work and
+# exit 0.  Python's own handler here means each child starts with the default disposition.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

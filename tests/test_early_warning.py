@@ -313,9 +313,10 @@ def _panel_record(alarm_time_s=None, threshold=None):
 
 def test_the_panel_marks_the_alarm_once_it_has_sounded():
     from mjcsd import render
+    from mjcsd.render.panels import ALARM_COLOUR
 
     def amber(image):
-        return int(np.sum(np.all(np.abs(image.astype(int) - np.asarray(render._ALARM)) <= 10, axis=-1)))
+        return int(np.sum(np.all(np.abs(image.astype(int) - np.asarray(ALARM_COLOUR)) <= 10, axis=-1)))
 
     silent = render.panel_frame(_panel_record(), 0.8, (320, 120))
     before = render.panel_frame(_panel_record(0.6, 0.7), 0.5, (320, 120))

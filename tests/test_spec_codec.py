@@ -53,7 +53,7 @@ def test_bad_use_is_refused():
 
 def test_every_study_condition_round_trips():
     from mjcsd.studies.quadrotor.config import FlightConfig, _config_from_params, _flight_params
-    from mjcsd.studies.real_craft.config import RealCraftCondition, condition_from_spec, study_specs
+    from mjcsd.studies.real_craft.config import RealCraftCondition, condition_from_spec, condition_params, study_specs
     from mjcsd.studies.vibration.config import VibrationCondition, vibration_specs
     from mjcsd.studies.vibration.config import condition_from_spec as vibration_condition
     from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter
@@ -64,5 +64,6 @@ def test_every_study_condition_round_trips():
     for spec in vibration_specs(["hover"], [0.0, 0.2], [0.0, 1.0], [False, True], [0, 1],
                                 base=VibrationCondition(duration_s=1.0)):
         assert _through_json(spec_params(vibration_condition(spec))) == spec.params["vibration_flight"]
-    for spec in study_specs([RealCraftCondition(), RealCraftCondition(task="lemniscate_flight")], [0, 1]):
-        assert _through_json(spec_params(condition_from_spec(spec))) == spec.params["real_craft_flight"]
+    for spec in study_specs([RealCraftCondition(), RealCraftCondition(task="lemniscate_flight"),
+                             RealCraftCondition(airframe="tudelft-3inch")], [0, 1]):
+        assert _through_json(condition_params(condition_from_spec(spec))) == spec.params["real_craft_flight"]

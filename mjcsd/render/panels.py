@@ -35,7 +35,7 @@ _DIM = (140, 144, 152)
 _FAULT = (245, 190, 90)
 _FAILURE = (235, 64, 52)
 _SUCCESS = (80, 200, 120)
-_ALARM = (250, 176, 40)  # the early-warning monitor's alarm: marker, banner and threshold line
+ALARM_COLOUR = (250, 176, 40)  # the early-warning monitor's alarm: marker, banner and threshold line
 _NOW = (200, 200, 200)  # the cursor at the frame's time
 
 
@@ -285,7 +285,7 @@ class IndicatorPanel:
             for top_j, bottom_j in self._lane_box:
                 y = bottom_j - (self._alarm_threshold - low) / (high - low) * (bottom_j - top_j - 2) - 1
                 for xa in range(int(x0), int(x1), 8):
-                    draw.line([(xa, y), (min(xa + 4, x1), y)], fill=_ALARM, width=1)
+                    draw.line([(xa, y), (min(xa + 4, x1), y)], fill=ALARM_COLOUR, width=1)
         self._background = image
         # Traces are drawn in fixed blocks of samples: whole blocks accumulate on a cached canvas,
         # so a frame late in a long run costs no more than an early one, and the image depends
@@ -337,8 +337,8 @@ class IndicatorPanel:
         alarm = self._alarm_time
         if alarm is not None and t >= alarm - 1e-9:
             xa = self._axis.clipped_x(alarm)
-            draw.line([(xa, y0), (xa, y1)], fill=_ALARM, width=2)
-            draw.polygon([(xa - 5, y0), (xa + 5, y0), (xa, y0 + 8)], fill=_ALARM)
+            draw.line([(xa, y0), (xa, y1)], fill=ALARM_COLOUR, width=2)
+            draw.polygon([(xa - 5, y0), (xa + 5, y0), (xa, y0 + 8)], fill=ALARM_COLOUR)
         xt = self._axis.clipped_x(t)
         draw.line([(xt, y0), (xt, y1)], fill=_NOW, width=1)
 
@@ -363,7 +363,7 @@ class IndicatorPanel:
         if alarm is not None and t >= alarm - 1e-9:
             text = f"ALARM at {alarm:.2f} s"
             w = draw.textlength(text, font=self._font)
-            draw.rectangle([x0 + 4, y0 + 2, x0 + w + 12, y0 + self._line + 4], fill=_ALARM)
+            draw.rectangle([x0 + 4, y0 + 2, x0 + w + 12, y0 + self._line + 4], fill=ALARM_COLOUR)
             draw.text((x0 + 8, y0 + 3), text, font=self._font, fill=(20, 20, 20))
         banner = _outcome_banner(record, t)
         if banner is not None:

@@ -179,10 +179,15 @@ def study_conditions(tasks: Sequence[str] = TASKS, losses: Sequence[float] = FLI
     return conditions
 
 
+def condition_params(condition: RealCraftCondition) -> dict:
+    """A condition's run parameters: every field, the airframe only where it is not the paper's
+    (so the stores made before the airframe was a factor still resume)."""
+    return spec_params(condition, omit_defaults=("airframe",))
+
+
 def study_specs(conditions: Sequence[RealCraftCondition], seeds: Sequence[int]) -> list[RunSpec]:
     """One `RunSpec` per condition x seed; every field of the condition sits in its parameters."""
-    named = [(condition.name, {"real_craft_flight": spec_params(condition, omit_defaults=("airframe",))})
-             for condition in conditions]
+    named = [(condition.name, {"real_craft_flight": condition_params(condition)}) for condition in conditions]
     return grid(named, list(seeds))
 
 
