@@ -308,7 +308,7 @@ def test_bad_input_is_refused_cleanly(script, argv, fragment, places, tmp_path, 
     renders = tmp_path / "renders"
     monkeypatch.setattr(render, "renders_dir", lambda: renders)
     for module, name in ((sweep, "run_sweep"), (quadrotor, "run_sweep"), (vibration, "run_sweep"),
-                         (real_craft, "run_sweep"), (quadrotor, "fly_built")):
+                         (real_craft, "run_sweep"), (quadrotor, "fly")):
         monkeypatch.setattr(module, name, _accepted)  # a bad input that got past the checks fails here, at once
     argv = [item.format(**places) for item in argv]
     out = tmp_path / "out"

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import stat
 import subprocess
 import sys
@@ -194,10 +195,14 @@ def test_exit_on_interrupt_prints_one_line_and_exits_130(capsys):
     def main():
         raise KeyboardInterrupt("12 of 40 runs kept in store/")
 
+    before = signal.getsignal(signal.SIGINT)
     with pytest.raises(SystemExit) as exit_info:
         main()
     assert exit_info.value.code == 130
     assert capsys.readouterr().err == "interrupted: 12 of 40 runs kept in store/\n"
+    # the handler of before is back (not the SIG_IGN that guards the message): a caller in the same
+    # process, a notebook or a test runner, can still be interrupted
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_a_real_script_exits_2_without_traceback(tmp_path):

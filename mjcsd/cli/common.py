@@ -525,8 +525,8 @@ def exit_on_interrupt(main: Callable[..., T]) -> Callable[..., T]:
             print(f"interrupted{': ' + detail if detail else ''}", file=sys.stderr)
             raise SystemExit(130) from None
         finally:
-            if previous is not None:
-                _sigint_handler(previous)
+            if previous is not None:  # put back what was there, even over the SIG_IGN set just above
+                signal.signal(signal.SIGINT, previous)
 
     wrapped.__name__ = getattr(main, "__name__", "main")
     wrapped.__doc__ = getattr(main, "__doc__", None)
