@@ -32,7 +32,7 @@ from mjcsd.flight import fly_compiled
 from mjcsd.flight import monitor as flight_monitor
 from mjcsd.flight._jit import njit
 from mjcsd.flight.monitor import FlightMonitor, SafeMode
-from mjcsd.studies.quadrotor import FlightConfig
+from mjcsd.tasks.quadrotor import FlightConfig
 
 CONFIG = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.9, fault_start_s=2.0, fault_ramp_s=12.0,
                       duration_s=20.0)

@@ -22,13 +22,16 @@ from pathlib import Path
 import numpy as np
 
 from mjcsd import cli
-from mjcsd.studies import cartpole as study
+from mjcsd.studies.cartpole.analysis import markdown_table
+from mjcsd.studies.cartpole.config import (DEFAULT_DURATION_S, SEEDS_PER_CONDITION, destabilize_conditions,
+                                           mass_conditions)
+from mjcsd.studies.cartpole.study import run_study
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=cli.int_in(1, cli.MAX_SEEDS, why="seeds per condition"), default=study.SEEDS_PER_CONDITION, metavar="N")
-    parser.add_argument("--duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=study.DEFAULT_DURATION_S, metavar="S")
+    parser.add_argument("--seeds", type=cli.int_in(1, cli.MAX_SEEDS, why="seeds per condition"), default=SEEDS_PER_CONDITION, metavar="N")
+    parser.add_argument("--duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True), default=DEFAULT_DURATION_S, metavar="S")
     parser.add_argument("--jobs", type=cli.int_in(1, cli.MAX_JOBS), default=2, metavar="K")
     parser.add_argument("--out", type=cli.out_folder, default=None, metavar="DIR",
                         help="where to write (must not hold earlier runs; default: a new temp folder)")
@@ -39,13 +42,13 @@ def main(argv=None) -> None:
         parser.error(f"--out {out} holds runs already; the benchmark needs a fresh folder")
     seeds = list(range(args.seeds))
     options = {"jobs": args.jobs, "backend": "process", "progress": not args.quiet}
-    experiments = {"destabilize": study.destabilize_conditions(), "mass": study.mass_conditions()}
+    experiments = {"destabilize": destabilize_conditions(), "mass": mass_conditions()}
 
     started = time.perf_counter()
     tables, results = {}, []
     for name, conditions in experiments.items():
-        tables[name], frame = study.run_study(conditions, seeds, out=out / name, duration_s=args.duration,
-                                              sweep_options=options, title=f"Table I ({name})")
+        tables[name], frame = run_study(conditions, seeds, out=out / name, duration_s=args.duration,
+                                        sweep_options=options, title=f"Table I ({name})")
         results.append(frame)
     wall = time.perf_counter() - started
 
@@ -68,7 +71,7 @@ def main(argv=None) -> None:
     print(f"solves that did not converge: {not_converged} of {len(solves)}")
     for name, conditions in experiments.items():
         print()
-        print(study.markdown_table(tables[name], conditions, title=f"Table I ({name})"), end="")
+        print(markdown_table(tables[name], conditions, title=f"Table I ({name})"), end="")
     print(f"\noutputs in {out}")
 
 

@@ -41,7 +41,8 @@ import mujoco
 from mjcsd import cli
 from mjcsd.flight import fly_compiled
 from mjcsd.flight.loop import _base_model
-from mjcsd.studies import quadrotor as study
+from mjcsd.studies.quadrotor.run import build_flight, fly_built
+from mjcsd.tasks.quadrotor import FlightConfig
 from mjcsd.systems.quadrotor import PHYSICS_RATE_HZ, PHYSICS_RATE_WITH_VIBRATION_HZ, BladeImbalance
 from mjcsd.parameters.quadrotor import QuadrotorParameters
 
@@ -77,7 +78,7 @@ def compile_cost() -> None:
     """One short flight in a fresh process with an empty numba cache, then again with that cache."""
     script = ("import time; t = time.perf_counter()\n"
               "from mjcsd.flight import fly_compiled\n"
-              "from mjcsd.studies.quadrotor import FlightConfig\n"
+              "from mjcsd.tasks.quadrotor import FlightConfig\n"
               "from mjcsd.systems.indiflight import IndiflightProfile\n"
               "fly_compiled(FlightConfig(duration_s=0.1), 0)\n"
               "first = time.perf_counter() - t; t = time.perf_counter()\n"
@@ -101,14 +102,14 @@ def compile_cost() -> None:
 def bench_flights(repeats: int, python_repeats: int) -> None:
     print(f"20 s flights, one process, medians of {repeats} interleaved repeats; "
           f"load average {os.getloadavg()[0]:.1f}")
-    fly_compiled(study.FlightConfig(duration_s=0.1), 0)  # loads (or compiles) the kernels
+    fly_compiled(FlightConfig(duration_s=0.1), 0)  # loads (or compiles) the kernels
     bare, bare_moving = [], []
     compiled = {"hover": [], "lemniscate": []}
     for seed in range(repeats):
         bare.append(bare_loop(PHYSICS_RATE_HZ, ()))
         bare_moving.append(bare_loop(PHYSICS_RATE_HZ, (), moving=True))
         for trajectory in compiled:
-            config = study.FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
+            config = FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
             compiled[trajectory].append(timed(lambda: fly_compiled(config, seed)))
     floor = statistics.median(bare)
     print(f"{'':<34}{'wall [ms]':>10}{'x bare loop':>13}{'x real time':>13}")
@@ -120,13 +121,13 @@ def bench_flights(repeats: int, python_repeats: int) -> None:
         print(f"{'compiled flight, ' + trajectory:<34}{wall * 1e3:>10.1f}{wall / floor:>13.2f}{FLIGHT_S / wall:>13.0f}"
               f"   ({wall / moving:.2f}x the loop in motion)")
     for trajectory in compiled if python_repeats else ():
-        config = study.FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
-        times = [timed(lambda: study.fly_built(study.build_flight(config), seed)) for seed in range(python_repeats)]
+        config = FlightConfig(trajectory=trajectory, duration_s=FLIGHT_S)
+        times = [timed(lambda: fly_built(build_flight(config), seed)) for seed in range(python_repeats)]
         wall = statistics.median(times)
         print(f"{'Python path, ' + trajectory:<34}{wall * 1e3:>10.1f}{wall / floor:>13.2f}{FLIGHT_S / wall:>13.0f}")
     print("  (target: compiled flight <= 1.25x the bare loop)")
 
-    vibration = study.FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, duration_s=FLIGHT_S)
+    vibration = FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, duration_s=FLIGHT_S)
     imbalance = BladeImbalance(rotor=3)
     bare_fast, shaken = [], []
     for seed in range(max(1, repeats // 2)):
@@ -144,10 +145,10 @@ def bench_real_craft(repeats: int) -> None:
 
     profile = IndiflightProfile()
     damage = BladeDamage.from_loss_of_effectiveness(0.215)
-    cases = {"hover, no damage": (study.FlightConfig(trajectory="hover", duration_s=FLIGHT_S), None),
-             "lemniscate, 21.5 % LOE cut blade": (study.FlightConfig(
+    cases = {"hover, no damage": (FlightConfig(trajectory="hover", duration_s=FLIGHT_S), None),
+             "lemniscate, 21.5 % LOE cut blade": (FlightConfig(
                  trajectory="lemniscate", loss_of_effectiveness=0.215, duration_s=FLIGHT_S), damage)}
-    fly_compiled(study.FlightConfig(duration_s=0.1), 0, chain=profile, damage=damage)
+    fly_compiled(FlightConfig(duration_s=0.1), 0, chain=profile, damage=damage)
     for label, (config, case_damage) in cases.items():
         wall = statistics.median(timed(lambda: fly_compiled(config, seed, chain=profile, damage=case_damage))
                                  for seed in range(max(1, repeats // 2)))

@@ -8,7 +8,7 @@ quadrotor task reads), with no controller, under rotor commands near hover; the 
 several repeats is printed.  Configurations: physics rates, blade-imbalance vibration, and the
 optional gyro filter (`GyroFilter`, sampled and filtered at every physics substep).
 `--flights N` adds the real-time factor of N whole closed-loop flights (20 s lemniscate with
-20 % LOE on rotor 3), per CPU second, by the compiled loop (`mjcsd.studies.quadrotor.fly`) and
+20 % LOE on rotor 3), per CPU second, by the compiled loop (`mjcsd.studies.quadrotor.run.fly`) and
 by the Python path through this plant (`fly_built`).
 Accuracy: the largest position, attitude and body-rate errors against the paper's rotor-local
 model (tests/rotor_local_model.py, RK4 at 4 kHz) over 3 s of white-noise rotor commands
@@ -106,7 +106,8 @@ def main() -> None:
               f"{wall:13.0f} {wall * plant.control_dt:11.1f}")
 
     if args.flights:
-        from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly, fly_built
+        from mjcsd.studies.quadrotor.run import build_flight, fly, fly_built
+        from mjcsd.tasks.quadrotor import FlightConfig
 
         config = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.2)
         fly(FlightConfig(duration_s=0.1), 0)  # loads the compiled kernels

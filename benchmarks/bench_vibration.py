@@ -24,8 +24,10 @@ import time
 from pathlib import Path
 
 from mjcsd import cli
-from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly, fly_built
-from mjcsd.studies.vibration import VibrationCondition, fly_condition, fly_vibration
+from mjcsd.studies.quadrotor.run import build_flight, fly, fly_built
+from mjcsd.tasks.quadrotor import FlightConfig
+from mjcsd.studies.vibration.config import VibrationCondition
+from mjcsd.studies.vibration.run import fly_condition, fly_vibration
 
 ROOT = Path(__file__).resolve().parents[1]
 LOSS = 0.215

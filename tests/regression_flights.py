@@ -47,15 +47,17 @@ VIBRATION_IDS = ["filtered", "unfiltered"]
 
 
 def fly_flight(options: dict, seed: int, duration: float):
-    """The record of one of `FLIGHTS` (`mjcsd.studies.quadrotor.fly`, the study's own path)."""
-    from mjcsd.studies.quadrotor import FlightConfig, fly
+    """The record of one of `FLIGHTS` (`mjcsd.studies.quadrotor.run.fly`, the study's own path)."""
+    from mjcsd.studies.quadrotor.run import fly
+    from mjcsd.tasks.quadrotor import FlightConfig
 
     return fly(FlightConfig(duration_s=duration, **options), seed)
 
 
 def fly_vibration_flight(options: dict, seed: int, duration: float):
-    """The record of one of `VIBRATION_FLIGHTS` (`mjcsd.studies.vibration.fly_vibration`)."""
-    from mjcsd.studies.vibration import VibrationCondition, fly_vibration
+    """The record of one of `VIBRATION_FLIGHTS` (`mjcsd.studies.vibration.run.fly_vibration`)."""
+    from mjcsd.studies.vibration.config import VibrationCondition
+    from mjcsd.studies.vibration.run import fly_vibration
 
     record, _ = fly_vibration(VibrationCondition(duration_s=duration, **options), seed)
     return record

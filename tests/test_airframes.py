@@ -182,7 +182,8 @@ def test_the_compiled_loop_flies_the_real_airframe_as_the_python_path(options):
     from test_flight_kernel import assert_same_flight
 
     from mjcsd.flight import fly_compiled
-    from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
+    from mjcsd.studies.quadrotor.run import build_flight, fly_built
+    from mjcsd.tasks.quadrotor import FlightConfig
 
     config = FlightConfig(duration_s=1.2, **options)
     python = fly_built(build_flight(config, TUDELFT_3INCH), 7)
@@ -198,7 +199,8 @@ def test_a_blade_imbalance_on_the_real_airframe_flies_as_the_python_path():
     from test_flight_kernel import assert_same_flight
 
     from mjcsd.flight import fly_compiled
-    from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
+    from mjcsd.studies.quadrotor.run import build_flight, fly_built
+    from mjcsd.tasks.quadrotor import FlightConfig
 
     config = FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, damaged_rotor=3, duration_s=0.3)
     imbalance = quad.BladeImbalance(rotor=3, imbalance_mass_kg=40e-6)

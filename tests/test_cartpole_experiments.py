@@ -9,7 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mjcsd.studies import cartpole as study
+from mjcsd.studies.cartpole import study as cartpole_study
+from mjcsd.studies.cartpole.analysis import conclusions, conclusions_markdown, markdown_table, summarize
+from mjcsd.studies.cartpole.config import (DESTABILIZE, TABLE_COLUMNS, StudyError, Variant, destabilize_conditions,
+                                           mass_conditions, study_specs, table_i_conditions)
+from mjcsd.studies.cartpole.run import _command_ac1_end, run_spec
+from mjcsd.studies.cartpole.study import run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,7 +30,7 @@ def _check_outputs(out: Path, names):
     for file in ("table.csv", "table.md", "runs.csv", "state_evolution.png", "ac1.png"):
         assert (out / file).is_file() and (out / file).stat().st_size > 0, file
     table = pd.read_csv(out / "table.csv")
-    assert list(table.columns[:len(study.TABLE_COLUMNS)]) == list(study.TABLE_COLUMNS)
+    assert list(table.columns[:len(TABLE_COLUMNS)]) == list(TABLE_COLUMNS)
     assert list(table["condition"]) == list(names)
     assert (out / "runs").is_dir()
     return table
@@ -63,7 +68,7 @@ def test_mass_end_to_end_with_no_actuator_and_noise_free_rows(tmp_path):
 def test_full_default_grids_with_tiny_runs(tmp_path, name):
     out = tmp_path / name
     _script(name).main(["--seeds", "2", "--duration", "1", "--quiet", "--out", str(out)])
-    conditions = study.destabilize_conditions() if name == "cartpole_destabilize" else study.mass_conditions()
+    conditions = destabilize_conditions() if name == "cartpole_destabilize" else mass_conditions()
     _check_outputs(out, [c.name for c in conditions])
 
 
@@ -82,21 +87,21 @@ def test_variants_end_to_end(tmp_path):
 
 
 def test_study_resumes_from_its_store(tmp_path):
-    conditions = [c for c in study.destabilize_conditions() if c.name == "d=1"]
+    conditions = [c for c in destabilize_conditions() if c.name == "d=1"]
     options = {"backend": "serial", "progress": False}
-    _, first = study.run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3, sweep_options=options,
-                               figures=False)
-    _, again = study.run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3, sweep_options=options,
-                               figures=False)
+    _, first = run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3, sweep_options=options,
+                         figures=False)
+    _, again = run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3, sweep_options=options,
+                         figures=False)
     assert first.attrs["sweep"]["ran"] == 2 and again.attrs["sweep"]["ran"] == 0
     pd.testing.assert_series_equal(first["median_ac1_pearson"], again["median_ac1_pearson"])
 
 
 def test_one_run_is_fixed_by_its_seed():
-    spec = study.study_specs(study.mass_conditions(masses=[1.0], masses_without_actuator=[],
-                                                   noise_free_baseline=False),
-                             [3], duration_s=0.5, variant=study.Variant())[0]
-    a, b = study.run_spec(spec), study.run_spec(spec)
+    spec = study_specs(mass_conditions(masses=[1.0], masses_without_actuator=[],
+                                       noise_free_baseline=False),
+                       [3], duration_s=0.5, variant=Variant())[0]
+    a, b = run_spec(spec), run_spec(spec)
     assert a["trace"]["u_act"] == b["trace"]["u_act"]
     assert a["median_ac1_pearson"] == b["median_ac1_pearson"] and a["mae_theta_rad"] == b["mae_theta_rad"]
     assert a["n_solves"] == 25 and len(a["solve_times_us"]) == 25
@@ -110,11 +115,11 @@ class _Record:
 def test_chatter_is_a_command_flipping_sign_at_the_controller_rate():
     rng = np.random.default_rng(0)
     flipping = 20.0 * (-1.0) ** np.arange(500) + rng.normal(0, 1, 500)
-    assert study._command_ac1_end(_Record(flipping)) < -0.9
+    assert _command_ac1_end(_Record(flipping)) < -0.9
     smooth = np.sin(np.arange(500) * 2 * np.pi * 2 / 50) + rng.normal(0, 0.1, 500)  # 2 Hz
-    assert study._command_ac1_end(_Record(smooth)) > 0.5
-    assert study._command_ac1_end(_Record(np.zeros(500))) is None
-    assert study._command_ac1_end(_Record(flipping[:50])) is None  # shorter than the window
+    assert _command_ac1_end(_Record(smooth)) > 0.5
+    assert _command_ac1_end(_Record(np.zeros(500))) is None
+    assert _command_ac1_end(_Record(flipping[:50])) is None  # shorter than the window
 
 
 def _fake_results():
@@ -129,8 +134,8 @@ def _fake_results():
 
 
 def test_table_statistics_follow_the_stated_rules():
-    conditions = [c for c in study.destabilize_conditions() if c.name in ("d=2", "d=1.5")]
-    table = study.summarize(_fake_results(), conditions)
+    conditions = [c for c in destabilize_conditions() if c.name in ("d=2", "d=1.5")]
+    table = summarize(_fake_results(), conditions)
     row = table.set_index("condition").loc["d=2"]
     assert row["n_runs"] == 5
     assert row["escaped_pct"] == pytest.approx(40.0)
@@ -139,21 +144,21 @@ def test_table_statistics_follow_the_stated_rules():
     assert row["mae_theta_rad"] == pytest.approx((0.01 + 0.03 + 0.5 + 0.7) / 4)  # diverged runs left out
     assert row["median_ac1"] == pytest.approx(0.75)  # only the runs that did not escape
     assert row["chattering_pct"] == pytest.approx(50.0)  # of the runs that did not escape
-    assert study.summarize(_fake_results(), conditions, "acf").set_index("condition").loc["d=2", "median_ac1"] \
+    assert summarize(_fake_results(), conditions, "acf").set_index("condition").loc["d=2", "median_ac1"] \
         == pytest.approx(0.72)
     empty = table.set_index("condition").loc["d=1.5"]
     assert empty["n_runs"] == 0 and math.isnan(empty["escaped_pct"])
-    markdown = study.markdown_table(table, conditions)
+    markdown = markdown_table(table, conditions)
     assert "| d=1.5 |" in markdown and "not reported" in markdown
     assert "0.79" in markdown  # the paper's AC1 at d = 2
 
 
 def _synthetic_table(ac1_by_d, escaped_by_d, mass_escape=100.0):
-    conditions = study.table_i_conditions()
+    conditions = table_i_conditions()
     rows = []
     for c in conditions:
         paper = c.paper_row()
-        if c.experiment == study.DESTABILIZE:
+        if c.experiment == DESTABILIZE:
             escaped, ac1 = escaped_by_d[c.destabilizing_amplifier], ac1_by_d[c.destabilizing_amplifier]
         elif not c.noise:
             escaped, ac1 = 0.0, 0.9
@@ -170,14 +175,14 @@ def _synthetic_table(ac1_by_d, escaped_by_d, mass_escape=100.0):
 def test_conclusions_are_checked_on_the_table():
     ac1 = {0.5: 0.73, 1.0: 0.74, 1.5: 0.76, 2.0: 0.79, 2.5: 0.83, 3.0: math.nan}
     escaped = {0.5: 0, 1.0: 0, 1.5: 0, 2.0: 0, 2.5: 0, 3.0: 98}
-    verdicts = {v["id"]: v["holds"] for v in study.conclusions(_synthetic_table(ac1, escaped))}
+    verdicts = {v["id"]: v["holds"] for v in conclusions(_synthetic_table(ac1, escaped))}
     assert all(verdicts.values()), verdicts  # the paper's own table passes every check
-    worse = study.conclusions(_synthetic_table({**ac1, 2.0: 0.70}, {**escaped, 2.5: 100, 3.0: 0}, mass_escape=0))
+    worse = conclusions(_synthetic_table({**ac1, 2.0: 0.70}, {**escaped, 2.5: 100, 3.0: 0}, mass_escape=0))
     verdicts = {v["id"]: v["holds"] for v in worse}
     assert not verdicts["no_escape_below_d3"] and not verdicts["d3_escapes"]
     assert not verdicts["ac1_rises_with_d"] and not verdicts["light_cart_escapes"]
     assert verdicts["heavy_cart_holds"] and verdicts["ac1_rises_as_cart_lightens"]
-    text = study.conclusions_markdown({"paper": worse, "other": worse})
+    text = conclusions_markdown({"paper": worse, "other": worse})
     assert text.count("\n| III-A") == len(worse)
 
 
@@ -210,11 +215,11 @@ def _broken_run(spec):
 
 
 def test_runs_that_raise_stop_the_study_with_one_message(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(study.study, "run_spec", _broken_run)  # the name `run_study` calls
-    conditions = [c for c in study.destabilize_conditions() if c.name == "d=1"]
-    with pytest.raises(study.StudyError, match="2 of 2 runs raised.*solver library missing"):
-        study.run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3,
-                        sweep_options={"backend": "serial", "progress": False})
+    monkeypatch.setattr(cartpole_study, "run_spec", _broken_run)  # the name `run_study` calls
+    conditions = [c for c in destabilize_conditions() if c.name == "d=1"]
+    with pytest.raises(StudyError, match="2 of 2 runs raised.*solver library missing"):
+        run_study(conditions, [0, 1], out=tmp_path, duration_s=0.3,
+                  sweep_options={"backend": "serial", "progress": False})
     with pytest.raises(SystemExit) as exit_info:
         _script("cartpole_destabilize").main(["--seeds", "1", "--duration", "0.3", "--backend", "serial",
                                               "--quiet", "--conditions", "d=1", "--out", str(tmp_path / "b")])

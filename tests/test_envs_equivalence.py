@@ -46,7 +46,7 @@ def _fly_env(faults, seed: int, n: int, trajectory: str = "hover", omega_max=Non
                                                                    ("lemniscate", 0.9, 2.0, None),
                                                                    ("hover", 0.9, 5.0, 1150.0)])
 def test_position_mode_is_the_package_flight(trajectory, loss, duration, omega_max):
-    from mjcsd.studies.quadrotor import FlightConfig
+    from mjcsd.tasks.quadrotor import FlightConfig
     from mjcsd.studies.quadrotor.run import build_flight, fly_built
 
     config = FlightConfig(trajectory=trajectory, loss_of_effectiveness=loss, damaged_rotor=3, duration_s=duration,
@@ -69,7 +69,7 @@ def test_position_mode_is_the_package_flight(trajectory, loss, duration, omega_m
 
 def test_position_mode_on_the_compiled_cascade_is_the_package_flight():
     """``controller="compiled"`` (the numba INDI kernel) against the Python flight: to 1e-9."""
-    from mjcsd.studies.quadrotor import FlightConfig
+    from mjcsd.tasks.quadrotor import FlightConfig
     from mjcsd.studies.quadrotor.run import build_flight, fly_built
 
     config = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.5, duration_s=1.0, fault_start_s=0.3,

@@ -9,7 +9,9 @@ import json
 import numpy as np
 import pytest
 
-from mjcsd.studies import quadrotor as study
+from mjcsd.studies.quadrotor.config import _config_from_params, _flight_params
+from mjcsd.studies.quadrotor.run import build_flight
+from mjcsd.tasks.quadrotor import FlightConfig
 from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter
 
 OPTIONS = [
@@ -23,8 +25,8 @@ OPTIONS = [
 
 @pytest.mark.parametrize("options", OPTIONS)
 def test_plant_is_built_with_the_config_options(options):
-    config = study.FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, duration_s=0.1, **options)
-    plant = study.build_flight(config).plant
+    config = FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, duration_s=0.1, **options)
+    plant = build_flight(config).plant
     assert plant.vibration == options.get("vibration")
     assert plant.gyro_filter == options.get("gyro_filter")
     default_rate = 4000.0 if options.get("vibration") or options.get("gyro_filter") else 250.0
@@ -33,20 +35,20 @@ def test_plant_is_built_with_the_config_options(options):
 
 @pytest.mark.parametrize("options", OPTIONS)
 def test_sweep_parameters_round_trip_through_json(options):
-    config = study.FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.5, **options)
-    params = json.loads(json.dumps(study._flight_params(config)))
-    assert study._config_from_params(params) == config
+    config = FlightConfig(trajectory="lemniscate", loss_of_effectiveness=0.5, **options)
+    params = json.loads(json.dumps(_flight_params(config)))
+    assert _config_from_params(params) == config
     for name in ("vibration", "gyro_filter", "physics_rate_hz"):  # defaults stay out: old stores resume
         assert (name in params) == (name in options)
 
 
 def test_bad_options_are_refused():
     with pytest.raises(ValueError, match="vibration"):
-        study.FlightConfig(vibration="strong")
+        FlightConfig(vibration="strong")
     with pytest.raises(ValueError, match="gyro_filter"):
-        study.FlightConfig(gyro_filter=100.0)
+        FlightConfig(gyro_filter=100.0)
     with pytest.raises(ValueError, match="physics_rate_hz"):
-        study.FlightConfig(physics_rate_hz=-1.0)
+        FlightConfig(physics_rate_hz=-1.0)
 
 
 def test_compiled_loop_reads_the_config_options():
@@ -54,7 +56,7 @@ def test_compiled_loop_reads_the_config_options():
     from mjcsd.flight import fly_compiled
 
     imbalance = BladeImbalance(imbalance_mass_kg=4e-5)
-    plain = study.FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, duration_s=0.3)
+    plain = FlightConfig(trajectory="hover", loss_of_effectiveness=0.2, duration_s=0.3)
     import dataclasses
 
     shaken = dataclasses.replace(plain, vibration=imbalance, gyro_filter=GyroFilter(), physics_rate_hz=2000.0)

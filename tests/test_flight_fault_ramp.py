@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from mjcsd.studies.quadrotor import FlightConfig
+from mjcsd.tasks.quadrotor import FlightConfig
 from mjcsd.studies.quadrotor.config import _config_from_params, _flight_params
 
 
@@ -38,7 +38,7 @@ import numpy as np  # noqa: E402
 
 from mjcsd.flight import fly_compiled, kernel  # noqa: E402
 from mjcsd.parameters.quadrotor import QuadrotorParameters  # noqa: E402
-from mjcsd.studies.quadrotor import build_flight, fly_built  # noqa: E402
+from mjcsd.studies.quadrotor.run import build_flight, fly_built  # noqa: E402
 from mjcsd.systems.quadrotor import BladeImbalance, _rotor_gear, ramped_effectiveness  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

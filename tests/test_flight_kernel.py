@@ -24,8 +24,10 @@ import pytest
 from scipy import integrate
 
 from mjcsd.flight import fly_compiled
-from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
-from mjcsd.studies.vibration import VibrationCondition, fly_condition, fly_vibration
+from mjcsd.studies.quadrotor.run import build_flight, fly_built
+from mjcsd.tasks.quadrotor import FlightConfig
+from mjcsd.studies.vibration.config import VibrationCondition
+from mjcsd.studies.vibration.run import fly_condition, fly_vibration
 from mjcsd.systems.quadrotor import (IMBALANCE_ACTUATORS, MOMENT_ACTUATORS, BladeImbalance, GyroFilter,
                                      load_model)
 from mjcsd.parameters.quadrotor import QuadrotorParameters
@@ -318,7 +320,8 @@ def test_without_numba_the_package_flies_the_python_path_and_fly_compiled_says_w
     script = (
         "import sys; sys.modules['numba'] = None\n"
         "from mjcsd.flight import NUMBA_AVAILABLE, fly_compiled, CompiledLoopUnavailable\n"
-        "from mjcsd.studies.quadrotor import FlightConfig, fly, build_flight, fly_built\n"
+        "from mjcsd.studies.quadrotor.run import fly, build_flight, fly_built\n"
+        "from mjcsd.tasks.quadrotor import FlightConfig\n"
         "from mjcsd.parameters.quadrotor import EscTelemetry\n"
         "assert not NUMBA_AVAILABLE\n"
         "config = FlightConfig(duration_s=0.2)\n"
@@ -343,7 +346,7 @@ def test_without_numba_the_package_flies_the_python_path_and_fly_compiled_says_w
 @pytest.mark.parametrize("trajectory", ["hover", "lemniscate", "spiral"])
 def test_a_seeded_loe_sweep_gives_the_python_paths_outcomes_and_numbers(trajectory):
     """The sweep's conditions (the paper's lambda grid, 20 s flights), two seeds each."""
-    from mjcsd.studies.quadrotor import EFFECTIVENESS_GRID
+    from mjcsd.studies.quadrotor.config import EFFECTIVENESS_GRID
 
     for effectiveness in EFFECTIVENESS_GRID:
         config = FlightConfig.from_effectiveness(effectiveness, trajectory=trajectory)

@@ -24,7 +24,7 @@ from mjcsd import indicators
 from mjcsd.flight import flight_model, fly_compiled
 from mjcsd.flight.kernel import rotor_mean_square
 from mjcsd.flight.loop import _base_model
-from mjcsd.studies.quadrotor import FlightConfig
+from mjcsd.tasks.quadrotor import FlightConfig
 from mjcsd.systems.indiflight import IndiflightProfile
 from mjcsd.systems.quadrotor import (THRUST_ACTUATORS, THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS,
                                      BladeImbalance)

@@ -17,7 +17,7 @@ from mjcsd import indicators
 from mjcsd.flight import fly_compiled
 from mjcsd.flight import monitor as flight_monitor
 from mjcsd.flight.monitor import FlightMonitor, SafeMode
-from mjcsd.studies.quadrotor import FlightConfig
+from mjcsd.tasks.quadrotor import FlightConfig
 from mjcsd.systems.indiflight import IndiflightProfile
 
 AC1_TOLERANCE = 1e-9

@@ -33,9 +33,8 @@ import pytest
 
 from mjcsd.control.indi import _Biquad, butterworth_lowpass
 from mjcsd.episode import _all_finite, _as_signal_row
-from mjcsd.studies.quadrotor import (ATTITUDE_LIMIT_DEG, POSITION_ERROR_LIMIT_M, FlightConfig,
-                                     position_error)
-from mjcsd.studies.vibration import VibrationCondition
+from mjcsd.tasks.quadrotor import ATTITUDE_LIMIT_DEG, POSITION_ERROR_LIMIT_M, FlightConfig, position_error
+from mjcsd.studies.vibration.config import VibrationCondition
 from mjcsd.trajectories import AscendingSpiral, LemniscateOfGerono
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -22,9 +22,10 @@ from mjcsd.control.indi import CascadedINDI, INDIConfig, NonFiniteMeasurement, b
 from mjcsd.control.indi_kernel import (MEASUREMENT_SIZE, REFERENCE_SIZE, STATUS_BAD_LENGTH,
                                        STATUS_NONFINITE_MEASUREMENT, STATUS_NONFINITE_REFERENCE,
                                        STATUS_OK, CompiledINDI, indi_step, new_indi_state, pack_indi)
-from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
+from mjcsd.studies.quadrotor.run import build_flight, fly_built
+from mjcsd.tasks.quadrotor import FlightConfig
 from mjcsd.parameters.quadrotor import (QuadrotorMeasurement, QuadrotorParameters,
-                                                RotorLimits)
+                                        RotorLimits)
 from mjcsd.trajectories import TrajectorySample
 
 PARAMETERS = QuadrotorParameters()

@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from mjcsd.studies import quadrotor as study
+from mjcsd.cli import quadrotor as quadrotor_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = {"outcome", "loc_time_s", "median_ac1", "rms_position_error_m", "loe", "rotor", "seed"}
@@ -51,7 +51,7 @@ def test_main_job_script_end_to_end(tmp_path):
     ("spiral", ["--loe", "0.1", "--climb-rate", "1.0", "--fault-start", "0.5", "--seed", "2"]),
 ])
 def test_other_single_flight_scripts(tmp_path, capsys, trajectory, flags):
-    summary = study.single_flight_main(trajectory, [*flags, "--duration", "1", "--no-video", "--out", str(tmp_path)])
+    summary = quadrotor_cli.single_flight_main(trajectory, [*flags, "--duration", "1", "--no-video", "--out", str(tmp_path)])
     assert "median AC1" in capsys.readouterr().out
     loe, rotor, seed = float(flags[1]), int(dict(zip(flags[::2], flags[1::2])).get("--rotor", 3)), int(flags[-1])
     stored = _check_flight_folder(tmp_path, loe=loe, rotor=rotor, seed=seed)
@@ -75,8 +75,8 @@ def test_sweep_script_subset_end_to_end(tmp_path, capsys):
         assert (tmp_path / figure).stat().st_size > 1000
     assert len(list((tmp_path / "runs").glob("*.json"))) == 4
     # Resuming the same sweep flies nothing again and gives the same table.
-    again = study.sweep_main(["--seeds", "1", "--duration", "0.5", "--trajectories", "hover,spiral", "--lambdas",
-                              "1.0,0.5", "--jobs", "1", "--backend", "serial", "--out", str(tmp_path)])
+    again = quadrotor_cli.sweep_main(["--seeds", "1", "--duration", "0.5", "--trajectories", "hover,spiral", "--lambdas",
+                                      "1.0,0.5", "--jobs", "1", "--backend", "serial", "--out", str(tmp_path)])
     assert "4 already in" in capsys.readouterr().err
     pd.testing.assert_frame_equal(again.reset_index(drop=True), table, check_dtype=False)
 
@@ -91,7 +91,7 @@ def test_sweep_script_subset_end_to_end(tmp_path, capsys):
 ])
 def test_single_flight_bad_input_exits_2_with_one_line(tmp_path, capsys, flags, message):
     with pytest.raises(SystemExit) as stop:
-        study.single_flight_main("lemniscate", [*flags, "--no-video", "--out", str(tmp_path)])
+        quadrotor_cli.single_flight_main("lemniscate", [*flags, "--no-video", "--out", str(tmp_path)])
     assert stop.value.code == 2
     error = capsys.readouterr().err.strip().splitlines()[-1]
     assert "error:" in error and message in error
@@ -106,7 +106,7 @@ def test_single_flight_bad_input_exits_2_with_one_line(tmp_path, capsys, flags, 
 ])
 def test_sweep_bad_input_exits_2_with_one_line(tmp_path, capsys, flags, message):
     with pytest.raises(SystemExit) as stop:
-        study.sweep_main([*flags, "--out", str(tmp_path)])
+        quadrotor_cli.sweep_main([*flags, "--out", str(tmp_path)])
     assert stop.value.code == 2
     assert message in capsys.readouterr().err.strip().splitlines()[-1]
 
@@ -119,9 +119,9 @@ def test_bad_input_through_the_script_is_one_line_without_traceback(tmp_path):
 
 
 def test_omega_max_study_writes_its_table_and_figure(tmp_path, capsys):
-    study.sweep_main(["--seeds", "1", "--duration", "0.3", "--trajectories", "hover", "--lambdas", "1.0",
-                      "--omega-max-study", "1500,2600", "--omega-max-lambdas", "0.5", "--backend", "serial",
-                      "--quiet", "--out", str(tmp_path)])
+    quadrotor_cli.sweep_main(["--seeds", "1", "--duration", "0.3", "--trajectories", "hover", "--lambdas", "1.0",
+                              "--omega-max-study", "1500,2600", "--omega-max-lambdas", "0.5", "--backend", "serial",
+                              "--quiet", "--out", str(tmp_path)])
     table = pd.read_csv(tmp_path / "omega_max_table.csv")
     assert sorted(table["omega_max"]) == [1500.0, 2600.0] and set(table["lambda"]) == {0.5}
     assert (tmp_path / "fig_loc_vs_omega_max.png").stat().st_size > 1000
@@ -132,7 +132,7 @@ def test_omega_max_study_writes_its_table_and_figure(tmp_path, capsys):
 @pytest.mark.render
 def test_single_flight_renders_a_video_by_default(tmp_path, capsys, gl_available):
     video = tmp_path / "flight.mp4"
-    study.single_flight_main("hover", ["--loe", "0.5", "--duration", "0.5", "--video", str(video), "--size", "160x120",
-                                       "--quiet", "--out", str(tmp_path)])
+    quadrotor_cli.single_flight_main("hover", ["--loe", "0.5", "--duration", "0.5", "--video", str(video), "--size", "160x120",
+                                               "--quiet", "--out", str(tmp_path)])
     assert video.stat().st_size > 1000
     assert f"video: {video}" in capsys.readouterr().out

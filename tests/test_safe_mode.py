@@ -18,7 +18,7 @@ from scipy import integrate
 from mjcsd import indicators
 from mjcsd.flight import fly_compiled
 from mjcsd.flight.monitor import FlightMonitor, SafeMode, time_warp, warped_reference
-from mjcsd.studies.quadrotor import FlightConfig
+from mjcsd.tasks.quadrotor import FlightConfig
 from mjcsd.trajectories import AscendingSpiral, Hover, LemniscateOfGerono, sample_table
 
 DT = 1.0 / 250.0

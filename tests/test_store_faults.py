@@ -354,17 +354,17 @@ def test_a_scheduler_that_dies_mid_sweep_ends_it_with_a_clear_error_and_nothing_
 # --- the studies on a damaged store ------------------------------------------------------------
 
 def test_the_quadrotor_sweep_redoes_a_damaged_record_and_time_series_instead_of_refusing(tmp_path, capsys):
-    from mjcsd.studies import quadrotor
+    from mjcsd.cli import quadrotor as quadrotor_cli
 
     out = tmp_path / "sweep"
     argv = ["--trajectories", "hover", "--lambdas", "1,0.5", "--seeds", "2", "--duration", "0.2",
             "--timeseries-seeds", "1", "--backend", "serial", "--quiet", "--out", str(out)]
-    first = quadrotor.sweep_main(argv)
+    first = quadrotor_cli.sweep_main(argv)
     records = sorted((out / "runs").glob("*.json"))
     _truncate(records[0])
     _garble(next(path for path in sorted((out / "timeseries").glob("*.parquet")) if path.stem != records[0].stem))
     capsys.readouterr()
-    second = quadrotor.sweep_main(argv)
+    second = quadrotor_cli.sweep_main(argv)
     warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 2 and len(list((out / "damaged").iterdir())) == 2
     columns = ["trajectory", "lambda", "n_runs", "loc_pct", "median_ac1"]

@@ -14,7 +14,8 @@ from mjcsd.sweep import RunSpec
 
 
 def _studies():
-    from mjcsd.studies import cartpole
+    from mjcsd.studies.cartpole import config as cartpole_config
+    from mjcsd.studies.cartpole.study import CartPoleStudy
     from mjcsd.studies.quadrotor.config import FlightConfig, loe_specs
     from mjcsd.studies.quadrotor.sweep import LoeSweep
     from mjcsd.studies.real_craft.config import study_conditions, study_specs
@@ -23,12 +24,12 @@ def _studies():
     from mjcsd.studies.vibration.study import VibrationStudy
 
     base = FlightConfig(duration_s=1.0)
-    conditions = cartpole.destabilize_conditions([0.5, 1.0])
+    conditions = cartpole_config.destabilize_conditions([0.5, 1.0])
     crafts = study_conditions(["hover"], [0.0, 0.2], ["paper"], ["none", "mass"])
     vibration_base = VibrationCondition(duration_s=1.0)
     return [
-        (cartpole.CartPoleStudy(conditions, [0, 1], duration_s=1.0),
-         cartpole.study_specs(conditions, [0, 1], duration_s=1.0, variant=cartpole.Variant())),
+        (CartPoleStudy(conditions, [0, 1], duration_s=1.0),
+         cartpole_config.study_specs(conditions, [0, 1], duration_s=1.0, variant=cartpole_config.Variant())),
         (LoeSweep(out=Path("unused"), seeds=[0, 1], trajectories=["hover", "spiral"], lambdas=[1.0, 0.5], base=base),
          loe_specs(["hover", "spiral"], [1.0, 0.5], [0, 1], base=base)),
         (VibrationStudy(out=Path("unused"), seeds=[3], trajectories=["hover"], losses=[0.0, 0.2], scales=[0.0, 1.0],

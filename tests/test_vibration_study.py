@@ -9,10 +9,14 @@ import pandas as pd
 import pytest
 
 from mjcsd.indicators import median_ac1, resilience_indicator
-from mjcsd.studies import vibration
-from mjcsd.studies.quadrotor import FlightConfig, build_flight, fly_built
-from mjcsd.studies.vibration import (VibrationCondition, band_rms, build_vibration_flight, fly_vibration,
-                                     vibration_summary)
+from mjcsd.cli import vibration as vibration_cli
+from mjcsd.parameters.quadrotor import QuadrotorParameters
+from mjcsd.studies.vibration.analysis import vibration_table
+from mjcsd.studies.vibration.config import aliased_frequency, diagonal_rotor
+from mjcsd.studies.quadrotor.run import build_flight, fly_built
+from mjcsd.tasks.quadrotor import FlightConfig
+from mjcsd.studies.vibration.config import VibrationCondition
+from mjcsd.studies.vibration.run import band_rms, build_vibration_flight, fly_vibration, vibration_summary
 from mjcsd.systems.quadrotor import BladeImbalance, GyroFilter
 
 SHORT = 0.5  # s: enough for the AC1 warm-up (25 samples) and a spectrum
@@ -20,9 +24,9 @@ SHORT = 0.5  # s: enough for the AC1 warm-up (25 samples) and a spectrum
 
 def test_end_to_end_tiny_grid_writes_table_summary_and_figure(tmp_path):
     out = tmp_path / "study"
-    table = vibration.main(["--seeds", "1", "--duration", str(SHORT), "--loe", "0,20", "--imbalance-scale", "0,1",
-                            "--trajectories", "hover", "--gyro-filter", "both", "--backend", "serial", "--quiet",
-                            "--out", str(out)])
+    table = vibration_cli.main(["--seeds", "1", "--duration", str(SHORT), "--loe", "0,20", "--imbalance-scale", "0,1",
+                                "--trajectories", "hover", "--gyro-filter", "both", "--backend", "serial", "--quiet",
+                                "--out", str(out)])
     for name in ("table.csv", "runs.csv", "summary.md", "ac1_vs_imbalance.png", "sweep.json"):
         assert (out / name).is_file(), name
     written = pd.read_csv(out / "table.csv")
@@ -47,9 +51,9 @@ def test_end_to_end_tiny_grid_writes_table_summary_and_figure(tmp_path):
 def test_resume_runs_nothing_new(tmp_path):
     argv = ["--seeds", "1", "--duration", "0.2", "--loe", "10", "--imbalance-scale", "1", "--trajectories", "hover",
             "--gyro-filter", "off", "--backend", "serial", "--quiet", "--out", str(tmp_path)]
-    first = vibration.main(argv)
+    first = vibration_cli.main(argv)
     stored = sorted(p.stat().st_mtime_ns for p in (tmp_path / "runs").iterdir())
-    second = vibration.main(argv)
+    second = vibration_cli.main(argv)
     assert sorted(p.stat().st_mtime_ns for p in (tmp_path / "runs").iterdir()) == stored
     pd.testing.assert_frame_equal(first, second)
 
@@ -118,8 +122,8 @@ def test_band_rms_against_parseval():
 def test_aliased_line_sets_ac1_to_cos_of_its_frequency():
     """The report's explanation: a sinusoid sampled at f_s has lag-1 autocorrelation cos(2 pi f / f_s),
     and the D = 3 detrend keeps it; checked with the indicators module on the 176 Hz hover line."""
-    frequency = vibration.QuadrotorParameters().hover_rotor_speed() / (2 * math.pi)
-    aliased = vibration.aliased_frequency(frequency, 250.0)
+    frequency = QuadrotorParameters().hover_rotor_speed() / (2 * math.pi)
+    aliased = aliased_frequency(frequency, 250.0)
     assert aliased == pytest.approx(250.0 - frequency)
     samples = np.sin(2 * np.pi * frequency * np.arange(2000) / 250.0 + 0.4)
     ac1 = median_ac1(resilience_indicator(samples, detrend_window=3, window=24))
@@ -129,9 +133,9 @@ def test_aliased_line_sets_ac1_to_cos_of_its_frequency():
 
 
 def test_diagonal_rotor():
-    assert [vibration.diagonal_rotor(r) for r in (1, 2, 3, 4)] == [4, 3, 2, 1]
+    assert [diagonal_rotor(r) for r in (1, 2, 3, 4)] == [4, 3, 2, 1]
     with pytest.raises(ValueError, match="rotor"):
-        vibration.diagonal_rotor(0)
+        diagonal_rotor(0)
 
 
 def test_condition_validation():
@@ -148,7 +152,7 @@ def test_condition_validation():
 ])
 def test_bad_input_exits_2_with_one_line(flags, tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
-        vibration.main(flags + ["--out", str(tmp_path), "--quiet"])
+        vibration_cli.main(flags + ["--out", str(tmp_path), "--quiet"])
     assert stop.value.code == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert error and error[-1].startswith("usage:") is False and "error" in error[-1]
@@ -158,9 +162,9 @@ def test_bad_input_exits_2_with_one_line(flags, tmp_path, capsys):
 @pytest.mark.render
 @pytest.mark.slow
 def test_video_seeds_render_the_first_seeds(tmp_path, renders_folder):
-    vibration.main(["--seeds", "2", "--duration", "0.3", "--loe", "20", "--imbalance-scale", "1", "--trajectories",
-                    "hover", "--gyro-filter", "off", "--video-seeds", "1", "--size", "128x96", "--backend", "serial",
-                    "--quiet", "--out", str(tmp_path / "out")])
+    vibration_cli.main(["--seeds", "2", "--duration", "0.3", "--loe", "20", "--imbalance-scale", "1", "--trajectories",
+                        "hover", "--gyro-filter", "off", "--video-seeds", "1", "--size", "128x96", "--backend", "serial",
+                        "--quiet", "--out", str(tmp_path / "out")])
     videos = list(renders_folder.glob("*.mp4"))
     assert len(videos) == 1 and "imbalance1" in videos[0].name and "seed0" in videos[0].name
     assert videos[0].stat().st_size > 1000
@@ -180,7 +184,7 @@ def test_table_counts_and_medians_over_the_right_runs():
         if outcome == "loss_of_control":
             row["loc_time_s"] = 4.0
         rows.append(row)
-    table = vibration.vibration_table(pd.DataFrame(rows))
+    table = vibration_table(pd.DataFrame(rows))
     row = table.iloc[0]
     assert (row["n_runs"], row["n_diverged"], row["n_loc"]) == (5, 1, 1)
     assert row["loc_pct"] == pytest.approx(25.0)

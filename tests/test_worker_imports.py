@@ -15,11 +15,8 @@ import pytest
 HEAVY = ("pandas", "matplotlib", "argparse")
 RUN_FUNCTIONS = [
     ("mjcsd.studies.quadrotor.run", "run_flight_spec"),
-    ("mjcsd.studies.quadrotor", "run_flight_spec"),
     ("mjcsd.studies.cartpole.run", "run_spec"),
-    ("mjcsd.studies.cartpole", "run_spec"),
     ("mjcsd.studies.vibration.run", "run_vibration_spec"),
-    ("mjcsd.studies.vibration", "run_vibration_spec"),
     ("mjcsd.studies.real_craft.run", "run_spec"),
     ("mjcsd.studies.early_warning.run", "run_spec"),
 ]
@@ -33,7 +30,8 @@ def test_run_function_imports_no_tables_figures_or_command_line(module, name):
     assert json.loads(result.stdout.strip().splitlines()[-1]) == []
 
 
-@pytest.mark.parametrize("package", ["mjcsd.studies.cartpole", "mjcsd.studies.quadrotor", "mjcsd.studies.vibration"])
+@pytest.mark.parametrize("package", ["mjcsd.studies.cartpole", "mjcsd.studies.early_warning", "mjcsd.studies.paper",
+                                     "mjcsd.studies.quadrotor", "mjcsd.studies.twin", "mjcsd.studies.vibration"])
 def test_package_import_alone_imports_no_study_module(package):
     code = (f"import json, sys; import {package}; "
             f"print(json.dumps(sorted(m for m in sys.modules if m.startswith({package + '.'!r}))))")

@@ -1,7 +1,7 @@
 """The cart-pole scripts' command lines (`experiments/cartpole_destabilize.py`, ``cartpole_mass.py``,
 ``cartpole_variants.py``): their parsers and mains (`destabilize_main`, `mass_main`, `variants_main`),
 the flag types, the variant and condition flags, and `run_experiment`, which checks the flags
-against each other and calls `mjcsd.studies.cartpole.run_study`."""
+against each other and calls `mjcsd.studies.cartpole.study.run_study`."""
 
 from __future__ import annotations
 
@@ -11,10 +11,13 @@ from typing import Sequence
 from mjcsd import cli, indicators, render
 from mjcsd.cli import render as video_flags
 from mjcsd.control.nmpc import INITIAL_GUESSES, WEIGHT_ORDERS
-from mjcsd.studies import cartpole as study
-from mjcsd.studies.cartpole import (CART_MASS_RANGE_KG, CARTPOLE_CONTROL_DT_S, MAX_AMPLIFIER,
-                                    MAX_MEASUREMENT_DELAY, SHORTEST_DURATION_S, Condition, StudyError, Variant,
-                                    markdown_table, render_video, run_study)
+from mjcsd.studies.cartpole.analysis import conclusions_markdown, markdown_table
+from mjcsd.studies.cartpole.config import (CART_MASS_RANGE_KG, CARTPOLE_CONTROL_DT_S, DEFAULT_DURATION_S,
+                                           DESTABILIZE_AMPLIFIERS, MASS_VALUES, MASS_VALUES_WITHOUT_ACTUATOR,
+                                           MAX_AMPLIFIER, MAX_MEASUREMENT_DELAY, SEEDS_PER_CONDITION,
+                                           SHORTEST_DURATION_S, VARIANTS, Condition, StudyError, Variant,
+                                           destabilize_conditions, mass_conditions)
+from mjcsd.studies.cartpole.study import render_video, run_study, run_variants
 from mjcsd.systems.cartpole import CAMERAS
 
 
@@ -134,14 +137,14 @@ def destabilize_main(argv: Sequence[str] | None = None, *, description: str | No
     """Table I, Section III-A-3: the destabilising amplifier d (``experiments/cartpole_destabilize.py``)."""
     parser = _parser(description)
     parser.add_argument("--amplifiers", type=cli.comma_list(amplifier_value),
-                        default=list(study.DESTABILIZE_AMPLIFIERS), metavar="D,..",
+                        default=list(DESTABILIZE_AMPLIFIERS), metavar="D,..",
                         help="destabilising amplifiers d, each in (0, 1e4] (default: 0.5,1,1.5,2,2.5,3)")
     add_experiment_arguments(parser)
-    cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
-                             duration_default=study.DEFAULT_DURATION_S,
+    cli.add_common_arguments(parser, sweep=True, seeds_default=SEEDS_PER_CONDITION,
+                             duration_default=DEFAULT_DURATION_S,
                              out_default="results/cartpole_destabilize", experiment="cartpole_destabilize")
     args = cli.parse_arguments(parser, argv)
-    conditions = study.destabilize_conditions(args.amplifiers)
+    conditions = destabilize_conditions(args.amplifiers)
     return run_experiment(parser, conditions, args, title="Table I, Section III-A-3 (destabilising amplifier d)",
                           experiment="cartpole_destabilize")
 
@@ -149,21 +152,21 @@ def destabilize_main(argv: Sequence[str] | None = None, *, description: str | No
 def mass_main(argv: Sequence[str] | None = None, *, description: str | None = None):
     """Table I, Section III-A-4: the cart mass M (``experiments/cartpole_mass.py``)."""
     parser = _parser(description)
-    parser.add_argument("--masses", type=cli.comma_list(cart_mass_value), default=list(study.MASS_VALUES),
+    parser.add_argument("--masses", type=cli.comma_list(cart_mass_value), default=list(MASS_VALUES),
                         metavar="KG,..", help="cart masses M with the actuator lag, each in [1e-3, 1e4] kg "
                                               "(default: 0.1,0.2,1,2,3)")
     parser.add_argument("--masses-without-actuator", type=cli.comma_list(cart_mass_value),
-                        default=list(study.MASS_VALUES_WITHOUT_ACTUATOR), metavar="KG,..",
+                        default=list(MASS_VALUES_WITHOUT_ACTUATOR), metavar="KG,..",
                         help="cart masses M without the actuator lag (default: 0.1)")
     parser.add_argument("--no-baseline", action="store_true",
                         help="leave out the noise-free M = 0.1 kg stabilisation baseline")
     add_experiment_arguments(parser)
-    cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
-                             duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_mass",
+    cli.add_common_arguments(parser, sweep=True, seeds_default=SEEDS_PER_CONDITION,
+                             duration_default=DEFAULT_DURATION_S, out_default="results/cartpole_mass",
                              experiment="cartpole_mass")
     args = cli.parse_arguments(parser, argv)
-    conditions = study.mass_conditions(args.masses, args.masses_without_actuator,
-                                       noise_free_baseline=not args.no_baseline)
+    conditions = mass_conditions(args.masses, args.masses_without_actuator,
+                                 noise_free_baseline=not args.no_baseline)
     return run_experiment(parser, conditions, args, title="Table I, Section III-A-4 (cart mass M)",
                           experiment="cartpole_mass")
 
@@ -171,20 +174,20 @@ def mass_main(argv: Sequence[str] | None = None, *, description: str | None = No
 def variants_main(argv: Sequence[str] | None = None, *, description: str | None = None):
     """Table I under each open choice, and which conclusions hold under which (``experiments/cartpole_variants.py``)."""
     parser = _parser(description)
-    parser.add_argument("--variants", type=cli.choice_list(study.VARIANTS), default=list(study.VARIANTS),
-                        metavar="NAMES", help=f"variants to run (default: all: {', '.join(study.VARIANTS)})")
+    parser.add_argument("--variants", type=cli.choice_list(VARIANTS), default=list(VARIANTS),
+                        metavar="NAMES", help=f"variants to run (default: all: {', '.join(VARIANTS)})")
     add_escape_argument(parser)
-    cli.add_common_arguments(parser, sweep=True, seeds_default=study.SEEDS_PER_CONDITION,
-                             duration_default=study.DEFAULT_DURATION_S, out_default="results/cartpole_variants",
-                             duration_minimum_s=study.SHORTEST_DURATION_S, experiment="cartpole_variants")
+    cli.add_common_arguments(parser, sweep=True, seeds_default=SEEDS_PER_CONDITION,
+                             duration_default=DEFAULT_DURATION_S, out_default="results/cartpole_variants",
+                             duration_minimum_s=SHORTEST_DURATION_S, experiment="cartpole_variants")
     args = cli.parse_arguments(parser, argv)
     try:
         with cli.sweep_errors(parser):
-            _, verdicts = study.run_variants(args.variants, cli.seeds_from_arguments(args), out=args.out,
-                                             duration_s=args.duration, sweep_options=cli.sweep_options(args),
-                                             continue_after_escape=args.continue_after_escape)
-    except study.StudyError as error:
+            _, verdicts = run_variants(args.variants, cli.seeds_from_arguments(args), out=args.out,
+                                       duration_s=args.duration, sweep_options=cli.sweep_options(args),
+                                       continue_after_escape=args.continue_after_escape)
+    except StudyError as error:
         raise SystemExit(f"{parser.prog}: error: {' '.join(str(error).split())[:2000]}") from None
-    print(study.conclusions_markdown(verdicts), end="")
+    print(conclusions_markdown(verdicts), end="")
     print(f"wrote {args.out / 'variants.md'}, variants.csv, tables.csv and one folder per variant")
     return verdicts

@@ -14,7 +14,7 @@ The control modes (normalised actions in [-1, 1]):
   package's INDI rate and thrust loops.
 - ``"position"``: the whole INDI cascade (`CascadedINDI`) tracks the trajectory's reference
   shifted by the action times `reference_offset_m` in NED; action 0 flies the package's flight
-  (`mjcsd.studies.quadrotor.fly_built`), step for step, to the bit; ``controller="compiled"`` runs
+  (`mjcsd.studies.quadrotor.run.fly_built`), step for step, to the bit; ``controller="compiled"`` runs
   the same cascade as the package's compiled kernel (`mjcsd.control.indi_kernel.CompiledINDI`).
 
 The noise stream of an episode is the root of its seed (`numpy.random.default_rng(seed)`, the

@@ -5,7 +5,7 @@ condition, one column each (the paper's figures 1 and 3); `ac1_figure` draws the
 u_act per condition above the distribution, over the runs that did not escape, of the per-run
 median AC1 (figures 2 and 4).  Traces are dicts of equal-length arrays with the keys ``time``,
 ``x``, ``theta``, ``u_cmd``, ``u_act``, ``ac1_pearson``, ``ac1_acf`` (as
-`mjcsd.studies.cartpole.run_metrics` keeps them).  Figures are built without pyplot, so no
+`mjcsd.studies.cartpole.run.run_metrics` keeps them).  Figures are built without pyplot, so no
 display or global state is involved.
 """
 

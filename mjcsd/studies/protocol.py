@@ -9,7 +9,7 @@ A study is a frozen dataclass of typed options (never an ``args`` namespace) wit
 - ``report(table, runs)``: the Markdown that sets the table beside the paper.
 
 `mjcsd.sweep.run_sweep(study.run_function(), study.specs(), store)` then gives the runs.  The
-cart-pole (`mjcsd.studies.cartpole.CartPoleStudy`), LOE (`quadrotor.sweep.LoeSweep`), vibration
+cart-pole (`mjcsd.studies.cartpole.study.CartPoleStudy`), LOE (`quadrotor.sweep.LoeSweep`), vibration
 (`vibration.study.VibrationStudy`) and real-craft (`real_craft.study.RealCraftStudy`) studies
 implement it; each study's ``run_study`` writes the files from these four.
 """

@@ -4,9 +4,9 @@ A package in the shape every study has: `config` (the paper's constants and Tabl
 `Condition`, `Variant`, the flags' ranges, and their codec to the sweep's `RunSpec`), `run` (one
 episode, and `run_spec`, what a sweep worker runs: no pandas, no matplotlib), `analysis` (tables
 and Markdown, the paper's conclusions) and `study` (`CartPoleStudy`, `run_study`,
-`run_variants`, `render_video`).  The command-line pieces are `mjcsd.cli.cartpole`.  The names
-of all of them are reachable here, ``mjcsd.studies.cartpole.<name>``, each imported on first
-use, so importing the package imports none of its modules.
+`run_variants`, `render_video`).  The command-line pieces are `mjcsd.cli.cartpole`.  Each name
+is imported from the module that defines it (``from mjcsd.studies.cartpole.study import
+run_study``); the package itself imports none of its modules.
 
 This is the glue between the MuJoCo cart-pole (`mjcsd.systems.cartpole`), the NMPC
 (`mjcsd.control.nmpc`) and the shared loop (`mjcsd.episode.run_episode`, which the runs take
@@ -42,11 +42,3 @@ Choices the paper leaves open, stated once here:
   (`mjcsd.control.nmpc.NMPCConfig`), a measurement delay in 100 Hz samples (the plant's sensing)
   and the AC1 estimator (recomputed from the same runs, so it needs no new simulations).
 """
-
-from __future__ import annotations
-
-from mjcsd.studies._package import lazy_namespace
-
-_MODULES = ("config", "run", "analysis", "study")
-
-__getattr__, __dir__ = lazy_namespace(__name__, _MODULES)

@@ -11,10 +11,6 @@ reference on alarm is flown against the same faults without it.
 Layout (the shape of `mjcsd.studies.protocol`): `config` (runs and their codec), `scores` (the
 causal score series), `run` (one run -> summary and score series; what a sweep worker imports:
 no pandas, no matplotlib), `analysis` (thresholds, skill, ROC, report) and `study`
-(`EarlyWarningStudy`, `run_study`); the command line is `mjcsd.cli.early_warning`.  Names are
-reachable here, each module imported on first use.
+(`EarlyWarningStudy`, `run_study`); the command line is `mjcsd.cli.early_warning`.  Each name is
+imported from the module that defines it; the package itself imports none of its modules.
 """
-
-from mjcsd.studies._package import lazy_namespace
-
-__getattr__, __dir__ = lazy_namespace(__name__, ("config", "scores", "run", "analysis", "study"))

@@ -8,7 +8,8 @@ dispatcher a sweep worker runs: no pandas, no matplotlib), `analysis` (each part
 studies' own table code, the scatter over seeds, the report's Markdown) and `study`
 (`run_paper`, the whole as one call).  `factorial` (the combinations of the open choices) and
 `claims` (the paper's claims evaluated on the tables) complete it.  The command line is
-`mjcsd.cli.paper`; the script `experiments/reproduce_paper.py`.
+`mjcsd.cli.paper`; the script `experiments/reproduce_paper.py`.  Each name is imported from the
+module that defines it; the package itself imports none of its modules.
 
 Why one sweep and not five scripts: one progress bar with an ETA for the whole, one store that a
 kill and a rerun resume, and runs that two parts need (Table I is the variants' "paper" row and
@@ -17,11 +18,3 @@ parameter added, ``run_kind`` (which run function: cartpole, flight or vibration
 condition name ``<kind>/<readable name>/<digest of the kind and parameters>``, so identical runs
 of two parts share one record and different ones never collide (`config.wrap_spec`).
 """
-
-from __future__ import annotations
-
-from mjcsd.studies._package import lazy_namespace
-
-_MODULES = ("config", "run", "analysis", "study")
-
-__getattr__, __dir__ = lazy_namespace(__name__, _MODULES)

@@ -4,9 +4,9 @@ A package in the shape every study has: `config` (the conditions, `FlightConfig`
 codec to the sweep's `RunSpec`), `run` (one flight, and `run_flight_spec`, what a sweep worker
 runs: no pandas, no matplotlib), `analysis` (tables and Markdown), `outputs` (files, figures,
 videos) and `sweep` (the LOE sweep as one call with typed options, `LoeSweep`).  The command
-lines are `mjcsd.cli.quadrotor`.  The names of all of them are reachable here,
-``mjcsd.studies.quadrotor.<name>``, each imported on first use, so importing the package
-imports none of its modules.
+lines are `mjcsd.cli.quadrotor`; the task, its criteria and `FlightConfig` are
+`mjcsd.tasks.quadrotor`.  Each name is imported from the module that defines it (``from
+mjcsd.studies.quadrotor.run import fly``); the package itself imports none of its modules.
 
 This module is the glue between the MuJoCo quadrotor (`mjcsd.systems.quadrotor`), the cascaded
 INDI flight controller (`mjcsd.control.indi`), the reference trajectories (`mjcsd.trajectories`)
@@ -45,15 +45,3 @@ Choices the paper leaves open, stated here once:
   the default changed (`config._flight_params`), so their runs resume, and the condition
   names of exact runs still end in ``_exact``.
 """
-
-
-from __future__ import annotations
-
-from mjcsd.studies._package import lazy_namespace
-
-_MODULES = ("config", "run", "analysis", "outputs", "sweep")
-# Where the command line moved (`mjcsd.cli.quadrotor`); reachable here for the callers of before.
-_COMMAND_LINE = ("single_flight_main", "single_flight_parser", "sweep_main", "sweep_parser",
-                 "add_flight_arguments", "config_from_arguments")
-
-__getattr__, __dir__ = lazy_namespace(__name__, _MODULES, dict.fromkeys(_COMMAND_LINE, "mjcsd.cli.quadrotor"))

@@ -5,8 +5,8 @@ A package in the shape every study has: `config` (the grid's constants, `Vibrati
 the specs), `run` (one flight, and `run_vibration_spec`, what a sweep worker runs: no pandas,
 no matplotlib), `analysis` (the table and the Markdown summary) and `study` (the whole study as
 one call with typed options, `VibrationStudy`).  The command line is `mjcsd.cli.vibration`.
-Every name of these modules is reachable here, ``mjcsd.studies.vibration.<name>``, each module
-imported on first use.
+Each name is imported from the module that defines it; the package itself imports none of its
+modules.
 
 The paper (Section IV) found the real damaged quadrotor less resilient than its simulation
 "due to the vibrations that emanate from the damaged blades, which are unmodeled in the
@@ -38,14 +38,3 @@ the study itself flies every condition through the compiled loop (`fly_condition
   run's median AC1 (as the LOE sweep's table); ``loc_pct`` is over the runs that did not
   diverge.
 """
-
-
-from __future__ import annotations
-
-from mjcsd.studies._package import lazy_namespace
-
-_MODULES = ("config", "run", "analysis", "study")
-# Where the command line moved (`mjcsd.cli.vibration`); reachable here for the callers of before.
-_COMMAND_LINE = ("main", "parser")
-
-__getattr__, __dir__ = lazy_namespace(__name__, _MODULES, dict.fromkeys(_COMMAND_LINE, "mjcsd.cli.vibration"))
