@@ -153,12 +153,12 @@ def test_a_planted_upward_import_in_a_function_body_is_caught(tmp_path):
     planted = flight / "planted.py"
     planted.write_text("import numpy as np\n\nfrom mjcsd.systems import quadrotor\n\n\n"
                        "def fly(config):\n    if config:\n"
-                       "        from mjcsd.studies.quadrotor import FlightConfig\n"
-                       "        return FlightConfig\n    return quadrotor\n")
+                       "        from mjcsd.studies.quadrotor.run import fly_built\n"
+                       "        return fly_built\n    return quadrotor\n")
     modules = dict((module, path) for path, module in _package_modules(tmp_path))
     assert "mjcsd.flight.planted" in modules
     found = upward_imports(modules["mjcsd.flight.planted"], "mjcsd.flight.planted")
-    assert found == ["line 8: mjcsd.studies.quadrotor (studies)"]
+    assert found == ["line 8: mjcsd.studies.quadrotor.run (studies)"]
     # ... and a downward import alone passes.
     planted.write_text("from mjcsd.systems import quadrotor\n")
     assert upward_imports(planted, "mjcsd.flight.planted") == []

@@ -31,7 +31,8 @@ def test_run_function_imports_no_tables_figures_or_command_line(module, name):
 
 
 @pytest.mark.parametrize("package", ["mjcsd.studies.cartpole", "mjcsd.studies.early_warning", "mjcsd.studies.paper",
-                                     "mjcsd.studies.quadrotor", "mjcsd.studies.twin", "mjcsd.studies.vibration"])
+                                     "mjcsd.studies.quadrotor", "mjcsd.studies.real_craft", "mjcsd.studies.twin",
+                                     "mjcsd.studies.vibration"])
 def test_package_import_alone_imports_no_study_module(package):
     code = (f"import json, sys; import {package}; "
             f"print(json.dumps(sorted(m for m in sys.modules if m.startswith({package + '.'!r}))))")

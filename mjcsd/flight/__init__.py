@@ -2,7 +2,7 @@
 numba kernel that calls MuJoCo's `mj_step`).
 
 `fly_compiled(config, seed, ...)` flies one `mjcsd.tasks.quadrotor.FlightConfig` and returns
-the same `mjcsd.episode.EpisodeRecord` as the Python path (`mjcsd.studies.quadrotor.fly_built`),
+the same `mjcsd.episode.EpisodeRecord` as the Python path (`mjcsd.studies.quadrotor.run.fly_built`),
 which stays the reference the tests compare it with; with ``chain=IndiflightProfile(...)`` it
 flies the real craft's signal chain instead (`mjcsd.flight.real_craft`).  `flight_model` gives
 the MuJoCo model a flight flies, for rendering its record.  With ``monitor=FlightMonitor(...)``

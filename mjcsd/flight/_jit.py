@@ -3,7 +3,7 @@
 Without numba (or where it cannot load), `njit` returns the function unchanged, so every kernel
 still runs, as plain (slow) Python on the same arrays, and `NUMBA_AVAILABLE` is False;
 `mjcsd.flight.fly_compiled` then refuses with a one-line message naming the reference path
-(`mjcsd.studies.quadrotor.fly_built`), and nothing else in the package changes behaviour.
+(`mjcsd.studies.quadrotor.run.fly_built`), and nothing else in the package changes behaviour.
 
 MuJoCo's `mj_step` for compiled code is bound in `mjcsd.flight._mujoco` (imported by the flight
 kernels only, so that this shim, which the sensing kernels import, does not load MuJoCo).

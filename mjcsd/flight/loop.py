@@ -3,7 +3,7 @@
 It prepares what the kernel needs in Python (the MuJoCo model and its reset, the controller's
 packed settings, the reference at every controller step, the whole flight's measurement noise
 drawn up front), runs the kernel once, and builds the same `EpisodeRecord` as
-`mjcsd.studies.quadrotor.fly_built` (log names, shapes and meaning, reference and error logs,
+`mjcsd.studies.quadrotor.run.fly_built` (log names, shapes and meaning, reference and error logs,
 metadata, AC1 computed afterwards with `mjcsd.indicators`).
 
 The noise: the plant draws, from `np.random.default_rng(seed)`, 12 standard normals at reset and
@@ -343,7 +343,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     ``metadata["safe_mode"]`` its settings.  With neither the flight is the one without them,
     to the bit.
 
-    For the paper chain, returns the `EpisodeRecord` that `mjcsd.studies.quadrotor.fly_built`
+    For the paper chain, returns the `EpisodeRecord` that `mjcsd.studies.quadrotor.run.fly_built`
     gives for the same flight (tests/test_flight_kernel.py).  Raises `CompiledLoopUnavailable`
     where numba is missing (use `fly_built`, the Python path).
     """
@@ -353,7 +353,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     reason = compiled_loop_unavailable()
     if reason:
         raise CompiledLoopUnavailable(
-            f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.fly_built")
+            f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.run.fly_built")
     from mjcsd.flight import kernel
     from mjcsd.control.indi_kernel import new_indi_state
 

@@ -5,7 +5,7 @@ Every combination of the open choices' levels is one column of the conclusions m
 `QuadrotorCombination`); bound to seeds and a run length it is a study in the study protocol's
 shape (`CartPoleCombinationStudy`, `QuadrotorCombinationStudy`: ``specs``, ``run_function``,
 ``table``, ``report``, ``result``, `mjcsd.studies.protocol`), built on the existing studies:
-`mjcsd.studies.cartpole.CartPoleStudy` over Table I's conditions (the same runs Table I and the
+`mjcsd.studies.cartpole.study.CartPoleStudy` over Table I's conditions (the same runs Table I and the
 variants make under the same choices), and the LOE sweep's specs
 (`mjcsd.studies.quadrotor.config.loe_specs`) with its table (`quadrotor.analysis.loe_table`).
 A factorial (`CartPoleFactorial`, `QuadrotorFactorial`) walks the combinations of its levels and
@@ -13,7 +13,7 @@ gives their studies, with condition names unique across combinations; the reprod
 (`mjcsd.studies.paper.study`: `build_parts`, `plan_sweep`, `run_paper_spec`) runs them in its one
 sweep, each distinct run once, and maps the runs back to each combination's `result`.
 
-Cart-pole factors (Section III-A; `mjcsd.studies.cartpole.Variant`): the NMPC's initial guess
+Cart-pole factors (Section III-A; `mjcsd.studies.cartpole.config.Variant`): the NMPC's initial guess
 {shifted, robust}, a measurement delay of {0, 1} 100 Hz samples, the order of Q/P's diagonal
 {paper, swapped}, the NMPC's transcription {single, multiple shooting} (`NMPCConfig`; as cheap as
 single shooting, 0.12 s per 10 s episode, and it decides whether d = 2 escapes: 5 of 5 runs with

@@ -11,11 +11,6 @@ control, and whether the paper's hover finding holds.
 
 Layout: `config` (conditions and the grid), `run` (one flight -> its summary; what a sweep
 worker imports: no pandas, no matplotlib), `analysis` (table, report), `study` (the whole study as one
-call with typed options, `RealCraftStudy`); the command line is `mjcsd.cli.real_craft`.
+call with typed options, `RealCraftStudy`); the command line is `mjcsd.cli.real_craft`.  Each
+name is imported from the module that defines it; the package itself imports none of its modules.
 """
-
-from mjcsd.studies.real_craft.config import (CHAINS, DAMAGE_VARIANTS, PAPER_CHAIN, REAL_CHAIN, TASKS,
-                                             RealCraftCondition, study_conditions, study_specs)
-
-__all__ = ["CHAINS", "DAMAGE_VARIANTS", "PAPER_CHAIN", "REAL_CHAIN", "TASKS", "RealCraftCondition",
-           "study_conditions", "study_specs"]
