@@ -110,6 +110,90 @@ class SoftMount:
 
 
 @dataclasses.dataclass(frozen=True)
+class Accelerometer:
+    """The IMU's accelerometer and Indiflight's accelerometer path; sources in brackets.
+
+    Sources (read with the search tools; no code taken):
+      [A]  ``tudelft/indiflight`` ``src/main/sensors/acceleration.c``, ``acceleration_init.c``,
+           ``src/main/drivers/accgyro/accgyro_spi_icm426xx.c``, ``gyro_sync.c``,
+           ``src/main/fc/tasks.c``, ``src/main/common/filter.c``, ``src/main/blackbox/blackbox.c``,
+           ``src/main/flight/indi.c``, ``README.md``; at the commits of the public logs' builds:
+           ``ae0775a84`` (the IROS 2024 logs, "Indiflight 5.0.0 (ae0775a84)", March 2024) and
+           the newest (September 2024, the CineRat profile's CLI diff), which matches the IMAV
+           2024 log's June build (its header says "norevision"; it logs ``accADCafterRpm``,
+           added 2024-05-14 in ``6c4605bfe``; ``accUnfiltered`` came back 2024-06-19).
+      [L]  the public logs' headers: ``acc_1G:2048``, ``acc_lpf_hz:2500`` (the blackbox prints
+           the setting x 100: 25 Hz), ``acc_hardware:0`` (auto-detected chip).
+      [DS] the ICM-42605 / ICM-42688-P datasheets (TDK InvenSense): full scale +-2/4/8/16 g,
+           16-bit output, noise spectral density 70 ug/sqrt(Hz) in low-noise mode.
+
+    - `rate_hz` 8000 Hz: the firmware's accelerometer rate, ``accSampleRateHz`` for an 8 kHz
+      ICM-426xx / MPU6000-class chip (``gyro_sync.c``); the ``ACC`` task is rescheduled at it
+      (``tasks.c``) and reads the chip's newest sample (one point sample per task run, no
+      averaging).  The March 2024 build (IROS 2024 logs) used 1000 Hz
+      (`IROS_2024_ACCELEROMETER`).  It must divide the physics rate.
+    - `range_g` 16 g and `counts_per_g` 2048 LSB/g: the driver sets ``INV_FSR_16G`` and
+      ``acc_1G = 512 * 4`` (``accgyro_spi_icm426xx.c``); the logs' ``acc_1G:2048`` [L].  The chip's
+      16-bit two's-complement output is clipped at -32768 / +32767 counts (+-16 g).
+    - `anti_alias_hz` 126 Hz: the chip's accelerometer anti-alias filter as the driver sets it
+      (``AAF_CONFIG_126HZ`` since 2024-05-14; 258 Hz in the March build); run at the physics
+      rate (the chip's output rate is the gyro's, 8 kHz).  Modelled as a 2nd-order Butterworth
+      biquad: the cut-off is the driver's, the order is an assumption (the datasheet's filter is
+      not described beyond its bandwidth table).  0 = off.
+    - `noise_density_g` 70e-6 g/sqrt(Hz) [DS]: white noise at the chip's output rate, sigma =
+      density x sqrt(rate / 2) per sample, before the anti-alias filter.
+    - `rpm_filter` False: ``USE_ACCEL_RPM_FILTER`` is a compile-time option the README lists
+      commented out under "DANGEROUS modes" [A]; the IMAV 2024 log's ``accADCafterRpm`` still
+      carries the rotors' 1P line at the strength of the IROS logs' unfiltered accelerometer
+      (docs/real-craft-chain.md), so the craft's build did not filter it.  When True, one notch
+      per motor at its 1P frequency (``MIN(harmonics, 1)``), the gyro filter's Q, minimum,
+      fade range and ceiling (``MIN(gyro ceiling, 0.48 x rate_hz)``), all four recomputed at
+      every accelerometer sample, in cascade: what the code intends.  As written the firmware
+      passes a sample period in seconds where ``biquadFilterUpdate`` takes whole microseconds
+      (0 after the cast) and feeds every motor's notch the unfiltered sample, so even compiled
+      it would not notch; the model does the intended thing so the option means something.
+    - `lpf_hz` 25 Hz: ``acc_lpf_hz`` [L] (the default in ``acceleration_init.c``), a PT2
+      (``pt2FilterGain``, the cut-off corrected per stage) at `rate_hz`, on the after-RPM value
+      truncated to an integer (``const int16_t val``); its output is ``accADCf``, logged as
+      ``accSmooth``.  0 = off.
+    """
+
+    rate_hz: float = 8000.0
+    range_g: float = 16.0
+    counts_per_g: float = 2048.0
+    anti_alias_hz: float = 126.0
+    noise_density_g: float = 70e-6
+    rpm_filter: bool = False
+    lpf_hz: float = 25.0
+
+    def __post_init__(self) -> None:
+        _check_positive("accelerometer.rate_hz", self.rate_hz)
+        _check_positive("accelerometer.range_g", self.range_g)
+        _check_positive("accelerometer.counts_per_g", self.counts_per_g)
+        _check_nonnegative("accelerometer.anti_alias_hz", self.anti_alias_hz)
+        _check_nonnegative("accelerometer.noise_density_g", self.noise_density_g)
+        if not isinstance(self.rpm_filter, bool):
+            raise ValueError(f"accelerometer.rpm_filter must be True or False, got {self.rpm_filter!r}")
+        if self.lpf_hz != 0:
+            _check_below_nyquist("accelerometer.lpf_hz", self.lpf_hz, self.rate_hz, "accelerometer rate")
+
+    @property
+    def max_count(self) -> int:
+        """The largest positive reading, counts: range x counts per g - 1 (32767 at +-16 g, 2048/g)."""
+        return int(round(self.range_g * self.counts_per_g)) - 1
+
+    @property
+    def min_count(self) -> int:
+        """The most negative reading, counts (-32768)."""
+        return -int(round(self.range_g * self.counts_per_g))
+
+
+# The March 2024 build of the IROS 2024 logs (commit ae0775a84): the ACC task at 1 kHz, the chip's
+# accelerometer anti-alias filter at 258 Hz ("for 1kHz sample rate"), no accelerometer RPM filter.
+IROS_2024_ACCELEROMETER = Accelerometer(rate_hz=1000.0, anti_alias_hz=258.0)
+
+
+@dataclasses.dataclass(frozen=True)
 class IndiflightProfile:
     """Indiflight's signal chain on a 3-inch quadrotor ("indiflight-3inch"); sources in brackets.
 
@@ -179,6 +263,12 @@ class IndiflightProfile:
     - `logged_rotor_speed` "omega" (the blackbox field named omega: the INDI-filtered telemetry)
       or "omega_unfiltered"; both are rounded to whole rad/s in the log [B] (`log_round_rad_s`).
     - `ac1_detrend_window` 6, `ac1_window` 48 ([paper] Section IV-A, F_m ~ 20 Hz at 500 Hz).
+
+    Accelerometer
+    - `accelerometer` `Accelerometer()`: the chip and the firmware's accelerometer path (its
+      numbers and sources there), behind the same soft mount as the gyro; written to the log
+      (``accUnfiltered``, ``accADCafterRpm``, ``accSmooth``), not fed to INDI (the firmware's
+      INDI reads ``accADCafterRpm`` [I]; not yet modelled).
     """
 
     name: str = "indiflight-3inch"
@@ -221,6 +311,8 @@ class IndiflightProfile:
     log_round_rad_s: bool = True
     ac1_detrend_window: int = 6
     ac1_window: int = 48
+    # accelerometer (logged only: INDI does not read it yet)
+    accelerometer: Accelerometer = Accelerometer()
 
     RPM_FILTER_MAX_FRACTION = 0.48  # notch centres kept below 0.48 x filter rate [RF]
     RPM_FILTER_DURATION_S = 0.001  # all notches recomputed within 1 ms [RF] rpm_filter.h
@@ -294,6 +386,8 @@ class IndiflightProfile:
                              f"known: {', '.join(LOGGED_ROTOR_SPEEDS)}")
         _check_positive_int("ac1_detrend_window", self.ac1_detrend_window)
         _check_positive_int("ac1_window", self.ac1_window)
+        if not isinstance(self.accelerometer, Accelerometer):
+            raise ValueError(f"accelerometer must be an Accelerometer, got {self.accelerometer!r}")
 
     # ---- derived rates [Hz]
     @property
