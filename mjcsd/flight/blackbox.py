@@ -14,6 +14,12 @@ own angular acceleration and attitude; `mjcsd.parameters.airframes`):
   ``gyroADCf``) and ``gyroADCafterRpm[0..2]``: in Betaflight's sensor frame, forward-left-up,
   so (p, -q, -r) of the FRD body rates, in 0.1 deg/s counts (``gyro_scale`` 1.0 deg/s with
   ``blackbox_high_resolution:1``, which divides it by 10);
+- ``accSmooth[0..2]``, ``accUnfiltered[0..2]``, ``accADCafterRpm[0..2]``: the accelerometer
+  (`mjcsd.systems.accelerometer`) in the same forward-left-up frame, in counts of ``acc_1G`` per g
+  (a level craft at rest reads +acc_1G on z), rounded as blackbox.c's ``lrintf``; the firmware
+  of the IROS 2024 logs wrote ``accUnfiltered``, the newer one ``accADCafterRpm``, the twin writes
+  both (equal while the accelerometer's RPM filter is off) and ``accelerometer_header`` gives the
+  ``acc_1G`` line that scales them;
 - ``gyroSp[0..2]``: INDI's body-rate reference, FRD (as the firmware logs it), same counts;
 - ``motor[0..3]``: the DShot value, ``motorOutput`` low + u (high - low) with u the normalised
   command that holds the commanded rotor speed (`QuadrotorParameters.motor_command`);
@@ -65,6 +71,14 @@ def blackbox_fields(record, parameters, profile) -> dict[str, np.ndarray]:
         counts = _counts_of_rates(np.asarray(log[key], dtype=float) * _FLU)
         for i in range(3):
             fields[f"{name}[{i}]"] = counts[:, i].astype(np.int64)
+    # the accelerometer, forward-left-up counts (acc_1G per g) as the firmware holds them; the
+    # blackbox writes lrintf of its floats (half to even, as np.rint)
+    for name, key in (("accSmooth", "acc_filtered"), ("accUnfiltered", "acc_unfiltered"),
+                      ("accADCafterRpm", "acc_after_rpm")):
+        if key in log:
+            counts = np.rint(np.asarray(log[key], dtype=float)).astype(np.int64)
+            for i in range(3):
+                fields[f"{name}[{i}]"] = counts[:, i]
     rate_command = _counts_of_rates(log["rate_command"])
     for i in range(3):
         fields[f"gyroSp[{i}]"] = rate_command[:, i].astype(np.int64)
@@ -85,6 +99,13 @@ def blackbox_fields(record, parameters, profile) -> dict[str, np.ndarray]:
         for i in range(3):
             fields[f"{name}[{i}]"] = millimetres[:, i]
     return fields
+
+
+def accelerometer_header(profile) -> dict[str, object]:
+    """The header lines the log reader needs for the accelerometer fields: ``acc_1G`` (counts per
+    g) and ``acc_lpf_hz`` (blackbox.c prints the setting x 100, as the real logs' ``2500``)."""
+    acc = profile.accelerometer
+    return {"acc_1G": int(round(acc.counts_per_g)), "acc_lpf_hz": int(round(acc.lpf_hz * 100.0))}
 
 
 def _unsigned_vb(value: int, out: bytearray) -> None:

@@ -53,7 +53,18 @@ does differently.
 
 The noise, from `np.random.default_rng(seed)`, in this order: (steps) x 13 standard normals
 (position, velocity, Euler angles, telemetry period jitter per rotor), (preroll + steps x
-substeps) x 3 standard normals (the gyro samples), and, with dropouts, (steps) x 4 uniforms.
+substeps) x 3 standard normals (the gyro samples), with dropouts (steps) x 4 uniforms, and last
+(steps x substeps) x 3 standard normals (the accelerometer's white noise), so that adding the
+accelerometer left every earlier draw, and the flight, as it was.
+
+The accelerometer (`mjcsd.systems.accelerometer`, logged only: INDI does not read it): every
+physics step, the specific force at the body origin, R^T (a - g) from MuJoCo's qacc of that
+step (which includes the thrust, drag and the damage hub loads set for it) at the attitude the
+step started from, into `accelerometer_step` (soft mount, chip noise, anti-alias filter; at the
+profile's accelerometer rate the counts, clip, RPM notches and PT2).  The log's columns
+``acc_unfiltered`` / ``acc_after_rpm`` / ``acc_filtered`` [counts, forward-left-up] are the
+blackbox's ``accUnfiltered`` / ``accADCafterRpm`` / ``accSmooth`` before the blackbox's rounding,
+``specific_force`` [m/s^2, forward-left-up] the last physics step's input.
 """
 
 from __future__ import annotations
@@ -73,7 +84,8 @@ from mjcsd.flight.kernel import (DIVERGED_PLANT, F_LOG_EVERY, F_ROTOR_MODE, F_ST
                                  log_tracking, new_plant_state, noisy_pose, rotor_mean_square, source_digest,
                                  start_plant_step, stop, true_state_of)
 from mjcsd.maths import dshot, filters
-from mjcsd.systems import blade_damage, sensing
+from mjcsd.systems import accelerometer, blade_damage, sensing
+from mjcsd.systems.accelerometer import accelerometer_step, specific_force_flu
 from mjcsd.systems.sensing import gyro_chain_step, telemetry_step
 from mjcsd.tasks.quadrotor import ROTOR_CHANNELS, TRACKED
 
@@ -86,7 +98,9 @@ R_GYRO = 39  # 9: gyro averaged (3), after the RPM notches (3), after the gyro l
 R_TELEMETRY = 48  # 8: decoded telemetry (4), INDI's synchronous low-pass of it (4) [rad/s]
 R_MOTOR_HZ = 56  # 4: the RPM filter's low-passed motor frequencies [Hz]
 R_RATE_COMMAND = 60  # 3: INDI's body-rate reference of the step that set the commands [rad/s] (FRD)
-REAL_LOG_WIDTH = 63
+R_ACC = 63  # 9: accelerometer reading (3), after its RPM notches (3), after its low-pass (3) [counts] (FLU)
+R_SPECIFIC_FORCE = 72  # 3: the specific force at the IMU of the last physics step [m/s^2] (FLU)
+REAL_LOG_WIDTH = 75
 
 
 @njit
@@ -111,12 +125,14 @@ def _build_real_craft_flight(callee_digest):
                               rotor_actuators, lag_adr, damage_ids, rotor_gear_fault, damage_coefficients, spin,
                               substep_times, settings, flags, references, noise, gyro_noise, uniforms,
                               indi_params, indi_state, gyro_params, gyro_state, telemetry_params, telemetry_state,
-                              log, info):
+                              log, info, qacc, gravity, acc_noise, acc_params, acc_state):
         """Fly one real-craft flight (module docstring); returns (outcome code, logged rows).
 
         Arguments as `mjcsd.flight.kernel.run_flight`'s, plus `gyro_noise` (preroll + steps x
         substeps, 3) standard normals, `uniforms` (steps, 4), the gyro chain's and the telemetry's
-        params and states (`mjcsd.systems.sensing`); `references` (steps + 1, 14) at the INDI steps.
+        params and states (`mjcsd.systems.sensing`); `references` (steps + 1, 14) at the INDI steps;
+        `qacc` MjData's qacc, `gravity` the model's (3,), `acc_noise` (steps x substeps, 3) standard
+        normals and the accelerometer's params and state (`mjcsd.systems.accelerometer`).
         """
         # Long on purpose: the whole multi-rate flight in one compiled loop (physics, gyro chain,
         # telemetry, INDI, log); its stages are the shared helpers, marked in order.
@@ -137,6 +153,10 @@ def _build_real_craft_flight(callee_digest):
         gyro_out = np.zeros(9)
         telemetry_out = np.zeros(8)
         motor_hz = np.zeros(4)
+        quaternion = np.zeros(4)  # the attitude the substep's qacc is computed at
+        specific_force = np.zeros(3)
+        acc_out = np.zeros(9)
+        acc_sample = 0
         gear_now = rotor_gear_fault.copy()  # the gears in force once the fault is on (as in `run_flight`)
         clock = 0.0  # the plant's time, as in `run_flight`
 
@@ -176,7 +196,13 @@ def _build_real_craft_flight(callee_digest):
                     _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
                                   ripple_on, propeller_radius, gear_now, command, offset, angles, spin,
                                   substep_times, tau, h, loads, velocity)
+                for i in range(4):
+                    quaternion[i] = qpos[3 + i]
                 mj_step(model, data)
+                # ---- the real craft's accelerometer (logged only): the specific force of the substep
+                specific_force_flu(quaternion, qacc, gravity, specific_force)
+                accelerometer_step(acc_params, acc_state, specific_force, acc_noise[acc_sample], motor_hz, acc_out)
+                acc_sample += 1
                 # ---- the real craft's gyro: sampled every physics step
                 rates[0] = qvel[3] + sr * gyro_noise[sample, 0]
                 rates[1] = -qvel[4] + sr * gyro_noise[sample, 1]
@@ -203,6 +229,9 @@ def _build_real_craft_flight(callee_digest):
                 out[R_TELEMETRY + i] = telemetry_out[i]
             for i in range(3):
                 out[R_RATE_COMMAND + i] = indi_state[S_RATE_COMMAND + i]
+                out[R_SPECIFIC_FORCE + i] = specific_force[i]
+            for i in range(9):
+                out[R_ACC + i] = acc_out[i]
             code = log_tracking(out, true_state, references[k + 1], settings)
             row += 1
             if code != NOMINAL:
@@ -213,7 +242,7 @@ def _build_real_craft_flight(callee_digest):
 
 
 run_real_craft_flight = _build_real_craft_flight(
-    source_digest(kernel, indi_kernel, paper_sensing, dshot, blade_damage, sensing, filters))
+    source_digest(kernel, indi_kernel, paper_sensing, dshot, blade_damage, sensing, filters, accelerometer))
 
 
 def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, physics_rate_hz=None,
@@ -261,6 +290,8 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     gyro_noise = rng.standard_normal((preroll + steps * substeps) * 3).reshape(-1, 3)
     uniforms = (rng.random(steps * 4).reshape(steps, 4) if profile.telemetry_dropout_probability > 0
                 else np.ones((steps, 4)))
+    acc_noise = rng.standard_normal(steps * substeps * 3).reshape(-1, 3)  # drawn last: the flight is as before
+    acc_params = accelerometer.pack_accelerometer(profile, physics_rate_hz)
     sync = sensing.indi_sync_lowpass(profile)
     indi_params = pack_indi(parameters, limits, indi_config, control_dt, rate_filter=sync, force_filter=sync)
     indi_state = new_indi_state(indi_params)
@@ -279,7 +310,8 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
         model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients, _spin_sign(parameters),
         substep_times, settings, flags, references, noise, gyro_noise, uniforms, indi_params, indi_state,
         gyro_params, sensing.new_gyro_chain_state(gyro_params), telemetry_params,
-        sensing.new_telemetry_state(telemetry_params), log, info)
+        sensing.new_telemetry_state(telemetry_params), log, info, data.qacc, model.opt.gravity.copy(), acc_noise,
+        acc_params, accelerometer.new_accelerometer_state(acc_params))
     outcome, failure_time, failure_reason, criterion = loop._outcome(code, info, control_dt)
 
     log = log[:rows]
@@ -288,7 +320,9 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     fields.update({"gyro_averaged": (R_GYRO, 3), "gyro_after_rpm": (R_GYRO + 3, 3),
                    "gyro_filtered": (R_GYRO + 6, 3), "rotor_speeds_telemetry": (R_TELEMETRY, 4),
                    "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4),
-                   "rate_command": (R_RATE_COMMAND, 3)})
+                   "rate_command": (R_RATE_COMMAND, 3), "acc_unfiltered": (R_ACC, 3),
+                   "acc_after_rpm": (R_ACC + 3, 3), "acc_filtered": (R_ACC + 6, 3),
+                   "specific_force": (R_SPECIFIC_FORCE, 3)})
     fields.update(loop.TASK_FIELDS)
     record_log = {}
     for name, (first, width) in fields.items():
