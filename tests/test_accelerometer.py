@@ -283,3 +283,45 @@ def test_the_twins_log_carries_the_accelerometer_and_the_reader_gives_it_back(tm
     z = log.column("accUnfiltered[2]")[len(log) // 2:]
     assert np.median(z) == pytest.approx(9.81, abs=0.02)  # +1 g up (the model's 9.81 m/s^2), within 2 mg
     assert abs(np.median(log.column("accUnfiltered[0]"))) < 0.05
+
+
+class _Log:
+    """The column model's interface (`fields`, `time_s`, `column`) over given SI columns."""
+
+    def __init__(self, time_s, columns):
+        self.time_s, self._columns, self.fields = np.asarray(time_s), columns, tuple(columns)
+
+    def column(self, name):
+        return np.asarray(self._columns[name], float)
+
+
+def test_the_twin_statistics_read_a_known_accelerometer_and_ignore_how_the_imu_is_mounted():
+    from mjcsd.studies.twin import analysis
+
+    rng = np.random.default_rng(7)
+    n = 5000
+    time = np.arange(n) / 500.0
+    alias = 500.0 - 2000.0 / (2 * math.pi)  # the 1P line of 2000 rad/s in a 500 Hz log
+    amplitude = 0.3  # g, rotating in the rotor plane
+    acc = np.column_stack([amplitude * np.cos(2 * math.pi * alias * time), amplitude * np.sin(2 * math.pi * alias * time),
+                           np.ones(n)]) + rng.normal(0, 1e-3, (n, 3))
+    angle = 0.7
+    rotation = np.array([[1, 0, 0], [0, math.cos(angle), -math.sin(angle)], [0, math.sin(angle), math.cos(angle)]])
+    results = []
+    for name, values in (("accUnfiltered", acc), ("accADCafterRpm", acc @ rotation.T)):
+        columns = {f"omega[{i}]": 2000.0 + 0.1 * rng.standard_normal(n) for i in range(4)}
+        columns.update({f"omegaUnfiltered[{i}]": 2000.0 + rng.standard_normal(n) for i in range(4)})
+        columns.update({f"gyroADCafterRpm[{i}]": rng.standard_normal(n) for i in range(3)})
+        columns.update({f"{name}[{i}]": values[:, i] * G for i in range(3)})
+        columns.update({f"accSmooth[{i}]": np.full(n, G * (i == 2)) for i in range(3)})
+        log = _Log(time, columns)
+        assert analysis.accelerometer_field(log) == name
+        results.append(analysis.segment_statistics(log, np.ones(n, bool)))
+    level, rotated = results
+    assert level["acc_rms_g"] == pytest.approx(amplitude, rel=1e-3)
+    assert level["acc_mean_g"] == pytest.approx(1.0, abs=1e-4) and level["acc_smooth_rms_g"] == 0.0
+    assert level["acc_line_fraction"] > 0.95
+    assert level["acc_line_rms_g_axis0"] == pytest.approx(amplitude / math.sqrt(2), rel=0.05)
+    assert level["acc_line_rms_g_axis2"] < 0.01
+    for key in ("acc_rms_g", "acc_mean_g", "acc_floor_psd", "acc_line_psd", "acc_line_fraction"):
+        assert rotated[key] == pytest.approx(level[key], rel=1e-9), key

@@ -20,6 +20,15 @@ Statistics of a segment (`segment_statistics`), rotors 1..4 in the log's motor o
   and of ``omegaUnfiltered`` (mean over the rotors, each mean-removed): the *rotor line*, the
   largest density within `LINE_HALF_WIDTH_HZ` of where the rotors' 1P line lands at 500 Hz
   (its alias), and the *noise floor*, the median density over 10-240 Hz;
+- the accelerometer, where the log has one (``accUnfiltered``, else ``accADCafterRpm``: the
+  reading before the 25 Hz low-pass; and ``accSmooth`` after it), in g: ``acc_rms_g``, the
+  root of the summed per-axis variances (invariant to how the IMU is mounted: the IMAV 2024
+  log's board is rotated, its 1 g lies on all three axes), ``acc_smooth_rms_g`` the same of
+  ``accSmooth``, ``acc_mean_g`` the norm of the mean (1 g in a hold), the Welch spectrum (mean of
+  the three axes' spectra, also mounting-invariant) with its rotor line, noise floor and their
+  ratio, ``acc_line_fraction``, the share of the variance within `LINE_HALF_WIDTH_HZ` of the
+  rotor line's alias, and ``acc_line_rms_g_axis0..2`` that line's RMS per sensor axis (a rotating
+  imbalance on a rigid body shakes x and y only: z tells the structure's part);
 - the rate-tracking error: RMS of ``gyroSp`` minus the gyro (``gyroADC``, which the logs hold in
   Betaflight's forward-left-up sensor frame while ``gyroSp`` is forward-right-down, so pitch and
   yaw are negated first), per axis [rad/s].
@@ -42,6 +51,16 @@ DETREND, WINDOW = 6, 48  # the paper's Section IV-A indicator at 500 Hz
 LINE_HALF_WIDTH_HZ = 8.0
 FLOOR_BAND_HZ = (10.0, 240.0)
 _FLU_TO_FRD = np.array([1.0, -1.0, -1.0])
+STANDARD_GRAVITY = 9.80665  # [m/s^2] per g (the log reader's unit of acc_1G)
+ACC_RAW_FIELDS = ("accUnfiltered", "accADCafterRpm")  # the reading before the low-pass, whichever the log has
+
+
+def accelerometer_field(log) -> str | None:
+    """The log's accelerometer reading before the low-pass (`ACC_RAW_FIELDS`, first present), or None."""
+    for name in ACC_RAW_FIELDS:
+        if all(f"{name}[{i}]" in log.fields for i in range(3)):
+            return name
+    return None
 
 
 def _columns(log, name: str, count: int) -> np.ndarray:
@@ -141,6 +160,30 @@ def segment_statistics(log, mask: np.ndarray) -> dict[str, Any]:
         out[f"{name}_line_psd"] = line
         out[f"{name}_floor_psd"] = floor
         out[f"{name}_line_to_floor_db"] = 10.0 * math.log10(line / floor) if line > 0 and floor > 0 else math.nan
+    acc_name = accelerometer_field(log)
+    if acc_name is not None:
+        acc = _columns(log, acc_name, 3)[mask] / STANDARD_GRAVITY
+        out["acc_field"] = acc_name
+        out["acc_mean_g"] = float(np.linalg.norm(acc.mean(axis=0)))
+        out["acc_rms_g"] = float(np.sqrt(np.sum(acc.var(axis=0))))
+        if all(f"accSmooth[{i}]" in log.fields for i in range(3)):
+            smooth = _columns(log, "accSmooth", 3)[mask] / STANDARD_GRAVITY
+            out["acc_smooth_rms_g"] = float(np.sqrt(np.sum(smooth.var(axis=0))))
+        frequencies, density = _welch(_regular(time, acc))
+        spectra["acc"] = (frequencies, density)
+        line, floor = line_and_floor(frequencies, density, line_hz)
+        out["acc_line_psd"] = line
+        out["acc_floor_psd"] = floor
+        out["acc_line_to_floor_db"] = 10.0 * math.log10(line / floor) if line > 0 and floor > 0 else math.nan
+        near = np.abs(frequencies - line_hz) <= LINE_HALF_WIDTH_HZ
+        total = float(np.sum(density))
+        out["acc_line_fraction"] = float(np.sum(density[near]) / total) if total > 0 else math.nan
+        # the rotor line's RMS on each sensor axis (x, y in the rotor plane, z along the thrust)
+        regular = _regular(time, acc)
+        for axis in range(3):
+            f_axis, p_axis = _welch(regular[:, axis:axis + 1])
+            step = f_axis[1] - f_axis[0] if len(f_axis) > 1 else math.nan
+            out[f"acc_line_rms_g_axis{axis}"] = float(math.sqrt(np.sum(p_axis[near]) * step))
     if all(f"gyroSp[{i}]" in log.fields for i in range(3)):
         error = _columns(log, "gyroSp", 3)[mask] - _columns(log, "gyroADC", 3)[mask] * _FLU_TO_FRD
         for i, axis in enumerate(("roll", "pitch", "yaw")):

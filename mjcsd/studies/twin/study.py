@@ -38,13 +38,14 @@ DEFAULT_CAMPAIGN = "IROS 2024"
 # Statistics compared, with how they are summarised over rotors / axes.
 COMPARED = ("median_omega", "ac1_omega", "ac1_omega_unfiltered", "median_motor", "gyro_floor_psd",
             "gyro_line_to_floor_db", "omega_unfiltered_floor_psd", "omega_unfiltered_line_to_floor_db",
-            "rate_error_rms_roll", "rate_error_rms_pitch", "rate_error_rms_yaw")
+            "rate_error_rms_roll", "rate_error_rms_pitch", "rate_error_rms_yaw", "acc_mean_g", "acc_rms_g",
+            "acc_smooth_rms_g", "acc_floor_psd", "acc_line_to_floor_db", "acc_line_fraction")
 
 
 def fly_twin(task: str, airframe_name: str, seed: int, duration_s: float, out: Path) -> Path:
     """Fly one healthy twin flight and write its blackbox log; returns the log's path."""
     from mjcsd.flight import fly_compiled
-    from mjcsd.flight.blackbox import blackbox_fields, write_blackbox
+    from mjcsd.flight.blackbox import accelerometer_header, blackbox_fields, write_blackbox
     from mjcsd.studies.quadrotor.config import FlightConfig
     from mjcsd.studies.real_craft.config import RealCraftCondition
 
@@ -63,8 +64,8 @@ def fly_twin(task: str, airframe_name: str, seed: int, duration_s: float, out: P
                                         esc_nonlinearity=0.0)
     fields = blackbox_fields(record, parameters, TWIN_PROFILE)
     path = Path(out) / f"twin_{airframe_name}_{task}_seed{seed}.BFL"
-    write_blackbox(path, fields, header={"Craft name": f"mjcsd twin {airframe_name}", "twin_task": task,
-                                         "twin_seed": seed})
+    write_blackbox(path, fields, header={**accelerometer_header(TWIN_PROFILE), "Craft name": f"mjcsd twin {airframe_name}",
+                                         "twin_task": task, "twin_seed": seed})
     write_json_atomic(path.with_suffix(".json"), simulation_only_statistics(record))
     return path
 
@@ -319,6 +320,37 @@ def _reasons(frame, comparison: Sequence[dict[str, Any]]) -> list[str]:
             "(TU Delft's idle speed, top speed and nonlinearity, `docs/airframes.md`) evaluated at the hover "
             "speed; it is written to the log only and does not act on the flight.  The logs' in-flight estimates of "
             "each motor's curve (`motor_i_rls_x`) are the evidence to identify it from.")
+    if "acc_rms_g" in twin and "acc_rms_g" in real:
+        lines += _accelerometer_reasons(twin, real, iros, med)
     lines.append("- **The lemniscate rows** compare a manoeuvre with the real flights' position holds (the public "
                  "logs hold no lemniscate): read them as the twin's own numbers, not as a match.")
     return lines + [""]
+
+
+def _accelerometer_reasons(twin, real, iros, med) -> list[str]:
+    """The measured reasons for the twin's accelerometer against the real holds (`_reasons`)."""
+    chip_floor = TWIN_PROFILE.accelerometer.noise_density_g ** 2  # one-sided density [g^2/Hz]
+    axes = [med(iros, f"acc_line_rms_g_axis{axis}") for axis in range(3)]
+    in_plane = 0.5 * (iros["acc_line_rms_g_axis0"].to_numpy(float) + iros["acc_line_rms_g_axis1"].to_numpy(float))
+    thrust_axis = iros["acc_line_rms_g_axis2"].to_numpy(float) / in_plane
+    return [
+        f"- **Accelerometer RMS at hover** (twin {med(twin, 'acc_rms_g'):.4f} g against "
+        f"{real['acc_rms_g'].min():.2f}-{real['acc_rms_g'].max():.2f} g, root of the summed per-axis variances "
+        f"of the reading before the 25 Hz low-pass; after it {med(twin, 'acc_smooth_rms_g'):.4f} against "
+        f"{real['acc_smooth_rms_g'].min():.3f}-{real['acc_smooth_rms_g'].max():.3f} g).  "
+        f"{real['acc_line_fraction'].min():.0%}-{real['acc_line_fraction'].max():.0%} of the real variance lies "
+        "within 8 Hz of the rotors' 1P line (its alias in the 500 Hz log), the twin's "
+        f"{med(twin, 'acc_line_fraction'):.1%}: the twin's healthy rotors carry no imbalance (the plant applies "
+        "vibration loads only with damage) and its airframe is rigid.  In the IROS 2024 holds the line's RMS is "
+        f"{axes[0]:.2f} / {axes[1]:.2f} / {axes[2]:.2f} g on x / y / z (medians), along the thrust axis "
+        f"{np.nanmin(thrust_axis):.1f}-{np.nanmax(thrust_axis):.1f} times the in-plane axes' mean: a rotating "
+        "imbalance on a rigid body shakes x and y only, so a large part of it is the structure (arms and the flight controller's mounting flexing at 1P, per-revolution "
+        "thrust differences between blades), not a mass imbalance one could add to the rigid plant.  The rest is "
+        f"a broadband floor ({med(real, 'acc_floor_psd'):.2g} g^2/Hz median, against the twin's "
+        f"{med(twin, 'acc_floor_psd'):.2g}, the chip's {chip_floor:.2g} g^2/Hz white noise after its anti-alias "
+        "filter): the same missing broadband disturbance as the gyro's.  Missing stages, not numbers to tune.",
+        f"- **Accelerometer mean** (twin {med(twin, 'acc_mean_g'):.4f} g, the model's 9.81 m/s^2 over the "
+        f"9.80665 of acc_1G; real {real['acc_mean_g'].min():.3f}-{real['acc_mean_g'].max():.3f} g).  A hold's "
+        "mean specific force is 1 g; the real logs read 1-5 % less.  Not explained here: the chip's sensitivity "
+        "error and the firmware's calibration trims are not modelled.",
+    ]
