@@ -67,6 +67,8 @@ def reference_accelerometer(profile, physics_rate_hz, specific_force, noise, mot
                 if first_step:
                     settle(mount, mount_state[axis], x)
                 x = df2t(mount, mount_state[axis], x)
+            if any(acc.offset_g):
+                x = x + float(acc.offset_g[axis])
             if aaf is not None:
                 if first_step:
                     settle(aaf, aaf_state[axis], x)

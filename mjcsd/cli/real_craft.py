@@ -19,6 +19,7 @@ from mjcsd.studies.real_craft.config import (AIRFRAMES, CHAINS, DAMAGE_VARIANTS,
                                              study_conditions)
 from mjcsd.studies.real_craft.run import blade_damage, run_spec, signal_chain
 from mjcsd.studies.real_craft.study import RealCraftStudy, run_study
+from mjcsd.systems.indiflight import THRUST_FEEDBACKS
 from mjcsd.sweep import run_sweep
 
 DEFAULT_WORST_VIDEOS = 2
@@ -62,6 +63,9 @@ def parser() -> argparse.ArgumentParser:
     chain.add_argument("--logged-rotor-speed", choices=("omega", "omega_unfiltered"), default=None,
                        help="which blackbox rotor speed the indicator reads (default: the profile's omega; the "
                             "other one is reported beside it)")
+    chain.add_argument("--thrust-feedback", choices=THRUST_FEEDBACKS, default=None,
+                       help="where INDI's thrust loop takes its measured specific force: the filtered velocity "
+                            "derivative (the profile's default, velocity) or the accelerometer, as Indiflight does")
     parser.add_argument("--harmonics", type=cli.comma_list(cli.non_negative_float, allow_duplicates=True),
                         default=list(HARMONIC_FRACTIONS), metavar="H2,H3",
                         help="2P and 3P lines as fractions of 1P in the 'harmonics' and 'all' variants (default: "
@@ -88,7 +92,8 @@ def _chain_options(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
         raise ValueError(f"--soft-mount takes two numbers, HZ,ZETA; got {len(args.soft_mount)}")
     given = {"soft_mount": None if args.soft_mount is None else tuple(args.soft_mount),
              "gyro_lpf1_hz": args.gyro_lpf, "rpm_filter_harmonics": args.rpm_harmonics,
-             "rpm_filter_q": args.rpm_q, "logged_rotor_speed": args.logged_rotor_speed}
+             "rpm_filter_q": args.rpm_q, "logged_rotor_speed": args.logged_rotor_speed,
+             "thrust_feedback": args.thrust_feedback}
     return tuple((name, value) for name, value in given.items() if value is not None)
 
 

@@ -32,6 +32,12 @@ body z axis in NED, Omega body rates, omega rotor speeds, u = omega^2):
    c_desired = -f_c . b3.  This rejects a thrust loss without knowing it.
    `specific_force_source="rotor-model"` replaces the measured specific force by the nominal
    thrust model, which is plain NDI in thrust (no rejection of a loss of effectiveness).
+   `thrust_feedback="accelerometer"` (a constructor argument, for a chain that has an
+   accelerometer: the real craft's, `mjcsd.flight.real_craft`) takes the measured specific force
+   from the measurement's accelerometer instead, as Indiflight does (``indi.c``: ``spf`` =
+   ``accADCafterRpm`` x g / ``acc_1G``, through the synchronous low-pass into ``dv[2]``): the
+   body FRD specific force `measurement.specific_force` goes through the thrust loop's filter in
+   place of the velocity derivative, and c_measured is minus its filtered z component.
 5. Allocation of (thrust, roll, pitch, yaw torque) to u in [omega_min^2, omega_max^2]:
    "yaw-last" (default) meets roll and pitch torque first (scaled down together only if even
    they do not fit), then thrust as far as the remaining room allows (using the yaw direction
@@ -72,6 +78,7 @@ from mjcsd.parameters.quadrotor import (CONTROL_RATE_HZ, QuadrotorMeasurement,
 ALLOCATIONS = ("yaw-last", "least-squares")
 _SHAPE = operator.attrgetter("shape")  # array -> its shape, called from C by map()
 SPECIFIC_FORCE_SOURCES = ("velocity", "rotor-model")
+THRUST_FEEDBACKS = ("velocity", "accelerometer")  # where the thrust loop's measured specific force comes from
 
 
 class NonFiniteMeasurement(ValueError, FloatingPointError):
@@ -115,6 +122,28 @@ class INDIConfig:
         if self.specific_force_source not in SPECIFIC_FORCE_SOURCES:
             raise ValueError(f"specific_force_source must be one of {SPECIFIC_FORCE_SOURCES}, "
                              f"got {self.specific_force_source!r}")
+
+
+def check_thrust_feedback(thrust_feedback, config: INDIConfig) -> str:
+    """`thrust_feedback` if it is one of `THRUST_FEEDBACKS` and fits `config`, else ValueError (one line)."""
+    if not (isinstance(thrust_feedback, str) and thrust_feedback in THRUST_FEEDBACKS):
+        raise ValueError(f"thrust_feedback must be one of {', '.join(THRUST_FEEDBACKS)}, got {thrust_feedback!r}")
+    if thrust_feedback == "accelerometer" and config.specific_force_source != "velocity":
+        raise ValueError(f"thrust_feedback 'accelerometer' replaces the velocity derivative; it cannot be combined "
+                         f"with specific_force_source {config.specific_force_source!r}")
+    return thrust_feedback
+
+
+def accelerometer_specific_force(measurement) -> np.ndarray:
+    """The measurement's accelerometer specific force, body FRD [m/s^2], shape (3,) (ValueError if absent)."""
+    value = getattr(measurement, "specific_force", None)
+    if value is None:
+        raise ValueError("thrust_feedback 'accelerometer' needs measurement.specific_force (the chain has no "
+                         "accelerometer)")
+    value = np.asarray(value, dtype=float)
+    if value.shape != (3,):
+        raise ValueError(f"measurement.specific_force must have shape (3,), got {value.shape}")
+    return value
 
 
 def butterworth_lowpass(cutoff_hz: float, sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -163,7 +192,8 @@ class CascadedINDI:
     """
 
     def __init__(self, parameters: QuadrotorParameters, rotor_limits: RotorLimits,
-                 config: INDIConfig = INDIConfig(), control_dt: float = 1.0 / CONTROL_RATE_HZ):
+                 config: INDIConfig = INDIConfig(), control_dt: float = 1.0 / CONTROL_RATE_HZ, *,
+                 thrust_feedback: str = "velocity"):
         if not isinstance(parameters, QuadrotorParameters):
             raise ValueError("parameters must be a QuadrotorParameters")
         if not isinstance(rotor_limits, RotorLimits):
@@ -172,6 +202,7 @@ class CascadedINDI:
             raise ValueError("config must be an INDIConfig")
         if not (math.isfinite(control_dt) and control_dt > 0):
             raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+        self.thrust_feedback = check_thrust_feedback(thrust_feedback, config)
         self.parameters = parameters
         self.rotor_limits = rotor_limits
         self.config = config
@@ -292,6 +323,11 @@ class CascadedINDI:
             self._check_finite(arrays, measurement, reference)
         config = self.config
         gravity = self._gravity
+        accelerometer = self.thrust_feedback == "accelerometer"
+        if accelerometer:
+            sx, sy, sz = accelerometer_specific_force(measurement).tolist()  # body FRD [m/s^2]
+            if not math.isfinite(sx + sy + sz):
+                raise NonFiniteMeasurement(f"measurement at t={measurement.time!r} holds NaN or inf")
 
         # --- filtered feedback, synchronised: the same filter on each derivative and on omega^2
         # (Written out per component: a comprehension costs twice the arithmetic on 3 or 4 numbers.)
@@ -304,7 +340,7 @@ class CascadedINDI:
             zero = self._inverse_dt + self._minus_inverse_dt  # the derivative weights' sum
             steady = [v * zero for v in stacked[:6]] + list(stacked[6:])  # zero derivatives
             self._rate_filter.settle(steady[0:3] + steady[6:10])
-            self._force_filter.settle(steady[3:10])
+            self._force_filter.settle([sx, sy, sz] + steady[6:10] if accelerometer else steady[3:10])
         now, before = self._inverse_dt, self._minus_inverse_dt
         pp, pq, pr, pvx, pvy, pvz, pu1, pu2, pu3, pu4 = self._previous
         u1, u2, u3, u4 = stacked[6:]
@@ -312,8 +348,11 @@ class CascadedINDI:
         self._previous = stacked
         alpha_x, alpha_y, alpha_z, *u_rate_loop = self._rate_filter(
             (p * now + pp * before, q * now + pq * before, r * now + pr * before, *mean_u))
-        acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter(
-            (vx * now + pvx * before, vy * now + pvy * before, vz * now + pvz * before, *mean_u))  # NED [m/s^2]
+        if accelerometer:  # the thrust loop's filter on the accelerometer (Indiflight's spf_fs), body FRD
+            acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter((sx, sy, sz, *mean_u))
+        else:
+            acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter(
+                (vx * now + pvx * before, vy * now + pvy * before, vz * now + pvz * before, *mean_u))  # NED [m/s^2]
 
         # --- position and velocity loops -> desired specific force (NED)
         px, py, pz = position
@@ -370,7 +409,9 @@ class CascadedINDI:
         bx, by, bz = rotation[0][2], rotation[1][2], rotation[2][2]  # body z axis in NED
         specific_force_desired = -(fx * bx + fy * by + fz * bz)
         thrust_model = self._kappa * sum(u_thrust_loop) / self._mass
-        if config.specific_force_source == "velocity":
+        if accelerometer:  # Indiflight's dv[2]: the filtered body z (FRD: up is -z)
+            specific_force_measured = -acceleration_z
+        elif config.specific_force_source == "velocity":
             specific_force_measured = -(acceleration_x * bx + acceleration_y * by
                                         + (acceleration_z - gravity) * bz)
         else:
@@ -499,4 +540,5 @@ class CascadedINDI:
         return {"controller": "cascaded-indi", "control_dt": self.control_dt,
                 "rotor_limits": dataclasses.asdict(self.rotor_limits),
                 "nominal_parameters": self.parameters.describe(),
-                **dataclasses.asdict(self.config)}
+                **dataclasses.asdict(self.config),
+                **({} if self.thrust_feedback == "velocity" else {"thrust_feedback": self.thrust_feedback})}

@@ -19,6 +19,9 @@ Three pieces:
 - `indi_step(params, state, measurement, reference, command)` runs one control step:
   `measurement` float64[22] = NED position (3) [m], NED velocity (3) [m/s], the body FRD -> NED
   rotation row-major (9), FRD body rates (3) [rad/s], measured rotor speeds (4) [rad/s];
+  with accelerometer thrust feedback (`pack_indi(thrust_feedback="accelerometer")`) float64[25],
+  the same followed by the accelerometer's specific force in body FRD [m/s^2] (`M_SPECIFIC_FORCE`),
+  which then replaces the velocity derivative in the thrust loop's filter bank;
   `reference` float64[14] = NED position, velocity, acceleration, jerk (3 each), yaw [rad], yaw
   rate [rad/s]; `command` float64[4] receives the rotor-speed commands [rad/s].  It returns
   `STATUS_OK` (0), `STATUS_NONFINITE_MEASUREMENT` (1), `STATUS_NONFINITE_REFERENCE` (2) or
@@ -100,7 +103,8 @@ except ImportError as error:  # pragma: no cover - numba is a dependency of the 
         "mjcsd.control.indi_kernel needs numba (pip install numba); the reference controller "
         "mjcsd.control.indi.CascadedINDI works without it") from error
 
-from mjcsd.control.indi import INDIConfig, NonFiniteMeasurement, butterworth_lowpass
+from mjcsd.control.indi import (INDIConfig, NonFiniteMeasurement, accelerometer_specific_force,
+                                butterworth_lowpass, check_thrust_feedback)
 from mjcsd.parameters.quadrotor import (CONTROL_RATE_HZ, QuadrotorParameters,
                                                 RotorLimits)
 
@@ -133,7 +137,7 @@ P_YAW_RATE_GAIN = _params.field()  # [1/s]
 P_MIN_VERTICAL_SPECIFIC_FORCE = _params.field()  # [m/s^2]
 P_TAN_MAX_TILT = _params.field()  # tan(max_tilt_deg)
 P_RATE_FEEDFORWARD = _params.field()  # 1.0 on, 0.0 off
-P_SPECIFIC_FORCE_SOURCE = _params.field()  # SOURCE_VELOCITY or SOURCE_ROTOR_MODEL
+P_SPECIFIC_FORCE_SOURCE = _params.field()  # SOURCE_VELOCITY, SOURCE_ROTOR_MODEL or SOURCE_ACCELEROMETER
 P_ALLOCATION = _params.field()  # ALLOCATION_YAW_LAST or ALLOCATION_LEAST_SQUARES
 P_MASS = _params.field()  # m [kg]
 P_GRAVITY = _params.field()  # g [m/s^2]
@@ -159,7 +163,7 @@ P_RATE_FILTER = _params.field(5)  # b0, b1, b2, a1, a2 of the rate-loop filter
 P_FORCE_FILTER = _params.field(5)  # b0, b1, b2, a1, a2 of the thrust-loop filter
 PARAMS_SIZE = _params.size
 
-SOURCE_VELOCITY, SOURCE_ROTOR_MODEL = 0.0, 1.0
+SOURCE_VELOCITY, SOURCE_ROTOR_MODEL, SOURCE_ACCELEROMETER = 0.0, 1.0, 2.0
 ALLOCATION_YAW_LAST, ALLOCATION_LEAST_SQUARES = 0.0, 1.0
 
 # --- state: the controller's memory and the latest call's diagnostics -------------------------
@@ -181,6 +185,10 @@ FILTER_CHANNELS = 7  # per bank: three derivatives, then the four rotors' mean o
 # --- measurement and reference vectors ---------------------------------------------------------
 M_POSITION, M_VELOCITY, M_ROTATION, M_BODY_RATES, M_ROTOR_SPEEDS = 0, 3, 6, 15, 18
 MEASUREMENT_SIZE = 22
+# With accelerometer thrust feedback (`pack_indi(thrust_feedback="accelerometer")`) the measurement
+# is longer: the accelerometer's specific force in body FRD [m/s^2] follows the rotor speeds.
+M_SPECIFIC_FORCE = 22
+MEASUREMENT_SIZE_WITH_ACCELEROMETER = 25
 R_POSITION, R_VELOCITY, R_ACCELERATION, R_JERK, R_YAW, R_YAW_RATE = 0, 3, 6, 9, 12, 13
 REFERENCE_SIZE = 14
 
@@ -222,13 +230,15 @@ def _filter_coefficients(filter_override, cutoff_hz: float, sample_rate_hz: floa
 
 def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
               config: INDIConfig = INDIConfig(), control_dt: float = 1.0 / CONTROL_RATE_HZ, *,
-              rate_filter=None, force_filter=None) -> np.ndarray:
+              rate_filter=None, force_filter=None, thrust_feedback: str = "velocity") -> np.ndarray:
     """The controller's settings as the flat float64 `params` vector of `indi_step` (`P_*`).
 
     The derived quantities are computed with the same numpy expressions as `CascadedINDI`, so the
     two hold the same bits.  `rate_filter` / `force_filter`: optional (b0, b1, b2, a1, a2), a0 = 1,
     replacing the second-order Butterworth at `config.angular_acceleration_cutoff_hz` /
     `config.specific_force_cutoff_hz`; they must be stable and of unit DC gain.
+    `thrust_feedback`: "velocity" (the velocity derivative, `config.specific_force_source`) or
+    "accelerometer" (the measurement's specific force, `M_SPECIFIC_FORCE`: `indi.check_thrust_feedback`).
     """
     # Long on purpose: one flat layout written field by field in offset order, so the layout reads
     # as one list beside its named offsets.
@@ -240,6 +250,7 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
         raise ValueError("config must be an INDIConfig")
     if not (math.isfinite(control_dt) and control_dt > 0):
         raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+    check_thrust_feedback(thrust_feedback, config)
     control_dt = float(control_dt)
     sample_rate = 1.0 / control_dt
     params = np.zeros(PARAMS_SIZE)
@@ -274,7 +285,8 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     params[P_MIN_VERTICAL_SPECIFIC_FORCE] = config.min_vertical_specific_force
     params[P_TAN_MAX_TILT] = math.tan(math.radians(config.max_tilt_deg))
     params[P_RATE_FEEDFORWARD] = 1.0 if config.rate_feedforward else 0.0
-    params[P_SPECIFIC_FORCE_SOURCE] = (SOURCE_VELOCITY if config.specific_force_source == "velocity"
+    params[P_SPECIFIC_FORCE_SOURCE] = (SOURCE_ACCELEROMETER if thrust_feedback == "accelerometer"
+                                       else SOURCE_VELOCITY if config.specific_force_source == "velocity"
                                        else SOURCE_ROTOR_MODEL)
     params[P_ALLOCATION] = (ALLOCATION_YAW_LAST if config.allocation == "yaw-last"
                             else ALLOCATION_LEAST_SQUARES)
@@ -621,11 +633,12 @@ def indi_step(params, state, measurement, reference, command):
     """
     # Long on purpose: the whole cascade of `CascadedINDI.act` in one compiled function, in the same
     # order, so it can be checked against it to the bit; its stages are marked.
+    accelerometer = params.size == PARAMS_SIZE and params[P_SPECIFIC_FORCE_SOURCE] == SOURCE_ACCELEROMETER
     if (params.size != PARAMS_SIZE or state.size != STATE_SIZE
-            or measurement.size != MEASUREMENT_SIZE or reference.size != REFERENCE_SIZE
-            or command.size != 4):
+            or measurement.size != (MEASUREMENT_SIZE_WITH_ACCELEROMETER if accelerometer else MEASUREMENT_SIZE)
+            or reference.size != REFERENCE_SIZE or command.size != 4):
         return STATUS_BAD_LENGTH
-    for i in range(MEASUREMENT_SIZE):
+    for i in range(measurement.size):
         if not math.isfinite(measurement[i]):
             return STATUS_NONFINITE_MEASUREMENT
     for i in range(REFERENCE_SIZE):
@@ -658,6 +671,8 @@ def indi_step(params, state, measurement, reference, command):
         for i in range(3):
             rate_input[i] = stacked[i] * zero
             force_input[i] = stacked[3 + i] * zero
+            if accelerometer:  # (a steady reading is the reading itself)
+                force_input[i] = measurement[M_SPECIFIC_FORCE + i]
         for i in range(4):
             rate_input[3 + i] = stacked[6 + i]
             force_input[3 + i] = stacked[6 + i]
@@ -667,13 +682,15 @@ def indi_step(params, state, measurement, reference, command):
     for i in range(3):
         rate_input[i] = stacked[i] * now + previous[i] * before
         force_input[i] = stacked[3 + i] * now + previous[3 + i] * before
+        if accelerometer:  # the thrust loop's bank filters the accelerometer instead (Indiflight's spf_fs)
+            force_input[i] = measurement[M_SPECIFIC_FORCE + i]
     for i in range(4):
         mean_u = stacked[6 + i] * 0.5 + previous[6 + i] * 0.5
         rate_input[3 + i] = mean_u
         force_input[3 + i] = mean_u
     previous[:] = stacked
     rate_output = np.empty(FILTER_CHANNELS)  # alpha (3) [rad/s^2], then omega^2 (4)
-    force_output = np.empty(FILTER_CHANNELS)  # NED acceleration (3) [m/s^2], then omega^2 (4)
+    force_output = np.empty(FILTER_CHANNELS)  # NED acceleration (3) [m/s^2] (or FRD specific force), omega^2 (4)
     _biquad_step(rate_coefficients, rate_bank, rate_input, rate_output)
     _biquad_step(force_coefficients, force_bank, force_input, force_output)
 
@@ -738,6 +755,8 @@ def indi_step(params, state, measurement, reference, command):
     if params[P_SPECIFIC_FORCE_SOURCE] == SOURCE_VELOCITY:
         specific_force_measured = -(force_output[0] * bx + force_output[1] * by
                                     + (force_output[2] - gravity) * bz)
+    elif accelerometer:  # Indiflight's dv[2]: the filtered accelerometer's body z (FRD: up is -z)
+        specific_force_measured = -force_output[2]
     else:
         specific_force_measured = thrust_model
     demand[0] = params[P_MASS] * (thrust_model + specific_force_desired - specific_force_measured)
@@ -781,9 +800,11 @@ class CompiledINDI:
 
     def __init__(self, parameters: QuadrotorParameters, rotor_limits: RotorLimits,
                  config: INDIConfig = INDIConfig(), control_dt: float = 1.0 / CONTROL_RATE_HZ, *,
-                 rate_filter=None, force_filter=None):
+                 rate_filter=None, force_filter=None, thrust_feedback: str = "velocity"):
         self.params = pack_indi(parameters, rotor_limits, config, control_dt,
-                                rate_filter=rate_filter, force_filter=force_filter)
+                                rate_filter=rate_filter, force_filter=force_filter,
+                                thrust_feedback=thrust_feedback)
+        self.thrust_feedback = thrust_feedback
         self.parameters = parameters
         self.rotor_limits = rotor_limits
         self.config = config
@@ -791,7 +812,8 @@ class CompiledINDI:
         self._filter_overrides = {
             name: [float(v) for v in value] for name, value
             in (("rate_filter", rate_filter), ("force_filter", force_filter)) if value is not None}
-        self._measurement = np.empty(MEASUREMENT_SIZE)
+        self._measurement = np.empty(MEASUREMENT_SIZE_WITH_ACCELEROMETER if thrust_feedback == "accelerometer"
+                                     else MEASUREMENT_SIZE)
         self._reference = np.empty(REFERENCE_SIZE)
         self.reset()
 
@@ -829,7 +851,12 @@ class CompiledINDI:
                     raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
         position, velocity, rotation, rates, omega, *reference_vectors = arrays
         # In the M_* and R_* order (one C call each, cheaper than a slice assignment per input).
-        np.concatenate((position, velocity, rotation.ravel(), rates, omega), out=self._measurement)
+        if self.thrust_feedback == "accelerometer":
+            specific_force = accelerometer_specific_force(measurement)
+            np.concatenate((position, velocity, rotation.ravel(), rates, omega, specific_force),
+                           out=self._measurement)
+        else:
+            np.concatenate((position, velocity, rotation.ravel(), rates, omega), out=self._measurement)
         np.concatenate(reference_vectors, out=self._reference[:R_YAW])
         self._reference[R_YAW] = reference.yaw
         self._reference[R_YAW_RATE] = reference.yaw_rate
@@ -877,4 +904,5 @@ class CompiledINDI:
                 "control_dt": self.control_dt,
                 "rotor_limits": dataclasses.asdict(self.rotor_limits),
                 "nominal_parameters": self.parameters.describe(),
-                **dataclasses.asdict(self.config), **self._filter_overrides}
+                **dataclasses.asdict(self.config), **self._filter_overrides,
+                **({} if self.thrust_feedback == "velocity" else {"thrust_feedback": self.thrust_feedback})}

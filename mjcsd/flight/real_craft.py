@@ -57,7 +57,10 @@ substeps) x 3 standard normals (the gyro samples), with dropouts (steps) x 4 uni
 (steps x substeps) x 3 standard normals (the accelerometer's white noise), so that adding the
 accelerometer left every earlier draw, and the flight, as it was.
 
-The accelerometer (`mjcsd.systems.accelerometer`, logged only: INDI does not read it): every
+The accelerometer (`mjcsd.systems.accelerometer`; INDI reads it only with the profile's
+`thrust_feedback` "accelerometer": then the measurement is `MEASUREMENT_SIZE_WITH_ACCELEROMETER`
+long and ends with the newest ``accADCafterRpm`` in m/s^2, body FRD, and before the first physics
+step the accelerometer holds the noiseless reading of the start's specific force): every
 physics step, the specific force at the body origin, R^T (a - g) from MuJoCo's qacc of that
 step (which includes the thrust, drag and the damage hub loads set for it) at the attitude the
 step started from, into `accelerometer_step` (soft mount, chip noise, anti-alias filter; at the
@@ -74,7 +77,8 @@ import math
 import numpy as np
 
 from mjcsd.control import indi_kernel
-from mjcsd.control.indi_kernel import S_RATE_COMMAND, indi_step
+from mjcsd.control.indi_kernel import (M_SPECIFIC_FORCE, MEASUREMENT_SIZE_WITH_ACCELEROMETER, S_RATE_COMMAND,
+                                       indi_step)
 from mjcsd.flight import kernel, paper_sensing
 from mjcsd.flight._jit import njit
 from mjcsd.flight._mujoco import mj_step
@@ -85,12 +89,13 @@ from mjcsd.flight.kernel import (DIVERGED_PLANT, F_LOG_EVERY, F_ROTOR_MODE, F_ST
                                  start_plant_step, stop, true_state_of)
 from mjcsd.maths import dshot, filters
 from mjcsd.systems import accelerometer, blade_damage, sensing
-from mjcsd.systems.accelerometer import accelerometer_step, specific_force_flu
+from mjcsd.systems.accelerometer import accelerometer_step, indi_specific_force, rest_reading, specific_force_flu
 from mjcsd.systems.sensing import gyro_chain_step, telemetry_step
 from mjcsd.tasks.quadrotor import ROTOR_CHANNELS, TRACKED
 
 F_PREROLL = 10  # gyro samples fed at rest before the flight
-N_REAL_FLAGS = 11
+F_ACC_FEEDBACK = 11  # 1: INDI's thrust loop reads the accelerometer (the profile's thrust_feedback)
+N_REAL_FLAGS = 12
 NOISE_PER_STEP = 13
 
 # Log columns of the real chain: the paper chain's first 39 (`mjcsd.flight.kernel.L_*`), then
@@ -104,14 +109,33 @@ REAL_LOG_WIDTH = 75
 
 
 @njit
-def _measure_real(true_state, noise, gyro_out, telemetry_out, settings, measurement):
+def _measure_real(true_state, noise, gyro_out, telemetry_out, acc_params, acc_out, settings, measurement):
     """INDI's measurement: noisy point samples of position, velocity and attitude, the gyro after
-    the RPM notches, the decoded telemetry."""
+    the RPM notches, the decoded telemetry; with accelerometer thrust feedback (a longer
+    `measurement`) the newest accelerometer reading as INDI's specific force."""
     noisy_pose(true_state, true_state[3], true_state[4], true_state[5], noise, settings, measurement)
     for i in range(3):
         measurement[15 + i] = gyro_out[3 + i]
     for i in range(4):
         measurement[18 + i] = telemetry_out[i]
+    if measurement.size > M_SPECIFIC_FORCE:
+        indi_specific_force(acc_params, acc_out, measurement, M_SPECIFIC_FORCE)
+
+
+@njit
+def _real_measurement(flags, measurement, qpos, qacc, gravity, acc_params, acc_out):
+    """INDI's measurement vector: `measurement` as it is, or, with accelerometer thrust feedback, a
+    longer one (`MEASUREMENT_SIZE_WITH_ACCELEROMETER`), with `acc_out` given the noiseless reading of
+    the start's specific force (at rest: the flight starts in the air, steady) for INDI's first step,
+    which comes before the first physics step reads the accelerometer."""
+    if flags[F_ACC_FEEDBACK] == 0:
+        return measurement
+    quaternion, specific_force = np.empty(4), np.empty(3)
+    for i in range(4):
+        quaternion[i] = qpos[3 + i]
+    specific_force_flu(quaternion, qacc, gravity, specific_force)
+    rest_reading(acc_params, specific_force, acc_out)
+    return np.zeros(MEASUREMENT_SIZE_WITH_ACCELEROMETER)
 
 
 def _build_real_craft_flight(callee_digest):
@@ -157,6 +181,7 @@ def _build_real_craft_flight(callee_digest):
         specific_force = np.zeros(3)
         acc_out = np.zeros(9)
         acc_sample = 0
+        measurement = _real_measurement(flags, measurement, qpos, qacc, gravity, acc_params, acc_out)
         gear_now = rotor_gear_fault.copy()  # the gears in force once the fault is on (as in `run_flight`)
         clock = 0.0  # the plant's time, as in `run_flight`
 
@@ -178,7 +203,7 @@ def _build_real_craft_flight(callee_digest):
             telemetry_step(telemetry_params, telemetry_state, omega, noise[k, 9:13], uniforms[k],
                            telemetry_out, motor_hz)
             true_state_of(qpos, qvel, scratch, true_state)
-            _measure_real(true_state, noise[k], gyro_out, telemetry_out, settings, measurement)
+            _measure_real(true_state, noise[k], gyro_out, telemetry_out, acc_params, acc_out, settings, measurement)
             status = indi_step(indi_params, indi_state, measurement, references[k], raw)
             code = controller_outcome(status, raw)
             if code != NOMINAL:
@@ -293,7 +318,8 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     acc_noise = rng.standard_normal(steps * substeps * 3).reshape(-1, 3)  # drawn last: the flight is as before
     acc_params = accelerometer.pack_accelerometer(profile, physics_rate_hz)
     sync = sensing.indi_sync_lowpass(profile)
-    indi_params = pack_indi(parameters, limits, indi_config, control_dt, rate_filter=sync, force_filter=sync)
+    indi_params = pack_indi(parameters, limits, indi_config, control_dt, rate_filter=sync, force_filter=sync,
+                            thrust_feedback=profile.thrust_feedback)
     indi_state = new_indi_state(indi_params)
     telemetry_params = sensing.pack_telemetry(profile)
 
@@ -301,6 +327,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
         config, parameters, limits, damage, coefficients, control_dt=control_dt, substeps=substeps, steps=steps,
         log_every=log_every, mode=MEAN_SQUARE, fault_active=fault_active, damaged=damaged, flag_count=N_REAL_FLAGS)
     flags[F_PREROLL] = preroll
+    flags[F_ACC_FEEDBACK] = profile.thrust_feedback == "accelerometer"
 
     rows_max = steps // log_every
     log = np.empty((rows_max, REAL_LOG_WIDTH))
@@ -340,6 +367,8 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     controller = loop.controller_description(parameters, limits, indi_config, control_dt)
     controller["rate_filter"] = list(sync)
     controller["force_filter"] = list(sync)
+    if profile.thrust_feedback != "velocity":
+        controller["thrust_feedback"] = profile.thrust_feedback
     metadata["controller"] = controller
     metadata.update({"signal_chain": profile.name, "physics_rate_hz": physics_rate_hz, "indi_rate_hz": indi_rate,
                      "log_rate_hz": float(profile.log_rate_hz), "monitored_rate_hz": float(profile.resample_rate_hz),

@@ -340,3 +340,6 @@ class QuadrotorMeasurement:
     euler: np.ndarray  # (3,) roll, pitch, yaw (ZYX convention) [rad]
     body_rates: np.ndarray  # (3,) Omega = p, q, r in FRD [rad/s]
     rotor_speeds: np.ndarray  # (4,) omega_i as reported by the ESCs [rad/s]
+    # (3,) the accelerometer's specific force, body FRD [m/s^2], where the chain has one (INDI's
+    # thrust_feedback "accelerometer"); None otherwise
+    specific_force: np.ndarray | None = None

@@ -25,9 +25,20 @@ Signatures (the flight loop calls exactly these)::
         #   (``accADCafterRpm``; the reading when the filter is off), out[6:9] the PT2 low-pass of
         #   the latter truncated to an integer (``accADCf``, logged as ``accSmooth``).
 
+    @njit indi_specific_force(params, out, measurement, offset)
+        # what Indiflight's INDI reads (``indi.c``: ``spf = accADCafterRpm * acc_1G_rec * GRAVITYf``):
+        #   out[3:6] (``accADCafterRpm``, counts, FLU) in m/s^2, turned into INDI's body FRD
+        #   (y and z negated), written to measurement[offset:offset + 3].
+    @njit rest_reading(params, specific_force, out)
+        # the noiseless reading of a steady specific force [m/s^2] (FLU): counts, clipped; the same
+        #   value after the (settled) notches and the (settled) PT2; written to out[0:9] without
+        #   touching any state.  The flight loop's reading before the first physics step, so that INDI
+        #   has an accelerometer value at its first step (the craft starts in the air at rest).
+
 Stages, in the order the signal meets them:
 - every physics step: the soft mount (the gyro's `SoftMount`, the same base-excitation
-  transmissibility on each axis: mechanical, so at the physics rate); the chip's white noise
+  transmissibility on each axis: mechanical, so at the physics rate); the chip's zero-g offset
+  (`Accelerometer.offset_g`, zero by default: a calibrated chip); the chip's white noise
   (noise density x sqrt(physics rate / 2), in g); the chip's anti-alias filter (a Butterworth
   biquad at the physics rate, which stands for the chip's output rate, 8 kHz = the gyro's);
 - every physics rate / `rate_hz` steps, the firmware's ``accUpdate``: the newest chip sample,
@@ -40,8 +51,8 @@ input and the first reading settles the notches and the PT2 at theirs (steady st
 telemetry kernel settles its low-passes).
 
 Not modelled: the IMU's offset from the body origin (lever-arm terms; the origin is the IMU
-here), the chip's sensitivity and offset errors, temperature, and the firmware's calibration
-trims (zero: a calibrated craft).
+here), the chip's sensitivity error, temperature, and the firmware's calibration trims (zero: a
+calibrated craft; a constant residual offset is `offset_g`).
 """
 
 from __future__ import annotations
@@ -77,7 +88,9 @@ A_FADE_HZ = 21
 A_RATE = 22  # the firmware's accelerometer rate [Hz]
 A_LPF_ON = 23
 A_LPF_K = 24  # PT2 stage gain at the accelerometer rate
-ACC_PARAMS_SIZE = 25
+A_OFFSET_ON = 25
+A_OFFSET = 26  # 3: the chip's zero-g offset [g] (FLU)
+ACC_PARAMS_SIZE = 29
 
 # ---- state layout
 AS_PHYS_COUNT = 0
@@ -144,6 +157,9 @@ def pack_accelerometer(profile: IndiflightProfile, physics_rate_hz: float) -> np
     if acc.lpf_hz:
         p[A_LPF_ON] = 1.0
         p[A_LPF_K] = filters.pt_lowpass(acc.lpf_hz, acc.rate_hz, 2)[0, 0]
+    if any(acc.offset_g):
+        p[A_OFFSET_ON] = 1.0
+        p[A_OFFSET:A_OFFSET + 3] = [float(v) for v in acc.offset_g]
     return p
 
 
@@ -203,6 +219,8 @@ def accelerometer_step(params, state, specific_force, noise, motor_hz, out):
             if not started:
                 _settle_df2t(params, A_MOUNT, state, AS_MOUNT + 2 * axis, value)
             value = filters.biquad_df2t_apply(params, A_MOUNT, state, AS_MOUNT + 2 * axis, value)
+        if params[A_OFFSET_ON] != 0.0:  # the chip's zero-g offset (electronic: after the mount)
+            value = value + params[A_OFFSET + axis]
         if params[A_AAF_ON] != 0.0:
             if not started:  # at rest at the noiseless input
                 _settle_df2t(params, A_AAF, state, AS_AAF + 2 * axis, value)
@@ -251,6 +269,32 @@ def accelerometer_step(params, state, specific_force, noise, motor_hz, out):
         out[6 + axis] = whole
     state[AS_READ] = 1.0
     return 1
+
+
+@numba.njit(cache=True)
+def indi_specific_force(params, out, measurement, offset):
+    """INDI's specific force [m/s^2], body FRD, from the reading's ``accADCafterRpm`` (module docstring)."""
+    reciprocal = 1.0 / params[A_COUNTS_PER_G]  # the firmware's acc_1G_rec
+    measurement[offset] = out[3] * reciprocal * STANDARD_GRAVITY
+    measurement[offset + 1] = -(out[4] * reciprocal * STANDARD_GRAVITY)
+    measurement[offset + 2] = -(out[5] * reciprocal * STANDARD_GRAVITY)
+
+
+@numba.njit(cache=True)
+def rest_reading(params, specific_force, out):
+    """The noiseless reading of a steady `specific_force` [m/s^2] (FLU) into out[0:9] (module docstring)."""
+    for axis in range(AXES):
+        value = specific_force[axis] / STANDARD_GRAVITY
+        if params[A_OFFSET_ON] != 0.0:
+            value = value + params[A_OFFSET + axis]
+        counts = math.floor(value * params[A_COUNTS_PER_G] + 0.5)
+        if counts > params[A_MAX_COUNT]:
+            counts = params[A_MAX_COUNT]
+        elif counts < params[A_MIN_COUNT]:
+            counts = params[A_MIN_COUNT]
+        out[axis] = counts
+        out[3 + axis] = counts
+        out[6 + axis] = float(math.trunc(counts))
 
 
 def accelerometer_response(profile: IndiflightProfile, f_hz, physics_rate_hz: float) -> dict:

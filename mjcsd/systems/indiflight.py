@@ -58,6 +58,7 @@ import math
 RESAMPLE_METHODS = ("decimate", "average", "interpolate")
 LOGGED_ROTOR_SPEEDS = ("omega", "omega_unfiltered")
 GYRO_LPF_TYPES = ("pt1", "pt2", "pt3", "biquad")
+THRUST_FEEDBACKS = ("velocity", "accelerometer")  # mjcsd.control.indi.THRUST_FEEDBACKS (the same; tested)
 
 
 def _check_positive(name, value):
@@ -156,6 +157,10 @@ class Accelerometer:
       (``pt2FilterGain``, the cut-off corrected per stage) at `rate_hz`, on the after-RPM value
       truncated to an integer (``const int16_t val``); its output is ``accADCf``, logged as
       ``accSmooth``.  0 = off.
+    - `offset_g` (0, 0, 0) g: a constant zero-g offset of the chip's reading (forward-left-up),
+      after the mount and before the noise and the anti-alias filter; zero is a calibrated chip (the
+      firmware subtracts its calibration trims; a residual offset or an uncalibrated board is not
+      zero).  For studying what a biased accelerometer does to INDI's thrust loop.
     """
 
     rate_hz: float = 8000.0
@@ -165,6 +170,7 @@ class Accelerometer:
     noise_density_g: float = 70e-6
     rpm_filter: bool = False
     lpf_hz: float = 25.0
+    offset_g: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         _check_positive("accelerometer.rate_hz", self.rate_hz)
@@ -176,6 +182,11 @@ class Accelerometer:
             raise ValueError(f"accelerometer.rpm_filter must be True or False, got {self.rpm_filter!r}")
         if self.lpf_hz != 0:
             _check_below_nyquist("accelerometer.lpf_hz", self.lpf_hz, self.rate_hz, "accelerometer rate")
+        offset = self.offset_g
+        if not (isinstance(offset, (tuple, list)) and len(offset) == 3
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in offset)):
+            raise ValueError(f"accelerometer.offset_g must be three finite numbers (g, forward-left-up), got {offset!r}")
+        object.__setattr__(self, "offset_g", tuple(float(v) for v in offset))
 
     @property
     def max_count(self) -> int:
@@ -246,6 +257,14 @@ class IndiflightProfile:
       ``motor_output_limit`` default 100 %): the upper bound on INDI's normalised force command.
     - `indi_act_hover_rpm` 20000, `indi_act_max_rpm` 40000, `indi_act_nonlinearity` 0.5,
       `indi_wls_axis_weights` (1, 1, 50, 50, 50, 5) for fx, fy, fz, roll, pitch, yaw.
+    - `thrust_feedback` "velocity" | "accelerometer": where INDI's thrust increment takes the
+      measured specific force from.  The firmware uses the accelerometer ([I] ``indi.c``
+      ``getMotorCommands``: ``spf = accADCafterRpm * acc_1G_rec * GRAVITYf``, through the
+      synchronous low-pass, ``dv[2] = spfSpBody.z - spf_fs.z``); "accelerometer" does that with the
+      simulated `accelerometer` (its ``accADCafterRpm``, newest reading at each INDI step, through the
+      same 15 Hz sync low-pass as the rotor speeds).  The default "velocity" keeps this project's
+      earlier choice (the filtered derivative of the noisy velocity), so existing flights are as
+      they were: a modelling choice, not the firmware's.
 
     DShot telemetry ([P] ``dshot_bidir = ON``, ``motor_pwm_protocol = DSHOT600``; [D])
     - `motor_poles` 12 -> 6 pole pairs ([P]; Betaflight's default is 14).  The ESC reports the
@@ -267,8 +286,8 @@ class IndiflightProfile:
     Accelerometer
     - `accelerometer` `Accelerometer()`: the chip and the firmware's accelerometer path (its
       numbers and sources there), behind the same soft mount as the gyro; written to the log
-      (``accUnfiltered``, ``accADCafterRpm``, ``accSmooth``), not fed to INDI (the firmware's
-      INDI reads ``accADCafterRpm`` [I]; not yet modelled).
+      (``accUnfiltered``, ``accADCafterRpm``, ``accSmooth``) and, with `thrust_feedback`
+      "accelerometer", fed to INDI as the firmware does (``accADCafterRpm`` [I]).
     """
 
     name: str = "indiflight-3inch"
@@ -298,6 +317,7 @@ class IndiflightProfile:
     indi_act_max_rpm: float = 40000.0
     indi_act_nonlinearity: float = 0.5
     indi_wls_axis_weights: tuple[float, ...] = (1.0, 1.0, 50.0, 50.0, 50.0, 5.0)
+    thrust_feedback: str = "velocity"
     # DShot telemetry
     motor_poles: int = 12
     telemetry_period_jitter_us: float = 0.5
@@ -311,7 +331,7 @@ class IndiflightProfile:
     log_round_rad_s: bool = True
     ac1_detrend_window: int = 6
     ac1_window: int = 48
-    # accelerometer (logged only: INDI does not read it yet)
+    # accelerometer (logged; INDI reads it with thrust_feedback "accelerometer")
     accelerometer: Accelerometer = Accelerometer()
 
     RPM_FILTER_MAX_FRACTION = 0.48  # notch centres kept below 0.48 x filter rate [RF]
@@ -359,6 +379,9 @@ class IndiflightProfile:
             raise ValueError(f"indi_act_nonlinearity must be in [0, 1], got {self.indi_act_nonlinearity!r}")
         if len(self.indi_wls_axis_weights) != 6 or any(not (w > 0) for w in self.indi_wls_axis_weights):
             raise ValueError(f"indi_wls_axis_weights must be six positive numbers, got {self.indi_wls_axis_weights!r}")
+        if not (isinstance(self.thrust_feedback, str) and self.thrust_feedback in THRUST_FEEDBACKS):
+            raise ValueError(f"thrust_feedback must be one of {', '.join(THRUST_FEEDBACKS)}, "
+                             f"got {self.thrust_feedback!r}")
         _check_positive_int("motor_poles", self.motor_poles)
         if self.motor_poles % 2:
             raise ValueError(f"motor_poles must be even (pole pairs), got {self.motor_poles!r}")

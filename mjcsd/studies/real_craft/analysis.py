@@ -76,6 +76,8 @@ def condition_table(runs: pd.DataFrame) -> pd.DataFrame:
         row["median_max_climb_m"] = finite_median(group.loc[~diverged, "max_climb_above_reference_m"])
         row["median_rms_position_error_m"] = finite_median(group.loc[tracked, "rms_position_error_m"])
         row["median_real_time_factor"] = finite_median(group["real_time_factor"])
+        for column in ("acc_clip_pct", "acc_z_bias_m_s2"):  # (stores from before these measures lack them)
+            row[f"median_{column}"] = finite_median(group.loc[~diverged, column]) if column in group else math.nan
         for column in ("median_rotor_speed_rad_s", "damaged_rotor_median_speed_rad_s", "loe_from_hover_speed_pct"):
             row[column] = finite_median(group.loc[tracked, column]) if column in group else math.nan
         matching = errors

@@ -187,8 +187,31 @@ def flight_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dic
         finite = None if signal is None else signal[np.all(np.isfinite(signal), axis=1)]
         out[f"rms_above_band_{rate:g}hz_damaged"] = (
             band_rms(finite[:, condition.damaged_rotor - 1], rate, VIBRATION_BAND_HZ) if finite is not None else math.nan)
+    out.update(accelerometer_measures(record, condition))
     out["loc"] = record.outcome == LOSS_OF_CONTROL
     return out
+
+
+def accelerometer_measures(record: EpisodeRecord, condition: RealCraftCondition) -> dict[str, Any]:
+    """The real chain's accelerometer over the flight (NaN on the paper's chain, which has none):
+    ``acc_clip_pct``, the share of logged readings (1 kHz point samples of the 8 kHz reading) with
+    an axis at the 16-bit limit; ``acc_z_mean_m_s2``, the mean z reading (``accADCafterRpm``, FLU, in
+    m/s^2); ``acc_z_bias_m_s2``, that mean minus the mean true specific force at the IMU (what the
+    chain adds: clipping's rectification, quantisation, noise)."""
+    names = ("acc_clip_pct", "acc_z_mean_m_s2", "acc_z_bias_m_s2")
+    acc, true = record.log.get("acc_unfiltered"), record.log.get("specific_force")
+    if condition.chain == PAPER_CHAIN or acc is None or not len(acc):
+        return dict.fromkeys(names, math.nan)
+    from mjcsd.systems.accelerometer import STANDARD_GRAVITY
+    from mjcsd.systems.indiflight import Accelerometer
+
+    chip = signal_chain(condition).accelerometer
+    assert isinstance(chip, Accelerometer)
+    clipped = (acc >= chip.max_count) | (acc <= chip.min_count)
+    after = record.log["acc_after_rpm"][:, 2] * (STANDARD_GRAVITY / chip.counts_per_g)
+    return {"acc_clip_pct": 100.0 * float(np.mean(np.any(clipped, axis=1))),
+            "acc_z_mean_m_s2": float(np.mean(after)),
+            "acc_z_bias_m_s2": float(np.mean(after) - np.mean(true[:, 2]))}
 
 
 def flight_timeseries(record: EpisodeRecord, condition: RealCraftCondition) -> pd.DataFrame:
