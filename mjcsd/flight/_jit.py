@@ -16,6 +16,19 @@ from __future__ import annotations
 from mjcsd.maths._jit import NUMBA_AVAILABLE, NUMBA_ERROR, njit, numba  # noqa: F401
 
 
+def stage(function):
+    """A chain's stage of the flight loop, called every step (`mjcsd.flight.kernel`, "One loop"):
+    ``numba.njit(cache=True, _nrt=False)``, compiled without numba's reference counts, or the
+    function itself without numba.  A stage allocates nothing (its working arrays come from the
+    chain's start stage) and only borrows the loop's arrays, which the loop holds for the whole
+    flight; with counts, a stage's call pays an atomic increment and decrement per array argument
+    (the real chain's every physics step: measured +5 to +10 % CPU per flight), without them it
+    costs what the same code written in the loop costs."""
+    if not NUMBA_AVAILABLE:
+        return function
+    return numba.njit(cache=True, _nrt=False)(function)
+
+
 def compiled_loop_unavailable() -> str:
     """Why the compiled flight loop cannot run here ('' when it can)."""
     if not NUMBA_AVAILABLE:

@@ -12,7 +12,8 @@ per control step (position, velocity, Euler angles, body rates), or 16 with the 
 drawing (steps + 1) x 12 (or 16) at once gives the same numbers in the same order.
 
 The builders (`_substep_count`, `_rotor_ids`, `_rotor_gears`, `_reset`, `_plant_settings`,
-`_outcome`) serve the real craft's chain too (`mjcsd.flight.real_craft.fly_real_craft`).
+`monitor_buffers`, `add_monitor_record`, `_outcome`) serve the real craft's chain too
+(`mjcsd.flight.real_craft.fly_real_craft`).
 """
 
 from __future__ import annotations
@@ -306,6 +307,34 @@ def _outcome(code: int, info: np.ndarray, control_dt: float):
     return outcome, failure_time, failure_reason, criterion
 
 
+def monitor_buffers(monitor, safe_mode, samples: int):
+    """A loop's monitor inputs (`mjcsd.flight.kernel.build_flight_loop`): (alarm_settings,
+    alarm_flags, monitor_log (samples, or 0 without a monitor, x MONITOR_LOG_WIDTH), alarm_info
+    [-1, -1])."""
+    from mjcsd.flight import monitor as flight_monitor
+
+    alarm_settings, alarm_flags = flight_monitor.alarm_arrays(monitor, safe_mode)
+    monitor_log = np.empty((samples if monitor is not None else 0, flight_monitor.MONITOR_LOG_WIDTH))
+    return alarm_settings, alarm_flags, monitor_log, np.full(2, -1, dtype=np.int64)
+
+
+def add_monitor_record(record_log: dict, metadata: dict, monitor, safe_mode, monitor_inputs, samples: int,
+                       sample_times) -> None:
+    """A record's monitor logs (``monitor_ac1``, ``monitor_value``, one row per monitored sample)
+    and metadata (``monitor``, ``safe_mode``, ``alarm_index``, ``alarm_time_s``), when the monitor
+    ran; `sample_times` the times of the monitored samples."""
+    if monitor is None:
+        return
+    monitor_log, alarm_info = monitor_inputs[2], monitor_inputs[3]
+    record_log["monitor_ac1"] = monitor_log[:samples, 0:4]
+    record_log["monitor_value"] = monitor_log[:samples, 4]
+    alarm_row = int(alarm_info[0])
+    metadata["monitor"] = monitor.describe()
+    metadata["safe_mode"] = None if safe_mode is None else safe_mode.describe()
+    metadata["alarm_index"] = alarm_row if alarm_row >= 0 else None
+    metadata["alarm_time_s"] = float(sample_times[alarm_row]) if alarm_row >= 0 else None
+
+
 def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: QuadrotorParameters | None = None,
                  physics_rate_hz: float | None = None, trajectory=None, monitor=None,
                  safe_mode=None) -> EpisodeRecord:
@@ -371,7 +400,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         raise ValueError("parameters must be a QuadrotorParameters")
     from mjcsd.flight import monitor as flight_monitor
 
-    alarm_settings, alarm_flags = flight_monitor.alarm_arrays(monitor, safe_mode)  # (checks both)
+    flight_monitor.alarm_arrays(monitor, safe_mode)  # (checks both)
     if isinstance(chain, IndiflightProfile):
         if monitor is not None:
             raise ValueError("the monitor and the safe mode run in the paper chain's loop only, not with an "
@@ -431,13 +460,12 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     log[:, kernel.L_RATES_FILTERED:] = 0.0  # (kept 0 without a gyro filter)
     monitored = np.empty((steps, 4))
     info = np.zeros(2)
-    monitor_log = np.empty((steps if monitor is not None else 0, flight_monitor.MONITOR_LOG_WIDTH))
-    alarm_info = np.full(2, -1, dtype=np.int64)
+    monitor_inputs = monitor_buffers(monitor, safe_mode, steps)
     code, rows = kernel.run_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
         model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients,
-        _spin_sign(parameters), substep_times, settings, flags, references, noise, indi_params, indi_state,
-        log, monitored, info, alarm_settings, alarm_flags, monitor_log, alarm_info)
+        _spin_sign(parameters), substep_times, settings, flags, references, indi_params, indi_state,
+        log, monitored, info, *monitor_inputs, noise)
 
     # ---- the record, as `run_episode` and `fly_built` make it
     outcome, failure_time, failure_reason, criterion = _outcome(code, info, control_dt)
@@ -457,14 +485,7 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     if not isinstance(damage, BladeImbalance):  # (the Python path's metadata has none for it)
         metadata.update(damage_metadata(damage, parameters))
     time = control_dt * np.arange(1, rows + 1)
-    if monitor is not None:
-        record_log["monitor_ac1"] = monitor_log[:rows, 0:4]
-        record_log["monitor_value"] = monitor_log[:rows, 4]
-        alarm_row = int(alarm_info[0])
-        metadata["monitor"] = monitor.describe()
-        metadata["safe_mode"] = None if safe_mode is None else safe_mode.describe()
-        metadata["alarm_index"] = alarm_row if alarm_row >= 0 else None
-        metadata["alarm_time_s"] = float(time[alarm_row]) if alarm_row >= 0 else None
+    add_monitor_record(record_log, metadata, monitor, safe_mode, monitor_inputs, rows, time)
     return EpisodeRecord(
         outcome=outcome, nominal_outcome=TRACKED, failure_time_s=failure_time, failure_reason=failure_reason,
         time=time, log=record_log, monitored=signal,

@@ -1,7 +1,10 @@
 """The real craft's chain in the compiled loop: Indiflight's gyro chain, DShot telemetry and a 2 kHz INDI.
 
-`fly_compiled(config, seed, chain=IndiflightProfile(...))` comes here.  What differs from the
-paper's chain (`mjcsd.flight.kernel.run_flight`), with the profile's numbers
+`fly_compiled(config, seed, chain=IndiflightProfile(...))` comes here.  The loop is the paper
+chain's skeleton (`mjcsd.flight.kernel`, "One loop") compiled with this chain's stages
+(`_real_start`, `_real_sense`, `_real_substep`, `_real_measure`, `_real_log`):
+`run_real_craft_flight`.  What differs from the paper's chain (`mjcsd.flight.kernel.run_flight`),
+with the profile's numbers
 (`mjcsd.systems.indiflight.IndiflightProfile`, sources there):
 
 - physics at the profile's gyro rate (8 kHz), MuJoCo's Euler integrator with each rotor's plain
@@ -46,10 +49,10 @@ nonlinearity: this INDI feeds back the measured rotor speeds instead); the profi
 the paper's noisy point samples, not an EKF.
 
 The plant step (clipping, the fault, the substep thrust and damage loads, the closed-form rotor
-speeds), the true state, the noisy point samples and the log's plant and task columns are the
-paper chain's kernels (`mjcsd.flight.kernel`), and `fly_real_craft` builds its inputs with the
-paper chain's builders (`mjcsd.flight.loop`): what is written here is only what the real chain
-does differently.
+speeds), the log's plant and task columns and the monitor's kernels are the skeleton's
+(`mjcsd.flight.kernel`), the true state and the noisy point samples the paper chain's kernels,
+and `fly_real_craft` builds its inputs with the paper chain's builders (`mjcsd.flight.loop`):
+what is written here is only what the real chain does differently, as its stages.
 
 The noise, from `np.random.default_rng(seed)`, in this order: (steps) x 13 standard normals
 (position, velocity, Euler angles, telemetry period jitter per rotor), (preroll + steps x
@@ -70,19 +73,17 @@ blackbox's ``accUnfiltered`` / ``accADCafterRpm`` / ``accSmooth`` before the bla
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
 from mjcsd.control import indi_kernel
-from mjcsd.control.indi_kernel import S_RATE_COMMAND, indi_step
+from mjcsd.control.indi_kernel import S_RATE_COMMAND
 from mjcsd.flight import kernel, paper_sensing
-from mjcsd.flight._jit import njit
-from mjcsd.flight._mujoco import mj_step
-from mjcsd.flight.kernel import (DIVERGED_PLANT, F_LOG_EVERY, F_ROTOR_MODE, F_STEPS, F_SUBSTEPS, L_ROTOR_MEASURED,
-                                 MEAN_SQUARE, NOMINAL, S_CONTROL_DT, S_PROPELLER_RADIUS, S_SIGMA_RATE, S_SUBSTEP_DT,
-                                 S_TAU, _apply_damage, _plant_ok, controller_outcome, end_plant_step, log_plant,
-                                 log_tracking, new_plant_state, noisy_pose, rotor_mean_square, source_digest,
-                                 start_plant_step, stop, true_state_of)
+from mjcsd.flight import monitor as flight_monitor
+from mjcsd.flight._jit import njit, stage
+from mjcsd.flight.kernel import (F_SUBSTEPS, L_ROTOR_MEASURED, MEAN_SQUARE, S_SIGMA_RATE, noisy_pose, source_digest,
+                                 true_state_of)
 from mjcsd.maths import dshot, filters
 from mjcsd.systems import accelerometer, blade_damage, sensing
 from mjcsd.systems.accelerometer import accelerometer_step, specific_force_flu
@@ -90,7 +91,13 @@ from mjcsd.systems.sensing import gyro_chain_step, telemetry_step
 from mjcsd.tasks.quadrotor import ROTOR_CHANNELS, TRACKED
 
 F_PREROLL = 10  # gyro samples fed at rest before the flight
-N_REAL_FLAGS = 11
+# The real chain's monitored signal in the loop: the blackbox's rotor speeds
+# (`sensing.log_rotor_speeds`) of every F_SIGNAL_EVERY-th log row from the first (the profile's
+# "decimate" resampling to its `resample_rate_hz`: `record.monitored`, sample for sample).
+F_SIGNAL_EVERY = 11
+F_SIGNAL_FIRST = 12  # the logged telemetry column: 4 ("omega", the filtered speeds) or 0 ("omega_unfiltered")
+F_SIGNAL_ROUND = 13  # 1: rounded to whole rad/s (half to even, as `np.rint`)
+N_REAL_FLAGS = 14
 NOISE_PER_STEP = 13
 
 # Log columns of the real chain: the paper chain's first 39 (`mjcsd.flight.kernel.L_*`), then
@@ -114,140 +121,125 @@ def _measure_real(true_state, noise, gyro_out, telemetry_out, settings, measurem
         measurement[18 + i] = telemetry_out[i]
 
 
-def _build_real_craft_flight(callee_digest):
-    """`run_real_craft_flight`, closing over the digest of the modules whose kernels it calls
-    (`mjcsd.flight.kernel`, "Caching")."""
-    # Long on purpose: it builds the compiled real-chain loop as one closure (see
-    # `kernel._build_run_flight`).
-
-    @njit
-    def run_real_craft_flight(model, data, qpos, qvel, act, ctrl, warnings, gear,
-                              rotor_actuators, lag_adr, damage_ids, rotor_gear_fault, damage_coefficients, spin,
-                              substep_times, settings, flags, references, noise, gyro_noise, uniforms,
-                              indi_params, indi_state, gyro_params, gyro_state, telemetry_params, telemetry_state,
-                              log, info, qacc, gravity, acc_noise, acc_params, acc_state):
-        """Fly one real-craft flight (module docstring); returns (outcome code, logged rows).
-
-        Arguments as `mjcsd.flight.kernel.run_flight`'s, plus `gyro_noise` (preroll + steps x
-        substeps, 3) standard normals, `uniforms` (steps, 4), the gyro chain's and the telemetry's
-        params and states (`mjcsd.systems.sensing`); `references` (steps + 1, 14) at the INDI steps;
-        `qacc` MjData's qacc, `gravity` the model's (3,), `acc_noise` (steps x substeps, 3) standard
-        normals and the accelerometer's params and state (`mjcsd.systems.accelerometer`).
-        """
-        # Long on purpose: the whole multi-rate flight in one compiled loop (physics, gyro chain,
-        # telemetry, INDI, log); its stages are the shared helpers, marked in order.
-        callee_digest  # part of numba's cache key (`mjcsd.flight.kernel`, "Caching")
-        steps = flags[F_STEPS]
-        substeps = flags[F_SUBSTEPS]
-        log_every = flags[F_LOG_EVERY]
-        mode = flags[F_ROTOR_MODE]
-        sr = settings[S_SIGMA_RATE]
-        h = settings[S_SUBSTEP_DT]
-        tau = settings[S_TAU]
-        propeller_radius = settings[S_PROPELLER_RADIUS]
-
-        (omega, angles, command, offset, raw, measurement, loads, velocity, scratch,
-         fault_active, damage, ripple_on) = new_plant_state(settings, flags)
-        true_state = np.zeros(12)
-        rates = np.zeros(3)
-        gyro_out = np.zeros(9)
-        telemetry_out = np.zeros(8)
-        motor_hz = np.zeros(4)
-        quaternion = np.zeros(4)  # the attitude the substep's qacc is computed at
-        specific_force = np.zeros(3)
-        acc_out = np.zeros(9)
-        acc_sample = 0
-        gear_now = rotor_gear_fault.copy()  # the gears in force once the fault is on (as in `run_flight`)
-        clock = 0.0  # the plant's time, as in `run_flight`
-
-        # the gyro chain's samples before the start (at rest), so its filter iterations fall half an
-        # INDI period before each INDI step
-        sample = 0
-        for j in range(flags[F_PREROLL]):
-            for i in range(3):
-                rates[i] = sr * gyro_noise[sample, i]
-            rates[0] += qvel[3]
-            rates[1] += -qvel[4]
-            rates[2] += -qvel[5]
-            gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
-            sample += 1
-
-        row = 0
-        for k in range(steps):
-            # ---- telemetry frame, measurement, INDI
-            telemetry_step(telemetry_params, telemetry_state, omega, noise[k, 9:13], uniforms[k],
-                           telemetry_out, motor_hz)
-            true_state_of(qpos, qvel, scratch, true_state)
-            _measure_real(true_state, noise[k], gyro_out, telemetry_out, settings, measurement)
-            status = indi_step(indi_params, indi_state, measurement, references[k], raw)
-            code = controller_outcome(status, raw)
-            if code != NOMINAL:
-                return stop(info, clock, k, code, row)
-
-            # ---- plant: substeps with the gyro chain sampling every one
-            fault_active = start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl,
-                                            act, gear, rotor_actuators, lag_adr, rotor_gear_fault, gear_now)
-            vibrating = damage and fault_active
-            for j in range(substeps):
-                if mode == MEAN_SQUARE:  # (written out: the loop runs every substep)
-                    for i in range(4):
-                        ctrl[rotor_actuators[i, 0]] = rotor_mean_square(command[i], offset[i], j * h, h, tau)
-                if vibrating:
-                    _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, damage_coefficients,
-                                  ripple_on, propeller_radius, gear_now, command, offset, angles, spin,
-                                  substep_times, tau, h, loads, velocity)
-                for i in range(4):
-                    quaternion[i] = qpos[3 + i]
-                mj_step(model, data)
-                # ---- the real craft's accelerometer (logged only): the specific force of the substep
-                specific_force_flu(quaternion, qacc, gravity, specific_force)
-                accelerometer_step(acc_params, acc_state, specific_force, acc_noise[acc_sample], motor_hz, acc_out)
-                acc_sample += 1
-                # ---- the real craft's gyro: sampled every physics step
-                rates[0] = qvel[3] + sr * gyro_noise[sample, 0]
-                rates[1] = -qvel[4] + sr * gyro_noise[sample, 1]
-                rates[2] = -qvel[5] + sr * gyro_noise[sample, 2]
-                sample += 1
-                gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
-            end_plant_step(settings, command, offset, spin, omega, angles)
-            clock += settings[S_CONTROL_DT]
-            if not _plant_ok(qpos, qvel, act, omega, warnings):
-                return stop(info, clock, k, DIVERGED_PLANT, row)
-
-            # ---- log (1 kHz) and loss-of-control check
-            if (k + 1) % log_every != 0:
-                continue
-            true_state_of(qpos, qvel, scratch, true_state)
-            out = log[row]
-            log_plant(out, true_state, omega, command, angles, qpos)
-            for i in range(4):
-                out[L_ROTOR_MEASURED + i] = 0.0  # (the blackbox's, filled in from the telemetry afterwards)
-                out[R_MOTOR_HZ + i] = motor_hz[i]
-            for i in range(9):
-                out[R_GYRO + i] = gyro_out[i]
-            for i in range(8):
-                out[R_TELEMETRY + i] = telemetry_out[i]
-            for i in range(3):
-                out[R_RATE_COMMAND + i] = indi_state[S_RATE_COMMAND + i]
-                out[R_SPECIFIC_FORCE + i] = specific_force[i]
-            for i in range(9):
-                out[R_ACC + i] = acc_out[i]
-            code = log_tracking(out, true_state, references[k + 1], settings)
-            row += 1
-            if code != NOMINAL:
-                return stop(info, clock, k, code, row)
-        return stop(info, clock, steps, NOMINAL, row)
-
-    return run_real_craft_flight
+# ---- the real chain's stages in the loop skeleton (`mjcsd.flight.kernel.build_flight_loop`).
+# Its inputs (`CHAIN_INPUTS`, in this order), then its working arrays (`_real_start`'s seven).
+CHAIN_INPUTS = ("noise", "gyro_noise", "uniforms", "gyro_params", "gyro_state", "telemetry_params",
+                "telemetry_state", "qacc", "gravity", "acc_noise", "acc_params", "acc_state")
+WORK_SIZE = 7
 
 
-run_real_craft_flight = _build_real_craft_flight(
-    source_digest(kernel, indi_kernel, paper_sensing, dshot, blade_damage, sensing, filters, accelerometer))
+@njit
+def _real_start(qpos, qvel, omega, settings, flags, scratch, measurement, true_state,
+                noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                gravity, acc_noise, acc_params, acc_state):
+    """The working arrays, and the gyro chain's samples before the start (at rest), so that its
+    filter iterations fall half an INDI period before each INDI step."""
+    sr = settings[S_SIGMA_RATE]
+    rates = np.zeros(3)
+    gyro_out = np.zeros(9)
+    telemetry_out = np.zeros(8)
+    motor_hz = np.zeros(4)
+    quaternion = np.zeros(4)  # the attitude the next physics step's qacc is computed at
+    for i in range(4):
+        quaternion[i] = qpos[3 + i]
+    specific_force = np.zeros(3)
+    acc_out = np.zeros(9)
+    for sample in range(flags[F_PREROLL]):
+        for i in range(3):
+            rates[i] = sr * gyro_noise[sample, i]
+        rates[0] += qvel[3]
+        rates[1] += -qvel[4]
+        rates[2] += -qvel[5]
+        gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
+    return rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out
+
+
+@stage
+def _real_sense(k, qpos, qvel, omega, settings, flags, scratch, measurement, true_state,
+                noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                gravity, acc_noise, acc_params, acc_state,
+                rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
+    """Before INDI: a DShot telemetry frame (the reply to the last command), then INDI's
+    measurement (`_measure_real`)."""
+    telemetry_step(telemetry_params, telemetry_state, omega, noise[k, 9:13], uniforms[k], telemetry_out, motor_hz)
+    true_state_of(qpos, qvel, scratch, true_state)
+    _measure_real(true_state, noise[k], gyro_out, telemetry_out, settings, measurement)
+
+
+@stage
+def _real_substep(k, j, qpos, qvel, settings, flags,
+                  noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                  gravity, acc_noise, acc_params, acc_state,
+                  rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
+    """After physics step j of controller step k: the accelerometer (logged only: the specific
+    force of the step at the attitude it started from, then that attitude for the next step),
+    then the gyro (true FRD rates plus rate noise) into the gyro chain."""
+    step = k * flags[F_SUBSTEPS] + j  # the physics step's index from the start
+    specific_force_flu(quaternion, qacc, gravity, specific_force)
+    accelerometer_step(acc_params, acc_state, specific_force, acc_noise[step], motor_hz, acc_out)
+    for i in range(4):
+        quaternion[i] = qpos[3 + i]
+    sample = flags[F_PREROLL] + step
+    sr = settings[S_SIGMA_RATE]
+    rates[0] = qvel[3] + sr * gyro_noise[sample, 0]
+    rates[1] = -qvel[4] + sr * gyro_noise[sample, 1]
+    rates[2] = -qvel[5] + sr * gyro_noise[sample, 2]
+    gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
+
+
+@stage
+def _real_measure(k, qpos, qvel, omega, settings, flags, scratch, measurement, true_state,
+                  noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                  gravity, acc_noise, acc_params, acc_state,
+                  rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
+    """Nothing: the real chain measures before INDI (`_real_sense`)."""
+
+
+@stage
+def _real_log(out, row, qpos, qvel, settings, flags, scratch, true_state, indi_state, signal,
+              noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+              gravity, acc_noise, acc_params, acc_state,
+              rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
+    """The true state at the log row, the real chain's columns, and its monitored signal (the
+    blackbox's rotor speeds, a sample at every F_SIGNAL_EVERY-th row from the first: returns
+    whether this row is one)."""
+    true_state_of(qpos, qvel, scratch, true_state)
+    for i in range(4):
+        out[L_ROTOR_MEASURED + i] = 0.0  # (the blackbox's, filled in from the telemetry afterwards)
+        out[R_MOTOR_HZ + i] = motor_hz[i]
+    for i in range(9):
+        out[R_GYRO + i] = gyro_out[i]
+    for i in range(8):
+        out[R_TELEMETRY + i] = telemetry_out[i]
+    for i in range(3):
+        out[R_RATE_COMMAND + i] = indi_state[S_RATE_COMMAND + i]
+        out[R_SPECIFIC_FORCE + i] = specific_force[i]
+    for i in range(9):
+        out[R_ACC + i] = acc_out[i]
+    first = flags[F_SIGNAL_FIRST]
+    rounded = flags[F_SIGNAL_ROUND] != 0
+    for i in range(4):
+        speed = telemetry_out[first + i]
+        signal[i] = np.rint(speed) if rounded else speed
+    return row % flags[F_SIGNAL_EVERY] == 0
+
+
+REAL_STAGES = {"chain_start": _real_start, "chain_sense": _real_sense, "chain_substep": _real_substep,
+               "chain_measure": _real_measure, "chain_log": _real_log}
+
+# The skeleton is `mjcsd.flight.kernel`'s (numba checks that file's stamp); the digest covers this
+# file (the stages) and every module whose kernels the skeleton and the stages call.
+run_real_craft_flight = kernel.build_flight_loop(
+    "run_real_craft_flight", REAL_STAGES,
+    source_digest(sys.modules[__name__], kernel, indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor,
+                  sensing, filters, accelerometer), len(CHAIN_INPUTS), WORK_SIZE)
 
 
 def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, physics_rate_hz=None,
-                   trajectory=None, started: float):
-    """`mjcsd.flight.fly_compiled` for an `IndiflightProfile` chain (module docstring)."""
+                   trajectory=None, monitor=None, safe_mode=None, started: float):
+    """`mjcsd.flight.fly_compiled` for an `IndiflightProfile` chain (module docstring); `monitor`
+    and `safe_mode` as there, on the 500 Hz monitored signal (the profile's "decimate"
+    resampling only)."""
     # Long on purpose: inputs checked and packed, outputs turned into the record, in the kernel's
     # order (as `loop.fly_compiled`).
     import dataclasses
@@ -258,6 +250,9 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     from mjcsd.flight import loop
     from mjcsd.systems.quadrotor import _spin_sign
 
+    if monitor is not None and profile.resampling != "decimate":
+        raise ValueError("the monitor on the real chain streams the profile's 'decimate' resampling only, "
+                         f"not {profile.resampling!r}")
     coefficients = loop._damage_coefficients(damage, parameters)
     limits = config.rotor_limits(parameters)
     limits = dataclasses.replace(limits, omega_max=limits.omega_max * math.sqrt(profile.indi_output_limit))
@@ -301,17 +296,25 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
         config, parameters, limits, damage, coefficients, control_dt=control_dt, substeps=substeps, steps=steps,
         log_every=log_every, mode=MEAN_SQUARE, fault_active=fault_active, damaged=damaged, flag_count=N_REAL_FLAGS)
     flags[F_PREROLL] = preroll
+    sample_every = max(int(round(profile.log_rate_hz / profile.resample_rate_hz)), 1)
+    flags[F_SIGNAL_EVERY] = sample_every  # (a whole ratio for "decimate": `resample_log` checks it)
+    flags[F_SIGNAL_FIRST] = 4 if profile.logged_rotor_speed == "omega" else 0
+    flags[F_SIGNAL_ROUND] = 1 if profile.log_round_rad_s else 0
+    chain_inputs = (noise, gyro_noise, uniforms, gyro_params, sensing.new_gyro_chain_state(gyro_params),
+                    telemetry_params, sensing.new_telemetry_state(telemetry_params), data.qacc,
+                    model.opt.gravity.copy(), acc_noise, acc_params, accelerometer.new_accelerometer_state(acc_params))
 
     rows_max = steps // log_every
+    samples_max = -(-rows_max // sample_every)
     log = np.empty((rows_max, REAL_LOG_WIDTH))
+    monitored = np.empty((samples_max, 4))  # the loop's samples of the monitored signal (the monitor's input)
     info = np.zeros(2)
+    monitor_inputs = loop.monitor_buffers(monitor, safe_mode, samples_max)
     code, rows = run_real_craft_flight(
         model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
         model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients, _spin_sign(parameters),
-        substep_times, settings, flags, references, noise, gyro_noise, uniforms, indi_params, indi_state,
-        gyro_params, sensing.new_gyro_chain_state(gyro_params), telemetry_params,
-        sensing.new_telemetry_state(telemetry_params), log, info, data.qacc, model.opt.gravity.copy(), acc_noise,
-        acc_params, accelerometer.new_accelerometer_state(acc_params))
+        substep_times, settings, flags, references, indi_params, indi_state, log, monitored, info, *monitor_inputs,
+        *chain_inputs)
     outcome, failure_time, failure_reason, criterion = loop._outcome(code, info, control_dt)
 
     log = log[:rows]
@@ -345,8 +348,11 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
                      "log_rate_hz": float(profile.log_rate_hz), "monitored_rate_hz": float(profile.resample_rate_hz),
                      "resampling": profile.resampling, "integrator": "Euler, substep-mean thrust"})
     metadata.update(loop.damage_metadata(damage, parameters))
+    time = (control_dt * log_every) * np.arange(1, rows + 1)
+    loop.add_monitor_record(record_log, metadata, monitor, safe_mode, monitor_inputs, len(signal),
+                            time[::sample_every])
     return EpisodeRecord(
         outcome=outcome, nominal_outcome=TRACKED, failure_time_s=failure_time, failure_reason=failure_reason,
-        time=(control_dt * log_every) * np.arange(1, rows + 1), log=record_log, monitored=signal,
+        time=time, log=record_log, monitored=signal,
         ac1=_indicator(signal, indicator), indicator=indicator, seed=seed, duration_s=float(config.duration_s),
         wall_time_s=_time.perf_counter() - started, metadata=metadata)
