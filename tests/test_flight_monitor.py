@@ -8,6 +8,7 @@ rule's words; the flight without the monitor (to the bit).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -222,5 +223,7 @@ def test_the_rule_and_the_windows_are_checked():
         fly_compiled(HOVER, 0, monitor=rule(0.5))
     with pytest.raises(ValueError, match="SafeMode"):
         fly_compiled(HOVER, 0, monitor=FlightMonitor(rule(0.5)), safe_mode=0.5)
-    with pytest.raises(ValueError, match="paper chain"):
-        fly_compiled(HOVER, 0, chain=IndiflightProfile(), monitor=FlightMonitor(rule(0.5)))
+    # the real chain streams its 500 Hz signal as the profile's "decimate" resampling makes it
+    averaged = dataclasses.replace(IndiflightProfile(), resampling="average")
+    with pytest.raises(ValueError, match="decimate"):
+        fly_compiled(HOVER, 0, chain=averaged, monitor=FlightMonitor(rule(0.5)))

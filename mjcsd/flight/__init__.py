@@ -6,13 +6,14 @@ the same `mjcsd.episode.EpisodeRecord` as the Python path (`mjcsd.studies.quadro
 which stays the reference the tests compare it with; with ``chain=IndiflightProfile(...)`` it
 flies the real craft's signal chain instead (`mjcsd.flight.real_craft`).  `flight_model` gives
 the MuJoCo model a flight flies, for rendering its record.  With ``monitor=FlightMonitor(...)``
-the loop streams the resilience indicator of the rotor speeds and an alarm rule at every log
-step, and with ``safe_mode=SafeMode(...)`` the reference slows down along its path after the
-alarm (`mjcsd.flight.monitor`).
+the loop streams the resilience indicator of the monitored rotor speeds and an alarm rule at
+every monitored sample, and with ``safe_mode=SafeMode(...)`` the reference slows down along its
+path after the alarm (`mjcsd.flight.monitor`), on either chain.
 
 Modules: `_jit` (numba or its absence, `mj_step` for compiled code), `paper_sensing` (the ESC
 telemetry and attitude kernels), `monitor` (the in-flight monitor, the alarm and the safe mode's
-reference), `kernel` (the paper chain's loop), `real_craft` (the real chain's loop), `loop`
+reference), `kernel` (the loop skeleton, and the paper chain's stages and loop), `real_craft`
+(the real chain's stages and loop), `loop`
 (`fly_compiled`: inputs in, record out).  The package imports lazily: the kernels'
 modules (`paper_sensing`) are light, and importing `mjcsd.flight` does not compile anything.
 """

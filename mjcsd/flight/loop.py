@@ -360,12 +360,16 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     `physics_rate_hz` left None take the config's plant options (`FlightConfig.gyro_filter`,
     `vibration`, `physics_rate_hz`).
 
-    `monitor`: a `mjcsd.flight.monitor.FlightMonitor` (paper chain only): the streaming AC1 of
-    the four monitored rotor speeds and its alarm rule at every log step, in the loop; the
-    record gains ``metadata["monitor"]`` (its settings), ``["alarm_index"]`` (the log row of the
-    alarm, None if none), ``["alarm_time_s"]`` (its `record.time`, None if none) and the logs
-    ``monitor_ac1`` (n, 4) (the streaming AC1 the monitor saw, equal to `record.ac1` to
-    round-off) and ``monitor_value`` (n,) (the value the rule watched).  `safe_mode`: a
+    `monitor`: a `mjcsd.flight.monitor.FlightMonitor`: the streaming AC1 of the four monitored
+    rotor speeds (`record.monitored`, sample for sample) and its alarm rule at every monitored
+    sample, in the loop; the record gains ``metadata["monitor"]`` (its settings),
+    ``["alarm_index"]`` (the sample of `record.monitored` at the alarm, None if none),
+    ``["alarm_time_s"]`` (its time, None if none) and the logs ``monitor_ac1`` (n, 4) (the
+    streaming AC1 the monitor saw, equal to `record.ac1` to round-off for the record's own
+    windows) and ``monitor_value`` (n,) (the value the rule watched), n the monitored samples.
+    On the paper chain a sample is a log row; on the real chain, a sample of the 500 Hz blackbox
+    rotor speeds (the profile's "decimate" resampling only: `mjcsd.flight.real_craft`), and the
+    record's windows are the profile's (D = 6, W = 48: pass them to the monitor).  `safe_mode`: a
     `mjcsd.flight.monitor.SafeMode` (needs `monitor`): from the controller step after the
     alarm on, the reference slows down along the path (``reference_position_ned`` shows it,
     and the loss-of-control check measures the position error from it);
@@ -402,13 +406,11 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
 
     flight_monitor.alarm_arrays(monitor, safe_mode)  # (checks both)
     if isinstance(chain, IndiflightProfile):
-        if monitor is not None:
-            raise ValueError("the monitor and the safe mode run in the paper chain's loop only, not with an "
-                             "IndiflightProfile chain")
         from mjcsd.flight.real_craft import fly_real_craft
 
         return fly_real_craft(config, seed, chain, damage=damage, parameters=parameters,
-                              physics_rate_hz=physics_rate_hz, trajectory=trajectory, started=started)
+                              physics_rate_hz=physics_rate_hz, trajectory=trajectory, monitor=monitor,
+                              safe_mode=safe_mode, started=started)
     if chain is not None and not isinstance(chain, GyroFilter):
         raise ValueError("chain must be None (the paper's chain), a GyroFilter or an IndiflightProfile, "
                          f"got {type(chain).__name__}")

@@ -1,8 +1,9 @@
 """The early-warning monitor and the safe mode of the compiled flight loop.
 
-`FlightMonitor` (what `mjcsd.flight.fly_compiled(..., monitor=...)` computes at every log step)
-and `SafeMode` (what the flight does after the monitor's alarm), and the numba kernels the loop
-(`mjcsd.flight.kernel.run_flight`) calls for them.
+`FlightMonitor` (what `mjcsd.flight.fly_compiled(..., monitor=...)` computes at every monitored
+sample: every log row on the paper chain, the 500 Hz blackbox rotor speeds on the real one) and
+`SafeMode` (what the flight does after the monitor's alarm), and the numba kernels the loop
+skeleton of both chains (`mjcsd.flight.kernel`, "One loop") calls for them.
 
 The monitor.  The paper's resilience indicator (Section II; `mjcsd.indicators.resilience_indicator`
 with its default estimator) of each of the four monitored rotor-speed channels, streamed: a

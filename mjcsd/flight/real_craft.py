@@ -37,6 +37,12 @@ with the profile's numbers
   its `resampling`, and the record's AC1 uses D = 6, W = 48 on it.  `record.time` is the 1 kHz
   log's; `record.monitored` and `record.ac1` are on the 500 Hz grid (`metadata`
   ``monitored_rate_hz``), so `EpisodeRecord.frame` (one table) does not apply to this record.
+- the monitor and the safe mode (`fly_compiled(..., monitor=..., safe_mode=...)`,
+  `mjcsd.flight.monitor`), when asked for, on that 500 Hz signal as the loop samples it (every
+  `log_rate / resample_rate`-th log row from the first: the profile's "decimate" resampling,
+  `record.monitored` sample for sample; the other resamplings are refused with a monitor): the
+  streaming AC1 and the alarm rule at each sample, ``metadata["alarm_index"]`` a sample of
+  `record.monitored`, and the safe mode's warped reference from the INDI step after the alarm.
 
 The airframe is the one handed in (`parameters`: the paper's by default, or TU Delft's 3-inch craft,
 `mjcsd.parameters.airframes`), with its own motor lag, rotor positions, spin directions and
@@ -49,7 +55,7 @@ nonlinearity: this INDI feeds back the measured rotor speeds instead); the profi
 the paper's noisy point samples, not an EKF.
 
 The plant step (clipping, the fault, the substep thrust and damage loads, the closed-form rotor
-speeds), the log's plant and task columns and the monitor's kernels are the skeleton's
+speeds), the log's plant and task columns, the monitor and the safe mode are the skeleton's
 (`mjcsd.flight.kernel`), the true state and the noisy point samples the paper chain's kernels,
 and `fly_real_craft` builds its inputs with the paper chain's builders (`mjcsd.flight.loop`):
 what is written here is only what the real chain does differently, as its stages.
