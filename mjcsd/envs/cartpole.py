@@ -25,14 +25,13 @@ import numpy as np
 
 from mjcsd.envs.faults import CARTPOLE_KINDS, SensorDelay, SensorNoise, as_faults, fault_info
 from mjcsd.envs.indicator import DEFAULT_ALARM, StepIndicators, ac1_or_zero
-from mjcsd.episode import NumericalDivergence
+from mjcsd.envs.simulation import advance_plant
 from mjcsd.parameters.cartpole import CONTROL_HOLD_STEPS, CartPoleParameters, CartPoleSensing
 from mjcsd.parameters.cartpole_drift import ParameterDrift
 from mjcsd.systems.cartpole import CARTPOLE_INDICATOR, ESCAPED, STABLE, CartPolePlant, CartPoleTask
 
 CONTROL_MODES = ("force", "nmpc_residual")
 UPRIGHT_START = (0.0, 0.0, 0.0, 0.0)  # Section III-A-4: "initialized at the upright equilibrium"
-DIVERGED = "diverged"
 # Stated action scales (not in the paper; the NMPC has no input bound): a 10 N force moves the
 # nominal cart at up to ~4 m/s^2; a residual of up to 2 N is a correction, not a takeover.
 MAX_FORCE_N = 10.0
@@ -148,26 +147,10 @@ class CartPoleSimulation:
             raise RuntimeError("reset the environment before stepping it")
         if self.outcome != STABLE:
             raise RuntimeError("the episode has ended (the pole escaped or the run diverged): reset it")
-        plant = self.plant
-        t_next = (self.steps + 1) * self.control_dt
-        try:
-            command = self.command(action)
-            if not math.isfinite(command):
-                raise NumericalDivergence(f"controller returned a non-finite command at t={self.time:.3f} s")
-            plant.step(command)
-        except (NumericalDivergence, FloatingPointError) as error:
-            divergence = str(error) or type(error).__name__
-        else:
-            divergence = None if plant.numerics_ok() else "plant numerics failed (NaN or simulator warning)"
-        self.steps += 1
-        self.time = t_next
-        if divergence is not None:
-            self.outcome, self.failure_reason, self.failure_time_s = DIVERGED, divergence, t_next
+        t_next = advance_plant(self, action, math.isfinite)
+        if t_next is None:
             return
-        self.last_command = command
-        self.indicators.push(plant.monitored(), t_next)
-        self._seen = self._sense(plant.observe())
-        if self.task.failure(plant, t_next) is not None:
+        if self.task.failure(self.plant, t_next) is not None:
             self.outcome, self.failure_reason, self.failure_time_s = ESCAPED, ESCAPED, t_next
             self.cost = 1.0
 

@@ -37,7 +37,7 @@ from mjcsd.envs.faults import (QUADROTOR_KINDS, BladeCut, LossOfEffectiveness, S
                                fault_info)
 from mjcsd.envs.indicator import DEFAULT_ALARM, StepIndicators, ac1_or_zero
 from mjcsd.envs.inner_loop import RateINDI
-from mjcsd.episode import NumericalDivergence
+from mjcsd.envs.simulation import advance_plant
 from mjcsd.indicators import IndicatorSettings
 from mjcsd.maths.rotations import rotation_entries
 from mjcsd.parameters.quadrotor import QuadrotorParameters, QuadrotorSensing, RotorLimits
@@ -58,7 +58,6 @@ POSITION_ERROR_LIMIT_M = 30.0
 ATTITUDE_LIMIT_DEG = 90.0
 TRACKED = "tracked"
 LOSS_OF_CONTROL = "loss_of_control"
-DIVERGED = "diverged"
 # Stated choices of the action scales (not in the paper): a rate command of 10 rad/s in roll and
 # pitch and 5 rad/s in yaw spans what the cascade commands while tracking the lemniscate; an agent
 # steering the reference in "position" mode moves it by up to 2 m.
@@ -100,6 +99,11 @@ def _plant_faults(faults: Sequence[Any]) -> _PlantFaults:
 
 def _rotation(euler: list[float]) -> np.ndarray:
     return np.array(rotation_entries(*euler)).reshape(3, 3)
+
+
+def _finite_command(command: np.ndarray) -> bool:
+    """Whether the four rotor commands are finite (the sum first: one float check in the usual case)."""
+    return math.isfinite(sum(command.tolist())) or bool(np.all(np.isfinite(command)))
 
 
 class QuadrotorSimulation:
@@ -273,25 +277,10 @@ class QuadrotorSimulation:
             raise RuntimeError("reset the environment before stepping it")
         if self.outcome != TRACKED:
             raise RuntimeError("the episode has ended (loss of control or divergence): reset it")
-        plant = self.plant
-        t_next = (self.steps + 1) * self.control_dt
-        try:
-            command = self.command(action)
-            if not (math.isfinite(sum(command.tolist())) or np.all(np.isfinite(command))):
-                raise NumericalDivergence(f"controller returned a non-finite command at t={self.time:.3f} s")
-            plant.step(command)
-        except (NumericalDivergence, FloatingPointError) as error:
-            divergence = str(error) or type(error).__name__
-        else:
-            divergence = None if plant.numerics_ok() else "plant numerics failed (NaN or simulator warning)"
-        self.steps += 1
-        self.time = t_next
-        if divergence is not None:
-            self.outcome, self.failure_reason, self.failure_time_s = DIVERGED, divergence, t_next
+        t_next = advance_plant(self, action, _finite_command)
+        if t_next is None:
             return
-        self.last_command = command
-        self.indicators.push(plant.monitored(), t_next)
-        self._seen = self._sense(plant.observe())
+        plant = self.plant
         reference_position = self.reference(t_next).position
         self.error_m = self._error(plant.position_ned, reference_position)
         euler = plant.euler
