@@ -330,29 +330,9 @@ class CascadedINDI:
                 raise NonFiniteMeasurement(f"measurement at t={measurement.time!r} holds NaN or inf")
 
         # --- filtered feedback, synchronised: the same filter on each derivative and on omega^2
-        # (Written out per component: a comprehension costs twice the arithmetic on 3 or 4 numbers.)
-        p, q, r = rates
         vx, vy, vz = velocity
-        w1, w2, w3, w4 = omega
-        stacked = (p, q, r, vx, vy, vz, w1 * w1, w2 * w2, w3 * w3, w4 * w4)
-        if self._previous is None:  # first call: start as if the craft had been steady
-            self._previous = stacked
-            zero = self._inverse_dt + self._minus_inverse_dt  # the derivative weights' sum
-            steady = [v * zero for v in stacked[:6]] + list(stacked[6:])  # zero derivatives
-            self._rate_filter.settle(steady[0:3] + steady[6:10])
-            self._force_filter.settle([sx, sy, sz] + steady[6:10] if accelerometer else steady[3:10])
-        now, before = self._inverse_dt, self._minus_inverse_dt
-        pp, pq, pr, pvx, pvy, pvz, pu1, pu2, pu3, pu4 = self._previous
-        u1, u2, u3, u4 = stacked[6:]
-        mean_u = (u1 * 0.5 + pu1 * 0.5, u2 * 0.5 + pu2 * 0.5, u3 * 0.5 + pu3 * 0.5, u4 * 0.5 + pu4 * 0.5)
-        self._previous = stacked
-        alpha_x, alpha_y, alpha_z, *u_rate_loop = self._rate_filter(
-            (p * now + pp * before, q * now + pq * before, r * now + pr * before, *mean_u))
-        if accelerometer:  # the thrust loop's filter on the accelerometer (Indiflight's spf_fs), body FRD
-            acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter((sx, sy, sz, *mean_u))
-        else:
-            acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter(
-                (vx * now + pvx * before, vy * now + pvy * before, vz * now + pvz * before, *mean_u))  # NED [m/s^2]
+        alpha, u_rate_loop, acceleration, u_thrust_loop = self._filtered_feedback(
+            rates, velocity, omega, (sx, sy, sz) if accelerometer else None)
 
         # --- position and velocity loops -> desired specific force (NED)
         px, py, pz = position
@@ -394,28 +374,13 @@ class CascadedINDI:
             rate_y += ax * xx + ay * xy + az * xz
 
         # --- rate loop (INDI): torque = M_c u_f + I_v (alpha_c - alpha_f)
-        ix, iy, iz = self._inertia_list
-        (g11, g12, g13, g14), (g21, g22, g23, g24), (g31, g32, g33, g34) = self._torque_rows
-        f1, f2, f3, f4 = u_rate_loop
-        # (sum() of the products, as before: from Python 3.12 on sum() of floats is compensated,
-        # so an explicit a + b + c would not round the same there.)
-        torque = (
-            sum((g11 * f1, g12 * f2, g13 * f3, g14 * f4)) + ix * (config.rate_gain * (rate_x - p) - alpha_x),
-            sum((g21 * f1, g22 * f2, g23 * f3, g24 * f4)) + iy * (config.rate_gain * (rate_y - q) - alpha_y),
-            sum((g31 * f1, g32 * f2, g33 * f3, g34 * f4)) + iz * (config.yaw_rate_gain * (rate_z - r) - alpha_z),
-        )
+        torque = self._rate_loop_torque(rates, (rate_x, rate_y, rate_z), alpha, u_rate_loop)
 
         # --- thrust loop (INDI on specific force along -b3)
         bx, by, bz = rotation[0][2], rotation[1][2], rotation[2][2]  # body z axis in NED
         specific_force_desired = -(fx * bx + fy * by + fz * bz)
-        thrust_model = self._kappa * sum(u_thrust_loop) / self._mass
-        if accelerometer:  # Indiflight's dv[2]: the filtered body z (FRD: up is -z)
-            specific_force_measured = -acceleration_z
-        elif config.specific_force_source == "velocity":
-            specific_force_measured = -(acceleration_x * bx + acceleration_y * by
-                                        + (acceleration_z - gravity) * bz)
-        else:
-            specific_force_measured = thrust_model
+        thrust_model, specific_force_measured = self._measured_specific_force(rotation, acceleration, u_thrust_loop,
+                                                                              accelerometer)
         thrust = self._mass * (thrust_model + specific_force_desired - specific_force_measured)
 
         if config.allocation == "yaw-last":
@@ -424,11 +389,79 @@ class CascadedINDI:
             u = self._allocate_least_squares(thrust, torque)
         command = np.array(list(map(math.sqrt, u)))  # u >= u_min >= 0 (or NaN): never negative
         self.last = {"thrust": thrust, "torque": torque, "rate_command": (rate_x, rate_y, rate_z),
-                     "angular_acceleration": (alpha_x, alpha_y, alpha_z),
+                     "angular_acceleration": alpha,
                      "specific_force": specific_force_measured, "thrust_axis": (zx, zy, zz)}
         return command
 
     # --- allocation ---------------------------------------------------------------------------
+    def _filtered_feedback(self, rates, velocity, omega, accelerometer=None):
+        """One step of the synchronised filters (`act`'s first stage, shared with the rate-mode
+        controller of `mjcsd.envs.inner_loop`): the same filter on each derivative and on omega^2.
+
+        `rates`, `velocity`, `omega`: lists of floats; `accelerometer`: the measured specific force
+        in body FRD (sx, sy, sz) for accelerometer thrust feedback, else None (the velocity
+        derivative).  Returns ((alpha_x, alpha_y, alpha_z), the rate loop's filtered omega^2 (4),
+        (the thrust loop's three filtered inputs), its filtered omega^2 (4)).  On the first call
+        after `reset` the filters start settled, as if the craft had been steady.
+        """
+        # (Written out per component: a comprehension costs twice the arithmetic on 3 or 4 numbers.)
+        p, q, r = rates
+        vx, vy, vz = velocity
+        w1, w2, w3, w4 = omega
+        stacked = (p, q, r, vx, vy, vz, w1 * w1, w2 * w2, w3 * w3, w4 * w4)
+        if self._previous is None:  # first call: start as if the craft had been steady
+            self._previous = stacked
+            zero = self._inverse_dt + self._minus_inverse_dt  # the derivative weights' sum
+            steady = [v * zero for v in stacked[:6]] + list(stacked[6:])  # zero derivatives
+            self._rate_filter.settle(steady[0:3] + steady[6:10])
+            self._force_filter.settle(list(accelerometer) + steady[6:10] if accelerometer is not None
+                                      else steady[3:10])
+        now, before = self._inverse_dt, self._minus_inverse_dt
+        pp, pq, pr, pvx, pvy, pvz, pu1, pu2, pu3, pu4 = self._previous
+        u1, u2, u3, u4 = stacked[6:]
+        mean_u = (u1 * 0.5 + pu1 * 0.5, u2 * 0.5 + pu2 * 0.5, u3 * 0.5 + pu3 * 0.5, u4 * 0.5 + pu4 * 0.5)
+        self._previous = stacked
+        alpha_x, alpha_y, alpha_z, *u_rate_loop = self._rate_filter(
+            (p * now + pp * before, q * now + pq * before, r * now + pr * before, *mean_u))
+        if accelerometer is not None:  # the thrust loop's filter on the accelerometer (Indiflight's spf_fs), body FRD
+            acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter(
+                (*accelerometer, *mean_u))
+        else:
+            acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter(
+                (vx * now + pvx * before, vy * now + pvy * before, vz * now + pvz * before, *mean_u))  # NED [m/s^2]
+        return (alpha_x, alpha_y, alpha_z), u_rate_loop, (acceleration_x, acceleration_y, acceleration_z), u_thrust_loop
+
+    def _rate_loop_torque(self, rates, rate_command, alpha, u_rate_loop):
+        """The rate loop (INDI): torque = M_c u_f + I_v (alpha_c - alpha_f), for the body rates
+        `rates`, the commanded rates and `_filtered_feedback`'s alpha and omega^2."""
+        config = self.config
+        p, q, r = rates
+        rate_x, rate_y, rate_z = rate_command
+        alpha_x, alpha_y, alpha_z = alpha
+        ix, iy, iz = self._inertia_list
+        (g11, g12, g13, g14), (g21, g22, g23, g24), (g31, g32, g33, g34) = self._torque_rows
+        f1, f2, f3, f4 = u_rate_loop
+        # (sum() of the products, as before: from Python 3.12 on sum() of floats is compensated,
+        # so an explicit a + b + c would not round the same there.)
+        return (
+            sum((g11 * f1, g12 * f2, g13 * f3, g14 * f4)) + ix * (config.rate_gain * (rate_x - p) - alpha_x),
+            sum((g21 * f1, g22 * f2, g23 * f3, g24 * f4)) + iy * (config.rate_gain * (rate_y - q) - alpha_y),
+            sum((g31 * f1, g32 * f2, g33 * f3, g34 * f4)) + iz * (config.yaw_rate_gain * (rate_z - r) - alpha_z),
+        )
+
+    def _measured_specific_force(self, rotation, acceleration, u_thrust_loop, accelerometer: bool = False):
+        """The thrust loop's (model, measured) specific force along -b3 [m/s^2]: the model from the
+        filtered omega^2; the measurement from the filtered accelerometer (Indiflight's dv[2]), the
+        filtered velocity derivative, or the model itself (`config.specific_force_source`)."""
+        acceleration_x, acceleration_y, acceleration_z = acceleration
+        thrust_model = self._kappa * sum(u_thrust_loop) / self._mass
+        if accelerometer:  # Indiflight's dv[2]: the filtered body z (FRD: up is -z)
+            return thrust_model, -acceleration_z
+        if self.config.specific_force_source == "velocity":
+            bx, by, bz = rotation[0][2], rotation[1][2], rotation[2][2]  # body z axis in NED
+            return thrust_model, -(acceleration_x * bx + acceleration_y * by + (acceleration_z - self._gravity) * bz)
+        return thrust_model, thrust_model
+
     def allocate_yaw_last(self, thrust: float, torque) -> np.ndarray:
         """u = omega^2 [rad^2/s^2] (4,) for thrust [N] and torque (roll, pitch, yaw) [N m]; see
         `_allocate_yaw_last`."""

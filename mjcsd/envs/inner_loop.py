@@ -35,50 +35,16 @@ class RateINDI(CascadedINDI):
             raise NonFiniteMeasurement(f"measurement at t={measurement.time!r} holds NaN or inf")
         if not math.isfinite(specific_force + rate_x + rate_y + rate_z):
             raise ValueError("rate-mode command holds NaN or inf")
-        config = self.config
-        gravity = self._gravity
-        # --- filtered feedback, as in CascadedINDI.act
-        p, q, r = rates
-        vx, vy, vz = velocity
-        w1, w2, w3, w4 = omega
-        stacked = (p, q, r, vx, vy, vz, w1 * w1, w2 * w2, w3 * w3, w4 * w4)
-        if self._previous is None:
-            self._previous = stacked
-            zero = self._inverse_dt + self._minus_inverse_dt
-            steady = [v * zero for v in stacked[:6]] + list(stacked[6:])
-            self._rate_filter.settle(steady[0:3] + steady[6:10])
-            self._force_filter.settle(steady[3:10])
-        now, before = self._inverse_dt, self._minus_inverse_dt
-        pp, pq, pr, pvx, pvy, pvz, pu1, pu2, pu3, pu4 = self._previous
-        u1, u2, u3, u4 = stacked[6:]
-        mean_u = (u1 * 0.5 + pu1 * 0.5, u2 * 0.5 + pu2 * 0.5, u3 * 0.5 + pu3 * 0.5, u4 * 0.5 + pu4 * 0.5)
-        self._previous = stacked
-        alpha_x, alpha_y, alpha_z, *u_rate_loop = self._rate_filter(
-            (p * now + pp * before, q * now + pq * before, r * now + pr * before, *mean_u))
-        acceleration_x, acceleration_y, acceleration_z, *u_thrust_loop = self._force_filter(
-            (vx * now + pvx * before, vy * now + pvy * before, vz * now + pvz * before, *mean_u))
-        # --- rate loop (INDI)
-        ix, iy, iz = self._inertia_list
-        (g11, g12, g13, g14), (g21, g22, g23, g24), (g31, g32, g33, g34) = self._torque_rows
-        f1, f2, f3, f4 = u_rate_loop
-        torque = (
-            sum((g11 * f1, g12 * f2, g13 * f3, g14 * f4)) + ix * (config.rate_gain * (rate_x - p) - alpha_x),
-            sum((g21 * f1, g22 * f2, g23 * f3, g24 * f4)) + iy * (config.rate_gain * (rate_y - q) - alpha_y),
-            sum((g31 * f1, g32 * f2, g33 * f3, g34 * f4)) + iz * (config.yaw_rate_gain * (rate_z - r) - alpha_z),
-        )
-        # --- thrust loop (INDI on specific force along -b3)
-        bx, by, bz = rotation[0][2], rotation[1][2], rotation[2][2]
-        thrust_model = self._kappa * sum(u_thrust_loop) / self._mass
-        if config.specific_force_source == "velocity":
-            specific_force_measured = -(acceleration_x * bx + acceleration_y * by + (acceleration_z - gravity) * bz)
-        else:
-            specific_force_measured = thrust_model
+        # --- filtered feedback, rate loop and thrust loop: CascadedINDI.act's stages
+        alpha, u_rate_loop, acceleration, u_thrust_loop = self._filtered_feedback(rates, velocity, omega)
+        torque = self._rate_loop_torque(rates, (rate_x, rate_y, rate_z), alpha, u_rate_loop)
+        thrust_model, specific_force_measured = self._measured_specific_force(rotation, acceleration, u_thrust_loop)
         thrust = self._mass * (thrust_model + specific_force - specific_force_measured)
-        if config.allocation == "yaw-last":
+        if self.config.allocation == "yaw-last":
             u = self._allocate_yaw_last(thrust, torque)
         else:
             u = self._allocate_least_squares(thrust, torque)
         command = np.array(list(map(math.sqrt, u)))
         self.last = {"thrust": thrust, "torque": torque, "rate_command": (rate_x, rate_y, rate_z),
-                     "angular_acceleration": (alpha_x, alpha_y, alpha_z), "specific_force": specific_force_measured}
+                     "angular_acceleration": alpha, "specific_force": specific_force_measured}
         return command
