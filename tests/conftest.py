@@ -4,6 +4,13 @@ import signal
 
 import pytest
 
+# MuJoCo reads MUJOCO_GL once, when it is first imported, and several test modules import mujoco
+# before mjcsd: importing mjcsd here, before any test module, lets it choose the headless backend
+# (`mjcsd._gl`: EGL, else OSMesa) as it does for a user's script.  Without it, `python -m pytest`
+# with MUJOCO_GL unset (the README's command) got MuJoCo's default GLFW, and the first renderer
+# without a display aborted the whole run.
+import mjcsd  # noqa: E402,F401
+
 # The tests that press Ctrl-C on a command send SIGINT to a child process, which must take it as
 # a user's shell would deliver it.  A shell without job control that starts pytest in the
 # background (``pytest &`` in a script, some CI runners, nohup) sets SIGINT to "ignore", and an
