@@ -123,6 +123,9 @@ class CartPoleSimulation:
         self._seen = self._sense(plant.observe())
         self._ready = True
 
+    def _sense_plant(self) -> None:
+        self._seen = self._sense(self.plant.observe())
+
     def _sense(self, z: np.ndarray) -> np.ndarray:
         t = self.steps * self.control_dt
         noise, delay = self._noise_fault, self._delay_fault

@@ -258,6 +258,8 @@ def fault_info(faults: Sequence[Any], t: float) -> dict[str, Any]:
     the fault as it acts over the coming control period: the plants hold a fault's value over each
     period at its value at the period's start (`QuadrotorPlant`'s ramp, `CartPolePlant`'s drift),
     which is t."""
+    if not faults:  # (the common case, without the generic path's list work)
+        return {"active": False, "kind": None, "rotor": None, "severity": 0.0, "onset_s": None, "faults": []}
     records = [fault_record(fault, t) for fault in faults]
     first = min(records, key=lambda record: record["onset_s"]) if records else None
     return {"active": any(record["active"] for record in records),

@@ -92,17 +92,18 @@ class _PlantEnv(gym.Env):
             values = action.astype(np.float64)  # (a copy: the caller's array is never touched)
         else:
             try:
-                values = np.asarray(action, dtype=np.float64)
+                values = np.array(action, dtype=np.float64)  # (a copy, as above)
             except (TypeError, ValueError):
                 raise ValueError(f"action must be {shape[0]} numbers, got {action!r}") from None
             if values.size != shape[0]:
                 raise ValueError(f"action must have shape {shape}, got {values.shape}")
             values = values.reshape(shape)
-        total = float(values.sum())
-        if not math.isfinite(total) and not np.all(np.isfinite(values)):
+        # (A finite sum has finite terms; only a non-finite one needs the terms checked.)
+        if not math.isfinite(sum(values.tolist())) and not np.all(np.isfinite(values)):
             raise ValueError(f"action holds NaN or inf: {values.tolist()}")
         simulation = self.simulation
-        simulation.step(np.minimum(np.maximum(values, -1.0), 1.0))
+        np.maximum(values, -1.0, out=values)  # clipped in place (`values` is the env's own copy)
+        simulation.step(np.minimum(values, 1.0, out=values))
         if self.render_mode is not None and self.indicator_panel:
             self._panel_history.append(simulation.indicators.ac1)
         return simulation.observation(), simulation.reward(), simulation.terminated, False, simulation.info()

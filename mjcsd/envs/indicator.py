@@ -17,7 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from mjcsd.envs import kernels
 from mjcsd.indicators import AC1Monitor, AlarmMonitor, AlarmRule, IndicatorSettings
+from mjcsd.indicators.rolling import _EPS, _ROUNDOFF_TOLERANCE
+from mjcsd.maths._jit import NUMBA_AVAILABLE
 
 # The alarm rule of an env unless one is given: AC1 above 0.8 on any channel for 5 steps in a row.
 # A plain, stated default for the demo and for agents that read the alarm as a feature; the
@@ -108,9 +111,16 @@ class _DetrendedVariance:
 
 
 class StepIndicators:
-    """Streaming AC1 (and variance) per channel and an alarm rule's state, pushed once per step."""
+    """Streaming AC1 (and variance) per channel and an alarm rule's state, pushed once per step.
 
-    def __init__(self, settings: IndicatorSettings, rule: AlarmRule | None = DEFAULT_ALARM) -> None:
+    `compiled` (None: where numba is there and the rule is one it covers, its channel an index or
+    "max") pushes through `mjcsd.envs.kernels.indicator_push`, a numba port of the same
+    arithmetic (`AC1Monitor`, `_DetrendedVariance`, `AlarmMonitor`), equal to the bit
+    (tests/test_envs_kernels.py); False keeps the Python objects.
+    """
+
+    def __init__(self, settings: IndicatorSettings, rule: AlarmRule | None = DEFAULT_ALARM,
+                 compiled: bool | None = None) -> None:
         if not isinstance(settings, IndicatorSettings):
             raise ValueError(f"indicator settings must be an IndicatorSettings, got {type(settings).__name__}")
         if rule is not None and not isinstance(rule, AlarmRule):
@@ -119,22 +129,88 @@ class StepIndicators:
         self.rule = rule
         self.channels = tuple(settings.channels)
         n = len(self.channels)
-        self._ac1 = AC1Monitor(settings.detrend_window, settings.window, n, settings.estimator)
-        self._variance = _DetrendedVariance(settings.detrend_window, settings.window, n)
-        self._alarm = None if rule is None else AlarmMonitor(rule, n)
+        supported = NUMBA_AVAILABLE and (rule is None or n == 1 or rule.channel == "max"
+                                         or (isinstance(rule.channel, int) and not isinstance(rule.channel, bool)))
+        if rule is not None:
+            AlarmMonitor(rule, n)  # (checks the rule's channel against the channels)
+        if compiled and not supported:
+            raise ValueError("the compiled indicator needs numba and an alarm channel that is an index or 'max'")
+        self.compiled = supported if compiled is None else bool(compiled)
+        if self.compiled:
+            self._layout = kernels.indicator_layout(n, settings.detrend_window or 1, settings.window)
+            self._iv = np.zeros(self._layout["ints"], dtype=np.int64)
+            self._fv = np.zeros(self._layout["floats"])
+            self._ac1_slice = slice(self._layout["ac1"], self._layout["ac1"] + n)
+            self._variance_slice = slice(self._layout["variance"], self._layout["variance"] + n)
+            self._shown = np.zeros((2, n))  # AC1 and variance as info shows them (0.0 where undefined)
+            self._valid = np.zeros((2, n), dtype=bool)
+        else:
+            self._ac1 = AC1Monitor(settings.detrend_window, settings.window, n, settings.estimator)
+            self._variance = _DetrendedVariance(settings.detrend_window, settings.window, n)
+            self._alarm = None if rule is None else AlarmMonitor(rule, n)
         # Samples until the first AC1 value: D - 1 to fill the detrending mean, then W.
         self.warmup = (settings.detrend_window or 1) - 1 + settings.window
         self.reset()
 
     def reset(self) -> None:
+        self.alarm_time_s: float | None = None
+        if self.compiled:
+            self._reset_compiled()
+            return
         self._ac1.reset()
         self._variance.reset()
         if self._alarm is not None:
             self._alarm.reset()
         self.samples = 0
-        self.alarm_time_s: float | None = None
         self._ac1_row = [math.nan] * len(self.channels)
         self._variance_row = [math.nan] * len(self.channels)
+
+    def _reset_compiled(self) -> None:
+        settings, rule, iv, fv = self.settings, self.rule, self._iv, self._fv
+        iv[:] = 0
+        fv[:] = 0.0
+        detrend, window = settings.detrend_window or 1, settings.window
+        iv[kernels.I_CHANNELS] = len(self.channels)
+        iv[kernels.I_DETREND] = detrend
+        iv[kernels.I_WINDOW] = window
+        iv[kernels.I_PEARSON] = 1 if settings.estimator == "pearson" else 0
+        iv[kernels.I_PERIOD] = max(detrend, window, 32)  # _ChannelMonitor's
+        iv[kernels.I_VARIANCE_PERIOD] = max(4 * window, 64)  # _DetrendedVariance's
+        iv[kernels.I_ALARM_INDEX] = -1
+        fv[kernels.F_ROUNDOFF] = _EPS * (max(detrend, window, 32) + window) / _ROUNDOFF_TOLERANCE
+        if rule is not None:
+            iv[kernels.I_ALARM_ON] = 1
+            iv[kernels.I_ALARM_CHANNEL] = -1 if isinstance(rule.channel, str) else int(rule.channel)
+            iv[kernels.I_CONSECUTIVE] = rule.consecutive
+            fv[kernels.F_THRESHOLD] = rule.threshold
+        fv[self._ac1_slice] = math.nan
+        fv[self._variance_slice] = math.nan
+        self._shown[:] = 0.0
+        self._valid[:] = False
+
+    @property
+    def samples(self) -> int:
+        return int(self._iv[kernels.I_SAMPLES]) if self.compiled else self._samples
+
+    @samples.setter
+    def samples(self, value: int) -> None:
+        self._samples = value
+
+    @property
+    def _ac1_row(self) -> list[float]:
+        return self._fv[self._ac1_slice].tolist() if self.compiled else self._ac1_values
+
+    @_ac1_row.setter
+    def _ac1_row(self, values) -> None:
+        self._ac1_values = values
+
+    @property
+    def _variance_row(self) -> list[float]:
+        return self._fv[self._variance_slice].tolist() if self.compiled else self._variance_values
+
+    @_variance_row.setter
+    def _variance_row(self, values) -> None:
+        self._variance_values = values
 
     @property
     def ac1(self) -> np.ndarray:
@@ -148,6 +224,14 @@ class StepIndicators:
 
     def push(self, row, t: float) -> None:
         """One monitored row (finite: a non-finite row leaves the indicator as it was)."""
+        if self.compiled:
+            values = row if type(row) is np.ndarray and row.dtype == np.float64 and row.ndim == 1 else np.array(
+                [float(v) for v in np.ravel(row)])
+            if len(values) != len(self.channels):
+                raise ValueError(f"the indicator monitors {len(self.channels)} channels, got a row of {len(values)}")
+            if kernels.indicator_push(values, self._iv, self._fv, self._shown, self._valid) and self.alarm_time_s is None:
+                self.alarm_time_s = float(t)
+            return
         values = row.tolist() if type(row) is np.ndarray else [float(v) for v in np.ravel(row)]
         if len(values) != len(self.channels):
             raise ValueError(f"the indicator monitors {len(self.channels)} channels, got a row of {len(values)}")
@@ -163,24 +247,42 @@ class StepIndicators:
         if self._alarm is not None and self._alarm.push(self._ac1_row) and self.alarm_time_s is None:
             self.alarm_time_s = float(t)
 
+    def _alarm_state(self) -> tuple[bool, bool, int]:
+        """(alarm latched, its condition now, onsets)."""
+        if self.rule is None:
+            return False, False, 0
+        if self.compiled:
+            iv = self._iv
+            return bool(iv[kernels.I_ALARM_INDEX] >= 0), bool(iv[kernels.I_ACTIVE]), int(iv[kernels.I_ONSETS])
+        alarm = self._alarm
+        return alarm.alarm, alarm.active, alarm.onsets
+
     def info(self) -> dict[str, Any]:
         """``info["indicators"]``: channel names; AC1 and variance per channel with masks of where
         they are defined (``ac1_valid``, ``variance_valid``: False during the warm-up and, for AC1,
         in a window with no variation; the value there is 0.0, so that ``info`` holds no NaN);
         whether the window is full; the alarm (latched), its current condition, onsets, first time."""
-        alarm = self._alarm
-        ac1_valid = [math.isfinite(v) for v in self._ac1_row]
-        variance_valid = [math.isfinite(v) for v in self._variance_row]
+        alarm, active, onsets = self._alarm_state()
+        if self.compiled:
+            shown, valid = self._shown, self._valid
+            ac1, variance, ac1_valid, variance_valid = shown[0].copy(), shown[1].copy(), valid[0].copy(), valid[1].copy()
+        else:
+            ac1_valid = [math.isfinite(v) for v in self._ac1_row]
+            variance_valid = [math.isfinite(v) for v in self._variance_row]
+            ac1 = np.array([v if ok else 0.0 for v, ok in zip(self._ac1_row, ac1_valid)])
+            ac1_valid = np.array(ac1_valid)
+            variance = np.array([v if ok else 0.0 for v, ok in zip(self._variance_row, variance_valid)])
+            variance_valid = np.array(variance_valid)
         return {
             "channels": self.channels,
-            "ac1": np.array([v if ok else 0.0 for v, ok in zip(self._ac1_row, ac1_valid)]),
-            "ac1_valid": np.array(ac1_valid),
-            "variance": np.array([v if ok else 0.0 for v, ok in zip(self._variance_row, variance_valid)]),
-            "variance_valid": np.array(variance_valid),
+            "ac1": ac1,
+            "ac1_valid": ac1_valid,
+            "variance": variance,
+            "variance_valid": variance_valid,
             "window_full": self.samples >= self.warmup,
-            "alarm": alarm is not None and alarm.alarm,
-            "alarm_active": alarm is not None and alarm.active,
-            "alarm_onsets": 0 if alarm is None else alarm.onsets,
+            "alarm": alarm,
+            "alarm_active": active,
+            "alarm_onsets": onsets,
             "alarm_time_s": self.alarm_time_s,
         }
 

@@ -33,16 +33,20 @@ from typing import Any, Sequence
 import numpy as np
 
 from mjcsd.control.indi import CascadedINDI, INDIConfig
+from mjcsd.envs.compiled_plant import (O_TRUE, R_ALARM, R_DIVERGED, R_NONFINITE, CompiledQuadrotorPlant, fused_step,
+                                       observation_into)
 from mjcsd.envs.faults import (QUADROTOR_KINDS, BladeCut, LossOfEffectiveness, SensorDelay, SensorNoise, as_faults,
                                fault_info)
 from mjcsd.envs.indicator import DEFAULT_ALARM, StepIndicators, ac1_or_zero
 from mjcsd.envs.inner_loop import RateINDI
 from mjcsd.envs.simulation import advance_plant
+from mjcsd.episode import DIVERGED, NumericalDivergence
 from mjcsd.indicators import IndicatorSettings
+from mjcsd.maths._jit import NUMBA_AVAILABLE
 from mjcsd.maths.rotations import rotation_entries
 from mjcsd.parameters.quadrotor import QuadrotorParameters, QuadrotorSensing, RotorLimits
 from mjcsd.systems.quadrotor import BladeImbalance, QuadrotorPlant
-from mjcsd.trajectories import TRAJECTORY_NAMES, TrajectorySample, make_trajectory
+from mjcsd.trajectories import TRAJECTORY_NAMES, Hover, TrajectorySample, make_trajectory
 
 CONTROL_MODES = ("motors", "rates", "position")
 # The position mode's cascade: the Python `CascadedINDI` (default: bit-equal to the package's
@@ -116,7 +120,8 @@ class QuadrotorSimulation:
                  esc_telemetry: bool = False, allocation: str | None = None,
                  reference_offset_m: float = REFERENCE_OFFSET_M, max_rates_rad_s=MAX_RATES_RAD_S,
                  initial_position_noise_m: float = 0.0, trajectory_options: dict | None = None,
-                 omega_max: float | None = None, controller: str = "python") -> None:
+                 omega_max: float | None = None, controller: str = "python",
+                 compiled_step: bool | None = None) -> None:
         if trajectory not in TRAJECTORY_NAMES:
             raise ValueError(f"unknown trajectory {trajectory!r}; known: {', '.join(TRAJECTORY_NAMES)}")
         if control_mode not in CONTROL_MODES:
@@ -125,6 +130,10 @@ class QuadrotorSimulation:
             raise ValueError(f"privileged must be True or False, got {privileged!r}")
         if controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+        if compiled_step not in (None, True, False):
+            raise ValueError(f"compiled_step must be None, True or False, got {compiled_step!r}")
+        if compiled_step and not NUMBA_AVAILABLE:
+            raise ValueError("compiled_step=True needs numba, which could not be imported")
         if controller == "compiled" and control_mode != "position":
             raise ValueError(f"controller='compiled' is the position mode's INDI cascade, not the {control_mode} mode's")
         if not (math.isfinite(reference_offset_m) and reference_offset_m > 0):
@@ -151,13 +160,20 @@ class QuadrotorSimulation:
         self.reference_offset_m = float(reference_offset_m)
         self.max_rates = rates
         self.initial_position_noise_m = float(initial_position_noise_m)
-        self.indicators = StepIndicators(ROTOR_INDICATOR, alarm)
+        self.compiled_step = NUMBA_AVAILABLE if compiled_step is None else bool(compiled_step)
+        self.indicators = StepIndicators(ROTOR_INDICATOR, alarm, compiled=None if self.compiled_step else False)
         self.position_error_limit_m = POSITION_ERROR_LIMIT_M
         self.attitude_limit_rad = math.radians(ATTITUDE_LIMIT_DEG)
         self.max_specific_force = 4.0 * self.parameters.thrust_coefficient * self.limits.omega_max ** 2 / self.parameters.mass
         self.action_size = 3 if control_mode == "position" else 4
         self.observation_size = sum(OBSERVATION_SIZES) + (sum(PRIVILEGED_SIZES) if self.privileged else 0)
         self._plants: dict[Any, QuadrotorPlant] = {}
+        self._observation_buffer = np.zeros(sum(OBSERVATION_SIZES), dtype=np.float32)
+        self._difference = np.zeros(3)
+        low, high = self.limits.omega_min, self.limits.omega_max
+        self._limits_row = np.array([low, high, 2.0 / (high - low)])
+        self._seen_value = None
+        self._fast = False
         self.plant: QuadrotorPlant | None = None
         self.controller: CascadedINDI | None = None
         self.episode_faults: tuple = ()
@@ -170,8 +186,11 @@ class QuadrotorSimulation:
         plant = self._plants.get(key)
         if plant is None:
             telemetry = {} if self.esc_telemetry else {"rotor_speed_noise": None}
-            plant = QuadrotorPlant(self.parameters, sensing=self.sensing, rotor_limits=self.limits,
-                                   vibration=vibration, **telemetry)
+            plant_class = QuadrotorPlant
+            if self.compiled_step and vibration is None:
+                plant_class = CompiledQuadrotorPlant
+            plant = plant_class(self.parameters, sensing=self.sensing, rotor_limits=self.limits,
+                                vibration=vibration, **telemetry)
             self._plants[key] = plant
         return plant
 
@@ -227,14 +246,42 @@ class QuadrotorSimulation:
         self._reference_time, self._reference_sample = None, None
         self._history: collections.deque = collections.deque(
             maxlen=(self._delay_fault.steps + 1) if self._delay_fault is not None else 1)
+        self._fast = self.compiled_step and isinstance(plant, CompiledQuadrotorPlant)
+        self._lazy_seen = self._fast and self._noise_fault is None and self._delay_fault is None
+        self._fused = self._lazy_seen and self.indicators.compiled and len(self.indicators.channels) == 4
+        self._fused_observation = False
         self._seen = self._sense(plant.observe())
         self.error_m = self._error(plant.position_ned, self.reference(0.0).position)
         self._ready = True
 
+    @property
+    def _seen(self):
+        """What the controller and the agent saw last (`_sense` of the plant's measurement); None
+        in the store: the plant's present measurement, built when first asked for (a compiled
+        plant without sensor faults, whose "motors" observation reads the kernel's numbers)."""
+        seen = self._seen_value
+        if seen is None:
+            seen = self._seen_value = self.plant.observe()
+        return seen
+
+    @_seen.setter
+    def _seen(self, value) -> None:
+        self._seen_value = value
+
+    def _sense_plant(self) -> None:
+        """After a plant step: ``_seen = _sense(plant.observe())`` (lazily where nothing is faulted)."""
+        if self._lazy_seen:
+            self._seen_value = None
+        else:
+            self._seen_value = self._sense(self.plant.observe())
+
     def reference(self, t: float) -> TrajectorySample:
-        """The trajectory's reference at t (one-entry cache, as the package's task keeps)."""
+        """The trajectory's reference at t (one-entry cache, as the package's task keeps; a hover's
+        is the same at every t, so its first sample serves the episode)."""
         if t != self._reference_time:
-            self._reference_time, self._reference_sample = t, self.trajectory.sample(t)
+            if self._reference_sample is None or type(self.trajectory) is not Hover:
+                self._reference_sample = self.trajectory.sample(t)
+            self._reference_time = t
         return self._reference_sample
 
     def _sense(self, measurement):
@@ -277,20 +324,79 @@ class QuadrotorSimulation:
             raise RuntimeError("reset the environment before stepping it")
         if self.outcome != TRACKED:
             raise RuntimeError("the episode has ended (loss of control or divergence): reset it")
-        t_next = advance_plant(self, action, _finite_command)
-        if t_next is None:
-            return
-        plant = self.plant
-        reference_position = self.reference(t_next).position
-        self.error_m = self._error(plant.position_ned, reference_position)
-        euler = plant.euler
+        self._fused_observation = False
+        if self._fused:
+            t_next = self._advance_fused(action)
+            if t_next is None:
+                return
+            roll, pitch = self.plant._out[O_TRUE + 6:O_TRUE + 8].tolist()
+        else:
+            t_next = advance_plant(self, action, _finite_command)
+            if t_next is None:
+                return
+            plant = self.plant
+            reference_position = self.reference(t_next).position
+            if self._fast:  # the kernel's true state: NED position, velocity, Euler angles (the same numbers)
+                true_state = plant._out
+                self.error_m = self._error(true_state[O_TRUE:O_TRUE + 3], reference_position)
+                roll, pitch = true_state[O_TRUE + 6:O_TRUE + 8].tolist()
+            else:
+                self.error_m = self._error(plant.position_ned, reference_position)
+                roll, pitch = plant.euler.tolist()[0:2]
         if not self.error_m <= self.position_error_limit_m:
             self.criterion = "position_error"
-        elif abs(float(euler[0])) > self.attitude_limit_rad or abs(float(euler[1])) > self.attitude_limit_rad:
+        elif abs(roll) > self.attitude_limit_rad or abs(pitch) > self.attitude_limit_rad:
             self.criterion = "attitude"
         if self.criterion is not None:
             self.outcome, self.failure_reason, self.failure_time_s = LOSS_OF_CONTROL, LOSS_OF_CONTROL, t_next
             self.cost = 1.0
+
+    def _advance_fused(self, action: np.ndarray) -> float | None:
+        """`advance_plant` and the error to the reference for a compiled plant and indicator
+        without sensor faults: the command (the "motors" mapping inside the kernel, else the
+        controller's), the plant step, the indicator and the next observation in one kernel call
+        (`mjcsd.envs.compiled_plant.fused_step`); the same outcomes, numbers and messages."""
+        plant = self.plant
+        t_next = (self.steps + 1) * self.control_dt
+        motors = self.control_mode == "motors"
+        if motors:
+            command = action.copy()  # (mapped to rotor speeds in place by the kernel)
+        else:
+            try:
+                command = self.command(action)
+                if not _finite_command(command):
+                    raise NumericalDivergence(f"controller returned a non-finite command at t={self.time:.3f} s")
+            except (NumericalDivergence, FloatingPointError) as error:
+                self.steps += 1
+                self.time = t_next
+                self.outcome, self.failure_reason, self.failure_time_s = DIVERGED, str(error) or type(error).__name__, t_next
+                return None
+            if type(command) is not np.ndarray or command.dtype != np.float64 or command.shape != (4,):
+                command = np.array(command, dtype=float).reshape(4)
+        reference = self.reference(t_next)
+        noise = plant._next_noise()
+        model, data, qpos, qvel, act, ctrl, warnings, gear = plant._arrays
+        indicators = self.indicators
+        clock = plant.time
+        result = fused_step(motors, command, self._limits_row, model, data, qpos, qvel, act, ctrl, warnings, gear,
+                            plant._settings, plant._flags, plant._ids, plant._state, plant._gears, noise, clock,
+                            plant._out, reference.position, reference.velocity, indicators._iv, indicators._fv,
+                            indicators._shown, indicators._valid, self._difference, self._observation_buffer)
+        plant._stepped(clock, noise, not result & R_DIVERGED)
+        self.steps += 1
+        self.time = t_next
+        if result & R_DIVERGED:
+            self.outcome, self.failure_reason, self.failure_time_s = (
+                DIVERGED, "plant numerics failed (NaN or simulator warning)", t_next)
+            return None
+        self.last_command = command
+        if result & R_ALARM and indicators.alarm_time_s is None:
+            indicators.alarm_time_s = float(t_next)
+        self._seen_value = None
+        self._fused_observation = not result & R_NONFINITE
+        difference = self._difference
+        self.error_m = math.sqrt(float(difference @ difference))  # (`_error`'s operations)
+        return t_next
 
     @staticmethod
     def _error(position: np.ndarray, reference_position: np.ndarray) -> float:
@@ -315,10 +421,17 @@ class QuadrotorSimulation:
         """float32: the seen measurement against the reference, rotor speeds in [-1, 1], AC1
         (0 in warm-up); with `privileged`, each rotor's lambda over the coming control period and
         whether a fault is active."""
-        m = self._seen
         reference = self.reference(self.time)
         low, high = self.limits.omega_min, self.limits.omega_max
         scale = 2.0 / (high - low)
+        if self._fused_observation and not self.privileged:  # written by the step's kernel
+            return self._observation_buffer.copy()
+        if self._seen_value is None and not self.privileged and self.indicators.compiled:
+            out = self._observation_buffer
+            finite = observation_into(self.plant._out, reference.position, reference.velocity, low, scale,
+                                      self.indicators._shown, out)
+            return out.copy() if finite else np.nan_to_num(out, nan=0.0, posinf=1e6, neginf=-1e6)
+        m = self._seen
         rp, rv = reference.position.tolist(), reference.velocity.tolist()
         values = ([a - b for a, b in zip(m.position.tolist(), rp)] + [a - b for a, b in zip(m.velocity.tolist(), rv)]
                   + m.euler.tolist() + m.body_rates.tolist() + [(w - low) * scale - 1.0 for w in m.rotor_speeds.tolist()]

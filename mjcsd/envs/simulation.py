@@ -18,7 +18,8 @@ def advance_plant(simulation, action, command_finite: Callable[[object], bool]) 
     """One control period of `simulation` with `action` (already clipped and checked).
 
     `simulation` provides ``plant``, ``steps``, ``time``, ``control_dt``, ``command(action)``,
-    ``indicators`` and ``_sense``; `command_finite(command)` says whether a command may go to the
+    ``indicators`` and ``_sense_plant()`` (the next
+    observation: ``_seen = _sense(plant.observe())``, or its lazy equivalent); `command_finite(command)` says whether a command may go to the
     plant.  Advances ``steps`` and ``time``; returns the new time, or None where the step
     diverged (``outcome`` is then DIVERGED, with ``failure_reason`` and ``failure_time_s``).
     """
@@ -40,5 +41,5 @@ def advance_plant(simulation, action, command_finite: Callable[[object], bool]) 
         return None
     simulation.last_command = command
     simulation.indicators.push(plant.monitored(), t_next)
-    simulation._seen = simulation._sense(plant.observe())
+    simulation._sense_plant()
     return t_next
