@@ -7,8 +7,9 @@ Quadrotor "motors": hover +- 2 % of the range; "rates": the hover specific force
 resetting when an episode ends.  Speed is steps per CPU second (`time.process_time`: other jobs on
 a shared machine do not count) and per wall-clock second; the median of `--repeats` is printed,
 and the ratios the issue asks for: Quadrotor "motors" / InvertedPendulum (goal >= 1),
-"position" / InvertedPendulum (goal >= 0.5), and the package's `QuadrotorPlant` stepped alone,
-the ceiling of the "motors" mode.
+"position" / InvertedPendulum (goal >= 0.5), the same envs with the Python step
+(``compiled_step=False``, the envs before their compiled step), and the package's Python
+`QuadrotorPlant` stepped alone.
 
 Vector envs: `gym.make_vec("mjcsd/Quadrotor-v0", num_envs=2, vectorization_mode="async")` (two
 worker processes) against one env, in env steps per wall-clock second (CPU time of the parent
@@ -115,6 +116,10 @@ def main() -> None:
              ("Quadrotor-v0 position", "mjcsd/Quadrotor-v0", "position", {"control_mode": "position"}),
              ("Quadrotor-v0 position/numba", "mjcsd/Quadrotor-v0", "position",
               {"control_mode": "position", "controller": "compiled"}),
+             # the same envs with the Python step (`compiled_step=False`): what the compiled step gains
+             ("motors, Python step", "mjcsd/Quadrotor-v0", "motors", {"control_mode": "motors", "compiled_step": False}),
+             ("position, Python step", "mjcsd/Quadrotor-v0", "position",
+              {"control_mode": "position", "compiled_step": False}),
              ("CartPole-v0 force", "mjcsd/CartPole-v0", "cartpole", {"control_mode": "force"}),
              ("CartPole-v0 nmpc_residual", "mjcsd/CartPole-v0", "cartpole", {"control_mode": "nmpc_residual"})]
     results: dict[str, tuple[float, float]] = {}
@@ -134,14 +139,16 @@ def main() -> None:
     print(f"ratio position / InvertedPendulum-v5: {results['Quadrotor-v0 position'][0] / pendulum:.2f} (goal >= 0.5); "
           f"with the compiled INDI: {results['Quadrotor-v0 position/numba'][0] / pendulum:.2f}")
     print(f"ratio QuadrotorPlant alone / InvertedPendulum-v5: {results['QuadrotorPlant alone'][0] / pendulum:.2f} "
-          "(the ceiling of the motors mode)")
+          "(the Python plant's step alone)")
+    print(f"with the Python step (compiled_step=False): motors {results['motors, Python step'][0] / pendulum:.2f}, "
+          f"position {results['position, Python step'][0] / pendulum:.2f}")
     vector_steps = max(200, args.steps // 3)
-    one, two = [], []
-    for _ in range(args.repeats):
+    one, two, sync = [], [], []
+    for _ in range(args.repeats):  # interleaved
         one.append(single("mjcsd/Quadrotor-v0", "position", vector_steps, control_mode="position")[1])
         two.append(vector(2, "async", vector_steps))
-    one_s, two_s = statistics.median(one), statistics.median(two)
-    sync = vector(2, "sync", vector_steps)
+        sync.append(vector(2, "sync", vector_steps))
+    one_s, two_s, sync = statistics.median(one), statistics.median(two), statistics.median(sync)
     print(f"Quadrotor-v0 position: one env {one_s:.0f} steps/wall s; sync x2 {sync:.0f}; async x2 {two_s:.0f} "
           f"env steps/wall s -> async speed-up {two_s / one_s:.2f}x (goal >= 1.6)")
     # The same measurement of Gymnasium's own env: what two worker processes gain on this machine now.

@@ -262,17 +262,28 @@ class StepIndicators:
         they are defined (``ac1_valid``, ``variance_valid``: False during the warm-up and, for AC1,
         in a window with no variation; the value there is 0.0, so that ``info`` holds no NaN);
         whether the window is full; the alarm (latched), its current condition, onsets, first time."""
-        alarm, active, onsets = self._alarm_state()
         if self.compiled:
-            shown, valid = self._shown, self._valid
-            ac1, variance, ac1_valid, variance_valid = shown[0].copy(), shown[1].copy(), valid[0].copy(), valid[1].copy()
-        else:
-            ac1_valid = [math.isfinite(v) for v in self._ac1_row]
-            variance_valid = [math.isfinite(v) for v in self._variance_row]
-            ac1 = np.array([v if ok else 0.0 for v, ok in zip(self._ac1_row, ac1_valid)])
-            ac1_valid = np.array(ac1_valid)
-            variance = np.array([v if ok else 0.0 for v, ok in zip(self._variance_row, variance_valid)])
-            variance_valid = np.array(variance_valid)
+            iv = self._iv
+            shown, valid = self._shown.copy(), self._valid.copy()  # (rows of one fresh copy each)
+            return {
+                "channels": self.channels,
+                "ac1": shown[0],
+                "ac1_valid": valid[0],
+                "variance": shown[1],
+                "variance_valid": valid[1],
+                "window_full": int(iv[kernels.I_SAMPLES]) >= self.warmup,
+                "alarm": self.rule is not None and bool(iv[kernels.I_ALARM_INDEX] >= 0),
+                "alarm_active": self.rule is not None and bool(iv[kernels.I_ACTIVE]),
+                "alarm_onsets": 0 if self.rule is None else int(iv[kernels.I_ONSETS]),
+                "alarm_time_s": self.alarm_time_s,
+            }
+        alarm, active, onsets = self._alarm_state()
+        ac1_valid = [math.isfinite(v) for v in self._ac1_row]
+        variance_valid = [math.isfinite(v) for v in self._variance_row]
+        ac1 = np.array([v if ok else 0.0 for v, ok in zip(self._ac1_row, ac1_valid)])
+        ac1_valid = np.array(ac1_valid)
+        variance = np.array([v if ok else 0.0 for v, ok in zip(self._variance_row, variance_valid)])
+        variance_valid = np.array(variance_valid)
         return {
             "channels": self.channels,
             "ac1": ac1,

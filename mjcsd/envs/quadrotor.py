@@ -373,7 +373,7 @@ class QuadrotorSimulation:
                 return None
             if type(command) is not np.ndarray or command.dtype != np.float64 or command.shape != (4,):
                 command = np.array(command, dtype=float).reshape(4)
-        reference = self.reference(t_next)
+        reference = self._reference_sample if t_next == self._reference_time else self.reference(t_next)
         noise = plant._next_noise()
         model, data, qpos, qvel, act, ctrl, warnings, gear = plant._arrays
         indicators = self.indicators
@@ -382,7 +382,14 @@ class QuadrotorSimulation:
                             plant._settings, plant._flags, plant._ids, plant._state, plant._gears, noise, clock,
                             plant._out, reference.position, reference.velocity, indicators._iv, indicators._fv,
                             indicators._shown, indicators._valid, self._difference, self._observation_buffer)
-        plant._stepped(clock, noise, not result & R_DIVERGED)
+        if result & R_DIVERGED:
+            plant._stepped(clock, noise, False)
+        else:  # (`_stepped` written out: the common case)
+            plant.time = clock + plant.control_dt
+            plant._ok = True
+            stale = plant.__dict__
+            stale["_measurement_python"] = None
+            stale["_true_state_python"] = None
         self.steps += 1
         self.time = t_next
         if result & R_DIVERGED:
