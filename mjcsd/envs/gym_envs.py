@@ -32,8 +32,10 @@ import numpy as np
 from gymnasium import spaces
 
 from mjcsd.envs.cartpole import CartPoleSimulation
+from mjcsd.envs.kernels import clip_unit
 from mjcsd.envs.quadrotor import QuadrotorSimulation
 from mjcsd.envs.streams import check_seed, episode_sequence, episode_streams
+from mjcsd.maths._jit import NUMBA_AVAILABLE
 
 RESET_OPTIONS = ("faults",)
 PANEL_COLOURS = np.array([[230, 80, 60], [60, 160, 230], [240, 190, 40], [120, 200, 90]], dtype=np.uint8)
@@ -98,12 +100,17 @@ class _PlantEnv(gym.Env):
             if values.size != shape[0]:
                 raise ValueError(f"action must have shape {shape}, got {values.shape}")
             values = values.reshape(shape)
-        # (A finite sum has finite terms; only a non-finite one needs the terms checked.)
-        if not math.isfinite(sum(values.tolist())) and not np.all(np.isfinite(values)):
-            raise ValueError(f"action holds NaN or inf: {values.tolist()}")
         simulation = self.simulation
-        np.maximum(values, -1.0, out=values)  # clipped in place (`values` is the env's own copy)
-        simulation.step(np.minimum(values, 1.0, out=values))
+        if NUMBA_AVAILABLE:  # the check and the clipping (in place: `values` is the env's own copy) in one call
+            if not clip_unit(values):
+                raise ValueError(f"action holds NaN or inf: {values.tolist()}")
+            simulation.step(values)
+        else:
+            # (A finite sum has finite terms; only a non-finite one needs the terms checked.)
+            if not math.isfinite(sum(values.tolist())) and not np.all(np.isfinite(values)):
+                raise ValueError(f"action holds NaN or inf: {values.tolist()}")
+            np.maximum(values, -1.0, out=values)
+            simulation.step(np.minimum(values, 1.0, out=values))
         if self.render_mode is not None and self.indicator_panel:
             self._panel_history.append(simulation.indicators.ac1)
         return simulation.observation(), simulation.reward(), simulation.terminated, False, simulation.info()

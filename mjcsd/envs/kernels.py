@@ -516,3 +516,16 @@ def indicator_push(row, iv, fv, shown, valid):
     iv[I_ACTIVE] = 1 if active else 0
     iv[I_ROWS] += 1
     return raised
+
+
+@_kernel
+def clip_unit(values):
+    """An env's action check and clipping in one call: False (nothing changed) if `values` holds
+    NaN or inf, else `values` clipped to [-1, 1] in place (np.minimum(np.maximum(v, -1), 1))."""
+    for i in range(values.shape[0]):
+        if not math.isfinite(values[i]):
+            return False
+    for i in range(values.shape[0]):
+        v = values[i]
+        values[i] = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+    return True

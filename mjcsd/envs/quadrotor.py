@@ -465,5 +465,6 @@ class QuadrotorSimulation:
             "failure_time_s": self.failure_time_s,
             "loc_criterion": self.criterion,
             "position_error_m": self.error_m,
-            "rotor_commands": np.asarray(self.last_command, dtype=float).copy(),
+            "rotor_commands": (command.copy() if type(command := self.last_command) is np.ndarray
+                               and command.dtype == np.float64 else np.asarray(command, dtype=float).copy()),
         }
