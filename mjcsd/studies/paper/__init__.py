@@ -5,9 +5,10 @@ run as one resumable `mjcsd.sweep.run_sweep` call into one store, then one repor
 A package in the shape every study has: `config` (the parts, `PaperOptions`, and the codec that
 tags each part's run specs with the run function they need), `run` (`run_paper_spec`, the one
 dispatcher a sweep worker runs: no pandas, no matplotlib), `analysis` (each part's table from the
-studies' own table code, the scatter over seeds, the report's Markdown) and `study`
-(`run_paper`, the whole as one call).  `factorial` (the combinations of the open choices) and
-`claims` (the paper's claims evaluated on the tables) complete it.  The command line is
+studies' own table code, the scatter over seeds, the report's Markdown, with its summary in
+`summary` and its settings in `settings`) and `study` (`run_paper`, the whole as one call).
+`factorial` (the combinations of the open choices) and `claims` (the paper's claims evaluated on
+the tables) complete it.  The command line is
 `mjcsd.cli.paper`; the script `experiments/reproduce_paper.py`.  Each name is imported from the
 module that defines it; the package itself imports none of its modules.
 
