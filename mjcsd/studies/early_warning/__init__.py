@@ -10,7 +10,7 @@ reference on alarm is flown against the same faults without it.
 
 Layout (the shape of `mjcsd.studies.protocol`): `config` (runs and their codec), `scores` (the
 causal score series), `run` (one run -> summary and score series; what a sweep worker imports:
-no pandas, no matplotlib), `analysis` (thresholds, skill, ROC, report) and `study`
+no pandas, no matplotlib), `analysis` (thresholds, skill, ROC), `report` (its Markdown) and `study`
 (`EarlyWarningStudy`, `run_study`); the command line is `mjcsd.cli.early_warning`.  Each name is
 imported from the module that defines it; the package itself imports none of its modules.
 """

@@ -27,6 +27,7 @@ from mjcsd.io import write_csv_atomic, write_figure_atomic, write_json_atomic, w
 import numpy as np
 
 from mjcsd.studies.early_warning import analysis
+from mjcsd.studies.early_warning import report as report_module
 from mjcsd.studies.early_warning import scores as score_module
 from mjcsd.studies.early_warning.config import (CALIBRATION, CARTPOLE_DETREND, CARTPOLE_RATE_HZ, CARTPOLE_WINDOW,
                                                 DEFAULT_CARTPOLE_ACTION, DEFAULT_CARTPOLE_FINAL,
@@ -172,7 +173,7 @@ class EarlyWarningStudy:
         return analysis.skill_table(self.traces(runs), self.score_names(), self.skill)
 
     def report(self, table: pd.DataFrame, runs: pd.DataFrame) -> str:
-        return analysis.report(table, pd.DataFrame(), settings=self.settings())
+        return report_module.report(table, pd.DataFrame(), settings=self.settings())
 
     # Stage 2.
     def safe_mode_monitor(self, thresholds: Mapping[tuple[str, str, str], float]) -> MonitorSpec:
@@ -306,15 +307,15 @@ def run_study(study: EarlyWarningStudy, *, sweep_runner: Callable[..., Any] = ru
              "lead_times": write_csv_atomic(out / "lead_times.csv", leads),
              "runs": write_csv_atomic(out / "runs.csv", pd.concat([runs, safe_runs], ignore_index=True)),
              "settings": write_json_atomic(out / "settings.json", settings),
-             "report": write_text_atomic(out / "report.md", analysis.report(
+             "report": write_text_atomic(out / "report.md", report_module.report(
                  table, safe, settings=settings, calibration=threshold_frame, k_table=k_table,
                  target=study.skill.false_alarms_per_hour))}
     curves = {system: analysis.roc_curves(traces, system, names) for system in sorted({t.system for t in traces})}
     if any(curves.values()):
-        paths["roc_figure"] = write_figure_atomic(out / "roc.png", plots.roc_figure(curves, analysis.score_label), dpi=120)
+        paths["roc_figure"] = write_figure_atomic(out / "roc.png", plots.roc_figure(curves, report_module.score_label), dpi=120)
     if not leads.empty:
         paths["lead_figure"] = write_figure_atomic(out / "lead_times.png", plots.lead_time_figure(
-            leads, score=analysis.score_label(primary, "quadrotor"), min_lead_s=study.skill.min_lead_s), dpi=120)
+            leads, score=report_module.score_label(primary, "quadrotor"), min_lead_s=study.skill.min_lead_s), dpi=120)
     examples = _trace_examples(traces, runs, study, primary, threshold_table)
     if examples:
         paths["traces_figure"] = write_figure_atomic(out / "ac1_traces.png", plots.traces_figure(examples), dpi=120)
@@ -346,7 +347,7 @@ def _trace_examples(traces, runs: pd.DataFrame, study: EarlyWarningStudy, score:
         index = trace.alarm_after_fault(watched, threshold)
         if system == "quadrotor":
             derived = derived_scores(frame, 4, 2)
-            series = {analysis.score_label(watched, system): derived[watched],
+            series = {report_module.score_label(watched, system): derived[watched],
                       "AC1, rotor 3 (damaged)": derived["ac1_ch3"]}
             title = f"quadrotor {task}, {trace.fault} to lambda {trace.level:g}, seed {trace.seed}"
             level, level_label = frame["effectiveness"].to_numpy(float), "lambda"
