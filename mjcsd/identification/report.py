@@ -1,7 +1,8 @@
 """Identify a craft on named flights, validate on the rest, replay every flight through two airframes, and report.
 
-`run` does the work on `FlightSignals` (no files); `write` puts the results in a folder
-atomically: ``identification.json`` (every estimate with its standard error and 95 % interval),
+`run` (`mjcsd.identification.run`, imported here) does the work on `FlightSignals` (no files);
+`write` puts the results in a folder atomically: ``identification.json`` (every estimate with
+its standard error and 95 % interval),
 ``per_flight.csv`` (each flight identified alone: the spread between flights), ``validation.csv``
 (the identified models on each held-out flight), ``replay.csv`` (each flight through each
 airframe, per quantity and axis), ``report.md`` and its figures ``replay.png`` and
@@ -13,10 +14,8 @@ adjusted to agree.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +23,8 @@ import numpy as np
 from mjcsd import io
 from mjcsd.identification import airframe as af
 from mjcsd.identification.regression import normal_quantile
-from mjcsd.identification.replay import ReplayResult, replay
-from mjcsd.identification.signals import FlightSignals, in_flight_mask
+from mjcsd.identification.run import IdentificationRun, run
+from mjcsd.identification.signals import FlightSignals
 
 __all__ = ["IdentificationRun", "REFERENCE_G2_YAW", "run", "write"]
 
@@ -35,88 +34,6 @@ __all__ = ["IdentificationRun", "REFERENCE_G2_YAW", "run", "write"]
 REFERENCE_G2_YAW = 1.01124e-3
 # The same file's bench test of the motor: tau = 0.02 s (the airframe flies genGMc's 0.025 s).
 BENCH_TAU_S = 0.020
-
-
-@dataclasses.dataclass(frozen=True)
-class IdentificationRun:
-    identification: af.AirframeIdentification
-    identified_on: tuple[str, ...]
-    held_out: tuple[str, ...]
-    per_flight: tuple[dict, ...]  # each flight identified alone (summary numbers)
-    validation: tuple[dict, ...]  # af.validate on each held-out flight
-    replays: tuple[ReplayResult, ...]
-    firmware_estimates: dict  # flight -> (4, 4) last in-flight RLS a, b, w0, tau per rotor
-    firmware_effectiveness: dict  # flight -> (3, 8) last in-flight RLS G1 | G2 rows p, q, r
-    frame_checks: dict  # flight -> af.frame_check of that flight alone
-    references: dict  # airframe name -> QuadrotorParameters
-    seconds_per_flight: tuple[float, ...]  # CPU time to identify each flight alone [s]
-    sensitivity: tuple[dict, ...] = ()  # the pooled identification again at half and twice the cut-off
-    tau_without_delay_s: tuple[float, ...] = ()  # per rotor, the motor fit with the delay held at zero
-
-
-def _last_in_flight(flight: FlightSignals, values):
-    """The firmware's estimate at the flight's last in-flight sample (its RLS has converged by then)."""
-    if values is None:
-        return None
-    flying = np.nonzero(in_flight_mask(flight))[0]
-    return values[flying[-1]] if flying.size else None
-
-
-def run(flights: dict[str, FlightSignals], identify_on, *, mass_kg: float, mass_source: str, models: dict,
-        references: dict, cutoff_hz: float = af.DEFAULT_CUTOFF_HZ) -> IdentificationRun:
-    """Identify on the flights named in `identify_on`, validate on the others, replay all of them
-    through every model in `models` (name -> compiled MuJoCo model).  `references`: airframe name
-    -> parameters, for the comparison tables."""
-    identify_on = tuple(identify_on)
-    unknown = [name for name in identify_on if name not in flights]
-    if unknown:
-        raise ValueError(f"no flight named {unknown[0]!r}; the flights are {', '.join(flights)}")
-    if not identify_on:
-        raise ValueError("name at least one flight to identify on")
-    held_out = tuple(name for name in flights if name not in identify_on)
-    identification = af.identify([flights[n] for n in identify_on], mass_kg, mass_source, cutoff_hz=cutoff_hz)
-    per_flight, seconds, frames = [], [], {}
-    for name, flight in flights.items():
-        start = time.process_time()
-        alone = af.identify_thrust(flight, mass_kg, mass_source, cutoff_hz=cutoff_hz)
-        motors = af.identify_motors(flight, cutoff_hz=cutoff_hz)
-        tilt = af.thrust_axis_tilt_deg(flight, cutoff_hz)
-        row = {"flight": name, "sensor_frame": flight.sensor_frame, "thrust_axis_tilt_deg": tilt,
-               "k": alone.thrust_coefficient.value, "k_se": alone.thrust_coefficient.standard_error,
-               "k_gravity_balance": alone.gravity_balance, "hover_specific_force": alone.hover_specific_force,
-               "hover_rotor_speed": math.sqrt(alone.hover_sum_omega2 / 4.0),
-               **{f"tau_{m.rotor}_ms": 1e3 * m.tau_s.value for m in motors},
-               **{f"tau_{m.rotor}_se_ms": 1e3 * m.tau_s.standard_error for m in motors}}
-        if tilt <= af.ALIGNED_SENSOR_TILT_DEG:
-            effectiveness = af.identify_effectiveness(flight, cutoff_hz=cutoff_hz)
-            frames[name] = af.frame_check(effectiveness)
-            g1 = effectiveness.g1
-            row.update({"g1_roll": float(np.mean(np.abs(g1[0]))), "g1_pitch": float(np.mean(np.abs(g1[1]))),
-                        "g1_yaw": float(np.mean(np.abs(g1[2]))), "g2_yaw": float(np.mean(np.abs(effectiveness.g2[2]))),
-                        "layout": " ".join(frames[name]["positions"])})
-        seconds.append(time.process_time() - start)
-        per_flight.append(row)
-    validation = tuple(af.validate(identification, flights[name]) for name in held_out)
-    undelayed = af.identify_motors([flights[n] for n in identify_on], cutoff_hz=cutoff_hz, delays=(0.0,))
-    sensitivity = []
-    for cutoff in (cutoff_hz / 2.0, cutoff_hz, 2.0 * cutoff_hz):
-        again = identification if cutoff == cutoff_hz else af.identify(
-            [flights[n] for n in identify_on], mass_kg, mass_source, cutoff_hz=cutoff)
-        g1, g2 = np.abs(again.effectiveness.g1), np.abs(again.effectiveness.g2)
-        sensitivity.append({"cutoff_hz": cutoff, "k": again.thrust.thrust_coefficient.value,
-                            "tau_ms": [1e3 * m.tau_s.value for m in again.motors],
-                            "g1_rows": g1.mean(axis=1).tolist(), "g2_yaw": float(g2[2].mean())})
-    replays = tuple(replay(model, flight, model_name=model_name, cutoff_hz=cutoff_hz)
-                    for name, flight in flights.items() for model_name, model in models.items())
-    firmware = {name: _last_in_flight(flight, flight.motor_estimates) for name, flight in flights.items()}
-    firmware_g = {name: _last_in_flight(flight, flight.effectiveness_estimates) for name, flight in flights.items()}
-    return IdentificationRun(identification=identification, identified_on=identify_on, held_out=held_out,
-                             per_flight=tuple(per_flight), validation=validation, replays=replays,
-                             firmware_estimates={k: v for k, v in firmware.items() if v is not None},
-                             firmware_effectiveness={k: v for k, v in firmware_g.items() if v is not None},
-                             frame_checks=frames, references=dict(references), seconds_per_flight=tuple(seconds),
-                             sensitivity=tuple(sensitivity),
-                             tau_without_delay_s=tuple(m.tau_s.value for m in undelayed))
 
 
 # --------------------------------------------------------------------------- results as data
@@ -317,13 +234,19 @@ def findings(result: IdentificationRun) -> list[str]:
 
 
 def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) -> str:
-    ident = result.identification
-    thrust = ident.thrust
-    eff = ident.effectiveness
+    """The report (Markdown): one section after the other, each from its own function below."""
     real_name = next((n for n in result.references if n != "paper"), None)
     real = result.references.get(real_name)
     paper = result.references.get("paper")
-    lines = [
+    lines = [*_introduction(result, stamp), *_frames_section(result), *_thrust_section(result, real_name, real, paper),
+             *_motors_section(result, real_name, real), *_effectiveness_section(result, real_name, real, figures),
+             *_per_flight_section(result), *_validation_section(result), *_replay_section(result, figures)]
+    return "\n".join(line for line in lines if line is not None) + "\n"
+
+
+def _introduction(result: IdentificationRun, stamp: str) -> list[str]:
+    ident = result.identification
+    return [
         "# Identification of the real craft from its blackbox logs",
         "",
         f"Generated by `experiments/identify_real_craft.py` ({stamp}); do not edit by hand.",
@@ -338,6 +261,11 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
         "",
         *[f"- {line}" for line in findings(result)],
         "",
+    ]
+
+
+def _frames_section(result: IdentificationRun) -> list[str]:
+    return [
         "## Frames and rotor order",
         "",
         "Betaflight and the Indiflight builds of the IROS 2024 logs write the gyro and accelerometer in the sensor "
@@ -357,6 +285,12 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
         f"{af.ALIGNED_SENSOR_TILT_DEG:g} deg from body -z has an accelerometer (and gyro) not aligned with the "
         "body: its k and motor models are identified (they need no frame), its G1 and per-axis replay are not.",
         "",
+    ]
+
+
+def _thrust_section(result: IdentificationRun, real_name, real, paper) -> list[str]:
+    thrust = result.identification.thrust
+    return [
         "## Thrust coefficient",
         "",
         _table(["estimate", "k [1e-7 N s^2]", "note"], [
@@ -384,6 +318,12 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
            "where the craft lands), over 15 rotor diameters: no ground effect."
            if math.isfinite(thrust.hover_height_m) else ""),
         "",
+    ]
+
+
+def _motors_section(result: IdentificationRun, real_name, real) -> list[str]:
+    ident = result.identification
+    return [
         "## Motors",
         "",
         "omega + tau omega-dot = w0 + a d + b sqrt(d) (the firmware's own form), from `omegaUnfiltered` and `motor[i]`.",
@@ -405,6 +345,13 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
          + " ms: a lag absorbs the delay, and the firmware's estimates above are of this kind."
          if result.tau_without_delay_s else ""),
         "",
+    ]
+
+
+def _effectiveness_section(result: IdentificationRun, real_name, real, figures: dict[str, str]) -> list[str]:
+    ident = result.identification
+    eff = ident.effectiveness
+    lines = [
         "## Control effectiveness (INDI's G1 and G2)",
         "",
         f"Identified on {', '.join(ident.effectiveness_flights)}; rotor-speed delay against the gyro "
@@ -450,34 +397,44 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
                          [[_fmt(row["cutoff_hz"], 3), _fmt(1e7 * row["k"], 4), " ".join(_fmt(t, 3) for t in row["tau_ms"]),
                            " / ".join(_fmt(1e6 * g, 3) for g in row["g1_rows"]), _fmt(1e3 * row["g2_yaw"], 3)]
                           for row in result.sensitivity]), ""]
-    lines += ["## Each flight alone", "",
-              _table(["flight", "k [1e-7]", "k gravity balance [1e-7]", "hover omega [rad/s]", "tau 1..4 [ms]",
-                      "mean abs(G1) roll / pitch / yaw [1e-6]", "mean abs(G2) yaw [1e-3]", "s"],
-                     [[row["flight"], _fmt(1e7 * row["k"], 4), _fmt(1e7 * row["k_gravity_balance"], 4),
-                       _fmt(row["hover_rotor_speed"], 4),
-                       " ".join(_fmt(row[f"tau_{i}_ms"], 3) for i in range(1, 5)),
-                       " / ".join(_fmt(1e6 * row[k], 3) for k in ("g1_roll", "g1_pitch", "g1_yaw")) if "g1_roll" in row else "n/a",
-                       _fmt(1e3 * row["g2_yaw"], 3) if "g2_yaw" in row else "n/a", _fmt(sec, 2)]
-                      for row, sec in zip(result.per_flight, result.seconds_per_flight)]), "",
-              "s: CPU seconds to identify that flight alone (thrust, motors, G1 / G2; one core of the machine that "
-              "generated this page).", ""]
-    lines += ["## Held-out validation", "",
-              "The models identified above, predicting flights they were not fitted on: thrust (k / m sum omega^2 "
-              "against the specific force along the thrust axis, level flight), each motor simulated from its commands "
-              "(not one step ahead) against the measured speed, and G1 omega^2 + G2 omega-dot + c against the "
-              "differentiated gyro.", "",
-              _table(["flight", "thrust R^2 / NRMSE", "motors R^2 (1..4)", "p R^2 / NRMSE", "q R^2 / NRMSE", "r R^2 / NRMSE"],
-                     [[v["flight"], f"{_fmt(v['thrust']['r2'])} / {_fmt(v['thrust']['nrmse'])}",
-                       " ".join(_fmt(v["motors"][i]["r2"]) for i in range(1, 5))]
-                      + [f"{_fmt(v['effectiveness'][a]['r2'])} / {_fmt(v['effectiveness'][a]['nrmse'])}" for a in af.AXES]
-                      for v in result.validation]), ""]
+    return lines
+
+
+def _per_flight_section(result: IdentificationRun) -> list[str]:
+    return ["## Each flight alone", "",
+            _table(["flight", "k [1e-7]", "k gravity balance [1e-7]", "hover omega [rad/s]", "tau 1..4 [ms]",
+                    "mean abs(G1) roll / pitch / yaw [1e-6]", "mean abs(G2) yaw [1e-3]", "s"],
+                   [[row["flight"], _fmt(1e7 * row["k"], 4), _fmt(1e7 * row["k_gravity_balance"], 4),
+                     _fmt(row["hover_rotor_speed"], 4),
+                     " ".join(_fmt(row[f"tau_{i}_ms"], 3) for i in range(1, 5)),
+                     " / ".join(_fmt(1e6 * row[k], 3) for k in ("g1_roll", "g1_pitch", "g1_yaw")) if "g1_roll" in row else "n/a",
+                     _fmt(1e3 * row["g2_yaw"], 3) if "g2_yaw" in row else "n/a", _fmt(sec, 2)]
+                    for row, sec in zip(result.per_flight, result.seconds_per_flight)]), "",
+            "s: CPU seconds to identify that flight alone (thrust, motors, G1 / G2; one core of the machine that "
+            "generated this page).", ""]
+
+
+def _validation_section(result: IdentificationRun) -> list[str]:
+    return ["## Held-out validation", "",
+            "The models identified above, predicting flights they were not fitted on: thrust (k / m sum omega^2 "
+            "against the specific force along the thrust axis, level flight), each motor simulated from its commands "
+            "(not one step ahead) against the measured speed, and G1 omega^2 + G2 omega-dot + c against the "
+            "differentiated gyro.", "",
+            _table(["flight", "thrust R^2 / NRMSE", "motors R^2 (1..4)", "p R^2 / NRMSE", "q R^2 / NRMSE", "r R^2 / NRMSE"],
+                   [[v["flight"], f"{_fmt(v['thrust']['r2'])} / {_fmt(v['thrust']['nrmse'])}",
+                     " ".join(_fmt(v["motors"][i]["r2"]) for i in range(1, 5))]
+                    + [f"{_fmt(v['effectiveness'][a]['r2'])} / {_fmt(v['effectiveness'][a]['nrmse'])}" for a in af.AXES]
+                    for v in result.validation]), ""]
+
+
+def _replay_section(result: IdentificationRun, figures: dict[str, str]) -> list[str]:
     models = list(dict.fromkeys(r.model for r in result.replays))
-    lines += ["## Open-loop replay through the MuJoCo airframes", "",
-              "Teacher-forced: at every logged sample the model's state is the log's (attitude, body rates) and its "
-              "rotor speeds the measured `omegaUnfiltered`; `mj_forward` gives the body angular acceleration and the "
-              "specific force, compared with the differentiated gyro and the accelerometer through the same low-pass "
-              "(`mjcsd/identification/replay.py` says why a free-running replay would measure drift instead).  "
-              "NRMSE (RMSE over the measured standard deviation; 1 = no better than the mean); R^2 in `replay.csv`.", ""]
+    lines = ["## Open-loop replay through the MuJoCo airframes", "",
+             "Teacher-forced: at every logged sample the model's state is the log's (attitude, body rates) and its "
+             "rotor speeds the measured `omegaUnfiltered`; `mj_forward` gives the body angular acceleration and the "
+             "specific force, compared with the differentiated gyro and the accelerometer through the same low-pass "
+             "(`mjcsd/identification/replay.py` says why a free-running replay would measure drift instead).  "
+             "NRMSE (RMSE over the measured standard deviation; 1 = no better than the mean); R^2 in `replay.csv`.", ""]
     rows = []
     for flight in dict.fromkeys(r.flight for r in result.replays):
         for model in models:
@@ -506,7 +463,7 @@ def markdown(result: IdentificationRun, *, stamp: str, figures: dict[str, str]) 
         lines += [f"![replay]({figures['replay']})", ""]
     lines += ["Neither airframe has drag, so f_x and f_y are predicted as zero and their NRMSE is about 1 for both; "
               "the yaw axis misses the rotors' spin-up reaction (G2 above), which the identified model has.", ""]
-    return "\n".join(line for line in lines if line is not None) + "\n"
+    return lines
 
 
 def figures(result: IdentificationRun, flights: dict[str, FlightSignals]) -> dict:
