@@ -211,9 +211,25 @@ def run_episode(
     `monitor` (an `EpisodeMonitor`, default None) is reset with the plant and pushed every
     control step; the record's metadata gains ``alarm_time_s`` (None: no alarm).  With
     monitor=None the record is what it was without the option.
+
+    The steps: the arguments checked (`_control_steps`), the plant, controller and monitor reset
+    (`_reset_monitor`), the loop (`_closed_loop`, the one closed loop of the package, so every
+    plant runs the same one), and the record (`_record`).
     """
-    # Long on purpose: the one closed loop of the package, with its failure handling, kept in one
-    # place so every plant runs the same loop.
+    n_steps = _control_steps(plant, duration_s, hold_steps, seed, stop_on_failure)
+    started = _time.perf_counter()
+    rng = np.random.default_rng(int(seed))
+    plant.reset(rng, **dict(reset_options or {}))
+    controller.reset()
+    push_monitor, on_alarm = _reset_monitor(monitor)
+    rows, monitored, ending, extra = _closed_loop(plant, controller, task, n_steps, hold_steps, stop_on_failure,
+                                                  push_monitor, on_alarm)
+    return _record(plant, task, indicator, rows, monitored, ending, extra, seed=seed, duration_s=duration_s,
+                   started=started, metadata=metadata, monitor=monitor)
+
+
+def _control_steps(plant: Plant, duration_s: float, hold_steps: int, seed: int, stop_on_failure: bool) -> int:
+    """The episode's number of control steps, after refusing arguments that cannot give a run."""
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be positive, got {duration_s!r}")
     if hold_steps < 1:
@@ -225,22 +241,28 @@ def run_episode(
     n_steps = int(round(duration_s / plant.control_dt))
     if n_steps < 1:
         raise ValueError(f"duration_s={duration_s} is shorter than one control step")
+    return n_steps
 
-    started = _time.perf_counter()
-    rng = np.random.default_rng(int(seed))
-    plant.reset(rng, **dict(reset_options or {}))
-    controller.reset()
-    push_monitor, on_alarm, alarmed = None, None, False
-    if monitor is not None:
-        if not (callable(getattr(monitor, "reset", None)) and callable(getattr(monitor, "push", None))):
-            raise ValueError(f"monitor needs reset(), push(row, t) and alarm_time_s, got {type(monitor).__name__}")
-        monitor.reset()
-        if not hasattr(monitor, "alarm_time_s"):
-            raise ValueError(f"monitor needs reset(), push(row, t) and alarm_time_s, got {type(monitor).__name__}")
-        push_monitor, on_alarm = monitor.push, getattr(monitor, "on_alarm", None)
 
+def _reset_monitor(monitor: EpisodeMonitor | None):
+    """The monitor checked and reset: its ``push`` and ``on_alarm`` (None and None without one)."""
+    if monitor is None:
+        return None, None
+    if not (callable(getattr(monitor, "reset", None)) and callable(getattr(monitor, "push", None))):
+        raise ValueError(f"monitor needs reset(), push(row, t) and alarm_time_s, got {type(monitor).__name__}")
+    monitor.reset()
+    if not hasattr(monitor, "alarm_time_s"):
+        raise ValueError(f"monitor needs reset(), push(row, t) and alarm_time_s, got {type(monitor).__name__}")
+    return monitor.push, getattr(monitor, "on_alarm", None)
+
+
+def _closed_loop(plant: Plant, controller: Controller, task: Task, n_steps: int, hold_steps: int,
+                 stop_on_failure: bool, push_monitor, on_alarm):
+    """The loop: the plant's log rows and monitored rows, the (outcome, failure time, reason) and
+    the metadata the run adds (what happened after a failure when it went on)."""
     rows: list[Mapping[str, Any]] = []
     monitored: list[np.ndarray] = []
+    alarmed = False
     outcome, failure_time, reason = task.nominal_outcome, None, None
     extra: dict[str, Any] = {} if stop_on_failure else {"continued_after_failure": True}
     command = None
@@ -280,7 +302,15 @@ def run_episode(
             outcome, failure_time, reason = failure, t_next, failure
             if stop_on_failure:
                 break
+    return rows, monitored, (outcome, failure_time, reason), extra
 
+
+def _record(plant: Plant, task: Task, indicator: IndicatorSettings, rows: list[Mapping[str, Any]],
+            monitored: list[np.ndarray], ending: tuple, extra: dict[str, Any], *, seed: int, duration_s: float,
+            started: float, metadata: Mapping[str, Any] | None, monitor: EpisodeMonitor | None) -> EpisodeRecord:
+    """The record of the loop's rows: the log's columns, the monitored signal and its AC1, the
+    caller's metadata with the monitor's alarm time and what the loop added (`extra`)."""
+    outcome, failure_time, reason = ending
     n = len(rows)
     time = plant.control_dt * np.arange(1, n + 1)
     log = {name: np.asarray([row[name] for row in rows]) for name in (rows[0] if rows else {})}
