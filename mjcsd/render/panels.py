@@ -200,8 +200,6 @@ class IndicatorPanel:
                  title: str | None = None, ac1_range: tuple[float, float] = AC1_RANGE,
                  span: tuple[float, float] | None = None, layout: str = "overlay",
                  emphasis: int | None = None) -> None:
-        from PIL import Image, ImageDraw
-
         if width < 64 or height < 40:
             raise ValueError(f"panel size {width}x{height} is too small (at least 64x40 px)")
         low, high = ac1_range
@@ -219,6 +217,16 @@ class IndicatorPanel:
             raise ValueError(f"emphasis must be a channel index in [0, {channels}), got {emphasis!r}")
         self._emphasis = None if emphasis is None else int(emphasis)
         self._channels = list(record.indicator.channels)
+        self._lay_out(record, height, span, layout, channels)
+        self._sample_coordinates(record, low, high, channels)
+        self._draw_background(record, low, high)
+        # Traces are drawn in fixed blocks of samples: whole blocks accumulate on a cached canvas,
+        # so a frame late in a long run costs no more than an early one, and the image depends
+        # only on t (a block always joins the next at a shared sample), never on the draw order.
+        self._canvas, self._blocks = self._background.copy(), 0
+
+    def _lay_out(self, record, height: int, span: tuple[float, float] | None, layout: str, channels: int) -> None:
+        """The fonts, the trace's box and its lanes (one strip per channel where they fit), the axis."""
         self._font = _font(max(9, self.height // 11))
         self._small = _font(max(8, self.height // 13))
         line = self._font.getbbox("Ag")[3] + 2
@@ -238,10 +246,13 @@ class IndicatorPanel:
         x0, y0, x1, y1 = self._box
         self._axis = TimeAxis(self._span, x0, x1)
         self._times = indicator_times(record)
-
-        # Pixel coordinates of every sample, and the finite runs (NaN = warm-up / undefined).
-        # Lane j (0 at the top) spans rows [y0 + j h, y0 + (j + 1) h] of height h.
         self._lanes = lanes
+
+    def _sample_coordinates(self, record, low: float, high: float, channels: int) -> None:
+        """Pixel coordinates of every sample, and the finite runs (NaN = warm-up / undefined).
+        Lane j (0 at the top) spans rows [y0 + j h, y0 + (j + 1) h] of height h."""
+        x0, y0, x1, y1 = self._box
+        lanes = self._lanes
         lane_height = (y1 - y0) / lanes
         self._lane_box = [(y0 + j * lane_height, y0 + (j + 1) * lane_height) for j in range(lanes)]
         self._x = self._axis.x(self._times)
@@ -253,6 +264,13 @@ class IndicatorPanel:
         self._finite = np.isfinite(self._ac1)
         self._range = (low, high)
 
+    def _draw_background(self, record, low: float, high: float) -> None:
+        """What every frame shares: the gaps, each lane's grid and labels, the box, the warm-up
+        note, the time ticks, the heading and the monitor's threshold."""
+        from PIL import Image, ImageDraw
+
+        x0, y0, x1, y1 = self._box
+        lanes, line = self._lanes, self._line
         image = Image.new("RGB", (self.width, self.height), _BACKGROUND)
         draw = ImageDraw.Draw(image)
         self._axis.draw_gaps(draw, gaps_of(record), y0, y1)
@@ -287,10 +305,6 @@ class IndicatorPanel:
                 for xa in range(int(x0), int(x1), 8):
                     draw.line([(xa, y), (min(xa + 4, x1), y)], fill=ALARM_COLOUR, width=1)
         self._background = image
-        # Traces are drawn in fixed blocks of samples: whole blocks accumulate on a cached canvas,
-        # so a frame late in a long run costs no more than an early one, and the image depends
-        # only on t (a block always joins the next at a shared sample), never on the draw order.
-        self._canvas, self._blocks = image.copy(), 0
 
     def _style(self, j: int) -> tuple[tuple[int, int, int], int]:
         colour = _COLOURS[j % len(_COLOURS)]

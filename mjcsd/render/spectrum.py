@@ -69,6 +69,22 @@ def _broken_line(draw, points, colour, *, dotted: bool) -> None:
         draw.line([a, b], fill=colour, width=1)
 
 
+def _check_arguments(record, width: int, height: int, signal: str, segment_s: float, dynamic_range_db: float,
+                     harmonics: Sequence[int]) -> None:
+    """Refuse a panel that cannot be drawn (the `SpectrogramPanel` arguments, before any work)."""
+    if width < 64 or height < 40:
+        raise ValueError(f"panel size {width}x{height} is too small (at least 64x40 px)")
+    if signal not in record.log:
+        raise ValueError(f"the record has no {signal!r} log to show the spectrum of "
+                         f"(it has {', '.join(sorted(record.log))})")
+    if not (math.isfinite(segment_s) and segment_s > 0):
+        raise ValueError(f"segment_s must be a positive number of seconds, got {segment_s!r}")
+    if not (math.isfinite(dynamic_range_db) and dynamic_range_db > 0):
+        raise ValueError(f"dynamic_range_db must be positive, got {dynamic_range_db!r}")
+    if any(not isinstance(h, (int, np.integer)) or h < 1 for h in harmonics):
+        raise ValueError(f"harmonics must be whole numbers >= 1, got {list(harmonics)!r}")
+
+
 class SpectrogramPanel:
     """Live spectrogram of `record.log[signal]` with `rotor`'s 1P lines (see the module docstring).
 
@@ -86,31 +102,27 @@ class SpectrogramPanel:
                  harmonics: Sequence[int] = (1, 2, 3), segment_s: float = 0.25, dynamic_range_db: float = 50.0,
                  span: tuple[float, float] | None = None, label: str | None = None,
                  top_db: float | None = None) -> None:
-        from PIL import Image, ImageDraw
-
-        if width < 64 or height < 40:
-            raise ValueError(f"panel size {width}x{height} is too small (at least 64x40 px)")
-        if signal not in record.log:
-            raise ValueError(f"the record has no {signal!r} log to show the spectrum of "
-                             f"(it has {', '.join(sorted(record.log))})")
-        if not (math.isfinite(segment_s) and segment_s > 0):
-            raise ValueError(f"segment_s must be a positive number of seconds, got {segment_s!r}")
-        if not (math.isfinite(dynamic_range_db) and dynamic_range_db > 0):
-            raise ValueError(f"dynamic_range_db must be positive, got {dynamic_range_db!r}")
-        if any(not isinstance(h, (int, np.integer)) or h < 1 for h in harmonics):
-            raise ValueError(f"harmonics must be whole numbers >= 1, got {list(harmonics)!r}")
+        _check_arguments(record, width, height, signal, segment_s, dynamic_range_db, harmonics)
         self.record = record
         self.width, self.height = int(width), int(height)
         time = np.asarray(record.time, dtype=float)
         values = np.asarray(record.log[signal], dtype=float)
         values = values.reshape(len(values), -1)
         self.rate_hz = sample_rate(time)
-        nyquist = self.rate_hz / 2
         length = 2 ** max(4, int(round(math.log2(max(segment_s * self.rate_hz, 16)))))
         if length > len(time):
             length = 2 ** max(3, int(math.floor(math.log2(max(len(time), 8)))))
         hop = max(1, length // 4)
         self.segment = length
+        self._lay_out(record, height, span)
+        starts, scaled = self._columns(time, values, length, hop, dynamic_range_db, top_db)
+        self._picture(scaled, length, hop)
+        self._rotor_lines(record, time, starts, length, rotor, rotor_speeds, harmonics)
+        self._hop_s = hop / self.rate_hz
+        self._draw_background(record, signal, label, rotor, harmonics)
+
+    def _lay_out(self, record, height: int, span: tuple[float, float] | None) -> None:
+        """The fonts, the spectrogram's box and the time axis (over `span`, else the record's)."""
         self._font = _font(max(9, self.height // 11))
         self._small = _font(max(8, self.height // 13))
         line = self._font.getbbox("Ag")[3] + 2
@@ -123,7 +135,10 @@ class SpectrogramPanel:
         self._span = span if span is not None else record_span(record)
         self._axis = TimeAxis(self._span, x0, x1)
 
-        # Columns: windows [i, i + length) with no gap inside, stamped at their last sample.
+    def _columns(self, time: np.ndarray, values: np.ndarray, length: int, hop: int, dynamic_range_db: float,
+                 top_db: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """The STFT's columns: windows [i, i + length) with no gap inside, stamped at their last
+        sample; returns their starts and their power scaled to [0, 1] of the colour range."""
         gap = np.diff(time) > 1.5 / self.rate_hz
         broken = np.concatenate([[0], np.cumsum(gap)])  # segment number of each sample
         starts = np.arange(0, max(len(time) - length + 1, 0), hop)
@@ -143,9 +158,13 @@ class SpectrogramPanel:
             self.top_db = -math.inf
             scaled = np.zeros((0, length // 2 + 1))
         self._column_time = time[starts + length - 1] if starts.size else np.empty(0)
+        return starts, scaled
 
-        # The whole picture, one image column per pixel: the latest STFT column at or before the
-        # pixel's time (blank before the first, and where the last is older than a hop: a gap).
+    def _picture(self, scaled: np.ndarray, length: int, hop: int) -> None:
+        """The whole picture, one image column per pixel: the latest STFT column at or before the
+        pixel's time (blank before the first, and where the last is older than a hop: a gap)."""
+        x0, y0, x1, y1 = self._box
+        nyquist = self.rate_hz / 2
         pixels = np.arange(int(math.ceil(x0)) + 1, int(math.floor(x1)))
         pixel_time = self._axis.start + (pixels - x0) / (x1 - x0) * (self._axis.end - self._axis.start)
         column = np.searchsorted(self._column_time, pixel_time + 1e-9, side="right") - 1
@@ -165,7 +184,11 @@ class SpectrogramPanel:
         self._available = np.full(len(pixels), np.inf)
         self._available[valid] = self._column_time[column[valid]]
 
-        # The rotor's lines: its mean speed over each column's window, folded into [0, f_s / 2].
+    def _rotor_lines(self, record, time: np.ndarray, starts: np.ndarray, length: int, rotor: int | None,
+                     rotor_speeds: str | None, harmonics: Sequence[int]) -> None:
+        """The rotor's lines: its mean speed over each column's window, folded into [0, f_s / 2]."""
+        x0, y0, x1, y1 = self._box
+        nyquist = self.rate_hz / 2
         self._lines = []
         self.rotor = rotor
         if rotor is not None:
@@ -180,8 +203,14 @@ class SpectrogramPanel:
                 xs = self._axis.x(self._column_time)
                 ys = y1 - shown / nyquist * (y1 - y0)
                 self._lines.append((int(h), xs, ys, folded, true))
-        self._hop_s = hop / self.rate_hz
 
+    def _draw_background(self, record, signal: str, label: str | None, rotor: int | None,
+                         harmonics: Sequence[int]) -> None:
+        """What every frame shares: the gaps, the box, the frequency and time ticks; the headings."""
+        from PIL import Image, ImageDraw
+
+        x0, y0, x1, y1 = self._box
+        nyquist = self.rate_hz / 2
         image = Image.new("RGB", (self.width, self.height), _BACKGROUND)
         draw = ImageDraw.Draw(image)
         self._axis.draw_gaps(draw, gaps_of(record), y0, y1)
