@@ -67,6 +67,19 @@ def parser() -> argparse.ArgumentParser:
                     "DIR/lead_times.png, DIR/ac1_traces.png, videos, and the resumable store DIR/runs.")
     parser.add_argument("--systems", type=cli.choice_list(SYSTEMS), default=list(SYSTEMS), metavar="NAMES",
                         help=f"comma-separated of {','.join(SYSTEMS)} (default: both)")
+    _add_quadrotor_arguments(parser)
+    _add_cartpole_arguments(parser)
+    _add_alarm_arguments(parser)
+    _add_safe_mode_arguments(parser)
+    cli.add_common_arguments(parser, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=DEFAULT_DURATION_S,
+                             out_default=Path("results") / "early_warning", duration_minimum_s=0.1,
+                             experiment="early_warning")
+    _add_video_arguments(parser)
+    return parser
+
+
+def _add_quadrotor_arguments(parser: argparse.ArgumentParser) -> None:
+    """The quadrotor's tasks, faults and airframe."""
     quad = parser.add_argument_group("quadrotor")
     quad.add_argument("--tasks", type=cli.choice_list(QUAD_TASKS), default=list(QUAD_TASKS), metavar="NAMES",
                       help=f"comma-separated of {','.join(QUAD_TASKS)} (default: all)")
@@ -93,6 +106,10 @@ def parser() -> argparse.ArgumentParser:
     quad.add_argument("--esc-telemetry", action="store_true",
                       help="measure rotor speeds through the DShot ESC telemetry model (default: exactly, as the "
                            "paper's simulation)")
+
+
+def _add_cartpole_arguments(parser: argparse.ArgumentParser) -> None:
+    """The cart-pole's drift, episode and action on alarm."""
     cart = parser.add_argument_group("cart-pole")
     final_d = DEFAULT_CARTPOLE_FINAL["destabilizing_amplifier"]
     cart.add_argument("--cartpole-d", type=_optional_positive, default=final_d, metavar="D",
@@ -111,6 +128,10 @@ def parser() -> argparse.ArgumentParser:
     cart.add_argument("--cartpole-action", choices=(*CARTPOLE_ACTIONS, "none"), default=DEFAULT_CARTPOLE_ACTION,
                       help="what the NMPC does on alarm: firm (R, S a tenth), gentle (R, S ten times), none: no "
                            f"safe-mode episodes (default {DEFAULT_CARTPOLE_ACTION})")
+
+
+def _add_alarm_arguments(parser: argparse.ArgumentParser) -> None:
+    """The alarm rule, its calibration and the skill's settings."""
     alarm = parser.add_argument_group("alarm and skill")
     alarm.add_argument("--consecutive", type=cli.int_in(1, MAX_CONSECUTIVE), default=DEFAULT_CONSECUTIVE, metavar="K",
                        help=f"samples in a row above the threshold for an alarm (default {DEFAULT_CONSECUTIVE})")
@@ -134,6 +155,10 @@ def parser() -> argparse.ArgumentParser:
                        help="one threshold per score for every task (pooled, default) or one per task")
     alarm.add_argument("--min-lead", type=cli.non_negative_float, default=DEFAULT_MIN_LEAD_S, metavar="S",
                        help=f"a warning with less lead than this is not useful (default {DEFAULT_MIN_LEAD_S:g} s)")
+
+
+def _add_safe_mode_arguments(parser: argparse.ArgumentParser) -> None:
+    """The safe mode and its in-loop monitor."""
     safe = parser.add_argument_group("safe mode")
     safe.add_argument("--safe-tasks", type=_safe_tasks, default=list(SAFE_MODE_TASKS), metavar="NAMES",
                       help="tasks flown with and without the safe mode (default "
@@ -148,9 +173,10 @@ def parser() -> argparse.ArgumentParser:
                            "rotor's; ac1_ch3: the damaged rotor's)")
     safe.add_argument("--threshold", type=threshold_value, default=None, metavar="H",
                       help="the in-loop monitor's threshold instead of the calibrated one (a finite number)")
-    cli.add_common_arguments(parser, sweep=True, seeds_default=DEFAULT_SEEDS, duration_default=DEFAULT_DURATION_S,
-                             out_default=Path("results") / "early_warning", duration_minimum_s=0.1,
-                             experiment="early_warning")
+
+
+def _add_video_arguments(parser: argparse.ArgumentParser) -> None:
+    """The videos of the first safe-mode pair."""
     group = parser.add_argument_group("video")
     group.add_argument("--no-video", action="store_true",
                        help="no videos (default: the first safe-mode pair, without and with the safe mode)")
@@ -159,7 +185,6 @@ def parser() -> argparse.ArgumentParser:
     group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
                        help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
     video_flags.add_render_workers_argument(group)
-    return parser
 
 
 def _counts_text(counts) -> str:

@@ -78,6 +78,19 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    freqs, motor_hz, profile = _checked(parser, args)
+    table = phase_table(profile, freqs, motor_hz, args.physics_rate)
+    _print_table(args, freqs, motor_hz, table)
+    if args.check:
+        _print_check(args, profile, freqs, motor_hz, table)
+    if args.figure:
+        _write_figure(args, profile, freqs, motor_hz)
+    return 0
+
+
+def _checked(parser: argparse.ArgumentParser, args: argparse.Namespace):
+    """The frequencies (sorted), the four motor frequencies and the profile the flags ask for;
+    `parser.error` for flags that do not fit together."""
     freqs = np.array(sorted(args.freqs if isinstance(args.freqs, list) else comma_list(positive_float)(args.freqs)))
     if args.motor_hz is None:
         motor_hz = np.full(4, QuadrotorParameters().hover_rotor_speed() / (2 * math.pi))
@@ -93,8 +106,11 @@ def main(argv=None) -> int:
                              f"{0.5 * profile.filter_rate_hz:g} Hz, got {freqs[-1]:g}")
     except ValueError as error:
         parser.error(str(error))
-    table = phase_table(profile, freqs, motor_hz, args.physics_rate)
+    return freqs, motor_hz, profile
 
+
+def _print_table(args: argparse.Namespace, freqs: np.ndarray, motor_hz: np.ndarray, table: dict) -> None:
+    """Each stage's and path's phase per frequency, the paths' delays, and each path against the sum of its stages."""
     print(f"Rate-loop feedback phase [deg] (negative = lag); notches at {', '.join(f'{v:.1f}' for v in motor_hz)} Hz, "
           f"physics {args.physics_rate:g} Hz, soft mount {args.soft_mount or 'off'}")
     names = [n for n in STAGE_LABELS]
@@ -112,47 +128,51 @@ def main(argv=None) -> int:
         gap = np.max(np.abs(table[path] - table[path + "_sum_of_stages"]))
         print(f"{path}: |product phase - sum of stage phases| <= {gap:.2e} deg")
 
-    if args.check:
-        print("measured with the kernels (phase [deg]; design = sum of the stages inside the kernels):")
-        print(f"{'f [Hz]':>7} {'rate meas':>10} {'rate design':>12} {'INDI meas':>10} {'INDI design':>12}")
-        inside_rate = [n for n in sensing.RATE_ERROR_PATH if n not in ("inner_loop_offset", "output_hold")]
-        inside_indi = [n for n in sensing.INDI_PATH if n not in ("inner_loop_offset", "output_hold")]
-        worst = 0.0
-        measured_rate, measured_indi = [], []
-        for i, f in enumerate(freqs):
-            m = sensing.measure_gyro_paths(profile, float(f), motor_hz, args.physics_rate)
-            measured_rate.append(m["rate_error"])
-            measured_indi.append(m["indi"])
-        rate = phase_deg(np.array(measured_rate))
-        indi = phase_deg(np.array(measured_indi))
-        design_rate = sum(table[n] for n in inside_rate)
-        design_indi = sum(table[n] for n in inside_indi)
-        for i, f in enumerate(freqs):
-            print(f"{f:7.1f} {rate[i]:10.3f} {design_rate[i]:12.3f} {indi[i]:10.3f} {design_indi[i]:12.3f}")
-        worst = max(np.max(np.abs(rate - design_rate)), np.max(np.abs(indi - design_indi)))
-        print(f"largest |measured - design| = {worst:.2e} deg")
 
-    if args.figure:
-        import matplotlib
+def _print_check(args: argparse.Namespace, profile: IndiflightProfile, freqs: np.ndarray, motor_hz: np.ndarray,
+                 table: dict) -> None:
+    """Both gyro paths measured with the compiled kernels beside the designs' phases (`--check`)."""
+    print("measured with the kernels (phase [deg]; design = sum of the stages inside the kernels):")
+    print(f"{'f [Hz]':>7} {'rate meas':>10} {'rate design':>12} {'INDI meas':>10} {'INDI design':>12}")
+    inside_rate = [n for n in sensing.RATE_ERROR_PATH if n not in ("inner_loop_offset", "output_hold")]
+    inside_indi = [n for n in sensing.INDI_PATH if n not in ("inner_loop_offset", "output_hold")]
+    worst = 0.0
+    measured_rate, measured_indi = [], []
+    for i, f in enumerate(freqs):
+        m = sensing.measure_gyro_paths(profile, float(f), motor_hz, args.physics_rate)
+        measured_rate.append(m["rate_error"])
+        measured_indi.append(m["indi"])
+    rate = phase_deg(np.array(measured_rate))
+    indi = phase_deg(np.array(measured_indi))
+    design_rate = sum(table[n] for n in inside_rate)
+    design_indi = sum(table[n] for n in inside_indi)
+    for i, f in enumerate(freqs):
+        print(f"{f:7.1f} {rate[i]:10.3f} {design_rate[i]:12.3f} {indi[i]:10.3f} {design_indi[i]:12.3f}")
+    worst = max(np.max(np.abs(rate - design_rate)), np.max(np.abs(indi - design_indi)))
+    print(f"largest |measured - design| = {worst:.2e} deg")
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
 
-        grid = np.geomspace(freqs[0], freqs[-1], 200)
-        dense = phase_table(profile, grid, motor_hz, args.physics_rate)
-        figure, axis = plt.subplots(figsize=(7, 4.2))
-        for name in sensing.INDI_PATH + ("gyro_lowpass",):
-            if name == "soft_mount" and profile.soft_mount is None:
-                continue
-            axis.semilogx(grid, dense[name], lw=1, label=STAGE_LABELS[name])
-        axis.semilogx(grid, dense["rate_error_path"], "k--", lw=2, label="rate-error path")
-        axis.semilogx(grid, dense["indi_path"], "k", lw=2, label="INDI path")
-        axis.semilogx(grid, dense["paper_path"], "r", lw=2, label="paper chain (250 Hz)")
-        axis.set(xlabel="frequency [Hz]", ylabel="phase [deg]", title="Rate-loop feedback phase by stage")
-        axis.grid(True, which="both", alpha=0.3)
-        axis.legend(fontsize=7, ncol=2)
-        figure.tight_layout()
-        write_figure_atomic(args.figure, figure, dpi=120)
-        plt.close(figure)
-        print(f"wrote {args.figure}")
-    return 0
+def _write_figure(args: argparse.Namespace, profile: IndiflightProfile, freqs: np.ndarray, motor_hz: np.ndarray) -> None:
+    """The phase-vs-frequency figure of the stages and paths (`--figure`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    grid = np.geomspace(freqs[0], freqs[-1], 200)
+    dense = phase_table(profile, grid, motor_hz, args.physics_rate)
+    figure, axis = plt.subplots(figsize=(7, 4.2))
+    for name in sensing.INDI_PATH + ("gyro_lowpass",):
+        if name == "soft_mount" and profile.soft_mount is None:
+            continue
+        axis.semilogx(grid, dense[name], lw=1, label=STAGE_LABELS[name])
+    axis.semilogx(grid, dense["rate_error_path"], "k--", lw=2, label="rate-error path")
+    axis.semilogx(grid, dense["indi_path"], "k", lw=2, label="INDI path")
+    axis.semilogx(grid, dense["paper_path"], "r", lw=2, label="paper chain (250 Hz)")
+    axis.set(xlabel="frequency [Hz]", ylabel="phase [deg]", title="Rate-loop feedback phase by stage")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(fontsize=7, ncol=2)
+    figure.tight_layout()
+    write_figure_atomic(args.figure, figure, dpi=120)
+    plt.close(figure)
+    print(f"wrote {args.figure}")
