@@ -302,34 +302,12 @@ def calibrate_alarm(
         raise ValueError("healthy_series must be a list of indicator series (one per healthy run)")
     if not healthy_series:
         raise ValueError("healthy_series is empty: at least one healthy run is needed")
-    starts, ends, samples, lowest = [], [], 0, math.inf
-    for run, series in enumerate(healthy_series):
-        channels, _ = _as_channels(series, f"healthy series {run}")
-        samples += channels.shape[0]
-        minimum = _run_minimum(_select(channels, rule.channel), rule.consecutive)
-        finite = np.isfinite(minimum)
-        if finite.any():
-            lowest = min(lowest, float(minimum[finite].min()))
-        # Row i is an onset at threshold t exactly when m[i-1] <= t < m[i] (a non-finite m is
-        # "never above"): one half-open interval of thresholds per row.
-        previous = np.concatenate([[-np.inf], minimum[:-1]])
-        previous[~np.isfinite(previous)] = -np.inf
-        keep = finite & (minimum > previous)
-        starts.append(previous[keep])
-        ends.append(minimum[keep])
+    starts, ends, samples, lowest = _onset_intervals(healthy_series, rule)
     if not math.isfinite(lowest):
         raise ValueError("the healthy series have no finite values of the alarm statistic")
     hours = samples / sample_rate_hz / 3600.0
     allowed = math.floor(target * hours * (1.0 + 1e-12))
-    starts = np.concatenate(starts)
-    ends = np.concatenate(ends)
-    # N(t) on the segments between breakpoints: +1 at each interval's start, -1 at its end.
-    points = np.concatenate([starts, ends])
-    steps = np.concatenate([np.ones(starts.size, np.int64), -np.ones(ends.size, np.int64)])
-    order = np.argsort(points, kind="stable")
-    points, steps = points[order], steps[order]
-    breakpoints, first = np.unique(points, return_index=True)
-    counts = np.cumsum(np.add.reduceat(steps, first)) if points.size else np.zeros(0, np.int64)
+    breakpoints, counts = _onset_counts(np.concatenate(starts), np.concatenate(ends))
     # counts[j] is N(t) for t in [breakpoints[j], breakpoints[j+1]); N = 0 above the last.
     violating = np.flatnonzero(counts > allowed)
     if violating.size:
@@ -348,6 +326,40 @@ def calibrate_alarm(
         consecutive=rule.consecutive,
         channel=rule.channel,
     )
+
+
+def _onset_intervals(healthy_series, rule: AlarmRule):
+    """Per run, the thresholds at which each row is an alarm onset (one half-open interval
+    [start, end) per row that can be one); with the runs' total samples and the lowest finite
+    value of the rule's statistic (inf when there is none)."""
+    starts, ends, samples, lowest = [], [], 0, math.inf
+    for run, series in enumerate(healthy_series):
+        channels, _ = _as_channels(series, f"healthy series {run}")
+        samples += channels.shape[0]
+        minimum = _run_minimum(_select(channels, rule.channel), rule.consecutive)
+        finite = np.isfinite(minimum)
+        if finite.any():
+            lowest = min(lowest, float(minimum[finite].min()))
+        # Row i is an onset at threshold t exactly when m[i-1] <= t < m[i] (a non-finite m is
+        # "never above"): one half-open interval of thresholds per row.
+        previous = np.concatenate([[-np.inf], minimum[:-1]])
+        previous[~np.isfinite(previous)] = -np.inf
+        keep = finite & (minimum > previous)
+        starts.append(previous[keep])
+        ends.append(minimum[keep])
+    return starts, ends, samples, lowest
+
+
+def _onset_counts(starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """N(t), the onsets at threshold t, on the segments between breakpoints: +1 at each
+    interval's start, -1 at its end; returns the breakpoints and N on each segment."""
+    points = np.concatenate([starts, ends])
+    steps = np.concatenate([np.ones(starts.size, np.int64), -np.ones(ends.size, np.int64)])
+    order = np.argsort(points, kind="stable")
+    points, steps = points[order], steps[order]
+    breakpoints, first = np.unique(points, return_index=True)
+    counts = np.cumsum(np.add.reduceat(steps, first)) if points.size else np.zeros(0, np.int64)
+    return breakpoints, counts
 
 
 def calibrate_threshold(
