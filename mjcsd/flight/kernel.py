@@ -36,8 +36,9 @@ chain's sensing before or after it run every controller step; the log and the lo
 check every `log_every` controller steps; the monitor at every monitored sample (every log row
 on the paper chain, every second one, the blackbox's 500 Hz, on the real chain).
 
-One loop.  The skeleton (`_loop_template`) calls five stages, `STAGES`: `chain_start`,
-`chain_sense`, `chain_substep`, `chain_measure` and `chain_log`, njit kernels with fixed leading
+One loop.  The skeleton (`_loop_template`) calls six stages, `STAGES`: `chain_start`,
+`chain_sense`, `chain_command` (between the controller and the plant step: the real chain's
+ESC command path), `chain_substep`, `chain_measure` and `chain_log`, njit kernels with fixed leading
 parameters, then the chain's own inputs (the loop's last arguments: its noise, its sensing
 kernels' params and states) and the working values `chain_start` returns.
 `build_flight_loop(name, stages, digest, chain_size, work_size)` compiles the skeleton once per
@@ -533,7 +534,8 @@ def stop(info, clock, step, code, row):
 
 def _loop_template(callee_digest):
     """The loop skeleton: `flight_loop`, a closure over the cache digest, whose chain stages
-    (`STAGES`: `chain_start`, `chain_sense`, `chain_substep`, `chain_measure`, `chain_log`) are
+    (`STAGES`: `chain_start`, `chain_sense`, `chain_command`, `chain_substep`, `chain_measure`,
+    `chain_log`) are
     globals that `build_flight_loop` binds per chain (module docstring, "One loop")."""
     # Long on purpose: the whole flight in one compiled loop (a split would cost calls per
     # physics step); the stages are the shared helpers above and the chain's, marked in order.
@@ -602,6 +604,8 @@ def _loop_template(callee_digest):
             code = controller_outcome(status, raw)
             if code != NOMINAL:
                 return stop(info, clock, k, code, row)
+            # ---- the chain's command path from the controller to the rotors (the real chain's ESC)
+            chain_command(k, raw, settings, flags, *chain, *work)  # noqa: F821
 
             # ---- plant step (`QuadrotorPlant.step`), the chain's sensing after every physics step
             fault_active = start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl, act,
@@ -669,7 +673,7 @@ def _loop_template(callee_digest):
     return flight_loop
 
 
-STAGES = ("chain_start", "chain_sense", "chain_substep", "chain_measure", "chain_log")
+STAGES = ("chain_start", "chain_sense", "chain_command", "chain_substep", "chain_measure", "chain_log")
 STAGE_PARAMETERS = 10  # the most leading parameters of a stage (`chain_log`'s)
 # CPython compiles a call of more than 30 arguments as a call with *args (its compiler's
 # STACK_USE_GUIDELINE), which numba lowers through a tuple: a reference count per array and call
@@ -735,6 +739,11 @@ def _paper_sense(k, qpos, qvel, omega, settings, flags, scratch, measurement, tr
 
 
 @stage
+def _paper_command(k, raw, settings, flags, noise, x, state1, state2, filtered):
+    """Nothing: the paper chain's rotors take INDI's commands as they are."""
+
+
+@stage
 def _paper_substep(k, j, qpos, qvel, settings, flags, noise, x, state1, state2, filtered):
     """`GyroFilter` (the vibration study's): direct form II transposed, per channel, at the
     physics rate."""
@@ -773,7 +782,8 @@ def _paper_log(out, row, qpos, qvel, settings, flags, scratch, true_state, indi_
     return True
 
 
-PAPER_STAGES = {"chain_start": _paper_start, "chain_sense": _paper_sense, "chain_substep": _paper_substep,
+PAPER_STAGES = {"chain_start": _paper_start, "chain_sense": _paper_sense, "chain_command": _paper_command,
+                "chain_substep": _paper_substep,
                 "chain_measure": _paper_measure, "chain_log": _paper_log}
 
 # (this file's own stages and helpers are covered by numba's check of this file's stamp)

@@ -94,8 +94,10 @@ from mjcsd.flight._jit import njit, stage
 from mjcsd.flight.kernel import (F_SUBSTEPS, L_ROTOR_MEASURED, MEAN_SQUARE, S_SIGMA_RATE, noisy_pose, source_digest,
                                  true_state_of)
 from mjcsd.maths import dshot, filters
-from mjcsd.systems import accelerometer, blade_damage, sensing
+from mjcsd.systems import accelerometer, blade_damage, esc, estimator, sensing
 from mjcsd.systems.accelerometer import accelerometer_step, indi_specific_force, rest_reading, specific_force_flu
+from mjcsd.systems.esc import C_DSHOT, esc_command
+from mjcsd.systems.estimator import E_ON, E_X, estimator_start, estimator_step
 from mjcsd.systems.sensing import gyro_chain_step, telemetry_step
 from mjcsd.tasks.quadrotor import ROTOR_CHANNELS, TRACKED
 
@@ -109,6 +111,12 @@ F_SIGNAL_ROUND = 13  # 1: rounded to whole rad/s (half to even, as `np.rint`)
 F_ACC_FEEDBACK = 14  # 1: INDI's thrust loop reads the accelerometer (the profile's thrust_feedback)
 N_REAL_FLAGS = 15
 NOISE_PER_STEP = 13
+# The chain's `noise` (steps, NOISE_COLUMNS): the NOISE_PER_STEP standard normals of each step, then
+# its four telemetry-dropout uniforms (N_UNIFORMS), then the three standard normals of its motion-capture
+# message (N_MOCAP; zeros without the estimator), each block drawn in the docstring's order.
+N_UNIFORMS = 13
+N_MOCAP = 17
+NOISE_COLUMNS = 20
 
 # Log columns of the real chain: the paper chain's first 39 (`mjcsd.flight.kernel.L_*`), then
 R_GYRO = 39  # 9: gyro averaged (3), after the RPM notches (3), after the gyro low-pass (3) [rad/s]
@@ -117,7 +125,9 @@ R_MOTOR_HZ = 56  # 4: the RPM filter's low-passed motor frequencies [Hz]
 R_RATE_COMMAND = 60  # 3: INDI's body-rate reference of the step that set the commands [rad/s] (FRD)
 R_ACC = 63  # 9: accelerometer reading (3), after its RPM notches (3), after its low-pass (3) [counts] (FLU)
 R_SPECIFIC_FORCE = 72  # 3: the specific force at the IMU of the last physics step [m/s^2] (FLU)
-REAL_LOG_WIDTH = 75
+R_DSHOT = 75  # 4: the DShot values the ESC command path sent (0 without it)
+R_ESTIMATE = 79  # 9: the estimator's position, velocity (NED) and accelerometer bias (FRD) (0 without it)
+REAL_LOG_WIDTH = 88
 
 
 @njit
@@ -135,32 +145,35 @@ def _measure_real(true_state, noise, gyro_out, telemetry_out, acc_params, acc_ou
 
 
 @njit
-def _real_measurement(flags, measurement, qpos, qacc, gravity, acc_params, acc_out):
+def _real_measurement(flags, measurement, qpos, qacc, gravity, acc_params, acc_out, estimating):
     """INDI's measurement vector: `measurement` as it is, or, with accelerometer thrust feedback, a
     longer one (`MEASUREMENT_SIZE_WITH_ACCELEROMETER`), with `acc_out` given the noiseless reading of
     the start's specific force (at rest: the flight starts in the air, steady) for INDI's first step,
-    which comes before the first physics step reads the accelerometer."""
-    if flags[F_ACC_FEEDBACK] == 0:
+    which comes before the first physics step reads the accelerometer; `estimating` (the estimator
+    on) gives `acc_out` that reading too, for the estimator's first prediction."""
+    if flags[F_ACC_FEEDBACK] == 0 and not estimating:
         return measurement
     quaternion, specific_force = np.empty(4), np.empty(3)
     for i in range(4):
         quaternion[i] = qpos[3 + i]
     specific_force_flu(quaternion, qacc, gravity, specific_force)
     rest_reading(acc_params, specific_force, acc_out)
+    if flags[F_ACC_FEEDBACK] == 0:
+        return measurement
     return np.zeros(MEASUREMENT_SIZE_WITH_ACCELEROMETER)
 
 
 # ---- the real chain's stages in the loop skeleton (`mjcsd.flight.kernel.build_flight_loop`).
 # Its inputs (`CHAIN_INPUTS`, in this order), then its working arrays (`_real_start`'s seven).
-CHAIN_INPUTS = ("noise", "gyro_noise", "uniforms", "gyro_params", "gyro_state", "telemetry_params",
-                "telemetry_state", "qacc", "gravity", "acc_noise", "acc_params", "acc_state")
+CHAIN_INPUTS = ("noise", "gyro_noise", "gyro_params", "gyro_state", "telemetry_params",
+                "telemetry_state", "qacc", "gravity", "acc_noise", "acc_params", "acc_state", "estimate", "esc_params")
 WORK_SIZE = 7
 
 
 @njit
 def _real_start(qpos, qvel, omega, settings, flags, scratch, measurement, true_state,
-                noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
-                gravity, acc_noise, acc_params, acc_state):
+                noise, gyro_noise, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                gravity, acc_noise, acc_params, acc_state, estimate, esc_params):
     """INDI's measurement vector (`_real_measurement`) and the working arrays, after the gyro
     chain's samples before the start (at rest), so that its filter iterations fall half an INDI
     period before each INDI step."""
@@ -181,26 +194,48 @@ def _real_start(qpos, qvel, omega, settings, flags, scratch, measurement, true_s
         rates[1] += -qvel[4]
         rates[2] += -qvel[5]
         gyro_chain_step(gyro_params, gyro_state, rates, motor_hz, gyro_out)
-    measurement = _real_measurement(flags, measurement, qpos, qacc, gravity, acc_params, acc_out)
+    estimating = estimate[E_ON] != 0.0
+    measurement = _real_measurement(flags, measurement, qpos, qacc, gravity, acc_params, acc_out, estimating)
+    if estimating:
+        position = np.array([qpos[0], -qpos[1], -qpos[2]])  # NED, as `true_state_of`
+        velocity = np.array([qvel[0], -qvel[1], -qvel[2]])
+        estimator_start(estimate, position, velocity)
     return measurement, rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out
 
 
 @stage
 def _real_sense(k, qpos, qvel, omega, settings, flags, scratch, measurement, true_state,
-                noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
-                gravity, acc_noise, acc_params, acc_state,
+                noise, gyro_noise, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                gravity, acc_noise, acc_params, acc_state, estimate, esc_params,
                 rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
     """Before INDI: a DShot telemetry frame (the reply to the last command), then INDI's
-    measurement (`_measure_real`)."""
-    telemetry_step(telemetry_params, telemetry_state, omega, noise[k, 9:13], uniforms[k], telemetry_out, motor_hz)
+    measurement (`_measure_real`); with the estimator on, its step (the motion capture's message,
+    the prediction on the low-passed accelerometer ``accSmooth`` and the attitude INDI measured, the
+    update), whose position and velocity then replace the point samples'."""
+    telemetry_step(telemetry_params, telemetry_state, omega, noise[k, 9:13], noise[k, N_UNIFORMS:N_UNIFORMS + 4],
+                   telemetry_out, motor_hz)
     true_state_of(qpos, qvel, scratch, true_state)
     _measure_real(true_state, noise[k], gyro_out, telemetry_out, acc_params, acc_out, settings, measurement)
+    if estimate[E_ON] != 0.0:
+        estimator_step(estimate, k, true_state, noise[k, N_MOCAP:N_MOCAP + 3], acc_out[6:9], measurement, 6)
+        for i in range(6):
+            measurement[i] = estimate[E_X + i]
+
+
+@stage
+def _real_command(k, raw, settings, flags,
+                  noise, gyro_noise, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                  gravity, acc_noise, acc_params, acc_state, estimate, esc_params,
+                  rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
+    """INDI's rotor-speed commands through the ESC command path (`mjcsd.systems.esc`; off: as
+    they are)."""
+    esc_command(esc_params, raw)
 
 
 @stage
 def _real_substep(k, j, qpos, qvel, settings, flags,
-                  noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
-                  gravity, acc_noise, acc_params, acc_state,
+                  noise, gyro_noise, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                  gravity, acc_noise, acc_params, acc_state, estimate, esc_params,
                   rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
     """After physics step j of controller step k: the accelerometer (logged only: the specific
     force of the step at the attitude it started from, then that attitude for the next step),
@@ -220,16 +255,16 @@ def _real_substep(k, j, qpos, qvel, settings, flags,
 
 @stage
 def _real_measure(k, qpos, qvel, omega, settings, flags, scratch, measurement, true_state,
-                  noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
-                  gravity, acc_noise, acc_params, acc_state,
+                  noise, gyro_noise, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+                  gravity, acc_noise, acc_params, acc_state, estimate, esc_params,
                   rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
     """Nothing: the real chain measures before INDI (`_real_sense`)."""
 
 
 @stage
 def _real_log(out, row, qpos, qvel, settings, flags, scratch, true_state, indi_state, signal,
-              noise, gyro_noise, uniforms, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
-              gravity, acc_noise, acc_params, acc_state,
+              noise, gyro_noise, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
+              gravity, acc_noise, acc_params, acc_state, estimate, esc_params,
               rates, gyro_out, telemetry_out, motor_hz, quaternion, specific_force, acc_out):
     """The true state at the log row, the real chain's columns, and its monitored signal (the
     blackbox's rotor speeds, a sample at every F_SIGNAL_EVERY-th row from the first: returns
@@ -247,6 +282,9 @@ def _real_log(out, row, qpos, qvel, settings, flags, scratch, true_state, indi_s
         out[R_SPECIFIC_FORCE + i] = specific_force[i]
     for i in range(9):
         out[R_ACC + i] = acc_out[i]
+        out[R_ESTIMATE + i] = estimate[E_X + i]
+    for i in range(4):
+        out[R_DSHOT + i] = esc_params[C_DSHOT + i]
     first = flags[F_SIGNAL_FIRST]
     rounded = flags[F_SIGNAL_ROUND] != 0
     for i in range(4):
@@ -255,7 +293,8 @@ def _real_log(out, row, qpos, qvel, settings, flags, scratch, true_state, indi_s
     return row % flags[F_SIGNAL_EVERY] == 0
 
 
-REAL_STAGES = {"chain_start": _real_start, "chain_sense": _real_sense, "chain_substep": _real_substep,
+REAL_STAGES = {"chain_start": _real_start, "chain_sense": _real_sense, "chain_command": _real_command,
+               "chain_substep": _real_substep,
                "chain_measure": _real_measure, "chain_log": _real_log}
 
 # The skeleton is `mjcsd.flight.kernel`'s (numba checks that file's stamp); the digest covers this
@@ -263,7 +302,7 @@ REAL_STAGES = {"chain_start": _real_start, "chain_sense": _real_sense, "chain_su
 run_real_craft_flight = kernel.build_flight_loop(
     "run_real_craft_flight", REAL_STAGES,
     source_digest(sys.modules[__name__], kernel, indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor,
-                  sensing, filters, accelerometer), len(CHAIN_INPUTS), WORK_SIZE)
+                  sensing, filters, accelerometer, estimator, esc), len(CHAIN_INPUTS), WORK_SIZE)
 
 
 def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, physics_rate_hz=None,
@@ -316,7 +355,13 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     gyro_noise = rng.standard_normal((preroll + steps * substeps) * 3).reshape(-1, 3)
     uniforms = (rng.random(steps * 4).reshape(steps, 4) if profile.telemetry_dropout_probability > 0
                 else np.ones((steps, 4)))
-    acc_noise = rng.standard_normal(steps * substeps * 3).reshape(-1, 3)  # drawn last: the flight is as before
+    acc_noise = rng.standard_normal(steps * substeps * 3).reshape(-1, 3)  # drawn after: the flight is as before
+    estimating = profile.estimator.kind != "mocap"
+    mocap = rng.standard_normal(steps * 3).reshape(steps, 3) if estimating else np.zeros((steps, 3))  # then these
+    noise = np.hstack([noise, uniforms, mocap])  # (NOISE_COLUMNS: one array for the stages)
+    estimate = estimator.pack_estimator(profile.estimator, profile.indi_rate_hz, profile.position_rate_hz,
+                                        profile.accelerometer.counts_per_g)
+    esc_params = esc.pack_esc(profile.esc_command_path, parameters, profile.indi_output_limit)
     acc_params = accelerometer.pack_accelerometer(profile, physics_rate_hz)
     sync = sensing.indi_sync_lowpass(profile)
     indi_params = pack_indi(parameters, limits, indi_config, control_dt, rate_filter=sync, force_filter=sync,
@@ -333,9 +378,10 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     flags[F_SIGNAL_EVERY] = sample_every  # (a whole ratio for "decimate": `resample_log` checks it)
     flags[F_SIGNAL_FIRST] = 4 if profile.logged_rotor_speed == "omega" else 0
     flags[F_SIGNAL_ROUND] = 1 if profile.log_round_rad_s else 0
-    chain_inputs = (noise, gyro_noise, uniforms, gyro_params, sensing.new_gyro_chain_state(gyro_params),
+    chain_inputs = (noise, gyro_noise, gyro_params, sensing.new_gyro_chain_state(gyro_params),
                     telemetry_params, sensing.new_telemetry_state(telemetry_params), data.qacc,
-                    model.opt.gravity.copy(), acc_noise, acc_params, accelerometer.new_accelerometer_state(acc_params))
+                    model.opt.gravity.copy(), acc_noise, acc_params, accelerometer.new_accelerometer_state(acc_params),
+                    estimate, esc_params)
 
     rows_max = steps // log_every
     samples_max = -(-rows_max // sample_every)
@@ -358,7 +404,9 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
                    "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4),
                    "rate_command": (R_RATE_COMMAND, 3), "acc_unfiltered": (R_ACC, 3),
                    "acc_after_rpm": (R_ACC + 3, 3), "acc_filtered": (R_ACC + 6, 3),
-                   "specific_force": (R_SPECIFIC_FORCE, 3)})
+                   "specific_force": (R_SPECIFIC_FORCE, 3), "esc_dshot": (R_DSHOT, 4),
+                   "estimate_position": (R_ESTIMATE, 3), "estimate_velocity": (R_ESTIMATE + 3, 3),
+                   "estimate_acc_bias": (R_ESTIMATE + 6, 3)})
     fields.update(loop.TASK_FIELDS)
     record_log = {}
     for name, (first, width) in fields.items():
@@ -378,6 +426,10 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     controller["force_filter"] = list(sync)
     if profile.thrust_feedback != "velocity":
         controller["thrust_feedback"] = profile.thrust_feedback
+    if estimating:
+        controller["estimator"] = dataclasses.asdict(profile.estimator)
+    if profile.esc_command_path:
+        controller["esc_command_path"] = True
     metadata["controller"] = controller
     metadata.update({"signal_chain": profile.name, "physics_rate_hz": physics_rate_hz, "indi_rate_hz": indi_rate,
                      "log_rate_hz": float(profile.log_rate_hz), "monitored_rate_hz": float(profile.resample_rate_hz),

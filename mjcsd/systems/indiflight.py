@@ -199,6 +199,74 @@ class Accelerometer:
         return -int(round(self.range_g * self.counts_per_g))
 
 
+ESTIMATOR_KINDS = ("mocap", "ekf")
+
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorConfig:
+    """Where INDI's position and velocity come from; the model is `mjcsd.systems.estimator`.
+
+    - `kind` "mocap" (this project's earlier choice and the default, so existing flights are as
+      they were: point samples of the true position and velocity with the paper's noise at every
+      INDI step) or "ekf" (the firmware's path: a Kalman filter propagated on the accelerometer's
+      low-passed reading at the profile's position rate, corrected by motion capture).
+    Sources of the "ekf" numbers (read with the search tools, no code taken):
+      [E] ``tudelft/indiflight`` ``src/main/flight/ekf.c`` (``initEkf``, ``runEkf``: Q and R are the
+          settings x 1e-4; the update uses the newest message, its delay-compensated variant is
+          commented out), ``src/main/io/external_pos.c``, ``src/main/fc/tasks.c`` (``TASK_EKF`` 500 Hz).
+      [C] TU Delft's 3-inch CLI diff ``Documentation/Drones/CineRat/BTFL_cli_backup_20240914_153520_MATEKH743.txt``
+          (``tudelft/indiflightSupport``, commit 39fbeff): ``ekf_use_attitude_estimate = 1``,
+          ``ekf_use_position_estimate = 1``, ``ekf_proc_noise_acc_bias = 20,20,20``,
+          ``ekf_meas_noise_position = 5000,5000,40000``.
+      [LOGS] the shared public logs (``docs/real-craft-chain.md``): ``extPos`` changes every
+          39.7-61.5 ms (median 41.7 ms) in the IROS 2024 logs.
+    - `mocap_rate_hz` 25 Hz: the messages' rate as the logs show it [LOGS] (the 39.7 ms floor of
+      the intervals; longer ones are messages whose position did not change by the log's 1 mm).
+    - `mocap_delay_s` 0 s: the message's age on arrival is not in the logs; 0 is the firmware's own
+      assumption (its update ignores the delay [E]); a study may set whole INDI steps.
+    - `mocap_sigma_m` 0.5 mm: motion capture's own noise per axis, a stated choice (the logs'
+      1 mm resolution bounds it from above).
+    - `process_noise_acc` 0.5 (m/s^2)^2: ``ekf_proc_noise_acc`` default 5000 x 1e-4 [E] ([C] keeps it).
+    - `process_noise_bias` 0.002 (m/s^2)^2: ``ekf_proc_noise_acc_bias`` 20 x 1e-4 [C].
+    - `position_noise` (0.001, 0.001, 0.001) m^2: ``ekf_meas_noise_position`` default 10 x 1e-4 [E].
+      Chosen by the logs, not by [C]: replaying the estimator on the eight IROS 2024 logs'
+      own ``accSmooth``, ``quat`` and ``extPos`` (`mjcsd.identification.estimator_replay`) gives
+      the logged ``pos`` to 15-170 mm RMS per axis with this value, against 30-800 mm with [C]'s
+      5000, 5000, 40000 (`CINERAT_2024_ESTIMATOR`, the September 2024 diff, after those flights).
+    - `initial_variance` 1: every state's starting variance [E] (``P_diag0``).
+    """
+
+    kind: str = "mocap"
+    mocap_rate_hz: float = 25.0
+    mocap_delay_s: float = 0.0
+    mocap_sigma_m: float = 0.0005
+    process_noise_acc: float = 0.5
+    process_noise_bias: float = 0.002
+    position_noise: tuple[float, float, float] = (0.001, 0.001, 0.001)
+    initial_variance: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.kind, str) and self.kind in ESTIMATOR_KINDS):
+            raise ValueError(f"estimator.kind must be one of {', '.join(ESTIMATOR_KINDS)}, got {self.kind!r}")
+        _check_positive("estimator.mocap_rate_hz", self.mocap_rate_hz)
+        _check_nonnegative("estimator.mocap_delay_s", self.mocap_delay_s)
+        _check_nonnegative("estimator.mocap_sigma_m", self.mocap_sigma_m)
+        _check_nonnegative("estimator.process_noise_acc", self.process_noise_acc)
+        _check_nonnegative("estimator.process_noise_bias", self.process_noise_bias)
+        _check_positive("estimator.initial_variance", self.initial_variance)
+        noise = self.position_noise
+        if not (isinstance(noise, (tuple, list)) and len(noise) == 3
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                        for v in noise)):
+            raise ValueError(f"estimator.position_noise must be three positive variances (m^2), got {noise!r}")
+        object.__setattr__(self, "position_noise", tuple(float(v) for v in noise))
+
+
+# TU Delft's 3-inch CLI diff of September 2024 ([C] above): the firmware's estimate with its
+# measurement variances 0.5, 0.5, 4.0 m^2 (the logs of the flights before it fit the default better).
+CINERAT_2024_ESTIMATOR = EstimatorConfig(kind="ekf", position_noise=(0.5, 0.5, 4.0))
+
+
 # The March 2024 build of the IROS 2024 logs (commit ae0775a84): the ACC task at 1 kHz, the chip's
 # accelerometer anti-alias filter at 258 Hz ("for 1kHz sample rate"), no accelerometer RPM filter.
 IROS_2024_ACCELEROMETER = Accelerometer(rate_hz=1000.0, anti_alias_hz=258.0)
@@ -283,6 +351,15 @@ class IndiflightProfile:
       or "omega_unfiltered"; both are rounded to whole rad/s in the log [B] (`log_round_rad_s`).
     - `ac1_detrend_window` 6, `ac1_window` 48 ([paper] Section IV-A, F_m ~ 20 Hz at 500 Hz).
 
+    Estimate and command path
+    - `estimator` `EstimatorConfig()`: where INDI's position and velocity come from: "mocap" (the
+      default, this project's earlier choice: noisy point samples at the INDI rate) or "ekf" (the
+      firmware's Kalman filter on the accelerometer's ``accSmooth`` at `position_rate_hz`,
+      corrected by motion capture at 25 Hz; `mjcsd.systems.estimator`).
+    - `esc_command_path` False: True sends INDI's rotor-speed commands through the firmware's
+      motor command, a DShot value in ``motorOutput`` [158, 2047] and the ESC's curve
+      (`mjcsd.systems.esc`; needs an airframe with idle and top speeds and k_ESC).
+
     Accelerometer
     - `accelerometer` `Accelerometer()`: the chip and the firmware's accelerometer path (its
       numbers and sources there), behind the same soft mount as the gyro; written to the log
@@ -333,6 +410,10 @@ class IndiflightProfile:
     ac1_window: int = 48
     # accelerometer (logged; INDI reads it with thrust_feedback "accelerometer")
     accelerometer: Accelerometer = Accelerometer()
+    # where INDI's position and velocity come from
+    estimator: EstimatorConfig = EstimatorConfig()
+    # the ESC command path (DShot values, the ESC's curve) between INDI and the rotors
+    esc_command_path: bool = False
 
     RPM_FILTER_MAX_FRACTION = 0.48  # notch centres kept below 0.48 x filter rate [RF]
     RPM_FILTER_DURATION_S = 0.001  # all notches recomputed within 1 ms [RF] rpm_filter.h
@@ -411,6 +492,19 @@ class IndiflightProfile:
         _check_positive_int("ac1_window", self.ac1_window)
         if not isinstance(self.accelerometer, Accelerometer):
             raise ValueError(f"accelerometer must be an Accelerometer, got {self.accelerometer!r}")
+        if not isinstance(self.estimator, EstimatorConfig):
+            raise ValueError(f"estimator must be an EstimatorConfig, got {self.estimator!r}")
+        if self.estimator.kind != "mocap":
+            steps = self.indi_rate_hz / self.estimator.mocap_rate_hz
+            if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+                raise ValueError(f"estimator.mocap_rate_hz {self.estimator.mocap_rate_hz!r} must divide the INDI rate "
+                                 f"{self.indi_rate_hz!r} Hz into whole steps")
+            steps = self.indi_rate_hz / self.position_rate_hz
+            if abs(steps - round(steps)) > 1e-9:
+                raise ValueError(f"position_rate_hz {self.position_rate_hz!r} must divide the INDI rate "
+                                 f"{self.indi_rate_hz!r} Hz into whole steps for the estimator")
+        if not isinstance(self.esc_command_path, bool):
+            raise ValueError(f"esc_command_path must be True or False, got {self.esc_command_path!r}")
 
     # ---- derived rates [Hz]
     @property
