@@ -2,7 +2,7 @@
 
 `fly_compiled(config, seed, chain=IndiflightProfile(...))` comes here.  The loop is the paper
 chain's skeleton (`mjcsd.flight.kernel`, "One loop") compiled with this chain's stages
-(`_real_start`, `_real_sense`, `_real_substep`, `_real_measure`, `_real_log`):
+(`_real_start`, `_real_sense`, `_real_command`, `_real_substep`, `_real_measure`, `_real_log`):
 `run_real_craft_flight`.  What differs from the paper's chain (`mjcsd.flight.kernel.run_flight`),
 with the profile's numbers
 (`mjcsd.systems.indiflight.IndiflightProfile`, sources there):
@@ -49,10 +49,20 @@ The airframe is the one handed in (`parameters`: the paper's by default, or TU D
 rotor-speed limits; INDI's body-rate reference of each step is logged as ``rate_command`` (the
 blackbox's ``gyroSp``).
 
+With the profile's `estimator` of kind "ekf" (`mjcsd.systems.estimator`), INDI's position and
+velocity are the flight controller's estimate instead of the point samples: at every INDI step the
+true position goes into the motion capture's delay line (a message every INDI rate / mocap rate
+steps, with its noise), and at the profile's position rate the estimate predicts on the
+accelerometer's ``accSmooth`` and the attitude INDI measured, then updates with a new message; it
+starts at the true state.  With `esc_command_path` (`mjcsd.systems.esc`, the `_real_command` stage
+between INDI and the plant step) each rotor-speed command becomes the firmware's DShot value and
+the ESC's speed for it.  The log's ``esc_dshot`` and ``estimate_position`` / ``estimate_velocity`` /
+``estimate_acc_bias`` hold them (zeros where off).
+
 Not modelled from the profile: the firmware's own actuator model (its 25 ms lag and
 nonlinearity: this INDI feeds back the measured rotor speeds instead); the profile's WLS allocation weights and actuator nonlinearity
-(this INDI allocates with its own `INDIConfig.allocation`); the position and velocity come from
-the paper's noisy point samples, not an EKF.
+(this INDI allocates with its own `INDIConfig.allocation`); the firmware's estimate of the
+attitude (the estimator uses the attitude sample).
 
 The plant step (clipping, the fault, the substep thrust and damage loads, the closed-form rotor
 speeds), the log's plant and task columns, the monitor and the safe mode are the skeleton's
@@ -62,9 +72,11 @@ what is written here is only what the real chain does differently, as its stages
 
 The noise, from `np.random.default_rng(seed)`, in this order: (steps) x 13 standard normals
 (position, velocity, Euler angles, telemetry period jitter per rotor), (preroll + steps x
-substeps) x 3 standard normals (the gyro samples), with dropouts (steps) x 4 uniforms, and last
-(steps x substeps) x 3 standard normals (the accelerometer's white noise), so that adding the
-accelerometer left every earlier draw, and the flight, as it was.
+substeps) x 3 standard normals (the gyro samples), with dropouts (steps) x 4 uniforms, then
+(steps x substeps) x 3 standard normals (the accelerometer's white noise), and last, with the
+estimator only, (steps) x 3 standard normals (the motion capture's noise), so that each addition
+left every earlier draw, and the flights without it, as they were.  The stages read the per-step
+normals, the uniforms and the motion-capture normals as one array (`NOISE_COLUMNS` wide).
 
 The accelerometer (`mjcsd.systems.accelerometer`; INDI reads it only with the profile's
 `thrust_feedback` "accelerometer": then the measurement is `MEASUREMENT_SIZE_WITH_ACCELEROMETER`

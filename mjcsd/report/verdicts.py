@@ -1,6 +1,6 @@
 """The one set of rules that decide whether a finding "holds", each returning a `Verdict` (data).
 
-Every study's report and the paper's conclusions matrix decide with these four rules, so one
+Every study's report and the paper's conclusions matrix decide with these five rules, so one
 statement checked on the same runs gets the same answer wherever it is printed:
 
 - `rate_against` (a rate against the paper's number): holds when the paper's percentage lies in
@@ -8,6 +8,9 @@ statement checked on the same runs gets the same answer wherever it is printed:
   that is exact: a paper's 0 % holds only with no event in our runs, its 100 % only with every
   run.  The paper's own percentage is from `PAPER_RUNS` runs, a sample too: Fisher's exact p of
   our count against its count is given beside (not used).  n/a with no runs to count.
+- `rate_above` (a rate above a floor, for a finding the paper gives no number for, such as
+  "frequent"): holds when the Wilson 95 % interval lies above the floor (with a floor of 0: at
+  least one event).
 - `trend` (a rise): Spearman's rank correlation of y with x holds when rho > 0 with a one-sided
   p < `SIGNIFICANCE` (`stats.spearman_increasing`: exact below 9 pairs); fails otherwise (with
   few runs a real but small rise can fail: the p-value says so); n/a with fewer than three
@@ -38,7 +41,7 @@ from mjcsd.report.stats import (fisher_exact_p, mann_whitney_p, percent_in_wilso
                                 spearman_increasing, wilson_interval)
 
 __all__ = ["FAILS", "HOLDS", "NOT_APPLICABLE", "PAPER_RUNS", "SIGNIFICANCE", "STATUSES", "Verdict", "all_hold",
-           "groups_differ", "rate_against", "trend", "undecided", "warning_rate"]
+           "groups_differ", "rate_above", "rate_against", "trend", "undecided", "warning_rate"]
 
 HOLDS, FAILS, NOT_APPLICABLE = "holds", "fails", "n/a"
 STATUSES = (HOLDS, FAILS, NOT_APPLICABLE)
@@ -106,6 +109,21 @@ def rate_against(paper_pct: float, successes: int, trials: int, what: str) -> Ve
     return Verdict(bool(inside), evidence, pct, (low, high), details={
         "successes": successes, "trials": trials, "pct": pct, "ci_low": low, "ci_high": high,
         "paper_pct": paper_pct, "fisher_p": fisher})
+
+
+def rate_above(floor_pct: float, successes: int, trials: int, what: str) -> Verdict:
+    """A rate above a floor (a finding such as "frequent", which the paper gives no number for):
+    holds when the whole Wilson 95 % interval of our count lies above `floor_pct` [%] (with a
+    floor of 0: at least one event, since the interval's bottom is above 0 from the first);
+    n/a with no runs to count."""
+    if trials == 0:
+        return undecided(f"no runs to count ({what})")
+    low, high = wilson_interval(successes, trials)
+    pct = 100 * successes / trials
+    holds = low > floor_pct if floor_pct > 0 else successes > 0
+    evidence = f"{successes}/{trials} {what} ({pct:.0f} %, 95 % CI {low:.0f}-{high:.0f} %; floor {floor_pct:g} %)"
+    return Verdict(bool(holds), evidence, pct, (low, high), details={
+        "successes": successes, "trials": trials, "pct": pct, "ci_low": low, "ci_high": high, "floor_pct": floor_pct})
 
 
 def trend(x: Sequence[float], y: Sequence[float], *, what: str,

@@ -63,7 +63,28 @@ def signal_chain(condition: RealCraftCondition):
     options = dict(condition.chain_options)
     if options.get("soft_mount") is not None:
         options["soft_mount"] = SoftMount(*options["soft_mount"])
+    if "estimator" in options:  # by name (`ESTIMATORS`: plain data in the run's parameters)
+        options["estimator"] = estimator_config(options["estimator"])
+    if "accelerometer_range_g" in options:  # the chip's full scale, the rest of it as published
+        from mjcsd.systems.indiflight import Accelerometer
+
+        options["accelerometer"] = Accelerometer(range_g=float(options.pop("accelerometer_range_g")))
     return IndiflightProfile(resampling=condition.resampling, **options)
+
+
+ESTIMATORS = ("mocap", "ekf", "ekf-2024")
+
+
+def estimator_config(name: str):
+    """The estimator named `name`: "mocap" (noisy point samples, the default), "ekf" (the firmware's
+    Kalman filter with its default measurement variance, which the real logs support) or "ekf-2024"
+    (its variances in TU Delft's September 2024 CLI diff); `mjcsd.systems.indiflight.EstimatorConfig`."""
+    from mjcsd.systems.indiflight import CINERAT_2024_ESTIMATOR, EstimatorConfig
+
+    configs = {"mocap": EstimatorConfig(), "ekf": EstimatorConfig(kind="ekf"), "ekf-2024": CINERAT_2024_ESTIMATOR}
+    if name not in configs:
+        raise ValueError(f"unknown estimator {name!r}; choose one of {', '.join(ESTIMATORS)}")
+    return configs[name]
 
 
 def fly_condition(condition: RealCraftCondition, seed: int) -> EpisodeRecord:
