@@ -76,8 +76,9 @@ def cell_table(runs: pd.DataFrame) -> pd.DataFrame:
         row["ac1_500hz_damaged"] = finite_median(group.loc[tracked, f"ac1_500hz_rotor{rotor}"])
         row["ac1_max_damaged"] = finite_median(group["ac1_max_damaged"])
         for column in ("max_climb_above_reference_m", "acc_clip_pct", "acc_z_bias_m_s2", "estimate_error_max_m",
+                       "estimate_error_rms_m", "acc_vibration_xy_rms_g", "acc_vibration_z_rms_g",
                        "rms_position_error_m", "damaged_rotor_saturated_pct"):
-            row[f"median_{column}"] = finite_median(group.loc[~diverged, column])
+            row[f"median_{column}"] = finite_median(group.loc[~diverged, column]) if column in group else math.nan
         row["largest_climb_m"] = float(np.nanmax(group["max_climb_above_reference_m"].to_numpy(float)))
         threshold = thresholds[(values[0], values[1])]
         leads = lead_times(group, threshold)
@@ -215,6 +216,27 @@ def _answer_ordering(found: list[dict[str, Any]]) -> list[str]:
     return lines + [""]
 
 
+def _ac1_levels(table: pd.DataFrame) -> list[str]:
+    """What the firmware's paths do to the healthy craft's AC1, against the earlier chain."""
+    healthy = table[table["loe_pct"] == 0]
+    if healthy.empty or "earlier chain" not in set(healthy["variant"]):
+        return []
+    lines = ["## What the firmware's paths do to AC1", "",
+             "The damaged rotor's median AC1 (500 Hz blackbox `omega`, D 6 / W 48) on the healthy craft, per variant:", "",
+             "| variant | " + " | ".join(dict.fromkeys(healthy["task"])) + " |",
+             "|---|" + "---|" * len(dict.fromkeys(healthy["task"]))]
+    for variant in dict.fromkeys(healthy["variant"]):
+        rows = healthy[healthy["variant"] == variant]
+        lines.append(f"| {variant} | " + " | ".join(format_number(float(rows.loc[rows['task'] == t, 'ac1_500hz_damaged'].iloc[0]))
+                                               if (rows["task"] == t).any() else "n/a"
+                                               for t in dict.fromkeys(healthy["task"])) + " |")
+    lines.append("")
+    lines.append("The shared real logs' `omega` reads 0.89-0.99 (`docs/twin.md`); a variant far below that whitens "
+                 "the rotor speed more than the real craft's chain does, which says the twin's loop around that path "
+                 "differs from the firmware's (see `docs/real-craft-chain.md`).")
+    return lines + [""]
+
+
 def _answer_lead(table: pd.DataFrame) -> list[str]:
     lines = ["## How early did AC1 warn?", ""]
     flew = table[table["n_flyaway"] > 0]
@@ -241,16 +263,20 @@ def _negative_evidence(table: pd.DataFrame) -> list[str]:
         return lines + ["The firmware variant was not flown.", ""]
     clip = float(firmware["median_acc_clip_pct"].max())
     bias = float(np.nanmax(np.abs(firmware["median_acc_z_bias_m_s2"].to_numpy(float))))
-    error = float(firmware["median_estimate_error_max_m"].max())
+    error = float(firmware["median_estimate_error_rms_m"].max())
     climb = float(firmware["largest_climb_m"].max())
+    xy = float(firmware["median_acc_vibration_xy_rms_g"].max())
+    z = float(firmware["median_acc_vibration_z_rms_g"].max())
     lines.append(f"On the firmware's chain at {top:g} % LOE: the accelerometer clipped in {format_number(clip)} % of "
                  f"its logged readings (median), its z reading's mean differed from the true specific force by "
-                 f"{format_number(bias)} m/s^2 at most (median per task), the position estimate was never more than "
-                 f"{format_number(error)} m from the truth (median of the flights' largest error), and the largest "
-                 f"climb above the reference was {format_number(climb)} m.  The path from vibration to position "
-                 "through the accelerometer is there, but this twin does not drive it: its rigid airframe puts the cut "
-                 "blade's once-per-revolution loads in the rotor plane, where neither INDI's thrust loop nor a "
-                 "clipping-free accelerometer rectifies them, and the estimate is pulled back by motion capture.")
+                 f"{format_number(bias)} m/s^2 at most (median per task), the position estimate's RMS distance from "
+                 f"the truth was {format_number(error)} m at most (median per task, after the first second), and the "
+                 f"largest climb above the reference was {format_number(climb)} m.  The accelerometer shook by "
+                 f"{format_number(xy)} g RMS in the rotor plane and {format_number(z)} g along the thrust axis (medians, "
+                 "largest task): the path from vibration to position through the accelerometer is in the chain, but "
+                 "the twin's rigid airframe puts the cut blade's once-per-revolution loads in the rotor plane, where "
+                 "INDI's thrust loop (z only) does not read them and nothing clips, and the estimate is pulled back "
+                 "by motion capture.")
     lines.append("")
     bias, amplitude = _needed_amplitude_g()
     lines.append("Next candidate: vibration along the thrust axis at the IMU, which the real logs carry and the "
@@ -296,7 +322,7 @@ def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: f
     found = findings(table, runs)
     columns = ["variant", "task", "loe_pct", "n_runs", "n_loc", "n_flyaway", "flyaway_pct_low", "flyaway_pct_high",
                "largest_climb_m", "ac1_500hz_damaged", "median_acc_clip_pct", "median_acc_z_bias_m_s2",
-               "median_estimate_error_max_m", "alarm_threshold", "median_lead_s"]
+               "median_estimate_error_rms_m", "median_acc_vibration_z_rms_g", "alarm_threshold", "median_lead_s"]
     lines = ["# Why does a cut-blade craft fly away? The flyaway study", "",
              f"The real chain on TU Delft's 3-inch airframe, {seeds} flights of {duration_s:g} s per cell, a cut blade "
              "on rotor 3 with every damage term (none at 0 %), each path of the firmware from the vibration to the "
@@ -305,6 +331,7 @@ def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: f
     lines += _answer_reproduction(found, table)
     lines += _ablation(table, runs)
     lines += _answer_ordering(found)
+    lines += _ac1_levels(table)
     lines += _answer_lead(table)
     lines += _negative_evidence(table)
     lines += ["## Every cell", "", markdown_table(table, [c for c in columns if c in table]), ""]

@@ -9,6 +9,10 @@ flight, the same per-flight measures) and adds what the mechanism needs:
   controller's position estimate from the true position, and the estimate's z error (NED, true
   minus estimate) at the largest climb (NaN where the chain has no estimator);
 - ``acc_bias_state_z_m_s2``: the estimator's accelerometer bias on z at the end;
+  ``estimate_error_rms_m`` the estimate's RMS distance from the truth after the first
+  `AC1_SETTLE_S` (the largest error is the start's, when the fault's thrust loss first moves the craft);
+- ``acc_vibration_xy_rms_g``, ``acc_vibration_z_rms_g``: the accelerometer's ``accADCafterRpm``
+  about its mean after the first `AC1_SETTLE_S`, in the rotor plane and along the thrust axis [g];
 - ``ac1_max_damaged``: the largest streaming AC1 of the damaged rotor's 500 Hz blackbox speed
   after the first `AC1_SETTLE_S`; ``ac1_cross_<t>_s`` its first crossing of each threshold t of
   `AC1_THRESHOLDS` after that (NaN: none).  The record's AC1 is the batch indicator, equal to the
@@ -58,6 +62,20 @@ def mechanism_measures(record: EpisodeRecord, rotor: int) -> dict[str, Any]:
         out["acc_bias_state_z_m_s2"] = float(record.log["estimate_acc_bias"][-1, 2])
     else:
         out["estimate_error_max_m"] = out["estimate_error_z_at_climb_m"] = out["acc_bias_state_z_m_s2"] = math.nan
+    # The accelerometer's vibration after the settling second: RMS about its mean, in the rotor
+    # plane (x and y together) and along the thrust axis, from the logged ``accADCafterRpm`` [g].
+    acc = record.log.get("acc_after_rpm")
+    late = record.time > AC1_SETTLE_S
+    if acc is not None and np.any(acc) and late.sum() > 10:
+        vibration = (acc[late] - acc[late].mean(axis=0)) / COUNTS_PER_G
+        out["acc_vibration_xy_rms_g"] = float(np.sqrt(np.mean(vibration[:, 0] ** 2 + vibration[:, 1] ** 2)))
+        out["acc_vibration_z_rms_g"] = float(np.sqrt(np.mean(vibration[:, 2] ** 2)))
+        if estimate is not None and np.any(estimate):
+            out["estimate_error_rms_m"] = float(np.sqrt(np.mean(np.sum((position[late] - estimate[late]) ** 2, axis=1))))
+        else:
+            out["estimate_error_rms_m"] = math.nan
+    else:
+        out["acc_vibration_xy_rms_g"] = out["acc_vibration_z_rms_g"] = out["estimate_error_rms_m"] = math.nan
     ac1 = np.asarray(record.ac1, dtype=float)[:, rotor - 1] if record.ac1 is not None else np.empty(0)
     rate = float(record.metadata.get("monitored_rate_hz") or 500.0)
     sample_time = np.arange(1, len(ac1) + 1) / rate
