@@ -33,7 +33,7 @@ def rates_figure(table: pd.DataFrame, *, title: str = "") -> Figure:
             offset = (j - (len(losses) - 1) / 2) * width
             rate_axis.bar(x + offset, pct, width, label=f"LOE {loe:g} %")
             rate_axis.errorbar(x + offset, pct, yerr=[pct - low, high - pct], fmt="none", ecolor="k", lw=0.8)
-            ac1_axis.plot(x, ac1, marker="o", label=f"LOE {loe:g} %")
+            ac1_axis.plot(x + offset, ac1, marker="o", ls="none", label=f"LOE {loe:g} %")  # categories: no lines
         for axis in (rate_axis, ac1_axis):
             axis.set_xticks(x, variants, rotation=30, ha="right", fontsize=8)
             axis.grid(alpha=0.3)
@@ -60,14 +60,15 @@ def mechanism_figure(series: pd.DataFrame, *, threshold: float = float("nan"), f
     axes[0].set_ylabel("climb above\nreference [m]")
     axes[1].plot(time, series["estimate_error_z_m"], color="tab:blue")
     axes[1].set_ylabel("true - estimate\nz (NED) [m]")
-    axes[2].plot(time, series["acc_z_m_s2"], color="tab:orange", lw=0.5, label="accelerometer z (after RPM stage)")
     axes[2].plot(time, series["specific_force_z_m_s2"], color="k", lw=0.5, label="true specific force z")
+    axes[2].plot(time, series["acc_z_m_s2"], color="tab:orange", lw=0.5, alpha=0.7,
+                 label="accelerometer z (after RPM stage)")
     axes[2].plot(time, -series["bias_state_z_m_s2"] + series["specific_force_z_m_s2"].median(), color="tab:green",
                  label="estimator's bias (FLU, about the median)")
     axes[2].set_ylabel("z, FLU [m/s^2]")
     axes[2].legend(fontsize=7, loc="upper right")
-    axes[3].plot(time, series["damaged_rotor_speed_rad_s"], color="tab:red", lw=0.7, label="speed")
     axes[3].plot(time, series["damaged_rotor_command_rad_s"], color="tab:gray", lw=0.5, label="command")
+    axes[3].plot(time, series["damaged_rotor_speed_rad_s"], color="tab:red", lw=0.7, label="speed")
     axes[3].set_ylabel("damaged rotor\n[rad/s]")
     axes[3].legend(fontsize=7, loc="upper right")
     ac1 = series["ac1_damaged_500hz"].to_numpy(float)
