@@ -21,11 +21,15 @@ Python one would.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
+from mjcsd.control import indi_kernel
+from mjcsd.envs import kernels
 from mjcsd.flight import kernel as fk
+from mjcsd.flight import paper_sensing
 from mjcsd.envs.kernels import indicator_push
 from mjcsd.flight._mujoco import mj_step
 from mjcsd.flight.paper_sensing import esc_reported_speeds, rotation_from_euler
@@ -374,3 +378,113 @@ def fused_step(map_action, command, limits, model, data, qpos, qvel, act, ctrl, 
     if not observation_into(out, reference_position, reference_velocity, low, limits[2], shown, observation):
         result |= R_NONFINITE
     return result
+
+
+# ---------------------------------------------------------------------------------------------
+# "position" mode: the compiled INDI cascade in the same call
+
+# `fused_indi_step`'s further results: the controller refused its input (nothing was changed), the
+# controller's command holds NaN or inf (its memory has moved on, the plant has not)
+R_CONTROLLER = 8
+R_COMMAND = 16
+# the work array of `fused_indi_step`: the INDI's measurement (`indi_kernel.M_*`), its reference
+W_REFERENCE = indi_kernel.MEASUREMENT_SIZE
+W_SIZE = W_REFERENCE + indi_kernel.REFERENCE_SIZE
+
+
+def pack_measurement(measurement, work: np.ndarray) -> None:
+    """A `QuadrotorMeasurement` into `work[0:W_REFERENCE]` in `indi_kernel`'s M_* order, as
+    `CompiledINDI` packs it (position, velocity, rotation row-major, body rates, rotor speeds)."""
+    np.concatenate((measurement.position, measurement.velocity, np.asarray(measurement.rotation).ravel(),
+                    measurement.body_rates, measurement.rotor_speeds), out=work[0:W_REFERENCE])
+
+
+def pack_reference(sample) -> np.ndarray:
+    """A `TrajectorySample` as `indi_kernel`'s reference vector (R_*: position, velocity,
+    acceleration, jerk, yaw, yaw rate), as `CompiledINDI` packs it."""
+    vector = np.empty(indi_kernel.REFERENCE_SIZE)
+    np.concatenate((sample.position, sample.velocity, sample.acceleration, sample.jerk), out=vector[:indi_kernel.R_YAW])
+    vector[indi_kernel.R_YAW] = sample.yaw
+    vector[indi_kernel.R_YAW_RATE] = sample.yaw_rate
+    return vector
+
+
+def _build_fused_indi_step(callee_digest):
+    """`fused_indi_step`, a closure over the digest of the modules whose kernels it calls (numba
+    keys a cached kernel on its own file only: `mjcsd.control.indi_kernel`, "Caching")."""
+
+    def fused_indi_step(action, indi_params, indi_state, work, limits, model, data, qpos, qvel, act, ctrl, warnings,
+                        gear, settings, flags, ids, state, gears, noise, clock, out, reference_now,
+                        reference_next, iv, fv, shown, valid, difference, observation, command):
+        """One "position" period of a compiled plant without sensor faults in one call: the
+        reference at t (`reference_now`, R_* order) shifted by `action` times `limits[3]` (the
+        reference offset [m]) where the action is not all zero (`QuadrotorSimulation.command`),
+        `indi_kernel.indi_step` on the measurement in `work[0:W_REFERENCE]` (`CompiledINDI.act`)
+        into `command`, its finiteness (`_finite_command`), then `fused_step` with the reference
+        at t + dt (`reference_next`), and the next step's INDI measurement from the plant's
+        (`pack_measurement` of what `observe()` would build).  Returns fused_step's R_* bits, or
+        R_CONTROLLER (a refused input: nothing changed) or R_COMMAND (a non-finite command: the
+        plant not stepped)."""
+        callee_digest  # part of numba's cache key
+        measurement = work[0:W_REFERENCE]
+        reference = work[W_REFERENCE:W_SIZE]
+        shifted = False
+        for i in range(3):
+            if action[i] != 0.0:
+                shifted = True
+        offset = limits[3]
+        for i in range(indi_kernel.REFERENCE_SIZE):
+            reference[i] = reference_now[i]
+        if shifted:
+            for i in range(3):
+                reference[i] = reference_now[i] + action[i] * offset
+        if indi_kernel.indi_step(indi_params, indi_state, measurement, reference, command) != indi_kernel.STATUS_OK:
+            return R_CONTROLLER
+        for i in range(4):
+            if not math.isfinite(command[i]):
+                return R_COMMAND
+        result = fused_step(False, command, limits, model, data, qpos, qvel, act, ctrl, warnings, gear, settings,
+                            flags, ids, state, gears, noise, clock, out, reference_next[0:3], reference_next[3:6],
+                            iv, fv, shown, valid, difference, observation)
+        if not result & R_DIVERGED:
+            for i in range(6):  # position, velocity
+                measurement[i] = out[i]
+            for i in range(9):
+                measurement[indi_kernel.M_ROTATION + i] = out[O_ROTATION + i]
+            for i in range(3):
+                measurement[indi_kernel.M_BODY_RATES + i] = out[9 + i]
+            for i in range(4):
+                measurement[indi_kernel.M_ROTOR_SPEEDS + i] = out[12 + i]
+        return result
+
+    return _kernel(fused_indi_step)
+
+
+fused_indi_step = _build_fused_indi_step(fk.source_digest(indi_kernel, fk, kernels, paper_sensing))
+
+
+@functools.cache
+def compiled_cascade_is_exact() -> bool:
+    """Whether the compiled cascade (`indi_kernel.indi_step`) rounds as the Python `CascadedINDI`
+    here: its one machine-dependent operation, the attitude error's ``rotation.T @ desired``
+    (numpy's matmul, through the BLAS; the kernel forms it as the development machine's OpenBLAS
+    does, `mjcsd.control.indi_kernel`'s docstring), compared on 64 fixed random rotation pairs
+    through both `tilt_prioritised_error`s.  False without numba; checked once per process."""
+    if not NUMBA_AVAILABLE:
+        return False
+    from mjcsd.control.indi import tilt_prioritised_error
+
+    rng = np.random.default_rng(20)
+    for _ in range(64):
+        pair = []
+        for _ in range(2):
+            q = rng.standard_normal(4)
+            w, x, y, z = (q / np.linalg.norm(q)).tolist()
+            pair.append(np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]))
+        python = tilt_prioritised_error(pair[0], pair[1])
+        compiled = indi_kernel._tilt_prioritised_error(pair[0].ravel(), pair[1].ravel())
+        if tuple(python) != tuple(compiled):
+            return False
+    return True

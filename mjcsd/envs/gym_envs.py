@@ -177,8 +177,9 @@ class QuadrotorEnv(_PlantEnv):
     (an `AlarmRule` or None), ``render_mode``, ``width``, ``height``, ``indicator_panel`` and the
     simulation's options (``esc_telemetry``, ``allocation``, ``reference_offset_m``,
     ``max_rates_rad_s``, ``initial_position_noise_m``, ``trajectory_options``, ``omega_max``: the top
-    rotor speed, rad/s, as the flight scripts' ``--omega-max``; ``controller``: "python" or
-    "compiled", the position mode's INDI).
+    rotor speed, rad/s, as the flight scripts' ``--omega-max``; ``controller``: None (default:
+    "compiled" where the step is compiled and bit-equal), "python" or "compiled", the position
+    mode's INDI).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / QuadrotorSimulation.control_dt))}

@@ -14,8 +14,13 @@ The control modes (normalised actions in [-1, 1]):
   package's INDI rate and thrust loops.
 - ``"position"``: the whole INDI cascade (`CascadedINDI`) tracks the trajectory's reference
   shifted by the action times `reference_offset_m` in NED; action 0 flies the package's flight
-  (`mjcsd.studies.quadrotor.run.fly_built`), step for step, to the bit; ``controller="compiled"`` runs
-  the same cascade as the package's compiled kernel (`mjcsd.control.indi_kernel.CompiledINDI`).
+  (`mjcsd.studies.quadrotor.run.fly_built`), step for step, to the bit.  ``controller``:
+  ``"python"`` the Python `CascadedINDI`, ``"compiled"`` the same cascade as the package's
+  compiled kernel (`mjcsd.control.indi_kernel`), called inside the step's one kernel call
+  (`compiled_plant.fused_indi_step`) where the step is compiled and no sensor fault is given, else
+  through `CompiledINDI.act`; None (default) ``"compiled"`` where the step is compiled and the
+  kernel rounds as the Python class on this machine (`compiled_plant.compiled_cascade_is_exact`),
+  else ``"python"``.  Either gives the same numbers to the bit (tests/test_envs_kernels.py).
 
 The noise stream of an episode is the root of its seed (`numpy.random.default_rng(seed)`, the
 package's run), the initial state, the faults and the sensor-fault noise each draw from a stream
@@ -33,8 +38,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from mjcsd.control.indi import CascadedINDI, INDIConfig
-from mjcsd.envs.compiled_plant import (O_TRUE, R_ALARM, R_DIVERGED, R_NONFINITE, CompiledQuadrotorPlant, fused_step,
-                                       observation_into)
+from mjcsd.envs.compiled_plant import (O_TRUE, R_ALARM, R_COMMAND, R_CONTROLLER, R_DIVERGED, R_NONFINITE, W_SIZE,
+                                       CompiledQuadrotorPlant, compiled_cascade_is_exact, fused_indi_step, fused_step, observation_into,
+                                       pack_measurement, pack_reference)
 from mjcsd.envs.faults import (QUADROTOR_KINDS, BladeCut, LossOfEffectiveness, SensorDelay, SensorNoise, as_faults,
                                fault_info)
 from mjcsd.envs.indicator import DEFAULT_ALARM, StepIndicators, ac1_or_zero
@@ -49,10 +55,9 @@ from mjcsd.systems.quadrotor import BladeImbalance, QuadrotorPlant
 from mjcsd.trajectories import TRAJECTORY_NAMES, Hover, TrajectorySample, make_trajectory
 
 CONTROL_MODES = ("motors", "rates", "position")
-# The position mode's cascade: the Python `CascadedINDI` (default: bit-equal to the package's
-# Python flight, and no compile or cache load at construction) or `CompiledINDI`, the same
-# controller as one numba kernel (tests/test_indi_kernel.py; ~4x faster per call, ~3 s to load
-# its cache in a fresh process, longer to compile the first time).
+# The position mode's cascade: the Python `CascadedINDI` or the same controller as the package's
+# numba kernel (`indi_kernel.indi_step`; tests/test_indi_kernel.py), by default the kernel where
+# the step is compiled and the kernel rounds as the Python class here (module docstring).
 CONTROLLERS = ("python", "compiled")
 # Section III-B-3: the indicator on the four measured rotor speeds, D = 3, W = 8 D = 24 at 250 Hz.
 ROTOR_CHANNELS = ("rotor1", "rotor2", "rotor3", "rotor4")
@@ -120,7 +125,7 @@ class QuadrotorSimulation:
                  esc_telemetry: bool = False, allocation: str | None = None,
                  reference_offset_m: float = REFERENCE_OFFSET_M, max_rates_rad_s=MAX_RATES_RAD_S,
                  initial_position_noise_m: float = 0.0, trajectory_options: dict | None = None,
-                 omega_max: float | None = None, controller: str = "python",
+                 omega_max: float | None = None, controller: str | None = None,
                  compiled_step: bool | None = None) -> None:
         if trajectory not in TRAJECTORY_NAMES:
             raise ValueError(f"unknown trajectory {trajectory!r}; known: {', '.join(TRAJECTORY_NAMES)}")
@@ -128,8 +133,8 @@ class QuadrotorSimulation:
             raise ValueError(f"unknown quadrotor control_mode {control_mode!r}; known: {', '.join(CONTROL_MODES)}")
         if not isinstance(privileged, (bool, np.bool_)):
             raise ValueError(f"privileged must be True or False, got {privileged!r}")
-        if controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+        if controller is not None and controller not in CONTROLLERS:
+            raise ValueError(f"controller must be None or one of {CONTROLLERS}, got {controller!r}")
         if compiled_step not in (None, True, False):
             raise ValueError(f"compiled_step must be None, True or False, got {compiled_step!r}")
         if compiled_step and not NUMBA_AVAILABLE:
@@ -148,7 +153,6 @@ class QuadrotorSimulation:
         self.trajectory_name = trajectory
         self.trajectory = make_trajectory(trajectory, **dict(trajectory_options or {}))
         self.control_mode = control_mode
-        self.controller_kind = controller
         self.faults = as_faults(faults, QUADROTOR_KINDS)
         self.fault_sampler = fault_sampler
         self.privileged = bool(privileged)
@@ -161,6 +165,10 @@ class QuadrotorSimulation:
         self.max_rates = rates
         self.initial_position_noise_m = float(initial_position_noise_m)
         self.compiled_step = NUMBA_AVAILABLE if compiled_step is None else bool(compiled_step)
+        if controller is None:  # the compiled cascade where it is the Python one to the bit (`compiled_cascade_is_exact`)
+            controller = ("compiled" if control_mode == "position" and self.compiled_step and compiled_cascade_is_exact()
+                          else "python")
+        self.controller_kind = controller
         self.indicators = StepIndicators(ROTOR_INDICATOR, alarm, compiled=None if self.compiled_step else False)
         self.position_error_limit_m = POSITION_ERROR_LIMIT_M
         self.attitude_limit_rad = math.radians(ATTITUDE_LIMIT_DEG)
@@ -170,8 +178,10 @@ class QuadrotorSimulation:
         self._plants: dict[Any, QuadrotorPlant] = {}
         self._observation_buffer = np.zeros(sum(OBSERVATION_SIZES), dtype=np.float32)
         self._difference = np.zeros(3)
+        self._indi_work = np.zeros(W_SIZE)
+        self._packed_reference = (None, None)
         low, high = self.limits.omega_min, self.limits.omega_max
-        self._limits_row = np.array([low, high, 2.0 / (high - low)])
+        self._limits_row = np.array([low, high, 2.0 / (high - low), self.reference_offset_m])
         self._seen_value = None
         self._fast = False
         self.plant: QuadrotorPlant | None = None
@@ -251,6 +261,10 @@ class QuadrotorSimulation:
         self._fused = self._lazy_seen and self.indicators.compiled and len(self.indicators.channels) == 4
         self._fused_observation = False
         self._seen = self._sense(plant.observe())
+        self._fused_indi = self._fused and self.control_mode == "position" and self.controller_kind == "compiled"
+        if self._fused_indi:
+            pack_measurement(self._seen, self._indi_work)
+            self._packed_reference = (None, None)
         self.error_m = self._error(plant.position_ned, self.reference(0.0).position)
         self._ready = True
 
@@ -358,6 +372,8 @@ class QuadrotorSimulation:
         (`mjcsd.envs.compiled_plant.fused_step`); the same outcomes, numbers and messages."""
         plant = self.plant
         t_next = (self.steps + 1) * self.control_dt
+        if self._fused_indi:
+            return self._advance_fused_indi(action, t_next)
         motors = self.control_mode == "motors"
         if motors:
             command = action.copy()  # (mapped to rotor speeds in place by the kernel)
@@ -382,6 +398,70 @@ class QuadrotorSimulation:
                             plant._settings, plant._flags, plant._ids, plant._state, plant._gears, noise, clock,
                             plant._out, reference.position, reference.velocity, indicators._iv, indicators._fv,
                             indicators._shown, indicators._valid, self._difference, self._observation_buffer)
+        if result & R_DIVERGED:
+            plant._stepped(clock, noise, False)
+        else:  # (`_stepped` written out: the common case)
+            plant.time = clock + plant.control_dt
+            plant._ok = True
+            stale = plant.__dict__
+            stale["_measurement_python"] = None
+            stale["_true_state_python"] = None
+        self.steps += 1
+        self.time = t_next
+        if result & R_DIVERGED:
+            self.outcome, self.failure_reason, self.failure_time_s = (
+                DIVERGED, "plant numerics failed (NaN or simulator warning)", t_next)
+            return None
+        self.last_command = command
+        if result & R_ALARM and indicators.alarm_time_s is None:
+            indicators.alarm_time_s = float(t_next)
+        self._seen_value = None
+        self._fused_observation = not result & R_NONFINITE
+        difference = self._difference
+        self.error_m = math.sqrt(float(difference @ difference))  # (`_error`'s operations)
+        return t_next
+
+    def _reference_vector(self, sample: TrajectorySample) -> np.ndarray:
+        """`sample` packed for the INDI kernel (one entry kept: a hover's one sample, or the
+        previous step's sample at t + dt, which is this step's at t)."""
+        cached_sample, vector = self._packed_reference
+        if sample is not cached_sample:
+            vector = pack_reference(sample)
+            self._packed_reference = (sample, vector)
+        return vector
+
+    def _advance_fused_indi(self, action: np.ndarray, t_next: float) -> float | None:
+        """`_advance_fused` in "position" mode with the compiled cascade: the reference offset,
+        the INDI step and everything `fused_step` does in one kernel call
+        (`mjcsd.envs.compiled_plant.fused_indi_step`); the same outcomes, numbers and messages as
+        `command` and `_advance_fused` with `CompiledINDI.act`."""
+        plant = self.plant
+        reference_now = self._reference_vector(self.reference(self.steps * self.control_dt))
+        reference_next = self._reference_vector(self.reference(t_next))
+        noise = plant._next_noise()
+        model, data, qpos, qvel, act, ctrl, warnings, gear = plant._arrays
+        indicators = self.indicators
+        clock = plant.time
+        command = np.empty(4)
+        result = fused_indi_step(action, self.controller.params, self.controller.state, self._indi_work,
+                                 self._limits_row, model, data, qpos, qvel, act, ctrl, warnings, gear, plant._settings,
+                                 plant._flags, plant._ids, plant._state, plant._gears, noise, clock, plant._out,
+                                 reference_now, reference_next, indicators._iv, indicators._fv, indicators._shown,
+                                 indicators._valid, self._difference, self._observation_buffer, command)
+        if result & R_CONTROLLER:  # (nothing changed: the controller's own call raises what it raises)
+            plant._noise_row -= 1  # (the normals not used: the next step takes them)
+            self._fused_indi = False
+            try:
+                return self._advance_fused(action)
+            finally:
+                self._fused_indi = True
+        if result & R_COMMAND:
+            plant._noise_row -= 1
+            self.steps += 1
+            error = f"controller returned a non-finite command at t={self.time:.3f} s"
+            self.time = t_next
+            self.outcome, self.failure_reason, self.failure_time_s = DIVERGED, error, t_next
+            return None
         if result & R_DIVERGED:
             plant._stepped(clock, noise, False)
         else:  # (`_stepped` written out: the common case)
