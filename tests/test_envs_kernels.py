@@ -6,6 +6,7 @@ windows, spikes, offsets, both estimators, every alarm channel); `fsum` against 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -175,3 +176,133 @@ def test_the_cartpole_env_is_the_same_with_either_indicator():
         return rows
 
     _same(run(True), run(False))
+
+
+# ---------------------------------------------------------------------------------------------
+# "position" mode: the compiled cascade inside the step's kernel (`compiled_plant.fused_indi_step`)
+
+def _position_env(**options):
+    env = gym.make("mjcsd/Quadrotor-v0", control_mode="position", **options)
+    return env, env.unwrapped.simulation
+
+
+def test_the_default_position_controller_is_the_fused_compiled_cascade_where_it_is_exact():
+    from mjcsd.envs.compiled_plant import compiled_cascade_is_exact
+
+    assert compiled_cascade_is_exact()  # (the development machine; elsewhere the default is the Python class)
+    env, simulation = _position_env()
+    env.reset(seed=0)
+    assert simulation.controller_kind == "compiled" and simulation._fused_indi
+    assert type(simulation.controller).__name__ == "CompiledINDI"
+    for options, kind in (({"controller": "python"}, "python"), ({"compiled_step": False}, "python"),
+                          ({"controller": "compiled", "compiled_step": False}, "compiled")):
+        env, simulation = _position_env(**options)
+        env.reset(seed=0)
+        assert simulation.controller_kind == kind and not simulation._fused_indi
+    for mode in ("motors", "rates"):
+        assert gym.make("mjcsd/Quadrotor-v0", control_mode=mode).unwrapped.simulation.controller_kind == "python"
+    with pytest.raises(ValueError, match="controller"):
+        gym.make("mjcsd/Quadrotor-v0", controller="numba")
+
+
+POSITION_CASES = {
+    # the fused compiled cascade, the compiled step with the Python cascade, CompiledINDI.act
+    # without the fused call (sensor faults), each against the Python step with the Python cascade
+    "fused-lemniscate-loe": ({}, {"trajectory": "lemniscate", "faults": LOE_RAMP}, 500),
+    "fused-spiral-least-squares": ({}, {"trajectory": "spiral", "allocation": "least-squares"}, 400),
+    "fused-esc-step": ({"controller": "compiled"}, {"esc_telemetry": True, "faults": [
+        {"kind": "loe", "rotor": 4, "target": 0.7, "start_s": 0.2, "ramp_s": 0.0}]}, 400),
+    "compiled-step-python-cascade": ({"controller": "python"}, {"faults": LOE_RAMP}, 400),
+    "compiled-cascade-sensor-faults": ({"controller": "compiled"}, {"faults": [
+        *LOE_RAMP, {"kind": "sensor_noise", "scale": 2.0, "start_s": 0.3},
+        {"kind": "sensor_delay", "steps": 2, "start_s": 0.5}]}, 400),
+}
+
+
+def _position_actions(steps: int) -> list[np.ndarray]:
+    """Small offsets, all-zero actions (the reference unshifted), signed zeros and some zero
+    components, and actions beyond the box (clipped)."""
+    rng = np.random.default_rng(5)
+    actions = []
+    for k in range(steps):
+        action = rng.uniform(-0.05, 0.05, 3)
+        if k % 7 == 0:
+            action[:] = 0.0
+        elif k % 7 == 1:
+            action[:] = [-0.0, 0.0, -0.0]
+        elif k % 7 == 2:
+            action[rng.integers(0, 3)] = 0.0
+        elif k % 53 == 3:
+            action[0] = 1.5
+        actions.append(action.astype(np.float32))
+    return actions
+
+
+def _position_episode(options: dict, steps: int, seed: int = 11):
+    env, simulation = _position_env(**options)
+    rows = [env.reset(seed=seed)]
+    for action in _position_actions(steps):
+        result = env.step(action)
+        plant = simulation.plant
+        rows.append((result, plant.log_row(), plant.observe(), simulation.controller.last,
+                     simulation.indicators.alarm_time_s))
+        if result[2] or result[3]:
+            break
+    env.close()
+    return simulation, rows
+
+
+@pytest.mark.parametrize("name", sorted(POSITION_CASES))
+def test_the_position_step_equals_the_python_step_to_the_bit(name):
+    controller, options, steps = POSITION_CASES[name]
+    simulation, compiled = _position_episode({**controller, **options}, steps)
+    python_simulation, python = _position_episode({**options, "compiled_step": False, "controller": "python"}, steps)
+    assert simulation._fused_indi == name.startswith("fused") and not python_simulation._fused_indi
+    assert type(python_simulation.controller).__name__ == "CascadedINDI"
+    assert len(compiled) == len(python) == steps + 1
+    _same(compiled, python)
+
+
+class _Interrupted:
+    """A hover whose acceleration is NaN while `broken` (the controller refuses that reference;
+    the position and velocity the observation reads stay finite)."""
+
+    def __init__(self, trajectory):
+        self.trajectory, self.broken = trajectory, False
+
+    def sample(self, t):
+        sample = self.trajectory.sample(t)
+        if self.broken:
+            sample = dataclasses.replace(sample, acceleration=np.full(3, np.nan))
+        return sample
+
+
+def test_a_refused_input_changes_nothing_as_in_the_python_step():
+    def run(options):
+        env, simulation = _position_env(**options)
+        simulation.trajectory = _Interrupted(simulation.trajectory)
+        rows = [env.reset(seed=2)]
+        actions = _position_actions(120)
+        for k, action in enumerate(actions):
+            if k == 40:
+                simulation.trajectory.broken = True
+                simulation._reference_time = None
+            if k == 43:
+                simulation.trajectory.broken = False
+                simulation._reference_time = None
+            if 40 <= k < 43:
+                with pytest.raises(ValueError, match="reference holds NaN or inf"):
+                    env.step(action)
+                rows.append((simulation.steps, simulation.time))
+                continue
+            if k == 60 and simulation._fused_indi:  # the kernel refuses its measurement: CompiledINDI.act steps
+                simulation._indi_work[0] = np.nan
+            rows.append((env.step(action), simulation.plant.log_row()))
+            if k == 60 and simulation._fused_indi:
+                assert np.array_equal(simulation._indi_work[0:3], simulation.plant.observe().position)
+        return simulation, rows
+
+    simulation, compiled = run({})
+    python_simulation, python = run({"compiled_step": False, "controller": "python"})
+    assert simulation._fused_indi and not python_simulation._fused_indi
+    _same(compiled, python)

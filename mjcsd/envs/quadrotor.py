@@ -452,9 +452,12 @@ class QuadrotorSimulation:
             plant._noise_row -= 1  # (the normals not used: the next step takes them)
             self._fused_indi = False
             try:
-                return self._advance_fused(action)
+                t_next = self._advance_fused(action)
             finally:
                 self._fused_indi = True
+            if t_next is not None:  # (the kernel's measurement for the next step)
+                pack_measurement(self._seen, self._indi_work)
+            return t_next
         if result & R_COMMAND:
             plant._noise_row -= 1
             self.steps += 1
