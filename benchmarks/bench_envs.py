@@ -7,7 +7,8 @@ Quadrotor "motors": hover +- 2 % of the range; "rates": the hover specific force
 resetting when an episode ends.  Speed is steps per CPU second (`time.process_time`: other jobs on
 a shared machine do not count) and per wall-clock second; the median of `--repeats` is printed,
 and the ratios the issue asks for: Quadrotor "motors" / InvertedPendulum (goal >= 1),
-"position" / InvertedPendulum (goal >= 0.5), the same envs with the Python step
+"position" / InvertedPendulum (goal >= 0.5; the default, the compiled cascade inside the step's
+kernel, and ``controller="python"``, the Python cascade), the same envs with the Python step
 (``compiled_step=False``, the envs before their compiled step), and the package's Python
 `QuadrotorPlant` stepped alone.
 
@@ -114,8 +115,10 @@ def main() -> None:
              ("Quadrotor-v0 motors", "mjcsd/Quadrotor-v0", "motors", {"control_mode": "motors"}),
              ("Quadrotor-v0 rates", "mjcsd/Quadrotor-v0", "rates", {"control_mode": "rates"}),
              ("Quadrotor-v0 position", "mjcsd/Quadrotor-v0", "position", {"control_mode": "position"}),
-             ("Quadrotor-v0 position/numba", "mjcsd/Quadrotor-v0", "position",
-              {"control_mode": "position", "controller": "compiled"}),
+             # the position mode's cascade in Python (`controller="python"`, the default before the
+             # compiled cascade went into the step's kernel) on the compiled step
+             ("position, Python INDI", "mjcsd/Quadrotor-v0", "position",
+              {"control_mode": "position", "controller": "python"}),
              # the same envs with the Python step (`compiled_step=False`): what the compiled step gains
              ("motors, Python step", "mjcsd/Quadrotor-v0", "motors", {"control_mode": "motors", "compiled_step": False}),
              ("position, Python step", "mjcsd/Quadrotor-v0", "position",
@@ -137,7 +140,7 @@ def main() -> None:
     pendulum = results["InvertedPendulum-v5"][0]
     print(f"ratio motors / InvertedPendulum-v5:   {results['Quadrotor-v0 motors'][0] / pendulum:.2f} (goal >= 1)")
     print(f"ratio position / InvertedPendulum-v5: {results['Quadrotor-v0 position'][0] / pendulum:.2f} (goal >= 0.5); "
-          f"with the compiled INDI: {results['Quadrotor-v0 position/numba'][0] / pendulum:.2f}")
+          f"with the Python INDI (controller='python'): {results['position, Python INDI'][0] / pendulum:.2f}")
     print(f"ratio QuadrotorPlant alone / InvertedPendulum-v5: {results['QuadrotorPlant alone'][0] / pendulum:.2f} "
           "(the Python plant's step alone)")
     print(f"with the Python step (compiled_step=False): motors {results['motors, Python step'][0] / pendulum:.2f}, "
