@@ -306,3 +306,19 @@ def test_a_refused_input_changes_nothing_as_in_the_python_step():
     python_simulation, python = run({"compiled_step": False, "controller": "python"})
     assert simulation._fused_indi and not python_simulation._fused_indi
     _same(compiled, python)
+
+
+def test_the_kernels_that_call_other_files_close_over_their_digest():
+    """numba keys a cached kernel on its own file only: each kernel of the compiled plant that calls
+    `mjcsd.flight.kernel`'s (or the indicator's, or INDI's) is a closure over the digest of those files,
+    so a change there recompiles it (the mechanism `tests/test_flight_skeleton.py` checks end to end)."""
+    from mjcsd.control import indi_kernel
+    from mjcsd.envs import compiled_plant, kernels
+    from mjcsd.flight import kernel as fk
+    from mjcsd.flight import paper_sensing
+
+    assert compiled_plant.CALLEE_DIGEST == fk.source_digest(fk, paper_sensing, kernels, indi_kernel)
+    for name in ("_chain", "plant_step", "fused_step", "fused_indi_step"):
+        function = getattr(compiled_plant, name)
+        code = getattr(function, "py_func", function).__code__
+        assert "callee_digest" in code.co_freevars, name

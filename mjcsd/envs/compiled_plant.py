@@ -17,6 +17,10 @@ batched, so the measurements are the same; the generator itself ends up further 
 when first asked for, from the kernel's numbers.  A step whose numerics fail measures in Python
 (`QuadrotorPlant`'s own stages, on the same normals), so even a diverged plant reports what the
 Python one would.
+
+Caching: the kernels that call another file's kernels (`_chain`, `plant_step`, `fused_step`,
+`fused_indi_step`) are closures over `CALLEE_DIGEST`, the digest of those files, so that numba's
+cache, keyed on this file alone, does not keep a stale copy when `mjcsd.flight.kernel` changes.
 """
 
 from __future__ import annotations
@@ -59,65 +63,87 @@ O_SCRATCH = 37
 O_SIZE = 45
 
 
+# The digest of the modules whose kernels this file's kernels call: numba keys a cached kernel on
+# its own file only, so each kernel that calls another file's is a closure over this digest, and a
+# change there recompiles it (`mjcsd.flight.kernel`, "Caching").
+CALLEE_DIGEST = fk.source_digest(fk, paper_sensing, kernels, indi_kernel)
+
+
 def _kernel(function):
     if not NUMBA_AVAILABLE:
         return function
     return numba.njit(cache=True, _nrt=False)(function)
 
 
-@_kernel
-def _chain(qpos, qvel, omega, settings, flags, noise, out):
-    """`QuadrotorPlant._measure` with the paper's white noise and (flags[P_ESC]) the ESC telemetry."""
-    fk.true_state_of(qpos, qvel, out[O_SCRATCH:O_SIZE], out[O_TRUE:O_SCRATCH])
-    for i in range(12):
-        out[i] = out[O_TRUE + i]
-    for i in range(4):
-        out[12 + i] = omega[i]
-    sp = settings[fk.S_SIGMA_POSITION]
-    sv = settings[fk.S_SIGMA_VELOCITY]
-    sa = settings[fk.S_SIGMA_ATTITUDE]
-    sr = settings[fk.S_SIGMA_RATE]
-    for i in range(3):  # WhiteNoiseStage.apply
-        out[i] = out[i] + sp * noise[i]
-        out[3 + i] = out[3 + i] + sv * noise[3 + i]
-        out[9 + i] = out[9 + i] + sr * noise[9 + i]
-    out[6] = out[6] + sa * noise[6]
-    out[7] = out[7] + sa * noise[7]
-    out[8] = (out[8] + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
-    if flags[P_ESC] != 0:  # EscTelemetryStage.apply
-        esc_reported_speeds(omega, noise[12:16], settings[fk.S_ESC_SCALE], settings[fk.S_ESC_JITTER],
-                            flags[P_QUANTISE] != 0, out[12:16])
-    rotation_from_euler(out[6], out[7], out[8], out, O_ROTATION)
+def _build__chain(callee_digest):
+    """`_chain`, a closure over `callee_digest` (the module docstring, "Caching")."""
 
-
-@_kernel
-def plant_step(model, data, qpos, qvel, act, ctrl, warnings, gear, raw, settings, flags, ids, state, gears, noise,
-               clock, out):
-    """`QuadrotorPlant.step(raw)` at the plant's time `clock` (`state` rows: rotor speeds, angles,
-    commands, offsets, spin signs; `gears`: the fault's gears, the gears in force); the
-    measurement with the `noise` row into `out` unless the numerics fail.  Returns whether they
-    hold (`numerics_ok`)."""
-    omega = state[0]
-    angles = state[1]
-    command = state[2]
-    offset = state[3]
-    was_active = flags[P_FAULT] != 0
-    active = fk.start_plant_step(raw, settings, fk.FILTER, clock, was_active, omega, command, offset, ctrl, act,
-                                 gear, ids[:, 0:3], ids[:, 3:5], gears[0], gears[1])
-    if active and (not was_active or settings[fk.S_FAULT_RAMP] > 0.0):  # the plant's _set_gears
+    def _chain(qpos, qvel, omega, settings, flags, noise, out):
+        """`QuadrotorPlant._measure` with the paper's white noise and (flags[P_ESC]) the ESC telemetry."""
+        callee_digest  # part of numba's cache key (`CALLEE_DIGEST`)
+        fk.true_state_of(qpos, qvel, out[O_SCRATCH:O_SIZE], out[O_TRUE:O_SCRATCH])
+        for i in range(12):
+            out[i] = out[O_TRUE + i]
         for i in range(4):
-            settings[X_LAMBDAS + i] = fk.ramped_effectiveness(settings[fk.S_EFFECTIVENESS + i],
-                                                              settings[fk.S_FAULT_START], settings[fk.S_FAULT_RAMP],
-                                                              clock)
-    flags[P_FAULT] = 1 if active else 0
-    for _ in range(flags[P_SUBSTEPS]):
-        mj_step(model, data)
-    fk.end_plant_step(settings, command, offset, state[4], omega, angles)
-    ok = fk._plant_ok(qpos, qvel, act, omega, warnings)
-    flags[P_OK] = 1 if ok else 0
-    if ok:
-        _chain(qpos, qvel, omega, settings, flags, noise, out)
-    return ok
+            out[12 + i] = omega[i]
+        sp = settings[fk.S_SIGMA_POSITION]
+        sv = settings[fk.S_SIGMA_VELOCITY]
+        sa = settings[fk.S_SIGMA_ATTITUDE]
+        sr = settings[fk.S_SIGMA_RATE]
+        for i in range(3):  # WhiteNoiseStage.apply
+            out[i] = out[i] + sp * noise[i]
+            out[3 + i] = out[3 + i] + sv * noise[3 + i]
+            out[9 + i] = out[9 + i] + sr * noise[9 + i]
+        out[6] = out[6] + sa * noise[6]
+        out[7] = out[7] + sa * noise[7]
+        out[8] = (out[8] + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
+        if flags[P_ESC] != 0:  # EscTelemetryStage.apply
+            esc_reported_speeds(omega, noise[12:16], settings[fk.S_ESC_SCALE], settings[fk.S_ESC_JITTER],
+                                flags[P_QUANTISE] != 0, out[12:16])
+        rotation_from_euler(out[6], out[7], out[8], out, O_ROTATION)
+
+    return _kernel(_chain)
+
+
+_chain = _build__chain(CALLEE_DIGEST)
+
+
+def _build_plant_step(callee_digest):
+    """`plant_step`, a closure over `callee_digest` (the module docstring, "Caching")."""
+
+    def plant_step(model, data, qpos, qvel, act, ctrl, warnings, gear, raw, settings, flags, ids, state, gears, noise,
+                   clock, out):
+        """`QuadrotorPlant.step(raw)` at the plant's time `clock` (`state` rows: rotor speeds, angles,
+        commands, offsets, spin signs; `gears`: the fault's gears, the gears in force); the
+        measurement with the `noise` row into `out` unless the numerics fail.  Returns whether they
+        hold (`numerics_ok`)."""
+        callee_digest  # part of numba's cache key (`CALLEE_DIGEST`)
+        omega = state[0]
+        angles = state[1]
+        command = state[2]
+        offset = state[3]
+        was_active = flags[P_FAULT] != 0
+        active = fk.start_plant_step(raw, settings, fk.FILTER, clock, was_active, omega, command, offset, ctrl, act,
+                                     gear, ids[:, 0:3], ids[:, 3:5], gears[0], gears[1])
+        if active and (not was_active or settings[fk.S_FAULT_RAMP] > 0.0):  # the plant's _set_gears
+            for i in range(4):
+                settings[X_LAMBDAS + i] = fk.ramped_effectiveness(settings[fk.S_EFFECTIVENESS + i],
+                                                                  settings[fk.S_FAULT_START], settings[fk.S_FAULT_RAMP],
+                                                                  clock)
+        flags[P_FAULT] = 1 if active else 0
+        for _ in range(flags[P_SUBSTEPS]):
+            mj_step(model, data)
+        fk.end_plant_step(settings, command, offset, state[4], omega, angles)
+        ok = fk._plant_ok(qpos, qvel, act, omega, warnings)
+        flags[P_OK] = 1 if ok else 0
+        if ok:
+            _chain(qpos, qvel, omega, settings, flags, noise, out)
+        return ok
+
+    return _kernel(plant_step)
+
+
+plant_step = _build_plant_step(CALLEE_DIGEST)
 
 
 def eligible(plant: QuadrotorPlant) -> bool:
@@ -351,33 +377,41 @@ R_ALARM = 2
 R_NONFINITE = 4
 
 
-@_kernel
-def fused_step(map_action, command, limits, model, data, qpos, qvel, act, ctrl, warnings, gear, settings, flags, ids,
-               state, gears, noise, clock, out, reference_position, reference_velocity, iv, fv, shown, valid,
-               difference, observation):
-    """One control period of a compiled plant without sensor faults, `advance_plant`'s steps in
-    one call: with `map_action`, `command` holds the clipped "motors" action and becomes the
-    rotor-speed command ``low + (action + 1) (0.5 (high - low))`` (`limits`: low, high, scale of
-    the observation); `plant_step`; unless it diverged, the indicator's push of the measured rotor
-    speeds (`mjcsd.envs.kernels.indicator_push`), the true position minus the reference at the new
-    time into `difference` (the caller takes its norm, numpy's dot as `_error`) and the
-    observation (`observation_into`).  Returns the R_* bits."""
-    low = limits[0]
-    if map_action:
-        half_range = 0.5 * (limits[1] - low)
-        for i in range(4):
-            command[i] = low + (command[i] + 1.0) * half_range
-    if not plant_step(model, data, qpos, qvel, act, ctrl, warnings, gear, command, settings, flags, ids, state,
-                      gears, noise, clock, out):
-        return R_DIVERGED
-    result = 0
-    if indicator_push(out[12:16], iv, fv, shown, valid):
-        result |= R_ALARM
-    for i in range(3):
-        difference[i] = out[O_TRUE + i] - reference_position[i]
-    if not observation_into(out, reference_position, reference_velocity, low, limits[2], shown, observation):
-        result |= R_NONFINITE
-    return result
+def _build_fused_step(callee_digest):
+    """`fused_step`, a closure over `callee_digest` (the module docstring, "Caching")."""
+
+    def fused_step(map_action, command, limits, model, data, qpos, qvel, act, ctrl, warnings, gear, settings, flags, ids,
+                   state, gears, noise, clock, out, reference_position, reference_velocity, iv, fv, shown, valid,
+                   difference, observation):
+        """One control period of a compiled plant without sensor faults, `advance_plant`'s steps in
+        one call: with `map_action`, `command` holds the clipped "motors" action and becomes the
+        rotor-speed command ``low + (action + 1) (0.5 (high - low))`` (`limits`: low, high, scale of
+        the observation); `plant_step`; unless it diverged, the indicator's push of the measured rotor
+        speeds (`mjcsd.envs.kernels.indicator_push`), the true position minus the reference at the new
+        time into `difference` (the caller takes its norm, numpy's dot as `_error`) and the
+        observation (`observation_into`).  Returns the R_* bits."""
+        callee_digest  # part of numba's cache key (`CALLEE_DIGEST`)
+        low = limits[0]
+        if map_action:
+            half_range = 0.5 * (limits[1] - low)
+            for i in range(4):
+                command[i] = low + (command[i] + 1.0) * half_range
+        if not plant_step(model, data, qpos, qvel, act, ctrl, warnings, gear, command, settings, flags, ids, state,
+                          gears, noise, clock, out):
+            return R_DIVERGED
+        result = 0
+        if indicator_push(out[12:16], iv, fv, shown, valid):
+            result |= R_ALARM
+        for i in range(3):
+            difference[i] = out[O_TRUE + i] - reference_position[i]
+        if not observation_into(out, reference_position, reference_velocity, low, limits[2], shown, observation):
+            result |= R_NONFINITE
+        return result
+
+    return _kernel(fused_step)
+
+
+fused_step = _build_fused_step(CALLEE_DIGEST)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -457,7 +491,9 @@ def _build_fused_indi_step(callee_digest):
                 measurement[indi_kernel.M_ROTOR_SPEEDS + i] = out[12 + i]
         return result
 
-    return _kernel(fused_indi_step)
+    # With numba's reference counts (not `_kernel`'s _nrt=False): `indi_kernel.indi_step` allocates its
+    # working arrays, which a kernel without them cannot compile (a fresh cache fails to type it).
+    return numba.njit(cache=True)(fused_indi_step) if NUMBA_AVAILABLE else fused_indi_step
 
 
 fused_indi_step = _build_fused_indi_step(fk.source_digest(indi_kernel, fk, kernels, paper_sensing))
