@@ -1,8 +1,8 @@
 """Benchmark: what the real chain's firmware paths cost a whole flight (CPU time, alternated runs).
 
 One real-chain flight on TU Delft's 3-inch airframe (hover or the lemniscate, 10 s by default) is
-flown with each variant of the chain in turn, round after round, so that load drifts hit every
-variant alike: the earlier chain (velocity thrust feedback, motion-capture samples, no ESC path),
+flown with each variant of the chain in turn, round after round (each round starting at the next
+variant), so that load drifts and the order hit every variant alike: the earlier chain (velocity thrust feedback, motion-capture samples, no ESC path),
 each added path alone (INDI's accelerometer thrust feedback; the position estimator; the ESC
 command path) and the firmware's chain with all three.  Printed: the median CPU seconds per flight
 (`time.process_time`, this process only) and each variant's ratio to the earlier chain, from the
@@ -60,8 +60,11 @@ def main(argv=None) -> None:
     for chain in profiles.values():  # compile or load, untimed
         fly_compiled(FlightConfig(trajectory=args.trajectory, duration_s=0.01), 0, chain=chain, parameters=TUDELFT_3INCH)
     times = {name: [] for name in profiles}
+    names = list(profiles)
     for round_ in range(args.rounds):
-        for name, chain in profiles.items():
+        # each round starts at the next variant, so that no variant always flies first
+        for name in names[round_ % len(names):] + names[:round_ % len(names)]:
+            chain = profiles[name]
             start = time.process_time()
             fly_compiled(config, round_, chain=chain, parameters=TUDELFT_3INCH)
             times[name].append(time.process_time() - start)
