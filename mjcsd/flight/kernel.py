@@ -112,7 +112,7 @@ from mjcsd.flight.monitor import (A_SPEED_FRACTION, A_TRANSITION, AF_ON, AF_SAFE
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
 from mjcsd.maths import dshot
-from mjcsd.systems import blade_damage
+from mjcsd.systems import blade_damage, quadrotor
 from mjcsd.systems.blade_damage import hub_loads_in_wind
 
 
@@ -206,18 +206,9 @@ def _set_rotor_gear(gear, rotor_actuators, rotor_gear):
                     gear[rotor_actuators[i, a], j] = rotor_gear[i, j]
 
 
-@njit
-def ramped_effectiveness(effectiveness, fault_start, fault_ramp, t):
-    """lambda(t) of a growing fault: `mjcsd.systems.quadrotor.ramped_effectiveness`, the same
-    operations (the plant's and the loop's gears agree to the bit)."""
-    if fault_ramp <= 0.0:
-        return effectiveness
-    s = (t - fault_start) / fault_ramp
-    if s >= 1.0:
-        return effectiveness
-    if s <= 0.0:
-        return 1.0
-    return 1.0 + s * (effectiveness - 1.0)
+# lambda(t) of a growing fault, written once: the plant's `mjcsd.systems.quadrotor.ramped_effectiveness`
+# compiled (its text, so the plant's and the loop's gears agree to the bit; that file is in the loops' digests).
+ramped_effectiveness = njit(quadrotor.ramped_effectiveness)
 
 
 @njit
@@ -790,4 +781,5 @@ PAPER_STAGES = {"chain_start": _paper_start, "chain_sense": _paper_sense, "chain
 # the chain's input: noise, the standard normals of reset (row 0) and of each step; its working
 # values: `_paper_start`'s four arrays
 run_flight = build_flight_loop("run_flight", PAPER_STAGES,
-                               source_digest(indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor), 1, 4)
+                               source_digest(indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor,
+                                             quadrotor), 1, 4)

@@ -169,9 +169,9 @@ def ramped_effectiveness(effectiveness: float, fault_start_s: float, fault_ramp_
     (its lambda in (0, 1]) from `fault_start_s + fault_ramp_s` on, and in between
     1 + s (lambda - 1) with s = (t - fault_start_s) / fault_ramp_s; `fault_ramp_s` 0 is the step.
 
-    The thrust gear `_rotor_gear` is linear in lambda, so the gears follow the same ramp.  The
-    compiled loop (`mjcsd.flight.kernel.ramped_effectiveness`) does the same operations, so the two
-    agree to the bit; at and after the ramp's end lambda is `effectiveness` itself (no round-off).
+    The thrust gear `_rotor_gear` is linear in lambda, so the gears follow the same ramp.  Written
+    once: the compiled loop's `mjcsd.flight.kernel.ramped_effectiveness` is this function compiled
+    (the two agree to the bit); at and after the ramp's end lambda is `effectiveness` itself.
     """
     if fault_ramp_s <= 0.0:
         return effectiveness
