@@ -11,8 +11,8 @@ per control step (position, velocity, Euler angles, body rates), or 16 with the 
 (one period jitter per rotor).  A Generator's normals do not depend on how they are batched, so
 drawing (steps + 1) x 12 (or 16) at once gives the same numbers in the same order.
 
-The builders (`_substep_count`, `_rotor_ids`, `_rotor_gears`, `_reset`, `_plant_settings`,
-`monitor_buffers`, `add_monitor_record`, `_outcome`) serve the real craft's chain too
+The builders (`flight_trajectory`, `mjcsd.flight.flight_plant.build_plant`, `_substep_count`,
+`_plant_settings`, `monitor_buffers`, `add_monitor_record`, `_outcome`) serve the real craft's chain too
 (`mjcsd.flight.real_craft.fly_real_craft`).
 """
 
@@ -21,7 +21,6 @@ from __future__ import annotations
 import copy
 import functools
 import math
-import threading
 import time as _time
 
 import mujoco
@@ -29,15 +28,13 @@ import numpy as np
 
 from mjcsd.episode import DIVERGED, EpisodeRecord, _indicator
 from mjcsd.flight._jit import compiled_loop_unavailable
-from mjcsd.systems.quadrotor import (HOVER_KEY, IMBALANCE_ACTUATORS, MOMENT_ACTUATORS, PHYSICS_RATE_HZ,
-                                     PHYSICS_RATE_WITH_VIBRATION_HZ, THRUST_ACTUATORS,
-                                     THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS, BladeImbalance,
-                                     GyroFilter, _rotor_gear, _spin_sign, load_model, ned_to_world)
-from mjcsd.parameters.quadrotor import (CONTROL_RATE_HZ, EscTelemetry, QuadrotorParameters,
-                                                QuadrotorSensing)
+# The plant's builders, re-exported here (where the real chain and the tests have found them).
+from mjcsd.flight.flight_plant import (_base_model, _damage_coefficients, _damaged_rotors,  # noqa: F401
+                                       build_plant, damage_metadata)
+from mjcsd.parameters.quadrotor import CONTROL_RATE_HZ, EscTelemetry, QuadrotorParameters, QuadrotorSensing
+from mjcsd.systems.quadrotor import PHYSICS_RATE_HZ, PHYSICS_RATE_WITH_VIBRATION_HZ, BladeImbalance, GyroFilter
 from mjcsd.tasks.quadrotor import (ATTITUDE_LIMIT_DEG, LOSS_OF_CONTROL, POSITION_ERROR_LIMIT_M, ROTOR_INDICATOR,
                                    TRACKED, FlightConfig)
-from mjcsd.trajectories import sample_table
 
 # The paper chain's log, in `QuadrotorPlant.log_row` order: name -> (first column, width) in the
 # kernel's log rows (`mjcsd.flight.kernel.L_*`).
@@ -72,35 +69,6 @@ def controller_description(parameters, limits, indi_config, control_dt: float) -
     return copy.deepcopy(_controller_description(parameters, limits, indi_config, control_dt))
 
 
-@functools.lru_cache(maxsize=16)
-def _base_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators,
-                lag_actuators: bool = True, integrator: str = "RK4") -> mujoco.MjModel:
-    """The flight's model as the plant compiles it (sensors and constraints off)."""
-    model = load_model(parameters, physics_rate_hz, damage_actuators=damage_actuators,
-                       lag_actuators=lag_actuators, integrator=integrator)
-    # As `QuadrotorPlant`: the paper's sensing is noise on the state, not MuJoCo's IMU sensors,
-    # and free flight has no constraints.
-    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
-    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-    return model
-
-
-def _flight_model(parameters: QuadrotorParameters, physics_rate_hz: float, damage_actuators: tuple,
-                  lag_actuators: bool = True, integrator: str = "RK4") -> tuple[mujoco.MjModel, mujoco.MjData]:
-    """A model and data the flights of this thread reuse (compiling the spec costs ~20 ms, a copy
-    and a new MjData ~2 ms, a 20 s flight ~60 ms).  A flight changes nothing in the model but the
-    thrust actuators' gears, which every flight sets at its reset, and resets the data from the
-    keyframe; one pair per thread, so flights in threads never share one."""
-    return _thread_flight_model(threading.get_ident(), parameters, physics_rate_hz, damage_actuators,
-                                lag_actuators, integrator)
-
-
-@functools.lru_cache(maxsize=32)
-def _thread_flight_model(thread: int, parameters, physics_rate_hz, damage_actuators, lag_actuators, integrator):
-    model = copy.copy(_base_model(parameters, physics_rate_hz, damage_actuators, lag_actuators, integrator))
-    return model, mujoco.MjData(model)
-
-
 @functools.lru_cache(maxsize=64)
 def _packed_indi(parameters, limits, indi_config, control_dt: float) -> np.ndarray:
     from mjcsd.control.indi_kernel import pack_indi
@@ -109,57 +77,8 @@ def _packed_indi(parameters, limits, indi_config, control_dt: float) -> np.ndarr
 
 
 @functools.lru_cache(maxsize=32)
-def _reference_table(trajectory, steps: int, control_dt: float) -> np.ndarray:
-    """The reference at t = k control_dt, k = 0..steps (`sample_table`), kept for the next flight
-    of the same trajectory (a sweep flies each one with many seeds)."""
-    table = sample_table(trajectory, control_dt * np.arange(steps + 1))
-    table.flags.writeable = False
-    return table
-
-
-def _references(trajectory, steps: int, control_dt: float) -> np.ndarray:
-    """`_reference_table`, or a fresh (read-only, like it) table for a trajectory that cannot be
-    hashed; the kernels only read it."""
-    try:
-        return _reference_table(trajectory, steps, control_dt)
-    except TypeError:
-        table = sample_table(trajectory, control_dt * np.arange(steps + 1))
-        table.flags.writeable = False
-        return table
-
-
-@functools.lru_cache(maxsize=32)
 def _configured_trajectory(name: str, speed_reading: str, climb_rate_m_s):
     return FlightConfig(trajectory=name, speed_reading=speed_reading, climb_rate_m_s=climb_rate_m_s).make_trajectory()
-
-
-def _damage_coefficients(damage, parameters: QuadrotorParameters) -> np.ndarray:
-    """(4, 3, 6) per-rotor hub-load coefficients (`mjcsd.flight.kernel` docstring) of `damage`."""
-    coefficients = np.zeros((4, 3, 6))
-    if damage is None:
-        return coefficients
-    if isinstance(damage, BladeImbalance):
-        # A rotating mass imbalance: harmonic 1, force coefficient m_u r_u [kg m = N s^2], phase 0.
-        coefficients[damage.rotor - 1, 0, 0] = damage.imbalance
-        return coefficients
-    from mjcsd.systems.blade_damage import BladeDamage
-
-    if not isinstance(damage, BladeDamage):
-        raise ValueError(f"damage must be a BladeImbalance or a BladeDamage, got {type(damage).__name__}")
-    rotor_coefficients = np.asarray(damage.load_coefficients(parameters), dtype=float)
-    if rotor_coefficients.shape != (3, 6) or not np.all(np.isfinite(rotor_coefficients)):
-        raise ValueError(f"damage load coefficients must be a finite (3, 6) array, got {rotor_coefficients.shape}")
-    coefficients[int(damage.rotor) - 1] = rotor_coefficients
-    return coefficients
-
-
-def damage_metadata(damage, parameters: QuadrotorParameters) -> dict:
-    """Flat ``damage_*`` entries describing a `BladeDamage` or `BladeImbalance` (none for None)."""
-    if damage is None:
-        return {}
-    if isinstance(damage, BladeImbalance):
-        return {"damage_rotor": damage.rotor, "damage_imbalance_kg_m": damage.imbalance}
-    return {f"damage_{key}": value for key, value in damage.describe(parameters).items()}
 
 
 def _substep_count(physics_rate_hz: float, rate_hz: float, rate_name: str) -> int:
@@ -171,46 +90,6 @@ def _substep_count(physics_rate_hz: float, rate_hz: float, rate_name: str) -> in
     return int(round(substeps))
 
 
-def _damaged_rotors(coefficients: np.ndarray) -> tuple:
-    """The rotors (1-based) whose hub-load coefficients are not all 0: those with hub actuators."""
-    return tuple(i + 1 for i in range(4) if np.any(coefficients[i, :, 0:3] != 0.0))
-
-
-def _rotor_ids(model: mujoco.MjModel, damaged: tuple):
-    """The kernels' actuator ids: `rotor_actuators` (4, 3) each rotor's thrust, cross and square
-    actuators (-1 where the model has none), `lag_adr` (4, 2) the activation addresses of the
-    cross and square ones (-1 without them), `damage_ids` (4, 4) the hub force x, y and moment
-    x, y actuators of each damaged rotor (-1: none)."""
-    actuator = functools.partial(mujoco.mj_name2id, model, mujoco.mjtObj.mjOBJ_ACTUATOR)
-    rotor_actuators = np.array([[actuator(THRUST_ACTUATORS[i]), actuator(THRUST_CROSS_ACTUATORS[i]),
-                                 actuator(THRUST_SQUARE_ACTUATORS[i])] for i in range(4)], dtype=np.int64)
-    if np.all(rotor_actuators[:, 1:] >= 0):
-        lag_adr = model.actuator_actadr[rotor_actuators[:, 1:]].astype(np.int64)
-    else:
-        lag_adr = np.full((4, 2), -1, dtype=np.int64)
-    damage_ids = np.full((4, 4), -1, dtype=np.int64)
-    for rotor in damaged:
-        names = IMBALANCE_ACTUATORS[rotor - 1] + MOMENT_ACTUATORS[rotor - 1]
-        damage_ids[rotor - 1] = [actuator(name) for name in names]
-    return rotor_actuators, lag_adr, damage_ids
-
-
-def _rotor_gears(config, parameters: QuadrotorParameters):
-    """The rotors' (4, 6) gears healthy and with the config's fault, and whether the fault is on
-    from the start."""
-    lambdas = config.effectiveness_per_rotor()
-    gear_healthy = np.array([_rotor_gear(parameters, i, 1.0) for i in range(4)])
-    gear_fault = np.array([_rotor_gear(parameters, i, lambdas[i]) for i in range(4)])
-    return gear_healthy, gear_fault, config.fault_start_s <= 0.0
-
-
-def _reset_gear(config, gear_healthy: np.ndarray, gear_fault: np.ndarray) -> np.ndarray:
-    """The gears of a fault on at the start, at the reset: the whole fault's, or on a ramp
-    (`FlightConfig.fault_ramp_s` > 0) those of lambda(0) = 1, the healthy ones (as the plant's
-    reset sets them)."""
-    return gear_fault if config.fault_ramp_s <= 0.0 else gear_healthy
-
-
 def _fault_settings(settings: np.ndarray, config, parameters: QuadrotorParameters) -> None:
     """The fault's ramp entries of the kernels' `settings` (`mjcsd.flight.kernel.S_FAULT_RAMP`,
     `S_THRUST_COEFFICIENT`, `S_EFFECTIVENESS`)."""
@@ -219,24 +98,6 @@ def _fault_settings(settings: np.ndarray, config, parameters: QuadrotorParameter
     settings[kernel.S_FAULT_RAMP] = config.fault_ramp_s
     settings[kernel.S_THRUST_COEFFICIENT] = parameters.thrust_coefficient
     settings[kernel.S_EFFECTIVENESS:kernel.S_EFFECTIVENESS + 4] = config.effectiveness_per_rotor()
-
-
-def _reset(model, data, references, rotor_actuators, gear_healthy, gear_fault, fault_active, hover_ctrl=None):
-    """Reset as `QuadrotorPlant.reset` does: the hover keyframe at the reference's first position
-    and yaw, at rest, the thrust actuators' gears of the start, (`hover_ctrl`: each plain thrust
-    actuator's ctrl), then `mj_forward`."""
-    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HOVER_KEY))
-    data.qpos[0:3] = ned_to_world(references[0, 0:3])
-    yaw = float(references[0, 12])
-    data.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, -math.sin(yaw / 2))
-    data.qvel[:] = 0.0
-    for i in range(4):
-        for actuator_id in rotor_actuators[i]:
-            if actuator_id >= 0:
-                model.actuator_gear[actuator_id] = gear_fault[i] if fault_active else gear_healthy[i]
-    if hover_ctrl is not None:
-        data.ctrl[rotor_actuators[:, 0]] = hover_ctrl
-    mujoco.mj_forward(model, data)
 
 
 def _plant_settings(config, parameters: QuadrotorParameters, limits, damage, coefficients, *, control_dt: float,
@@ -380,30 +241,13 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     gives for the same flight (tests/test_flight_kernel.py).  Raises `CompiledLoopUnavailable`
     where numba is missing (use `fly_built`, the Python path).
     """
-    # Long on purpose: it checks every input once, packs every array the kernel reads and turns the
-    # kernel's outputs into the record, in that order; the shared pieces are the builders above.
     started = _time.perf_counter()
-    reason = compiled_loop_unavailable()
-    if reason:
-        raise CompiledLoopUnavailable(
-            f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.run.fly_built")
+    seed, parameters = _checked_inputs(config, seed, parameters)
     from mjcsd.flight import kernel
-    from mjcsd.control.indi_kernel import new_indi_state
-
-    if not isinstance(config, FlightConfig):
-        raise ValueError(f"config must be a FlightConfig, got {type(config).__name__}")
-    if int(seed) != seed or int(seed) < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    seed = int(seed)
+    from mjcsd.flight import monitor as flight_monitor
     from mjcsd.systems.indiflight import IndiflightProfile
 
     chain, damage, physics_rate_hz = _plant_options(config, chain, damage, physics_rate_hz)
-
-    parameters = parameters or QuadrotorParameters()
-    if not isinstance(parameters, QuadrotorParameters):
-        raise ValueError("parameters must be a QuadrotorParameters")
-    from mjcsd.flight import monitor as flight_monitor
-
     flight_monitor.alarm_arrays(monitor, safe_mode)  # (checks both)
     if isinstance(chain, IndiflightProfile):
         from mjcsd.flight.real_craft import fly_real_craft
@@ -411,16 +255,78 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
         return fly_real_craft(config, seed, chain, damage=damage, parameters=parameters,
                               physics_rate_hz=physics_rate_hz, trajectory=trajectory, monitor=monitor,
                               safe_mode=safe_mode, started=started)
+    gyro_filter = _checked_gyro_filter(chain)
+    coefficients = _damage_coefficients(damage, parameters)
+    limits, indi_config = config.rotor_limits(parameters), config.indi_config()
+    trajectory = flight_trajectory(config, trajectory)
+    control_dt = 1.0 / CONTROL_RATE_HZ
+    physics_rate_hz, substeps, gyro_coefficients, steps = _paper_rates(config, damage, gyro_filter, physics_rate_hz,
+                                                                       control_dt)
+    plant = build_plant(config, parameters, coefficients, trajectory, steps, control_dt, physics_rate_hz)
+    noise, settings, flags, substep_times = _paper_inputs(config, seed, parameters, limits, damage, coefficients,
+                                                          plant, gyro_filter, gyro_coefficients, control_dt,
+                                                          substeps, steps)
+    indi_params = _packed_indi(parameters, limits, indi_config, control_dt).copy()
+    log, monitored, info = _paper_outputs(steps)
+    monitor_inputs = monitor_buffers(monitor, safe_mode, steps)
+    code, rows = kernel.run_flight(
+        *plant.arguments(coefficients, parameters), substep_times, settings, flags, plant.references, indi_params,
+        _new_indi_state(indi_params), log, monitored, info, *monitor_inputs, noise)
+    return _paper_record(config, seed, code, rows, info, log, monitored, monitor, safe_mode, monitor_inputs,
+                         gyro_filter, damage, parameters, limits, indi_config, control_dt, started)
+
+
+def _checked_inputs(config, seed, parameters):
+    """`fly_compiled`'s checks of the loop, `config`, `seed` and `parameters` (default the
+    paper's), in that order: (seed, parameters); `CompiledLoopUnavailable` without numba."""
+    reason = compiled_loop_unavailable()
+    if reason:
+        raise CompiledLoopUnavailable(
+            f"the compiled flight loop is unavailable: {reason}; fly with mjcsd.studies.quadrotor.run.fly_built")
+    if not isinstance(config, FlightConfig):
+        raise ValueError(f"config must be a FlightConfig, got {type(config).__name__}")
+    if int(seed) != seed or int(seed) < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    parameters = parameters or QuadrotorParameters()
+    if not isinstance(parameters, QuadrotorParameters):
+        raise ValueError("parameters must be a QuadrotorParameters")
+    return int(seed), parameters
+
+
+def _checked_gyro_filter(chain):
+    """The paper chain's `chain`: None or a `GyroFilter` (the real chain's profile went before)."""
     if chain is not None and not isinstance(chain, GyroFilter):
         raise ValueError("chain must be None (the paper's chain), a GyroFilter or an IndiflightProfile, "
                          f"got {type(chain).__name__}")
-    gyro_filter = chain
-    coefficients = _damage_coefficients(damage, parameters)
-    limits = config.rotor_limits(parameters)
-    indi_config = config.indi_config()
+    return chain
+
+
+def flight_trajectory(config, trajectory):
+    """The flight's trajectory: `trajectory`, or the config's (`FlightConfig.make_trajectory`, kept)."""
     if trajectory is None:
-        trajectory = _configured_trajectory(config.trajectory, config.speed_reading, config.climb_rate_m_s)
-    control_dt = 1.0 / CONTROL_RATE_HZ
+        return _configured_trajectory(config.trajectory, config.speed_reading, config.climb_rate_m_s)
+    return trajectory
+
+
+def _new_indi_state(indi_params: np.ndarray) -> np.ndarray:
+    from mjcsd.control.indi_kernel import new_indi_state
+
+    return new_indi_state(indi_params)
+
+
+def _paper_outputs(steps: int):
+    """The paper chain's output buffers: the log (steps, LOG_WIDTH), its monitored rotor speeds
+    (steps, 4) and `info` (the failure's time and step)."""
+    from mjcsd.flight import kernel
+
+    log = np.empty((steps, kernel.LOG_WIDTH))
+    log[:, kernel.L_RATES_FILTERED:] = 0.0  # (kept 0 without a gyro filter)
+    return log, np.empty((steps, 4)), np.zeros(2)
+
+
+def _paper_rates(config, damage, gyro_filter, physics_rate_hz, control_dt: float):
+    """The paper chain's (physics rate [Hz], substeps per controller step, the gyro filter's five
+    coefficients (0 without one), controller steps)."""
     if physics_rate_hz is None:
         physics_rate_hz = _default_physics_rate(damage, gyro_filter)
     substeps = _substep_count(physics_rate_hz, CONTROL_RATE_HZ, "control rate")
@@ -429,27 +335,23 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     steps = int(round(config.duration_s / control_dt))
     if steps < 1:
         raise ValueError(f"duration_s={config.duration_s} is shorter than one control step")
+    return physics_rate_hz, substeps, gyro_coefficients, steps
 
-    # ---- the model, with only the actuators this flight uses, reset as `QuadrotorPlant.reset` does
-    damaged = _damaged_rotors(coefficients)
-    model, data = _flight_model(parameters, physics_rate_hz, damaged)
-    rotor_actuators, lag_adr, damage_ids = _rotor_ids(model, damaged)
-    gear_healthy, gear_fault, fault_active = _rotor_gears(config, parameters)
-    references = _references(trajectory, steps, control_dt)
-    _reset(model, data, references, rotor_actuators, gear_healthy, _reset_gear(config, gear_healthy, gear_fault),
-           fault_active)
 
-    # ---- sensing, controller, settings
+def _paper_inputs(config, seed: int, parameters, limits, damage, coefficients, plant, gyro_filter, gyro_coefficients,
+                  control_dt: float, substeps: int, steps: int):
+    """The paper chain's noise (the whole flight's, drawn up front: module docstring) and its
+    `settings`, `flags` and `substep_times` (`_plant_settings` with the chain's entries)."""
+    from mjcsd.flight import kernel
+
     telemetry = EscTelemetry() if config.esc_telemetry else None
     noise_size = 12 if telemetry is None else 16
     rng = np.random.default_rng(seed)
     noise = rng.standard_normal((steps + 1) * noise_size).reshape(steps + 1, noise_size)
-    indi_params = _packed_indi(parameters, limits, indi_config, control_dt).copy()
-    indi_state = new_indi_state(indi_params)
-
     settings, flags, substep_times = _plant_settings(
         config, parameters, limits, damage, coefficients, control_dt=control_dt, substeps=substeps, steps=steps,
-        log_every=1, mode=kernel.FILTER, fault_active=fault_active, damaged=damaged, flag_count=kernel.N_FLAGS)
+        log_every=1, mode=kernel.FILTER, fault_active=plant.fault_active, damaged=plant.damaged,
+        flag_count=kernel.N_FLAGS)
     if telemetry is not None:
         settings[kernel.S_ESC_SCALE] = 2.0 * math.pi * 1e6 / telemetry.pole_pairs
         settings[kernel.S_ESC_JITTER] = telemetry.period_jitter_us
@@ -457,19 +359,13 @@ def fly_compiled(config, seed: int, *, chain=None, damage=None, parameters: Quad
     flags[kernel.F_ESC_QUANTISE] = 1 if telemetry is not None and telemetry.quantise else 0
     flags[kernel.F_GYRO_FILTER] = 0 if gyro_filter is None else (6 if gyro_filter.filter_velocity else 3)
     flags[kernel.F_NOISE_SIZE] = noise_size
+    return noise, settings, flags, substep_times
 
-    log = np.empty((steps, kernel.LOG_WIDTH))
-    log[:, kernel.L_RATES_FILTERED:] = 0.0  # (kept 0 without a gyro filter)
-    monitored = np.empty((steps, 4))
-    info = np.zeros(2)
-    monitor_inputs = monitor_buffers(monitor, safe_mode, steps)
-    code, rows = kernel.run_flight(
-        model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
-        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients,
-        _spin_sign(parameters), substep_times, settings, flags, references, indi_params, indi_state,
-        log, monitored, info, *monitor_inputs, noise)
 
-    # ---- the record, as `run_episode` and `fly_built` make it
+def _paper_record(config, seed: int, code: int, rows: int, info, log, monitored, monitor, safe_mode, monitor_inputs,
+                  gyro_filter, damage, parameters, limits, indi_config, control_dt: float,
+                  started: float) -> EpisodeRecord:
+    """The paper chain's kernel outputs as the record `run_episode` and `fly_built` make."""
     outcome, failure_time, failure_reason, criterion = _outcome(code, info, control_dt)
     fields = dict(LOG_FIELDS)
     if gyro_filter is not None:

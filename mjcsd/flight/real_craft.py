@@ -93,13 +93,16 @@ blackbox's ``accUnfiltered`` / ``accADCafterRpm`` / ``accSmooth`` before the bla
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
+import time as _time
 
 import numpy as np
 
 from mjcsd.control import indi_kernel
-from mjcsd.control.indi_kernel import M_SPECIFIC_FORCE, MEASUREMENT_SIZE_WITH_ACCELEROMETER, S_RATE_COMMAND
+from mjcsd.control.indi_kernel import (M_SPECIFIC_FORCE, MEASUREMENT_SIZE_WITH_ACCELEROMETER, S_RATE_COMMAND,
+                                      new_indi_state, pack_indi)
 from mjcsd.flight import kernel, paper_sensing
 from mjcsd.flight import monitor as flight_monitor
 from mjcsd.flight._jit import njit, stage
@@ -322,15 +325,7 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     """`mjcsd.flight.fly_compiled` for an `IndiflightProfile` chain (module docstring); `monitor`
     and `safe_mode` as there, on the 500 Hz monitored signal (the profile's "decimate"
     resampling only)."""
-    # Long on purpose: inputs checked and packed, outputs turned into the record, in the kernel's
-    # order (as `loop.fly_compiled`).
-    import dataclasses
-    import time as _time
-
-    from mjcsd.control.indi_kernel import new_indi_state, pack_indi
-    from mjcsd.episode import EpisodeRecord, IndicatorSettings, _indicator
     from mjcsd.flight import loop
-    from mjcsd.systems.quadrotor import _spin_sign
 
     if monitor is not None and profile.resampling != "decimate":
         raise ValueError("the monitor on the real chain streams the profile's 'decimate' resampling only, "
@@ -339,38 +334,13 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     limits = config.rotor_limits(parameters)
     limits = dataclasses.replace(limits, omega_max=limits.omega_max * math.sqrt(profile.indi_output_limit))
     indi_config = config.indi_config()
-    if trajectory is None:
-        trajectory = loop._configured_trajectory(config.trajectory, config.speed_reading, config.climb_rate_m_s)
-    indi_rate = profile.indi_rate_hz
-    control_dt = 1.0 / indi_rate
-    physics_rate_hz = float(profile.gyro_rate_hz if physics_rate_hz is None else physics_rate_hz)
-    substeps = loop._substep_count(physics_rate_hz, indi_rate, "INDI rate")
-    gyro_params = sensing.pack_gyro_chain(profile, physics_rate_hz)  # checks the rates fit the gyro chain
-    log_every = int(round(indi_rate / profile.log_rate_hz))
-    steps = int(round(config.duration_s / control_dt))
-    steps -= steps % log_every
-    if steps < log_every:
-        raise ValueError(f"duration_s={config.duration_s} is shorter than one log period")
-
-    damaged = loop._damaged_rotors(coefficients)
-    model, data = loop._flight_model(parameters, physics_rate_hz, damaged, False, "Euler")
-    rotor_actuators, lag_adr, damage_ids = loop._rotor_ids(model, damaged)
-    gear_healthy, gear_fault, fault_active = loop._rotor_gears(config, parameters)
-    references = loop._references(trajectory, steps, control_dt)
-    loop._reset(model, data, references, rotor_actuators, gear_healthy,
-                loop._reset_gear(config, gear_healthy, gear_fault), fault_active,
-                hover_ctrl=parameters.hover_rotor_speed() ** 2)
-
+    trajectory = loop.flight_trajectory(config, trajectory)
+    control_dt, physics_rate_hz, substeps, gyro_params, log_every, steps = _real_rates(config, profile,
+                                                                                       physics_rate_hz)
+    plant = loop.build_plant(config, parameters, coefficients, trajectory, steps, control_dt, physics_rate_hz,
+                             False, "Euler", hover_ctrl=parameters.hover_rotor_speed() ** 2)
     preroll = substeps // 2
-    rng = np.random.default_rng(seed)
-    noise = rng.standard_normal(steps * NOISE_PER_STEP).reshape(steps, NOISE_PER_STEP)
-    gyro_noise = rng.standard_normal((preroll + steps * substeps) * 3).reshape(-1, 3)
-    uniforms = (rng.random(steps * 4).reshape(steps, 4) if profile.telemetry_dropout_probability > 0
-                else np.ones((steps, 4)))
-    acc_noise = rng.standard_normal(steps * substeps * 3).reshape(-1, 3)  # drawn after: the flight is as before
-    estimating = profile.estimator.kind != "mocap"
-    mocap = rng.standard_normal(steps * 3).reshape(steps, 3) if estimating else np.zeros((steps, 3))  # then these
-    noise = np.hstack([noise, uniforms, mocap])  # (NOISE_COLUMNS: one array for the stages)
+    noise, gyro_noise, acc_noise = _real_noise(seed, profile, steps, substeps, preroll)
     estimate = estimator.pack_estimator(profile.estimator, profile.indi_rate_hz, profile.position_rate_hz,
                                         profile.accelerometer.counts_per_g)
     esc_params = esc.pack_esc(profile.esc_command_path, parameters, profile.indi_output_limit)
@@ -380,20 +350,15 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
                             thrust_feedback=profile.thrust_feedback)
     indi_state = new_indi_state(indi_params)
     telemetry_params = sensing.pack_telemetry(profile)
-
     settings, flags, substep_times = loop._plant_settings(
         config, parameters, limits, damage, coefficients, control_dt=control_dt, substeps=substeps, steps=steps,
-        log_every=log_every, mode=MEAN_SQUARE, fault_active=fault_active, damaged=damaged, flag_count=N_REAL_FLAGS)
-    flags[F_PREROLL] = preroll
-    flags[F_ACC_FEEDBACK] = profile.thrust_feedback == "accelerometer"
-    sample_every = max(int(round(profile.log_rate_hz / profile.resample_rate_hz)), 1)
-    flags[F_SIGNAL_EVERY] = sample_every  # (a whole ratio for "decimate": `resample_log` checks it)
-    flags[F_SIGNAL_FIRST] = 4 if profile.logged_rotor_speed == "omega" else 0
-    flags[F_SIGNAL_ROUND] = 1 if profile.log_round_rad_s else 0
+        log_every=log_every, mode=MEAN_SQUARE, fault_active=plant.fault_active, damaged=plant.damaged,
+        flag_count=N_REAL_FLAGS)
+    sample_every = _real_flags(flags, profile, preroll)
     chain_inputs = (noise, gyro_noise, gyro_params, sensing.new_gyro_chain_state(gyro_params),
-                    telemetry_params, sensing.new_telemetry_state(telemetry_params), data.qacc,
-                    model.opt.gravity.copy(), acc_noise, acc_params, accelerometer.new_accelerometer_state(acc_params),
-                    estimate, esc_params)
+                    telemetry_params, sensing.new_telemetry_state(telemetry_params), plant.data.qacc,
+                    plant.model.opt.gravity.copy(), acc_noise, acc_params,
+                    accelerometer.new_accelerometer_state(acc_params), estimate, esc_params)
 
     rows_max = steps // log_every
     samples_max = -(-rows_max // sample_every)
@@ -402,23 +367,82 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
     info = np.zeros(2)
     monitor_inputs = loop.monitor_buffers(monitor, safe_mode, samples_max)
     code, rows = run_real_craft_flight(
-        model._address, data._address, data.qpos, data.qvel, data.act, data.ctrl, data.warning.number,
-        model.actuator_gear, rotor_actuators, lag_adr, damage_ids, gear_fault, coefficients, _spin_sign(parameters),
-        substep_times, settings, flags, references, indi_params, indi_state, log, monitored, info, *monitor_inputs,
-        *chain_inputs)
-    outcome, failure_time, failure_reason, criterion = loop._outcome(code, info, control_dt)
+        *plant.arguments(coefficients, parameters), substep_times, settings, flags, plant.references, indi_params,
+        indi_state, log, monitored, info, *monitor_inputs, *chain_inputs)
+    return _real_record(config, seed, profile, code, rows, info, log, monitor, safe_mode, monitor_inputs, damage,
+                        parameters, limits, indi_config, sync, control_dt, physics_rate_hz, log_every, sample_every,
+                        started)
 
+
+def _real_rates(config, profile, physics_rate_hz):
+    """The real chain's (controller step [s], physics rate [Hz], substeps per INDI step, the gyro
+    chain's params, INDI steps per log row, INDI steps: whole log periods)."""
+    indi_rate = profile.indi_rate_hz
+    control_dt = 1.0 / indi_rate
+    physics_rate_hz = float(profile.gyro_rate_hz if physics_rate_hz is None else physics_rate_hz)
+    from mjcsd.flight import loop
+
+    substeps = loop._substep_count(physics_rate_hz, indi_rate, "INDI rate")
+    gyro_params = sensing.pack_gyro_chain(profile, physics_rate_hz)  # checks the rates fit the gyro chain
+    log_every = int(round(indi_rate / profile.log_rate_hz))
+    steps = int(round(config.duration_s / control_dt))
+    steps -= steps % log_every
+    if steps < log_every:
+        raise ValueError(f"duration_s={config.duration_s} is shorter than one log period")
+    return control_dt, physics_rate_hz, substeps, gyro_params, log_every, steps
+
+
+def _real_noise(seed: int, profile, steps: int, substeps: int, preroll: int):
+    """The whole flight's random numbers, drawn up front in this order from `default_rng(seed)`:
+    (noise (steps, NOISE_COLUMNS): the point noise, the telemetry dropouts' uniforms and the
+    position fixes' noise; the gyro's; the accelerometer's)."""
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal(steps * NOISE_PER_STEP).reshape(steps, NOISE_PER_STEP)
+    gyro_noise = rng.standard_normal((preroll + steps * substeps) * 3).reshape(-1, 3)
+    uniforms = (rng.random(steps * 4).reshape(steps, 4) if profile.telemetry_dropout_probability > 0
+                else np.ones((steps, 4)))
+    acc_noise = rng.standard_normal(steps * substeps * 3).reshape(-1, 3)  # drawn after: the flight is as before
+    estimating = profile.estimator.kind != "mocap"
+    mocap = rng.standard_normal(steps * 3).reshape(steps, 3) if estimating else np.zeros((steps, 3))  # then these
+    return np.hstack([noise, uniforms, mocap]), gyro_noise, acc_noise  # (NOISE_COLUMNS: one array for the stages)
+
+
+def _real_flags(flags: np.ndarray, profile, preroll: int) -> int:
+    """The real chain's own `flags` (`F_PREROLL` .. `F_ACC_FEEDBACK`); returns the log rows per
+    monitored sample."""
+    flags[F_PREROLL] = preroll
+    flags[F_ACC_FEEDBACK] = profile.thrust_feedback == "accelerometer"
+    sample_every = max(int(round(profile.log_rate_hz / profile.resample_rate_hz)), 1)
+    flags[F_SIGNAL_EVERY] = sample_every  # (a whole ratio for "decimate": `resample_log` checks it)
+    flags[F_SIGNAL_FIRST] = 4 if profile.logged_rotor_speed == "omega" else 0
+    flags[F_SIGNAL_ROUND] = 1 if profile.log_round_rad_s else 0
+    return sample_every
+
+
+# The record's logs beyond the paper chain's: name -> (first column, width) in the loop's log rows.
+REAL_FIELDS = {"gyro_averaged": (R_GYRO, 3), "gyro_after_rpm": (R_GYRO + 3, 3),
+               "gyro_filtered": (R_GYRO + 6, 3), "rotor_speeds_telemetry": (R_TELEMETRY, 4),
+               "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4),
+               "rate_command": (R_RATE_COMMAND, 3), "acc_unfiltered": (R_ACC, 3),
+               "acc_after_rpm": (R_ACC + 3, 3), "acc_filtered": (R_ACC + 6, 3),
+               "specific_force": (R_SPECIFIC_FORCE, 3), "esc_dshot": (R_DSHOT, 4),
+               "estimate_position": (R_ESTIMATE, 3), "estimate_velocity": (R_ESTIMATE + 3, 3),
+               "estimate_acc_bias": (R_ESTIMATE + 6, 3)}
+
+
+def _real_record(config, seed: int, profile, code: int, rows: int, info, log, monitor, safe_mode, monitor_inputs,
+                 damage, parameters, limits, indi_config, sync, control_dt: float, physics_rate_hz: float,
+                 log_every: int, sample_every: int, started: float):
+    """The real chain's kernel outputs as an `EpisodeRecord` (the paper chain's logs and
+    `REAL_FIELDS`, the blackbox's monitored signal, the profile's AC1 windows)."""
+    from mjcsd.episode import EpisodeRecord, IndicatorSettings, _indicator
+    from mjcsd.flight import loop
+
+    outcome, failure_time, failure_reason, criterion = loop._outcome(code, info, control_dt)
     log = log[:rows]
     log[:, 16:20] = sensing.log_rotor_speeds(log[:, R_TELEMETRY:R_TELEMETRY + 8], profile)
     fields = dict(loop.LOG_FIELDS)
-    fields.update({"gyro_averaged": (R_GYRO, 3), "gyro_after_rpm": (R_GYRO + 3, 3),
-                   "gyro_filtered": (R_GYRO + 6, 3), "rotor_speeds_telemetry": (R_TELEMETRY, 4),
-                   "rotor_speeds_indi_filtered": (R_TELEMETRY + 4, 4), "rpm_filter_motor_hz": (R_MOTOR_HZ, 4),
-                   "rate_command": (R_RATE_COMMAND, 3), "acc_unfiltered": (R_ACC, 3),
-                   "acc_after_rpm": (R_ACC + 3, 3), "acc_filtered": (R_ACC + 6, 3),
-                   "specific_force": (R_SPECIFIC_FORCE, 3), "esc_dshot": (R_DSHOT, 4),
-                   "estimate_position": (R_ESTIMATE, 3), "estimate_velocity": (R_ESTIMATE + 3, 3),
-                   "estimate_acc_bias": (R_ESTIMATE + 6, 3)})
+    fields.update(REAL_FIELDS)
     fields.update(loop.TASK_FIELDS)
     record_log = {}
     for name, (first, width) in fields.items():
@@ -433,19 +457,11 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
         signal = np.empty((0, 4))
     metadata = config.describe()
     metadata["loc_criterion"] = criterion
-    controller = loop.controller_description(parameters, limits, indi_config, control_dt)
-    controller["rate_filter"] = list(sync)
-    controller["force_filter"] = list(sync)
-    if profile.thrust_feedback != "velocity":
-        controller["thrust_feedback"] = profile.thrust_feedback
-    if estimating:
-        controller["estimator"] = dataclasses.asdict(profile.estimator)
-    if profile.esc_command_path:
-        controller["esc_command_path"] = True
-    metadata["controller"] = controller
-    metadata.update({"signal_chain": profile.name, "physics_rate_hz": physics_rate_hz, "indi_rate_hz": indi_rate,
-                     "log_rate_hz": float(profile.log_rate_hz), "monitored_rate_hz": float(profile.resample_rate_hz),
-                     "resampling": profile.resampling, "integrator": "Euler, substep-mean thrust"})
+    metadata["controller"] = _controller_metadata(profile, parameters, limits, indi_config, sync, control_dt)
+    metadata.update({"signal_chain": profile.name, "physics_rate_hz": physics_rate_hz,
+                     "indi_rate_hz": profile.indi_rate_hz, "log_rate_hz": float(profile.log_rate_hz),
+                     "monitored_rate_hz": float(profile.resample_rate_hz), "resampling": profile.resampling,
+                     "integrator": "Euler, substep-mean thrust"})
     metadata.update(loop.damage_metadata(damage, parameters))
     time = (control_dt * log_every) * np.arange(1, rows + 1)
     loop.add_monitor_record(record_log, metadata, monitor, safe_mode, monitor_inputs, len(signal),
@@ -455,3 +471,19 @@ def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, 
         time=time, log=record_log, monitored=signal,
         ac1=_indicator(signal, indicator), indicator=indicator, seed=seed, duration_s=float(config.duration_s),
         wall_time_s=_time.perf_counter() - started, metadata=metadata)
+
+
+def _controller_metadata(profile, parameters, limits, indi_config, sync, control_dt: float) -> dict:
+    """`CascadedINDI.describe()` of the flight's controller with the real chain's additions."""
+    from mjcsd.flight import loop
+
+    controller = loop.controller_description(parameters, limits, indi_config, control_dt)
+    controller["rate_filter"] = list(sync)
+    controller["force_filter"] = list(sync)
+    if profile.thrust_feedback != "velocity":
+        controller["thrust_feedback"] = profile.thrust_feedback
+    if profile.estimator.kind != "mocap":
+        controller["estimator"] = dataclasses.asdict(profile.estimator)
+    if profile.esc_command_path:
+        controller["esc_command_path"] = True
+    return controller
