@@ -112,7 +112,7 @@ from mjcsd.flight.monitor import (A_SPEED_FRACTION, A_TRANSITION, AF_ON, AF_SAFE
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
 from mjcsd.maths import dshot
-from mjcsd.systems import blade_damage, quadrotor
+from mjcsd.systems import blade_damage, quadrotor_faults
 from mjcsd.systems.blade_damage import hub_loads_in_wind
 
 
@@ -206,9 +206,10 @@ def _set_rotor_gear(gear, rotor_actuators, rotor_gear):
                     gear[rotor_actuators[i, a], j] = rotor_gear[i, j]
 
 
-# lambda(t) of a growing fault, written once: the plant's `mjcsd.systems.quadrotor.ramped_effectiveness`
-# compiled (its text, so the plant's and the loop's gears agree to the bit; that file is in the loops' digests).
-ramped_effectiveness = njit(quadrotor.ramped_effectiveness)
+# lambda(t) of a growing fault, written once: the plant's `ramped_effectiveness`
+# (`mjcsd.systems.quadrotor_faults`) compiled, so the plant's and the loop's gears agree to the
+# bit; that file is in both loops' source digests ("Caching").
+ramped_effectiveness = njit(quadrotor_faults.ramped_effectiveness)
 
 
 @njit
@@ -782,4 +783,4 @@ PAPER_STAGES = {"chain_start": _paper_start, "chain_sense": _paper_sense, "chain
 # values: `_paper_start`'s four arrays
 run_flight = build_flight_loop("run_flight", PAPER_STAGES,
                                source_digest(indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor,
-                                             quadrotor), 1, 4)
+                                             quadrotor_faults), 1, 4)

@@ -43,19 +43,17 @@ are stages of a measurement chain (`mjcsd.systems.quadrotor_sensing`) the plant 
 builds from its `sensing`, `rotor_speed_noise` and `gyro_filter` options) and runs in order,
 without knowing any of them by name.
 
-Length: over 600 lines because the plant, its MJCF names, frames and rotor-thrust realisation belong
-together; its measurement stages are in `quadrotor_sensing`.
+The MJCF names, the physics rates and `load_model` are in `quadrotor_model`, the faults in
+`quadrotor_faults`, the measurement stages in `quadrotor_sensing` (all re-exported here).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import mujoco
 import numpy as np
 
-from mjcsd.assets import model_path
 # Rotations and the frame flip S live in mjcsd.maths.rotations (the controller uses them too);
 # euler_from_rotation and rotation_from_euler are re-exported here, where they have always been.
 from mjcsd.maths.rotations import FLIP as _FLIP  # S = diag(1, -1, -1): MuJoCo (z-up) <-> NED / FRD
@@ -70,74 +68,18 @@ from mjcsd.parameters.quadrotor import (
     QuadrotorSensing,
     RotorLimits,
 )
+# The model's names and builders and the faults, re-exported here, where they have always been.
+from mjcsd.systems.quadrotor_faults import (BladeImbalance, loss_of_effectiveness_vector,  # noqa: F401
+                                            ramped_effectiveness)
+from mjcsd.systems.quadrotor_model import (BODY, CHASE_CAMERA, HOVER_KEY, IMBALANCE_ACTUATORS,  # noqa: F401
+                                           IMU_SITE, MOMENT_ACTUATORS, PHYSICS_RATE_HZ,
+                                           PHYSICS_RATE_WITH_VIBRATION_HZ, ROOT_JOINT, ROTOR_ARMS, ROTOR_HUBS,
+                                           ROTOR_PROPS, ROTOR_SITES, SCENE_PATH, THRUST_ACTUATORS,
+                                           THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS, WIDE_CAMERA,
+                                           _place_rotors, _rotor_gear, _spin_sign, load_model)
 # The measurement chain's stages; GyroFilter is re-exported here, where it has always been.
 from mjcsd.systems.quadrotor_sensing import (EscTelemetryStage, GyroFilter, MeasurementStage,  # noqa: F401
                                              paper_chain)
-
-SCENE_PATH = model_path("quadrotor")
-
-# MJCF names used by code (ids are looked up once, in the constructor).
-BODY = "quadrotor"
-ROOT_JOINT = "root"
-IMU_SITE = "imu"
-ROTOR_SITES = ("rotor1", "rotor2", "rotor3", "rotor4")
-ROTOR_PROPS = tuple(f"{site}_prop" for site in ROTOR_SITES)
-ROTOR_HUBS = tuple(f"{site}_hub" for site in ROTOR_SITES)  # propeller plane, where the imbalance acts
-ROTOR_ARMS = ("arm_rear_right", "arm_front_right", "arm_rear_left", "arm_front_left")  # drawing only
-THRUST_ACTUATORS = tuple(f"{site}_thrust" for site in ROTOR_SITES)
-THRUST_CROSS_ACTUATORS = tuple(f"{site}_thrust_cross" for site in ROTOR_SITES)
-THRUST_SQUARE_ACTUATORS = tuple(f"{site}_thrust_square" for site in ROTOR_SITES)
-IMBALANCE_ACTUATORS = tuple((f"{site}_imbalance_x", f"{site}_imbalance_y") for site in ROTOR_SITES)
-MOMENT_ACTUATORS = tuple((f"{site}_moment_x", f"{site}_moment_y") for site in ROTOR_SITES)
-HOVER_KEY = "hover"
-CHASE_CAMERA = "chase"
-WIDE_CAMERA = "wide"
-
-# Physics rates [Hz].  Without vibration, one RK4 step per 4 ms control period is the paper's
-# own scheme (Section III-B-2: 250 Hz, RK4) and, because omega(t)^2 is continuous inside the
-# step (see above), it matches a finely integrated rotor-local model to ~0.2 mm over 3 s of
-# random commands (500 Hz: ~0.01 mm; see tests and benchmarks).  A blade imbalance turns at
-# ~176 Hz at hover, above the 125 Hz Nyquist rate of 250 Hz, so it needs ~23 substeps per
-# revolution: 4 kHz.
-PHYSICS_RATE_HZ = 250.0
-PHYSICS_RATE_WITH_VIBRATION_HZ = 4000.0
-
-
-@dataclasses.dataclass(frozen=True)
-class BladeImbalance:
-    """Rotating imbalance of a damaged propeller: in-plane force m_u r_u omega^2 at the rotor.
-
-    The force turns with the rotor angle phi_i (phi_i-dot = omega_i, in the rotor's spin
-    direction, which is opposite to its yaw reaction torque) and acts at the propeller hub
-    (site rotorN_hub, 12 mm above the centre of mass), so besides shaking the craft sideways
-    it rocks it in roll and pitch and twists it in yaw at the rotor frequency.  Default: a 3-inch tri-blade
-    polycarbonate prop with 3 mm cut off one blade tip: tip chord ~8 mm x thickness ~0.6 mm x
-    3 mm x 1.2 g/cm^3 = 17 mg, rounded to 20 mg, missing at ~35 mm from the hub, so
-    m_u r_u = 7e-7 kg m; at hover (1104 rad/s) that is 0.85 N, 20 % of the weight, at 176 Hz.
-    `rotor` is 1..4; the paper's flights damage rotor 3 (aft left).
-    """
-
-    rotor: int = 3
-    imbalance_mass_kg: float = 20e-6  # m_u [kg]
-    imbalance_radius_m: float = 0.035  # r_u [m]
-
-    def __post_init__(self) -> None:
-        if self.rotor not in (1, 2, 3, 4):
-            raise ValueError(f"rotor must be 1..4, got {self.rotor!r}")
-        for name in ("imbalance_mass_kg", "imbalance_radius_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
-
-    @property
-    def imbalance(self) -> float:
-        """m_u r_u [kg m]."""
-        return self.imbalance_mass_kg * self.imbalance_radius_m
-
-    def force_amplitude(self, rotor_speed: float) -> float:
-        """|F| = m_u r_u omega^2 [N] at rotor speed `rotor_speed` [rad/s]."""
-        return self.imbalance * rotor_speed ** 2
-
 
 def ned_to_world(points) -> np.ndarray:
     """NED points or vectors [m] (shape (..., 3)) -> MuJoCo world coordinates (x north, y west, z up).
@@ -151,118 +93,6 @@ def ned_to_world(points) -> np.ndarray:
 def world_to_ned(points) -> np.ndarray:
     """MuJoCo world coordinates (x north, y west, z up) (shape (..., 3)) -> NED; the inverse of `ned_to_world`."""
     return flip_frame(points, "points")
-
-
-def loss_of_effectiveness_vector(loss: float, rotor: int) -> tuple[float, float, float, float]:
-    """lambda per rotor for a fractional thrust loss `loss` (0.2 = 20 % lost) on `rotor` (1..4)."""
-    if not (math.isfinite(loss) and 0.0 <= loss < 1.0):
-        raise ValueError(f"loss must be in [0, 1), got {loss!r}")
-    if rotor not in (1, 2, 3, 4):
-        raise ValueError(f"rotor must be 1..4, got {rotor!r}")
-    lambdas = [1.0, 1.0, 1.0, 1.0]
-    lambdas[rotor - 1] = 1.0 - loss
-    return tuple(lambdas)
-
-
-def ramped_effectiveness(effectiveness: float, fault_start_s: float, fault_ramp_s: float, t: float) -> float:
-    """lambda(t) of a rotor whose fault grows linearly: 1 up to `fault_start_s`, `effectiveness`
-    (its lambda in (0, 1]) from `fault_start_s + fault_ramp_s` on, and in between
-    1 + s (lambda - 1) with s = (t - fault_start_s) / fault_ramp_s; `fault_ramp_s` 0 is the step.
-
-    The thrust gear `_rotor_gear` is linear in lambda, so the gears follow the same ramp.  Written
-    once: the compiled loop's `mjcsd.flight.kernel.ramped_effectiveness` is this function compiled
-    (the two agree to the bit); at and after the ramp's end lambda is `effectiveness` itself.
-    """
-    if fault_ramp_s <= 0.0:
-        return effectiveness
-    s = (t - fault_start_s) / fault_ramp_s
-    if s >= 1.0:
-        return effectiveness
-    if s <= 0.0:
-        return 1.0
-    return 1.0 + s * (effectiveness - 1.0)
-
-
-def load_model(parameters: QuadrotorParameters = QuadrotorParameters(),
-               physics_rate_hz: float = PHYSICS_RATE_HZ, *, damage_actuators=True,
-               lag_actuators: bool = True, integrator: str = "RK4") -> mujoco.MjModel:
-    """Compile `assets/quadrotor/scene.xml` with mass, inertia, rotor coefficients, tau and gravity from `parameters`.
-
-    `damage_actuators`: True keeps every rotor's hub-load actuators (``rotorN_imbalance_x/_y``,
-    ``rotorN_moment_x/_y``), False none, or a collection of rotor numbers (1..4) keeps only
-    theirs: a flight without blade damage does not pay for them (about 20 % of `mj_step`,
-    measured, though they only ever add zeros).  `lag_actuators` False leaves out the
-    two filter actuators per rotor (``rotorN_thrust_cross/_square``), for a loop that sets the
-    plain thrust actuator every substep instead (`mjcsd.flight`); `integrator` is MuJoCo's
-    ("RK4", "Euler", "implicit", "implicitfast").
-    """
-    integrators = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
-                   "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-                   "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
-    if integrator not in integrators:
-        raise ValueError(f"integrator must be one of {sorted(integrators)}, got {integrator!r}")
-    spec = mujoco.MjSpec.from_file(str(SCENE_PATH))
-    spec.option.timestep = 1.0 / physics_rate_hz
-    spec.option.gravity = [0.0, 0.0, -parameters.gravity]
-    spec.option.integrator = integrators[integrator]
-    if damage_actuators is True or damage_actuators is False:
-        kept = (1, 2, 3, 4) if damage_actuators else ()
-    else:
-        kept = tuple(damage_actuators)
-        if not set(kept) <= {1, 2, 3, 4}:
-            raise ValueError(f"damage_actuators must be True, False or rotor numbers 1..4, got {damage_actuators!r}")
-    removed = []
-    for rotor in set((1, 2, 3, 4)) - set(kept):
-        removed += list(IMBALANCE_ACTUATORS[rotor - 1] + MOMENT_ACTUATORS[rotor - 1])
-    if not lag_actuators:
-        removed += list(THRUST_CROSS_ACTUATORS + THRUST_SQUARE_ACTUATORS)
-    for name in removed:
-        spec.delete(spec.actuator(name))
-    body = spec.body(BODY)
-    body.mass = parameters.mass
-    body.inertia = list(parameters.inertia)
-    body.ipos = [0.0, 0.0, 0.0]
-    body.iquat = [1.0, 0.0, 0.0, 0.0]
-    for i in range(4):
-        gear = _rotor_gear(parameters, i, 1.0)
-        spec.actuator(THRUST_ACTUATORS[i]).gear = gear
-        if lag_actuators:
-            for names in (THRUST_CROSS_ACTUATORS, THRUST_SQUARE_ACTUATORS):
-                spec.actuator(names[i]).gear = gear
-            spec.actuator(THRUST_CROSS_ACTUATORS[i]).dynprm[0] = parameters.motor_tau
-            spec.actuator(THRUST_SQUARE_ACTUATORS[i]).dynprm[0] = parameters.motor_tau / 2.0
-    _place_rotors(spec, parameters)
-    key = spec.key(HOVER_KEY)
-    ctrl = np.zeros(len(spec.actuators))
-    ctrl[:4] = parameters.hover_rotor_speed() ** 2
-    key.ctrl = ctrl
-    return spec.compile()
-
-
-def _place_rotors(spec, parameters: QuadrotorParameters) -> None:
-    """Move each rotor's sites and drawn parts to the airframe's rotor positions.
-
-    The MJCF body frame is forward-left-up, so an FRD position (x, y) sits at (x, -y).  The
-    thrust site `rotorN` and the hub `rotorN_hub` (where a damaged blade's loads act) are
-    physics; the arm, motor and propeller geoms are drawing only (massless).  For the paper's
-    square layout this writes the positions the file already holds.
-    """
-    positions = parameters.rotor_positions_frd()
-    for i, site_name in enumerate(ROTOR_SITES):
-        x, y_left = float(positions[i, 0]), -float(positions[i, 1])
-        for site in (spec.site(site_name), spec.site(ROTOR_HUBS[i])):
-            site.pos = [x, y_left, site.pos[2]]
-        for geom_name in (f"{site_name}_motor", ROTOR_PROPS[i]):
-            geom = spec.geom(geom_name)
-            geom.pos = [x, y_left, geom.pos[2]]
-        arm = spec.geom(ROTOR_ARMS[i])
-        arm.fromto = [0.0, 0.0, 0.0, x, y_left, 0.0]
-
-
-def _rotor_gear(parameters: QuadrotorParameters, rotor_index: int, loss_of_effectiveness: float) -> list[float]:
-    # Thrust lambda kappa along site z-up; yaw reaction s_i nu about z-down is -s_i nu about z-up.
-    return [0.0, 0.0, loss_of_effectiveness * parameters.thrust_coefficient,
-            0.0, 0.0, -parameters.rotor_yaw_signs[rotor_index] * parameters.yaw_torque_coefficient()]
 
 
 class QuadrotorPlant:
@@ -315,30 +145,9 @@ class QuadrotorPlant:
                  rotor_speed_noise: EscTelemetry | None = EscTelemetry(),
                  gyro_filter: GyroFilter | None = None,
                  measurement=None) -> None:
-        # Long on purpose: every MuJoCo id and MjData view is looked up once here, so a step does no
-        # lookups.
-        lambdas = np.asarray(loss_of_effectiveness, dtype=float)
-        if lambdas.shape != (4,) or not np.all((lambdas > 0) & (lambdas <= 1)):
-            raise ValueError(f"loss_of_effectiveness must be four numbers in (0, 1], got {loss_of_effectiveness!r}")
-        if not (math.isfinite(fault_start_s) and fault_start_s >= 0):
-            raise ValueError(f"fault_start_s must be >= 0, got {fault_start_s!r}")
-        if not (math.isfinite(fault_ramp_s) and fault_ramp_s >= 0):
-            raise ValueError(f"fault_ramp_s must be >= 0, got {fault_ramp_s!r}")
-        if measurement is not None:
-            measurement = tuple(measurement)
-            if not all(isinstance(stage, MeasurementStage) for stage in measurement):
-                raise ValueError("measurement must be a sequence of measurement stages")
-            if gyro_filter is not None or sensing != QuadrotorSensing() or rotor_speed_noise not in (None, EscTelemetry()):
-                raise ValueError("give either measurement stages or sensing/rotor_speed_noise/gyro_filter, not both")
-        samples_substeps = (gyro_filter is not None if measurement is None
-                            else any(stage.substep_sampling for stage in measurement))
-        if physics_rate_hz is None:
-            physics_rate_hz = (PHYSICS_RATE_HZ if vibration is None and not samples_substeps
-                               else PHYSICS_RATE_WITH_VIBRATION_HZ)
-        substeps = physics_rate_hz / CONTROL_RATE_HZ
-        if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
-            raise ValueError(
-                f"physics_rate_hz must be a multiple of the {CONTROL_RATE_HZ:g} Hz control rate, got {physics_rate_hz!r}")
+        lambdas = _checked_fault(loss_of_effectiveness, fault_start_s, fault_ramp_s)
+        measurement = _checked_measurement(measurement, sensing, rotor_speed_noise, gyro_filter)
+        physics_rate_hz, substeps = _physics_rate(physics_rate_hz, vibration, gyro_filter, measurement)
         self.parameters = parameters
         self.rotor_limits = rotor_limits
         self.loss_of_effectiveness = lambdas
@@ -346,7 +155,7 @@ class QuadrotorPlant:
         self.fault_ramp_s = float(fault_ramp_s)
         self.vibration = vibration
         self.physics_rate_hz = float(physics_rate_hz)
-        self.substeps = int(round(substeps))
+        self.substeps = substeps
         if measurement is None:
             # Raises if a gyro filter's cut-off is past the physics rate's Nyquist rate.
             measurement = paper_chain(sensing, rotor_speed_noise, gyro_filter, self.physics_rate_hz)
@@ -365,6 +174,18 @@ class QuadrotorPlant:
         # Free flight has no constraints (contacts are off in the scene): skip the solver's setup.
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
         self.data = mujoco.MjData(self.model)
+        self._bind_model(parameters, vibration)
+        # Substep midpoints t and the rotor response's e^(-t / tau), 1 - e^(-t / tau) there.
+        t_mid = (np.arange(self.substeps) + 0.5) * (self.control_dt / self.substeps)
+        decay_mid = np.exp(-t_mid / parameters.motor_tau)
+        self._substep_times = (t_mid, decay_mid, 1.0 - decay_mid)
+        self._decay = math.exp(-self.control_dt / parameters.motor_tau)
+        self._one_minus_decay = 1.0 - self._decay
+        self._rng = np.random.default_rng(0)
+        self.reset(self._rng)
+
+    def _bind_model(self, parameters: QuadrotorParameters, vibration: BladeImbalance | None) -> None:
+        """Every MuJoCo id and MjData view a step uses, looked up once here, so a step does none."""
         actuator = lambda name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)  # noqa: E731
         self._thrust_ids = np.array([actuator(n) for n in THRUST_ACTUATORS])
         self._thrust_ctrl = _as_slice(self._thrust_ids)
@@ -391,14 +212,6 @@ class QuadrotorPlant:
             if not isinstance(imbalance_ctrl, slice):
                 raise RuntimeError("assets/quadrotor/quadrotor.xml must list each rotor's imbalance_x before its imbalance_y")
             self._imbalance_ctrl = data.ctrl[imbalance_ctrl]  # (x, y) view
-        # Substep midpoints t and the rotor response's e^(-t / tau), 1 - e^(-t / tau) there.
-        t_mid = (np.arange(self.substeps) + 0.5) * (self.control_dt / self.substeps)
-        decay_mid = np.exp(-t_mid / parameters.motor_tau)
-        self._substep_times = (t_mid, decay_mid, 1.0 - decay_mid)
-        self._decay = math.exp(-self.control_dt / parameters.motor_tau)
-        self._one_minus_decay = 1.0 - self._decay
-        self._rng = np.random.default_rng(0)
-        self.reset(self._rng)
 
     @property
     def measurement(self) -> tuple[MeasurementStage, ...]:
@@ -679,6 +492,46 @@ class QuadrotorPlant:
             body_rates=values[9:12], rotor_speeds=values[12:16], rotation=values[16:25].reshape(3, 3))
 
 
+def _checked_fault(loss_of_effectiveness, fault_start_s, fault_ramp_s) -> np.ndarray:
+    """`QuadrotorPlant`'s fault options checked: lambda per rotor as a (4,) float array."""
+    lambdas = np.asarray(loss_of_effectiveness, dtype=float)
+    if lambdas.shape != (4,) or not np.all((lambdas > 0) & (lambdas <= 1)):
+        raise ValueError(f"loss_of_effectiveness must be four numbers in (0, 1], got {loss_of_effectiveness!r}")
+    if not (math.isfinite(fault_start_s) and fault_start_s >= 0):
+        raise ValueError(f"fault_start_s must be >= 0, got {fault_start_s!r}")
+    if not (math.isfinite(fault_ramp_s) and fault_ramp_s >= 0):
+        raise ValueError(f"fault_ramp_s must be >= 0, got {fault_ramp_s!r}")
+    return lambdas
+
+
+def _checked_measurement(measurement, sensing, rotor_speed_noise, gyro_filter):
+    """`QuadrotorPlant`'s `measurement` as a tuple of stages, or None (the plant builds the
+    paper chain from `sensing`, `rotor_speed_noise` and `gyro_filter`, which a given chain excludes)."""
+    if measurement is None:
+        return None
+    measurement = tuple(measurement)
+    if not all(isinstance(stage, MeasurementStage) for stage in measurement):
+        raise ValueError("measurement must be a sequence of measurement stages")
+    if gyro_filter is not None or sensing != QuadrotorSensing() or rotor_speed_noise not in (None, EscTelemetry()):
+        raise ValueError("give either measurement stages or sensing/rotor_speed_noise/gyro_filter, not both")
+    return measurement
+
+
+def _physics_rate(physics_rate_hz, vibration, gyro_filter, measurement) -> tuple[float, int]:
+    """The plant's physics rate [Hz] as given, or its default (250 Hz; 4 kHz with vibration or a
+    stage that samples every substep), and the substeps per control period (a whole number)."""
+    samples_substeps = (gyro_filter is not None if measurement is None
+                        else any(stage.substep_sampling for stage in measurement))
+    if physics_rate_hz is None:
+        physics_rate_hz = (PHYSICS_RATE_HZ if vibration is None and not samples_substeps
+                           else PHYSICS_RATE_WITH_VIBRATION_HZ)
+    substeps = physics_rate_hz / CONTROL_RATE_HZ
+    if not (math.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
+        raise ValueError(
+            f"physics_rate_hz must be a multiple of the {CONTROL_RATE_HZ:g} Hz control rate, got {physics_rate_hz!r}")
+    return physics_rate_hz, int(round(substeps))
+
+
 def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
     """A slice for consecutive indices (cheaper to assign through), else the indices."""
     indices = np.asarray(indices)
@@ -687,11 +540,3 @@ def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
     return indices
 
 
-def _spin_sign(parameters: QuadrotorParameters = QuadrotorParameters()) -> np.ndarray:
-    """Spin direction of each rotor about body z-up (FLU), `QuadrotorParameters.spin_signs`.
-
-    The air's drag torque on a rotor opposes its spin, so the reaction on the body (row 3 of M_c,
-    sign s_i about z-down) points against the spin: the rotor turns at -s_i about z-down, which is
-    +s_i about z-up.
-    """
-    return parameters.spin_signs()
