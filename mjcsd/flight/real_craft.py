@@ -103,7 +103,7 @@ import numpy as np
 from mjcsd.control import indi_kernel
 from mjcsd.control.indi_kernel import (M_SPECIFIC_FORCE, MEASUREMENT_SIZE_WITH_ACCELEROMETER, S_RATE_COMMAND,
                                       new_indi_state, pack_indi)
-from mjcsd.flight import kernel, paper_sensing
+from mjcsd.flight import kernel, paper_sensing, plant_step
 from mjcsd.flight import monitor as flight_monitor
 from mjcsd.flight._jit import njit, stage
 from mjcsd.flight.kernel import (F_SUBSTEPS, L_ROTOR_MEASURED, MEAN_SQUARE, S_SIGMA_RATE, noisy_pose, source_digest,
@@ -317,7 +317,8 @@ REAL_STAGES = {"chain_start": _real_start, "chain_sense": _real_sense, "chain_co
 run_real_craft_flight = kernel.build_flight_loop(
     "run_real_craft_flight", REAL_STAGES,
     source_digest(sys.modules[__name__], kernel, indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor,
-                  sensing, filters, accelerometer, estimator, esc, quadrotor_faults), len(CHAIN_INPUTS), WORK_SIZE)
+                  sensing, filters, accelerometer, estimator, esc, quadrotor_faults,
+                  plant_step), len(CHAIN_INPUTS), WORK_SIZE)
 
 
 def fly_real_craft(config, seed: int, profile, *, damage=None, parameters=None, physics_rate_hz=None,
