@@ -130,7 +130,7 @@ def _loop_template(callee_digest):
     `chain_log`) are
     globals that `build_flight_loop` binds per chain (module docstring, "One loop")."""
     # Long on purpose: the whole flight in one compiled loop (a split would cost calls per
-    # physics step); the stages are the shared helpers above and the chain's, marked in order.
+    # physics step); the stages are the plant step's kernels (`plant_step`) and the chain's, in order.
 
     def flight_loop(model, data, qpos, qvel, act, ctrl, warnings, gear,
                     rotor_actuators, lag_adr, damage_ids, rotor_gear_fault,
