@@ -315,9 +315,11 @@ def test_the_kernels_that_call_other_files_close_over_their_digest():
     from mjcsd.control import indi_kernel
     from mjcsd.envs import compiled_plant, kernels
     from mjcsd.flight import kernel as fk
-    from mjcsd.flight import paper_sensing
+    from mjcsd.flight import paper_sensing, plant_step
+    from mjcsd.systems import quadrotor_faults
 
-    assert compiled_plant.CALLEE_DIGEST == fk.source_digest(fk, paper_sensing, kernels, indi_kernel)
+    assert compiled_plant.CALLEE_DIGEST == fk.source_digest(fk, plant_step, quadrotor_faults, paper_sensing, kernels,
+                                                            indi_kernel)
     for name in ("_chain", "plant_step", "fused_step", "fused_indi_step"):
         function = getattr(compiled_plant, name)
         code = getattr(function, "py_func", function).__code__

@@ -34,12 +34,14 @@ from mjcsd.control import indi_kernel
 from mjcsd.envs import kernels
 from mjcsd.flight import kernel as fk
 from mjcsd.flight import paper_sensing
+from mjcsd.flight import plant_step as plant_step_kernels
 from mjcsd.envs.kernels import indicator_push
 from mjcsd.flight._mujoco import mj_step
 from mjcsd.flight.paper_sensing import esc_reported_speeds, rotation_from_euler
 from mjcsd.maths._jit import NUMBA_AVAILABLE, numba
 from mjcsd.maths.rotations import euler_from_quaternion, flipped_quaternion, rotation_entries
 from mjcsd.parameters.quadrotor import QuadrotorMeasurement
+from mjcsd.systems import quadrotor_faults
 from mjcsd.systems.quadrotor import QuadrotorPlant, _rotor_gear
 from mjcsd.systems.quadrotor_sensing import EscTelemetryStage, WhiteNoiseStage
 
@@ -66,7 +68,7 @@ O_SIZE = 45
 # The digest of the modules whose kernels this file's kernels call: numba keys a cached kernel on
 # its own file only, so each kernel that calls another file's is a closure over this digest, and a
 # change there recompiles it (`mjcsd.flight.kernel`, "Caching").
-CALLEE_DIGEST = fk.source_digest(fk, paper_sensing, kernels, indi_kernel)
+CALLEE_DIGEST = fk.source_digest(fk, plant_step_kernels, quadrotor_faults, paper_sensing, kernels, indi_kernel)
 
 
 def _kernel(function):
@@ -496,7 +498,8 @@ def _build_fused_indi_step(callee_digest):
     return numba.njit(cache=True)(fused_indi_step) if NUMBA_AVAILABLE else fused_indi_step
 
 
-fused_indi_step = _build_fused_indi_step(fk.source_digest(indi_kernel, fk, kernels, paper_sensing))
+fused_indi_step = _build_fused_indi_step(fk.source_digest(indi_kernel, fk, plant_step_kernels, quadrotor_faults, kernels,
+                                                          paper_sensing))
 
 
 @functools.cache
