@@ -305,24 +305,12 @@ class CascadedINDI:
         ValueError for wrongly shaped input and `NonFiniteMeasurement` (a ValueError) if the
         measurement holds NaN or inf.
         """
-        # Long on purpose: the Python reference of the compiled kernel (`indi_kernel.indi_step`),
-        # one cascade pass in the kernel's order, so the two can be read side by side and compared
-        # to the bit.
-        # All the arithmetic is on Python floats (cheaper than numpy on 3-vectors); only the
-        # rotation stays an array, for the matrix product in `tilt_prioritised_error`.
-        arrays = self._checked((measurement.position, measurement.velocity, measurement.rotation,
-                                measurement.body_rates, measurement.rotor_speeds, reference.position,
-                                reference.velocity, reference.acceleration, reference.jerk))
-        position, velocity, rotation, rates, omega, reference_position, reference_velocity, \
-            reference_acceleration, reference_jerk = map(np.ndarray.tolist, arrays)
-        # One sum finds any NaN or inf (a finite sum has finite terms); only when it is not
-        # finite (or overflows) are the inputs checked one by one.
-        total = sum(position + velocity + rotation[0] + rotation[1] + rotation[2] + rates + omega
-                    + reference_position + reference_velocity + reference_acceleration + reference_jerk)
-        if not math.isfinite(total + reference.yaw + reference.yaw_rate):
-            self._check_finite(arrays, measurement, reference)
-        config = self.config
-        gravity = self._gravity
+        # The Python reference of the compiled kernel (`indi_kernel.indi_step`): one cascade pass in
+        # the kernel's order, in named steps, so the two can be read side by side and compared to
+        # the bit.  All the arithmetic is on Python floats (cheaper than numpy on 3-vectors); only
+        # the rotation stays an array, for the matrix product in `tilt_prioritised_error`.
+        arrays, (position, velocity, rotation, rates, omega, reference_position, reference_velocity,
+                 reference_acceleration, reference_jerk) = self._checked_lists(measurement, reference)
         accelerometer = self.thrust_feedback == "accelerometer"
         if accelerometer:
             sx, sy, sz = accelerometer_specific_force(measurement).tolist()  # body FRD [m/s^2]
@@ -330,27 +318,78 @@ class CascadedINDI:
                 raise NonFiniteMeasurement(f"measurement at t={measurement.time!r} holds NaN or inf")
 
         # --- filtered feedback, synchronised: the same filter on each derivative and on omega^2
-        vx, vy, vz = velocity
         alpha, u_rate_loop, acceleration, u_thrust_loop = self._filtered_feedback(
             rates, velocity, omega, (sx, sy, sz) if accelerometer else None)
-
         # --- position and velocity loops -> desired specific force (NED)
+        fx, fy, fz, force_norm = self._desired_specific_force(position, velocity, reference_position,
+                                                              reference_velocity, reference_acceleration)
+        # --- desired attitude (thrust axis plus reference heading) -> body-rate reference
+        rate_x, rate_y, rate_z, (zx, zy, zz) = self._rate_reference(arrays[2], (fx, fy, fz), force_norm, reference,
+                                                                    reference_jerk)
+        # --- rate loop (INDI): torque = M_c u_f + I_v (alpha_c - alpha_f)
+        torque = self._rate_loop_torque(rates, (rate_x, rate_y, rate_z), alpha, u_rate_loop)
+
+        # --- thrust loop (INDI on specific force along -b3)
+        bx, by, bz = rotation[0][2], rotation[1][2], rotation[2][2]  # body z axis in NED
+        specific_force_desired = -(fx * bx + fy * by + fz * bz)
+        thrust_model, specific_force_measured = self._measured_specific_force(rotation, acceleration, u_thrust_loop,
+                                                                              accelerometer)
+        thrust = self._mass * (thrust_model + specific_force_desired - specific_force_measured)
+
+        if self.config.allocation == "yaw-last":
+            u = self._allocate_yaw_last(thrust, torque)
+        else:
+            u = self._allocate_least_squares(thrust, torque)
+        command = np.array(list(map(math.sqrt, u)))  # u >= u_min >= 0 (or NaN): never negative
+        self.last = {"thrust": thrust, "torque": torque, "rate_command": (rate_x, rate_y, rate_z),
+                     "angular_acceleration": alpha,
+                     "specific_force": specific_force_measured, "thrust_axis": (zx, zy, zz)}
+        return command
+
+    # --- the cascade's steps (`act`) ----------------------------------------------------------
+    def _checked_lists(self, measurement: QuadrotorMeasurement, reference):
+        """The inputs as checked arrays (`_checked`) and as Python lists, in `act`'s order; one sum
+        finds any NaN or inf (a finite sum has finite terms), and only when it is not finite (or
+        overflows) are the inputs checked one by one (`NonFiniteMeasurement`)."""
+        arrays = self._checked((measurement.position, measurement.velocity, measurement.rotation,
+                                measurement.body_rates, measurement.rotor_speeds, reference.position,
+                                reference.velocity, reference.acceleration, reference.jerk))
+        lists = tuple(map(np.ndarray.tolist, arrays))
+        position, velocity, rotation, rates, omega, reference_position, reference_velocity, \
+            reference_acceleration, reference_jerk = lists
+        total = sum(position + velocity + rotation[0] + rotation[1] + rotation[2] + rates + omega
+                    + reference_position + reference_velocity + reference_acceleration + reference_jerk)
+        if not math.isfinite(total + reference.yaw + reference.yaw_rate):
+            self._check_finite(arrays, measurement, reference)
+        return arrays, lists
+
+    def _desired_specific_force(self, position, velocity, reference_position, reference_velocity,
+                                reference_acceleration):
+        """The position and velocity loops' desired specific force (NED) [m/s^2], limited to the
+        smallest upward force and the largest tilt, and its norm."""
+        config = self.config
         px, py, pz = position
+        vx, vy, vz = velocity
         rpx, rpy, rpz = reference_position
         rvx, rvy, rvz = reference_velocity
         rax, ray, raz = reference_acceleration
         kp, kv = config.position_gain, config.velocity_gain
         fx = rax + kv * (rvx + kp * (rpx - px) - vx)
         fy = ray + kv * (rvy + kp * (rpy - py) - vy)
-        fz = min(raz + kv * (rvz + kp * (rpz - pz) - vz) - gravity,
+        fz = min(raz + kv * (rvz + kp * (rpz - pz) - vz) - self._gravity,
                  -config.min_vertical_specific_force)
         horizontal = math.hypot(fx, fy)
         horizontal_limit = -fz * self._tan_max_tilt
         if horizontal > horizontal_limit:
             fx, fy = fx * horizontal_limit / horizontal, fy * horizontal_limit / horizontal
-        force_norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        return fx, fy, fz, math.sqrt(fx * fx + fy * fy + fz * fz)
 
-        # --- desired attitude: thrust axis plus reference heading
+    def _rate_reference(self, rotation, force, force_norm, reference, reference_jerk):
+        """The body-rate reference (FRD) [rad/s] from the desired attitude (the thrust axis along
+        -`force`, the reference heading) against `rotation`, with the jerk feed-forward where
+        configured; and the desired thrust axis (NED)."""
+        config = self.config
+        fx, fy, fz = force
         zx, zy, zz = -fx / force_norm, -fy / force_norm, -fz / force_norm  # desired body z (NED)
         hc, hs = math.cos(reference.yaw), math.sin(reference.yaw)
         yx, yy, yz = -zz * hs, zz * hc, zx * hs - zy * hc  # desired body y = z x heading
@@ -358,7 +397,7 @@ class CascadedINDI:
         yx, yy, yz = yx / y_norm, yy / y_norm, yz / y_norm
         xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx  # x = y x z
         desired_rotation = np.array((xx, yx, zx, xy, yy, zy, xz, yz, zz)).reshape(3, 3)
-        error_x, error_y, error_yaw = tilt_prioritised_error(arrays[2], desired_rotation)
+        error_x, error_y, error_yaw = tilt_prioritised_error(rotation, desired_rotation)
         rate_x = config.attitude_gain * error_x
         rate_y = config.attitude_gain * error_y
         rate_z = config.yaw_gain * error_yaw + float(reference.yaw_rate)
@@ -372,26 +411,7 @@ class CascadedINDI:
             az = -(jz - along * zz) / force_norm
             rate_x -= ax * yx + ay * yy + az * yz
             rate_y += ax * xx + ay * xy + az * xz
-
-        # --- rate loop (INDI): torque = M_c u_f + I_v (alpha_c - alpha_f)
-        torque = self._rate_loop_torque(rates, (rate_x, rate_y, rate_z), alpha, u_rate_loop)
-
-        # --- thrust loop (INDI on specific force along -b3)
-        bx, by, bz = rotation[0][2], rotation[1][2], rotation[2][2]  # body z axis in NED
-        specific_force_desired = -(fx * bx + fy * by + fz * bz)
-        thrust_model, specific_force_measured = self._measured_specific_force(rotation, acceleration, u_thrust_loop,
-                                                                              accelerometer)
-        thrust = self._mass * (thrust_model + specific_force_desired - specific_force_measured)
-
-        if config.allocation == "yaw-last":
-            u = self._allocate_yaw_last(thrust, torque)
-        else:
-            u = self._allocate_least_squares(thrust, torque)
-        command = np.array(list(map(math.sqrt, u)))  # u >= u_min >= 0 (or NaN): never negative
-        self.last = {"thrust": thrust, "torque": torque, "rate_command": (rate_x, rate_y, rate_z),
-                     "angular_acceleration": alpha,
-                     "specific_force": specific_force_measured, "thrust_axis": (zx, zy, zz)}
-        return command
+        return rate_x, rate_y, rate_z, (zx, zy, zz)
 
     # --- allocation ---------------------------------------------------------------------------
     def _filtered_feedback(self, rates, velocity, omega, accelerometer=None):

@@ -109,7 +109,7 @@ from mjcsd.flight.plant_step import (BAD_REFERENCE, DIVERGED_COMMAND, DIVERGED_M
                                      _apply_damage, _body_velocity, _gyro_input, _measure, _plant_ok,
                                      _set_rotor_gear)  # noqa: F401
 from mjcsd.maths import dshot
-from mjcsd.systems import blade_damage, quadrotor_faults
+from mjcsd.systems import blade_damage, blade_loads, quadrotor_faults
 
 def source_digest(*modules) -> str:
     """SHA-256 over the source files of `modules`, in order (the "Caching" note above)."""
@@ -382,5 +382,5 @@ PAPER_STAGES = {"chain_start": _paper_start, "chain_sense": _paper_sense, "chain
 # the chain's input: noise, the standard normals of reset (row 0) and of each step; its working
 # values: `_paper_start`'s four arrays
 run_flight = build_flight_loop("run_flight", PAPER_STAGES,
-                               source_digest(indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor,
-                                             quadrotor_faults, plant_step), 1, 4)
+                               source_digest(indi_kernel, paper_sensing, dshot, blade_damage, blade_loads,
+                                             flight_monitor, quadrotor_faults, plant_step), 1, 4)

@@ -318,6 +318,8 @@ def _exact_ac1(values, channel, window, oldest, pearson):
 def monitor_push(samples, raw, values, sums, counters, alarm_settings, alarm_flags, ac1):
     """Push one sample of each channel (`samples` (4,)); `ac1` (4,) gets each channel's AC1 at
     it (NaN in the warm-up).  The streaming resilience indicator of the module docstring."""
+    # One function: split into a per-channel push and a per-channel AC1 (two njit helpers, the same
+    # operations), a push took 225-244 -> 306-566 ns (3 alternated runs of 200k pushes, D 6, W 48).
     detrend = alarm_flags[AF_DETREND]
     window = alarm_flags[AF_WINDOW]
     pearson = alarm_flags[AF_PEARSON] != 0

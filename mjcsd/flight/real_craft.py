@@ -109,7 +109,7 @@ from mjcsd.flight._jit import njit, stage
 from mjcsd.flight.kernel import (F_SUBSTEPS, L_ROTOR_MEASURED, MEAN_SQUARE, S_SIGMA_RATE, noisy_pose, source_digest,
                                  true_state_of)
 from mjcsd.maths import dshot, filters
-from mjcsd.systems import accelerometer, blade_damage, esc, estimator, quadrotor_faults, sensing
+from mjcsd.systems import accelerometer, blade_damage, blade_loads, esc, estimator, quadrotor_faults, sensing
 from mjcsd.systems.accelerometer import accelerometer_step, indi_specific_force, rest_reading, specific_force_flu
 from mjcsd.systems.esc import C_DSHOT, esc_command
 from mjcsd.systems.estimator import E_ON, E_X, estimator_start, estimator_step
@@ -316,8 +316,8 @@ REAL_STAGES = {"chain_start": _real_start, "chain_sense": _real_sense, "chain_co
 # file (the stages) and every module whose kernels the skeleton and the stages call.
 run_real_craft_flight = kernel.build_flight_loop(
     "run_real_craft_flight", REAL_STAGES,
-    source_digest(sys.modules[__name__], kernel, indi_kernel, paper_sensing, dshot, blade_damage, flight_monitor,
-                  sensing, filters, accelerometer, estimator, esc, quadrotor_faults,
+    source_digest(sys.modules[__name__], kernel, indi_kernel, paper_sensing, dshot, blade_damage, blade_loads,
+                  flight_monitor, sensing, filters, accelerometer, estimator, esc, quadrotor_faults,
                   plant_step), len(CHAIN_INPUTS), WORK_SIZE)
 
 

@@ -31,6 +31,10 @@ What counts as a good frame (the reference viewer's rules, plus two stricter one
 A frame that fails the first two rules is corrupt: the decoder resumes the search one byte after
 its marker (so that a cut-short frame does not hide the start of the next one), and the main
 stream is broken until the next good I frame.  Bytes that start no frame are skipped, counted.
+
+Length: about 700 lines in one file on purpose: numba caches each kernel keyed on its own file
+only, so the decoder and every field reader it calls stay in this file, where a change to any of
+them recompiles `decode_frames` (`mjcsd.flight.kernel`, "Caching").
 """
 
 from __future__ import annotations
@@ -259,38 +263,49 @@ def _read_tag2_3svariable(data, pos, end, values):
 
 @_njit
 def _read_tag8_4s16(data, pos, end, values, data_version):
+    """Four fields after a selector byte (2 bits each: 0, 4, 8 or 16 bits): the data version's layout."""
     selector, pos = _read_byte(data, pos, end)
     if pos < 0:
         return pos
     if data_version < 2:
-        # Version 1: 4-bit fields come in pairs in one byte (low nibble first), 16-bit little-endian.
-        k = 0
-        while k < 4:
-            kind = selector & 0x03
-            if kind == 0:
-                values[k] = 0
-            elif kind == 1:
-                byte, pos = _read_byte(data, pos, end)
-                if pos < 0:
-                    return pos
-                values[k] = _sign_extend(byte, 4)
-                k += 1
-                selector >>= 2
-                if k < 4:
-                    values[k] = _sign_extend(byte >> 4, 4)
-            elif kind == 2:
-                byte, pos = _read_byte(data, pos, end)
-                if pos < 0:
-                    return pos
-                values[k] = _sign_extend(byte, 8)
-            else:
-                value, pos = _read_little(data, pos, end, 2)
-                if pos < 0:
-                    return pos
-                values[k] = value
-            selector >>= 2
+        return _read_tag8_4s16_v1(data, pos, end, values, selector)
+    return _read_tag8_4s16_v2(data, pos, end, values, selector)
+
+
+@_njit
+def _read_tag8_4s16_v1(data, pos, end, values, selector):
+    # Version 1: 4-bit fields come in pairs in one byte (low nibble first), 16-bit little-endian.
+    k = 0
+    while k < 4:
+        kind = selector & 0x03
+        if kind == 0:
+            values[k] = 0
+        elif kind == 1:
+            byte, pos = _read_byte(data, pos, end)
+            if pos < 0:
+                return pos
+            values[k] = _sign_extend(byte, 4)
             k += 1
-        return pos
+            selector >>= 2
+            if k < 4:
+                values[k] = _sign_extend(byte >> 4, 4)
+        elif kind == 2:
+            byte, pos = _read_byte(data, pos, end)
+            if pos < 0:
+                return pos
+            values[k] = _sign_extend(byte, 8)
+        else:
+            value, pos = _read_little(data, pos, end, 2)
+            if pos < 0:
+                return pos
+            values[k] = value
+        selector >>= 2
+        k += 1
+    return pos
+
+
+@_njit
+def _read_tag8_4s16_v2(data, pos, end, values, selector):
     # Version 2: nibble-packed, high nibble first, 16-bit values high byte first.
     nibble = 0
     buffer = np.int64(0)
@@ -536,6 +551,42 @@ def _read_event(data, pos, end, out):
 
 
 @_njit
+def _anchors(iteration, time_us, last_iteration, last_time, candidate_iteration, candidate_time):
+    """Whether a good-looking I frame at `iteration`, `time_us` anchors the main stream: it follows
+    the last good main frame within the jump limits (or there is none yet), or, failing that, it
+    follows the rejected I frame before it (`candidate_*`, -1: none): two I frames in a row that
+    agree with each other but not with the last good main frame mean the jump is the log's (a
+    pause whose resume event was lost) or the last good frame's; the later one is the new anchor
+    rather than the log being lost."""
+    good = True
+    if last_iteration >= 0:
+        good = (iteration >= last_iteration and iteration < last_iteration + MAX_ITERATION_JUMP
+                and time_us >= last_time and time_us < last_time + MAX_TIME_JUMP_US)
+    if not good and candidate_iteration >= 0:
+        good = (iteration >= candidate_iteration and iteration < candidate_iteration + MAX_ITERATION_JUMP
+                and time_us >= candidate_time and time_us < candidate_time + MAX_TIME_JUMP_US)
+    return good
+
+
+@_njit
+def _store(table, offsets, row, values, count, start):
+    """A good frame's `count` fields into row `row` of `table`, its byte offset into `offsets`."""
+    for k in range(count):
+        table[row, k] = values[k]
+    offsets[row] = start
+
+
+@_njit
+def _set_home(home, values, gps_predictors, gps_count, home_count):
+    """The G fields predicted from the home take the H frame's values in order (GPS_coord[0], [1])."""
+    h = 0
+    for k in range(gps_count):
+        if gps_predictors[k] == PRED_HOME_COORD and h < home_count:
+            home[k] = values[h]
+            h += 1
+
+
+@_njit
 def decode_frames(data, counts, encodings, predictors, signed, constants, main_out, main_offset, main_kind,
                   main_slow, main_gps, slow_out, slow_offset, gps_out, gps_offset, home_out, home_offset,
                   event_out, event_offset, event_row, damage):
@@ -548,6 +599,10 @@ def decode_frames(data, counts, encodings, predictors, signed, constants, main_o
     of rows of each table: (main, slow, gps, home, events).  The tables must hold as many rows as
     there can be frames (each good frame takes at least its kind's minimum bytes).
     """
+    # One function of ~120 lines: one state machine over a dozen scalars (the validity of the main
+    # stream, the last good and the candidate anchor, five table counters) that would have to move
+    # into arrays to be shared with helpers; the anchor check and the table stores are helpers
+    # (bench_logs.py, whole log: 0.107-0.108 s before these helpers, 0.110-0.114 s after, alternated runs).
     end = len(data)
     width = encodings.shape[1]
     current = np.zeros(width, np.int64)
@@ -598,18 +653,7 @@ def decode_frames(data, counts, encodings, predictors, signed, constants, main_o
             pos = start + 1
             continue
         if kind == KIND_I:
-            good = True
-            if last_iteration >= 0:
-                good = (current[it] >= last_iteration and current[it] < last_iteration + MAX_ITERATION_JUMP
-                        and current[tm] >= last_time and current[tm] < last_time + MAX_TIME_JUMP_US)
-            if not good and candidate_iteration >= 0:
-                # Two I frames in a row that agree with each other but not with the last good main
-                # frame: the jump is the log's (a pause whose resume event was lost) or the last
-                # good frame's; take the later one as the new anchor rather than lose the log.
-                good = (current[it] >= candidate_iteration
-                        and current[it] < candidate_iteration + MAX_ITERATION_JUMP
-                        and current[tm] >= candidate_time and current[tm] < candidate_time + MAX_TIME_JUMP_US)
-            if not good:
+            if not _anchors(current[it], current[tm], last_iteration, last_time, candidate_iteration, candidate_time):
                 damage[D_INTRA_JUMP] += 1
                 valid = False
                 candidate_iteration = current[it]
@@ -642,30 +686,19 @@ def decode_frames(data, counts, encodings, predictors, signed, constants, main_o
             main_gps[n_main] = n_gps - 1
             n_main += 1
         elif kind == KIND_S:
-            for k in range(counts[KIND_S]):
-                slow_out[n_slow, k] = scratch[k]
-            slow_offset[n_slow] = start
+            _store(slow_out, slow_offset, n_slow, scratch, counts[KIND_S], start)
             n_slow += 1
         elif kind == KIND_G:
             if (constants[C_GPS_NEEDS_HOME] and not have_home) or (constants[C_GPS_NEEDS_TIME] and last_time < 0):
                 damage[D_GPS_UNANCHORED] += 1
                 continue
-            for k in range(counts[KIND_G]):
-                gps_out[n_gps, k] = scratch[k]
-            gps_offset[n_gps] = start
+            _store(gps_out, gps_offset, n_gps, scratch, counts[KIND_G], start)
             n_gps += 1
         elif kind == KIND_H:
-            for k in range(counts[KIND_H]):
-                home_out[n_home, k] = scratch[k]
-            home_offset[n_home] = start
+            _store(home_out, home_offset, n_home, scratch, counts[KIND_H], start)
             n_home += 1
             have_home = True
-            # the G fields predicted from the home take its values in order (GPS_coord[0], [1])
-            h = 0
-            for k in range(counts[KIND_G]):
-                if predictors[KIND_G][k] == PRED_HOME_COORD and h < counts[KIND_H]:
-                    home[k] = scratch[h]
-                    h += 1
+            _set_home(home, scratch, predictors[KIND_G], counts[KIND_G], counts[KIND_H])
         else:  # an event
             event_out[n_event, 0] = event[0]
             event_out[n_event, 1] = event[1]

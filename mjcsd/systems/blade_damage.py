@@ -51,8 +51,8 @@ psi_c + spin pi / 2 = phi + pi + spin pi / 2.  In forward flight the cut blade's
 grows as it advances, so the thrust dips when it advances: for flight along body +x the ripple
 is cos(phi + spin pi / 2) in phase.  See docs/blade-damage.md for the derivations.
 
-Length: over 600 lines because the propeller model, the damage description and the load kernels
-derive from one blade-element integral; docs/blade-damage.md has the equations.
+The per-substep load kernels (`hub_loads`, `hub_loads_in_wind`, `mass_imbalance_coefficients`) are
+in `mjcsd.systems.blade_loads`, re-exported here.
 """
 
 from __future__ import annotations
@@ -60,23 +60,18 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import numbers
 
-import numba
 import numpy as np
 
 from mjcsd.parameters.quadrotor import ROTOR_YAW_SIGN, QuadrotorParameters
+# The load kernels the flight loop and the plant run per substep live in `blade_loads` (re-exported).
+from mjcsd.systems.blade_loads import (FORCE, FORCE_PHASE, HARMONICS, MOMENT, MOMENT_PHASE,  # noqa: F401
+                                       RIPPLE, RIPPLE_PHASE, _is_number, _wrap, hub_loads, hub_loads_in_wind,
+                                       mass_imbalance_coefficients)
 
-# Columns of the load-coefficient array (one row per harmonic, 1P, 2P, 3P).
-FORCE, MOMENT, RIPPLE, FORCE_PHASE, MOMENT_PHASE, RIPPLE_PHASE = range(6)
-HARMONICS = 3
 READINGS = ("thrust", "rotor_speed")
 
 _INCH = 0.0254  # [m]
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 # de Alvear Cardenas' measured Parrot Bebop 2 tri-blade (joigalcar3/Blade_damage, user_input.py and
@@ -584,77 +579,3 @@ class BladeDamage:
                   "ripple_per_advance_ratio": self.ripple_per_advance_ratio()}
         record.update({f"hover_{key}": float(value) for key, value in self.hover_loads(parameters).items()})
         return record
-
-
-def mass_imbalance_coefficients(imbalance_kg_m: float) -> np.ndarray:
-    """The (3, 6) coefficients of a pure mass imbalance m_u r_u [kg m] (the plant's `BladeImbalance`)."""
-    if not _is_number(imbalance_kg_m) or not math.isfinite(imbalance_kg_m) or imbalance_kg_m < 0:
-        raise ValueError(f"imbalance must be a non-negative finite number [kg m], got {imbalance_kg_m!r}")
-    coefficients = np.zeros((HARMONICS, 6))
-    coefficients[0, FORCE] = float(imbalance_kg_m)
-    return coefficients
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@numba.njit(cache=True)
-def hub_loads_in_wind(coefficients, phi, omega, substep_dt, advance_ratio, flight_azimuth, out):
-    """`hub_loads` with the in-plane flight direction [rad] (body x forward, y left) given.
-
-    The forward-flight ripple of harmonic h is cos(h (phi - flight_azimuth) + ripple phase):
-    what matters is where the cut blade is relative to the relative wind.
-    """
-    omega_squared = omega ** 2
-    force_x = 0.0
-    force_y = 0.0
-    moment_x = 0.0
-    moment_y = 0.0
-    ripple = 0.0
-    for row in range(coefficients.shape[0]):
-        harmonic = row + 1.0
-        # Mean of cos / sin over a substep in which the angle h phi turns by h omega dt.
-        half_turn = 0.5 * harmonic * omega * substep_dt
-        average = np.sinc(half_turn / np.pi)
-        angle = harmonic * phi
-        force = coefficients[row, 0]
-        if force != 0.0:
-            amplitude = force * omega_squared * average
-            force_x += amplitude * math.cos(angle + coefficients[row, 3])
-            force_y += amplitude * math.sin(angle + coefficients[row, 3])
-        moment = coefficients[row, 1]
-        if moment != 0.0:
-            amplitude = moment * omega_squared * average
-            moment_x += amplitude * math.cos(angle + coefficients[row, 4])
-            moment_y += amplitude * math.sin(angle + coefficients[row, 4])
-        ripple_coefficient = coefficients[row, 2]
-        if ripple_coefficient != 0.0 and advance_ratio != 0.0:
-            ripple += ripple_coefficient * advance_ratio * average * math.cos(
-                harmonic * (phi - flight_azimuth) + coefficients[row, 5])
-    out[0] = force_x
-    out[1] = force_y
-    out[2] = moment_x
-    out[3] = moment_y
-    out[4] = 1.0 + ripple
-
-
-@numba.njit(cache=True)
-def hub_loads(coefficients, phi, omega, substep_dt, advance_ratio, out):
-    """Mean damage loads on the rotor hub over one physics substep.
-
-    coefficients : (3, 6) float64 from `BladeDamage.load_coefficients` (or
-        `mass_imbalance_coefficients`).
-    phi : rotor angle [rad] at the substep's midpoint (the plant's phi, about body z-up).
-    omega : rotor speed [rad/s] at the midpoint (>= 0).
-    substep_dt : physics substep [s]; the rotor turns by omega substep_dt in it.
-    advance_ratio : mu = in-plane airspeed / (omega R), flight along body +x assumed (see
-        `hub_loads_in_wind` for any other direction).
-    out : float64[5] written: in-plane force x, y [N], in-plane moment x, y [N m] (body frame x
-        forward, y left; at the hub) and the thrust multiplier 1 + ripple.
-
-    Harmonic h with amplitude A and phase p gives A omega^2 sinc(h omega dt / 2) (cos, sin)(h phi + p)
-    (np.sinc's normalised argument h omega dt / (2 pi)): the mean of the rotating vector over
-    the substep, the convention of the plant's `_imbalance_forces`.
-    """
-    hub_loads_in_wind(coefficients, phi, omega, substep_dt, advance_ratio, 0.0, out)

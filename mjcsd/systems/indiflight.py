@@ -490,6 +490,10 @@ class IndiflightProfile:
                              f"known: {', '.join(LOGGED_ROTOR_SPEEDS)}")
         _check_positive_int("ac1_detrend_window", self.ac1_detrend_window)
         _check_positive_int("ac1_window", self.ac1_window)
+        self._check_paths()
+
+    def _check_paths(self) -> None:
+        """The accelerometer, the estimator and the ESC path (`__post_init__`'s last checks)."""
         if not isinstance(self.accelerometer, Accelerometer):
             raise ValueError(f"accelerometer must be an Accelerometer, got {self.accelerometer!r}")
         if not isinstance(self.estimator, EstimatorConfig):
