@@ -13,7 +13,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from mjcsd import cli, render
+from mjcsd import cli
 from mjcsd.cli import render as video_flags
 from mjcsd.report import markdown_table
 from mjcsd.studies.early_warning.analysis import SkillOptions
@@ -180,11 +180,7 @@ def _add_video_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("video")
     group.add_argument("--no-video", action="store_true",
                        help="no videos (default: the first safe-mode pair, without and with the safe mode)")
-    group.add_argument("--fps", type=cli.float_in(0.0, render.MAX_FPS, open_minimum=True), default=render.DEFAULT_FPS,
-                       help=f"video frames per second (default {render.DEFAULT_FPS:g})")
-    group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
-                       help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
-    video_flags.add_render_workers_argument(group)
+    video_flags.add_study_video_arguments(group)
 
 
 def _counts_text(counts) -> str:

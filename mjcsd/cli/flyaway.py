@@ -10,7 +10,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from mjcsd import cli, render
+from mjcsd import cli
 from mjcsd.cli import render as video_flags
 from mjcsd.report import markdown_table
 from mjcsd.studies.flyaway.config import FLIGHTS_PER_CELL, VARIANTS, cells, condition_of
@@ -57,11 +57,7 @@ def parser() -> argparse.ArgumentParser:
                              "the commit, the machine and this command (e.g. --publish docs)")
     group = parser.add_argument_group("video")
     group.add_argument("--no-video", action="store_true", help="no video of the flight with the largest climb")
-    group.add_argument("--fps", type=cli.float_in(0.0, render.MAX_FPS, open_minimum=True), default=render.DEFAULT_FPS,
-                       help=f"video frames per second (default {render.DEFAULT_FPS:g})")
-    group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
-                       help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
-    video_flags.add_render_workers_argument(group)
+    video_flags.add_study_video_arguments(group)
     return parser
 
 

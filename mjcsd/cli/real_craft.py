@@ -9,7 +9,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from mjcsd import cli, render
+from mjcsd import cli
 from mjcsd.cli import render as video_flags
 from mjcsd.report import markdown_table
 from mjcsd.studies.quadrotor.outputs import VideoOptions
@@ -79,11 +79,7 @@ def parser() -> argparse.ArgumentParser:
     group.add_argument("--worst-videos", type=cli.int_in(0, MAX_WORST_VIDEOS), default=DEFAULT_WORST_VIDEOS, metavar="K",
                        help=f"render the K worst flights (losses of control first; default {DEFAULT_WORST_VIDEOS}, "
                             "0: none)")
-    group.add_argument("--fps", type=cli.float_in(0.0, render.MAX_FPS, open_minimum=True), default=render.DEFAULT_FPS,
-                       help=f"video frames per second (default {render.DEFAULT_FPS:g})")
-    group.add_argument("--size", type=video_flags.video_size, default=render.DEFAULT_SIZE, metavar="WxH",
-                       help=f"video frame size (default {render.DEFAULT_SIZE[0]}x{render.DEFAULT_SIZE[1]})")
-    video_flags.add_render_workers_argument(group)
+    video_flags.add_study_video_arguments(group)
     return parser
 
 

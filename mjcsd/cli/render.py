@@ -74,6 +74,15 @@ def spectrum_signal(args: argparse.Namespace) -> str | None:
     return None if choice is None else SPECTRUM_SIGNALS[choice]
 
 
+def add_study_video_arguments(group) -> None:
+    """A study's ``--fps``, ``--size WxH`` and ``--render-workers`` (its worst-flight videos)."""
+    group.add_argument("--fps", type=float_in(0.0, MAX_FPS, open_minimum=True), default=DEFAULT_FPS,
+                       help=f"video frames per second (default {DEFAULT_FPS:g})")
+    group.add_argument("--size", type=video_size, default=DEFAULT_SIZE, metavar="WxH",
+                       help=f"video frame size (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
+    add_render_workers_argument(group)
+
+
 def add_render_workers_argument(group) -> None:
     """``--render-workers N``: processes rendering the frames (default: the usable cores)."""
     cores = render.usable_cores()

@@ -398,6 +398,13 @@ class QuadrotorSimulation:
                             plant._settings, plant._flags, plant._ids, plant._state, plant._gears, noise, clock,
                             plant._out, reference.position, reference.velocity, indicators._iv, indicators._fv,
                             indicators._shown, indicators._valid, self._difference, self._observation_buffer)
+        return self._finish_fused(result, command, plant, indicators, clock, noise, t_next)
+
+    def _finish_fused(self, result, command, plant, indicators, clock, noise, t_next):
+        """The bookkeeping after a fused kernel's period (`advance_plant`'s, for its R_* `result`):
+        the plant's clock and stale caches, the step count, a divergence as the episode's end, the
+        command, the alarm's time, the observation's source and the tracking error; returns the
+        new time, or None where the plant diverged."""
         if result & R_DIVERGED:
             plant._stepped(clock, noise, False)
         else:  # (`_stepped` written out: the common case)
@@ -465,28 +472,7 @@ class QuadrotorSimulation:
             self.time = t_next
             self.outcome, self.failure_reason, self.failure_time_s = DIVERGED, error, t_next
             return None
-        if result & R_DIVERGED:
-            plant._stepped(clock, noise, False)
-        else:  # (`_stepped` written out: the common case)
-            plant.time = clock + plant.control_dt
-            plant._ok = True
-            stale = plant.__dict__
-            stale["_measurement_python"] = None
-            stale["_true_state_python"] = None
-        self.steps += 1
-        self.time = t_next
-        if result & R_DIVERGED:
-            self.outcome, self.failure_reason, self.failure_time_s = (
-                DIVERGED, "plant numerics failed (NaN or simulator warning)", t_next)
-            return None
-        self.last_command = command
-        if result & R_ALARM and indicators.alarm_time_s is None:
-            indicators.alarm_time_s = float(t_next)
-        self._seen_value = None
-        self._fused_observation = not result & R_NONFINITE
-        difference = self._difference
-        self.error_m = math.sqrt(float(difference @ difference))  # (`_error`'s operations)
-        return t_next
+        return self._finish_fused(result, command, plant, indicators, clock, noise, t_next)
 
     @staticmethod
     def _error(position: np.ndarray, reference_position: np.ndarray) -> float:

@@ -34,8 +34,7 @@ import numpy as np
 
 from mjcsd.episode import EpisodeRecord
 from mjcsd.studies.flyaway.config import AC1_SETTLE_S, AC1_THRESHOLDS, FLYAWAY_CLIMB_M, condition_of
-from mjcsd.studies.quadrotor.run import flight_summary
-from mjcsd.studies.real_craft.run import fly_condition, flight_measures
+from mjcsd.studies.real_craft.run import flown_summary
 from mjcsd.sweep import RunResult, RunSpec
 
 STANDARD_GRAVITY = 9.80665
@@ -113,10 +112,7 @@ def mechanism_series(record: EpisodeRecord, rotor: int):
 def run_spec(spec: RunSpec) -> RunResult:
     """Fly one run of the study (module level, so process pools can pickle it)."""
     condition = condition_of(spec)
-    record = fly_condition(condition, spec.seed)
-    summary = flight_summary(record)
-    summary.pop("reference", None)
-    summary.update(flight_measures(record, condition))
+    record, summary = flown_summary(condition, spec.seed)
     summary.update(mechanism_measures(record, condition.damaged_rotor))
     summary["variant"] = spec.params["variant"]
     return RunResult(summary=summary, timeseries=mechanism_series(record, condition.damaged_rotor))

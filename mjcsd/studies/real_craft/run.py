@@ -251,11 +251,18 @@ def flight_timeseries(record: EpisodeRecord, condition: RealCraftCondition) -> p
                          for name, values in columns.items()})
 
 
-def run_spec(spec: RunSpec) -> RunResult:
-    """Fly one sweep run (module level, so process pools and Dask can pickle it)."""
-    condition = condition_from_spec(spec)
-    record = fly_condition(condition, spec.seed)
+def flown_summary(condition: RealCraftCondition, seed: int) -> tuple[EpisodeRecord, dict[str, Any]]:
+    """One flight of `condition` and its summary: the quadrotor study's `flight_summary` (less the
+    reference) with this study's `flight_measures`."""
+    record = fly_condition(condition, seed)
     summary = flight_summary(record)
     summary.pop("reference", None)
     summary.update(flight_measures(record, condition))
+    return record, summary
+
+
+def run_spec(spec: RunSpec) -> RunResult:
+    """Fly one sweep run (module level, so process pools and Dask can pickle it)."""
+    condition = condition_from_spec(spec)
+    record, summary = flown_summary(condition, spec.seed)
     return RunResult(summary=summary, timeseries=flight_timeseries(record, condition))
