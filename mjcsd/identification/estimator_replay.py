@@ -21,10 +21,13 @@ import dataclasses
 
 import numpy as np
 
+from mjcsd.identification.logs import _vector, sensor_frame
+from mjcsd.identification.signals import IN_FLIGHT_ROTOR_SPEED
 from mjcsd.logs._model import FlightLog
+from mjcsd.maths.rotations import rotation_from_quaternion
 from mjcsd.systems import estimator as kernels
 
-IN_FLIGHT_ROTOR_SPEED = 800.0  # [rad/s] as `mjcsd.identification.signals`
+_FLU = np.array([1.0, -1.0, -1.0])  # FRD <-> FLU: y and z negated
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,42 +55,23 @@ class EstimatorReplay:
         return np.sqrt(np.mean((self.mocap_position - self.logged_position) ** 2, axis=0))
 
 
-def _columns(log: FlightLog, base: str, count: int) -> np.ndarray:
-    names = [f"{base}[{i}]" for i in range(count)]
-    missing = [name for name in names if name not in log.fields]
-    if missing:
-        raise ValueError(f"{log.source}: the log has no field {missing[0]!r} (the replay needs accSmooth, quat, "
-                         f"extPos, pos, vel and omega)")
-    return np.column_stack([log.column(name) for name in names]).astype(float)
-
-
-def _rotation(quaternion: np.ndarray) -> np.ndarray:
-    """Body FRD -> NED rotation, row-major (9,), of the unit quaternion (w, x, y, z)."""
-    w, x, y, z = quaternion / np.linalg.norm(quaternion)
-    return np.array([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
-
-
 def replay(log: FlightLog, config, *, counts_per_g: float = 2048.0) -> EstimatorReplay:
     """Run the estimator of `config` (an `EstimatorConfig` of kind "ekf") over `log`, from its first
     motion-capture message to its end; compared over the samples with the rotors in flight."""
     if config.kind == "mocap":
         raise ValueError("the replay needs an estimator (kind 'ekf'), not 'mocap'")
     time = np.asarray(log.time_s, float)
-    acc = _columns(log, "accSmooth", 3)  # [m/s^2] as the reader scales it
-    quat = _columns(log, "quat", 4)
-    mocap = _columns(log, "extPos", 3)
-    logged_p = _columns(log, "pos", 3)
-    logged_v = _columns(log, "vel", 3)
-    omega = _columns(log, "omega", 4).mean(axis=1)
-    spinning = omega > IN_FLIGHT_ROTOR_SPEED
+    acc = _vector(log, "accSmooth", 3)  # [m/s^2] as the reader scales it
+    quat = _vector(log, "quat", 4)
+    mocap = _vector(log, "extPos", 3)
+    logged_p = _vector(log, "pos", 3)
+    logged_v = _vector(log, "vel", 3)
+    spinning = _vector(log, "omega", 4).mean(axis=1) > IN_FLIGHT_ROTOR_SPEED
     if not spinning.any():
         raise ValueError(f"{log.source}: the rotors never spin above {IN_FLIGHT_ROTOR_SPEED:g} rad/s")
-    if np.mean(acc[spinning, 2]) > 0:  # a forward-left-up log (`mjcsd.identification.logs`)
-        acc = acc * np.array([1.0, -1.0, -1.0])
     # The kernels read the accelerometer in counts, forward-left-up (the chain's accSmooth)
-    counts_flu = acc * np.array([1.0, -1.0, -1.0]) / kernels.STANDARD_GRAVITY * counts_per_g
+    flu = acc if sensor_frame(acc, spinning) == "FLU" else acc * _FLU
+    counts_flu = flu / kernels.STANDARD_GRAVITY * counts_per_g
     new_message = np.concatenate([[False], np.any(np.diff(mocap, axis=0) != 0, axis=1)])
     first = int(np.flatnonzero(np.any(mocap != 0, axis=1))[0]) if np.any(mocap != 0) else None
     if first is None:
@@ -103,7 +87,8 @@ def replay(log: FlightLog, config, *, counts_per_g: float = 2048.0) -> Estimator
         dt = time[n] - time[n - 1]
         if dt > 0:
             est[kernels.E_DT] = dt
-            kernels.estimator_predict(est, counts_flu[n], _rotation(quat[n]), 0)
+            w, x, y, z = quat[n] / np.linalg.norm(quat[n])
+            kernels.estimator_predict(est, counts_flu[n], rotation_from_quaternion(w, x, y, z).ravel(), 0)
         if new_message[n]:
             est[kernels.E_Z:kernels.E_Z + 3] = mocap[n]
             est[kernels.E_NEW] = 1.0

@@ -50,6 +50,12 @@ def _vector(log: FlightLog, base: str, count: int) -> np.ndarray:
     return np.column_stack([log.column(name) for name in names])
 
 
+def sensor_frame(accelerometer: np.ndarray, spinning: np.ndarray) -> str:
+    """"FLU" or "FRD": the log's sensor frame, read off the accelerometer's z over the samples with
+    the rotors spinning (positive in FLU, negative in FRD; module docstring)."""
+    return "FLU" if np.mean(accelerometer[spinning, 2]) > 0 else "FRD"
+
+
 def signals_from_log(log: FlightLog, *, name: str | None = None, gyro_field: str = "gyroADC",
                      rotor_speed_field: str = "omegaUnfiltered", accelerometer_field: str | None = None) -> FlightSignals:
     """The identification signals of one blackbox log (see the module docstring)."""
@@ -71,7 +77,7 @@ def signals_from_log(log: FlightLog, *, name: str | None = None, gyro_field: str
     spinning = rotor_speed.mean(axis=1) > IN_FLIGHT_ROTOR_SPEED
     if not spinning.any():
         raise ValueError(f"{log.source}: the rotors never spin above {IN_FLIGHT_ROTOR_SPEED:g} rad/s: no flight to identify")
-    frame = "FLU" if np.mean(accelerometer[spinning, 2]) > 0 else "FRD"
+    frame = sensor_frame(accelerometer, spinning)
     if frame == "FLU":
         flip = np.array([1.0, -1.0, -1.0])
         gyro, accelerometer = gyro * flip, accelerometer * flip

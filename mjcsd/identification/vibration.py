@@ -27,6 +27,7 @@ import math
 import numpy as np
 from scipy import signal
 
+from mjcsd.identification.logs import _vector
 from mjcsd.logs._model import FlightLog
 
 IN_FLIGHT_ROTOR_SPEED = 1800.0  # [rad/s] mean telemetry speed above which a sample counts (hover ~1950)
@@ -49,18 +50,14 @@ class LineCoupling:
     z_rms_g: float
 
 
-def _columns(log: FlightLog, base: str, count: int) -> np.ndarray:
-    return np.column_stack([log.column(f"{base}[{i}]") for i in range(count)]).astype(float)
-
-
 def one_p_coupling(log: FlightLog, *, segment_samples: int = 1024) -> list[LineCoupling]:
     """The coupling at each rotor's 1P line over the log's flight (module docstring)."""
     accelerometer = next((f for f in ACCELEROMETER_FIELDS if f"{f}[0]" in log.fields), None)
     if accelerometer is None or "gyroADC[0]" not in log.fields or "omegaUnfiltered[0]" not in log.fields:
         raise ValueError(f"{log.source}: the coupling needs gyroADC, omegaUnfiltered and accUnfiltered "
                          "(or accADCafterRpm)")
-    return coupling_from_arrays(log.time_s, _columns(log, "gyroADC", 3), _columns(log, accelerometer, 3),
-                                _columns(log, "omegaUnfiltered", 4), segment_samples=segment_samples,
+    return coupling_from_arrays(log.time_s, _vector(log, "gyroADC", 3), _vector(log, accelerometer, 3),
+                                _vector(log, "omegaUnfiltered", 4), segment_samples=segment_samples,
                                 source=log.source)
 
 
