@@ -152,29 +152,10 @@ CF_PRODUCTS = 6
 C_FLOATS = 7
 
 
-def indicator_layout(channels: int, detrend: int, window: int) -> dict[str, int]:
-    """Offsets into the float state of a monitor of these sizes, and the two arrays' lengths."""
-    raw = F_HEADER + C_FLOATS * channels
-    values = raw + channels * detrend
-    vraw = values + channels * window
-    vvalues = vraw + detrend * channels
-    vreference = vvalues + window * channels
-    vsum = vreference + channels
-    vsquares = vsum + channels
-    ac1 = vsquares + channels
-    variance = ac1 + channels
-    terms = variance + channels
-    partials = terms + max(detrend, window) + 1
-    return {"raw": raw, "values": values, "vraw": vraw, "vvalues": vvalues, "vreference": vreference,
-            "vsum": vsum, "vsquares": vsquares, "ac1": ac1, "variance": variance, "terms": terms,
-            "partials": partials, "floats": partials + FSUM_PARTIALS, "ints": I_HEADER + C_INTS * channels}
-
-
 @_kernel
-def _offsets(iv):
-    channels = iv[I_CHANNELS]
-    detrend = iv[I_DETREND]
-    window = iv[I_WINDOW]
+def _layout(channels, detrend, window):
+    """The float state's offsets for a monitor of these sizes: raw, values, vraw, vvalues,
+    vreference, vsum, vsquares, ac1, variance, terms, partials."""
     raw = F_HEADER + C_FLOATS * channels
     values = raw + channels * detrend
     vraw = values + channels * window
@@ -187,6 +168,22 @@ def _offsets(iv):
     terms = variance + channels
     partials = terms + max(detrend, window) + 1
     return raw, values, vraw, vvalues, vreference, vsum, vsquares, ac1, variance, terms, partials
+
+
+_LAYOUT_NAMES = ("raw", "values", "vraw", "vvalues", "vreference", "vsum", "vsquares", "ac1", "variance", "terms",
+                 "partials")
+
+
+def indicator_layout(channels: int, detrend: int, window: int) -> dict[str, int]:
+    """Offsets into the float state of a monitor of these sizes (`_layout`), and the two arrays' lengths."""
+    offsets = dict(zip(_LAYOUT_NAMES, getattr(_layout, "py_func", _layout)(channels, detrend, window)))
+    offsets.update(floats=offsets["partials"] + FSUM_PARTIALS, ints=I_HEADER + C_INTS * channels)
+    return offsets
+
+
+@_kernel
+def _offsets(iv):
+    return _layout(iv[I_CHANNELS], iv[I_DETREND], iv[I_WINDOW])
 
 
 @_kernel
