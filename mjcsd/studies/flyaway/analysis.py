@@ -28,10 +28,11 @@ import pandas as pd
 
 from mjcsd.report import finite_median, format_number, markdown_table
 from mjcsd.report.stats import wilson_interval
-from mjcsd.report.verdicts import Verdict, all_hold, groups_differ, rate_above, rate_against
+from mjcsd.report.verdicts import Verdict, all_hold, groups_differ, rate_above, rate_against, undecided
 from mjcsd.studies.flyaway.config import AC1_THRESHOLDS, FLYAWAY_CLIMB_M, SWITCHED, VARIANTS
 from mjcsd.studies.flyaway.run import threshold_column
 from mjcsd.studies.quadrotor.analysis import flight_outcomes
+from mjcsd.systems.accelerometer import STANDARD_GRAVITY
 
 CELL_KEYS = ("variant", "task", "loe_pct")
 
@@ -102,8 +103,6 @@ def reproduces_flyaways(table: pd.DataFrame, variant: str, task: str) -> Verdict
     """"Frequent flyaways at the highest LOE, none at the lower ones, none healthy" (module docstring)."""
     losses = sorted(table.loc[(table["variant"] == variant) & (table["task"] == task), "loe_pct"].unique())
     if len(losses) < 2:
-        from mjcsd.report.verdicts import undecided
-
         return undecided("fewer than two LOE levels flown")
     parts = []
     for loe in losses:
@@ -122,8 +121,6 @@ def ac1_ordering(runs: pd.DataFrame, variant: str, task: str) -> dict[str, Verdi
     group = runs[(runs["variant"] == variant) & (runs["task"] == task) & (runs["outcome"] == "tracked")]
     losses = sorted(group["loe_pct"].unique())
     if len(losses) < 3:
-        from mjcsd.report.verdicts import undecided
-
         return {"ordering": undecided("fewer than three LOE levels kept control")}
     rotor = int(group["rotor"].iloc[0])
 
@@ -315,7 +312,7 @@ def _needed_amplitude_g() -> tuple[float, float]:
 
     config = INDIConfig()
     bias = FLYAWAY_CLIMB_M * config.position_gain * config.velocity_gain
-    return bias, amplitude_for_bias_g(bias / 9.80665)
+    return bias, amplitude_for_bias_g(bias / STANDARD_GRAVITY)
 
 
 def report(table: pd.DataFrame, runs: pd.DataFrame, *, seeds: int, duration_s: float) -> str:

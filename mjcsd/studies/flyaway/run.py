@@ -35,10 +35,11 @@ import numpy as np
 from mjcsd.episode import EpisodeRecord
 from mjcsd.studies.flyaway.config import AC1_SETTLE_S, AC1_THRESHOLDS, FLYAWAY_CLIMB_M, condition_of
 from mjcsd.studies.real_craft.run import flown_summary
+from mjcsd.systems.accelerometer import STANDARD_GRAVITY
+from mjcsd.systems.indiflight import Accelerometer
 from mjcsd.sweep import RunResult, RunSpec
 
-STANDARD_GRAVITY = 9.80665
-COUNTS_PER_G = 2048.0  # the chip's acc_1G (`Accelerometer.counts_per_g`; every variant keeps it)
+COUNTS_PER_G = Accelerometer().counts_per_g  # the chip's acc_1G: every variant keeps it
 
 
 def threshold_column(threshold: float) -> str:
@@ -54,7 +55,8 @@ def mechanism_measures(record: EpisodeRecord, rotor: int) -> dict[str, Any]:
     above = np.flatnonzero(climb > FLYAWAY_CLIMB_M)
     out["flyaway_time_s"] = float(time[above[0]]) if len(above) else math.nan
     estimate = record.log.get("estimate_position")
-    if estimate is not None and np.any(estimate):
+    estimating = estimate is not None and bool(np.any(estimate))  # (zeros: the chain has no estimator)
+    if estimating:
         error = position - estimate
         out["estimate_error_max_m"] = float(np.max(np.linalg.norm(error, axis=1)))
         out["estimate_error_z_at_climb_m"] = float(error[int(np.argmax(climb)), 2])
@@ -69,7 +71,7 @@ def mechanism_measures(record: EpisodeRecord, rotor: int) -> dict[str, Any]:
         vibration = (acc[late] - acc[late].mean(axis=0)) / COUNTS_PER_G
         out["acc_vibration_xy_rms_g"] = float(np.sqrt(np.mean(vibration[:, 0] ** 2 + vibration[:, 1] ** 2)))
         out["acc_vibration_z_rms_g"] = float(np.sqrt(np.mean(vibration[:, 2] ** 2)))
-        if estimate is not None and np.any(estimate):
+        if estimating:
             out["estimate_error_rms_m"] = float(np.sqrt(np.mean(np.sum((position[late] - estimate[late]) ** 2, axis=1))))
         else:
             out["estimate_error_rms_m"] = math.nan
