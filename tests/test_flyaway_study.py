@@ -123,7 +123,8 @@ def test_a_small_study_from_the_command_line(tmp_path):
 
 @pytest.mark.parametrize("argv, message", [(["--variants", "gps"], "unknown variant"),
                                            (["--variants", "firmware,firmware"], "named twice"),
-                                           (["--tasks", "loop"], "loop"), (["--loe", "120"], "")])
+                                           (["--tasks", "loop"], "loop"), (["--loe", "120"], ""),
+                                           (["--publish", __file__], "--publish")])
 def test_bad_input_is_one_line_and_exit_2(argv, message):
     result = subprocess.run([sys.executable, str(ROOT / "experiments" / "quad_flyaway.py"), *argv],
                             cwd=ROOT, capture_output=True, text=True, timeout=120)

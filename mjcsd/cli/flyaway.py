@@ -52,7 +52,7 @@ def parser() -> argparse.ArgumentParser:
                              + ",".join(f"{100 * v:g}" for v in FLIGHT_LOSS_OF_EFFECTIVENESS) + ")")
     cli.add_common_arguments(parser, sweep=True, seeds_default=FLIGHTS_PER_CELL, duration_default=20.0,
                              out_default=Path("results") / "quad_flyaway", experiment="quad_flyaway")
-    parser.add_argument("--publish", type=Path, default=None, metavar="DOCS",
+    parser.add_argument("--publish", type=cli.out_folder, default=None, metavar="DOCS",
                         help="also write the report as DOCS/flyaway.md (its figures in DOCS/flyaway/), stamped with "
                              "the commit, the machine and this command (e.g. --publish docs)")
     group = parser.add_argument_group("video")

@@ -51,7 +51,7 @@ def parser() -> argparse.ArgumentParser:
                        default=None, metavar="S", help="cart-pole episode length in s (default: the study's, 10)")
     group.add_argument("--flight-duration", type=cli.float_in(0.0, cli.MAX_DURATION_S, open_minimum=True),
                        default=None, metavar="S", help="quadrotor flight length in s (default: the studies', 20)")
-    result.add_argument("--publish", type=_docs_folder, default=None, metavar="DOCS",
+    result.add_argument("--publish", type=cli.out_folder, default=None, metavar="DOCS",
                         help="also write the report as DOCS/results.md with its figures in DOCS/results/, stamped "
                              "with the commit, the machine and this command (the README's results: "
                              "--publish docs)")
@@ -59,14 +59,6 @@ def parser() -> argparse.ArgumentParser:
                              out_default=Path("results") / "paper",
                              experiment="reproduce_paper")
     return result
-
-
-def _docs_folder(text: str) -> Path:
-    """A folder the published page may be written into (``--publish``), checked before anything runs."""
-    try:
-        return cli.check_out_dir(text)
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def publish(out: Path, docs: Path) -> Path:
