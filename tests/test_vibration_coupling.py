@@ -77,3 +77,11 @@ def test_the_real_logs_z_lines_are_not_a_rigid_lever_arm():
     assert np.median(coherences) < 0.5
     assert np.median(arms) > 0.1  # [m]: a "lever arm" longer than the 127 mm motor spacing
     assert np.percentile(arms, 90) / np.percentile(arms, 10) > 3
+
+
+def test_arrays_of_the_wrong_shape_are_refused_in_one_line():
+    t, gyro, acc, speeds = _synthetic((0.01, 0.0), seconds=5.0)
+    with pytest.raises(ValueError, match="speeds must have shape"):
+        coupling_from_arrays(t, gyro, acc, speeds[:, :2])
+    with pytest.raises(ValueError, match="acc must have shape"):
+        coupling_from_arrays(t, gyro, acc[:-1], speeds)

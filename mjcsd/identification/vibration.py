@@ -68,6 +68,10 @@ def coupling_from_arrays(time, gyro, acc, speeds, *, segment_samples: int = 1024
     `speeds` (n, 4) each rotor's measured speed [rad/s]."""
     time = np.asarray(time, float)
     gyro, acc, speeds = (np.asarray(v, float) for v in (gyro, acc, speeds))
+    n = len(time)
+    for name, values, columns in (("gyro", gyro, 2), ("acc", acc, 3), ("speeds", speeds, 4)):
+        if time.ndim != 1 or values.ndim != 2 or values.shape[0] != n or values.shape[1] < columns:
+            raise ValueError(f"{name} must have shape ({n}, >= {columns}) beside time ({n},), got {values.shape}")
     flying = np.flatnonzero(speeds.mean(axis=1) > IN_FLIGHT_ROTOR_SPEED)
     if len(flying) < 2 * segment_samples:
         raise ValueError(f"{source}: fewer than {2 * segment_samples} samples with the rotors above "

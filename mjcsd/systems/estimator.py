@@ -252,8 +252,3 @@ def estimator_step(est, k, position, noise, acc_counts_flu, rotation, offset):
     if k % int(est[E_EVERY]) == 0:
         estimator_predict(est, acc_counts_flu, rotation, offset)
         estimator_update(est)
-
-
-def position_variances(est: np.ndarray) -> np.ndarray:
-    """The diagonal of the estimate's covariance (9,) (for tests and records)."""
-    return np.diag(est[E_P:E_P + N * N].reshape(N, N)).copy()
