@@ -129,7 +129,7 @@ def rk4_step_function() -> casadi.Function:
         casadi.densify(casadi.jacobian(next_state, force)),
     ]
     return casadi.Function(STEP_FUNCTION_NAME, list(inputs), outputs, ["z", "u", "parameters", "h"],
-                           ["z_next", "a", "b"])
+                           ["z_next", "a", "b"], {"cse": True})
 
 
 def rk4_forward_function() -> casadi.Function:
@@ -139,7 +139,7 @@ def rk4_forward_function() -> casadi.Function:
     they were a third of a solve's instructions)."""
     inputs, next_state = _rk4_expressions()
     return casadi.Function(FORWARD_FUNCTION_NAME, list(inputs), [next_state], ["z", "u", "parameters", "h"],
-                           ["z_next"])
+                           ["z_next"], {"cse": True})
 
 
 def solver_source() -> str:

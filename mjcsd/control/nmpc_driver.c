@@ -165,6 +165,16 @@ static int model_step(Problem *pb, const double *z, double u, double *z_next, do
             res[1] = as; res[2] = bs;
             if (mjcsd_cartpole_rk4(arg, res, iw, pb->step_work, 0)) return 1;
             /* CasADi writes dense matrices column-major: as[i + NX*j] = d zn_i / d zs_j. */
+            if (sub == 0) {
+                /* The first substep's Jacobians are the step's so far: a product with the
+                   identity (and b = 0) would only copy them (up to the sign of a zero). */
+                for (i = 0; i < NX; ++i) {
+                    b[i] = bs[i];
+                    for (j = 0; j < NX; ++j) a[i * NX + j] = as[i + NX * j];
+                }
+                memcpy(zs, zn, sizeof zs);
+                continue;
+            }
             for (i = 0; i < NX; ++i) {
                 double acc_b = bs[i];
                 for (l = 0; l < NX; ++l) acc_b += as[i + NX * l] * b[l];
@@ -398,9 +408,9 @@ static void secant_update(int n, double *second, const double *step, const doubl
    upright), with Gauss-Newton as the fallback whenever the sum is not positive definite.
    Near the upright Gauss-Newton converges in a few iterations and the estimate would only add
    noise, hence the late switch.  Returns the status; u_out holds the start on entry. */
-static int solve_single_shooting(Problem *pb, double *u_out, double cost, int secant_from, int max_iterations,
-                                 double step_tol, double decrease_tol, double *work, double *info,
-                                 int *iterations)
+static int solve_single_shooting(Problem *pb, double *u_out, double cost, int have_start_system, int secant_from,
+                                 int max_iterations, double step_tol, double decrease_tol, double *work,
+                                 double *info, int *iterations)
 {
     const int nc = pb->nc;
     const size_t nn = (size_t)nc * nc;
@@ -408,7 +418,7 @@ static int solve_single_shooting(Problem *pb, double *u_out, double cost, int se
     double *second = pb->secant_work, *matrix = second + nn, *grad_old = matrix + nn;
     double *step = grad_old + nc, *y = step + nc, *y_second = y + nc, *scratch = y_second + nc;
     double *hess_next = pb->next_system, *grad_next = hess_next + nn, *swap;
-    int it, i, j, have_step = 0, have_system = 0;
+    int it, i, j, have_step = 0, have_system = have_start_system;
     if (!isfinite(cost)) return STATUS_NONFINITE;
     memset(second, 0, nn * sizeof(double));
     for (it = 1; it <= max_iterations; ++it) {
@@ -560,7 +570,7 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
     double *block, *work, *u_lin;
     double cost, zero_state[NX] = {0.0, 0.0, 0.0, 0.0};
     const size_t node_size = (size_t)(np + 1) * NX;
-    int status, iterations = 0, i;
+    int status, iterations = 0, i, start_system;
     const double started = monotonic_seconds();
 
     memset(&pb, 0, sizeof pb);
@@ -585,7 +595,12 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
     pb.next_system = pb.weighted_sens + (size_t)NX * nc;
 
     memcpy(u_out, u_init, (size_t)nc * sizeof(double));
-    cost = evaluate(&pb, u_out, 0, 0, 0, 0, 0);
+    /* Single shooting from the given start: the start's Gauss-Newton system is formed with its
+       cost (the same cost: a point's cost does not depend on whether its Jacobians are formed),
+       so that the first iteration need not simulate the start again. */
+    start_system = !robust && !multiple_shooting;
+    cost = evaluate(&pb, u_out, 0, 0, start_system ? pb.next_system : 0,
+                    start_system ? pb.next_system + (size_t)nc * nc : 0, 0);
     info[INFO_COST_SHIFTED_START] = cost;
     if (robust) {
         /* Linear MPC about the upright: the cost is quadratic in U, so one Gauss-Newton step
@@ -613,8 +628,8 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
     } else {
         /* The start's cost, as evaluated above (the shifted start's or the linear one's). */
         const double start_cost = info[INFO_START_LINEAR] != 0.0 ? info[INFO_COST_LINEAR_START] : cost;
-        status = solve_single_shooting(&pb, u_out, start_cost, secant_from, max_iterations, step_tol,
-                                       decrease_tol, work, info, &iterations);
+        status = solve_single_shooting(&pb, u_out, start_cost, start_system, secant_from, max_iterations,
+                                       step_tol, decrease_tol, work, info, &iterations);
     }
 
 done:
