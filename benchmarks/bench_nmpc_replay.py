@@ -39,9 +39,9 @@ VARIANTS = (NMPCConfig(), NMPCConfig(hessian="gauss_newton"), NMPCConfig(initial
 _SOLVE_TIME = _nmpc_build.INFO_FIELDS.index("solve_time_s")
 
 
-def record(seeds: int, seconds: float) -> tuple[list[dict], int]:
-    """Every solve of `bench_nmpc`'s episodes for each variant, as its scalar fields and input
-    arrays (copied when the C solver is called); and how many belong to the default variant."""
+def record(seeds: int, seconds: float, variants=VARIANTS) -> tuple[list[dict], int]:
+    """Every solve of `bench_nmpc`'s episodes for each of `variants`, as its scalar fields and
+    input arrays (copied when the C solver is called); and how many belong to the first variant."""
     solves = []
     call = _nmpc_build.PreparedSolve.__call__
 
@@ -54,7 +54,7 @@ def record(seeds: int, seconds: float) -> tuple[list[dict], int]:
     _nmpc_build.PreparedSolve.__call__ = recording
     try:
         default_count = None
-        for config in VARIANTS:
+        for config in variants:
             bench_nmpc.run_variant(config, seeds, seconds)
             default_count = len(solves) if default_count is None else default_count
     finally:
