@@ -67,6 +67,30 @@ def sleeps_then_noisy_mean(spec: RunSpec) -> dict:
     return noisy_mean(spec)
 
 
+def holds_its_workers_gil_after_returning(spec: RunSpec) -> dict:
+    """Returns after `sleep_s` (the GIL free); with `hold_s`, leaves a thread that `hold_after_s` later keeps
+    the GIL for `hold_s` seconds, as the next run's compiled kernel (numba, nogil=False) does: meanwhile
+    this Dask worker cannot hand a result over.  Sleeps in C through `ctypes.PyDLL`, which keeps the GIL,
+    so it costs no CPU.  The files `marker`.held and `marker`.released say when the hold began and ended."""
+    import ctypes
+    import threading
+    import time
+    from pathlib import Path
+
+    time.sleep(spec.params.get("sleep_s", 0.0))
+    if spec.params.get("hold_s"):
+        marker = Path(spec.params["marker"])
+
+        def hold() -> None:
+            time.sleep(spec.params["hold_after_s"])
+            marker.with_suffix(".held").touch()
+            ctypes.PyDLL(None).usleep(int(spec.params["hold_s"] * 1e6))
+            marker.with_suffix(".released").touch()
+
+        threading.Thread(target=hold, daemon=True).start()
+    return {"outcome": "stable"}
+
+
 def main_interruptible(store: str, runs: int, sleep_s: float) -> None:
     """What an experiment script does: a process-pool sweep behind `exit_on_interrupt`."""
     from mjcsd import cli

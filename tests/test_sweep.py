@@ -406,6 +406,19 @@ def test_dask_backend_on_a_local_in_process_cluster(tmp_path):
     pd.testing.assert_frame_equal(serial, by_address)
 
 
+def test_dask_backend_runs_on_a_given_client_that_is_not_the_default_one(tmp_path):
+    """The sweep uses the client it is given, not Dask's default client (there is none here)."""
+    from dask import distributed  # noqa: F401 - the test extra installs it; never skipped
+    specs = grid(CONDITIONS, 2)
+    serial = run_sweep(fixtures.noisy_mean, specs, tmp_path / "serial", backend="serial", progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        with distributed.Client(cluster, set_as_default=False) as client:
+            dask = run_sweep(fixtures.noisy_mean, specs, tmp_path / "dask", backend="dask", dask_client=client,
+                             progress=False)
+    pd.testing.assert_frame_equal(serial, dask)
+
+
 @pytest.mark.slow
 def test_dask_backend_with_its_own_local_cluster_of_processes(tmp_path):
     from dask import distributed  # noqa: F401 - the test extra installs it; never skipped
@@ -414,6 +427,40 @@ def test_dask_backend_with_its_own_local_cluster_of_processes(tmp_path):
     dask = run_sweep(fixtures.noisy_mean, specs, tmp_path / "dask", backend="dask", jobs=2, progress=False)
     pd.testing.assert_frame_equal(serial, dask)
 
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the GIL is held by a libc sleep through ctypes")
+def test_a_dask_worker_that_cannot_hand_results_over_holds_back_no_other_run(tmp_path, monkeypatch):
+    """The results are fetched concurrently, not one at a time by the sweep's loop: while one worker
+    cannot hand a finished run over (its GIL held for 3 s, as by a compiled kernel of its next run),
+    the other worker's runs go on being stored.  The blocker's worker takes the GIL while the client
+    is busy storing the run "first" (slowed to 1 s here), so the client asks for the blocker's result
+    only once that worker cannot answer.  Fetched in the sweep's loop, that one result held every
+    other run back until the GIL was released (only "first" was stored meanwhile)."""
+    from dask import distributed  # noqa: F401 - the test extra installs it; never skipped
+    from mjcsd.sweep import run as sweep_run
+
+    marker = tmp_path / "blocker"
+    specs = [RunSpec("blocker", {"sleep_s": 0.2, "hold_after_s": 0.3, "hold_s": 3.0, "marker": str(marker)}, 0),
+             RunSpec("first", {}, 0), *(RunSpec("short", {"sleep_s": 0.05}, seed) for seed in range(30))]
+    stored_while_held = []
+    write = sweep_run.write_json_atomic
+
+    def write_noting_the_hold(path, record):
+        if record["spec"]["condition"] == "first":
+            time.sleep(1.0)
+        if marker.with_suffix(".held").exists() and not marker.with_suffix(".released").exists():
+            stored_while_held.append(record["spec"]["condition"])
+        return write(path, record)
+
+    monkeypatch.setattr(sweep_run, "write_json_atomic", write_noting_the_hold)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        client.wait_for_workers(2)
+        frame = run_sweep(fixtures.holds_its_workers_gil_after_returning, specs, tmp_path / "store",
+                          backend="dask", dask_client=client, progress=False)
+    assert set(frame["outcome"]) == {"stable"} and marker.with_suffix(".released").exists()
+    assert stored_while_held.count("short") >= 10, stored_while_held
 
 # Dask is the extra mjcsd[dask]: a Python where it is not installed (sys.modules entries of None
 # make `import dask` fail and `importlib.util.find_spec` find nothing, as on such a machine).

@@ -1,6 +1,12 @@
 """The Dask backend: a cluster at an address, a given client, or a local cluster; a scheduler that cannot
 be reached or is lost ends the sweep with `SweepBackendError`, every finished run stored.  Dask is an
-extra (``mjcsd[dask]``): imported only when this backend runs."""
+extra (``mjcsd[dask]``): imported only when this backend runs.
+
+The sweep's thread keeps twice the cluster's threads of runs in flight and stores each result as it
+arrives; each result is fetched on the client's event loop as soon as its run is done, all of them
+concurrently, so a worker slow to hand one over (its GIL held by its next run's compiled kernel: it
+answers only when that run ends) holds back no other worker's results, and the sweep's thread never
+waits on one fetch."""
 
 from __future__ import annotations
 
@@ -199,8 +205,11 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
               wait_workers_s: float | None = None) -> None:
     timeout_s = DASK_CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
     wait_workers_s = DASK_WAIT_WORKERS_S if wait_workers_s is None else wait_workers_s
+    import asyncio
+    import queue
+
     try:
-        from dask.distributed import Client, LocalCluster, wait
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise ValueError(DASK_MISSING) from None
     where = address if address is not None else ("the given client" if client is not None else "the local cluster")
@@ -233,6 +242,14 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
                     f"run is stored, {len(pending) + len(in_flight)} were not run: run the same sweep again to resume",
                     exit_code=1)
 
+        arrivals: queue.SimpleQueue = queue.SimpleQueue()
+
+        def fetch(future: Any) -> None:
+            """Fetch `future`'s result on the client's event loop, as soon as it is done, into `arrivals`."""
+            fetched = asyncio.run_coroutine_threadsafe(client.gather([future], asynchronous=True),
+                                                       client.loop.asyncio_loop)
+            fetched.add_done_callback(lambda done: arrivals.put((future, done)))
+
         try:
             while pending or in_flight:
                 check_connection()
@@ -240,28 +257,33 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
                 window = max(2 * watch.threads, 2 * jobs)  # enough queued work to keep every worker busy
                 while pending and len(in_flight) < window and disconnected_since is None:
                     spec = pending.popleft()
-                    in_flight[client.submit(_execute, run_fn, spec, keep(spec), pure=False)] = spec
+                    future = client.submit(_execute, run_fn, spec, keep(spec), pure=False)
+                    in_flight[future] = spec
+                    fetch(future)
                 try:
-                    done, _ = wait(list(in_flight), timeout=DASK_POLL_S, return_when="FIRST_COMPLETED")
-                except TimeoutError:
+                    arrived = [arrivals.get(timeout=DASK_POLL_S)]
+                except queue.Empty:
                     continue
-                except concurrent.futures.CancelledError:  # Dask's wait raises when a future was cancelled
-                    done = [future for future in in_flight if future.done()]
-                for future in done:
+                while not arrivals.empty():
+                    arrived.append(arrivals.get())
+                cancelled = False
+                for future, fetched in arrived:
                     spec = in_flight.pop(future)
                     if future.status == "cancelled":
                         # Cancelled by Dask, not by this sweep (a lost scheduler cancels every
                         # future): not a result of the run; submitted again once connected.
                         pending.appendleft(spec)
+                        cancelled = True
                         continue
                     try:
-                        payload = future.result()
+                        payload = fetched.result()[0]
                     except Exception as error:  # noqa: BLE001 - a run that kills its workers (KilledWorker)
                         payload = _failure_payload(_one_line(error), type(error).__name__)
                     finish(spec, payload)
-                if disconnected_since is None and any(f.status == "cancelled" for f in done):
+                if disconnected_since is None and cancelled:
                     time.sleep(0.1)  # give the client a moment to notice a lost connection
-        except (KeyboardInterrupt, SweepBackendError):
+        except BaseException:  # Ctrl-C, a lost or hung scheduler, a store that cannot be written
+            # The runs in flight are cancelled (their fetches, which hold them, then end).
             if not watch.hung:  # a hung scheduler would not answer the cancel either
                 _cancel_quickly(client, list(in_flight), timeout_s)
             raise
