@@ -319,7 +319,7 @@ def test_the_kernels_that_call_other_files_close_over_their_digest():
     from mjcsd.systems import quadrotor_faults
 
     assert compiled_plant.CALLEE_DIGEST == fk.source_digest(fk, plant_step, quadrotor_faults, paper_sensing, kernels,
-                                                            indi_kernel)
+                                                            *indi_kernel.KERNEL_MODULES)
     for name in ("_chain", "plant_step", "fused_step", "fused_indi_step"):
         function = getattr(compiled_plant, name)
         code = getattr(function, "py_func", function).__code__

@@ -342,11 +342,69 @@ def test_second_process_loads_the_kernel_from_the_cache():
     assert runs[1] == {"status": STATUS_OK, "hits": 1, "misses": 0}, runs
 
 
-def test_source_digest_is_this_files_hash():
+def test_a_change_in_a_file_the_kernel_compiles_in_reaches_every_cached_kernel(tmp_path):
+    """numba keys a cached kernel on its own file only ("Caching"): on a copy of the package, with
+    the cache warm, Shepperd's method in `mjcsd.maths.rotations` is changed (w <= 0 instead of w >= 0,
+    which flips the sign of the yaw error); in the next process the compiled tilt error and the
+    compiled cascade give the changed Python reference's numbers, not the cached old ones."""
+    import shutil
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parent.parent / "mjcsd"
+    shutil.copytree(package, tmp_path / "mjcsd", ignore=shutil.ignore_patterns("__pycache__"))
+    script = textwrap.dedent("""
+        import json
+        import numpy as np
+        from scipy.spatial.transform import Rotation
+        from mjcsd.control import indi, indi_kernel
+        from mjcsd.parameters.quadrotor import QuadrotorMeasurement, QuadrotorParameters, RotorLimits
+        from mjcsd.trajectories import TrajectorySample
+        rotation = Rotation.from_euler("ZYX", [0.4, 0.1, -0.2]).as_matrix()
+        desired = Rotation.from_euler("ZYX", [-0.3, 0.05, 0.1]).as_matrix()
+        measurement = QuadrotorMeasurement(time=0.0, position=np.zeros(3), velocity=np.zeros(3),
+                                           rotation=rotation, euler=np.zeros(3), body_rates=np.zeros(3),
+                                           rotor_speeds=np.full(4, 1100.0))
+        reference = TrajectorySample(position=np.zeros(3), velocity=np.zeros(3), acceleration=np.zeros(3),
+                                     jerk=np.zeros(3), yaw=-0.3, yaw_rate=0.0)
+        controllers = [cls(QuadrotorParameters(), RotorLimits())
+                       for cls in (indi.CascadedINDI, indi_kernel.CompiledINDI)]
+        stats = indi_kernel.indi_step.stats
+        print(json.dumps({
+            "tilt": [list(indi.tilt_prioritised_error(rotation, desired)),
+                     list(indi_kernel._tilt_prioritised_error(rotation.ravel(), desired.ravel()))],
+            "command": [c.act(measurement, reference, 0.0).tolist() for c in controllers],
+            "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
+    """)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run():
+        result = subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path, check=True,
+                                capture_output=True, text=True)
+        return json.loads(result.stdout.strip().splitlines()[-1])
+
+    first = run()
+    assert run() == {**first, "hits": 1, "misses": 0}  # from the cache
+    shepperd = tmp_path / "mjcsd" / "maths" / "rotations.py"
+    text = shepperd.read_text()
+    assert text.count("    if w < 0.0:\n") == 1
+    shepperd.write_text(text.replace("    if w < 0.0:\n", "    if w > 0.0:\n"))
+    changed = run()
+    assert changed["misses"] == 1
+    for old, new in ((first["tilt"], changed["tilt"]), (first["command"], changed["command"])):
+        np.testing.assert_allclose(new[1], new[0], rtol=RTOL, atol=1e-15)  # compiled = the changed reference
+        assert not np.allclose(new[0], old[0], rtol=1e-6)  # ... which the change did change
+    assert changed["tilt"][0][2] == pytest.approx(-first["tilt"][0][2])
+
+
+def test_source_digest_is_the_hash_of_every_file_the_kernel_compiles_in():
     import hashlib
     from pathlib import Path
+
+    from mjcsd.maths import rotations
+    assert indi_kernel.KERNEL_MODULES == (indi_kernel, rotations)
     assert indi_kernel.KERNEL_SOURCE_DIGEST == hashlib.sha256(
-        Path(indi_kernel.__file__).read_bytes()).hexdigest()
+        b"".join(Path(module.__file__).read_bytes() for module in indi_kernel.KERNEL_MODULES)).hexdigest()
 
 
 def test_without_numba_the_import_error_says_so_and_the_python_controller_works():

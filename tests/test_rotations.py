@@ -47,7 +47,7 @@ def test_matrix_to_quaternion_recovers_the_quaternion_on_every_branch():
                                                        ([0.0, 1, 0, 0], [0.0, 0, 1, 0], [0.0, 0, 0, 1])]
     for q in quaternions:
         q = q if q[0] >= 0 else -q
-        w, x, y, z = rotations.quaternion_from_rotation(rotations.rotation_from_quaternion(*q).tolist())
+        w, x, y, z = rotations.quaternion_from_rotation(rotations.rotation_from_quaternion(*q).ravel().tolist())
         assert w >= 0.0
         np.testing.assert_allclose([w, x, y, z], q, atol=1e-12)
 
@@ -76,22 +76,23 @@ def test_plant_and_controller_use_the_one_implementation():
         assert not hasattr(indi, name) and not hasattr(quadrotor, name)
 
 
-def test_the_compiled_shepperd_is_the_references_twin_to_the_bit():
-    """`indi_kernel._quaternion_of_rotation` is the compiled twin of the Python reference
-    `rotations.quaternion_from_rotation` (kept as two texts on purpose: numba caches a kernel per
-    file, so a kernel compiled from another module's source could keep a stale copy).  Every branch
-    of Shepperd's method (trace > 0 and each largest diagonal) gives the same bits."""
+def test_the_compiled_shepperd_is_the_reference_compiled_and_agrees_to_the_bit():
+    """`indi_kernel._quaternion_of_rotation` is the Python reference `rotations.quaternion_from_rotation`
+    compiled by numba (one text).  Every branch of Shepperd's method (trace > 0 and each largest
+    diagonal) gives the same bits, on a flat list (Python) and on a float64 array (compiled)."""
     from mjcsd.control import indi_kernel
 
+    assert indi_kernel._quaternion_of_rotation.py_func is rotations.quaternion_from_rotation
     quaternions = list(_random_quaternions(400, 9))
     quaternions += [np.array([0.0, 1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]),
                     np.array([0.1, 0.9, 0.3, 0.2]), np.array([0.1, 0.2, 0.9, 0.3]), np.array([0.1, 0.3, 0.2, 0.9])]
     branches = set()
     for q in quaternions:
         matrix = rotations.rotation_from_quaternion(*(q / np.linalg.norm(q)))
-        reference = rotations.quaternion_from_rotation(matrix.tolist())
+        reference = rotations.quaternion_from_rotation(matrix.ravel().tolist())
         compiled = indi_kernel._quaternion_of_rotation(np.ascontiguousarray(matrix).ravel())
         assert tuple(compiled) == reference
+        assert rotations.quaternion_from_rotation(matrix.ravel()) == reference  # (an array in Python too)
         diagonal = np.diag(matrix)
         branches.add("trace" if diagonal.sum() > 0 else int(np.argmax(diagonal)))
     assert branches == {"trace", 0, 1, 2}

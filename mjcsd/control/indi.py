@@ -173,7 +173,7 @@ def tilt_prioritised_error(rotation: np.ndarray, desired_rotation: np.ndarray
     body z axis onto the desired one, and e_z = 2 sin(yaw error / 2) of the remaining rotation
     about the (then aligned) body z axis.  For small errors these are the error angles [rad].
     """
-    w, x, y, z = quaternion_from_rotation((rotation.T @ desired_rotation).tolist())
+    w, x, y, z = quaternion_from_rotation((rotation.T @ desired_rotation).ravel().tolist())
     norm = math.sqrt(w * w + z * z)
     if norm < 1e-9:  # tilt error of 180 deg: any axis in the body plane will do
         return 2.0, 0.0, 0.0

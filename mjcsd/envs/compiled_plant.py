@@ -68,7 +68,8 @@ O_SIZE = 45
 # The digest of the modules whose kernels this file's kernels call: numba keys a cached kernel on
 # its own file only, so each kernel that calls another file's is a closure over this digest, and a
 # change there recompiles it (`mjcsd.flight.kernel`, "Caching").
-CALLEE_DIGEST = fk.source_digest(fk, plant_step_kernels, quadrotor_faults, paper_sensing, kernels, indi_kernel)
+CALLEE_DIGEST = fk.source_digest(fk, plant_step_kernels, quadrotor_faults, paper_sensing, kernels,
+                                 *indi_kernel.KERNEL_MODULES)
 
 
 def _kernel(function):
@@ -498,8 +499,8 @@ def _build_fused_indi_step(callee_digest):
     return numba.njit(cache=True)(fused_indi_step) if NUMBA_AVAILABLE else fused_indi_step
 
 
-fused_indi_step = _build_fused_indi_step(fk.source_digest(indi_kernel, fk, plant_step_kernels, quadrotor_faults, kernels,
-                                                          paper_sensing))
+fused_indi_step = _build_fused_indi_step(fk.source_digest(*indi_kernel.KERNEL_MODULES, fk, plant_step_kernels,
+                                                          quadrotor_faults, kernels, paper_sensing))
 
 
 @functools.cache

@@ -77,9 +77,7 @@ this file (whose stamp numba checks, the skeleton's file), the real chain's dige
 
 from __future__ import annotations
 
-import hashlib
 import inspect
-from pathlib import Path
 
 import numpy as np
 
@@ -109,15 +107,10 @@ from mjcsd.flight.plant_step import (BAD_REFERENCE, DIVERGED_COMMAND, DIVERGED_M
                                      _apply_damage, _body_velocity, _gyro_input, _measure, _plant_ok,
                                      _set_rotor_gear)  # noqa: F401
 from mjcsd.maths import dshot
+# The digest of a cached kernel's callees' files ("Caching"), written once at the bottom layer and
+# re-exported here, where the chains and the Gymnasium plant find it.
+from mjcsd.maths._jit import source_digest  # noqa: F401
 from mjcsd.systems import blade_damage, blade_loads, quadrotor_faults
-
-def source_digest(*modules) -> str:
-    """SHA-256 over the source files of `modules`, in order (the "Caching" note above)."""
-    hasher = hashlib.sha256()
-    for module in modules:
-        hasher.update(Path(module.__file__).read_bytes())
-    return hasher.hexdigest()
-
 
 
 # ---------------------------------------------------------------------------------------------
@@ -382,5 +375,5 @@ PAPER_STAGES = {"chain_start": _paper_start, "chain_sense": _paper_sense, "chain
 # the chain's input: noise, the standard normals of reset (row 0) and of each step; its working
 # values: `_paper_start`'s four arrays
 run_flight = build_flight_loop("run_flight", PAPER_STAGES,
-                               source_digest(indi_kernel, paper_sensing, dshot, blade_damage, blade_loads,
+                               source_digest(*indi_kernel.KERNEL_MODULES, paper_sensing, dshot, blade_damage, blade_loads,
                                              flight_monitor, quadrotor_faults, plant_step), 1, 4)

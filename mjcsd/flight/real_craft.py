@@ -316,8 +316,8 @@ REAL_STAGES = {"chain_start": _real_start, "chain_sense": _real_sense, "chain_co
 # file (the stages) and every module whose kernels the skeleton and the stages call.
 run_real_craft_flight = kernel.build_flight_loop(
     "run_real_craft_flight", REAL_STAGES,
-    source_digest(sys.modules[__name__], kernel, indi_kernel, paper_sensing, dshot, blade_damage, blade_loads,
-                  flight_monitor, sensing, filters, accelerometer, estimator, esc, quadrotor_faults,
+    source_digest(sys.modules[__name__], kernel, *indi_kernel.KERNEL_MODULES, paper_sensing, dshot, blade_damage,
+                  blade_loads, flight_monitor, sensing, filters, accelerometer, estimator, esc, quadrotor_faults,
                   plant_step), len(CHAIN_INPUTS), WORK_SIZE)
 
 

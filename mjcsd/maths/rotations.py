@@ -9,8 +9,11 @@ the MuJoCo one, R_ned_frd = S R_world_body S, and the quaternion S q S has y and
 
 The functions work on Python floats (the plant and the controller call them once per step, where
 numpy's per-call cost on 3- and 4-vectors exceeds the arithmetic).  The compiled flight loop
-(`mjcsd.flight`) and the compiled INDI kernel carry numba ports of the same operations in the same
-order; the tests compare them to the bit, so the operations here are not to be reordered.
+(`mjcsd.flight`) carries numba ports of the same operations in the same order; the tests compare
+them to the bit, so the operations here are not to be reordered.  `quaternion_from_rotation` is
+written once: the compiled INDI kernel compiles this function itself (`numba.njit` of it, in
+`mjcsd.control.indi_kernel`), so this file is in the digests of the cached kernels that call it
+(`mjcsd.control.indi_kernel`, "Caching").
 """
 
 from __future__ import annotations
@@ -59,12 +62,14 @@ def rotation_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarr
 
 def quaternion_from_rotation(m) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method: the largest of the
-    four diagonal combinations under the square root), with w >= 0.  `m` is indexable as m[i][j]
-    (a nested list is fastest).  The reference of its compiled twin in the INDI kernel
-    (`mjcsd.control.indi_kernel._quaternion_of_rotation`, checked to the bit)."""
-    m00, m01, m02 = m[0]
-    m10, m11, m12 = m[1]
-    m20, m21, m22 = m[2]
+    four diagonal combinations under the square root), with w >= 0.  `m` is the matrix row-major
+    as nine numbers, m[3 i + j] = R[i, j]: a flat list (fastest in Python) or a float64 array.
+
+    Written once for Python and compiled code: the INDI kernel's `_quaternion_of_rotation` is this
+    function compiled by numba (numpy-free, plain arithmetic, so the two agree to the bit)."""
+    m00, m01, m02 = m[0], m[1], m[2]
+    m10, m11, m12 = m[3], m[4], m[5]
+    m20, m21, m22 = m[6], m[7], m[8]
     trace = m00 + m11 + m22
     if trace > 0.0:
         s = 2.0 * math.sqrt(1.0 + trace)
