@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 
+import numba
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -346,7 +347,9 @@ def test_a_change_in_a_file_the_kernel_compiles_in_reaches_every_cached_kernel(t
     """numba keys a cached kernel on its own file only ("Caching"): on a copy of the package, with
     the cache warm, Shepperd's method in `mjcsd.maths.rotations` is changed (w <= 0 instead of w >= 0,
     which flips the sign of the yaw error); in the next process the compiled tilt error and the
-    compiled cascade give the changed Python reference's numbers, not the cached old ones."""
+    compiled cascade give the changed Python reference's numbers, not the cached old ones (the
+    mechanism `test_every_cached_kernel_closes_over_the_digest_of_the_files_it_compiles_in` checks
+    kernel by kernel)."""
     import shutil
     from pathlib import Path
 
@@ -395,6 +398,63 @@ def test_a_change_in_a_file_the_kernel_compiles_in_reaches_every_cached_kernel(t
         np.testing.assert_allclose(new[1], new[0], rtol=RTOL, atol=1e-15)  # compiled = the changed reference
         assert not np.allclose(new[0], old[0], rtol=1e-6)  # ... which the change did change
     assert changed["tilt"][0][2] == pytest.approx(-first["tilt"][0][2])
+    # ... and a change to a kernel two calls down (the biquads of `indi_numerics`, which `indi_step`
+    # calls; the Python reference keeps its own) changes the compiled commands.
+    numerics = tmp_path / "mjcsd" / "control" / "indi_numerics.py"
+    text = numerics.read_text()
+    assert text.count("        y[i] = out\n") == 1
+    numerics.write_text(text.replace("        y[i] = out\n", "        y[i] = 2.0 * out\n"))
+    doubled = run()
+    assert doubled["misses"] == 1 and doubled["command"][0] == changed["command"][0]
+    assert not np.allclose(doubled["command"][1], changed["command"][1], rtol=1e-6)
+
+
+def _foreign_modules(module):
+    """The mjcsd modules whose names (kernels, intrinsics, constants) the numba kernels defined in
+    `module` use: those its top-level ``from mjcsd... import`` statements name, and those of the
+    kernels compiled from another module's function (`indi_cascade._quaternion_of_rotation`)."""
+    import ast
+    from pathlib import Path
+
+    imported = {}
+    for node in ast.parse(Path(module.__file__).read_text()).body:
+        if isinstance(node, ast.ImportFrom) and node.module.startswith("mjcsd"):
+            for alias in node.names:
+                imported[alias.asname or alias.name] = node.module
+    used = set()
+    for value in vars(module).values():
+        if isinstance(value, numba.core.dispatcher.Dispatcher) and value.py_func.__module__ == module.__name__:
+            for name in value.py_func.__code__.co_names:
+                if name in imported:
+                    used.add(sys.modules[imported[name]])
+                elif isinstance(vars(module).get(name), numba.core.dispatcher.Dispatcher):
+                    used.add(sys.modules[vars(module)[name].py_func.__module__])
+    return used - {module}
+
+
+def test_every_cached_kernel_closes_over_the_digest_of_the_files_it_compiles_in():
+    """numba keys a cached kernel on its own file only ("Caching"): every kernel of the INDI kernel's
+    modules that uses another file's names is a closure over the digest of every file it compiles
+    in, callees' callees included (`_CALLEE_MODULES`); `indi_numerics` uses only its own."""
+    from mjcsd.control import indi_allocation, indi_cascade, indi_numerics, indi_packing
+    from mjcsd.maths._jit import source_digest
+
+    assert _foreign_modules(indi_numerics) == set() and _foreign_modules(indi_packing) == set()
+    for module in (indi_allocation, indi_cascade):
+        required = set()
+        for foreign in _foreign_modules(module):
+            required |= {foreign, *getattr(foreign, "_CALLEE_MODULES", ())}
+        assert required <= set(module._CALLEE_MODULES), module.__name__
+        assert module._CALLEE_DIGEST == source_digest(*module._CALLEE_MODULES)
+        cached = [value for value in vars(module).values()
+                  if isinstance(value, numba.core.dispatcher.Dispatcher)
+                  and value.py_func.__module__ == module.__name__ and type(value._cache).__name__ != "NullCache"]
+        assert cached, module.__name__
+        for kernel in cached:
+            code = kernel.py_func.__code__
+            assert code.co_freevars == ("callee_digest",), kernel.py_func.__qualname__
+            assert kernel.py_func.__closure__[0].cell_contents == module._CALLEE_DIGEST
+    assert set(indi_kernel.KERNEL_MODULES) == {indi_cascade, *indi_cascade._CALLEE_MODULES}
 
 
 def test_source_digest_is_the_hash_of_every_file_the_kernel_compiles_in():
@@ -402,7 +462,8 @@ def test_source_digest_is_the_hash_of_every_file_the_kernel_compiles_in():
     from pathlib import Path
 
     from mjcsd.maths import rotations
-    assert indi_kernel.KERNEL_MODULES == (indi_kernel, rotations)
+    from mjcsd.control import indi_allocation, indi_cascade, indi_numerics, indi_packing
+    assert indi_kernel.KERNEL_MODULES == (indi_packing, indi_numerics, indi_allocation, indi_cascade, rotations)
     assert indi_kernel.KERNEL_SOURCE_DIGEST == hashlib.sha256(
         b"".join(Path(module.__file__).read_bytes() for module in indi_kernel.KERNEL_MODULES)).hexdigest()
 

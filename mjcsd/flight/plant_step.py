@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from mjcsd.control.indi_kernel import fused_multiply_add
+from mjcsd.control.indi_numerics import fused_multiply_add
 from mjcsd.flight._jit import njit
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
