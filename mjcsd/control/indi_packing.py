@@ -147,8 +147,22 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     `thrust_feedback`: "velocity" (the velocity derivative, `config.specific_force_source`) or
     "accelerometer" (the measurement's specific force, `M_SPECIFIC_FORCE`: `indi.check_thrust_feedback`).
     """
-    # Long on purpose: one flat layout written field by field in offset order, so the layout reads
-    # as one list beside its named offsets.
+    _check_pack_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback)
+    control_dt = float(control_dt)
+    sample_rate = 1.0 / control_dt
+    params = np.zeros(PARAMS_SIZE)
+    _pack_gains(params, config, control_dt, thrust_feedback)
+    effectiveness = _pack_airframe_and_yaw_last(params, parameters)
+    _pack_least_squares(params, effectiveness, rotor_limits)
+    params[P_RATE_FILTER:P_RATE_FILTER + 5] = _filter_coefficients(
+        rate_filter, config.angular_acceleration_cutoff_hz, sample_rate, "rate_filter")
+    params[P_FORCE_FILTER:P_FORCE_FILTER + 5] = _filter_coefficients(
+        force_filter, config.specific_force_cutoff_hz, sample_rate, "force_filter")
+    return params
+
+
+def _check_pack_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback) -> None:
+    """`pack_indi`'s argument checks: ValueError naming the first wrong one."""
     if not isinstance(parameters, QuadrotorParameters):
         raise ValueError("parameters must be a QuadrotorParameters")
     if not isinstance(rotor_limits, RotorLimits):
@@ -158,29 +172,11 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     if not (math.isfinite(control_dt) and control_dt > 0):
         raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
     check_thrust_feedback(thrust_feedback, config)
-    control_dt = float(control_dt)
-    sample_rate = 1.0 / control_dt
-    params = np.zeros(PARAMS_SIZE)
 
-    torque_matrix = parameters.torque_effectiveness()
-    effectiveness = np.vstack([np.full(4, parameters.thrust_coefficient), torque_matrix])
-    inverse = np.linalg.inv(effectiveness)
-    collective_per_newton = float(inverse[0, 0])
-    yaw_per_newton_metre = float(abs(inverse[0, 3]))
-    yaw_signs = [1.0 if v > 0 else -1.0 for v in inverse[:, 3]]
-    if not (np.allclose(inverse[:, 0], collective_per_newton)
-            and np.allclose(inverse[:, 3], yaw_per_newton_metre * np.array(yaw_signs))):
-        raise ValueError("the nominal effectiveness must be the symmetric quad-X layout")
-    yaw_plus = [i for i, sign in enumerate(yaw_signs) if sign > 0]
-    yaw_minus = [i for i, sign in enumerate(yaw_signs) if sign < 0]
-    if len(yaw_plus) != 2:
-        raise ValueError("the nominal effectiveness must have two rotors of each yaw sense")
-    u_min = rotor_limits.omega_min**2
-    u_max = rotor_limits.omega_max**2
-    authority = np.abs(effectiveness).sum(axis=1) * (u_max - u_min)
-    weighted = effectiveness / authority[:, None]
-    normal = weighted.T @ weighted
 
+def _pack_gains(params: np.ndarray, config: INDIConfig, control_dt: float, thrust_feedback: str) -> None:
+    """The sample time's weights, the loops' gains and limits and the two switches (P_INVERSE_DT ..
+    P_ALLOCATION)."""
     params[P_INVERSE_DT] = 1.0 / control_dt
     params[P_MINUS_INVERSE_DT] = -1.0 / control_dt
     params[P_POSITION_GAIN] = config.position_gain
@@ -197,6 +193,25 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
                                        else SOURCE_ROTOR_MODEL)
     params[P_ALLOCATION] = (ALLOCATION_YAW_LAST if config.allocation == "yaw-last"
                             else ALLOCATION_LEAST_SQUARES)
+
+
+def _pack_airframe_and_yaw_last(params: np.ndarray, parameters: QuadrotorParameters) -> np.ndarray:
+    """The nominal airframe (P_MASS .. P_TORQUE_MATRIX) and the yaw-last allocation's G^-1 with its
+    quad-X structure (P_INVERSE .. P_YAW_MINUS); returns the effectiveness G (4 x 4: thrust, roll,
+    pitch, yaw rows).  ValueError unless G is the symmetric quad-X layout."""
+    torque_matrix = parameters.torque_effectiveness()
+    effectiveness = np.vstack([np.full(4, parameters.thrust_coefficient), torque_matrix])
+    inverse = np.linalg.inv(effectiveness)
+    collective_per_newton = float(inverse[0, 0])
+    yaw_per_newton_metre = float(abs(inverse[0, 3]))
+    yaw_signs = [1.0 if v > 0 else -1.0 for v in inverse[:, 3]]
+    if not (np.allclose(inverse[:, 0], collective_per_newton)
+            and np.allclose(inverse[:, 3], yaw_per_newton_metre * np.array(yaw_signs))):
+        raise ValueError("the nominal effectiveness must be the symmetric quad-X layout")
+    yaw_plus = [i for i, sign in enumerate(yaw_signs) if sign > 0]
+    yaw_minus = [i for i, sign in enumerate(yaw_signs) if sign < 0]
+    if len(yaw_plus) != 2:
+        raise ValueError("the nominal effectiveness must have two rotors of each yaw sense")
     params[P_MASS] = parameters.mass
     params[P_GRAVITY] = parameters.gravity
     params[P_THRUST_COEFFICIENT] = parameters.thrust_coefficient
@@ -208,6 +223,17 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     params[P_YAW_SIGNS:P_YAW_SIGNS + 4] = yaw_signs
     params[P_YAW_PLUS:P_YAW_PLUS + 2] = yaw_plus
     params[P_YAW_MINUS:P_YAW_MINUS + 2] = yaw_minus
+    return effectiveness
+
+
+def _pack_least_squares(params: np.ndarray, effectiveness: np.ndarray, rotor_limits: RotorLimits) -> None:
+    """The rotor bounds (P_U_MIN, P_U_MAX) and the least-squares allocation's authority weights,
+    columns of G, normal matrix and its inverse on every set of free rotors (P_LS_*)."""
+    u_min = rotor_limits.omega_min**2
+    u_max = rotor_limits.omega_max**2
+    authority = np.abs(effectiveness).sum(axis=1) * (u_max - u_min)
+    weighted = effectiveness / authority[:, None]
+    normal = weighted.T @ weighted
     params[P_U_MIN] = u_min
     params[P_U_MAX] = u_max
     params[P_LS_WEIGHTS:P_LS_WEIGHTS + 4] = 1.0 / authority
@@ -219,11 +245,6 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
             start = P_LS_FREE_INVERSES + 16 * sum(1 << i for i in free)
             for r in range(k):
                 params[start + 4 * r:start + 4 * r + k] = block[r]
-    params[P_RATE_FILTER:P_RATE_FILTER + 5] = _filter_coefficients(
-        rate_filter, config.angular_acceleration_cutoff_hz, sample_rate, "rate_filter")
-    params[P_FORCE_FILTER:P_FORCE_FILTER + 5] = _filter_coefficients(
-        force_filter, config.specific_force_cutoff_hz, sample_rate, "force_filter")
-    return params
 
 
 def new_indi_state(params: np.ndarray) -> np.ndarray:
