@@ -82,8 +82,8 @@ def _build_allocate_least_squares_kernel(callee_digest):
         """`CascadedINDI.allocate_least_squares` into `u` (4) [rad^2/s^2]: the authority-weighted
         bounded least-squares fit of all four channels (active set, Stark and Parker 1995)."""
         callee_digest  # part of numba's cache key (the module docstring)
-        # Long on purpose: one active-set iteration kept in one numba function (a split costs calls
-        # inside the loop) that mirrors `CascadedINDI._allocate_least_squares` line for line.
+        # One function: split into four njit steps (_nrt=False), bench_indi.py's saturating least-squares case
+        # took 0.68-0.69 -> 0.73-0.74 us per step in a compiled loop (0.78 inlined; 3 alternated runs each).
         u_min, u_max = params[P_U_MIN], params[P_U_MAX]
         inverse = params[P_INVERSE:P_INVERSE + 16]
         normal = params[P_LS_NORMAL:P_LS_NORMAL + 16]
