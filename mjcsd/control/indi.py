@@ -134,6 +134,20 @@ def check_thrust_feedback(thrust_feedback, config: INDIConfig) -> str:
     return thrust_feedback
 
 
+def check_controller_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback) -> str:
+    """The INDI controller's arguments checked (the Python cascade's and `indi_packing.pack_indi`'s):
+    ValueError naming the first wrong one; returns `thrust_feedback`."""
+    if not isinstance(parameters, QuadrotorParameters):
+        raise ValueError("parameters must be a QuadrotorParameters")
+    if not isinstance(rotor_limits, RotorLimits):
+        raise ValueError("rotor_limits must be a RotorLimits")
+    if not isinstance(config, INDIConfig):
+        raise ValueError("config must be an INDIConfig")
+    if not (math.isfinite(control_dt) and control_dt > 0):
+        raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+    return check_thrust_feedback(thrust_feedback, config)
+
+
 def accelerometer_specific_force(measurement) -> np.ndarray:
     """The measurement's accelerometer specific force, body FRD [m/s^2], shape (3,) (ValueError if absent)."""
     value = getattr(measurement, "specific_force", None)
@@ -194,15 +208,8 @@ class CascadedINDI:
     def __init__(self, parameters: QuadrotorParameters, rotor_limits: RotorLimits,
                  config: INDIConfig = INDIConfig(), control_dt: float = 1.0 / CONTROL_RATE_HZ, *,
                  thrust_feedback: str = "velocity"):
-        if not isinstance(parameters, QuadrotorParameters):
-            raise ValueError("parameters must be a QuadrotorParameters")
-        if not isinstance(rotor_limits, RotorLimits):
-            raise ValueError("rotor_limits must be a RotorLimits")
-        if not isinstance(config, INDIConfig):
-            raise ValueError("config must be an INDIConfig")
-        if not (math.isfinite(control_dt) and control_dt > 0):
-            raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
-        self.thrust_feedback = check_thrust_feedback(thrust_feedback, config)
+        self.thrust_feedback = check_controller_arguments(parameters, rotor_limits, config, control_dt,
+                                                          thrust_feedback)
         self.parameters = parameters
         self.rotor_limits = rotor_limits
         self.config = config

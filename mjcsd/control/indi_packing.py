@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from mjcsd.control.indi import INDIConfig, butterworth_lowpass, check_thrust_feedback
+from mjcsd.control.indi import INDIConfig, butterworth_lowpass, check_controller_arguments
 from mjcsd.parameters.quadrotor import CONTROL_RATE_HZ, QuadrotorParameters, RotorLimits
 
 
@@ -147,7 +147,7 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     `thrust_feedback`: "velocity" (the velocity derivative, `config.specific_force_source`) or
     "accelerometer" (the measurement's specific force, `M_SPECIFIC_FORCE`: `indi.check_thrust_feedback`).
     """
-    _check_pack_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback)
+    check_controller_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback)
     control_dt = float(control_dt)
     sample_rate = 1.0 / control_dt
     params = np.zeros(PARAMS_SIZE)
@@ -159,19 +159,6 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     params[P_FORCE_FILTER:P_FORCE_FILTER + 5] = _filter_coefficients(
         force_filter, config.specific_force_cutoff_hz, sample_rate, "force_filter")
     return params
-
-
-def _check_pack_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback) -> None:
-    """`pack_indi`'s argument checks: ValueError naming the first wrong one."""
-    if not isinstance(parameters, QuadrotorParameters):
-        raise ValueError("parameters must be a QuadrotorParameters")
-    if not isinstance(rotor_limits, RotorLimits):
-        raise ValueError("rotor_limits must be a RotorLimits")
-    if not isinstance(config, INDIConfig):
-        raise ValueError("config must be an INDIConfig")
-    if not (math.isfinite(control_dt) and control_dt > 0):
-        raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
-    check_thrust_feedback(thrust_feedback, config)
 
 
 def _pack_gains(params: np.ndarray, config: INDIConfig, control_dt: float, thrust_feedback: str) -> None:
