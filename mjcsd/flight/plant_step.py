@@ -20,7 +20,15 @@ body velocity at the substep's start), applied to the rotor's thrust (and, throu
 actuators, its yaw torque).  A `BladeImbalance` is F_1 = m_u r_u with everything else 0: the
 plant's `_imbalance_forces` exactly.
 
-This file is in both flight loops' source digests (`mjcsd.flight.kernel`, "Caching").
+Caching.  This file is in both flight loops' source digests (`mjcsd.flight.kernel`, "Caching").
+Its own kernels that compile in another file's code (the fault's ramp of
+`mjcsd.systems.quadrotor_faults`, the hub loads of `mjcsd.systems.blade_loads`, the attitude
+helpers of `mjcsd.flight.paper_sensing` and the ESC telemetry of `mjcsd.maths.dshot` it
+re-exports, INDI's `fused_multiply_add` of `mjcsd.control.indi_numerics`) are closures over the
+digest of those files (`_CALLEE_DIGEST`): numba keys a cached kernel on its own file only, so
+without it a change there would leave `ramp_gears`, `start_plant_step`, `_apply_damage`,
+`true_state_of`, `noisy_pose`, `_measure` and `log_tracking` with their old copy, and every loop
+compiled anew would link that in (`mjcsd.control.indi_kernel`, "Caching").
 """
 
 from __future__ import annotations
@@ -29,12 +37,21 @@ import math
 
 import numpy as np
 
+from mjcsd.control import indi_numerics
 from mjcsd.control.indi_numerics import fused_multiply_add
+from mjcsd.flight import paper_sensing
 from mjcsd.flight._jit import njit
 from mjcsd.flight.paper_sensing import (esc_reported_speeds, euler_from_quaternion, ned_quaternion,
                                         rotation_from_euler)
-from mjcsd.systems import quadrotor_faults
+from mjcsd.maths import dshot
+from mjcsd.maths._jit import source_digest
+from mjcsd.systems import blade_loads, quadrotor_faults
 from mjcsd.systems.blade_damage import hub_loads_in_wind
+
+# The files whose kernels and intrinsics this file's kernels compile in ("Caching"; `dshot`: the
+# telemetry `paper_sensing` re-exports, `blade_loads`: the hub loads `blade_damage` re-exports).
+_CALLEE_MODULES = (quadrotor_faults, blade_loads, paper_sensing, dshot, indi_numerics)
+_CALLEE_DIGEST = source_digest(*_CALLEE_MODULES)
 
 # Rotor-thrust modes.
 FILTER = 0
@@ -119,22 +136,31 @@ def _set_rotor_gear(gear, rotor_actuators, rotor_gear):
 
 # lambda(t) of a growing fault, written once: the plant's `ramped_effectiveness`
 # (`mjcsd.systems.quadrotor_faults`) compiled, so the plant's and the loop's gears agree to the
-# bit; that file is in both loops' source digests ("Caching").
+# bit; that file is in both loops' source digests and in this file's kernels' ("Caching").
 ramped_effectiveness = njit(quadrotor_faults.ramped_effectiveness)
 
 
-@njit
-def ramp_gears(settings, clock, rotor_gear_fault, gear_now):
-    """The rotors' gears at lambda(clock) into `gear_now` (4, 6): `_rotor_gear` is linear in
-    lambda, [0, 0, lambda kappa, 0, 0, yaw], so only the thrust entry changes (the same product
-    as `_rotor_gear`'s); the yaw entries are the fault's (they do not depend on lambda)."""
-    kappa = settings[S_THRUST_COEFFICIENT]
-    for i in range(4):
-        for j in range(6):
-            gear_now[i, j] = rotor_gear_fault[i, j]
-        lam = ramped_effectiveness(settings[S_EFFECTIVENESS + i], settings[S_FAULT_START], settings[S_FAULT_RAMP],
-                                   clock)
-        gear_now[i, 2] = lam * kappa
+def _build_ramp_gears(callee_digest):
+    """`ramp_gears`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @njit
+    def ramp_gears(settings, clock, rotor_gear_fault, gear_now):
+        """The rotors' gears at lambda(clock) into `gear_now` (4, 6): `_rotor_gear` is linear in
+        lambda, [0, 0, lambda kappa, 0, 0, yaw], so only the thrust entry changes (the same product
+        as `_rotor_gear`'s); the yaw entries are the fault's (they do not depend on lambda)."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        kappa = settings[S_THRUST_COEFFICIENT]
+        for i in range(4):
+            for j in range(6):
+                gear_now[i, j] = rotor_gear_fault[i, j]
+            lam = ramped_effectiveness(settings[S_EFFECTIVENESS + i], settings[S_FAULT_START],
+                                       settings[S_FAULT_RAMP], clock)
+            gear_now[i, 2] = lam * kappa
+
+    return ramp_gears
+
+
+ramp_gears = _build_ramp_gears(_CALLEE_DIGEST)
 
 
 @njit
@@ -156,120 +182,156 @@ def rotor_mean_square(c, d, t0, h, tau):
     return c * c + 2.0 * c * d * tau / h * (e0 - e1) + d * d * 0.5 * tau / h * (e0 * e0 - e1 * e1)
 
 
-@njit
-def _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, coefficients, ripple_on,
-                  propeller_radius, rotor_gear_now, command, offset, angles, spin, substep_times, tau, h,
-                  loads, velocity):
-    """Substep j's hub loads of every damaged rotor (`hub_loads_in_wind`, module docstring): the
-    in-plane force and moment actuators' ctrl, and the forward-flight thrust ripple as a factor
-    on the rotor's thrust (its ctrl in mode MEAN_SQUARE, its actuators' gear in mode FILTER)."""
-    t_mid = substep_times[0, j]
-    decay_mid = substep_times[1, j]
-    rise_mid = substep_times[2, j]
-    if ripple_on:
-        _body_velocity(qpos, qvel, velocity)
-        airspeed = math.sqrt(velocity[0] * velocity[0] + velocity[1] * velocity[1])
-        azimuth = math.atan2(velocity[1], velocity[0])
-    for i in range(4):
-        if damage_ids[i, 0] < 0:
-            continue
-        c = command[i]
-        d = offset[i]
-        omega_mid = c + d * decay_mid
-        phi_mid = angles[i] + spin[i] * (c * t_mid + d * tau * rise_mid)
-        advance_ratio = 0.0
-        azimuth_i = 0.0
-        if ripple_on and omega_mid > 0.0:
-            advance_ratio = airspeed / (omega_mid * propeller_radius)
-            azimuth_i = azimuth
-        hub_loads_in_wind(coefficients[i], phi_mid, omega_mid, h, advance_ratio, azimuth_i, loads)
-        for m in range(4):
-            ctrl[damage_ids[i, m]] = loads[m]
+def _build__apply_damage(callee_digest):
+    """`_apply_damage`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @njit
+    def _apply_damage(j, mode, qpos, qvel, ctrl, gear, rotor_actuators, damage_ids, coefficients, ripple_on,
+                      propeller_radius, rotor_gear_now, command, offset, angles, spin, substep_times, tau, h,
+                      loads, velocity):
+        """Substep j's hub loads of every damaged rotor (`hub_loads_in_wind`, module docstring): the
+        in-plane force and moment actuators' ctrl, and the forward-flight thrust ripple as a factor
+        on the rotor's thrust (its ctrl in mode MEAN_SQUARE, its actuators' gear in mode FILTER)."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        t_mid = substep_times[0, j]
+        decay_mid = substep_times[1, j]
+        rise_mid = substep_times[2, j]
         if ripple_on:
-            factor = loads[4]
-            if mode == MEAN_SQUARE:
-                ctrl[rotor_actuators[i, 0]] *= factor
-            else:
-                for a in range(3):
-                    actuator = rotor_actuators[i, a]
-                    if actuator >= 0:
-                        for g in range(6):
-                            gear[actuator, g] = rotor_gear_now[i, g] * factor
-
-
-@njit
-def true_state_of(qpos, qvel, scratch, out):
-    """The plant's true state into out[0:12]: NED position, NED velocity, Euler angles, FRD rates
-    (`scratch` (>= 7) holds the NED quaternion and the angles on the way)."""
-    out[0] = qpos[0]
-    out[1] = -qpos[1]
-    out[2] = -qpos[2]
-    out[3] = qvel[0]
-    out[4] = -qvel[1]
-    out[5] = -qvel[2]
-    ned_quaternion(qpos, scratch)
-    euler_from_quaternion(scratch, scratch[4:7])
-    out[6] = scratch[4]
-    out[7] = scratch[5]
-    out[8] = scratch[6]
-    out[9] = qvel[3]
-    out[10] = -qvel[4]
-    out[11] = -qvel[5]
-
-
-@njit
-def noisy_pose(true_state, vn, ve, vd, noise, settings, measurement):
-    """INDI's position, velocity and attitude: point samples with the paper's noise.
-
-    measurement[0:3] the true position plus sigma_position noise[0:3], measurement[3:6] the
-    velocity (vn, ve, vd) (the true NED velocity, or the gyro filter's) plus sigma_velocity
-    noise[3:6], and measurement[6:15] the rotation of the true Euler angles plus sigma_attitude
-    noise[6:9], the yaw wrapped to [-pi, pi) as the plant does.
-    """
-    sp = settings[S_SIGMA_POSITION]
-    sv = settings[S_SIGMA_VELOCITY]
-    sa = settings[S_SIGMA_ATTITUDE]
-    measurement[0] = true_state[0] + sp * noise[0]
-    measurement[1] = true_state[1] + sp * noise[1]
-    measurement[2] = true_state[2] + sp * noise[2]
-    measurement[3] = vn + sv * noise[3]
-    measurement[4] = ve + sv * noise[4]
-    measurement[5] = vd + sv * noise[5]
-    roll = true_state[6] + sa * noise[6]
-    pitch = true_state[7] + sa * noise[7]
-    yaw = (true_state[8] + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
-    rotation_from_euler(roll, pitch, yaw, measurement, 6)
-
-
-@njit
-def _measure(qpos, qvel, rotor_speeds, filtered, noise, settings, flags, scratch, measurement, true_state):
-    """The paper chain's measurement (the plant's `_measure`): noisy state for INDI, true state.
-
-    `measurement` (M_SIZE) gets position, velocity, rotation, rates and rotor speeds;
-    `true_state` (16): NED position, velocity, Euler angles, FRD rates (`true_state_of`) and the
-    noisy rotor speeds at 12..15 (the monitored signal).
-    """
-    true_state_of(qpos, qvel, scratch, true_state)
-    vn, ve, vd = true_state[3], true_state[4], true_state[5]
-    p, q, r = true_state[9], true_state[10], true_state[11]
-    gyro = flags[F_GYRO_FILTER]
-    if gyro >= 3:
-        p, q, r = filtered[0], filtered[1], filtered[2]
-    if gyro == 6:
-        vn, ve, vd = filtered[3], filtered[4], filtered[5]
-    noisy_pose(true_state, vn, ve, vd, noise, settings, measurement)
-    sr = settings[S_SIGMA_RATE]
-    measurement[15] = p + sr * noise[9]
-    measurement[16] = q + sr * noise[10]
-    measurement[17] = r + sr * noise[11]
-    if settings[S_ESC_SCALE] > 0.0:
-        esc_reported_speeds(rotor_speeds, noise[12:16], settings[S_ESC_SCALE], settings[S_ESC_JITTER],
-                            flags[F_ESC_QUANTISE] != 0, measurement[18:22])
-    else:
+            _body_velocity(qpos, qvel, velocity)
+            airspeed = math.sqrt(velocity[0] * velocity[0] + velocity[1] * velocity[1])
+            azimuth = math.atan2(velocity[1], velocity[0])
         for i in range(4):
-            measurement[18 + i] = rotor_speeds[i]
-    for i in range(4):
-        true_state[12 + i] = measurement[18 + i]
+            if damage_ids[i, 0] < 0:
+                continue
+            c = command[i]
+            d = offset[i]
+            omega_mid = c + d * decay_mid
+            phi_mid = angles[i] + spin[i] * (c * t_mid + d * tau * rise_mid)
+            advance_ratio = 0.0
+            azimuth_i = 0.0
+            if ripple_on and omega_mid > 0.0:
+                advance_ratio = airspeed / (omega_mid * propeller_radius)
+                azimuth_i = azimuth
+            hub_loads_in_wind(coefficients[i], phi_mid, omega_mid, h, advance_ratio, azimuth_i, loads)
+            for m in range(4):
+                ctrl[damage_ids[i, m]] = loads[m]
+            if ripple_on:
+                factor = loads[4]
+                if mode == MEAN_SQUARE:
+                    ctrl[rotor_actuators[i, 0]] *= factor
+                else:
+                    for a in range(3):
+                        actuator = rotor_actuators[i, a]
+                        if actuator >= 0:
+                            for g in range(6):
+                                gear[actuator, g] = rotor_gear_now[i, g] * factor
+
+    return _apply_damage
+
+
+_apply_damage = _build__apply_damage(_CALLEE_DIGEST)
+
+
+def _build_true_state_of(callee_digest):
+    """`true_state_of`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @njit
+    def true_state_of(qpos, qvel, scratch, out):
+        """The plant's true state into out[0:12]: NED position, NED velocity, Euler angles, FRD rates
+        (`scratch` (>= 7) holds the NED quaternion and the angles on the way)."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        out[0] = qpos[0]
+        out[1] = -qpos[1]
+        out[2] = -qpos[2]
+        out[3] = qvel[0]
+        out[4] = -qvel[1]
+        out[5] = -qvel[2]
+        ned_quaternion(qpos, scratch)
+        euler_from_quaternion(scratch, scratch[4:7])
+        out[6] = scratch[4]
+        out[7] = scratch[5]
+        out[8] = scratch[6]
+        out[9] = qvel[3]
+        out[10] = -qvel[4]
+        out[11] = -qvel[5]
+
+    return true_state_of
+
+
+true_state_of = _build_true_state_of(_CALLEE_DIGEST)
+
+
+def _build_noisy_pose(callee_digest):
+    """`noisy_pose`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @njit
+    def noisy_pose(true_state, vn, ve, vd, noise, settings, measurement):
+        """INDI's position, velocity and attitude: point samples with the paper's noise.
+
+        measurement[0:3] the true position plus sigma_position noise[0:3], measurement[3:6] the
+        velocity (vn, ve, vd) (the true NED velocity, or the gyro filter's) plus sigma_velocity
+        noise[3:6], and measurement[6:15] the rotation of the true Euler angles plus sigma_attitude
+        noise[6:9], the yaw wrapped to [-pi, pi) as the plant does.
+        """
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        sp = settings[S_SIGMA_POSITION]
+        sv = settings[S_SIGMA_VELOCITY]
+        sa = settings[S_SIGMA_ATTITUDE]
+        measurement[0] = true_state[0] + sp * noise[0]
+        measurement[1] = true_state[1] + sp * noise[1]
+        measurement[2] = true_state[2] + sp * noise[2]
+        measurement[3] = vn + sv * noise[3]
+        measurement[4] = ve + sv * noise[4]
+        measurement[5] = vd + sv * noise[5]
+        roll = true_state[6] + sa * noise[6]
+        pitch = true_state[7] + sa * noise[7]
+        yaw = (true_state[8] + sa * noise[8] + math.pi) % (2.0 * math.pi) - math.pi
+        rotation_from_euler(roll, pitch, yaw, measurement, 6)
+
+    return noisy_pose
+
+
+noisy_pose = _build_noisy_pose(_CALLEE_DIGEST)
+
+
+def _build__measure(callee_digest):
+    """`_measure`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @njit
+    def _measure(qpos, qvel, rotor_speeds, filtered, noise, settings, flags, scratch, measurement, true_state):
+        """The paper chain's measurement (the plant's `_measure`): noisy state for INDI, true state.
+
+        `measurement` (M_SIZE) gets position, velocity, rotation, rates and rotor speeds;
+        `true_state` (16): NED position, velocity, Euler angles, FRD rates (`true_state_of`) and the
+        noisy rotor speeds at 12..15 (the monitored signal).
+        """
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        true_state_of(qpos, qvel, scratch, true_state)
+        vn, ve, vd = true_state[3], true_state[4], true_state[5]
+        p, q, r = true_state[9], true_state[10], true_state[11]
+        gyro = flags[F_GYRO_FILTER]
+        if gyro >= 3:
+            p, q, r = filtered[0], filtered[1], filtered[2]
+        if gyro == 6:
+            vn, ve, vd = filtered[3], filtered[4], filtered[5]
+        noisy_pose(true_state, vn, ve, vd, noise, settings, measurement)
+        sr = settings[S_SIGMA_RATE]
+        measurement[15] = p + sr * noise[9]
+        measurement[16] = q + sr * noise[10]
+        measurement[17] = r + sr * noise[11]
+        if settings[S_ESC_SCALE] > 0.0:
+            esc_reported_speeds(rotor_speeds, noise[12:16], settings[S_ESC_SCALE], settings[S_ESC_JITTER],
+                                flags[F_ESC_QUANTISE] != 0, measurement[18:22])
+        else:
+            for i in range(4):
+                measurement[18 + i] = rotor_speeds[i]
+        for i in range(4):
+            true_state[12 + i] = measurement[18 + i]
+
+    return _measure
+
+
+_measure = _build__measure(_CALLEE_DIGEST)
 
 
 @njit
@@ -330,45 +392,54 @@ def controller_outcome(status, command):
     return NOMINAL
 
 
-@njit
-def start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl, act, gear,
-                     rotor_actuators, lag_adr, rotor_gear_fault, gear_now):
-    """The start of a plant step (`QuadrotorPlant.step`); returns whether the fault is on.
+def _build_start_plant_step(callee_digest):
+    """`start_plant_step`, a closure over `callee_digest` (module docstring, "Caching")."""
 
-    The command `raw` clipped to [omega_min, omega_max] into `command` (NaN limits: none); the
-    fault switched on (the faulty rotor gears) when the plant's clock reaches its start, and
-    on a ramp (S_FAULT_RAMP > 0) the gears of lambda(clock) set at every step from then on
-    (`ramp_gears` into `gear_now`, the gears in force, which the damage kernel's ripple
-    scales; without a ramp `gear_now` stays the fault's); the rotor offsets d = omega - c of
-    the closed-form response; in mode FILTER the plain actuator's ctrl c^2 and the two filter
-    actuators' activations 2 c d and d^2 (module docstring).
-    """
-    low = settings[S_OMEGA_MIN]
-    high = settings[S_OMEGA_MAX]
-    limited = not math.isnan(low)
-    for i in range(4):
-        c = raw[i]
-        if limited:  # NaN kept: both comparisons fail
-            c = low if c < low else (high if c > high else c)
-        command[i] = c
-    if not fault_active and clock >= settings[S_FAULT_START] - 1e-9:
-        fault_active = True
-        if settings[S_FAULT_RAMP] <= 0.0:
-            _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
-    if fault_active and settings[S_FAULT_RAMP] > 0.0:
-        ramp_gears(settings, clock, rotor_gear_fault, gear_now)
-        _set_rotor_gear(gear, rotor_actuators, gear_now)
-    for i in range(4):
-        offset[i] = omega[i] - command[i]
-    if mode == FILTER:
+    @njit
+    def start_plant_step(raw, settings, mode, clock, fault_active, omega, command, offset, ctrl, act, gear,
+                         rotor_actuators, lag_adr, rotor_gear_fault, gear_now):
+        """The start of a plant step (`QuadrotorPlant.step`); returns whether the fault is on.
+
+        The command `raw` clipped to [omega_min, omega_max] into `command` (NaN limits: none); the
+        fault switched on (the faulty rotor gears) when the plant's clock reaches its start, and
+        on a ramp (S_FAULT_RAMP > 0) the gears of lambda(clock) set at every step from then on
+        (`ramp_gears` into `gear_now`, the gears in force, which the damage kernel's ripple
+        scales; without a ramp `gear_now` stays the fault's); the rotor offsets d = omega - c of
+        the closed-form response; in mode FILTER the plain actuator's ctrl c^2 and the two filter
+        actuators' activations 2 c d and d^2 (module docstring).
+        """
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        low = settings[S_OMEGA_MIN]
+        high = settings[S_OMEGA_MAX]
+        limited = not math.isnan(low)
         for i in range(4):
-            c = command[i]
-            d = offset[i]
-            ctrl[rotor_actuators[i, 0]] = c * c
-            cd = c * d
-            act[lag_adr[i, 0]] = cd + cd
-            act[lag_adr[i, 1]] = d * d
-    return fault_active
+            c = raw[i]
+            if limited:  # NaN kept: both comparisons fail
+                c = low if c < low else (high if c > high else c)
+            command[i] = c
+        if not fault_active and clock >= settings[S_FAULT_START] - 1e-9:
+            fault_active = True
+            if settings[S_FAULT_RAMP] <= 0.0:
+                _set_rotor_gear(gear, rotor_actuators, rotor_gear_fault)
+        if fault_active and settings[S_FAULT_RAMP] > 0.0:
+            ramp_gears(settings, clock, rotor_gear_fault, gear_now)
+            _set_rotor_gear(gear, rotor_actuators, gear_now)
+        for i in range(4):
+            offset[i] = omega[i] - command[i]
+        if mode == FILTER:
+            for i in range(4):
+                c = command[i]
+                d = offset[i]
+                ctrl[rotor_actuators[i, 0]] = c * c
+                cd = c * d
+                act[lag_adr[i, 0]] = cd + cd
+                act[lag_adr[i, 1]] = d * d
+        return fault_active
+
+    return start_plant_step
+
+
+start_plant_step = _build_start_plant_step(_CALLEE_DIGEST)
 
 
 @njit
@@ -401,26 +472,35 @@ def log_plant(out, true_state, omega, command, angles, qpos):
         out[L_QPOS + i] = qpos[i]
 
 
-@njit
-def log_tracking(out, true_state, reference, settings):
-    """The task's columns (reference position, position error) of a log row and its
-    loss-of-control check (`QuadrotorTask.failure`): LOC_POSITION, LOC_ATTITUDE or NOMINAL."""
-    e0 = true_state[0] - reference[0]
-    e1 = true_state[1] - reference[1]
-    e2 = true_state[2] - reference[2]
-    # numpy's `difference @ difference` (the task's) is OpenBLAS's ddot, a fused multiply-add
-    # chain on x86-64 with FMA (measured: bit-equal; plain sums differ in ~20 % of cases)
-    error = math.sqrt(fused_multiply_add(e2, e2, fused_multiply_add(e1, e1, e0 * e0)))
-    out[L_REFERENCE] = reference[0]
-    out[L_REFERENCE + 1] = reference[1]
-    out[L_REFERENCE + 2] = reference[2]
-    out[L_ERROR] = error
-    if not error <= settings[S_POSITION_LIMIT]:  # a NaN position counts as lost too
-        return LOC_POSITION
-    attitude_limit = settings[S_ATTITUDE_LIMIT]
-    if abs(true_state[6]) > attitude_limit or abs(true_state[7]) > attitude_limit:
-        return LOC_ATTITUDE
-    return NOMINAL
+def _build_log_tracking(callee_digest):
+    """`log_tracking`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @njit
+    def log_tracking(out, true_state, reference, settings):
+        """The task's columns (reference position, position error) of a log row and its
+        loss-of-control check (`QuadrotorTask.failure`): LOC_POSITION, LOC_ATTITUDE or NOMINAL."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        e0 = true_state[0] - reference[0]
+        e1 = true_state[1] - reference[1]
+        e2 = true_state[2] - reference[2]
+        # numpy's `difference @ difference` (the task's) is OpenBLAS's ddot, a fused multiply-add
+        # chain on x86-64 with FMA (measured: bit-equal; plain sums differ in ~20 % of cases)
+        error = math.sqrt(fused_multiply_add(e2, e2, fused_multiply_add(e1, e1, e0 * e0)))
+        out[L_REFERENCE] = reference[0]
+        out[L_REFERENCE + 1] = reference[1]
+        out[L_REFERENCE + 2] = reference[2]
+        out[L_ERROR] = error
+        if not error <= settings[S_POSITION_LIMIT]:  # a NaN position counts as lost too
+            return LOC_POSITION
+        attitude_limit = settings[S_ATTITUDE_LIMIT]
+        if abs(true_state[6]) > attitude_limit or abs(true_state[7]) > attitude_limit:
+            return LOC_ATTITUDE
+        return NOMINAL
+
+    return log_tracking
+
+
+log_tracking = _build_log_tracking(_CALLEE_DIGEST)
 
 
 @njit
