@@ -18,15 +18,30 @@ from mjcsd.maths._jit import NUMBA_AVAILABLE, NUMBA_ERROR, njit, numba  # noqa: 
 
 def stage(function):
     """A chain's stage of the flight loop, called every step (`mjcsd.flight.kernel`, "One loop"):
-    ``numba.njit(cache=True, _nrt=False)``, compiled without numba's reference counts, or the
-    function itself without numba.  A stage allocates nothing (its working arrays come from the
-    chain's start stage) and only borrows the loop's arrays, which the loop holds for the whole
-    flight; with counts, a stage's call pays an atomic increment and decrement per array argument
-    (the real chain's every physics step: measured +5 to +10 % CPU per flight), without them it
-    costs what the same code written in the loop costs."""
+    ``numba.njit(_nrt=False)``, compiled without numba's reference counts, or the function itself
+    without numba.  A stage allocates nothing (its working arrays come from the chain's start
+    stage) and only borrows the loop's arrays, which the loop holds for the whole flight; with
+    counts, a stage's call pays an atomic increment and decrement per array argument (the real
+    chain's every physics step: measured +5 to +10 % CPU per flight), without them it costs what
+    the same code written in the loop costs.
+
+    Not cached on its own: a stage is compiled only inside its chain's loop, whose cache entry
+    holds its machine code and whose closure's digest covers every file the stage compiles in.
+    Cached on its own, keyed on its own file only, a stage would keep its old copy of the plant
+    step's and the sensing kernels' code when their files change, and a loop compiled anew would
+    link that copy in (`mjcsd.flight.kernel`, "Caching")."""
     if not NUMBA_AVAILABLE:
         return function
-    return numba.njit(cache=True, _nrt=False)(function)
+    return numba.njit(_nrt=False)(function)
+
+
+def loop_part(function):
+    """A kernel compiled only inside a chain's loop, with numba's reference counts (a chain's start
+    stage, which allocates the working arrays; a stage's helper): ``numba.njit``, not cached on its
+    own for `stage`'s reason, or the function itself without numba."""
+    if not NUMBA_AVAILABLE:
+        return function
+    return numba.njit(function)
 
 
 def compiled_loop_unavailable() -> str:

@@ -72,7 +72,13 @@ changes.  Each chain's loop therefore closes over the `source_digest` of the mod
 kernels it and its stages call (numba's cache key includes a closure's values, not the globals
 the stages are bound as), so that a change there recompiles it: the paper chain's stages are in
 this file (whose stamp numba checks, the skeleton's file), the real chain's digest covers
-`mjcsd.flight.real_craft` itself, its stages' file.
+`mjcsd.flight.real_craft` itself, its stages' file.  The stages are not cached on their own
+(`mjcsd.flight._jit.stage` and `loop_part`): compiled only inside their chain's loop, they live in
+its cache entry, under its digest; cached on their own file, they would keep their old copy of
+the plant step's or the sensing kernels' code, and a loop compiled anew would link it in.  The
+plant step's kernels are cached, each closing over the digest of the files it calls into
+(`mjcsd.flight.plant_step`, "Caching").  tests/test_kernel_cache_keys.py checks every cached
+kernel of the package for such a digest.
 """
 
 from __future__ import annotations
@@ -85,7 +91,7 @@ from mjcsd.control import indi_kernel
 from mjcsd.control.indi_kernel import indi_step
 from mjcsd.flight import monitor as flight_monitor
 from mjcsd.flight import paper_sensing, plant_step
-from mjcsd.flight._jit import njit, stage
+from mjcsd.flight._jit import loop_part, njit, stage
 from mjcsd.flight._mujoco import mj_step
 from mjcsd.flight.monitor import (A_SPEED_FRACTION, A_TRANSITION, AF_ON, AF_SAFE_MODE, alarm_step, monitor_push,
                                   new_monitor_state, warped_reference)
@@ -294,7 +300,7 @@ def build_flight_loop(name: str, stages: dict, callee_digest: str, chain_size: i
 # The paper chain's stages: point samples at the control rate, the vibration study's gyro filter
 
 
-@njit
+@loop_part
 def _paper_start(qpos, qvel, omega, settings, flags, scratch, measurement, true_state, noise):
     """The gyro filter's working arrays (input, its two states, output) at steady state at the
     present rates (the plant's `_reset_filter`), and the reset's measurement (noise row 0)."""
@@ -371,7 +377,8 @@ PAPER_STAGES = {"chain_start": _paper_start, "chain_sense": _paper_sense, "chain
                 "chain_substep": _paper_substep,
                 "chain_measure": _paper_measure, "chain_log": _paper_log}
 
-# (this file's own stages and helpers are covered by numba's check of this file's stamp)
+# (this file's own stages, compiled in its cache entry, are covered by numba's check of this file's
+# stamp; the digest covers every other file the loop and its stages compile in)
 # the chain's input: noise, the standard normals of reset (row 0) and of each step; its working
 # values: `_paper_start`'s four arrays
 run_flight = build_flight_loop("run_flight", PAPER_STAGES,

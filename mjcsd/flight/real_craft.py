@@ -105,7 +105,7 @@ from mjcsd.control.indi_kernel import (M_SPECIFIC_FORCE, MEASUREMENT_SIZE_WITH_A
                                       new_indi_state, pack_indi)
 from mjcsd.flight import kernel, paper_sensing, plant_step
 from mjcsd.flight import monitor as flight_monitor
-from mjcsd.flight._jit import njit, stage
+from mjcsd.flight._jit import loop_part, stage
 from mjcsd.flight.kernel import (F_SUBSTEPS, L_ROTOR_MEASURED, MEAN_SQUARE, S_SIGMA_RATE, noisy_pose, source_digest,
                                  true_state_of)
 from mjcsd.maths import dshot, filters
@@ -145,7 +145,7 @@ R_ESTIMATE = 79  # 9: the estimator's position, velocity (NED) and accelerometer
 REAL_LOG_WIDTH = 88
 
 
-@njit
+@loop_part
 def _measure_real(true_state, noise, gyro_out, telemetry_out, acc_params, acc_out, settings, measurement):
     """INDI's measurement: noisy point samples of position, velocity and attitude, the gyro after
     the RPM notches, the decoded telemetry; with accelerometer thrust feedback (a longer
@@ -159,7 +159,7 @@ def _measure_real(true_state, noise, gyro_out, telemetry_out, acc_params, acc_ou
         indi_specific_force(acc_params, acc_out, measurement, M_SPECIFIC_FORCE)
 
 
-@njit
+@loop_part
 def _real_measurement(flags, measurement, qpos, qacc, gravity, acc_params, acc_out, estimating):
     """INDI's measurement vector: `measurement` as it is, or, with accelerometer thrust feedback, a
     longer one (`MEASUREMENT_SIZE_WITH_ACCELEROMETER`), with `acc_out` given the noiseless reading of
@@ -185,7 +185,7 @@ CHAIN_INPUTS = ("noise", "gyro_noise", "gyro_params", "gyro_state", "telemetry_p
 WORK_SIZE = 7
 
 
-@njit
+@loop_part
 def _real_start(qpos, qvel, omega, settings, flags, scratch, measurement, true_state,
                 noise, gyro_noise, gyro_params, gyro_state, telemetry_params, telemetry_state, qacc,
                 gravity, acc_noise, acc_params, acc_state, estimate, esc_params):
