@@ -53,6 +53,10 @@ telemetry kernel settles its low-passes).
 Not modelled: the IMU's offset from the body origin (lever-arm terms; the origin is the IMU
 here), the chip's sensitivity error, temperature, and the firmware's calibration trims (zero: a
 calibrated craft; a constant residual offset is `offset_g`).
+
+Caching.  numba keys a cached kernel on its own file only, so the kernels that call the filters
+of `mjcsd.maths.filters` are closures over that file's digest (`_CALLEE_DIGEST`): a change there
+recompiles them (`mjcsd.control.indi_kernel`, "Caching").
 """
 
 from __future__ import annotations
@@ -63,7 +67,12 @@ import numba
 import numpy as np
 
 from mjcsd.maths import filters
+from mjcsd.maths._jit import source_digest
 from mjcsd.systems.indiflight import IndiflightProfile
+
+# The files whose kernels the accelerometer's kernels compile in ("Caching").
+_CALLEE_MODULES = (filters,)
+_CALLEE_DIGEST = source_digest(*_CALLEE_MODULES)
 
 STANDARD_GRAVITY = 9.80665  # [m/s^2]: one g, the unit of acc_1G (the log reader's too)
 MOTORS = 4
@@ -190,85 +199,103 @@ def _settle_df2t(coefficients, offset, state, s_offset, x):
     state[s_offset] = (coefficients[offset + 1] - coefficients[offset + 3]) * x + state[s_offset + 1]
 
 
-@numba.njit(cache=True)
-def _update_notch(params, state, motor, motor_hz):
-    """One motor's 1P notch from its frequency: centre clamped to [min, ceiling], weight faded."""
-    if not (-math.inf < motor_hz < math.inf):
-        return
-    centre = motor_hz
-    if centre < params[A_MIN_HZ]:
-        centre = params[A_MIN_HZ]
-    if centre > params[A_MAX_HZ]:
-        centre = params[A_MAX_HZ]
-    margin = centre - params[A_MIN_HZ]
-    weight = 1.0
-    if margin < params[A_FADE_HZ]:
-        weight = margin / params[A_FADE_HZ]
-    filters.biquad_notch_into(centre, params[A_RATE], params[A_Q], state, AS_NOTCH_COEF + 5 * motor)
-    state[AS_NOTCH_WEIGHT + motor] = weight
+def _build__update_notch(callee_digest):
+    """`_update_notch`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @numba.njit(cache=True)
+    def _update_notch(params, state, motor, motor_hz):
+        """One motor's 1P notch from its frequency: centre clamped to [min, ceiling], weight faded."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        if not (-math.inf < motor_hz < math.inf):
+            return
+        centre = motor_hz
+        if centre < params[A_MIN_HZ]:
+            centre = params[A_MIN_HZ]
+        if centre > params[A_MAX_HZ]:
+            centre = params[A_MAX_HZ]
+        margin = centre - params[A_MIN_HZ]
+        weight = 1.0
+        if margin < params[A_FADE_HZ]:
+            weight = margin / params[A_FADE_HZ]
+        filters.biquad_notch_into(centre, params[A_RATE], params[A_Q], state, AS_NOTCH_COEF + 5 * motor)
+        state[AS_NOTCH_WEIGHT + motor] = weight
+
+    return _update_notch
 
 
-@numba.njit(cache=True)
-def accelerometer_step(params, state, specific_force, noise, motor_hz, out):
-    """One physics step of the accelerometer; returns 1 when the firmware read it into `out` (module docstring)."""
-    sigma = params[A_NOISE_SIGMA]
-    started = state[AS_STARTED] != 0.0
-    for axis in range(AXES):
-        value = specific_force[axis] / STANDARD_GRAVITY
-        if params[A_MOUNT_ON] != 0.0:
-            if not started:
-                _settle_df2t(params, A_MOUNT, state, AS_MOUNT + 2 * axis, value)
-            value = filters.biquad_df2t_apply(params, A_MOUNT, state, AS_MOUNT + 2 * axis, value)
-        if params[A_OFFSET_ON] != 0.0:  # the chip's zero-g offset (electronic: after the mount)
-            value = value + params[A_OFFSET + axis]
-        if params[A_AAF_ON] != 0.0:
-            if not started:  # at rest at the noiseless input
-                _settle_df2t(params, A_AAF, state, AS_AAF + 2 * axis, value)
-            value = filters.biquad_df2t_apply(params, A_AAF, state, AS_AAF + 2 * axis, value + sigma * noise[axis])
-        else:
-            value = value + sigma * noise[axis]
-        state[AS_CHIP + axis] = value
-    state[AS_STARTED] = 1.0
-    state[AS_PHYS_COUNT] += 1.0
-    if state[AS_PHYS_COUNT] < params[A_DIVIDER]:
-        return 0
-    state[AS_PHYS_COUNT] = 0.0
-    # the firmware reads the chip's newest sample: counts, 16-bit range
-    first = state[AS_READ] == 0.0
-    notch = params[A_NOTCH_ON] != 0.0
-    if notch:
-        for motor in range(MOTORS):
-            _update_notch(params, state, motor, motor_hz[motor])
-    for axis in range(AXES):
-        counts = math.floor(state[AS_CHIP + axis] * params[A_COUNTS_PER_G] + 0.5)
-        if counts > params[A_MAX_COUNT]:
-            counts = params[A_MAX_COUNT]
-        elif counts < params[A_MIN_COUNT]:
-            counts = params[A_MIN_COUNT]
-        out[axis] = counts
-        value = counts
+_update_notch = _build__update_notch(_CALLEE_DIGEST)
+
+
+def _build_accelerometer_step(callee_digest):
+    """`accelerometer_step`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @numba.njit(cache=True)
+    def accelerometer_step(params, state, specific_force, noise, motor_hz, out):
+        """One physics step of the accelerometer; returns 1 when the firmware read it into `out` (module docstring)."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        sigma = params[A_NOISE_SIGMA]
+        started = state[AS_STARTED] != 0.0
+        for axis in range(AXES):
+            value = specific_force[axis] / STANDARD_GRAVITY
+            if params[A_MOUNT_ON] != 0.0:
+                if not started:
+                    _settle_df2t(params, A_MOUNT, state, AS_MOUNT + 2 * axis, value)
+                value = filters.biquad_df2t_apply(params, A_MOUNT, state, AS_MOUNT + 2 * axis, value)
+            if params[A_OFFSET_ON] != 0.0:  # the chip's zero-g offset (electronic: after the mount)
+                value = value + params[A_OFFSET + axis]
+            if params[A_AAF_ON] != 0.0:
+                if not started:  # at rest at the noiseless input
+                    _settle_df2t(params, A_AAF, state, AS_AAF + 2 * axis, value)
+                value = filters.biquad_df2t_apply(params, A_AAF, state, AS_AAF + 2 * axis, value + sigma * noise[axis])
+            else:
+                value = value + sigma * noise[axis]
+            state[AS_CHIP + axis] = value
+        state[AS_STARTED] = 1.0
+        state[AS_PHYS_COUNT] += 1.0
+        if state[AS_PHYS_COUNT] < params[A_DIVIDER]:
+            return 0
+        state[AS_PHYS_COUNT] = 0.0
+        # the firmware reads the chip's newest sample: counts, 16-bit range
+        first = state[AS_READ] == 0.0
+        notch = params[A_NOTCH_ON] != 0.0
         if notch:
             for motor in range(MOTORS):
-                s = AS_NOTCH_STATE + 4 * (axis * MOTORS + motor)
-                if first:  # at rest at the first reading (unit DC gain)
-                    state[s] = value
-                    state[s + 1] = value
-                    state[s + 2] = value
-                    state[s + 3] = value
-                value = filters.biquad_df1_weighted_apply(state, AS_NOTCH_COEF + 5 * motor,
-                                                          state[AS_NOTCH_WEIGHT + motor], state, s, value)
-        out[3 + axis] = value
-        whole = float(math.trunc(value))  # the firmware's ``const int16_t val``
-        if params[A_LPF_ON] != 0.0:
-            if first:
-                state[AS_LPF + 2 * axis] = whole
-                state[AS_LPF + 2 * axis + 1] = whole
-            k = params[A_LPF_K]
-            whole = filters.pt1_apply(k, state, AS_LPF + 2 * axis, whole)
-            whole = filters.pt1_apply(k, state, AS_LPF + 2 * axis + 1, whole)
-        out[6 + axis] = whole
-    state[AS_READ] = 1.0
-    return 1
+                _update_notch(params, state, motor, motor_hz[motor])
+        for axis in range(AXES):
+            counts = math.floor(state[AS_CHIP + axis] * params[A_COUNTS_PER_G] + 0.5)
+            if counts > params[A_MAX_COUNT]:
+                counts = params[A_MAX_COUNT]
+            elif counts < params[A_MIN_COUNT]:
+                counts = params[A_MIN_COUNT]
+            out[axis] = counts
+            value = counts
+            if notch:
+                for motor in range(MOTORS):
+                    s = AS_NOTCH_STATE + 4 * (axis * MOTORS + motor)
+                    if first:  # at rest at the first reading (unit DC gain)
+                        state[s] = value
+                        state[s + 1] = value
+                        state[s + 2] = value
+                        state[s + 3] = value
+                    value = filters.biquad_df1_weighted_apply(state, AS_NOTCH_COEF + 5 * motor,
+                                                              state[AS_NOTCH_WEIGHT + motor], state, s, value)
+            out[3 + axis] = value
+            whole = float(math.trunc(value))  # the firmware's ``const int16_t val``
+            if params[A_LPF_ON] != 0.0:
+                if first:
+                    state[AS_LPF + 2 * axis] = whole
+                    state[AS_LPF + 2 * axis + 1] = whole
+                k = params[A_LPF_K]
+                whole = filters.pt1_apply(k, state, AS_LPF + 2 * axis, whole)
+                whole = filters.pt1_apply(k, state, AS_LPF + 2 * axis + 1, whole)
+            out[6 + axis] = whole
+        state[AS_READ] = 1.0
+        return 1
+
+    return accelerometer_step
+
+
+accelerometer_step = _build_accelerometer_step(_CALLEE_DIGEST)
 
 
 @numba.njit(cache=True)

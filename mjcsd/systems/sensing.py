@@ -74,6 +74,11 @@ kernel settles its own filters).
 
 The rate loop's phase analysis built on `gyro_chain_response` is `mjcsd.systems.rate_loop_phase`
 (re-exported at the end of this module).
+
+Caching.  numba keys a cached kernel on its own file only, so the kernels that compile in another
+file's (the filters of `mjcsd.maths.filters`, the telemetry encoding of `mjcsd.maths.dshot`) are
+closures over the digest of those files (`_CALLEE_DIGEST`): a change there recompiles them
+(`mjcsd.control.indi_kernel`, "Caching").
 """
 
 from __future__ import annotations
@@ -83,9 +88,14 @@ import math
 import numba
 import numpy as np
 
-from mjcsd.maths import filters
+from mjcsd.maths import dshot, filters
+from mjcsd.maths._jit import source_digest
 from mjcsd.maths.dshot import esc_reported_speeds
 from mjcsd.systems.indiflight import RESAMPLE_METHODS, IndiflightProfile
+
+# The files whose kernels the gyro chain and the telemetry compile in ("Caching").
+_CALLEE_MODULES = (filters, dshot)
+_CALLEE_DIGEST = source_digest(*_CALLEE_MODULES)
 
 MOTORS = 4
 AXES = 3
@@ -285,103 +295,121 @@ def gyro_chain_response(profile: IndiflightProfile, f_hz, motor_hz, physics_rate
     return stages
 
 
-@numba.njit(cache=True)
-def _update_notch(params, state, motor, harmonic, motor_hz):
-    """Betaflight's rpmFilterUpdate for one notch (the same coefficients serve all three axes).
+def _build__update_notch(callee_digest):
+    """`_update_notch`, a closure over `callee_digest` (module docstring, "Caching")."""
 
-    A non-finite motor frequency (a diverged flight) leaves the notch as it was, so the gyro
-    chain itself stays finite.
-    """
-    if not (-math.inf < motor_hz < math.inf):
-        return
-    centre = (harmonic + 1) * motor_hz
-    if centre < params[G_MIN_HZ]:
-        centre = params[G_MIN_HZ]
-    if centre > params[G_MAX_HZ]:
-        centre = params[G_MAX_HZ]
-    margin = centre - params[G_MIN_HZ]
-    weight = 1.0
-    if margin < params[G_FADE_HZ]:
-        weight = margin / params[G_FADE_HZ]
-    weight *= params[G_WEIGHTS + harmonic]
-    index = motor * MAX_HARMONICS + harmonic
-    filters.biquad_notch_into(centre, params[G_FILTER_RATE], params[G_Q], state, S_NOTCH_COEF + 5 * index)
-    state[S_NOTCH_WEIGHT + index] = weight
+    @numba.njit(cache=True)
+    def _update_notch(params, state, motor, harmonic, motor_hz):
+        """Betaflight's rpmFilterUpdate for one notch (the same coefficients serve all three axes).
+
+        A non-finite motor frequency (a diverged flight) leaves the notch as it was, so the gyro
+        chain itself stays finite.
+        """
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        if not (-math.inf < motor_hz < math.inf):
+            return
+        centre = (harmonic + 1) * motor_hz
+        if centre < params[G_MIN_HZ]:
+            centre = params[G_MIN_HZ]
+        if centre > params[G_MAX_HZ]:
+            centre = params[G_MAX_HZ]
+        margin = centre - params[G_MIN_HZ]
+        weight = 1.0
+        if margin < params[G_FADE_HZ]:
+            weight = margin / params[G_FADE_HZ]
+        weight *= params[G_WEIGHTS + harmonic]
+        index = motor * MAX_HARMONICS + harmonic
+        filters.biquad_notch_into(centre, params[G_FILTER_RATE], params[G_Q], state, S_NOTCH_COEF + 5 * index)
+        state[S_NOTCH_WEIGHT + index] = weight
+
+    return _update_notch
 
 
-@numba.njit(cache=True)
-def gyro_chain_step(params, state, rates_frd, motor_hz, out):
-    """One physics step of the gyro chain; returns 1 when a filter iteration wrote `out` (module docstring)."""
-    # soft mount (mechanical: every physics step)
-    mounted0 = rates_frd[0]
-    mounted1 = rates_frd[1]
-    mounted2 = rates_frd[2]
-    if params[G_MOUNT_ON] != 0.0:
-        mounted0 = filters.biquad_df2t_apply(params, G_MOUNT, state, S_MOUNT, mounted0)
-        mounted1 = filters.biquad_df2t_apply(params, G_MOUNT, state, S_MOUNT + 2, mounted1)
-        mounted2 = filters.biquad_df2t_apply(params, G_MOUNT, state, S_MOUNT + 4, mounted2)
-    state[S_PHYS_COUNT] += 1.0
-    if state[S_PHYS_COUNT] < params[G_GYRO_DIVIDER]:
-        return 0
-    state[S_PHYS_COUNT] = 0.0
-    # gyro sample: full-scale clip, then the downsampling sum
-    clip = params[G_CLIP]
-    for axis in range(AXES):
-        value = mounted0 if axis == 0 else (mounted1 if axis == 1 else mounted2)
-        if value > clip:
-            value = clip
-        elif value < -clip:
-            value = -clip
-        state[S_SUM + axis] += value
-    state[S_SAMPLE_COUNT] += 1.0
-    if state[S_SAMPLE_COUNT] < params[G_FILTER_DIVIDER]:
-        return 0
-    # filter iteration (the INDI rate)
-    harmonics = int(params[G_HARMONICS])
-    if state[S_STARTED] == 0.0 and (motor_hz[0] > 0.0 or motor_hz[1] > 0.0 or motor_hz[2] > 0.0
-                                    or motor_hz[3] > 0.0):
-        for motor in range(MOTORS):
-            for harmonic in range(harmonics):
-                _update_notch(params, state, motor, harmonic, motor_hz[motor])
-        state[S_STARTED] = 1.0
-    count = state[S_SAMPLE_COUNT]
-    lpf_kind = params[G_LPF_KIND]
-    lpf_order = int(params[G_LPF_ORDER])
-    lpf_k = params[G_LPF_K]
-    for axis in range(AXES):
-        value = state[S_SUM + axis] / count
-        state[S_SUM + axis] = 0.0
-        out[axis] = value
-        for harmonic in range(harmonics):
-            if params[G_WEIGHTS + harmonic] <= 0.0:
-                continue
+_update_notch = _build__update_notch(_CALLEE_DIGEST)
+
+
+def _build_gyro_chain_step(callee_digest):
+    """`gyro_chain_step`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @numba.njit(cache=True)
+    def gyro_chain_step(params, state, rates_frd, motor_hz, out):
+        """One physics step of the gyro chain; returns 1 when a filter iteration wrote `out` (module docstring)."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        # soft mount (mechanical: every physics step)
+        mounted0 = rates_frd[0]
+        mounted1 = rates_frd[1]
+        mounted2 = rates_frd[2]
+        if params[G_MOUNT_ON] != 0.0:
+            mounted0 = filters.biquad_df2t_apply(params, G_MOUNT, state, S_MOUNT, mounted0)
+            mounted1 = filters.biquad_df2t_apply(params, G_MOUNT, state, S_MOUNT + 2, mounted1)
+            mounted2 = filters.biquad_df2t_apply(params, G_MOUNT, state, S_MOUNT + 4, mounted2)
+        state[S_PHYS_COUNT] += 1.0
+        if state[S_PHYS_COUNT] < params[G_GYRO_DIVIDER]:
+            return 0
+        state[S_PHYS_COUNT] = 0.0
+        # gyro sample: full-scale clip, then the downsampling sum
+        clip = params[G_CLIP]
+        for axis in range(AXES):
+            value = mounted0 if axis == 0 else (mounted1 if axis == 1 else mounted2)
+            if value > clip:
+                value = clip
+            elif value < -clip:
+                value = -clip
+            state[S_SUM + axis] += value
+        state[S_SAMPLE_COUNT] += 1.0
+        if state[S_SAMPLE_COUNT] < params[G_FILTER_DIVIDER]:
+            return 0
+        # filter iteration (the INDI rate)
+        harmonics = int(params[G_HARMONICS])
+        if state[S_STARTED] == 0.0 and (motor_hz[0] > 0.0 or motor_hz[1] > 0.0 or motor_hz[2] > 0.0
+                                        or motor_hz[3] > 0.0):
             for motor in range(MOTORS):
-                index = motor * MAX_HARMONICS + harmonic
-                value = filters.biquad_df1_weighted_apply(
-                    state, S_NOTCH_COEF + 5 * index, state[S_NOTCH_WEIGHT + index], state,
-                    S_NOTCH_STATE + 4 * (axis * MOTORS * MAX_HARMONICS + index), value)
-        out[3 + axis] = value
-        if lpf_kind == 1.0:
-            for stage in range(lpf_order):
-                value = filters.pt1_apply(lpf_k, state, S_LPF_STATE + 3 * axis + stage, value)
-        elif lpf_kind == 2.0:
-            value = filters.biquad_df2t_apply(params, G_LPF_SECTION, state, S_LPF_STATE + 3 * axis, value)
-        out[6 + axis] = value
-    state[S_SAMPLE_COUNT] = 0.0
-    # RPM filter update: a fixed number of notches per iteration, round robin
-    if harmonics > 0:
-        motor = int(state[S_MOTOR_INDEX])
-        harmonic = int(state[S_HARMONIC_INDEX])
-        for _ in range(int(params[G_UPDATES])):
-            if params[G_WEIGHTS + harmonic] > 0.0:
-                _update_notch(params, state, motor, harmonic, motor_hz[motor])
-            harmonic += 1
-            if harmonic == harmonics:
-                harmonic = 0
-                motor = (motor + 1) % MOTORS
-        state[S_MOTOR_INDEX] = motor
-        state[S_HARMONIC_INDEX] = harmonic
-    return 1
+                for harmonic in range(harmonics):
+                    _update_notch(params, state, motor, harmonic, motor_hz[motor])
+            state[S_STARTED] = 1.0
+        count = state[S_SAMPLE_COUNT]
+        lpf_kind = params[G_LPF_KIND]
+        lpf_order = int(params[G_LPF_ORDER])
+        lpf_k = params[G_LPF_K]
+        for axis in range(AXES):
+            value = state[S_SUM + axis] / count
+            state[S_SUM + axis] = 0.0
+            out[axis] = value
+            for harmonic in range(harmonics):
+                if params[G_WEIGHTS + harmonic] <= 0.0:
+                    continue
+                for motor in range(MOTORS):
+                    index = motor * MAX_HARMONICS + harmonic
+                    value = filters.biquad_df1_weighted_apply(
+                        state, S_NOTCH_COEF + 5 * index, state[S_NOTCH_WEIGHT + index], state,
+                        S_NOTCH_STATE + 4 * (axis * MOTORS * MAX_HARMONICS + index), value)
+            out[3 + axis] = value
+            if lpf_kind == 1.0:
+                for stage in range(lpf_order):
+                    value = filters.pt1_apply(lpf_k, state, S_LPF_STATE + 3 * axis + stage, value)
+            elif lpf_kind == 2.0:
+                value = filters.biquad_df2t_apply(params, G_LPF_SECTION, state, S_LPF_STATE + 3 * axis, value)
+            out[6 + axis] = value
+        state[S_SAMPLE_COUNT] = 0.0
+        # RPM filter update: a fixed number of notches per iteration, round robin
+        if harmonics > 0:
+            motor = int(state[S_MOTOR_INDEX])
+            harmonic = int(state[S_HARMONIC_INDEX])
+            for _ in range(int(params[G_UPDATES])):
+                if params[G_WEIGHTS + harmonic] > 0.0:
+                    _update_notch(params, state, motor, harmonic, motor_hz[motor])
+                harmonic += 1
+                if harmonic == harmonics:
+                    harmonic = 0
+                    motor = (motor + 1) % MOTORS
+            state[S_MOTOR_INDEX] = motor
+            state[S_HARMONIC_INDEX] = harmonic
+        return 1
+
+    return gyro_chain_step
+
+
+gyro_chain_step = _build_gyro_chain_step(_CALLEE_DIGEST)
 
 
 # ---------------------------------------------------------------------------------- telemetry
@@ -425,42 +453,52 @@ def decode_erpm(period_us):
     return math.floor((600000.0 + 0.5 * period_us) / period_us)
 
 
-@numba.njit(cache=True)
-def telemetry_step(params, state, rotor_speeds, unit_normals, uniforms, omega_out, motor_hz_out):
-    """One motor frame of bidirectional-DShot telemetry; returns the frames lost (module docstring)."""
-    scratch = state[TS_SCRATCH:TS_SCRATCH + MOTORS]
-    esc_reported_speeds(rotor_speeds, unit_normals, params[T_SCALE], params[T_JITTER],
-                        params[T_QUANTISE] != 0.0, scratch)
-    started = state[TS_STARTED] != 0.0
-    lost = 0
-    for motor in range(MOTORS):
-        if started and uniforms[motor] < params[T_DROPOUT]:
-            lost += 1  # an invalid frame: the last value stays
-        else:
-            reported = scratch[motor]
-            if reported > 0.0 and reported < math.inf:
-                if params[T_ROUND_ERPM] != 0.0:
-                    state[TS_ERPM + motor] = decode_erpm(params[T_SCALE] / reported)
-                else:
-                    state[TS_ERPM + motor] = reported / params[T_ERPM_TO_RAD]
-            elif reported > 0.0 or reported != reported:  # inf / NaN passed on
-                state[TS_ERPM + motor] = reported
+def _build_telemetry_step(callee_digest):
+    """`telemetry_step`, a closure over `callee_digest` (module docstring, "Caching")."""
+
+    @numba.njit(cache=True)
+    def telemetry_step(params, state, rotor_speeds, unit_normals, uniforms, omega_out, motor_hz_out):
+        """One motor frame of bidirectional-DShot telemetry; returns the frames lost (module docstring)."""
+        callee_digest  # part of numba's cache key (module docstring, "Caching")
+        scratch = state[TS_SCRATCH:TS_SCRATCH + MOTORS]
+        esc_reported_speeds(rotor_speeds, unit_normals, params[T_SCALE], params[T_JITTER],
+                            params[T_QUANTISE] != 0.0, scratch)
+        started = state[TS_STARTED] != 0.0
+        lost = 0
+        for motor in range(MOTORS):
+            if started and uniforms[motor] < params[T_DROPOUT]:
+                lost += 1  # an invalid frame: the last value stays
             else:
-                state[TS_ERPM + motor] = 0.0
-        omega = state[TS_ERPM + motor] * params[T_ERPM_TO_RAD]
-        hz = state[TS_ERPM + motor] * params[T_ERPM_TO_HZ]
-        if not started:
-            # steady state at the first value (unit DC gain: y = x, so s2 = (b2 - a2) x and
-            # s1 = (b1 - a1) x + s2)
-            state[TS_PT1 + motor] = hz
-            state[TS_SYNC + 2 * motor + 1] = (params[T_SYNC + 2] - params[T_SYNC + 4]) * omega
-            state[TS_SYNC + 2 * motor] = (params[T_SYNC + 1] - params[T_SYNC + 3]) * omega + state[TS_SYNC + 2 * motor + 1]
-        motor_hz_out[motor] = filters.pt1_apply(params[T_PT1_K], state, TS_PT1 + motor, hz)
-        filtered = filters.biquad_df2t_apply(params, T_SYNC, state, TS_SYNC + 2 * motor, omega)
-        omega_out[motor] = omega
-        omega_out[MOTORS + motor] = filtered if filtered > 0.0 else 0.0
-    state[TS_STARTED] = 1.0
-    return lost
+                reported = scratch[motor]
+                if reported > 0.0 and reported < math.inf:
+                    if params[T_ROUND_ERPM] != 0.0:
+                        state[TS_ERPM + motor] = decode_erpm(params[T_SCALE] / reported)
+                    else:
+                        state[TS_ERPM + motor] = reported / params[T_ERPM_TO_RAD]
+                elif reported > 0.0 or reported != reported:  # inf / NaN passed on
+                    state[TS_ERPM + motor] = reported
+                else:
+                    state[TS_ERPM + motor] = 0.0
+            omega = state[TS_ERPM + motor] * params[T_ERPM_TO_RAD]
+            hz = state[TS_ERPM + motor] * params[T_ERPM_TO_HZ]
+            if not started:
+                # steady state at the first value (unit DC gain: y = x, so s2 = (b2 - a2) x and
+                # s1 = (b1 - a1) x + s2)
+                state[TS_PT1 + motor] = hz
+                state[TS_SYNC + 2 * motor + 1] = (params[T_SYNC + 2] - params[T_SYNC + 4]) * omega
+                state[TS_SYNC + 2 * motor] = ((params[T_SYNC + 1] - params[T_SYNC + 3]) * omega
+                                              + state[TS_SYNC + 2 * motor + 1])
+            motor_hz_out[motor] = filters.pt1_apply(params[T_PT1_K], state, TS_PT1 + motor, hz)
+            filtered = filters.biquad_df2t_apply(params, T_SYNC, state, TS_SYNC + 2 * motor, omega)
+            omega_out[motor] = omega
+            omega_out[MOTORS + motor] = filtered if filtered > 0.0 else 0.0
+        state[TS_STARTED] = 1.0
+        return lost
+
+    return telemetry_step
+
+
+telemetry_step = _build_telemetry_step(_CALLEE_DIGEST)
 
 
 # -------------------------------------------------------------------------------------- log
