@@ -34,6 +34,7 @@ from mjcsd.control import _nmpc_build
 from mjcsd.control.nmpc import CartPoleNMPC
 from mjcsd.episode import DIVERGED, EpisodeRecord, _indicator
 from mjcsd.flight._jit import NUMBA_AVAILABLE, compiled_loop_unavailable, njit
+from mjcsd.maths._jit import source_digest
 from mjcsd.systems.cartpole import _NUMERIC_WARNINGS, CARTPOLE_INDICATOR, ESCAPED, CartPolePlant, CartPoleTask
 
 # Outcome codes of the kernel.
@@ -44,6 +45,10 @@ DIVERGED_PLANT = 2  # NaN/inf in the state or a MuJoCo numerical warning
 _INFO_ITERATIONS = _nmpc_build.INFO_FIELDS.index("iterations")
 _INFO_CONVERGED = _nmpc_build.INFO_FIELDS.index("converged")
 _INFO_SOLVE_TIME = _nmpc_build.INFO_FIELDS.index("solve_time_s")
+# numba keys a cached kernel on its own file only: `run_kernel` compiles in the three `_INFO_*`
+# indices above, which `_nmpc_build.INFO_FIELDS` decides, so it closes over that file's digest and a
+# change there recompiles it (`mjcsd.control.indi_kernel`, "Caching").
+_CALLEE_DIGEST = source_digest(_nmpc_build)
 
 _NMPC_LOCK = threading.Lock()
 _nmpc_solve = None  # the ExternalFunction, once the library is loaded for LLVM
@@ -94,87 +99,96 @@ def _numerics_ok(qpos, qvel, act, warnings, numeric_warnings) -> bool:
     return math.isfinite(np.sum(qpos) + np.sum(qvel) + np.sum(act))
 
 
-@njit
-def run_kernel(model_address, data_address, qpos, qvel, act, ctrl, warnings, numeric_warnings, indices,
-               sigmas, noise, measurements, flags, escape_angle, nmpc_address, z0, u_init, nodes_init, u_out,
-               nodes_out, info, u_prev, have_nodes, log_true, log_measured, log_observed, log_u_cmd, log_u_act,
-               log_qpos, solve_log, outcome_info):
-    """The episode's steps; returns the number of logged rows.
+def _build_run_kernel(callee_digest):
+    """`run_kernel`, a closure over `callee_digest` (`_CALLEE_DIGEST`)."""
 
-    indices: slider q, slider v, hinge q, hinge v, actuator, activation address (-1: none).
-    flags: steps, hold steps, measurement delay, stop at the escape (1/0), multiple shooting (1/0),
-    control horizon.  measurements (steps + 1, 4): filled as the run goes (row 0 at the reset,
-    given).  solve_log (solves, 3): iterations, converged, solve time [s] of each solve.
-    outcome_info: code and step of a divergence before any escape (RAN, -1: none), row of the
-    escape (-1: none), code and step of a divergence after the escape (RAN, -1: none), solves made.
-    """
-    steps, hold, delay, stop_at_escape, multiple_shooting, nc = (
-        flags[0], flags[1], flags[2], flags[3], flags[4], flags[5])
-    actuator, act_adr = indices[4], indices[5]
-    horizon_rows = nodes_out.shape[0]
-    command = 0.0
-    solves = 0
-    rows = 0
-    escaped_row = -1
-    outcome_info[0] = RAN
-    outcome_info[1] = -1
-    outcome_info[2] = -1
-    outcome_info[3] = RAN
-    outcome_info[4] = -1
-    for k in range(steps):
-        if k % hold == 0:
-            observed = measurements[max(0, k - delay)]
-            z0[:] = observed
-            # The shifted warm start of `CartPoleNMPC.act` (zeros and no nodes at the first solve).
-            if solves == 0:
-                u_init[:] = 0.0
-                have_nodes[0] = 0
-            else:
-                for j in range(nc - 1):
-                    u_init[j] = u_out[j + 1]
-                u_init[nc - 1] = u_out[nc - 1]
-                if multiple_shooting:
-                    for r in range(horizon_rows - 1):
-                        nodes_init[r, :] = nodes_out[r + 1, :]
-                    nodes_init[horizon_rows - 1, :] = nodes_out[horizon_rows - 1, :]
-                have_nodes[0] = 1
-            u_prev[0] = command
-            _solve_external(nmpc_address)
-            solve_log[solves, 0] = info[_INFO_ITERATIONS]
-            solve_log[solves, 1] = info[_INFO_CONVERGED]
-            solve_log[solves, 2] = info[_INFO_SOLVE_TIME]
-            solves += 1
-            command = u_out[0]
-            if not math.isfinite(command):
+    @njit
+    def run_kernel(model_address, data_address, qpos, qvel, act, ctrl, warnings, numeric_warnings, indices,
+                   sigmas, noise, measurements, flags, escape_angle, nmpc_address, z0, u_init, nodes_init, u_out,
+                   nodes_out, info, u_prev, have_nodes, log_true, log_measured, log_observed, log_u_cmd, log_u_act,
+                   log_qpos, solve_log, outcome_info):
+        """The episode's steps; returns the number of logged rows.
+
+        indices: slider q, slider v, hinge q, hinge v, actuator, activation address (-1: none).
+        flags: steps, hold steps, measurement delay, stop at the escape (1/0), multiple shooting (1/0),
+        control horizon.  measurements (steps + 1, 4): filled as the run goes (row 0 at the reset,
+        given).  solve_log (solves, 3): iterations, converged, solve time [s] of each solve.
+        outcome_info: code and step of a divergence before any escape (RAN, -1: none), row of the
+        escape (-1: none), code and step of a divergence after the escape (RAN, -1: none), solves made.
+        """
+        callee_digest  # part of numba's cache key (`_CALLEE_DIGEST`)
+        steps, hold, delay, stop_at_escape, multiple_shooting, nc = (
+            flags[0], flags[1], flags[2], flags[3], flags[4], flags[5])
+        actuator, act_adr = indices[4], indices[5]
+        horizon_rows = nodes_out.shape[0]
+        command = 0.0
+        solves = 0
+        rows = 0
+        escaped_row = -1
+        outcome_info[0] = RAN
+        outcome_info[1] = -1
+        outcome_info[2] = -1
+        outcome_info[3] = RAN
+        outcome_info[4] = -1
+        for k in range(steps):
+            if k % hold == 0:
+                observed = measurements[max(0, k - delay)]
+                z0[:] = observed
+                # The shifted warm start of `CartPoleNMPC.act` (zeros and no nodes at the first solve).
+                if solves == 0:
+                    u_init[:] = 0.0
+                    have_nodes[0] = 0
+                else:
+                    for j in range(nc - 1):
+                        u_init[j] = u_out[j + 1]
+                    u_init[nc - 1] = u_out[nc - 1]
+                    if multiple_shooting:
+                        for r in range(horizon_rows - 1):
+                            nodes_init[r, :] = nodes_out[r + 1, :]
+                        nodes_init[horizon_rows - 1, :] = nodes_out[horizon_rows - 1, :]
+                    have_nodes[0] = 1
+                u_prev[0] = command
+                _solve_external(nmpc_address)
+                solve_log[solves, 0] = info[_INFO_ITERATIONS]
+                solve_log[solves, 1] = info[_INFO_CONVERGED]
+                solve_log[solves, 2] = info[_INFO_SOLVE_TIME]
+                solves += 1
+                command = u_out[0]
+                if not math.isfinite(command):
+                    first = 0 if escaped_row < 0 else 3
+                    outcome_info[first] = DIVERGED_COMMAND
+                    outcome_info[first + 1] = k
+                    break
+            ctrl[actuator] = command
+            mj_step(model_address, data_address)
+            _measure(qpos, qvel, indices, sigmas, noise[k], measurements[k + 1])
+            if not _numerics_ok(qpos, qvel, act, warnings, numeric_warnings):
                 first = 0 if escaped_row < 0 else 3
-                outcome_info[first] = DIVERGED_COMMAND
+                outcome_info[first] = DIVERGED_PLANT
                 outcome_info[first + 1] = k
                 break
-        ctrl[actuator] = command
-        mj_step(model_address, data_address)
-        _measure(qpos, qvel, indices, sigmas, noise[k], measurements[k + 1])
-        if not _numerics_ok(qpos, qvel, act, warnings, numeric_warnings):
-            first = 0 if escaped_row < 0 else 3
-            outcome_info[first] = DIVERGED_PLANT
-            outcome_info[first + 1] = k
-            break
-        log_true[rows, 0] = qpos[indices[0]]
-        log_true[rows, 1] = qvel[indices[1]]
-        log_true[rows, 2] = qpos[indices[2]]
-        log_true[rows, 3] = qvel[indices[3]]
-        log_measured[rows, :] = measurements[k + 1]
-        log_observed[rows, :] = measurements[max(0, k + 1 - delay)]
-        log_u_cmd[rows] = command
-        log_u_act[rows] = act[act_adr] if act_adr >= 0 else ctrl[actuator]
-        log_qpos[rows, :] = qpos
-        rows += 1
-        if escaped_row < 0 and abs(qpos[indices[2]]) >= escape_angle:
-            escaped_row = rows - 1
-            outcome_info[2] = escaped_row
-            if stop_at_escape:
-                break
-    outcome_info[5] = solves
-    return rows
+            log_true[rows, 0] = qpos[indices[0]]
+            log_true[rows, 1] = qvel[indices[1]]
+            log_true[rows, 2] = qpos[indices[2]]
+            log_true[rows, 3] = qvel[indices[3]]
+            log_measured[rows, :] = measurements[k + 1]
+            log_observed[rows, :] = measurements[max(0, k + 1 - delay)]
+            log_u_cmd[rows] = command
+            log_u_act[rows] = act[act_adr] if act_adr >= 0 else ctrl[actuator]
+            log_qpos[rows, :] = qpos
+            rows += 1
+            if escaped_row < 0 and abs(qpos[indices[2]]) >= escape_angle:
+                escaped_row = rows - 1
+                outcome_info[2] = escaped_row
+                if stop_at_escape:
+                    break
+        outcome_info[5] = solves
+        return rows
+
+    return run_kernel
+
+
+run_kernel = _build_run_kernel(_CALLEE_DIGEST)
 
 
 class CompiledSolveLog:

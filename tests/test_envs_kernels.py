@@ -316,9 +316,10 @@ def test_the_kernels_that_call_other_files_close_over_their_digest():
     from mjcsd.envs import compiled_plant, kernels
     from mjcsd.flight import kernel as fk
     from mjcsd.flight import paper_sensing, plant_step
+    from mjcsd.maths import dshot
     from mjcsd.systems import quadrotor_faults
 
-    assert compiled_plant.CALLEE_DIGEST == fk.source_digest(fk, plant_step, quadrotor_faults, paper_sensing, kernels,
+    assert compiled_plant.CALLEE_DIGEST == fk.source_digest(fk, plant_step, quadrotor_faults, paper_sensing, dshot, kernels,
                                                             *indi_kernel.KERNEL_MODULES)
     for name in ("_chain", "plant_step", "fused_step", "fused_indi_step"):
         function = getattr(compiled_plant, name)

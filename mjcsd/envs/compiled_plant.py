@@ -38,6 +38,7 @@ from mjcsd.flight import plant_step as plant_step_kernels
 from mjcsd.envs.kernels import indicator_push
 from mjcsd.flight._mujoco import mj_step
 from mjcsd.flight.paper_sensing import esc_reported_speeds, rotation_from_euler
+from mjcsd.maths import dshot
 from mjcsd.maths._jit import NUMBA_AVAILABLE, numba
 from mjcsd.maths.rotations import euler_from_quaternion, flipped_quaternion, rotation_entries
 from mjcsd.parameters.quadrotor import QuadrotorMeasurement
@@ -68,7 +69,7 @@ O_SIZE = 45
 # The digest of the modules whose kernels this file's kernels call: numba keys a cached kernel on
 # its own file only, so each kernel that calls another file's is a closure over this digest, and a
 # change there recompiles it (`mjcsd.flight.kernel`, "Caching").
-CALLEE_DIGEST = fk.source_digest(fk, plant_step_kernels, quadrotor_faults, paper_sensing, kernels,
+CALLEE_DIGEST = fk.source_digest(fk, plant_step_kernels, quadrotor_faults, paper_sensing, dshot, kernels,
                                  *indi_kernel.KERNEL_MODULES)
 
 
@@ -500,7 +501,7 @@ def _build_fused_indi_step(callee_digest):
 
 
 fused_indi_step = _build_fused_indi_step(fk.source_digest(*indi_kernel.KERNEL_MODULES, fk, plant_step_kernels,
-                                                          quadrotor_faults, kernels, paper_sensing))
+                                                          quadrotor_faults, kernels, paper_sensing, dshot))
 
 
 @functools.cache
