@@ -214,3 +214,81 @@ def test_every_cached_kernel_closes_over_the_digest_of_every_file_it_compiles_in
         needs["mjcsd.flight.kernel.run_real_craft_flight"])
     assert needs["mjcsd.logs._blackbox_kernel.decode_frames"] == []  # (one file on purpose)
 
+
+def _copy_with_warm_cache(destination: Path) -> None:
+    """The package copied to `destination` / "mjcsd" with the numba cache files of its kernels as
+    they are now (in-tree beside the sources, or under NUMBA_CACHE_DIR), placed where numba looks
+    for the copy's with NUMBA_CACHE_DIR unset: its __pycache__ folders.  numba's source stamp is
+    a hash of the file's text, so the copy's kernels load them."""
+    import os
+    import shutil
+
+    from numba.core.caching import _CacheLocator
+
+    import mjcsd
+
+    package = Path(mjcsd.__file__).parent  # (as imported: numba names the cache folders by this path)
+    shutil.copytree(package, destination / "mjcsd", ignore=shutil.ignore_patterns("__pycache__"))
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR")
+    for folder in [package, *(path for path in package.rglob("*") if path.is_dir() and path.name != "__pycache__")]:
+        source = (Path(cache_dir) / _CacheLocator.get_suitable_cache_subpath(str(folder / "x.py")) if cache_dir
+                  else folder / "__pycache__")
+        target = destination / "mjcsd" / folder.relative_to(package) / "__pycache__"
+        for entry in (source.glob("*.nb[ic]") if source.is_dir() else ()):
+            target.mkdir(exist_ok=True)
+            shutil.copy2(entry, target / entry.name)
+
+
+def test_a_change_to_the_fault_ramp_reaches_the_compiled_flight(tmp_path):
+    """The defect this file's scan closes, end to end: on a copy of the package with a warm cache,
+    `ramped_effectiveness` (`mjcsd.systems.quadrotor_faults`, which `plant_step.ramp_gears`
+    compiles in, two calls below `run_flight`) is changed; in the next process the compiled flight
+    is the changed Python path's (before the fix it stayed the old flight: `ramp_gears` and
+    `start_plant_step`, keyed on plant_step.py, kept their old copy and the recompiled loop linked
+    it in)."""
+    import os
+
+    import numpy as np
+
+    from mjcsd.flight import fly_compiled
+    from mjcsd.tasks.quadrotor import FlightConfig
+
+    options = dict(trajectory="hover", loss_of_effectiveness=0.6, fault_start_s=0.1, fault_ramp_s=0.3,
+                   duration_s=0.5)
+    fly_compiled(FlightConfig(**options), 0)  # the kernels compiled (or loaded) here, so their cache is warm
+    _copy_with_warm_cache(tmp_path)
+    script = textwrap.dedent(f"""
+        import json
+        import numpy as np
+        from mjcsd.flight import fly_compiled, kernel
+        from mjcsd.studies.quadrotor.run import build_flight, fly_built
+        from mjcsd.tasks.quadrotor import FlightConfig
+        config = FlightConfig(**{options!r})
+        compiled = fly_compiled(config, 0)
+        python = fly_built(build_flight(config), 0)
+        stats = kernel.run_flight.stats
+        print(json.dumps({{
+            "position": compiled.log["position_ned"].tolist(), "speeds": compiled.log["rotor_speeds"].tolist(),
+            "same": bool(np.array_equal(compiled.log["position_ned"], python.log["position_ned"])
+                         and np.array_equal(compiled.log["rotor_speeds"], python.log["rotor_speeds"])),
+            "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}}))
+    """)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run():
+        result = subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path, check=True,
+                                capture_output=True, text=True)
+        return json.loads(result.stdout.strip().splitlines()[-1])
+
+    before = run()
+    assert before["same"] and (before["hits"], before["misses"]) == (1, 0)  # the copy's cache is warm
+    faults = tmp_path / "mjcsd" / "systems" / "quadrotor_faults.py"
+    text = faults.read_text()
+    assert text.count("    return 1.0 + s * (effectiveness - 1.0)\n") == 1
+    faults.write_text(text.replace("    return 1.0 + s * (effectiveness - 1.0)\n",
+                                   "    return 1.0 + s * s * (effectiveness - 1.0)\n"))  # a quadratic ramp
+    after = run()
+    assert after["misses"] == 1  # the loop recompiled ...
+    assert after["same"]  # ... with the changed ramp: the compiled flight is the changed Python path's
+    assert not np.array_equal(after["speeds"], before["speeds"])  # ... which the change did change
