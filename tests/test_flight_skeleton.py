@@ -7,13 +7,11 @@ package (a stale cache entry after a change of a stage module would be a hit).
 
 from __future__ import annotations
 
-import json
-import os
 import shutil
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
+
+from _package_copy import script_runner
 
 
 def test_one_skeleton_and_the_cache_key_covers_the_stage_module(tmp_path):
@@ -39,13 +37,7 @@ def test_one_skeleton_and_the_cache_key_covers_the_stage_module(tmp_path):
         stats = real_craft.run_real_craft_flight.stats
         print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
     """)
-    env = dict(os.environ, PYTHONPATH=str(tmp_path))
-    env.pop("NUMBA_CACHE_DIR", None)
-
-    def run():
-        result = subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path, check=True,
-                                capture_output=True, text=True)
-        return json.loads(result.stdout.strip().splitlines()[-1])
+    run = script_runner(tmp_path, script)
 
     assert run() == {"hits": 0, "misses": 1}  # compiled and cached
     assert run() == {"hits": 1, "misses": 0}  # from the cache

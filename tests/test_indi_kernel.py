@@ -29,6 +29,8 @@ from mjcsd.parameters.quadrotor import (QuadrotorMeasurement, QuadrotorParameter
                                         RotorLimits)
 from mjcsd.trajectories import TrajectorySample
 
+from _package_copy import script_runner
+
 PARAMETERS = QuadrotorParameters()
 LIMITS = RotorLimits()
 RTOL = 1e-12  # the contract: equal to the Python class to 1e-12 relative (bit-equal here)
@@ -378,13 +380,7 @@ def test_a_change_in_a_file_the_kernel_compiles_in_reaches_every_cached_kernel(t
             "command": [c.act(measurement, reference, 0.0).tolist() for c in controllers],
             "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
     """)
-    env = dict(os.environ, PYTHONPATH=str(tmp_path))
-    env.pop("NUMBA_CACHE_DIR", None)
-
-    def run():
-        result = subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path, check=True,
-                                capture_output=True, text=True)
-        return json.loads(result.stdout.strip().splitlines()[-1])
+    run = script_runner(tmp_path, script)
 
     first = run()
     assert run() == {**first, "hits": 1, "misses": 0}  # from the cache

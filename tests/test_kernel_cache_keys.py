@@ -20,6 +20,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+from _package_copy import script_runner
+
 ROOT = Path(__file__).resolve().parent.parent
 
 SCAN = textwrap.dedent('''
@@ -273,13 +275,7 @@ def test_a_change_to_the_fault_ramp_reaches_the_compiled_flight(tmp_path):
                          and np.array_equal(compiled.log["rotor_speeds"], python.log["rotor_speeds"])),
             "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}}))
     """)
-    env = dict(os.environ, PYTHONPATH=str(tmp_path))
-    env.pop("NUMBA_CACHE_DIR", None)
-
-    def run():
-        result = subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path, check=True,
-                                capture_output=True, text=True)
-        return json.loads(result.stdout.strip().splitlines()[-1])
+    run = script_runner(tmp_path, script)
 
     before = run()
     assert before["same"] and (before["hits"], before["misses"]) == (1, 0)  # the copy's cache is warm
