@@ -99,6 +99,25 @@ def _numerics_ok(qpos, qvel, act, warnings, numeric_warnings) -> bool:
     return math.isfinite(np.sum(qpos) + np.sum(qvel) + np.sum(act))
 
 
+@njit
+def _shifted_warm_start(first, multiple_shooting, u_init, u_out, nodes_init, nodes_out, have_nodes):
+    """The shifted warm start of `CartPoleNMPC.act` from the last solve's `u_out` / `nodes_out`
+    (zeros and no nodes at the first solve)."""
+    if first:
+        u_init[:] = 0.0
+        have_nodes[0] = 0
+        return
+    nc, horizon_rows = u_init.shape[0], nodes_out.shape[0]
+    for j in range(nc - 1):
+        u_init[j] = u_out[j + 1]
+    u_init[nc - 1] = u_out[nc - 1]
+    if multiple_shooting:
+        for r in range(horizon_rows - 1):
+            nodes_init[r, :] = nodes_out[r + 1, :]
+        nodes_init[horizon_rows - 1, :] = nodes_out[horizon_rows - 1, :]
+    have_nodes[0] = 1
+
+
 def _build_run_kernel(callee_digest):
     """`run_kernel`, a closure over `callee_digest` (`_CALLEE_DIGEST`)."""
 
@@ -110,17 +129,15 @@ def _build_run_kernel(callee_digest):
         """The episode's steps; returns the number of logged rows.
 
         indices: slider q, slider v, hinge q, hinge v, actuator, activation address (-1: none).
-        flags: steps, hold steps, measurement delay, stop at the escape (1/0), multiple shooting (1/0),
-        control horizon.  measurements (steps + 1, 4): filled as the run goes (row 0 at the reset,
+        flags: steps, hold steps, measurement delay, stop at the escape (1/0), multiple shooting (1/0).
+        measurements (steps + 1, 4): filled as the run goes (row 0 at the reset,
         given).  solve_log (solves, 3): iterations, converged, solve time [s] of each solve.
         outcome_info: code and step of a divergence before any escape (RAN, -1: none), row of the
         escape (-1: none), code and step of a divergence after the escape (RAN, -1: none), solves made.
         """
         callee_digest  # part of numba's cache key (`_CALLEE_DIGEST`)
-        steps, hold, delay, stop_at_escape, multiple_shooting, nc = (
-            flags[0], flags[1], flags[2], flags[3], flags[4], flags[5])
+        steps, hold, delay, stop_at_escape, multiple_shooting = flags[0], flags[1], flags[2], flags[3], flags[4]
         actuator, act_adr = indices[4], indices[5]
-        horizon_rows = nodes_out.shape[0]
         command = 0.0
         solves = 0
         rows = 0
@@ -134,19 +151,7 @@ def _build_run_kernel(callee_digest):
             if k % hold == 0:
                 observed = measurements[max(0, k - delay)]
                 z0[:] = observed
-                # The shifted warm start of `CartPoleNMPC.act` (zeros and no nodes at the first solve).
-                if solves == 0:
-                    u_init[:] = 0.0
-                    have_nodes[0] = 0
-                else:
-                    for j in range(nc - 1):
-                        u_init[j] = u_out[j + 1]
-                    u_init[nc - 1] = u_out[nc - 1]
-                    if multiple_shooting:
-                        for r in range(horizon_rows - 1):
-                            nodes_init[r, :] = nodes_out[r + 1, :]
-                        nodes_init[horizon_rows - 1, :] = nodes_out[horizon_rows - 1, :]
-                    have_nodes[0] = 1
+                _shifted_warm_start(solves == 0, multiple_shooting, u_init, u_out, nodes_init, nodes_out, have_nodes)
                 u_prev[0] = command
                 _solve_external(nmpc_address)
                 solve_log[solves, 0] = info[_INFO_ITERATIONS]
@@ -259,8 +264,7 @@ def run_compiled_episode(plant: CartPolePlant, controller: CartPoleNMPC, task: C
     solves = (steps + int(hold_steps) - 1) // int(hold_steps)
     config = controller.config
     flags = np.array([steps, int(hold_steps), plant.measurement_delay, 1 if stop_on_failure else 0,
-                      1 if config.transcription == "multiple_shooting" else 0, config.control_horizon],
-                     dtype=np.int64)
+                      1 if config.transcription == "multiple_shooting" else 0], dtype=np.int64)
     logs = {"z_true": np.empty((steps, 4)), "z_measured": np.empty((steps, 4)), "z_observed": np.empty((steps, 4)),
             "u_cmd": np.empty(steps), "u_act": np.empty(steps), "qpos": np.empty((steps, model.nq))}
     solve_log = np.zeros((solves, 3))

@@ -124,19 +124,10 @@ class INDIConfig:
                              f"got {self.specific_force_source!r}")
 
 
-def check_thrust_feedback(thrust_feedback, config: INDIConfig) -> str:
-    """`thrust_feedback` if it is one of `THRUST_FEEDBACKS` and fits `config`, else ValueError (one line)."""
-    if not (isinstance(thrust_feedback, str) and thrust_feedback in THRUST_FEEDBACKS):
-        raise ValueError(f"thrust_feedback must be one of {', '.join(THRUST_FEEDBACKS)}, got {thrust_feedback!r}")
-    if thrust_feedback == "accelerometer" and config.specific_force_source != "velocity":
-        raise ValueError(f"thrust_feedback 'accelerometer' replaces the velocity derivative; it cannot be combined "
-                         f"with specific_force_source {config.specific_force_source!r}")
-    return thrust_feedback
-
-
 def check_controller_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback) -> str:
     """The INDI controller's arguments checked (the Python cascade's and `indi_packing.pack_indi`'s):
-    ValueError naming the first wrong one; returns `thrust_feedback`."""
+    ValueError naming the first wrong one; returns `thrust_feedback` (one of `THRUST_FEEDBACKS`,
+    fitting `config`)."""
     if not isinstance(parameters, QuadrotorParameters):
         raise ValueError("parameters must be a QuadrotorParameters")
     if not isinstance(rotor_limits, RotorLimits):
@@ -145,7 +136,12 @@ def check_controller_arguments(parameters, rotor_limits, config, control_dt, thr
         raise ValueError("config must be an INDIConfig")
     if not (math.isfinite(control_dt) and control_dt > 0):
         raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
-    return check_thrust_feedback(thrust_feedback, config)
+    if not (isinstance(thrust_feedback, str) and thrust_feedback in THRUST_FEEDBACKS):
+        raise ValueError(f"thrust_feedback must be one of {', '.join(THRUST_FEEDBACKS)}, got {thrust_feedback!r}")
+    if thrust_feedback == "accelerometer" and config.specific_force_source != "velocity":
+        raise ValueError(f"thrust_feedback 'accelerometer' replaces the velocity derivative; it cannot be combined "
+                         f"with specific_force_source {config.specific_force_source!r}")
+    return thrust_feedback
 
 
 def accelerometer_specific_force(measurement) -> np.ndarray:

@@ -145,7 +145,7 @@ def pack_indi(parameters: QuadrotorParameters, rotor_limits: RotorLimits,
     replacing the second-order Butterworth at `config.angular_acceleration_cutoff_hz` /
     `config.specific_force_cutoff_hz`; they must be stable and of unit DC gain.
     `thrust_feedback`: "velocity" (the velocity derivative, `config.specific_force_source`) or
-    "accelerometer" (the measurement's specific force, `M_SPECIFIC_FORCE`: `indi.check_thrust_feedback`).
+    "accelerometer" (the measurement's specific force, `M_SPECIFIC_FORCE`: `indi.check_controller_arguments`).
     """
     check_controller_arguments(parameters, rotor_limits, config, control_dt, thrust_feedback)
     control_dt = float(control_dt)

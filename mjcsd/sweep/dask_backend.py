@@ -10,9 +10,11 @@ waits on one fetch."""
 
 from __future__ import annotations
 
+import asyncio
 import concurrent.futures
 import contextlib
 import importlib.util
+import queue
 import re
 import socket
 import sys
@@ -205,8 +207,6 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
               wait_workers_s: float | None = None) -> None:
     timeout_s = DASK_CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
     wait_workers_s = DASK_WAIT_WORKERS_S if wait_workers_s is None else wait_workers_s
-    import asyncio
-    import queue
 
     try:
         from dask.distributed import Client, LocalCluster
@@ -216,13 +216,7 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
     with contextlib.ExitStack() as stack:
         stack.enter_context(_one_thread_per_worker())
         if client is None:
-            if address is not None:
-                client = _connect_dask(address, timeout_s)
-                stack.callback(_close_quickly, client, timeout_s)
-            else:
-                cluster = stack.enter_context(LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                                           dashboard_address=None))
-                client = stack.enter_context(Client(cluster))
+            client = _open_client(stack, address, jobs, timeout_s, Client, LocalCluster)
         watch = _SchedulerWatch(client, where, timeout_s, wait_workers_s)
         pending = deque(todo)
         in_flight: dict[Any, RunSpec] = {}
@@ -243,13 +237,6 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
                     exit_code=1)
 
         arrivals: queue.SimpleQueue = queue.SimpleQueue()
-
-        def fetch(future: Any) -> None:
-            """Fetch `future`'s result on the client's event loop, as soon as it is done, into `arrivals`."""
-            fetched = asyncio.run_coroutine_threadsafe(client.gather([future], asynchronous=True),
-                                                       client.loop.asyncio_loop)
-            fetched.add_done_callback(lambda done: arrivals.put((future, done)))
-
         try:
             while pending or in_flight:
                 check_connection()
@@ -259,13 +246,8 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
                     spec = pending.popleft()
                     future = client.submit(_execute, run_fn, spec, keep(spec), pure=False)
                     in_flight[future] = spec
-                    fetch(future)
-                try:
-                    arrived = [arrivals.get(timeout=DASK_POLL_S)]
-                except queue.Empty:
-                    continue
-                while not arrivals.empty():
-                    arrived.append(arrivals.get())
+                    _fetch_into(arrivals, client, future)
+                arrived = _arrived(arrivals, DASK_POLL_S)
                 cancelled = False
                 for future, fetched in arrived:
                     spec = in_flight.pop(future)
@@ -287,6 +269,37 @@ def _run_dask(run_fn, todo: Sequence[RunSpec], keep: Keep, finish: Finish, jobs:
             if not watch.hung:  # a hung scheduler would not answer the cancel either
                 _cancel_quickly(client, list(in_flight), timeout_s)
             raise
+
+
+def _open_client(stack: contextlib.ExitStack, address: str | None, jobs: int, timeout_s: float, client_type: Any,
+                 cluster_type: Any) -> Any:
+    """A client of the scheduler at `address`, else of a local cluster of `jobs` single-threaded
+    worker processes; closed when `stack` closes."""
+    if address is not None:
+        client = _connect_dask(address, timeout_s)
+        stack.callback(_close_quickly, client, timeout_s)
+        return client
+    cluster = stack.enter_context(cluster_type(n_workers=jobs, threads_per_worker=1, processes=True,
+                                               dashboard_address=None))
+    return stack.enter_context(client_type(cluster))
+
+
+def _fetch_into(arrivals: queue.SimpleQueue, client: Any, future: Any) -> None:
+    """Fetch `future`'s result on the client's event loop, as soon as it is done; then put
+    (future, the fetch's concurrent future) into `arrivals`."""
+    fetched = asyncio.run_coroutine_threadsafe(client.gather([future], asynchronous=True), client.loop.asyncio_loop)
+    fetched.add_done_callback(lambda done: arrivals.put((future, done)))
+
+
+def _arrived(arrivals: queue.SimpleQueue, timeout_s: float) -> list:
+    """Every (future, fetch) in `arrivals`, waiting at most `timeout_s` for the first (none: [])."""
+    try:
+        arrived = [arrivals.get(timeout=timeout_s)]
+    except queue.Empty:
+        return []
+    while not arrivals.empty():
+        arrived.append(arrivals.get())
+    return arrived
 
 
 def _cancel_quickly(client: Any, futures: list[Any], timeout_s: float) -> None:
