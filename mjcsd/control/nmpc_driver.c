@@ -146,11 +146,7 @@ static int model_step(Problem *pb, const double *z, double u, double *z_next, do
     casadi_int iw[MJCSD_STEP_SZ_IW > 0 ? MJCSD_STEP_SZ_IW : 1];
     int i, j, l, sub;
     memcpy(zs, z, sizeof zs);
-    if (a) {
-        memset(a, 0, NX * NX * sizeof(double));
-        for (i = 0; i < NX; ++i) a[i * NX + i] = 1.0;
-        memset(b, 0, NX * sizeof(double));
-    }
+    /* substeps >= 1 (NMPCConfig): the first substep writes a and b. */
     for (sub = 0; sub < pb->substeps; ++sub) {
         arg[0] = zs; arg[1] = &u; arg[2] = pb->params; arg[3] = &h;
         res[0] = zn;
