@@ -135,7 +135,7 @@ def main(argv=None) -> None:
     codegen_s, compile_s = time_compile()
     print(
         f"build from an empty cache: code generation {codegen_s * 1e3:.0f} ms, "
-        f"gcc {' '.join(_nmpc_build.COMPILE_FLAGS)} + load {compile_s * 1e3:.0f} ms"
+        f"gcc {' '.join(_nmpc_build.compile_flags())} + load {compile_s * 1e3:.0f} ms"
     )
 
     variants = [

@@ -50,7 +50,7 @@ def build_harness(folder: str) -> ctypes.CDLL:
     source = Path(folder) / "nmpc_parts.c"
     source.write_text(_nmpc_build.solver_source() + HARNESS.read_text(encoding="utf-8"), encoding="utf-8")
     library = Path(folder) / "nmpc_parts.so"
-    subprocess.run(["gcc", *_nmpc_build.COMPILE_FLAGS, "-o", str(library), str(source), "-lm"], check=True)
+    subprocess.run(["gcc", *_nmpc_build.compile_flags(), "-o", str(library), str(source), "-lm"], check=True)
     harness = _nmpc_build._bind(ctypes.CDLL(str(library)))
     harness.mjcsd_bench_part.restype = ctypes.c_double
     harness.mjcsd_bench_part.argtypes = [ctypes.POINTER(_nmpc_build.SolveArguments), ctypes.c_int, ctypes.c_int]
@@ -97,7 +97,7 @@ def main(argv=None) -> None:
         times = part_times(build_harness(folder), solves[::10])
     medians = np.median(times, axis=1) * 1e6
     print(f"{len(solves)} closed-loop solves of the default variant; parts timed at {times.shape[1]} of them "
-          f"(gcc {' '.join(_nmpc_build.COMPILE_FLAGS)}), median over those solves:")
+          f"(gcc {' '.join(_nmpc_build.compile_flags())}), median over those solves:")
     for name, value in zip(PARTS, medians):
         print(f"  {name:62s} {value:6.1f} us")
     median_iterations = int(np.median(iterations))

@@ -1,5 +1,5 @@
-/* Timing harness for benchmarks/bench_nmpc_parts.py: appended to the NMPC's translation unit (the
-   generated RK4 steps and mjcsd/control/nmpc_driver.c), so it can call the driver's static
+/* Timing harness for benchmarks/bench_nmpc_parts.py: appended to the NMPC's translation unit
+   (mjcsd/control/nmpc_model.c and nmpc_driver.c), so it can call the driver's static
    functions.  mjcsd_bench_part(args, repeats, part) returns the mean wall time [s] of one
    repetition of `part` at the solve's inputs (z0, u_init, the model and weights in `args`):
      0  evaluate with the Gauss-Newton system (what an accepted iteration costs)
@@ -16,17 +16,19 @@ double mjcsd_bench_part(const MjcsdNmpcArguments *args, int repeats, int part)
     Problem pb;
     const int np = args->np, nc = args->nc, substeps = args->substeps;
     const double h = args->dt / substeps;
-    double *hess = malloc(sizeof(double) * ((size_t)nc * nc + nc + 3 * (size_t)NX * nc));
-    double *grad = hess + (size_t)nc * nc, z[NX], zn[NX], a[NX * NX], b[NX], as[NX * NX], bs[NX];
+    double *hess = malloc(sizeof(double) * ((size_t)nc * nc + nc + (size_t)np * (NX * NX + 3 * NX) + NX
+                                            + (size_t)nc * nc * NX));
+    double *grad = hess + (size_t)nc * nc, z[NX], zn[NX], a[NX * NX], b[NX];
     double checksum = 0.0, started;
     int r, k;
     if (!hess) return -1.0;
     memset(&pb, 0, sizeof pb);
     pb.np = np; pb.nc = nc; pb.substeps = substeps; pb.dt = args->dt;
     pb.first_move_penalised = args->first_move_penalised;
-    pb.params = args->params; pb.q = args->q; pb.p = args->p; pb.r = args->r; pb.s = args->s;
+    pb.params = args->params; cartpole_model(args->params, &pb.model); pb.q = args->q; pb.p = args->p; pb.r = args->r; pb.s = args->s;
     pb.z0 = args->z0; pb.u_prev = args->u_prev; pb.ref = args->ref;
-    pb.sens = grad + nc; pb.sens_next = pb.sens + (size_t)NX * nc; pb.weighted_sens = pb.sens_next + (size_t)NX * nc;
+    pb.a_all = grad + nc; pb.b_all = pb.a_all + (size_t)np * NX * NX; pb.we_all = pb.b_all + (size_t)np * NX;
+    pb.held_all = pb.we_all + (size_t)np * NX; pb.early_all = pb.held_all + (size_t)(np + 1) * NX;
     started = monotonic_seconds();
     for (r = 0; r < repeats; ++r) {
         if (part == 0 || part == 1) {
@@ -43,21 +45,18 @@ double mjcsd_bench_part(const MjcsdNmpcArguments *args, int repeats, int part)
             const int jacobians = part == 3;
             memcpy(z, args->z0, sizeof z);
             for (k = 0; k < np * substeps; ++k) {
-                const casadi_real *arg[MJCSD_STEP_SZ_ARG > MJCSD_FORWARD_SZ_ARG ? MJCSD_STEP_SZ_ARG : MJCSD_FORWARD_SZ_ARG];
-                casadi_real *res[MJCSD_STEP_SZ_RES > MJCSD_FORWARD_SZ_RES ? MJCSD_STEP_SZ_RES : MJCSD_FORWARD_SZ_RES];
-                casadi_int iw[1];
-                double start[NX], u = args->u_init[0];
+                double start[NX];
+                Row4 d[NX] = {{0.0, 0.0, 0.0, 0.0}, {1.0, 0.0, 0.0, 0.0}, {0.0, 1.0, 0.0, 0.0}, {0.0, 0.0, 1.0, 0.0}};
+                const double u = args->u_init[0];
                 memcpy(start, chained ? z : args->z0, sizeof start);
                 if (!chained) start[0] += 1e-6 * k;
-                arg[0] = start; arg[1] = &u; arg[2] = pb.params; arg[3] = &h;
-                res[0] = zn;
                 if (jacobians) {
-                    res[1] = as; res[2] = bs;
-                    mjcsd_cartpole_rk4(arg, res, iw, pb.step_work, 0);
-                    checksum += as[5];
+                    rk4_step(&pb.model, start, u, h, d);
+                    checksum += d[1][1];
                 } else {
-                    mjcsd_cartpole_rk4_forward(arg, res, iw, pb.forward_work, 0);
+                    rk4_step(&pb.model, start, u, h, 0);
                 }
+                memcpy(zn, start, sizeof zn);
                 if (chained) memcpy(z, zn, sizeof z); else checksum += zn[1];
             }
             checksum += z[1];

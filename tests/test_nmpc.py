@@ -451,15 +451,17 @@ def test_cache_builds_when_missing_rebuilds_when_stale_or_corrupt(tmp_path, monk
     assert not [name for name in os.listdir(tmp_path / "nmpc") if ".tmp" in name]
 
 
-def test_the_driver_is_a_c_file_shipped_as_package_data():
-    driver = importlib.resources.files("mjcsd.control") / "nmpc_driver.c"
-    assert driver.read_text(encoding="utf-8") == _nmpc_build.DRIVER_SOURCE
+def test_the_model_and_the_driver_are_c_files_shipped_as_package_data():
+    sources = importlib.resources.files("mjcsd.control")
+    assert (sources / "nmpc_driver.c").read_text(encoding="utf-8") == _nmpc_build.DRIVER_SOURCE
+    assert (sources / "nmpc_model.c").read_text(encoding="utf-8") == _nmpc_build.MODEL_SOURCE
     assert "int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)" in _nmpc_build.DRIVER_SOURCE
+    assert _nmpc_build.solver_source() == _nmpc_build.MODEL_SOURCE + _nmpc_build.DRIVER_SOURCE
     table = tomllib.loads((pathlib.Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
     patterns = table["tool"]["setuptools"]["package-data"]["mjcsd.control"]
     source_folder = pathlib.Path(_nmpc_build.__file__).parent
-    assert source_folder / "nmpc_driver.c" in {path for pattern in patterns
-                                               for path in source_folder.glob(pattern)}
+    shipped = {path for pattern in patterns for path in source_folder.glob(pattern)}
+    assert {source_folder / "nmpc_driver.c", source_folder / "nmpc_model.c"} <= shipped
 
 
 def test_the_solver_struct_matches_the_compiled_one_and_takes_every_field_by_name():
@@ -535,36 +537,126 @@ def test_concurrent_processes_build_one_valid_library(tmp_path):
     assert [p.suffix for p in (tmp_path / "nmpc").iterdir()].count(".so") == 1
 
 
-def _generated(library, name: str, outputs: int):
-    """A CasADi-generated function of the compiled solver, called as CasADi's C API has it."""
-    function = getattr(library, name)
-    function.restype = ctypes.c_int
+def _model_sample(library):
+    """The compiled prediction model (nmpc_model.c): one controller sample of `substeps` RK4 steps,
+    (z_next, A, B) with the Jacobians or z_next alone."""
+    function = library.mjcsd_nmpc_model_sample
+    pointer = ctypes.POINTER(ctypes.c_double)
+    function.restype = None
+    function.argtypes = [pointer, pointer, ctypes.c_double, ctypes.c_double, ctypes.c_int, pointer, pointer, pointer]
 
-    def call(z, u, parameters, h):
-        inputs = [np.ascontiguousarray(v, dtype=float) for v in (z, [u], parameters, [h])]
-        results = [np.full(size, np.nan) for size in (4, 16, 4)[:outputs]]
-        arguments = (ctypes.c_void_p * 16)(*[v.ctypes.data for v in inputs])
-        returned = (ctypes.c_void_p * 16)(*[v.ctypes.data for v in results])
-        work = np.zeros(4096)
-        integers = np.zeros(256, dtype=np.int64)
-        assert function(arguments, returned, integers.ctypes.data_as(ctypes.c_void_p),
-                        work.ctypes.data_as(ctypes.c_void_p), 0) == 0
-        return results
+    def call(z, u, parameters, dt, substeps, jacobians=True):
+        parameters, z = np.ascontiguousarray(parameters, dtype=float), np.ascontiguousarray(z, dtype=float)
+        z_next, a, b = np.full(4, np.nan), np.full((4, 4), np.nan), np.full(4, np.nan)
+        function(parameters.ctypes.data_as(pointer), z.ctypes.data_as(pointer), u, dt, substeps,
+                 z_next.ctypes.data_as(pointer), a.ctypes.data_as(pointer) if jacobians else None,
+                 b.ctypes.data_as(pointer) if jacobians else None)
+        return (z_next, a, b) if jacobians else z_next
     return call
 
 
-def test_the_line_searchs_step_without_jacobians_is_the_step_with_them_to_the_bit():
-    # The cost evaluations use the RK4 step generated without its Jacobians; the iterations are
-    # those of the step with them only if both give the same z_next, bit for bit.
-    library = _nmpc_build.load_solver()
-    with_jacobians = _generated(library, _nmpc_build.STEP_FUNCTION_NAME, 3)
-    forward = _generated(library, _nmpc_build.FORWARD_FUNCTION_NAME, 1)
-    rng = np.random.default_rng(5)
-    parameters = [getattr(NOMINAL, name) for name in _nmpc_build.PARAMETER_NAMES]
-    for _ in range(2000):
+def _casadi_sample(z, u, parameters, dt, substeps):
+    """The same sample by CasADi's automatic differentiation of `cartpole_dynamics`: its RK4 step's
+    Jacobians composed over the substeps by the chain rule."""
+    step = _nmpc_build.rk4_step_function()
+    z, a, b = np.asarray(z, dtype=float), np.eye(4), np.zeros(4)
+    for _ in range(substeps):
+        z_next, a_step, b_step = (np.asarray(value, dtype=float) for value in step(z, u, parameters, dt / substeps))
+        a, b, z = a_step @ a, a_step @ b + b_step.ravel(), z_next.ravel()
+    return z, a, b
+
+
+def _random_samples(rng, count):
+    """Model inputs over the states a solve meets: the pole near the upright and swinging over, slow
+    and spinning (|thetadot| above 6 rad/s takes libm's sin and cos in every stage)."""
+    for _ in range(count):
         z = rng.normal(0.0, [1.0, 3.0, 1.5, 10.0])
-        u = float(rng.normal(0.0, 20.0))
-        h = float(rng.choice([0.01, 0.005, 0.02]))
-        full = with_jacobians(z, u, parameters, h)
-        assert np.array_equal(forward(z, u, parameters, h)[0], full[0])
-        np.testing.assert_allclose(full[0], rk4(z, u, NOMINAL, h), rtol=1e-12, atol=1e-12)  # the paper's RK4
+        yield z, float(rng.normal(0.0, 20.0)), float(rng.choice([0.02, 0.01, 0.04])), int(rng.choice([1, 2, 3]))
+
+
+def test_the_compiled_model_and_its_jacobians_are_casadis_automatic_differentiation():
+    # nmpc_model.c writes the RK4 steps and their sensitivities out by hand (one reciprocal a stage,
+    # the stage angles' sine and cosine by angle addition): against CasADi's derivatives of the
+    # paper's equations, and the state against the tests' own RK4 of the paper's equations.
+    model = _model_sample(_nmpc_build.load_solver())
+    parameters = [getattr(NOMINAL, name) for name in _nmpc_build.PARAMETER_NAMES]
+    light = NOMINAL.replace(cart_mass=0.1, destabilizing_amplifier=3.0)
+    rng = np.random.default_rng(5)
+    for z, u, dt, substeps in _random_samples(rng, 1500):
+        for p, values in ((NOMINAL, parameters), (light, [getattr(light, n) for n in _nmpc_build.PARAMETER_NAMES])):
+            z_next, a, b = model(z, u, values, dt, substeps)
+            reference = _casadi_sample(z, u, values, dt, substeps)
+            for got, expected in zip((z_next, a, b), reference):
+                np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(expected).max()))
+            paper = np.asarray(z, dtype=float)
+            for _ in range(substeps):
+                paper = rk4(paper, u, p, dt / substeps)
+            np.testing.assert_allclose(z_next, paper, rtol=1e-12, atol=1e-12)
+            assert a[0, 0] == 1.0 and not a[1:, 0].any()  # the cart position enters no right-hand side
+
+
+def test_the_stage_angles_sine_and_cosine_are_as_accurate_as_the_terms_they_sum():
+    # Three of an RK4 step's four stages take sin and cos of theta + delta by angle addition and
+    # Taylor series of delta (|delta| <= 1/16).  Against the long-double sine of the exact sum: within
+    # 3 units in the last place of the larger term (|sin theta| or |delta|), and never worse than
+    # libm's sine of the rounded stage angle theta + delta (what the step would take otherwise).
+    function = _nmpc_build.load_solver().mjcsd_nmpc_sin_cos_shifted
+    rng = np.random.default_rng(7)
+    theta = np.concatenate([rng.uniform(-0.3, 0.3, 50_000), rng.uniform(-40.0, 40.0, 50_000)])
+    delta = rng.uniform(-0.08, 0.08, theta.size)
+    s, c, done = np.zeros_like(theta), np.zeros_like(theta), np.zeros(theta.size, dtype=np.intc)
+    pointer = ctypes.POINTER(ctypes.c_double)
+    function(ctypes.c_int(theta.size), theta.ctypes.data_as(pointer), delta.ctypes.data_as(pointer),
+             s.ctypes.data_as(pointer), c.ctypes.data_as(pointer), done.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+    assert np.array_equal(done == 1, np.abs(delta) <= 0.0625)
+    shifted = done == 1
+    exact_angle = theta.astype(np.longdouble) + delta.astype(np.longdouble)
+    for got, f in ((s, np.sin), (c, np.cos)):
+        exact = f(exact_angle).astype(float)
+        error = np.abs(got - exact)[shifted]
+        term = np.maximum(np.abs(f(theta)), np.abs(delta))[shifted]
+        assert (error / np.spacing(term)).max() <= 3.0
+        assert error.max() <= np.abs(f(theta + delta) - exact)[shifted].max()
+
+
+def test_the_models_state_is_the_same_to_the_bit_with_its_jacobians_and_without():
+    # The line search's cost evaluations skip the Jacobians; the iterations are those of the points
+    # with them only if both give the same z_next, bit for bit (and contraction is off in the build).
+    model = _model_sample(_nmpc_build.load_solver())
+    parameters = [getattr(NOMINAL, name) for name in _nmpc_build.PARAMETER_NAMES]
+    assert "-ffp-contract=off" in _nmpc_build.compile_flags()
+    for z, u, dt, substeps in _random_samples(np.random.default_rng(6), 3000):
+        assert np.array_equal(model(z, u, parameters, dt, substeps, jacobians=False),
+                              model(z, u, parameters, dt, substeps)[0])
+
+
+def _recorded_problems(count):
+    """`count` solver inputs met in closed loop (nominal and falling-pole conditions)."""
+    problems = []
+    for parameters, z0 in ((NOMINAL, [0.1, 0.0, 0.05, 0.0]), (NOMINAL.replace(destabilizing_amplifier=3.0), [0.1, 0.0, 0.0, 0.0])):
+        controller = CartPoleNMPC(parameters)
+        z = np.array(z0)
+        for _ in range(count // 2):
+            problems.append((controller, z.copy(), controller.previous_command, controller.shifted_guess()))
+            u = controller.act(z)
+            for _ in range(2):
+                z = rk4(z, u, parameters, 0.01)
+    return problems
+
+
+@pytest.mark.skipif("-mavx2" not in _nmpc_build.compile_flags(), reason="this CPU has no AVX2: only one build")
+def test_the_avx2_build_gives_the_same_solves_to_the_bit(tmp_path):
+    # AVX2 is chosen for speed only: with contraction off, vector lanes round as scalars do, so the
+    # library built without it must give every solve's outputs bit for bit.
+    source = _nmpc_build.solver_source()
+    plain = tmp_path / "plain.so"
+    _nmpc_build.compile_library(source, plain, tuple(f for f in _nmpc_build.compile_flags() if f != "-mavx2"))
+    libraries = (_nmpc_build.load_solver(), _nmpc_build._bind(ctypes.CDLL(str(plain))))
+    for controller, z, previous, guess in _recorded_problems(60):
+        outputs = []
+        for library in libraries:
+            controller._call._function = library.mjcsd_nmpc_solve
+            result = controller.solve(z, previous, None, guess)
+            outputs.append((result.moves.tobytes(), result.predicted_states.tobytes(), result.iterations, result.cost))
+        controller._call._function = libraries[0].mjcsd_nmpc_solve
+        assert outputs[0] == outputs[1]

@@ -1,11 +1,13 @@
 """Builds, caches and loads the compiled cart-pole NMPC solver.
 
-CasADi generates C for one RK4 step of the paper's cart-pole equations (eq. cartpole with the
-destabilising amplifier d, Section III-A) together with its Jacobians by automatic
-differentiation; the hand-written Gauss-Newton driver, the C file `nmpc_driver.c` shipped beside
-this module as package data, is appended and the whole file is compiled once with the system C compiler into a shared library.  The library
+Two C files shipped beside this module as package data make one translation unit: the prediction
+model `nmpc_model.c` (RK4 steps of the paper's cart-pole equations, eq. cartpole with the
+destabilising amplifier d, Section III-A, with their sensitivities, written out by hand and
+tested against CasADi's automatic differentiation of `cartpole_dynamics`, the expression the
+IPOPT reference solves), then the Gauss-Newton driver `nmpc_driver.c`.  It is compiled once with
+the system C compiler into a shared library.  The library
 lives in a cache folder outside git (``$MJCSD_CACHE`` or ``~/.cache/mjcsd``), named by a hash of
-everything that goes into it (generated code, driver, compiler and flags), so it is rebuilt
+everything that goes into it (the sources, compiler and flags), so it is rebuilt
 automatically when missing or stale; builds go to a temporary file that is moved into place
 with `os.replace`, so concurrent processes never see a half-written library.  Without a C
 compiler it raises `RuntimeError` (no slow fallback: sweeps would silently take 20x longer).
@@ -34,7 +36,9 @@ import threading
 import casadi
 import numpy as np
 
-DRIVER_SOURCE = (importlib.resources.files("mjcsd.control") / "nmpc_driver.c").read_text(encoding="utf-8")
+_SOURCES = importlib.resources.files("mjcsd.control")
+MODEL_SOURCE = (_SOURCES / "nmpc_model.c").read_text(encoding="utf-8")
+DRIVER_SOURCE = (_SOURCES / "nmpc_driver.c").read_text(encoding="utf-8")
 
 STATE_SIZE = 4  # z = [x, xdot, theta, thetadot]
 PARAMETER_NAMES = (
@@ -69,9 +73,34 @@ STATUS_MESSAGES = {
     5: "out of memory",
     6: "stalled at round-off (converged as far as double precision allows)",
 }
-COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
+# No floating-point contraction: the model's state path must round alike with its sensitivities
+# and without them (nmpc_model.c), and alike on every machine.  With contraction off and no
+# -ffast-math, vector instructions round each lane as the scalar ones would, so the instruction set
+# chosen below changes the speed, not the numbers (tests/test_nmpc.py builds both and compares).
+BASE_COMPILE_FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared")
+
+
+def _cpu_flags() -> frozenset[str]:
+    """The running CPU's feature flags (Linux's /proc/cpuinfo; empty elsewhere)."""
+    try:
+        text = pathlib.Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return frozenset()
+    match = re.search(r"^flags\s*:(.*)$", text, re.MULTILINE)
+    return frozenset(match.group(1).split()) if match else frozenset()
+
+
+@functools.lru_cache(maxsize=1)
+def compile_flags() -> tuple[str, ...]:
+    """The C compiler's flags: `BASE_COMPILE_FLAGS`, with AVX2 on an x86-64 CPU that has it (the
+    model's sensitivity rows are four doubles, one AVX register: an iteration ~20 % faster).  The
+    flags are part of the library's name, so a cache shared by machines of different CPUs holds
+    one library for each kind and none runs where its instructions are missing."""
+    avx2 = platform.machine().lower() in {"x86_64", "amd64"} and "avx2" in _cpu_flags()
+    return BASE_COMPILE_FLAGS + (("-mavx2",) if avx2 else ())
+
+
 STEP_FUNCTION_NAME = "mjcsd_cartpole_rk4"
-FORWARD_FUNCTION_NAME = "mjcsd_cartpole_rk4_forward"
 
 _load_lock = threading.Lock()
 _loaded: dict[str, ctypes.CDLL] = {}
@@ -117,7 +146,9 @@ def _rk4_expressions():
 
 
 def rk4_step_function() -> casadi.Function:
-    """One classical RK4 step of `cartpole_dynamics` with the force held, and its Jacobians.
+    """One classical RK4 step of `cartpole_dynamics` with the force held, and its Jacobians, by
+    CasADi's automatic differentiation: the reference that the compiled model (`nmpc_model.c`,
+    written out by hand for speed) is tested against.
 
     (z, u, parameters, h) -> (z_next, d z_next / d z (4x4), d z_next / d u (4x1)), dense.
     """
@@ -129,41 +160,12 @@ def rk4_step_function() -> casadi.Function:
         casadi.densify(casadi.jacobian(next_state, force)),
     ]
     return casadi.Function(STEP_FUNCTION_NAME, list(inputs), outputs, ["z", "u", "parameters", "h"],
-                           ["z_next", "a", "b"], {"cse": True})
-
-
-def rk4_forward_function() -> casadi.Function:
-    """The same RK4 step without its Jacobians, (z, u, parameters, h) -> z_next: the same
-    expression graph as `rk4_step_function`'s first output, so the same numbers to the bit, at a
-    quarter of the operations (the cost evaluations of the line search need no derivatives:
-    they were a third of a solve's instructions)."""
-    inputs, next_state = _rk4_expressions()
-    return casadi.Function(FORWARD_FUNCTION_NAME, list(inputs), [next_state], ["z", "u", "parameters", "h"],
-                           ["z_next"], {"cse": True})
+                           ["z_next", "a", "b"])
 
 
 def solver_source() -> str:
-    """The complete C translation unit: CasADi's generated RK4 step (with and without its
-    Jacobians), then the driver."""
-    return _generated_source() + DRIVER_SOURCE
-
-
-@functools.lru_cache(maxsize=1)
-def _generated_source() -> str:
-    """CasADi's part of `solver_source` (generated once per process: ~15 ms a controller before)."""
-    step = rk4_step_function()
-    forward = rk4_forward_function()
-    generator = casadi.CodeGenerator(
-        "mjcsd_nmpc_generated", {"with_header": False, "casadi_real": "double"}
-    )
-    generator.add(step)
-    generator.add(forward)
-    sizes = "".join(
-        f"#define MJCSD_{label}_SZ_{name.upper()} {int(getattr(function, 'sz_' + name)())}\n"
-        for label, function in (("STEP", step), ("FORWARD", forward))
-        for name in ("arg", "res", "iw", "w")
-    )
-    return generator.dump() + "\n" + sizes
+    """The complete C translation unit: the prediction model (`nmpc_model.c`), then the driver."""
+    return MODEL_SOURCE + DRIVER_SOURCE
 
 
 def cache_directory() -> pathlib.Path:
@@ -187,14 +189,16 @@ def library_path(source: str | None = None) -> pathlib.Path:
     """Cache path of the library built from `source`; its name is the build's hash."""
     source = solver_source() if source is None else source
     key = "\n".join(
-        [source, _compiler(), " ".join(COMPILE_FLAGS), platform.machine(), casadi.__version__]
+        [source, _compiler(), " ".join(compile_flags()), platform.machine()]
     )
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     return cache_directory() / f"cartpole_nmpc_{digest}.so"
 
 
-def compile_library(source: str, target: pathlib.Path) -> None:
-    """Compiles `source` into `target` atomically (temporary file, then `os.replace`)."""
+def compile_library(source: str, target: pathlib.Path, flags: tuple[str, ...] | None = None) -> None:
+    """Compiles `source` into `target` atomically (temporary file, then `os.replace`), with
+    `flags` (default `compile_flags()`)."""
+    flags = compile_flags() if flags is None else flags
     target.parent.mkdir(parents=True, exist_ok=True)
     handle, c_path = tempfile.mkstemp(suffix=".c", prefix=target.stem + ".", dir=target.parent)
     with os.fdopen(handle, "w") as file:
@@ -202,7 +206,7 @@ def compile_library(source: str, target: pathlib.Path) -> None:
     so_path = c_path[:-2] + ".so.tmp"
     try:
         result = subprocess.run(
-            [_compiler(), *COMPILE_FLAGS, "-o", so_path, c_path, "-lm"],
+            [_compiler(), *flags, "-o", so_path, c_path, "-lm"],
             capture_output=True,
             text=True,
             check=False,
