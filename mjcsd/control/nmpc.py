@@ -188,6 +188,7 @@ class NMPCSolve:
 
 
 _NOMINAL_PARAMETERS = CartPoleParameters()
+_INFO = {name: index for index, name in enumerate(_nmpc_build.INFO_FIELDS)}  # the solver's info vector
 _DEFAULT_CONFIG = NMPCConfig()
 
 
@@ -216,7 +217,7 @@ class CartPoleNMPC:
         # The solver's arrays, kept for the controller's life and pointed at once by its call.
         self._parameter_vector = np.zeros(len(_nmpc_build.PARAMETER_NAMES))
         self._q, self._p = np.zeros(4), np.zeros(4)
-        self._zero_reference = np.zeros((horizon, 4))
+        self._reference_is_zero = True  # the buffer "ref" holds the upright's zeros
         self._buffers = {
             "params": self._parameter_vector, "q": self._q, "p": self._p, "z0": np.zeros(4),
             "ref": np.zeros((horizon, 4)), "u_init": np.zeros(config.control_horizon),
@@ -298,18 +299,8 @@ class CartPoleNMPC:
         used instead when it is cheaper.  initial_nodes: multiple shooting's (N_p + 1, 4) start
         for the states (row 0 is replaced by `state`); None: a simulation of the start moves.
         """
-        # Long on purpose: one solve from its inputs' checks through the compiled driver to its
-        # diagnostics, in the order the driver needs them.
         start_time = time.perf_counter()
         config = self.config
-        state = np.asarray(state, dtype=float)
-        if state.shape != (4,) or not np.isfinite(state).all():
-            raise ValueError(
-                f"state must be 4 finite numbers [x, xdot, theta, thetadot], got {state!r}"
-            )
-        if not math.isfinite(previous_command):
-            raise ValueError(f"previous_command must be finite, got {previous_command!r}")
-        reference_array = self._reference_array(reference)
         if initial_moves is None:
             initial_moves = np.zeros(config.control_horizon)
         initial_moves = np.asarray(initial_moves, dtype=float)
@@ -318,42 +309,8 @@ class CartPoleNMPC:
                 f"initial_moves must be {config.control_horizon} finite numbers, got shape "
                 f"{initial_moves.shape}"
             )
-        have_nodes = initial_nodes is not None
-        buffers = self._buffers
-        if have_nodes:
-            initial_nodes = np.asarray(initial_nodes, dtype=float)
-            if initial_nodes.shape != (config.prediction_horizon + 1, 4):
-                raise ValueError(
-                    f"initial_nodes must have shape ({config.prediction_horizon + 1}, 4), got "
-                    f"{initial_nodes.shape}"
-                )
-            buffers["nodes_init"][:] = initial_nodes
-        buffers["z0"][:] = state
-        buffers["ref"][:] = reference_array
-        buffers["u_init"][:] = initial_moves
-        arguments = self._call.arguments
-        arguments.u_prev = float(previous_command)
-        arguments.have_nodes = int(have_nodes)
-        self._call()
-        info = buffers["info"]
-        moves = buffers["u_out"].copy()
-        fields = dict(zip(_nmpc_build.INFO_FIELDS, info.tolist()))
-        return NMPCSolve(
-            moves=moves,
-            predicted_inputs=moves[self._held],
-            predicted_states=buffers["states_out"].copy(),
-            nodes=buffers["nodes_out"].copy(),
-            iterations=int(fields["iterations"]),
-            converged=bool(fields["converged"]),
-            status=_nmpc_build.STATUS_MESSAGES[int(fields["status"])],
-            cost=fields["cost"],
-            start="linear" if fields["start_linear"] else "shifted",
-            cost_shifted_start=fields["cost_shifted_start"],
-            cost_linear_start=fields["cost_linear_start"],
-            gradient_norm=fields["gradient_norm"],
-            defect_max=fields["defect_max"],
-            solve_time_s=time.perf_counter() - start_time,
-        )
+        self._buffers["u_init"][:] = initial_moves
+        return self._solve_from_loaded_start(state, previous_command, reference, initial_nodes, start_time)
 
     def act(
         self, observation: np.ndarray, reference: np.ndarray | None = None, t: float = 0.0
@@ -363,18 +320,77 @@ class CartPoleNMPC:
         `t` [s] is accepted for the controller protocol; the reference is passed explicitly.
         """
         del t
-        result = self.solve(
-            observation,
-            self.previous_command,
-            reference,
-            self.shifted_guess(),
-            self.shifted_nodes(),
-        )
+        # `solve` from `shifted_guess()` and `shifted_nodes()`, with the shifted moves written
+        # straight into the solver's start (what Python adds to a solve is ~20 % of it).
+        start_time = time.perf_counter()
+        u_init, previous = self._buffers["u_init"], self._previous_moves
+        if previous is None:
+            u_init[:] = 0.0
+        else:
+            u_init[:-1] = previous[1:]
+            u_init[-1] = previous[-1]
+            if not all(map(math.isfinite, u_init.tolist())):
+                raise ValueError(f"initial_moves must be {u_init.shape[0]} finite numbers (the last solve's "
+                                 f"moves were not: {self.last_solve.status if self.last_solve else ''})")
+        nodes = self.shifted_nodes() if self._call.arguments.multiple_shooting else None
+        result = self._solve_from_loaded_start(observation, self.previous_command, reference, nodes, start_time)
         self.last_solve = result
         self._previous_moves = result.moves
         self._previous_nodes = result.nodes
         self.previous_command = float(result.moves[0])
         return self.previous_command
+
+    def _solve_from_loaded_start(self, state, previous_command, reference, initial_nodes, start_time) -> NMPCSolve:
+        """`solve` once its start moves are in the solver's buffer: the other inputs' checks, the
+        compiled driver's call and the result (`start_time` from `time.perf_counter`)."""
+        config = self.config
+        state = np.asarray(state, dtype=float)
+        if state.shape != (4,) or not all(map(math.isfinite, state.tolist())):
+            raise ValueError(
+                f"state must be 4 finite numbers [x, xdot, theta, thetadot], got {state!r}"
+            )
+        if not math.isfinite(previous_command):
+            raise ValueError(f"previous_command must be finite, got {previous_command!r}")
+        buffers = self._buffers
+        if reference is None:
+            if not self._reference_is_zero:
+                buffers["ref"][:] = 0.0
+                self._reference_is_zero = True
+        else:
+            buffers["ref"][:] = self._reference_array(reference)
+            self._reference_is_zero = False
+        have_nodes = initial_nodes is not None
+        if have_nodes:
+            initial_nodes = np.asarray(initial_nodes, dtype=float)
+            if initial_nodes.shape != (config.prediction_horizon + 1, 4):
+                raise ValueError(
+                    f"initial_nodes must have shape ({config.prediction_horizon + 1}, 4), got "
+                    f"{initial_nodes.shape}"
+                )
+            buffers["nodes_init"][:] = initial_nodes
+        buffers["z0"][:] = state
+        arguments = self._call.arguments
+        arguments.u_prev = float(previous_command)
+        arguments.have_nodes = int(have_nodes)
+        self._call()
+        info = buffers["info"].tolist()
+        moves = buffers["u_out"].copy()
+        return NMPCSolve(
+            moves=moves,
+            predicted_inputs=moves[self._held],
+            predicted_states=buffers["states_out"].copy(),
+            nodes=buffers["nodes_out"].copy(),
+            iterations=int(info[_INFO["iterations"]]),
+            converged=bool(info[_INFO["converged"]]),
+            status=_nmpc_build.STATUS_MESSAGES[int(info[_INFO["status"]])],
+            cost=info[_INFO["cost"]],
+            start="linear" if info[_INFO["start_linear"]] else "shifted",
+            cost_shifted_start=info[_INFO["cost_shifted_start"]],
+            cost_linear_start=info[_INFO["cost_linear_start"]],
+            gradient_norm=info[_INFO["gradient_norm"]],
+            defect_max=info[_INFO["defect_max"]],
+            solve_time_s=time.perf_counter() - start_time,
+        )
 
     def describe(self) -> dict:
         """Every option that decides results, as plain values, for recording beside them."""
@@ -390,10 +406,8 @@ class CartPoleNMPC:
             description[f"model_{name}"] = getattr(self.parameters, name)
         return description
 
-    def _reference_array(self, reference: np.ndarray | None) -> np.ndarray:
+    def _reference_array(self, reference: np.ndarray) -> np.ndarray:
         horizon = self.config.prediction_horizon
-        if reference is None:
-            return self._zero_reference
         reference = np.asarray(reference, dtype=float)
         if reference.shape == (4,):
             reference = np.broadcast_to(reference, (horizon, 4))
