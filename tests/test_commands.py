@@ -336,7 +336,7 @@ def test_every_benchmark_flag_has_a_range():
     and time goes through `mjcsd.cli`'s `int_in` / `float_in` (or another checked type)."""
     unbounded = {"int", "float", "positive_int", "positive_float", "non_negative_int", "non_negative_float"}
     found = []
-    for path in sorted((ROOT / "benchmarks").glob("bench_*.py")):
+    for path in sorted((ROOT / "benchmarks").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "add_argument":
                 for keyword in node.keywords:
