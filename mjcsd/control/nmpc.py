@@ -4,7 +4,7 @@
 prediction horizon of N_p = 40 samples with N_c = 10 free moves (the last one held to the end of
 the horizon), on an internal model that is the paper's equations of motion integrated with RK4
 (matching the plant's M and d, blind to the actuator lag and the noise).  The problem is solved
-to convergence by a compiled Gauss-Newton method (`_nmpc_build`, `nmpc_driver.c`); a
+to convergence by a compiled Gauss-Newton method (`_nmpc_build`, `nmpc_model.c`, `nmpc_driver.c`); a
 reference IPOPT formulation lives in the tests (`tests/nmpc_reference.py`) for verification.  The choices the paper
 leaves open (initial guess, single or multiple shooting, the state order of the Q and P
 diagonals, whether u_0 is penalised) are options of `NMPCConfig`, and `describe()` returns all
