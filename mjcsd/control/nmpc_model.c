@@ -21,7 +21,6 @@
    it); the build turns floating-point contraction off so that no compiler fuses the two paths'
    products differently. */
 
-#define _GNU_SOURCE  /* sincos */
 #include <math.h>
 
 #define NX 4
@@ -131,7 +130,10 @@ static inline __attribute__((always_inline)) void rk4_stage(
     int i;
     if (k_prev) {
         for (i = 0; i < NX; ++i) zs[i] = z[i] + step * k_prev[i];
-        if (!sin_cos_shifted(s0, c0, step * k_prev[2], &s, &c)) sincos(zs[2], &s, &c);
+        if (!sin_cos_shifted(s0, c0, step * k_prev[2], &s, &c)) {
+            s = sin(zs[2]);
+            c = cos(zs[2]);
+        }
     } else {
         for (i = 0; i < NX; ++i) zs[i] = z[i];
     }
@@ -162,7 +164,8 @@ static inline __attribute__((always_inline)) void rk4_step(
     double k1[NX], k2[NX], k3[NX], k4[NX], s0, c0;
     Row4 dk1[NX], dk2[NX], dk3[NX], dk4[NX];
     int i;
-    sincos(z[2], &s0, &c0);
+    s0 = sin(z[2]);  /* GCC makes the pair one sincos call where libm has it */
+    c0 = cos(z[2]);
     rk4_stage(m, z, s0, c0, u, 0.0, 0, k1, d, 0, dk1);
     rk4_stage(m, z, s0, c0, u, half, k1, k2, d, dk1, dk2);
     rk4_stage(m, z, s0, c0, u, half, k2, k3, d, dk2, dk3);
