@@ -555,10 +555,10 @@ def _model_sample(library):
     return call
 
 
-def _casadi_sample(z, u, parameters, dt, substeps):
-    """The same sample by CasADi's automatic differentiation of `cartpole_dynamics`: its RK4 step's
-    Jacobians composed over the substeps by the chain rule."""
-    step = _nmpc_build.rk4_step_function()
+def _casadi_sample(step, z, u, parameters, dt, substeps):
+    """The same sample by CasADi's automatic differentiation of `cartpole_dynamics` (`step`:
+    `_nmpc_build.rk4_step_function()`): its RK4 step's Jacobians composed over the substeps by the
+    chain rule."""
     z, a, b = np.asarray(z, dtype=float), np.eye(4), np.zeros(4)
     for _ in range(substeps):
         z_next, a_step, b_step = (np.asarray(value, dtype=float) for value in step(z, u, parameters, dt / substeps))
@@ -579,13 +579,14 @@ def test_the_compiled_model_and_its_jacobians_are_casadis_automatic_differentiat
     # the stage angles' sine and cosine by angle addition): against CasADi's derivatives of the
     # paper's equations, and the state against the tests' own RK4 of the paper's equations.
     model = _model_sample(_nmpc_build.load_solver())
+    step = _nmpc_build.rk4_step_function()
     parameters = [getattr(NOMINAL, name) for name in _nmpc_build.PARAMETER_NAMES]
     light = NOMINAL.replace(cart_mass=0.1, destabilizing_amplifier=3.0)
     rng = np.random.default_rng(5)
     for z, u, dt, substeps in _random_samples(rng, 1500):
         for p, values in ((NOMINAL, parameters), (light, [getattr(light, n) for n in _nmpc_build.PARAMETER_NAMES])):
             z_next, a, b = model(z, u, values, dt, substeps)
-            reference = _casadi_sample(z, u, values, dt, substeps)
+            reference = _casadi_sample(step, z, u, values, dt, substeps)
             for got, expected in zip((z_next, a, b), reference):
                 np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(expected).max()))
             paper = np.asarray(z, dtype=float)
