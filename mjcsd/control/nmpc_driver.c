@@ -8,8 +8,8 @@
    multiple shooting (the states are unknowns too) condenses each Gauss-Newton QP onto the moves
    and searches on an L1 merit.  The prediction model, RK4 steps of the paper's equations with
    their sensitivities, is nmpc_model.c, compiled in front of this driver (see `_nmpc_build`);
-   everything here is plain C99 (with GCC's always_inline) and libm, so a whole solve is one
-   foreign call from Python.
+   everything here is C99 with GCC's always_inline and vector extensions (which Clang has too)
+   and libm, so a whole solve is one foreign call from Python.
 
    Horizons, weights, parameters and the sample time are run-time arguments, so one compiled binary
    serves every condition of a sweep. */

@@ -110,6 +110,7 @@ static inline __attribute__((always_inline)) int sin_cos_shifted(double s0, doub
    each operation acts on the four lanes alike (two SSE2 instructions on x86-64), with the same
    rounding as the scalar operations it stands for. */
 typedef double Row4 __attribute__((vector_size(4 * sizeof(double))));
+_Static_assert(NX == 4, "a Row4 is one row of the NX states' sensitivities, and G's rows in the driver");
 
 /* For the tests: `sin_cos_shifted` at n pairs (theta, delta); done[i] = 0 where it declined. */
 void mjcsd_nmpc_sin_cos_shifted(int n, const double *theta, const double *delta, double *s, double *c, int *done)
