@@ -148,6 +148,22 @@ def biquad_notch_into(centre_hz, sample_rate_hz, q, out, offset):
     out[offset + 4] = (1.0 - alpha) / a0
 
 
+@numba.njit(cache=True)
+def rpm_notch_centre_and_weight(frequency_hz, min_hz, max_hz, fade_hz):
+    """Betaflight's rpmFilterUpdate for one notch: its centre, `frequency_hz` clamped to
+    [min_hz, max_hz], and its weight, faded linearly from 1 to 0 over the `fade_hz` above min_hz."""
+    centre = frequency_hz
+    if centre < min_hz:
+        centre = min_hz
+    if centre > max_hz:
+        centre = max_hz
+    margin = centre - min_hz
+    weight = 1.0
+    if margin < fade_hz:
+        weight = margin / fade_hz
+    return centre, weight
+
+
 # ---------------------------------------------------------------------------------------------
 # designs
 

@@ -208,15 +208,8 @@ def _build__update_notch(callee_digest):
         callee_digest  # part of numba's cache key (module docstring, "Caching")
         if not (-math.inf < motor_hz < math.inf):
             return
-        centre = motor_hz
-        if centre < params[A_MIN_HZ]:
-            centre = params[A_MIN_HZ]
-        if centre > params[A_MAX_HZ]:
-            centre = params[A_MAX_HZ]
-        margin = centre - params[A_MIN_HZ]
-        weight = 1.0
-        if margin < params[A_FADE_HZ]:
-            weight = margin / params[A_FADE_HZ]
+        centre, weight = filters.rpm_notch_centre_and_weight(motor_hz, params[A_MIN_HZ], params[A_MAX_HZ],
+                                                             params[A_FADE_HZ])
         filters.biquad_notch_into(centre, params[A_RATE], params[A_Q], state, AS_NOTCH_COEF + 5 * motor)
         state[AS_NOTCH_WEIGHT + motor] = weight
 

@@ -308,15 +308,8 @@ def _build__update_notch(callee_digest):
         callee_digest  # part of numba's cache key (module docstring, "Caching")
         if not (-math.inf < motor_hz < math.inf):
             return
-        centre = (harmonic + 1) * motor_hz
-        if centre < params[G_MIN_HZ]:
-            centre = params[G_MIN_HZ]
-        if centre > params[G_MAX_HZ]:
-            centre = params[G_MAX_HZ]
-        margin = centre - params[G_MIN_HZ]
-        weight = 1.0
-        if margin < params[G_FADE_HZ]:
-            weight = margin / params[G_FADE_HZ]
+        centre, weight = filters.rpm_notch_centre_and_weight((harmonic + 1) * motor_hz, params[G_MIN_HZ],
+                                                             params[G_MAX_HZ], params[G_FADE_HZ])
         weight *= params[G_WEIGHTS + harmonic]
         index = motor * MAX_HARMONICS + harmonic
         filters.biquad_notch_into(centre, params[G_FILTER_RATE], params[G_Q], state, S_NOTCH_COEF + 5 * index)
