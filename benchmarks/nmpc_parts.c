@@ -25,7 +25,7 @@ double mjcsd_bench_part(const MjcsdNmpcArguments *args, int repeats, int part)
     memset(&pb, 0, sizeof pb);
     pb.np = np; pb.nc = nc; pb.substeps = substeps; pb.dt = args->dt;
     pb.first_move_penalised = args->first_move_penalised;
-    pb.params = args->params; cartpole_model(args->params, &pb.model); pb.q = args->q; pb.p = args->p; pb.r = args->r; pb.s = args->s;
+    cartpole_model(args->params, &pb.model); pb.q = args->q; pb.p = args->p; pb.r = args->r; pb.s = args->s;
     pb.z0 = args->z0; pb.u_prev = args->u_prev; pb.ref = args->ref;
     pb.a_all = grad + nc; pb.b_all = pb.a_all + (size_t)np * NX * NX; pb.we_all = pb.b_all + (size_t)np * NX;
     pb.held_all = pb.we_all + (size_t)np * NX; pb.early_all = pb.held_all + (size_t)(np + 1) * NX;

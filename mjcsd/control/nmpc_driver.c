@@ -116,7 +116,6 @@ const char *mjcsd_nmpc_argument_layout(void)
 typedef struct {
     int np, nc, substeps, first_move_penalised;
     double dt;
-    const double *params;
     const double *q, *p;     /* diagonal state and terminal weights, in z order */
     double r, s;             /* effort and rate weights */
     const double *z0;
@@ -594,7 +593,7 @@ int mjcsd_nmpc_solve(const MjcsdNmpcArguments *args)
     memset(&pb, 0, sizeof pb);
     pb.np = np; pb.nc = nc; pb.substeps = substeps; pb.dt = dt;
     pb.first_move_penalised = first_move_penalised;
-    pb.params = params; cartpole_model(params, &pb.model); pb.q = q; pb.p = p; pb.r = r; pb.s = s;
+    cartpole_model(params, &pb.model); pb.q = q; pb.p = p; pb.r = r; pb.s = s;
     pb.z0 = z0; pb.u_prev = u_prev; pb.ref = ref;
     for (i = 0; i < INFO_SIZE; ++i) info[i] = 0.0;
     info[INFO_COST_LINEAR_START] = NAN;
