@@ -28,14 +28,13 @@ from mjcsd import cli
 from mjcsd.parameters.cartpole import CONTROL_HOLD_STEPS
 from mjcsd.studies.cartpole.config import destabilize_conditions, mass_conditions
 from mjcsd.studies.cartpole.run import run_cartpole_episode
+from mjcsd.systems.cartpole import CartPolePlant
 
 CONDITIONS = ("d=1", "d=2", "M=0.2", "M=0.1")
 
 
 def bare_steps_s(condition, steps: int) -> float:
     """Wall time [s] of `steps` bare `mj_step` calls of the condition's plant model, in C."""
-    from mjcsd.systems.cartpole import CartPolePlant
-
     plant = CartPolePlant(condition.parameters(), initial_state=condition.initial_state)
     plant.reset(np.random.default_rng(0))
     started = time.perf_counter()
